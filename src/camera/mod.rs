@@ -1,0 +1,81 @@
+//! Cameras: the `Camera` trait and its implementations.
+//!
+//! - [`openni`]: the safe layer over `openni2-sys` (context, devices, streams, frames,
+//!   recorder), whose types own OpenNI2 handles and release them on drop.
+//! - [`device`]: `Camera` for an OpenNI2 device (a real Xtion, the `Dummy` test driver, or an
+//!   `.oni` file played by OpenNI2).
+//! - [`fake`]: `Camera` for this project's own recording format (`recording`), the
+//!   file-backed fake device used by tests and the demo.
+
+pub mod device;
+pub mod fake;
+pub mod openni;
+
+use crate::frame::{Intrinsics, RawFrame};
+
+/// What a camera says about itself.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CameraInfo {
+    /// Human-readable device name ("PrimeSense Carmine", "Dummy", "recording:table.xrec").
+    pub name: String,
+    /// The URI it was opened with.
+    pub uri: String,
+    pub depth_width: u32,
+    pub depth_height: u32,
+    pub color_width: u32,
+    pub color_height: u32,
+    /// Nominal frame rate.
+    pub fps: f32,
+    pub intrinsics: Intrinsics,
+    /// Whether depth is registered to colour.
+    pub registered: bool,
+}
+
+/// Errors from any camera.
+#[derive(Debug, thiserror::Error)]
+pub enum CameraError {
+    #[error("OpenNI2: {0}")]
+    OpenNi(#[from] openni::OniError),
+    #[error("recording: {0}")]
+    Recording(#[from] crate::recording::RecordingError),
+    #[error("no frame within {0:?} (camera stalled)")]
+    Timeout(std::time::Duration),
+    #[error("camera disconnected: {0}")]
+    Disconnected(String),
+    #[error("end of recording")]
+    EndOfStream,
+    #[error("frame of {w}x{h} does not fit the {max_w}x{max_h} shared-memory frame")]
+    TooLarge {
+        w: u32,
+        h: u32,
+        max_w: usize,
+        max_h: usize,
+    },
+    #[error("cannot open camera '{uri}': {reason}")]
+    Open { uri: String, reason: String },
+}
+
+/// "Give me the next synchronised depth+colour frame pair."
+///
+/// `grab` writes the pair straight into `dst` (in the daemon, a loaned shared-memory sample),
+/// filling `dst.header` (index, device timestamp, sizes, intrinsics, flags, copies) and the
+/// valid part of the pixel arrays. It blocks until a pair is available or `timeout` passes.
+pub trait Camera: Send {
+    fn info(&self) -> &CameraInfo;
+    fn grab(&mut self, dst: &mut RawFrame, timeout: std::time::Duration)
+        -> Result<(), CameraError>;
+}
+
+/// Open a camera by URI: a path ending in `.xrec` is played by the fake device, a path ending
+/// in `.oni` is played by OpenNI2's file driver, anything else is an OpenNI2 device URI
+/// (`Dummy`, a USB URI, a serial number) and the empty string means the first device.
+pub fn open(uri: &str, opts: &crate::config::CameraConfig) -> Result<Box<dyn Camera>, CameraError> {
+    if uri.ends_with(".xrec") {
+        Ok(Box::new(fake::FakeCamera::open(
+            std::path::Path::new(uri),
+            opts,
+        )?))
+    } else {
+        Ok(Box::new(device::OpenNiCamera::open(uri, opts)?))
+    }
+}

@@ -1,0 +1,26 @@
+//! `xtiond bench ...`: each benchmark lives in its own module.
+
+#[derive(clap::Subcommand)]
+pub enum Command {
+    /// Segmentation: per-stage and total p50/p99 over the inputs.
+    Segment(SegmentArgs),
+    /// Features + classification per cluster.
+    Classify(ClassifyArgs),
+    /// Frame-in -> detections-published latency on a recording.
+    Pipeline(PipelineArgs),
+}
+
+#[derive(clap::Args)]
+pub struct SegmentArgs {}
+#[derive(clap::Args)]
+pub struct ClassifyArgs {}
+#[derive(clap::Args)]
+pub struct PipelineArgs {}
+
+pub fn run(c: Command) -> anyhow::Result<()> {
+    match c {
+        Command::Segment(_) | Command::Classify(_) | Command::Pipeline(_) => {
+            anyhow::bail!("not implemented yet")
+        }
+    }
+}

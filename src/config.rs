@@ -1,0 +1,441 @@
+//! Daemon configuration: TOML, `serde`, unknown keys rejected, every value validated on load
+//! and on every run-time change (`Config::set`).
+//!
+//! The defaults are the papers' parameters (the glovebox paper's Table II for segmentation);
+//! `config/xtiond.toml` spells every one of them out.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Configuration errors; each names the key and the problem.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config file {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("config file {path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("invalid value for `{key}`: {reason}")]
+    Invalid { key: String, reason: String },
+    #[error("unknown config key `{0}`")]
+    UnknownKey(String),
+}
+
+fn invalid(key: &str, reason: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        key: key.to_string(),
+        reason: reason.into(),
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub camera: CameraConfig,
+    pub segment: SegmentConfig,
+    pub classify: ClassifyConfig,
+    pub track: TrackConfig,
+    pub ipc: IpcConfig,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraConfig {
+    /// Device URI: "" = first device, "Dummy", a USB URI or serial, an `.oni` or `.xrec` path.
+    pub uri: String,
+    pub width: u32,
+    pub height: u32,
+    pub fps: u32,
+    /// Register depth to colour where the device supports it.
+    pub registration: bool,
+    /// Hardware depth/colour frame sync where the device supports it.
+    pub sync: bool,
+    /// A grab that takes longer than this counts as a stall.
+    pub grab_timeout_ms: u64,
+    /// After a disconnect, retry opening the device this often.
+    pub reconnect_interval_ms: u64,
+    /// Recordings: play at the recorded rate (true) or as fast as the consumer takes frames.
+    pub realtime: bool,
+    /// Recordings: start again at the end.
+    pub looping: bool,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        CameraConfig {
+            uri: String::new(),
+            width: 640,
+            height: 480,
+            fps: 30,
+            registration: true,
+            sync: true,
+            grab_timeout_ms: 2000,
+            reconnect_interval_ms: 1000,
+            realtime: true,
+            looping: true,
+        }
+    }
+}
+
+/// How planes are removed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlaneMode {
+    /// The paper's rule: remove planes until fewer than `remaining_fraction` of the points remain.
+    Multi,
+    /// Remove only the dominant support plane.
+    Single,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SegmentConfig {
+    /// Voxel-grid leaf size, metres.
+    pub voxel_leaf: f32,
+    /// Crop box minimum corner (x, y, z) in the camera frame, metres.
+    pub crop_min: [f32; 3],
+    /// Crop box maximum corner, metres.
+    pub crop_max: [f32; 3],
+    pub plane_mode: PlaneMode,
+    /// RANSAC iterations per plane.
+    pub plane_iterations: u32,
+    /// RANSAC inlier distance, metres.
+    pub plane_distance: f32,
+    /// Multi mode: stop removing planes once fewer than this fraction of the cropped points remain.
+    pub plane_remaining_fraction: f32,
+    /// Euclidean clustering tolerance, metres.
+    pub cluster_tolerance: f32,
+    /// Smallest cluster kept, in voxel-grid points.
+    pub cluster_min_points: u32,
+    /// Largest cluster kept, in voxel-grid points.
+    pub cluster_max_points: u32,
+}
+
+impl Default for SegmentConfig {
+    fn default() -> Self {
+        SegmentConfig {
+            voxel_leaf: 0.005,
+            crop_min: [-0.4, -0.6, 0.2],
+            crop_max: [0.4, 0.35, 1.4],
+            plane_mode: PlaneMode::Multi,
+            plane_iterations: 50,
+            plane_distance: 0.01,
+            plane_remaining_fraction: 0.3,
+            cluster_tolerance: 0.02,
+            cluster_min_points: 100,
+            cluster_max_points: 25000,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClassifyConfig {
+    /// Model file; none = every object is "unknown".
+    pub model: Option<PathBuf>,
+    /// Below this probability the decision is "unclassified".
+    pub threshold: f32,
+}
+
+impl Default for ClassifyConfig {
+    fn default() -> Self {
+        ClassifyConfig {
+            model: None,
+            threshold: 0.5,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackConfig {
+    /// A cluster joins a track whose predicted centroid is within this distance, metres.
+    pub gate: f32,
+    /// A track unseen for this many frames is dropped.
+    pub expire_frames: u32,
+    /// Kalman process noise (position, m² per frame).
+    pub process_noise_pos: f32,
+    /// Kalman measurement noise (position, m²).
+    pub measurement_noise_pos: f32,
+    /// Kalman process noise (yaw, rad² per frame).
+    pub process_noise_yaw: f32,
+    /// Kalman measurement noise (yaw, rad²).
+    pub measurement_noise_yaw: f32,
+}
+
+impl Default for TrackConfig {
+    fn default() -> Self {
+        TrackConfig {
+            gate: 0.05,
+            expire_frames: 15,
+            process_noise_pos: 1e-6,
+            measurement_noise_pos: 1e-4,
+            process_noise_yaw: 1e-3,
+            measurement_noise_yaw: 0.05,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IpcConfig {
+    /// Service-name prefix: services are `<prefix>/frames`, `<prefix>/detections`, ...
+    pub prefix: String,
+    /// iceoryx2 root directory for this deployment (None = iceoryx2's default `/tmp/iceoryx2`).
+    /// Tests set their own so that they run in parallel.
+    pub root: Option<PathBuf>,
+    /// Shared-memory frame samples in flight per subscriber.
+    pub frame_buffer: usize,
+    /// Largest number of subscribers per service.
+    pub max_subscribers: usize,
+}
+
+impl Default for IpcConfig {
+    fn default() -> Self {
+        IpcConfig {
+            prefix: "xtiond".into(),
+            root: None,
+            frame_buffer: 2,
+            max_subscribers: 16,
+        }
+    }
+}
+
+impl Config {
+    /// Load a TOML file; unknown keys and invalid values are errors that name the key.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&text).map_err(|e| match e {
+            ConfigError::Parse { message, .. } => ConfigError::Parse {
+                path: path.to_path_buf(),
+                message,
+            },
+            other => other,
+        })
+    }
+
+    /// Parse TOML text (see [`Config::load`]).
+    pub fn from_toml_str(text: &str) -> Result<Config, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: PathBuf::from("<string>"),
+            message: e.to_string(),
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Check every value's range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let s = &self.segment;
+        let pos = |key: &str, v: f32| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(
+                    key,
+                    format!("must be a positive finite number, got {v}"),
+                ))
+            }
+        };
+        pos("segment.voxel_leaf", s.voxel_leaf)?;
+        if s.voxel_leaf > 0.5 {
+            return Err(invalid(
+                "segment.voxel_leaf",
+                format!("{} m is absurdly large (max 0.5)", s.voxel_leaf),
+            ));
+        }
+        for i in 0..3 {
+            if !(s.crop_min[i].is_finite() && s.crop_max[i].is_finite())
+                || s.crop_min[i] >= s.crop_max[i]
+            {
+                return Err(invalid(
+                    "segment.crop_min",
+                    format!(
+                        "crop_min[{i}] = {} must be finite and below crop_max[{i}] = {}",
+                        s.crop_min[i], s.crop_max[i]
+                    ),
+                ));
+            }
+        }
+        if s.plane_iterations == 0 || s.plane_iterations > 100_000 {
+            return Err(invalid(
+                "segment.plane_iterations",
+                format!("must be in 1..=100000, got {}", s.plane_iterations),
+            ));
+        }
+        pos("segment.plane_distance", s.plane_distance)?;
+        if !(s.plane_remaining_fraction > 0.0 && s.plane_remaining_fraction <= 1.0) {
+            return Err(invalid(
+                "segment.plane_remaining_fraction",
+                format!("must be in (0, 1], got {}", s.plane_remaining_fraction),
+            ));
+        }
+        pos("segment.cluster_tolerance", s.cluster_tolerance)?;
+        if s.cluster_min_points == 0 {
+            return Err(invalid("segment.cluster_min_points", "must be at least 1"));
+        }
+        if s.cluster_min_points > s.cluster_max_points {
+            return Err(invalid(
+                "segment.cluster_min_points",
+                format!(
+                    "min {} is above cluster_max_points {}",
+                    s.cluster_min_points, s.cluster_max_points
+                ),
+            ));
+        }
+        let c = &self.classify;
+        if !(c.threshold >= 0.0 && c.threshold <= 1.0) {
+            return Err(invalid(
+                "classify.threshold",
+                format!("must be in [0, 1], got {}", c.threshold),
+            ));
+        }
+        let t = &self.track;
+        pos("track.gate", t.gate)?;
+        if t.expire_frames == 0 {
+            return Err(invalid("track.expire_frames", "must be at least 1"));
+        }
+        pos("track.process_noise_pos", t.process_noise_pos)?;
+        pos("track.measurement_noise_pos", t.measurement_noise_pos)?;
+        pos("track.process_noise_yaw", t.process_noise_yaw)?;
+        pos("track.measurement_noise_yaw", t.measurement_noise_yaw)?;
+        let cam = &self.camera;
+        if cam.width == 0
+            || cam.height == 0
+            || cam.width as usize > crate::frame::MAX_WIDTH
+            || cam.height as usize > crate::frame::MAX_HEIGHT
+        {
+            return Err(invalid(
+                "camera.width",
+                format!("{}x{} outside 1x1..=640x480", cam.width, cam.height),
+            ));
+        }
+        if cam.fps == 0 || cam.fps > 120 {
+            return Err(invalid(
+                "camera.fps",
+                format!("must be in 1..=120, got {}", cam.fps),
+            ));
+        }
+        if cam.grab_timeout_ms == 0 {
+            return Err(invalid("camera.grab_timeout_ms", "must be at least 1"));
+        }
+        let ipc = &self.ipc;
+        if ipc.prefix.is_empty() || ipc.prefix.len() > 64 {
+            return Err(invalid("ipc.prefix", "must be 1..=64 characters"));
+        }
+        if ipc.frame_buffer == 0 || ipc.frame_buffer > 16 {
+            return Err(invalid(
+                "ipc.frame_buffer",
+                format!("must be in 1..=16, got {}", ipc.frame_buffer),
+            ));
+        }
+        if ipc.max_subscribers == 0 || ipc.max_subscribers > 256 {
+            return Err(invalid(
+                "ipc.max_subscribers",
+                format!("must be in 1..=256, got {}", ipc.max_subscribers),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The value at a dotted key (`segment.voxel_leaf`) as TOML text, or the whole config.
+    pub fn get(&self, key: Option<&str>) -> Result<String, ConfigError> {
+        let root = toml::Value::try_from(self).map_err(|e| invalid("<config>", e.to_string()))?;
+        match key {
+            None => Ok(toml::to_string(self).unwrap_or_default()),
+            Some(k) => {
+                let mut v = &root;
+                for part in k.split('.') {
+                    v = v
+                        .get(part)
+                        .ok_or_else(|| ConfigError::UnknownKey(k.to_string()))?;
+                }
+                Ok(v.to_string())
+            }
+        }
+    }
+
+    /// A copy with `key` set to `value` (TOML syntax; a bare word is taken as a string), validated.
+    /// `self` is untouched on error.
+    pub fn with_set(&self, key: &str, value: &str) -> Result<Config, ConfigError> {
+        let mut root =
+            toml::Value::try_from(self).map_err(|e| invalid("<config>", e.to_string()))?;
+        let parts: Vec<&str> = key.split('.').collect();
+        let mut slot = &mut root;
+        for part in &parts {
+            slot = slot
+                .as_table_mut()
+                .and_then(|t| t.get_mut(*part))
+                .ok_or_else(|| ConfigError::UnknownKey(key.to_string()))?;
+        }
+        let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+            Ok(mut t) => t
+                .remove("v")
+                .unwrap_or(toml::Value::String(value.to_string())),
+            Err(_) => toml::Value::String(value.to_string()),
+        };
+        // Integers are accepted where floats are expected.
+        let parsed = match (&*slot, parsed) {
+            (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
+            (_, p) => p,
+        };
+        if std::mem::discriminant(&*slot) != std::mem::discriminant(&parsed) {
+            return Err(invalid(
+                key,
+                format!("expected a {}, got `{value}`", slot.type_str()),
+            ));
+        }
+        *slot = parsed;
+        let cfg: Config = root
+            .try_into()
+            .map_err(|e: toml::de::Error| invalid(key, e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_match_the_bundled_file() {
+        Config::default().validate().unwrap();
+        let text = include_str!("../config/xtiond.toml");
+        assert_eq!(Config::from_toml_str(text).unwrap(), Config::default());
+    }
+
+    #[test]
+    fn unknown_keys_are_rejected_by_name() {
+        let e = Config::from_toml_str("[segment]\nvoxel_leef = 0.01\n").unwrap_err();
+        assert!(e.to_string().contains("voxel_leef"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_values_are_rejected_by_name() {
+        let e = Config::from_toml_str("[segment]\nvoxel_leaf = -0.01\n").unwrap_err();
+        assert!(e.to_string().contains("segment.voxel_leaf"), "{e}");
+        let e =
+            Config::from_toml_str("[segment]\ncluster_min_points = 10\ncluster_max_points = 5\n")
+                .unwrap_err();
+        assert!(e.to_string().contains("cluster_min_points"), "{e}");
+    }
+
+    #[test]
+    fn set_changes_one_value_and_validates() {
+        let c = Config::default();
+        let d = c.with_set("segment.voxel_leaf", "0.004").unwrap();
+        assert_eq!(d.segment.voxel_leaf, 0.004);
+        assert!(c.with_set("segment.voxel_leaf", "-1").is_err());
+        assert!(c.with_set("segment.nope", "1").is_err());
+        assert!(c.with_set("classify.threshold", "high").is_err());
+        let d = c.with_set("segment.plane_mode", "single").unwrap();
+        assert_eq!(d.segment.plane_mode, PlaneMode::Single);
+        assert_eq!(c.get(Some("segment.plane_iterations")).unwrap(), "50");
+    }
+}

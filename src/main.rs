@@ -1,0 +1,83 @@
+//! The `xtiond` command line: the daemon, its clients and its tools. Each subcommand lives in
+//! `src/cli/<name>.rs`; this file only parses and dispatches. `anyhow` lives here, at the edge.
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "xtiond",
+    version,
+    about = "Depth-camera object detection daemon (OpenNI2 + iceoryx2)"
+)]
+struct Cli {
+    /// Log filter (tracing EnvFilter syntax), e.g. `info`, `xtiond=debug`.
+    #[arg(long, global = true, env = "XTIOND_LOG", default_value = "info")]
+    log: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the daemon.
+    Run(cli::run::Args),
+    /// Run the daemon on the bundled recording with a client printing live detections.
+    Demo(cli::demo::Args),
+    /// Print detections published by a running daemon.
+    Watch(cli::watch::Args),
+    /// Open a device, read N frame pairs and report what came.
+    Probe(cli::probe::Args),
+    /// Record frames from a device to an .xrec recording or an .oni file.
+    Record(cli::record::Args),
+    /// Turn organized PCD frames into a recording.
+    Import(cli::import::Args),
+    /// Write the synthetic fixture recordings (and their ground truth).
+    GenFixture(cli::gen_fixture::Args),
+    /// Segment PCD frames or recordings.
+    Segment(cli::segment::Args),
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(cli::bench::Command),
+    /// Train a classifier.
+    Train(cli::train::Args),
+    /// Evaluate a classifier.
+    Eval(cli::eval::Args),
+    /// Read parameters of a running daemon.
+    Get(cli::control::GetArgs),
+    /// Change parameters of a running daemon.
+    Set(cli::control::SetArgs),
+    /// Status and health of a running daemon.
+    Status(cli::status::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_new(&cli.log).unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let result = match cli.command {
+        Command::Run(a) => cli::run::run(a),
+        Command::Demo(a) => cli::demo::run(a),
+        Command::Watch(a) => cli::watch::run(a),
+        Command::Probe(a) => cli::probe::run(a),
+        Command::Record(a) => cli::record::run(a),
+        Command::Import(a) => cli::import::run(a),
+        Command::GenFixture(a) => cli::gen_fixture::run(a),
+        Command::Segment(a) => cli::segment::run(a),
+        Command::Bench(c) => cli::bench::run(c),
+        Command::Train(a) => cli::train::run(a),
+        Command::Eval(a) => cli::eval::run(a),
+        Command::Get(a) => cli::control::get(a),
+        Command::Set(a) => cli::control::set(a),
+        Command::Status(a) => cli::status::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("xtiond: error: {e:#}");
+        std::process::exit(1);
+    }
+}
