@@ -57,6 +57,9 @@ pub mod flags {
 pub struct FrameHeader {
     /// Frame index as counted by the source (device frame index or recording frame number).
     pub index: u64,
+    /// The daemon's own count of frame pairs published (set by the grab thread, not the camera):
+    /// a gap seen by a subscriber is a frame it lost.
+    pub sequence: u64,
     /// Device timestamp of the depth frame, microseconds.
     pub device_timestamp_us: u64,
     /// Host wall clock (CLOCK_REALTIME) when the pair was complete, nanoseconds since the epoch.
