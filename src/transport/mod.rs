@@ -1,1 +1,158 @@
-//! TODO
+//! iceoryx2 transport: the services the daemon offers and the nodes that talk over them.
+//!
+//! Every service name starts with the configured prefix (`ipc.prefix`, default `xtiond`):
+//!
+//! | service                 | pattern            | payload                          |
+//! |-------------------------|--------------------|----------------------------------|
+//! | `<p>/frames`            | publish-subscribe  | [`crate::frame::RawFrame`]       |
+//! | `<p>/frames`            | event              | "a frame was published"          |
+//! | `<p>/detections`        | publish-subscribe  | [`detections::Detections`]       |
+//! | `<p>/detections`        | event              | "detections were published"      |
+//! | `<p>/labels`            | publish-subscribe  | [`labels::LabelTable`] (history 1) |
+//! | `<p>/status`            | publish-subscribe  | [`status::Status`] (history 1)   |
+//! | `<p>/control`           | request-response   | [`control::Request`] → [`control::Response`] |
+//!
+//! Layouts are documented field by field in `docs/ipc.md`.
+//!
+//! iceoryx2 ports are not `Send`: every thread creates its own [`Node`] (see [`node`]).
+//! Shared memory is owner-only: clients must run as the daemon's user (see README).
+
+pub mod control;
+pub mod detections;
+pub mod frames;
+pub mod labels;
+pub mod status;
+
+use crate::config::IpcConfig;
+use iceoryx2::prelude::*;
+
+/// Transport errors, with the service they concern.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    #[error("iceoryx2 setup: {0}")]
+    Setup(String),
+    #[error("service `{service}`: {message}")]
+    Service { service: String, message: String },
+    #[error(
+        "service `{service}`: no daemon is publishing it (is `xtiond run` up, with the same \
+         ipc.prefix / ipc.root?)"
+    )]
+    NotRunning { service: String },
+    #[error(
+        "service `{service}` exists but cannot be opened: {message}. iceoryx2's shared memory is \
+         owner-only: run this client as the daemon's user ({owner}), see README \"Users and permissions\""
+    )]
+    Permission {
+        service: String,
+        message: String,
+        owner: String,
+    },
+    #[error("port on `{service}`: {message}")]
+    Port { service: String, message: String },
+    #[error("timed out after {0:?} waiting for the daemon")]
+    Timeout(std::time::Duration),
+}
+
+/// The iceoryx2 configuration for an [`IpcConfig`]: its root path, if set.
+pub fn iox_config(cfg: &IpcConfig) -> Result<Config, IpcError> {
+    let mut c = Config::default();
+    if let Some(root) = &cfg.root {
+        std::fs::create_dir_all(root).map_err(|e| {
+            IpcError::Setup(format!("cannot create ipc.root {}: {e}", root.display()))
+        })?;
+        let s = root.to_string_lossy();
+        let s = if s.ends_with('/') {
+            s.to_string()
+        } else {
+            format!("{s}/")
+        };
+        let p = Path::new(s.as_bytes())
+            .map_err(|e| IpcError::Setup(format!("ipc.root {s} is not a valid path: {e:?}")))?;
+        c.global.set_root_path(&p);
+    }
+    Ok(c)
+}
+
+/// Create a node for this thread.
+pub fn node(cfg: &IpcConfig, name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    let config = iox_config(cfg)?;
+    let node_name =
+        NodeName::new(name).map_err(|e| IpcError::Setup(format!("node name {name}: {e:?}")))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&config)
+        // The daemon installs its own SIGINT/SIGTERM handling.
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| IpcError::Setup(format!("creating node {name}: {e:?}")))
+}
+
+/// `<prefix>/<what>` as an iceoryx2 service name.
+pub fn service_name(cfg: &IpcConfig, what: &str) -> Result<ServiceName, IpcError> {
+    let s = format!("{}/{}", cfg.prefix, what);
+    ServiceName::new(&s).map_err(|e| IpcError::Setup(format!("service name {s}: {e:?}")))
+}
+
+/// Map an open failure to the clearest error: absent service, permission problem, or other.
+pub(crate) fn open_error(cfg: &IpcConfig, service: &str, e: impl std::fmt::Debug) -> IpcError {
+    let message = format!("{e:?}");
+    let service = format!("{}/{}", cfg.prefix, service);
+    if message.contains("DoesNotExist") {
+        return IpcError::NotRunning { service };
+    }
+    if message.contains("InsufficientPermissions")
+        || message.contains("Permission")
+        || message.contains("InternalFailure")
+        || message.contains("InternalError")
+    {
+        if let Some(owner) = foreign_owner(cfg) {
+            return IpcError::Permission {
+                service,
+                message,
+                owner,
+            };
+        }
+    }
+    IpcError::Service { service, message }
+}
+
+/// If the iceoryx2 root directory belongs to another user, that user's name (or uid).
+pub fn foreign_owner(cfg: &IpcConfig) -> Option<String> {
+    use std::os::unix::fs::MetadataExt;
+    let root = cfg
+        .root
+        .clone()
+        .unwrap_or_else(|| std::path::PathBuf::from("/tmp/iceoryx2"));
+    let meta = std::fs::metadata(&root).ok()?;
+    // SAFETY: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
+    (meta.uid() != me).then(|| format!("uid {}", meta.uid()))
+}
+
+/// Remove what crashed processes left behind (dead nodes' ports and files).
+pub fn cleanup_dead_nodes(cfg: &IpcConfig) {
+    if let Ok(config) = iox_config(cfg) {
+        let _ = Node::<ipc::Service>::list(&config, |state| {
+            if let NodeState::Dead(view) = state {
+                let _ = view.try_remove_stale_resources();
+            }
+            CallbackProgression::Continue
+        });
+    }
+}
+
+/// Copy a string into a fixed NUL-padded byte array (truncating at a char boundary).
+pub fn put_str<const N: usize>(dst: &mut [u8; N], s: &str) {
+    dst.fill(0);
+    let mut n = s.len().min(N - 1);
+    while !s.is_char_boundary(n) {
+        n -= 1;
+    }
+    dst[..n].copy_from_slice(&s.as_bytes()[..n]);
+}
+
+/// Read a NUL-padded byte array as a string (lossy).
+pub fn get_str(src: &[u8]) -> String {
+    let n = src.iter().position(|&b| b == 0).unwrap_or(src.len());
+    String::from_utf8_lossy(&src[..n]).into_owned()
+}

@@ -1,0 +1,151 @@
+//! The control service: get and set parameters of a running daemon (request-response).
+//!
+//! A request carries `op` (GET or SET) and text: for GET an optional dotted key, for SET one or
+//! more `key=value` lines. The response says whether it was applied and carries the resulting
+//! values or the reason for refusal. A SET is all-or-nothing: if any value is invalid nothing
+//! changes.
+
+use super::{get_str, open_error, put_str, service_name, IpcError};
+use crate::config::IpcConfig;
+use iceoryx2::port::client::Client;
+use iceoryx2::port::server::Server;
+use iceoryx2::prelude::*;
+use std::time::Duration;
+
+pub const SERVICE: &str = "control";
+pub const OP_GET: u32 = 0;
+pub const OP_SET: u32 = 1;
+pub const TEXT_LEN: usize = 2048;
+pub const REPLY_LEN: usize = 8192;
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("xtiond::ControlRequest")]
+pub struct Request {
+    pub op: u32,
+    pub text: [u8; TEXT_LEN],
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("xtiond::ControlResponse")]
+pub struct Response {
+    /// 1 = done, 0 = refused (text says why).
+    pub ok: u32,
+    /// Config version after the request.
+    pub version: u64,
+    pub text: [u8; REPLY_LEN],
+}
+
+type Factory = iceoryx2::service::port_factory::request_response::PortFactory<
+    ipc::Service,
+    Request,
+    (),
+    Response,
+    (),
+>;
+
+fn factory(node: &Node<ipc::Service>, cfg: &IpcConfig, create: bool) -> Result<Factory, IpcError> {
+    let b = node
+        .service_builder(&service_name(cfg, SERVICE)?)
+        .request_response::<Request, Response>()
+        .max_clients(cfg.max_subscribers)
+        .max_servers(1)
+        .max_active_requests_per_client(2);
+    if create {
+        b.open_or_create().map_err(|e| open_error(cfg, SERVICE, e))
+    } else {
+        b.open().map_err(|e| open_error(cfg, SERVICE, e))
+    }
+}
+
+fn port(e: impl std::fmt::Debug) -> IpcError {
+    IpcError::Port {
+        service: SERVICE.into(),
+        message: format!("{e:?}"),
+    }
+}
+
+/// The daemon's end: answers requests with a handler.
+pub struct ControlServer(Server<ipc::Service, Request, (), Response, ()>);
+
+impl ControlServer {
+    pub fn create(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
+        Ok(ControlServer(
+            factory(node, cfg, true)?
+                .server_builder()
+                .create()
+                .map_err(port)?,
+        ))
+    }
+
+    /// Answer every pending request with `handle(op, text) -> (ok, version, reply)`.
+    pub fn serve(
+        &self,
+        mut handle: impl FnMut(u32, &str) -> (bool, u64, String),
+    ) -> Result<usize, IpcError> {
+        let mut n = 0;
+        while let Some(req) = self.0.receive().map_err(port)? {
+            let (ok, version, reply) = handle(req.payload().op, &get_str(&req.payload().text));
+            let resp = req.loan_uninit().map_err(port)?;
+            let mut r = Response {
+                ok: ok as u32,
+                version,
+                text: [0; REPLY_LEN],
+            };
+            put_str(&mut r.text, &reply);
+            resp.write_payload(r).send().map_err(port)?;
+            n += 1;
+        }
+        Ok(n)
+    }
+}
+
+/// A client's end.
+pub struct ControlClient(Client<ipc::Service, Request, (), Response, ()>);
+
+impl ControlClient {
+    pub fn open(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
+        Ok(ControlClient(
+            factory(node, cfg, false)?
+                .client_builder()
+                .create()
+                .map_err(port)?,
+        ))
+    }
+
+    /// Send a request and wait for the answer: `(ok, version, text)`.
+    pub fn call(
+        &self,
+        op: u32,
+        text: &str,
+        timeout: Duration,
+    ) -> Result<(bool, u64, String), IpcError> {
+        if text.len() >= TEXT_LEN {
+            return Err(IpcError::Port {
+                service: SERVICE.into(),
+                message: format!("request longer than {} bytes", TEXT_LEN - 1),
+            });
+        }
+        let mut req = Request {
+            op,
+            text: [0; TEXT_LEN],
+        };
+        put_str(&mut req.text, text);
+        let pending = self.0.send_copy(req).map_err(port)?;
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            if let Some(r) = pending.receive().map_err(port)? {
+                return Ok((
+                    r.payload().ok == 1,
+                    r.payload().version,
+                    get_str(&r.payload().text),
+                ));
+            }
+            if std::time::Instant::now() >= deadline {
+                return Err(IpcError::Timeout(timeout));
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+}

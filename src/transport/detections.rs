@@ -1,0 +1,234 @@
+//! The detections service: one message per processed frame, what robot controllers read.
+//! Layout documented field by field in `docs/ipc.md`.
+
+use super::{open_error, service_name, IpcError};
+use crate::config::IpcConfig;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use std::time::Duration;
+
+pub const SERVICE: &str = "detections";
+/// Objects carried per message at most; more are counted in `Detections::truncated`.
+pub const MAX_OBJECTS: usize = 64;
+
+/// `label_id` of an object whose classifier was not confident enough ("unclassified").
+pub const LABEL_UNCLASSIFIED: i32 = -1;
+/// `label_id` when the daemon runs without a classifier model ("unknown").
+pub const LABEL_UNKNOWN: i32 = -2;
+
+/// One object on the work surface (camera frame: x right, y down, z forward, metres).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct Object {
+    /// Stable across frames while the object is tracked.
+    pub track_id: u32,
+    /// Index into the label table (`<prefix>/labels`), or LABEL_UNCLASSIFIED / LABEL_UNKNOWN.
+    pub label_id: i32,
+    /// Probability of `label_id` after fusing `passes` observations (0 when unknown).
+    pub probability: f32,
+    /// Frames in which this track was observed.
+    pub passes: u32,
+    /// Filtered centroid, metres.
+    pub position: [f32; 3],
+    /// Filtered yaw about the support-plane normal, radians (0 when no view matched).
+    pub yaw: f32,
+    /// Box extents along the object's principal axes (length, width, height), metres.
+    pub extents: [f32; 3],
+    /// Axis-aligned bounding box in the camera frame, metres.
+    pub box_min: [f32; 3],
+    pub box_max: [f32; 3],
+    /// Points of the cluster after the voxel grid.
+    pub points: u32,
+    /// Image pixels of the cluster.
+    pub pixels: u32,
+}
+
+/// One processed frame's detections.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("xtiond::Detections")]
+pub struct Detections {
+    /// Source frame index (device or recording).
+    pub frame_index: u64,
+    /// The daemon's frame sequence number (gaps = frames the pipeline dropped, counted in status).
+    pub sequence: u64,
+    /// Device timestamp of the depth frame, µs.
+    pub device_timestamp_us: u64,
+    /// Wall clock when the frame pair was grabbed, ns since the epoch.
+    pub grab_time_ns: u64,
+    /// Wall clock when this message was published, ns since the epoch.
+    pub publish_time_ns: u64,
+    /// Grab → publish latency on the monotonic clock, µs.
+    pub latency_us: u32,
+    /// Valid entries in `objects`.
+    pub num_objects: u32,
+    /// Objects found beyond MAX_OBJECTS (not carried).
+    pub truncated: u32,
+    /// Version of the label table the label ids refer to.
+    pub labels_version: u32,
+    /// Support plane a·x + b·y + c·z + d = 0 (all zero when none was found).
+    pub plane: [f32; 4],
+    pub objects: [Object; MAX_OBJECTS],
+}
+
+impl Default for Detections {
+    fn default() -> Self {
+        Detections {
+            frame_index: 0,
+            sequence: 0,
+            device_timestamp_us: 0,
+            grab_time_ns: 0,
+            publish_time_ns: 0,
+            latency_us: 0,
+            num_objects: 0,
+            truncated: 0,
+            labels_version: 0,
+            plane: [0.0; 4],
+            objects: [Object::default(); MAX_OBJECTS],
+        }
+    }
+}
+
+impl Detections {
+    /// The valid objects.
+    pub fn objects(&self) -> &[Object] {
+        &self.objects[..(self.num_objects as usize).min(MAX_OBJECTS)]
+    }
+}
+
+fn pubsub(
+    node: &Node<ipc::Service>,
+    cfg: &IpcConfig,
+    create: bool,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, Detections, ()>,
+    IpcError,
+> {
+    let b = node
+        .service_builder(&service_name(cfg, SERVICE)?)
+        .publish_subscribe::<Detections>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(64)
+        .history_size(1)
+        .max_subscribers(cfg.max_subscribers)
+        .max_publishers(1);
+    if create {
+        b.open_or_create().map_err(|e| open_error(cfg, SERVICE, e))
+    } else {
+        b.open().map_err(|e| open_error(cfg, SERVICE, e))
+    }
+}
+
+fn event(
+    node: &Node<ipc::Service>,
+    cfg: &IpcConfig,
+    create: bool,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+    let b = node
+        .service_builder(&service_name(cfg, SERVICE)?)
+        .event()
+        .max_listeners(cfg.max_subscribers + 4);
+    if create {
+        b.open_or_create().map_err(|e| open_error(cfg, SERVICE, e))
+    } else {
+        b.open().map_err(|e| open_error(cfg, SERVICE, e))
+    }
+}
+
+fn port(e: impl std::fmt::Debug) -> IpcError {
+    IpcError::Port {
+        service: SERVICE.into(),
+        message: format!("{e:?}"),
+    }
+}
+
+/// The pipeline thread's end.
+pub struct DetectionsPublisher {
+    publisher: Publisher<ipc::Service, Detections, ()>,
+    notifier: Notifier<ipc::Service>,
+}
+
+impl DetectionsPublisher {
+    /// Ports on the caller's node (the pipeline thread's).
+    pub fn create(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
+        let publisher = pubsub(node, cfg, true)?
+            .publisher_builder()
+            .max_loaned_samples(2)
+            .create()
+            .map_err(port)?;
+        let notifier = event(node, cfg, true)?
+            .notifier_builder()
+            .create()
+            .map_err(port)?;
+        Ok(DetectionsPublisher {
+            publisher,
+            notifier,
+        })
+    }
+
+    /// Fill a loaned message in place and publish it; `publish_time_ns` is set here.
+    pub fn publish(&self, fill: impl FnOnce(&mut Detections)) -> Result<(), IpcError> {
+        let sample = self.publisher.loan_uninit().map_err(port)?;
+        let mut sample = sample.write_payload(Detections::default());
+        fill(sample.payload_mut());
+        sample.payload_mut().publish_time_ns = crate::frame::wall_now_ns();
+        sample.send().map_err(port)?;
+        let _ = self.notifier.notify();
+        Ok(())
+    }
+}
+
+/// A detections subscriber with a blocking wait (event service).
+pub struct DetectionsSubscriber {
+    subscriber: Subscriber<ipc::Service, Detections, ()>,
+    listener: Listener<ipc::Service>,
+}
+
+impl DetectionsSubscriber {
+    pub fn open(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
+        let subscriber = pubsub(node, cfg, false)?
+            .subscriber_builder()
+            .buffer_size(64)
+            .create()
+            .map_err(port)?;
+        let listener = event(node, cfg, false)?
+            .listener_builder()
+            .create()
+            .map_err(port)?;
+        Ok(DetectionsSubscriber {
+            subscriber,
+            listener,
+        })
+    }
+
+    pub fn try_receive(&self) -> Result<Option<Sample<ipc::Service, Detections, ()>>, IpcError> {
+        self.subscriber.receive().map_err(port)
+    }
+
+    /// The next message, waiting up to `timeout`.
+    pub fn receive_timeout(
+        &self,
+        timeout: Duration,
+    ) -> Result<Option<Sample<ipc::Service, Detections, ()>>, IpcError> {
+        if let Some(s) = self.try_receive()? {
+            return Ok(Some(s));
+        }
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            self.listener
+                .timed_wait(|_| {}, left.min(Duration::from_millis(200)))
+                .map_err(port)?;
+            if let Some(s) = self.try_receive()? {
+                return Ok(Some(s));
+            }
+        }
+    }
+}

@@ -1,0 +1,185 @@
+//! The status service: the daemon's health, published about once a second (history 1).
+
+use super::{get_str, open_error, put_str, service_name, IpcError};
+use crate::config::IpcConfig;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+
+pub const SERVICE: &str = "status";
+
+/// Device state in [`Status::device_state`].
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DeviceState {
+    Starting = 0,
+    Streaming = 1,
+    Stalled = 2,
+    Disconnected = 3,
+    Ended = 4,
+}
+
+impl DeviceState {
+    pub fn from_u32(v: u32) -> DeviceState {
+        match v {
+            1 => DeviceState::Streaming,
+            2 => DeviceState::Stalled,
+            3 => DeviceState::Disconnected,
+            4 => DeviceState::Ended,
+            _ => DeviceState::Starting,
+        }
+    }
+}
+
+/// Health counters. Frame accounting: `frames_in = frames_processed + frames_dropped_pipeline
+/// + frames_in_flight`, every grabbed frame is either processed or counted as dropped.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, serde::Serialize)]
+#[type_name("xtiond::Status")]
+pub struct Status {
+    pub pid: u32,
+    /// See [`DeviceState`].
+    pub device_state: u32,
+    pub uptime_ms: u64,
+    /// Frame pairs grabbed and published on `<p>/frames`.
+    pub frames_in: u64,
+    /// Frames the pipeline turned into detections.
+    pub frames_processed: u64,
+    /// Frames the pipeline never saw (overwritten in its queue while it was busy).
+    pub frames_dropped_pipeline: u64,
+    /// Frames the pipeline received but could not process (error; see the log).
+    pub frames_failed: u64,
+    /// Device frames lost before the grab (driver kept only the newest).
+    pub frames_dropped_device: u64,
+    /// Grabs that timed out (camera stalled).
+    pub stalls: u64,
+    /// Times the camera was reopened after vanishing.
+    pub reconnects: u64,
+    /// Frames per second over the last second: grabbed, processed.
+    pub fps_in: f32,
+    pub fps_out: f32,
+    /// Grab → detections-published latency over the last second, µs.
+    pub latency_p50_us: u32,
+    pub latency_p99_us: u32,
+    /// Copies of the pixels between driver and shared memory, last frame.
+    pub copies_per_frame: u32,
+    pub _pad: u32,
+    /// Parameter changes applied so far.
+    pub config_version: u64,
+    /// NUL-padded device name and URI.
+    #[serde(skip)]
+    pub device: [u8; 96],
+    #[serde(skip)]
+    pub last_error: [u8; 160],
+}
+
+impl Default for Status {
+    fn default() -> Self {
+        // SAFETY: Status is plain old data (integers, floats, byte arrays): all-zero is valid.
+        unsafe { std::mem::zeroed() }
+    }
+}
+
+impl Status {
+    pub fn device_name(&self) -> String {
+        get_str(&self.device)
+    }
+    pub fn set_device_name(&mut self, s: &str) {
+        put_str(&mut self.device, s)
+    }
+    pub fn last_error(&self) -> String {
+        get_str(&self.last_error)
+    }
+    pub fn set_last_error(&mut self, s: &str) {
+        put_str(&mut self.last_error, s)
+    }
+    pub fn state(&self) -> DeviceState {
+        DeviceState::from_u32(self.device_state)
+    }
+    /// As JSON, with the names and the state spelled out.
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut v = serde_json::to_value(self).unwrap_or_default();
+        if let Some(o) = v.as_object_mut() {
+            o.remove("_pad");
+            o.insert(
+                "device_state".into(),
+                serde_json::to_value(self.state()).unwrap_or_default(),
+            );
+            o.insert("device".into(), self.device_name().into());
+            o.insert("last_error".into(), self.last_error().into());
+        }
+        v
+    }
+}
+
+fn factory(
+    node: &Node<ipc::Service>,
+    cfg: &IpcConfig,
+    create: bool,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, Status, ()>,
+    IpcError,
+> {
+    let b = node
+        .service_builder(&service_name(cfg, SERVICE)?)
+        .publish_subscribe::<Status>()
+        .enable_safe_overflow(true)
+        .history_size(1)
+        .subscriber_max_buffer_size(4)
+        .max_subscribers(cfg.max_subscribers)
+        .max_publishers(1);
+    if create {
+        b.open_or_create().map_err(|e| open_error(cfg, SERVICE, e))
+    } else {
+        b.open().map_err(|e| open_error(cfg, SERVICE, e))
+    }
+}
+
+fn port(e: impl std::fmt::Debug) -> IpcError {
+    IpcError::Port {
+        service: SERVICE.into(),
+        message: format!("{e:?}"),
+    }
+}
+
+pub struct StatusPublisher(Publisher<ipc::Service, Status, ()>);
+
+impl StatusPublisher {
+    pub fn create(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
+        Ok(StatusPublisher(
+            factory(node, cfg, true)?
+                .publisher_builder()
+                .create()
+                .map_err(port)?,
+        ))
+    }
+    pub fn publish(&self, s: &Status) -> Result<(), IpcError> {
+        self.0.send_copy(*s).map_err(port)?;
+        Ok(())
+    }
+    pub fn update_connections(&self) {
+        let _ = self.0.update_connections();
+    }
+}
+
+pub struct StatusSubscriber(Subscriber<ipc::Service, Status, ()>);
+
+impl StatusSubscriber {
+    pub fn open(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
+        Ok(StatusSubscriber(
+            factory(node, cfg, false)?
+                .subscriber_builder()
+                .create()
+                .map_err(port)?,
+        ))
+    }
+    pub fn latest(&self) -> Result<Option<Status>, IpcError> {
+        let mut last = None;
+        while let Some(s) = self.0.receive().map_err(port)? {
+            last = Some(*s.payload());
+        }
+        Ok(last)
+    }
+}

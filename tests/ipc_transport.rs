@@ -1,0 +1,169 @@
+//! The iceoryx2 services, really published and received across threads.
+
+mod common;
+
+use std::time::Duration;
+use xtiond::frame::RawFrame;
+use xtiond::transport::control::{ControlClient, ControlServer, OP_SET};
+use xtiond::transport::detections::{DetectionsPublisher, DetectionsSubscriber};
+use xtiond::transport::frames::{FramePublisher, FrameSubscriber};
+use xtiond::transport::labels::{LabelTable, LabelsPublisher, LabelsSubscriber};
+use xtiond::transport::{node, IpcError};
+
+#[test]
+fn frames_are_written_in_place_and_received_without_copy() {
+    let (cfg, _dir) = common::isolated_ipc("frames");
+    let mut publisher = FramePublisher::create(&cfg).unwrap();
+    let sub = FrameSubscriber::open(&cfg, "test-sub").unwrap();
+    let cfg2 = cfg.clone();
+    let reader = std::thread::spawn(move || {
+        let sub2 = FrameSubscriber::open(&cfg2, "test-sub2").unwrap();
+        let mut got = Vec::new();
+        while got.len() < 3 {
+            if let Some(s) = sub2.receive_timeout(Duration::from_secs(5)).unwrap() {
+                let f: &RawFrame = s.payload();
+                got.push((
+                    f.header.sequence,
+                    f.header.index,
+                    f.depth()[7],
+                    f.color()[5],
+                ));
+            } else {
+                break;
+            }
+        }
+        got
+    });
+    std::thread::sleep(Duration::from_millis(200));
+    for i in 0..3u64 {
+        let r: Result<u64, ()> = publisher
+            .publish_with(|f| {
+                f.header.index = 100 + i;
+                f.header.depth_width = 8;
+                f.header.depth_height = 2;
+                f.header.color_width = 8;
+                f.header.color_height = 2;
+                f.depth_mut()[7] = 1000 + i as u16;
+                f.color_mut()[5] = 7 + i as u8;
+                Ok(())
+            })
+            .unwrap();
+        assert_eq!(r.unwrap(), i);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let got = reader.join().unwrap();
+    assert_eq!(
+        got,
+        vec![(0, 100, 1000, 7), (1, 101, 1001, 8), (2, 102, 1002, 9)]
+    );
+    // The first subscriber has its own queue (buffer 2, safe overflow: the oldest is dropped).
+    let a = sub.try_receive().unwrap().unwrap();
+    let b = sub.try_receive().unwrap().unwrap();
+    assert_eq!(
+        (a.payload().header.sequence, b.payload().header.sequence),
+        (1, 2)
+    );
+    assert!(sub.try_receive().unwrap().is_none());
+    // A failed fill publishes nothing.
+    let r: Result<u64, &str> = publisher.publish_with(|_| Err("camera stalled")).unwrap();
+    assert_eq!(r, Err("camera stalled"));
+    assert!(sub.try_receive().unwrap().is_none());
+    assert_eq!(publisher.published(), 3);
+}
+
+#[test]
+fn detections_wait_wakes_on_publish() {
+    let (cfg, _dir) = common::isolated_ipc("det");
+    let n = node(&cfg, "pub").unwrap();
+    let p = DetectionsPublisher::create(&n, &cfg).unwrap();
+    let cfg2 = cfg.clone();
+    let t = std::thread::spawn(move || {
+        let n = node(&cfg2, "sub").unwrap();
+        let s = DetectionsSubscriber::open(&n, &cfg2).unwrap();
+        let mut seen = Vec::new();
+        while seen.len() < 2 {
+            match s.receive_timeout(Duration::from_secs(5)).unwrap() {
+                Some(d) => seen.push((d.frame_index, d.num_objects, d.objects()[0].track_id)),
+                None => break,
+            }
+        }
+        seen
+    });
+    std::thread::sleep(Duration::from_millis(200));
+    for i in 0..2 {
+        p.publish(|d| {
+            d.frame_index = i;
+            d.num_objects = 1;
+            d.objects[0].track_id = 40 + i as u32;
+        })
+        .unwrap();
+    }
+    assert_eq!(t.join().unwrap(), vec![(0, 1, 40), (1, 1, 41)]);
+}
+
+#[test]
+fn opening_a_service_nobody_offers_says_so() {
+    let (cfg, _dir) = common::isolated_ipc("absent");
+    let n = node(&cfg, "lonely").unwrap();
+    match DetectionsSubscriber::open(&n, &cfg) {
+        Err(IpcError::NotRunning { service }) => assert!(service.ends_with("/detections")),
+        Err(e) => panic!("unexpected error {e}"),
+        Ok(_) => panic!("opened a service nobody created"),
+    }
+}
+
+#[test]
+fn labels_reach_late_subscribers_and_control_round_trips() {
+    let (cfg, _dir) = common::isolated_ipc("ctl");
+    let n = node(&cfg, "daemon").unwrap();
+    let labels = LabelsPublisher::create(&n, &cfg).unwrap();
+    labels
+        .publish(&LabelTable::new(3, &["M20".into(), "F20_20_B".into()]))
+        .unwrap();
+    let server = ControlServer::create(&n, &cfg).unwrap();
+    let cfg2 = cfg.clone();
+    let t = std::thread::spawn(move || {
+        let n = node(&cfg2, "client").unwrap();
+        let l = LabelsSubscriber::open(&n, &cfg2).unwrap();
+        let c = ControlClient::open(&n, &cfg2).unwrap();
+        let reply = c
+            .call(OP_SET, "segment.voxel_leaf=0.004", Duration::from_secs(5))
+            .unwrap();
+        let mut table = None;
+        for _ in 0..100 {
+            if let Some(t) = l.latest().unwrap() {
+                table = Some(t);
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        (reply, table.map(|t| (t.version, t.names())))
+    });
+    let mut served = 0;
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    while served == 0 && std::time::Instant::now() < deadline {
+        labels.update_connections();
+        served += server
+            .serve(|op, text| {
+                (
+                    op == OP_SET && text == "segment.voxel_leaf=0.004",
+                    9,
+                    format!("applied {text}"),
+                )
+            })
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    for _ in 0..20 {
+        labels.update_connections();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let ((ok, version, text), table) = t.join().unwrap();
+    assert!(ok);
+    assert_eq!(version, 9);
+    assert_eq!(text, "applied segment.voxel_leaf=0.004");
+    assert_eq!(
+        table,
+        Some((3, vec!["M20".to_string(), "F20_20_B".to_string()]))
+    );
+}
