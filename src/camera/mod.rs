@@ -64,6 +64,10 @@ pub trait Camera: Send {
     fn info(&self) -> &CameraInfo;
     fn grab(&mut self, dst: &mut RawFrame, timeout: std::time::Duration)
         -> Result<(), CameraError>;
+    /// Source frames lost between grabs so far (e.g. OpenNI2 keeps only the newest frame).
+    fn skipped_frames(&self) -> u64 {
+        0
+    }
 }
 
 /// Open a camera by URI: a path ending in `.xrec` is played by the fake device, a path ending
