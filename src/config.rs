@@ -163,6 +163,13 @@ pub struct TrackConfig {
     pub process_noise_yaw: f32,
     /// Kalman measurement noise (yaw, rad²).
     pub measurement_noise_yaw: f32,
+    /// Naive Bayes filter: each pass's class probabilities are raised to at least this before
+    /// they multiply the posterior, so one bad pass cannot zero a class (bounds one pass's
+    /// likelihood ratio to 1/floor). In (0, 0.5].
+    pub likelihood_floor: f32,
+    /// Naive Bayes filter: no class's posterior drops below this, so a long-lived track can
+    /// still change its mind within a few passes. In (0, 0.01].
+    pub posterior_floor: f32,
 }
 
 impl Default for TrackConfig {
@@ -174,6 +181,8 @@ impl Default for TrackConfig {
             measurement_noise_pos: 1e-4,
             process_noise_yaw: 1e-3,
             measurement_noise_yaw: 0.05,
+            likelihood_floor: 0.01,
+            posterior_floor: 1e-4,
         }
     }
 }
@@ -304,6 +313,24 @@ impl Config {
         pos("track.measurement_noise_pos", t.measurement_noise_pos)?;
         pos("track.process_noise_yaw", t.process_noise_yaw)?;
         pos("track.measurement_noise_yaw", t.measurement_noise_yaw)?;
+        if t.gate > 10.0 {
+            return Err(invalid(
+                "track.gate",
+                format!("{} m is absurdly large (max 10)", t.gate),
+            ));
+        }
+        if !(t.likelihood_floor > 0.0 && t.likelihood_floor <= 0.5) {
+            return Err(invalid(
+                "track.likelihood_floor",
+                format!("must be in (0, 0.5], got {}", t.likelihood_floor),
+            ));
+        }
+        if !(t.posterior_floor > 0.0 && t.posterior_floor <= 0.01) {
+            return Err(invalid(
+                "track.posterior_floor",
+                format!("must be in (0, 0.01], got {}", t.posterior_floor),
+            ));
+        }
         let cam = &self.camera;
         if cam.width == 0
             || cam.height == 0

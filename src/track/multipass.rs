@@ -1,0 +1,1 @@
+//! TODO(track): multi-pass evaluation (next commit).
