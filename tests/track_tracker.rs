@@ -191,3 +191,38 @@ fn bad_observations_are_typed_errors_or_skipped() {
     assert_eq!(out[0].observation, Some(1));
     assert_eq!(out[0].passes, 0);
 }
+
+#[test]
+fn default_symmetry_table_for_the_atwork_names() {
+    let names = [
+        "Small_Nut",
+        "Bearing",
+        "Bearing_Box",
+        "Red_Container",
+        "Axis",
+        "Motor",
+    ];
+    assert_eq!(
+        xtiond::track::default_yaw_symmetry(&names),
+        vec![6, 0, 1, 2, 2, 1]
+    );
+}
+
+#[test]
+fn a_half_turn_symmetric_class_keeps_a_stable_yaw() {
+    let mut tr = Tracker::new(&TrackConfig::default(), 2);
+    tr.set_yaw_symmetry(&[2, 1]);
+    let mut o = obs([0.0, 0.0, 1.0]);
+    o.probabilities = Some(vec![0.9, 0.1]);
+    let mut last = 0.0;
+    for i in 0..40 {
+        // The best-matching view of a box flips by π every third frame.
+        o.yaw = Some(if i % 3 == 2 {
+            0.3 - std::f32::consts::PI
+        } else {
+            0.3
+        });
+        last = tr.update(std::slice::from_ref(&o), 0.5)[0].yaw;
+    }
+    assert!((last - 0.3).abs() < 0.01, "yaw {last}");
+}

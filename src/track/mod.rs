@@ -25,7 +25,7 @@ pub mod tracker;
 
 pub use bayes::{BayesFilter, BayesParams};
 pub use kalman::{wrap_angle, KalmanParams, PoseFilter};
-pub use tracker::{Observation, TrackState, Tracker};
+pub use tracker::{default_yaw_symmetry, Observation, TrackState, Tracker};
 
 /// Errors of the tracking stage; each names the offending input.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

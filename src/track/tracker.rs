@@ -24,6 +24,33 @@ use super::kalman::{KalmanParams, PoseFilter};
 use super::TrackError;
 use crate::config::TrackConfig;
 
+/// A default yaw symmetry table (see [`Tracker::set_yaw_symmetry`]) from class names, for
+/// objects lying on a work surface, matched on the name (case-insensitive):
+/// `nut` → 6 (a hex nut lying flat), `bearing` (but not `bearing_box`) → 0 (a ring lying
+/// flat), `container`, `profile`, `axis`, `tube` → 2 (boxes and bars lying down look the same
+/// after a half turn); anything else → 1 (no symmetry assumed). A heuristic for the RoboCup@Work
+/// object names; a deployment with other objects should pass its own table.
+pub fn default_yaw_symmetry<S: AsRef<str>>(names: &[S]) -> Vec<u32> {
+    names
+        .iter()
+        .map(|n| {
+            let n = n.as_ref().to_ascii_lowercase();
+            if n.contains("nut") {
+                6
+            } else if n.contains("bearing") && !n.contains("box") {
+                0
+            } else if ["container", "profile", "axis", "tube"]
+                .iter()
+                .any(|k| n.contains(k))
+            {
+                2
+            } else {
+                1
+            }
+        })
+        .collect()
+}
+
 /// One cluster of this frame, as the daemon gives it to the tracker.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Observation {
