@@ -1,7 +1,880 @@
-//! This project's recording format (see docs/recording-format.md).
+//! This project's recording format, `.xrec` (see `docs/recording-format.md`).
+//!
+//! A file is a self-describing header (magic, version, a JSON description of the device,
+//! resolutions, intrinsics, fps, flags and creation info, protected by a CRC32) followed by
+//! frames, each with its index, device timestamp, compressed depth and colour and a CRC32 over
+//! the whole frame record. Depth and colour are each filtered (left-neighbour delta, like PNG's
+//! "Sub" filter; depth deltas zig-zag coded and split into low/high byte planes) and then
+//! deflated.
+//!
+//! [`RecordingReader`] reads frame by frame from a stream (one frame's compressed bytes in
+//! memory at a time), decodes straight into the caller's [`RawFrame`] and can [`rewind`] for
+//! looping. Every problem is a [`RecordingError`] naming the file, the frame (its position in
+//! the file, counted from 0) and the byte offset of the frame record.
+//!
+//! [`rewind`]: RecordingReader::rewind
 
+use crate::frame::{flags, Intrinsics, RawFrame, MAX_PIXELS};
+use flate2::{read::DeflateDecoder, write::DeflateEncoder, Compression};
+use serde::{Deserialize, Serialize};
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::Path;
+
+/// File magic, the first 8 bytes.
+pub const MAGIC: [u8; 8] = *b"XTIONREC";
+/// Format version written by this code (and the only one it reads).
+pub const VERSION: u32 = 1;
+/// Magic at the start of every frame record.
+pub const FRAME_MAGIC: [u8; 4] = *b"XFRM";
+/// Bytes of a frame record before its payload.
+pub const FRAME_HEADER_LEN: usize = 36;
+/// Largest JSON header accepted.
+const MAX_JSON: usize = 1 << 20;
+/// Largest compressed depth or colour payload accepted (deflate never expands much).
+const MAX_PAYLOAD: usize = MAX_PIXELS * 3 + MAX_PIXELS / 8 + 4096;
+
+/// How a payload is coded (the byte in the frame record).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Codec {
+    /// No payload (e.g. a depth-only frame has no colour).
+    Absent = 0,
+    /// Raw little-endian `u16` depth / RGB888 bytes.
+    Raw = 1,
+    /// Delta filter, then deflate.
+    DeltaDeflate = 2,
+}
+
+impl Codec {
+    fn from_u8(v: u8) -> Option<Codec> {
+        match v {
+            0 => Some(Codec::Absent),
+            1 => Some(Codec::Raw),
+            2 => Some(Codec::DeltaDeflate),
+            _ => None,
+        }
+    }
+}
+
+/// Who made the recording, and when.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CreationInfo {
+    /// Program and version, e.g. "xtiond 0.1.0 import".
+    pub by: String,
+    /// Seconds since the Unix epoch (0 when unknown or for reproducible files).
+    pub unix_time_s: u64,
+    /// Free text: what was recorded (source files, scene seed, ...).
+    pub source: String,
+}
+
+/// The self-describing part of a recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordingHeader {
+    /// Human-readable device name.
+    pub device: String,
+    pub depth_width: u32,
+    pub depth_height: u32,
+    /// 0 x 0 when the recording has no colour.
+    pub color_width: u32,
+    pub color_height: u32,
+    /// Intrinsics of the depth image.
+    pub intrinsics: Intrinsics,
+    /// Nominal frame rate (pacing uses the frame timestamps).
+    pub fps: f32,
+    /// [`crate::frame::flags`] that hold for the whole recording.
+    pub flags: u32,
+    #[serde(default)]
+    pub created: CreationInfo,
+}
+
+impl RecordingHeader {
+    /// A header for a 640x480 registered depth+colour recording at 30 fps.
+    pub fn vga(device: &str, intrinsics: Intrinsics) -> Self {
+        RecordingHeader {
+            device: device.to_string(),
+            depth_width: 640,
+            depth_height: 480,
+            color_width: 640,
+            color_height: 480,
+            intrinsics,
+            fps: 30.0,
+            flags: flags::REGISTERED | flags::HAS_COLOR,
+            created: CreationInfo::default(),
+        }
+    }
+    pub fn has_color(&self) -> bool {
+        self.flags & flags::HAS_COLOR != 0 && self.color_width > 0 && self.color_height > 0
+    }
+    fn depth_pixels(&self) -> usize {
+        self.depth_width as usize * self.depth_height as usize
+    }
+    fn color_bytes(&self) -> usize {
+        self.color_width as usize * self.color_height as usize * 3
+    }
+    /// Check the sizes fit a [`RawFrame`] and make sense.
+    fn validate(&self, file: &str) -> Result<(), RecordingError> {
+        let fits = |w: u32, h: u32| {
+            w as usize <= crate::frame::MAX_WIDTH && h as usize <= crate::frame::MAX_HEIGHT
+        };
+        for (what, w, h) in [
+            ("depth", self.depth_width, self.depth_height),
+            ("colour", self.color_width, self.color_height),
+        ] {
+            if !fits(w, h) {
+                return Err(RecordingError::TooLarge {
+                    file: file.into(),
+                    what,
+                    w,
+                    h,
+                });
+            }
+        }
+        if self.depth_width == 0 || self.depth_height == 0 {
+            return Err(RecordingError::Header {
+                file: file.into(),
+                msg: format!(
+                    "depth size {}x{} is empty",
+                    self.depth_width, self.depth_height
+                ),
+            });
+        }
+        if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= 1000.0) {
+            return Err(RecordingError::Header {
+                file: file.into(),
+                msg: format!("fps {} is not in (0, 1000]", self.fps),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Errors reading or writing a recording.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
-    #[error("I/O: {0}")]
-    Io(#[from] std::io::Error),
+    #[error("{file}: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{file}: not an xtiond recording (bad magic {found:?})")]
+    BadMagic { file: String, found: Vec<u8> },
+    #[error("{file}: recording format version {found}, this program reads version {supported}")]
+    Version {
+        file: String,
+        found: u32,
+        supported: u32,
+    },
+    #[error("{file}: bad header: {msg}")]
+    Header { file: String, msg: String },
+    #[error(
+        "{file}: {what} size {w}x{h} is larger than the shared-memory frame ({}x{})",
+        crate::frame::MAX_WIDTH,
+        crate::frame::MAX_HEIGHT
+    )]
+    TooLarge {
+        file: String,
+        what: &'static str,
+        w: u32,
+        h: u32,
+    },
+    #[error("{file}: frame {frame} at byte {offset}: truncated ({msg})")]
+    Truncated {
+        file: String,
+        frame: u64,
+        offset: u64,
+        msg: String,
+    },
+    #[error(
+        "{file}: frame {frame} at byte {offset}: CRC mismatch (stored {stored:#010x}, computed \
+         {computed:#010x})"
+    )]
+    Crc {
+        file: String,
+        frame: u64,
+        offset: u64,
+        stored: u32,
+        computed: u32,
+    },
+    #[error("{file}: frame {frame} at byte {offset}: {msg}")]
+    Corrupt {
+        file: String,
+        frame: u64,
+        offset: u64,
+        msg: String,
+    },
+    #[error("{file}: frame {frame}: {msg}")]
+    Mismatch {
+        file: String,
+        frame: u64,
+        msg: String,
+    },
+}
+
+/// What the reader says about a frame it decoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameInfo {
+    /// Position in the file, from 0.
+    pub ordinal: u64,
+    /// The frame index stored in the recording.
+    pub index: u64,
+    pub timestamp_us: u64,
+    pub flags: u32,
+    /// Byte offset of the frame record.
+    pub offset: u64,
+    /// Size of the frame record in bytes.
+    pub record_len: u64,
+}
+
+// ---------------------------------------------------------------------------------------------
+// Filters
+
+fn zigzag(d: i16) -> u16 {
+    ((d << 1) ^ (d >> 15)) as u16
+}
+fn unzigzag(z: u16) -> i16 {
+    ((z >> 1) as i16) ^ -((z & 1) as i16)
+}
+
+/// Depth → planar zig-zag deltas (low bytes of every pixel, then high bytes).
+fn filter_depth(depth: &[u16], w: usize, out: &mut Vec<u8>) {
+    let n = depth.len();
+    out.clear();
+    out.resize(2 * n, 0);
+    let (lo, hi) = out.split_at_mut(n);
+    for i in 0..n {
+        let pred = if i % w != 0 {
+            depth[i - 1]
+        } else if i >= w {
+            depth[i - w]
+        } else {
+            0
+        };
+        let z = zigzag(depth[i].wrapping_sub(pred) as i16);
+        lo[i] = z as u8;
+        hi[i] = (z >> 8) as u8;
+    }
+}
+
+fn unfilter_depth(planes: &[u8], w: usize, depth: &mut [u16]) {
+    let n = depth.len();
+    let (lo, hi) = planes.split_at(n);
+    for i in 0..n {
+        let pred = if i % w != 0 {
+            depth[i - 1]
+        } else if i >= w {
+            depth[i - w]
+        } else {
+            0
+        };
+        let z = lo[i] as u16 | (hi[i] as u16) << 8;
+        depth[i] = pred.wrapping_add(unzigzag(z) as u16);
+    }
+}
+
+/// RGB888 → left-neighbour byte deltas per channel (row start: the pixel above).
+fn filter_color(rgb: &[u8], w: usize, out: &mut Vec<u8>) {
+    let stride = 3 * w;
+    out.clear();
+    out.extend_from_slice(rgb);
+    for i in (0..rgb.len()).rev() {
+        let pred = if i % stride >= 3 {
+            rgb[i - 3]
+        } else if i >= stride {
+            rgb[i - stride]
+        } else {
+            0
+        };
+        out[i] = rgb[i].wrapping_sub(pred);
+    }
+}
+
+fn unfilter_color(buf: &mut [u8], w: usize) {
+    let stride = 3 * w;
+    for i in 0..buf.len() {
+        let pred = if i % stride >= 3 {
+            buf[i - 3]
+        } else if i >= stride {
+            buf[i - stride]
+        } else {
+            0
+        };
+        buf[i] = buf[i].wrapping_add(pred);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Writer
+
+/// Writes a recording frame by frame.
+pub struct RecordingWriter<W: Write = BufWriter<File>> {
+    out: W,
+    file: String,
+    header: RecordingHeader,
+    level: u32,
+    frames: u64,
+    bytes: u64,
+    scratch: Vec<u8>,
+    depth_buf: Vec<u8>,
+    color_buf: Vec<u8>,
+}
+
+impl RecordingWriter<BufWriter<File>> {
+    /// Create (or truncate) `path` and write the header.
+    pub fn create(
+        path: impl AsRef<Path>,
+        header: &RecordingHeader,
+    ) -> Result<Self, RecordingError> {
+        let path = path.as_ref();
+        let file = path.display().to_string();
+        let f = File::create(path).map_err(|source| RecordingError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        RecordingWriter::new(BufWriter::new(f), &file, header)
+    }
+}
+
+impl<W: Write> RecordingWriter<W> {
+    /// Write the header to `out`; `name` is used in error messages.
+    pub fn new(mut out: W, name: &str, header: &RecordingHeader) -> Result<Self, RecordingError> {
+        header.validate(name)?;
+        let json = serde_json::to_vec(header).map_err(|e| RecordingError::Header {
+            file: name.into(),
+            msg: e.to_string(),
+        })?;
+        let mut pre = Vec::with_capacity(20 + json.len());
+        pre.extend_from_slice(&MAGIC);
+        pre.extend_from_slice(&VERSION.to_le_bytes());
+        pre.extend_from_slice(&(json.len() as u32).to_le_bytes());
+        pre.extend_from_slice(&json);
+        let crc = crc32fast::hash(&pre);
+        pre.extend_from_slice(&crc.to_le_bytes());
+        out.write_all(&pre).map_err(|source| RecordingError::Io {
+            file: name.into(),
+            source,
+        })?;
+        Ok(RecordingWriter {
+            out,
+            file: name.into(),
+            header: header.clone(),
+            level: 6,
+            frames: 0,
+            bytes: pre.len() as u64,
+            scratch: Vec::new(),
+            depth_buf: Vec::new(),
+            color_buf: Vec::new(),
+        })
+    }
+
+    /// Deflate level 0-9 (default 6; 1 is much faster for live recording).
+    pub fn set_compression_level(&mut self, level: u32) {
+        self.level = level.min(9);
+    }
+
+    pub fn header(&self) -> &RecordingHeader {
+        &self.header
+    }
+    pub fn frames_written(&self) -> u64 {
+        self.frames
+    }
+    pub fn bytes_written(&self) -> u64 {
+        self.bytes
+    }
+
+    /// Append `frame` (its header's index, timestamp and flags; its sizes must equal the
+    /// recording's).
+    pub fn write_frame(&mut self, frame: &RawFrame) -> Result<(), RecordingError> {
+        let h = &frame.header;
+        if (h.depth_width, h.depth_height) != (self.header.depth_width, self.header.depth_height) {
+            return Err(self.mismatch(format!(
+                "depth {}x{} in a {}x{} recording",
+                h.depth_width, h.depth_height, self.header.depth_width, self.header.depth_height
+            )));
+        }
+        let color = if h.flags & flags::HAS_COLOR != 0 && self.header.has_color() {
+            if (h.color_width, h.color_height)
+                != (self.header.color_width, self.header.color_height)
+            {
+                return Err(self.mismatch(format!(
+                    "colour {}x{} in a {}x{} recording",
+                    h.color_width,
+                    h.color_height,
+                    self.header.color_width,
+                    self.header.color_height
+                )));
+            }
+            Some(frame.color())
+        } else {
+            None
+        };
+        self.write_parts(
+            h.index,
+            h.device_timestamp_us,
+            h.flags,
+            frame.depth(),
+            color,
+        )
+    }
+
+    /// Append a frame from its parts: `depth` has `depth_width * depth_height` pixels, `color`
+    /// (if any) `color_width * color_height * 3` bytes.
+    pub fn write_parts(
+        &mut self,
+        index: u64,
+        timestamp_us: u64,
+        frame_flags: u32,
+        depth: &[u16],
+        color: Option<&[u8]>,
+    ) -> Result<(), RecordingError> {
+        if depth.len() != self.header.depth_pixels() {
+            return Err(self.mismatch(format!(
+                "{} depth pixels, the recording has {}",
+                depth.len(),
+                self.header.depth_pixels()
+            )));
+        }
+        if let Some(c) = color {
+            if c.len() != self.header.color_bytes() || !self.header.has_color() {
+                return Err(self.mismatch(format!(
+                    "{} colour bytes, the recording has {}",
+                    c.len(),
+                    self.header.color_bytes()
+                )));
+            }
+        }
+        let level = Compression::new(self.level);
+        filter_depth(depth, self.header.depth_width as usize, &mut self.scratch);
+        deflate(&self.scratch, level, &mut self.depth_buf).map_err(|e| self.io(e))?;
+        let mut fl = frame_flags & !flags::HAS_COLOR;
+        let color_codec = if let Some(c) = color {
+            filter_color(c, self.header.color_width as usize, &mut self.scratch);
+            deflate(&self.scratch, level, &mut self.color_buf).map_err(|e| self.io(e))?;
+            fl |= flags::HAS_COLOR;
+            Codec::DeltaDeflate
+        } else {
+            self.color_buf.clear();
+            Codec::Absent
+        };
+        let mut rec = Vec::with_capacity(FRAME_HEADER_LEN);
+        rec.extend_from_slice(&FRAME_MAGIC);
+        rec.extend_from_slice(&index.to_le_bytes());
+        rec.extend_from_slice(&timestamp_us.to_le_bytes());
+        rec.extend_from_slice(&fl.to_le_bytes());
+        rec.push(Codec::DeltaDeflate as u8);
+        rec.push(color_codec as u8);
+        rec.extend_from_slice(&[0, 0]);
+        rec.extend_from_slice(&(self.depth_buf.len() as u32).to_le_bytes());
+        rec.extend_from_slice(&(self.color_buf.len() as u32).to_le_bytes());
+        debug_assert_eq!(rec.len(), FRAME_HEADER_LEN);
+        let mut crc = crc32fast::Hasher::new();
+        crc.update(&rec);
+        crc.update(&self.depth_buf);
+        crc.update(&self.color_buf);
+        let crc = crc.finalize();
+        let r: std::io::Result<()> = (|| {
+            self.out.write_all(&rec)?;
+            self.out.write_all(&self.depth_buf)?;
+            self.out.write_all(&self.color_buf)?;
+            self.out.write_all(&crc.to_le_bytes())
+        })();
+        r.map_err(|e| self.io(e))?;
+        self.bytes += (rec.len() + self.depth_buf.len() + self.color_buf.len() + 4) as u64;
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Flush and return the underlying writer.
+    pub fn finish(mut self) -> Result<W, RecordingError> {
+        self.out.flush().map_err(|e| self.io(e))?;
+        Ok(self.out)
+    }
+
+    fn io(&self, source: std::io::Error) -> RecordingError {
+        RecordingError::Io {
+            file: self.file.clone(),
+            source,
+        }
+    }
+    fn mismatch(&self, msg: String) -> RecordingError {
+        RecordingError::Mismatch {
+            file: self.file.clone(),
+            frame: self.frames,
+            msg,
+        }
+    }
+}
+
+fn deflate(data: &[u8], level: Compression, out: &mut Vec<u8>) -> std::io::Result<()> {
+    out.clear();
+    let mut e = DeflateEncoder::new(std::mem::take(out), level);
+    e.write_all(data)?;
+    *out = e.finish()?;
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Reader
+
+/// Reads a recording frame by frame.
+pub struct RecordingReader<R: Read + Seek = BufReader<File>> {
+    input: R,
+    file: String,
+    header: RecordingHeader,
+    data_start: u64,
+    pos: u64,
+    ordinal: u64,
+    payload: Vec<u8>,
+    scratch: Vec<u8>,
+}
+
+impl RecordingReader<BufReader<File>> {
+    /// Open `path` and read its header.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, RecordingError> {
+        let path = path.as_ref();
+        let file = path.display().to_string();
+        let f = File::open(path).map_err(|source| RecordingError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        RecordingReader::new(BufReader::with_capacity(1 << 16, f), &file)
+    }
+}
+
+/// Read as many bytes as available up to `buf.len()`; returns how many.
+fn read_full<R: Read>(r: &mut R, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match r.read(&mut buf[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(n)
+}
+
+impl<R: Read + Seek> RecordingReader<R> {
+    /// Read the header from `input` (positioned at the start); `name` is used in errors.
+    pub fn new(mut input: R, name: &str) -> Result<Self, RecordingError> {
+        let io = |source| RecordingError::Io {
+            file: name.into(),
+            source,
+        };
+        let hdr_err = |msg: String| RecordingError::Header {
+            file: name.into(),
+            msg,
+        };
+        let mut pre = [0u8; 16];
+        let n = read_full(&mut input, &mut pre).map_err(io)?;
+        if n < 8 || pre[..8] != MAGIC {
+            return Err(RecordingError::BadMagic {
+                file: name.into(),
+                found: pre[..n.min(8)].to_vec(),
+            });
+        }
+        if n < 16 {
+            return Err(hdr_err(format!("file ends in the header after {n} bytes")));
+        }
+        let version = u32::from_le_bytes([pre[8], pre[9], pre[10], pre[11]]);
+        if version != VERSION {
+            return Err(RecordingError::Version {
+                file: name.into(),
+                found: version,
+                supported: VERSION,
+            });
+        }
+        let json_len = u32::from_le_bytes([pre[12], pre[13], pre[14], pre[15]]) as usize;
+        if json_len > MAX_JSON {
+            return Err(hdr_err(format!(
+                "JSON header of {json_len} bytes is too large"
+            )));
+        }
+        let mut rest = vec![0u8; json_len + 4];
+        let got = read_full(&mut input, &mut rest).map_err(io)?;
+        if got < rest.len() {
+            return Err(hdr_err(format!(
+                "file ends in the header ({} of {} bytes)",
+                16 + got,
+                20 + json_len
+            )));
+        }
+        let stored = u32::from_le_bytes(rest[json_len..].try_into().unwrap_or([0; 4]));
+        let mut h = crc32fast::Hasher::new();
+        h.update(&pre);
+        h.update(&rest[..json_len]);
+        let computed = h.finalize();
+        if stored != computed {
+            return Err(hdr_err(format!(
+                "header CRC mismatch (stored {stored:#010x}, computed {computed:#010x})"
+            )));
+        }
+        let header: RecordingHeader =
+            serde_json::from_slice(&rest[..json_len]).map_err(|e| hdr_err(format!("JSON: {e}")))?;
+        header.validate(name)?;
+        let data_start = (20 + json_len) as u64;
+        Ok(RecordingReader {
+            input,
+            file: name.into(),
+            header,
+            data_start,
+            pos: data_start,
+            ordinal: 0,
+            payload: Vec::new(),
+            scratch: Vec::new(),
+        })
+    }
+
+    pub fn header(&self) -> &RecordingHeader {
+        &self.header
+    }
+    /// The file name used in errors.
+    pub fn name(&self) -> &str {
+        &self.file
+    }
+    /// Frames read since the start (or the last rewind).
+    pub fn position(&self) -> u64 {
+        self.ordinal
+    }
+
+    /// Go back to the first frame.
+    pub fn rewind(&mut self) -> Result<(), RecordingError> {
+        self.input
+            .seek(SeekFrom::Start(self.data_start))
+            .map_err(|source| RecordingError::Io {
+                file: self.file.clone(),
+                source,
+            })?;
+        self.pos = self.data_start;
+        self.ordinal = 0;
+        Ok(())
+    }
+
+    fn truncated(&self, offset: u64, msg: String) -> RecordingError {
+        RecordingError::Truncated {
+            file: self.file.clone(),
+            frame: self.ordinal,
+            offset,
+            msg,
+        }
+    }
+    fn corrupt(&self, offset: u64, msg: String) -> RecordingError {
+        RecordingError::Corrupt {
+            file: self.file.clone(),
+            frame: self.ordinal,
+            offset,
+            msg,
+        }
+    }
+    fn io(&self, source: std::io::Error) -> RecordingError {
+        RecordingError::Io {
+            file: self.file.clone(),
+            source,
+        }
+    }
+
+    /// Decode the next frame into `dst` (pixels and header: index, device timestamp, sizes,
+    /// intrinsics, flags; `copies` and the grab times are left to the caller). `Ok(None)` at
+    /// the end of the recording.
+    pub fn read_frame_into(
+        &mut self,
+        dst: &mut RawFrame,
+    ) -> Result<Option<FrameInfo>, RecordingError> {
+        let offset = self.pos;
+        let mut fh = [0u8; FRAME_HEADER_LEN];
+        let n = read_full(&mut self.input, &mut fh).map_err(|e| self.io(e))?;
+        if n == 0 {
+            return Ok(None);
+        }
+        if n < FRAME_HEADER_LEN {
+            return Err(self.truncated(
+                offset,
+                format!("{n} of {FRAME_HEADER_LEN} frame header bytes"),
+            ));
+        }
+        if fh[..4] != FRAME_MAGIC {
+            return Err(self.corrupt(offset, format!("bad frame magic {:?}", &fh[..4])));
+        }
+        let u64_at = |o: usize| u64::from_le_bytes(fh[o..o + 8].try_into().unwrap_or([0; 8]));
+        let u32_at = |o: usize| u32::from_le_bytes(fh[o..o + 4].try_into().unwrap_or([0; 4]));
+        let index = u64_at(4);
+        let timestamp_us = u64_at(12);
+        let fl = u32_at(20);
+        let depth_codec = fh[24];
+        let color_codec = fh[25];
+        let depth_len = u32_at(28) as usize;
+        let color_len = u32_at(32) as usize;
+        if depth_len > MAX_PAYLOAD || color_len > MAX_PAYLOAD {
+            return Err(self.corrupt(
+                offset,
+                format!("payload sizes {depth_len} + {color_len} bytes exceed the frame capacity"),
+            ));
+        }
+        let total = depth_len + color_len + 4;
+        self.payload.resize(total, 0);
+        let got = read_full(&mut self.input, &mut self.payload).map_err(|e| self.io(e))?;
+        self.pos += (n + got) as u64;
+        if got < total {
+            return Err(self.truncated(offset, format!("{} of {} payload+CRC bytes", got, total)));
+        }
+        let stored = u32::from_le_bytes(self.payload[total - 4..].try_into().unwrap_or([0; 4]));
+        let mut h = crc32fast::Hasher::new();
+        h.update(&fh);
+        h.update(&self.payload[..total - 4]);
+        let computed = h.finalize();
+        if stored != computed {
+            return Err(RecordingError::Crc {
+                file: self.file.clone(),
+                frame: self.ordinal,
+                offset,
+                stored,
+                computed,
+            });
+        }
+        // The record is intact; decode it.
+        let hd = &self.header;
+        let (dw, dh) = (hd.depth_width, hd.depth_height);
+        let npix = hd.depth_pixels();
+        let has_color = Codec::from_u8(color_codec) != Some(Codec::Absent);
+        if has_color && !hd.has_color() {
+            return Err(self.corrupt(offset, "colour in a recording without colour".into()));
+        }
+        let depth_bytes = &self.payload[..depth_len];
+        match Codec::from_u8(depth_codec) {
+            Some(Codec::DeltaDeflate) => {
+                self.scratch.resize(2 * npix, 0);
+                inflate_exact(depth_bytes, &mut self.scratch)
+                    .map_err(|m| self.corrupt(offset, format!("depth: {m}")))?;
+                unfilter_depth(&self.scratch, dw as usize, &mut dst.depth[..npix]);
+            }
+            Some(Codec::Raw) => {
+                if depth_len != 2 * npix {
+                    return Err(self.corrupt(
+                        offset,
+                        format!("raw depth of {depth_len} bytes, expected {}", 2 * npix),
+                    ));
+                }
+                for (d, b) in dst.depth[..npix]
+                    .iter_mut()
+                    .zip(depth_bytes.chunks_exact(2))
+                {
+                    *d = u16::from_le_bytes([b[0], b[1]]);
+                }
+            }
+            Some(Codec::Absent) | None => {
+                return Err(self.corrupt(offset, format!("unknown depth codec {depth_codec}")));
+            }
+        }
+        let cbytes = hd.color_bytes();
+        let color_src = &self.payload[depth_len..depth_len + color_len];
+        match Codec::from_u8(color_codec) {
+            Some(Codec::Absent) => {}
+            Some(Codec::DeltaDeflate) => {
+                inflate_exact(color_src, &mut dst.color[..cbytes])
+                    .map_err(|m| self.corrupt(offset, format!("colour: {m}")))?;
+                unfilter_color(&mut dst.color[..cbytes], hd.color_width as usize);
+            }
+            Some(Codec::Raw) => {
+                if color_len != cbytes {
+                    return Err(self.corrupt(
+                        offset,
+                        format!("raw colour of {color_len} bytes, expected {cbytes}"),
+                    ));
+                }
+                dst.color[..cbytes].copy_from_slice(color_src);
+            }
+            None => {
+                return Err(self.corrupt(offset, format!("unknown colour codec {color_codec}")));
+            }
+        }
+        let mut out_flags = fl & !flags::HAS_COLOR;
+        if has_color {
+            out_flags |= flags::HAS_COLOR;
+        }
+        let h = &mut dst.header;
+        h.index = index;
+        h.device_timestamp_us = timestamp_us;
+        h.depth_width = dw;
+        h.depth_height = dh;
+        h.color_width = if has_color { hd.color_width } else { 0 };
+        h.color_height = if has_color { hd.color_height } else { 0 };
+        h.intrinsics = hd.intrinsics;
+        h.flags = out_flags;
+        let info = FrameInfo {
+            ordinal: self.ordinal,
+            index,
+            timestamp_us,
+            flags: out_flags,
+            offset,
+            record_len: (FRAME_HEADER_LEN + total) as u64,
+        };
+        self.ordinal += 1;
+        Ok(Some(info))
+    }
+
+    /// Read every remaining frame, checking each, and return their infos (uses a scratch frame).
+    pub fn scan(&mut self) -> Result<Vec<FrameInfo>, RecordingError> {
+        let mut f = RawFrame::boxed_zeroed();
+        let mut out = Vec::new();
+        while let Some(i) = self.read_frame_into(&mut f)? {
+            out.push(i);
+        }
+        Ok(out)
+    }
+}
+
+/// Inflate `src` into exactly `dst.len()` bytes, with nothing left over.
+fn inflate_exact(src: &[u8], dst: &mut [u8]) -> Result<(), String> {
+    let mut d = DeflateDecoder::new(src);
+    let mut n = 0;
+    while n < dst.len() {
+        match d.read(&mut dst[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(e) => return Err(format!("deflate: {e}")),
+        }
+    }
+    if n < dst.len() {
+        return Err(format!("decompresses to {n} bytes, expected {}", dst.len()));
+    }
+    let mut extra = [0u8; 1];
+    match d.read(&mut extra) {
+        Ok(0) => Ok(()),
+        Ok(_) => Err(format!("decompresses to more than {} bytes", dst.len())),
+        Err(e) => Err(format!("deflate: {e}")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn filters_invert() {
+        let w = 7;
+        let depth: Vec<u16> = (0..w * 5)
+            .map(|i| {
+                if i % 11 == 0 {
+                    0
+                } else {
+                    500 + (i * 37 % 900) as u16
+                }
+            })
+            .collect();
+        let mut f = Vec::new();
+        filter_depth(&depth, w, &mut f);
+        let mut back = vec![0u16; depth.len()];
+        unfilter_depth(&f, w, &mut back);
+        assert_eq!(back, depth);
+        let rgb: Vec<u8> = (0..w * 5 * 3).map(|i| (i * 91 % 256) as u8).collect();
+        filter_color(&rgb, w, &mut f);
+        unfilter_color(&mut f, w);
+        assert_eq!(f, rgb);
+        for d in [0i16, 1, -1, 1000, -1000, i16::MAX, i16::MIN] {
+            assert_eq!(unzigzag(zigzag(d)), d);
+        }
+    }
 }
