@@ -1,17 +1,379 @@
-//! `Camera` for an OpenNI2 device.
-use super::{Camera, CameraError, CameraInfo};
-use crate::frame::RawFrame;
+//! `Camera` for an OpenNI2 device: a real Xtion / PrimeSense sensor, OpenNI2's `Dummy` test
+//! driver, or an `.oni` file played by OpenNI2's file driver.
+//!
+//! `grab` waits for a depth and a colour frame whose device timestamps match (within half a
+//! frame period), copies both straight into the destination frame (in the daemon: a loaned
+//! shared-memory sample) and fills its header. OpenNI2 keeps only the newest unread frame per
+//! stream, so frames are lost when the consumer is slow: [`OpenNiCamera::skipped_frames`]
+//! counts the device's depth frames that were never delivered.
 
+use super::openni::{self, Context, Device, DeviceEvent, DeviceWatch, Frame, PixelFormat, Stream};
+use super::{Camera, CameraError, CameraInfo};
+use crate::config::CameraConfig;
+use crate::frame::{flags, Intrinsics, RawFrame, MAX_HEIGHT, MAX_PIXELS, MAX_WIDTH};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// An OpenNI2 device behind the [`Camera`] trait.
 pub struct OpenNiCamera {
     info: CameraInfo,
+    // Field order is drop order: frames, then streams, then the device, then the watch.
+    pending_depth: Option<Frame>,
+    pending_color: Option<Frame>,
+    depth: Stream,
+    color: Option<Stream>,
+    device: Device,
+    watch: Option<DeviceWatch>,
+    _ctx: Arc<Context>,
+    flags: u32,
+    /// Pairing tolerance between depth and colour timestamps, µs.
+    tolerance_us: u64,
+    is_file: bool,
+    looping: bool,
+    last_depth_index: Option<i64>,
+    skipped: u64,
+    disconnected: bool,
 }
 
 impl OpenNiCamera {
-    pub fn open(uri: &str, _opts: &crate::config::CameraConfig) -> Result<Self, CameraError> {
-        Err(CameraError::Open {
-            uri: uri.into(),
-            reason: "not implemented".into(),
+    /// Open a device by URI (`""` = first device, `Dummy`, a USB URI, an `.oni` path) and
+    /// configure depth (1 mm) and colour (RGB888) streams per `opts`.
+    pub fn open(uri: &str, opts: &CameraConfig) -> Result<Self, CameraError> {
+        let span = tracing::info_span!("camera_open", uri = %uri);
+        let _g = span.enter();
+        let open_err = |reason: String| CameraError::Open {
+            uri: uri.to_string(),
+            reason,
+        };
+        let ctx = Context::get()?;
+        // Register before opening, so a disconnect right after the open is not missed.
+        let watch = match ctx.watch_devices() {
+            Ok(w) => Some(w),
+            Err(e) => {
+                tracing::warn!(error = %e, "no device events: unplug detection by timeout only");
+                None
+            }
+        };
+        let device = ctx.open_device(Some(uri))?;
+        let is_file = device.is_file();
+        if is_file {
+            let speed = if opts.realtime { 1.0 } else { 0.0 };
+            if let Err(e) = device.set_playback_speed(speed) {
+                tracing::warn!(error = %e, "cannot set playback speed");
+            }
+            if let Err(e) = device.set_playback_repeat(opts.looping) {
+                tracing::warn!(error = %e, "cannot set playback repeat");
+            }
+        }
+        if !device.has_sensor(openni::SensorType::Depth) {
+            return Err(open_err("the device has no depth sensor".into()));
+        }
+        let want = |format| openni::VideoMode {
+            format,
+            width: opts.width,
+            height: opts.height,
+            fps: opts.fps,
+        };
+        let mut depth = device.create_stream(openni::SensorType::Depth)?;
+        let dmode = depth.configure(&want(PixelFormat::Depth1Mm))?;
+        if dmode.format != PixelFormat::Depth1Mm {
+            return Err(open_err(format!(
+                "depth stream offers no 1 mm depth format (got {dmode})"
+            )));
+        }
+        check_size(dmode.width, dmode.height)?;
+        let mut color = if device.has_sensor(openni::SensorType::Color) {
+            let mut s = device.create_stream(openni::SensorType::Color)?;
+            let cmode = s.configure(&want(PixelFormat::Rgb888))?;
+            if cmode.format != PixelFormat::Rgb888 {
+                return Err(open_err(format!(
+                    "colour stream offers no RGB888 format (got {cmode})"
+                )));
+            }
+            check_size(cmode.width, cmode.height)?;
+            Some(s)
+        } else {
+            tracing::warn!("the device has no colour sensor: depth only");
+            None
+        };
+
+        let mut fl = 0;
+        if let Some(c) = &color {
+            fl |= flags::HAS_COLOR;
+            if opts.registration {
+                let cm = c.video_mode()?;
+                if device.supports_registration()
+                    && cm.width == dmode.width
+                    && cm.height == dmode.height
+                {
+                    match device.set_registration(true) {
+                        Ok(()) => fl |= flags::REGISTERED,
+                        Err(e) => tracing::warn!(error = %e, "depth-to-colour registration failed"),
+                    }
+                } else {
+                    tracing::info!("depth-to-colour registration not supported by this device");
+                }
+            }
+            if opts.sync {
+                match device.enable_depth_color_sync() {
+                    Ok(()) => tracing::debug!("depth/colour sync enabled"),
+                    Err(e) => {
+                        tracing::info!(error = %e, "depth/colour sync not supported by this device")
+                    }
+                }
+            }
+        }
+        // A file recording tells us whether it was registered.
+        if is_file && device.registration() == Some(true) {
+            fl |= flags::REGISTERED;
+        }
+
+        // Intrinsics of the depth image: after registration its geometry is the colour
+        // camera's.
+        let geom = if fl & flags::REGISTERED != 0 {
+            color.as_ref().unwrap_or(&depth)
+        } else {
+            &depth
+        };
+        let intrinsics = intrinsics_from_fov(geom, dmode.width, dmode.height);
+
+        depth.start()?;
+        if let Some(c) = &mut color {
+            c.start()?;
+        }
+        let cmode = match &color {
+            Some(c) => c.video_mode()?,
+            None => openni::VideoMode {
+                format: PixelFormat::Rgb888,
+                width: 0,
+                height: 0,
+                fps: 0,
+            },
+        };
+        let fps = dmode.fps.max(1);
+        let name = if device.info().name.is_empty() {
+            device.info().uri.clone()
+        } else {
+            device.info().name.clone()
+        };
+        let info = CameraInfo {
+            name,
+            uri: uri.to_string(),
+            depth_width: dmode.width,
+            depth_height: dmode.height,
+            color_width: cmode.width,
+            color_height: cmode.height,
+            fps: fps as f32,
+            intrinsics,
+            registered: fl & flags::REGISTERED != 0,
+        };
+        tracing::info!(depth = %dmode, color = %cmode, registered = info.registered,
+            fx = intrinsics.fx, fy = intrinsics.fy, "camera open");
+        Ok(OpenNiCamera {
+            info,
+            pending_depth: None,
+            pending_color: None,
+            depth,
+            color,
+            device,
+            watch,
+            _ctx: ctx,
+            flags: fl,
+            tolerance_us: 500_000 / fps as u64,
+            is_file,
+            looping: opts.looping,
+            last_depth_index: None,
+            skipped: 0,
+            disconnected: false,
         })
+    }
+
+    /// Device depth frames lost since the camera was opened: frames the device produced that
+    /// never reached a `grab` (OpenNI2 keeps only the newest unread frame per stream, and
+    /// frames without a partner are dropped while pairing).
+    pub fn skipped_frames(&self) -> u64 {
+        self.skipped
+    }
+
+    /// The OpenNI2 device (properties, info).
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    fn check_disconnect(&mut self) -> bool {
+        if self.disconnected {
+            return true;
+        }
+        if let Some(w) = &self.watch {
+            while let Some(ev) = w.try_next() {
+                match ev {
+                    DeviceEvent::Disconnected(i) if i.uri == self.device.info().uri => {
+                        tracing::warn!(uri = %i.uri, "device disconnected");
+                        self.disconnected = true;
+                    }
+                    DeviceEvent::StateChanged(i, st)
+                        if i.uri == self.device.info().uri
+                            && st == openni2_sys::OniDeviceState_ONI_DEVICE_STATE_ERROR =>
+                    {
+                        tracing::warn!(uri = %i.uri, "device reports an error state");
+                        self.disconnected = true;
+                    }
+                    _ => {}
+                }
+            }
+        }
+        self.disconnected
+    }
+
+    fn disconnected_error(&self) -> CameraError {
+        CameraError::Disconnected(format!("device '{}' is gone", self.device.info().uri))
+    }
+
+    /// Wait for the next frame of either stream and store it as pending.
+    fn pull(&mut self, remaining: Duration) -> Result<(), CameraError> {
+        let which = {
+            let streams: Vec<&Stream> = std::iter::once(&self.depth)
+                .chain(self.color.as_ref())
+                .collect();
+            openni::wait_for_any(&streams, remaining)
+        };
+        let which = match which {
+            Ok(i) => i,
+            Err(e) if e.is_timeout() => return Err(CameraError::Timeout(remaining)),
+            Err(e) => {
+                if self.check_disconnect() {
+                    return Err(self.disconnected_error());
+                }
+                return Err(e.into());
+            }
+        };
+        if which == 0 {
+            let f = self.depth.read_ready_frame()?;
+            self.pending_depth = Some(f);
+        } else if let Some(c) = &mut self.color {
+            let f = c.read_ready_frame()?;
+            self.pending_color = Some(f);
+        }
+        Ok(())
+    }
+
+    fn copy_into(&mut self, dst: &mut RawFrame) -> Result<(), CameraError> {
+        let d = self.pending_depth.take().expect("depth frame pending");
+        let c = self.pending_color.take();
+        let (dw, dh) = (d.width(), d.height());
+        check_size(dw, dh)?;
+        if d.pixel_format() != PixelFormat::Depth1Mm {
+            return Err(CameraError::Open {
+                uri: self.info.uri.clone(),
+                reason: format!("depth frame in {:?}, expected 1 mm depth", d.pixel_format()),
+            });
+        }
+        let h = &mut dst.header;
+        h.index = d.index().max(0) as u64;
+        h.device_timestamp_us = d.timestamp_us();
+        h.grab_time_ns = crate::frame::wall_now_ns();
+        h.grab_mono_ns = crate::frame::mono_now_ns();
+        h.depth_width = dw;
+        h.depth_height = dh;
+        h.intrinsics = self.info.intrinsics;
+        h.copies = 1;
+        copy_rows_u16(&d, &mut dst.depth[..dw as usize * dh as usize])?;
+        match c {
+            Some(c) => {
+                let (cw, ch) = (c.width(), c.height());
+                check_size(cw, ch)?;
+                dst.header.color_width = cw;
+                dst.header.color_height = ch;
+                dst.header.flags = self.flags | flags::HAS_COLOR;
+                let n = cw as usize * ch as usize * 3;
+                copy_rows(&c, 3, &mut dst.color[..n]);
+            }
+            None => {
+                dst.header.color_width = 0;
+                dst.header.color_height = 0;
+                dst.header.flags = self.flags & !flags::HAS_COLOR;
+            }
+        }
+        if dst.header.intrinsics.fx == 0.0 {
+            dst.header.intrinsics = Intrinsics::nominal(dw, dh);
+        }
+        // Frame accounting: every depth index between two delivered frames is a lost frame.
+        let idx = d.index();
+        if let Some(last) = self.last_depth_index {
+            if idx > last + 1 {
+                self.skipped += (idx - last - 1) as u64;
+            }
+        }
+        self.last_depth_index = Some(idx);
+        Ok(())
+    }
+}
+
+fn check_size(w: u32, h: u32) -> Result<(), CameraError> {
+    if w as usize > MAX_WIDTH || h as usize > MAX_HEIGHT || (w as usize * h as usize) > MAX_PIXELS {
+        return Err(CameraError::TooLarge {
+            w,
+            h,
+            max_w: MAX_WIDTH,
+            max_h: MAX_HEIGHT,
+        });
+    }
+    Ok(())
+}
+
+/// Pinhole intrinsics from the stream's field of view: fx = w / (2 tan(hfov / 2)), likewise
+/// fy, principal point at the image centre (OpenNI2's own depth-to-world convention). Drivers
+/// without FOV properties (`Dummy`) get the nominal PrimeSense values.
+fn intrinsics_from_fov(s: &Stream, w: u32, h: u32) -> Intrinsics {
+    match (s.horizontal_fov(), s.vertical_fov()) {
+        (Ok(hf), Ok(vf)) if hf > 0.01 && hf < 3.1 && vf > 0.01 && vf < 3.1 => Intrinsics {
+            fx: w as f32 / (2.0 * (hf / 2.0).tan()),
+            fy: h as f32 / (2.0 * (vf / 2.0).tan()),
+            cx: w as f32 / 2.0,
+            cy: h as f32 / 2.0,
+        },
+        (hf, vf) => {
+            tracing::info!(hfov = ?hf.ok(), vfov = ?vf.ok(),
+                "no usable field of view from the driver: nominal PrimeSense intrinsics");
+            Intrinsics::nominal(w, h)
+        }
+    }
+}
+
+fn copy_rows_u16(f: &Frame, dst: &mut [u16]) -> Result<(), CameraError> {
+    let (w, h) = (f.width() as usize, f.height() as usize);
+    if f.stride() == w * 2 || f.stride() == 0 {
+        if let Some(src) = f.data_u16().filter(|s| s.len() >= w * h) {
+            dst.copy_from_slice(&src[..w * h]);
+            return Ok(());
+        }
+    }
+    for y in 0..h {
+        let row = f.row_bytes(y as u32).ok_or_else(|| CameraError::Open {
+            uri: String::new(),
+            reason: format!("depth frame {} is shorter than {w}x{h}", f.index()),
+        })?;
+        let out = &mut dst[y * w..(y + 1) * w];
+        for (o, px) in out.iter_mut().zip(row.chunks_exact(2)) {
+            *o = u16::from_ne_bytes([px[0], px[1]]);
+        }
+    }
+    Ok(())
+}
+
+fn copy_rows(f: &Frame, bpp: usize, dst: &mut [u8]) {
+    let (w, h) = (f.width() as usize, f.height() as usize);
+    let row_len = w * bpp;
+    if f.stride() == row_len || f.stride() == 0 {
+        let src = f.data();
+        let n = dst.len().min(src.len());
+        dst[..n].copy_from_slice(&src[..n]);
+        return;
+    }
+    for y in 0..h {
+        if let Some(row) = f.row_bytes(y as u32) {
+            dst[y * row_len..(y + 1) * row_len].copy_from_slice(row);
+        }
     }
 }
 
@@ -19,7 +381,65 @@ impl Camera for OpenNiCamera {
     fn info(&self) -> &CameraInfo {
         &self.info
     }
-    fn grab(&mut self, _dst: &mut RawFrame, _t: std::time::Duration) -> Result<(), CameraError> {
-        Err(CameraError::EndOfStream)
+
+    fn grab(&mut self, dst: &mut RawFrame, timeout: Duration) -> Result<(), CameraError> {
+        let deadline = Instant::now() + timeout;
+        if self.check_disconnect() {
+            return Err(self.disconnected_error());
+        }
+        loop {
+            // Pair what we have.
+            match (&self.pending_depth, &self.pending_color, &self.color) {
+                (Some(_), _, None) => return self.copy_into(dst),
+                (Some(d), Some(c), Some(_)) => {
+                    let (td, tc) = (d.timestamp_us(), c.timestamp_us());
+                    if td.abs_diff(tc) <= self.tolerance_us {
+                        return self.copy_into(dst);
+                    }
+                    // Drop the older one and wait for its stream's next frame.
+                    if td < tc {
+                        tracing::trace!(td, tc, "dropping unpaired depth frame");
+                        self.pending_depth = None;
+                    } else {
+                        tracing::trace!(td, tc, "dropping unpaired colour frame");
+                        self.pending_color = None;
+                    }
+                }
+                _ => {}
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(self.timeout_error(timeout));
+            }
+            match self.pull(deadline - now) {
+                Ok(()) => {}
+                Err(CameraError::Timeout(_)) => return Err(self.timeout_error(timeout)),
+                Err(e) => return Err(e),
+            }
+        }
+    }
+}
+
+impl OpenNiCamera {
+    fn timeout_error(&mut self, timeout: Duration) -> CameraError {
+        if self.check_disconnect() {
+            self.disconnected_error()
+        } else if self.is_file && !self.looping {
+            CameraError::EndOfStream
+        } else {
+            CameraError::Timeout(timeout)
+        }
+    }
+}
+
+impl Drop for OpenNiCamera {
+    fn drop(&mut self) {
+        // Stop both streams at once so their driver-thread grace periods overlap.
+        self.pending_depth = None;
+        self.pending_color = None;
+        self.depth.stop();
+        if let Some(c) = &mut self.color {
+            c.stop();
+        }
     }
 }

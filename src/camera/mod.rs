@@ -34,8 +34,10 @@ pub struct CameraInfo {
 /// Errors from any camera.
 #[derive(Debug, thiserror::Error)]
 pub enum CameraError {
+    // Not `#[from]`: that would also make it the error's source, and `{:#}` chains would
+    // print OpenNI2's message twice.
     #[error("OpenNI2: {0}")]
-    OpenNi(#[from] openni::OniError),
+    OpenNi(openni::OniError),
     #[error("recording: {0}")]
     Recording(#[from] crate::recording::RecordingError),
     #[error("no frame within {0:?} (camera stalled)")]
@@ -53,6 +55,12 @@ pub enum CameraError {
     },
     #[error("cannot open camera '{uri}': {reason}")]
     Open { uri: String, reason: String },
+}
+
+impl From<openni::OniError> for CameraError {
+    fn from(e: openni::OniError) -> Self {
+        CameraError::OpenNi(e)
+    }
 }
 
 /// "Give me the next synchronised depth+colour frame pair."

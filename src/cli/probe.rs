@@ -1,6 +1,149 @@
-#[derive(clap::Args)]
-pub struct Args {}
+//! `xtiond probe`: open a camera, read N frame pairs, report what came.
+use anyhow::Context as _;
+use std::time::{Duration, Instant};
+use xtiond::camera::{self, CameraError};
+use xtiond::config::CameraConfig;
+use xtiond::frame::{flags, RawFrame};
 
-pub fn run(_a: Args) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+#[derive(clap::Args)]
+pub struct Args {
+    /// Device URI: "" = first device, `Dummy`, a USB URI, an `.oni` or `.xrec` path.
+    #[arg(long, short = 'd', default_value = "")]
+    pub device: String,
+    /// Frame pairs to read.
+    #[arg(long, short = 'n', default_value_t = 30)]
+    pub frames: u64,
+    /// Print one JSON object instead of a human-readable summary.
+    #[arg(long)]
+    pub json: bool,
+    /// Per-frame timeout, milliseconds.
+    #[arg(long, default_value_t = 2000)]
+    pub timeout_ms: u64,
+}
+
+/// What a probe saw (also the `--json` output).
+#[derive(Debug, serde::Serialize)]
+pub struct Report {
+    pub frames: u64,
+    pub depth: Size,
+    pub color: Size,
+    pub first_timestamp_us: u64,
+    pub last_timestamp_us: u64,
+    pub monotonic: bool,
+}
+
+#[derive(Debug, serde::Serialize)]
+pub struct Size {
+    pub width: u32,
+    pub height: u32,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(a.frames > 0, "--frames must be at least 1");
+    let cfg = CameraConfig {
+        uri: a.device.clone(),
+        // Recordings: as fast as we read, once through.
+        realtime: false,
+        looping: false,
+        ..CameraConfig::default()
+    };
+    let started = Instant::now();
+    let mut cam = camera::open(&a.device, &cfg)
+        .with_context(|| format!("cannot open camera '{}'", a.device))?;
+    let info = cam.info().clone();
+    let mut frame = RawFrame::boxed_zeroed();
+    let timeout = Duration::from_millis(a.timeout_ms.max(1));
+    let (mut n, mut first, mut last, mut monotonic) = (0u64, 0u64, 0u64, true);
+    let (mut dsize, mut csize) = (
+        Size {
+            width: 0,
+            height: 0,
+        },
+        Size {
+            width: 0,
+            height: 0,
+        },
+    );
+    let mut registered = true;
+    while n < a.frames {
+        match cam.grab(&mut frame, timeout) {
+            Ok(()) => {}
+            Err(CameraError::EndOfStream) => break,
+            Err(e) => {
+                return Err(e).with_context(|| format!("grabbing frame {} of {}", n + 1, a.frames))
+            }
+        }
+        let h = &frame.header;
+        if n == 0 {
+            first = h.device_timestamp_us;
+        } else if h.device_timestamp_us <= last {
+            monotonic = false;
+        }
+        last = h.device_timestamp_us;
+        dsize = Size {
+            width: h.depth_width,
+            height: h.depth_height,
+        };
+        csize = if h.flags & flags::HAS_COLOR != 0 {
+            Size {
+                width: h.color_width,
+                height: h.color_height,
+            }
+        } else {
+            Size {
+                width: 0,
+                height: 0,
+            }
+        };
+        registered &= h.flags & flags::REGISTERED != 0;
+        n += 1;
+    }
+    anyhow::ensure!(n > 0, "camera '{}' delivered no frames", a.device);
+    let report = Report {
+        frames: n,
+        depth: dsize,
+        color: csize,
+        first_timestamp_us: first,
+        last_timestamp_us: last,
+        monotonic,
+    };
+    if a.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        let secs = started.elapsed().as_secs_f64();
+        println!(
+            "device:      {} ({})",
+            info.name,
+            if info.uri.is_empty() {
+                "first device"
+            } else {
+                &info.uri
+            }
+        );
+        println!("frames:      {n} in {secs:.2} s");
+        println!(
+            "depth:       {}x{}",
+            report.depth.width, report.depth.height
+        );
+        println!(
+            "colour:      {}x{}",
+            report.color.width, report.color.height
+        );
+        println!("registered:  {}", if registered { "yes" } else { "no" });
+        println!(
+            "intrinsics:  fx {:.1} fy {:.1} cx {:.1} cy {:.1}",
+            info.intrinsics.fx, info.intrinsics.fy, info.intrinsics.cx, info.intrinsics.cy
+        );
+        println!(
+            "timestamps:  {} .. {} us ({})",
+            first,
+            last,
+            if monotonic {
+                "monotonic"
+            } else {
+                "NOT monotonic"
+            }
+        );
+    }
+    Ok(())
 }
