@@ -382,6 +382,10 @@ impl Camera for OpenNiCamera {
         &self.info
     }
 
+    fn skipped_frames(&self) -> u64 {
+        self.skipped
+    }
+
     fn grab(&mut self, dst: &mut RawFrame, timeout: Duration) -> Result<(), CameraError> {
         let deadline = Instant::now() + timeout;
         if self.check_disconnect() {
