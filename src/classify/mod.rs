@@ -1,1 +1,138 @@
-//! TODO
+//! Object classification of segmented clusters: the RBF SVM on Thoduka et al.'s features
+//! ([`svm`]) and the CPH k-nearest-neighbour matcher ([`knn`]), both stored in one versioned model
+//! file format ([`model`]); datasets in the `DIR/<Label>/*.pcd` layout ([`dataset`]); training
+//! with cross-validation ([`train`]); evaluation ([`evaluate`], [`metrics`]).
+//!
+//! The daemon uses [`Classifier`]: `load` a model, `predict` a cluster, [`decide`] with the
+//! configured threshold.
+
+pub mod dataset;
+pub mod evaluate;
+pub mod knn;
+pub mod metrics;
+pub mod model;
+pub mod svm;
+pub mod train;
+
+pub use model::{Model, ModelError, ModelKind};
+
+use crate::features::cph;
+use std::path::Path;
+
+/// Class probabilities of one cluster.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// One per class (in [`Classifier::classes`] order), summing to 1.
+    pub probabilities: Vec<f32>,
+    /// Index of the most probable class.
+    pub best: usize,
+    /// Yaw (rad) of the object about `up`, from the best CPH view (CPH models only, and only
+    /// meaningful up to the object's symmetry).
+    pub yaw: Option<f32>,
+}
+
+impl Prediction {
+    /// The probability of the best class.
+    pub fn confidence(&self) -> f32 {
+        self.probabilities.get(self.best).copied().unwrap_or(0.0)
+    }
+}
+
+/// The top class if its probability reaches `threshold`, else `None` ("unclassified": a wrong
+/// pick costs more than no pick).
+pub fn decide(p: &Prediction, threshold: f32) -> Option<usize> {
+    (p.confidence() >= threshold && !p.probabilities.is_empty()).then_some(p.best)
+}
+
+/// A loaded classifier model (either kind).
+#[derive(Debug, Clone)]
+pub struct Classifier {
+    model: Model,
+}
+
+impl Classifier {
+    /// Loads and checks a model file.
+    pub fn load(path: &Path) -> Result<Self, ModelError> {
+        Ok(Classifier {
+            model: Model::load(path)?,
+        })
+    }
+
+    /// Wraps an in-memory model (validated).
+    pub fn from_model(model: Model) -> Result<Self, String> {
+        model.validate()?;
+        Ok(Classifier { model })
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    pub fn classes(&self) -> &[String] {
+        &self.model.classes
+    }
+
+    /// Classifies one cluster: `points` in metres (camera or robot frame), `colors` RGB (one per
+    /// point; missing colours count as black), `up` the support-plane normal in the cloud's
+    /// frame when known (CPH models need a vertical axis; without one they use
+    /// [`cph::fallback_up`]). An empty cluster gives uniform probabilities.
+    pub fn predict(&self, points: &[[f32; 3]], colors: &[[u8; 3]], up: Option<[f32; 3]>) -> Prediction {
+        let n = self.model.classes.len();
+        let pts: Vec<[f32; 3]>;
+        let cols: Vec<[u8; 3]>;
+        // Keep only finite points; pad colours.
+        let (points, colors) = if points.iter().all(crate::pointcloud::PointCloud::is_valid)
+            && colors.len() == points.len()
+        {
+            (points, colors)
+        } else {
+            let mut p = Vec::with_capacity(points.len());
+            let mut c = Vec::with_capacity(points.len());
+            for (i, q) in points.iter().enumerate() {
+                if crate::pointcloud::PointCloud::is_valid(q) {
+                    p.push(*q);
+                    c.push(colors.get(i).copied().unwrap_or([0, 0, 0]));
+                }
+            }
+            pts = p;
+            cols = c;
+            (&pts[..], &cols[..])
+        };
+        if points.is_empty() {
+            return Prediction {
+                probabilities: vec![1.0 / n as f32; n],
+                best: 0,
+                yaw: None,
+            };
+        }
+        match &self.model.kind {
+            ModelKind::Svm(s) => {
+                let f = s.features.compute(points, colors);
+                let probabilities = s.probabilities(&f);
+                let best = knn::argmax(&probabilities);
+                Prediction {
+                    probabilities,
+                    best,
+                    yaw: None,
+                }
+            }
+            ModelKind::Cph(k) => {
+                let up = up
+                    .filter(|u| u.iter().all(|v| v.is_finite()) && u.iter().any(|v| *v != 0.0))
+                    .unwrap_or_else(|| cph::fallback_up(points));
+                let d = cph::compute(points, up, k.cph);
+                let r = k.query(&d.values);
+                let best = knn::argmax(&r.probabilities);
+                let mut yaw = d.yaw + r.view_angle;
+                while yaw > std::f32::consts::PI {
+                    yaw -= std::f32::consts::TAU;
+                }
+                Prediction {
+                    probabilities: r.probabilities,
+                    best,
+                    yaw: Some(yaw),
+                }
+            }
+        }
+    }
+}

@@ -1,6 +1,133 @@
-#[derive(clap::Args)]
-pub struct Args {}
+//! `xtiond eval --model MODEL --data DIR [--threshold T] [--json]` and
+//! `xtiond eval --train DIR --test DIR --ablation`.
 
-pub fn run(_a: Args) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+use anyhow::{bail, Context};
+use std::path::PathBuf;
+use xtiond::classify::dataset::Dataset;
+use xtiond::classify::evaluate::predict_dataset;
+use xtiond::classify::metrics::Metrics;
+use xtiond::classify::train::{self, TrainConfig};
+use xtiond::classify::{Classifier, Model};
+use xtiond::features::FeatureSet;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Model file to evaluate.
+    #[arg(long, required_unless_present = "ablation")]
+    pub model: Option<PathBuf>,
+    /// Test data: DIR/<Label>/*.pcd.
+    #[arg(long, required_unless_present = "ablation")]
+    pub data: Option<PathBuf>,
+    /// Decision threshold on the top class probability.
+    #[arg(long, default_value_t = 0.5)]
+    pub threshold: f32,
+    /// Print the metrics as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Train the paper's six feature combinations on --train and test them on --test.
+    #[arg(long, requires_all = ["train", "test"])]
+    pub ablation: bool,
+    #[arg(long)]
+    pub train: Option<PathBuf>,
+    #[arg(long)]
+    pub test: Option<PathBuf>,
+    /// Multi-pass evaluation (several views per object fused by the tracker's filter).
+    #[arg(long, default_value_t = 1)]
+    pub passes: usize,
+    /// Seed of the multi-pass view sampling.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    if !(a.threshold > 0.0 && a.threshold <= 1.0) {
+        bail!("--threshold {} outside (0, 1]", a.threshold);
+    }
+    if a.passes == 0 {
+        bail!("--passes must be at least 1");
+    }
+    if a.ablation {
+        return ablation(&a);
+    }
+    let model_path = a.model.as_ref().context("--model")?;
+    let data = a.data.as_ref().context("--data")?;
+    let clf = Classifier::load(model_path)?;
+    if a.passes > 1 {
+        bail!("--passes > 1 (multi-pass evaluation through the tracker's filter) is not available yet: crate::track::multipass has not landed");
+    }
+    let ds = Dataset::load(data).with_context(|| format!("loading {}", data.display()))?;
+    let res = predict_dataset(&clf, &ds)?;
+    let m = Metrics::compute(clf.classes(), &res, a.threshold);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&m)?);
+    } else {
+        println!("model {} on {}", model_path.display(), data.display());
+        print!("{}", m.render(clf.classes()));
+    }
+    Ok(())
+}
+
+/// The paper's six combinations, each trained with its grid chosen by CV on --train.
+pub const ABLATION: [&str; 6] = ["A,B", "A,B,C", "A,B,C,D", "A,B,D", "B,C,D", "B,D"];
+
+fn ablation(a: &Args) -> anyhow::Result<()> {
+    let tr = Dataset::load(a.train.as_ref().unwrap())?;
+    let te = Dataset::load(a.test.as_ref().unwrap())?;
+    let mut rows = Vec::new();
+    let pb = super::train::bar(ABLATION.len() as u64, "ablation");
+    for (i, f) in ABLATION.iter().enumerate() {
+        let mut cfg = TrainConfig::paper(FeatureSet::parse(f)?);
+        cfg.threshold = a.threshold;
+        let (model, _) = train::train(&tr, &cfg, &mut |_, _| {})?;
+        let clf = Classifier::from_model(model.clone()).map_err(anyhow::Error::msg)?;
+        let res = predict_dataset(&clf, &te)?;
+        let m = Metrics::compute(clf.classes(), &res, a.threshold);
+        rows.push((f.to_string(), model, m));
+        pb.set_position(i as u64 + 1);
+    }
+    pb.finish();
+    if a.json {
+        let v: Vec<_> = rows
+            .iter()
+            .map(|(f, _, m)| serde_json::json!({"features": f, "metrics": m}))
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!(
+        "Ablation (paper-faithful SVM, C/width by 5-fold CV on training, threshold {:.2})",
+        a.threshold
+    );
+    print!("  {:<24}", "");
+    for (f, _, _) in &rows {
+        print!(" {:>9}", f);
+    }
+    println!();
+    let line = |name: &str, get: &dyn Fn(&Metrics) -> f64| {
+        print!("  {:<24}", name);
+        for (_, _, m) in &rows {
+            print!(" {:>9.3}", get(m));
+        }
+        println!();
+    };
+    line("TPR", &|m| m.tpr);
+    line("FPR", &|m| m.fpr);
+    line("unclassified", &|m| m.unclassified);
+    line("accuracy (no reject)", &|m| m.accuracy_no_reject);
+    for c in &te.classes {
+        line(c, &|m| m.per_class.get(c).map_or(f64::NAN, |x| x.tpr));
+    }
+    print!("  {:<24}", "selected");
+    for (_, model, _) in &rows {
+        let s = model
+            .training
+            .config
+            .get("selected")
+            .cloned()
+            .unwrap_or_default();
+        print!(" {:>9}", s.split(' ').take(2).collect::<Vec<_>>().join(" "));
+    }
+    println!();
+    let _: Option<&Model> = None;
+    Ok(())
 }

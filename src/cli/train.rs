@@ -1,6 +1,182 @@
-#[derive(clap::Args)]
-pub struct Args {}
+//! `xtiond train --data DIR --classifier svm|cph [--features A,B,C,D] -o MODEL`
 
-pub fn run(_a: Args) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use xtiond::classify::dataset::Dataset;
+use xtiond::classify::train::{self, Kind, Selection, TrainConfig};
+use xtiond::features::{CphParams, FeatureSet};
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum ClassifierArg {
+    Svm,
+    Cph,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum SelectionArg {
+    /// Top-class accuracy without rejection.
+    Accuracy,
+    /// TPR − 2·FPR at the threshold.
+    Decision,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Training data: DIR/<Label>/*.pcd.
+    #[arg(long)]
+    pub data: PathBuf,
+    #[arg(long, value_enum, default_value = "svm")]
+    pub classifier: ClassifierArg,
+    /// Feature families (A box, B paper colour, C count, D circle/COM, E robust colour, F shape).
+    /// Default: the project's default set (see docs/classification.md); with --paper: A,B,C.
+    #[arg(long)]
+    pub features: Option<String>,
+    /// Paper-faithful SVM: plain Platt normalisation, C/width by CV accuracy.
+    #[arg(long)]
+    pub paper: bool,
+    /// Output model file.
+    #[arg(short = 'o', long)]
+    pub output: PathBuf,
+    #[arg(long, default_value_t = 5)]
+    pub folds: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// CV criterion (default: accuracy with --paper, decision otherwise).
+    #[arg(long, value_enum)]
+    pub selection: Option<SelectionArg>,
+    /// C grid (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub c: Option<Vec<f64>>,
+    /// Kernel-width grid, in multiples of the feature count (eps = m·d = 1/γ).
+    #[arg(long, value_delimiter = ',')]
+    pub eps_per_feature: Option<Vec<f64>>,
+    /// Probability-normalisation exponent grid.
+    #[arg(long, value_delimiter = ',')]
+    pub power: Option<Vec<f64>>,
+    /// k grid (CPH).
+    #[arg(long, value_delimiter = ',')]
+    pub k: Option<Vec<usize>>,
+    #[arg(long, default_value_t = 5)]
+    pub cph_slices: usize,
+    #[arg(long, default_value_t = 72)]
+    pub cph_bins: usize,
+    /// Decision threshold used by the CV criterion.
+    #[arg(long, default_value_t = 0.5)]
+    pub threshold: f32,
+    /// Print every CV configuration.
+    #[arg(long)]
+    pub verbose_cv: bool,
+}
+
+/// The project's default feature set for the SVM.
+pub const DEFAULT_FEATURES: &str = "A,C,D,E,F";
+
+pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
+    let feats = match (&a.features, a.paper) {
+        (Some(f), _) => f.clone(),
+        (None, true) => "A,B,C".to_string(),
+        (None, false) => DEFAULT_FEATURES.to_string(),
+    };
+    let features = FeatureSet::parse(&feats).context("--features")?;
+    let mut cfg = TrainConfig::paper(features);
+    cfg.kind = match a.classifier {
+        ClassifierArg::Svm => Kind::Svm,
+        ClassifierArg::Cph => Kind::Cph,
+    };
+    if !a.paper {
+        cfg.selection = Selection::Decision;
+        cfg.power_grid = vec![1.0, 2.0, 3.0, 4.0];
+    }
+    if let Some(s) = a.selection {
+        cfg.selection = match s {
+            SelectionArg::Accuracy => Selection::Accuracy,
+            SelectionArg::Decision => Selection::Decision,
+        };
+    }
+    if let Some(v) = &a.c {
+        cfg.c_grid = v.clone();
+    }
+    if let Some(v) = &a.eps_per_feature {
+        cfg.eps_grid = v.clone();
+    }
+    if let Some(v) = &a.power {
+        cfg.power_grid = v.clone();
+    }
+    if let Some(v) = &a.k {
+        cfg.k_grid = v.clone();
+    }
+    cfg.folds = a.folds;
+    cfg.seed = a.seed;
+    cfg.threshold = a.threshold;
+    cfg.cph = CphParams {
+        slices: a.cph_slices,
+        bins: a.cph_bins,
+    };
+    Ok(cfg)
+}
+
+pub fn bar(total: u64, msg: &str) -> ProgressBar {
+    let pb = ProgressBar::new(total);
+    pb.set_style(
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} ({elapsed}, eta {eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    pb.set_message(msg.to_string());
+    pb
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let cfg = config_from(&a)?;
+    let ds = Dataset::load(&a.data).with_context(|| format!("loading {}", a.data.display()))?;
+    eprintln!(
+        "training {:?} on {} clouds, {} classes ({}), {}-fold CV",
+        cfg.kind,
+        ds.samples.len(),
+        ds.classes.len(),
+        if cfg.kind == Kind::Svm {
+            format!("features {}", cfg.features)
+        } else {
+            format!("CPH {}x{}", cfg.cph.slices, cfg.cph.bins)
+        },
+        cfg.folds
+    );
+    let pb = bar(0, "cross-validation");
+    let mut progress = |done: usize, total: usize| {
+        pb.set_length(total as u64);
+        pb.set_position(done as u64);
+    };
+    let (model, results) = train::train(&ds, &cfg, &mut progress)?;
+    pb.finish();
+    if a.verbose_cv {
+        for r in &results {
+            eprintln!(
+                "  {:<40} score {:.3}  acc {:.3}  tpr {:.3} fpr {:.3} uncl {:.3} min-class {:.3}",
+                r.label,
+                r.score,
+                r.metrics.accuracy_no_reject,
+                r.metrics.tpr,
+                r.metrics.fpr,
+                r.metrics.unclassified,
+                r.metrics.min_class_tpr()
+            );
+        }
+    }
+    let b = train::best(&results).context("no CV result")?;
+    eprintln!(
+        "selected {} by {}-fold CV on the training data: CV TPR {:.3} FPR {:.3} unclassified {:.3}, accuracy {:.3}, worst class {:.3}",
+        b.label,
+        cfg.folds,
+        b.metrics.tpr,
+        b.metrics.fpr,
+        b.metrics.unclassified,
+        b.metrics.accuracy_no_reject,
+        b.metrics.min_class_tpr()
+    );
+    model
+        .save(&a.output)
+        .with_context(|| format!("saving {}", a.output.display()))?;
+    eprintln!("wrote {}", a.output.display());
+    Ok(())
 }

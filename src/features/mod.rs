@@ -1,1 +1,63 @@
-//! TODO
+//! Features of a segmented object cloud.
+//!
+//! - [`thoduka`]: the 34 features of Thoduka et al. (RoboCup@Work), computed in the cloud's
+//!   principal frame ([`pca`]), grouped in families A (oriented box, [`bbox`]), B (colour,
+//!   [`colour`]), C (point count, [`count`]), D (centre-of-mass offset [`com`] + circle fits
+//!   [`circle`]); plus this project's extra families E (session-robust colour, [`colour`]) and
+//!   F (shape, [`shape`]).
+//! - [`cph`]: the glovebox paper's Circular Projection Histogram (needs a vertical axis).
+//!
+//! All families except the CPH are invariant to rigid motions of the cloud, so camera-frame and
+//! robot-frame clouds give the same values.
+
+pub mod bbox;
+pub mod circle;
+pub mod colour;
+pub mod com;
+pub mod count;
+pub mod cph;
+pub mod pca;
+pub mod shape;
+pub mod thoduka;
+
+pub use cph::{Cph, CphParams};
+pub use pca::Pca;
+pub use thoduka::{Family, FeatureSet};
+
+/// Errors of feature-set descriptions.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FeatureError {
+    #[error("unknown feature family {0:?} (known: A, B, C, D, E, F)")]
+    UnknownFamily(String),
+    #[error("empty feature set")]
+    Empty,
+    #[error("invalid CPH parameters: {0}")]
+    BadCph(String),
+}
+
+/// A cloud prepared for feature extraction: its principal frame, the points in that frame and
+/// their bounds. Computed once per cloud and shared by all families.
+#[derive(Debug, Clone)]
+pub struct Prepared<'a> {
+    pub pca: Pca,
+    pub local: Vec<[f32; 3]>,
+    pub lo: [f32; 3],
+    pub hi: [f32; 3],
+    pub colors: &'a [[u8; 3]],
+}
+
+impl<'a> Prepared<'a> {
+    /// Fits the principal frame and transforms the points into it.
+    pub fn new(points: &[[f32; 3]], colors: &'a [[u8; 3]]) -> Prepared<'a> {
+        let pca = Pca::fit(points);
+        let local = pca.transform(points);
+        let (lo, hi) = pca::bounds(&local);
+        Prepared {
+            pca,
+            local,
+            lo,
+            hi,
+            colors,
+        }
+    }
+}

@@ -1,0 +1,190 @@
+//! Labelled object clouds in the `DIR/<Label>/*.pcd` layout (the layout of
+//! `../shared/datasets/atwork/`): one class per sub-folder, one segmented object per file.
+
+use crate::features::cph;
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+
+/// Dataset failures.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    #[error("cannot read dataset folder {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("dataset folder {0} has no class sub-folder with .pcd files")]
+    Empty(PathBuf),
+    #[error("cannot parse {path}: {msg}")]
+    Pcd { path: PathBuf, msg: String },
+}
+
+/// One labelled cloud.
+#[derive(Debug, Clone)]
+pub struct Sample {
+    /// Index into [`Dataset::classes`].
+    pub label: usize,
+    pub path: PathBuf,
+    pub points: Vec<[f32; 3]>,
+    pub colors: Vec<[u8; 3]>,
+    /// Vertical axis in the cloud's frame ([`cph::fallback_up`]: the atwork profiles' training
+    /// clouds are in the camera frame, everything else in a robot frame with +z up).
+    pub up: [f32; 3],
+}
+
+/// A labelled dataset.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    pub root: PathBuf,
+    /// Class names (the sub-folder names), sorted.
+    pub classes: Vec<String>,
+    pub samples: Vec<Sample>,
+    /// SHA-256 over every (class, file name, file bytes), in sorted order.
+    pub hash: String,
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
+    move |source| DatasetError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Numeric file stems sort numerically ("2" before "10"), others lexically after them.
+fn file_key(p: &Path) -> (u64, String) {
+    let stem = p
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    (stem.parse::<u64>().unwrap_or(u64::MAX), stem)
+}
+
+impl Dataset {
+    /// Loads every `DIR/<Label>/*.pcd` (invalid points dropped).
+    pub fn load(dir: &Path) -> Result<Dataset, DatasetError> {
+        Self::load_filtered(dir, |_, _| true)
+    }
+
+    /// Like [`Dataset::load`], keeping only files for which `keep(class, index_in_class)` holds
+    /// (classes and hash still cover the kept files only).
+    pub fn load_filtered(
+        dir: &Path,
+        mut keep: impl FnMut(&str, usize) -> bool,
+    ) -> Result<Dataset, DatasetError> {
+        let mut classes: Vec<(String, Vec<PathBuf>)> = Vec::new();
+        for e in std::fs::read_dir(dir).map_err(io(dir))? {
+            let e = e.map_err(io(dir))?;
+            let p = e.path();
+            if !p.is_dir() {
+                continue;
+            }
+            let mut files: Vec<PathBuf> = std::fs::read_dir(&p)
+                .map_err(io(&p))?
+                .filter_map(|f| f.ok().map(|f| f.path()))
+                .filter(|f| f.extension().is_some_and(|x| x.eq_ignore_ascii_case("pcd")))
+                .collect();
+            if files.is_empty() {
+                continue;
+            }
+            files.sort_by_key(|f| file_key(f));
+            classes.push((e.file_name().to_string_lossy().into_owned(), files));
+        }
+        classes.sort_by(|a, b| a.0.cmp(&b.0));
+        if classes.is_empty() {
+            return Err(DatasetError::Empty(dir.to_path_buf()));
+        }
+        let mut h = Sha256::new();
+        let mut samples = Vec::new();
+        let mut names = Vec::new();
+        for (name, files) in classes {
+            let label = names.len();
+            let mut any = false;
+            for (i, f) in files.iter().enumerate() {
+                if !keep(&name, i) {
+                    continue;
+                }
+                any = true;
+                let bytes = std::fs::read(f).map_err(io(f))?;
+                h.update(name.as_bytes());
+                h.update([0]);
+                h.update(f.file_name().unwrap().to_string_lossy().as_bytes());
+                h.update([0]);
+                h.update((bytes.len() as u64).to_le_bytes());
+                h.update(&bytes);
+                let cloud = read_cloud(&bytes, f)?;
+                let cloud = cloud.valid_only();
+                let up = cph::fallback_up(&cloud.points);
+                samples.push(Sample {
+                    label,
+                    path: f.clone(),
+                    points: cloud.points,
+                    colors: cloud.colors,
+                    up,
+                });
+            }
+            if any {
+                names.push(name);
+            }
+        }
+        if samples.is_empty() {
+            return Err(DatasetError::Empty(dir.to_path_buf()));
+        }
+        Ok(Dataset {
+            root: dir.to_path_buf(),
+            classes: names,
+            samples,
+            hash: super::model::hex(&h.finalize()),
+        })
+    }
+
+    /// Samples per class.
+    pub fn counts(&self) -> Vec<usize> {
+        let mut c = vec![0; self.classes.len()];
+        for s in &self.samples {
+            c[s.label] += 1;
+        }
+        c
+    }
+}
+
+fn read_cloud(bytes: &[u8], path: &Path) -> Result<crate::pointcloud::PointCloud, DatasetError> {
+    // TEMPORARY minimal ASCII reader until crate::pcd lands on main.
+    let bad = |msg: &str| DatasetError::Pcd {
+        path: path.to_path_buf(),
+        msg: msg.to_string(),
+    };
+    let text = std::str::from_utf8(bytes).map_err(|_| bad("not ASCII"))?;
+    let mut fields: Vec<String> = Vec::new();
+    let mut lines = text.lines();
+    for l in lines.by_ref() {
+        let mut it = l.split_whitespace();
+        match it.next() {
+            Some("FIELDS") => fields = it.map(|s| s.to_string()).collect(),
+            Some("DATA") => break,
+            _ => {}
+        }
+    }
+    let ix = |n: &str| fields.iter().position(|f| f == n);
+    let (x, y, z) = (ix("x").ok_or_else(|| bad("no x"))?, ix("y").ok_or_else(|| bad("no y"))?, ix("z").ok_or_else(|| bad("no z"))?);
+    let rgb = ix("rgb");
+    let mut c = crate::pointcloud::PointCloud::default();
+    for l in lines {
+        let v: Vec<&str> = l.split_whitespace().collect();
+        if v.len() < fields.len() {
+            continue;
+        }
+        let f = |i: usize| v[i].parse::<f32>().map_err(|_| bad("bad number"));
+        c.points.push([f(x)?, f(y)?, f(z)?]);
+        let col = match rgb {
+            Some(i) => {
+                let b = f(i)?.to_bits();
+                [(b >> 16) as u8, (b >> 8) as u8, b as u8]
+            }
+            None => [0, 0, 0],
+        };
+        c.colors.push(col);
+    }
+    c.width = c.points.len() as u32;
+    c.height = 1;
+    Ok(c)
+}

@@ -1,0 +1,224 @@
+//! The model file: versioned, self-describing JSON.
+//!
+//! ```text
+//! { "format": "xtiond-classifier", "version": 1, "sha256": "<hex of the model's JSON>",
+//!   "model": { "classes": [...], "kind": {"Svm": {features, params, standardiser, per_class}}
+//!              | {"Cph": {cph, k, views, ...}}, "training": {config, data_hash, ...} } }
+//! ```
+//! The format and version are checked before the body is parsed, so a file from a future version
+//! is reported as such; the SHA-256 of the body (its canonical re-serialisation, exact thanks to
+//! serde_json's `float_roundtrip`) catches edits and corruption that still parse.
+
+use super::knn::KnnModel;
+use super::svm::SvmModel;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The `format` value of every model file.
+pub const FORMAT: &str = "xtiond-classifier";
+/// The version this build reads and writes.
+pub const VERSION: u32 = 1;
+
+/// Model file failures.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("cannot read model file {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("model file {path} is not valid JSON (corrupt or truncated?): {msg}")]
+    NotJson { path: PathBuf, msg: String },
+    #[error("{path} is not an xtiond classifier model (format field {found:?}, expected {FORMAT:?})")]
+    WrongFormat { path: PathBuf, found: String },
+    #[error("model file {path} has version {found}, this xtiond reads version {VERSION}")]
+    WrongVersion { path: PathBuf, found: u64 },
+    #[error("model file {path} is corrupt: {msg}")]
+    Corrupt { path: PathBuf, msg: String },
+    #[error("model file {path} checksum mismatch (stored {stored}, computed {computed}): edited or corrupt")]
+    Checksum {
+        path: PathBuf,
+        stored: String,
+        computed: String,
+    },
+    #[error("cannot write model file {path}: {msg}")]
+    Write { path: PathBuf, msg: String },
+}
+
+/// How the model was trained (recorded for provenance).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingInfo {
+    /// The training configuration (command-line choices, selected hyper-parameters).
+    pub config: BTreeMap<String, String>,
+    /// SHA-256 over the training files (class, file name, bytes; sorted).
+    pub data_hash: String,
+    pub n_samples: usize,
+    pub per_class: BTreeMap<String, usize>,
+    /// Cross-validation summary of the selected configuration (training data only).
+    pub cv: Option<BTreeMap<String, f64>>,
+    pub xtiond_version: String,
+}
+
+/// The two classifier kinds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ModelKind {
+    Svm(SvmModel),
+    Cph(KnnModel),
+}
+
+/// A classifier model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Model {
+    pub classes: Vec<String>,
+    pub kind: ModelKind,
+    pub training: TrainingInfo,
+}
+
+#[derive(Serialize)]
+struct FileOut<'a> {
+    format: &'static str,
+    version: u32,
+    sha256: String,
+    model: &'a Model,
+}
+
+fn body_hash(m: &Model) -> Result<String, serde_json::Error> {
+    let s = serde_json::to_string(m)?;
+    Ok(hex(&Sha256::digest(s.as_bytes())))
+}
+
+/// Lower-case hex.
+pub fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+impl Model {
+    /// Checks internal consistency (class counts, dimensions).
+    pub fn validate(&self) -> Result<(), String> {
+        let n = self.classes.len();
+        if n < 2 {
+            return Err(format!("{n} classes"));
+        }
+        match &self.kind {
+            ModelKind::Svm(s) => {
+                if s.per_class.len() != n {
+                    return Err(format!("{} SVMs for {n} classes", s.per_class.len()));
+                }
+                let d = s.features.len();
+                if s.standardiser.mean.len() != d || s.standardiser.std.len() != d {
+                    return Err(format!(
+                        "standardiser has {} values, feature set {} has {d}",
+                        s.standardiser.mean.len(),
+                        s.features
+                    ));
+                }
+                if s.standardiser.std.iter().any(|v| !(*v > 0.0)) {
+                    return Err("non-positive standard deviation".into());
+                }
+            }
+            ModelKind::Cph(k) => {
+                k.cph.validate().map_err(|e| e.to_string())?;
+                if k.dims != k.cph.len()
+                    || k.views.len() != k.dims * k.view_class.len()
+                    || k.view_angle.len() != k.view_class.len()
+                    || k.n_classes != n
+                    || k.view_class.iter().any(|&c| c as usize >= n)
+                    || k.view_class.is_empty()
+                {
+                    return Err("inconsistent k-NN view table".into());
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the model file.
+    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
+        let err = |msg: String| ModelError::Write {
+            path: path.to_path_buf(),
+            msg,
+        };
+        let sha256 = body_hash(self).map_err(|e| err(e.to_string()))?;
+        let f = FileOut {
+            format: FORMAT,
+            version: VERSION,
+            sha256,
+            model: self,
+        };
+        let s = serde_json::to_string(&f).map_err(|e| err(e.to_string()))?;
+        std::fs::write(path, s).map_err(|e| err(e.to_string()))
+    }
+
+    /// Reads and checks a model file.
+    pub fn load(path: &Path) -> Result<Model, ModelError> {
+        let p = || path.to_path_buf();
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+            path: p(),
+            source,
+        })?;
+        Self::from_json(&text, path)
+    }
+
+    /// Parses a model file's text (`path` is only used in errors).
+    pub fn from_json(text: &str, path: &Path) -> Result<Model, ModelError> {
+        let p = || path.to_path_buf();
+        let mut v: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| ModelError::NotJson {
+                path: p(),
+                msg: e.to_string(),
+            })?;
+        let format = v.get("format").and_then(|f| f.as_str()).unwrap_or("");
+        if format != FORMAT {
+            return Err(ModelError::WrongFormat {
+                path: p(),
+                found: format.to_string(),
+            });
+        }
+        let version = v.get("version").and_then(|x| x.as_u64()).ok_or_else(|| {
+            ModelError::Corrupt {
+                path: p(),
+                msg: "missing or non-integer version".into(),
+            }
+        })?;
+        if version != VERSION as u64 {
+            return Err(ModelError::WrongVersion {
+                path: p(),
+                found: version,
+            });
+        }
+        let stored = v
+            .get("sha256")
+            .and_then(|x| x.as_str())
+            .ok_or_else(|| ModelError::Corrupt {
+                path: p(),
+                msg: "missing sha256".into(),
+            })?
+            .to_string();
+        let body = v
+            .get_mut("model")
+            .map(|m| m.take())
+            .ok_or_else(|| ModelError::Corrupt {
+                path: p(),
+                msg: "missing model".into(),
+            })?;
+        let model: Model = serde_json::from_value(body).map_err(|e| ModelError::Corrupt {
+            path: p(),
+            msg: e.to_string(),
+        })?;
+        let computed = body_hash(&model).map_err(|e| ModelError::Corrupt {
+            path: p(),
+            msg: e.to_string(),
+        })?;
+        if computed != stored {
+            return Err(ModelError::Checksum {
+                path: p(),
+                stored,
+                computed,
+            });
+        }
+        model.validate().map_err(|msg| ModelError::Corrupt { path: p(), msg })?;
+        Ok(model)
+    }
+}

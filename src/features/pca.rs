@@ -1,0 +1,144 @@
+//! Principal axes of a cloud: the frame every pose-invariant feature is computed in.
+//!
+//! The cloud is centred on its centroid and rotated so that axis 0 is the direction of largest
+//! variance ("the principal axis"), axis 1 the second and axis 2 the smallest. nalgebra's
+//! `SymmetricEigen` returns eigenvalues unsorted, so they are sorted here. Each axis's sign is
+//! fixed deterministically: axes 0 and 1 point towards the positive third moment (skew) of the
+//! points along them, and axis 2 completes a right-handed frame. The result is independent of
+//! the frame the cloud was recorded in (camera or robot), up to symmetric ties.
+
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+
+/// The principal frame of a cloud.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pca {
+    /// Mean of the points.
+    pub centroid: [f64; 3],
+    /// Unit axes (rows), sorted by decreasing variance, right-handed.
+    pub axes: [[f64; 3]; 3],
+    /// Variances along `axes` (decreasing).
+    pub eigenvalues: [f64; 3],
+}
+
+impl Pca {
+    /// The principal frame of `points`. An empty cloud gives the identity frame at the origin.
+    pub fn fit(points: &[[f32; 3]]) -> Pca {
+        let n = points.len();
+        if n == 0 {
+            return Pca {
+                centroid: [0.0; 3],
+                axes: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+                eigenvalues: [0.0; 3],
+            };
+        }
+        let mut c = [0.0f64; 3];
+        for p in points {
+            for k in 0..3 {
+                c[k] += p[k] as f64;
+            }
+        }
+        for v in &mut c {
+            *v /= n as f64;
+        }
+        let mut m = [0.0f64; 6]; // xx xy xz yy yz zz
+        for p in points {
+            let d = [
+                p[0] as f64 - c[0],
+                p[1] as f64 - c[1],
+                p[2] as f64 - c[2],
+            ];
+            m[0] += d[0] * d[0];
+            m[1] += d[0] * d[1];
+            m[2] += d[0] * d[2];
+            m[3] += d[1] * d[1];
+            m[4] += d[1] * d[2];
+            m[5] += d[2] * d[2];
+        }
+        for v in &mut m {
+            *v /= n as f64;
+        }
+        let cov = Matrix3::new(m[0], m[1], m[2], m[1], m[3], m[4], m[2], m[4], m[5]);
+        let eig = SymmetricEigen::new(cov);
+        let mut order = [0usize, 1, 2];
+        order.sort_by(|&a, &b| {
+            eig.eigenvalues[b]
+                .partial_cmp(&eig.eigenvalues[a])
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        let mut axes = [[0.0f64; 3]; 3];
+        let mut eigenvalues = [0.0f64; 3];
+        for (i, &o) in order.iter().enumerate() {
+            let v = eig.eigenvectors.column(o);
+            axes[i] = [v[0], v[1], v[2]];
+            eigenvalues[i] = eig.eigenvalues[o].max(0.0);
+        }
+        // Deterministic signs: positive skew along axes 0 and 1 (ties: largest component > 0).
+        for axis in axes.iter_mut().take(2) {
+            let mut s3 = 0.0f64;
+            for p in points {
+                let t = (p[0] as f64 - c[0]) * axis[0]
+                    + (p[1] as f64 - c[1]) * axis[1]
+                    + (p[2] as f64 - c[2]) * axis[2];
+                s3 += t * t * t;
+            }
+            let flip = if s3.abs() > 1e-15 {
+                s3 < 0.0
+            } else {
+                let big = (0..3)
+                    .max_by(|&a, &b| axis[a].abs().total_cmp(&axis[b].abs()))
+                    .unwrap();
+                axis[big] < 0.0
+            };
+            if flip {
+                for v in axis.iter_mut() {
+                    *v = -*v;
+                }
+            }
+        }
+        let a0 = Vector3::from(axes[0]);
+        let a1 = Vector3::from(axes[1]);
+        let a2 = a0.cross(&a1);
+        axes[2] = [a2[0], a2[1], a2[2]];
+        Pca {
+            centroid: c,
+            axes,
+            eigenvalues,
+        }
+    }
+
+    /// `p` in the principal frame (centred, rotated).
+    #[inline]
+    pub fn to_local(&self, p: &[f32; 3]) -> [f32; 3] {
+        let d = [
+            p[0] as f64 - self.centroid[0],
+            p[1] as f64 - self.centroid[1],
+            p[2] as f64 - self.centroid[2],
+        ];
+        let mut out = [0.0f32; 3];
+        for (o, a) in out.iter_mut().zip(&self.axes) {
+            *o = (d[0] * a[0] + d[1] * a[1] + d[2] * a[2]) as f32;
+        }
+        out
+    }
+
+    /// All points in the principal frame.
+    pub fn transform(&self, points: &[[f32; 3]]) -> Vec<[f32; 3]> {
+        points.iter().map(|p| self.to_local(p)).collect()
+    }
+}
+
+/// Per-axis minimum and maximum of local points (zeros when empty).
+pub fn bounds(local: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
+    if local.is_empty() {
+        return ([0.0; 3], [0.0; 3]);
+    }
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in local {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
+}

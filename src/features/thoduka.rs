@@ -1,0 +1,192 @@
+//! The feature vector of Thoduka et al. with feature-family selection.
+//!
+//! Order (the paper's 34 = 3 + 2 + 1 + 28): A = length, width, height; B = median, mean packed
+//! colour; C = point count; D = centre-of-mass offset, then (radius, radial density, error ratio)
+//! of the whole cloud and of 8 slices along the principal axis. This project adds E (7
+//! session-robust colour values) and F (15 shape values). Families always appear in the order
+//! A, B, C, D, E, F whatever order they were asked in.
+
+use super::{bbox, circle, colour, com, count, shape, FeatureError, Prepared};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// A feature family.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum Family {
+    /// Oriented bounding box: 3.
+    A,
+    /// Paper colour (median, mean packed rgb): 2.
+    B,
+    /// Number of points: 1.
+    C,
+    /// Centre-of-mass offset + circle fits on the whole cloud and 8 slices: 28.
+    D,
+    /// Session-robust colour: per-channel medians, saturation, value, hue vector: 7.
+    E,
+    /// Extra shape: PCA spreads and ratios, centroid-distance statistics and histogram: 15.
+    F,
+}
+
+impl Family {
+    pub const ALL: [Family; 6] = [
+        Family::A,
+        Family::B,
+        Family::C,
+        Family::D,
+        Family::E,
+        Family::F,
+    ];
+
+    /// Number of values the family contributes.
+    pub fn len(self) -> usize {
+        match self {
+            Family::A => 3,
+            Family::B => 2,
+            Family::C => 1,
+            Family::D => 1 + 3 * (circle::SLICES + 1),
+            Family::E => colour::EXTRA_LEN,
+            Family::F => shape::LEN,
+        }
+    }
+
+    /// Names of the family's values.
+    pub fn names(self) -> Vec<String> {
+        let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        match self {
+            Family::A => s(&["length", "width", "height"]),
+            Family::B => s(&["median_packed_rgb", "mean_packed_rgb"]),
+            Family::C => s(&["n_points"]),
+            Family::D => {
+                let mut v = s(&["com_offset"]);
+                for k in 0..=circle::SLICES {
+                    let p = if k == 0 {
+                        "circle".to_string()
+                    } else {
+                        format!("slice{}", k - 1)
+                    };
+                    v.push(format!("{p}_radius"));
+                    v.push(format!("{p}_radial_density"));
+                    v.push(format!("{p}_error_ratio"));
+                }
+                v
+            }
+            Family::E => s(&[
+                "median_r",
+                "median_g",
+                "median_b",
+                "mean_saturation",
+                "mean_value",
+                "hue_cos_sat",
+                "hue_sin_sat",
+            ]),
+            Family::F => {
+                let mut v = s(&[
+                    "sigma0",
+                    "sigma1",
+                    "sigma2",
+                    "sigma1_over_sigma0",
+                    "sigma2_over_sigma0",
+                    "mean_centroid_dist",
+                    "std_centroid_dist",
+                ]);
+                for k in 0..shape::HIST_BINS {
+                    v.push(format!("dist_hist{k}"));
+                }
+                v
+            }
+        }
+    }
+}
+
+/// A sorted, duplicate-free set of families.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct FeatureSet(Vec<Family>);
+
+impl FeatureSet {
+    /// Builds a set (sorted, deduplicated); empty is an error.
+    pub fn new(mut f: Vec<Family>) -> Result<FeatureSet, FeatureError> {
+        f.sort();
+        f.dedup();
+        if f.is_empty() {
+            return Err(FeatureError::Empty);
+        }
+        Ok(FeatureSet(f))
+    }
+    /// The paper's set A,B,C,D (34 values).
+    pub fn paper_full() -> FeatureSet {
+        FeatureSet(vec![Family::A, Family::B, Family::C, Family::D])
+    }
+    /// Parses "A,B,C" (case-insensitive; commas, '+' or nothing between letters).
+    pub fn parse(s: &str) -> Result<FeatureSet, FeatureError> {
+        let mut f = Vec::new();
+        for tok in s.split([',', '+', ' ']).filter(|t| !t.is_empty()) {
+            for ch in tok.chars() {
+                f.push(match ch.to_ascii_uppercase() {
+                    'A' => Family::A,
+                    'B' => Family::B,
+                    'C' => Family::C,
+                    'D' => Family::D,
+                    'E' => Family::E,
+                    'F' => Family::F,
+                    _ => return Err(FeatureError::UnknownFamily(tok.to_string())),
+                });
+            }
+        }
+        FeatureSet::new(f)
+    }
+    pub fn families(&self) -> &[Family] {
+        &self.0
+    }
+    pub fn contains(&self, f: Family) -> bool {
+        self.0.contains(&f)
+    }
+    /// Total number of values.
+    pub fn len(&self) -> usize {
+        self.0.iter().map(|f| f.len()).sum()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+    /// Names of all values, in vector order.
+    pub fn names(&self) -> Vec<String> {
+        self.0.iter().flat_map(|f| f.names()).collect()
+    }
+
+    /// The feature vector of a cloud.
+    pub fn compute(&self, points: &[[f32; 3]], colors: &[[u8; 3]]) -> Vec<f32> {
+        let p = Prepared::new(points, colors);
+        self.compute_prepared(&p)
+    }
+
+    /// The feature vector of an already prepared cloud.
+    pub fn compute_prepared(&self, p: &Prepared) -> Vec<f32> {
+        let mut out = Vec::with_capacity(self.len());
+        for f in &self.0 {
+            match f {
+                Family::A => bbox::push(p, &mut out),
+                Family::B => colour::push_paper(p, &mut out),
+                Family::C => count::push(p, &mut out),
+                Family::D => {
+                    com::push(p, &mut out);
+                    circle::push(p, &mut out);
+                }
+                Family::E => colour::push_extra(p, &mut out),
+                Family::F => shape::push(p, &mut out),
+            }
+        }
+        debug_assert_eq!(out.len(), self.len());
+        out
+    }
+}
+
+impl fmt::Display for FeatureSet {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let s: Vec<String> = self.0.iter().map(|x| format!("{x:?}")).collect();
+        write!(f, "{}", s.join(","))
+    }
+}
+
+/// The paper's 34 features (A, B, C, D) of a cloud.
+pub fn features34(points: &[[f32; 3]], colors: &[[u8; 3]]) -> Vec<f32> {
+    FeatureSet::paper_full().compute(points, colors)
+}
