@@ -89,7 +89,11 @@ fn cylinder_radius_density_and_error_ratio() {
     let p = Prepared::new(&moved, &c);
     let fits = circle::fits(&p);
     // Whole cloud: the full ring, radius exactly r, every angular bin equally filled.
-    assert!((fits[0].radius - r).abs() < 1e-4, "radius {}", fits[0].radius);
+    assert!(
+        (fits[0].radius - r).abs() < 1e-4,
+        "radius {}",
+        fits[0].radius
+    );
     assert!((fits[0].radial_density - 1.0).abs() < 1e-3);
     // Every slice is the same ring.
     for s in &fits[1..] {
@@ -106,7 +110,11 @@ fn cylinder_radius_density_and_error_ratio() {
     let d = 0.002f32;
     let eps = (r * r + d * d).sqrt() - r;
     let want = (d - eps) / (d + eps);
-    assert!((f.error_ratio - want).abs() < 2e-3, "ratio {} want {want}", f.error_ratio);
+    assert!(
+        (f.error_ratio - want).abs() < 2e-3,
+        "ratio {} want {want}",
+        f.error_ratio
+    );
 }
 
 #[test]
@@ -121,7 +129,11 @@ fn half_ring_has_half_radial_density() {
     }
     let f = circle::fit(v.iter().map(|p| [p[1], p[2]]));
     // Centre = mean is off the true centre, so the density is not exactly 0.5, but near it.
-    assert!(f.radial_density > 0.3 && f.radial_density < 0.7, "{}", f.radial_density);
+    assert!(
+        f.radial_density > 0.3 && f.radial_density < 0.7,
+        "{}",
+        f.radial_density
+    );
 }
 
 #[test]
@@ -180,13 +192,21 @@ fn paper_colour_is_packed_median_and_mean() {
 fn robust_colour_hue_separates_red_and_blue() {
     let pts = grid_box([0.01, 0.01, 0.01], [4, 1, 1]);
     let e = FeatureSet::parse("E").unwrap();
-    let red = e.compute(&pts, &vec![[200, 20, 20]; 4]);
-    let dark_red = e.compute(&pts, &vec![[120, 10, 10]; 4]);
-    let blue = e.compute(&pts, &vec![[20, 40, 200]; 4]);
+    let red = e.compute(&pts, &[[200, 20, 20]; 4]);
+    let dark_red = e.compute(&pts, &[[120, 10, 10]; 4]);
+    let blue = e.compute(&pts, &[[20, 40, 200]; 4]);
     // [med r, med g, med b, mean s, mean v, hue cos·s, hue sin·s]
     assert!((red[0] - 200.0 / 255.0).abs() < 1e-6);
-    assert!(red[5] > 0.8 && red[6].abs() < 1e-3, "red hue vector {:?}", &red[5..]);
-    assert!(blue[5] < -0.3 && blue[6] < -0.5, "blue hue vector {:?}", &blue[5..]);
+    assert!(
+        red[5] > 0.8 && red[6].abs() < 1e-3,
+        "red hue vector {:?}",
+        &red[5..]
+    );
+    assert!(
+        blue[5] < -0.3 && blue[6] < -0.5,
+        "blue hue vector {:?}",
+        &blue[5..]
+    );
     // A darker red keeps its hue direction.
     assert!(dark_red[5] > 0.8 && dark_red[6].abs() < 1e-3);
     assert!(dark_red[4] < red[4]);
@@ -247,5 +267,10 @@ fn degenerate_clouds_give_finite_values() {
     }
     assert!(FeatureSet::parse("A,X").is_err());
     assert!(FeatureSet::parse("").is_err());
-    assert!(CphParams { slices: 0, bins: 72 }.validate().is_err());
+    assert!(CphParams {
+        slices: 0,
+        bins: 72
+    }
+    .validate()
+    .is_err());
 }

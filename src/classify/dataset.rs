@@ -148,43 +148,10 @@ impl Dataset {
 }
 
 fn read_cloud(bytes: &[u8], path: &Path) -> Result<crate::pointcloud::PointCloud, DatasetError> {
-    // TEMPORARY minimal ASCII reader until crate::pcd lands on main.
-    let bad = |msg: &str| DatasetError::Pcd {
-        path: path.to_path_buf(),
-        msg: msg.to_string(),
-    };
-    let text = std::str::from_utf8(bytes).map_err(|_| bad("not ASCII"))?;
-    let mut fields: Vec<String> = Vec::new();
-    let mut lines = text.lines();
-    for l in lines.by_ref() {
-        let mut it = l.split_whitespace();
-        match it.next() {
-            Some("FIELDS") => fields = it.map(|s| s.to_string()).collect(),
-            Some("DATA") => break,
-            _ => {}
-        }
-    }
-    let ix = |n: &str| fields.iter().position(|f| f == n);
-    let (x, y, z) = (ix("x").ok_or_else(|| bad("no x"))?, ix("y").ok_or_else(|| bad("no y"))?, ix("z").ok_or_else(|| bad("no z"))?);
-    let rgb = ix("rgb");
-    let mut c = crate::pointcloud::PointCloud::default();
-    for l in lines {
-        let v: Vec<&str> = l.split_whitespace().collect();
-        if v.len() < fields.len() {
-            continue;
-        }
-        let f = |i: usize| v[i].parse::<f32>().map_err(|_| bad("bad number"));
-        c.points.push([f(x)?, f(y)?, f(z)?]);
-        let col = match rgb {
-            Some(i) => {
-                let b = f(i)?.to_bits();
-                [(b >> 16) as u8, (b >> 8) as u8, b as u8]
-            }
-            None => [0, 0, 0],
-        };
-        c.colors.push(col);
-    }
-    c.width = c.points.len() as u32;
-    c.height = 1;
-    Ok(c)
+    crate::pcd::parse_named(bytes, &path.display().to_string())
+        .map(|f| f.cloud)
+        .map_err(|e| DatasetError::Pcd {
+            path: path.to_path_buf(),
+            msg: e.to_string(),
+        })
 }

@@ -59,7 +59,7 @@ impl KnnModel {
             m.views.extend_from_slice(d);
             m.view_class.push(l as u32);
             m.view_angle.push(0.0);
-            if cph_params.bins % 2 == 0 {
+            if cph_params.bins.is_multiple_of(2) {
                 m.views
                     .extend_from_slice(&cph::rotated_half_turn(d, cph_params));
                 m.view_class.push(l as u32);

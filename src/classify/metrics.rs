@@ -128,11 +128,7 @@ impl Metrics {
             s,
             "\nConfusion matrix (rows: true class, columns: predicted; '-' = unclassified):"
         );
-        let short: Vec<String> = classes
-            .iter()
-            .map(|c| c.chars().filter(|ch| ch.is_ascii_uppercase()).collect::<String>())
-            .map(|c| if c.is_empty() { "?".into() } else { c })
-            .collect();
+        let short: Vec<String> = (0..classes.len()).map(|i| i.to_string()).collect();
         let _ = write!(s, "  {:<22}", "");
         for sh in &short {
             let _ = write!(s, " {:>4}", sh);
@@ -142,7 +138,8 @@ impl Metrics {
             let Some(row) = self.confusion.get(name) else {
                 continue;
             };
-            let _ = write!(s, "  {:<22}", name);
+            let idx = classes.iter().position(|c| c == name).unwrap_or(0);
+            let _ = write!(s, "  {:<22}", format!("{idx:>2} {name}"));
             for col in classes {
                 let v = row.get(col).copied().unwrap_or(0);
                 let _ = write!(s, " {:>4}", if v == 0 { ".".into() } else { v.to_string() });

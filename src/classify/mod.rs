@@ -76,7 +76,12 @@ impl Classifier {
     /// point; missing colours count as black), `up` the support-plane normal in the cloud's
     /// frame when known (CPH models need a vertical axis; without one they use
     /// [`cph::fallback_up`]). An empty cluster gives uniform probabilities.
-    pub fn predict(&self, points: &[[f32; 3]], colors: &[[u8; 3]], up: Option<[f32; 3]>) -> Prediction {
+    pub fn predict(
+        &self,
+        points: &[[f32; 3]],
+        colors: &[[u8; 3]],
+        up: Option<[f32; 3]>,
+    ) -> Prediction {
         let n = self.model.classes.len();
         let pts: Vec<[f32; 3]>;
         let cols: Vec<[u8; 3]>;

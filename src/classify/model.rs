@@ -31,7 +31,9 @@ pub enum ModelError {
     },
     #[error("model file {path} is not valid JSON (corrupt or truncated?): {msg}")]
     NotJson { path: PathBuf, msg: String },
-    #[error("{path} is not an xtiond classifier model (format field {found:?}, expected {FORMAT:?})")]
+    #[error(
+        "{path} is not an xtiond classifier model (format field {found:?}, expected {FORMAT:?})"
+    )]
     WrongFormat { path: PathBuf, found: String },
     #[error("model file {path} has version {found}, this xtiond reads version {VERSION}")]
     WrongVersion { path: PathBuf, found: u64 },
@@ -114,7 +116,7 @@ impl Model {
                         s.features
                     ));
                 }
-                if s.standardiser.std.iter().any(|v| !(*v > 0.0)) {
+                if s.standardiser.std.iter().any(|v| v.is_nan() || *v <= 0.0) {
                     return Err("non-positive standard deviation".into());
                 }
             }
@@ -154,10 +156,8 @@ impl Model {
     /// Reads and checks a model file.
     pub fn load(path: &Path) -> Result<Model, ModelError> {
         let p = || path.to_path_buf();
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
-            path: p(),
-            source,
-        })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ModelError::Io { path: p(), source })?;
         Self::from_json(&text, path)
     }
 
@@ -176,12 +176,13 @@ impl Model {
                 found: format.to_string(),
             });
         }
-        let version = v.get("version").and_then(|x| x.as_u64()).ok_or_else(|| {
-            ModelError::Corrupt {
-                path: p(),
-                msg: "missing or non-integer version".into(),
-            }
-        })?;
+        let version =
+            v.get("version")
+                .and_then(|x| x.as_u64())
+                .ok_or_else(|| ModelError::Corrupt {
+                    path: p(),
+                    msg: "missing or non-integer version".into(),
+                })?;
         if version != VERSION as u64 {
             return Err(ModelError::WrongVersion {
                 path: p(),
@@ -218,7 +219,9 @@ impl Model {
                 computed,
             });
         }
-        model.validate().map_err(|msg| ModelError::Corrupt { path: p(), msg })?;
+        model
+            .validate()
+            .map_err(|msg| ModelError::Corrupt { path: p(), msg })?;
         Ok(model)
     }
 }

@@ -60,7 +60,7 @@ impl Standardiser {
         }
         for s in &mut std {
             *s = (*s / n).sqrt();
-            if !(*s > 1e-12) {
+            if s.is_nan() || *s <= 1e-12 {
                 *s = 1.0;
             }
         }
@@ -108,10 +108,8 @@ impl SvmModel {
         n_classes: usize,
         params: SvmParams,
     ) -> Result<SvmModel, SvmTrainError> {
-        if !(params.c > 0.0 && params.c.is_finite())
-            || !(params.eps > 0.0 && params.eps.is_finite())
-            || !(params.power > 0.0 && params.power.is_finite())
-        {
+        let ok = |v: f64| v > 0.0 && v.is_finite();
+        if !(ok(params.c) && ok(params.eps) && ok(params.power)) {
             return Err(SvmTrainError::BadParams(format!("{params:?}")));
         }
         if n_classes < 2 {
@@ -167,12 +165,9 @@ impl SvmModel {
 
 /// p_i^power / Σ p_j^power (uniform when all are zero).
 pub fn normalise(p: &[f32], power: f64) -> Vec<f32> {
-    let q: Vec<f64> = p
-        .iter()
-        .map(|&v| (v.max(0.0) as f64).powf(power))
-        .collect();
+    let q: Vec<f64> = p.iter().map(|&v| (v.max(0.0) as f64).powf(power)).collect();
     let s: f64 = q.iter().sum();
-    if !(s > 0.0) || !s.is_finite() {
+    if s.is_nan() || s <= 0.0 || !s.is_finite() {
         return vec![1.0 / p.len().max(1) as f32; p.len()];
     }
     q.iter().map(|v| (v / s) as f32).collect()

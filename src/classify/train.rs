@@ -98,14 +98,12 @@ pub struct CvResult {
 pub fn folds(labels: &[usize], n_classes: usize, k: usize, seed: u64) -> Vec<usize> {
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut f = vec![0usize; labels.len()];
-    let mut offset = 0;
-    for c in 0..n_classes {
+    for (offset, c) in (0..n_classes).enumerate() {
         let mut idx: Vec<usize> = (0..labels.len()).filter(|&i| labels[i] == c).collect();
         idx.shuffle(&mut rng);
         for (r, i) in idx.into_iter().enumerate() {
             f[i] = (r + offset) % k;
         }
-        offset += 1;
     }
     f
 }
@@ -275,8 +273,11 @@ pub fn cross_validate(
             let total = cfg.k_grid.len();
             for (i, &k) in cfg.k_grid.iter().enumerate() {
                 let probs = cv_knn(cfg.cph, k, &dsc, &y, nc, &fold, cfg.folds);
-                let res: Vec<(usize, Prediction)> =
-                    probs.into_iter().zip(&y).map(|(p, &t)| (t, pred(p))).collect();
+                let res: Vec<(usize, Prediction)> = probs
+                    .into_iter()
+                    .zip(&y)
+                    .map(|(p, &t)| (t, pred(p)))
+                    .collect();
                 let metrics = Metrics::compute(&ds.classes, &res, cfg.threshold);
                 let mut params = BTreeMap::new();
                 params.insert("k".into(), k as f64);
@@ -317,7 +318,10 @@ pub fn train(
     let nc = ds.classes.len();
     let y: Vec<usize> = ds.samples.iter().map(|s| s.label).collect();
     let mut config = BTreeMap::new();
-    config.insert("classifier".into(), format!("{:?}", cfg.kind).to_lowercase());
+    config.insert(
+        "classifier".into(),
+        format!("{:?}", cfg.kind).to_lowercase(),
+    );
     config.insert("folds".into(), cfg.folds.to_string());
     config.insert("seed".into(), cfg.seed.to_string());
     config.insert("selection".into(), format!("{:?}", cfg.selection));
@@ -343,10 +347,7 @@ pub fn train(
             ModelKind::Svm(SvmModel::train(cfg.features.clone(), &x, &y, nc, params)?)
         }
         Kind::Cph => {
-            config.insert(
-                "cph".into(),
-                format!("{}x{}", cfg.cph.slices, cfg.cph.bins),
-            );
+            config.insert("cph".into(), format!("{}x{}", cfg.cph.slices, cfg.cph.bins));
             let d = cph_descriptors(ds, cfg.cph);
             ModelKind::Cph(KnnModel::train(
                 cfg.cph,
@@ -361,7 +362,10 @@ pub fn train(
     cv.insert("tpr".into(), chosen.metrics.tpr);
     cv.insert("fpr".into(), chosen.metrics.fpr);
     cv.insert("unclassified".into(), chosen.metrics.unclassified);
-    cv.insert("accuracy_no_reject".into(), chosen.metrics.accuracy_no_reject);
+    cv.insert(
+        "accuracy_no_reject".into(),
+        chosen.metrics.accuracy_no_reject,
+    );
     cv.insert("min_class_tpr".into(), chosen.metrics.min_class_tpr());
     let per_class = ds
         .classes

@@ -42,11 +42,7 @@ impl Pca {
         }
         let mut m = [0.0f64; 6]; // xx xy xz yy yz zz
         for p in points {
-            let d = [
-                p[0] as f64 - c[0],
-                p[1] as f64 - c[1],
-                p[2] as f64 - c[2],
-            ];
+            let d = [p[0] as f64 - c[0], p[1] as f64 - c[1], p[2] as f64 - c[2]];
             m[0] += d[0] * d[0];
             m[1] += d[0] * d[1];
             m[2] += d[0] * d[2];

@@ -38,6 +38,7 @@ impl Family {
     ];
 
     /// Number of values the family contributes.
+    #[allow(clippy::len_without_is_empty)]
     pub fn len(self) -> usize {
         match self {
             Family::A => 3,

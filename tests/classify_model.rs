@@ -1,0 +1,277 @@
+//! Model files: round trip, corruption, wrong version; training on small hand-made datasets.
+
+use std::path::PathBuf;
+use xtiond::classify::dataset::{Dataset, Sample};
+use xtiond::classify::train::{self, Kind, Selection, TrainConfig};
+use xtiond::classify::{decide, Classifier, Model, ModelError};
+use xtiond::features::FeatureSet;
+
+/// Tiny deterministic generator (no dependency on rand's stream stability).
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f32 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((self.0 >> 40) as f32) / (1u64 << 24) as f32
+    }
+}
+
+/// Class 0: cylinders (r 1.5 cm, 8 cm); 1: flat boxes 6 x 4 x 1 cm; 2: red cubes 3 cm.
+fn object(class: usize, rng: &mut Lcg) -> (Vec<[f32; 3]>, Vec<[u8; 3]>) {
+    let s = 1.0 + 0.05 * (rng.next() - 0.5);
+    let mut p = Vec::new();
+    match class {
+        0 => {
+            for i in 0..20 {
+                for j in 0..24 {
+                    let a = std::f32::consts::TAU * j as f32 / 24.0;
+                    p.push([
+                        0.004 * i as f32 * s,
+                        0.015 * s * a.cos(),
+                        0.015 * s * a.sin(),
+                    ]);
+                }
+            }
+        }
+        1 => {
+            for i in 0..24 {
+                for j in 0..16 {
+                    p.push([0.0025 * i as f32 * s, 0.0025 * j as f32 * s, 0.0]);
+                    if j % 4 == 0 {
+                        p.push([0.0025 * i as f32 * s, 0.0025 * j as f32 * s, 0.01 * s]);
+                    }
+                }
+            }
+        }
+        _ => {
+            for i in 0..12 {
+                for j in 0..12 {
+                    for k in [0, 11] {
+                        p.push([
+                            0.0025 * i as f32 * s,
+                            0.0025 * j as f32 * s,
+                            0.0025 * k as f32 * s,
+                        ]);
+                    }
+                }
+            }
+        }
+    }
+    // Jitter and a random yaw; placed on a table in a robot frame.
+    let yaw = rng.next() * std::f32::consts::TAU;
+    let (sy, cy) = yaw.sin_cos();
+    let pts = p
+        .into_iter()
+        .map(|q| {
+            let q = [q[0] + 0.0005 * rng.next(), q[1] + 0.0005 * rng.next(), q[2]];
+            [
+                0.7 + cy * q[0] - sy * q[1],
+                0.1 + sy * q[0] + cy * q[1],
+                0.06 + q[2],
+            ]
+        })
+        .collect::<Vec<_>>();
+    let col = match class {
+        0 => [150, 150, 150],
+        1 => [40, 40, 40],
+        _ => [200, 20, 20],
+    };
+    let n = pts.len();
+    (pts, vec![col; n])
+}
+
+fn synthetic(per_class: usize, seed: u64) -> Dataset {
+    let mut rng = Lcg(seed);
+    let mut samples = Vec::new();
+    for c in 0..3 {
+        for i in 0..per_class {
+            let (points, colors) = object(c, &mut rng);
+            samples.push(Sample {
+                label: c,
+                path: PathBuf::from(format!("{c}/{i}.pcd")),
+                points,
+                colors,
+                up: [0.0, 0.0, 1.0],
+            });
+        }
+    }
+    Dataset {
+        root: PathBuf::from("synthetic"),
+        classes: vec!["Cylinder".into(), "Plate".into(), "RedCube".into()],
+        samples,
+        hash: format!("synthetic-{seed}"),
+    }
+}
+
+fn small_cfg(kind: Kind) -> TrainConfig {
+    let mut c = TrainConfig::paper(FeatureSet::parse("A,C,D,E").unwrap());
+    c.kind = kind;
+    c.folds = 3;
+    c.c_grid = vec![1.0, 10.0];
+    c.eps_grid = vec![1.0];
+    c.power_grid = vec![1.0, 2.0];
+    c.k_grid = vec![1, 3];
+    c.selection = Selection::Decision;
+    c
+}
+
+fn tmp(name: &str) -> (tempfile::TempDir, PathBuf) {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join(name);
+    (d, p)
+}
+
+#[test]
+fn svm_trains_separates_and_round_trips() {
+    let ds = synthetic(8, 7);
+    let (model, cv) = train::train(&ds, &small_cfg(Kind::Svm), &mut |_, _| {}).unwrap();
+    assert_eq!(cv.len(), 4, "2 C × 1 width × 2 powers");
+    let (_d, path) = tmp("svm.model.json");
+    model.save(&path).unwrap();
+    let loaded = Classifier::load(&path).unwrap();
+    assert_eq!(loaded.model(), &model);
+    assert_eq!(loaded.classes(), &ds.classes[..]);
+    let direct = Classifier::from_model(model).unwrap();
+    let test = synthetic(4, 99);
+    let mut right = 0;
+    for s in &test.samples {
+        let a = direct.predict(&s.points, &s.colors, Some(s.up));
+        let b = loaded.predict(&s.points, &s.colors, Some(s.up));
+        assert_eq!(a, b, "saved and loaded models must predict identically");
+        let sum: f32 = a.probabilities.iter().sum();
+        assert!((sum - 1.0).abs() < 1e-4);
+        if decide(&a, 0.5) == Some(s.label) {
+            right += 1;
+        }
+    }
+    assert!(right >= 11, "only {right}/12 synthetic objects classified");
+    // Provenance is recorded.
+    let m = loaded.model();
+    assert_eq!(m.training.data_hash, "synthetic-7");
+    assert_eq!(m.training.n_samples, 24);
+    assert!(m.training.config.contains_key("selected"));
+}
+
+#[test]
+fn cph_knn_round_trips_and_gives_yaw() {
+    let ds = synthetic(6, 3);
+    let (model, _) = train::train(&ds, &small_cfg(Kind::Cph), &mut |_, _| {}).unwrap();
+    let (_d, path) = tmp("cph.model.json");
+    model.save(&path).unwrap();
+    let loaded = Classifier::load(&path).unwrap();
+    let direct = Classifier::from_model(model).unwrap();
+    let test = synthetic(3, 1234);
+    let mut right = 0;
+    for s in &test.samples {
+        let a = direct.predict(&s.points, &s.colors, Some(s.up));
+        let b = loaded.predict(&s.points, &s.colors, Some(s.up));
+        assert_eq!(a, b);
+        assert!(a
+            .yaw
+            .is_some_and(|y| y.is_finite() && y.abs() <= std::f32::consts::PI + 1e-4));
+        if a.best == s.label {
+            right += 1;
+        }
+    }
+    assert!(right >= 8, "only {right}/9 right");
+}
+
+fn saved_model() -> (tempfile::TempDir, PathBuf, String) {
+    let ds = synthetic(4, 5);
+    let mut cfg = small_cfg(Kind::Svm);
+    cfg.folds = 2;
+    cfg.c_grid = vec![10.0];
+    cfg.power_grid = vec![1.0];
+    let (model, _) = train::train(&ds, &cfg, &mut |_, _| {}).unwrap();
+    let (d, path) = tmp("m.model.json");
+    model.save(&path).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    (d, path, text)
+}
+
+#[test]
+fn corrupt_files_are_clear_errors() {
+    let (_d, path, text) = saved_model();
+    // Truncated.
+    std::fs::write(&path, &text[..text.len() / 2]).unwrap();
+    let e = Classifier::load(&path).unwrap_err();
+    assert!(matches!(e, ModelError::NotJson { .. }), "{e}");
+    assert!(e.to_string().contains("not valid JSON"));
+    // A changed number that still parses: the checksum catches it.
+    let i = text.find("\"rho\":").expect("rho in the model") + 6;
+    let mut edited = text.clone();
+    let digit = edited[i..].find(|c: char| c.is_ascii_digit()).unwrap() + i;
+    let old = edited.as_bytes()[digit];
+    let new = if old == b'9' { '1' } else { (old + 1) as char };
+    edited.replace_range(digit..digit + 1, &new.to_string());
+    std::fs::write(&path, &edited).unwrap();
+    let e = Classifier::load(&path).unwrap_err();
+    assert!(matches!(e, ModelError::Checksum { .. }), "{e}");
+    // Missing file.
+    let e = Classifier::load(&path.with_extension("nope")).unwrap_err();
+    assert!(matches!(e, ModelError::Io { .. }), "{e}");
+    // Not a model at all.
+    std::fs::write(&path, "{\"hello\": 1}").unwrap();
+    assert!(matches!(
+        Classifier::load(&path).unwrap_err(),
+        ModelError::WrongFormat { .. }
+    ));
+    // Structurally wrong body.
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let mut v2 = v.clone();
+    v2["model"]["classes"] = serde_json::json!(5);
+    std::fs::write(&path, v2.to_string()).unwrap();
+    assert!(matches!(
+        Classifier::load(&path).unwrap_err(),
+        ModelError::Corrupt { .. }
+    ));
+}
+
+#[test]
+fn wrong_version_is_reported_as_such() {
+    let (_d, path, text) = saved_model();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["version"] = serde_json::json!(99);
+    std::fs::write(&path, v.to_string()).unwrap();
+    let e = Classifier::load(&path).unwrap_err();
+    assert!(
+        matches!(e, ModelError::WrongVersion { found: 99, .. }),
+        "{e}"
+    );
+    assert!(e.to_string().contains("version 99"));
+    // And the untouched text loads.
+    std::fs::write(&path, &text).unwrap();
+    assert!(Model::load(&path).is_ok());
+}
+
+#[test]
+fn empty_and_nan_clusters_do_not_panic() {
+    let (_d, path, _) = saved_model();
+    let c = Classifier::load(&path).unwrap();
+    let p = c.predict(&[], &[], None);
+    assert_eq!(p.probabilities.len(), 3);
+    assert_eq!(decide(&p, 0.5), None, "uniform over 3 classes is below 0.5");
+    let pts = vec![[f32::NAN, 0.0, 0.0], [0.7, 0.1, 0.06], [0.71, 0.1, 0.06]];
+    let p = c.predict(&pts, &[[1, 2, 3]], Some([0.0, 0.0, 1.0]));
+    assert!(p.probabilities.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn training_rejects_bad_configurations() {
+    let ds = synthetic(2, 1);
+    let mut cfg = small_cfg(Kind::Svm);
+    assert!(matches!(
+        train::train(&ds, &cfg, &mut |_, _| {}),
+        Err(train::TrainError::TooFewSamples { .. })
+    ));
+    cfg.folds = 2;
+    cfg.c_grid = vec![];
+    assert!(matches!(
+        train::train(&ds, &cfg, &mut |_, _| {}),
+        Err(train::TrainError::Config(_))
+    ));
+    cfg.c_grid = vec![-1.0];
+    assert!(train::train(&ds, &cfg, &mut |_, _| {}).is_err());
+}
