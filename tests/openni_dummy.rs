@@ -307,3 +307,69 @@ fn probe_binary_prints_the_expected_json() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("Couldn't open device 'bogus-device'"), "{err}");
 }
+
+/// Where the Dummy driver's ball is, in frame `k` (its frame index), in depth and in colour:
+/// depth starts at (0, 0) moving (+1, +1), colour at (160, 120) moving (-3, +1) per frame.
+fn ball_centroid(pixels: impl Iterator<Item = (usize, bool)>, width: usize) -> Option<(f64, f64)> {
+    let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
+    for (i, on) in pixels {
+        if on {
+            sx += (i % width) as f64;
+            sy += (i / width) as f64;
+            n += 1.0;
+        }
+    }
+    (n > 0.0).then(|| (sx / n, sy / n))
+}
+
+#[test]
+fn pairs_are_the_same_device_frame_even_with_a_slow_consumer() {
+    let _g = lock();
+    let mut cam = OpenNiCamera::open("Dummy", &dummy_config()).unwrap();
+    let mut frame = RawFrame::boxed_zeroed();
+    let mut checked = 0;
+    loop {
+        cam.grab(&mut frame, TIMEOUT).expect("pairs keep coming");
+        let k = frame.header.index as f64;
+        if k > 50.0 {
+            break;
+        }
+        if k < 10.0 {
+            continue;
+        }
+        // Depth: the ball, excluding the driver's constant top row.
+        let (dx, dy) = ball_centroid(
+            frame
+                .depth()
+                .iter()
+                .enumerate()
+                .map(|(i, &d)| (i, i >= 320 && d != 0)),
+            320,
+        )
+        .expect("depth ball");
+        // Colour: the ball, excluding pixel 0 (always blue).
+        let (cx, cy) = ball_centroid(
+            frame
+                .color()
+                .chunks_exact(3)
+                .enumerate()
+                .map(|(i, p)| (i, i > 0 && p != [0, 0, 0])),
+            320,
+        )
+        .expect("colour ball");
+        assert!(
+            (dx - (k - 1.0)).abs() < 1.0 && (dy - (k - 1.0)).abs() < 1.0,
+            "depth ball of frame {k} at ({dx}, {dy})"
+        );
+        let ck = (160.0 - cx) / 3.0 + 1.0;
+        assert!(
+            (ck - k).abs() < 0.5 && (cy - (120.0 + k - 1.0)).abs() < 1.0,
+            "colour of frame {k} shows frame {ck} ({cx}, {cy})"
+        );
+        checked += 1;
+        // Consume slower than the device: frames are skipped, pairs must still match.
+        std::thread::sleep(Duration::from_millis(45));
+    }
+    assert!(checked >= 10, "{checked} pairs checked");
+    assert!(cam.skipped_frames() > 0);
+}

@@ -11,15 +11,21 @@ use super::openni::{self, Context, Device, DeviceEvent, DeviceWatch, Frame, Pixe
 use super::{Camera, CameraError, CameraInfo};
 use crate::config::CameraConfig;
 use crate::frame::{flags, Intrinsics, RawFrame, MAX_HEIGHT, MAX_PIXELS, MAX_WIDTH};
+use std::collections::VecDeque;
 use std::sync::Arc;
+
+/// Unpaired frames kept per stream while pairing (the streams of the `Dummy` driver run on
+/// independent threads and drift apart by a few frames).
+const QUEUE: usize = 8;
 use std::time::{Duration, Instant};
 
 /// An OpenNI2 device behind the [`Camera`] trait.
 pub struct OpenNiCamera {
     info: CameraInfo,
     // Field order is drop order: frames, then streams, then the device, then the watch.
-    pending_depth: Option<Frame>,
-    pending_color: Option<Frame>,
+    /// Recent unpaired frames per stream, oldest first (at most [`QUEUE`] each).
+    depth_queue: VecDeque<Frame>,
+    color_queue: VecDeque<Frame>,
     depth: Stream,
     color: Option<Stream>,
     device: Device,
@@ -171,8 +177,8 @@ impl OpenNiCamera {
             fx = intrinsics.fx, fy = intrinsics.fy, "camera open");
         Ok(OpenNiCamera {
             info,
-            pending_depth: None,
-            pending_color: None,
+            depth_queue: VecDeque::new(),
+            color_queue: VecDeque::new(),
             depth,
             color,
             device,
@@ -198,6 +204,22 @@ impl OpenNiCamera {
     /// The OpenNI2 device (properties, info).
     pub fn device(&self) -> &Device {
         &self.device
+    }
+
+    /// Start recording this camera's streams (as configured: modes, registration) to an
+    /// OpenNI2 `.oni` file. Every frame the driver delivers from now on is recorded, whether
+    /// or not it is grabbed; recording stops when the returned recorder is stopped or dropped.
+    pub fn start_recording(
+        &mut self,
+        path: &std::path::Path,
+    ) -> Result<openni::Recorder, CameraError> {
+        let mut rec = openni::Recorder::create(&self._ctx, path)?;
+        rec.attach(&self.depth, false)?;
+        if let Some(c) = &self.color {
+            rec.attach(c, false)?;
+        }
+        rec.start()?;
+        Ok(rec)
     }
 
     fn check_disconnect(&mut self) -> bool {
@@ -229,7 +251,7 @@ impl OpenNiCamera {
         CameraError::Disconnected(format!("device '{}' is gone", self.device.info().uri))
     }
 
-    /// Wait for the next frame of either stream and store it as pending.
+    /// Wait up to `remaining` for the next frame of either stream and queue it.
     fn pull(&mut self, remaining: Duration) -> Result<(), CameraError> {
         let which = {
             let streams: Vec<&Stream> = std::iter::once(&self.depth)
@@ -247,19 +269,61 @@ impl OpenNiCamera {
                 return Err(e.into());
             }
         };
-        if which == 0 {
-            let f = self.depth.read_ready_frame()?;
-            self.pending_depth = Some(f);
+        let (q, f) = if which == 0 {
+            (&mut self.depth_queue, self.depth.read_ready_frame()?)
         } else if let Some(c) = &mut self.color {
-            let f = c.read_ready_frame()?;
-            self.pending_color = Some(f);
+            (&mut self.color_queue, c.read_ready_frame()?)
+        } else {
+            return Ok(());
+        };
+        // A file that loops starts again at lower timestamps: what is queued is stale.
+        if q.back()
+            .is_some_and(|b| f.timestamp_us() < b.timestamp_us())
+        {
+            q.clear();
+        }
+        q.push_back(f);
+        while q.len() > QUEUE {
+            q.pop_front();
         }
         Ok(())
     }
 
-    fn copy_into(&mut self, dst: &mut RawFrame) -> Result<(), CameraError> {
-        let d = self.pending_depth.take().expect("depth frame pending");
-        let c = self.pending_color.take();
+    /// The newest depth/colour pair in the queues (indices into them), if any.
+    fn newest_pair(&self) -> Option<(usize, Option<usize>)> {
+        if self.color.is_none() {
+            return self.depth_queue.len().checked_sub(1).map(|i| (i, None));
+        }
+        for (di, d) in self.depth_queue.iter().enumerate().rev() {
+            let td = d.timestamp_us();
+            if let Some(ci) = self
+                .color_queue
+                .iter()
+                .rposition(|c| c.timestamp_us().abs_diff(td) <= self.tolerance_us)
+            {
+                return Some((di, Some(ci)));
+            }
+        }
+        None
+    }
+
+    /// Take the pair at (di, ci), dropping everything older in both queues.
+    fn take_pair(&mut self, di: usize, ci: Option<usize>) -> (Frame, Option<Frame>) {
+        self.depth_queue.drain(..di);
+        let d = self.depth_queue.pop_front().expect("queued depth frame");
+        let c = ci.map(|ci| {
+            self.color_queue.drain(..ci);
+            self.color_queue.pop_front().expect("queued colour frame")
+        });
+        (d, c)
+    }
+
+    fn copy_into(
+        &mut self,
+        d: Frame,
+        c: Option<Frame>,
+        dst: &mut RawFrame,
+    ) -> Result<(), CameraError> {
         let (dw, dh) = (d.width(), d.height());
         check_size(dw, dh)?;
         if d.pixel_format() != PixelFormat::Depth1Mm {
@@ -392,24 +456,17 @@ impl Camera for OpenNiCamera {
             return Err(self.disconnected_error());
         }
         loop {
-            // Pair what we have.
-            match (&self.pending_depth, &self.pending_color, &self.color) {
-                (Some(_), _, None) => return self.copy_into(dst),
-                (Some(d), Some(c), Some(_)) => {
-                    let (td, tc) = (d.timestamp_us(), c.timestamp_us());
-                    if td.abs_diff(tc) <= self.tolerance_us {
-                        return self.copy_into(dst);
-                    }
-                    // Drop the older one and wait for its stream's next frame.
-                    if td < tc {
-                        tracing::trace!(td, tc, "dropping unpaired depth frame");
-                        self.pending_depth = None;
-                    } else {
-                        tracing::trace!(td, tc, "dropping unpaired colour frame");
-                        self.pending_color = None;
-                    }
+            // Take everything that is already there, so the pair delivered is the newest.
+            loop {
+                match self.pull(Duration::ZERO) {
+                    Ok(()) => {}
+                    Err(CameraError::Timeout(_)) => break,
+                    Err(e) => return Err(e),
                 }
-                _ => {}
+            }
+            if let Some((di, ci)) = self.newest_pair() {
+                let (d, c) = self.take_pair(di, ci);
+                return self.copy_into(d, c, dst);
             }
             let now = Instant::now();
             if now >= deadline {
@@ -439,8 +496,8 @@ impl OpenNiCamera {
 impl Drop for OpenNiCamera {
     fn drop(&mut self) {
         // Stop both streams at once so their driver-thread grace periods overlap.
-        self.pending_depth = None;
-        self.pending_color = None;
+        self.depth_queue.clear();
+        self.color_queue.clear();
         self.depth.stop();
         if let Some(c) = &mut self.color {
             c.stop();

@@ -1,6 +1,140 @@
-#[derive(clap::Args)]
-pub struct Args {}
+//! `xtiond record`: record N frame pairs from a camera to an OpenNI2 `.oni` file (through
+//! OpenNI2's own recorder) or to this project's `.xrec` recording format.
+//!
+//! Note: OpenNI2 cannot play back `.oni` recordings of its `Dummy` test device (the recorder
+//! writes the cropping record only for streams that report cropping, and the file player drops
+//! every frame without it); see `docs/openni.md`. Record the Dummy device to `.xrec` instead.
+use anyhow::Context as _;
+use std::path::PathBuf;
+use std::time::Duration;
+use xtiond::camera::{self, device::OpenNiCamera, CameraError};
+use xtiond::config::CameraConfig;
+use xtiond::frame::RawFrame;
+use xtiond::recording::{CreationInfo, RecordingHeader, RecordingWriter};
 
-pub fn run(_a: Args) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+#[derive(clap::Args)]
+pub struct Args {
+    /// Device URI: "" = first device, `Dummy`, a USB URI, an `.oni` path (or, for `.xrec`
+    /// output, also an `.xrec` path).
+    #[arg(long, short = 'd', default_value = "")]
+    pub device: String,
+    /// Frame pairs to record.
+    #[arg(long, short = 'n', default_value_t = 30)]
+    pub frames: u64,
+    /// Output file: `*.oni` (OpenNI2 recorder) or `*.xrec` (xtiond recording).
+    #[arg(long, short = 'o')]
+    pub output: PathBuf,
+    /// Per-frame timeout, milliseconds.
+    #[arg(long, default_value_t = 2000)]
+    pub timeout_ms: u64,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(a.frames > 0, "--frames must be at least 1");
+    let ext = a
+        .output
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let cfg = CameraConfig {
+        uri: a.device.clone(),
+        realtime: true,
+        looping: false,
+        ..CameraConfig::default()
+    };
+    let timeout = Duration::from_millis(a.timeout_ms.max(1));
+    let n = match ext.as_str() {
+        "oni" => record_oni(&a, &cfg, timeout)?,
+        "xrec" => record_xrec(&a, &cfg, timeout)?,
+        _ => anyhow::bail!(
+            "output '{}': the file name must end in .oni or .xrec",
+            a.output.display()
+        ),
+    };
+    let size = std::fs::metadata(&a.output).map(|m| m.len()).unwrap_or(0);
+    eprintln!(
+        "recorded {n} frame pairs from '{}' to {} ({size} bytes)",
+        a.device,
+        a.output.display()
+    );
+    Ok(())
+}
+
+fn record_oni(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Result<u64> {
+    anyhow::ensure!(
+        !a.device.ends_with(".xrec"),
+        "an .xrec recording cannot be recorded to .oni (OpenNI2 records OpenNI2 devices only)"
+    );
+    let mut cam = OpenNiCamera::open(&a.device, cfg)
+        .with_context(|| format!("cannot open camera '{}'", a.device))?;
+    let mut rec = cam
+        .start_recording(&a.output)
+        .with_context(|| format!("cannot record to {}", a.output.display()))?;
+    let mut frame = RawFrame::boxed_zeroed();
+    let mut n = 0;
+    while n < a.frames {
+        match camera::Camera::grab(&mut cam, &mut frame, timeout) {
+            Ok(()) => n += 1,
+            Err(CameraError::EndOfStream) => break,
+            Err(e) => {
+                return Err(e).with_context(|| format!("grabbing frame {} of {}", n + 1, a.frames))
+            }
+        }
+    }
+    rec.stop();
+    drop(rec);
+    drop(cam);
+    Ok(n)
+}
+
+fn record_xrec(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Result<u64> {
+    let mut cam = camera::open(&a.device, cfg)
+        .with_context(|| format!("cannot open camera '{}'", a.device))?;
+    let info = cam.info().clone();
+    let mut frame = RawFrame::boxed_zeroed();
+    // The first pair tells the flags that hold for the recording.
+    cam.grab(&mut frame, timeout)
+        .with_context(|| format!("grabbing frame 1 of {}", a.frames))?;
+    let header = RecordingHeader {
+        device: info.name.clone(),
+        depth_width: frame.header.depth_width,
+        depth_height: frame.header.depth_height,
+        color_width: frame.header.color_width,
+        color_height: frame.header.color_height,
+        intrinsics: frame.header.intrinsics,
+        fps: info.fps,
+        flags: frame.header.flags,
+        created: CreationInfo {
+            by: format!("xtiond {} record", env!("CARGO_PKG_VERSION")),
+            unix_time_s: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0),
+            source: if a.device.is_empty() {
+                "first OpenNI2 device".into()
+            } else {
+                a.device.clone()
+            },
+        },
+    };
+    let mut w = RecordingWriter::create(&a.output, &header)
+        .with_context(|| format!("cannot create {}", a.output.display()))?;
+    w.write_frame(&frame)?;
+    let mut n = 1;
+    while n < a.frames {
+        match cam.grab(&mut frame, timeout) {
+            Ok(()) => {}
+            Err(CameraError::EndOfStream) => break,
+            Err(e) => {
+                return Err(e).with_context(|| format!("grabbing frame {} of {}", n + 1, a.frames))
+            }
+        }
+        w.write_frame(&frame)
+            .with_context(|| format!("writing frame {} to {}", n + 1, a.output.display()))?;
+        n += 1;
+    }
+    w.finish()
+        .with_context(|| format!("finishing {}", a.output.display()))?;
+    Ok(n)
 }

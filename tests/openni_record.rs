@@ -1,0 +1,168 @@
+//! `xtiond record` through real libOpenNI2 (Dummy device): `.oni` via OpenNI2's recorder and
+//! `.xrec` via xtiond's recording writer, and what playing them back does.
+
+use std::process::Command;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+use xtiond::camera::{device::OpenNiCamera, Camera, CameraError};
+use xtiond::config::CameraConfig;
+use xtiond::frame::RawFrame;
+use xtiond::recording::RecordingReader;
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn xtiond(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["--log", "warn"])
+        .args(args)
+        .output()
+        .expect("runs xtiond")
+}
+
+#[test]
+fn record_dummy_to_oni_creates_a_file_whose_playback_fails_cleanly() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let oni = dir.path().join("dummy.oni");
+    let out = xtiond(&[
+        "record",
+        "--device",
+        "Dummy",
+        "--frames",
+        "8",
+        "-o",
+        oni.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let len = std::fs::metadata(&oni).expect("file created").len();
+    // 8+ pairs of 320x240 depth (150 KB) + colour (225 KB), stored losslessly-compressed;
+    // the Dummy frames are mostly zeros, yet every frame record is there.
+    assert!(len > 100_000, "{len} bytes");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("recorded 8 frame pairs"), "{err}");
+
+    // OpenNI2's file player opens it but yields no frames from a Dummy recording (no
+    // cropping record; see docs/openni.md): a clear error within the timeout, no hang.
+    let cfg = CameraConfig {
+        uri: oni.display().to_string(),
+        looping: true,
+        ..CameraConfig::default()
+    };
+    let mut cam = OpenNiCamera::open(oni.to_str().unwrap(), &cfg).expect("the .oni file opens");
+    assert!(cam.device().is_file());
+    assert_eq!(cam.info().depth_width, 320);
+    let mut frame = RawFrame::boxed_zeroed();
+    let t0 = Instant::now();
+    let r = cam.grab(&mut frame, Duration::from_millis(400));
+    assert!(t0.elapsed() < Duration::from_secs(3));
+    assert!(matches!(r, Err(CameraError::Timeout(_))), "{r:?}");
+    drop(cam);
+
+    // Without looping, the same is reported as the end of the recording.
+    let cfg = CameraConfig {
+        looping: false,
+        ..cfg
+    };
+    let mut cam = OpenNiCamera::open(oni.to_str().unwrap(), &cfg).unwrap();
+    let r = cam.grab(&mut frame, Duration::from_millis(400));
+    assert!(matches!(r, Err(CameraError::EndOfStream)), "{r:?}");
+    drop(cam);
+
+    // And probe says so instead of hanging.
+    let t0 = Instant::now();
+    let out = xtiond(&[
+        "probe",
+        "--device",
+        oni.to_str().unwrap(),
+        "--frames",
+        "3",
+        "--timeout-ms",
+        "500",
+    ]);
+    assert!(t0.elapsed() < Duration::from_secs(10));
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("delivered no frames"), "{err}");
+}
+
+#[test]
+fn record_dummy_to_xrec_and_probe_it() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("dummy.xrec");
+    let out = xtiond(&[
+        "record",
+        "--device",
+        "Dummy",
+        "--frames",
+        "12",
+        "-o",
+        rec.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let mut r = RecordingReader::open(&rec).expect("valid recording");
+    let h = r.header().clone();
+    assert_eq!(
+        (h.depth_width, h.depth_height, h.color_width, h.color_height),
+        (320, 240, 320, 240)
+    );
+    assert!(h.has_color());
+    assert!(h.created.source.contains("Dummy"));
+    let mut frame = RawFrame::boxed_zeroed();
+    let mut n = 0;
+    let mut last = 0;
+    while let Some(fi) = r.read_frame_into(&mut frame).expect("frame reads") {
+        assert_eq!(fi.timestamp_us, fi.index * 33_000);
+        assert!(fi.timestamp_us > last);
+        last = fi.timestamp_us;
+        assert!(
+            frame.depth()[..320].iter().all(|&d| d == 2000),
+            "Dummy's depth survives"
+        );
+        n += 1;
+    }
+    assert_eq!(n, 12);
+
+    // The fake device plays it behind the same Camera trait: probe reads it.
+    let out = xtiond(&[
+        "probe",
+        "--device",
+        rec.to_str().unwrap(),
+        "--frames",
+        "12",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["frames"], 12);
+    assert_eq!(v["depth"]["width"], 320);
+    assert_eq!(v["monotonic"], true);
+}
+
+#[test]
+fn record_rejects_unknown_output_types() {
+    let out = xtiond(&[
+        "record",
+        "--device",
+        "Dummy",
+        "--frames",
+        "2",
+        "-o",
+        "/tmp/x.avi",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains(".oni or .xrec"));
+}
