@@ -201,3 +201,57 @@ fn kalman_symmetric_yaw_stays_on_one_branch() {
     let d = ang_dist(g.yaw() as f64, truth).min(ang_dist(g.yaw() as f64, truth - PI));
     assert!(d > 0.3, "unexpected: {}", g.yaw());
 }
+
+mod properties {
+    use proptest::prelude::*;
+    use xtiond::track::{wrap_angle, BayesFilter, BayesParams, Observation, Tracker};
+
+    proptest! {
+        #[test]
+        fn wrap_angle_lands_in_range_and_keeps_the_angle(a in -100.0f64..100.0) {
+            let w = wrap_angle(a);
+            prop_assert!(w > -std::f64::consts::PI && w <= std::f64::consts::PI);
+            let turns = (a - w) / (2.0 * std::f64::consts::PI);
+            prop_assert!((turns - turns.round()).abs() < 1e-9);
+        }
+
+        #[test]
+        fn posterior_stays_a_floored_distribution(
+            passes in prop::collection::vec(prop::collection::vec(0.0f32..1.0, 5), 1..60)
+        ) {
+            let params = BayesParams::default();
+            let mut f = BayesFilter::new(5, params);
+            for p in &passes {
+                if p.iter().sum::<f32>() > 0.0 {
+                    f.update(p).unwrap();
+                }
+            }
+            let post = f.posterior();
+            prop_assert!((post.iter().sum::<f32>() - 1.0).abs() < 1e-4);
+            for v in post {
+                prop_assert!(v.is_finite() && v >= 0.99 * params.posterior_floor);
+            }
+        }
+
+        #[test]
+        fn live_track_ids_are_unique(
+            frames in prop::collection::vec(
+                prop::collection::vec((-0.3f32..0.3, -0.3f32..0.3), 0..6), 1..30)
+        ) {
+            let mut tr = Tracker::new(&Default::default(), 0);
+            for f in &frames {
+                let obs: Vec<Observation> = f.iter().map(|&(x, y)| Observation {
+                    position: [x, y, 1.0], extents: [0.0; 3], points: 1,
+                    probabilities: None, yaw: None,
+                }).collect();
+                let out = tr.update(&obs, 0.5);
+                prop_assert_eq!(out.len(), obs.len());
+                let mut ids: Vec<u32> = tr.tracks(0.5).iter().map(|t| t.id).collect();
+                let n = ids.len();
+                ids.dedup();
+                prop_assert_eq!(ids.len(), n);
+                prop_assert!(ids.iter().all(|&i| i >= 1));
+            }
+        }
+    }
+}
