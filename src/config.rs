@@ -89,6 +89,16 @@ pub enum PlaneMode {
     Single,
 }
 
+/// How Euclidean clusters are computed (both give the same clusters).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ClusterMethod {
+    /// Breadth-first search with radius queries on a kiddo k-d tree (the reference).
+    KdTree,
+    /// Union-find over a grid of tolerance/sqrt(3) cells (exact, faster).
+    Grid,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SegmentConfig {
@@ -111,6 +121,8 @@ pub struct SegmentConfig {
     pub cluster_min_points: u32,
     /// Largest cluster kept, in voxel-grid points.
     pub cluster_max_points: u32,
+    /// Algorithm for the Euclidean clusters.
+    pub cluster_method: ClusterMethod,
 }
 
 impl Default for SegmentConfig {
@@ -126,6 +138,7 @@ impl Default for SegmentConfig {
             cluster_tolerance: 0.02,
             cluster_min_points: 100,
             cluster_max_points: 25000,
+            cluster_method: ClusterMethod::Grid,
         }
     }
 }

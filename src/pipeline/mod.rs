@@ -1,1 +1,348 @@
-//! TODO
+//! Tabletop segmentation: depth frame → 3-D points → voxel grid → crop box → plane removal →
+//! Euclidean clusters (the glovebox paper's pipeline, its Table II values as defaults).
+//!
+//! One module per stage ([`points`], [`voxel`], [`crop`], [`plane`], [`cluster`]) plus
+//! [`quality`] (the mOSD scoring rule of the PCL baseline). [`Segmenter`] runs the stages,
+//! each in its own `tracing` span, and keeps every buffer between frames, so that a steady
+//! stream of frames allocates only the output clusters. See `docs/segmentation.md`.
+
+pub mod cluster;
+pub mod crop;
+pub mod plane;
+pub mod points;
+pub mod quality;
+pub mod voxel;
+
+use crate::config::{Config, SegmentConfig};
+use crate::frame::{flags, Intrinsics, RawFrame, MAX_HEIGHT, MAX_WIDTH};
+use crate::pointcloud::PointCloud;
+use std::time::Instant;
+
+pub use plane::Plane;
+
+/// Segmentation errors. Degenerate scenes (no points, no plane, everything cropped) are not
+/// errors: they give an empty result.
+#[derive(Debug, thiserror::Error)]
+pub enum SegmentError {
+    #[error("invalid segmentation config: {0}")]
+    Config(String),
+    #[error("bad input frame: {0}")]
+    BadFrame(String),
+    #[error("voxel grid too fine for the crop box: {0}")]
+    GridTooFine(String),
+}
+
+/// Milliseconds spent in each stage of one frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct StageTimings {
+    pub points: f64,
+    pub voxel: f64,
+    pub crop: f64,
+    pub plane: f64,
+    pub cluster: f64,
+    pub total: f64,
+}
+
+/// Point counts after each stage.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct StageCounts {
+    /// Input points / pixels.
+    pub input: u32,
+    /// Valid points.
+    pub points: u32,
+    /// Voxels (only cells that intersect the crop box are formed).
+    pub voxels: u32,
+    /// Voxels inside the crop box.
+    pub cropped: u32,
+    /// Voxels left after plane removal.
+    pub remaining: u32,
+}
+
+/// One object candidate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cluster {
+    /// 1, 2, ... in order of decreasing size.
+    pub id: u32,
+    /// Voxel-grid points (voxel centroids), metres, camera frame.
+    pub points: Vec<[f32; 3]>,
+    /// Mean colour of each voxel.
+    pub colors: Vec<[u8; 3]>,
+    /// Input pixels (valid points) whose voxel is in the cluster.
+    pub pixels: u32,
+    /// Mean of `points`.
+    pub centroid: [f32; 3],
+    /// Axis-aligned bounds of `points`.
+    pub min: [f32; 3],
+    pub max: [f32; 3],
+}
+
+/// The result for one frame.
+#[derive(Debug, Clone, Default)]
+pub struct Segmentation {
+    /// Clusters, largest first.
+    pub clusters: Vec<Cluster>,
+    /// Dominant support plane `ax + by + cz + d = 0` (unit normal towards the camera): the
+    /// first plane removed.
+    pub plane: Option<[f32; 4]>,
+    /// Every removed plane in removal order.
+    pub planes: Vec<Plane>,
+    pub timings: StageTimings,
+    pub counts: StageCounts,
+    /// `(width, height, ids)`: cluster id per pixel (0 = none; ids above 65535 also 0), for
+    /// organized inputs when [`Segmenter::set_label_image`] is on.
+    pub label_image: Option<(u32, u32, Vec<u16>)>,
+}
+
+/// The segmentation pipeline with its buffers.
+#[derive(Debug)]
+pub struct Segmenter {
+    cfg: SegmentConfig,
+    label_image: bool,
+    pts: points::Points,
+    grid: voxel::VoxelGrid,
+    crop: crop::Cropped,
+    planes: plane::PlaneRemoval,
+    clus: cluster::Clustering,
+    rem_pts: Vec<[f32; 3]>,
+    voxel_cluster: Vec<u32>,
+}
+
+fn check(cfg: &SegmentConfig) -> Result<(), SegmentError> {
+    let c = Config {
+        segment: cfg.clone(),
+        ..Default::default()
+    };
+    c.validate().map_err(|e| SegmentError::Config(e.to_string()))
+}
+
+/// Seed of the RANSAC generator: fixed, so that a frame always segments the same way.
+const RANSAC_SEED: u64 = 0x5EED_CAFE;
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+impl Segmenter {
+    /// A segmenter with a validated configuration.
+    pub fn new(cfg: &SegmentConfig) -> Result<Self, SegmentError> {
+        check(cfg)?;
+        Ok(Segmenter {
+            cfg: cfg.clone(),
+            label_image: false,
+            pts: Default::default(),
+            grid: Default::default(),
+            crop: Default::default(),
+            planes: Default::default(),
+            clus: Default::default(),
+            rem_pts: Vec::new(),
+            voxel_cluster: Vec::new(),
+        })
+    }
+
+    /// Replace the configuration (validated; on error the old one stays). Takes effect with
+    /// the next frame.
+    pub fn set_config(&mut self, cfg: &SegmentConfig) -> Result<(), SegmentError> {
+        check(cfg)?;
+        self.cfg = cfg.clone();
+        Ok(())
+    }
+
+    pub fn config(&self) -> &SegmentConfig {
+        &self.cfg
+    }
+
+    /// Produce [`Segmentation::label_image`] for organized inputs.
+    pub fn set_label_image(&mut self, on: bool) {
+        self.label_image = on;
+    }
+
+    /// Segment a depth (u16 mm, 0 = none) + RGB888 frame pair, intrinsics from its header
+    /// (all-zero intrinsics: the nominal Kinect-class VGA values).
+    pub fn segment_frame(&mut self, frame: &RawFrame) -> Result<Segmentation, SegmentError> {
+        let t0 = Instant::now();
+        let _span = tracing::debug_span!("segment", frame = frame.header.index).entered();
+        let h = &frame.header;
+        let (w, ht) = (h.depth_width, h.depth_height);
+        if w == 0 || ht == 0 || w as usize > MAX_WIDTH || ht as usize > MAX_HEIGHT {
+            return Err(SegmentError::BadFrame(format!(
+                "depth size {w}x{ht} outside 1x1..={MAX_WIDTH}x{MAX_HEIGHT}"
+            )));
+        }
+        let k = if h.intrinsics == Intrinsics::default() {
+            Intrinsics::nominal(w, ht)
+        } else {
+            h.intrinsics
+        };
+        let color = (h.flags & flags::HAS_COLOR != 0
+            && h.color_width == w
+            && h.color_height == ht)
+            .then(|| frame.color());
+        {
+            let _s = tracing::debug_span!("points").entered();
+            self.pts.from_depth(frame.depth(), color, w, ht, &k)?;
+        }
+        let t_points = ms(t0);
+        self.run(t0, t_points)
+    }
+
+    /// Segment a point cloud (metres, camera frame), organized or not; invalid points (any
+    /// coordinate not finite) are skipped.
+    pub fn segment_cloud(&mut self, cloud: &PointCloud) -> Result<Segmentation, SegmentError> {
+        let t0 = Instant::now();
+        let _span = tracing::debug_span!("segment").entered();
+        {
+            let _s = tracing::debug_span!("points").entered();
+            self.pts.from_cloud(cloud)?;
+        }
+        let t_points = ms(t0);
+        self.run(t0, t_points)
+    }
+
+    /// Cluster id (0 = none) of each input point of the last frame.
+    pub fn point_labels(&self) -> Vec<u32> {
+        let mut out = vec![0u32; self.pts.n_input];
+        for (i, &v) in self.grid.point_voxel.iter().enumerate() {
+            if v != voxel::NO_VOXEL {
+                out[self.pts.src[i] as usize] = self.voxel_cluster[v as usize];
+            }
+        }
+        out
+    }
+
+    fn run(&mut self, t0: Instant, t_points: f64) -> Result<Segmentation, SegmentError> {
+        let cfg = &self.cfg;
+        let mut tm = StageTimings {
+            points: t_points,
+            ..Default::default()
+        };
+
+        let t = Instant::now();
+        {
+            let _s = tracing::debug_span!("voxel").entered();
+            self.grid.run(
+                &self.pts.xyz,
+                &self.pts.rgb,
+                cfg.voxel_leaf,
+                cfg.crop_min,
+                cfg.crop_max,
+            )?;
+        }
+        tm.voxel = ms(t);
+
+        let t = Instant::now();
+        {
+            let _s = tracing::debug_span!("crop").entered();
+            self.crop
+                .run(&self.grid.centroids, cfg.crop_min, cfg.crop_max);
+        }
+        tm.crop = ms(t);
+
+        let t = Instant::now();
+        {
+            let _s = tracing::debug_span!("plane").entered();
+            let p = plane::PlaneParams {
+                mode: cfg.plane_mode,
+                iterations: cfg.plane_iterations,
+                distance: cfg.plane_distance,
+                remaining_fraction: cfg.plane_remaining_fraction,
+                seed: RANSAC_SEED,
+            };
+            self.planes
+                .run(&self.crop.x, &self.crop.y, &self.crop.z, &p);
+        }
+        tm.plane = ms(t);
+
+        let t = Instant::now();
+        {
+            let _s = tracing::debug_span!("cluster").entered();
+            self.rem_pts.clear();
+            for &j in &self.planes.remaining {
+                let j = j as usize;
+                self.rem_pts
+                    .push([self.crop.x[j], self.crop.y[j], self.crop.z[j]]);
+            }
+            self.clus.run(
+                &self.rem_pts,
+                cfg.cluster_tolerance,
+                cfg.cluster_min_points,
+                cfg.cluster_max_points,
+                cfg.cluster_method,
+            );
+        }
+        let mut clusters: Vec<Cluster> = self
+            .clus
+            .sizes
+            .iter()
+            .enumerate()
+            .map(|(k, &s)| Cluster {
+                id: k as u32 + 1,
+                points: Vec::with_capacity(s as usize),
+                colors: Vec::with_capacity(s as usize),
+                pixels: 0,
+                centroid: [0.0; 3],
+                min: [f32::INFINITY; 3],
+                max: [f32::NEG_INFINITY; 3],
+            })
+            .collect();
+        self.voxel_cluster.clear();
+        self.voxel_cluster.resize(self.grid.len(), 0);
+        for (j, &l) in self.clus.label.iter().enumerate() {
+            if l == 0 {
+                continue;
+            }
+            let v = self.crop.voxel[self.planes.remaining[j] as usize] as usize;
+            self.voxel_cluster[v] = l;
+            let c = &mut clusters[l as usize - 1];
+            let p = self.grid.centroids[v];
+            c.points.push(p);
+            c.colors.push(self.grid.colors[v]);
+            c.pixels += self.grid.counts[v];
+            for a in 0..3 {
+                c.min[a] = c.min[a].min(p[a]);
+                c.max[a] = c.max[a].max(p[a]);
+            }
+        }
+        for c in &mut clusters {
+            let mut s = [0f64; 3];
+            for p in &c.points {
+                for a in 0..3 {
+                    s[a] += p[a] as f64;
+                }
+            }
+            let n = c.points.len().max(1) as f64;
+            c.centroid = [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32];
+        }
+        tm.cluster = ms(t);
+
+        let label_image = match self.pts.organized {
+            Some((w, h)) if self.label_image => {
+                let mut img = vec![0u16; w as usize * h as usize];
+                for (i, &v) in self.grid.point_voxel.iter().enumerate() {
+                    if v != voxel::NO_VOXEL {
+                        let id = self.voxel_cluster[v as usize];
+                        if id <= u16::MAX as u32 {
+                            img[self.pts.src[i] as usize] = id as u16;
+                        }
+                    }
+                }
+                Some((w, h, img))
+            }
+            _ => None,
+        };
+        tm.total = ms(t0);
+        Ok(Segmentation {
+            clusters,
+            plane: self.planes.planes.first().map(|p| p.coeffs),
+            planes: self.planes.planes.clone(),
+            timings: tm,
+            counts: StageCounts {
+                input: self.pts.n_input as u32,
+                points: self.pts.len() as u32,
+                voxels: self.grid.len() as u32,
+                cropped: self.crop.len() as u32,
+                remaining: self.planes.remaining.len() as u32,
+            },
+            label_image,
+        })
+    }
+}

@@ -1,0 +1,62 @@
+//! Stage 3: crop box in the camera frame (bounds inclusive, like PCL's `CropBox`).
+
+/// The voxels inside the crop box, as indices into the voxel grid plus a copy of their
+/// coordinates in structure-of-arrays form for the plane stage.
+#[derive(Debug, Default)]
+pub struct Cropped {
+    /// Voxel index of each kept point.
+    pub voxel: Vec<u32>,
+    pub x: Vec<f32>,
+    pub y: Vec<f32>,
+    pub z: Vec<f32>,
+}
+
+impl Cropped {
+    pub fn run(&mut self, centroids: &[[f32; 3]], min: [f32; 3], max: [f32; 3]) {
+        self.voxel.clear();
+        self.x.clear();
+        self.y.clear();
+        self.z.clear();
+        for (i, p) in centroids.iter().enumerate() {
+            if inside(p, &min, &max) {
+                self.voxel.push(i as u32);
+                self.x.push(p[0]);
+                self.y.push(p[1]);
+                self.z.push(p[2]);
+            }
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.voxel.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.voxel.is_empty()
+    }
+}
+
+#[inline]
+pub fn inside(p: &[f32; 3], min: &[f32; 3], max: &[f32; 3]) -> bool {
+    p[0] >= min[0] && p[0] <= max[0] && p[1] >= min[1] && p[1] <= max[1] && p[2] >= min[2] && p[2] <= max[2]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keeps_points_in_the_box_bounds_included() {
+        let pts = [
+            [0.0, 0.0, 1.0],
+            [0.4, 0.35, 1.4],
+            [0.41, 0.0, 1.0],
+            [0.0, 0.0, 0.1],
+            [f32::NAN, 0.0, 1.0],
+        ];
+        let mut c = Cropped::default();
+        c.run(&pts, [-0.4, -0.6, 0.2], [0.4, 0.35, 1.4]);
+        assert_eq!(c.voxel, vec![0, 1]);
+        assert_eq!(c.z, vec![1.0, 1.4]);
+    }
+}

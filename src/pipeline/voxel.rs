@@ -1,0 +1,273 @@
+//! Stage 2: voxel-grid downsampling.
+//!
+//! Same semantics as PCL's `VoxelGrid`: a point falls in cell `floor(p / leaf)` (computed as
+//! `floor(p * (1 / leaf))`) and each occupied cell becomes one point, the mean of its members
+//! (colour averaged too). Output order is by cell index, z slowest and x fastest.
+//!
+//! Only cells that intersect the crop box can yield a centroid inside it (a centroid lies in
+//! its cell), so points whose cell lies entirely outside the crop box are skipped here; the
+//! crop stage then tests the centroids exactly. The result equals voxelising everything first.
+//!
+//! Cells are found by an LSD radix sort of `(cell key, point index)` packed into one `u64`, so
+//! the cost is linear in the number of points and independent of the scene.
+
+use super::SegmentError;
+
+/// Marks a point that belongs to no voxel (its cell lies outside the crop box).
+pub const NO_VOXEL: u32 = u32::MAX;
+
+#[derive(Debug, Default)]
+pub struct VoxelGrid {
+    /// Centroid of each voxel.
+    pub centroids: Vec<[f32; 3]>,
+    /// Mean colour of each voxel.
+    pub colors: Vec<[u8; 3]>,
+    /// Number of input points in each voxel.
+    pub counts: Vec<u32>,
+    /// Voxel of each input point (index into `centroids`), or [`NO_VOXEL`].
+    pub point_voxel: Vec<u32>,
+    keys: Vec<u64>,
+    scratch: Vec<u64>,
+}
+
+/// The integer cell range `[lo, hi]` per axis covering `[min, max]`.
+pub(crate) fn cell_range(
+    min: [f32; 3],
+    max: [f32; 3],
+    inv: f32,
+) -> Result<([i64; 3], [u64; 3]), SegmentError> {
+    let mut lo = [0i64; 3];
+    let mut n = [0u64; 3];
+    for a in 0..3 {
+        let l = (min[a] * inv).floor();
+        let h = (max[a] * inv).floor();
+        if !(l.is_finite() && h.is_finite()) || l.abs() > 1e15 || h.abs() > 1e15 || h < l {
+            return Err(SegmentError::GridTooFine(format!(
+                "axis {a}: [{}, {}] m in cells of {} m",
+                min[a],
+                max[a],
+                1.0 / inv
+            )));
+        }
+        lo[a] = l as i64;
+        n[a] = (h as i64 - l as i64 + 1) as u64;
+    }
+    Ok((lo, n))
+}
+
+impl VoxelGrid {
+    /// Downsample `xyz`/`rgb` with cubic cells of `leaf` metres, keeping only cells that
+    /// intersect the box `[crop_min, crop_max]`.
+    pub fn run(
+        &mut self,
+        xyz: &[[f32; 3]],
+        rgb: &[[u8; 3]],
+        leaf: f32,
+        crop_min: [f32; 3],
+        crop_max: [f32; 3],
+    ) -> Result<(), SegmentError> {
+        self.centroids.clear();
+        self.colors.clear();
+        self.counts.clear();
+        self.point_voxel.clear();
+        self.keys.clear();
+        if !(leaf.is_finite() && leaf > 0.0) {
+            return Err(SegmentError::Config(format!(
+                "voxel leaf must be positive, got {leaf}"
+            )));
+        }
+        let inv = 1.0 / leaf;
+        let (lo, n) = cell_range(crop_min, crop_max, inv)?;
+        let cells = (n[0] as u128)
+            .checked_mul(n[1] as u128)
+            .and_then(|c| c.checked_mul(n[2] as u128))
+            .ok_or_else(|| {
+                SegmentError::GridTooFine(format!("{n:?} cells of {leaf} m per axis"))
+            })?;
+        let key_bits = 128 - (cells.max(1) - 1).leading_zeros().min(128);
+        let idx_bits = 64 - ((xyz.len().max(1) - 1) as u64).leading_zeros();
+        if key_bits as u64 + idx_bits as u64 > 64 {
+            return Err(SegmentError::GridTooFine(format!(
+                "{cells} cells of {leaf} m in the crop box with {} points do not fit 64-bit keys",
+                xyz.len()
+            )));
+        }
+        let (nx, nxy) = (n[0], n[0] * n[1]);
+        self.point_voxel.resize(xyz.len(), NO_VOXEL);
+        self.keys.reserve(xyz.len());
+        for (i, p) in xyz.iter().enumerate() {
+            // saturating float -> int casts: far-away points land outside the range
+            let cx = ((p[0] * inv).floor() as i64).saturating_sub(lo[0]);
+            let cy = ((p[1] * inv).floor() as i64).saturating_sub(lo[1]);
+            let cz = ((p[2] * inv).floor() as i64).saturating_sub(lo[2]);
+            if cx < 0
+                || cy < 0
+                || cz < 0
+                || cx as u64 >= n[0]
+                || cy as u64 >= n[1]
+                || cz as u64 >= n[2]
+            {
+                continue;
+            }
+            let key = cz as u64 * nxy + cy as u64 * nx + cx as u64;
+            self.keys.push((key << idx_bits) | i as u64);
+        }
+        radix_sort(&mut self.keys, &mut self.scratch, idx_bits, key_bits);
+
+        let mask = (1u64 << idx_bits) - 1;
+        let mut j = 0;
+        let keys = &self.keys;
+        while j < keys.len() {
+            let k = keys[j] >> idx_bits;
+            let mut s = [0f32; 3];
+            let mut c = [0u32; 3];
+            let start = j;
+            let vid = self.centroids.len() as u32;
+            while j < keys.len() && keys[j] >> idx_bits == k {
+                let i = (keys[j] & mask) as usize;
+                let p = xyz[i];
+                s[0] += p[0];
+                s[1] += p[1];
+                s[2] += p[2];
+                let col = rgb[i];
+                c[0] += col[0] as u32;
+                c[1] += col[1] as u32;
+                c[2] += col[2] as u32;
+                self.point_voxel[i] = vid;
+                j += 1;
+            }
+            let m = (j - start) as u32;
+            let inv_m = 1.0 / m as f32;
+            self.centroids
+                .push([s[0] * inv_m, s[1] * inv_m, s[2] * inv_m]);
+            self.colors.push([
+                ((c[0] + m / 2) / m) as u8,
+                ((c[1] + m / 2) / m) as u8,
+                ((c[2] + m / 2) / m) as u8,
+            ]);
+            self.counts.push(m);
+        }
+        Ok(())
+    }
+
+    pub fn len(&self) -> usize {
+        self.centroids.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.centroids.is_empty()
+    }
+}
+
+/// LSD radix sort of `v` by bits `[shift, shift + bits)`; lower bits ride along.
+pub(crate) fn radix_sort(v: &mut Vec<u64>, scratch: &mut Vec<u64>, shift: u32, bits: u32) {
+    if v.len() < 2 || bits == 0 {
+        return;
+    }
+    if v.len() < 256 {
+        v.sort_unstable_by_key(|x| x >> shift);
+        return;
+    }
+    let passes = bits.div_ceil(12);
+    let digit = bits.div_ceil(passes);
+    let buckets = 1usize << digit;
+    let dmask = (buckets - 1) as u64;
+    scratch.clear();
+    scratch.resize(v.len(), 0);
+    let mut count = vec![0usize; buckets];
+    for p in 0..passes {
+        let sh = shift + p * digit;
+        count.iter_mut().for_each(|c| *c = 0);
+        for &x in v.iter() {
+            count[((x >> sh) & dmask) as usize] += 1;
+        }
+        if count.iter().any(|&c| c == v.len()) {
+            continue; // every element has the same digit: nothing to do
+        }
+        let mut sum = 0;
+        for c in count.iter_mut() {
+            let t = *c;
+            *c = sum;
+            sum += t;
+        }
+        for &x in v.iter() {
+            let d = ((x >> sh) & dmask) as usize;
+            scratch[count[d]] = x;
+            count[d] += 1;
+        }
+        std::mem::swap(v, scratch);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BIG: [f32; 3] = [-10.0, -10.0, -10.0];
+    const BIG_MAX: [f32; 3] = [10.0, 10.0, 10.0];
+
+    #[test]
+    fn radix_sort_matches_std_sort() {
+        let mut v: Vec<u64> = (0..5000u64)
+            .map(|i| ((i * 7919 % 3001) << 13) | i)
+            .collect();
+        let mut want = v.clone();
+        want.sort_by_key(|x| x >> 13);
+        let mut s = Vec::new();
+        radix_sort(&mut v, &mut s, 13, 12);
+        assert_eq!(
+            v.iter().map(|x| x >> 13).collect::<Vec<_>>(),
+            want.iter().map(|x| x >> 13).collect::<Vec<_>>()
+        );
+        // stable: ties keep the original (index) order
+        for w in v.windows(2) {
+            if w[0] >> 13 == w[1] >> 13 {
+                assert!(w[0] < w[1]);
+            }
+        }
+    }
+
+    #[test]
+    fn points_in_one_cell_average_into_one_voxel() {
+        let xyz = [
+            [0.0011, 0.0012, 0.0013],
+            [0.0031, 0.0042, 0.0043],
+            [0.0061, 0.0, 0.0],
+            [-0.0001, 0.0, 0.0],
+        ];
+        let rgb = [[10, 0, 0], [20, 0, 255], [0, 0, 0], [0, 0, 0]];
+        let mut g = VoxelGrid::default();
+        g.run(&xyz, &rgb, 0.005, BIG, BIG_MAX).unwrap();
+        assert_eq!(g.len(), 3);
+        // order: x fastest -> cell -1 first, then 0, then 1
+        assert_eq!(g.point_voxel, vec![1, 1, 2, 0]);
+        assert_eq!(g.counts, vec![1, 2, 1]);
+        let c = g.centroids[1];
+        assert!((c[0] - 0.0021).abs() < 1e-6 && (c[2] - 0.0028).abs() < 1e-6);
+        assert_eq!(g.colors[1], [15, 0, 128]);
+    }
+
+    #[test]
+    fn cells_outside_the_crop_box_are_skipped() {
+        let xyz = [[0.0, 0.0, 1.0], [0.0, 0.0, 3.0], [1e30, 0.0, 1.0]];
+        let rgb = [[0; 3]; 3];
+        let mut g = VoxelGrid::default();
+        g.run(&xyz, &rgb, 0.005, [-1.0, -1.0, 0.2], [1.0, 1.0, 1.4])
+            .unwrap();
+        assert_eq!(g.len(), 1);
+        assert_eq!(g.point_voxel, vec![0, NO_VOXEL, NO_VOXEL]);
+    }
+
+    #[test]
+    fn absurd_leaf_sizes_are_errors_not_panics() {
+        let xyz = [[0.0, 0.0, 1.0]];
+        let rgb = [[0; 3]];
+        let mut g = VoxelGrid::default();
+        assert!(g.run(&xyz, &rgb, -0.01, BIG, BIG_MAX).is_err());
+        assert!(g.run(&xyz, &rgb, 0.0, BIG, BIG_MAX).is_err());
+        assert!(g.run(&xyz, &rgb, 1e-12, BIG, BIG_MAX).is_err());
+        assert!(g.run(&xyz, &rgb, f32::NAN, BIG, BIG_MAX).is_err());
+        g.run(&[], &[], 0.005, BIG, BIG_MAX).unwrap();
+        assert!(g.is_empty());
+    }
+}
