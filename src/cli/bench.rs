@@ -3,7 +3,7 @@
 #[derive(clap::Subcommand)]
 pub enum Command {
     /// Segmentation: per-stage and total p50/p99 over the inputs.
-    Segment(SegmentArgs),
+    Segment(super::bench_segment::Args),
     /// Features + classification per cluster.
     Classify(ClassifyArgs),
     /// Frame-in -> detections-published latency on a recording.
@@ -11,15 +11,14 @@ pub enum Command {
 }
 
 #[derive(clap::Args)]
-pub struct SegmentArgs {}
-#[derive(clap::Args)]
 pub struct ClassifyArgs {}
 #[derive(clap::Args)]
 pub struct PipelineArgs {}
 
 pub fn run(c: Command) -> anyhow::Result<()> {
     match c {
-        Command::Segment(_) | Command::Classify(_) | Command::Pipeline(_) => {
+        Command::Segment(a) => super::bench_segment::run(a),
+        Command::Classify(_) | Command::Pipeline(_) => {
             anyhow::bail!("not implemented yet")
         }
     }

@@ -1,6 +1,263 @@
-#[derive(clap::Args)]
-pub struct Args {}
+//! `xtiond segment INPUT... [--json] [--label-image OUT.png]`: segment organized PCD frames
+//! (or recordings) and print the clusters.
 
-pub fn run(_a: Args) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+use anyhow::{bail, Context};
+use std::path::{Path, PathBuf};
+use xtiond::config::Config;
+use xtiond::pipeline::{Segmentation, Segmenter};
+use xtiond::PointCloud;
+
+/// Options shared by `segment` and `bench segment`: where the parameters come from.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ConfigArgs {
+    /// Configuration file (default: built-in defaults = config/xtiond.toml).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override a parameter, e.g. `--set segment.plane_mode=single` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Crop box override `x0,x1,y0,y1,z0,z1` in metres (e.g. `-0.4,0.4,-0.35,0.6,-1.4,-0.2` for
+    /// a cloud stored y-up, z-negative).
+    #[arg(long, value_name = "X0,X1,Y0,Y1,Z0,Z1", allow_hyphen_values = true)]
+    pub crop: Option<String>,
+}
+
+impl ConfigArgs {
+    pub fn build(&self) -> anyhow::Result<Config> {
+        let mut cfg = match &self.config {
+            Some(p) => Config::load(p)?,
+            None => Config::default(),
+        };
+        for kv in &self.set {
+            let (k, v) = kv
+                .split_once('=')
+                .with_context(|| format!("--set needs KEY=VALUE, got `{kv}`"))?;
+            let k = if k.contains('.') {
+                k.to_string()
+            } else {
+                format!("segment.{k}")
+            };
+            cfg = cfg.with_set(&k, v)?;
+        }
+        if let Some(c) = &self.crop {
+            let v: Vec<f32> = c
+                .split(',')
+                .map(|s| s.trim().parse::<f32>())
+                .collect::<Result<_, _>>()
+                .with_context(|| format!("--crop: cannot parse `{c}`"))?;
+            if v.len() != 6 {
+                bail!("--crop needs 6 numbers x0,x1,y0,y1,z0,z1, got {}", v.len());
+            }
+            cfg.segment.crop_min = [v[0], v[2], v[4]];
+            cfg.segment.crop_max = [v[1], v[3], v[5]];
+            cfg.validate()?;
+        }
+        Ok(cfg)
+    }
+}
+
+/// One frame read from an input file.
+pub struct InputFrame {
+    /// Display name: the file stem, plus `#k` for the k-th frame of a recording.
+    pub name: String,
+    pub cloud: PointCloud,
+}
+
+/// Read every frame of an input: an organized `.pcd` file (one frame). Recordings (`.xrec`)
+/// are not readable yet.
+pub fn load_input(path: &Path) -> anyhow::Result<Vec<InputFrame>> {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| path.display().to_string());
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("pcd") => {
+            let cloud =
+                xtiond::pcd::read(path).with_context(|| format!("reading {}", path.display()))?;
+            Ok(vec![InputFrame { name: stem, cloud }])
+        }
+        Some("xrec") => bail!(
+            "{}: recordings are not supported by this build yet (use .pcd frames)",
+            path.display()
+        ),
+        _ => bail!(
+            "{}: unknown input type (expected .pcd or .xrec)",
+            path.display()
+        ),
+    }
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Organized PCD frames or recordings.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// One JSON object per frame on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Write a 16-bit grayscale PNG of the cluster id per pixel (0 = none). With several input
+    /// frames OUT is a directory and each PNG is named after its input.
+    #[arg(long, value_name = "OUT")]
+    pub label_image: Option<PathBuf>,
+    /// Write a colour PNG per frame for a human: the input colour image on the left, the
+    /// clusters (one colour each) over the dimmed input on the right. OUT as for
+    /// `--label-image`.
+    #[arg(long, value_name = "OUT")]
+    pub render: Option<PathBuf>,
+    #[command(flatten)]
+    pub cfg: ConfigArgs,
+}
+
+/// Side-by-side view: input colours | clusters over the dimmed input.
+pub fn write_render_png(path: &Path, cloud: &PointCloud, ids: &[u16]) -> anyhow::Result<()> {
+    let (w, h) = (cloud.width as usize, cloud.height as usize);
+    let mut img = vec![0u8; w * 2 * h * 3];
+    let palette = |k: u16| -> [u8; 3] {
+        let x = (k as u32).wrapping_mul(2654435761);
+        [
+            (64 + (x >> 8) % 192) as u8,
+            (64 + (x >> 16) % 192) as u8,
+            (64 + (x >> 24) % 192) as u8,
+        ]
+    };
+    for v in 0..h {
+        for u in 0..w {
+            let i = v * w + u;
+            let c = cloud.colors.get(i).copied().unwrap_or([0, 0, 0]);
+            let valid = PointCloud::is_valid(&cloud.points[i]);
+            let o = (v * 2 * w + u) * 3;
+            img[o..o + 3].copy_from_slice(&c);
+            let g = if valid {
+                ((c[0] as u32 + c[1] as u32 + c[2] as u32) / 9) as u8
+            } else {
+                0
+            };
+            let r = if ids[i] > 0 {
+                palette(ids[i])
+            } else {
+                [g, g, g]
+            };
+            let o = (v * 2 * w + w + u) * 3;
+            img[o..o + 3].copy_from_slice(&r);
+        }
+    }
+    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(f), 2 * w as u32, h as u32);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut wr = enc.write_header()?;
+    wr.write_image_data(&img)?;
+    wr.finish()?;
+    Ok(())
+}
+
+/// The `--json` object of one frame.
+pub fn frame_json(i: usize, name: &str, s: &Segmentation) -> serde_json::Value {
+    let clusters: Vec<_> = s
+        .clusters
+        .iter()
+        .map(|c| {
+            serde_json::json!({
+                "id": c.id,
+                "points": c.points.len(),
+                "pixels": c.pixels,
+                "centroid": c.centroid,
+                "box": {"min": c.min, "max": c.max},
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "frame": i,
+        "input": name,
+        "clusters": clusters,
+        "plane": s.plane,
+        "timings_ms": s.timings,
+    })
+}
+
+/// Write a 16-bit grayscale PNG.
+pub fn write_label_png(path: &Path, w: u32, h: u32, ids: &[u16]) -> anyhow::Result<()> {
+    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(f), w, h);
+    enc.set_color(png::ColorType::Grayscale);
+    enc.set_depth(png::BitDepth::Sixteen);
+    let mut wr = enc.write_header()?;
+    let bytes: Vec<u8> = ids.iter().flat_map(|v| v.to_be_bytes()).collect();
+    wr.write_image_data(&bytes)?;
+    wr.finish()?;
+    Ok(())
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let cfg = a.cfg.build()?;
+    let mut seg = Segmenter::new(&cfg.segment)?;
+    seg.set_label_image(a.label_image.is_some() || a.render.is_some());
+    let mut frames = Vec::new();
+    for p in &a.inputs {
+        frames.extend(load_input(p)?);
+    }
+    let many = frames.len() > 1;
+    for out in [&a.label_image, &a.render].into_iter().flatten() {
+        if many {
+            std::fs::create_dir_all(out)
+                .with_context(|| format!("creating directory {}", out.display()))?;
+        }
+    }
+    let out_path = |out: &PathBuf, name: &str| {
+        if many {
+            out.join(format!("{}.png", name.replace('#', "_")))
+        } else {
+            out.clone()
+        }
+    };
+    for (i, f) in frames.iter().enumerate() {
+        let s = seg
+            .segment_cloud(&f.cloud)
+            .with_context(|| format!("segmenting {}", f.name))?;
+        if a.json {
+            println!("{}", frame_json(i, &f.name, &s));
+        } else {
+            println!(
+                "{}: {} clusters, plane {}, {:.2} ms (points {:.2}, voxel {:.2}, crop {:.2}, plane {:.2}, cluster {:.2})",
+                f.name,
+                s.clusters.len(),
+                s.plane
+                    .map(|p| format!("[{:.3}, {:.3}, {:.3}, {:.3}]", p[0], p[1], p[2], p[3]))
+                    .unwrap_or_else(|| "none".into()),
+                s.timings.total,
+                s.timings.points,
+                s.timings.voxel,
+                s.timings.crop,
+                s.timings.plane,
+                s.timings.cluster
+            );
+            for c in &s.clusters {
+                println!(
+                    "  #{}: {} points, {} pixels, centroid [{:.3}, {:.3}, {:.3}], size [{:.3}, {:.3}, {:.3}] m",
+                    c.id,
+                    c.points.len(),
+                    c.pixels,
+                    c.centroid[0],
+                    c.centroid[1],
+                    c.centroid[2],
+                    c.max[0] - c.min[0],
+                    c.max[1] - c.min[1],
+                    c.max[2] - c.min[2]
+                );
+            }
+        }
+        if let Some(out) = &a.label_image {
+            let Some((w, h, ids)) = &s.label_image else {
+                bail!("{}: --label-image needs an organized input", f.name);
+            };
+            write_label_png(&out_path(out, &f.name), *w, *h, ids)?;
+        }
+        if let Some(out) = &a.render {
+            let Some((_, _, ids)) = &s.label_image else {
+                bail!("{}: --render needs an organized input", f.name);
+            };
+            write_render_png(&out_path(out, &f.name), &f.cloud, ids)?;
+        }
+    }
+    Ok(())
 }

@@ -80,7 +80,10 @@ impl Clustering {
         self.comp.resize(n, UNSET);
         let Ok(tree) = ImmutableKdTree::<f32, 3>::new_from_slice(pts) else {
             // cannot build a tree: every point is its own component
-            self.comp.iter_mut().enumerate().for_each(|(i, c)| *c = i as u32);
+            self.comp
+                .iter_mut()
+                .enumerate()
+                .for_each(|(i, c)| *c = i as u32);
             return;
         };
         let r2 = tol * tol;
@@ -218,11 +221,15 @@ impl Clustering {
                         if d == u32::MAX {
                             continue;
                         }
-                        let (ra, rb) = (find(&mut self.parent, c as u32), find(&mut self.parent, d));
+                        let (ra, rb) =
+                            (find(&mut self.parent, c as u32), find(&mut self.parent, d));
                         if ra == rb {
                             continue;
                         }
-                        let (d0, d1) = (self.cell_start[d as usize] as usize, self.cell_start[d as usize + 1] as usize);
+                        let (d0, d1) = (
+                            self.cell_start[d as usize] as usize,
+                            self.cell_start[d as usize + 1] as usize,
+                        );
                         let linked = self.sorted[c0..c1].iter().any(|p| {
                             self.sorted[d0..d1].iter().any(|q| {
                                 let e = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];

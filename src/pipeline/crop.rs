@@ -38,7 +38,12 @@ impl Cropped {
 
 #[inline]
 pub fn inside(p: &[f32; 3], min: &[f32; 3], max: &[f32; 3]) -> bool {
-    p[0] >= min[0] && p[0] <= max[0] && p[1] >= min[1] && p[1] <= max[1] && p[2] >= min[2] && p[2] <= max[2]
+    p[0] >= min[0]
+        && p[0] <= max[0]
+        && p[1] >= min[1]
+        && p[1] <= max[1]
+        && p[2] >= min[2]
+        && p[2] <= max[2]
 }
 
 #[cfg(test)]

@@ -112,7 +112,8 @@ fn check(cfg: &SegmentConfig) -> Result<(), SegmentError> {
         segment: cfg.clone(),
         ..Default::default()
     };
-    c.validate().map_err(|e| SegmentError::Config(e.to_string()))
+    c.validate()
+        .map_err(|e| SegmentError::Config(e.to_string()))
 }
 
 /// Seed of the RANSAC generator: fixed, so that a frame always segments the same way.
@@ -173,9 +174,7 @@ impl Segmenter {
         } else {
             h.intrinsics
         };
-        let color = (h.flags & flags::HAS_COLOR != 0
-            && h.color_width == w
-            && h.color_height == ht)
+        let color = (h.flags & flags::HAS_COLOR != 0 && h.color_width == w && h.color_height == ht)
             .then(|| frame.color());
         {
             let _s = tracing::debug_span!("points").entered();

@@ -158,7 +158,9 @@ impl PlaneRemoval {
             self.next.clear();
             let mut inl = 0u32;
             for (j, &i) in self.remaining.iter().enumerate() {
-                let d = model[0] * self.ax[j] + model[1] * self.ay[j] + model[2] * self.az[j]
+                let d = model[0] * self.ax[j]
+                    + model[1] * self.ay[j]
+                    + model[2] * self.az[j]
                     + model[3];
                 if d.abs() <= p.distance {
                     self.plane_of[i as usize] = k;
@@ -219,7 +221,12 @@ impl PlaneRemoval {
                 continue;
             }
             let nr = [nr[0] / len, nr[1] / len, nr[2] / len];
-            let m = [nr[0], nr[1], nr[2], -(nr[0] * a[0] + nr[1] * a[1] + nr[2] * a[2])];
+            let m = [
+                nr[0],
+                nr[1],
+                nr[2],
+                -(nr[0] * a[0] + nr[1] * a[1] + nr[2] * a[2]),
+            ];
             let cnt = count_within(x, y, z, &m, p.distance, best_count + 1);
             if cnt > best_count {
                 best_count = cnt;
@@ -233,7 +240,8 @@ impl PlaneRemoval {
         let m = best?;
         // least-squares refit on the inliers (PCL: optimizeModelCoefficients)
         let t = p.distance;
-        let inl = (0..n).filter(move |&i| (m[0] * x[i] + m[1] * y[i] + m[2] * z[i] + m[3]).abs() <= t);
+        let inl =
+            (0..n).filter(move |&i| (m[0] * x[i] + m[1] * y[i] + m[2] * z[i] + m[3]).abs() <= t);
         let refit = fit_plane(inl.map(|i| [x[i], y[i], z[i]]));
         Some(refit.unwrap_or_else(|| orient(m)))
     }
@@ -307,7 +315,12 @@ mod tests {
         let mut pr = PlaneRemoval::default();
         pr.run(&[], &[], &[], &params(PlaneMode::Multi));
         assert!(pr.planes.is_empty());
-        pr.run(&[1.0, 1.0], &[0.0, 0.0], &[1.0, 1.0], &params(PlaneMode::Multi));
+        pr.run(
+            &[1.0, 1.0],
+            &[0.0, 0.0],
+            &[1.0, 1.0],
+            &params(PlaneMode::Multi),
+        );
         assert_eq!(pr.remaining.len(), 2);
         // all points identical: no plane can be formed
         let v = vec![0.5f32; 100];
@@ -316,7 +329,12 @@ mod tests {
         assert_eq!(pr.remaining.len(), 100);
         // collinear points
         let xs: Vec<f32> = (0..100).map(|i| i as f32 * 0.01).collect();
-        pr.run(&xs, &vec![0.0; 100], &vec![1.0; 100], &params(PlaneMode::Single));
+        pr.run(
+            &xs,
+            &vec![0.0; 100],
+            &vec![1.0; 100],
+            &params(PlaneMode::Single),
+        );
         assert!(pr.planes.is_empty());
     }
 }

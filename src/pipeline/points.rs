@@ -67,7 +67,12 @@ impl Points {
         let key = (
             width,
             height,
-            [k.fx.to_bits(), k.fy.to_bits(), k.cx.to_bits(), k.cy.to_bits()],
+            [
+                k.fx.to_bits(),
+                k.fy.to_bits(),
+                k.cx.to_bits(),
+                k.cy.to_bits(),
+            ],
         );
         if self.tab_key != Some(key) {
             self.tab_x = (0..w).map(|u| (u as f32 - k.cx) / k.fx).collect();
@@ -124,8 +129,11 @@ impl Points {
             if p[0].is_finite() && p[1].is_finite() && p[2].is_finite() {
                 self.xyz.push(*p);
                 self.src.push(i as u32);
-                self.rgb
-                    .push(if has_color { cloud.colors[i] } else { [0, 0, 0] });
+                self.rgb.push(if has_color {
+                    cloud.colors[i]
+                } else {
+                    [0, 0, 0]
+                });
             }
         }
         Ok(())

@@ -182,7 +182,10 @@ mod tests {
         pred[200..400].fill(2);
         pred[500] = 3; // invalid: ignored
         let q = score(&pts, &gt, &pred);
-        assert_eq!((q.objects, q.matched, q.over_seg, q.under_seg), (2, 2, 0, 0));
+        assert_eq!(
+            (q.objects, q.matched, q.over_seg, q.under_seg),
+            (2, 2, 0, 0)
+        );
         assert_eq!(q.clusters, 2);
         assert!((q.mean_best_iou() - 1.0).abs() < 1e-12);
         // one cluster for both objects: IoU 0.5 each -> still matched; one under-segmentation

@@ -1,0 +1,231 @@
+//! `xtiond bench segment INPUT... [--json] [--threads N]`: per-stage and total p50/p99 ms and
+//! frames/s over all inputs after warm-up, plus quality against mOSD labels when the inputs
+//! carry them (the PCL baseline's rule, `xtiond::pipeline::quality`).
+
+use super::segment::{load_input, ConfigArgs, InputFrame};
+use anyhow::Context;
+use std::path::PathBuf;
+use std::time::Instant;
+use xtiond::pipeline::quality::{self, Quality};
+use xtiond::pipeline::{Segmenter, StageTimings};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Organized PCD frames or recordings.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Print one JSON object (summary plus per-frame quality) instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Worker threads, each with its own Segmenter working through all frames.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Timed passes over all frames.
+    #[arg(long, default_value_t = 10)]
+    pub reps: usize,
+    /// Untimed warm-up passes over all frames.
+    #[arg(long, default_value_t = 1)]
+    pub warmup: usize,
+    #[command(flatten)]
+    pub cfg: ConfigArgs,
+}
+
+/// Linear-interpolated percentile (numpy's default, as in the PCL baseline), q in [0, 100].
+pub fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let pos = q / 100.0 * (v.len() - 1) as f64;
+    let lo = pos.floor() as usize;
+    let hi = (lo + 1).min(v.len() - 1);
+    let f = pos - lo as f64;
+    v[lo] * (1.0 - f) + v[hi] * f
+}
+
+const STAGES: [&str; 6] = ["points", "voxel", "crop", "plane", "cluster", "total"];
+
+fn get(t: &StageTimings, s: usize) -> f64 {
+    [t.points, t.voxel, t.crop, t.plane, t.cluster, t.total][s]
+}
+
+struct FrameResult {
+    name: String,
+    clusters: usize,
+    sizes: Vec<usize>,
+    counts: xtiond::pipeline::StageCounts,
+    quality: Option<Quality>,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let cfg = a.cfg.build()?;
+    let mut frames: Vec<InputFrame> = Vec::new();
+    for p in &a.inputs {
+        frames.extend(load_input(p)?);
+    }
+    let threads = a.threads.max(1);
+    let reps = a.reps.max(1);
+    let t_wall = Instant::now();
+    let mut per_thread: Vec<anyhow::Result<Vec<StageTimings>>> = Vec::new();
+    std::thread::scope(|sc| {
+        let handles: Vec<_> = (0..threads)
+            .map(|_| {
+                let frames = &frames;
+                let seg_cfg = &cfg.segment;
+                sc.spawn(move || -> anyhow::Result<Vec<StageTimings>> {
+                    let mut seg = Segmenter::new(seg_cfg)?;
+                    let mut times = Vec::with_capacity(frames.len() * reps);
+                    for rep in 0..a.warmup + reps {
+                        for f in frames.iter() {
+                            let s = seg
+                                .segment_cloud(&f.cloud)
+                                .with_context(|| format!("segmenting {}", f.name))?;
+                            if rep >= a.warmup {
+                                times.push(s.timings);
+                            }
+                        }
+                    }
+                    Ok(times)
+                })
+            })
+            .collect();
+        for h in handles {
+            per_thread.push(
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("worker panicked"))),
+            );
+        }
+    });
+    let wall = t_wall.elapsed().as_secs_f64();
+    let mut times = Vec::new();
+    for r in per_thread {
+        times.extend(r?);
+    }
+    // frames/s from the summed per-frame totals (excludes warm-up), per thread and overall
+    let sum_total: f64 = times.iter().map(|t| t.total).sum::<f64>() / 1e3;
+    let fps_single = times.len() as f64 / sum_total.max(1e-12);
+    let fps = fps_single * threads as f64;
+
+    // quality and counts: one untimed pass
+    let mut seg = Segmenter::new(&cfg.segment)?;
+    let mut results = Vec::new();
+    let mut total_q = Quality::default();
+    let mut any_q = false;
+    for f in &frames {
+        let s = seg.segment_cloud(&f.cloud)?;
+        let q = f.cloud.labels.as_ref().map(|gt| {
+            let pred = seg.point_labels();
+            quality::score(&f.cloud.points, gt, &pred)
+        });
+        if let Some(q) = &q {
+            total_q.add(q);
+            any_q = true;
+        }
+        results.push(FrameResult {
+            name: f.name.clone(),
+            clusters: s.clusters.len(),
+            sizes: s.clusters.iter().map(|c| c.points.len()).collect(),
+            counts: s.counts,
+            quality: q,
+        });
+    }
+
+    let mut stats = serde_json::Map::new();
+    let mut rows = Vec::new();
+    for (k, name) in STAGES.iter().enumerate() {
+        let mut v: Vec<f64> = times.iter().map(|t| get(t, k)).collect();
+        let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let p50 = percentile(&mut v, 50.0);
+        let p95 = percentile(&mut v, 95.0);
+        let p99 = percentile(&mut v, 99.0);
+        let max = percentile(&mut v, 100.0);
+        stats.insert(
+            name.to_string(),
+            serde_json::json!({"p50": p50, "p95": p95, "p99": p99, "mean": mean, "max": max}),
+        );
+        rows.push((name, p50, p95, p99, mean, max));
+    }
+    if a.json {
+        let per_frame: Vec<_> = results
+            .iter()
+            .map(|r| {
+                serde_json::json!({
+                    "input": r.name,
+                    "counts": r.counts,
+                    "clusters": r.clusters,
+                    "cluster_sizes": r.sizes,
+                    "quality": r.quality,
+                })
+            })
+            .collect();
+        let out = serde_json::json!({
+            "frames": frames.len(),
+            "reps": reps,
+            "warmup": a.warmup,
+            "threads": threads,
+            "samples": times.len(),
+            "timings_ms": stats,
+            "frames_per_s": fps,
+            "wall_s": wall,
+            "quality": any_q.then(|| serde_json::json!({
+                "objects": total_q.objects,
+                "matched": total_q.matched,
+                "recall": total_q.recall(),
+                "mean_best_iou": total_q.mean_best_iou(),
+                "over_seg": total_q.over_seg,
+                "under_seg": total_q.under_seg,
+                "clusters": total_q.clusters,
+                "unmatched_clusters": total_q.unmatched_clusters,
+            })),
+            "config": cfg.segment,
+            "per_frame": per_frame,
+        });
+        println!("{out}");
+    } else {
+        println!(
+            "{} frames x {} reps ({} warm-up), {} thread(s): {:.1} frames/s",
+            frames.len(),
+            reps,
+            a.warmup,
+            threads,
+            fps
+        );
+        println!(
+            "{:<8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+            "stage", "p50 ms", "p95 ms", "p99 ms", "mean", "max"
+        );
+        for (name, p50, p95, p99, mean, max) in rows {
+            println!("{name:<8} {p50:>8.3} {p95:>8.3} {p99:>8.3} {mean:>8.3} {max:>8.3}");
+        }
+        for r in &results {
+            let q = r
+                .quality
+                .as_ref()
+                .map(|q| {
+                    format!(
+                        "  objects {} matched {} over {} under {}",
+                        q.objects, q.matched, q.over_seg, q.under_seg
+                    )
+                })
+                .unwrap_or_default();
+            println!(
+                "{:<24} voxels {:>6} cropped {:>6} remaining {:>6} clusters {:?}{q}",
+                r.name, r.counts.voxels, r.counts.cropped, r.counts.remaining, r.sizes
+            );
+        }
+        if any_q {
+            println!(
+                "quality: recall {:.3} ({}/{}), mean best IoU {:.3}, over {}, under {}, clusters {} ({} unmatched)",
+                total_q.recall(),
+                total_q.matched,
+                total_q.objects,
+                total_q.mean_best_iou(),
+                total_q.over_seg,
+                total_q.under_seg,
+                total_q.clusters,
+                total_q.unmatched_clusters
+            );
+        }
+    }
+    Ok(())
+}
