@@ -296,9 +296,9 @@ impl Segmenter {
             c.points.push(p);
             c.colors.push(self.grid.colors[v]);
             c.pixels += self.grid.counts[v];
-            for a in 0..3 {
-                c.min[a] = c.min[a].min(p[a]);
-                c.max[a] = c.max[a].max(p[a]);
+            for (a, &x) in p.iter().enumerate() {
+                c.min[a] = c.min[a].min(x);
+                c.max[a] = c.max[a].max(x);
             }
         }
         for c in &mut clusters {

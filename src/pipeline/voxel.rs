@@ -181,7 +181,7 @@ pub(crate) fn radix_sort(v: &mut Vec<u64>, scratch: &mut Vec<u64>, shift: u32, b
         for &x in v.iter() {
             count[((x >> sh) & dmask) as usize] += 1;
         }
-        if count.iter().any(|&c| c == v.len()) {
+        if count.contains(&v.len()) {
             continue; // every element has the same digit: nothing to do
         }
         let mut sum = 0;
