@@ -7,10 +7,12 @@
 //! stream, so frames are lost when the consumer is slow: [`OpenNiCamera::skipped_frames`]
 //! counts the device's depth frames that were never delivered.
 
-use super::openni::{self, Context, Device, DeviceEvent, DeviceWatch, Frame, PixelFormat, Stream};
+use super::openni::{
+    self, Context, Device, DeviceEvent, DeviceWatch, Frame, FrameAllocator, PixelFormat, Stream,
+};
 use super::{Camera, CameraError, CameraInfo};
 use crate::config::CameraConfig;
-use crate::frame::{flags, Intrinsics, RawFrame, MAX_HEIGHT, MAX_PIXELS, MAX_WIDTH};
+use crate::frame::{flags, FrameHeader, Intrinsics, RawFrame, MAX_HEIGHT, MAX_PIXELS, MAX_WIDTH};
 use std::collections::VecDeque;
 use std::sync::Arc;
 
@@ -45,6 +47,19 @@ impl OpenNiCamera {
     /// Open a device by URI (`""` = first device, `Dummy`, a USB URI, an `.oni` path) and
     /// configure depth (1 mm) and colour (RGB888) streams per `opts`.
     pub fn open(uri: &str, opts: &CameraConfig) -> Result<Self, CameraError> {
+        Self::open_with_allocators(uri, opts, None, None)
+    }
+
+    /// [`OpenNiCamera::open`], with OpenNI2 taking the depth and/or colour frame buffers
+    /// from the given allocators (set before the streams start). Whether the driver fills
+    /// them in place is driver-specific (see `docs/openni.md`); [`Frame::data_ptr`] of the
+    /// frames from [`OpenNiCamera::grab_pair`] tells.
+    pub fn open_with_allocators(
+        uri: &str,
+        opts: &CameraConfig,
+        depth_alloc: Option<Arc<dyn FrameAllocator>>,
+        color_alloc: Option<Arc<dyn FrameAllocator>>,
+    ) -> Result<Self, CameraError> {
         let span = tracing::info_span!("camera_open", uri = %uri);
         let _g = span.enter();
         let open_err = |reason: String| CameraError::Open {
@@ -143,6 +158,12 @@ impl OpenNiCamera {
         };
         let intrinsics = intrinsics_from_fov(geom, dmode.width, dmode.height);
 
+        if let Some(a) = depth_alloc {
+            depth.set_frame_buffers_allocator(a)?;
+        }
+        if let (Some(a), Some(c)) = (color_alloc, &mut color) {
+            c.set_frame_buffers_allocator(a)?;
+        }
         depth.start()?;
         if let Some(c) = &mut color {
             c.start()?;
@@ -318,48 +339,78 @@ impl OpenNiCamera {
         (d, c)
     }
 
-    fn copy_into(
-        &mut self,
-        d: Frame,
-        c: Option<Frame>,
-        dst: &mut RawFrame,
-    ) -> Result<(), CameraError> {
-        let (dw, dh) = (d.width(), d.height());
-        check_size(dw, dh)?;
-        if d.pixel_format() != PixelFormat::Depth1Mm {
-            return Err(CameraError::Open {
-                uri: self.info.uri.clone(),
-                reason: format!("depth frame in {:?}, expected 1 mm depth", d.pixel_format()),
-            });
-        }
-        let h = &mut dst.header;
-        h.index = d.index().max(0) as u64;
-        h.device_timestamp_us = d.timestamp_us();
-        h.grab_time_ns = crate::frame::wall_now_ns();
-        h.grab_mono_ns = crate::frame::mono_now_ns();
-        h.depth_width = dw;
-        h.depth_height = dh;
-        h.intrinsics = self.info.intrinsics;
-        h.copies = 1;
-        copy_rows_u16(&d, &mut dst.depth[..dw as usize * dh as usize])?;
-        match c {
+    /// The frame header for a pair (index, timestamps, sizes, intrinsics, flags), with
+    /// `copies` = 0: for callers that use the driver's buffers in place (see
+    /// [`OpenNiCamera::grab_pair`]); `grab` sets `copies` = 1.
+    pub fn header_for(&self, pair: &FramePair) -> FrameHeader {
+        let d = &pair.depth;
+        let mut h = FrameHeader {
+            index: d.index().max(0) as u64,
+            device_timestamp_us: d.timestamp_us(),
+            grab_time_ns: crate::frame::wall_now_ns(),
+            grab_mono_ns: crate::frame::mono_now_ns(),
+            depth_width: d.width(),
+            depth_height: d.height(),
+            intrinsics: self.info.intrinsics,
+            ..FrameHeader::default()
+        };
+        match &pair.color {
             Some(c) => {
-                let (cw, ch) = (c.width(), c.height());
-                check_size(cw, ch)?;
-                dst.header.color_width = cw;
-                dst.header.color_height = ch;
-                dst.header.flags = self.flags | flags::HAS_COLOR;
-                let n = cw as usize * ch as usize * 3;
-                copy_rows(&c, 3, &mut dst.color[..n]);
+                h.color_width = c.width();
+                h.color_height = c.height();
+                h.flags = self.flags | flags::HAS_COLOR;
             }
-            None => {
-                dst.header.color_width = 0;
-                dst.header.color_height = 0;
-                dst.header.flags = self.flags & !flags::HAS_COLOR;
-            }
+            None => h.flags = self.flags & !flags::HAS_COLOR,
         }
-        if dst.header.intrinsics.fx == 0.0 {
-            dst.header.intrinsics = Intrinsics::nominal(dw, dh);
+        if h.intrinsics.fx == 0.0 {
+            h.intrinsics = Intrinsics::nominal(h.depth_width, h.depth_height);
+        }
+        h
+    }
+
+    fn copy_into(&self, pair: FramePair, dst: &mut RawFrame) -> Result<(), CameraError> {
+        let header = self.header_for(&pair);
+        let (dw, dh) = (header.depth_width, header.depth_height);
+        copy_rows_u16(&pair.depth, &mut dst.depth[..dw as usize * dh as usize])?;
+        if let Some(c) = &pair.color {
+            let n = header.color_width as usize * header.color_height as usize * 3;
+            copy_rows(c, 3, &mut dst.color[..n]);
+        }
+        // Field by field: fields the camera does not own (the daemon's sequence) stay.
+        let h = &mut dst.header;
+        h.index = header.index;
+        h.device_timestamp_us = header.device_timestamp_us;
+        h.grab_time_ns = header.grab_time_ns;
+        h.grab_mono_ns = header.grab_mono_ns;
+        h.depth_width = header.depth_width;
+        h.depth_height = header.depth_height;
+        h.color_width = header.color_width;
+        h.color_height = header.color_height;
+        h.intrinsics = header.intrinsics;
+        h.flags = header.flags;
+        h.copies = 1;
+        Ok(())
+    }
+
+    /// Check a pair fits a [`RawFrame`] and is in our formats, and count the device frames
+    /// lost since the previous pair.
+    fn accept(&mut self, pair: &FramePair) -> Result<(), CameraError> {
+        let d = &pair.depth;
+        check_size(d.width(), d.height())?;
+        if d.pixel_format() != PixelFormat::Depth1Mm {
+            return Err(self.bad_frame(format!(
+                "depth frame in {:?}, expected 1 mm depth",
+                d.pixel_format()
+            )));
+        }
+        if let Some(c) = &pair.color {
+            check_size(c.width(), c.height())?;
+            if c.pixel_format() != PixelFormat::Rgb888 {
+                return Err(self.bad_frame(format!(
+                    "colour frame in {:?}, expected RGB888",
+                    c.pixel_format()
+                )));
+            }
         }
         // Frame accounting: every depth index between two delivered frames is a lost frame.
         let idx = d.index();
@@ -371,6 +422,57 @@ impl OpenNiCamera {
         self.last_depth_index = Some(idx);
         Ok(())
     }
+
+    fn bad_frame(&self, reason: String) -> CameraError {
+        CameraError::Open {
+            uri: self.info.uri.clone(),
+            reason,
+        }
+    }
+
+    /// Wait up to `timeout` for the next synchronised pair and return OpenNI2's frames
+    /// themselves, without copying: with custom frame-buffer allocators
+    /// ([`OpenNiCamera::open_with_allocators`]) their pixels are in the caller's buffers.
+    /// [`Camera::grab`] is this plus one copy into a [`RawFrame`].
+    pub fn grab_pair(&mut self, timeout: Duration) -> Result<FramePair, CameraError> {
+        let deadline = Instant::now() + timeout;
+        if self.check_disconnect() {
+            return Err(self.disconnected_error());
+        }
+        loop {
+            // Take everything that is already there, so the pair delivered is the newest.
+            loop {
+                match self.pull(Duration::ZERO) {
+                    Ok(()) => {}
+                    Err(CameraError::Timeout(_)) => break,
+                    Err(e) => return Err(e),
+                }
+            }
+            if let Some((di, ci)) = self.newest_pair() {
+                let (depth, color) = self.take_pair(di, ci);
+                let pair = FramePair { depth, color };
+                self.accept(&pair)?;
+                return Ok(pair);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(self.timeout_error(timeout));
+            }
+            match self.pull(deadline - now) {
+                Ok(()) => {}
+                Err(CameraError::Timeout(_)) => return Err(self.timeout_error(timeout)),
+                Err(e) => return Err(e),
+            }
+        }
+    }
+}
+
+/// A synchronised depth + colour pair of OpenNI2 frames (released when dropped).
+#[derive(Debug)]
+pub struct FramePair {
+    pub depth: Frame,
+    /// None when the device has no colour sensor.
+    pub color: Option<Frame>,
 }
 
 fn check_size(w: u32, h: u32) -> Result<(), CameraError> {
@@ -451,33 +553,8 @@ impl Camera for OpenNiCamera {
     }
 
     fn grab(&mut self, dst: &mut RawFrame, timeout: Duration) -> Result<(), CameraError> {
-        let deadline = Instant::now() + timeout;
-        if self.check_disconnect() {
-            return Err(self.disconnected_error());
-        }
-        loop {
-            // Take everything that is already there, so the pair delivered is the newest.
-            loop {
-                match self.pull(Duration::ZERO) {
-                    Ok(()) => {}
-                    Err(CameraError::Timeout(_)) => break,
-                    Err(e) => return Err(e),
-                }
-            }
-            if let Some((di, ci)) = self.newest_pair() {
-                let (d, c) = self.take_pair(di, ci);
-                return self.copy_into(d, c, dst);
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return Err(self.timeout_error(timeout));
-            }
-            match self.pull(deadline - now) {
-                Ok(()) => {}
-                Err(CameraError::Timeout(_)) => return Err(self.timeout_error(timeout)),
-                Err(e) => return Err(e),
-            }
-        }
+        let pair = self.grab_pair(timeout)?;
+        self.copy_into(pair, dst)
     }
 }
 

@@ -1,0 +1,153 @@
+//! Zero copy from the driver: OpenNI2's `oniStreamSetFrameBuffersAllocator` on the real
+//! `Dummy` driver. Proves that the frames the driver delivers live in buffers we allocated
+//! (the pointer of every frame is one we handed out, and the driver's pixels are in it), and
+//! that every buffer is given back.
+
+use std::alloc::Layout;
+use std::collections::{HashMap, HashSet};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use xtiond::camera::device::OpenNiCamera;
+use xtiond::camera::openni::{Context, FrameAllocator, PixelFormat, SensorType};
+use xtiond::camera::Camera;
+use xtiond::config::CameraConfig;
+use xtiond::frame::RawFrame;
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// Hands out 16-byte aligned heap buffers and remembers them.
+#[derive(Default)]
+struct Tracking {
+    state: Mutex<State>,
+}
+
+#[derive(Default)]
+struct State {
+    live: HashMap<usize, Layout>,
+    ever: HashSet<usize>,
+    allocs: usize,
+    frees: usize,
+    sizes: HashSet<usize>,
+}
+
+impl FrameAllocator for Tracking {
+    fn allocate(&self, size: usize) -> *mut u8 {
+        let layout = Layout::from_size_align(size.max(1), 16).unwrap();
+        // SAFETY: non-zero size.
+        let p = unsafe { std::alloc::alloc(layout) };
+        if !p.is_null() {
+            let mut s = self.state.lock().unwrap();
+            s.live.insert(p as usize, layout);
+            s.ever.insert(p as usize);
+            s.allocs += 1;
+            s.sizes.insert(size);
+        }
+        p
+    }
+    fn free(&self, ptr: *mut u8) {
+        let mut s = self.state.lock().unwrap();
+        let layout = s
+            .live
+            .remove(&(ptr as usize))
+            .expect("OpenNI2 frees only our buffers, once");
+        s.frees += 1;
+        // SAFETY: allocated above with this layout, freed once (removed from `live`).
+        unsafe { std::alloc::dealloc(ptr, layout) };
+    }
+}
+
+impl Tracking {
+    fn owns_live(&self, p: *const u8) -> bool {
+        self.state.lock().unwrap().live.contains_key(&(p as usize))
+    }
+}
+
+#[test]
+fn dummy_driver_writes_frames_into_our_buffers() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let depth_alloc = Arc::new(Tracking::default());
+    let color_alloc = Arc::new(Tracking::default());
+    {
+        let ctx = Context::get().unwrap();
+        let dev = ctx.open_device(Some("Dummy")).unwrap();
+        let mut d = dev.create_stream(SensorType::Depth).unwrap();
+        let mut c = dev.create_stream(SensorType::Color).unwrap();
+        d.set_frame_buffers_allocator(depth_alloc.clone()).unwrap();
+        c.set_frame_buffers_allocator(color_alloc.clone()).unwrap();
+        d.start().unwrap();
+        c.start().unwrap();
+        for _ in 0..8 {
+            let f = d.read_frame(Duration::from_secs(3)).unwrap();
+            assert!(
+                depth_alloc.owns_live(f.data_ptr()),
+                "depth frame at {:p} is not ours",
+                f.data_ptr()
+            );
+            // The driver drew into our buffer: its top row is 2000 mm.
+            assert!(f.data_u16().unwrap()[..320].iter().all(|&v| v == 2000));
+            let g = c.read_frame(Duration::from_secs(3)).unwrap();
+            assert_eq!(g.pixel_format(), PixelFormat::Rgb888);
+            assert!(
+                color_alloc.owns_live(g.data_ptr()),
+                "colour frame is not ours"
+            );
+            assert_eq!(g.data()[2], 255, "Dummy's blue pixel 0 is in our buffer");
+        }
+        d.stop();
+        c.stop();
+    }
+    // Everything dropped, OpenNI2 shut down: every buffer came back exactly once.
+    for (name, a) in [("depth", &depth_alloc), ("colour", &color_alloc)] {
+        let s = a.state.lock().unwrap();
+        assert!(s.allocs >= 8, "{name}: {} allocations", s.allocs);
+        assert_eq!(s.frees, s.allocs, "{name}: every buffer freed");
+        assert!(s.live.is_empty());
+        // OpenNI2 asks for exactly one frame's worth (the stream's required frame size).
+        let want = if name == "depth" {
+            320 * 240 * 2
+        } else {
+            320 * 240 * 3
+        };
+        assert_eq!(s.sizes, HashSet::from([want]), "{name}");
+    }
+}
+
+#[test]
+fn camera_pairs_from_our_buffers_with_zero_copies() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let depth_alloc = Arc::new(Tracking::default());
+    let color_alloc = Arc::new(Tracking::default());
+    let cfg = CameraConfig {
+        uri: "Dummy".into(),
+        ..CameraConfig::default()
+    };
+    let mut cam = OpenNiCamera::open_with_allocators(
+        "Dummy",
+        &cfg,
+        Some(depth_alloc.clone()),
+        Some(color_alloc.clone()),
+    )
+    .unwrap();
+    let mut last = 0;
+    for _ in 0..6 {
+        let pair = cam.grab_pair(Duration::from_secs(3)).unwrap();
+        assert!(depth_alloc.owns_live(pair.depth.data_ptr()));
+        let color = pair.color.as_ref().expect("colour");
+        assert!(color_alloc.owns_live(color.data_ptr()));
+        let h = cam.header_for(&pair);
+        assert_eq!(h.copies, 0);
+        assert_eq!((h.depth_width, h.color_width), (320, 320));
+        assert_eq!(pair.depth.timestamp_us(), color.timestamp_us());
+        assert!(h.index > last);
+        last = h.index;
+    }
+    // The copying path still works on top of it.
+    let mut frame = RawFrame::boxed_zeroed();
+    cam.grab(&mut frame, Duration::from_secs(3)).unwrap();
+    assert_eq!(frame.header.copies, 1);
+    assert!(frame.depth()[..320].iter().all(|&v| v == 2000));
+    drop(cam);
+    let s = depth_alloc.state.lock().unwrap();
+    assert!(s.ever.len() >= 2);
+    assert_eq!(s.frees, s.allocs);
+}
