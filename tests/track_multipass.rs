@@ -2,7 +2,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
-use xtiond::track::multipass::{evaluate, evaluate_with, Counts};
+use xtiond::track::multipass::{evaluate, evaluate_with, fuse_with, Counts};
 use xtiond::track::{BayesFilter, BayesParams, TrackError};
 
 const K: usize = 15;
@@ -46,6 +46,20 @@ fn deterministic_for_a_seed() {
     // Another seed draws other partners: some decisions differ.
     let c = evaluate(&preds, K, 3, 43, 0.5).unwrap();
     assert_ne!(a, c);
+    // The draws do not depend on the threshold: a decision at 0.5 is the top class at 0.
+    let top = evaluate(&preds, K, 3, 42, 0.0).unwrap();
+    for (d, t) in a.iter().zip(&top) {
+        assert!(t.1.is_some());
+        if d.1.is_some() {
+            assert_eq!(d.1, t.1);
+        }
+    }
+    // ...and the fused filters behind them are the same ones.
+    let fused = fuse_with(BayesParams::default(), &preds, K, 3, 42).unwrap();
+    for (d, (t, f)) in a.iter().zip(&fused) {
+        assert_eq!(f.passes(), 3);
+        assert_eq!(*d, (*t, f.decide(0.5)));
+    }
 }
 
 #[test]

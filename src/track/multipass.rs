@@ -53,15 +53,34 @@ pub fn evaluate_with(
     seed: u64,
     threshold: f32,
 ) -> Result<Vec<(usize, Option<usize>)>, TrackError> {
+    if !(0.0..=1.0).contains(&threshold) {
+        return Err(TrackError::Multipass(format!(
+            "threshold must be in [0, 1], got {threshold}"
+        )));
+    }
+    Ok(fuse_with(params, predictions, num_classes, passes, seed)?
+        .into_iter()
+        .map(|(t, f)| (t, f.decide(threshold)))
+        .collect())
+}
+
+/// The fused filters themselves, one `(true class, BayesFilter after N passes)` per test cloud
+/// in input order, for callers that want the fused posterior (`posterior()`, `best()`) rather
+/// than only the decision. The draws depend only on the input, `passes` and `seed` (not on
+/// any threshold), so decisions at different thresholds come from the same fused tracks.
+pub fn fuse_with(
+    params: BayesParams,
+    predictions: &[(usize, Vec<f32>)],
+    num_classes: usize,
+    passes: usize,
+    seed: u64,
+) -> Result<Vec<(usize, BayesFilter)>, TrackError> {
     let err = |m: String| Err(TrackError::Multipass(m));
     if passes == 0 {
         return err("passes must be at least 1".into());
     }
     if num_classes == 0 {
         return err("num_classes must be at least 1".into());
-    }
-    if !(0.0..=1.0).contains(&threshold) {
-        return err(format!("threshold must be in [0, 1], got {threshold}"));
     }
     let mut by_class: Vec<Vec<usize>> = vec![Vec::new(); num_classes];
     for (i, (c, p)) in predictions.iter().enumerate() {
@@ -100,7 +119,7 @@ pub fn evaluate_with(
                 }
             }
         }
-        out.push((*c, f.decide(threshold)));
+        out.push((*c, f));
     }
     Ok(out)
 }
