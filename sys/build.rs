@@ -8,14 +8,16 @@ fn main() {
     let lib = match pkg_config::Config::new().probe("libopenni2") {
         Ok(lib) => lib,
         Err(e) => {
+            // A plain message and a failing exit status (a panic would add a backtrace).
             eprintln!(
-                "openni2-sys: OpenNI2 not found through pkg-config (`libopenni2`): {e}\n\
-                 Install it with: apt-get install -y libopenni2-dev pkg-config libclang-dev"
+                "openni2-sys: OpenNI2 development files are missing: install the Debian \
+                 package `libopenni2-dev` (apt-get install -y libopenni2-dev pkg-config \
+                 libclang-dev).\n\npkg-config could not find `libopenni2`: {e}"
             );
-            panic!(
-                "OpenNI2 development files are missing: install the Debian package `libopenni2-dev` \
-                 (apt-get install -y libopenni2-dev pkg-config libclang-dev)"
+            println!(
+                "cargo:warning=OpenNI2 not found: install the Debian package `libopenni2-dev`"
             );
+            std::process::exit(1);
         }
     };
     let mut builder = bindgen::Builder::default()

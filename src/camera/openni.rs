@@ -1408,3 +1408,77 @@ fn free_alloc_cookies() {
         drop(unsafe { Box::from_raw(p as *mut AllocCookie) });
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn m(format: PixelFormat, width: u32, height: u32, fps: u32) -> VideoMode {
+        VideoMode {
+            format,
+            width,
+            height,
+            fps,
+        }
+    }
+
+    #[test]
+    fn closest_mode_prefers_format_then_resolution_then_fps() {
+        use PixelFormat::*;
+        let modes = [
+            m(Depth100Um, 640, 480, 30),
+            m(Depth1Mm, 320, 240, 30),
+            m(Depth1Mm, 640, 480, 60),
+            m(Depth1Mm, 640, 480, 25),
+            m(Depth1Mm, 1280, 1024, 30),
+        ];
+        let want = m(Depth1Mm, 640, 480, 30);
+        assert_eq!(
+            VideoMode::closest(&modes, &want),
+            Some(m(Depth1Mm, 640, 480, 25))
+        );
+        // The Dummy driver's single mode.
+        let dummy = [m(Depth1Mm, 320, 240, 30)];
+        assert_eq!(VideoMode::closest(&dummy, &want), Some(dummy[0]));
+        // No mode in the wanted format: the closest of the others (the caller checks format).
+        let yuv = [m(Yuv422, 320, 240, 30), m(Yuv422, 640, 480, 30)];
+        assert_eq!(
+            VideoMode::closest(&yuv, &m(Rgb888, 640, 480, 30)),
+            Some(yuv[1])
+        );
+        assert_eq!(VideoMode::closest(&[], &want), None);
+    }
+
+    #[test]
+    fn errors_name_call_status_and_text() {
+        let e = OniError::own(
+            "oniDeviceOpen",
+            status::NO_DEVICE,
+            "DeviceOpen: Couldn't open",
+        );
+        assert_eq!(
+            e.to_string(),
+            "oniDeviceOpen failed: no device (status 6): DeviceOpen: Couldn't open"
+        );
+        assert!(!e.is_timeout());
+        assert!(OniError::own("x", status::TIME_OUT, "").is_timeout());
+        assert!(OniError::own("x", status::NOT_IMPLEMENTED, "").is_unsupported());
+    }
+
+    #[test]
+    fn pixel_format_round_trips_through_raw() {
+        for f in [
+            PixelFormat::Depth1Mm,
+            PixelFormat::Depth100Um,
+            PixelFormat::Rgb888,
+            PixelFormat::Yuv422,
+            PixelFormat::Gray16,
+            PixelFormat::Other(999),
+        ] {
+            assert_eq!(PixelFormat::from_raw(f.raw()), f);
+        }
+        assert_eq!(PixelFormat::Depth1Mm.bytes_per_pixel(), Some(2));
+        assert_eq!(PixelFormat::Rgb888.bytes_per_pixel(), Some(3));
+        assert_eq!(PixelFormat::Jpeg.bytes_per_pixel(), None);
+    }
+}
