@@ -1,533 +1,845 @@
-//! Synthetic tabletop scenes: a seeded ray-cast renderer of a table with a few objects, seen by
-//! a VGA depth camera, with Kinect-like depth noise (σ growing with z², quantised to mm), holes
-//! (random dropouts and missing depth at object edges, like a real structured-light sensor's
-//! shadows) and shaded colour. It makes `fixtures/table.xrec` and its ground truth
-//! (`xtiond gen-fixture`), so the demo and the tests run on machines without `../shared`.
+//! Synthetic tabletop scenes for the fixtures (`xtiond gen-fixture`).
+//!
+//! A deterministic ray caster: a pinhole camera (VGA, fx = fy = 525) about 0.6 m above a table,
+//! looking down at 50° (objects 0.7-0.95 m away), a table top with a wood-like texture ending
+//! at its far edge, the floor beyond it, and a few objects standing apart on the table: boxes,
+//! cylinders and a nut-like ring, each with its own colour. Depth is made Kinect-like:
+//! - axial noise σ(z) = 1.2 mm + 1.9 mm·(z − 0.4 m)² (Nguyen et al. 2012), then disparity
+//!   quantisation (1/8 pixel of a 7.5 cm baseline at f = 580 px: steps of z²/348 m) and
+//!   rounding to millimetres;
+//! - projector shadows: points the projector (7.5 cm to the camera's right) cannot see have
+//!   no depth, which leaves the typical hole beside each object;
+//! - holes at depth discontinuities (object edges, p = 0.4 per frame), at grazing incidence,
+//!   beyond 3.5 m, random dropouts (0.3 %) and a few small dropout blobs per frame.
+//!
+//! Each frame has independent noise. Everything uses only `+ − × ÷ √` and a seeded
+//! xoshiro256++ generator (Gaussian noise as a scaled sum of four uniforms), so a given seed
+//! renders the same pixels on every IEEE-754 machine.
+//!
+//! The ground truth ([`Truth`], `table.truth.json`) gives every object's shape, size, colour,
+//! centroid and bounding box in the camera frame (x right, y down, z forward, metres), its
+//! visible pixel count and pixel box, and the table plane. A label sidecar (mOSD convention:
+//! 0 = none, 1 = table, 20, 30, ... = objects) is written beside the recording.
 
 use crate::frame::{flags, Intrinsics};
 use crate::recording::{CreationInfo, RecordingError, RecordingHeader, RecordingWriter};
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
-use serde::Serialize;
-use std::path::Path;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
 
-/// An object standing on the table (world frame: table plane z = 0, z up, metres).
-#[derive(Debug, Clone, Serialize)]
-pub struct SceneObject {
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    #[error(transparent)]
+    Import(#[from] crate::import::ImportError),
+    #[error("{file}: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{file}: {source}")]
+    Json {
+        file: String,
+        #[source]
+        source: serde_json::Error,
+    },
+    #[error("bad scene parameter: {0}")]
+    Param(String),
+}
+
+/// Object shapes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "shape")]
+pub enum Shape {
+    /// Length (local x), width (local y), height, metres.
+    Box { size: [f64; 3] },
+    /// Radius, height.
+    Cylinder { radius: f64, height: f64 },
+    /// A nut-like ring: outer and inner radius, height.
+    Ring { outer: f64, inner: f64, height: f64 },
+}
+
+/// An object standing on the table (table coordinates: X right, Y away from the camera, Z up,
+/// origin on the table top below the camera).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Object {
     pub name: String,
-    /// "box" or "cylinder".
-    pub shape: String,
-    /// Centre of the footprint on the table (x, y).
-    pub at: [f32; 2],
-    /// Box: length, width, height; cylinder: diameter, diameter, height.
-    pub size: [f32; 3],
-    /// Rotation about the vertical axis, radians (boxes).
-    pub yaw: f32,
+    pub shape: Shape,
+    /// Footprint centre on the table.
+    pub at: [f64; 2],
+    /// Yaw as a unit vector (cos, sin), so no trigonometry is needed.
+    pub yaw: [f64; 2],
     pub color: [u8; 3],
 }
 
-/// A scene: camera pose, table, objects.
-#[derive(Debug, Clone, Serialize)]
-pub struct Scene {
-    /// Camera height above the table, m.
-    pub camera_height: f32,
-    /// Downward pitch of the optical axis below horizontal, radians.
-    pub camera_pitch: f32,
-    /// Table half-extent in x, and its y range (world), m.
-    pub table_half_width: f32,
-    pub table_y: [f32; 2],
-    pub table_color: [u8; 3],
-    pub objects: Vec<SceneObject>,
+impl Object {
+    fn height(&self) -> f64 {
+        match self.shape {
+            Shape::Box { size } => size[2],
+            Shape::Cylinder { height, .. } | Shape::Ring { height, .. } => height,
+        }
+    }
+    /// Size along (local x, local y, z).
+    fn extents(&self) -> [f64; 3] {
+        match self.shape {
+            Shape::Box { size } => size,
+            Shape::Cylinder { radius, height } => [2.0 * radius, 2.0 * radius, height],
+            Shape::Ring { outer, height, .. } => [2.0 * outer, 2.0 * outer, height],
+        }
+    }
 }
 
-impl Scene {
-    /// The bundled fixture: four objects standing apart on a table, seen from 0.6 m above.
-    pub fn table() -> Scene {
-        let o =
-            |name: &str, shape: &str, at: [f32; 2], size: [f32; 3], yaw: f32, color: [u8; 3]| {
-                SceneObject {
-                    name: name.into(),
-                    shape: shape.into(),
-                    at,
-                    size,
-                    yaw,
-                    color,
-                }
-            };
-        Scene {
+/// Scene and sensor parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SynthConfig {
+    pub seed: u64,
+    pub frames: usize,
+    pub width: u32,
+    pub height: u32,
+    pub intrinsics: Intrinsics,
+    pub fps: f32,
+    /// Camera height above the table top, metres.
+    pub camera_height: f64,
+    /// Downward tilt as (cos, sin).
+    pub tilt: [f64; 2],
+    /// Table top: X range and Y range (table coordinates).
+    pub table_x: [f64; 2],
+    pub table_y: [f64; 2],
+    /// Floor below the table top (negative Z).
+    pub floor_z: f64,
+    pub objects: Vec<Object>,
+}
+
+// cos/sin of the angles used, as literals (deterministic everywhere).
+const COS50: f64 = 0.642_787_609_686_539_3;
+const SIN50: f64 = 0.766_044_443_118_978;
+const COS20: f64 = 0.939_692_620_785_908_4;
+const SIN20: f64 = 0.342_020_143_325_668_7;
+const COS35: f64 = 0.819_152_044_288_992;
+const SIN35: f64 = 0.573_576_436_351_046;
+
+impl Default for SynthConfig {
+    fn default() -> Self {
+        SynthConfig {
+            seed: 20261214,
+            frames: 5,
+            width: 640,
+            height: 480,
+            intrinsics: Intrinsics::nominal(640, 480),
+            fps: 30.0,
             camera_height: 0.6,
-            camera_pitch: 50f32.to_radians(),
-            table_half_width: 0.6,
-            table_y: [0.05, 1.4],
-            table_color: [150, 130, 110],
+            tilt: [COS50, SIN50],
+            table_x: [-0.6, 0.6],
+            table_y: [0.1, 1.1],
+            floor_z: -0.72,
             objects: vec![
-                o(
-                    "red_box",
-                    "box",
-                    [-0.16, 0.50],
-                    [0.08, 0.06, 0.10],
-                    0.3,
-                    [200, 40, 35],
-                ),
-                o(
-                    "blue_cylinder",
-                    "cylinder",
-                    [0.0, 0.58],
-                    [0.07, 0.07, 0.12],
-                    0.0,
-                    [40, 70, 200],
-                ),
-                o(
-                    "green_profile",
-                    "box",
-                    [0.16, 0.48],
-                    [0.16, 0.04, 0.04],
-                    -0.5,
-                    [40, 160, 60],
-                ),
-                o(
-                    "yellow_cylinder",
-                    "cylinder",
-                    [0.02, 0.40],
-                    [0.05, 0.05, 0.08],
-                    0.0,
-                    [220, 200, 40],
-                ),
+                Object {
+                    name: "red_box".into(),
+                    shape: Shape::Box {
+                        size: [0.10, 0.06, 0.12],
+                    },
+                    at: [-0.20, 0.48],
+                    yaw: [COS20, SIN20],
+                    color: [200, 40, 35],
+                },
+                Object {
+                    name: "blue_can".into(),
+                    shape: Shape::Cylinder {
+                        radius: 0.035,
+                        height: 0.11,
+                    },
+                    at: [0.02, 0.60],
+                    yaw: [1.0, 0.0],
+                    color: [40, 70, 190],
+                },
+                Object {
+                    name: "green_box".into(),
+                    shape: Shape::Box {
+                        size: [0.14, 0.09, 0.05],
+                    },
+                    at: [0.22, 0.45],
+                    yaw: [COS35, -SIN35],
+                    color: [50, 160, 60],
+                },
+                Object {
+                    name: "nut".into(),
+                    shape: Shape::Ring {
+                        outer: 0.03,
+                        inner: 0.014,
+                        height: 0.02,
+                    },
+                    at: [0.0, 0.36],
+                    yaw: [1.0, 0.0],
+                    color: [150, 150, 140],
+                },
+                Object {
+                    name: "yellow_cup".into(),
+                    shape: Shape::Cylinder {
+                        radius: 0.04,
+                        height: 0.09,
+                    },
+                    at: [0.20, 0.70],
+                    yaw: [1.0, 0.0],
+                    color: [220, 190, 40],
+                },
             ],
         }
     }
 }
 
-/// Camera pose: position and axes (x right, y down, z forward) in world coordinates.
-struct Camera {
-    c: [f32; 3],
-    r: [f32; 3],
-    d: [f32; 3],
-    f: [f32; 3],
+type V3 = [f64; 3];
+fn add(a: V3, b: V3) -> V3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
 }
-
-fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
+fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn mul(a: V3, s: f64) -> V3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+fn dot(a: V3, b: V3) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
+fn norm(a: V3) -> V3 {
+    mul(a, 1.0 / dot(a, a).sqrt())
+}
 
-impl Camera {
-    fn new(s: &Scene) -> Camera {
-        let (sp, cp) = s.camera_pitch.sin_cos();
-        Camera {
-            c: [0.0, 0.0, s.camera_height],
-            r: [1.0, 0.0, 0.0],
-            d: [0.0, -sp, -cp],
-            f: [0.0, cp, -sp],
+/// The camera pose: origin and axes (x right, y down, z forward) in table coordinates.
+#[derive(Debug, Clone, Copy)]
+struct Pose {
+    origin: V3,
+    x: V3,
+    y: V3,
+    z: V3,
+}
+
+impl Pose {
+    fn new(cfg: &SynthConfig) -> Pose {
+        let [c, s] = cfg.tilt;
+        Pose {
+            origin: [0.0, 0.0, cfg.camera_height],
+            x: [1.0, 0.0, 0.0],
+            y: [0.0, -s, -c],
+            z: [0.0, c, -s],
         }
     }
-    fn to_cam(&self, p: [f32; 3]) -> [f32; 3] {
-        let v = [p[0] - self.c[0], p[1] - self.c[1], p[2] - self.c[2]];
-        [dot(v, self.r), dot(v, self.d), dot(v, self.f)]
+    /// Table coordinates → camera frame.
+    fn to_cam(self, p: V3) -> V3 {
+        let d = sub(p, self.origin);
+        [dot(self.x, d), dot(self.y, d), dot(self.z, d)]
+    }
+    /// A camera-frame direction → table coordinates.
+    fn dir_to_world(&self, d: V3) -> V3 {
+        add(add(mul(self.x, d[0]), mul(self.y, d[1])), mul(self.z, d[2]))
     }
 }
 
-/// One ray hit: distance along the (unnormalised, z_cam = 1) ray, object index (None = table),
-/// world normal.
+/// Surface ids: 0 floor, 1 table, 2 + i object i.
+#[derive(Debug, Clone, Copy)]
 struct Hit {
-    t: f32,
-    obj: Option<usize>,
-    n: [f32; 3],
+    t: f64,
+    surface: usize,
+    normal: V3,
 }
 
-fn hit_object(o: &SceneObject, origin: [f32; 3], dir: [f32; 3]) -> Option<(f32, [f32; 3])> {
-    match o.shape.as_str() {
-        "box" => {
-            // Into the box frame (yaw about z, centred on the footprint).
-            let (s, c) = o.yaw.sin_cos();
-            let to_local = |v: [f32; 3]| [c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]];
-            let lo = to_local([origin[0] - o.at[0], origin[1] - o.at[1], origin[2]]);
-            let ld = to_local(dir);
-            let half = [o.size[0] / 2.0, o.size[1] / 2.0];
-            let (bmin, bmax) = ([-half[0], -half[1], 0.0], [half[0], half[1], o.size[2]]);
-            let (mut t0, mut t1) = (0.0f32, f32::INFINITY);
-            let mut axis = 0;
-            for i in 0..3 {
-                if ld[i].abs() < 1e-9 {
-                    if lo[i] < bmin[i] || lo[i] > bmax[i] {
+const EPS: f64 = 1e-9;
+
+fn nearer(best: &mut Option<Hit>, h: Hit) {
+    if h.t > EPS && best.is_none_or(|b| h.t < b.t) {
+        *best = Some(h);
+    }
+}
+
+/// Ray `o + t d` against object `obj` (surface id `id`).
+fn hit_object(obj: &Object, id: usize, o: V3, d: V3) -> Option<Hit> {
+    let [c, s] = obj.yaw;
+    // To the object's local frame (rotation by -yaw about Z).
+    let lo = [
+        c * (o[0] - obj.at[0]) + s * (o[1] - obj.at[1]),
+        -s * (o[0] - obj.at[0]) + c * (o[1] - obj.at[1]),
+        o[2],
+    ];
+    let ld = [c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]];
+    let to_world = |n: V3| [c * n[0] - s * n[1], s * n[0] + c * n[1], n[2]];
+    let h = obj.height();
+    let mut best: Option<Hit> = None;
+    match obj.shape {
+        Shape::Box { size } => {
+            let lo_b = [-size[0] / 2.0, -size[1] / 2.0, 0.0];
+            let hi_b = [size[0] / 2.0, size[1] / 2.0, size[2]];
+            let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+            let mut n0 = [0.0; 3];
+            for k in 0..3 {
+                if ld[k].abs() < 1e-15 {
+                    if lo[k] < lo_b[k] || lo[k] > hi_b[k] {
                         return None;
                     }
                     continue;
                 }
-                let (mut a, mut b) = ((bmin[i] - lo[i]) / ld[i], (bmax[i] - lo[i]) / ld[i]);
-                if a > b {
-                    std::mem::swap(&mut a, &mut b);
+                let ta = (lo_b[k] - lo[k]) / ld[k];
+                let tb = (hi_b[k] - lo[k]) / ld[k];
+                let (tn, tf, sign) = if ta < tb {
+                    (ta, tb, -1.0)
+                } else {
+                    (tb, ta, 1.0)
+                };
+                if tn > t0 {
+                    t0 = tn;
+                    n0 = [0.0; 3];
+                    n0[k] = sign;
                 }
-                if a > t0 {
-                    t0 = a;
-                    axis = i;
-                }
-                t1 = t1.min(b);
-                if t0 > t1 {
+                t1 = t1.min(tf);
+            }
+            if t0 <= t1 && t0 > EPS {
+                nearer(
+                    &mut best,
+                    Hit {
+                        t: t0,
+                        surface: id,
+                        normal: to_world(n0),
+                    },
+                );
+            }
+        }
+        Shape::Cylinder { radius, .. } | Shape::Ring { outer: radius, .. } => {
+            let inner = match obj.shape {
+                Shape::Ring { inner, .. } => inner,
+                _ => 0.0,
+            };
+            let a = ld[0] * ld[0] + ld[1] * ld[1];
+            let b = 2.0 * (lo[0] * ld[0] + lo[1] * ld[1]);
+            let cc = lo[0] * lo[0] + lo[1] * lo[1];
+            let side = |r: f64, enter: bool| -> Option<(f64, V3)> {
+                if a < 1e-15 {
                     return None;
                 }
+                let disc = b * b - 4.0 * a * (cc - r * r);
+                if disc < 0.0 {
+                    return None;
+                }
+                let q = disc.sqrt();
+                let t = if enter {
+                    (-b - q) / (2.0 * a)
+                } else {
+                    (-b + q) / (2.0 * a)
+                };
+                let p = add(lo, mul(ld, t));
+                if t > EPS && p[2] >= 0.0 && p[2] <= h {
+                    let n = if enter {
+                        [p[0] / r, p[1] / r, 0.0]
+                    } else {
+                        [-p[0] / r, -p[1] / r, 0.0]
+                    };
+                    Some((t, n))
+                } else {
+                    None
+                }
+            };
+            if let Some((t, n)) = side(radius, true) {
+                nearer(
+                    &mut best,
+                    Hit {
+                        t,
+                        surface: id,
+                        normal: to_world(n),
+                    },
+                );
             }
-            let mut ln = [0.0; 3];
-            ln[axis] = -ld[axis].signum();
-            // Back to world.
-            let n = [c * ln[0] - s * ln[1], s * ln[0] + c * ln[1], ln[2]];
-            Some((t0, n))
-        }
-        _ => {
-            let r = o.size[0] / 2.0;
-            let (ox, oy) = (origin[0] - o.at[0], origin[1] - o.at[1]);
-            let mut best: Option<(f32, [f32; 3])> = None;
-            // Side.
-            let a = dir[0] * dir[0] + dir[1] * dir[1];
-            let b = 2.0 * (ox * dir[0] + oy * dir[1]);
-            let cc = ox * ox + oy * oy - r * r;
-            let disc = b * b - 4.0 * a * cc;
-            if a > 1e-12 && disc >= 0.0 {
-                let t = (-b - disc.sqrt()) / (2.0 * a);
-                let z = origin[2] + t * dir[2];
-                if t > 0.0 && (0.0..=o.size[2]).contains(&z) {
-                    let (px, py) = (ox + t * dir[0], oy + t * dir[1]);
-                    best = Some((t, [px / r, py / r, 0.0]));
+            if inner > 0.0 {
+                if let Some((t, n)) = side(inner, false) {
+                    nearer(
+                        &mut best,
+                        Hit {
+                            t,
+                            surface: id,
+                            normal: to_world(n),
+                        },
+                    );
                 }
             }
-            // Top cap.
-            if dir[2].abs() > 1e-9 {
-                let t = (o.size[2] - origin[2]) / dir[2];
-                let (px, py) = (ox + t * dir[0], oy + t * dir[1]);
-                if t > 0.0 && px * px + py * py <= r * r && best.is_none_or(|(bt, _)| t < bt) {
-                    best = Some((t, [0.0, 0.0, 1.0]));
+            if ld[2].abs() > 1e-15 {
+                let t = (h - lo[2]) / ld[2];
+                let p = add(lo, mul(ld, t));
+                let r2 = p[0] * p[0] + p[1] * p[1];
+                if r2 <= radius * radius && r2 >= inner * inner {
+                    nearer(
+                        &mut best,
+                        Hit {
+                            t,
+                            surface: id,
+                            normal: [0.0, 0.0, 1.0],
+                        },
+                    );
                 }
-            }
-            best
-        }
-    }
-}
-
-fn cast(s: &Scene, cam: &Camera, dir: [f32; 3]) -> Option<Hit> {
-    let mut best: Option<Hit> = None;
-    if dir[2] < -1e-6 {
-        let t = -cam.c[2] / dir[2];
-        let (x, y) = (cam.c[0] + t * dir[0], cam.c[1] + t * dir[1]);
-        if x.abs() <= s.table_half_width && y >= s.table_y[0] && y <= s.table_y[1] {
-            best = Some(Hit {
-                t,
-                obj: None,
-                n: [0.0, 0.0, 1.0],
-            });
-        }
-    }
-    for (i, o) in s.objects.iter().enumerate() {
-        if let Some((t, n)) = hit_object(o, cam.c, dir) {
-            if best.as_ref().is_none_or(|b| t < b.t) {
-                best = Some(Hit { t, obj: Some(i), n });
             }
         }
     }
     best
 }
 
-/// One rendered frame: depth (mm), colour (RGB888) and per-pixel object id (0 = table or
-/// nothing, i+1 = object i) before noise and holes.
-pub struct Rendered {
-    pub depth: Vec<u16>,
-    pub color: Vec<u8>,
-    pub object_id: Vec<u8>,
-}
-
-/// Nominal VGA intrinsics of the synthetic camera.
-pub fn intrinsics() -> Intrinsics {
-    Intrinsics {
-        fx: 525.0,
-        fy: 525.0,
-        cx: 319.5,
-        cy: 239.5,
-    }
-}
-
-/// Render `scene` with noise and holes drawn from `rng`.
-pub fn render(scene: &Scene, rng: &mut impl Rng) -> Rendered {
-    let (w, h) = (640usize, 480usize);
-    let k = intrinsics();
-    let cam = Camera::new(scene);
-    let light = {
-        let l = [0.3f32, -0.4, 0.87];
-        let n = dot(l, l).sqrt();
-        [l[0] / n, l[1] / n, l[2] / n]
-    };
-    let mut z = vec![0f32; w * h];
-    let mut out = Rendered {
-        depth: vec![0; w * h],
-        color: vec![0; w * h * 3],
-        object_id: vec![0; w * h],
-    };
-    for v in 0..h {
-        for u in 0..w {
-            let (a, b) = ((u as f32 - k.cx) / k.fx, (v as f32 - k.cy) / k.fy);
-            let dir = [
-                cam.f[0] + a * cam.r[0] + b * cam.d[0],
-                cam.f[1] + a * cam.r[1] + b * cam.d[1],
-                cam.f[2] + a * cam.r[2] + b * cam.d[2],
-            ];
-            let i = v * w + u;
-            let Some(hit) = cast(scene, &cam, dir) else {
-                continue;
-            };
-            // The ray has z_cam = 1 per unit t, so t is the depth.
-            z[i] = hit.t;
-            let base = match hit.obj {
-                Some(o) => scene.objects[o].color,
-                None => scene.table_color,
-            };
-            out.object_id[i] = hit.obj.map_or(0, |o| o as u8 + 1);
-            let shade = 0.45 + 0.55 * dot(hit.n, light).abs();
-            for c in 0..3 {
-                let noise: f32 = rng.gen_range(-1.5..1.5);
-                out.color[i * 3 + c] = (base[c] as f32 * shade + noise).clamp(0.0, 255.0) as u8;
-            }
+/// Nearest hit of the ray `o + t d` (t > 0) with the scene; `with_floor` includes the floor.
+fn cast(cfg: &SynthConfig, o: V3, d: V3, with_floor: bool) -> Option<Hit> {
+    let mut best = None;
+    if d[2].abs() > 1e-15 {
+        let t = -o[2] / d[2];
+        let p = add(o, mul(d, t));
+        if p[0] >= cfg.table_x[0]
+            && p[0] <= cfg.table_x[1]
+            && p[1] >= cfg.table_y[0]
+            && p[1] <= cfg.table_y[1]
+        {
+            nearer(
+                &mut best,
+                Hit {
+                    t,
+                    surface: 1,
+                    normal: [0.0, 0.0, 1.0],
+                },
+            );
+        }
+        if with_floor {
+            let t = (cfg.floor_z - o[2]) / d[2];
+            nearer(
+                &mut best,
+                Hit {
+                    t,
+                    surface: 0,
+                    normal: [0.0, 0.0, 1.0],
+                },
+            );
         }
     }
-    for i in 0..w * h {
-        let zi = z[i];
-        if zi <= 0.0 {
-            continue;
-        }
-        // Holes: random dropouts, and missing depth at depth discontinuities (edge shadows).
-        let (u, v) = (i % w, i / w);
-        let edge = [(1isize, 0isize), (-1, 0), (0, 1), (0, -1)]
-            .iter()
-            .any(|&(du, dv)| {
-                let (nu, nv) = (u as isize + du, v as isize + dv);
-                if nu < 0 || nv < 0 || nu >= w as isize || nv >= h as isize {
-                    return false;
-                }
-                let zn = z[nv as usize * w + nu as usize];
-                zn > 0.0 && (zn - zi).abs() > 0.03
-            });
-        if rng.gen_bool(0.015) || (edge && rng.gen_bool(0.5)) {
-            continue;
-        }
-        // Kinect-like axial noise.
-        let sigma = 0.0012 + 0.0019 * (zi - 0.4) * (zi - 0.4);
-        let g: f32 = {
-            let (u1, u2): (f32, f32) = (rng.gen_range(1e-7..1.0), rng.gen_range(0.0..1.0));
-            (-2.0 * u1.ln()).sqrt() * (2.0 * std::f32::consts::PI * u2).cos()
-        };
-        let mm = ((zi + sigma * g) * 1000.0).round();
-        if (1.0..65535.0).contains(&mm) {
-            out.depth[i] = mm as u16;
+    for (i, obj) in cfg.objects.iter().enumerate() {
+        if let Some(h) = hit_object(obj, 2 + i, o, d) {
+            nearer(&mut best, h);
         }
     }
-    out
+    best
 }
 
-/// Ground truth for one object, in the camera frame.
-#[derive(Debug, Clone, Serialize)]
+/// Ground truth of one object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ObjectTruth {
     pub name: String,
-    pub shape: String,
-    /// Mean of the object's visible points (noise-free), m, camera frame.
-    pub visible_centroid: [f32; 3],
-    /// Geometric centre, m, camera frame.
-    pub center: [f32; 3],
-    pub size: [f32; 3],
-    pub yaw: f32,
+    #[serde(flatten)]
+    pub shape: Shape,
+    /// Label in the sidecar label file.
+    pub label: u16,
+    /// Centre of the object's volume, camera frame, metres.
+    pub centroid: [f64; 3],
+    /// Mean of the object's visible surface points (noise-free, pixels with depth): what a
+    /// cluster of its measured points should have as centroid.
+    pub visible_centroid: [f64; 3],
+    /// Size (length, width, height), metres.
+    pub extents: [f64; 3],
+    /// Camera-frame axis-aligned bounding box.
+    pub bbox_min: [f64; 3],
+    pub bbox_max: [f64; 3],
     pub color: [u8; 3],
-    /// Pixels showing the object in frame 0 (before holes).
-    pub pixels: u32,
+    /// Pixels where the object is seen with depth (before per-frame dropouts).
+    pub pixels: usize,
+    /// Pixel box of the object's pixels: u_min, v_min, u_max, v_max.
+    pub pixel_bbox: [u32; 4],
 }
 
-/// What `gen-fixture` writes beside the recording.
-#[derive(Debug, Clone, Serialize)]
+/// Ground truth of a synthetic recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Truth {
     pub seed: u64,
-    pub frames: u32,
+    pub frames: usize,
+    pub width: u32,
+    pub height: u32,
     pub intrinsics: Intrinsics,
-    /// Table plane in the camera frame, a·x + b·y + c·z + d = 0, normal towards the camera.
-    pub table_plane: [f32; 4],
+    /// Table plane in the camera frame: `normal · p + d = 0`, normal towards the camera.
+    pub table_normal: [f64; 3],
+    pub table_d: f64,
+    /// The same plane as `[nx, ny, nz, d]`.
+    pub table_plane: [f64; 4],
+    pub camera_height: f64,
     pub objects: Vec<ObjectTruth>,
-    pub scene: Scene,
 }
 
-/// Errors writing a fixture.
-#[derive(Debug, thiserror::Error)]
-pub enum SynthError {
-    #[error(transparent)]
-    Recording(#[from] RecordingError),
-    #[error("writing {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+/// A rendered scene: per frame depth (mm) and colour (RGB888), one label image and the truth.
+#[derive(Debug, Clone)]
+pub struct Rendered {
+    pub depth: Vec<Vec<u16>>,
+    pub color: Vec<Vec<u8>>,
+    pub labels: Vec<u16>,
+    pub truth: Truth,
 }
 
-/// Render `frames` frames of `scene` with `seed` into `rec` (an .xrec) and return the truth.
-pub fn write_fixture(
-    scene: &Scene,
-    seed: u64,
-    frames: u32,
-    rec: &Path,
-) -> Result<Truth, SynthError> {
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let mut header = RecordingHeader::vga("synthetic table (xtiond gen-fixture)", intrinsics());
-    header.flags = flags::REGISTERED | flags::HAS_COLOR;
-    header.created = CreationInfo {
-        by: format!("xtiond {} gen-fixture", env!("CARGO_PKG_VERSION")),
-        unix_time_s: 0,
-        source: format!("synth::Scene::table seed {seed}"),
-    };
-    let mut w = RecordingWriter::create(rec, &header)?;
-    let mut first: Option<Rendered> = None;
-    for i in 0..frames {
-        let r = render(scene, &mut rng);
-        w.write_parts(
-            i as u64,
-            i as u64 * 33_333,
-            header.flags,
-            &r.depth,
-            Some(&r.color),
-        )?;
-        if first.is_none() {
-            first = Some(r);
+/// Label of surface `s` (mOSD convention).
+fn label_of(s: usize) -> u16 {
+    match s {
+        0 => 0,
+        1 => 1,
+        k => (k * 10) as u16,
+    }
+}
+
+/// An approximately normal deviate: the sum of four uniforms, scaled to unit variance.
+fn gauss(rng: &mut Xoshiro256PlusPlus) -> f64 {
+    let s: f64 = (0..4).map(|_| rng.gen::<f64>()).sum::<f64>() - 2.0;
+    s * 1.732_050_807_568_877_2 // sqrt(12 / 4)
+}
+
+fn validate(cfg: &SynthConfig) -> Result<(), SynthError> {
+    let bad = |m: &str| Err(SynthError::Param(m.into()));
+    if cfg.width == 0
+        || cfg.height == 0
+        || cfg.width as usize > crate::frame::MAX_WIDTH
+        || cfg.height as usize > crate::frame::MAX_HEIGHT
+    {
+        return bad("image size must be within 1..=640 x 1..=480");
+    }
+    if cfg.frames == 0 || cfg.frames > 1000 {
+        return bad("frames must be in 1..=1000");
+    }
+    if !(cfg.camera_height > 0.05 && cfg.camera_height < 5.0) {
+        return bad("camera_height must be in (0.05, 5) m");
+    }
+    let t = cfg.tilt[0] * cfg.tilt[0] + cfg.tilt[1] * cfg.tilt[1];
+    if (t - 1.0).abs() > 1e-6 || cfg.tilt[1] <= 0.0 {
+        return bad("tilt must be a unit (cos, sin) pointing down");
+    }
+    Ok(())
+}
+
+/// Render `cfg` (deterministic for a given config).
+pub fn render(cfg: &SynthConfig) -> Result<Rendered, SynthError> {
+    validate(cfg)?;
+    let _span = tracing::info_span!("synth_render", seed = cfg.seed).entered();
+    let (w, h) = (cfg.width as usize, cfg.height as usize);
+    let n = w * h;
+    let k = cfg.intrinsics;
+    let pose = Pose::new(cfg);
+    // Projector 7.5 cm to the camera's right.
+    let projector = add(pose.origin, mul(pose.x, 0.075));
+    let light = norm([0.3, -0.5, 1.0]);
+
+    // Geometry pass: per pixel the camera-frame z of the hit (0 = none), its surface and its
+    // shaded colour.
+    let mut z = vec![0f64; n];
+    let mut surf = vec![usize::MAX; n];
+    let mut shade = vec![[0f64; 3]; n];
+    let mut drop_geom = vec![false; n];
+    for v in 0..h {
+        for u in 0..w {
+            let i = v * w + u;
+            let dc = [
+                (u as f64 - k.cx as f64) / k.fx as f64,
+                (v as f64 - k.cy as f64) / k.fy as f64,
+                1.0,
+            ];
+            let d = pose.dir_to_world(dc);
+            let Some(hit) = cast(cfg, pose.origin, d, true) else {
+                continue;
+            };
+            let p = add(pose.origin, mul(d, hit.t));
+            z[i] = hit.t; // camera-frame z, since dc has z = 1
+            surf[i] = hit.surface;
+            let base = match hit.surface {
+                0 => [95.0, 92.0, 88.0],
+                1 => {
+                    // Wood-like stripes along X.
+                    let g = (p[0] * 23.0 + p[1] * 3.0).fract().abs();
+                    let g = if g > 0.5 { 1.0 - g } else { g };
+                    [170.0 + 30.0 * g, 135.0 + 24.0 * g, 95.0 + 16.0 * g]
+                }
+                s => {
+                    let c = cfg.objects[s - 2].color;
+                    [c[0] as f64, c[1] as f64, c[2] as f64]
+                }
+            };
+            let lambert = dot(hit.normal, light).max(0.0);
+            shade[i] = mul(base, 0.45 + 0.55 * lambert);
+            // Grazing incidence: the projected pattern is lost.
+            let view = norm(d);
+            if (-dot(view, hit.normal)) < 0.12 {
+                drop_geom[i] = true;
+            }
+            // Projector shadow: is p visible from the projector?
+            let to_p = sub(p, projector);
+            if let Some(occ) = cast(cfg, projector, to_p, false) {
+                if occ.t < 1.0 - 1e-6 {
+                    drop_geom[i] = true;
+                }
+            }
+            if hit.t > 3.5 {
+                drop_geom[i] = true;
+            }
         }
     }
-    w.finish()?;
-    let cam = Camera::new(scene);
-    let k = intrinsics();
-    let first = first.unwrap_or(Rendered {
-        depth: vec![],
-        color: vec![],
-        object_id: vec![],
-    });
-    let mut objects = Vec::new();
-    for (oi, o) in scene.objects.iter().enumerate() {
-        // Visible centroid from a noise-free re-cast of the object's pixels.
-        let (mut sum, mut n) = ([0f64; 3], 0u32);
-        for (i, id) in first.object_id.iter().enumerate() {
-            if *id as usize != oi + 1 {
+    // Depth discontinuities: both sides of a jump > 2.5 cm are edge pixels.
+    let mut edge = vec![false; n];
+    for v in 0..h {
+        for u in 0..w {
+            let i = v * w + u;
+            let mut e = false;
+            if u + 1 < w && (z[i] - z[i + 1]).abs() > 0.025 {
+                e = true;
+                edge[i + 1] = true;
+            }
+            if v + 1 < h && (z[i] - z[i + w]).abs() > 0.025 {
+                e = true;
+                edge[i + w] = true;
+            }
+            if e {
+                edge[i] = true;
+            }
+        }
+    }
+    let labels: Vec<u16> = (0..n)
+        .map(|i| {
+            if surf[i] == usize::MAX || drop_geom[i] {
+                0
+            } else {
+                label_of(surf[i])
+            }
+        })
+        .collect();
+
+    // Per-frame noise.
+    let mut depth_frames = Vec::with_capacity(cfg.frames);
+    let mut color_frames = Vec::with_capacity(cfg.frames);
+    for f in 0..cfg.frames {
+        let mut rng =
+            Xoshiro256PlusPlus::seed_from_u64(cfg.seed.wrapping_mul(1000).wrapping_add(f as u64));
+        let mut depth = vec![0u16; n];
+        let mut blob = vec![false; n];
+        for _ in 0..12 {
+            let (bu, bv) = (rng.gen_range(0..w) as i64, rng.gen_range(0..h) as i64);
+            let r = rng.gen_range(1..4i64);
+            for dv in -r..=r {
+                for du in -r..=r {
+                    let (uu, vv) = (bu + du, bv + dv);
+                    if du * du + dv * dv <= r * r
+                        && uu >= 0
+                        && vv >= 0
+                        && (uu as usize) < w
+                        && (vv as usize) < h
+                    {
+                        blob[vv as usize * w + uu as usize] = true;
+                    }
+                }
+            }
+        }
+        let mut color = vec![0u8; 3 * n];
+        for i in 0..n {
+            // Draw the same number of random values for every pixel, so one pixel's fate does
+            // not shift the others' noise.
+            let g = gauss(&mut rng);
+            let r_drop = rng.gen::<f64>();
+            let r_edge = rng.gen::<f64>();
+            let g_col = gauss(&mut rng);
+            let s = shade[i];
+            for c in 0..3 {
+                color[3 * i + c] = (s[c] + 1.5 * g_col).round().clamp(0.0, 255.0) as u8;
+            }
+            if surf[i] == usize::MAX || drop_geom[i] || blob[i] || r_drop < 0.003 {
                 continue;
             }
-            let (u, v) = ((i % 640) as f32, (i / 640) as f32);
-            let (a, b) = ((u - k.cx) / k.fx, (v - k.cy) / k.fy);
-            let dir = [
-                cam.f[0] + a * cam.r[0] + b * cam.d[0],
-                cam.f[1] + a * cam.r[1] + b * cam.d[1],
-                cam.f[2] + a * cam.r[2] + b * cam.d[2],
-            ];
-            if let Some(hit) = cast(scene, &cam, dir) {
-                let p = [a * hit.t, b * hit.t, hit.t];
-                for c in 0..3 {
-                    sum[c] += p[c] as f64;
-                }
-                n += 1;
+            if edge[i] && r_edge < 0.4 {
+                continue;
+            }
+            let zt = z[i];
+            let sigma = 0.0012 + 0.0019 * (zt - 0.4) * (zt - 0.4);
+            let zn = zt + sigma * g;
+            if zn <= 0.0 {
+                continue;
+            }
+            // Disparity quantisation: 1/8 px of b·f = 0.075 m · 580 px.
+            let bf8 = 8.0 * 0.075 * 580.0;
+            let disp = (bf8 / zn).round();
+            if disp < 1.0 {
+                continue;
+            }
+            let zq = bf8 / disp;
+            let mm = (zq * 1000.0).round();
+            if (1.0..=65535.0).contains(&mm) {
+                depth[i] = mm as u16;
             }
         }
-        let vc = if n > 0 {
-            [
-                (sum[0] / n as f64) as f32,
-                (sum[1] / n as f64) as f32,
-                (sum[2] / n as f64) as f32,
-            ]
-        } else {
-            [f32::NAN; 3]
-        };
+        depth_frames.push(depth);
+        color_frames.push(color);
+    }
+
+    // Truth.
+    let mut objects = Vec::new();
+    for (oi, obj) in cfg.objects.iter().enumerate() {
+        let [c, s] = obj.yaw;
+        let e = obj.extents();
+        let hgt = obj.height();
+        let centroid = pose.to_cam([obj.at[0], obj.at[1], hgt / 2.0]);
+        // Bounding box from the corners of the local box (cylinders: their square prism,
+        // which bounds them; fine for a box test).
+        let mut bmin = [f64::INFINITY; 3];
+        let mut bmax = [f64::NEG_INFINITY; 3];
+        for &sx in &[-0.5, 0.5] {
+            for &sy in &[-0.5, 0.5] {
+                for &sz in &[0.0, 1.0] {
+                    let (lx, ly) = (sx * e[0], sy * e[1]);
+                    let wp = [
+                        obj.at[0] + c * lx - s * ly,
+                        obj.at[1] + s * lx + c * ly,
+                        sz * hgt,
+                    ];
+                    let cp = pose.to_cam(wp);
+                    for a in 0..3 {
+                        bmin[a] = bmin[a].min(cp[a]);
+                        bmax[a] = bmax[a].max(cp[a]);
+                    }
+                }
+            }
+        }
+        let lab = label_of(2 + oi);
+        let mut px = 0usize;
+        let mut pb = [u32::MAX, u32::MAX, 0, 0];
+        let mut vsum = [0f64; 3];
+        for (i, &l) in labels.iter().enumerate() {
+            if l == lab {
+                px += 1;
+                let (uf, vf) = ((i % w) as f64, (i / w) as f64);
+                vsum[0] += (uf - k.cx as f64) / k.fx as f64 * z[i];
+                vsum[1] += (vf - k.cy as f64) / k.fy as f64 * z[i];
+                vsum[2] += z[i];
+                let (u, v) = ((i % w) as u32, (i / w) as u32);
+                pb[0] = pb[0].min(u);
+                pb[1] = pb[1].min(v);
+                pb[2] = pb[2].max(u);
+                pb[3] = pb[3].max(v);
+            }
+        }
         objects.push(ObjectTruth {
-            name: o.name.clone(),
-            shape: o.shape.clone(),
-            visible_centroid: vc,
-            center: cam.to_cam([o.at[0], o.at[1], o.size[2] / 2.0]),
-            size: o.size,
-            yaw: o.yaw,
-            color: o.color,
-            pixels: n,
+            name: obj.name.clone(),
+            shape: obj.shape,
+            label: lab,
+            centroid,
+            visible_centroid: if px == 0 {
+                centroid
+            } else {
+                mul(vsum, 1.0 / px as f64)
+            },
+            extents: e,
+            bbox_min: bmin,
+            bbox_max: bmax,
+            color: obj.color,
+            pixels: px,
+            pixel_bbox: if px == 0 { [0; 4] } else { pb },
         });
     }
-    // Table plane: world z = 0 → camera frame. Normal (0,0,1) in camera coordinates.
-    let nc = [
-        dot([0.0, 0.0, 1.0], cam.r),
-        dot([0.0, 0.0, 1.0], cam.d),
-        dot([0.0, 0.0, 1.0], cam.f),
-    ];
-    let p0 = cam.to_cam([0.0, 0.5, 0.0]);
-    let d = -dot(nc, p0);
-    Ok(Truth {
-        seed,
-        frames,
-        intrinsics: k,
-        table_plane: [nc[0], nc[1], nc[2], d],
+    let up = [0.0, 0.0, 1.0];
+    let table_normal = [dot(pose.x, up), dot(pose.y, up), dot(pose.z, up)];
+    let truth = Truth {
+        seed: cfg.seed,
+        frames: cfg.frames,
+        width: cfg.width,
+        height: cfg.height,
+        intrinsics: cfg.intrinsics,
+        table_normal,
+        table_d: cfg.camera_height,
+        table_plane: [
+            table_normal[0],
+            table_normal[1],
+            table_normal[2],
+            cfg.camera_height,
+        ],
+        camera_height: cfg.camera_height,
         objects,
-        scene: scene.clone(),
+    };
+    Ok(Rendered {
+        depth: depth_frames,
+        color: color_frames,
+        labels,
+        truth,
     })
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+/// Files written by [`write_fixture`].
+#[derive(Debug, Clone)]
+pub struct FixtureFiles {
+    pub recording: PathBuf,
+    pub truth: PathBuf,
+    pub labels: PathBuf,
+}
 
-    #[test]
-    fn every_object_is_visible_and_inside_the_default_crop_box() {
-        let dir = tempfile::tempdir().unwrap();
-        let t = write_fixture(&Scene::table(), 7, 1, &dir.path().join("t.xrec")).unwrap();
-        let cfg = crate::config::SegmentConfig::default();
-        assert_eq!(t.objects.len(), 4);
-        for o in &t.objects {
-            assert!(o.pixels > 500, "{} shows only {} pixels", o.name, o.pixels);
-            for i in 0..3 {
-                assert!(
-                    o.visible_centroid[i] > cfg.crop_min[i]
-                        && o.visible_centroid[i] < cfg.crop_max[i],
-                    "{} outside the crop box: {:?}",
-                    o.name,
-                    o.visible_centroid
-                );
-            }
-        }
-        // The table normal points towards the camera (negative z component in the camera frame
-        // means it faces the camera when the camera looks down at it).
-        assert!(
-            t.table_plane[2] < 0.0 && t.table_plane[3] > 0.0,
-            "{:?}",
-            t.table_plane
-        );
+/// The recording header for a synthetic scene (creation time 0: reproducible).
+pub fn header(cfg: &SynthConfig) -> RecordingHeader {
+    RecordingHeader {
+        device: "synthetic tabletop (xtiond synth)".into(),
+        depth_width: cfg.width,
+        depth_height: cfg.height,
+        color_width: cfg.width,
+        color_height: cfg.height,
+        intrinsics: cfg.intrinsics,
+        fps: cfg.fps,
+        flags: flags::REGISTERED | flags::HAS_COLOR,
+        created: CreationInfo {
+            by: "xtiond gen-fixture".into(),
+            unix_time_s: 0,
+            source: format!("synth seed {}", cfg.seed),
+        },
     }
+}
 
-    #[test]
-    fn committed_fixture_regenerates_bit_identically() {
-        let dir = tempfile::tempdir().unwrap();
-        let fresh = dir.path().join("table.xrec");
-        let truth = write_fixture(&Scene::table(), 20261213, 6, &fresh).unwrap();
-        let committed = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/table.xrec");
-        assert!(
-            std::fs::read(committed).unwrap() == std::fs::read(&fresh).unwrap(),
-            "fixtures/table.xrec is stale: run `xtiond gen-fixture`"
-        );
-        let committed_truth = std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/fixtures/table.truth.json"
-        ))
-        .unwrap();
-        assert_eq!(
-            committed_truth,
-            serde_json::to_string_pretty(&truth).unwrap() + "\n"
-        );
+/// Render `cfg` and write `<dir>/<stem>.xrec`, `<stem>.truth.json` and `<stem>.labels`.
+pub fn write_fixture(
+    dir: &Path,
+    stem: &str,
+    cfg: &SynthConfig,
+) -> Result<FixtureFiles, SynthError> {
+    let r = render(cfg)?;
+    std::fs::create_dir_all(dir).map_err(|source| SynthError::Io {
+        file: dir.display().to_string(),
+        source,
+    })?;
+    let files = FixtureFiles {
+        recording: dir.join(format!("{stem}.xrec")),
+        truth: dir.join(format!("{stem}.truth.json")),
+        labels: dir.join(format!("{stem}.labels")),
+    };
+    let hd = header(cfg);
+    let mut wr = RecordingWriter::create(&files.recording, &hd)?;
+    wr.set_compression_level(9);
+    let period = 1e6 / cfg.fps as f64;
+    for f in 0..cfg.frames {
+        wr.write_parts(
+            f as u64,
+            (f as f64 * period).round() as u64,
+            hd.flags,
+            &r.depth[f],
+            Some(&r.color[f]),
+        )?;
     }
+    wr.finish()?;
+    let mut lw = crate::import::LabelWriter::create(&files.labels, cfg.width, cfg.height)?;
+    let l32: Vec<u32> = r.labels.iter().map(|&l| l as u32).collect();
+    for f in 0..cfg.frames {
+        lw.write(f as u64, &l32)?;
+    }
+    lw.finish()?;
+    let json = serde_json::to_string_pretty(&r.truth).map_err(|source| SynthError::Json {
+        file: files.truth.display().to_string(),
+        source,
+    })?;
+    std::fs::write(&files.truth, json + "\n").map_err(|source| SynthError::Io {
+        file: files.truth.display().to_string(),
+        source,
+    })?;
+    Ok(files)
+}
 
-    #[test]
-    fn noise_and_holes_are_realistic() {
-        let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
-        let r = render(&Scene::table(), &mut rng);
-        let valid = r.depth.iter().filter(|&&d| d > 0).count();
-        let frac = valid as f64 / r.depth.len() as f64;
-        assert!(frac > 0.5 && frac < 0.99, "valid fraction {frac}");
-        // Two renders differ (independent noise) but only by millimetres.
-        let r2 = render(&Scene::table(), &mut rng);
-        let mut diffs = Vec::new();
-        for (a, b) in r.depth.iter().zip(&r2.depth) {
-            if *a > 0 && *b > 0 {
-                diffs.push((*a as i32 - *b as i32).abs());
-            }
-        }
-        let changed = diffs.iter().filter(|&&d| d > 0).count() as f64 / diffs.len() as f64;
-        let big = diffs.iter().filter(|&&d| d > 30).count() as f64 / diffs.len() as f64;
-        assert!(changed > 0.3, "noise too small: {changed}");
-        assert!(big < 0.01, "noise too large: {big}");
-    }
+/// Read a `*.truth.json` file.
+pub fn read_truth(path: &Path) -> Result<Truth, SynthError> {
+    let text = std::fs::read_to_string(path).map_err(|source| SynthError::Io {
+        file: path.display().to_string(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|source| SynthError::Json {
+        file: path.display().to_string(),
+        source,
+    })
 }

@@ -1,30 +1,35 @@
-//! `xtiond gen-fixture`: write the synthetic table recording and its ground truth.
-
+//! `xtiond gen-fixture [-o fixtures/]`: the synthetic tabletop recording and its ground truth.
 use std::path::PathBuf;
+use xtiond::synth::{self, SynthConfig};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Output directory (writes table.xrec and table.truth.json).
+    /// Output folder.
     #[arg(short, long, default_value = "fixtures")]
-    pub output: PathBuf,
-    #[arg(long, default_value_t = 20261213)]
-    pub seed: u64,
-    #[arg(long, default_value_t = 6)]
-    pub frames: u32,
+    output: PathBuf,
+    /// File stem: writes STEM.xrec, STEM.truth.json and STEM.labels.
+    #[arg(long, default_value = "table")]
+    name: String,
+    /// Random seed (the committed fixture uses the default).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Number of frames (independent noise each).
+    #[arg(long)]
+    frames: Option<usize>,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    std::fs::create_dir_all(&a.output)?;
-    let rec = a.output.join("table.xrec");
-    let truth =
-        xtiond::synth::write_fixture(&xtiond::synth::Scene::table(), a.seed, a.frames, &rec)?;
-    let tp = a.output.join("table.truth.json");
-    std::fs::write(&tp, serde_json::to_string_pretty(&truth)? + "\n")?;
-    eprintln!(
-        "wrote {} ({} bytes) and {}",
-        rec.display(),
-        std::fs::metadata(&rec)?.len(),
-        tp.display()
-    );
+    let mut cfg = SynthConfig::default();
+    if let Some(s) = a.seed {
+        cfg.seed = s;
+    }
+    if let Some(n) = a.frames {
+        cfg.frames = n;
+    }
+    let files = synth::write_fixture(&a.output, &a.name, &cfg)?;
+    for p in [&files.recording, &files.truth, &files.labels] {
+        let len = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+        println!("{} ({len} bytes)", p.display());
+    }
     Ok(())
 }
