@@ -219,3 +219,42 @@ fn fake_camera_plays_and_loops_the_fixture() {
     }
     assert_eq!(last.unwrap().0, 6);
 }
+
+#[test]
+fn default_segmentation_finds_the_fixture_objects() {
+    // The fixture is what the demo and the daemon tests run on: the default pipeline must see
+    // each ground-truth object as one cluster near its visible centroid.
+    let dir = fixtures();
+    let t = synth::read_truth(&dir.join("table.truth.json")).unwrap();
+    let mut r = RecordingReader::open(dir.join("table.xrec")).unwrap();
+    let mut seg = xtiond::pipeline::Segmenter::new(&Config::default().segment).unwrap();
+    let mut f = RawFrame::boxed_zeroed();
+    for _ in 0..2 {
+        r.read_frame_into(&mut f).unwrap().unwrap();
+        let s = seg.segment_frame(&f).unwrap();
+        let found: Vec<String> = s
+            .clusters
+            .iter()
+            .map(|c| format!("{:?} ({} px)", c.centroid, c.pixels))
+            .collect();
+        eprintln!("clusters: {found:?}");
+        assert_eq!(s.clusters.len(), t.objects.len(), "clusters: {found:?}");
+        for o in &t.objects {
+            let best = s
+                .clusters
+                .iter()
+                .map(|c| {
+                    (0..3)
+                        .map(|a| (c.centroid[a] as f64 - o.visible_centroid[a]).powi(2))
+                        .sum::<f64>()
+                        .sqrt()
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                best < 0.03,
+                "{}: nearest cluster {best:.3} m away; {found:?}",
+                o.name
+            );
+        }
+    }
+}
