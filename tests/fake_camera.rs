@@ -51,12 +51,12 @@ const T: Duration = Duration::from_secs(2);
 #[test]
 fn as_fast_as_possible_then_end_of_stream() {
     let dir = tempfile::tempdir().unwrap();
-    // 10 fps: played in real time these 5 frames would take 400 ms.
-    let p = make(dir.path(), 5, 10.0);
+    // 2 fps: played in real time these 5 frames would take 2 s.
+    let p = make(dir.path(), 5, 2.0);
     let mut cam = camera::open(p.to_str().unwrap(), &cfg(false, false)).unwrap();
     let info = cam.info().clone();
     assert_eq!((info.depth_width, info.depth_height), (W, H));
-    assert_eq!(info.fps, 10.0);
+    assert_eq!(info.fps, 2.0);
     assert!(info.registered);
     assert!(info.name.contains("cam.xrec") && info.name.contains("synthetic"));
     assert_eq!(info.intrinsics, Intrinsics::nominal(W, H));
@@ -65,7 +65,7 @@ fn as_fast_as_possible_then_end_of_stream() {
     for k in 0..5u64 {
         cam.grab(&mut f, T).unwrap();
         assert_eq!(f.header.index, 7 + k);
-        assert_eq!(f.header.device_timestamp_us, 1_000_000 + k * 100_000);
+        assert_eq!(f.header.device_timestamp_us, 1_000_000 + k * 500_000);
         assert_eq!(f.header.copies, 1);
         assert_eq!(f.header.flags & flags::HAS_COLOR, flags::HAS_COLOR);
         assert!(f.depth().iter().all(|&d| d == 1000 + k as u16));
@@ -97,8 +97,14 @@ fn realtime_paces_by_timestamps() {
     // Sleeping never ends early: 5 gaps of 20 ms take at least ~100 ms.
     assert!(el >= Duration::from_millis(95), "{el:?}");
     assert!(el < Duration::from_secs(2), "{el:?}");
-    for w in monos.windows(2) {
-        assert!(w[1] - w[0] >= 15_000_000, "gap {} ns", w[1] - w[0]);
+    // Frame k is due k x 20 ms after frame 0 (a late frame may be followed by a shorter gap,
+    // keeping the recorded rate, so only the schedule is checked, with 5 ms of slack).
+    for (k, m) in monos.iter().enumerate() {
+        let since = m - monos[0];
+        assert!(
+            since + 5_000_000 >= k as u64 * 20_000_000,
+            "frame {k} delivered {since} ns after frame 0"
+        );
     }
     assert!(matches!(cam.grab(&mut f, T), Err(CameraError::EndOfStream)));
 }
