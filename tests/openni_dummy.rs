@@ -306,6 +306,22 @@ fn probe_binary_prints_the_expected_json() {
     assert!(out.stdout.is_empty());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("Couldn't open device 'bogus-device'"), "{err}");
+
+    // The device list, as JSON: an array of what oniGetDeviceList reports (Dummy never is).
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["probe", "--list", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let list = v.as_array().expect("a JSON array");
+    assert!(list
+        .iter()
+        .all(|d| d["uri"].is_string() && d["uri"] != "Dummy"));
 }
 
 /// Where the Dummy driver's ball is, in frame `k` (its frame index), in depth and in colour:

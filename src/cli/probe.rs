@@ -19,6 +19,30 @@ pub struct Args {
     /// Per-frame timeout, milliseconds.
     #[arg(long, default_value_t = 2000)]
     pub timeout_ms: u64,
+    /// List the devices OpenNI2 sees (`oniGetDeviceList`; the `Dummy` device is never
+    /// listed) instead of probing one.
+    #[arg(long)]
+    pub list: bool,
+}
+
+fn list(json: bool) -> anyhow::Result<()> {
+    let ctx = xtiond::camera::openni::Context::get().context("initialising OpenNI2")?;
+    let devices = ctx.devices().context("listing OpenNI2 devices")?;
+    if json {
+        println!("{}", serde_json::to_string(&devices)?);
+    } else if devices.is_empty() {
+        println!(
+            "no OpenNI2 devices connected (the Dummy test device opens by URI: --device Dummy)"
+        );
+    } else {
+        for d in &devices {
+            println!(
+                "{}  {} {}  usb {:04x}:{:04x}",
+                d.uri, d.vendor, d.name, d.usb_vendor_id, d.usb_product_id
+            );
+        }
+    }
+    Ok(())
 }
 
 /// What a probe saw (also the `--json` output).
@@ -39,6 +63,9 @@ pub struct Size {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    if a.list {
+        return list(a.json);
+    }
     anyhow::ensure!(a.frames > 0, "--frames must be at least 1");
     let cfg = CameraConfig {
         uri: a.device.clone(),
