@@ -3,6 +3,7 @@
 //! matrix. Serialises to the `xtiond eval --json` shape.
 
 use super::{decide, Prediction};
+
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -36,6 +37,19 @@ pub struct Metrics {
 impl Metrics {
     /// Metrics of `(true class, prediction)` pairs (classes index `classes`).
     pub fn compute(classes: &[String], results: &[(usize, Prediction)], threshold: f32) -> Metrics {
+        let items: Vec<(usize, Option<usize>, usize)> = results
+            .iter()
+            .map(|(t, p)| (*t, decide(p, threshold), p.best))
+            .collect();
+        Self::from_decisions(classes, &items, threshold)
+    }
+
+    /// Metrics of `(true class, decision, top class without rejection)` triples.
+    pub fn from_decisions(
+        classes: &[String],
+        results: &[(usize, Option<usize>, usize)],
+        threshold: f32,
+    ) -> Metrics {
         let nc = classes.len();
         let mut correct = vec![0usize; nc];
         let mut wrong = vec![0usize; nc];
@@ -43,14 +57,13 @@ impl Metrics {
         let mut n = vec![0usize; nc];
         let mut top_ok = 0usize;
         let mut confusion: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
-        for (t, p) in results {
-            let t = *t;
+        for &(t, decision, top) in results {
             n[t] += 1;
-            if p.best == t {
+            if top == t {
                 top_ok += 1;
             }
             let row = confusion.entry(classes[t].clone()).or_default();
-            match decide(p, threshold) {
+            match decision {
                 Some(c) if c == t => {
                     correct[t] += 1;
                     *row.entry(classes[c].clone()).or_default() += 1;

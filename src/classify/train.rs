@@ -48,6 +48,13 @@ pub struct TrainConfig {
     pub cph: CphParams,
     pub selection: Selection,
     pub threshold: f32,
+    /// Simulated colour shift between recording sessions (0 = off): in cross-validation every
+    /// held-out cloud's colours are perturbed with this strength (see [`perturb_colours`]), so
+    /// the selection prefers features that survive it.
+    pub colour_shift: f32,
+    /// Number of colour-perturbed copies of each training cloud added to the training rows
+    /// (in every CV fold and in the final model); 0 = none.
+    pub augment: usize,
 }
 
 impl TrainConfig {
@@ -65,6 +72,8 @@ impl TrainConfig {
             cph: CphParams::default(),
             selection: Selection::Accuracy,
             threshold: 0.5,
+            colour_shift: 0.0,
+            augment: 0,
         }
     }
 }
@@ -116,6 +125,52 @@ pub fn svm_features(ds: &Dataset, set: &FeatureSet) -> Vec<Vec<f32>> {
         .collect()
 }
 
+/// A session-like colour change: per cloud a brightness gain in [1 - s, 1 + s], a saturation
+/// gain in [1 - s, 1 + s] (each pixel's distance from its own grey level scaled) and per-channel
+/// gains in [1 - s/4, 1 + s/4]; deterministic in `seed`.
+pub fn perturb_colours(colors: &[[u8; 3]], seed: u64, s: f32) -> Vec<[u8; 3]> {
+    use rand::Rng;
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut u = |w: f32| 1.0 + w * (2.0 * rng.gen::<f32>() - 1.0);
+    let gain = u(s);
+    let sat = u(s);
+    let ch = [u(s / 4.0), u(s / 4.0), u(s / 4.0)];
+    colors
+        .iter()
+        .map(|c| {
+            let f = [c[0] as f32, c[1] as f32, c[2] as f32];
+            let grey = (f[0] + f[1] + f[2]) / 3.0;
+            let mut o = [0u8; 3];
+            for k in 0..3 {
+                let v = (grey + (f[k] - grey) * sat) * gain * ch[k];
+                o[k] = v.round().clamp(0.0, 255.0) as u8;
+            }
+            o
+        })
+        .collect()
+}
+
+/// Feature rows of every sample with perturbed colours (`variant` selects the perturbation).
+pub fn svm_features_perturbed(
+    ds: &Dataset,
+    set: &FeatureSet,
+    s: f32,
+    seed: u64,
+    variant: u64,
+) -> Vec<Vec<f32>> {
+    ds.samples
+        .iter()
+        .enumerate()
+        .map(|(i, smp)| {
+            let seed = seed
+                .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                .wrapping_add(variant.wrapping_mul(1_000_003))
+                .wrapping_add(i as u64);
+            set.compute(&smp.points, &perturb_colours(&smp.colors, seed, s))
+        })
+        .collect()
+}
+
 /// CPH descriptors (canonical) of every sample.
 pub fn cph_descriptors(ds: &Dataset, p: CphParams) -> Vec<Vec<f32>> {
     ds.samples
@@ -141,26 +196,63 @@ fn pred(p: Vec<f32>) -> Prediction {
 }
 
 /// Out-of-fold raw Platt vectors of an SVM configuration.
+/// `train_rows[v][i]`: variant v (0 = clean, then colour-augmented copies) of sample i;
+/// `test_rows[i]`: what sample i looks like when held out.
+#[allow(clippy::too_many_arguments)]
 pub fn cv_platt(
     set: &FeatureSet,
-    x: &[Vec<f32>],
+    train_rows: &[Vec<Vec<f32>>],
+    test_rows: &[Vec<f32>],
     y: &[usize],
     nc: usize,
     params: SvmParams,
     fold: &[usize],
     k: usize,
 ) -> Result<Vec<Vec<f32>>, TrainError> {
-    let mut out = vec![Vec::new(); x.len()];
+    let n = test_rows.len();
+    let mut out = vec![Vec::new(); n];
     for f in 0..k {
-        let tr: Vec<usize> = (0..x.len()).filter(|&i| fold[i] != f).collect();
-        let xt: Vec<Vec<f32>> = tr.iter().map(|&i| x[i].clone()).collect();
-        let yt: Vec<usize> = tr.iter().map(|&i| y[i]).collect();
+        let tr: Vec<usize> = (0..n).filter(|&i| fold[i] != f).collect();
+        let mut xt: Vec<Vec<f32>> = Vec::new();
+        let mut yt: Vec<usize> = Vec::new();
+        for v in train_rows {
+            for &i in &tr {
+                xt.push(v[i].clone());
+                yt.push(y[i]);
+            }
+        }
         let m = SvmModel::train(set.clone(), &xt, &yt, nc, params)?;
-        for i in (0..x.len()).filter(|&i| fold[i] == f) {
-            out[i] = m.platt(&x[i]);
+        for i in (0..n).filter(|&i| fold[i] == f) {
+            out[i] = m.platt(&test_rows[i]);
         }
     }
     Ok(out)
+}
+
+/// Training variants (clean + `augment` colour-perturbed copies) and held-out rows.
+pub fn svm_rows(ds: &Dataset, cfg: &TrainConfig) -> (Vec<Vec<Vec<f32>>>, Vec<Vec<f32>>) {
+    let clean = svm_features(ds, &cfg.features);
+    let strength = if cfg.colour_shift > 0.0 {
+        cfg.colour_shift
+    } else {
+        0.3
+    };
+    let mut variants = vec![clean.clone()];
+    for v in 0..cfg.augment {
+        variants.push(svm_features_perturbed(
+            ds,
+            &cfg.features,
+            strength,
+            cfg.seed,
+            v as u64 + 1,
+        ));
+    }
+    let test = if cfg.colour_shift > 0.0 {
+        svm_features_perturbed(ds, &cfg.features, cfg.colour_shift, cfg.seed, 1_000)
+    } else {
+        clean
+    };
+    (variants, test)
 }
 
 /// Out-of-fold k-NN probabilities.
@@ -232,7 +324,7 @@ pub fn cross_validate(
     let mut results = Vec::new();
     match cfg.kind {
         Kind::Svm => {
-            let x = svm_features(ds, &cfg.features);
+            let (variants, test) = svm_rows(ds, cfg);
             let d = cfg.features.len() as f64;
             let total = cfg.c_grid.len() * cfg.eps_grid.len();
             let mut done = 0;
@@ -243,7 +335,16 @@ pub fn cross_validate(
                         eps: m * d,
                         power: 1.0,
                     };
-                    let platt = cv_platt(&cfg.features, &x, &y, nc, params, &fold, cfg.folds)?;
+                    let platt = cv_platt(
+                        &cfg.features,
+                        &variants,
+                        &test,
+                        &y,
+                        nc,
+                        params,
+                        &fold,
+                        cfg.folds,
+                    )?;
                     for &power in &cfg.power_grid {
                         let res: Vec<(usize, Prediction)> = platt
                             .iter()
@@ -338,13 +439,21 @@ pub fn train(
     let kind = match cfg.kind {
         Kind::Svm => {
             config.insert("features".into(), cfg.features.to_string());
-            let x = svm_features(ds, &cfg.features);
+            config.insert("colour_shift_cv".into(), cfg.colour_shift.to_string());
+            config.insert("colour_augment".into(), cfg.augment.to_string());
+            let (variants, _) = svm_rows(ds, cfg);
+            let mut x = Vec::new();
+            let mut yy = Vec::new();
+            for v in variants {
+                x.extend(v);
+                yy.extend_from_slice(&y);
+            }
             let params = SvmParams {
                 c: chosen.params["c"],
                 eps: chosen.params["eps"],
                 power: chosen.params["power"],
             };
-            ModelKind::Svm(SvmModel::train(cfg.features.clone(), &x, &y, nc, params)?)
+            ModelKind::Svm(SvmModel::train(cfg.features.clone(), &x, &yy, nc, params)?)
         }
         Kind::Cph => {
             config.insert("cph".into(), format!("{}x{}", cfg.cph.slices, cfg.cph.bins));

@@ -10,15 +10,15 @@ pub enum Command {
     Pipeline(PipelineArgs),
 }
 
-#[derive(clap::Args)]
-pub struct ClassifyArgs {}
+pub use super::bench_classify::Args as ClassifyArgs;
 #[derive(clap::Args)]
 pub struct PipelineArgs {}
 
 pub fn run(c: Command) -> anyhow::Result<()> {
     match c {
         Command::Segment(a) => super::bench_segment::run(a),
-        Command::Classify(_) | Command::Pipeline(_) => {
+        Command::Classify(a) => super::bench_classify::run(a),
+        Command::Pipeline(_) => {
             anyhow::bail!("not implemented yet")
         }
     }

@@ -1,5 +1,6 @@
 //! One module per subcommand.
 pub mod bench;
+pub mod bench_classify;
 pub mod bench_segment;
 pub mod control;
 pub mod demo;

@@ -64,6 +64,12 @@ pub struct Args {
     /// Decision threshold used by the CV criterion.
     #[arg(long, default_value_t = 0.5)]
     pub threshold: f32,
+    /// Simulated session colour shift applied to held-out clouds in CV (0 = off).
+    #[arg(long)]
+    pub colour_shift: Option<f32>,
+    /// Colour-perturbed copies of each training cloud added to training.
+    #[arg(long)]
+    pub augment: Option<usize>,
     /// Print every CV configuration.
     #[arg(long)]
     pub verbose_cv: bool,
@@ -71,6 +77,9 @@ pub struct Args {
 
 /// The project's default feature set for the SVM.
 pub const DEFAULT_FEATURES: &str = "A,C,D,E,F";
+/// Default simulated colour shift in CV and number of augmented copies.
+pub const DEFAULT_COLOUR_SHIFT: f32 = 0.3;
+pub const DEFAULT_AUGMENT: usize = 2;
 
 pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
     let feats = match (&a.features, a.paper) {
@@ -105,6 +114,18 @@ pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
     }
     if let Some(v) = &a.k {
         cfg.k_grid = v.clone();
+    }
+    if !a.paper {
+        cfg.colour_shift = DEFAULT_COLOUR_SHIFT;
+        cfg.augment = DEFAULT_AUGMENT;
+    }
+    if let Some(s) = a.colour_shift {
+        anyhow::ensure!((0.0..1.0).contains(&s), "--colour-shift {s} outside [0, 1)");
+        cfg.colour_shift = s;
+    }
+    if let Some(n) = a.augment {
+        anyhow::ensure!(n <= 10, "--augment {n} > 10");
+        cfg.augment = n;
     }
     cfg.folds = a.folds;
     cfg.seed = a.seed;
@@ -173,6 +194,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         b.metrics.unclassified,
         b.metrics.accuracy_no_reject,
         b.metrics.min_class_tpr()
+    );
+    let mut worst: Vec<(&String, f64)> =
+        b.metrics.per_class.iter().map(|(k, v)| (k, v.tpr)).collect();
+    worst.sort_by(|x, y| x.1.total_cmp(&y.1));
+    eprintln!(
+        "  CV per-class TPR, lowest first: {}",
+        worst
+            .iter()
+            .take(5)
+            .map(|(k, v)| format!("{k} {v:.2}"))
+            .collect::<Vec<_>>()
+            .join(", ")
     );
     model
         .save(&a.output)

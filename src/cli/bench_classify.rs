@@ -1,0 +1,104 @@
+//! `xtiond bench classify --model MODEL --data DIR`: time per cluster of features + prediction
+//! (`Classifier::predict`, what the daemon calls), and of the features alone, over every cloud
+//! of DIR repeated `--repeat` times. Run it from a release build.
+
+use anyhow::Context;
+use std::path::PathBuf;
+use std::time::Instant;
+use xtiond::classify::dataset::Dataset;
+use xtiond::classify::{Classifier, ModelKind};
+use xtiond::features::cph;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Model file.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Clouds: DIR/<Label>/*.pcd.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Passes over the data.
+    #[arg(long, default_value_t = 5)]
+    pub repeat: usize,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn pct(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[i]
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(a.repeat >= 1, "--repeat must be at least 1");
+    let clf = Classifier::load(&a.model)?;
+    let ds = Dataset::load(&a.data).with_context(|| format!("loading {}", a.data.display()))?;
+    if cfg!(debug_assertions) {
+        eprintln!("warning: debug build; speed numbers come from `cargo run --release`");
+    }
+    // Warm-up pass.
+    let mut sink = 0.0f32;
+    for s in &ds.samples {
+        sink += clf.predict(&s.points, &s.colors, Some(s.up)).probabilities[0];
+    }
+    let mut total_us = Vec::new();
+    let mut feat_us = Vec::new();
+    for _ in 0..a.repeat {
+        for s in &ds.samples {
+            let t = Instant::now();
+            let p = clf.predict(&s.points, &s.colors, Some(s.up));
+            total_us.push(t.elapsed().as_secs_f64() * 1e6);
+            sink += p.probabilities[0];
+            let t = Instant::now();
+            match &clf.model().kind {
+                ModelKind::Svm(m) => sink += m.features.compute(&s.points, &s.colors)[0],
+                ModelKind::Cph(k) => sink += cph::compute(&s.points, s.up, k.cph).values[0],
+            }
+            feat_us.push(t.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    std::hint::black_box(sink);
+    total_us.sort_by(f64::total_cmp);
+    feat_us.sort_by(f64::total_cmp);
+    let mut npts: Vec<usize> = ds.samples.iter().map(|s| s.points.len()).collect();
+    npts.sort();
+    let kind = match &clf.model().kind {
+        ModelKind::Svm(m) => format!("svm {}", m.features),
+        ModelKind::Cph(k) => format!("cph {}x{} k={}", k.cph.slices, k.cph.bins, k.k),
+    };
+    if a.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "model": a.model.display().to_string(), "kind": kind,
+                "clusters": ds.samples.len(), "repeat": a.repeat,
+                "median_points": npts[npts.len() / 2],
+                "total_us": {"median": pct(&total_us, 0.5), "p99": pct(&total_us, 0.99)},
+                "features_us": {"median": pct(&feat_us, 0.5), "p99": pct(&feat_us, 0.99)},
+                "release": !cfg!(debug_assertions),
+            })
+        );
+    } else {
+        println!(
+            "bench classify: {kind}, {} clusters × {} (median {} points)",
+            ds.samples.len(),
+            a.repeat,
+            npts[npts.len() / 2]
+        );
+        println!(
+            "  features + prediction: median {:.1} µs, p99 {:.1} µs",
+            pct(&total_us, 0.5),
+            pct(&total_us, 0.99)
+        );
+        println!(
+            "  features alone:        median {:.1} µs, p99 {:.1} µs",
+            pct(&feat_us, 0.5),
+            pct(&feat_us, 0.99)
+        );
+    }
+    Ok(())
+}
