@@ -52,19 +52,50 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let model_path = a.model.as_ref().context("--model")?;
     let data = a.data.as_ref().context("--data")?;
     let clf = Classifier::load(model_path)?;
-    if a.passes > 1 {
-        bail!("--passes > 1 (multi-pass evaluation through the tracker's filter) is not available yet: crate::track::multipass has not landed");
-    }
     let ds = Dataset::load(data).with_context(|| format!("loading {}", data.display()))?;
     let res = predict_dataset(&clf, &ds)?;
-    let m = Metrics::compute(clf.classes(), &res, a.threshold);
+    let m = if a.passes > 1 {
+        multipass_metrics(clf.classes(), &res, a.passes, a.seed, a.threshold)?
+    } else {
+        Metrics::compute(clf.classes(), &res, a.threshold)
+    };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&m)?);
     } else {
         println!("model {} on {}", model_path.display(), data.display());
+        if a.passes > 1 {
+            println!(
+                "multi-pass: {} views per object fused by the tracker's Bayes filter (seed {})",
+                a.passes, a.seed
+            );
+        }
         print!("{}", m.render(clf.classes()));
     }
     Ok(())
+}
+
+/// Metrics of `passes`-view tracks simulated by `track::multipass` (the same fields as the
+/// single-pass evaluation; "accuracy_no_reject" is the fused top class at threshold 0).
+pub fn multipass_metrics(
+    classes: &[String],
+    res: &[(usize, xtiond::classify::Prediction)],
+    passes: usize,
+    seed: u64,
+    threshold: f32,
+) -> anyhow::Result<Metrics> {
+    let preds: Vec<(usize, Vec<f32>)> = res
+        .iter()
+        .map(|(t, p)| (*t, p.probabilities.clone()))
+        .collect();
+    let n = classes.len();
+    let decided = xtiond::track::multipass::evaluate(&preds, n, passes, seed, threshold)?;
+    let top = xtiond::track::multipass::evaluate(&preds, n, passes, seed, 0.0)?;
+    let items: Vec<(usize, Option<usize>, usize)> = decided
+        .iter()
+        .zip(&top)
+        .map(|(&(t, d), &(_, b))| (t, d, b.unwrap_or(usize::MAX)))
+        .collect();
+    Ok(Metrics::from_decisions(classes, &items, threshold))
 }
 
 /// The paper's six combinations, each trained with its grid chosen by CV on --train.

@@ -76,7 +76,7 @@ pub struct Args {
 }
 
 /// The project's default feature set for the SVM.
-pub const DEFAULT_FEATURES: &str = "A,C,D,E,F";
+pub const DEFAULT_FEATURES: &str = "A,C,E,F";
 /// Default simulated colour shift in CV and number of augmented copies.
 pub const DEFAULT_COLOUR_SHIFT: f32 = 0.3;
 pub const DEFAULT_AUGMENT: usize = 2;
@@ -195,8 +195,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         b.metrics.accuracy_no_reject,
         b.metrics.min_class_tpr()
     );
-    let mut worst: Vec<(&String, f64)> =
-        b.metrics.per_class.iter().map(|(k, v)| (k, v.tpr)).collect();
+    let mut worst: Vec<(&String, f64)> = b
+        .metrics
+        .per_class
+        .iter()
+        .map(|(k, v)| (k, v.tpr))
+        .collect();
     worst.sort_by(|x, y| x.1.total_cmp(&y.1));
     eprintln!(
         "  CV per-class TPR, lowest first: {}",
