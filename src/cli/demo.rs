@@ -1,6 +1,96 @@
-#[derive(clap::Args)]
-pub struct Args {}
+//! `xtiond demo`: the daemon on the bundled recording, with a client in this process printing
+//! the live detections it receives over iceoryx2 (an iceoryx2 root of its own, so it never
+//! collides with a daemon already running here).
 
-pub fn run(_a: Args) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+use std::path::PathBuf;
+use std::time::Duration;
+use xtiond::client::Client;
+use xtiond::config::Config;
+use xtiond::daemon::{Daemon, Options};
+
+const FIXTURE_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures");
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Recording to play (default: the bundled synthetic table scene).
+    #[arg(long)]
+    pub recording: Option<PathBuf>,
+    /// Classifier model (default: the bundled demo model, if present).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Frames to run for (at the recording's 30 fps).
+    #[arg(long, default_value_t = 90)]
+    pub frames: u64,
+    /// One JSON object per frame instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Play as fast as the pipeline goes instead of at the recorded rate.
+    #[arg(long)]
+    pub fast: bool,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let recording = a.recording.unwrap_or_else(|| PathBuf::from(FIXTURE_DIR).join("table.xrec"));
+    if !recording.exists() {
+        anyhow::bail!("recording {} not found (regenerate it with `xtiond gen-fixture`)", recording.display());
+    }
+    let mut cfg = Config::default();
+    cfg.camera.uri = recording.display().to_string();
+    cfg.camera.realtime = !a.fast;
+    cfg.camera.looping = true;
+    cfg.classify.model = a.model.or_else(|| {
+        let p = PathBuf::from(FIXTURE_DIR).join("demo.model.json");
+        p.exists().then_some(p)
+    });
+    let root = std::env::temp_dir().join(format!("xtiond-demo-{}", std::process::id()));
+    cfg.ipc.root = Some(root.clone());
+    cfg.ipc.prefix = "xtiond-demo".into();
+    super::run::install_signal_handlers();
+    eprintln!(
+        "xtiond demo: playing {} for {} frames{}; the client below reads detections over iceoryx2",
+        recording.display(),
+        a.frames,
+        cfg.classify.model.as_ref().map(|m| format!(" with model {}", m.display())).unwrap_or_default()
+    );
+    let daemon = Daemon::start(cfg.clone(), Options { max_frames: Some(a.frames), systemd: false })?;
+    let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5))?;
+    let mut received = 0u64;
+    let mut idle_since: Option<std::time::Instant> = None;
+    use std::io::Write;
+    let stdout = std::io::stdout();
+    loop {
+        if super::run::stop_requested() {
+            break;
+        }
+        match client.wait(Duration::from_millis(100))? {
+            Some(d) => {
+                idle_since = None;
+                received += 1;
+                let mut o = stdout.lock();
+                if a.json {
+                    writeln!(o, "{}", super::watch::to_json(&client, &d))?;
+                } else {
+                    write!(o, "{}", super::watch::to_text(&client, &d))?;
+                }
+                o.flush()?;
+            }
+            None => {
+                if daemon.drained() {
+                    // Everything published has been read once the queue stays empty a moment.
+                    let t = idle_since.get_or_insert_with(std::time::Instant::now);
+                    if t.elapsed() > Duration::from_millis(300) {
+                        break;
+                    }
+                }
+            }
+        }
+    }
+    daemon.stop();
+    let r = daemon.join()?;
+    let _ = std::fs::remove_dir_all(&root);
+    eprintln!(
+        "xtiond demo: {} frames grabbed, {} processed, {} dropped, {} failed; the client received {}",
+        r.frames_in, r.frames_processed, r.frames_dropped_pipeline, r.frames_failed, received
+    );
+    Ok(())
 }

@@ -1,6 +1,142 @@
-#[derive(clap::Args)]
-pub struct Args {}
+//! `xtiond watch`: print the detections a running daemon publishes.
 
-pub fn run(_a: Args) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+use std::time::Duration;
+use xtiond::client::Client;
+use xtiond::config::{Config, IpcConfig};
+use xtiond::transport::detections::Detections;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// One JSON object per frame.
+    #[arg(long)]
+    pub json: bool,
+    /// Stop after this many frames.
+    #[arg(long)]
+    pub count: Option<u64>,
+    /// Give up if no detections arrive for this long (seconds).
+    #[arg(long, default_value_t = 10.0)]
+    pub timeout: f64,
+    #[command(flatten)]
+    pub ipc: IpcArgs,
+}
+
+/// Where the daemon's services are (must match the daemon's `[ipc]`).
+#[derive(clap::Args, Clone)]
+pub struct IpcArgs {
+    /// The daemon's configuration file (only its `[ipc]` section is used).
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
+    /// Service prefix (overrides the config's `ipc.prefix`).
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// iceoryx2 root directory (overrides the config's `ipc.root`).
+    #[arg(long)]
+    pub ipc_root: Option<std::path::PathBuf>,
+}
+
+impl IpcArgs {
+    pub fn resolve(&self) -> anyhow::Result<IpcConfig> {
+        let mut ipc = match &self.config {
+            Some(p) => Config::load(p)?.ipc,
+            None => IpcConfig::default(),
+        };
+        if let Some(p) = &self.prefix {
+            ipc.prefix = p.clone();
+        }
+        if let Some(r) = &self.ipc_root {
+            ipc.root = Some(r.clone());
+        }
+        Ok(ipc)
+    }
+}
+
+/// One frame's detections as JSON, label names resolved.
+pub fn to_json(client: &Client, d: &Detections) -> serde_json::Value {
+    let objects: Vec<serde_json::Value> = d
+        .objects()
+        .iter()
+        .map(|o| {
+            serde_json::json!({
+                "track_id": o.track_id,
+                "label": client.label_name(o.label_id),
+                "label_id": o.label_id,
+                "probability": o.probability,
+                "passes": o.passes,
+                "position": o.position,
+                "yaw": o.yaw,
+                "extents": o.extents,
+                "box": {"min": o.box_min, "max": o.box_max},
+                "points": o.points,
+                "pixels": o.pixels,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "frame": d.frame_index,
+        "sequence": d.sequence,
+        "device_timestamp_us": d.device_timestamp_us,
+        "publish_time_ns": d.publish_time_ns,
+        "latency_us": d.latency_us,
+        "objects": objects,
+        "truncated": d.truncated,
+    })
+}
+
+/// Human-readable lines for one frame.
+pub fn to_text(client: &Client, d: &Detections) -> String {
+    let mut s = format!("frame {:>6}  {:>2} objects  latency {:>5.2} ms\n", d.frame_index, d.num_objects, d.latency_us as f64 / 1000.0);
+    for o in d.objects() {
+        s.push_str(&format!(
+            "  #{:<4} {:<16} p={:.2} ({} passes)  at ({:+.3}, {:+.3}, {:+.3}) m  yaw {:+.0}°  {:.0}x{:.0}x{:.0} mm  {} pts\n",
+            o.track_id,
+            client.label_name(o.label_id),
+            o.probability,
+            o.passes,
+            o.position[0],
+            o.position[1],
+            o.position[2],
+            o.yaw.to_degrees(),
+            o.extents[0] * 1000.0,
+            o.extents[1] * 1000.0,
+            o.extents[2] * 1000.0,
+            o.points
+        ));
+    }
+    s
+}
+
+/// Print detections until `count` frames, a timeout, or `stop()` says so.
+pub fn print_loop(client: &Client, json: bool, count: Option<u64>, timeout: Duration, stop: impl Fn() -> bool) -> anyhow::Result<u64> {
+    use std::io::Write;
+    let mut n = 0;
+    let mut last = std::time::Instant::now();
+    let out = std::io::stdout();
+    while count.is_none_or(|c| n < c) && !stop() {
+        match client.wait(Duration::from_millis(200))? {
+            Some(d) => {
+                let mut o = out.lock();
+                if json {
+                    writeln!(o, "{}", to_json(client, &d))?;
+                } else {
+                    write!(o, "{}", to_text(client, &d))?;
+                }
+                o.flush()?;
+                n += 1;
+                last = std::time::Instant::now();
+            }
+            None if last.elapsed() > timeout => {
+                anyhow::bail!("no detections for {:.1} s (is the daemon running and its camera streaming? see `xtiond status`)", timeout.as_secs_f64())
+            }
+            None => {}
+        }
+    }
+    Ok(n)
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let ipc = a.ipc.resolve()?;
+    let client = Client::connect_timeout(&ipc, Duration::from_secs_f64(a.timeout.min(5.0)))?;
+    super::run::install_signal_handlers();
+    print_loop(&client, a.json, a.count, Duration::from_secs_f64(a.timeout), super::run::stop_requested)?;
+    Ok(())
 }

@@ -103,6 +103,10 @@ impl FramePublisher {
         match fill(frame) {
             Ok(()) => {
                 frame.header.sequence = self.sequence;
+                if frame.header.grab_mono_ns == 0 {
+                    frame.header.grab_mono_ns = crate::frame::mono_now_ns();
+                    frame.header.grab_time_ns = crate::frame::wall_now_ns();
+                }
                 let seq = self.sequence;
                 self.sequence += 1;
                 // SAFETY: see above; `fill` has written the header and the valid pixels.

@@ -1,0 +1,114 @@
+//! `xtiond bench pipeline RECORDING`: frame-in → detections-published latency (p50/p99) and
+//! CPU per frame, running the real daemon at the recording's rate with a subscriber reading
+//! every message over iceoryx2.
+
+use std::path::PathBuf;
+use std::time::Duration;
+use xtiond::client::Client;
+use xtiond::config::Config;
+use xtiond::daemon::{Daemon, Options};
+
+#[derive(clap::Args)]
+pub struct PipelineArgs {
+    /// Recording (.xrec) to play.
+    pub recording: PathBuf,
+    /// Classifier model.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Frames to measure (after `--warmup`).
+    #[arg(long, default_value_t = 300)]
+    pub frames: u64,
+    #[arg(long, default_value_t = 30)]
+    pub warmup: u64,
+    /// Play as fast as possible instead of at the recorded rate.
+    #[arg(long)]
+    pub fast: bool,
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage writes into the struct we own.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
+    let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 * 1e-6;
+    t(ru.ru_utime) + t(ru.ru_stime)
+}
+
+fn pct(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() as f64 * p).ceil() as usize).clamp(1, sorted.len()) - 1]
+}
+
+pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
+    let mut cfg = Config::default();
+    cfg.camera.uri = a.recording.display().to_string();
+    cfg.camera.realtime = !a.fast;
+    cfg.camera.looping = true;
+    cfg.classify.model = a.model.clone();
+    let root = std::env::temp_dir().join(format!("xtiond-bench-{}", std::process::id()));
+    cfg.ipc.root = Some(root.clone());
+    cfg.ipc.prefix = "xtiond-bench".into();
+    let total = a.warmup + a.frames;
+    let daemon = Daemon::start(cfg.clone(), Options { max_frames: Some(total), systemd: false })?;
+    let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5))?;
+    let mut lat_ms = Vec::new();
+    let mut seen = 0u64;
+    let mut cpu0 = None;
+    let mut wall0 = None;
+    let mut idle = std::time::Instant::now();
+    loop {
+        match client.wait(Duration::from_millis(100))? {
+            Some(d) => {
+                idle = std::time::Instant::now();
+                seen += 1;
+                if seen == a.warmup {
+                    cpu0 = Some(cpu_seconds());
+                    wall0 = Some(std::time::Instant::now());
+                }
+                if seen > a.warmup {
+                    lat_ms.push(d.latency_us as f64 / 1000.0);
+                }
+            }
+            None if daemon.drained() && idle.elapsed() > Duration::from_millis(300) => break,
+            None => {}
+        }
+    }
+    let cpu = cpu_seconds() - cpu0.unwrap_or(0.0);
+    let wall = wall0.map(|w| w.elapsed().as_secs_f64()).unwrap_or(0.0);
+    daemon.stop();
+    let r = daemon.join()?;
+    let _ = std::fs::remove_dir_all(&root);
+    lat_ms.sort_by(|x, y| x.total_cmp(y));
+    let n = lat_ms.len().max(1) as f64;
+    let out = serde_json::json!({
+        "recording": a.recording.display().to_string(),
+        "realtime": !a.fast,
+        "frames_measured": lat_ms.len(),
+        "latency_ms": {"p50": pct(&lat_ms, 0.5), "p99": pct(&lat_ms, 0.99), "max": lat_ms.last().copied().unwrap_or(f64::NAN)},
+        "cpu_ms_per_frame": cpu * 1000.0 / n,
+        "fps": lat_ms.len() as f64 / wall.max(1e-9),
+        "frames_in": r.frames_in,
+        "frames_processed": r.frames_processed,
+        "frames_dropped_pipeline": r.frames_dropped_pipeline,
+        "frames_failed": r.frames_failed,
+        "frames_dropped_device": r.frames_dropped_device,
+    });
+    if a.json {
+        println!("{out}");
+    } else {
+        println!(
+            "pipeline: {} frames, latency p50 {:.2} ms, p99 {:.2} ms, CPU {:.2} ms/frame (whole process), {:.1} fps, dropped {} (pipeline) {} (failed)",
+            lat_ms.len(),
+            pct(&lat_ms, 0.5),
+            pct(&lat_ms, 0.99),
+            cpu * 1000.0 / n,
+            lat_ms.len() as f64 / wall.max(1e-9),
+            r.frames_dropped_pipeline,
+            r.frames_failed
+        );
+    }
+    Ok(())
+}

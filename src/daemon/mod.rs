@@ -1,0 +1,170 @@
+//! The daemon: a grab thread (camera → shared-memory frames), a pipeline thread (frames →
+//! segmentation → classification → tracking → detections) and a supervisor (control requests,
+//! status, systemd notifications and watchdog).
+//!
+//! - [`grab`]: the grab thread, including stall detection and reopening a vanished camera;
+//! - [`worker`]: the pipeline thread and its frame accounting;
+//! - [`supervisor`]: control, status and the systemd protocol;
+//! - [`shared`]: the counters and the live configuration the three share.
+
+pub mod grab;
+pub mod shared;
+pub mod supervisor;
+pub mod worker;
+
+use crate::config::Config;
+use shared::Shared;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+/// Daemon errors.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    #[error(transparent)]
+    Ipc(#[from] crate::transport::IpcError),
+    #[error(transparent)]
+    Camera(#[from] crate::camera::CameraError),
+    #[error("segmentation: {0}")]
+    Segment(#[from] crate::pipeline::SegmentError),
+    #[error("classifier model: {0}")]
+    Model(#[from] crate::classify::ModelError),
+    #[error("{0} thread panicked")]
+    Panicked(&'static str),
+    #[error("cannot start {0} thread: {1}")]
+    Spawn(&'static str, std::io::Error),
+}
+
+/// How to run.
+#[derive(Debug, Clone, Default)]
+pub struct Options {
+    /// Stop after this many frames have been grabbed (the demo, tests, benchmarks).
+    pub max_frames: Option<u64>,
+    /// Speak the systemd notify protocol (READY, WATCHDOG, STATUS, STOPPING).
+    pub systemd: bool,
+}
+
+/// What a finished run did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Report {
+    pub frames_in: u64,
+    pub frames_processed: u64,
+    pub frames_dropped_pipeline: u64,
+    pub frames_failed: u64,
+    pub frames_dropped_device: u64,
+    pub stalls: u64,
+    pub reconnects: u64,
+}
+
+/// A running daemon.
+pub struct Daemon {
+    shared: Arc<Shared>,
+    grab: Option<JoinHandle<()>>,
+    worker: Option<JoinHandle<Result<(), DaemonError>>>,
+    supervisor: Option<JoinHandle<Result<(), DaemonError>>>,
+}
+
+impl Daemon {
+    /// Validate the configuration, create the services and start the threads. Returns once the
+    /// services exist (clients may connect), not waiting for the camera.
+    pub fn start(cfg: Config, opts: Options) -> Result<Daemon, DaemonError> {
+        cfg.validate().map_err(|e| crate::camera::CameraError::Open { uri: cfg.camera.uri.clone(), reason: e.to_string() })?;
+        crate::transport::cleanup_dead_nodes(&cfg.ipc);
+        let shared = Arc::new(Shared::new(cfg, opts.clone()));
+        // The worker creates the detection services; wait until it has, so clients can open them.
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let s = shared.clone();
+        let worker = std::thread::Builder::new()
+            .name("xtiond-pipeline".into())
+            .spawn(move || worker::run(s, ready_tx))
+            .map_err(|e| DaemonError::Spawn("pipeline", e))?;
+        match ready_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => {
+                let _ = worker.join();
+                return Err(e);
+            }
+            Err(_) => {
+                return Err(match worker.join() {
+                    Ok(Err(e)) => e,
+                    _ => DaemonError::Panicked("pipeline"),
+                })
+            }
+        }
+        let s = shared.clone();
+        let supervisor = std::thread::Builder::new()
+            .name("xtiond-supervisor".into())
+            .spawn(move || supervisor::run(s))
+            .map_err(|e| DaemonError::Spawn("supervisor", e))?;
+        let s = shared.clone();
+        let grab = std::thread::Builder::new()
+            .name("xtiond-grab".into())
+            .spawn(move || grab::run(s))
+            .map_err(|e| DaemonError::Spawn("grab", e))?;
+        Ok(Daemon { shared, grab: Some(grab), worker: Some(worker), supervisor: Some(supervisor) })
+    }
+
+    /// Ask every thread to stop (returns at once; `join` waits).
+    pub fn stop(&self) {
+        self.shared.stop.store(true, Ordering::SeqCst);
+    }
+
+    /// True once the grab thread has ended (end of a non-looping recording, or `max_frames`).
+    pub fn input_finished(&self) -> bool {
+        self.shared.grab_done.load(Ordering::SeqCst)
+    }
+
+    /// True once every frame grabbed has been processed or counted as dropped.
+    pub fn drained(&self) -> bool {
+        self.input_finished() && self.shared.worker_done.load(Ordering::SeqCst)
+    }
+
+    /// The counters so far.
+    pub fn report(&self) -> Report {
+        self.shared.report()
+    }
+
+    /// The live configuration.
+    pub fn config(&self) -> Config {
+        self.shared.config()
+    }
+
+    /// Wait for the threads and return what they did: the grab thread ends by itself at the
+    /// end of its input; the others end when asked to (`stop`) or when input ended and the
+    /// pipeline has drained.
+    pub fn join(mut self) -> Result<Report, DaemonError> {
+        let g = self.grab.take().map(|h| h.join());
+        if let Some(Err(_)) = g {
+            self.stop();
+        }
+        let w = self.worker.take().map(|h| h.join());
+        self.stop();
+        let s = self.supervisor.take().map(|h| h.join());
+        if let Some(Err(_)) = g {
+            return Err(DaemonError::Panicked("grab"));
+        }
+        match w {
+            Some(Err(_)) => return Err(DaemonError::Panicked("pipeline")),
+            Some(Ok(Err(e))) => return Err(e),
+            _ => {}
+        }
+        match s {
+            Some(Err(_)) => return Err(DaemonError::Panicked("supervisor")),
+            Some(Ok(Err(e))) => return Err(e),
+            _ => {}
+        }
+        Ok(self.shared.report())
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        self.stop();
+        for h in [self.grab.take()].into_iter().flatten() {
+            let _ = h.join();
+        }
+        for h in [self.worker.take(), self.supervisor.take()].into_iter().flatten() {
+            let _ = h.join();
+        }
+    }
+}

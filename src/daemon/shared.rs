@@ -1,0 +1,170 @@
+//! State shared by the daemon's threads: counters (atomics), the live configuration, the
+//! latency window.
+
+use super::{Options, Report};
+use crate::config::Config;
+use crate::transport::status::{DeviceState, Status};
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+#[derive(Default)]
+pub struct Counters {
+    pub frames_in: AtomicU64,
+    pub frames_processed: AtomicU64,
+    pub frames_dropped_pipeline: AtomicU64,
+    pub frames_failed: AtomicU64,
+    pub frames_dropped_device: AtomicU64,
+    pub stalls: AtomicU64,
+    pub reconnects: AtomicU64,
+}
+
+pub struct Shared {
+    pub opts: Options,
+    pub stop: AtomicBool,
+    pub grab_done: AtomicBool,
+    pub worker_done: AtomicBool,
+    pub counters: Counters,
+    pub device_state: AtomicU32,
+    pub copies: AtomicU32,
+    /// Monotonic ns of the last loop iteration of each thread (watchdog health).
+    pub grab_heartbeat: AtomicU64,
+    pub worker_heartbeat: AtomicU64,
+    config: Mutex<Config>,
+    pub config_version: AtomicU64,
+    /// (monotonic ns at publish, grab→publish latency µs) over the recent past.
+    latencies: Mutex<VecDeque<(u64, u32)>>,
+    device: Mutex<String>,
+    last_error: Mutex<String>,
+    pub started: Instant,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl Shared {
+    pub fn new(cfg: Config, opts: Options) -> Shared {
+        let now = crate::frame::mono_now_ns();
+        Shared {
+            opts,
+            stop: AtomicBool::new(false),
+            grab_done: AtomicBool::new(false),
+            worker_done: AtomicBool::new(false),
+            counters: Counters::default(),
+            device_state: AtomicU32::new(DeviceState::Starting as u32),
+            copies: AtomicU32::new(0),
+            grab_heartbeat: AtomicU64::new(now),
+            worker_heartbeat: AtomicU64::new(now),
+            config: Mutex::new(cfg),
+            config_version: AtomicU64::new(0),
+            latencies: Mutex::new(VecDeque::new()),
+            device: Mutex::new(String::new()),
+            last_error: Mutex::new(String::new()),
+            started: Instant::now(),
+        }
+    }
+
+    pub fn stopping(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+
+    pub fn config(&self) -> Config {
+        lock(&self.config).clone()
+    }
+
+    /// Apply `key=value` lines all-or-nothing; returns the new version or the reason.
+    pub fn set_config(&self, assignments: &str) -> Result<(u64, Config), String> {
+        let mut guard = lock(&self.config);
+        let mut next = guard.clone();
+        let mut n = 0;
+        for line in assignments.lines().map(str::trim).filter(|l| !l.is_empty()) {
+            let (k, v) = line.split_once('=').ok_or_else(|| format!("`{line}` is not key=value"))?;
+            let (k, v) = (k.trim(), v.trim());
+            if k.starts_with("ipc.") || k == "camera.uri" {
+                return Err(format!("`{k}` cannot be changed at run time (restart the daemon)"));
+            }
+            next = next.with_set(k, v).map_err(|e| e.to_string())?;
+            n += 1;
+        }
+        if n == 0 {
+            return Err("no key=value given".into());
+        }
+        *guard = next.clone();
+        let v = self.config_version.fetch_add(1, Ordering::SeqCst) + 1;
+        Ok((v, next))
+    }
+
+    pub fn set_state(&self, s: DeviceState) {
+        self.device_state.store(s as u32, Ordering::SeqCst);
+    }
+
+    pub fn set_device(&self, s: &str) {
+        *lock(&self.device) = s.to_string();
+    }
+
+    pub fn set_error(&self, s: &str) {
+        *lock(&self.last_error) = s.to_string();
+    }
+
+    pub fn record_latency(&self, now_ns: u64, us: u32) {
+        let mut l = lock(&self.latencies);
+        l.push_back((now_ns, us));
+        while l.front().is_some_and(|(t, _)| now_ns.saturating_sub(*t) > 1_000_000_000) || l.len() > 10_000 {
+            l.pop_front();
+        }
+    }
+
+    pub fn report(&self) -> Report {
+        let c = &self.counters;
+        Report {
+            frames_in: c.frames_in.load(Ordering::SeqCst),
+            frames_processed: c.frames_processed.load(Ordering::SeqCst),
+            frames_dropped_pipeline: c.frames_dropped_pipeline.load(Ordering::SeqCst),
+            frames_failed: c.frames_failed.load(Ordering::SeqCst),
+            frames_dropped_device: c.frames_dropped_device.load(Ordering::SeqCst),
+            stalls: c.stalls.load(Ordering::SeqCst),
+            reconnects: c.reconnects.load(Ordering::SeqCst),
+        }
+    }
+
+    /// A status snapshot; `prev` (frames in, frames out, at instant) gives the rates.
+    pub fn status(&self, prev: &mut (u64, u64, Instant)) -> Status {
+        let r = self.report();
+        let now = Instant::now();
+        let dt = now.duration_since(prev.2).as_secs_f32().max(1e-3);
+        let mut s = Status {
+            pid: std::process::id(),
+            device_state: self.device_state.load(Ordering::SeqCst),
+            uptime_ms: self.started.elapsed().as_millis() as u64,
+            frames_in: r.frames_in,
+            frames_processed: r.frames_processed,
+            frames_dropped_pipeline: r.frames_dropped_pipeline,
+            frames_failed: r.frames_failed,
+            frames_dropped_device: r.frames_dropped_device,
+            stalls: r.stalls,
+            reconnects: r.reconnects,
+            fps_in: (r.frames_in - prev.0) as f32 / dt,
+            fps_out: (r.frames_processed - prev.1) as f32 / dt,
+            copies_per_frame: self.copies.load(Ordering::SeqCst),
+            config_version: self.config_version.load(Ordering::SeqCst),
+            ..Status::default()
+        };
+        *prev = (r.frames_in, r.frames_processed, now);
+        let mono = crate::frame::mono_now_ns();
+        let mut lat: Vec<u32> = lock(&self.latencies)
+            .iter()
+            .filter(|(t, _)| mono.saturating_sub(*t) <= 1_000_000_000)
+            .map(|(_, us)| *us)
+            .collect();
+        lat.sort_unstable();
+        if !lat.is_empty() {
+            s.latency_p50_us = lat[lat.len() / 2];
+            s.latency_p99_us = lat[((lat.len() as f64 * 0.99).ceil() as usize).clamp(1, lat.len()) - 1];
+        }
+        s.set_device_name(&lock(&self.device));
+        s.set_last_error(&lock(&self.last_error));
+        s
+    }
+}

@@ -1,0 +1,99 @@
+//! The supervisor: answers control requests (get/set parameters), publishes status about once
+//! a second, and speaks systemd's notify protocol (READY once the services are up, WATCHDOG
+//! only while the grab and pipeline threads are alive, STATUS lines, STOPPING).
+
+use super::shared::Shared;
+use super::DaemonError;
+use crate::transport::control::{ControlServer, OP_GET, OP_SET};
+use crate::transport::status::StatusPublisher;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+pub fn run(shared: Arc<Shared>) -> Result<(), DaemonError> {
+    let _span = tracing::info_span!("supervisor").entered();
+    let cfg = shared.config();
+    let node = crate::transport::node(&cfg.ipc, "xtiond-supervisor")?;
+    let control = ControlServer::create(&node, &cfg.ipc)?;
+    let status = StatusPublisher::create(&node, &cfg.ipc)?;
+    let watchdog = if shared.opts.systemd {
+        let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
+        sd_notify::watchdog_enabled().map(|d| d / 2)
+    } else {
+        None
+    };
+    let mut prev = (0u64, 0u64, Instant::now());
+    let mut last_status = Instant::now() - Duration::from_secs(2);
+    let mut last_ping = Instant::now();
+    loop {
+        let done = shared.stopping() || (shared.grab_done.load(Ordering::SeqCst) && shared.worker_done.load(Ordering::SeqCst));
+        control.serve(|op, text| handle(&shared, op, text))?;
+        status.update_connections();
+        if last_status.elapsed() >= Duration::from_millis(1000) || done {
+            let s = shared.status(&mut prev);
+            status.publish(&s)?;
+            last_status = Instant::now();
+            if shared.opts.systemd {
+                let line = format!(
+                    "{:?}: {:.1} fps in, {:.1} out, {} dropped, p99 {} us",
+                    s.state(),
+                    s.fps_in,
+                    s.fps_out,
+                    s.frames_dropped_pipeline + s.frames_failed,
+                    s.latency_p99_us
+                );
+                let _ = sd_notify::notify(&[sd_notify::NotifyState::Status(&line)]);
+            }
+        }
+        if let Some(period) = watchdog {
+            if last_ping.elapsed() >= period && healthy(&shared, period * 2) {
+                let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
+                last_ping = Instant::now();
+            }
+        }
+        if done {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    if shared.opts.systemd {
+        let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
+    }
+    Ok(())
+}
+
+/// Both worker threads went round their loops recently (a stalled camera still loops: the grab
+/// has a timeout; a wedged thread does not, and then systemd restarts us).
+fn healthy(shared: &Shared, within: Duration) -> bool {
+    let now = crate::frame::mono_now_ns();
+    let w = within.as_nanos() as u64 + 3_000_000_000;
+    let g = now.saturating_sub(shared.grab_heartbeat.load(Ordering::Relaxed)) < w || shared.grab_done.load(Ordering::SeqCst);
+    let p = now.saturating_sub(shared.worker_heartbeat.load(Ordering::Relaxed)) < w;
+    g && p
+}
+
+fn handle(shared: &Shared, op: u32, text: &str) -> (bool, u64, String) {
+    let version = shared.config_version.load(Ordering::SeqCst);
+    match op {
+        OP_GET => {
+            let key = text.trim();
+            match shared.config().get(if key.is_empty() { None } else { Some(key) }) {
+                Ok(v) => (true, version, v),
+                Err(e) => (false, version, e.to_string()),
+            }
+        }
+        OP_SET => match shared.set_config(text) {
+            Ok((v, cfg)) => {
+                let mut out = String::new();
+                for line in text.lines().filter(|l| l.contains('=')) {
+                    let k = line.split('=').next().unwrap_or("").trim();
+                    out.push_str(&format!("{k} = {}\n", cfg.get(Some(k)).unwrap_or_default()));
+                }
+                tracing::info!(version = v, "parameters changed: {}", text.replace('\n', ", "));
+                (true, v, out)
+            }
+            Err(reason) => (false, version, reason),
+        },
+        other => (false, version, format!("unknown control op {other}")),
+    }
+}

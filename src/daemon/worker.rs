@@ -1,0 +1,230 @@
+//! The pipeline thread: receive each frame in place from shared memory, segment, classify,
+//! track, publish detections. Frame accounting: a gap in the frames' sequence numbers is a
+//! frame this thread never saw (it was overwritten in its queue) and is counted as dropped.
+
+use super::shared::Shared;
+use super::DaemonError;
+use crate::classify::Classifier;
+use crate::config::Config;
+use crate::frame::RawFrame;
+use crate::pipeline::{Segmentation, Segmenter};
+use crate::track::{Observation, TrackState, Tracker};
+use crate::transport::detections::{Detections, DetectionsPublisher, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN, MAX_OBJECTS};
+use crate::transport::frames::FrameSubscriber;
+use crate::transport::labels::{LabelTable, LabelsPublisher};
+use std::sync::atomic::Ordering;
+use std::sync::mpsc::Sender;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Everything the pipeline thread computes per frame; usable without the transport (tests,
+/// benchmarks, `xtiond segment`).
+pub struct Stages {
+    pub segmenter: Segmenter,
+    pub classifier: Option<Classifier>,
+    pub tracker: Tracker,
+    pub threshold: f32,
+    model_path: Option<std::path::PathBuf>,
+    pub labels_version: u32,
+}
+
+impl Stages {
+    pub fn new(cfg: &Config) -> Result<Stages, DaemonError> {
+        let segmenter = Segmenter::new(&cfg.segment)?;
+        let classifier = match &cfg.classify.model {
+            Some(p) => Some(Classifier::load(p)?),
+            None => None,
+        };
+        let n = classifier.as_ref().map_or(0, |c| c.classes().len());
+        Ok(Stages {
+            segmenter,
+            tracker: Tracker::new(&cfg.track, n),
+            classifier,
+            threshold: cfg.classify.threshold,
+            model_path: cfg.classify.model.clone(),
+            labels_version: 1,
+        })
+    }
+
+    /// Apply a changed configuration from the next frame on. Returns true if the label table
+    /// changed (another model was loaded).
+    pub fn reconfigure(&mut self, cfg: &Config) -> Result<bool, DaemonError> {
+        self.segmenter.set_config(&cfg.segment)?;
+        self.tracker.set_config(&cfg.track);
+        self.threshold = cfg.classify.threshold;
+        if cfg.classify.model != self.model_path {
+            let classifier = match &cfg.classify.model {
+                Some(p) => Some(Classifier::load(p)?),
+                None => None,
+            };
+            let n = classifier.as_ref().map_or(0, |c| c.classes().len());
+            self.classifier = classifier;
+            self.tracker = Tracker::new(&cfg.track, n);
+            self.model_path = cfg.classify.model.clone();
+            self.labels_version += 1;
+            return Ok(true);
+        }
+        Ok(false)
+    }
+
+    pub fn label_names(&self) -> Vec<String> {
+        self.classifier.as_ref().map(|c| c.classes().to_vec()).unwrap_or_default()
+    }
+
+    /// Segment, classify and track one frame.
+    pub fn process(&mut self, frame: &RawFrame) -> Result<(Segmentation, Vec<TrackState>), DaemonError> {
+        let seg = self.segmenter.segment_frame(frame)?;
+        let up = seg.plane.map(|p| [p[0], p[1], p[2]]);
+        let observations: Vec<Observation> = {
+            let _s = tracing::debug_span!("classify", clusters = seg.clusters.len()).entered();
+            seg.clusters
+                .iter()
+                .map(|c| {
+                    let pred = self.classifier.as_ref().map(|m| m.predict(&c.points, &c.colors, up));
+                    Observation {
+                        position: c.centroid,
+                        extents: [c.max[0] - c.min[0], c.max[1] - c.min[1], c.max[2] - c.min[2]],
+                        points: c.points.len() as u32,
+                        yaw: pred.as_ref().and_then(|p| p.yaw),
+                        probabilities: pred.map(|p| p.probabilities),
+                    }
+                })
+                .collect()
+        };
+        let tracks = {
+            let _s = tracing::debug_span!("track").entered();
+            self.tracker.update(&observations, self.threshold)
+        };
+        Ok((seg, tracks))
+    }
+
+    /// Fill a detections message from one frame's results.
+    pub fn fill(&self, frame: &RawFrame, seg: &Segmentation, tracks: &[TrackState], d: &mut Detections) {
+        let h = &frame.header;
+        d.frame_index = h.index;
+        d.sequence = h.sequence;
+        d.device_timestamp_us = h.device_timestamp_us;
+        d.grab_time_ns = h.grab_time_ns;
+        d.labels_version = self.labels_version;
+        d.latency_us = (crate::frame::mono_now_ns().saturating_sub(h.grab_mono_ns) / 1000) as u32;
+        d.plane = seg.plane.unwrap_or([0.0; 4]);
+        let seen: Vec<&TrackState> = tracks.iter().filter(|t| t.observation.is_some()).collect();
+        d.num_objects = seen.len().min(MAX_OBJECTS) as u32;
+        d.truncated = seen.len().saturating_sub(MAX_OBJECTS) as u32;
+        for (o, t) in d.objects.iter_mut().zip(seen) {
+            let c = &seg.clusters[t.observation.unwrap_or(0)];
+            *o = Object {
+                track_id: t.id,
+                label_id: match (self.classifier.is_some(), t.label) {
+                    (false, _) => LABEL_UNKNOWN,
+                    (true, None) => LABEL_UNCLASSIFIED,
+                    (true, Some(l)) => l as i32,
+                },
+                probability: if self.classifier.is_some() { t.probability } else { 0.0 },
+                passes: t.passes,
+                position: t.position,
+                yaw: t.yaw,
+                extents: t.extents,
+                box_min: c.min,
+                box_max: c.max,
+                points: c.points.len() as u32,
+                pixels: c.pixels,
+            };
+        }
+    }
+}
+
+pub fn run(shared: Arc<Shared>, ready: Sender<Result<(), DaemonError>>) -> Result<(), DaemonError> {
+    let result = run_inner(&shared, &ready);
+    shared.worker_done.store(true, Ordering::SeqCst);
+    if let Err(e) = &result {
+        tracing::error!("pipeline thread stopped: {e}");
+        shared.set_error(&e.to_string());
+        shared.stop.store(true, Ordering::SeqCst);
+    }
+    result
+}
+
+fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result<(), DaemonError> {
+    let _span = tracing::info_span!("pipeline").entered();
+    let mut cfg = shared.config();
+    let setup = (|| {
+        let frames = FrameSubscriber::open_or_create(&cfg.ipc, "xtiond-pipeline")?;
+        let node = crate::transport::node(&cfg.ipc, "xtiond-results")?;
+        let detections = DetectionsPublisher::create(&node, &cfg.ipc)?;
+        let labels = LabelsPublisher::create(&node, &cfg.ipc)?;
+        let stages = Stages::new(&cfg)?;
+        labels.publish(&LabelTable::new(stages.labels_version, &stages.label_names()))?;
+        Ok::<_, DaemonError>((frames, node, detections, labels, stages))
+    })();
+    let (frames, _node, detections, labels, mut stages) = match setup {
+        Ok(s) => {
+            let _ = ready.send(Ok(()));
+            s
+        }
+        Err(e) => {
+            let msg = e.to_string();
+            let _ = ready.send(Err(e));
+            return Err(DaemonError::Ipc(crate::transport::IpcError::Setup(msg)));
+        }
+    };
+    let mut version = shared.config_version.load(Ordering::SeqCst);
+    let mut expected_seq: Option<u64> = None;
+    loop {
+        shared.worker_heartbeat.store(crate::frame::mono_now_ns(), Ordering::Relaxed);
+        labels.update_connections();
+        let v = shared.config_version.load(Ordering::SeqCst);
+        if v != version {
+            version = v;
+            cfg = shared.config();
+            match stages.reconfigure(&cfg) {
+                Ok(true) => labels.publish(&LabelTable::new(stages.labels_version, &stages.label_names()))?,
+                Ok(false) => {}
+                Err(e) => {
+                    tracing::error!("new configuration could not be applied: {e}");
+                    shared.set_error(&e.to_string());
+                }
+            }
+        }
+        let sample = frames.receive_timeout(Duration::from_millis(50))?;
+        let Some(sample) = sample else {
+            if shared.stopping() {
+                break;
+            }
+            if shared.grab_done.load(Ordering::SeqCst) {
+                // Input ended: whatever was published and is not in our queue was dropped.
+                let published = shared.counters.frames_in.load(Ordering::SeqCst);
+                let seen = expected_seq.unwrap_or(0);
+                if published > seen {
+                    shared.counters.frames_dropped_pipeline.fetch_add(published - seen, Ordering::SeqCst);
+                }
+                break;
+            }
+            continue;
+        };
+        let frame: &RawFrame = sample.payload();
+        let seq = frame.header.sequence;
+        let exp = expected_seq.unwrap_or(0);
+        if seq > exp {
+            shared.counters.frames_dropped_pipeline.fetch_add(seq - exp, Ordering::SeqCst);
+        }
+        expected_seq = Some(seq + 1);
+        shared.copies.store(frame.header.copies, Ordering::Relaxed);
+        match stages.process(frame) {
+            Ok((seg, tracks)) => {
+                let _s = tracing::debug_span!("publish").entered();
+                detections.publish(|d| stages.fill(frame, &seg, &tracks, d))?;
+                let now = crate::frame::mono_now_ns();
+                let lat = (now.saturating_sub(frame.header.grab_mono_ns) / 1000) as u32;
+                shared.record_latency(now, lat);
+                shared.counters.frames_processed.fetch_add(1, Ordering::SeqCst);
+            }
+            Err(e) => {
+                tracing::warn!(frame = frame.header.index, "frame not processed: {e}");
+                shared.set_error(&format!("frame {}: {e}", frame.header.index));
+                shared.counters.frames_failed.fetch_add(1, Ordering::SeqCst);
+            }
+        }
+    }
+    Ok(())
+}

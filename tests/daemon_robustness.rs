@@ -1,0 +1,79 @@
+//! Eight clients at once — one reading slowly, one killed with SIGKILL mid-run — never stall
+//! or crash the daemon; every frame is processed or counted as dropped.
+
+mod common;
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use xtiond::client::Client;
+use xtiond::config::Config;
+use xtiond::daemon::{Daemon, Options};
+
+#[test]
+fn eight_clients_one_slow_one_killed() {
+    let (ipc, _dir) = common::isolated_ipc("robust");
+    let mut cfg = Config::default();
+    cfg.ipc = ipc.clone();
+    cfg.camera.uri = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/table.xrec").display().to_string();
+    cfg.camera.realtime = true; // 30 fps, like a camera
+    cfg.camera.looping = true;
+    let frames = 90u64;
+    let daemon = Daemon::start(cfg, Options { max_frames: Some(frames), systemd: false }).unwrap();
+    let started = Instant::now();
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut readers = Vec::new();
+    let counts: Vec<Arc<AtomicU64>> = (0..7).map(|_| Arc::new(AtomicU64::new(0))).collect();
+    for (i, count) in counts.iter().enumerate() {
+        let (ipc, stop, count) = (ipc.clone(), stop.clone(), count.clone());
+        readers.push(std::thread::spawn(move || {
+            let client = Client::connect_timeout(&ipc, Duration::from_secs(5)).unwrap();
+            while !stop.load(Ordering::SeqCst) {
+                if client.wait(Duration::from_millis(100)).unwrap().is_some() {
+                    count.fetch_add(1, Ordering::SeqCst);
+                    if i == 0 {
+                        std::thread::sleep(Duration::from_millis(200)); // the slow one
+                    }
+                }
+            }
+        }));
+    }
+    // The eighth: a separate process, killed mid-run.
+    let mut victim = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["watch", "--json", "--prefix", &ipc.prefix, "--ipc-root", ipc.root.as_ref().unwrap().to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1000));
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(victim.id() as i32, libc::SIGKILL) };
+    let _ = victim.wait();
+    while !daemon.drained() {
+        assert!(started.elapsed() < Duration::from_secs(30), "daemon stalled: {:?}", daemon.report());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    // A client connecting after the kill still works (dead node cleaned up).
+    let late = Client::connect(&ipc).unwrap();
+    let _ = late.wait(Duration::from_millis(10)).unwrap();
+    stop.store(true, Ordering::SeqCst);
+    for r in readers {
+        r.join().unwrap();
+    }
+    let r = daemon.join().unwrap();
+    assert_eq!(r.frames_in, frames);
+    assert_eq!(r.frames_in, r.frames_processed + r.frames_dropped_pipeline + r.frames_failed, "accounting: {r:?}");
+    assert_eq!(r.frames_failed, 0);
+    // Output rate: at 30 fps input, 90 frames take ~3 s; the clients must not slow that down.
+    let rate = r.frames_processed as f64 / elapsed;
+    assert!(rate > 20.0, "output rate {rate:.1} fps with 8 clients ({r:?}, {elapsed:.2} s)");
+    for (i, c) in counts.iter().enumerate().skip(1) {
+        let n = c.load(Ordering::SeqCst);
+        assert!(n as f64 >= 0.8 * r.frames_processed as f64, "client {i} got {n} of {}", r.frames_processed);
+    }
+    let slow = counts[0].load(Ordering::SeqCst);
+    assert!(slow >= 5 && slow < r.frames_processed, "the slow client reads some, not all: {slow}");
+}
