@@ -385,9 +385,11 @@ impl Config {
 
     /// The value at a dotted key (`segment.voxel_leaf`) as TOML text, or the whole config.
     pub fn get(&self, key: Option<&str>) -> Result<String, ConfigError> {
-        let root = toml::Value::try_from(self).map_err(|e| invalid("<config>", e.to_string()))?;
+        let mut root =
+            toml::Value::try_from(self).map_err(|e| invalid("<config>", e.to_string()))?;
+        tidy_floats(&mut root);
         match key {
-            None => Ok(toml::to_string(self).unwrap_or_default()),
+            None => Ok(toml::to_string(&root).unwrap_or_default()),
             Some(k) => {
                 let mut v = &root;
                 for part in k.split('.') {
@@ -439,6 +441,20 @@ impl Config {
     }
 }
 
+/// Our floats are f32: print them as the shortest f32 text (0.005, not 0.004999999888241291).
+fn tidy_floats(v: &mut toml::Value) {
+    match v {
+        toml::Value::Float(f) => {
+            if let Ok(g) = (*f as f32).to_string().parse::<f64>() {
+                *f = g;
+            }
+        }
+        toml::Value::Array(a) => a.iter_mut().for_each(tidy_floats),
+        toml::Value::Table(t) => t.iter_mut().for_each(|(_, v)| tidy_floats(v)),
+        _ => {}
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -477,5 +493,6 @@ mod tests {
         let d = c.with_set("segment.plane_mode", "single").unwrap();
         assert_eq!(d.segment.plane_mode, PlaneMode::Single);
         assert_eq!(c.get(Some("segment.plane_iterations")).unwrap(), "50");
+        assert_eq!(c.get(Some("segment.voxel_leaf")).unwrap(), "0.005");
     }
 }

@@ -10,13 +10,19 @@ use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
 
 fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures")
+        .join(name)
 }
 
 fn fixture_object_count() -> usize {
-    let text = std::fs::read_to_string(fixture("table.truth.json")).expect("fixtures/table.truth.json");
+    let text =
+        std::fs::read_to_string(fixture("table.truth.json")).expect("fixtures/table.truth.json");
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    v["objects"].as_array().expect("truth has an objects array").len()
+    v["objects"]
+        .as_array()
+        .expect("truth has an objects array")
+        .len()
 }
 
 fn config(tag: &str) -> (Config, tempfile::TempDir) {
@@ -34,7 +40,14 @@ fn fixture_objects_arrive_at_a_subscriber_in_another_thread() {
     let (cfg, _dir) = config("e2e");
     let expected = fixture_object_count();
     assert!(expected >= 2, "the fixture should hold several objects");
-    let daemon = Daemon::start(cfg.clone(), Options { max_frames: Some(40), systemd: false }).unwrap();
+    let daemon = Daemon::start(
+        cfg.clone(),
+        Options {
+            max_frames: Some(40),
+            systemd: false,
+        },
+    )
+    .unwrap();
     let ipc = cfg.ipc.clone();
     let reader = std::thread::spawn(move || {
         let client = Client::connect_timeout(&ipc, Duration::from_secs(5)).unwrap();
@@ -48,16 +61,33 @@ fn fixture_objects_arrive_at_a_subscriber_in_another_thread() {
         frames
     });
     let frames = reader.join().unwrap();
-    assert!(frames.len() >= 10, "received only {} detection messages", frames.len());
+    assert!(
+        frames.len() >= 10,
+        "received only {} detection messages",
+        frames.len()
+    );
     for d in &frames {
-        assert_eq!(d.num_objects as usize, expected, "frame {}: {} objects, fixture has {}", d.frame_index, d.num_objects, expected);
+        assert_eq!(
+            d.num_objects as usize, expected,
+            "frame {}: {} objects, fixture has {}",
+            d.frame_index, d.num_objects, expected
+        );
         for o in d.objects() {
-            assert!(o.points > 0 && o.position[2] > 0.2 && o.position[2] < 1.4, "{o:?}");
+            assert!(
+                o.points > 0 && o.position[2] > 0.2 && o.position[2] < 1.4,
+                "{o:?}"
+            );
         }
     }
     // Track ids are stable across frames for a static scene.
     let mut first: Vec<u32> = frames[2].objects().iter().map(|o| o.track_id).collect();
-    let mut last: Vec<u32> = frames.last().unwrap().objects().iter().map(|o| o.track_id).collect();
+    let mut last: Vec<u32> = frames
+        .last()
+        .unwrap()
+        .objects()
+        .iter()
+        .map(|o| o.track_id)
+        .collect();
     first.sort_unstable();
     last.sort_unstable();
     assert_eq!(first, last, "tracks should persist on a static scene");
@@ -68,7 +98,11 @@ fn fixture_objects_arrive_at_a_subscriber_in_another_thread() {
     }
     let r = daemon.join().unwrap();
     assert_eq!(r.frames_in, 40);
-    assert_eq!(r.frames_in, r.frames_processed + r.frames_dropped_pipeline + r.frames_failed, "{r:?}");
+    assert_eq!(
+        r.frames_in,
+        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed,
+        "{r:?}"
+    );
     assert_eq!(r.frames_failed, 0);
 }
 
@@ -77,30 +111,55 @@ fn parameters_change_at_run_time_and_bad_values_are_refused() {
     let (cfg, _dir) = config("ctl");
     let daemon = Daemon::start(cfg.clone(), Options::default()).unwrap();
     let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5)).unwrap();
-    let (ok, text) = client.get(Some("segment.voxel_leaf"), Duration::from_secs(5)).unwrap();
+    let (ok, text) = client
+        .get(Some("segment.voxel_leaf"), Duration::from_secs(5))
+        .unwrap();
     assert!(ok);
     assert_eq!(text.trim(), "0.005");
     let (ok, text) = client
-        .set(&["segment.voxel_leaf=0.004".into(), "classify.threshold=0.6".into()], Duration::from_secs(5))
+        .set(
+            &[
+                "segment.voxel_leaf=0.004".into(),
+                "classify.threshold=0.6".into(),
+            ],
+            Duration::from_secs(5),
+        )
         .unwrap();
     assert!(ok, "{text}");
     assert!(text.contains("segment.voxel_leaf = 0.004"), "{text}");
     let (ok, text) = client
-        .set(&["segment.plane_iterations=40".into(), "segment.voxel_leaf=-1".into()], Duration::from_secs(5))
+        .set(
+            &[
+                "segment.plane_iterations=40".into(),
+                "segment.voxel_leaf=-1".into(),
+            ],
+            Duration::from_secs(5),
+        )
         .unwrap();
     assert!(!ok);
-    assert!(text.contains("segment.voxel_leaf"), "reason names the key: {text}");
-    let (ok, text) = client.set(&["segment.no_such_key=1".into()], Duration::from_secs(5)).unwrap();
+    assert!(
+        text.contains("segment.voxel_leaf"),
+        "reason names the key: {text}"
+    );
+    let (ok, text) = client
+        .set(&["segment.no_such_key=1".into()], Duration::from_secs(5))
+        .unwrap();
     assert!(!ok && text.contains("no_such_key"), "{text}");
     let live = daemon.config();
     assert_eq!(live.segment.voxel_leaf, 0.004);
     assert_eq!(live.classify.threshold, 0.6);
-    assert_eq!(live.segment.plane_iterations, 50, "a refused set changes nothing");
+    assert_eq!(
+        live.segment.plane_iterations, 50,
+        "a refused set changes nothing"
+    );
     // The pipeline keeps going with the new parameters.
     let before = daemon.report().frames_processed;
     let deadline = std::time::Instant::now() + Duration::from_secs(10);
     while daemon.report().frames_processed < before + 5 {
-        assert!(std::time::Instant::now() < deadline, "pipeline stopped after a parameter change");
+        assert!(
+            std::time::Instant::now() < deadline,
+            "pipeline stopped after a parameter change"
+        );
         std::thread::sleep(Duration::from_millis(10));
     }
     let s = client.status(Duration::from_secs(5)).unwrap();
@@ -116,17 +175,35 @@ fn a_camera_that_appears_late_is_picked_up() {
     let late = dir.path().join("late.xrec");
     cfg.camera.uri = late.display().to_string();
     cfg.camera.reconnect_interval_ms = 50;
-    let daemon = Daemon::start(cfg.clone(), Options { max_frames: Some(10), systemd: false }).unwrap();
+    let daemon = Daemon::start(
+        cfg.clone(),
+        Options {
+            max_frames: Some(10),
+            systemd: false,
+        },
+    )
+    .unwrap();
     std::thread::sleep(Duration::from_millis(300));
     assert_eq!(daemon.report().frames_in, 0);
-    assert!(daemon.report().reconnects >= 2, "it should keep retrying: {:?}", daemon.report());
+    assert!(
+        daemon.report().reconnects >= 2,
+        "it should keep retrying: {:?}",
+        daemon.report()
+    );
     std::fs::copy(fixture("table.xrec"), &late).unwrap();
     let deadline = std::time::Instant::now() + Duration::from_secs(20);
     while !daemon.drained() {
-        assert!(std::time::Instant::now() < deadline, "never streamed: {:?}", daemon.report());
+        assert!(
+            std::time::Instant::now() < deadline,
+            "never streamed: {:?}",
+            daemon.report()
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     let r = daemon.join().unwrap();
     assert_eq!(r.frames_in, 10);
-    assert_eq!(r.frames_in, r.frames_processed + r.frames_dropped_pipeline + r.frames_failed);
+    assert_eq!(
+        r.frames_in,
+        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed
+    );
 }

@@ -17,11 +17,21 @@ fn eight_clients_one_slow_one_killed() {
     let (ipc, _dir) = common::isolated_ipc("robust");
     let mut cfg = Config::default();
     cfg.ipc = ipc.clone();
-    cfg.camera.uri = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/table.xrec").display().to_string();
+    cfg.camera.uri = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/table.xrec")
+        .display()
+        .to_string();
     cfg.camera.realtime = true; // 30 fps, like a camera
     cfg.camera.looping = true;
     let frames = 90u64;
-    let daemon = Daemon::start(cfg, Options { max_frames: Some(frames), systemd: false }).unwrap();
+    let daemon = Daemon::start(
+        cfg,
+        Options {
+            max_frames: Some(frames),
+            systemd: false,
+        },
+    )
+    .unwrap();
     let started = Instant::now();
     let stop = Arc::new(AtomicBool::new(false));
     let mut readers = Vec::new();
@@ -42,7 +52,14 @@ fn eight_clients_one_slow_one_killed() {
     }
     // The eighth: a separate process, killed mid-run.
     let mut victim = Command::new(env!("CARGO_BIN_EXE_xtiond"))
-        .args(["watch", "--json", "--prefix", &ipc.prefix, "--ipc-root", ipc.root.as_ref().unwrap().to_str().unwrap()])
+        .args([
+            "watch",
+            "--json",
+            "--prefix",
+            &ipc.prefix,
+            "--ipc-root",
+            ipc.root.as_ref().unwrap().to_str().unwrap(),
+        ])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -52,7 +69,11 @@ fn eight_clients_one_slow_one_killed() {
     unsafe { libc::kill(victim.id() as i32, libc::SIGKILL) };
     let _ = victim.wait();
     while !daemon.drained() {
-        assert!(started.elapsed() < Duration::from_secs(30), "daemon stalled: {:?}", daemon.report());
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "daemon stalled: {:?}",
+            daemon.report()
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     let elapsed = started.elapsed().as_secs_f64();
@@ -65,15 +86,29 @@ fn eight_clients_one_slow_one_killed() {
     }
     let r = daemon.join().unwrap();
     assert_eq!(r.frames_in, frames);
-    assert_eq!(r.frames_in, r.frames_processed + r.frames_dropped_pipeline + r.frames_failed, "accounting: {r:?}");
+    assert_eq!(
+        r.frames_in,
+        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed,
+        "accounting: {r:?}"
+    );
     assert_eq!(r.frames_failed, 0);
     // Output rate: at 30 fps input, 90 frames take ~3 s; the clients must not slow that down.
     let rate = r.frames_processed as f64 / elapsed;
-    assert!(rate > 20.0, "output rate {rate:.1} fps with 8 clients ({r:?}, {elapsed:.2} s)");
+    assert!(
+        rate > 20.0,
+        "output rate {rate:.1} fps with 8 clients ({r:?}, {elapsed:.2} s)"
+    );
     for (i, c) in counts.iter().enumerate().skip(1) {
         let n = c.load(Ordering::SeqCst);
-        assert!(n as f64 >= 0.8 * r.frames_processed as f64, "client {i} got {n} of {}", r.frames_processed);
+        assert!(
+            n as f64 >= 0.8 * r.frames_processed as f64,
+            "client {i} got {n} of {}",
+            r.frames_processed
+        );
     }
     let slow = counts[0].load(Ordering::SeqCst);
-    assert!(slow >= 5 && slow < r.frames_processed, "the slow client reads some, not all: {slow}");
+    assert!(
+        slow >= 5 && slow < r.frames_processed,
+        "the slow client reads some, not all: {slow}"
+    );
 }

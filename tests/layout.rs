@@ -24,7 +24,10 @@ fn detections_layout_matches_the_docs() {
         offset_of!(Object, pixels),
     ];
     assert_eq!(o, [0, 4, 8, 12, 16, 28, 32, 44, 56, 68, 72]);
-    assert_eq!((size_of::<Detections>(), align_of::<Detections>()), (4936, 8));
+    assert_eq!(
+        (size_of::<Detections>(), align_of::<Detections>()),
+        (4936, 8)
+    );
     let d = [
         offset_of!(Detections, frame_index),
         offset_of!(Detections, sequence),
@@ -53,7 +56,14 @@ fn status_labels_control_layouts_match_the_docs() {
     assert_eq!(offset_of!(Status, device), 104);
     assert_eq!(offset_of!(Status, last_error), 200);
     assert_eq!(size_of::<Request>(), 2052);
-    assert_eq!((size_of::<Response>(), offset_of!(Response, version), offset_of!(Response, text)), (8200, 8, 16));
+    assert_eq!(
+        (
+            size_of::<Response>(),
+            offset_of!(Response, version),
+            offset_of!(Response, text)
+        ),
+        (8208, 8, 16)
+    );
 }
 
 #[test]
@@ -62,7 +72,10 @@ fn raw_frame_layout_matches_the_docs() {
     assert_eq!(offset_of!(FrameHeader, grab_mono_ns), 32);
     assert_eq!(offset_of!(FrameHeader, intrinsics), 56);
     assert_eq!(offset_of!(FrameHeader, copies), 76);
-    assert_eq!((size_of::<RawFrame>(), align_of::<RawFrame>()), (1_536_080, 8));
+    assert_eq!(
+        (size_of::<RawFrame>(), align_of::<RawFrame>()),
+        (1_536_080, 8)
+    );
     assert_eq!(offset_of!(RawFrame, depth), 80);
     assert_eq!(offset_of!(RawFrame, color), 614_480);
 }

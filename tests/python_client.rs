@@ -22,17 +22,35 @@ fn python_with_iceoryx2() -> bool {
 #[test]
 fn python_client_reads_published_detections() {
     if !python_with_iceoryx2() {
-        eprintln!("SKIP: python3 with the `iceoryx2` module is missing (pip install iceoryx2==0.10.0)");
+        eprintln!(
+            "SKIP: python3 with the `iceoryx2` module is missing (pip install iceoryx2==0.10.0)"
+        );
         return;
     }
     let (cfg, dir) = common::isolated_ipc("py");
     let n = node(&cfg, "daemon").unwrap();
     let det = DetectionsPublisher::create(&n, &cfg).unwrap();
     let labels = LabelsPublisher::create(&n, &cfg).unwrap();
-    labels.publish(&LabelTable::new(1, &["M20".into(), "Axis".into()])).unwrap();
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/python/watch_detections.py");
+    labels
+        .publish(&LabelTable::new(1, &["M20".into(), "Axis".into()]))
+        .unwrap();
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/python/watch_detections.py"
+    );
     let child = Command::new("python3")
-        .args([script, "--prefix", &cfg.prefix, "--root", dir.path().to_str().unwrap(), "--count", "5", "--json", "--timeout", "20"])
+        .args([
+            script,
+            "--prefix",
+            &cfg.prefix,
+            "--root",
+            dir.path().to_str().unwrap(),
+            "--count",
+            "5",
+            "--json",
+            "--timeout",
+            "20",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -48,7 +66,10 @@ fn python_client_reads_published_detections() {
     let deadline = std::time::Instant::now() + Duration::from_secs(30);
     let mut i = 0u64;
     while !done.load(std::sync::atomic::Ordering::SeqCst) {
-        assert!(std::time::Instant::now() < deadline, "python client did not finish in 30 s");
+        assert!(
+            std::time::Instant::now() < deadline,
+            "python client did not finish in 30 s"
+        );
         labels.update_connections();
         det.publish(|d| {
             d.frame_index = 1000 + i;
@@ -67,8 +88,16 @@ fn python_client_reads_published_detections() {
     }
     let output = waiter.join().unwrap().unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(output.status.success(), "python client failed: {}\n{}", stdout, String::from_utf8_lossy(&output.stderr));
-    let lines: Vec<serde_json::Value> = stdout.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert!(
+        output.status.success(),
+        "python client failed: {}\n{}",
+        stdout,
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let lines: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
     assert_eq!(lines.len(), 5);
     let mut prev = None;
     for v in &lines {
@@ -85,6 +114,9 @@ fn python_client_reads_published_detections() {
         assert_eq!(objs[1]["label"], "unclassified");
         assert!((objs[0]["probability"].as_f64().unwrap() - 0.75).abs() < 1e-6);
         let z = objs[0]["position"][2].as_f64().unwrap();
-        assert!((z - (0.9 + seq as f64 * 0.001)).abs() < 1e-5, "z {z} for seq {seq}");
+        assert!(
+            (z - (0.9 + seq as f64 * 0.001)).abs() < 1e-5,
+            "z {z} for seq {seq}"
+        );
     }
 }

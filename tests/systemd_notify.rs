@@ -12,7 +12,8 @@ fn run_notifies_ready_status_watchdog_and_stopping() {
     let (ipc, dir) = common::isolated_ipc("sd");
     let sock_path = dir.path().join("notify.sock");
     let sock = UnixDatagram::bind(&sock_path).unwrap();
-    sock.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+    sock.set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
     let cfg_path = dir.path().join("xtiond.toml");
     std::fs::write(
         &cfg_path,
@@ -25,7 +26,13 @@ fn run_notifies_ready_status_watchdog_and_stopping() {
     )
     .unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_xtiond"))
-        .args(["run", "--config", cfg_path.to_str().unwrap(), "--frames", "75"])
+        .args([
+            "run",
+            "--config",
+            cfg_path.to_str().unwrap(),
+            "--frames",
+            "75",
+        ])
         .env("NOTIFY_SOCKET", &sock_path)
         .env("WATCHDOG_USEC", "1000000")
         .stdout(Stdio::null())
@@ -46,11 +53,26 @@ fn run_notifies_ready_status_watchdog_and_stopping() {
             assert!(status.success(), "daemon exited with {status}");
             break;
         }
-        assert!(Instant::now() < deadline, "daemon did not finish; got {msgs:?}");
+        assert!(
+            Instant::now() < deadline,
+            "daemon did not finish; got {msgs:?}"
+        );
     }
     let all = msgs.join("\n");
-    assert!(msgs.first().is_some_and(|m| m.contains("READY=1")), "READY first: {msgs:?}");
-    assert!(all.contains("WATCHDOG=1"), "watchdog pings while healthy: {msgs:?}");
-    assert!(all.contains("STATUS=") && all.contains("fps"), "status lines: {msgs:?}");
-    assert!(msgs.last().is_some_and(|m| m.contains("STOPPING=1")), "STOPPING last: {msgs:?}");
+    assert!(
+        msgs.first().is_some_and(|m| m.contains("READY=1")),
+        "READY first: {msgs:?}"
+    );
+    assert!(
+        all.contains("WATCHDOG=1"),
+        "watchdog pings while healthy: {msgs:?}"
+    );
+    assert!(
+        all.contains("STATUS=") && all.contains("fps"),
+        "status lines: {msgs:?}"
+    );
+    assert!(
+        msgs.last().is_some_and(|m| m.contains("STOPPING=1")),
+        "STOPPING last: {msgs:?}"
+    );
 }

@@ -125,15 +125,24 @@ def main() -> int:
     labels_sub = labels_service.subscriber_builder().create()
     labels = []
 
+    def poll_labels(labels):
+        while True:
+            s = labels_sub.receive()
+            if s is None:
+                return labels
+            labels = s.payload().contents.names_list()
+
+    # The label table is published with history 1: it arrives once the daemon has seen us.
+    label_deadline = time.monotonic() + 2.0
+    while not labels and time.monotonic() < label_deadline:
+        labels = poll_labels(labels)
+        time.sleep(0.01)
+
     got = 0
     last = time.monotonic()
     while got < args.count:
         listener.timed_wait(iox2.Duration.from_millis(200))
-        while True:
-            s = labels_sub.receive()
-            if s is None:
-                break
-            labels = s.payload().contents.names_list()
+        labels = poll_labels(labels)
         while got < args.count:
             sample = subscriber.receive()
             if sample is None:

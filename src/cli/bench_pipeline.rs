@@ -52,7 +52,13 @@ pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
     cfg.ipc.root = Some(root.clone());
     cfg.ipc.prefix = "xtiond-bench".into();
     let total = a.warmup + a.frames;
-    let daemon = Daemon::start(cfg.clone(), Options { max_frames: Some(total), systemd: false })?;
+    let daemon = Daemon::start(
+        cfg.clone(),
+        Options {
+            max_frames: Some(total),
+            systemd: false,
+        },
+    )?;
     let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5))?;
     let mut lat_ms = Vec::new();
     let mut seen = 0u64;

@@ -30,9 +30,14 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let recording = a.recording.unwrap_or_else(|| PathBuf::from(FIXTURE_DIR).join("table.xrec"));
+    let recording = a
+        .recording
+        .unwrap_or_else(|| PathBuf::from(FIXTURE_DIR).join("table.xrec"));
     if !recording.exists() {
-        anyhow::bail!("recording {} not found (regenerate it with `xtiond gen-fixture`)", recording.display());
+        anyhow::bail!(
+            "recording {} not found (regenerate it with `xtiond gen-fixture`)",
+            recording.display()
+        );
     }
     let mut cfg = Config::default();
     cfg.camera.uri = recording.display().to_string();
@@ -50,9 +55,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "xtiond demo: playing {} for {} frames{}; the client below reads detections over iceoryx2",
         recording.display(),
         a.frames,
-        cfg.classify.model.as_ref().map(|m| format!(" with model {}", m.display())).unwrap_or_default()
+        cfg.classify
+            .model
+            .as_ref()
+            .map(|m| format!(" with model {}", m.display()))
+            .unwrap_or_default()
     );
-    let daemon = Daemon::start(cfg.clone(), Options { max_frames: Some(a.frames), systemd: false })?;
+    let daemon = Daemon::start(
+        cfg.clone(),
+        Options {
+            max_frames: Some(a.frames),
+            systemd: false,
+        },
+    )?;
     let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5))?;
     let mut received = 0u64;
     let mut idle_since: Option<std::time::Instant> = None;

@@ -64,7 +64,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = load_config(&args)?;
     install_signal_handlers();
     let systemd = args.systemd || std::env::var_os("NOTIFY_SOCKET").is_some();
-    let daemon = Daemon::start(cfg, Options { max_frames: args.frames, systemd }).context("starting the daemon")?;
+    let daemon = Daemon::start(
+        cfg,
+        Options {
+            max_frames: args.frames,
+            systemd,
+        },
+    )
+    .context("starting the daemon")?;
     while !stop_requested() && !daemon.drained() {
         std::thread::sleep(std::time::Duration::from_millis(50));
     }

@@ -18,14 +18,28 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         println!("{}", s.to_json());
     } else {
         println!("device      {} — {:?}", s.device_name(), s.state());
-        println!("uptime      {:.1} s (pid {})", s.uptime_ms as f64 / 1000.0, s.pid);
-        println!("frames      {} in, {} processed, {:.1}/{:.1} fps", s.frames_in, s.frames_processed, s.fps_in, s.fps_out);
+        println!(
+            "uptime      {:.1} s (pid {})",
+            s.uptime_ms as f64 / 1000.0,
+            s.pid
+        );
+        println!(
+            "frames      {} in, {} processed, {:.1}/{:.1} fps",
+            s.frames_in, s.frames_processed, s.fps_in, s.fps_out
+        );
         println!(
             "dropped     {} in the pipeline queue, {} failed, {} by the device; {} stalls, {} reconnects",
             s.frames_dropped_pipeline, s.frames_failed, s.frames_dropped_device, s.stalls, s.reconnects
         );
-        println!("latency     p50 {:.2} ms, p99 {:.2} ms (last second)", s.latency_p50_us as f64 / 1000.0, s.latency_p99_us as f64 / 1000.0);
-        println!("copies      {} per frame (driver → shared memory)", s.copies_per_frame);
+        println!(
+            "latency     p50 {:.2} ms, p99 {:.2} ms (last second)",
+            s.latency_p50_us as f64 / 1000.0,
+            s.latency_p99_us as f64 / 1000.0
+        );
+        println!(
+            "copies      {} per frame (driver → shared memory)",
+            s.copies_per_frame
+        );
         if !s.last_error().is_empty() {
             println!("last error  {}", s.last_error());
         }

@@ -84,7 +84,12 @@ pub fn to_json(client: &Client, d: &Detections) -> serde_json::Value {
 
 /// Human-readable lines for one frame.
 pub fn to_text(client: &Client, d: &Detections) -> String {
-    let mut s = format!("frame {:>6}  {:>2} objects  latency {:>5.2} ms\n", d.frame_index, d.num_objects, d.latency_us as f64 / 1000.0);
+    let mut s = format!(
+        "frame {:>6}  {:>2} objects  latency {:>5.2} ms\n",
+        d.frame_index,
+        d.num_objects,
+        d.latency_us as f64 / 1000.0
+    );
     for o in d.objects() {
         s.push_str(&format!(
             "  #{:<4} {:<16} p={:.2} ({} passes)  at ({:+.3}, {:+.3}, {:+.3}) m  yaw {:+.0}°  {:.0}x{:.0}x{:.0} mm  {} pts\n",
@@ -106,7 +111,13 @@ pub fn to_text(client: &Client, d: &Detections) -> String {
 }
 
 /// Print detections until `count` frames, a timeout, or `stop()` says so.
-pub fn print_loop(client: &Client, json: bool, count: Option<u64>, timeout: Duration, stop: impl Fn() -> bool) -> anyhow::Result<u64> {
+pub fn print_loop(
+    client: &Client,
+    json: bool,
+    count: Option<u64>,
+    timeout: Duration,
+    stop: impl Fn() -> bool,
+) -> anyhow::Result<u64> {
     use std::io::Write;
     let mut n = 0;
     let mut last = std::time::Instant::now();
@@ -137,6 +148,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let ipc = a.ipc.resolve()?;
     let client = Client::connect_timeout(&ipc, Duration::from_secs_f64(a.timeout.min(5.0)))?;
     super::run::install_signal_handlers();
-    print_loop(&client, a.json, a.count, Duration::from_secs_f64(a.timeout), super::run::stop_requested)?;
+    print_loop(
+        &client,
+        a.json,
+        a.count,
+        Duration::from_secs_f64(a.timeout),
+        super::run::stop_requested,
+    )?;
     Ok(())
 }

@@ -25,7 +25,9 @@ pub fn run(shared: Arc<Shared>) {
     let mut camera: Option<Box<dyn Camera>> = None;
     let mut last_skipped = 0u64;
     while !shared.stopping() {
-        shared.grab_heartbeat.store(crate::frame::mono_now_ns(), Ordering::Relaxed);
+        shared
+            .grab_heartbeat
+            .store(crate::frame::mono_now_ns(), Ordering::Relaxed);
         if let Some(max) = shared.opts.max_frames {
             if publisher.published() >= max {
                 break;
@@ -49,14 +51,19 @@ pub fn run(shared: Arc<Shared>) {
                         continue;
                     }
                     Err(e) => {
-                        if shared.counters.reconnects.load(Ordering::SeqCst) == 0 && publisher.published() == 0 {
+                        if shared.counters.reconnects.load(Ordering::SeqCst) == 0
+                            && publisher.published() == 0
+                        {
                             tracing::warn!("cannot open camera '{}': {e}", cfg.camera.uri);
                         } else {
                             tracing::debug!("camera still unavailable: {e}");
                         }
                         shared.set_error(&e.to_string());
                         shared.set_state(DeviceState::Disconnected);
-                        sleep_unless_stopped(&shared, Duration::from_millis(cfg.camera.reconnect_interval_ms));
+                        sleep_unless_stopped(
+                            &shared,
+                            Duration::from_millis(cfg.camera.reconnect_interval_ms),
+                        );
                         shared.counters.reconnects.fetch_add(1, Ordering::SeqCst);
                         continue;
                     }
@@ -76,7 +83,10 @@ pub fn run(shared: Arc<Shared>) {
                 shared.set_state(DeviceState::Streaming);
                 let skipped = cam.skipped_frames();
                 if skipped > last_skipped {
-                    shared.counters.frames_dropped_device.fetch_add(skipped - last_skipped, Ordering::SeqCst);
+                    shared
+                        .counters
+                        .frames_dropped_device
+                        .fetch_add(skipped - last_skipped, Ordering::SeqCst);
                     last_skipped = skipped;
                 }
             }
@@ -92,7 +102,10 @@ pub fn run(shared: Arc<Shared>) {
                 break;
             }
             Ok(Err(e)) => {
-                tracing::warn!("camera lost: {e}; reopening every {} ms", shared.config().camera.reconnect_interval_ms);
+                tracing::warn!(
+                    "camera lost: {e}; reopening every {} ms",
+                    shared.config().camera.reconnect_interval_ms
+                );
                 shared.set_error(&e.to_string());
                 shared.set_state(DeviceState::Disconnected);
                 camera = None;

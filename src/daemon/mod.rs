@@ -68,7 +68,11 @@ impl Daemon {
     /// Validate the configuration, create the services and start the threads. Returns once the
     /// services exist (clients may connect), not waiting for the camera.
     pub fn start(cfg: Config, opts: Options) -> Result<Daemon, DaemonError> {
-        cfg.validate().map_err(|e| crate::camera::CameraError::Open { uri: cfg.camera.uri.clone(), reason: e.to_string() })?;
+        cfg.validate()
+            .map_err(|e| crate::camera::CameraError::Open {
+                uri: cfg.camera.uri.clone(),
+                reason: e.to_string(),
+            })?;
         crate::transport::cleanup_dead_nodes(&cfg.ipc);
         let shared = Arc::new(Shared::new(cfg, opts.clone()));
         // The worker creates the detection services; wait until it has, so clients can open them.
@@ -101,7 +105,12 @@ impl Daemon {
             .name("xtiond-grab".into())
             .spawn(move || grab::run(s))
             .map_err(|e| DaemonError::Spawn("grab", e))?;
-        Ok(Daemon { shared, grab: Some(grab), worker: Some(worker), supervisor: Some(supervisor) })
+        Ok(Daemon {
+            shared,
+            grab: Some(grab),
+            worker: Some(worker),
+            supervisor: Some(supervisor),
+        })
     }
 
     /// Ask every thread to stop (returns at once; `join` waits).
@@ -163,7 +172,10 @@ impl Drop for Daemon {
         for h in [self.grab.take()].into_iter().flatten() {
             let _ = h.join();
         }
-        for h in [self.worker.take(), self.supervisor.take()].into_iter().flatten() {
+        for h in [self.worker.take(), self.supervisor.take()]
+            .into_iter()
+            .flatten()
+        {
             let _ = h.join();
         }
     }

@@ -80,10 +80,14 @@ impl Shared {
         let mut next = guard.clone();
         let mut n = 0;
         for line in assignments.lines().map(str::trim).filter(|l| !l.is_empty()) {
-            let (k, v) = line.split_once('=').ok_or_else(|| format!("`{line}` is not key=value"))?;
+            let (k, v) = line
+                .split_once('=')
+                .ok_or_else(|| format!("`{line}` is not key=value"))?;
             let (k, v) = (k.trim(), v.trim());
             if k.starts_with("ipc.") || k == "camera.uri" {
-                return Err(format!("`{k}` cannot be changed at run time (restart the daemon)"));
+                return Err(format!(
+                    "`{k}` cannot be changed at run time (restart the daemon)"
+                ));
             }
             next = next.with_set(k, v).map_err(|e| e.to_string())?;
             n += 1;
@@ -111,7 +115,11 @@ impl Shared {
     pub fn record_latency(&self, now_ns: u64, us: u32) {
         let mut l = lock(&self.latencies);
         l.push_back((now_ns, us));
-        while l.front().is_some_and(|(t, _)| now_ns.saturating_sub(*t) > 1_000_000_000) || l.len() > 10_000 {
+        while l
+            .front()
+            .is_some_and(|(t, _)| now_ns.saturating_sub(*t) > 1_000_000_000)
+            || l.len() > 10_000
+        {
             l.pop_front();
         }
     }
@@ -161,7 +169,8 @@ impl Shared {
         lat.sort_unstable();
         if !lat.is_empty() {
             s.latency_p50_us = lat[lat.len() / 2];
-            s.latency_p99_us = lat[((lat.len() as f64 * 0.99).ceil() as usize).clamp(1, lat.len()) - 1];
+            s.latency_p99_us =
+                lat[((lat.len() as f64 * 0.99).ceil() as usize).clamp(1, lat.len()) - 1];
         }
         s.set_device_name(&lock(&self.device));
         s.set_last_error(&lock(&self.last_error));

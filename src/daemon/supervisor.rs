@@ -26,7 +26,9 @@ pub fn run(shared: Arc<Shared>) -> Result<(), DaemonError> {
     let mut last_status = Instant::now() - Duration::from_secs(2);
     let mut last_ping = Instant::now();
     loop {
-        let done = shared.stopping() || (shared.grab_done.load(Ordering::SeqCst) && shared.worker_done.load(Ordering::SeqCst));
+        let done = shared.stopping()
+            || (shared.grab_done.load(Ordering::SeqCst)
+                && shared.worker_done.load(Ordering::SeqCst));
         control.serve(|op, text| handle(&shared, op, text))?;
         status.update_connections();
         if last_status.elapsed() >= Duration::from_millis(1000) || done {
@@ -67,7 +69,8 @@ pub fn run(shared: Arc<Shared>) -> Result<(), DaemonError> {
 fn healthy(shared: &Shared, within: Duration) -> bool {
     let now = crate::frame::mono_now_ns();
     let w = within.as_nanos() as u64 + 3_000_000_000;
-    let g = now.saturating_sub(shared.grab_heartbeat.load(Ordering::Relaxed)) < w || shared.grab_done.load(Ordering::SeqCst);
+    let g = now.saturating_sub(shared.grab_heartbeat.load(Ordering::Relaxed)) < w
+        || shared.grab_done.load(Ordering::SeqCst);
     let p = now.saturating_sub(shared.worker_heartbeat.load(Ordering::Relaxed)) < w;
     g && p
 }
@@ -77,7 +80,10 @@ fn handle(shared: &Shared, op: u32, text: &str) -> (bool, u64, String) {
     match op {
         OP_GET => {
             let key = text.trim();
-            match shared.config().get(if key.is_empty() { None } else { Some(key) }) {
+            match shared
+                .config()
+                .get(if key.is_empty() { None } else { Some(key) })
+            {
                 Ok(v) => (true, version, v),
                 Err(e) => (false, version, e.to_string()),
             }
@@ -89,7 +95,11 @@ fn handle(shared: &Shared, op: u32, text: &str) -> (bool, u64, String) {
                     let k = line.split('=').next().unwrap_or("").trim();
                     out.push_str(&format!("{k} = {}\n", cfg.get(Some(k)).unwrap_or_default()));
                 }
-                tracing::info!(version = v, "parameters changed: {}", text.replace('\n', ", "));
+                tracing::info!(
+                    version = v,
+                    "parameters changed: {}",
+                    text.replace('\n', ", ")
+                );
                 (true, v, out)
             }
             Err(reason) => (false, version, reason),

@@ -9,7 +9,9 @@ use crate::config::Config;
 use crate::frame::RawFrame;
 use crate::pipeline::{Segmentation, Segmenter};
 use crate::track::{Observation, TrackState, Tracker};
-use crate::transport::detections::{Detections, DetectionsPublisher, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN, MAX_OBJECTS};
+use crate::transport::detections::{
+    Detections, DetectionsPublisher, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN, MAX_OBJECTS,
+};
 use crate::transport::frames::FrameSubscriber;
 use crate::transport::labels::{LabelTable, LabelsPublisher};
 use std::sync::atomic::Ordering;
@@ -68,11 +70,17 @@ impl Stages {
     }
 
     pub fn label_names(&self) -> Vec<String> {
-        self.classifier.as_ref().map(|c| c.classes().to_vec()).unwrap_or_default()
+        self.classifier
+            .as_ref()
+            .map(|c| c.classes().to_vec())
+            .unwrap_or_default()
     }
 
     /// Segment, classify and track one frame.
-    pub fn process(&mut self, frame: &RawFrame) -> Result<(Segmentation, Vec<TrackState>), DaemonError> {
+    pub fn process(
+        &mut self,
+        frame: &RawFrame,
+    ) -> Result<(Segmentation, Vec<TrackState>), DaemonError> {
         let seg = self.segmenter.segment_frame(frame)?;
         let up = seg.plane.map(|p| [p[0], p[1], p[2]]);
         let observations: Vec<Observation> = {
@@ -80,10 +88,17 @@ impl Stages {
             seg.clusters
                 .iter()
                 .map(|c| {
-                    let pred = self.classifier.as_ref().map(|m| m.predict(&c.points, &c.colors, up));
+                    let pred = self
+                        .classifier
+                        .as_ref()
+                        .map(|m| m.predict(&c.points, &c.colors, up));
                     Observation {
                         position: c.centroid,
-                        extents: [c.max[0] - c.min[0], c.max[1] - c.min[1], c.max[2] - c.min[2]],
+                        extents: [
+                            c.max[0] - c.min[0],
+                            c.max[1] - c.min[1],
+                            c.max[2] - c.min[2],
+                        ],
                         points: c.points.len() as u32,
                         yaw: pred.as_ref().and_then(|p| p.yaw),
                         probabilities: pred.map(|p| p.probabilities),
@@ -99,7 +114,13 @@ impl Stages {
     }
 
     /// Fill a detections message from one frame's results.
-    pub fn fill(&self, frame: &RawFrame, seg: &Segmentation, tracks: &[TrackState], d: &mut Detections) {
+    pub fn fill(
+        &self,
+        frame: &RawFrame,
+        seg: &Segmentation,
+        tracks: &[TrackState],
+        d: &mut Detections,
+    ) {
         let h = &frame.header;
         d.frame_index = h.index;
         d.sequence = h.sequence;
@@ -120,7 +141,11 @@ impl Stages {
                     (true, None) => LABEL_UNCLASSIFIED,
                     (true, Some(l)) => l as i32,
                 },
-                probability: if self.classifier.is_some() { t.probability } else { 0.0 },
+                probability: if self.classifier.is_some() {
+                    t.probability
+                } else {
+                    0.0
+                },
                 passes: t.passes,
                 position: t.position,
                 yaw: t.yaw,
@@ -154,7 +179,10 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
         let detections = DetectionsPublisher::create(&node, &cfg.ipc)?;
         let labels = LabelsPublisher::create(&node, &cfg.ipc)?;
         let stages = Stages::new(&cfg)?;
-        labels.publish(&LabelTable::new(stages.labels_version, &stages.label_names()))?;
+        labels.publish(&LabelTable::new(
+            stages.labels_version,
+            &stages.label_names(),
+        ))?;
         Ok::<_, DaemonError>((frames, node, detections, labels, stages))
     })();
     let (frames, _node, detections, labels, mut stages) = match setup {
@@ -171,14 +199,19 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
     let mut version = shared.config_version.load(Ordering::SeqCst);
     let mut expected_seq: Option<u64> = None;
     loop {
-        shared.worker_heartbeat.store(crate::frame::mono_now_ns(), Ordering::Relaxed);
+        shared
+            .worker_heartbeat
+            .store(crate::frame::mono_now_ns(), Ordering::Relaxed);
         labels.update_connections();
         let v = shared.config_version.load(Ordering::SeqCst);
         if v != version {
             version = v;
             cfg = shared.config();
             match stages.reconfigure(&cfg) {
-                Ok(true) => labels.publish(&LabelTable::new(stages.labels_version, &stages.label_names()))?,
+                Ok(true) => labels.publish(&LabelTable::new(
+                    stages.labels_version,
+                    &stages.label_names(),
+                ))?,
                 Ok(false) => {}
                 Err(e) => {
                     tracing::error!("new configuration could not be applied: {e}");
@@ -196,7 +229,10 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                 let published = shared.counters.frames_in.load(Ordering::SeqCst);
                 let seen = expected_seq.unwrap_or(0);
                 if published > seen {
-                    shared.counters.frames_dropped_pipeline.fetch_add(published - seen, Ordering::SeqCst);
+                    shared
+                        .counters
+                        .frames_dropped_pipeline
+                        .fetch_add(published - seen, Ordering::SeqCst);
                 }
                 break;
             }
@@ -206,7 +242,10 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
         let seq = frame.header.sequence;
         let exp = expected_seq.unwrap_or(0);
         if seq > exp {
-            shared.counters.frames_dropped_pipeline.fetch_add(seq - exp, Ordering::SeqCst);
+            shared
+                .counters
+                .frames_dropped_pipeline
+                .fetch_add(seq - exp, Ordering::SeqCst);
         }
         expected_seq = Some(seq + 1);
         shared.copies.store(frame.header.copies, Ordering::Relaxed);
@@ -217,7 +256,10 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                 let now = crate::frame::mono_now_ns();
                 let lat = (now.saturating_sub(frame.header.grab_mono_ns) / 1000) as u32;
                 shared.record_latency(now, lat);
-                shared.counters.frames_processed.fetch_add(1, Ordering::SeqCst);
+                shared
+                    .counters
+                    .frames_processed
+                    .fetch_add(1, Ordering::SeqCst);
             }
             Err(e) => {
                 tracing::warn!(frame = frame.header.index, "frame not processed: {e}");

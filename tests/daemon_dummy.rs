@@ -1,0 +1,68 @@
+//! The daemon on OpenNI2's own `Dummy` device (Debian's libopenni2 test driver), through our
+//! bindings: frames reach shared memory with the driver's sizes and a raw-frame subscriber reads
+//! them in place; every frame is processed or counted.
+
+mod common;
+
+use std::time::Duration;
+use xtiond::config::Config;
+use xtiond::daemon::{Daemon, Options};
+use xtiond::transport::frames::FrameSubscriber;
+
+#[test]
+fn dummy_device_frames_flow_through_the_daemon() {
+    let (ipc, _dir) = common::isolated_ipc("dummy");
+    let mut cfg = Config::default();
+    cfg.ipc = ipc.clone();
+    cfg.camera.uri = "Dummy".into();
+    let daemon = Daemon::start(
+        cfg,
+        Options {
+            max_frames: Some(30),
+            systemd: false,
+        },
+    )
+    .unwrap();
+    let sub = FrameSubscriber::open(&ipc, "raw-reader").unwrap();
+    let mut seen = Vec::new();
+    while seen.len() < 5 {
+        match sub.receive_timeout(Duration::from_secs(10)).unwrap() {
+            Some(s) => {
+                let h = s.payload().header;
+                seen.push((
+                    h.depth_width,
+                    h.depth_height,
+                    h.color_width,
+                    h.color_height,
+                    h.device_timestamp_us,
+                    h.copies,
+                ));
+            }
+            None => panic!("no raw frame from the Dummy device within 10 s"),
+        }
+    }
+    for s in &seen {
+        assert_eq!((s.0, s.1, s.2, s.3), (320, 240, 320, 240), "{seen:?}");
+        assert!(s.5 <= 1, "at most one copy driver → shared memory");
+    }
+    assert!(
+        seen.windows(2).all(|w| w[1].4 > w[0].4),
+        "device timestamps increase: {seen:?}"
+    );
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    while !daemon.drained() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "daemon did not finish: {:?}",
+            daemon.report()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let r = daemon.join().unwrap();
+    assert_eq!(r.frames_in, 30);
+    assert_eq!(
+        r.frames_in,
+        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed,
+        "{r:?}"
+    );
+}

@@ -1,0 +1,167 @@
+//! Headless smoke test of the binaries: `xtiond run` on a recording in one process,
+//! `xtiond watch --json`, `xtiond status --json`, `xtiond get`/`set` in others.
+//! Runs on the bundled fixture everywhere, and on the real mOSD frames (imported with
+//! `xtiond import`) when ../shared is present.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+fn xtiond() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_xtiond"))
+}
+
+struct Running(Child);
+impl Drop for Running {
+    fn drop(&mut self) {
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        let _ = self.0.wait();
+    }
+}
+
+fn ipc_args(ipc: &xtiond::config::IpcConfig) -> Vec<String> {
+    vec![
+        "--prefix".into(),
+        ipc.prefix.clone(),
+        "--ipc-root".into(),
+        ipc.root.as_ref().unwrap().display().to_string(),
+    ]
+}
+
+fn start_daemon(recording: &Path, ipc: &xtiond::config::IpcConfig, dir: &Path) -> Running {
+    let cfg = dir.join("smoke.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[camera]\nuri = \"{}\"\nrealtime = true\nlooping = true\n\n[ipc]\nprefix = \"{}\"\nroot = \"{}\"\n",
+            recording.display(),
+            ipc.prefix,
+            ipc.root.as_ref().unwrap().display()
+        ),
+    )
+    .unwrap();
+    Running(
+        xtiond()
+            .args(["run", "--config", cfg.to_str().unwrap()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    )
+}
+
+fn watch_json(ipc: &xtiond::config::IpcConfig, count: u32) -> Vec<serde_json::Value> {
+    let out = xtiond()
+        .args([
+            "watch",
+            "--json",
+            "--count",
+            &count.to_string(),
+            "--timeout",
+            "20",
+        ])
+        .args(ipc_args(ipc))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "watch failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+        .collect()
+}
+
+#[test]
+fn smoke_fixture_run_watch_status_get_set() {
+    let (ipc, dir) = common::isolated_ipc("smoke");
+    let rec = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/table.xrec");
+    let _daemon = start_daemon(&rec, &ipc, dir.path());
+    let frames = watch_json(&ipc, 10);
+    assert_eq!(frames.len(), 10);
+    assert!(
+        frames
+            .iter()
+            .all(|f| !f["objects"].as_array().unwrap().is_empty()),
+        "objects on every frame"
+    );
+    let st = xtiond()
+        .args(["status", "--json"])
+        .args(ipc_args(&ipc))
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+    assert_eq!(s["device_state"], "streaming");
+    assert!(s["frames_in"].as_u64().unwrap() >= 10);
+    let set = xtiond()
+        .args(["set", "segment.cluster_tolerance=0.03"])
+        .args(ipc_args(&ipc))
+        .output()
+        .unwrap();
+    assert!(
+        set.status.success(),
+        "{}",
+        String::from_utf8_lossy(&set.stderr)
+    );
+    let get = xtiond()
+        .args(["get", "segment.cluster_tolerance"])
+        .args(ipc_args(&ipc))
+        .output()
+        .unwrap();
+    assert_eq!(String::from_utf8_lossy(&get.stdout).trim(), "0.03");
+    let bad = xtiond()
+        .args(["set", "segment.cluster_tolerance=0"])
+        .args(ipc_args(&ipc))
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("segment.cluster_tolerance"));
+}
+
+#[test]
+fn smoke_real_mosd_frames() {
+    let Some(mosd) = xtiond::datasets::dataset("mosd") else {
+        return;
+    };
+    let (ipc, dir) = common::isolated_ipc("smoke-mosd");
+    let rec = dir.path().join("mosd.xrec");
+    let mut pcds: Vec<PathBuf> = std::fs::read_dir(&mosd)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "pcd"))
+        .collect();
+    pcds.sort();
+    let imp = xtiond()
+        .arg("import")
+        .args(&pcds)
+        .arg("-o")
+        .arg(&rec)
+        .output()
+        .unwrap();
+    assert!(
+        imp.status.success(),
+        "import failed: {}",
+        String::from_utf8_lossy(&imp.stderr)
+    );
+    let _daemon = start_daemon(&rec, &ipc, dir.path());
+    let frames = watch_json(&ipc, pcds.len() as u32);
+    assert_eq!(frames.len(), pcds.len());
+    let with_objects = frames
+        .iter()
+        .filter(|f| !f["objects"].as_array().unwrap().is_empty())
+        .count();
+    assert!(
+        with_objects >= pcds.len() - 1,
+        "objects found in only {with_objects} of {} real frames",
+        pcds.len()
+    );
+}
