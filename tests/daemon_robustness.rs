@@ -23,6 +23,8 @@ fn eight_clients_one_slow_one_killed() {
         .to_string();
     cfg.camera.realtime = true; // 30 fps, like a camera
     cfg.camera.looping = true;
+    // A short queue absorbs scheduling hiccups of a loaded CI machine; drops are still counted.
+    cfg.ipc.frame_buffer = 4;
     let frames = 90u64;
     let daemon = Daemon::start(
         cfg,
