@@ -1,8 +1,8 @@
 //! One module per subcommand.
 pub mod bench;
 pub mod bench_classify;
-pub mod bench_segment;
 pub mod bench_pipeline;
+pub mod bench_segment;
 pub mod control;
 pub mod demo;
 pub mod eval;

@@ -137,10 +137,16 @@ impl Shared {
         }
     }
 
-    /// A status snapshot; `prev` (frames in, frames out, at instant) gives the rates.
-    pub fn status(&self, prev: &mut (u64, u64, Instant)) -> Status {
+    /// A status snapshot. `history` holds earlier (frames in, frames out, instant) samples;
+    /// rates are taken over the last second of it.
+    pub fn status(&self, history: &mut VecDeque<(u64, u64, Instant)>) -> Status {
         let r = self.report();
         let now = Instant::now();
+        history.push_back((r.frames_in, r.frames_processed, now));
+        while history.len() > 2 && now.duration_since(history[1].2).as_secs_f32() >= 1.0 {
+            history.pop_front();
+        }
+        let prev = history[0];
         let dt = now.duration_since(prev.2).as_secs_f32().max(1e-3);
         let mut s = Status {
             pid: std::process::id(),
@@ -159,7 +165,6 @@ impl Shared {
             config_version: self.config_version.load(Ordering::SeqCst),
             ..Status::default()
         };
-        *prev = (r.frames_in, r.frames_processed, now);
         let mono = crate::frame::mono_now_ns();
         let mut lat: Vec<u32> = lock(&self.latencies)
             .iter()

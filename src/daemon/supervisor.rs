@@ -1,5 +1,5 @@
 //! The supervisor: answers control requests (get/set parameters), publishes status about once
-//! a second, and speaks systemd's notify protocol (READY once the services are up, WATCHDOG
+//! 5 times a second (rates over the last second), and speaks systemd's notify protocol (READY once the services are up, WATCHDOG
 //! only while the grab and pipeline threads are alive, STATUS lines, STOPPING).
 
 use super::shared::Shared;
@@ -22,20 +22,22 @@ pub fn run(shared: Arc<Shared>) -> Result<(), DaemonError> {
     } else {
         None
     };
-    let mut prev = (0u64, 0u64, Instant::now());
+    let mut history = std::collections::VecDeque::new();
     let mut last_status = Instant::now() - Duration::from_secs(2);
     let mut last_ping = Instant::now();
+    let mut last_sd_status = Instant::now() - Duration::from_secs(2);
     loop {
         let done = shared.stopping()
             || (shared.grab_done.load(Ordering::SeqCst)
                 && shared.worker_done.load(Ordering::SeqCst));
         control.serve(|op, text| handle(&shared, op, text))?;
         status.update_connections();
-        if last_status.elapsed() >= Duration::from_millis(1000) || done {
-            let s = shared.status(&mut prev);
+        if last_status.elapsed() >= Duration::from_millis(200) || done {
+            let s = shared.status(&mut history);
             status.publish(&s)?;
             last_status = Instant::now();
-            if shared.opts.systemd {
+            if shared.opts.systemd && (last_sd_status.elapsed() >= Duration::from_secs(1) || done) {
+                last_sd_status = Instant::now();
                 let line = format!(
                     "{:?}: {:.1} fps in, {:.1} out, {} dropped, p99 {} us",
                     s.state(),

@@ -1,4 +1,4 @@
-//! The status service: the daemon's health, published about once a second (history 1).
+//! The status service: the daemon's health, published 5 times a second, rates over the last second (history 1).
 
 use super::{get_str, open_error, put_str, service_name, IpcError};
 use crate::config::IpcConfig;
