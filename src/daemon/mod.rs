@@ -95,11 +95,22 @@ impl Daemon {
                 })
             }
         }
+        // Likewise the supervisor's control and status services: a request sent before the
+        // server exists would be lost.
         let s = shared.clone();
+        let (sup_tx, sup_rx) = std::sync::mpsc::channel();
         let supervisor = std::thread::Builder::new()
             .name("xtiond-supervisor".into())
-            .spawn(move || supervisor::run(s))
+            .spawn(move || supervisor::run(s, sup_tx))
             .map_err(|e| DaemonError::Spawn("supervisor", e))?;
+        if sup_rx.recv().is_err() {
+            shared.stop.store(true, Ordering::SeqCst);
+            let _ = worker.join();
+            return Err(match supervisor.join() {
+                Ok(Err(e)) => e,
+                _ => DaemonError::Panicked("supervisor"),
+            });
+        }
         let s = shared.clone();
         let grab = std::thread::Builder::new()
             .name("xtiond-grab".into())

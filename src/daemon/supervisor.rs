@@ -10,12 +10,13 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-pub fn run(shared: Arc<Shared>) -> Result<(), DaemonError> {
+pub fn run(shared: Arc<Shared>, ready: std::sync::mpsc::Sender<()>) -> Result<(), DaemonError> {
     let _span = tracing::info_span!("supervisor").entered();
     let cfg = shared.config();
     let node = crate::transport::node(&cfg.ipc, "xtiond-supervisor")?;
     let control = ControlServer::create(&node, &cfg.ipc)?;
     let status = StatusPublisher::create(&node, &cfg.ipc)?;
+    let _ = ready.send(());
     let watchdog = if shared.opts.systemd {
         let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
         sd_notify::watchdog_enabled().map(|d| d / 2)
