@@ -77,8 +77,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     let mut times = Vec::with_capacity(frames.len() * reps);
                     for rep in 0..a.warmup + reps {
                         for f in frames.iter() {
-                            let s = seg
-                                .segment_cloud(&f.cloud)
+                            let s = f
+                                .segment(&mut seg)
                                 .with_context(|| format!("segmenting {}", f.name))?;
                             if rep >= a.warmup {
                                 times.push(s.timings);
@@ -112,10 +112,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut total_q = Quality::default();
     let mut any_q = false;
     for f in &frames {
-        let s = seg.segment_cloud(&f.cloud)?;
-        let q = f.cloud.labels.as_ref().map(|gt| {
-            let pred = seg.point_labels();
-            quality::score(&f.cloud.points, gt, &pred)
+        let s = f.segment(&mut seg)?;
+        let q = f.cloud().and_then(|c| {
+            c.labels.as_ref().map(|gt| {
+                let pred = seg.point_labels();
+                quality::score(&c.points, gt, &pred)
+            })
         });
         if let Some(q) = &q {
             total_q.add(q);

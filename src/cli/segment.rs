@@ -4,8 +4,8 @@
 use anyhow::{bail, Context};
 use std::path::{Path, PathBuf};
 use xtiond::config::Config;
-use xtiond::pipeline::{Segmentation, Segmenter};
-use xtiond::PointCloud;
+use xtiond::pipeline::{SegmentError, Segmentation, Segmenter};
+use xtiond::{PointCloud, RawFrame};
 
 /// Options shared by `segment` and `bench segment`: where the parameters come from.
 #[derive(clap::Args, Clone, Debug, Default)]
@@ -56,15 +56,39 @@ impl ConfigArgs {
     }
 }
 
+/// The data of one input frame.
+pub enum FrameData {
+    /// A PCD cloud (metres; labels when the file had them).
+    Cloud(PointCloud),
+    /// A depth + colour frame pair from a recording.
+    Raw(Box<RawFrame>),
+}
+
 /// One frame read from an input file.
 pub struct InputFrame {
     /// Display name: the file stem, plus `#k` for the k-th frame of a recording.
     pub name: String,
-    pub cloud: PointCloud,
+    pub data: FrameData,
 }
 
-/// Read every frame of an input: an organized `.pcd` file (one frame). Recordings (`.xrec`)
-/// are not readable yet.
+impl InputFrame {
+    pub fn segment(&self, seg: &mut Segmenter) -> Result<Segmentation, SegmentError> {
+        match &self.data {
+            FrameData::Cloud(c) => seg.segment_cloud(c),
+            FrameData::Raw(f) => seg.segment_frame(f),
+        }
+    }
+
+    pub fn cloud(&self) -> Option<&PointCloud> {
+        match &self.data {
+            FrameData::Cloud(c) => Some(c),
+            FrameData::Raw(_) => None,
+        }
+    }
+}
+
+/// Read every frame of an input: an organized `.pcd` file (one frame) or an `.xrec`
+/// recording (all its frames).
 pub fn load_input(path: &Path) -> anyhow::Result<Vec<InputFrame>> {
     let stem = path
         .file_stem()
@@ -74,12 +98,26 @@ pub fn load_input(path: &Path) -> anyhow::Result<Vec<InputFrame>> {
         Some("pcd") => {
             let cloud =
                 xtiond::pcd::read(path).with_context(|| format!("reading {}", path.display()))?;
-            Ok(vec![InputFrame { name: stem, cloud }])
+            Ok(vec![InputFrame {
+                name: stem,
+                data: FrameData::Cloud(cloud),
+            }])
         }
-        Some("xrec") => bail!(
-            "{}: recordings are not supported by this build yet (use .pcd frames)",
-            path.display()
-        ),
+        Some("xrec") => {
+            let mut rec = xtiond::recording::RecordingReader::open(path)?;
+            let mut out = Vec::new();
+            loop {
+                let mut f = RawFrame::boxed_zeroed();
+                if rec.read_frame_into(&mut f)?.is_none() {
+                    break;
+                }
+                out.push(InputFrame {
+                    name: format!("{stem}#{}", out.len()),
+                    data: FrameData::Raw(f),
+                });
+            }
+            Ok(out)
+        }
         _ => bail!(
             "{}: unknown input type (expected .pcd or .xrec)",
             path.display()
@@ -106,6 +144,35 @@ pub struct Args {
     pub render: Option<PathBuf>,
     #[command(flatten)]
     pub cfg: ConfigArgs,
+}
+
+/// An organized cloud of a raw frame's depth (for drawing only: z in metres, x = y = 0).
+fn raw_to_cloud(f: &RawFrame, w: u32, h: u32) -> PointCloud {
+    let n = (w * h) as usize;
+    let color = f.color();
+    PointCloud {
+        points: f.depth()[..n]
+            .iter()
+            .map(|&d| {
+                if d == 0 {
+                    [f32::NAN; 3]
+                } else {
+                    [0.0, 0.0, d as f32 * 1e-3]
+                }
+            })
+            .collect(),
+        colors: (0..n)
+            .map(|i| {
+                color
+                    .get(3 * i..3 * i + 3)
+                    .map(|c| [c[0], c[1], c[2]])
+                    .unwrap_or([0; 3])
+            })
+            .collect(),
+        labels: None,
+        width: w,
+        height: h,
+    }
 }
 
 /// Side-by-side view: input colours | clusters over the dimmed input.
@@ -211,8 +278,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
     };
     for (i, f) in frames.iter().enumerate() {
-        let s = seg
-            .segment_cloud(&f.cloud)
+        let s = f
+            .segment(&mut seg)
             .with_context(|| format!("segmenting {}", f.name))?;
         if a.json {
             println!("{}", frame_json(i, &f.name, &s));
@@ -256,7 +323,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             let Some((_, _, ids)) = &s.label_image else {
                 bail!("{}: --render needs an organized input", f.name);
             };
-            write_render_png(&out_path(out, &f.name), &f.cloud, ids)?;
+            let (w, h) = s.label_image.as_ref().map(|l| (l.0, l.1)).unwrap_or((0, 0));
+            let view = match &f.data {
+                FrameData::Cloud(c) => std::borrow::Cow::Borrowed(c),
+                FrameData::Raw(r) => std::borrow::Cow::Owned(raw_to_cloud(r, w, h)),
+            };
+            write_render_png(&out_path(out, &f.name), &view, ids)?;
         }
     }
     Ok(())
