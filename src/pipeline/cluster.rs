@@ -150,7 +150,8 @@ impl Clustering {
         let cell_of = |p: &[f32; 3]| -> [u64; 3] {
             let mut c = [0u64; 3];
             for a in 0..3 {
-                c[a] = (((p[a] - lo[a]) * inv).floor().max(0.0) as u64).min(dims[a] - 1);
+                c[a] = (((p[a] - lo[a]) * inv).max(0.0) as u64).min(dims[a] - 1)
+                // non-negative: truncation = floor;
             }
             c
         };

@@ -218,9 +218,11 @@ impl Segmenter {
         let t = Instant::now();
         {
             let _s = tracing::debug_span!("voxel").entered();
-            self.grid.run(
+            let image = self.pts.organized.map(|(w, _)| (&self.pts.src[..], w));
+            self.grid.run_hashed(
                 &self.pts.xyz,
                 &self.pts.rgb,
+                image,
                 cfg.voxel_leaf,
                 cfg.crop_min,
                 cfg.crop_max,

@@ -28,6 +28,28 @@ pub struct VoxelGrid {
     pub point_voxel: Vec<u32>,
     keys: Vec<u64>,
     scratch: Vec<u64>,
+    // hashed variant
+    table: Vec<(u32, u32)>,
+    sums: Vec<([f32; 3], [u32; 3], u32)>,
+    column: Vec<(u64, u32, u32)>,
+    slots: Vec<u32>,
+}
+
+const EMPTY: u64 = u64::MAX;
+const EMPTY32: u32 = u32::MAX;
+
+/// `floor(x)` as an integer (saturating; NaN gives 0) without a libm call: `f32::floor` is a
+/// function call on baseline x86-64, which made it the most expensive part of this stage.
+#[inline(always)]
+pub(crate) fn floor_i64(x: f32) -> i64 {
+    let t = x as i64;
+    t - ((t as f32) > x) as i64
+}
+
+/// Fibonacci hashing: the top `bits` bits of `k * 2^64 / φ`.
+#[inline(always)]
+fn hash(k: u64, bits: u32) -> usize {
+    (k.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - bits)) as usize
 }
 
 /// The integer cell range `[lo, hi]` per axis covering `[min, max]`.
@@ -97,9 +119,9 @@ impl VoxelGrid {
         self.keys.reserve(xyz.len());
         for (i, p) in xyz.iter().enumerate() {
             // saturating float -> int casts: far-away points land outside the range
-            let cx = ((p[0] * inv).floor() as i64).saturating_sub(lo[0]);
-            let cy = ((p[1] * inv).floor() as i64).saturating_sub(lo[1]);
-            let cz = ((p[2] * inv).floor() as i64).saturating_sub(lo[2]);
+            let cx = floor_i64(p[0] * inv).saturating_sub(lo[0]);
+            let cy = floor_i64(p[1] * inv).saturating_sub(lo[1]);
+            let cz = floor_i64(p[2] * inv).saturating_sub(lo[2]);
             if cx < 0
                 || cy < 0
                 || cz < 0
@@ -148,6 +170,184 @@ impl VoxelGrid {
             self.counts.push(m);
         }
         Ok(())
+    }
+
+    /// Same voxels as [`VoxelGrid::run`] (numbered in order of first appearance instead of by
+    /// cell index), found without sorting: consecutive points in the same cell are summed
+    /// first, a point whose cell is that of the point above it in the image (`src` pixel
+    /// indices of an image `width` wide) reuses its voxel, and only the rest look their cell up
+    /// in an open-addressing hash table.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_hashed(
+        &mut self,
+        xyz: &[[f32; 3]],
+        rgb: &[[u8; 3]],
+        image: Option<(&[u32], u32)>,
+        leaf: f32,
+        crop_min: [f32; 3],
+        crop_max: [f32; 3],
+    ) -> Result<(), SegmentError> {
+        self.centroids.clear();
+        self.colors.clear();
+        self.counts.clear();
+        self.point_voxel.clear();
+        self.sums.clear();
+        self.keys.clear();
+        self.slots.clear();
+        if !(leaf.is_finite() && leaf > 0.0) {
+            return Err(SegmentError::Config(format!(
+                "voxel leaf must be positive, got {leaf}"
+            )));
+        }
+        let inv = 1.0 / leaf;
+        let (lo, n) = cell_range(crop_min, crop_max, inv)?;
+        let cells = (n[0] as u128)
+            .checked_mul(n[1] as u128)
+            .and_then(|c| c.checked_mul(n[2] as u128))
+            .ok_or_else(|| {
+                SegmentError::GridTooFine(format!("{n:?} cells of {leaf} m per axis"))
+            })?;
+        if cells >= EMPTY32 as u128 {
+            // keys do not fit the compact table: the sorting variant handles any grid
+            return self.run(xyz, rgb, leaf, crop_min, crop_max);
+        }
+        let (nx, nxy) = (n[0], n[0] * n[1]);
+        self.point_voxel.resize(xyz.len(), NO_VOXEL);
+        // table capacity: a power of two at least 4x the points' share we expect, grown on demand
+        let want = (xyz.len() / 4).next_power_of_two().max(1024);
+        if self.table.len() < want {
+            self.table = vec![(EMPTY32, 0); want];
+        }
+        let (src, width) = match image {
+            Some((s, w)) if s.len() == xyz.len() && w > 0 => (Some(s), w as usize),
+            _ => (None, 0),
+        };
+        if src.is_some() {
+            self.column.clear();
+            self.column.resize(width, (EMPTY, 0, u32::MAX));
+        }
+        let mut run_key = EMPTY;
+        let mut run_vid = NO_VOXEL;
+        // pixel row/column of the current point, tracked incrementally (points come in raster
+        // order; an integer division per point would cost more than everything else here)
+        let (mut row, mut row_start) = (0u32, 0usize);
+        for (i, p) in xyz.iter().enumerate() {
+            let mut col = usize::MAX;
+            if let Some(src) = src {
+                let s = src[i] as usize;
+                if s < row_start {
+                    // not raster order after all: fall back to a division
+                    row = (s / width) as u32;
+                    row_start = row as usize * width;
+                }
+                while s >= row_start + width {
+                    row_start += width;
+                    row += 1;
+                }
+                col = s - row_start;
+            }
+            let cx = floor_i64(p[0] * inv).saturating_sub(lo[0]);
+            let cy = floor_i64(p[1] * inv).saturating_sub(lo[1]);
+            let cz = floor_i64(p[2] * inv).saturating_sub(lo[2]);
+            if cx < 0
+                || cy < 0
+                || cz < 0
+                || cx as u64 >= n[0]
+                || cy as u64 >= n[1]
+                || cz as u64 >= n[2]
+            {
+                continue;
+            }
+            let key = cz as u64 * nxy + cy as u64 * nx + cx as u64;
+            let vid = if key == run_key {
+                run_vid
+            } else {
+                let mut found = NO_VOXEL;
+                if col != usize::MAX {
+                    let (k, v, r) = self.column[col];
+                    if k == key && r.wrapping_add(1) == row {
+                        found = v;
+                    }
+                }
+                if found == NO_VOXEL {
+                    found = self.lookup(key);
+                }
+                run_key = key;
+                run_vid = found;
+                found
+            };
+            if col != usize::MAX {
+                self.column[col] = (key, vid, row);
+            }
+            self.point_voxel[i] = vid;
+            let e = &mut self.sums[vid as usize];
+            e.0[0] += p[0];
+            e.0[1] += p[1];
+            e.0[2] += p[2];
+            let c = rgb[i];
+            e.1[0] += c[0] as u32;
+            e.1[1] += c[1] as u32;
+            e.1[2] += c[2] as u32;
+            e.2 += 1;
+        }
+        // empty the table again through the slots used
+        for &h in &self.slots {
+            self.table[h as usize].0 = EMPTY32;
+        }
+        self.keys.clear();
+        self.slots.clear();
+        for (s, c, m) in &self.sums {
+            let inv_m = 1.0 / *m as f32;
+            self.centroids
+                .push([s[0] * inv_m, s[1] * inv_m, s[2] * inv_m]);
+            self.colors.push([
+                ((c[0] + m / 2) / m) as u8,
+                ((c[1] + m / 2) / m) as u8,
+                ((c[2] + m / 2) / m) as u8,
+            ]);
+            self.counts.push(*m);
+        }
+        Ok(())
+    }
+
+    /// The voxel of cell `key`, created if new.
+    #[inline]
+    fn lookup(&mut self, key: u64) -> u32 {
+        if (self.sums.len() + 1) * 2 > self.table.len() {
+            self.grow();
+        }
+        let mask = self.table.len() - 1;
+        let mut h = hash(key, self.table.len().trailing_zeros());
+        let key32 = key as u32;
+        loop {
+            let (k, v) = self.table[h];
+            if k == key32 {
+                return v;
+            }
+            if k == EMPTY32 {
+                let v = self.sums.len() as u32;
+                self.table[h] = (key32, v);
+                self.keys.push(key);
+                self.slots.push(h as u32);
+                self.sums.push(([0.0; 3], [0; 3], 0));
+                return v;
+            }
+            h = (h + 1) & mask;
+        }
+    }
+
+    fn grow(&mut self) {
+        let cap = self.table.len() * 2;
+        self.table = vec![(EMPTY32, 0); cap];
+        let mask = cap - 1;
+        for (v, &k) in self.keys.iter().enumerate() {
+            let mut h = hash(k, cap.trailing_zeros());
+            while self.table[h].0 != EMPTY32 {
+                h = (h + 1) & mask;
+            }
+            self.table[h] = (k as u32, v as u32);
+            self.slots[v] = h as u32;
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -207,6 +407,17 @@ mod tests {
     const BIG_MAX: [f32; 3] = [10.0, 10.0, 10.0];
 
     #[test]
+    fn floor_without_libm_matches_floor() {
+        for x in [
+            0.0f32, -0.0, 0.5, -0.5, 1.0, -1.0, 2.9999, -2.0001, 123456.7, -80.00001, 1e-30,
+        ] {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+        assert_eq!(floor_i64(f32::NAN), 0);
+        assert_eq!(floor_i64(1e30), i64::MAX);
+    }
+
+    #[test]
     fn radix_sort_matches_std_sort() {
         let mut v: Vec<u64> = (0..5000u64)
             .map(|i| ((i * 7919 % 3001) << 13) | i)
@@ -245,6 +456,65 @@ mod tests {
         let c = g.centroids[1];
         assert!((c[0] - 0.0021).abs() < 1e-6 && (c[2] - 0.0028).abs() < 1e-6);
         assert_eq!(g.colors[1], [15, 0, 128]);
+    }
+
+    #[test]
+    fn the_hashed_grid_forms_the_same_voxels() {
+        // an organized 40x30 "image" of a slanted surface plus a far point
+        let (w, h) = (40u32, 30u32);
+        let mut xyz = vec![];
+        let mut src = vec![];
+        for v in 0..h {
+            for u in 0..w {
+                if (u * 7 + v * 3) % 11 == 0 {
+                    continue; // holes
+                }
+                let z = 0.8 + 0.001 * v as f32 + 0.0003 * u as f32;
+                xyz.push([(u as f32 - 20.0) * 0.0019, (v as f32 - 15.0) * 0.0019, z]);
+                src.push(v * w + u);
+            }
+        }
+        let rgb: Vec<[u8; 3]> = (0..xyz.len()).map(|i| [(i % 256) as u8, 1, 2]).collect();
+        let mut a = VoxelGrid::default();
+        let mut b = VoxelGrid::default();
+        a.run(&xyz, &rgb, 0.005, BIG, BIG_MAX).unwrap();
+        for image in [Some((&src[..], w)), None] {
+            b.run_hashed(&xyz, &rgb, image, 0.005, BIG, BIG_MAX)
+                .unwrap();
+            assert_eq!(a.len(), b.len());
+            // same partition of the points: map b's voxel ids to a's
+            let mut map = vec![u32::MAX; b.len()];
+            for (i, (&va, &vb)) in a.point_voxel.iter().zip(&b.point_voxel).enumerate() {
+                let m = &mut map[vb as usize];
+                if *m == u32::MAX {
+                    *m = va;
+                }
+                assert_eq!(*m, va, "point {i}");
+                assert_eq!(a.counts[va as usize], b.counts[vb as usize]);
+                assert_eq!(a.colors[va as usize], b.colors[vb as usize]);
+                for k in 0..3 {
+                    let d = a.centroids[va as usize][k] - b.centroids[vb as usize][k];
+                    assert!(d.abs() < 1e-6);
+                }
+            }
+        }
+        // the table is reusable and grows when needed
+        let many: Vec<[f32; 3]> = (0..5000)
+            .map(|i| [0.0, 0.0, 0.2 + i as f32 * 0.0002])
+            .collect();
+        let rgb = vec![[0u8; 3]; many.len()];
+        let (lo, hi) = ([-0.01, -0.01, 0.1], [0.01, 0.01, 1.3]);
+        b.run_hashed(&many, &rgb, None, 0.0001, lo, hi).unwrap();
+        assert_eq!(b.len(), 5000);
+        // a grid too large for 32-bit keys takes the sorting path, same voxels
+        b.run_hashed(&many, &rgb, None, 0.0001, BIG, BIG_MAX)
+            .unwrap_err();
+        b.run_hashed(&many[..100], &rgb[..100], None, 0.0001, BIG, BIG_MAX)
+            .unwrap();
+        assert_eq!(b.len(), 100);
+        b.run_hashed(&xyz, &vec![[0; 3]; xyz.len()], None, 0.005, BIG, BIG_MAX)
+            .unwrap();
+        assert_eq!(b.len(), a.len());
     }
 
     #[test]
