@@ -275,3 +275,21 @@ fn training_rejects_bad_configurations() {
     cfg.c_grid = vec![-1.0];
     assert!(train::train(&ds, &cfg, &mut |_, _| {}).is_err());
 }
+
+#[test]
+fn fast_svm_path_matches_linfa() {
+    let ds = synthetic(6, 11);
+    let (model, _) = train::train(&ds, &small_cfg(Kind::Svm), &mut |_, _| {}).unwrap();
+    let xtiond::classify::ModelKind::Svm(svm) = &model.kind else {
+        panic!("svm expected")
+    };
+    let fast = xtiond::classify::svm::FastSvm::new(svm).expect("RBF model unpacks");
+    for s in synthetic(3, 77).samples {
+        let f = svm.features.compute(&s.points, &s.colors);
+        let a = svm.platt(&f);
+        let b = fast.platt(&svm.standardise(&f));
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() < 1e-5, "linfa {x} vs fast {y}");
+        }
+    }
+}

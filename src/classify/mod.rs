@@ -48,20 +48,28 @@ pub fn decide(p: &Prediction, threshold: f32) -> Option<usize> {
 #[derive(Debug, Clone)]
 pub struct Classifier {
     model: Model,
+    /// Unpacked SVMs for fast prediction (SVM models).
+    fast: Option<svm::FastSvm>,
 }
 
 impl Classifier {
     /// Loads and checks a model file.
     pub fn load(path: &Path) -> Result<Self, ModelError> {
-        Ok(Classifier {
-            model: Model::load(path)?,
-        })
+        Ok(Self::build(Model::load(path)?))
     }
 
     /// Wraps an in-memory model (validated).
     pub fn from_model(model: Model) -> Result<Self, String> {
         model.validate()?;
-        Ok(Classifier { model })
+        Ok(Self::build(model))
+    }
+
+    fn build(model: Model) -> Classifier {
+        let fast = match &model.kind {
+            ModelKind::Svm(s) => svm::FastSvm::new(s),
+            ModelKind::Cph(_) => None,
+        };
+        Classifier { model, fast }
     }
 
     pub fn model(&self) -> &Model {
@@ -113,7 +121,10 @@ impl Classifier {
         match &self.model.kind {
             ModelKind::Svm(s) => {
                 let f = s.features.compute(points, colors);
-                let probabilities = s.probabilities(&f);
+                let probabilities = match &self.fast {
+                    Some(fast) => svm::normalise(&fast.platt(&s.standardise(&f)), s.params.power),
+                    None => s.probabilities(&f),
+                };
                 let best = knn::argmax(&probabilities);
                 Prediction {
                     probabilities,

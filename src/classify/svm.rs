@@ -172,3 +172,107 @@ pub fn normalise(p: &[f32], power: f64) -> Vec<f32> {
     }
     q.iter().map(|v| (v / s) as f32).collect()
 }
+
+/// One binary SVM unpacked into contiguous arrays for fast prediction.
+#[derive(Debug, Clone, PartialEq)]
+struct FastBinary {
+    /// Support vectors, row-major (n × d).
+    sv: Vec<f64>,
+    /// Signed dual coefficients, one per support vector.
+    coef: Vec<f64>,
+    rho: f64,
+    eps: f64,
+    platt: (f64, f64),
+}
+
+/// The per-class SVMs of an [`SvmModel`] unpacked for prediction: the same arithmetic as
+/// linfa-svm's `predict` (RBF sum − ρ, then Platt), over contiguous arrays instead of ndarray
+/// iterators. Built once when a classifier is loaded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FastSvm {
+    d: usize,
+    models: Vec<FastBinary>,
+}
+
+impl FastSvm {
+    /// Unpacks the model (through linfa-svm's serde representation, the only public view of the
+    /// support vectors). `None` if a model is not an RBF SVM with Platt coefficients.
+    pub fn new(m: &SvmModel) -> Option<FastSvm> {
+        let d = m.standardiser.mean.len();
+        let mut models = Vec::with_capacity(m.per_class.len());
+        for s in &m.per_class {
+            let v = serde_json::to_value(s).ok()?;
+            let eps = v.get("kernel_method")?.get("Gaussian")?.as_f64()?;
+            let pc = v.get("probability_coeffs")?.as_array()?;
+            let platt = (pc.first()?.as_f64()?, pc.get(1)?.as_f64()?);
+            let rho = v.get("rho")?.as_f64()?;
+            let wc = v.get("sep_hyperplane")?.get("WeightedCombination")?;
+            let dim = wc.get("dim")?.as_array()?;
+            let (n, dd) = (
+                dim.first()?.as_u64()? as usize,
+                dim.get(1)?.as_u64()? as usize,
+            );
+            if dd != d {
+                return None;
+            }
+            let sv: Vec<f64> = wc
+                .get("data")?
+                .as_array()?
+                .iter()
+                .map(|x| x.as_f64())
+                .collect::<Option<_>>()?;
+            let coef: Vec<f64> = s
+                .alpha
+                .iter()
+                .copied()
+                .filter(|a| a.abs() > 100.0 * f64::EPSILON)
+                .collect();
+            if sv.len() != n * d || coef.len() != n {
+                return None;
+            }
+            models.push(FastBinary {
+                sv,
+                coef,
+                rho,
+                eps,
+                platt,
+            });
+        }
+        Some(FastSvm { d, models })
+    }
+
+    /// Raw per-class Platt probabilities of a standardised row.
+    pub fn platt(&self, x: &[f64]) -> Vec<f32> {
+        debug_assert_eq!(x.len(), self.d);
+        self.models
+            .iter()
+            .map(|m| {
+                let mut sum = 0.0f64;
+                for (row, c) in m.sv.chunks_exact(self.d).zip(&m.coef) {
+                    let mut d2 = 0.0f64;
+                    for (a, b) in row.iter().zip(x) {
+                        let t = a - b;
+                        d2 += t * t;
+                    }
+                    sum += (-d2 / m.eps).exp() * c;
+                }
+                let f = (m.platt.0 * (sum - m.rho) + m.platt.1) as f32;
+                if f >= 0.0 {
+                    (-f).exp() / (1.0 + (-f).exp())
+                } else {
+                    1.0 / (1.0 + f.exp())
+                }
+            })
+            .collect()
+    }
+}
+
+impl SvmModel {
+    /// Standardised row as a plain vector.
+    pub fn standardise(&self, f: &[f32]) -> Vec<f64> {
+        f.iter()
+            .zip(self.standardiser.mean.iter().zip(&self.standardiser.std))
+            .map(|(&v, (m, s))| (v as f64 - m) / s)
+            .collect()
+    }
+}

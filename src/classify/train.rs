@@ -55,6 +55,10 @@ pub struct TrainConfig {
     /// Number of colour-perturbed copies of each training cloud added to the training rows
     /// (in every CV fold and in the final model); 0 = none.
     pub augment: usize,
+    /// Simulated segmentation/session change of the geometry (0 = off): held-out clouds (and
+    /// augmented copies) lose a random fraction up to this of their points and up to half of
+    /// it from one side (see [`perturb_geometry`]).
+    pub geometry_shift: f32,
 }
 
 impl TrainConfig {
@@ -74,6 +78,7 @@ impl TrainConfig {
             threshold: 0.5,
             colour_shift: 0.0,
             augment: 0,
+            geometry_shift: 0.0,
         }
     }
 }
@@ -150,11 +155,70 @@ pub fn perturb_colours(colors: &[[u8; 3]], seed: u64, s: f32) -> Vec<[u8; 3]> {
         .collect()
 }
 
-/// Feature rows of every sample with perturbed colours (`variant` selects the perturbation).
+/// A segmentation-like change of a cloud: a cut of up to `g / 2` of the points from one side
+/// (along a random direction), then a random subset losing up to `g` of the rest; at least 8
+/// points are kept. Deterministic in `seed`.
+pub fn perturb_geometry(
+    points: &[[f32; 3]],
+    colors: &[[u8; 3]],
+    seed: u64,
+    g: f32,
+) -> (Vec<[f32; 3]>, Vec<[u8; 3]>) {
+    use rand::Rng;
+    let n = points.len();
+    if g <= 0.0 || n <= 8 {
+        return (points.to_vec(), colors.to_vec());
+    }
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x5EED_0F_6E0);
+    // Random direction.
+    let d = loop {
+        let v = [
+            2.0 * rng.gen::<f32>() - 1.0,
+            2.0 * rng.gen::<f32>() - 1.0,
+            2.0 * rng.gen::<f32>() - 1.0,
+        ];
+        let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        if l > 0.1 && l <= 1.0 {
+            break [v[0] / l, v[1] / l, v[2] / l];
+        }
+    };
+    let cut = rng.gen::<f32>() * g * 0.5;
+    let keep_frac = 1.0 - rng.gen::<f32>() * g;
+    let mut proj: Vec<(f32, usize)> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p[0] * d[0] + p[1] * d[1] + p[2] * d[2], i))
+        .collect();
+    proj.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let start = ((n as f32 * cut) as usize).min(n - 8);
+    let mut pts = Vec::with_capacity(n);
+    let mut cols = Vec::with_capacity(n);
+    for &(_, i) in &proj[start..] {
+        if rng.gen::<f32>() < keep_frac {
+            pts.push(points[i]);
+            cols.push(colors.get(i).copied().unwrap_or([0, 0, 0]));
+        }
+    }
+    if pts.len() < 8 {
+        pts = proj[start..start + 8]
+            .iter()
+            .map(|&(_, i)| points[i])
+            .collect();
+        cols = proj[start..start + 8]
+            .iter()
+            .map(|&(_, i)| colors.get(i).copied().unwrap_or([0, 0, 0]))
+            .collect();
+    }
+    (pts, cols)
+}
+
+/// Feature rows of every sample with perturbed colours (strength `s`) and geometry (`g`);
+/// `variant` selects the perturbation.
 pub fn svm_features_perturbed(
     ds: &Dataset,
     set: &FeatureSet,
     s: f32,
+    g: f32,
     seed: u64,
     variant: u64,
 ) -> Vec<Vec<f32>> {
@@ -166,7 +230,8 @@ pub fn svm_features_perturbed(
                 .wrapping_mul(0x9E37_79B9_7F4A_7C15)
                 .wrapping_add(variant.wrapping_mul(1_000_003))
                 .wrapping_add(i as u64);
-            set.compute(&smp.points, &perturb_colours(&smp.colors, seed, s))
+            let (p, c) = perturb_geometry(&smp.points, &smp.colors, seed, g);
+            set.compute(&p, &perturb_colours(&c, seed, s))
         })
         .collect()
 }
@@ -243,12 +308,20 @@ pub fn svm_rows(ds: &Dataset, cfg: &TrainConfig) -> (Vec<Vec<Vec<f32>>>, Vec<Vec
             ds,
             &cfg.features,
             strength,
+            cfg.geometry_shift,
             cfg.seed,
             v as u64 + 1,
         ));
     }
-    let test = if cfg.colour_shift > 0.0 {
-        svm_features_perturbed(ds, &cfg.features, cfg.colour_shift, cfg.seed, 1_000)
+    let test = if cfg.colour_shift > 0.0 || cfg.geometry_shift > 0.0 {
+        svm_features_perturbed(
+            ds,
+            &cfg.features,
+            cfg.colour_shift,
+            cfg.geometry_shift,
+            cfg.seed,
+            1_000,
+        )
     } else {
         clean
     };
@@ -441,6 +514,7 @@ pub fn train(
             config.insert("features".into(), cfg.features.to_string());
             config.insert("colour_shift_cv".into(), cfg.colour_shift.to_string());
             config.insert("colour_augment".into(), cfg.augment.to_string());
+            config.insert("geometry_shift_cv".into(), cfg.geometry_shift.to_string());
             let (variants, _) = svm_rows(ds, cfg);
             let mut x = Vec::new();
             let mut yy = Vec::new();

@@ -67,6 +67,9 @@ pub struct Args {
     /// Simulated session colour shift applied to held-out clouds in CV (0 = off).
     #[arg(long)]
     pub colour_shift: Option<f32>,
+    /// Simulated segmentation change (max fraction of points lost) in CV and augmentation.
+    #[arg(long)]
+    pub geometry_shift: Option<f32>,
     /// Colour-perturbed copies of each training cloud added to training.
     #[arg(long)]
     pub augment: Option<usize>,
@@ -78,8 +81,9 @@ pub struct Args {
 /// The project's default feature set for the SVM.
 pub const DEFAULT_FEATURES: &str = "A,C,E,F";
 /// Default simulated colour shift in CV and number of augmented copies.
-pub const DEFAULT_COLOUR_SHIFT: f32 = 0.3;
+pub const DEFAULT_COLOUR_SHIFT: f32 = 0.4;
 pub const DEFAULT_AUGMENT: usize = 2;
+pub const DEFAULT_GEOMETRY_SHIFT: f32 = 0.4;
 
 pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
     let feats = match (&a.features, a.paper) {
@@ -118,10 +122,18 @@ pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
     if !a.paper {
         cfg.colour_shift = DEFAULT_COLOUR_SHIFT;
         cfg.augment = DEFAULT_AUGMENT;
+        cfg.geometry_shift = DEFAULT_GEOMETRY_SHIFT;
     }
     if let Some(s) = a.colour_shift {
         anyhow::ensure!((0.0..1.0).contains(&s), "--colour-shift {s} outside [0, 1)");
         cfg.colour_shift = s;
+    }
+    if let Some(g) = a.geometry_shift {
+        anyhow::ensure!(
+            (0.0..0.9).contains(&g),
+            "--geometry-shift {g} outside [0, 0.9)"
+        );
+        cfg.geometry_shift = g;
     }
     if let Some(n) = a.augment {
         anyhow::ensure!(n <= 10, "--augment {n} > 10");
