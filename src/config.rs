@@ -117,7 +117,9 @@ pub struct SegmentConfig {
     pub plane_remaining_fraction: f32,
     /// Euclidean clustering tolerance, metres.
     pub cluster_tolerance: f32,
-    /// Smallest cluster kept, in voxel-grid points.
+    /// Smallest cluster kept, in voxel-grid points. Default 50: the paper's 300 counted raw
+    /// points, and object clusters on the shared mOSD frames average 6.6 pixels per 5 mm voxel
+    /// (300 / 6.6 ≈ 45); see docs/segmentation.md.
     pub cluster_min_points: u32,
     /// Largest cluster kept, in voxel-grid points.
     pub cluster_max_points: u32,
@@ -136,7 +138,7 @@ impl Default for SegmentConfig {
             plane_distance: 0.01,
             plane_remaining_fraction: 0.3,
             cluster_tolerance: 0.02,
-            cluster_min_points: 100,
+            cluster_min_points: 50,
             cluster_max_points: 25000,
             cluster_method: ClusterMethod::Grid,
         }

@@ -46,6 +46,15 @@ pub(crate) fn floor_i64(x: f32) -> i64 {
     t - ((t as f32) > x) as i64
 }
 
+#[inline(always)]
+fn flush(e: &mut ([f32; 3], [u32; 3], u32), p: &[f32; 3], c: &[u32; 3], n: u32) {
+    for a in 0..3 {
+        e.0[a] += p[a];
+        e.1[a] += c[a];
+    }
+    e.2 += n;
+}
+
 /// Fibonacci hashing: the top `bits` bits of `k * 2^64 / φ`.
 #[inline(always)]
 fn hash(k: u64, bits: u32) -> usize {
@@ -231,6 +240,7 @@ impl VoxelGrid {
         // pixel row/column of the current point, tracked incrementally (points come in raster
         // order; an integer division per point would cost more than everything else here)
         let (mut row, mut row_start) = (0u32, 0usize);
+        let (mut acc_p, mut acc_c, mut acc_n) = ([0f32; 3], [0u32; 3], 0u32);
         for (i, p) in xyz.iter().enumerate() {
             let mut col = usize::MAX;
             if let Some(src) = src {
@@ -262,6 +272,12 @@ impl VoxelGrid {
             let vid = if key == run_key {
                 run_vid
             } else {
+                if run_vid != NO_VOXEL {
+                    flush(&mut self.sums[run_vid as usize], &acc_p, &acc_c, acc_n);
+                }
+                acc_p = [0.0; 3];
+                acc_c = [0; 3];
+                acc_n = 0;
                 let mut found = NO_VOXEL;
                 if col != usize::MAX {
                     let (k, v, r) = self.column[col];
@@ -280,15 +296,18 @@ impl VoxelGrid {
                 self.column[col] = (key, vid, row);
             }
             self.point_voxel[i] = vid;
-            let e = &mut self.sums[vid as usize];
-            e.0[0] += p[0];
-            e.0[1] += p[1];
-            e.0[2] += p[2];
+            // sum the run in registers; flushed into the voxel when the run ends
+            acc_p[0] += p[0];
+            acc_p[1] += p[1];
+            acc_p[2] += p[2];
             let c = rgb[i];
-            e.1[0] += c[0] as u32;
-            e.1[1] += c[1] as u32;
-            e.1[2] += c[2] as u32;
-            e.2 += 1;
+            acc_c[0] += c[0] as u32;
+            acc_c[1] += c[1] as u32;
+            acc_c[2] += c[2] as u32;
+            acc_n += 1;
+        }
+        if run_vid != NO_VOXEL {
+            flush(&mut self.sums[run_vid as usize], &acc_p, &acc_c, acc_n);
         }
         // empty the table again through the slots used
         for &h in &self.slots {
