@@ -843,3 +843,125 @@ pub fn read_truth(path: &Path) -> Result<Truth, SynthError> {
         source,
     })
 }
+
+/// Render `scenes` variants of `cfg` with the objects moved and turned at random (kept apart
+/// from each other on the visible table), segment each frame with the default pipeline and
+/// write every cluster that is at least 90 % one object as `dir/<object name>/<n>.pcd`: a
+/// labelled training set in the layout `xtiond train` reads (the demo model is trained on it).
+/// Returns the number of clouds written per object.
+pub fn write_training_set(
+    cfg: &SynthConfig,
+    scenes: u32,
+    dir: &Path,
+) -> Result<Vec<(String, u32)>, SynthError> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(cfg.seed ^ 0x7EA1_5E7);
+    let mut seg = crate::pipeline::Segmenter::new(&crate::config::SegmentConfig::default())
+        .map_err(|e| SynthError::Param(format!("segmenter: {e}")))?;
+    seg.set_label_image(true);
+    let mut frame = crate::frame::RawFrame::boxed_zeroed();
+    let mut counts: Vec<(String, u32)> = cfg.objects.iter().map(|o| (o.name.clone(), 0)).collect();
+    for o in &cfg.objects {
+        let d = dir.join(&o.name);
+        std::fs::create_dir_all(&d).map_err(|source| SynthError::Io {
+            file: d.display().to_string(),
+            source,
+        })?;
+    }
+    for k in 0..scenes {
+        let mut sc = cfg.clone();
+        sc.seed = cfg.seed.wrapping_add(1 + k as u64);
+        sc.frames = 1;
+        let mut placed: Vec<([f64; 2], f64)> = Vec::new();
+        for o in &mut sc.objects {
+            let e = o.extents();
+            let r = 0.5 * (e[0] * e[0] + e[1] * e[1]).sqrt();
+            for _ in 0..500 {
+                let at = [rng.gen_range(-0.25..0.25), rng.gen_range(0.3..0.65)];
+                if placed.iter().all(|(p, pr)| {
+                    ((p[0] - at[0]).powi(2) + (p[1] - at[1]).powi(2)).sqrt() > r + pr + 0.05
+                }) {
+                    o.at = at;
+                    break;
+                }
+            }
+            let a: f64 = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
+            o.yaw = [a.cos(), a.sin()];
+            placed.push((o.at, r));
+        }
+        let r = render(&sc)?;
+        let h = &mut frame.header;
+        (h.depth_width, h.depth_height, h.color_width, h.color_height) =
+            (sc.width, sc.height, sc.width, sc.height);
+        h.intrinsics = sc.intrinsics;
+        h.flags = crate::frame::flags::REGISTERED | crate::frame::flags::HAS_COLOR;
+        frame.depth_mut().copy_from_slice(&r.depth[0]);
+        frame.color_mut().copy_from_slice(&r.color[0]);
+        let Ok(out) = seg.segment_frame(&frame) else {
+            continue;
+        };
+        let Some((_, _, ids)) = &out.label_image else {
+            continue;
+        };
+        for c in &out.clusters {
+            let mut votes = std::collections::HashMap::<u16, u32>::new();
+            let mut total = 0u32;
+            for (px, id) in ids.iter().enumerate() {
+                if *id as u32 == c.id {
+                    *votes.entry(r.labels[px]).or_default() += 1;
+                    total += 1;
+                }
+            }
+            let Some((&label, &n)) = votes
+                .iter()
+                .filter(|(l, _)| **l != 0)
+                .max_by_key(|(_, n)| **n)
+            else {
+                continue;
+            };
+            if (n as f64) < 0.9 * total as f64 {
+                continue;
+            }
+            let Some(oi) = r.truth.objects.iter().position(|o| o.label == label) else {
+                continue;
+            };
+            let cloud = crate::pointcloud::PointCloud {
+                points: c.points.clone(),
+                colors: c.colors.clone(),
+                labels: None,
+                width: c.points.len() as u32,
+                height: 1,
+            };
+            let entry = &mut counts[oi];
+            let path = dir.join(&entry.0).join(format!("{}.pcd", entry.1));
+            std::fs::write(
+                &path,
+                crate::pcd::to_bytes(&cloud, crate::pcd::DataKind::Binary),
+            )
+            .map_err(|source| SynthError::Io {
+                file: path.display().to_string(),
+                source,
+            })?;
+            entry.1 += 1;
+        }
+    }
+    Ok(counts)
+}
+
+#[cfg(test)]
+mod training_set_tests {
+    use super::*;
+
+    #[test]
+    fn training_set_has_clouds_of_every_object() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = SynthConfig::default();
+        let counts = write_training_set(&cfg, 3, dir.path()).unwrap();
+        assert_eq!(counts.len(), cfg.objects.len());
+        for (name, n) in &counts {
+            assert!(*n >= 2, "{name}: {n} clouds from 3 scenes");
+            let first = crate::pcd::read(dir.path().join(name).join("0.pcd")).unwrap();
+            assert!(first.len() > 30, "{name}: {} points", first.len());
+        }
+    }
+}

@@ -207,3 +207,72 @@ fn a_camera_that_appears_late_is_picked_up() {
         r.frames_processed + r.frames_dropped_pipeline + r.frames_failed
     );
 }
+
+#[test]
+fn demo_model_names_every_fixture_object() {
+    let (mut cfg, _dir) = config("labels");
+    cfg.classify.model = Some(fixture("demo.model.json"));
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("table.truth.json")).unwrap())
+            .unwrap();
+    let mut expected: Vec<String> = truth["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o["name"].as_str().unwrap().to_string())
+        .collect();
+    expected.sort();
+    let daemon = Daemon::start(
+        cfg.clone(),
+        Options {
+            max_frames: Some(15),
+            systemd: false,
+        },
+    )
+    .unwrap();
+    let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5)).unwrap();
+    let mut last = None;
+    while let Some(d) = client.wait(Duration::from_secs(5)).unwrap() {
+        last = Some(d);
+        if daemon.drained() && client.wait(Duration::from_millis(200)).unwrap().is_none() {
+            break;
+        }
+    }
+    let d = last.expect("detections");
+    let mut got: Vec<String> = d
+        .objects()
+        .iter()
+        .map(|o| client.label_name(o.label_id))
+        .collect();
+    got.sort();
+    assert_eq!(
+        got,
+        expected,
+        "labels after {} passes",
+        d.objects()[0].passes
+    );
+    for o in d.objects() {
+        assert!(o.probability >= 0.5 && o.passes >= 3, "{o:?}");
+        // Each label sits where the truth says that object is.
+        let name = client.label_name(o.label_id);
+        let t = truth["objects"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|t| t["name"] == name.as_str())
+            .unwrap();
+        let c: Vec<f64> = t["visible_centroid"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let dist = ((o.position[0] as f64 - c[0]).powi(2)
+            + (o.position[1] as f64 - c[1]).powi(2)
+            + (o.position[2] as f64 - c[2]).powi(2))
+        .sqrt();
+        assert!(dist < 0.03, "{name} at {:?}, truth {c:?}", o.position);
+    }
+    drop(client);
+    daemon.join().unwrap();
+}

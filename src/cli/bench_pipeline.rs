@@ -86,6 +86,7 @@ pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
     let wall = wall0.map(|w| w.elapsed().as_secs_f64()).unwrap_or(0.0);
     daemon.stop();
     let r = daemon.join()?;
+    drop(client);
     let _ = std::fs::remove_dir_all(&root);
     lat_ms.sort_by(|x, y| x.total_cmp(y));
     let n = lat_ms.len().max(1) as f64;

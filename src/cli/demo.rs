@@ -102,6 +102,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     daemon.stop();
     let r = daemon.join()?;
+    drop(client);
     let _ = std::fs::remove_dir_all(&root);
     eprintln!(
         "xtiond demo: {} frames grabbed, {} processed, {} dropped, {} failed; the client received {}",

@@ -16,6 +16,12 @@ pub struct Args {
     /// Number of frames (independent noise each).
     #[arg(long)]
     frames: Option<usize>,
+    /// Instead of the recording: write a labelled training set of segmented object clouds
+    /// (DIR/<object>/<n>.pcd) from `--scenes` shuffled scenes, for training the demo model.
+    #[arg(long, value_name = "DIR")]
+    training: Option<PathBuf>,
+    #[arg(long, default_value_t = 40)]
+    scenes: u32,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -25,6 +31,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if let Some(n) = a.frames {
         cfg.frames = n;
+    }
+    if let Some(dir) = &a.training {
+        for (name, n) in synth::write_training_set(&cfg, a.scenes, dir)? {
+            println!("{}/{name}: {n} clouds", dir.display());
+        }
+        return Ok(());
     }
     let files = synth::write_fixture(&a.output, &a.name, &cfg)?;
     for p in [&files.recording, &files.truth, &files.labels] {

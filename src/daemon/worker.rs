@@ -38,9 +38,13 @@ impl Stages {
             None => None,
         };
         let n = classifier.as_ref().map_or(0, |c| c.classes().len());
+        let mut tracker = Tracker::new(&cfg.track, n);
+        if let Some(c) = &classifier {
+            tracker.set_yaw_symmetry(&crate::track::default_yaw_symmetry(c.classes()));
+        }
         Ok(Stages {
             segmenter,
-            tracker: Tracker::new(&cfg.track, n),
+            tracker,
             classifier,
             threshold: cfg.classify.threshold,
             model_path: cfg.classify.model.clone(),
@@ -60,8 +64,15 @@ impl Stages {
                 None => None,
             };
             let n = classifier.as_ref().map_or(0, |c| c.classes().len());
+            // Keep track ids and positions; only the class posteriors start again.
+            self.tracker.set_num_classes(n);
+            self.tracker.set_yaw_symmetry(
+                &classifier
+                    .as_ref()
+                    .map(|c| crate::track::default_yaw_symmetry(c.classes()))
+                    .unwrap_or_default(),
+            );
             self.classifier = classifier;
-            self.tracker = Tracker::new(&cfg.track, n);
             self.model_path = cfg.classify.model.clone();
             self.labels_version += 1;
             return Ok(true);
@@ -106,10 +117,8 @@ impl Stages {
                 })
                 .collect()
         };
-        let tracks = {
-            let _s = tracing::debug_span!("track").entered();
-            self.tracker.update(&observations, self.threshold)
-        };
+        // The tracker opens its own "track" span.
+        let tracks = self.tracker.update(&observations, self.threshold);
         Ok((seg, tracks))
     }
 
