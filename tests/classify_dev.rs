@@ -9,7 +9,9 @@ use xtiond::classify::metrics::Metrics;
 use xtiond::classify::Classifier;
 
 fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures")
+        .join(name)
 }
 
 fn dev_metrics(model: &str) -> Option<(Classifier, Metrics)> {
@@ -37,7 +39,11 @@ fn default_model_accuracy_floor_on_dev() {
     // Floors a little below the measured values (docs/classification.md): a regression fails.
     assert!(m.tpr >= FLOOR_TPR, "TPR {} < {FLOOR_TPR}", m.tpr);
     assert!(m.fpr <= CEIL_FPR, "FPR {} > {CEIL_FPR}", m.fpr);
-    assert!(m.unclassified <= CEIL_UNCL, "unclassified {}", m.unclassified);
+    assert!(
+        m.unclassified <= CEIL_UNCL,
+        "unclassified {}",
+        m.unclassified
+    );
     assert!(
         m.min_class_tpr() >= FLOOR_CLASS,
         "worst class {} < {FLOOR_CLASS}: {:?}",
@@ -106,7 +112,11 @@ fn eval_json_has_the_documented_fields() {
         .arg(atwork.join("dev"))
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for k in ["tpr", "fpr", "unclassified", "accuracy_no_reject"] {
         assert!(v[k].as_f64().is_some(), "{k}");
@@ -134,9 +144,16 @@ fn cph_model_gives_yaw_on_dev() {
     let Some((clf, m)) = dev_metrics("cph.model.json") else {
         return;
     };
-    eprintln!("cph on dev: TPR {:.3} acc {:.3}", m.tpr, m.accuracy_no_reject);
+    eprintln!(
+        "cph on dev: TPR {:.3} acc {:.3}",
+        m.tpr, m.accuracy_no_reject
+    );
     // Measured: accuracy 0.533 (geometry only: black and grey profiles look alike).
-    assert!(m.accuracy_no_reject >= 0.45, "CPH k-NN accuracy {}", m.accuracy_no_reject);
+    assert!(
+        m.accuracy_no_reject >= 0.45,
+        "CPH k-NN accuracy {}",
+        m.accuracy_no_reject
+    );
     let atwork = xtiond::datasets::dataset("atwork").unwrap();
     let ds = Dataset::load_filtered(&atwork.join("dev"), |_, i| i < 2).unwrap();
     for s in &ds.samples {

@@ -169,7 +169,7 @@ pub fn perturb_geometry(
     if g <= 0.0 || n <= 8 {
         return (points.to_vec(), colors.to_vec());
     }
-    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x5EED_0F_6E0);
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x0005_EED0_F6E0);
     // Random direction.
     let d = loop {
         let v = [
