@@ -162,8 +162,19 @@ fn parameters_change_at_run_time_and_bad_values_are_refused() {
         );
         std::thread::sleep(Duration::from_millis(10));
     }
-    let s = client.status(Duration::from_secs(5)).unwrap();
-    assert!(s.frames_in > 0);
+    // Status is published 5 times a second: the newest one soon counts the frames.
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    loop {
+        let s = client.status(Duration::from_secs(5)).unwrap();
+        if s.frames_in > 0 && s.config_version == 1 {
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "status never showed the frames and the one applied change: {s:?}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
     daemon.stop();
     let r = daemon.join().unwrap();
     assert_eq!(r.frames_failed, 0);

@@ -89,19 +89,26 @@ fn smoke_fixture_run_watch_status_get_set() {
             .all(|f| !f["objects"].as_array().unwrap().is_empty()),
         "objects on every frame"
     );
-    let st = xtiond()
-        .args(["status", "--json"])
-        .args(ipc_args(&ipc))
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
-    let s: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
-    assert_eq!(s["device_state"], "streaming");
-    assert!(s["frames_in"].as_u64().unwrap() >= 10);
+    // Status is published 5 times a second; the newest one soon shows the stream.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    loop {
+        let st = xtiond()
+            .args(["status", "--json"])
+            .args(ipc_args(&ipc))
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let s: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+        if s["device_state"] == "streaming" && s["frames_in"].as_u64().unwrap() >= 10 {
+            break;
+        }
+        assert!(std::time::Instant::now() < deadline, "status: {s}");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
     let set = xtiond()
         .args(["set", "segment.cluster_tolerance=0.03"])
         .args(ipc_args(&ipc))
