@@ -105,11 +105,7 @@ impl Stages {
                         .map(|m| m.predict(&c.points, &c.colors, up));
                     Observation {
                         position: c.centroid,
-                        extents: [
-                            c.max[0] - c.min[0],
-                            c.max[1] - c.min[1],
-                            c.max[2] - c.min[2],
-                        ],
+                        extents: principal_extents(&c.points),
                         points: c.points.len() as u32,
                         yaw: pred.as_ref().and_then(|p| p.yaw),
                         probabilities: pred.map(|p| p.probabilities),
@@ -166,6 +162,16 @@ impl Stages {
             };
         }
     }
+}
+
+/// Box extents along the cluster's principal axes (length ≥ width ≥ height by variance).
+fn principal_extents(points: &[[f32; 3]]) -> [f32; 3] {
+    if points.len() < 3 {
+        return [0.0; 3];
+    }
+    let pca = crate::features::pca::Pca::fit(points);
+    let (lo, hi) = crate::features::pca::bounds(&pca.transform(points));
+    [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]]
 }
 
 pub fn run(shared: Arc<Shared>, ready: Sender<Result<(), DaemonError>>) -> Result<(), DaemonError> {
