@@ -855,7 +855,7 @@ pub fn write_training_set(
     dir: &Path,
 ) -> Result<Vec<(String, u32)>, SynthError> {
     use rand::{Rng, SeedableRng};
-    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(cfg.seed ^ 0x7EA1_5E7);
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(cfg.seed ^ 0x07EA_15E7);
     let mut seg = crate::pipeline::Segmenter::new(&crate::config::SegmentConfig::default())
         .map_err(|e| SynthError::Param(format!("segmenter: {e}")))?;
     seg.set_label_image(true);

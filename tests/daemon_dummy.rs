@@ -12,8 +12,10 @@ use xtiond::transport::frames::FrameSubscriber;
 #[test]
 fn dummy_device_frames_flow_through_the_daemon() {
     let (ipc, _dir) = common::isolated_ipc("dummy");
-    let mut cfg = Config::default();
-    cfg.ipc = ipc.clone();
+    let mut cfg = Config {
+        ipc: ipc.clone(),
+        ..Config::default()
+    };
     cfg.camera.uri = "Dummy".into();
     let daemon = Daemon::start(
         cfg,

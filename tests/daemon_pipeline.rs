@@ -27,8 +27,10 @@ fn fixture_object_count() -> usize {
 
 fn config(tag: &str) -> (Config, tempfile::TempDir) {
     let (ipc, dir) = common::isolated_ipc(tag);
-    let mut cfg = Config::default();
-    cfg.ipc = ipc;
+    let mut cfg = Config {
+        ipc,
+        ..Config::default()
+    };
     cfg.camera.uri = fixture("table.xrec").display().to_string();
     cfg.camera.realtime = false;
     cfg.camera.looping = true;

@@ -15,8 +15,10 @@ use xtiond::daemon::{Daemon, Options};
 #[test]
 fn eight_clients_one_slow_one_killed() {
     let (ipc, _dir) = common::isolated_ipc("robust");
-    let mut cfg = Config::default();
-    cfg.ipc = ipc.clone();
+    let mut cfg = Config {
+        ipc: ipc.clone(),
+        ..Config::default()
+    };
     cfg.camera.uri = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("fixtures/table.xrec")
         .display()
