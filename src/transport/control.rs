@@ -5,7 +5,7 @@
 //! values or the reason for refusal. A SET is all-or-nothing: if any value is invalid nothing
 //! changes.
 
-use super::{get_str, open_error, put_str, service_name, IpcError};
+use super::{get_str, open_error, port_error, put_str, service_name, IpcError};
 use crate::config::IpcConfig;
 use iceoryx2::port::client::Client;
 use iceoryx2::port::server::Server;
@@ -60,10 +60,7 @@ fn factory(node: &Node<ipc::Service>, cfg: &IpcConfig, create: bool) -> Result<F
 }
 
 fn port(e: impl std::fmt::Debug) -> IpcError {
-    IpcError::Port {
-        service: SERVICE.into(),
-        message: format!("{e:?}"),
-    }
+    port_error(SERVICE)(&e)
 }
 
 /// The daemon's end: answers requests with a handler.

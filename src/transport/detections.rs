@@ -1,7 +1,7 @@
 //! The detections service: one message per processed frame, what robot controllers read.
 //! Layout documented field by field in `docs/ipc.md`.
 
-use super::{open_error, service_name, IpcError};
+use super::{event, port_error, pubsub, receive_timeout, IpcError, PubSubSpec};
 use crate::config::IpcConfig;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -100,50 +100,15 @@ impl Detections {
     }
 }
 
-fn pubsub(
-    node: &Node<ipc::Service>,
-    cfg: &IpcConfig,
-    create: bool,
-) -> Result<
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, Detections, ()>,
-    IpcError,
-> {
-    let b = node
-        .service_builder(&service_name(cfg, SERVICE)?)
-        .publish_subscribe::<Detections>()
-        .enable_safe_overflow(true)
-        .subscriber_max_buffer_size(64)
-        .history_size(1)
-        .max_subscribers(cfg.max_subscribers)
-        .max_publishers(1);
-    if create {
-        b.open_or_create().map_err(|e| open_error(cfg, SERVICE, e))
-    } else {
-        b.open().map_err(|e| open_error(cfg, SERVICE, e))
-    }
-}
-
-fn event(
-    node: &Node<ipc::Service>,
-    cfg: &IpcConfig,
-    create: bool,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
-    let b = node
-        .service_builder(&service_name(cfg, SERVICE)?)
-        .event()
-        .max_listeners(cfg.max_subscribers + 4);
-    if create {
-        b.open_or_create().map_err(|e| open_error(cfg, SERVICE, e))
-    } else {
-        b.open().map_err(|e| open_error(cfg, SERVICE, e))
-    }
-}
+const SPEC: PubSubSpec = PubSubSpec {
+    what: SERVICE,
+    buffer: 64,
+    history: 1,
+    borrowed: None,
+};
 
 fn port(e: impl std::fmt::Debug) -> IpcError {
-    IpcError::Port {
-        service: SERVICE.into(),
-        message: format!("{e:?}"),
-    }
+    port_error(SERVICE)(&e)
 }
 
 /// The pipeline thread's end.
@@ -155,12 +120,12 @@ pub struct DetectionsPublisher {
 impl DetectionsPublisher {
     /// Ports on the caller's node (the pipeline thread's).
     pub fn create(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
-        let publisher = pubsub(node, cfg, true)?
+        let publisher = pubsub::<Detections>(node, cfg, &SPEC, true)?
             .publisher_builder()
             .max_loaned_samples(2)
             .create()
             .map_err(port)?;
-        let notifier = event(node, cfg, true)?
+        let notifier = event(node, cfg, SERVICE, true)?
             .notifier_builder()
             .create()
             .map_err(port)?;
@@ -190,12 +155,12 @@ pub struct DetectionsSubscriber {
 
 impl DetectionsSubscriber {
     pub fn open(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
-        let subscriber = pubsub(node, cfg, false)?
+        let subscriber = pubsub::<Detections>(node, cfg, &SPEC, false)?
             .subscriber_builder()
             .buffer_size(64)
             .create()
             .map_err(port)?;
-        let listener = event(node, cfg, false)?
+        let listener = event(node, cfg, SERVICE, false)?
             .listener_builder()
             .create()
             .map_err(port)?;
@@ -214,21 +179,6 @@ impl DetectionsSubscriber {
         &self,
         timeout: Duration,
     ) -> Result<Option<Sample<ipc::Service, Detections, ()>>, IpcError> {
-        if let Some(s) = self.try_receive()? {
-            return Ok(Some(s));
-        }
-        let deadline = std::time::Instant::now() + timeout;
-        loop {
-            let left = deadline.saturating_duration_since(std::time::Instant::now());
-            if left.is_zero() {
-                return Ok(None);
-            }
-            self.listener
-                .timed_wait(|_| {}, left.min(Duration::from_millis(200)))
-                .map_err(port)?;
-            if let Some(s) = self.try_receive()? {
-                return Ok(Some(s));
-            }
-        }
+        receive_timeout(&self.listener, SERVICE, timeout, || self.try_receive())
     }
 }

@@ -1,7 +1,7 @@
 //! The raw frame service: the grab thread writes each frame pair once into a loaned
 //! shared-memory sample; any local process may subscribe without a copy.
 
-use super::{node, open_error, service_name, IpcError};
+use super::{event, node, port_error, pubsub, receive_timeout, IpcError, PubSubSpec};
 use crate::config::IpcConfig;
 use crate::frame::RawFrame;
 use iceoryx2::port::listener::Listener;
@@ -14,43 +14,13 @@ use std::time::Duration;
 
 pub const SERVICE: &str = "frames";
 
-fn pubsub(
-    node: &Node<ipc::Service>,
-    cfg: &IpcConfig,
-    create: bool,
-) -> Result<
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, RawFrame, ()>,
-    IpcError,
-> {
-    let b = node
-        .service_builder(&service_name(cfg, SERVICE)?)
-        .publish_subscribe::<RawFrame>()
-        .enable_safe_overflow(true)
-        .subscriber_max_buffer_size(cfg.frame_buffer.max(1))
-        .subscriber_max_borrowed_samples(cfg.frame_buffer.max(1) + 1)
-        .history_size(0)
-        .max_subscribers(cfg.max_subscribers)
-        .max_publishers(1);
-    if create {
-        b.open_or_create().map_err(|e| open_error(cfg, SERVICE, e))
-    } else {
-        b.open().map_err(|e| open_error(cfg, SERVICE, e))
-    }
-}
-
-fn event(
-    node: &Node<ipc::Service>,
-    cfg: &IpcConfig,
-    create: bool,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
-    let b = node
-        .service_builder(&service_name(cfg, SERVICE)?)
-        .event()
-        .max_listeners(cfg.max_subscribers + 4);
-    if create {
-        b.open_or_create().map_err(|e| open_error(cfg, SERVICE, e))
-    } else {
-        b.open().map_err(|e| open_error(cfg, SERVICE, e))
+fn spec(cfg: &IpcConfig) -> PubSubSpec {
+    let n = cfg.frame_buffer.max(1);
+    PubSubSpec {
+        what: SERVICE,
+        buffer: n,
+        history: 0,
+        borrowed: Some(n + 1),
     }
 }
 
@@ -65,16 +35,13 @@ pub struct FramePublisher {
 impl FramePublisher {
     pub fn create(cfg: &IpcConfig) -> Result<Self, IpcError> {
         let node = node(cfg, "xtiond-grab")?;
-        let port = |e: &dyn std::fmt::Debug| IpcError::Port {
-            service: SERVICE.into(),
-            message: format!("{e:?}"),
-        };
-        let publisher = pubsub(&node, cfg, true)?
+        let port = port_error(SERVICE);
+        let publisher = pubsub::<RawFrame>(&node, cfg, &spec(cfg), true)?
             .publisher_builder()
             .max_loaned_samples(2)
             .create()
             .map_err(|e| port(&e))?;
-        let notifier = event(&node, cfg, true)?
+        let notifier = event(&node, cfg, SERVICE, true)?
             .notifier_builder()
             .create()
             .map_err(|e| port(&e))?;
@@ -148,16 +115,13 @@ impl FrameSubscriber {
 
     fn open_impl(cfg: &IpcConfig, node_name: &str, create: bool) -> Result<Self, IpcError> {
         let node = node(cfg, node_name)?;
-        let port = |e: &dyn std::fmt::Debug| IpcError::Port {
-            service: SERVICE.into(),
-            message: format!("{e:?}"),
-        };
-        let subscriber = pubsub(&node, cfg, create)?
+        let port = port_error(SERVICE);
+        let subscriber = pubsub::<RawFrame>(&node, cfg, &spec(cfg), create)?
             .subscriber_builder()
             .buffer_size(cfg.frame_buffer.max(1))
             .create()
             .map_err(|e| port(&e))?;
-        let listener = event(&node, cfg, create)?
+        let listener = event(&node, cfg, SERVICE, create)?
             .listener_builder()
             .create()
             .map_err(|e| port(&e))?;
@@ -181,24 +145,6 @@ impl FrameSubscriber {
         &self,
         timeout: Duration,
     ) -> Result<Option<Sample<ipc::Service, RawFrame, ()>>, IpcError> {
-        if let Some(s) = self.try_receive()? {
-            return Ok(Some(s));
-        }
-        let deadline = std::time::Instant::now() + timeout;
-        loop {
-            let left = deadline.saturating_duration_since(std::time::Instant::now());
-            if left.is_zero() {
-                return Ok(None);
-            }
-            self.listener
-                .timed_wait(|_| {}, left)
-                .map_err(|e| IpcError::Port {
-                    service: SERVICE.into(),
-                    message: format!("wait: {e:?}"),
-                })?;
-            if let Some(s) = self.try_receive()? {
-                return Ok(Some(s));
-            }
-        }
+        receive_timeout(&self.listener, SERVICE, timeout, || self.try_receive())
     }
 }

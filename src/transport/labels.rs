@@ -1,7 +1,7 @@
 //! The label table: the names behind `Object::label_id`, published once with history 1 so a
 //! client that connects later still gets it.
 
-use super::{get_str, open_error, put_str, service_name, IpcError};
+use super::{get_str, latest, port_error, pubsub, put_str, IpcError, PubSubSpec};
 use crate::config::IpcConfig;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -43,34 +43,15 @@ impl LabelTable {
     }
 }
 
-fn factory(
-    node: &Node<ipc::Service>,
-    cfg: &IpcConfig,
-    create: bool,
-) -> Result<
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, LabelTable, ()>,
-    IpcError,
-> {
-    let b = node
-        .service_builder(&service_name(cfg, SERVICE)?)
-        .publish_subscribe::<LabelTable>()
-        .enable_safe_overflow(true)
-        .history_size(1)
-        .subscriber_max_buffer_size(2)
-        .max_subscribers(cfg.max_subscribers)
-        .max_publishers(1);
-    if create {
-        b.open_or_create().map_err(|e| open_error(cfg, SERVICE, e))
-    } else {
-        b.open().map_err(|e| open_error(cfg, SERVICE, e))
-    }
-}
+const SPEC: PubSubSpec = PubSubSpec {
+    what: SERVICE,
+    buffer: 2,
+    history: 1,
+    borrowed: None,
+};
 
 fn port(e: impl std::fmt::Debug) -> IpcError {
-    IpcError::Port {
-        service: SERVICE.into(),
-        message: format!("{e:?}"),
-    }
+    port_error(SERVICE)(&e)
 }
 
 pub struct LabelsPublisher(Publisher<ipc::Service, LabelTable, ()>);
@@ -78,7 +59,7 @@ pub struct LabelsPublisher(Publisher<ipc::Service, LabelTable, ()>);
 impl LabelsPublisher {
     pub fn create(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
         Ok(LabelsPublisher(
-            factory(node, cfg, true)?
+            pubsub::<LabelTable>(node, cfg, &SPEC, true)?
                 .publisher_builder()
                 .create()
                 .map_err(port)?,
@@ -99,7 +80,7 @@ pub struct LabelsSubscriber(Subscriber<ipc::Service, LabelTable, ()>);
 impl LabelsSubscriber {
     pub fn open(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
         Ok(LabelsSubscriber(
-            factory(node, cfg, false)?
+            pubsub::<LabelTable>(node, cfg, &SPEC, false)?
                 .subscriber_builder()
                 .create()
                 .map_err(port)?,
@@ -107,10 +88,6 @@ impl LabelsSubscriber {
     }
     /// The newest table received, if any.
     pub fn latest(&self) -> Result<Option<LabelTable>, IpcError> {
-        let mut last = None;
-        while let Some(s) = self.0.receive().map_err(port)? {
-            last = Some(*s.payload());
-        }
-        Ok(last)
+        latest(&self.0, SERVICE)
     }
 }

@@ -156,3 +156,104 @@ pub fn get_str(src: &[u8]) -> String {
     let n = src.iter().position(|&b| b == 0).unwrap_or(src.len());
     String::from_utf8_lossy(&src[..n]).into_owned()
 }
+
+/// Settings of one publish-subscribe service (the daemon creates it, clients open it with the
+/// same settings).
+pub(crate) struct PubSubSpec {
+    pub what: &'static str,
+    pub buffer: usize,
+    pub history: usize,
+    pub borrowed: Option<usize>,
+}
+
+/// Open (or, for the daemon, create) the publish-subscribe service `<prefix>/<what>`.
+pub(crate) fn pubsub<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    cfg: &IpcConfig,
+    spec: &PubSubSpec,
+    create: bool,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    IpcError,
+> {
+    let mut b = node
+        .service_builder(&service_name(cfg, spec.what)?)
+        .publish_subscribe::<T>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(spec.buffer)
+        .history_size(spec.history)
+        .max_subscribers(cfg.max_subscribers)
+        .max_publishers(1);
+    if let Some(n) = spec.borrowed {
+        b = b.subscriber_max_borrowed_samples(n);
+    }
+    if create {
+        b.open_or_create()
+            .map_err(|e| open_error(cfg, spec.what, e))
+    } else {
+        b.open().map_err(|e| open_error(cfg, spec.what, e))
+    }
+}
+
+/// Open (or create) the event service `<prefix>/<what>` that announces new samples.
+pub(crate) fn event(
+    node: &Node<ipc::Service>,
+    cfg: &IpcConfig,
+    what: &'static str,
+    create: bool,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+    let b = node
+        .service_builder(&service_name(cfg, what)?)
+        .event()
+        .max_listeners(cfg.max_subscribers + 4);
+    if create {
+        b.open_or_create().map_err(|e| open_error(cfg, what, e))
+    } else {
+        b.open().map_err(|e| open_error(cfg, what, e))
+    }
+}
+
+/// A port error on `what`.
+pub(crate) fn port_error(what: &'static str) -> impl Fn(&dyn std::fmt::Debug) -> IpcError {
+    move |e| IpcError::Port {
+        service: what.into(),
+        message: format!("{e:?}"),
+    }
+}
+
+/// Receive with a timeout: try, then wait on the service's event listener and try again.
+pub(crate) fn receive_timeout<T>(
+    listener: &iceoryx2::port::listener::Listener<ipc::Service>,
+    what: &'static str,
+    timeout: std::time::Duration,
+    mut try_receive: impl FnMut() -> Result<Option<T>, IpcError>,
+) -> Result<Option<T>, IpcError> {
+    if let Some(s) = try_receive()? {
+        return Ok(Some(s));
+    }
+    let deadline = std::time::Instant::now() + timeout;
+    loop {
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            return Ok(None);
+        }
+        listener
+            .timed_wait(|_| {}, left.min(std::time::Duration::from_millis(200)))
+            .map_err(|e| port_error(what)(&e))?;
+        if let Some(s) = try_receive()? {
+            return Ok(Some(s));
+        }
+    }
+}
+
+/// The newest sample a history-1 subscriber holds, if any.
+pub(crate) fn latest<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    what: &'static str,
+) -> Result<Option<T>, IpcError> {
+    let mut last = None;
+    while let Some(s) = sub.receive().map_err(|e| port_error(what)(&e))? {
+        last = Some(*s.payload());
+    }
+    Ok(last)
+}

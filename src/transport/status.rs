@@ -1,6 +1,6 @@
 //! The status service: the daemon's health, published 5 times a second, rates over the last second (history 1).
 
-use super::{get_str, open_error, put_str, service_name, IpcError};
+use super::{get_str, latest, port_error, pubsub, put_str, IpcError, PubSubSpec};
 use crate::config::IpcConfig;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -114,34 +114,15 @@ impl Status {
     }
 }
 
-fn factory(
-    node: &Node<ipc::Service>,
-    cfg: &IpcConfig,
-    create: bool,
-) -> Result<
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, Status, ()>,
-    IpcError,
-> {
-    let b = node
-        .service_builder(&service_name(cfg, SERVICE)?)
-        .publish_subscribe::<Status>()
-        .enable_safe_overflow(true)
-        .history_size(1)
-        .subscriber_max_buffer_size(4)
-        .max_subscribers(cfg.max_subscribers)
-        .max_publishers(1);
-    if create {
-        b.open_or_create().map_err(|e| open_error(cfg, SERVICE, e))
-    } else {
-        b.open().map_err(|e| open_error(cfg, SERVICE, e))
-    }
-}
+const SPEC: PubSubSpec = PubSubSpec {
+    what: SERVICE,
+    buffer: 4,
+    history: 1,
+    borrowed: None,
+};
 
 fn port(e: impl std::fmt::Debug) -> IpcError {
-    IpcError::Port {
-        service: SERVICE.into(),
-        message: format!("{e:?}"),
-    }
+    port_error(SERVICE)(&e)
 }
 
 pub struct StatusPublisher(Publisher<ipc::Service, Status, ()>);
@@ -149,7 +130,7 @@ pub struct StatusPublisher(Publisher<ipc::Service, Status, ()>);
 impl StatusPublisher {
     pub fn create(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
         Ok(StatusPublisher(
-            factory(node, cfg, true)?
+            pubsub::<Status>(node, cfg, &SPEC, true)?
                 .publisher_builder()
                 .create()
                 .map_err(port)?,
@@ -169,17 +150,13 @@ pub struct StatusSubscriber(Subscriber<ipc::Service, Status, ()>);
 impl StatusSubscriber {
     pub fn open(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
         Ok(StatusSubscriber(
-            factory(node, cfg, false)?
+            pubsub::<Status>(node, cfg, &SPEC, false)?
                 .subscriber_builder()
                 .create()
                 .map_err(port)?,
         ))
     }
     pub fn latest(&self) -> Result<Option<Status>, IpcError> {
-        let mut last = None;
-        while let Some(s) = self.0.receive().map_err(port)? {
-            last = Some(*s.payload());
-        }
-        Ok(last)
+        latest(&self.0, SERVICE)
     }
 }
