@@ -279,29 +279,28 @@ fn filter_color(rgb: &[u8], w: usize, out: &mut Vec<u8>) {
     let stride = 3 * w;
     out.clear();
     out.extend_from_slice(rgb);
-    for i in (0..rgb.len()).rev() {
-        let pred = if i % stride >= 3 {
-            rgb[i - 3]
-        } else if i >= stride {
-            rgb[i - stride]
-        } else {
-            0
-        };
-        out[i] = rgb[i].wrapping_sub(pred);
+    for i in 0..rgb.len() {
+        out[i] = rgb[i].wrapping_sub(color_prediction(rgb, i, stride));
     }
 }
 
 fn unfilter_color(buf: &mut [u8], w: usize) {
     let stride = 3 * w;
+    // In order: each prediction reads bytes already restored.
     for i in 0..buf.len() {
-        let pred = if i % stride >= 3 {
-            buf[i - 3]
-        } else if i >= stride {
-            buf[i - stride]
-        } else {
-            0
-        };
-        buf[i] = buf[i].wrapping_add(pred);
+        buf[i] = buf[i].wrapping_add(color_prediction(buf, i, stride));
+    }
+}
+
+/// The colour filter's prediction of byte `i`: the same channel of the pixel to the left, else
+/// of the pixel above, else 0. Filter and unfilter must agree on it exactly.
+fn color_prediction(rgb: &[u8], i: usize, stride: usize) -> u8 {
+    if i % stride >= 3 {
+        rgb[i - 3]
+    } else if i >= stride {
+        rgb[i - stride]
+    } else {
+        0
     }
 }
 
