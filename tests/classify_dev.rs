@@ -2,6 +2,8 @@
 //! `dev` for the default model and the paper-faithful one, provenance (the models were trained
 //! on exactly `../shared/datasets/atwork/training`), and the `xtiond eval --json` shape.
 
+mod common;
+use common::OutputWithin;
 use std::path::PathBuf;
 use xtiond::classify::dataset::Dataset;
 use xtiond::classify::evaluate::predict_dataset;
@@ -110,7 +112,7 @@ fn eval_json_has_the_documented_fields() {
         .arg(fixture("default.model.json"))
         .arg("--data")
         .arg(atwork.join("dev"))
-        .output()
+        .output_within(180)
         .unwrap();
     assert!(
         out.status.success(),

@@ -6,6 +6,8 @@
 //! they are serialised with a static mutex (the Dummy driver hands the same device object to
 //! concurrent opens of the same URI).
 
+mod common;
+use common::OutputWithin;
 use std::sync::Mutex;
 use std::time::Duration;
 use xtiond::camera::openni::{self, Context, DeviceEvent, PixelFormat, SensorType, VideoMode};
@@ -267,7 +269,7 @@ fn probe_binary_prints_the_expected_json() {
     let _g = lock();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_xtiond"))
         .args(["probe", "--device", "Dummy", "--frames", "5", "--json"])
-        .output()
+        .output_within(180)
         .expect("runs xtiond");
     assert!(
         out.status.success(),
@@ -300,7 +302,7 @@ fn probe_binary_prints_the_expected_json() {
             "2",
             "--json",
         ])
-        .output()
+        .output_within(180)
         .unwrap();
     assert!(!out.status.success());
     assert!(out.stdout.is_empty());
@@ -310,7 +312,7 @@ fn probe_binary_prints_the_expected_json() {
     // The device list, as JSON: an array of what oniGetDeviceList reports (Dummy never is).
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_xtiond"))
         .args(["probe", "--list", "--json"])
-        .output()
+        .output_within(180)
         .unwrap();
     assert!(
         out.status.success(),

@@ -1,6 +1,8 @@
 //! `xtiond record` through real libOpenNI2 (Dummy device): `.oni` via OpenNI2's recorder and
 //! `.xrec` via xtiond's recording writer, and what playing them back does.
 
+mod common;
+use common::OutputWithin;
 use std::process::Command;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -15,7 +17,7 @@ fn xtiond(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_xtiond"))
         .args(["--log", "warn"])
         .args(args)
-        .output()
+        .output_within(180)
         .expect("runs xtiond")
 }
 

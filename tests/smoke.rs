@@ -4,6 +4,7 @@
 //! `xtiond import`) when ../shared is present.
 
 mod common;
+use common::OutputWithin;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -63,7 +64,7 @@ fn watch_json(ipc: &xtiond::config::IpcConfig, count: u32) -> Vec<serde_json::Va
             "20",
         ])
         .args(ipc_args(ipc))
-        .output()
+        .output_within(180)
         .unwrap();
     assert!(
         out.status.success(),
@@ -95,7 +96,7 @@ fn smoke_fixture_run_watch_status_get_set() {
         let st = xtiond()
             .args(["status", "--json"])
             .args(ipc_args(&ipc))
-            .output()
+            .output_within(180)
             .unwrap();
         assert!(
             st.status.success(),
@@ -112,7 +113,7 @@ fn smoke_fixture_run_watch_status_get_set() {
     let set = xtiond()
         .args(["set", "segment.cluster_tolerance=0.03"])
         .args(ipc_args(&ipc))
-        .output()
+        .output_within(180)
         .unwrap();
     assert!(
         set.status.success(),
@@ -122,13 +123,13 @@ fn smoke_fixture_run_watch_status_get_set() {
     let get = xtiond()
         .args(["get", "segment.cluster_tolerance"])
         .args(ipc_args(&ipc))
-        .output()
+        .output_within(180)
         .unwrap();
     assert_eq!(String::from_utf8_lossy(&get.stdout).trim(), "0.03");
     let bad = xtiond()
         .args(["set", "segment.cluster_tolerance=0"])
         .args(ipc_args(&ipc))
-        .output()
+        .output_within(180)
         .unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("segment.cluster_tolerance"));
@@ -152,7 +153,7 @@ fn smoke_real_mosd_frames() {
         .args(&pcds)
         .arg("-o")
         .arg(&rec)
-        .output()
+        .output_within(180)
         .unwrap();
     assert!(
         imp.status.success(),

@@ -1391,10 +1391,26 @@ impl Recorder {
 }
 
 impl Drop for Recorder {
+    /// Destroying a recorder stops the streams attached to it first. OpenNI2's
+    /// `oniRecorderDestroy` detaches each stream while holding the recorder's lock and then
+    /// takes the stream's, while the driver's frame thread delivering a frame holds them in
+    /// the opposite order: with frames still flowing it deadlocked 2 times in 15 here (Dummy).
+    /// With the streams stopped and their driver threads given [`DRIVER_THREAD_GRACE`], no
+    /// frame can arrive during the detach. A caller that wants to keep streaming after a
+    /// recording restarts the stream.
     fn drop(&mut self) {
         self.stop();
+        let mut last_stop = None;
+        for s in &self._streams {
+            s.stop();
+            let t = *s.stopped_at.lock().unwrap_or_else(|e| e.into_inner());
+            last_stop = last_stop.max(t);
+        }
+        if let Some(t) = last_stop {
+            sleep_until(t + DRIVER_THREAD_GRACE);
+        }
         // SAFETY: created by oniCreateRecorder and destroyed once; the attached streams are
-        // still alive (we hold them), OpenNI2 detaches them here.
+        // still alive (we hold them) and stopped; OpenNI2 detaches them here.
         unsafe { sys::oniRecorderDestroy(&mut self.h) };
     }
 }
