@@ -527,6 +527,16 @@ fn copy_rows_u16(f: &Frame, dst: &mut [u16]) -> Result<(), CameraError> {
     Ok(())
 }
 
+/// Copy a 1 mm depth frame's pixels (honouring its stride) into `dst` (width × height).
+pub(crate) fn copy_frame_depth(f: &Frame, dst: &mut [u16]) -> Result<(), CameraError> {
+    copy_rows_u16(f, dst)
+}
+
+/// Copy an RGB888 frame's pixels (honouring its stride) into `dst` (width × height × 3).
+pub(crate) fn copy_frame_color(f: &Frame, dst: &mut [u8]) {
+    copy_rows(f, 3, dst)
+}
+
 fn copy_rows(f: &Frame, bpp: usize, dst: &mut [u8]) {
     let (w, h) = (f.width() as usize, f.height() as usize);
     let row_len = w * bpp;

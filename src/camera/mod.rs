@@ -10,6 +10,7 @@
 pub mod device;
 pub mod fake;
 pub mod openni;
+pub mod zero_copy;
 
 use crate::frame::{Intrinsics, RawFrame};
 

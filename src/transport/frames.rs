@@ -10,6 +10,8 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
+use iceoryx2::sample_mut_uninit::SampleMutUninit;
+use std::mem::MaybeUninit;
 use std::time::Duration;
 
 pub const SERVICE: &str = "frames";
@@ -24,6 +26,10 @@ fn spec(cfg: &IpcConfig) -> PubSubSpec {
     }
 }
 
+/// Samples a publisher may hold loaned at once on the copying path (one being filled, one
+/// spare).
+pub const COPY_LOANS: usize = 2;
+
 /// The grab thread's end: loan, fill in place, send, notify.
 pub struct FramePublisher {
     publisher: Publisher<ipc::Service, RawFrame, ()>,
@@ -32,13 +38,49 @@ pub struct FramePublisher {
     sequence: u64,
 }
 
+/// A loaned, not yet sent frame sample. Its memory stays valid (and ours) until it is sent
+/// or dropped (dropping returns it to the publisher unsent). Only the thread that owns the
+/// publisher may hold it (iceoryx2's `ipc` samples are not `Send`), but its address may be
+/// handed to other writers, such as OpenNI2 drivers (see `camera::zero_copy`).
+pub struct FrameSlot {
+    sample: SampleMutUninit<ipc::Service, MaybeUninit<RawFrame>, ()>,
+    ptr: *mut RawFrame,
+}
+
+impl std::fmt::Debug for FrameSlot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "FrameSlot({:p})", self.ptr)
+    }
+}
+
+impl FrameSlot {
+    /// Where the frame lives in shared memory.
+    pub fn as_ptr(&self) -> *mut RawFrame {
+        self.ptr
+    }
+}
+
+impl crate::camera::zero_copy::FrameBuffer for FrameSlot {
+    fn frame_ptr(&self) -> *mut RawFrame {
+        self.ptr
+    }
+}
+
 impl FramePublisher {
+    /// The publisher for the copying path ([`COPY_LOANS`] loans).
     pub fn create(cfg: &IpcConfig) -> Result<Self, IpcError> {
+        Self::create_with_loans(cfg, COPY_LOANS)
+    }
+
+    /// A publisher that may hold `max_loans` samples loaned at once (the zero-copy path keeps
+    /// a pool of them handed to the driver). Each one is a 1.5 MB chunk of the publisher's
+    /// shared-memory segment.
+    pub fn create_with_loans(cfg: &IpcConfig, max_loans: usize) -> Result<Self, IpcError> {
         let node = node(cfg, "xtiond-grab")?;
         let port = port_error(SERVICE);
         let publisher = pubsub::<RawFrame>(&node, cfg, &spec(cfg), true)?
             .publisher_builder()
-            .max_loaned_samples(2)
+            .max_loaned_samples(max_loans.max(1))
             .create()
             .map_err(|e| port(&e))?;
         let notifier = event(&node, cfg, SERVICE, true)?
@@ -53,38 +95,63 @@ impl FramePublisher {
         })
     }
 
+    /// Loan a sample to be filled in place (by us or by a driver) and sent with
+    /// [`FramePublisher::send_slot`]. Fails when all loans are out.
+    pub fn loan_slot(&mut self) -> Result<FrameSlot, IpcError> {
+        let mut sample = self.publisher.loan_uninit().map_err(|e| IpcError::Port {
+            service: SERVICE.into(),
+            message: format!("loan: {e:?}"),
+        })?;
+        let ptr = sample.payload_mut().as_mut_ptr();
+        Ok(FrameSlot { sample, ptr })
+    }
+
+    /// Send a filled slot: sets `header.sequence` (and the grab time if the filler left it
+    /// 0), sends, notifies. Returns the sequence number.
+    ///
+    /// # Safety
+    /// The slot's header and the valid part of its pixel arrays must have been written, and
+    /// nothing may write its memory any more (no driver still holds it).
+    pub unsafe fn send_slot(&mut self, slot: FrameSlot) -> Result<u64, IpcError> {
+        let FrameSlot { sample, ptr } = slot;
+        let seq = self.sequence;
+        // SAFETY: `ptr` is the sample's payload, which we still own (not sent); only the
+        // header is touched, through the raw pointer.
+        unsafe {
+            let h = std::ptr::addr_of_mut!((*ptr).header);
+            (*h).sequence = seq;
+            if (*h).grab_mono_ns == 0 {
+                (*h).grab_mono_ns = crate::frame::mono_now_ns();
+                (*h).grab_time_ns = crate::frame::wall_now_ns();
+            }
+        }
+        // SAFETY: RawFrame is plain old data (integers and floats only), so every bit pattern
+        // is a valid value; the shared-memory segment is zero-filled by the OS when created and
+        // samples are only ever written with RawFrame values, so the memory is initialised;
+        // the caller guarantees the frame was written.
+        let sample = unsafe { sample.assume_init() };
+        sample.send().map_err(|e| IpcError::Port {
+            service: SERVICE.into(),
+            message: format!("send: {e:?}"),
+        })?;
+        self.sequence += 1;
+        let _ = self.notifier.notify();
+        Ok(seq)
+    }
+
     /// Loan a sample, let `fill` write the frame pair straight into shared memory, then send it
     /// (only if `fill` succeeded: a failed grab sends nothing). Returns `fill`'s result.
     pub fn publish_with<E>(
         &mut self,
         fill: impl FnOnce(&mut RawFrame) -> Result<(), E>,
     ) -> Result<Result<u64, E>, IpcError> {
-        let mut sample = self.publisher.loan_uninit().map_err(|e| IpcError::Port {
-            service: SERVICE.into(),
-            message: format!("loan: {e:?}"),
-        })?;
-        // SAFETY: RawFrame is plain old data (integers and floats only), so every bit pattern is a
-        // valid value; the shared-memory segment is zero-filled by the OS when created and samples
-        // are only ever written with RawFrame values, so the memory is initialised.
-        let frame: &mut RawFrame = unsafe { &mut *sample.payload_mut().as_mut_ptr() };
+        let slot = self.loan_slot()?;
+        // SAFETY: RawFrame is plain old data and the sample memory initialised (see
+        // `send_slot`); the slot is ours alone until sent, nobody else has its address.
+        let frame: &mut RawFrame = unsafe { &mut *slot.as_ptr() };
         match fill(frame) {
-            Ok(()) => {
-                frame.header.sequence = self.sequence;
-                if frame.header.grab_mono_ns == 0 {
-                    frame.header.grab_mono_ns = crate::frame::mono_now_ns();
-                    frame.header.grab_time_ns = crate::frame::wall_now_ns();
-                }
-                let seq = self.sequence;
-                self.sequence += 1;
-                // SAFETY: see above; `fill` has written the header and the valid pixels.
-                let sample = unsafe { sample.assume_init() };
-                sample.send().map_err(|e| IpcError::Port {
-                    service: SERVICE.into(),
-                    message: format!("send: {e:?}"),
-                })?;
-                let _ = self.notifier.notify();
-                Ok(Ok(seq))
-            }
+            // SAFETY: `fill` has written the header and the valid pixels; nobody else writes.
+            Ok(()) => Ok(Ok(unsafe { self.send_slot(slot) }?)),
             Err(e) => Ok(Err(e)),
         }
     }

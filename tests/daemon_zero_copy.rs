@@ -1,0 +1,153 @@
+//! Zero copy from the driver, through the real daemon on OpenNI2's `Dummy` device: the
+//! driver draws each frame straight into an iceoryx2 sample (OpenNI2 takes its frame buffers
+//! from the daemon's pool of loaned samples), the daemon sends that very sample, and a
+//! subscriber in this test reads it in place. The frame headers and the status service say
+//! `copies = 0`, the pixels are the Dummy driver's pattern for that frame (depth and colour
+//! of one device frame in one sample), and every frame is processed or counted dropped.
+
+mod common;
+
+use std::time::{Duration, Instant};
+use xtiond::config::Config;
+use xtiond::daemon::{Daemon, Options};
+use xtiond::frame::RawFrame;
+use xtiond::transport::frames::FrameSubscriber;
+use xtiond::transport::status::StatusSubscriber;
+
+const FRAMES: u64 = 45;
+
+/// The centre of the pixels for which `on` holds.
+fn centroid(pixels: impl Iterator<Item = (usize, bool)>, width: usize) -> Option<(f64, f64)> {
+    let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
+    for (i, on) in pixels {
+        if on {
+            sx += (i % width) as f64;
+            sy += (i / width) as f64;
+            n += 1.0;
+        }
+    }
+    (n > 0.0).then(|| (sx / n, sy / n))
+}
+
+/// Check a frame is the Dummy driver's frame `header.index` in both images: depth's top row
+/// is 2000 mm and its ball (from (0, 0), moving (+1, +1) a frame) is where frame k has it;
+/// colour pixel 0 is blue and its ball (from (160, 120), moving (-3, +1)) likewise. Valid for
+/// frames 10..=50 (the balls are whole, and neither has bounced yet).
+fn check_dummy_pattern(f: &RawFrame) -> Result<(), String> {
+    let h = &f.header;
+    let k = h.index as f64;
+    if f.depth()[..320].iter().any(|&v| v != 2000) {
+        return Err(format!("frame {k}: depth top row is not 2000 mm"));
+    }
+    if f.color()[..3] != [0, 0, 255] {
+        return Err(format!(
+            "frame {k}: colour pixel 0 is {:?}",
+            &f.color()[..3]
+        ));
+    }
+    let (dx, dy) = centroid(
+        f.depth()
+            .iter()
+            .enumerate()
+            .map(|(i, &d)| (i, i >= 320 && d != 0)),
+        320,
+    )
+    .ok_or(format!("frame {k}: no depth ball"))?;
+    if (dx - (k - 1.0)).abs() >= 1.0 || (dy - (k - 1.0)).abs() >= 1.0 {
+        return Err(format!("depth ball of frame {k} at ({dx}, {dy})"));
+    }
+    let (cx, cy) = centroid(
+        f.color()
+            .chunks_exact(3)
+            .enumerate()
+            .map(|(i, p)| (i, i > 0 && p != [0, 0, 0])),
+        320,
+    )
+    .ok_or(format!("frame {k}: no colour ball"))?;
+    let ck = (160.0 - cx) / 3.0 + 1.0;
+    if (ck - k).abs() >= 0.5 || (cy - (120.0 + k - 1.0)).abs() >= 1.0 {
+        return Err(format!("colour of frame {k} shows frame {ck} ({cx}, {cy})"));
+    }
+    Ok(())
+}
+
+#[test]
+fn dummy_frames_reach_subscribers_with_zero_copies() {
+    let (ipc, _dir) = common::isolated_ipc("zerocopy");
+    let mut cfg = Config {
+        ipc: ipc.clone(),
+        ..Config::default()
+    };
+    cfg.camera.uri = "Dummy".into();
+    let daemon = Daemon::start(
+        cfg,
+        Options {
+            max_frames: Some(FRAMES),
+            systemd: false,
+        },
+    )
+    .unwrap();
+    let sub = FrameSubscriber::open(&ipc, "zero-copy-reader").unwrap();
+    let node = xtiond::transport::node(&ipc, "zero-copy-status").unwrap();
+    let status = StatusSubscriber::open(&node, &ipc).unwrap();
+
+    let mut checked = 0;
+    let mut last_seq = None;
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !daemon.input_finished() || checked == 0 {
+        assert!(
+            Instant::now() < deadline,
+            "frames stopped: {:?}",
+            daemon.report()
+        );
+        let Some(s) = sub.receive_timeout(Duration::from_millis(200)).unwrap() else {
+            continue;
+        };
+        let f: &RawFrame = s.payload();
+        let h = f.header;
+        assert_eq!((h.depth_width, h.depth_height), (320, 240));
+        assert_eq!((h.color_width, h.color_height), (320, 240));
+        assert_eq!(h.copies, 0, "frame {} was copied: {h:?}", h.index);
+        assert!(
+            last_seq.is_none_or(|l| h.sequence > l),
+            "sequence increases"
+        );
+        last_seq = Some(h.sequence);
+        if (10..=50).contains(&h.index) {
+            check_dummy_pattern(f).unwrap();
+            checked += 1;
+        }
+    }
+    assert!(checked >= 10, "only {checked} frames checked");
+
+    // The status service: copies per frame 0, once frames flowed.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let st = loop {
+        if let Some(st) = status.latest().unwrap() {
+            if st.frames_in >= FRAMES {
+                break st;
+            }
+        }
+        assert!(Instant::now() < deadline, "status never showed the frames");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(st.copies_per_frame, 0, "{:?}", st.to_json());
+
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !daemon.drained() {
+        assert!(
+            Instant::now() < deadline,
+            "daemon did not finish: {:?}",
+            daemon.report()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let r = daemon.join().unwrap();
+    assert_eq!(r.frames_in, FRAMES);
+    assert_eq!(
+        r.frames_in,
+        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed,
+        "{r:?}"
+    );
+    assert!(r.frames_processed > 0, "{r:?}");
+}
