@@ -152,6 +152,10 @@ pub struct ClassifyConfig {
     pub model: Option<PathBuf>,
     /// Below this probability the decision is "unclassified".
     pub threshold: f32,
+    /// A CPH k-NN model run beside `model` only for the object's yaw (the best-matching
+    /// training view's angle), when `model` gives none (an SVM). None = yaw only from a CPH
+    /// `model`, else 0.
+    pub pose_model: Option<PathBuf>,
 }
 
 impl Default for ClassifyConfig {
@@ -159,6 +163,7 @@ impl Default for ClassifyConfig {
         ClassifyConfig {
             model: None,
             threshold: 0.5,
+            pose_model: None,
         }
     }
 }

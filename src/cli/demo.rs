@@ -47,6 +47,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         let p = PathBuf::from(FIXTURE_DIR).join("demo.model.json");
         p.exists().then_some(p)
     });
+    // Yaw from the bundled CPH views beside the SVM label model (`classify.pose_model`).
+    cfg.classify.pose_model = Some(PathBuf::from(FIXTURE_DIR).join("cph.model.json"))
+        .filter(|p| p.exists() && cfg.classify.model.is_some());
     let root = std::env::temp_dir().join(format!("xtiond-demo-{}", std::process::id()));
     cfg.ipc.root = Some(root.clone());
     cfg.ipc.prefix = "xtiond-demo".into();

@@ -29,6 +29,8 @@ pub enum DaemonError {
     Segment(#[from] crate::pipeline::SegmentError),
     #[error("classifier model: {0}")]
     Model(#[from] crate::classify::ModelError),
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
     #[error("{0} thread panicked")]
     Panicked(&'static str),
     #[error("cannot start {0} thread: {1}")]

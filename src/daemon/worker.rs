@@ -27,7 +27,26 @@ pub struct Stages {
     pub tracker: Tracker,
     pub threshold: f32,
     model_path: Option<std::path::PathBuf>,
+    /// CPH model run only for yaw when `classifier` gives none (`classify.pose_model`).
+    pub pose: Option<Classifier>,
+    pose_path: Option<std::path::PathBuf>,
     pub labels_version: u32,
+}
+
+/// Loads `classify.pose_model`: it must be a CPH model (only those give yaw).
+fn load_pose(path: &Option<std::path::PathBuf>) -> Result<Option<Classifier>, DaemonError> {
+    let Some(p) = path else { return Ok(None) };
+    let c = Classifier::load(p)?;
+    if !matches!(c.model().kind, crate::classify::ModelKind::Cph(_)) {
+        return Err(DaemonError::Config(crate::config::ConfigError::Invalid {
+            key: "classify.pose_model".into(),
+            reason: format!(
+                "'{}' is not a CPH k-NN model (only CPH views give a yaw)",
+                p.display()
+            ),
+        }));
+    }
+    Ok(Some(c))
 }
 
 impl Stages {
@@ -48,6 +67,8 @@ impl Stages {
             classifier,
             threshold: cfg.classify.threshold,
             model_path: cfg.classify.model.clone(),
+            pose: load_pose(&cfg.classify.pose_model)?,
+            pose_path: cfg.classify.pose_model.clone(),
             labels_version: 1,
         })
     }
@@ -58,6 +79,10 @@ impl Stages {
         self.segmenter.set_config(&cfg.segment)?;
         self.tracker.set_config(&cfg.track);
         self.threshold = cfg.classify.threshold;
+        if cfg.classify.pose_model != self.pose_path {
+            self.pose = load_pose(&cfg.classify.pose_model)?;
+            self.pose_path = cfg.classify.pose_model.clone();
+        }
         if cfg.classify.model != self.model_path {
             let classifier = match &cfg.classify.model {
                 Some(p) => Some(Classifier::load(p)?),
@@ -103,11 +128,16 @@ impl Stages {
                         .classifier
                         .as_ref()
                         .map(|m| m.predict(&c.points, &c.colors, up));
+                    let yaw = pred.as_ref().and_then(|p| p.yaw).or_else(|| {
+                        self.pose
+                            .as_ref()
+                            .and_then(|m| m.predict(&c.points, &c.colors, up).yaw)
+                    });
                     Observation {
                         position: c.centroid,
                         extents: principal_extents(&c.points),
                         points: c.points.len() as u32,
-                        yaw: pred.as_ref().and_then(|p| p.yaw),
+                        yaw,
                         probabilities: pred.map(|p| p.probabilities),
                     }
                 })
