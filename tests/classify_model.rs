@@ -293,3 +293,74 @@ fn fast_svm_path_matches_linfa() {
         }
     }
 }
+
+/// Moves sample `i` of the synthetic set to one of `k` placements (centroid offsets 10 cm apart)
+/// in runs of consecutive files, as the atwork training split is recorded.
+fn placed(per_class: usize, runs: usize) -> Dataset {
+    let mut ds = synthetic(per_class, 11);
+    for s in ds.samples.iter_mut() {
+        let i: usize = s
+            .path
+            .file_stem()
+            .unwrap()
+            .to_string_lossy()
+            .parse()
+            .unwrap();
+        let run = i * runs / per_class;
+        // Centroid of every cloud of a run at the same spot (within a few mm).
+        let n = s.points.len() as f32;
+        let mut c = [0.0f32; 3];
+        for p in &s.points {
+            for k in 0..3 {
+                c[k] += p[k] / n;
+            }
+        }
+        let to = [0.7 + 0.002 * (i % 2) as f32, 0.1 + 0.1 * run as f32, 0.06];
+        for p in s.points.iter_mut() {
+            for k in 0..3 {
+                p[k] += to[k] - c[k];
+            }
+        }
+    }
+    ds
+}
+
+#[test]
+fn placement_groups_and_grouped_folds_keep_placements_together() {
+    let ds = placed(9, 3);
+    let g = train::placement_groups(&ds);
+    let y: Vec<usize> = ds.samples.iter().map(|s| s.label).collect();
+    // 3 classes × 3 runs of 3 consecutive files.
+    let mut ids = g.clone();
+    ids.dedup();
+    assert_eq!(ids.len(), 9, "groups {g:?}");
+    for w in ds.samples.windows(2).zip(g.windows(2)) {
+        let ((a, b), (ga, gb)) = ((&w.0[0], &w.0[1]), (w.1[0], w.1[1]));
+        if a.label != b.label {
+            assert_ne!(ga, gb, "a group never spans two classes");
+        }
+    }
+    let f = train::grouped_folds(&y, &g, 3, 3, 5);
+    for i in 0..g.len() {
+        for j in 0..g.len() {
+            if g[i] == g[j] {
+                assert_eq!(f[i], f[j], "group {} split across folds", g[i]);
+            }
+        }
+    }
+    // Every fold holds out one placement of every class.
+    for fold in 0..3 {
+        for c in 0..3 {
+            let n = (0..y.len()).filter(|&i| y[i] == c && f[i] == fold).count();
+            assert_eq!(n, 3, "fold {fold} class {c}: {f:?}");
+        }
+    }
+    // Grouped CV trains and the model records it.
+    let mut cfg = small_cfg(Kind::Svm);
+    cfg.grouped = true;
+    let (model, _) = train::train(&ds, &cfg, &mut |_, _| {}).unwrap();
+    assert_eq!(
+        model.training.config.get("grouped_cv").map(String::as_str),
+        Some("placement")
+    );
+}

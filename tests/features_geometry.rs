@@ -159,7 +159,7 @@ fn paper_vector_is_34_and_pose_invariant() {
     let colors: Vec<[u8; 3]> = (0..cloud.len())
         .map(|i| [(i * 7 % 256) as u8, (i * 3 % 256) as u8, 90])
         .collect();
-    let set = FeatureSet::parse("A,B,C,D,E,F").unwrap();
+    let set = FeatureSet::parse("A,B,C,D,E,F,G,H").unwrap();
     let f0 = set.compute(&cloud, &colors);
     assert_eq!(FeatureSet::paper_full().len(), 34);
     assert_eq!(f0.len(), set.len());
@@ -256,7 +256,7 @@ fn cph_vertical_axis_from_up() {
 
 #[test]
 fn degenerate_clouds_give_finite_values() {
-    let set = FeatureSet::parse("A,B,C,D,E,F").unwrap();
+    let set = FeatureSet::parse("A,B,C,D,E,F,G,H").unwrap();
     for cloud in [vec![], vec![[0.5, 0.5, 0.5]], vec![[0.1, 0.0, 0.0]; 10]] {
         let c = grey(cloud.len());
         let f = set.compute(&cloud, &c);
@@ -273,4 +273,64 @@ fn degenerate_clouds_give_finite_values() {
     }
     .validate()
     .is_err());
+}
+
+#[test]
+fn chromaticity_survives_a_brightness_change_and_tells_black_from_grey() {
+    let g = FeatureSet::parse("G").unwrap();
+    let pts = grid_box([0.03, 0.02, 0.01], [7, 5, 3]);
+    let red: Vec<[u8; 3]> = (0..pts.len())
+        .map(|i| [180 + (i % 20) as u8, 40, 30])
+        .collect();
+    let dim: Vec<[u8; 3]> = red.iter().map(|c| [c[0] / 2, c[1] / 2, c[2] / 2]).collect();
+    let a = g.compute(&pts, &red);
+    let b = g.compute(&pts, &dim);
+    assert_eq!(a.len(), 5);
+    // r-chromaticity of (190, 40, 30): 200 / 290 = 0.69; halving the light moves it < 0.08.
+    assert!((a[0] - 200.0 / 290.0).abs() < 0.02, "{a:?}");
+    assert!(
+        (a[0] - b[0]).abs() < 0.08 && (a[1] - b[1]).abs() < 0.03,
+        "{a:?} {b:?}"
+    );
+    assert!(a[0] > 0.6 && a[1] < 0.2, "red is red: {a:?}");
+    // Halving the light shifts the log intensity by about ln 2 (damped by the 0.05 offset).
+    assert!((a[4] - b[4]) > 0.5 && (a[4] - b[4]) < 0.7, "{a:?} {b:?}");
+    let black = g.compute(&pts, &vec![[25, 25, 28]; pts.len()]);
+    let grey_ = g.compute(&pts, &grey(pts.len()));
+    assert!(grey_[4] - black[4] > 1.0, "grey {grey_:?} black {black:?}");
+    assert!(
+        (black[0] - 1.0 / 3.0).abs() < 0.02,
+        "dark pixels are near-neutral: {black:?}"
+    );
+}
+
+#[test]
+fn radial_histogram_tells_a_tube_from_a_rod_and_robust_extents() {
+    let h = FeatureSet::parse("H").unwrap();
+    // A hollow tube: every point at the largest distance from the axis -> last radial bin.
+    let tube = cylinder(0.02, 0.10, 21, 36);
+    let t = h.compute(&tube, &grey(tube.len()));
+    assert_eq!(t.len(), 19);
+    assert!((t[0] - 0.02).abs() < 1e-3, "circle radius {}", t[0]);
+    let outer: f32 = (0..3).map(|a| t[4 + a * 4 + 3]).sum();
+    assert!(outer > 0.99, "tube points in the outer ring: {outer}");
+    let total: f32 = t[4..16].iter().sum();
+    assert!((total - 1.0).abs() < 1e-4, "histogram sums to {total}");
+    // A solid square rod: points at every distance from the axis.
+    let rod = grid_box([0.10, 0.02, 0.02], [41, 9, 9]);
+    let r = h.compute(&rod, &grey(rod.len()));
+    let outer_rod: f32 = (0..3).map(|a| r[4 + a * 4 + 3]).sum();
+    assert!(outer_rod < 0.5, "rod: {outer_rod}");
+    // Robust 5-95 % extents of a uniform box: 90 % of each extent (grid rounding aside).
+    let b = grid_box([0.10, 0.05, 0.02], [41, 21, 21]);
+    let moved = rigid(&b, 0.3, -1.1, 0.7, [0.6, 0.1, 0.07]);
+    let v = h.compute(&moved, &grey(b.len()));
+    for (k, e) in [0.10f32, 0.05, 0.02].iter().enumerate() {
+        let got = v[16 + k];
+        assert!(
+            (got - 0.9 * e).abs() < 0.06 * e,
+            "robust extent {k}: {got} vs {}",
+            0.9 * e
+        );
+    }
 }

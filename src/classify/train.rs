@@ -59,6 +59,10 @@ pub struct TrainConfig {
     /// augmented copies) lose a random fraction up to this of their points and up to half of
     /// it from one side (see [`perturb_geometry`]).
     pub geometry_shift: f32,
+    /// Group-aware folds: clouds of one placement (see [`placement_groups`]) are held out
+    /// together, so near-duplicate consecutive frames of one placement cannot sit on both sides
+    /// of a fold (plain stratified folds leak them and make CV optimistic).
+    pub grouped: bool,
 }
 
 impl TrainConfig {
@@ -79,6 +83,7 @@ impl TrainConfig {
             colour_shift: 0.0,
             augment: 0,
             geometry_shift: 0.0,
+            grouped: false,
         }
     }
 }
@@ -117,6 +122,79 @@ pub fn folds(labels: &[usize], n_classes: usize, k: usize, seed: u64) -> Vec<usi
         idx.shuffle(&mut rng);
         for (r, i) in idx.into_iter().enumerate() {
             f[i] = (r + offset) % k;
+        }
+    }
+    f
+}
+
+/// Centroid distance (m) between consecutive files of a class above which a new placement
+/// starts.
+pub const PLACEMENT_GAP: f32 = 0.015;
+
+/// Placement groups: within each class, in file order, consecutive clouds whose centroids lie
+/// within [`PLACEMENT_GAP`] of each other are frames of one placement of the object (the atwork
+/// training split is 2-4 such runs of near-identical frames per class, except the profiles).
+/// Returns a group id per sample (ids unique across classes).
+pub fn placement_groups(ds: &Dataset) -> Vec<usize> {
+    let mut out = vec![0usize; ds.samples.len()];
+    let mut next = 0usize;
+    let mut prev: Option<(usize, [f32; 3])> = None;
+    for (i, s) in ds.samples.iter().enumerate() {
+        let n = s.points.len().max(1) as f32;
+        let mut c = [0.0f32; 3];
+        for p in &s.points {
+            for k in 0..3 {
+                c[k] += p[k] / n;
+            }
+        }
+        let same = prev.is_some_and(|(l, q)| {
+            l == s.label
+                && ((c[0] - q[0]).powi(2) + (c[1] - q[1]).powi(2) + (c[2] - q[2]).powi(2)).sqrt()
+                    <= PLACEMENT_GAP
+        });
+        if !same && prev.is_some() {
+            next += 1;
+        }
+        out[i] = next;
+        prev = Some((s.label, c));
+    }
+    out
+}
+
+/// Group-aware stratified folds: within each class the groups are shuffled (deterministic in
+/// `seed`) and dealt to folds, the next group always to the fold holding the fewest samples of
+/// that class; a class's rotation starts at a class-dependent fold so folds stay balanced.
+pub fn grouped_folds(
+    labels: &[usize],
+    groups: &[usize],
+    n_classes: usize,
+    k: usize,
+    seed: u64,
+) -> Vec<usize> {
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut f = vec![0usize; labels.len()];
+    for c in 0..n_classes {
+        let mut ids: Vec<usize> = (0..labels.len())
+            .filter(|&i| labels[i] == c)
+            .map(|i| groups[i])
+            .collect();
+        ids.dedup();
+        ids.sort_unstable();
+        ids.dedup();
+        ids.shuffle(&mut rng);
+        let mut load = vec![0usize; k];
+        for (r, g) in ids.into_iter().enumerate() {
+            let members: Vec<usize> = (0..labels.len())
+                .filter(|&i| labels[i] == c && groups[i] == g)
+                .collect();
+            // Fewest samples first; ties broken by a class-dependent rotation.
+            let target = (0..k)
+                .min_by_key(|&j| (load[j], (j + k - (r + c) % k) % k))
+                .unwrap_or(0);
+            load[target] += members.len();
+            for i in members {
+                f[i] = target;
+            }
         }
     }
     f
@@ -393,7 +471,11 @@ pub fn cross_validate(
     check(ds, cfg)?;
     let nc = ds.classes.len();
     let y: Vec<usize> = ds.samples.iter().map(|s| s.label).collect();
-    let fold = folds(&y, nc, cfg.folds, cfg.seed);
+    let fold = if cfg.grouped {
+        grouped_folds(&y, &placement_groups(ds), nc, cfg.folds, cfg.seed)
+    } else {
+        folds(&y, nc, cfg.folds, cfg.seed)
+    };
     let mut results = Vec::new();
     match cfg.kind {
         Kind::Svm => {
@@ -500,6 +582,9 @@ pub fn train(
     config.insert("seed".into(), cfg.seed.to_string());
     config.insert("selection".into(), format!("{:?}", cfg.selection));
     config.insert("threshold".into(), cfg.threshold.to_string());
+    if cfg.grouped {
+        config.insert("grouped_cv".into(), "placement".into());
+    }
     config.insert("selected".into(), chosen.label.clone());
     config.insert(
         "grid".into(),

@@ -21,6 +21,12 @@ pub enum SelectionArg {
     Decision,
 }
 
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum FoldsArg {
+    Placement,
+    Random,
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     /// Training data: DIR/<Label>/*.pcd.
@@ -73,6 +79,10 @@ pub struct Args {
     /// Colour-perturbed copies of each training cloud added to training.
     #[arg(long)]
     pub augment: Option<usize>,
+    /// CV folds: `placement` holds out whole placements (runs of near-identical consecutive
+    /// frames), `random` is plain stratified k-fold. Default: placement, random with --paper.
+    #[arg(long, value_enum)]
+    pub cv_folds: Option<FoldsArg>,
     /// Print every CV configuration.
     #[arg(long)]
     pub verbose_cv: bool,
@@ -139,6 +149,11 @@ pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
         anyhow::ensure!(n <= 10, "--augment {n} > 10");
         cfg.augment = n;
     }
+    cfg.grouped = match a.cv_folds {
+        Some(FoldsArg::Placement) => true,
+        Some(FoldsArg::Random) => false,
+        None => !a.paper,
+    };
     cfg.folds = a.folds;
     cfg.seed = a.seed;
     cfg.threshold = a.threshold;
@@ -175,6 +190,23 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         },
         cfg.folds
     );
+    if cfg.grouped {
+        let g = train::placement_groups(&ds);
+        let per_class: Vec<String> = ds
+            .classes
+            .iter()
+            .enumerate()
+            .map(|(c, name)| {
+                let mut ids: Vec<usize> = (0..g.len())
+                    .filter(|&i| ds.samples[i].label == c)
+                    .map(|i| g[i])
+                    .collect();
+                ids.dedup();
+                format!("{name} {}", ids.len())
+            })
+            .collect();
+        eprintln!("placement groups per class: {}", per_class.join(", "));
+    }
     let pb = bar(0, "cross-validation");
     let mut progress = |done: usize, total: usize| {
         pb.set_length(total as u64);

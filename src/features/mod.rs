@@ -4,19 +4,22 @@
 //!   principal frame ([`pca`]), grouped in families A (oriented box, [`bbox`]), B (colour,
 //!   [`colour`]), C (point count, [`count`]), D (centre-of-mass offset [`com`] + circle fits
 //!   [`circle`]); plus this project's extra families E (session-robust colour, [`colour`]) and
-//!   F (shape, [`shape`]).
+//!   F (shape, [`shape`]), G (damped chromaticity, [`chroma`]) and H (radial histogram,
+//!   whole-cloud circle, robust extents, [`radial`]).
 //! - [`cph`]: the glovebox paper's Circular Projection Histogram (needs a vertical axis).
 //!
 //! All families except the CPH are invariant to rigid motions of the cloud, so camera-frame and
 //! robot-frame clouds give the same values.
 
 pub mod bbox;
+pub mod chroma;
 pub mod circle;
 pub mod colour;
 pub mod com;
 pub mod count;
 pub mod cph;
 pub mod pca;
+pub mod radial;
 pub mod shape;
 pub mod thoduka;
 
@@ -27,7 +30,7 @@ pub use thoduka::{Family, FeatureSet};
 /// Errors of feature-set descriptions.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum FeatureError {
-    #[error("unknown feature family {0:?} (known: A, B, C, D, E, F)")]
+    #[error("unknown feature family {0:?} (known: A, B, C, D, E, F, G, H)")]
     UnknownFamily(String),
     #[error("empty feature set")]
     Empty,

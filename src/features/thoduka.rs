@@ -3,10 +3,11 @@
 //! Order (the paper's 34 = 3 + 2 + 1 + 28): A = length, width, height; B = median, mean packed
 //! colour; C = point count; D = centre-of-mass offset, then (radius, radial density, error ratio)
 //! of the whole cloud and of 8 slices along the principal axis. This project adds E (7
-//! session-robust colour values) and F (15 shape values). Families always appear in the order
-//! A, B, C, D, E, F whatever order they were asked in.
+//! session-robust colour values), F (15 shape values), G (5 damped-chromaticity values) and H
+//! (19 radial-histogram / robust-size values). Families always appear in the order A, B, … H
+//! whatever order they were asked in.
 
-use super::{bbox, circle, colour, com, count, shape, FeatureError, Prepared};
+use super::{bbox, chroma, circle, colour, com, count, radial, shape, FeatureError, Prepared};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -25,16 +26,22 @@ pub enum Family {
     E,
     /// Extra shape: PCA spreads and ratios, centroid-distance statistics and histogram: 15.
     F,
+    /// Damped chromaticity, chroma and log intensity: 5.
+    G,
+    /// Whole-cloud circle + COM offset, axial × radial histogram, robust extents: 19.
+    H,
 }
 
 impl Family {
-    pub const ALL: [Family; 6] = [
+    pub const ALL: [Family; 8] = [
         Family::A,
         Family::B,
         Family::C,
         Family::D,
         Family::E,
         Family::F,
+        Family::G,
+        Family::H,
     ];
 
     /// Number of values the family contributes.
@@ -47,6 +54,8 @@ impl Family {
             Family::D => 1 + 3 * (circle::SLICES + 1),
             Family::E => colour::EXTRA_LEN,
             Family::F => shape::LEN,
+            Family::G => chroma::LEN,
+            Family::H => radial::LEN,
         }
     }
 
@@ -95,6 +104,28 @@ impl Family {
                 }
                 v
             }
+            Family::G => s(&[
+                "median_r_chromaticity",
+                "median_g_chromaticity",
+                "median_chroma",
+                "median_damped_saturation",
+                "log_median_intensity",
+            ]),
+            Family::H => {
+                let mut v = s(&[
+                    "circle_radius",
+                    "circle_radial_density",
+                    "circle_error_ratio",
+                    "com_offset",
+                ]);
+                for a in 0..radial::AXIAL {
+                    for r in 0..radial::RADIAL {
+                        v.push(format!("axial{a}_radial{r}"));
+                    }
+                }
+                v.extend(s(&["robust_length", "robust_width", "robust_height"]));
+                v
+            }
         }
     }
 }
@@ -129,6 +160,8 @@ impl FeatureSet {
                     'D' => Family::D,
                     'E' => Family::E,
                     'F' => Family::F,
+                    'G' => Family::G,
+                    'H' => Family::H,
                     _ => return Err(FeatureError::UnknownFamily(tok.to_string())),
                 });
             }
@@ -173,6 +206,8 @@ impl FeatureSet {
                 }
                 Family::E => colour::push_extra(p, &mut out),
                 Family::F => shape::push(p, &mut out),
+                Family::G => chroma::push(p, &mut out),
+                Family::H => radial::push(p, &mut out),
             }
         }
         debug_assert_eq!(out.len(), self.len());
