@@ -15,6 +15,20 @@ use xtiond::frame::RawFrame;
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
+/// Dummy's frame threads are not joined: under load one may still be handing back its last
+/// buffer just after everything was dropped, so give it up to 2 s (a buffer never freed still
+/// fails the count that follows).
+fn settle(a: &Tracking) {
+    let deadline = std::time::Instant::now() + Duration::from_secs(2);
+    while {
+        let s = a.state.lock().unwrap();
+        s.frees != s.allocs
+    } && std::time::Instant::now() < deadline
+    {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
 /// Hands out 16-byte aligned heap buffers and remembers them.
 #[derive(Default)]
 struct Tracking {
@@ -98,6 +112,7 @@ fn dummy_driver_writes_frames_into_our_buffers() {
     }
     // Everything dropped, OpenNI2 shut down: every buffer came back exactly once.
     for (name, a) in [("depth", &depth_alloc), ("colour", &color_alloc)] {
+        settle(a);
         let s = a.state.lock().unwrap();
         assert!(s.allocs >= 8, "{name}: {} allocations", s.allocs);
         assert_eq!(s.frees, s.allocs, "{name}: every buffer freed");
@@ -147,6 +162,7 @@ fn camera_pairs_from_our_buffers_with_zero_copies() {
     assert_eq!(frame.header.copies, 1);
     assert!(frame.depth()[..320].iter().all(|&v| v == 2000));
     drop(cam);
+    settle(&depth_alloc);
     let s = depth_alloc.state.lock().unwrap();
     assert!(s.ever.len() >= 2);
     assert_eq!(s.frees, s.allocs);
