@@ -1,5 +1,5 @@
 //! `xtiond bench segment INPUT... [--json] [--threads N]`: per-stage and total p50/p99 ms and
-//! frames/s over all inputs after warm-up, plus quality against mOSD labels when the inputs
+//! frames/s over all inputs after warm-up (plus `cpu`: the thread's CPU time per frame), plus quality against mOSD labels when the inputs
 //! carry them (the PCL baseline's rule, `xtiond::pipeline::quality`).
 
 use super::segment::{load_input, ConfigArgs, InputFrame};
@@ -43,10 +43,37 @@ pub fn percentile(v: &mut [f64], q: f64) -> f64 {
     v[lo] * (1.0 - f) + v[hi] * f
 }
 
-const STAGES: [&str; 6] = ["points", "voxel", "crop", "plane", "cluster", "total"];
+const STAGES: [&str; 7] = [
+    "points", "voxel", "crop", "plane", "cluster", "total", "cpu",
+];
 
-fn get(t: &StageTimings, s: usize) -> f64 {
-    [t.points, t.voxel, t.crop, t.plane, t.cluster, t.total][s]
+/// Wall-clock stage times plus the thread's CPU time for the whole frame (`cpu`): on a shared
+/// machine the wall times include time slices given to other processes, the CPU time does not.
+#[derive(Clone, Copy)]
+struct Sample {
+    t: StageTimings,
+    cpu: f64,
+}
+
+fn get(s: &Sample, k: usize) -> f64 {
+    let t = &s.t;
+    [
+        t.points, t.voxel, t.crop, t.plane, t.cluster, t.total, s.cpu,
+    ][k]
+}
+
+/// CPU time of the calling thread, ms.
+fn thread_cpu_ms() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime only writes the timespec we pass
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
 }
 
 struct FrameResult {
@@ -66,22 +93,24 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let threads = a.threads.max(1);
     let reps = a.reps.max(1);
     let t_wall = Instant::now();
-    let mut per_thread: Vec<anyhow::Result<Vec<StageTimings>>> = Vec::new();
+    let mut per_thread: Vec<anyhow::Result<Vec<Sample>>> = Vec::new();
     std::thread::scope(|sc| {
         let handles: Vec<_> = (0..threads)
             .map(|_| {
                 let frames = &frames;
                 let seg_cfg = &cfg.segment;
-                sc.spawn(move || -> anyhow::Result<Vec<StageTimings>> {
+                sc.spawn(move || -> anyhow::Result<Vec<Sample>> {
                     let mut seg = Segmenter::new(seg_cfg)?;
                     let mut times = Vec::with_capacity(frames.len() * reps);
                     for rep in 0..a.warmup + reps {
                         for f in frames.iter() {
+                            let c0 = thread_cpu_ms();
                             let s = f
                                 .segment(&mut seg)
                                 .with_context(|| format!("segmenting {}", f.name))?;
+                            let cpu = thread_cpu_ms() - c0;
                             if rep >= a.warmup {
-                                times.push(s.timings);
+                                times.push(Sample { t: s.timings, cpu });
                             }
                         }
                     }
@@ -102,7 +131,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         times.extend(r?);
     }
     // frames/s from the summed per-frame totals (excludes warm-up), per thread and overall
-    let sum_total: f64 = times.iter().map(|t| t.total).sum::<f64>() / 1e3;
+    let sum_total: f64 = times.iter().map(|t| t.t.total).sum::<f64>() / 1e3;
     let fps_single = times.len() as f64 / sum_total.max(1e-12);
     let fps = fps_single * threads as f64;
 
@@ -141,11 +170,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         let p95 = percentile(&mut v, 95.0);
         let p99 = percentile(&mut v, 99.0);
         let max = percentile(&mut v, 100.0);
+        let min = percentile(&mut v, 0.0);
         stats.insert(
             name.to_string(),
-            serde_json::json!({"p50": p50, "p95": p95, "p99": p99, "mean": mean, "max": max}),
+            serde_json::json!({"p50": p50, "p95": p95, "p99": p99, "mean": mean, "max": max, "min": min}),
         );
-        rows.push((name, p50, p95, p99, mean, max));
+        rows.push((name, p50, p95, p99, mean, max, min));
     }
     if a.json {
         let per_frame: Vec<_> = results
@@ -193,11 +223,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             fps
         );
         println!(
-            "{:<8} {:>8} {:>8} {:>8} {:>8} {:>8}",
-            "stage", "p50 ms", "p95 ms", "p99 ms", "mean", "max"
+            "{:<8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+            "stage", "p50 ms", "p95 ms", "p99 ms", "mean", "max", "min"
         );
-        for (name, p50, p95, p99, mean, max) in rows {
-            println!("{name:<8} {p50:>8.3} {p95:>8.3} {p99:>8.3} {mean:>8.3} {max:>8.3}");
+        for (name, p50, p95, p99, mean, max, min) in rows {
+            println!(
+                "{name:<8} {p50:>8.3} {p95:>8.3} {p99:>8.3} {mean:>8.3} {max:>8.3} {min:>8.3}"
+            );
         }
         for r in &results {
             let q = r

@@ -105,6 +105,24 @@ pub struct Segmenter {
     clus: cluster::Clustering,
     rem_pts: Vec<[f32; 3]>,
     voxel_cluster: Vec<u32>,
+    /// The last frame went through the fused voxel pass: `grid.point_voxel` is indexed by
+    /// input point, not by valid point.
+    fused: bool,
+    /// Valid input points of the last frame.
+    n_valid: u32,
+}
+
+/// What `run` voxelises.
+#[derive(Clone, Copy)]
+enum Input<'a> {
+    Depth {
+        depth: &'a [u16],
+        color: Option<&'a [u8]>,
+        width: u32,
+        height: u32,
+        k: Intrinsics,
+    },
+    Cloud(&'a PointCloud),
 }
 
 fn check(cfg: &SegmentConfig) -> Result<(), SegmentError> {
@@ -137,6 +155,8 @@ impl Segmenter {
             clus: Default::default(),
             rem_pts: Vec::new(),
             voxel_cluster: Vec::new(),
+            fused: false,
+            n_valid: 0,
         })
     }
 
@@ -175,13 +195,22 @@ impl Segmenter {
             h.intrinsics
         };
         let color = (h.flags & flags::HAS_COLOR != 0 && h.color_width == w && h.color_height == ht)
-            .then(|| frame.color());
+            .then(|| frame.color())
+            .filter(|c| c.len() == w as usize * ht as usize * 3);
+        let depth = frame.depth();
         {
             let _s = tracing::debug_span!("points").entered();
-            self.pts.from_depth(frame.depth(), color, w, ht, &k)?;
+            self.pts.prepare_depth(depth.len(), w, ht, &k)?;
         }
         let t_points = ms(t0);
-        self.run(t0, t_points)
+        let input = Input::Depth {
+            depth,
+            color,
+            width: w,
+            height: ht,
+            k,
+        };
+        self.run(t0, t_points, input)
     }
 
     /// Segment a point cloud (metres, camera frame), organized or not; invalid points (any
@@ -191,25 +220,95 @@ impl Segmenter {
         let _span = tracing::debug_span!("segment").entered();
         {
             let _s = tracing::debug_span!("points").entered();
-            self.pts.from_cloud(cloud)?;
+            self.pts.prepare_cloud(cloud)?;
         }
         let t_points = ms(t0);
-        self.run(t0, t_points)
+        self.run(t0, t_points, Input::Cloud(cloud))
+    }
+
+    /// `f(input point index, voxel)` for every input point of the last frame in a voxel.
+    fn for_each_point_voxel(&self, mut f: impl FnMut(usize, u32)) {
+        for (i, &v) in self.grid.point_voxel.iter().enumerate() {
+            if v != voxel::NO_VOXEL {
+                let src = if self.fused {
+                    i
+                } else {
+                    self.pts.src[i] as usize
+                };
+                f(src, v);
+            }
+        }
     }
 
     /// Cluster id (0 = none) of each input point of the last frame.
     pub fn point_labels(&self) -> Vec<u32> {
         let mut out = vec![0u32; self.pts.n_input];
-        for (i, &v) in self.grid.point_voxel.iter().enumerate() {
-            if v != voxel::NO_VOXEL {
-                out[self.pts.src[i] as usize] = self.voxel_cluster[v as usize];
-            }
-        }
+        self.for_each_point_voxel(|i, v| out[i] = self.voxel_cluster[v as usize]);
         out
     }
 
-    fn run(&mut self, t0: Instant, t_points: f64) -> Result<Segmentation, SegmentError> {
+    /// Voxelise the input: the fused pass when the grid suits it, else valid points first
+    /// and then the hashed grid.
+    fn voxelise(&mut self, input: Input<'_>) -> Result<(), SegmentError> {
         let cfg = &self.cfg;
+        let src = match input {
+            Input::Depth {
+                depth,
+                color,
+                width,
+                ..
+            } => {
+                let (tab_x, tab_y) = self.pts.ray_tables();
+                voxel::Source::Depth {
+                    depth,
+                    color,
+                    width: width as usize,
+                    tab_x,
+                    tab_y,
+                }
+            }
+            Input::Cloud(c) => voxel::Source::Cloud {
+                points: &c.points,
+                colors: &c.colors,
+            },
+        };
+        if let Some(valid) = self
+            .grid
+            .run_fused(src, cfg.voxel_leaf, cfg.crop_min, cfg.crop_max)?
+        {
+            self.fused = true;
+            self.n_valid = valid;
+            return Ok(());
+        }
+        match input {
+            Input::Depth {
+                depth,
+                color,
+                width,
+                height,
+                k,
+            } => self.pts.from_depth(depth, color, width, height, &k)?,
+            Input::Cloud(c) => self.pts.from_cloud(c)?,
+        }
+        self.fused = false;
+        self.n_valid = self.pts.len() as u32;
+        let image = self.pts.organized.map(|(w, _)| (&self.pts.src[..], w));
+        self.grid.run_hashed(
+            &self.pts.xyz,
+            &self.pts.rgb,
+            image,
+            cfg.voxel_leaf,
+            cfg.crop_min,
+            cfg.crop_max,
+        )
+    }
+
+    fn run(
+        &mut self,
+        t0: Instant,
+        t_points: f64,
+        input: Input<'_>,
+    ) -> Result<Segmentation, SegmentError> {
         let mut tm = StageTimings {
             points: t_points,
             ..Default::default()
@@ -218,17 +317,10 @@ impl Segmenter {
         let t = Instant::now();
         {
             let _s = tracing::debug_span!("voxel").entered();
-            let image = self.pts.organized.map(|(w, _)| (&self.pts.src[..], w));
-            self.grid.run_hashed(
-                &self.pts.xyz,
-                &self.pts.rgb,
-                image,
-                cfg.voxel_leaf,
-                cfg.crop_min,
-                cfg.crop_max,
-            )?;
+            self.voxelise(input)?;
         }
         tm.voxel = ms(t);
+        let cfg = &self.cfg;
 
         let t = Instant::now();
         {
@@ -318,14 +410,12 @@ impl Segmenter {
         let label_image = match self.pts.organized {
             Some((w, h)) if self.label_image => {
                 let mut img = vec![0u16; w as usize * h as usize];
-                for (i, &v) in self.grid.point_voxel.iter().enumerate() {
-                    if v != voxel::NO_VOXEL {
-                        let id = self.voxel_cluster[v as usize];
-                        if id <= u16::MAX as u32 {
-                            img[self.pts.src[i] as usize] = id as u16;
-                        }
+                self.for_each_point_voxel(|i, v| {
+                    let id = self.voxel_cluster[v as usize];
+                    if id <= u16::MAX as u32 {
+                        img[i] = id as u16;
                     }
-                }
+                });
                 Some((w, h, img))
             }
             _ => None,
@@ -338,7 +428,7 @@ impl Segmenter {
             timings: tm,
             counts: StageCounts {
                 input: self.pts.n_input as u32,
-                points: self.pts.len() as u32,
+                points: self.n_valid,
                 voxels: self.grid.len() as u32,
                 cropped: self.crop.len() as u32,
                 remaining: self.planes.remaining.len() as u32,

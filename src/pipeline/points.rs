@@ -36,22 +36,20 @@ impl Points {
         self.organized = None;
     }
 
-    /// Back-project a depth image in millimetres (0 = no measurement) with pinhole intrinsics.
-    /// `color` is RGB888 of the same size, or `None`.
-    pub fn from_depth(
+    /// Check a depth image's size and intrinsics and prepare the back-projection tables
+    /// ([`Points::ray_tables`]) without producing any point: for the fused voxel pass.
+    pub fn prepare_depth(
         &mut self,
-        depth: &[u16],
-        color: Option<&[u8]>,
+        depth_len: usize,
         width: u32,
         height: u32,
         k: &Intrinsics,
     ) -> Result<(), SegmentError> {
         self.clear();
         let (w, h) = (width as usize, height as usize);
-        if depth.len() != w * h {
+        if depth_len != w * h {
             return Err(SegmentError::BadFrame(format!(
-                "depth image has {} pixels, header says {width}x{height}",
-                depth.len()
+                "depth image has {depth_len} pixels, header says {width}x{height}"
             )));
         }
         if !(k.fx.is_finite() && k.fy.is_finite() && k.cx.is_finite() && k.cy.is_finite())
@@ -63,7 +61,6 @@ impl Points {
                 k.fx, k.fy, k.cx, k.cy
             )));
         }
-        let color = color.filter(|c| c.len() == w * h * 3);
         let key = (
             width,
             height,
@@ -81,6 +78,27 @@ impl Points {
         }
         self.n_input = w * h;
         self.organized = Some((width, height));
+        Ok(())
+    }
+
+    /// `(u - cx) / fx` per column and `(v - cy) / fy` per row of the last prepared image.
+    pub fn ray_tables(&self) -> (&[f32], &[f32]) {
+        (&self.tab_x, &self.tab_y)
+    }
+
+    /// Back-project a depth image in millimetres (0 = no measurement) with pinhole intrinsics.
+    /// `color` is RGB888 of the same size, or `None`.
+    pub fn from_depth(
+        &mut self,
+        depth: &[u16],
+        color: Option<&[u8]>,
+        width: u32,
+        height: u32,
+        k: &Intrinsics,
+    ) -> Result<(), SegmentError> {
+        self.prepare_depth(depth.len(), width, height, k)?;
+        let (w, h) = (width as usize, height as usize);
+        let color = color.filter(|c| c.len() == w * h * 3);
         self.xyz.reserve(w * h);
         self.src.reserve(w * h);
         self.rgb.reserve(w * h);
@@ -104,11 +122,12 @@ impl Points {
         Ok(())
     }
 
-    /// Take the valid points of a cloud (organized or not).
-    pub fn from_cloud(&mut self, cloud: &PointCloud) -> Result<(), SegmentError> {
+    /// Check a cloud (point count, one colour per point or none) without copying it: for the
+    /// fused voxel pass.
+    pub fn prepare_cloud(&mut self, cloud: &PointCloud) -> Result<(), SegmentError> {
         self.clear();
         let n = cloud.points.len();
-        if n > u32::MAX as usize {
+        if n > u32::MAX as usize - 1 {
             return Err(SegmentError::BadFrame(format!("{n} points is too many")));
         }
         if !cloud.colors.is_empty() && cloud.colors.len() != n {
@@ -121,6 +140,13 @@ impl Points {
         if cloud.is_organized() {
             self.organized = Some((cloud.width, cloud.height));
         }
+        Ok(())
+    }
+
+    /// Take the valid points of a cloud (organized or not).
+    pub fn from_cloud(&mut self, cloud: &PointCloud) -> Result<(), SegmentError> {
+        self.prepare_cloud(cloud)?;
+        let n = cloud.points.len();
         self.xyz.reserve(n);
         self.src.reserve(n);
         self.rgb.reserve(n);

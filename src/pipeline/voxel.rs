@@ -33,6 +33,137 @@ pub struct VoxelGrid {
     sums: Vec<([f32; 3], [u32; 3], u32)>,
     column: Vec<(u64, u32, u32)>,
     slots: Vec<u32>,
+    // fused variant: voxel of every cell of the crop box (dense, EMPTY32 = none), and per
+    // voxel its cell and its running sums
+    dense: Vec<u32>,
+    acc: Vec<Acc>,
+    vox_cell: Vec<u32>,
+}
+
+/// Most cells of the crop box the fused pass tables densely, 4 bytes each (the defaults need
+/// 161 x 191 x 241 = 7.4 M cells, 30 MB, touched only where there are points).
+const FUSED_CELLS: u64 = 1 << 24;
+
+/// Input of [`VoxelGrid::run_fused`].
+#[derive(Debug, Clone, Copy)]
+pub enum Source<'a> {
+    /// Points in metres (valid = all coordinates finite), colours empty or one per point.
+    Cloud {
+        points: &'a [[f32; 3]],
+        colors: &'a [[u8; 3]],
+    },
+    /// Depth in mm (0 = none), rows `width` long, optional RGB888 of the same size, and the
+    /// back-projection tables `(u - cx) / fx` per column and `(v - cy) / fy` per row.
+    Depth {
+        depth: &'a [u16],
+        color: Option<&'a [u8]>,
+        width: usize,
+        tab_x: &'a [f32],
+        tab_y: &'a [f32],
+    },
+}
+
+impl Source<'_> {
+    fn len(&self) -> usize {
+        match self {
+            Source::Cloud { points, .. } => points.len(),
+            Source::Depth { depth, .. } => depth.len(),
+        }
+    }
+}
+
+/// Running sums of one voxel: x, y, z (4th lane unused), r, g, b, count.
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C, align(32))]
+struct Acc {
+    p: [f32; 4],
+    c: [u32; 4],
+}
+
+#[derive(Clone, Copy)]
+struct Geom {
+    inv: f32,
+    lo: [i32; 3],
+    lo_f: [f32; 3],
+    hi_f: [f32; 3],
+    nx: u32,
+    nxy: u32,
+}
+
+struct Fused<'a> {
+    g: Geom,
+    dense: &'a mut [u32],
+    acc: &'a mut Vec<Acc>,
+    cell: &'a mut Vec<u32>,
+    pv: &'a mut [u32],
+}
+
+#[inline(always)]
+fn all_finite(p: &[f32; 3]) -> bool {
+    p[0].is_finite() && p[1].is_finite() && p[2].is_finite()
+}
+
+/// `floor(v)` without libm and without the saturating cast's fix-ups.
+///
+/// # Safety
+/// `v` must be finite with |v| < 2^31.
+#[inline(always)]
+unsafe fn floor_unchecked(v: f32) -> i32 {
+    let t: i32 = v.to_int_unchecked();
+    t - ((t as f32) > v) as i32
+}
+
+impl Fused<'_> {
+    /// Add input point `i`; false when its cell misses the crop box (or it is not finite).
+    #[inline(always)]
+    fn add(&mut self, i: usize, p: &[f32; 3], c: [u8; 3]) -> bool {
+        let g = &self.g;
+        let v = [p[0] * g.inv, p[1] * g.inv, p[2] * g.inv];
+        // floor(v) in [lo, lo + n)  <=>  v in [lo, lo + n) for integer bounds; NaN fails
+        let inside = (v[0] >= g.lo_f[0])
+            & (v[0] < g.hi_f[0])
+            & (v[1] >= g.lo_f[1])
+            & (v[1] < g.hi_f[1])
+            & (v[2] >= g.lo_f[2])
+            & (v[2] < g.hi_f[2]);
+        if !inside {
+            return false;
+        }
+        // SAFETY: each v[a] is in [lo, lo + n) with |lo|, |lo + n| < 2^24 (checked above and
+        // in run_fused), so it is finite and representable as i32
+        let (ix, iy, iz) = unsafe {
+            (
+                (floor_unchecked(v[0]) - g.lo[0]) as u32,
+                (floor_unchecked(v[1]) - g.lo[1]) as u32,
+                (floor_unchecked(v[2]) - g.lo[2]) as u32,
+            )
+        };
+        let k = (iz * g.nxy + iy * g.nx + ix) as usize;
+        let mut vid = self.dense[k];
+        if vid == EMPTY32 {
+            vid = self.new_voxel(k);
+        }
+        let a = &mut self.acc[vid as usize];
+        a.p[0] += p[0];
+        a.p[1] += p[1];
+        a.p[2] += p[2];
+        a.c[0] += c[0] as u32;
+        a.c[1] += c[1] as u32;
+        a.c[2] += c[2] as u32;
+        a.c[3] += 1;
+        self.pv[i] = vid;
+        true
+    }
+
+    /// A new voxel for cell `k`.
+    #[inline(never)]
+    fn new_voxel(&mut self, k: usize) -> u32 {
+        let v = self.acc.len() as u32;
+        self.acc.push(Acc::default());
+        self.cell.push(k as u32);
+        self.dense[k] = v;
+        v
+    }
 }
 
 const EMPTY: u64 = u64::MAX;
@@ -369,6 +500,126 @@ impl VoxelGrid {
         }
     }
 
+    /// The fused pass: voxelise straight from the input (a depth image or a cloud), one read
+    /// of each pixel, no per-point copy. Same voxels as [`VoxelGrid::run`], numbered in order
+    /// of first appearance like [`VoxelGrid::run_hashed`]; [`VoxelGrid::point_voxel`] is
+    /// indexed by *input* point (pixel), [`NO_VOXEL`] for invalid points and for points whose
+    /// cell misses the crop box.
+    ///
+    /// Each cell's voxel is found in a dense table over the cells of the crop box, x fastest:
+    /// neighbouring pixels look at neighbouring entries, so the lookups stay in cache (a hash
+    /// table scatters them: every new voxel was a cache miss). Returns the number of valid
+    /// input points, or `None` (nothing done) when the crop box has more than 2^24 cells or
+    /// cell indices beyond 2^24: the caller then takes the general path.
+    pub fn run_fused(
+        &mut self,
+        src: Source<'_>,
+        leaf: f32,
+        crop_min: [f32; 3],
+        crop_max: [f32; 3],
+    ) -> Result<Option<u32>, SegmentError> {
+        self.centroids.clear();
+        self.colors.clear();
+        self.counts.clear();
+        self.point_voxel.clear();
+        if !(leaf.is_finite() && leaf > 0.0) {
+            return Err(SegmentError::Config(format!(
+                "voxel leaf must be positive, got {leaf}"
+            )));
+        }
+        let inv = 1.0 / leaf;
+        let (lo, n) = cell_range(crop_min, crop_max, inv)?;
+        const LIM: i64 = 1 << 24;
+        if (0..3).any(|a| lo[a] <= -LIM || lo[a] + n[a] as i64 >= LIM)
+            || n[0] as u128 * n[1] as u128 * n[2] as u128 > FUSED_CELLS as u128
+        {
+            return Ok(None);
+        }
+        let cells = (n[0] * n[1] * n[2]) as usize;
+        if self.dense.len() < cells {
+            self.dense = vec![EMPTY32; cells];
+        }
+        let g = Geom {
+            inv,
+            lo: [lo[0] as i32, lo[1] as i32, lo[2] as i32],
+            lo_f: [lo[0] as f32, lo[1] as f32, lo[2] as f32],
+            hi_f: [
+                (lo[0] + n[0] as i64) as f32,
+                (lo[1] + n[1] as i64) as f32,
+                (lo[2] + n[2] as i64) as f32,
+            ],
+            nx: n[0] as u32,
+            nxy: (n[0] * n[1]) as u32,
+        };
+        let npts = src.len();
+        self.point_voxel.resize(npts, NO_VOXEL);
+        self.acc.clear();
+        self.vox_cell.clear();
+        let mut f = Fused {
+            g,
+            dense: &mut self.dense[..cells],
+            acc: &mut self.acc,
+            cell: &mut self.vox_cell,
+            pv: &mut self.point_voxel[..],
+        };
+        let mut valid = 0u32;
+        match src {
+            Source::Cloud { points, colors } => {
+                if colors.len() == points.len() {
+                    for (i, (p, c)) in points.iter().zip(colors).enumerate() {
+                        valid += (f.add(i, p, *c) || all_finite(p)) as u32;
+                    }
+                } else {
+                    for (i, p) in points.iter().enumerate() {
+                        valid += (f.add(i, p, [0; 3]) || all_finite(p)) as u32;
+                    }
+                }
+            }
+            Source::Depth {
+                depth,
+                color,
+                width,
+                tab_x,
+                tab_y,
+            } => {
+                for (v, row) in depth.chunks_exact(width).enumerate() {
+                    let ty = tab_y[v];
+                    let base = v * width;
+                    for (u, (&d, &tx)) in row.iter().zip(&tab_x[..width]).enumerate() {
+                        if d == 0 {
+                            continue;
+                        }
+                        valid += 1;
+                        let z = d as f32 * 0.001;
+                        let i = base + u;
+                        let c = match color {
+                            Some(c) => [c[3 * i], c[3 * i + 1], c[3 * i + 2]],
+                            None => [0; 3],
+                        };
+                        f.add(i, &[z * tx, z * ty, z], c);
+                    }
+                }
+            }
+        }
+        for &c in &self.vox_cell {
+            self.dense[c as usize] = EMPTY32;
+        }
+        self.centroids.reserve(self.acc.len());
+        for a in &self.acc {
+            let m = a.c[3];
+            let inv_m = 1.0 / m as f32;
+            self.centroids
+                .push([a.p[0] * inv_m, a.p[1] * inv_m, a.p[2] * inv_m]);
+            self.colors.push([
+                ((a.c[0] + m / 2) / m) as u8,
+                ((a.c[1] + m / 2) / m) as u8,
+                ((a.c[2] + m / 2) / m) as u8,
+            ]);
+            self.counts.push(m);
+        }
+        Ok(Some(valid))
+    }
+
     pub fn len(&self) -> usize {
         self.centroids.len()
     }
@@ -534,6 +785,108 @@ mod tests {
         b.run_hashed(&xyz, &vec![[0; 3]; xyz.len()], None, 0.005, BIG, BIG_MAX)
             .unwrap();
         assert_eq!(b.len(), a.len());
+    }
+
+    /// `b` (input-indexed, from the fused pass over `n` inputs of which `src` are the valid
+    /// ones, in order) forms the same voxels as `a` (from `run` on the valid points).
+    fn same_voxels(a: &VoxelGrid, b: &VoxelGrid, src: &[u32], n: usize) {
+        assert_eq!(a.len(), b.len());
+        assert_eq!(b.point_voxel.len(), n);
+        let mut map = vec![u32::MAX; b.len()];
+        let mut valid = vec![false; n];
+        for (j, &i) in src.iter().enumerate() {
+            valid[i as usize] = true;
+            let (va, vb) = (a.point_voxel[j], b.point_voxel[i as usize]);
+            assert_eq!(va == NO_VOXEL, vb == NO_VOXEL, "point {i}");
+            if va == NO_VOXEL {
+                continue;
+            }
+            let m = &mut map[vb as usize];
+            if *m == u32::MAX {
+                *m = va;
+            }
+            assert_eq!(*m, va, "point {i}");
+            assert_eq!(a.counts[va as usize], b.counts[vb as usize]);
+            assert_eq!(a.colors[va as usize], b.colors[vb as usize]);
+            for k in 0..3 {
+                let d = a.centroids[va as usize][k] - b.centroids[vb as usize][k];
+                assert!(d.abs() < 1e-6);
+            }
+        }
+        for (i, &v) in b.point_voxel.iter().enumerate() {
+            assert!(valid[i] || v == NO_VOXEL, "invalid input {i} in a voxel");
+        }
+    }
+
+    #[test]
+    fn the_fused_pass_forms_the_same_voxels_from_clouds_and_depth() {
+        use crate::frame::Intrinsics;
+        // a slanted surface seen by a 64x48 camera, holes, a far wall outside the crop box
+        let (w, h) = (64u32, 48u32);
+        let k = Intrinsics::nominal(w, h);
+        let mut depth = vec![0u16; (w * h) as usize];
+        for v in 0..h {
+            for u in 0..w {
+                if (u * 7 + v * 3) % 11 != 0 {
+                    depth[(v * w + u) as usize] = if u < 5 {
+                        2500
+                    } else {
+                        700 + 3 * v as u16 + u as u16
+                    };
+                }
+            }
+        }
+        let color: Vec<u8> = (0..w * h * 3).map(|i| (i * 37 % 251) as u8).collect();
+        let (lo, hi) = ([-0.4, -0.6, 0.2], [0.4, 0.35, 1.4]);
+        let mut pts = super::super::points::Points::default();
+        pts.from_depth(&depth, Some(&color), w, h, &k).unwrap();
+        let mut a = VoxelGrid::default();
+        a.run(&pts.xyz, &pts.rgb, 0.005, lo, hi).unwrap();
+        assert!(a.point_voxel.contains(&NO_VOXEL));
+        let mut b = VoxelGrid::default();
+        for _ in 0..2 {
+            // twice: the dense table is emptied after each frame
+            let (tab_x, tab_y) = pts.ray_tables();
+            let src = Source::Depth {
+                depth: &depth,
+                color: Some(&color),
+                width: w as usize,
+                tab_x,
+                tab_y,
+            };
+            let valid = b.run_fused(src, 0.005, lo, hi).unwrap().unwrap();
+            assert_eq!(valid as usize, pts.len());
+            same_voxels(&a, &b, &pts.src, depth.len());
+        }
+        // the same points as a cloud with NaN holes (one with only z NaN, like mOSD)
+        let mut cloud = vec![[f32::NAN; 3]; depth.len()];
+        let mut rgb = vec![[0u8; 3]; depth.len()];
+        for (j, &i) in pts.src.iter().enumerate() {
+            cloud[i as usize] = pts.xyz[j];
+            rgb[i as usize] = pts.rgb[j];
+        }
+        cloud[0] = [0.0, 0.0, f32::NAN]; // a hole pixel
+        let src = Source::Cloud {
+            points: &cloud,
+            colors: &rgb,
+        };
+        let valid = b.run_fused(src, 0.005, lo, hi).unwrap().unwrap();
+        assert_eq!(valid as usize, pts.len());
+        same_voxels(&a, &b, &pts.src, depth.len());
+        // no colours: black voxels
+        let src = Source::Cloud {
+            points: &cloud,
+            colors: &[],
+        };
+        b.run_fused(src, 0.005, lo, hi).unwrap().unwrap();
+        assert!(b.colors.iter().all(|&c| c == [0, 0, 0]));
+        // too many cells for the dense table: declined, the caller takes the general path
+        let src = Source::Cloud {
+            points: &cloud,
+            colors: &[],
+        };
+        assert!(b.run_fused(src, 0.0005, lo, hi).unwrap().is_none());
+        assert!(b.run_fused(src, -1.0, lo, hi).is_err());
     }
 
     #[test]
