@@ -60,6 +60,10 @@ pub struct CameraConfig {
     pub realtime: bool,
     /// Recordings: start again at the end.
     pub looping: bool,
+    /// OpenNI2 devices: let the driver write frames straight into shared memory (OpenNI2
+    /// takes its frame buffers from loaned iceoryx2 samples); false copies each frame once.
+    /// Read when the camera is opened.
+    pub zero_copy: bool,
 }
 
 impl Default for CameraConfig {
@@ -75,6 +79,7 @@ impl Default for CameraConfig {
             reconnect_interval_ms: 1000,
             realtime: true,
             looping: true,
+            zero_copy: true,
         }
     }
 }

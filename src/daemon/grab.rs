@@ -50,7 +50,7 @@ struct ZeroCopy {
 impl Drop for ZeroCopy {
     fn drop(&mut self) {
         self.pool.close();
-        tracing::debug!(stats = ?self.pool.stats(), "zero-copy pool closed");
+        tracing::info!(stats = ?self.pool.stats(), "zero-copy pool closed");
     }
 }
 
@@ -63,13 +63,14 @@ impl Source {
     }
 }
 
-/// Whether frames from `uri` go through the zero-copy pool (OpenNI2 devices and files).
-fn uses_pool(uri: &str) -> bool {
-    !uri.ends_with(".xrec")
+/// Whether frames go through the zero-copy pool: OpenNI2 devices and files, unless
+/// `camera.zero_copy` is off.
+fn uses_pool(opts: &CameraConfig) -> bool {
+    opts.zero_copy && !opts.uri.ends_with(".xrec")
 }
 
 fn open_source(opts: &CameraConfig, publisher: &mut FramePublisher) -> Result<Source, CameraError> {
-    if !uses_pool(&opts.uri) {
+    if !uses_pool(opts) {
         return Ok(Source::Copying(camera::open(&opts.uri, opts)?));
     }
     let mut pool = PairPool::new(POOL_FRAMES, POOL_AHEAD);
@@ -154,10 +155,22 @@ fn grab_and_send(
     }
 }
 
+/// CPU time this thread has used, ns.
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
 pub fn run(shared: Arc<Shared>) {
     let _span = tracing::info_span!("grab").entered();
+    let cpu_start = thread_cpu_ns();
     let cfg = shared.config();
-    let loans = if uses_pool(&cfg.camera.uri) {
+    let loans = if uses_pool(&cfg.camera) {
         POOL_FRAMES + COPY_LOANS
     } else {
         COPY_LOANS
@@ -264,6 +277,13 @@ pub fn run(shared: Arc<Shared>) {
         }
     }
     drop(camera);
+    let n = publisher.published();
+    tracing::info!(
+        frames = n,
+        zero_copy = uses_pool(&cfg.camera),
+        cpu_us_per_frame = (thread_cpu_ns() - cpu_start) as f64 / 1000.0 / n.max(1) as f64,
+        "grab thread done"
+    );
     if shared.device_state.load(Ordering::SeqCst) == DeviceState::Streaming as u32 {
         shared.set_state(DeviceState::Ended);
     }
