@@ -16,6 +16,14 @@ use xtiond::transport::status::StatusSubscriber;
 
 const FRAMES: u64 = 45;
 
+/// One daemon on the Dummy device at a time: OpenNI2 keeps one frame-buffer allocator per
+/// sensor, so two cameras on one device in one process cannot both be zero copy.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// The centre of the pixels for which `on` holds.
 fn centroid(pixels: impl Iterator<Item = (usize, bool)>, width: usize) -> Option<(f64, f64)> {
     let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
@@ -71,14 +79,18 @@ fn check_dummy_pattern(f: &RawFrame) -> Result<(), String> {
     Ok(())
 }
 
-#[test]
-fn dummy_frames_reach_subscribers_with_zero_copies() {
-    let (ipc, _dir) = common::isolated_ipc("zerocopy");
+/// Run the daemon on Dummy for [`FRAMES`] frames with `camera.zero_copy` as given; check
+/// every frame a subscriber receives has `copies` = `want_copies` and the driver's pattern,
+/// the status service reports the same, and the accounting is exact.
+fn run_dummy(zero_copy: bool, want_copies: u32) {
+    let _g = serial();
+    let (ipc, _dir) = common::isolated_ipc(if zero_copy { "zerocopy" } else { "copying" });
     let mut cfg = Config {
         ipc: ipc.clone(),
         ..Config::default()
     };
     cfg.camera.uri = "Dummy".into();
+    cfg.camera.zero_copy = zero_copy;
     let daemon = Daemon::start(
         cfg,
         Options {
@@ -107,7 +119,7 @@ fn dummy_frames_reach_subscribers_with_zero_copies() {
         let h = f.header;
         assert_eq!((h.depth_width, h.depth_height), (320, 240));
         assert_eq!((h.color_width, h.color_height), (320, 240));
-        assert_eq!(h.copies, 0, "frame {} was copied: {h:?}", h.index);
+        assert_eq!(h.copies, want_copies, "frame {}: {h:?}", h.index);
         assert!(
             last_seq.is_none_or(|l| h.sequence > l),
             "sequence increases"
@@ -120,7 +132,7 @@ fn dummy_frames_reach_subscribers_with_zero_copies() {
     }
     assert!(checked >= 10, "only {checked} frames checked");
 
-    // The status service: copies per frame 0, once frames flowed.
+    // The status service reports the copies too, once the frames went through.
     let deadline = Instant::now() + Duration::from_secs(10);
     let st = loop {
         if let Some(st) = status.latest().unwrap() {
@@ -131,7 +143,7 @@ fn dummy_frames_reach_subscribers_with_zero_copies() {
         assert!(Instant::now() < deadline, "status never showed the frames");
         std::thread::sleep(Duration::from_millis(20));
     };
-    assert_eq!(st.copies_per_frame, 0, "{:?}", st.to_json());
+    assert_eq!(st.copies_per_frame, want_copies, "{:?}", st.to_json());
 
     let deadline = Instant::now() + Duration::from_secs(20);
     while !daemon.drained() {
@@ -150,4 +162,61 @@ fn dummy_frames_reach_subscribers_with_zero_copies() {
         "{r:?}"
     );
     assert!(r.frames_processed > 0, "{r:?}");
+}
+
+#[test]
+fn dummy_frames_reach_subscribers_with_zero_copies() {
+    run_dummy(true, 0);
+}
+
+#[test]
+fn without_zero_copy_each_frame_is_copied_once() {
+    run_dummy(false, 1);
+}
+
+/// Stopping the daemon while frames flow and a subscriber still holds a sample the driver
+/// wrote: no crash (the pool is closed before the streams stop, the samples outlive the
+/// driver threads), three times in one process (OpenNI2 shut down and started again).
+#[test]
+fn stopping_mid_stream_with_a_held_sample_is_clean() {
+    let _g = serial();
+    for round in 0..3 {
+        let (ipc, _dir) = common::isolated_ipc(&format!("zcstop{round}"));
+        let mut cfg = Config {
+            ipc: ipc.clone(),
+            ..Config::default()
+        };
+        cfg.camera.uri = "Dummy".into();
+        let daemon = Daemon::start(cfg, Options::default()).unwrap();
+        let sub = FrameSubscriber::open(&ipc, "holder").unwrap();
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let held = loop {
+            assert!(Instant::now() < deadline, "no frame: {:?}", daemon.report());
+            if let Some(s) = sub.receive_timeout(Duration::from_millis(200)).unwrap() {
+                if s.payload().header.index >= 10 {
+                    break s;
+                }
+            }
+        };
+        assert_eq!(held.payload().header.copies, 0);
+        while daemon.report().frames_in < 15 {
+            assert!(
+                Instant::now() < deadline,
+                "frames stopped: {:?}",
+                daemon.report()
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        daemon.stop();
+        let r = daemon.join().unwrap();
+        // The sample is still readable and still the driver's frame.
+        check_dummy_pattern(held.payload()).unwrap();
+        drop(held);
+        let accounted = r.frames_processed + r.frames_dropped_pipeline + r.frames_failed;
+        // A stop may catch one frame published after the pipeline's last look.
+        assert!(
+            accounted <= r.frames_in && r.frames_in <= accounted + 1,
+            "round {round}: {r:?}"
+        );
+    }
 }

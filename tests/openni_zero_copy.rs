@@ -167,3 +167,155 @@ fn camera_pairs_from_our_buffers_with_zero_copies() {
     assert!(s.ever.len() >= 2);
     assert_eq!(s.frees, s.allocs);
 }
+
+/// A heap frame standing in for a loaned shared-memory sample.
+struct HeapFrame(*mut RawFrame);
+
+impl HeapFrame {
+    fn new() -> HeapFrame {
+        HeapFrame(Box::into_raw(RawFrame::boxed_zeroed()))
+    }
+}
+
+impl Drop for HeapFrame {
+    fn drop(&mut self) {
+        // SAFETY: from Box::into_raw, dropped once.
+        drop(unsafe { Box::from_raw(self.0) });
+    }
+}
+
+impl xtiond::camera::zero_copy::FrameBuffer for HeapFrame {
+    fn frame_ptr(&self) -> *mut RawFrame {
+        self.0
+    }
+}
+
+/// The Dummy driver's ball in frame `k` (valid for 10 ≤ k ≤ 50): depth from (0, 0) moving
+/// (+1, +1), colour from (160, 120) moving (-3, +1); both images of one sample must show
+/// the same device frame, wherever they were written.
+fn shows_dummy_frame(f: &RawFrame) -> bool {
+    let k = f.header.index as f64;
+    let centre = |on: &mut dyn Iterator<Item = usize>| {
+        let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
+        for i in on {
+            sx += (i % 320) as f64;
+            sy += (i / 320) as f64;
+            n += 1.0;
+        }
+        (sx / n, sy / n)
+    };
+    let (dx, dy) = centre(
+        &mut f
+            .depth()
+            .iter()
+            .enumerate()
+            .filter(|&(i, &d)| i >= 320 && d != 0)
+            .map(|(i, _)| i),
+    );
+    let (cx, cy) = centre(
+        &mut f
+            .color()
+            .chunks_exact(3)
+            .enumerate()
+            .filter(|(i, p)| *i > 0 && *p != [0, 0, 0])
+            .map(|(i, _)| i),
+    );
+    f.depth()[..320].iter().all(|&v| v == 2000)
+        && (dx - (k - 1.0)).abs() < 1.0
+        && (dy - (k - 1.0)).abs() < 1.0
+        && ((160.0 - cx) / 3.0 + 1.0 - k).abs() < 0.5
+        && (cy - (120.0 + k - 1.0)).abs() < 1.0
+}
+
+#[test]
+fn starved_pool_splits_pairs_and_copies_them_correctly() {
+    use xtiond::camera::zero_copy::PairPool;
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    // Two frames at most, one ready ahead: the streams often find no pooled frame at their
+    // cursor (heap buffer), so pairs come in place, split (one image copied) and fresh.
+    let mut pool = PairPool::<HeapFrame>::new(2, 1);
+    pool.refill(|| Some(HeapFrame::new()));
+    let (d, c) = pool.allocators();
+    let cfg = CameraConfig {
+        uri: "Dummy".into(),
+        ..CameraConfig::default()
+    };
+    let mut cam = OpenNiCamera::open_with_allocators("Dummy", &cfg, Some(d), Some(c)).unwrap();
+    let (mut zero, mut copied, mut checked) = (0u64, 0u64, 0);
+    loop {
+        pool.refill(|| Some(HeapFrame::new()));
+        let pair = cam.grab_pair(Duration::from_secs(3)).unwrap();
+        let header = cam.header_for(&pair);
+        let (frame, copies) = pool.place(pair, header, || Some(HeapFrame::new())).unwrap();
+        pool.reclaim();
+        // SAFETY: `place` released OpenNI2's frames; the frame is ours alone now.
+        let f = unsafe { &*frame.0 };
+        assert_eq!(f.header.copies, copies);
+        match copies {
+            0 => zero += 1,
+            1 => copied += 1,
+            n => panic!("{n} copies"),
+        }
+        if f.header.index > 50 {
+            break;
+        }
+        if f.header.index >= 10 {
+            assert!(
+                shows_dummy_frame(f),
+                "frame {} (copies {copies})",
+                f.header.index
+            );
+            checked += 1;
+        }
+        // Sometimes hold on, so the pool runs dry.
+        if f.header.index % 3 == 0 {
+            std::thread::sleep(Duration::from_millis(40));
+        }
+    }
+    let s = pool.stats();
+    eprintln!("starved pool: {s:?}");
+    assert!(checked >= 10, "{checked} frames checked");
+    assert_eq!(zero, s.in_place, "{s:?}");
+    assert_eq!(copied, s.split + s.fresh, "{s:?}");
+    assert!(
+        s.heap > 0 && s.pooled > 0,
+        "both kinds of buffer handed out: {s:?}"
+    );
+    assert!(s.split + s.fresh > 0 && s.in_place > 0, "{s:?}");
+    pool.close();
+    drop(cam);
+    // OpenNI2 shut down (no other user in this test binary): every heap buffer came back.
+    assert_eq!(pool.heap_outstanding(), 0, "{s:?}");
+}
+
+/// OpenNI2 keeps one frame-buffer allocator per sensor of a device: a second open of a device
+/// that uses custom buffers (or a custom-buffer open of a device already open) would get the
+/// other camera's buffers, so it is refused with a clear error; plain opens still share.
+#[test]
+fn a_device_with_custom_buffers_is_not_opened_twice() {
+    use xtiond::camera::CameraError;
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let cfg = CameraConfig {
+        uri: "Dummy".into(),
+        ..CameraConfig::default()
+    };
+    let a: Arc<dyn FrameAllocator> = Arc::new(Tracking::default());
+    let b: Arc<dyn FrameAllocator> = Arc::new(Tracking::default());
+    let pooled =
+        OpenNiCamera::open_with_allocators("Dummy", &cfg, Some(a.clone()), Some(b.clone()))
+            .unwrap();
+    let err = OpenNiCamera::open("Dummy", &cfg).err().expect("refused");
+    assert!(
+        matches!(err, CameraError::InUse(ref u) if u == "Dummy"),
+        "{err}"
+    );
+    assert!(err.to_string().contains("already open"), "{err}");
+    drop(pooled);
+    let plain = OpenNiCamera::open("Dummy", &cfg).unwrap();
+    let again = OpenNiCamera::open("Dummy", &cfg).expect("plain opens share the device");
+    let err = OpenNiCamera::open_with_allocators("Dummy", &cfg, Some(a), Some(b))
+        .err()
+        .expect("refused");
+    assert!(matches!(err, CameraError::InUse(_)), "{err}");
+    drop((plain, again));
+}

@@ -21,6 +21,35 @@ use std::sync::Arc;
 const QUEUE: usize = 8;
 use std::time::{Duration, Instant};
 
+/// OpenNI2 cameras open in this process: (URI as opened, with custom frame buffers). Two
+/// different URIs naming one device (`""` and the device's own URI) are not recognised.
+static OPEN: std::sync::Mutex<Vec<(String, bool)>> = std::sync::Mutex::new(Vec::new());
+
+/// This camera's entry in [`OPEN`], removed on drop (after the streams are destroyed).
+struct Registration(String, bool);
+
+impl Registration {
+    /// Register an open of `uri`; refused when another open of it exists and either wants
+    /// custom frame buffers (OpenNI2 keeps one allocator per sensor of a device).
+    fn new(uri: &str, pooled: bool) -> Result<Registration, CameraError> {
+        let mut open = OPEN.lock().unwrap_or_else(|e| e.into_inner());
+        if open.iter().any(|(u, p)| u == uri && (*p || pooled)) {
+            return Err(CameraError::InUse(uri.to_string()));
+        }
+        open.push((uri.to_string(), pooled));
+        Ok(Registration(uri.to_string(), pooled))
+    }
+}
+
+impl Drop for Registration {
+    fn drop(&mut self) {
+        let mut open = OPEN.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(i) = open.iter().position(|(u, p)| *u == self.0 && *p == self.1) {
+            open.swap_remove(i);
+        }
+    }
+}
+
 /// An OpenNI2 device behind the [`Camera`] trait.
 pub struct OpenNiCamera {
     info: CameraInfo,
@@ -33,6 +62,7 @@ pub struct OpenNiCamera {
     device: Device,
     watch: Option<DeviceWatch>,
     _ctx: Arc<Context>,
+    _registration: Registration,
     flags: u32,
     /// Pairing tolerance between depth and colour timestamps, µs.
     tolerance_us: u64,
@@ -75,6 +105,10 @@ impl OpenNiCamera {
                 None
             }
         };
+        // Before opening: closing a refused second handle would close the device under the
+        // first (the Dummy driver then crashes its streams).
+        let registration =
+            Registration::new(uri, depth_alloc.is_some() || color_alloc.is_some())?;
         let device = ctx.open_device(Some(uri))?;
         let is_file = device.is_file();
         if is_file {
@@ -205,6 +239,7 @@ impl OpenNiCamera {
             device,
             watch,
             _ctx: ctx,
+            _registration: registration,
             flags: fl,
             tolerance_us: 500_000 / fps as u64,
             is_file,

@@ -56,6 +56,14 @@ pub enum CameraError {
     },
     #[error("cannot open camera '{uri}': {reason}")]
     Open { uri: String, reason: String },
+    /// The device is already open in this process and one of the two opens wants custom
+    /// frame buffers: OpenNI2 keeps one allocator per sensor, so both would get the other's
+    /// buffers (and could read them after they are gone).
+    #[error(
+        "camera '{0}' is already open in this process, and OpenNI2 shares frame-buffer \
+         allocators between the streams of a sensor: open it once, or without zero copy"
+    )]
+    InUse(String),
 }
 
 impl From<openni::OniError> for CameraError {

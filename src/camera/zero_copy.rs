@@ -483,6 +483,11 @@ impl<S: FrameBuffer> PairPool<S> {
         lock(&self.inner).stats
     }
 
+    /// Heap buffers handed to OpenNI2 and not given back yet (0 once OpenNI2 shut down).
+    pub fn heap_outstanding(&self) -> usize {
+        lock(&self.inner).heap.len()
+    }
+
     /// Loaned frames held (ready, waiting for a half, or parked).
     pub fn held(&self) -> usize {
         self.samples.len() + self.parked.len()

@@ -90,6 +90,12 @@ fn open_source(opts: &CameraConfig, publisher: &mut FramePublisher) -> Result<So
                 is_file,
             })))
         }
+        Err(CameraError::InUse(uri)) => {
+            tracing::warn!("camera '{uri}' is also open elsewhere in this process: copying frames");
+            Ok(Source::Copying(Box::new(OpenNiCamera::open(
+                &opts.uri, opts,
+            )?)))
+        }
         Err(CameraError::OpenNi(e)) if e.call == "oniStreamSetFrameBuffersAllocator" => {
             tracing::info!(error = %e, "the driver refuses custom frame buffers: copying frames");
             Ok(Source::Copying(Box::new(OpenNiCamera::open(
