@@ -290,7 +290,8 @@ fn starved_pool_splits_pairs_and_copies_them_correctly() {
 
 /// OpenNI2 keeps one frame-buffer allocator per sensor of a device: a second open of a device
 /// that uses custom buffers (or a custom-buffer open of a device already open) would get the
-/// other camera's buffers, so it is refused with a clear error; plain opens still share.
+/// other camera's buffers, so it is refused with a clear error, before a second device handle
+/// exists (closing a second handle of Dummy while the first streams crashed the process).
 #[test]
 fn a_device_with_custom_buffers_is_not_opened_twice() {
     use xtiond::camera::CameraError;
@@ -301,9 +302,11 @@ fn a_device_with_custom_buffers_is_not_opened_twice() {
     };
     let a: Arc<dyn FrameAllocator> = Arc::new(Tracking::default());
     let b: Arc<dyn FrameAllocator> = Arc::new(Tracking::default());
-    let pooled =
+    let mut pooled =
         OpenNiCamera::open_with_allocators("Dummy", &cfg, Some(a.clone()), Some(b.clone()))
             .unwrap();
+    // Streaming (Dummy's frame threads running) before anything is closed.
+    pooled.grab_pair(Duration::from_secs(3)).unwrap();
     let err = OpenNiCamera::open("Dummy", &cfg).err().expect("refused");
     assert!(
         matches!(err, CameraError::InUse(ref u) if u == "Dummy"),
@@ -311,11 +314,11 @@ fn a_device_with_custom_buffers_is_not_opened_twice() {
     );
     assert!(err.to_string().contains("already open"), "{err}");
     drop(pooled);
-    let plain = OpenNiCamera::open("Dummy", &cfg).unwrap();
-    let again = OpenNiCamera::open("Dummy", &cfg).expect("plain opens share the device");
+    let mut plain = OpenNiCamera::open("Dummy", &cfg).unwrap();
+    plain.grab_pair(Duration::from_secs(3)).unwrap();
     let err = OpenNiCamera::open_with_allocators("Dummy", &cfg, Some(a), Some(b))
         .err()
         .expect("refused");
     assert!(matches!(err, CameraError::InUse(_)), "{err}");
-    drop((plain, again));
+    drop(plain);
 }

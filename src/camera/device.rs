@@ -107,8 +107,7 @@ impl OpenNiCamera {
         };
         // Before opening: closing a refused second handle would close the device under the
         // first (the Dummy driver then crashes its streams).
-        let registration =
-            Registration::new(uri, depth_alloc.is_some() || color_alloc.is_some())?;
+        let registration = Registration::new(uri, depth_alloc.is_some() || color_alloc.is_some())?;
         let device = ctx.open_device(Some(uri))?;
         let is_file = device.is_file();
         if is_file {

@@ -871,6 +871,9 @@ struct StreamHandle {
     /// When the stream was last stopped (None: never started or running).
     stopped_at: Mutex<Option<Instant>>,
     started: std::sync::atomic::AtomicBool,
+    /// When the stream was last started, and whether a frame was read since.
+    started_at: Mutex<Option<Instant>>,
+    delivered: std::sync::atomic::AtomicBool,
     _dev: Arc<DeviceHandle>,
 }
 
@@ -882,6 +885,18 @@ unsafe impl Sync for StreamHandle {}
 
 impl StreamHandle {
     fn stop(&self) {
+        if self.started.load(std::sync::atomic::Ordering::SeqCst)
+            && !self.delivered.load(std::sync::atomic::Ordering::SeqCst)
+        {
+            // The Dummy driver's frame thread sets its running flag itself when it starts:
+            // a stop that comes before the thread ran is undone by it, and the thread then
+            // outlives the stream (seen as a crash under load, opening and closing at once).
+            // A delivered frame proves the thread runs; otherwise give it time to start.
+            let t = *self.started_at.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some(t) = t {
+                sleep_until(t + DRIVER_THREAD_GRACE);
+            }
+        }
         if self
             .started
             .swap(false, std::sync::atomic::Ordering::SeqCst)
@@ -944,6 +959,8 @@ impl Stream {
                 handle,
                 stopped_at: Mutex::new(None),
                 started: std::sync::atomic::AtomicBool::new(false),
+                started_at: Mutex::new(None),
+                delivered: std::sync::atomic::AtomicBool::new(false),
                 _dev: dev.dev.clone(),
             }),
             sensor,
@@ -1011,6 +1028,10 @@ impl Stream {
         }
         // SAFETY: valid stream handle.
         check("oniStreamStart", unsafe { sys::oniStreamStart(self.h()) })?;
+        *self.s.started_at.lock().unwrap_or_else(|e| e.into_inner()) = Some(Instant::now());
+        self.s
+            .delivered
+            .store(false, std::sync::atomic::Ordering::SeqCst);
         self.s
             .started
             .store(true, std::sync::atomic::Ordering::SeqCst);
@@ -1056,6 +1077,9 @@ impl Stream {
                 "returned no frame",
             ));
         }
+        self.s
+            .delivered
+            .store(true, std::sync::atomic::Ordering::SeqCst);
         Ok(Frame {
             f,
             _stream: self.s.clone(),
