@@ -116,6 +116,9 @@ fn run_dummy(zero_copy: bool, want_copies: u32) {
             continue;
         };
         let f: &RawFrame = s.payload();
+        // The frames service aligns payloads to 64 bytes, so the depth (offset 80) and colour
+        // (offset 614 480) arrays OpenNI2 got were 16-byte aligned, like its own buffers.
+        assert_eq!((f as *const RawFrame as usize) % 64, 0, "payload alignment");
         let h = f.header;
         assert_eq!((h.depth_width, h.depth_height), (320, 240));
         assert_eq!((h.color_width, h.color_height), (320, 240));

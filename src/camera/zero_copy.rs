@@ -52,6 +52,9 @@ pub enum Half {
 
 const DEPTH_OFFSET: usize = std::mem::offset_of!(RawFrame, depth);
 const COLOR_OFFSET: usize = std::mem::offset_of!(RawFrame, color);
+// Halves of a 16-byte aligned frame are 16-byte aligned, as OpenNI2's own buffers are (the
+// frames service aligns payloads to 64).
+const _: () = assert!(DEPTH_OFFSET.is_multiple_of(16) && COLOR_OFFSET.is_multiple_of(16));
 const DEPTH_BYTES: usize = MAX_PIXELS * 2;
 const COLOR_BYTES: usize = MAX_PIXELS * 3;
 

@@ -1,7 +1,7 @@
 //! The raw frame service: the grab thread writes each frame pair once into a loaned
 //! shared-memory sample; any local process may subscribe without a copy.
 
-use super::{event, node, port_error, pubsub, receive_timeout, IpcError, PubSubSpec};
+use super::{event, node, open_error, port_error, receive_timeout, service_name, IpcError};
 use crate::config::IpcConfig;
 use crate::frame::RawFrame;
 use iceoryx2::port::listener::Listener;
@@ -16,14 +16,44 @@ use std::time::Duration;
 
 pub const SERVICE: &str = "frames";
 
-fn spec(cfg: &IpcConfig) -> PubSubSpec {
+/// Alignment of frame payloads in shared memory. OpenNI2 drivers get the depth and colour
+/// arrays as frame buffers (zero copy), and OpenNI2's own buffers are 16-byte aligned:
+/// iceoryx2's default (the type's, 8) put the arrays at 8 mod 16. 64: a cache line. Clients
+/// that open the service with the type's own alignment are compatible (iceoryx2 accepts a
+/// smaller requirement than the service's).
+pub const PAYLOAD_ALIGNMENT: usize = 64;
+
+/// Open (or, for the daemon, create) `<prefix>/frames`: buffer `ipc.frame_buffer`, borrowed
+/// samples one more, no history, safe overflow, one publisher.
+fn frames_service(
+    node: &Node<ipc::Service>,
+    cfg: &IpcConfig,
+    create: bool,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, RawFrame, ()>,
+    IpcError,
+> {
     let n = cfg.frame_buffer.max(1);
-    PubSubSpec {
-        what: SERVICE,
-        buffer: n,
-        history: 0,
-        borrowed: Some(n + 1),
+    let alignment = payload_alignment(PAYLOAD_ALIGNMENT)?;
+    let b = node
+        .service_builder(&service_name(cfg, SERVICE)?)
+        .publish_subscribe::<RawFrame>()
+        .payload_alignment(alignment)
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(n)
+        .history_size(0)
+        .max_subscribers(cfg.max_subscribers)
+        .max_publishers(1)
+        .subscriber_max_borrowed_samples(n + 1);
+    if create {
+        b.open_or_create().map_err(|e| open_error(cfg, SERVICE, e))
+    } else {
+        b.open().map_err(|e| open_error(cfg, SERVICE, e))
     }
+}
+
+fn payload_alignment(a: usize) -> Result<Alignment, IpcError> {
+    Alignment::new(a).ok_or_else(|| IpcError::Setup(format!("alignment {a} is not a power of 2")))
 }
 
 /// Samples a publisher may hold loaned at once on the copying path (one being filled, one
@@ -78,7 +108,7 @@ impl FramePublisher {
     pub fn create_with_loans(cfg: &IpcConfig, max_loans: usize) -> Result<Self, IpcError> {
         let node = node(cfg, "xtiond-grab")?;
         let port = port_error(SERVICE);
-        let publisher = pubsub::<RawFrame>(&node, cfg, &spec(cfg), true)?
+        let publisher = frames_service(&node, cfg, true)?
             .publisher_builder()
             .max_loaned_samples(max_loans.max(1))
             .create()
@@ -183,7 +213,7 @@ impl FrameSubscriber {
     fn open_impl(cfg: &IpcConfig, node_name: &str, create: bool) -> Result<Self, IpcError> {
         let node = node(cfg, node_name)?;
         let port = port_error(SERVICE);
-        let subscriber = pubsub::<RawFrame>(&node, cfg, &spec(cfg), create)?
+        let subscriber = frames_service(&node, cfg, create)?
             .subscriber_builder()
             .buffer_size(cfg.frame_buffer.max(1))
             .create()
