@@ -55,13 +55,15 @@ fn default_model_accuracy_floor_on_dev() {
     assert_eq!(clf.classes().len(), 15);
 }
 
-// Measured (docs/classification.md): TPR 0.833, FPR 0.147, unclassified 0.020, worst class
-// 0.40 (Small_Black_Profile, Small_Nut). These are regression floors, not the goals (which the
-// default model does not reach on dev; see the docs).
-const FLOOR_TPR: f64 = 0.80;
-const CEIL_FPR: f64 = 0.18;
-const CEIL_UNCL: f64 = 0.05;
-const FLOOR_CLASS: f64 = 0.30;
+// Measured (docs/classification.md): TPR 0.890, FPR 0.103, unclassified 0.007, worst class
+// 0.40 (Distance_Tube). These are regression floors, not the goals (which the default model
+// does not reach on dev; see the docs).
+const FLOOR_TPR: f64 = 0.86;
+const CEIL_FPR: f64 = 0.13;
+const CEIL_UNCL: f64 = 0.03;
+const FLOOR_CLASS: f64 = 0.35;
+
+const SPREAD_MAX: f32 = 0.06;
 
 #[test]
 fn paper_faithful_model_floor_on_dev() {
@@ -85,16 +87,55 @@ fn committed_models_were_trained_on_the_shared_training_split() {
     let tr = Dataset::load(&atwork.join("training")).unwrap();
     assert_eq!(tr.classes.len(), 15);
     assert!(tr.counts().iter().all(|&n| n == 20));
-    // Profiles' training clouds are in the camera frame: their fallback "up" points towards the
-    // camera, everything else is +z.
+    // Profiles' training clouds are in the camera frame: they share the table normal fitted
+    // through their centroids (the camera looks down at the table at an angle: -y is up in the
+    // camera frame, tilted towards the camera), everything else is +z.
+    let cam_up = tr
+        .samples
+        .iter()
+        .find(|s| tr.classes[s.label].ends_with("Profile"))
+        .unwrap()
+        .up;
+    assert!(cam_up[1] < -0.8 && cam_up[2] < -0.2, "{cam_up:?}");
+    let mut heights = Vec::new();
     for s in &tr.samples {
         let name = &tr.classes[s.label];
         if name.ends_with("Profile") {
-            assert!(s.up[2] < -0.8, "{name}: {:?}", s.up);
+            assert_eq!(s.up, cam_up, "{name}");
+            let n = s.points.len() as f32;
+            let c = s.points.iter().fold([0.0f32; 3], |a, p| {
+                [a[0] + p[0] / n, a[1] + p[1] / n, a[2] + p[2] / n]
+            });
+            heights.push(c[0] * cam_up[0] + c[1] * cam_up[1] + c[2] * cam_up[2]);
         } else {
             assert_eq!(s.up, [0.0, 0.0, 1.0], "{name}");
         }
     }
+    // The fitted normal is the table's: all 80 profile centroids (spread over ~40 cm of table)
+    // lie within 6 cm of one plane perpendicular to it (measured 5.2 cm: profiles 2 and 4 cm
+    // tall, depth noise), while their depths (camera z) spread over 25 cm.
+    let lo = heights.iter().cloned().fold(f32::MAX, f32::min);
+    let hi = heights.iter().cloned().fold(f32::MIN, f32::max);
+    eprintln!("profile centroid heights along the fitted normal: {lo:.3} .. {hi:.3}");
+    assert_eq!(heights.len(), 80);
+    assert!(hi - lo < SPREAD_MAX, "centroid heights spread {}", hi - lo);
+    // The CV folds hold out whole placements: the training split is a few runs of near-identical
+    // consecutive frames per class (the profiles: one frame per placement).
+    let g = xtiond::classify::train::placement_groups(&tr);
+    let groups = |name: &str| {
+        let c = tr.classes.iter().position(|x| x == name).unwrap();
+        let mut ids: Vec<usize> = (0..g.len())
+            .filter(|&i| tr.samples[i].label == c)
+            .map(|i| g[i])
+            .collect();
+        ids.dedup();
+        ids.len()
+    };
+    assert_eq!(groups("Small_Nut"), 2);
+    assert_eq!(groups("Distance_Tube"), 2);
+    assert_eq!(groups("Bearing"), 3);
+    assert!((4..=5).contains(&groups("Axis")));
+    assert!(groups("Large_Grey_Profile") >= 18);
     for m in ["default.model.json", "paper.model.json", "cph.model.json"] {
         let clf = Classifier::load(&fixture(m)).unwrap();
         assert_eq!(clf.model().training.data_hash, tr.hash, "{m}");
@@ -150,12 +191,17 @@ fn cph_model_gives_yaw_on_dev() {
         "cph on dev: TPR {:.3} acc {:.3}",
         m.tpr, m.accuracy_no_reject
     );
-    // Measured: accuracy 0.533 (geometry only: black and grey profiles look alike).
+    // Measured: accuracy 0.600 (geometry only: black and grey profiles look alike). With the
+    // old per-cloud "towards the camera" up, every profile class scored 0; with the fitted table
+    // normal the large grey profile's camera-frame training views match its robot-frame dev
+    // clouds (measured 0.95).
     assert!(
-        m.accuracy_no_reject >= 0.45,
+        m.accuracy_no_reject >= 0.52,
         "CPH k-NN accuracy {}",
         m.accuracy_no_reject
     );
+    let grey = m.per_class["Large_Grey_Profile"].tpr;
+    assert!(grey >= 0.8, "Large_Grey_Profile {grey}");
     let atwork = xtiond::datasets::dataset("atwork").unwrap();
     let ds = Dataset::load_filtered(&atwork.join("dev"), |_, i| i < 2).unwrap();
     for s in &ds.samples {

@@ -28,7 +28,8 @@ pub struct Sample {
     pub points: Vec<[f32; 3]>,
     pub colors: Vec<[u8; 3]>,
     /// Vertical axis in the cloud's frame ([`cph::fallback_up`]: the atwork profiles' training
-    /// clouds are in the camera frame, everything else in a robot frame with +z up).
+    /// clouds are in the camera frame, everything else in a robot frame with +z up; camera-frame
+    /// clouds then share the table normal fitted by [`shared_camera_up`]).
     pub up: [f32; 3],
 }
 
@@ -129,6 +130,7 @@ impl Dataset {
         if samples.is_empty() {
             return Err(DatasetError::Empty(dir.to_path_buf()));
         }
+        shared_camera_up(&mut samples);
         Ok(Dataset {
             root: dir.to_path_buf(),
             classes: names,
@@ -145,6 +147,55 @@ impl Dataset {
         }
         c
     }
+}
+
+/// Least spread (m) the camera-frame centroids need along the table's two directions before
+/// a plane is fitted through them.
+pub const MIN_TABLE_SPREAD: f64 = 0.05;
+
+/// The clouds [`cph::fallback_up`] found in a camera frame were all recorded by one fixed camera
+/// (the atwork profiles' training clouds), so they share one table normal, and "towards the
+/// camera" is only a per-cloud guess of it, off by the camera's tilt. The objects lie on the
+/// table, so their centroids lie close to a plane parallel to it: when there are at least 3 such
+/// clouds spread over ≥ [`MIN_TABLE_SPREAD`] in two directions, their `up` becomes that plane's
+/// normal (PCA of the centroids, smallest axis), oriented towards the camera. Returns the normal
+/// used, if any.
+pub fn shared_camera_up(samples: &mut [Sample]) -> Option<[f32; 3]> {
+    let cam: Vec<usize> = (0..samples.len())
+        .filter(|&i| samples[i].up != [0.0, 0.0, 1.0])
+        .collect();
+    if cam.len() < 3 {
+        return None;
+    }
+    let centroids: Vec<[f32; 3]> = cam
+        .iter()
+        .map(|&i| {
+            let p = &samples[i].points;
+            let n = p.len().max(1) as f64;
+            let mut c = [0.0f64; 3];
+            for q in p {
+                for k in 0..3 {
+                    c[k] += q[k] as f64 / n;
+                }
+            }
+            [c[0] as f32, c[1] as f32, c[2] as f32]
+        })
+        .collect();
+    let pca = crate::features::Pca::fit(&centroids);
+    if pca.eigenvalues[1].sqrt() < MIN_TABLE_SPREAD {
+        return None;
+    }
+    let a = pca.axes[2];
+    let mut n = [a[0] as f32, a[1] as f32, a[2] as f32];
+    let c = pca.centroid;
+    // Towards the camera (the origin of the camera frame).
+    if (n[0] as f64) * c[0] + (n[1] as f64) * c[1] + (n[2] as f64) * c[2] > 0.0 {
+        n = [-n[0], -n[1], -n[2]];
+    }
+    for &i in &cam {
+        samples[i].up = n;
+    }
+    Some(n)
 }
 
 fn read_cloud(bytes: &[u8], path: &Path) -> Result<crate::pointcloud::PointCloud, DatasetError> {

@@ -63,6 +63,10 @@ pub struct TrainConfig {
     /// together, so near-duplicate consecutive frames of one placement cannot sit on both sides
     /// of a fold (plain stratified folds leak them and make CV optimistic).
     pub grouped: bool,
+    /// Colour-perturbation strength of the augmented training copies ([`perturb_colours`]).
+    pub augment_colour: f32,
+    /// Geometry-perturbation strength of the augmented training copies ([`perturb_geometry`]).
+    pub augment_geometry: f32,
 }
 
 impl TrainConfig {
@@ -84,6 +88,8 @@ impl TrainConfig {
             augment: 0,
             geometry_shift: 0.0,
             grouped: false,
+            augment_colour: 0.3,
+            augment_geometry: 0.0,
         }
     }
 }
@@ -375,18 +381,13 @@ pub fn cv_platt(
 /// Training variants (clean + `augment` colour-perturbed copies) and held-out rows.
 pub fn svm_rows(ds: &Dataset, cfg: &TrainConfig) -> (Vec<Vec<Vec<f32>>>, Vec<Vec<f32>>) {
     let clean = svm_features(ds, &cfg.features);
-    let strength = if cfg.colour_shift > 0.0 {
-        cfg.colour_shift
-    } else {
-        0.3
-    };
     let mut variants = vec![clean.clone()];
     for v in 0..cfg.augment {
         variants.push(svm_features_perturbed(
             ds,
             &cfg.features,
-            strength,
-            cfg.geometry_shift,
+            cfg.augment_colour,
+            cfg.augment_geometry,
             cfg.seed,
             v as u64 + 1,
         ));
@@ -600,6 +601,10 @@ pub fn train(
             config.insert("colour_shift_cv".into(), cfg.colour_shift.to_string());
             config.insert("colour_augment".into(), cfg.augment.to_string());
             config.insert("geometry_shift_cv".into(), cfg.geometry_shift.to_string());
+            if cfg.augment > 0 {
+                config.insert("augment_colour".into(), cfg.augment_colour.to_string());
+                config.insert("augment_geometry".into(), cfg.augment_geometry.to_string());
+            }
             let (variants, _) = svm_rows(ds, cfg);
             let mut x = Vec::new();
             let mut yy = Vec::new();

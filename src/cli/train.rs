@@ -34,7 +34,8 @@ pub struct Args {
     pub data: PathBuf,
     #[arg(long, value_enum, default_value = "svm")]
     pub classifier: ClassifierArg,
-    /// Feature families (A box, B paper colour, C count, D circle/COM, E robust colour, F shape).
+    /// Feature families (A box, B paper colour, C count, D circle/COM, E robust colour, F shape,
+    /// G damped chromaticity, H radial histogram / robust extents).
     /// Default: the project's default set (see docs/classification.md); with --paper: A,B,C.
     #[arg(long)]
     pub features: Option<String>,
@@ -83,17 +84,28 @@ pub struct Args {
     /// frames), `random` is plain stratified k-fold. Default: placement, random with --paper.
     #[arg(long, value_enum)]
     pub cv_folds: Option<FoldsArg>,
+    /// Colour-perturbation strength of the augmented copies (default 0.3).
+    #[arg(long)]
+    pub augment_colour: Option<f32>,
+    /// Geometry-perturbation strength of the augmented copies (default 0.2; 0 with --paper).
+    #[arg(long)]
+    pub augment_geometry: Option<f32>,
     /// Print every CV configuration.
     #[arg(long)]
     pub verbose_cv: bool,
 }
 
 /// The project's default feature set for the SVM.
-pub const DEFAULT_FEATURES: &str = "A,C,E,F";
-/// Default simulated colour shift in CV and number of augmented copies.
-pub const DEFAULT_COLOUR_SHIFT: f32 = 0.4;
+pub const DEFAULT_FEATURES: &str = "A,B,C";
+/// Default simulated shifts of the held-out clouds in CV: none — the placement-grouped folds
+/// already hold out real, unseen placements (see docs/classification.md).
+pub const DEFAULT_COLOUR_SHIFT: f32 = 0.0;
+pub const DEFAULT_GEOMETRY_SHIFT: f32 = 0.0;
+/// Default augmentation: 2 perturbed copies of every training cloud, colour strength 0.3,
+/// geometry strength 0.2 (chosen by placement-grouped CV among 0.1-0.5 and 2 or 4 copies).
 pub const DEFAULT_AUGMENT: usize = 2;
-pub const DEFAULT_GEOMETRY_SHIFT: f32 = 0.4;
+pub const DEFAULT_AUGMENT_COLOUR: f32 = 0.3;
+pub const DEFAULT_AUGMENT_GEOMETRY: f32 = 0.2;
 
 pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
     let feats = match (&a.features, a.paper) {
@@ -109,7 +121,7 @@ pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
     };
     if !a.paper {
         cfg.selection = Selection::Decision;
-        cfg.power_grid = vec![1.0, 2.0, 3.0, 4.0];
+        cfg.power_grid = vec![0.5, 1.0, 2.0];
     }
     if let Some(s) = a.selection {
         cfg.selection = match s {
@@ -148,6 +160,24 @@ pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
     if let Some(n) = a.augment {
         anyhow::ensure!(n <= 10, "--augment {n} > 10");
         cfg.augment = n;
+    }
+    if !a.paper {
+        cfg.augment_colour = DEFAULT_AUGMENT_COLOUR;
+        cfg.augment_geometry = DEFAULT_AUGMENT_GEOMETRY;
+    }
+    if let Some(s) = a.augment_colour {
+        anyhow::ensure!(
+            (0.0..1.0).contains(&s),
+            "--augment-colour {s} outside [0, 1)"
+        );
+        cfg.augment_colour = s;
+    }
+    if let Some(g) = a.augment_geometry {
+        anyhow::ensure!(
+            (0.0..0.9).contains(&g),
+            "--augment-geometry {g} outside [0, 0.9)"
+        );
+        cfg.augment_geometry = g;
     }
     cfg.grouped = match a.cv_folds {
         Some(FoldsArg::Placement) => true,
