@@ -38,6 +38,143 @@ pub struct VoxelGrid {
     dense: Vec<u32>,
     acc: Vec<Acc>,
     vox_cell: Vec<u32>,
+    chunk: Option<Box<Chunk>>,
+}
+
+/// Points per chunk of the fused pass: coordinates and cell keys of one chunk stay in L1.
+const CH: usize = 256;
+
+/// One chunk of input points in structure-of-arrays form with their cell keys (EMPTY32: the
+/// point is invalid or its cell misses the crop box).
+#[derive(Debug)]
+struct Chunk {
+    x: [f32; CH],
+    y: [f32; CH],
+    z: [f32; CH],
+    key: [u32; CH],
+}
+
+impl Default for Chunk {
+    fn default() -> Self {
+        Chunk {
+            x: [0.0; CH],
+            y: [0.0; CH],
+            z: [0.0; CH],
+            key: [EMPTY32; CH],
+        }
+    }
+}
+
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The dense-table key of the cell of `(x, y, z)`, or EMPTY32 when that cell misses the crop
+/// box (NaN included). Written to vectorise: clamped into the box first, so the float to int
+/// conversions need no saturation fix-ups; floor without libm (`f32::floor` is a call on
+/// baseline x86-64); cell indices and key are integers below 2^24, exact in f32.
+#[inline(always)]
+fn key_of(g: &Geom, x: f32, y: f32, z: f32) -> u32 {
+    let v = [x * g.inv, y * g.inv, z * g.inv];
+    // floor(v) in [lo, lo + n)  <=>  v in [lo, lo + n) for integer bounds; NaN fails
+    let inside = (v[0] >= g.lo_f[0])
+        & (v[0] < g.hi_f[0])
+        & (v[1] >= g.lo_f[1])
+        & (v[1] < g.hi_f[1])
+        & (v[2] >= g.lo_f[2])
+        & (v[2] < g.hi_f[2]);
+    let mut f = [0f32; 3];
+    for a in 0..3 {
+        // max/min return the non-NaN operand: c is finite, |c| <= 2^24
+        let c = v[a].max(g.lo_f[a]).min(g.hi_f[a]);
+        // SAFETY: c is finite and within i32
+        let t = unsafe { c.to_int_unchecked::<i32>() } as f32;
+        f[a] = t - ((t > c) as i32 as f32) - g.lo_f[a];
+    }
+    let k = f[2] * g.nxy_f + f[1] * g.nx_f + f[0];
+    // SAFETY: k is a finite integer in [0, 2^25)
+    let k = unsafe { k.to_int_unchecked::<i32>() } as u32;
+    if inside {
+        k
+    } else {
+        EMPTY32
+    }
+}
+
+#[inline(always)]
+fn keys_cloud_generic(g: &Geom, pts: &[[f32; 3]], c: &mut Chunk) -> u32 {
+    let n = pts.len().min(CH);
+    let mut valid = 0u32;
+    for (j, p) in pts.iter().enumerate().take(n) {
+        c.x[j] = p[0];
+        c.y[j] = p[1];
+        c.z[j] = p[2];
+        c.key[j] = key_of(g, p[0], p[1], p[2]);
+        valid += (p[0].is_finite() & p[1].is_finite() & p[2].is_finite()) as u32;
+    }
+    valid
+}
+
+#[inline(always)]
+fn keys_depth_generic(g: &Geom, d: &[u16], tx: &[f32], ty: f32, c: &mut Chunk) -> u32 {
+    let n = d.len().min(tx.len()).min(CH);
+    let mut valid = 0u32;
+    for j in 0..n {
+        let z = d[j] as f32 * 0.001;
+        let (x, y) = (z * tx[j], z * ty);
+        c.x[j] = x;
+        c.y[j] = y;
+        c.z[j] = z;
+        c.key[j] = if d[j] == 0 {
+            EMPTY32
+        } else {
+            key_of(g, x, y, z)
+        };
+        valid += (d[j] != 0) as u32;
+    }
+    valid
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn keys_cloud_avx2(g: &Geom, pts: &[[f32; 3]], c: &mut Chunk) -> u32 {
+    keys_cloud_generic(g, pts, c)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn keys_depth_avx2(g: &Geom, d: &[u16], tx: &[f32], ty: f32, c: &mut Chunk) -> u32 {
+    keys_depth_generic(g, d, tx, ty, c)
+}
+
+/// Keys of a chunk of cloud points (AVX2 when the CPU has it: same arithmetic, same result);
+/// returns how many are valid (all coordinates finite).
+fn keys_cloud(avx2: bool, g: &Geom, pts: &[[f32; 3]], c: &mut Chunk) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the CPU supports AVX2 (checked at run time)
+        return unsafe { keys_cloud_avx2(g, pts, c) };
+    }
+    let _ = avx2;
+    keys_cloud_generic(g, pts, c)
+}
+
+/// Back-projection and keys of a chunk of one depth row; returns how many are valid (d > 0).
+fn keys_depth(avx2: bool, g: &Geom, d: &[u16], tx: &[f32], ty: f32, c: &mut Chunk) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the CPU supports AVX2 (checked at run time)
+        return unsafe { keys_depth_avx2(g, d, tx, ty, c) };
+    }
+    let _ = avx2;
+    keys_depth_generic(g, d, tx, ty, c)
 }
 
 /// Most cells of the crop box the fused pass tables densely, 4 bytes each (the defaults need
@@ -83,76 +220,46 @@ struct Acc {
 #[derive(Clone, Copy)]
 struct Geom {
     inv: f32,
-    lo: [i32; 3],
     lo_f: [f32; 3],
     hi_f: [f32; 3],
-    nx: u32,
-    nxy: u32,
+    nx_f: f32,
+    nxy_f: f32,
 }
 
 struct Fused<'a> {
-    g: Geom,
     dense: &'a mut [u32],
     acc: &'a mut Vec<Acc>,
     cell: &'a mut Vec<u32>,
     pv: &'a mut [u32],
 }
 
-#[inline(always)]
-fn all_finite(p: &[f32; 3]) -> bool {
-    p[0].is_finite() && p[1].is_finite() && p[2].is_finite()
-}
-
-/// `floor(v)` without libm and without the saturating cast's fix-ups.
-///
-/// # Safety
-/// `v` must be finite with |v| < 2^31.
-#[inline(always)]
-unsafe fn floor_unchecked(v: f32) -> i32 {
-    let t: i32 = v.to_int_unchecked();
-    t - ((t as f32) > v) as i32
-}
-
 impl Fused<'_> {
-    /// Add input point `i`; false when its cell misses the crop box (or it is not finite).
+    /// Add the `n` points of a chunk that starts at input index `base`; `color(i)` is the
+    /// colour of input point `i`.
     #[inline(always)]
-    fn add(&mut self, i: usize, p: &[f32; 3], c: [u8; 3]) -> bool {
-        let g = &self.g;
-        let v = [p[0] * g.inv, p[1] * g.inv, p[2] * g.inv];
-        // floor(v) in [lo, lo + n)  <=>  v in [lo, lo + n) for integer bounds; NaN fails
-        let inside = (v[0] >= g.lo_f[0])
-            & (v[0] < g.hi_f[0])
-            & (v[1] >= g.lo_f[1])
-            & (v[1] < g.hi_f[1])
-            & (v[2] >= g.lo_f[2])
-            & (v[2] < g.hi_f[2]);
-        if !inside {
-            return false;
+    fn add_chunk(&mut self, c: &Chunk, n: usize, base: usize, color: impl Fn(usize) -> [u8; 3]) {
+        for j in 0..n.min(CH) {
+            let k = c.key[j];
+            if k == EMPTY32 {
+                continue;
+            }
+            let k = k as usize;
+            let mut vid = self.dense[k];
+            if vid == EMPTY32 {
+                vid = self.new_voxel(k);
+            }
+            let i = base + j;
+            let col = color(i);
+            let a = &mut self.acc[vid as usize];
+            a.p[0] += c.x[j];
+            a.p[1] += c.y[j];
+            a.p[2] += c.z[j];
+            a.c[0] += col[0] as u32;
+            a.c[1] += col[1] as u32;
+            a.c[2] += col[2] as u32;
+            a.c[3] += 1;
+            self.pv[i] = vid;
         }
-        // SAFETY: each v[a] is in [lo, lo + n) with |lo|, |lo + n| < 2^24 (checked above and
-        // in run_fused), so it is finite and representable as i32
-        let (ix, iy, iz) = unsafe {
-            (
-                (floor_unchecked(v[0]) - g.lo[0]) as u32,
-                (floor_unchecked(v[1]) - g.lo[1]) as u32,
-                (floor_unchecked(v[2]) - g.lo[2]) as u32,
-            )
-        };
-        let k = (iz * g.nxy + iy * g.nx + ix) as usize;
-        let mut vid = self.dense[k];
-        if vid == EMPTY32 {
-            vid = self.new_voxel(k);
-        }
-        let a = &mut self.acc[vid as usize];
-        a.p[0] += p[0];
-        a.p[1] += p[1];
-        a.p[2] += p[2];
-        a.c[0] += c[0] as u32;
-        a.c[1] += c[1] as u32;
-        a.c[2] += c[2] as u32;
-        a.c[3] += 1;
-        self.pv[i] = vid;
-        true
     }
 
     /// A new voxel for cell `k`.
@@ -174,7 +281,8 @@ const EMPTY32: u32 = u32::MAX;
 #[inline(always)]
 pub(crate) fn floor_i64(x: f32) -> i64 {
     let t = x as i64;
-    t - ((t as f32) > x) as i64
+    // saturating: below i64::MIN the cast gives MIN and the correction would overflow
+    t.saturating_sub(((t as f32) > x) as i64)
 }
 
 #[inline(always)]
@@ -541,37 +649,37 @@ impl VoxelGrid {
         }
         let g = Geom {
             inv,
-            lo: [lo[0] as i32, lo[1] as i32, lo[2] as i32],
             lo_f: [lo[0] as f32, lo[1] as f32, lo[2] as f32],
             hi_f: [
                 (lo[0] + n[0] as i64) as f32,
                 (lo[1] + n[1] as i64) as f32,
                 (lo[2] + n[2] as i64) as f32,
             ],
-            nx: n[0] as u32,
-            nxy: (n[0] * n[1]) as u32,
+            nx_f: n[0] as f32,
+            nxy_f: (n[0] * n[1]) as f32,
         };
         let npts = src.len();
         self.point_voxel.resize(npts, NO_VOXEL);
         self.acc.clear();
         self.vox_cell.clear();
         let mut f = Fused {
-            g,
             dense: &mut self.dense[..cells],
             acc: &mut self.acc,
             cell: &mut self.vox_cell,
             pv: &mut self.point_voxel[..],
         };
+        let ch = self.chunk.get_or_insert_with(Default::default);
+        let avx2 = has_avx2();
         let mut valid = 0u32;
         match src {
             Source::Cloud { points, colors } => {
-                if colors.len() == points.len() {
-                    for (i, (p, c)) in points.iter().zip(colors).enumerate() {
-                        valid += (f.add(i, p, *c) || all_finite(p)) as u32;
-                    }
-                } else {
-                    for (i, p) in points.iter().enumerate() {
-                        valid += (f.add(i, p, [0; 3]) || all_finite(p)) as u32;
+                let colors = (colors.len() == points.len()).then_some(colors);
+                for (k, pts) in points.chunks(CH).enumerate() {
+                    valid += keys_cloud(avx2, &g, pts, ch);
+                    let base = k * CH;
+                    match colors {
+                        Some(c) => f.add_chunk(ch, pts.len(), base, |i| c[i]),
+                        None => f.add_chunk(ch, pts.len(), base, |_| [0; 3]),
                     }
                 }
             }
@@ -584,19 +692,15 @@ impl VoxelGrid {
             } => {
                 for (v, row) in depth.chunks_exact(width).enumerate() {
                     let ty = tab_y[v];
-                    let base = v * width;
-                    for (u, (&d, &tx)) in row.iter().zip(&tab_x[..width]).enumerate() {
-                        if d == 0 {
-                            continue;
+                    for (k, (d, tx)) in row.chunks(CH).zip(tab_x[..width].chunks(CH)).enumerate() {
+                        valid += keys_depth(avx2, &g, d, tx, ty, ch);
+                        let base = v * width + k * CH;
+                        match color {
+                            Some(c) => f.add_chunk(ch, d.len(), base, |i| {
+                                [c[3 * i], c[3 * i + 1], c[3 * i + 2]]
+                            }),
+                            None => f.add_chunk(ch, d.len(), base, |_| [0; 3]),
                         }
-                        valid += 1;
-                        let z = d as f32 * 0.001;
-                        let i = base + u;
-                        let c = match color {
-                            Some(c) => [c[3 * i], c[3 * i + 1], c[3 * i + 2]],
-                            None => [0; 3],
-                        };
-                        f.add(i, &[z * tx, z * ty, z], c);
                     }
                 }
             }
@@ -685,6 +789,7 @@ mod tests {
         }
         assert_eq!(floor_i64(f32::NAN), 0);
         assert_eq!(floor_i64(1e30), i64::MAX);
+        assert_eq!(floor_i64(-1e30), i64::MIN);
     }
 
     #[test]
@@ -887,6 +992,62 @@ mod tests {
         };
         assert!(b.run_fused(src, 0.0005, lo, hi).unwrap().is_none());
         assert!(b.run_fused(src, -1.0, lo, hi).is_err());
+    }
+
+    #[test]
+    fn chunk_keys_match_the_scalar_cell_rule_with_and_without_avx2() {
+        let (lo, hi) = ([-0.4f32, -0.6, 0.2], [0.4f32, 0.35, 1.4]);
+        let inv = 1.0 / 0.005f32;
+        let (l, n) = cell_range(lo, hi, inv).unwrap();
+        let g = Geom {
+            inv,
+            lo_f: [l[0] as f32, l[1] as f32, l[2] as f32],
+            hi_f: [0, 1, 2].map(|a| (l[a] + n[a] as i64) as f32),
+            nx_f: n[0] as f32,
+            nxy_f: (n[0] * n[1]) as f32,
+        };
+        // points on and around cell borders and the box, plus NaN / inf / huge
+        let mut pts = vec![];
+        for i in 0..CH {
+            let t = i as f32;
+            pts.push([-0.41 + t * 0.0033, 0.36 - t * 0.0039, 0.195 + t * 0.0049]);
+        }
+        pts[3] = [f32::NAN, 0.0, 1.0];
+        pts[4] = [0.0, 0.0, f32::NAN];
+        pts[5] = [f32::INFINITY, 0.0, 1.0];
+        pts[6] = [1e30, -1e30, 1.0];
+        pts[7] = [0.4, 0.35, 1.4];
+        pts[8] = [-0.4, -0.6, 0.2];
+        pts[9] = [0.015, -0.005, 1.0]; // exactly on cell borders
+        let mut a = Chunk::default();
+        let mut b = Chunk::default();
+        let va = keys_cloud(false, &g, &pts, &mut a);
+        let vb = keys_cloud(has_avx2(), &g, &pts, &mut b);
+        assert_eq!(va, vb);
+        assert_eq!(va as usize, CH - 3); // 1e30 is finite, only outside
+        assert_eq!(a.key, b.key);
+        for (j, p) in pts.iter().enumerate() {
+            let c: Vec<i64> = (0..3)
+                .map(|k| floor_i64(p[k] * inv).saturating_sub(l[k]))
+                .collect();
+            let finite = p.iter().all(|x| x.is_finite());
+            let want = if finite && (0..3).all(|k| c[k] >= 0 && (c[k] as u64) < n[k]) {
+                (c[2] as u64 * n[0] * n[1] + c[1] as u64 * n[0] + c[0] as u64) as u32
+            } else {
+                EMPTY32
+            };
+            assert_eq!(a.key[j], want, "point {j}: {p:?}");
+        }
+        assert!(a.key.iter().filter(|&&k| k != EMPTY32).count() > CH / 2);
+        // depth rows: the same in both paths too
+        let d: Vec<u16> = (0..CH as u16)
+            .map(|i| if i % 9 == 0 { 0 } else { 150 + i * 6 })
+            .collect();
+        let tx: Vec<f32> = (0..CH).map(|u| (u as f32 - 120.0) / 525.0).collect();
+        let va = keys_depth(false, &g, &d, &tx, -0.2, &mut a);
+        let vb = keys_depth(has_avx2(), &g, &d, &tx, -0.2, &mut b);
+        assert_eq!((va, a.key), (vb, b.key));
+        assert_eq!(va as usize, d.iter().filter(|&&x| x > 0).count());
     }
 
     #[test]
