@@ -112,7 +112,11 @@ fn key_of(g: &Geom, x: f32, y: f32, z: f32) -> u32 {
 fn keys_cloud_generic(g: &Geom, pts: &[[f32; 3]], c: &mut Chunk) -> u32 {
     let n = pts.len().min(CH);
     let mut valid = 0u32;
-    for (j, p) in pts.iter().enumerate().take(n) {
+    // indexed on purpose: j < n <= CH is then known and the loop vectorises (an iterator
+    // form kept the bounds checks and ran at half the speed)
+    #[allow(clippy::needless_range_loop)]
+    for j in 0..n {
+        let p = pts[j];
         c.x[j] = p[0];
         c.y[j] = p[1];
         c.z[j] = p[2];
