@@ -216,10 +216,7 @@ fn stopping_mid_stream_with_a_held_sample_is_clean() {
         check_dummy_pattern(held.payload()).unwrap();
         drop(held);
         let accounted = r.frames_processed + r.frames_dropped_pipeline + r.frames_failed;
-        // A stop may catch one frame published after the pipeline's last look.
-        assert!(
-            accounted <= r.frames_in && r.frames_in <= accounted + 1,
-            "round {round}: {r:?}"
-        );
+        // Exact even on a stop mid-stream: the pipeline waits for the grab thread's last frame.
+        assert_eq!(accounted, r.frames_in, "round {round}: {r:?}");
     }
 }

@@ -204,6 +204,9 @@ fn principal_extents(points: &[[f32; 3]]) -> [f32; 3] {
     [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]]
 }
 
+/// How long a stopping pipeline thread waits for the grab thread to finish its last frame.
+const STOP_DRAIN: Duration = Duration::from_secs(5);
+
 pub fn run(shared: Arc<Shared>, ready: Sender<Result<(), DaemonError>>) -> Result<(), DaemonError> {
     let result = run_inner(&shared, &ready);
     shared.worker_done.store(true, Ordering::SeqCst);
@@ -243,6 +246,7 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
     };
     let mut version = shared.config_version.load(Ordering::SeqCst);
     let mut expected_seq: Option<u64> = None;
+    let mut stop_seen: Option<std::time::Instant> = None;
     loop {
         shared
             .worker_heartbeat
@@ -266,10 +270,14 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
         }
         let sample = frames.receive_timeout(Duration::from_millis(50))?;
         let Some(sample) = sample else {
-            if shared.stopping() {
-                break;
-            }
-            if shared.grab_done.load(Ordering::SeqCst) {
+            // On a stop, the grab thread may still publish the frame it is grabbing: keep
+            // receiving until it has finished (or failed to within STOP_DRAIN), so that frame
+            // is processed or counted like every other.
+            let give_up = shared.stopping() && {
+                let t = *stop_seen.get_or_insert_with(std::time::Instant::now);
+                t.elapsed() > STOP_DRAIN
+            };
+            if shared.grab_done.load(Ordering::SeqCst) || give_up {
                 // Input ended: whatever was published and is not in our queue was dropped.
                 let published = shared.counters.frames_in.load(Ordering::SeqCst);
                 let seen = expected_seq.unwrap_or(0);
