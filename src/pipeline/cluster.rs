@@ -134,7 +134,8 @@ impl Clustering {
             if !(c.is_finite() && c < 1e9) {
                 return false;
             }
-            dims[a] = c as u64 + 1;
+            // two empty cells of padding on each side: neighbour offsets need no bounds checks
+            dims[a] = c as u64 + 1 + 4;
         }
         let cells = dims[0] as u128 * dims[1] as u128 * dims[2] as u128;
         if cells > GRID_LIMIT as u128 {
@@ -150,8 +151,8 @@ impl Clustering {
         let cell_of = |p: &[f32; 3]| -> [u64; 3] {
             let mut c = [0u64; 3];
             for a in 0..3 {
-                c[a] = (((p[a] - lo[a]) * inv).max(0.0) as u64).min(dims[a] - 1)
-                // non-negative: truncation = floor;
+                // non-negative: truncation = floor
+                c[a] = (((p[a] - lo[a]) * inv).max(0.0) as u64).min(dims[a] - 5) + 2;
             }
             c
         };
@@ -190,58 +191,48 @@ impl Clustering {
         self.parent.clear();
         self.parent.extend(0..nc as u32);
         let r2 = tol * tol;
+        // forward half of the 5x5x5 neighbourhood, (dz, dy, dx) > (0, 0, 0) lexicographically,
+        // as key offsets (all positive; the padding keeps them inside the grid)
+        let mut offsets = [0u64; 62];
+        let mut m = 0;
+        for dz in 0..=2i64 {
+            for dy in -2..=2i64 {
+                for dx in -2..=2i64 {
+                    if (dz, dy, dx) > (0, 0, 0) {
+                        offsets[m] = (dz * nxy as i64 + dy * nx as i64 + dx) as u64;
+                        m += 1;
+                    }
+                }
+            }
+        }
+        debug_assert_eq!(m, 62);
         for c in 0..nc {
             let key = self.cell_key[c];
-            let (cz, rem) = (key / nxy, key % nxy);
-            let (cy, cx) = (rem / nx, rem % nx);
             let (c0, c1) = (self.cell_start[c] as usize, self.cell_start[c + 1] as usize);
-            // forward half of the 5x5x5 neighbourhood: (dz, dy, dx) > (0, 0, 0) lexicographically
-            for dz in 0..=2i64 {
-                let z = cz as i64 + dz;
-                if z >= dims[2] as i64 {
-                    break;
+            let mut ra = find(&mut self.parent, c as u32);
+            for &off in &offsets {
+                let d = self.grid[(key + off) as usize];
+                if d == u32::MAX {
+                    continue;
                 }
-                for dy in -2..=2i64 {
-                    if dz == 0 && dy < 0 {
-                        continue;
-                    }
-                    let y = cy as i64 + dy;
-                    if y < 0 || y >= dims[1] as i64 {
-                        continue;
-                    }
-                    for dx in -2..=2i64 {
-                        if dz == 0 && dy == 0 && dx <= 0 {
-                            continue;
-                        }
-                        let x = cx as i64 + dx;
-                        if x < 0 || x >= dims[0] as i64 {
-                            continue;
-                        }
-                        let k2 = z as u64 * nxy + y as u64 * nx + x as u64;
-                        let d = self.grid[k2 as usize];
-                        if d == u32::MAX {
-                            continue;
-                        }
-                        let (ra, rb) =
-                            (find(&mut self.parent, c as u32), find(&mut self.parent, d));
-                        if ra == rb {
-                            continue;
-                        }
-                        let (d0, d1) = (
-                            self.cell_start[d as usize] as usize,
-                            self.cell_start[d as usize + 1] as usize,
-                        );
-                        let linked = self.sorted[c0..c1].iter().any(|p| {
-                            self.sorted[d0..d1].iter().any(|q| {
-                                let e = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
-                                e[0] * e[0] + e[1] * e[1] + e[2] * e[2] <= r2
-                            })
-                        });
-                        if linked {
-                            let (a, b) = if ra < rb { (ra, rb) } else { (rb, ra) };
-                            self.parent[b as usize] = a;
-                        }
-                    }
+                let rb = find(&mut self.parent, d);
+                if ra == rb {
+                    continue;
+                }
+                let (d0, d1) = (
+                    self.cell_start[d as usize] as usize,
+                    self.cell_start[d as usize + 1] as usize,
+                );
+                let linked = self.sorted[c0..c1].iter().any(|p| {
+                    self.sorted[d0..d1].iter().any(|q| {
+                        let e = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
+                        e[0] * e[0] + e[1] * e[1] + e[2] * e[2] <= r2
+                    })
+                });
+                if linked {
+                    let (a, b) = if ra < rb { (ra, rb) } else { (rb, ra) };
+                    self.parent[b as usize] = a;
+                    ra = a;
                 }
             }
         }
