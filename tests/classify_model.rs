@@ -364,3 +364,61 @@ fn placement_groups_and_grouped_folds_keep_placements_together() {
         Some("placement")
     );
 }
+
+#[test]
+fn ensemble_pools_svm_and_cph_round_trips_and_gives_yaw() {
+    let ds = synthetic(6, 5);
+    let mut cfg = small_cfg(Kind::Ensemble);
+    cfg.weight_grid = vec![1.0, 0.6, 0.0];
+    let (model, cv) = train::train(&ds, &cfg, &mut |_, _| {}).unwrap();
+    assert_eq!(cv.len(), 2 * 2 * 2 * 3, "2 C × 2 powers × 2 k × 3 weights");
+    let xtiond::classify::ModelKind::Ensemble(e) = &model.kind else {
+        panic!("not an ensemble: {:?}", model.kind);
+    };
+    let w = e.svm_weight as f32;
+    let svm = Classifier::from_model(Model {
+        kind: xtiond::classify::ModelKind::Svm(e.svm.clone()),
+        ..model.clone()
+    })
+    .unwrap();
+    let cph = Classifier::from_model(Model {
+        kind: xtiond::classify::ModelKind::Cph(e.cph.clone()),
+        ..model.clone()
+    })
+    .unwrap();
+    let (_d, path) = tmp("ensemble.model.json");
+    model.save(&path).unwrap();
+    let loaded = Classifier::load(&path).unwrap();
+    assert_eq!(loaded.model(), &model);
+    let test = synthetic(3, 77);
+    let mut right = 0;
+    for s in &test.samples {
+        let p = loaded.predict(&s.points, &s.colors, Some(s.up));
+        let a = svm.predict(&s.points, &s.colors, Some(s.up));
+        let b = cph.predict(&s.points, &s.colors, Some(s.up));
+        // The pooled probabilities are exactly w·SVM + (1 − w)·CPH; the yaw is the CPH's.
+        for ((x, y), z) in p
+            .probabilities
+            .iter()
+            .zip(&a.probabilities)
+            .zip(&b.probabilities)
+        {
+            assert!((x - (w * y + (1.0 - w) * z)).abs() < 1e-6);
+        }
+        assert_eq!(p.yaw, b.yaw);
+        assert!(p.yaw.is_some());
+        right += usize::from(p.best == s.label);
+    }
+    assert!(right >= 8, "only {right}/9");
+    // Out-of-range weights are a configuration error; a tampered weight fails validation.
+    cfg.weight_grid = vec![1.5];
+    assert!(matches!(
+        train::train(&ds, &cfg, &mut |_, _| {}),
+        Err(train::TrainError::Config(_))
+    ));
+    let mut bad = model.clone();
+    if let xtiond::classify::ModelKind::Ensemble(e) = &mut bad.kind {
+        e.svm_weight = -0.5;
+    }
+    assert!(Classifier::from_model(bad).is_err());
+}

@@ -67,6 +67,7 @@ impl Classifier {
     fn build(model: Model) -> Classifier {
         let fast = match &model.kind {
             ModelKind::Svm(s) => svm::FastSvm::new(s),
+            ModelKind::Ensemble(e) => svm::FastSvm::new(&e.svm),
             ModelKind::Cph(_) => None,
         };
         Classifier { model, fast }
@@ -118,37 +119,60 @@ impl Classifier {
                 yaw: None,
             };
         }
-        match &self.model.kind {
-            ModelKind::Svm(s) => {
-                let f = s.features.compute(points, colors);
-                let probabilities = match &self.fast {
-                    Some(fast) => svm::normalise(&fast.platt(&s.standardise(&f)), s.params.power),
-                    None => s.probabilities(&f),
-                };
-                let best = knn::argmax(&probabilities);
-                Prediction {
-                    probabilities,
-                    best,
-                    yaw: None,
-                }
-            }
+        let (probabilities, yaw) = match &self.model.kind {
+            ModelKind::Svm(s) => (self.svm_probabilities(s, points, colors), None),
             ModelKind::Cph(k) => {
-                let up = up
-                    .filter(|u| u.iter().all(|v| v.is_finite()) && u.iter().any(|v| *v != 0.0))
-                    .unwrap_or_else(|| cph::fallback_up(points));
-                let d = cph::compute(points, up, k.cph);
-                let r = k.query(&d.values);
-                let best = knn::argmax(&r.probabilities);
-                let mut yaw = d.yaw + r.view_angle;
-                while yaw > std::f32::consts::PI {
-                    yaw -= std::f32::consts::TAU;
-                }
-                Prediction {
-                    probabilities: r.probabilities,
-                    best,
-                    yaw: Some(yaw),
-                }
+                let (p, yaw) = cph_probabilities(k, points, up);
+                (p, Some(yaw))
             }
+            ModelKind::Ensemble(e) => {
+                let ps = self.svm_probabilities(&e.svm, points, colors);
+                let (pc, yaw) = cph_probabilities(&e.cph, points, up);
+                let w = e.svm_weight as f32;
+                let p = ps
+                    .iter()
+                    .zip(&pc)
+                    .map(|(a, b)| w * a + (1.0 - w) * b)
+                    .collect();
+                (p, Some(yaw))
+            }
+        };
+        let best = knn::argmax(&probabilities);
+        Prediction {
+            probabilities,
+            best,
+            yaw,
         }
     }
+
+    fn svm_probabilities(
+        &self,
+        s: &svm::SvmModel,
+        points: &[[f32; 3]],
+        colors: &[[u8; 3]],
+    ) -> Vec<f32> {
+        let f = s.features.compute(points, colors);
+        match &self.fast {
+            Some(fast) => svm::normalise(&fast.platt(&s.standardise(&f)), s.params.power),
+            None => s.probabilities(&f),
+        }
+    }
+}
+
+/// k-NN probabilities and yaw of a CPH model (`up` falls back to [`cph::fallback_up`]).
+fn cph_probabilities(
+    k: &knn::KnnModel,
+    points: &[[f32; 3]],
+    up: Option<[f32; 3]>,
+) -> (Vec<f32>, f32) {
+    let up = up
+        .filter(|u| u.iter().all(|v| v.is_finite()) && u.iter().any(|v| *v != 0.0))
+        .unwrap_or_else(|| cph::fallback_up(points));
+    let d = cph::compute(points, up, k.cph);
+    let r = k.query(&d.values);
+    let mut yaw = d.yaw + r.view_angle;
+    while yaw > std::f32::consts::PI {
+        yaw -= std::f32::consts::TAU;
+    }
+    (r.probabilities, yaw)
 }

@@ -63,11 +63,54 @@ pub struct TrainingInfo {
     pub xtiond_version: String,
 }
 
-/// The two classifier kinds.
+/// The classifier kinds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum ModelKind {
     Svm(SvmModel),
     Cph(KnnModel),
+    /// Linear opinion pool of an SVM and a CPH k-NN (see [`EnsembleModel`]).
+    Ensemble(EnsembleModel),
+}
+
+/// p = svm_weight · p_svm + (1 − svm_weight) · p_cph; the yaw comes from the CPH part.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EnsembleModel {
+    pub svm: SvmModel,
+    pub cph: KnnModel,
+    /// Weight of the SVM's probabilities, in [0, 1] (chosen by cross-validation).
+    pub svm_weight: f64,
+}
+
+fn validate_svm(s: &SvmModel, n: usize) -> Result<(), String> {
+    if s.per_class.len() != n {
+        return Err(format!("{} SVMs for {n} classes", s.per_class.len()));
+    }
+    let d = s.features.len();
+    if s.standardiser.mean.len() != d || s.standardiser.std.len() != d {
+        return Err(format!(
+            "standardiser has {} values, feature set {} has {d}",
+            s.standardiser.mean.len(),
+            s.features
+        ));
+    }
+    if s.standardiser.std.iter().any(|v| v.is_nan() || *v <= 0.0) {
+        return Err("non-positive standard deviation".into());
+    }
+    Ok(())
+}
+
+fn validate_cph(k: &KnnModel, n: usize) -> Result<(), String> {
+    k.cph.validate().map_err(|e| e.to_string())?;
+    if k.dims != k.cph.len()
+        || k.views.len() != k.dims * k.view_class.len()
+        || k.view_angle.len() != k.view_class.len()
+        || k.n_classes != n
+        || k.view_class.iter().any(|&c| c as usize >= n)
+        || k.view_class.is_empty()
+    {
+        return Err("inconsistent k-NN view table".into());
+    }
+    Ok(())
 }
 
 /// A classifier model.
@@ -104,32 +147,16 @@ impl Model {
             return Err(format!("{n} classes"));
         }
         match &self.kind {
-            ModelKind::Svm(s) => {
-                if s.per_class.len() != n {
-                    return Err(format!("{} SVMs for {n} classes", s.per_class.len()));
-                }
-                let d = s.features.len();
-                if s.standardiser.mean.len() != d || s.standardiser.std.len() != d {
+            ModelKind::Svm(s) => validate_svm(s, n)?,
+            ModelKind::Cph(k) => validate_cph(k, n)?,
+            ModelKind::Ensemble(e) => {
+                validate_svm(&e.svm, n)?;
+                validate_cph(&e.cph, n)?;
+                if !(0.0..=1.0).contains(&e.svm_weight) {
                     return Err(format!(
-                        "standardiser has {} values, feature set {} has {d}",
-                        s.standardiser.mean.len(),
-                        s.features
+                        "ensemble SVM weight {} outside [0, 1]",
+                        e.svm_weight
                     ));
-                }
-                if s.standardiser.std.iter().any(|v| v.is_nan() || *v <= 0.0) {
-                    return Err("non-positive standard deviation".into());
-                }
-            }
-            ModelKind::Cph(k) => {
-                k.cph.validate().map_err(|e| e.to_string())?;
-                if k.dims != k.cph.len()
-                    || k.views.len() != k.dims * k.view_class.len()
-                    || k.view_angle.len() != k.view_class.len()
-                    || k.n_classes != n
-                    || k.view_class.iter().any(|&c| c as usize >= n)
-                    || k.view_class.is_empty()
-                {
-                    return Err("inconsistent k-NN view table".into());
                 }
             }
         }

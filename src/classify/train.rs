@@ -4,7 +4,7 @@
 use super::dataset::Dataset;
 use super::knn::{argmax, KnnModel};
 use super::metrics::Metrics;
-use super::model::{Model, ModelKind, TrainingInfo};
+use super::model::{EnsembleModel, Model, ModelKind, TrainingInfo};
 use super::svm::{normalise, SvmModel, SvmParams, SvmTrainError};
 use super::Prediction;
 use crate::features::cph::{self, CphParams};
@@ -19,6 +19,8 @@ use std::collections::BTreeMap;
 pub enum Kind {
     Svm,
     Cph,
+    /// SVM + CPH k-NN, probabilities pooled linearly (weights by CV).
+    Ensemble,
 }
 
 /// What cross-validation maximises.
@@ -45,6 +47,8 @@ pub struct TrainConfig {
     pub power_grid: Vec<f64>,
     /// k values tried (CPH).
     pub k_grid: Vec<usize>,
+    /// SVM weights tried (ensemble): p = w · p_svm + (1 − w) · p_cph.
+    pub weight_grid: Vec<f64>,
     pub cph: CphParams,
     pub selection: Selection,
     pub threshold: f32,
@@ -81,6 +85,7 @@ impl TrainConfig {
             eps_grid: vec![0.25, 0.5, 1.0, 2.0, 4.0],
             power_grid: vec![1.0],
             k_grid: vec![1, 3, 5, 7],
+            weight_grid: vec![1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4],
             cph: CphParams::default(),
             selection: Selection::Accuracy,
             threshold: 0.5,
@@ -446,7 +451,20 @@ fn check(ds: &Dataset, cfg: &TrainConfig) -> Result<(), TrainError> {
     let empty = match cfg.kind {
         Kind::Svm => cfg.c_grid.is_empty() || cfg.eps_grid.is_empty() || cfg.power_grid.is_empty(),
         Kind::Cph => cfg.k_grid.is_empty(),
+        Kind::Ensemble => {
+            cfg.c_grid.is_empty()
+                || cfg.eps_grid.is_empty()
+                || cfg.power_grid.is_empty()
+                || cfg.k_grid.is_empty()
+                || cfg.weight_grid.is_empty()
+        }
     };
+    if cfg.weight_grid.iter().any(|w| !(0.0..=1.0).contains(w)) {
+        return Err(TrainError::Config(format!(
+            "ensemble weights {:?} outside [0, 1]",
+            cfg.weight_grid
+        )));
+    }
     if empty {
         return Err(TrainError::Config("empty hyper-parameter grid".into()));
     }
@@ -479,8 +497,18 @@ pub fn cross_validate(
     };
     let mut results = Vec::new();
     match cfg.kind {
-        Kind::Svm => {
+        Kind::Svm | Kind::Ensemble => {
             let (variants, test) = svm_rows(ds, cfg);
+            // Out-of-fold k-NN probabilities per k (ensemble only), on the same folds.
+            let knn: Vec<(usize, Vec<Vec<f32>>)> = if cfg.kind == Kind::Ensemble {
+                let dsc = cph_descriptors(ds, cfg.cph);
+                cfg.k_grid
+                    .iter()
+                    .map(|&k| (k, cv_knn(cfg.cph, k, &dsc, &y, nc, &fold, cfg.folds)))
+                    .collect()
+            } else {
+                Vec::new()
+            };
             let d = cfg.features.len() as f64;
             let total = cfg.c_grid.len() * cfg.eps_grid.len();
             let mut done = 0;
@@ -502,23 +530,57 @@ pub fn cross_validate(
                         cfg.folds,
                     )?;
                     for &power in &cfg.power_grid {
-                        let res: Vec<(usize, Prediction)> = platt
-                            .iter()
-                            .zip(&y)
-                            .map(|(p, &t)| (t, pred(normalise(p, power))))
-                            .collect();
-                        let metrics = Metrics::compute(&ds.classes, &res, cfg.threshold);
+                        let svm_p: Vec<Vec<f32>> =
+                            platt.iter().map(|p| normalise(p, power)).collect();
                         let mut params = BTreeMap::new();
                         params.insert("c".into(), c);
                         params.insert("eps".into(), m * d);
                         params.insert("eps_per_feature".into(), m);
                         params.insert("power".into(), power);
-                        results.push(CvResult {
-                            label: format!("C={c} eps={:.1} (={m}×d) power={power}", m * d),
-                            params,
-                            score: score(&metrics, cfg.selection),
-                            metrics,
-                        });
+                        let label = format!("C={c} eps={:.1} (={m}×d) power={power}", m * d);
+                        if cfg.kind == Kind::Svm {
+                            let res: Vec<(usize, Prediction)> = svm_p
+                                .iter()
+                                .zip(&y)
+                                .map(|(p, &t)| (t, pred(p.clone())))
+                                .collect();
+                            let metrics = Metrics::compute(&ds.classes, &res, cfg.threshold);
+                            results.push(CvResult {
+                                label,
+                                params,
+                                score: score(&metrics, cfg.selection),
+                                metrics,
+                            });
+                            continue;
+                        }
+                        for (k, kp) in &knn {
+                            for &w in &cfg.weight_grid {
+                                let wf = w as f32;
+                                let res: Vec<(usize, Prediction)> = svm_p
+                                    .iter()
+                                    .zip(kp)
+                                    .zip(&y)
+                                    .map(|((a, b), &t)| {
+                                        let p = a
+                                            .iter()
+                                            .zip(b)
+                                            .map(|(x, z)| wf * x + (1.0 - wf) * z)
+                                            .collect();
+                                        (t, pred(p))
+                                    })
+                                    .collect();
+                                let metrics = Metrics::compute(&ds.classes, &res, cfg.threshold);
+                                let mut params = params.clone();
+                                params.insert("k".into(), *k as f64);
+                                params.insert("svm_weight".into(), w);
+                                results.push(CvResult {
+                                    label: format!("{label} k={k} svm_weight={w}"),
+                                    params,
+                                    score: score(&metrics, cfg.selection),
+                                    metrics,
+                                });
+                            }
+                        }
                     }
                     done += 1;
                     progress(done, total);
@@ -595,7 +657,50 @@ pub fn train(
         }))
         .unwrap_or_default(),
     );
+    if cfg.kind == Kind::Ensemble {
+        config.insert(
+            "svm_weight_grid".into(),
+            serde_json::to_string(&cfg.weight_grid).unwrap_or_default(),
+        );
+    }
+    let train_svm = |config: &mut BTreeMap<String, String>| -> Result<SvmModel, TrainError> {
+        config.insert("features".into(), cfg.features.to_string());
+        config.insert("colour_shift_cv".into(), cfg.colour_shift.to_string());
+        config.insert("colour_augment".into(), cfg.augment.to_string());
+        config.insert("geometry_shift_cv".into(), cfg.geometry_shift.to_string());
+        if cfg.augment > 0 {
+            config.insert("augment_colour".into(), cfg.augment_colour.to_string());
+            config.insert("augment_geometry".into(), cfg.augment_geometry.to_string());
+        }
+        let (variants, _) = svm_rows(ds, cfg);
+        let mut x = Vec::new();
+        let mut yy = Vec::new();
+        for v in variants {
+            x.extend(v);
+            yy.extend_from_slice(&y);
+        }
+        let params = SvmParams {
+            c: chosen.params["c"],
+            eps: chosen.params["eps"],
+            power: chosen.params["power"],
+        };
+        Ok(SvmModel::train(cfg.features.clone(), &x, &yy, nc, params)?)
+    };
+    let train_cph = |config: &mut BTreeMap<String, String>| -> KnnModel {
+        config.insert("cph".into(), format!("{}x{}", cfg.cph.slices, cfg.cph.bins));
+        let d = cph_descriptors(ds, cfg.cph);
+        KnnModel::train(cfg.cph, chosen.params["k"] as usize, &d, &y, nc)
+    };
     let kind = match cfg.kind {
+        Kind::Ensemble => {
+            let svm = train_svm(&mut config)?;
+            let cph = train_cph(&mut config);
+            ModelKind::Ensemble(EnsembleModel {
+                svm,
+                cph,
+                svm_weight: chosen.params["svm_weight"],
+            })
+        }
         Kind::Svm => {
             config.insert("features".into(), cfg.features.to_string());
             config.insert("colour_shift_cv".into(), cfg.colour_shift.to_string());

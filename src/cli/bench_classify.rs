@@ -57,6 +57,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             match &clf.model().kind {
                 ModelKind::Svm(m) => sink += m.features.compute(&s.points, &s.colors)[0],
                 ModelKind::Cph(k) => sink += cph::compute(&s.points, s.up, k.cph).values[0],
+                ModelKind::Ensemble(e) => {
+                    sink += e.svm.features.compute(&s.points, &s.colors)[0];
+                    sink += cph::compute(&s.points, s.up, e.cph.cph).values[0];
+                }
             }
             feat_us.push(t.elapsed().as_secs_f64() * 1e6);
         }
@@ -69,6 +73,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let kind = match &clf.model().kind {
         ModelKind::Svm(m) => format!("svm {}", m.features),
         ModelKind::Cph(k) => format!("cph {}x{} k={}", k.cph.slices, k.cph.bins, k.k),
+        ModelKind::Ensemble(e) => format!(
+            "ensemble {:.2}·svm {} + {:.2}·cph {}x{} k={}",
+            e.svm_weight,
+            e.svm.features,
+            1.0 - e.svm_weight,
+            e.cph.cph.slices,
+            e.cph.cph.bins,
+            e.cph.k
+        ),
     };
     if a.json {
         println!(

@@ -11,6 +11,8 @@ use xtiond::features::{CphParams, FeatureSet};
 pub enum ClassifierArg {
     Svm,
     Cph,
+    /// SVM + CPH k-NN, probabilities pooled with a CV-chosen weight.
+    Ensemble,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
@@ -61,9 +63,12 @@ pub struct Args {
     /// Probability-normalisation exponent grid.
     #[arg(long, value_delimiter = ',')]
     pub power: Option<Vec<f64>>,
-    /// k grid (CPH).
+    /// k grid (CPH, ensemble).
     #[arg(long, value_delimiter = ',')]
     pub k: Option<Vec<usize>>,
+    /// SVM-weight grid of the ensemble (p = w·p_svm + (1 − w)·p_cph), each in [0, 1].
+    #[arg(long, value_delimiter = ',')]
+    pub svm_weight: Option<Vec<f64>>,
     #[arg(long, default_value_t = 5)]
     pub cph_slices: usize,
     #[arg(long, default_value_t = 72)]
@@ -118,6 +123,7 @@ pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
     cfg.kind = match a.classifier {
         ClassifierArg::Svm => Kind::Svm,
         ClassifierArg::Cph => Kind::Cph,
+        ClassifierArg::Ensemble => Kind::Ensemble,
     };
     if !a.paper {
         cfg.selection = Selection::Decision;
@@ -140,6 +146,9 @@ pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
     }
     if let Some(v) = &a.k {
         cfg.k_grid = v.clone();
+    }
+    if let Some(v) = &a.svm_weight {
+        cfg.weight_grid = v.clone();
     }
     if !a.paper {
         cfg.colour_shift = DEFAULT_COLOUR_SHIFT;
@@ -213,7 +222,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         cfg.kind,
         ds.samples.len(),
         ds.classes.len(),
-        if cfg.kind == Kind::Svm {
+        if cfg.kind != Kind::Cph {
             format!("features {}", cfg.features)
         } else {
             format!("CPH {}x{}", cfg.cph.slices, cfg.cph.bins)
