@@ -141,16 +141,24 @@ impl PlaneRemoval {
             if p.mode == PlaneMode::Multi && (self.remaining.len() as f64) <= stop_below {
                 break;
             }
-            // compact the active points
-            self.ax.clear();
-            self.ay.clear();
-            self.az.clear();
-            for &i in &self.remaining {
-                self.ax.push(x[i as usize]);
-                self.ay.push(y[i as usize]);
-                self.az.push(z[i as usize]);
+            // compact the active points (all of them at first: no copy needed)
+            let first = self.planes.is_empty();
+            if !first {
+                self.ax.clear();
+                self.ay.clear();
+                self.az.clear();
+                for &i in &self.remaining {
+                    self.ax.push(x[i as usize]);
+                    self.ay.push(y[i as usize]);
+                    self.az.push(z[i as usize]);
+                }
             }
-            let Some(model) = self.ransac(&mut rng, p) else {
+            let (ax, ay, az) = if first {
+                (x, y, z)
+            } else {
+                (&self.ax[..], &self.ay[..], &self.az[..])
+            };
+            let Some(model) = ransac(ax, ay, az, &mut rng, p) else {
                 break;
             };
             // select inliers of the refined model
@@ -158,10 +166,7 @@ impl PlaneRemoval {
             self.next.clear();
             let mut inl = 0u32;
             for (j, &i) in self.remaining.iter().enumerate() {
-                let d = model[0] * self.ax[j]
-                    + model[1] * self.ay[j]
-                    + model[2] * self.az[j]
-                    + model[3];
+                let d = model[0] * ax[j] + model[1] * ay[j] + model[2] * az[j] + model[3];
                 if d.abs() <= p.distance {
                     self.plane_of[i as usize] = k;
                     inl += 1;
@@ -182,10 +187,17 @@ impl PlaneRemoval {
             }
         }
     }
+}
 
-    /// One RANSAC plane fit on the active points, refitted by least squares.
-    fn ransac(&self, rng: &mut Xoshiro256PlusPlus, p: &PlaneParams) -> Option<[f32; 4]> {
-        let (x, y, z) = (&self.ax[..], &self.ay[..], &self.az[..]);
+/// One RANSAC plane fit on the points, refitted by least squares.
+fn ransac(
+    x: &[f32],
+    y: &[f32],
+    z: &[f32],
+    rng: &mut Xoshiro256PlusPlus,
+    p: &PlaneParams,
+) -> Option<[f32; 4]> {
+    {
         let n = x.len();
         if n < 3 {
             return None;
