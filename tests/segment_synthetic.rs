@@ -368,3 +368,55 @@ fn bad_frames_are_errors() {
     };
     assert!(seg.segment_cloud(&c).is_err());
 }
+
+#[test]
+fn the_general_voxel_path_agrees_with_the_fused_one() {
+    // crop boxes beyond 2^24 cells skip the fused pass (dense table) and take the hashed
+    // grid on copied points; on a scene that lies inside both boxes they must agree
+    let mut s = Scene::new();
+    s.add_ball(-0.1, 0.0, 0.05);
+    s.add_ball(0.12, 0.05, 0.04);
+    let k = intrinsics();
+    let mut frame = s.render(&k);
+    for v in 0..H {
+        for u in 0..W {
+            let i = (v * W + u) as usize;
+            let z = frame.depth[i] as f32 * 0.001;
+            let (x, y) = (z * (u as f32 - k.cx) / k.fx, z * (v as f32 - k.cy) / k.fy);
+            if z > 1.1 || x.abs() > 0.6 || y.abs() > 0.6 {
+                frame.depth[i] = 0;
+            }
+        }
+    }
+    let fused_box = SegmentConfig {
+        crop_min: [-0.7, -0.7, 0.2],
+        crop_max: [0.7, 0.7, 1.2], // 281 x 281 x 201 cells < 2^24
+        ..cfg()
+    };
+    let general_box = SegmentConfig {
+        crop_min: [-1.0, -1.0, 0.2],
+        crop_max: [1.0, 1.0, 1.4], // 401 x 401 x 241 cells > 2^24
+        ..cfg()
+    };
+    let mut seg = Segmenter::new(&fused_box).unwrap();
+    seg.set_label_image(true);
+    let a = seg.segment_frame(&frame).unwrap();
+    let la = seg.point_labels();
+    seg.set_config(&general_box).unwrap();
+    let b = seg.segment_frame(&frame).unwrap();
+    let lb = seg.point_labels();
+    assert!(a.counts.points > 10_000, "{:?}", a.counts);
+    assert_eq!(a.counts, b.counts);
+    assert_eq!(a.clusters.len(), 2);
+    assert_eq!(a.clusters.len(), b.clusters.len());
+    for (ca, cb) in a.clusters.iter().zip(&b.clusters) {
+        // same voxels; sums in another order may move a plane inlier or two
+        assert!(ca.points.len().abs_diff(cb.points.len()) <= 3);
+        assert!(ca.pixels.abs_diff(cb.pixels) <= 30);
+    }
+    let same = la.iter().zip(&lb).filter(|(x, y)| x == y).count();
+    assert!(same as f64 >= 0.999 * la.len() as f64);
+    // the label image and the per-point labels agree on the general path too
+    let (_, _, img) = b.label_image.as_ref().unwrap();
+    assert!(img.iter().zip(&lb).all(|(&i, &l)| i as u32 == l));
+}
