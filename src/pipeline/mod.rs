@@ -105,8 +105,8 @@ pub struct Segmenter {
     clus: cluster::Clustering,
     rem_pts: Vec<[f32; 3]>,
     voxel_cluster: Vec<u32>,
-    /// The last frame went through the fused voxel pass: `grid.point_voxel` is indexed by
-    /// input point, not by valid point.
+    /// The last frame went through the fused voxel pass: the grid's point voxels are indexed
+    /// by input point, not by valid point.
     fused: bool,
     /// Valid input points of the last frame.
     n_valid: u32,
@@ -228,15 +228,11 @@ impl Segmenter {
 
     /// `f(input point index, voxel)` for every input point of the last frame in a voxel.
     fn for_each_point_voxel(&self, mut f: impl FnMut(usize, u32)) {
-        for (i, &v) in self.grid.point_voxel.iter().enumerate() {
-            if v != voxel::NO_VOXEL {
-                let src = if self.fused {
-                    i
-                } else {
-                    self.pts.src[i] as usize
-                };
-                f(src, v);
-            }
+        if self.fused {
+            self.grid.for_each_point_voxel(f);
+        } else {
+            self.grid
+                .for_each_point_voxel(|i, v| f(self.pts.src[i] as usize, v));
         }
     }
 

@@ -24,7 +24,8 @@ pub struct VoxelGrid {
     pub colors: Vec<[u8; 3]>,
     /// Number of input points in each voxel.
     pub counts: Vec<u32>,
-    /// Voxel of each input point (index into `centroids`), or [`NO_VOXEL`].
+    /// After `run` / `run_hashed`: voxel of each input point (index into `centroids`), or
+    /// [`NO_VOXEL`]. Empty after `run_fused`: see [`VoxelGrid::for_each_point_voxel`].
     pub point_voxel: Vec<u32>,
     keys: Vec<u64>,
     scratch: Vec<u64>,
@@ -39,6 +40,11 @@ pub struct VoxelGrid {
     acc: Vec<Acc>,
     vox_cell: Vec<u32>,
     chunk: Option<Box<Chunk>>,
+    /// Fused pass: cell key of every input point (EMPTY32 = none); with `dense`, which is
+    /// kept until the next frame, it gives each input point's voxel.
+    pix_key: Vec<u32>,
+    /// The last frame went through the fused pass (`pix_key` and `dense` describe it).
+    fused: bool,
 }
 
 /// Points per chunk of the fused pass: coordinates and cell keys of one chunk stay in L1.
@@ -234,7 +240,6 @@ struct Fused<'a> {
     dense: &'a mut [u32],
     acc: &'a mut Vec<Acc>,
     cell: &'a mut Vec<u32>,
-    pv: &'a mut [u32],
 }
 
 impl Fused<'_> {
@@ -262,7 +267,6 @@ impl Fused<'_> {
             a.c[1] += col[1] as u32;
             a.c[2] += col[2] as u32;
             a.c[3] += 1;
-            self.pv[i] = vid;
         }
     }
 
@@ -340,6 +344,7 @@ impl VoxelGrid {
         crop_min: [f32; 3],
         crop_max: [f32; 3],
     ) -> Result<(), SegmentError> {
+        self.fused = false;
         self.centroids.clear();
         self.colors.clear();
         self.counts.clear();
@@ -439,6 +444,7 @@ impl VoxelGrid {
         crop_min: [f32; 3],
         crop_max: [f32; 3],
     ) -> Result<(), SegmentError> {
+        self.fused = false;
         self.centroids.clear();
         self.colors.clear();
         self.counts.clear();
@@ -614,9 +620,10 @@ impl VoxelGrid {
 
     /// The fused pass: voxelise straight from the input (a depth image or a cloud), one read
     /// of each pixel, no per-point copy. Same voxels as [`VoxelGrid::run`], numbered in order
-    /// of first appearance like [`VoxelGrid::run_hashed`]; [`VoxelGrid::point_voxel`] is
-    /// indexed by *input* point (pixel), [`NO_VOXEL`] for invalid points and for points whose
-    /// cell misses the crop box.
+    /// of first appearance like [`VoxelGrid::run_hashed`]. Each input point's voxel is kept as
+    /// its cell key plus the cell table (no per-point voxel store in the hot loop): read it
+    /// with [`VoxelGrid::for_each_point_voxel`] (indexed by *input* point, i.e. pixel;
+    /// invalid points and points whose cell misses the crop box are in no voxel).
     ///
     /// Each cell's voxel is found in a dense table over the cells of the crop box, x fastest:
     /// neighbouring pixels look at neighbouring entries, so the lookups stay in cache (a hash
@@ -630,6 +637,12 @@ impl VoxelGrid {
         crop_min: [f32; 3],
         crop_max: [f32; 3],
     ) -> Result<Option<u32>, SegmentError> {
+        // empty the dense table of the previous frame's cells
+        for &c in &self.vox_cell {
+            self.dense[c as usize] = EMPTY32;
+        }
+        self.vox_cell.clear();
+        self.fused = false;
         self.centroids.clear();
         self.colors.clear();
         self.counts.clear();
@@ -663,15 +676,15 @@ impl VoxelGrid {
             nxy_f: (n[0] * n[1]) as f32,
         };
         let npts = src.len();
-        self.point_voxel.resize(npts, NO_VOXEL);
+        // fully overwritten below: resizing writes only when it grows
+        self.pix_key.resize(npts, EMPTY32);
         self.acc.clear();
-        self.vox_cell.clear();
         let mut f = Fused {
             dense: &mut self.dense[..cells],
             acc: &mut self.acc,
             cell: &mut self.vox_cell,
-            pv: &mut self.point_voxel[..],
         };
+        let pix_key = &mut self.pix_key[..];
         let ch = self.chunk.get_or_insert_with(Default::default);
         let avx2 = has_avx2();
         let mut valid = 0u32;
@@ -681,6 +694,7 @@ impl VoxelGrid {
                 for (k, pts) in points.chunks(CH).enumerate() {
                     valid += keys_cloud(avx2, &g, pts, ch);
                     let base = k * CH;
+                    pix_key[base..base + pts.len()].copy_from_slice(&ch.key[..pts.len()]);
                     match colors {
                         Some(c) => f.add_chunk(ch, pts.len(), base, |i| c[i]),
                         None => f.add_chunk(ch, pts.len(), base, |_| [0; 3]),
@@ -699,6 +713,7 @@ impl VoxelGrid {
                     for (k, (d, tx)) in row.chunks(CH).zip(tab_x[..width].chunks(CH)).enumerate() {
                         valid += keys_depth(avx2, &g, d, tx, ty, ch);
                         let base = v * width + k * CH;
+                        pix_key[base..base + d.len()].copy_from_slice(&ch.key[..d.len()]);
                         match color {
                             Some(c) => f.add_chunk(ch, d.len(), base, |i| {
                                 [c[3 * i], c[3 * i + 1], c[3 * i + 2]]
@@ -709,9 +724,7 @@ impl VoxelGrid {
                 }
             }
         }
-        for &c in &self.vox_cell {
-            self.dense[c as usize] = EMPTY32;
-        }
+        self.fused = true;
         self.centroids.reserve(self.acc.len());
         for a in &self.acc {
             let m = a.c[3];
@@ -726,6 +739,33 @@ impl VoxelGrid {
             self.counts.push(m);
         }
         Ok(Some(valid))
+    }
+
+    /// After [`VoxelGrid::run_fused`]: `f(input index, voxel)` for every input point in a
+    /// voxel (after the other variants: for every valid point by its index in their input,
+    /// from [`VoxelGrid::point_voxel`]).
+    pub fn for_each_point_voxel(&self, mut f: impl FnMut(usize, u32)) {
+        if self.fused {
+            for (i, &k) in self.pix_key.iter().enumerate() {
+                if k != EMPTY32 {
+                    f(i, self.dense[k as usize]);
+                }
+            }
+        } else {
+            for (i, &v) in self.point_voxel.iter().enumerate() {
+                if v != NO_VOXEL {
+                    f(i, v);
+                }
+            }
+        }
+    }
+
+    /// The voxel (or [`NO_VOXEL`]) of each input point of the last frame, as
+    /// [`VoxelGrid::for_each_point_voxel`] sees them; `n` inputs.
+    pub fn input_voxels(&self, n: usize) -> Vec<u32> {
+        let mut out = vec![NO_VOXEL; n];
+        self.for_each_point_voxel(|i, v| out[i] = v);
+        out
     }
 
     pub fn len(&self) -> usize {
@@ -900,12 +940,12 @@ mod tests {
     /// ones, in order) forms the same voxels as `a` (from `run` on the valid points).
     fn same_voxels(a: &VoxelGrid, b: &VoxelGrid, src: &[u32], n: usize) {
         assert_eq!(a.len(), b.len());
-        assert_eq!(b.point_voxel.len(), n);
+        let bv = b.input_voxels(n);
         let mut map = vec![u32::MAX; b.len()];
         let mut valid = vec![false; n];
         for (j, &i) in src.iter().enumerate() {
             valid[i as usize] = true;
-            let (va, vb) = (a.point_voxel[j], b.point_voxel[i as usize]);
+            let (va, vb) = (a.point_voxel[j], bv[i as usize]);
             assert_eq!(va == NO_VOXEL, vb == NO_VOXEL, "point {i}");
             if va == NO_VOXEL {
                 continue;
@@ -922,7 +962,7 @@ mod tests {
                 assert!(d.abs() < 1e-6);
             }
         }
-        for (i, &v) in b.point_voxel.iter().enumerate() {
+        for (i, &v) in bv.iter().enumerate() {
             assert!(valid[i] || v == NO_VOXEL, "invalid input {i} in a voxel");
         }
     }
