@@ -6,7 +6,7 @@ use proptest::prelude::*;
 use std::collections::HashSet;
 use xtiond::config::{ClusterMethod, PlaneMode, SegmentConfig};
 use xtiond::pipeline::cluster::Clustering;
-use xtiond::pipeline::voxel::{VoxelGrid, NO_VOXEL};
+use xtiond::pipeline::voxel::{Source, VoxelGrid, NO_VOXEL};
 use xtiond::pipeline::Segmenter;
 use xtiond::PointCloud;
 
@@ -161,6 +161,48 @@ proptest! {
         prop_assert_eq!(&members, &g.counts);
         prop_assert!(g.counts.iter().all(|&c| c > 0));
         prop_assert!(g.colors.iter().all(|&c| c == [7, 8, 9]));
+    }
+
+    #[test]
+    fn the_fused_voxel_pass_forms_the_sorted_grids_voxels(pts in cloud(), leaf in 0.005f32..0.05) {
+        // invalid points stay in the input (the fused pass reads clouds as they are)
+        let valid: Vec<usize> = (0..pts.len()).filter(|&i| PointCloud::is_valid(&pts[i])).collect();
+        let vpts: Vec<[f32; 3]> = valid.iter().map(|&i| pts[i]).collect();
+        let rgb: Vec<[u8; 3]> = (0..pts.len()).map(|i| [(i % 251) as u8, (i % 7) as u8, 3]).collect();
+        let vrgb: Vec<[u8; 3]> = valid.iter().map(|&i| rgb[i]).collect();
+        let (lo, hi) = ([-0.4f32, -0.6, 0.2], [0.4f32, 0.35, 1.4]);
+        let mut a = VoxelGrid::default();
+        a.run(&vpts, &vrgb, leaf, lo, hi).unwrap();
+        let mut b = VoxelGrid::default();
+        let src = Source::Cloud { points: &pts, colors: &rgb };
+        let n_valid = b.run_fused(src, leaf, lo, hi).unwrap().expect("a grid this size is fused");
+        prop_assert_eq!(n_valid as usize, valid.len());
+        prop_assert_eq!(a.len(), b.len());
+        let bv = b.input_voxels(pts.len());
+        let mut map = vec![u32::MAX; b.len()];
+        let mut in_valid = vec![false; pts.len()];
+        for (j, &i) in valid.iter().enumerate() {
+            in_valid[i] = true;
+            let (va, vb) = (a.point_voxel[j], bv[i]);
+            prop_assert_eq!(va == NO_VOXEL, vb == NO_VOXEL);
+            if va == NO_VOXEL {
+                continue;
+            }
+            let m = &mut map[vb as usize];
+            if *m == u32::MAX {
+                *m = va;
+            }
+            prop_assert_eq!(*m, va);
+            prop_assert_eq!(a.counts[va as usize], b.counts[vb as usize]);
+            prop_assert_eq!(a.colors[va as usize], b.colors[vb as usize]);
+            for k in 0..3 {
+                let d = a.centroids[va as usize][k] - b.centroids[vb as usize][k];
+                prop_assert!(d.abs() < 1e-5);
+            }
+        }
+        for (i, &v) in bv.iter().enumerate() {
+            prop_assert!(in_valid[i] || v == NO_VOXEL);
+        }
     }
 
     #[test]
