@@ -37,8 +37,12 @@ pub struct VoxelGrid {
     // fused variant: voxel of every cell of the crop box (dense, EMPTY32 = none), and per
     // voxel its cell and its running sums
     dense: Vec<u32>,
+    /// Voxel sums; all zero outside `run_fused` (entries are reset as they are read), so
+    /// that a new voxel needs no initialisation.
     acc: Vec<Acc>,
     vox_cell: Vec<u32>,
+    /// Voxels (and cells in `vox_cell`) of the last fused frame.
+    nvox: usize,
     chunk: Option<Box<Chunk>>,
     /// Fused pass: cell key of every input point (EMPTY32 = none); with `dense`, which is
     /// kept until the next frame, it gives each input point's voxel.
@@ -240,6 +244,7 @@ struct Fused<'a> {
     dense: &'a mut [u32],
     acc: &'a mut Vec<Acc>,
     cell: &'a mut Vec<u32>,
+    nv: usize,
 }
 
 impl Fused<'_> {
@@ -247,16 +252,26 @@ impl Fused<'_> {
     /// colour of input point `i`.
     #[inline(always)]
     fn add_chunk(&mut self, c: &Chunk, n: usize, base: usize, color: impl Fn(usize) -> [u8; 3]) {
+        if self.acc.len() < self.nv + CH {
+            let len = self.nv + CH + 4096;
+            self.acc.resize(len, Acc::default());
+            self.cell.resize(len, 0);
+        }
         for j in 0..n.min(CH) {
             let k = c.key[j];
             if k == EMPTY32 {
                 continue;
             }
             let k = k as usize;
-            let mut vid = self.dense[k];
-            if vid == EMPTY32 {
-                vid = self.new_voxel(k);
-            }
+            // a new voxel without a branch (which one is new is irregular: every ~5th point,
+            // mispredicted): its sums are already zero, its cell is recorded at slot nv
+            // either way and nv only advances when it is new
+            let d = self.dense[k];
+            let new = d == EMPTY32;
+            let vid = if new { self.nv as u32 } else { d };
+            self.dense[k] = vid;
+            self.cell[self.nv] = k as u32;
+            self.nv += new as usize;
             let i = base + j;
             let col = color(i);
             let a = &mut self.acc[vid as usize];
@@ -268,16 +283,6 @@ impl Fused<'_> {
             a.c[2] += col[2] as u32;
             a.c[3] += 1;
         }
-    }
-
-    /// A new voxel for cell `k`.
-    #[inline(never)]
-    fn new_voxel(&mut self, k: usize) -> u32 {
-        let v = self.acc.len() as u32;
-        self.acc.push(Acc::default());
-        self.cell.push(k as u32);
-        self.dense[k] = v;
-        v
     }
 }
 
@@ -638,10 +643,10 @@ impl VoxelGrid {
         crop_max: [f32; 3],
     ) -> Result<Option<u32>, SegmentError> {
         // empty the dense table of the previous frame's cells
-        for &c in &self.vox_cell {
+        for &c in &self.vox_cell[..self.nvox] {
             self.dense[c as usize] = EMPTY32;
         }
-        self.vox_cell.clear();
+        self.nvox = 0;
         self.fused = false;
         self.centroids.clear();
         self.colors.clear();
@@ -678,11 +683,11 @@ impl VoxelGrid {
         let npts = src.len();
         // fully overwritten below: resizing writes only when it grows
         self.pix_key.resize(npts, EMPTY32);
-        self.acc.clear();
         let mut f = Fused {
             dense: &mut self.dense[..cells],
             acc: &mut self.acc,
             cell: &mut self.vox_cell,
+            nv: 0,
         };
         let pix_key = &mut self.pix_key[..];
         let ch = self.chunk.get_or_insert_with(Default::default);
@@ -724,9 +729,11 @@ impl VoxelGrid {
                 }
             }
         }
+        self.nvox = f.nv;
         self.fused = true;
-        self.centroids.reserve(self.acc.len());
-        for a in &self.acc {
+        self.centroids.reserve(self.nvox);
+        for a in &mut self.acc[..self.nvox] {
+            let a = std::mem::take(a);
             let m = a.c[3];
             let inv_m = 1.0 / m as f32;
             self.centroids
