@@ -32,6 +32,8 @@ pub struct FakeCamera {
     ts_offset_us: u64,
     /// Output timestamp of the previous frame delivered and when it was (monotonic ns).
     prev: Option<(u64, u64)>,
+    /// The last recorded gap between frames (µs), for the wait before decoding.
+    last_gap_us: u64,
     period_us: u64,
     loops: u64,
     delivered: u64,
@@ -71,6 +73,7 @@ impl FakeCamera {
             index_offset: 0,
             ts_offset_us: 0,
             prev: None,
+            last_gap_us: u64::MAX,
             period_us: (1e6 / h.fps as f64).round().max(1.0) as u64,
             loops: 0,
             delivered: 0,
@@ -125,11 +128,26 @@ impl Camera for FakeCamera {
 
     fn grab(&mut self, dst: &mut RawFrame, timeout: Duration) -> Result<(), CameraError> {
         let _span = tracing::trace_span!("fake_grab").entered();
+        if self.realtime {
+            // Wait before decoding, for as long as the frame is surely not due yet (one
+            // recorded period, or the last gap if shorter): a camera delivers a frame when it
+            // is due, and decoding right after the previous frame would run beside (and slow
+            // down) the pipeline working on that one. The exact due time is known after
+            // decoding; the rest of the wait, if any, follows below.
+            if let Some((_, prev_mono)) = self.prev {
+                let early = prev_mono + self.period_us.min(self.last_gap_us) * 1000;
+                let now = mono_now_ns();
+                if now < early {
+                    std::thread::sleep(Duration::from_nanos(early - now).min(timeout));
+                }
+            }
+        }
         self.next_frame(dst)?;
         let ts = dst.header.device_timestamp_us;
         if self.realtime {
             if let Some((prev_ts, prev_mono)) = self.prev {
                 let gap_us = ts.saturating_sub(prev_ts).min(MAX_GAP_US);
+                self.last_gap_us = gap_us;
                 let due = prev_mono + gap_us * 1000;
                 let now = mono_now_ns();
                 if now < due {
