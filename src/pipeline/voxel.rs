@@ -307,6 +307,16 @@ fn flush(e: &mut ([f32; 3], [u32; 3], u32), p: &[f32; 3], c: &[u32; 3], n: u32) 
     e.2 += n;
 }
 
+/// `(c + m / 2) / m` (rounded mean colour) by a multiplication with `inv = 1 / m` instead of
+/// an integer division (three per voxel were a tenth of the fused pass). Exact for
+/// `c <= 255 m` and `m < 2^24`: a non-integer quotient is at least 1/m > 2^-24 away from
+/// the next integer, the product's error is below 2^-44 and the bias 2^-30 sits between.
+#[inline(always)]
+fn div_round(c: u32, m: u32, inv: f64) -> u32 {
+    let a = (c + m / 2) as f64;
+    (a * inv + 1.0 / (1u64 << 30) as f64) as u32
+}
+
 /// Fibonacci hashing: the top `bits` bits of `k * 2^64 / φ`.
 #[inline(always)]
 fn hash(k: u64, bits: u32) -> usize {
@@ -738,10 +748,11 @@ impl VoxelGrid {
             let inv_m = 1.0 / m as f32;
             self.centroids
                 .push([a.p[0] * inv_m, a.p[1] * inv_m, a.p[2] * inv_m]);
+            let inv = 1.0 / m as f64;
             self.colors.push([
-                ((a.c[0] + m / 2) / m) as u8,
-                ((a.c[1] + m / 2) / m) as u8,
-                ((a.c[2] + m / 2) / m) as u8,
+                div_round(a.c[0], m, inv) as u8,
+                div_round(a.c[1], m, inv) as u8,
+                div_round(a.c[2], m, inv) as u8,
             ]);
             self.counts.push(m);
         }
@@ -1099,6 +1110,32 @@ mod tests {
         let vb = keys_depth(has_avx2(), &g, &d, &tx, -0.2, &mut b);
         assert_eq!((va, a.key), (vb, b.key));
         assert_eq!(va as usize, d.iter().filter(|&&x| x > 0).count());
+    }
+
+    #[test]
+    fn rounded_colour_means_without_division_are_exact() {
+        let mut ms: Vec<u32> = (1..3000).collect();
+        ms.extend([65535, 65536, 1 << 20, (1 << 24) - 1]);
+        for m in ms {
+            let inv = 1.0 / m as f64;
+            let mut cs: Vec<u32> = (0..600u64)
+                .map(|i| i * m as u64 / 2)
+                .filter(|&c| c <= 255 * m as u64)
+                .map(|c| c as u32)
+                .collect();
+            cs.extend([
+                255 * m,
+                255 * m - 1,
+                m - 1,
+                m,
+                m + 1,
+                128 * m - m / 2,
+                7 * m + m / 2,
+            ]);
+            for c in cs.into_iter().filter(|&c| c <= 255 * m) {
+                assert_eq!(div_round(c, m, inv), (c + m / 2) / m, "c {c} m {m}");
+            }
+        }
     }
 
     #[test]
