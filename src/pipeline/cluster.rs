@@ -30,6 +30,8 @@ pub struct Clustering {
     keys: Vec<u64>,
     scratch: Vec<u64>,
     sorted: Vec<[f32; 3]>,
+    /// Bounding box of the points of each cell.
+    cell_box: Vec<([f32; 3], [f32; 3])>,
     order: Vec<u32>,
     cell_start: Vec<u32>,
     cell_key: Vec<u64>,
@@ -182,6 +184,18 @@ impl Clustering {
         }
         let nc = self.cell_key.len();
         self.cell_start.push(n as u32);
+        self.cell_box.clear();
+        for c in 0..nc {
+            let pts = &self.sorted[self.cell_start[c] as usize..self.cell_start[c + 1] as usize];
+            let (mut lo, mut hi) = (pts[0], pts[0]);
+            for p in &pts[1..] {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(p[a]);
+                    hi[a] = hi[a].max(p[a]);
+                }
+            }
+            self.cell_box.push((lo, hi));
+        }
         if self.grid.len() < cells as usize {
             self.grid.resize(cells as usize, u32::MAX);
         }
@@ -217,6 +231,13 @@ impl Clustering {
                 }
                 let rb = find(&mut self.parent, d);
                 if ra == rb {
+                    continue;
+                }
+                // the boxes' distance bounds every pair's from below (computed the same way:
+                // the float operations are monotonic), so a far box rules out every pair
+                let ((lc, hc), (ld, hd)) = (self.cell_box[c], self.cell_box[d as usize]);
+                let g = [0, 1, 2].map(|a| (ld[a] - hc[a]).max(lc[a] - hd[a]).max(0.0));
+                if g[0] * g[0] + g[1] * g[1] + g[2] * g[2] > r2 {
                     continue;
                 }
                 let (d0, d1) = (
