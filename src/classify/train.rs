@@ -701,40 +701,8 @@ pub fn train(
                 svm_weight: chosen.params["svm_weight"],
             })
         }
-        Kind::Svm => {
-            config.insert("features".into(), cfg.features.to_string());
-            config.insert("colour_shift_cv".into(), cfg.colour_shift.to_string());
-            config.insert("colour_augment".into(), cfg.augment.to_string());
-            config.insert("geometry_shift_cv".into(), cfg.geometry_shift.to_string());
-            if cfg.augment > 0 {
-                config.insert("augment_colour".into(), cfg.augment_colour.to_string());
-                config.insert("augment_geometry".into(), cfg.augment_geometry.to_string());
-            }
-            let (variants, _) = svm_rows(ds, cfg);
-            let mut x = Vec::new();
-            let mut yy = Vec::new();
-            for v in variants {
-                x.extend(v);
-                yy.extend_from_slice(&y);
-            }
-            let params = SvmParams {
-                c: chosen.params["c"],
-                eps: chosen.params["eps"],
-                power: chosen.params["power"],
-            };
-            ModelKind::Svm(SvmModel::train(cfg.features.clone(), &x, &yy, nc, params)?)
-        }
-        Kind::Cph => {
-            config.insert("cph".into(), format!("{}x{}", cfg.cph.slices, cfg.cph.bins));
-            let d = cph_descriptors(ds, cfg.cph);
-            ModelKind::Cph(KnnModel::train(
-                cfg.cph,
-                chosen.params["k"] as usize,
-                &d,
-                &y,
-                nc,
-            ))
-        }
+        Kind::Svm => ModelKind::Svm(train_svm(&mut config)?),
+        Kind::Cph => ModelKind::Cph(train_cph(&mut config)),
     };
     let mut cv = BTreeMap::new();
     cv.insert("tpr".into(), chosen.metrics.tpr);
