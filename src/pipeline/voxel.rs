@@ -349,6 +349,29 @@ pub(crate) fn cell_range(
 }
 
 impl VoxelGrid {
+    /// Every pass's start: forget the previous frame's voxels, check the leaf and compute the
+    /// crop box's cell range. Returns (1 / leaf, lowest cell, cells per axis).
+    fn begin_frame(
+        &mut self,
+        leaf: f32,
+        crop_min: [f32; 3],
+        crop_max: [f32; 3],
+    ) -> Result<(f32, [i64; 3], [u64; 3]), SegmentError> {
+        self.fused = false;
+        self.centroids.clear();
+        self.colors.clear();
+        self.counts.clear();
+        self.point_voxel.clear();
+        if !(leaf.is_finite() && leaf > 0.0) {
+            return Err(SegmentError::Config(format!(
+                "voxel leaf must be positive, got {leaf}"
+            )));
+        }
+        let inv = 1.0 / leaf;
+        let (lo, n) = cell_range(crop_min, crop_max, inv)?;
+        Ok((inv, lo, n))
+    }
+
     /// Downsample `xyz`/`rgb` with cubic cells of `leaf` metres, keeping only cells that
     /// intersect the box `[crop_min, crop_max]`.
     pub fn run(
@@ -359,19 +382,8 @@ impl VoxelGrid {
         crop_min: [f32; 3],
         crop_max: [f32; 3],
     ) -> Result<(), SegmentError> {
-        self.fused = false;
-        self.centroids.clear();
-        self.colors.clear();
-        self.counts.clear();
-        self.point_voxel.clear();
         self.keys.clear();
-        if !(leaf.is_finite() && leaf > 0.0) {
-            return Err(SegmentError::Config(format!(
-                "voxel leaf must be positive, got {leaf}"
-            )));
-        }
-        let inv = 1.0 / leaf;
-        let (lo, n) = cell_range(crop_min, crop_max, inv)?;
+        let (inv, lo, n) = self.begin_frame(leaf, crop_min, crop_max)?;
         let cells = (n[0] as u128)
             .checked_mul(n[1] as u128)
             .and_then(|c| c.checked_mul(n[2] as u128))
@@ -459,21 +471,10 @@ impl VoxelGrid {
         crop_min: [f32; 3],
         crop_max: [f32; 3],
     ) -> Result<(), SegmentError> {
-        self.fused = false;
-        self.centroids.clear();
-        self.colors.clear();
-        self.counts.clear();
-        self.point_voxel.clear();
         self.sums.clear();
         self.keys.clear();
         self.slots.clear();
-        if !(leaf.is_finite() && leaf > 0.0) {
-            return Err(SegmentError::Config(format!(
-                "voxel leaf must be positive, got {leaf}"
-            )));
-        }
-        let inv = 1.0 / leaf;
-        let (lo, n) = cell_range(crop_min, crop_max, inv)?;
+        let (inv, lo, n) = self.begin_frame(leaf, crop_min, crop_max)?;
         let cells = (n[0] as u128)
             .checked_mul(n[1] as u128)
             .and_then(|c| c.checked_mul(n[2] as u128))
@@ -657,18 +658,7 @@ impl VoxelGrid {
             self.dense[c as usize] = EMPTY32;
         }
         self.nvox = 0;
-        self.fused = false;
-        self.centroids.clear();
-        self.colors.clear();
-        self.counts.clear();
-        self.point_voxel.clear();
-        if !(leaf.is_finite() && leaf > 0.0) {
-            return Err(SegmentError::Config(format!(
-                "voxel leaf must be positive, got {leaf}"
-            )));
-        }
-        let inv = 1.0 / leaf;
-        let (lo, n) = cell_range(crop_min, crop_max, inv)?;
+        let (inv, lo, n) = self.begin_frame(leaf, crop_min, crop_max)?;
         const LIM: i64 = 1 << 24;
         if (0..3).any(|a| lo[a] <= -LIM || lo[a] + n[a] as i64 >= LIM)
             || n[0] as u128 * n[1] as u128 * n[2] as u128 > FUSED_CELLS as u128
