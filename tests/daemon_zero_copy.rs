@@ -24,19 +24,6 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// The centre of the pixels for which `on` holds.
-fn centroid(pixels: impl Iterator<Item = (usize, bool)>, width: usize) -> Option<(f64, f64)> {
-    let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
-    for (i, on) in pixels {
-        if on {
-            sx += (i % width) as f64;
-            sy += (i / width) as f64;
-            n += 1.0;
-        }
-    }
-    (n > 0.0).then(|| (sx / n, sy / n))
-}
-
 /// Check a frame is the Dummy driver's frame `header.index` in both images: depth's top row
 /// is 2000 mm and its ball (from (0, 0), moving (+1, +1) a frame) is where frame k has it;
 /// colour pixel 0 is blue and its ball (from (160, 120), moving (-3, +1)) likewise. Valid for
@@ -53,7 +40,7 @@ fn check_dummy_pattern(f: &RawFrame) -> Result<(), String> {
             &f.color()[..3]
         ));
     }
-    let (dx, dy) = centroid(
+    let (dx, dy) = common::pixel_centroid(
         f.depth()
             .iter()
             .enumerate()
@@ -64,7 +51,7 @@ fn check_dummy_pattern(f: &RawFrame) -> Result<(), String> {
     if (dx - (k - 1.0)).abs() >= 1.0 || (dy - (k - 1.0)).abs() >= 1.0 {
         return Err(format!("depth ball of frame {k} at ({dx}, {dy})"));
     }
-    let (cx, cy) = centroid(
+    let (cx, cy) = common::pixel_centroid(
         f.color()
             .chunks_exact(3)
             .enumerate()

@@ -326,20 +326,6 @@ fn probe_binary_prints_the_expected_json() {
         .all(|d| d["uri"].is_string() && d["uri"] != "Dummy"));
 }
 
-/// Where the Dummy driver's ball is, in frame `k` (its frame index), in depth and in colour:
-/// depth starts at (0, 0) moving (+1, +1), colour at (160, 120) moving (-3, +1) per frame.
-fn ball_centroid(pixels: impl Iterator<Item = (usize, bool)>, width: usize) -> Option<(f64, f64)> {
-    let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
-    for (i, on) in pixels {
-        if on {
-            sx += (i % width) as f64;
-            sy += (i / width) as f64;
-            n += 1.0;
-        }
-    }
-    (n > 0.0).then(|| (sx / n, sy / n))
-}
-
 #[test]
 fn pairs_are_the_same_device_frame_even_with_a_slow_consumer() {
     let _g = lock();
@@ -356,7 +342,7 @@ fn pairs_are_the_same_device_frame_even_with_a_slow_consumer() {
             continue;
         }
         // Depth: the ball, excluding the driver's constant top row.
-        let (dx, dy) = ball_centroid(
+        let (dx, dy) = common::pixel_centroid(
             frame
                 .depth()
                 .iter()
@@ -366,7 +352,7 @@ fn pairs_are_the_same_device_frame_even_with_a_slow_consumer() {
         )
         .expect("depth ball");
         // Colour: the ball, excluding pixel 0 (always blue).
-        let (cx, cy) = ball_centroid(
+        let (cx, cy) = common::pixel_centroid(
             frame
                 .color()
                 .chunks_exact(3)

@@ -72,3 +72,21 @@ impl OutputWithin for std::process::Command {
         })
     }
 }
+
+/// The centre (x, y) of the pixels for which `on` holds, in an image `width` pixels wide
+/// (where the Dummy driver's ball is: depth starts at (0, 0) moving (+1, +1) per frame,
+/// colour at (160, 120) moving (-3, +1)).
+pub fn pixel_centroid(
+    pixels: impl Iterator<Item = (usize, bool)>,
+    width: usize,
+) -> Option<(f64, f64)> {
+    let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
+    for (i, on) in pixels {
+        if on {
+            sx += (i % width) as f64;
+            sy += (i / width) as f64;
+            n += 1.0;
+        }
+    }
+    (n > 0.0).then(|| (sx / n, sy / n))
+}
