@@ -289,3 +289,41 @@ fn demo_model_names_every_fixture_object() {
     drop(client);
     daemon.join().unwrap();
 }
+
+#[test]
+fn a_second_daemon_on_the_same_prefix_is_refused_by_name() {
+    let (cfg, _dir) = config("twice");
+    let first = Daemon::start(cfg.clone(), Options::default()).unwrap();
+    let err = match Daemon::start(cfg.clone(), Options::default()) {
+        Ok(second) => {
+            second.stop();
+            let _ = second.join();
+            first.stop();
+            let _ = first.join();
+            panic!("a second daemon on the same prefix started");
+        }
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        err.contains("another xtiond is running") && err.contains(&cfg.ipc.prefix),
+        "{err}"
+    );
+    // The first one is unharmed: it still serves detections.
+    let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5)).unwrap();
+    assert!(client.wait(Duration::from_secs(10)).unwrap().is_some());
+    drop(client);
+    first.stop();
+    let r = first.join().unwrap();
+    assert_eq!(r.frames_failed, 0);
+    // Once it has stopped, the prefix is free again.
+    let again = Daemon::start(
+        cfg,
+        Options {
+            max_frames: Some(5),
+            systemd: false,
+        },
+    )
+    .unwrap();
+    let r = again.join().unwrap();
+    assert_eq!(r.frames_in, 5);
+}

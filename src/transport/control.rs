@@ -5,7 +5,7 @@
 //! values or the reason for refusal. A SET is all-or-nothing: if any value is invalid nothing
 //! changes.
 
-use super::{get_str, open_error, port_error, put_str, service_name, IpcError};
+use super::{get_str, open_error, port_error, put_str, server_error, service_name, IpcError};
 use crate::config::IpcConfig;
 use iceoryx2::port::client::Client;
 use iceoryx2::port::server::Server;
@@ -72,7 +72,7 @@ impl ControlServer {
             factory(node, cfg, true)?
                 .server_builder()
                 .create()
-                .map_err(port)?,
+                .map_err(server_error(cfg, SERVICE))?,
         ))
     }
 

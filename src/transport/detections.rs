@@ -1,7 +1,7 @@
 //! The detections service: one message per processed frame, what robot controllers read.
 //! Layout documented field by field in `docs/ipc.md`.
 
-use super::{event, port_error, pubsub, receive_timeout, IpcError, PubSubSpec};
+use super::{event, port_error, publisher_error, pubsub, receive_timeout, IpcError, PubSubSpec};
 use crate::config::IpcConfig;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -124,7 +124,7 @@ impl DetectionsPublisher {
             .publisher_builder()
             .max_loaned_samples(2)
             .create()
-            .map_err(port)?;
+            .map_err(publisher_error(cfg, SERVICE))?;
         let notifier = event(node, cfg, SERVICE, true)?
             .notifier_builder()
             .create()

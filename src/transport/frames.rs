@@ -1,7 +1,9 @@
 //! The raw frame service: the grab thread writes each frame pair once into a loaned
 //! shared-memory sample; any local process may subscribe without a copy.
 
-use super::{event, node, open_error, port_error, receive_timeout, service_name, IpcError};
+use super::{
+    event, node, open_error, port_error, publisher_error, receive_timeout, service_name, IpcError,
+};
 use crate::config::IpcConfig;
 use crate::frame::RawFrame;
 use iceoryx2::port::listener::Listener;
@@ -112,7 +114,7 @@ impl FramePublisher {
             .publisher_builder()
             .max_loaned_samples(max_loans.max(1))
             .create()
-            .map_err(|e| port(&e))?;
+            .map_err(publisher_error(cfg, SERVICE))?;
         let notifier = event(&node, cfg, SERVICE, true)?
             .notifier_builder()
             .create()

@@ -1,7 +1,7 @@
 //! The label table: the names behind `Object::label_id`, published once with history 1 so a
 //! client that connects later still gets it.
 
-use super::{get_str, latest, port_error, pubsub, put_str, IpcError, PubSubSpec};
+use super::{get_str, latest, port_error, publisher_error, pubsub, put_str, IpcError, PubSubSpec};
 use crate::config::IpcConfig;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -62,7 +62,7 @@ impl LabelsPublisher {
             pubsub::<LabelTable>(node, cfg, &SPEC, true)?
                 .publisher_builder()
                 .create()
-                .map_err(port)?,
+                .map_err(publisher_error(cfg, SERVICE))?,
         ))
     }
     pub fn publish(&self, table: &LabelTable) -> Result<(), IpcError> {

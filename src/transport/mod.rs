@@ -49,6 +49,11 @@ pub enum IpcError {
     },
     #[error("port on `{service}`: {message}")]
     Port { service: String, message: String },
+    #[error(
+        "service `{service}` already has its daemon: another xtiond is running with ipc.prefix \
+         `{prefix}` (stop it, or give this one another ipc.prefix or ipc.root)"
+    )]
+    AlreadyRunning { service: String, prefix: String },
     #[error("timed out after {0:?} waiting for the daemon")]
     Timeout(std::time::Duration),
 }
@@ -218,6 +223,38 @@ pub(crate) fn port_error(what: &'static str) -> impl Fn(&dyn std::fmt::Debug) ->
     move |e| IpcError::Port {
         service: what.into(),
         message: format!("{e:?}"),
+    }
+}
+
+/// Creating the daemon's one publisher of `what`: each service admits one, so "too many" means
+/// a second daemon on the same prefix, and says so.
+pub(crate) fn publisher_error<'a>(
+    cfg: &'a IpcConfig,
+    what: &'static str,
+) -> impl Fn(iceoryx2::port::publisher::PublisherCreateError) -> IpcError + 'a {
+    use iceoryx2::port::publisher::PublisherCreateError as E;
+    move |e| match e {
+        E::ExceedsMaxSupportedPublishers => already_running(cfg, what),
+        e => port_error(what)(&e),
+    }
+}
+
+/// As [`publisher_error`], for the daemon's one control server.
+pub(crate) fn server_error<'a>(
+    cfg: &'a IpcConfig,
+    what: &'static str,
+) -> impl Fn(iceoryx2::service::port_factory::server::ServerCreateError) -> IpcError + 'a {
+    use iceoryx2::service::port_factory::server::ServerCreateError as E;
+    move |e| match e {
+        E::ExceedsMaxSupportedServers => already_running(cfg, what),
+        e => port_error(what)(&e),
+    }
+}
+
+fn already_running(cfg: &IpcConfig, what: &str) -> IpcError {
+    IpcError::AlreadyRunning {
+        service: format!("{}/{}", cfg.prefix, what),
+        prefix: cfg.prefix.clone(),
     }
 }
 

@@ -1,6 +1,6 @@
 //! The status service: the daemon's health, published 5 times a second, rates over the last second (history 1).
 
-use super::{get_str, latest, port_error, pubsub, put_str, IpcError, PubSubSpec};
+use super::{get_str, latest, port_error, publisher_error, pubsub, put_str, IpcError, PubSubSpec};
 use crate::config::IpcConfig;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -133,7 +133,7 @@ impl StatusPublisher {
             pubsub::<Status>(node, cfg, &SPEC, true)?
                 .publisher_builder()
                 .create()
-                .map_err(port)?,
+                .map_err(publisher_error(cfg, SERVICE))?,
         ))
     }
     pub fn publish(&self, s: &Status) -> Result<(), IpcError> {
