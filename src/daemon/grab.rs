@@ -287,7 +287,8 @@ pub fn run(shared: Arc<Shared>) {
     tracing::info!(
         frames = n,
         zero_copy = uses_pool(&cfg.camera),
-        cpu_us_per_frame = (thread_cpu_ns() - cpu_start) as f64 / 1000.0 / n.max(1) as f64,
+        cpu_us_per_frame =
+            (n > 0).then(|| (thread_cpu_ns() - cpu_start) as f64 / 1000.0 / n as f64),
         "grab thread done"
     );
     if shared.device_state.load(Ordering::SeqCst) == DeviceState::Streaming as u32 {
