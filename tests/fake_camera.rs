@@ -153,3 +153,31 @@ fn corrupt_recording_is_a_camera_error() {
     std::fs::write(&bogus, b"hello").unwrap();
     assert!(camera::open(bogus.to_str().unwrap(), &cfg(false, false)).is_err());
 }
+
+/// What `{:#}` (the binary's error line) prints: the error, then each source.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut src = e.source();
+    while let Some(x) = src {
+        s.push_str(": ");
+        s.push_str(&x.to_string());
+        src = x.source();
+    }
+    s
+}
+
+#[test]
+fn a_truncated_recording_names_the_problem_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = make(dir.path(), 3, 30.0);
+    let b = std::fs::read(&p).unwrap();
+    std::fs::write(&p, &b[..40]).unwrap();
+    let e = match camera::open(p.to_str().unwrap(), &cfg(false, false)) {
+        Ok(_) => panic!("a truncated recording opened"),
+        Err(e) => e,
+    };
+    assert!(matches!(e, CameraError::Recording(_)), "{e}");
+    let line = chain(&e);
+    assert!(line.contains("file ends in the header"), "{line}");
+    assert_eq!(line.matches("bad header").count(), 1, "said twice: {line}");
+}

@@ -35,12 +35,12 @@ pub struct CameraInfo {
 /// Errors from any camera.
 #[derive(Debug, thiserror::Error)]
 pub enum CameraError {
-    // Not `#[from]`: that would also make it the error's source, and `{:#}` chains would
-    // print OpenNI2's message twice.
+    // Neither is `#[from]`: that would also make it the error's source, and `{:#}` chains
+    // would print its message twice.
     #[error("OpenNI2: {0}")]
     OpenNi(openni::OniError),
     #[error("recording: {0}")]
-    Recording(#[from] crate::recording::RecordingError),
+    Recording(crate::recording::RecordingError),
     #[error("no frame within {0:?} (camera stalled)")]
     Timeout(std::time::Duration),
     #[error("camera disconnected: {0}")]
@@ -69,6 +69,12 @@ pub enum CameraError {
 impl From<openni::OniError> for CameraError {
     fn from(e: openni::OniError) -> Self {
         CameraError::OpenNi(e)
+    }
+}
+
+impl From<crate::recording::RecordingError> for CameraError {
+    fn from(e: crate::recording::RecordingError) -> Self {
+        CameraError::Recording(e)
     }
 }
 

@@ -25,16 +25,29 @@ pub enum DaemonError {
     Ipc(#[from] crate::transport::IpcError),
     #[error(transparent)]
     Camera(#[from] crate::camera::CameraError),
+    // Not `#[from]` (which would make them sources too): `{:#}` would print them twice.
     #[error("segmentation: {0}")]
-    Segment(#[from] crate::pipeline::SegmentError),
+    Segment(crate::pipeline::SegmentError),
     #[error("classifier model: {0}")]
-    Model(#[from] crate::classify::ModelError),
+    Model(crate::classify::ModelError),
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
     #[error("{0} thread panicked")]
     Panicked(&'static str),
     #[error("cannot start {0} thread: {1}")]
     Spawn(&'static str, std::io::Error),
+}
+
+impl From<crate::pipeline::SegmentError> for DaemonError {
+    fn from(e: crate::pipeline::SegmentError) -> Self {
+        DaemonError::Segment(e)
+    }
+}
+
+impl From<crate::classify::ModelError> for DaemonError {
+    fn from(e: crate::classify::ModelError) -> Self {
+        DaemonError::Model(e)
+    }
 }
 
 /// How to run.
