@@ -78,7 +78,24 @@ fn main() {
         Command::Status(a) => cli::status::run(a),
     };
     if let Err(e) = result {
-        eprintln!("xtiond: error: {e:#}");
+        eprintln!("xtiond: error: {}", error_line(&e));
         std::process::exit(1);
     }
+}
+
+/// The error and its causes on one line, like `{:#}`, but a cause whose text the line already
+/// holds is left out: the library's errors spell out their cause, which is also their source.
+fn error_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.contains(text.trim()) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
 }

@@ -168,3 +168,30 @@ fn record_rejects_unknown_output_types() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains(".oni or .xrec"));
 }
+
+#[test]
+fn recording_into_a_missing_folder_says_which_folder_once() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("no/such/folder");
+    let out = xtiond(&[
+        "record",
+        "--device",
+        "Dummy",
+        "--frames",
+        "2",
+        "-o",
+        missing.join("x.oni").to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("xtiond: error:"))
+        .unwrap_or_else(|| panic!("no error line in: {err}"));
+    assert!(
+        line.contains(&format!("folder '{}' does not exist", missing.display())),
+        "{line}"
+    );
+    assert_eq!(line.matches("cannot record to").count(), 1, "{line}");
+}

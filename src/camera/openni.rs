@@ -1377,7 +1377,15 @@ impl Recorder {
         let st = unsafe { sys::oniCreateRecorder(c.as_ptr(), &mut h) };
         if st != sys::OniStatus_ONI_STATUS_OK || h.is_null() {
             let mut e = OniError::last("oniCreateRecorder", st);
-            e.message = format!("cannot record to '{}': {}", path.display(), e.message);
+            let why = if !e.message.is_empty() {
+                std::mem::take(&mut e.message)
+            } else {
+                match path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                    Some(d) if !d.is_dir() => format!("folder '{}' does not exist", d.display()),
+                    _ => "OpenNI2 gives no reason (is the folder writable?)".into(),
+                }
+            };
+            e.message = format!("cannot record to '{}': {why}", path.display());
             return Err(e);
         }
         Ok(Recorder {

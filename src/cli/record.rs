@@ -68,9 +68,8 @@ fn record_oni(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Result
     );
     let mut cam = OpenNiCamera::open(&a.device, cfg)
         .with_context(|| format!("cannot open camera '{}'", a.device))?;
-    let mut rec = cam
-        .start_recording(&a.output)
-        .with_context(|| format!("cannot record to {}", a.output.display()))?;
+    // The error names the file and why.
+    let mut rec = cam.start_recording(&a.output)?;
     let mut frame = RawFrame::boxed_zeroed();
     let mut n = 0;
     while n < a.frames {
