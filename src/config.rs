@@ -23,6 +23,21 @@ pub enum ConfigError {
     UnknownKey(String),
 }
 
+/// A TOML error on one line: where, then what (toml's own text spans several lines with a
+/// drawing of the offending line).
+fn one_line(text: &str, e: &toml::de::Error) -> String {
+    let message = e.message().trim().replace('\n', "; ");
+    match e.span() {
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            format!("line {line}, column {column}: {message}")
+        }
+        None => message,
+    }
+}
+
 fn invalid(key: &str, reason: impl Into<String>) -> ConfigError {
     ConfigError::Invalid {
         key: key.to_string(),
@@ -257,7 +272,7 @@ impl Config {
     pub fn from_toml_str(text: &str) -> Result<Config, ConfigError> {
         let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: PathBuf::from("<string>"),
-            message: e.to_string(),
+            message: one_line(text, &e),
         })?;
         cfg.validate()?;
         Ok(cfg)
@@ -482,6 +497,16 @@ mod tests {
     fn unknown_keys_are_rejected_by_name() {
         let e = Config::from_toml_str("[segment]\nvoxel_leef = 0.01\n").unwrap_err();
         assert!(e.to_string().contains("voxel_leef"), "{e}");
+        // One line that says where.
+        assert!(e.to_string().contains("line 2, column 1"), "{e}");
+        assert!(!e.to_string().contains('\n'), "{e}");
+        let e = Config::from_toml_str(
+            "[camera]
+fps = [
+",
+        )
+        .unwrap_err();
+        assert!(!e.to_string().contains('\n'), "{e}");
     }
 
     #[test]

@@ -173,3 +173,60 @@ fn smoke_real_mosd_frames() {
         pcds.len()
     );
 }
+
+/// The binary's one error line for bad input: the problem named, each cause said once.
+#[test]
+fn bad_input_gives_one_error_line_that_names_the_problem_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.toml");
+    let bad_key = dir.path().join("bad.toml");
+    std::fs::write(&bad_key, "[segment]\nvoxel_leef = 0.005\n").unwrap();
+    let missing_model = dir.path().join("missing.model.json");
+    let fixture = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/table.xrec");
+    let cases: Vec<(Vec<String>, String, &str)> = vec![
+        (
+            vec![
+                "run".into(),
+                "--config".into(),
+                missing.display().to_string(),
+            ],
+            missing.display().to_string(),
+            "No such file",
+        ),
+        (
+            vec![
+                "run".into(),
+                "--config".into(),
+                bad_key.display().to_string(),
+            ],
+            "voxel_leef".into(),
+            "unknown field",
+        ),
+        (
+            vec![
+                "run".into(),
+                "--device".into(),
+                fixture.display().to_string(),
+                "--model".into(),
+                missing_model.display().to_string(),
+            ],
+            missing_model.display().to_string(),
+            "No such file",
+        ),
+    ];
+    for (args, names, cause) in cases {
+        let out = xtiond()
+            .args(["--log", "warn"])
+            .args(&args)
+            .output_within(120)
+            .unwrap();
+        assert!(!out.status.success(), "{args:?} succeeded");
+        let err = String::from_utf8_lossy(&out.stderr);
+        let line = err
+            .lines()
+            .find(|l| l.starts_with("xtiond: error:"))
+            .unwrap_or_else(|| panic!("{args:?}: no error line in: {err}"));
+        assert!(line.contains(&names), "{args:?}: {line}");
+        assert_eq!(line.matches(cause).count(), 1, "{args:?}: {err}");
+    }
+}
