@@ -230,3 +230,64 @@ fn bad_input_gives_one_error_line_that_names_the_problem_once() {
         assert_eq!(line.matches(cause).count(), 1, "{args:?}: {err}");
     }
 }
+
+/// `xtiond demo` runs until its frame count or Ctrl-C; Ctrl-C mid-run is a clean exit with the
+/// frame accounting printed, not an error (the client's wait used to fail on the signal).
+#[test]
+fn demo_stops_cleanly_on_ctrl_c() {
+    use std::io::BufRead;
+    let mut child = xtiond()
+        .args(["--log", "warn", "demo", "--json", "--frames", "100000"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stdout).lines() {
+            let Ok(line) = line else { break };
+            if line.starts_with('{') {
+                let _ = tx.send(());
+            }
+        }
+    });
+    let first = rx.recv_timeout(std::time::Duration::from_secs(120));
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    assert!(first.is_ok(), "no detections from the demo within 120 s");
+    let mut stderr = child.stderr.take().unwrap();
+    let err_reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut stderr, &mut s);
+        s
+    });
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!(
+                "demo still running 60 s after Ctrl-C: {}",
+                err_reader.join().unwrap()
+            );
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    reader.join().unwrap();
+    let err = err_reader.join().unwrap();
+    assert!(status.success(), "demo failed on Ctrl-C: {err}");
+    let summary = err
+        .lines()
+        .find(|l| l.contains("frames grabbed"))
+        .unwrap_or_else(|| panic!("no summary line: {err}"));
+    let grabbed: u64 = summary
+        .split_whitespace()
+        .find_map(|w| w.parse().ok())
+        .unwrap_or_else(|| panic!("no count in: {summary}"));
+    assert!(grabbed > 0 && grabbed < 100000, "{summary}");
+    assert!(summary.contains("0 failed"), "{summary}");
+}

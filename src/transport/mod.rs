@@ -274,9 +274,15 @@ pub(crate) fn receive_timeout<T>(
         if left.is_zero() {
             return Ok(None);
         }
-        listener
-            .timed_wait(|_| {}, left.min(std::time::Duration::from_millis(200)))
-            .map_err(|e| port_error(what)(&e))?;
+        match listener.timed_wait(|_| {}, left.min(std::time::Duration::from_millis(200))) {
+            Ok(_) => {}
+            // A signal (Ctrl-C) ended the wait early: nothing yet, so the caller may look at
+            // its stop flag.
+            Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => {
+                return try_receive()
+            }
+            Err(e) => return Err(port_error(what)(&e)),
+        }
         if let Some(s) = try_receive()? {
             return Ok(Some(s));
         }
