@@ -21,20 +21,25 @@ fn xtiond(args: &[&str]) -> std::process::Output {
         .expect("runs xtiond")
 }
 
+/// `xtiond record --device Dummy --frames N -o OUT`.
+fn record_dummy(frames: u32, out: &std::path::Path) -> std::process::Output {
+    xtiond(&[
+        "record",
+        "--device",
+        "Dummy",
+        "--frames",
+        &frames.to_string(),
+        "-o",
+        out.to_str().unwrap(),
+    ])
+}
+
 #[test]
 fn record_dummy_to_oni_creates_a_file_whose_playback_fails_cleanly() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let oni = dir.path().join("dummy.oni");
-    let out = xtiond(&[
-        "record",
-        "--device",
-        "Dummy",
-        "--frames",
-        "8",
-        "-o",
-        oni.to_str().unwrap(),
-    ]);
+    let out = record_dummy(8, &oni);
     assert!(
         out.status.success(),
         "{}",
@@ -96,15 +101,7 @@ fn record_dummy_to_xrec_and_probe_it() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("dummy.xrec");
-    let out = xtiond(&[
-        "record",
-        "--device",
-        "Dummy",
-        "--frames",
-        "12",
-        "-o",
-        rec.to_str().unwrap(),
-    ]);
+    let out = record_dummy(12, &rec);
     assert!(
         out.status.success(),
         "{}",
@@ -174,15 +171,7 @@ fn recording_into_a_missing_folder_says_which_folder_once() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("no/such/folder");
-    let out = xtiond(&[
-        "record",
-        "--device",
-        "Dummy",
-        "--frames",
-        "2",
-        "-o",
-        missing.join("x.oni").to_str().unwrap(),
-    ]);
+    let out = record_dummy(2, &missing.join("x.oni"));
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     let line = err
