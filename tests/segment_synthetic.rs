@@ -160,6 +160,13 @@ fn balls_on_a_table_become_one_cluster_each_and_the_table_is_the_plane() {
             for k in &r.clusters {
                 let n = ids.iter().filter(|&&l| l as u32 == k.id).count() as u32;
                 assert_eq!(n, k.pixels);
+                // and with the clusters' pixel indices
+                assert_eq!(k.indices.len() as u32, k.pixels);
+                assert!(
+                    k.indices.windows(2).all(|p| p[0] < p[1]),
+                    "indices ascending"
+                );
+                assert!(k.indices.iter().all(|&i| ids[i as usize] as u32 == k.id));
                 assert!(k.colors.iter().all(|c| c[2] == 200), "ball colour");
             }
         }

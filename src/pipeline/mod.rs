@@ -69,6 +69,10 @@ pub struct Cluster {
     pub colors: Vec<[u8; 3]>,
     /// Input pixels (valid points) whose voxel is in the cluster.
     pub pixels: u32,
+    /// Indices of those input points, ascending: the pixel index (row-major) for organized
+    /// inputs, the point index for unorganized clouds. Later stages build their own cloud of
+    /// the cluster from them (e.g. the classifier's, at its training clouds' voxel leaf).
+    pub indices: Vec<u32>,
     /// Mean of `points`.
     pub centroid: [f32; 3],
     /// Axis-aligned bounds of `points`.
@@ -368,6 +372,7 @@ impl Segmenter {
                 points: Vec::with_capacity(s as usize),
                 colors: Vec::with_capacity(s as usize),
                 pixels: 0,
+                indices: Vec::new(),
                 centroid: [0.0; 3],
                 min: [f32::INFINITY; 3],
                 max: [f32::NEG_INFINITY; 3],
@@ -401,6 +406,15 @@ impl Segmenter {
             let n = c.points.len().max(1) as f64;
             c.centroid = [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32];
         }
+        for c in &mut clusters {
+            c.indices.reserve_exact(c.pixels as usize);
+        }
+        self.for_each_point_voxel(|i, v| {
+            let id = self.voxel_cluster[v as usize];
+            if id != 0 {
+                clusters[id as usize - 1].indices.push(i as u32);
+            }
+        });
         tm.cluster = ms(t);
 
         let label_image = match self.pts.organized {
