@@ -119,9 +119,23 @@ pub enum ClusterMethod {
     Grid,
 }
 
+/// Which segmentation method runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SegmentMethod {
+    /// Edge-aware connected components on the organized image above the support plane only
+    /// (separates touching and stacked objects). Unorganized clouds fall back to `Euclidean`.
+    Organized,
+    /// The glovebox paper's pipeline: voxel grid, crop, RANSAC plane removal, Euclidean
+    /// clusters (the faithful baseline, same clusters as PCL).
+    Euclidean,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SegmentConfig {
+    /// `organized` (default) or `euclidean` (the paper's pipeline).
+    pub method: SegmentMethod,
     /// Voxel-grid leaf size, metres.
     pub voxel_leaf: f32,
     /// Crop box minimum corner (x, y, z) in the camera frame, metres.
@@ -145,11 +159,68 @@ pub struct SegmentConfig {
     pub cluster_max_points: u32,
     /// Algorithm for the Euclidean clusters.
     pub cluster_method: ClusterMethod,
+    /// Parameters of the organized method (crop box, `plane_distance` and `plane_iterations`
+    /// above are shared with it).
+    pub organized: OrganizedConfig,
+}
+
+/// The organized, edge-aware method (`segment.method = "organized"`). Values come from the
+/// sensor's physics, not from fitting frames: see docs/segmentation.md.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OrganizedConfig {
+    /// Work on every `stride`-th pixel of every `stride`-th row (1 = full resolution); the
+    /// objects' pixels are then assigned at full resolution. 1..=4.
+    pub stride: u32,
+    /// Two neighbouring pixels are on one surface only if their depths differ by less than
+    /// `depth_jump_base + depth_jump_quad * z^2` (metres; the Kinect-class depth noise and
+    /// quantisation grow with z^2).
+    pub depth_jump_base: f32,
+    /// See `depth_jump_base` (1/m).
+    pub depth_jump_quad: f32,
+    /// Surface normals average the tangents over a (2r+1)^2 window of working pixels.
+    pub normal_radius: u32,
+    /// A pixel lies on a concave crease when the normals on its two sides (each from a window
+    /// that does not reach it) bend towards each other by more than this angle, degrees.
+    pub crease_angle_deg: f32,
+    /// Two regions that meet (depth-continuously) merge unless at least this fraction of
+    /// their boundary lies on crease pixels: pieces of one surface that unknown normals cut
+    /// apart merge, surfaces that a crease divides stay apart. In [0, 1].
+    pub crease_boundary_fraction: f32,
+    /// Neighbours whose colours differ by more than this (Euclidean RGB distance, 0..=442) are
+    /// not joined; 0 = colour is not used (colour edges help on some scenes and hurt on others).
+    pub colour_edge: f32,
+    /// Objects smaller than this (full-resolution pixels) are attached to the neighbour they
+    /// touch most, or dropped.
+    pub min_pixels: u32,
+    /// Objects larger than this (full-resolution pixels) are dropped.
+    pub max_pixels: u32,
+    /// The support plane must face the camera: the angle between its normal and the view ray
+    /// to its points is at most this, degrees.
+    pub support_max_tilt_deg: f32,
+}
+
+impl Default for OrganizedConfig {
+    fn default() -> Self {
+        OrganizedConfig {
+            stride: 2,
+            depth_jump_base: 0.003,
+            depth_jump_quad: 0.01,
+            normal_radius: 2,
+            crease_angle_deg: 25.0,
+            crease_boundary_fraction: 0.5,
+            colour_edge: 0.0,
+            min_pixels: 150,
+            max_pixels: 200_000,
+            support_max_tilt_deg: 85.0,
+        }
+    }
 }
 
 impl Default for SegmentConfig {
     fn default() -> Self {
         SegmentConfig {
+            method: SegmentMethod::Organized,
             voxel_leaf: 0.005,
             crop_min: [-0.4, -0.6, 0.2],
             crop_max: [0.4, 0.35, 1.4],
@@ -161,6 +232,7 @@ impl Default for SegmentConfig {
             cluster_min_points: 50,
             cluster_max_points: 25000,
             cluster_method: ClusterMethod::Grid,
+            organized: OrganizedConfig::default(),
         }
     }
 }
@@ -335,6 +407,67 @@ impl Config {
                     "min {} is above cluster_max_points {}",
                     s.cluster_min_points, s.cluster_max_points
                 ),
+            ));
+        }
+        let o = &s.organized;
+        if !(1..=4).contains(&o.stride) {
+            return Err(invalid(
+                "segment.organized.stride",
+                format!("must be in 1..=4, got {}", o.stride),
+            ));
+        }
+        let nonneg = |key: &str, v: f32, max: f32| {
+            if v.is_finite() && (0.0..=max).contains(&v) {
+                Ok(())
+            } else {
+                Err(invalid(key, format!("must be in [0, {max}], got {v}")))
+            }
+        };
+        nonneg("segment.organized.depth_jump_base", o.depth_jump_base, 1.0)?;
+        nonneg("segment.organized.depth_jump_quad", o.depth_jump_quad, 1.0)?;
+        if o.depth_jump_base + o.depth_jump_quad <= 0.0 {
+            return Err(invalid(
+                "segment.organized.depth_jump_base",
+                "depth_jump_base and depth_jump_quad cannot both be 0 (no pixel would join)",
+            ));
+        }
+        if !(1..=8).contains(&o.normal_radius) {
+            return Err(invalid(
+                "segment.organized.normal_radius",
+                format!("must be in 1..=8, got {}", o.normal_radius),
+            ));
+        }
+        if !(o.crease_angle_deg.is_finite()
+            && o.crease_angle_deg > 0.0
+            && o.crease_angle_deg < 180.0)
+        {
+            return Err(invalid(
+                "segment.organized.crease_angle_deg",
+                format!("must be in (0, 180) degrees, got {}", o.crease_angle_deg),
+            ));
+        }
+        nonneg("segment.organized.colour_edge", o.colour_edge, 442.0)?;
+        nonneg(
+            "segment.organized.crease_boundary_fraction",
+            o.crease_boundary_fraction,
+            1.0,
+        )?;
+        if o.min_pixels == 0 || o.min_pixels > o.max_pixels {
+            return Err(invalid(
+                "segment.organized.min_pixels",
+                format!(
+                    "must be in 1..=max_pixels ({}), got {}",
+                    o.max_pixels, o.min_pixels
+                ),
+            ));
+        }
+        if !(o.support_max_tilt_deg.is_finite()
+            && o.support_max_tilt_deg > 0.0
+            && o.support_max_tilt_deg <= 90.0)
+        {
+            return Err(invalid(
+                "segment.organized.support_max_tilt_deg",
+                format!("must be in (0, 90] degrees, got {}", o.support_max_tilt_deg),
             ));
         }
         let c = &self.classify;

@@ -43,9 +43,17 @@ pub fn percentile(v: &mut [f64], q: f64) -> f64 {
     v[lo] * (1.0 - f) + v[hi] * f
 }
 
-const STAGES: [&str; 7] = [
-    "points", "voxel", "crop", "plane", "cluster", "total", "cpu",
-];
+/// Stage names in pipeline order (both methods' stages; a method's absent stages read 0),
+/// then the total and the thread CPU time.
+fn stage_names() -> Vec<&'static str> {
+    let mut v: Vec<&'static str> = StageTimings::default()
+        .stages()
+        .iter()
+        .map(|s| s.0)
+        .collect();
+    v.push("cpu");
+    v
+}
 
 /// Wall-clock stage times plus the thread's CPU time for the whole frame (`cpu`): on a shared
 /// machine the wall times include time slices given to other processes, the CPU time does not.
@@ -56,10 +64,7 @@ struct Sample {
 }
 
 fn get(s: &Sample, k: usize) -> f64 {
-    let t = &s.t;
-    [
-        t.points, t.voxel, t.crop, t.plane, t.cluster, t.total, s.cpu,
-    ][k]
+    s.t.stages().get(k).map_or(s.cpu, |st| st.1)
 }
 
 /// CPU time of the calling thread, ms.
@@ -161,9 +166,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         });
     }
 
+    let method = seg.config().method;
     let mut stats = serde_json::Map::new();
     let mut rows = Vec::new();
-    for (k, name) in STAGES.iter().enumerate() {
+    let method_stages: Vec<bool> = (0..stage_names().len())
+        .map(|k| times.iter().any(|t| get(t, k) > 0.0) || k + 2 >= stage_names().len())
+        .collect();
+    for (k, name) in stage_names().into_iter().enumerate() {
+        if !method_stages[k] {
+            continue; // a stage the method does not have
+        }
         let mut v: Vec<f64> = times.iter().map(|t| get(t, k)).collect();
         let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
         let p50 = percentile(&mut v, 50.0);
@@ -191,6 +203,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             })
             .collect();
         let out = serde_json::json!({
+            "method": method,
             "frames": frames.len(),
             "reps": reps,
             "warmup": a.warmup,
@@ -199,16 +212,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             "timings_ms": stats,
             "frames_per_s": fps,
             "wall_s": wall,
-            "quality": any_q.then(|| serde_json::json!({
-                "objects": total_q.objects,
-                "matched": total_q.matched,
-                "recall": total_q.recall(),
-                "mean_best_iou": total_q.mean_best_iou(),
-                "over_seg": total_q.over_seg,
-                "under_seg": total_q.under_seg,
-                "clusters": total_q.clusters,
-                "unmatched_clusters": total_q.unmatched_clusters,
-            })),
+            "quality": any_q.then(|| super::segment::quality_json(&total_q)),
             "config": cfg.segment,
             "per_frame": per_frame,
         });
@@ -237,8 +241,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 .as_ref()
                 .map(|q| {
                     format!(
-                        "  objects {} matched {} over {} under {}",
-                        q.objects, q.matched, q.over_seg, q.under_seg
+                        "  objects {} matched {} over {} (one-part {}) under {}",
+                        q.objects, q.matched, q.over_seg, q.over_seg_one_part, q.under_seg
                     )
                 })
                 .unwrap_or_default();
@@ -249,15 +253,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         if any_q {
             println!(
-                "quality: recall {:.3} ({}/{}), mean best IoU {:.3}, over {}, under {}, clusters {} ({} unmatched)",
+                "quality: recall {:.3} ({}/{}), mean best IoU {:.3}, over {} (one-part objects {}), under {}, clusters {} ({} unmatched); overlap P/R/F {:.3}/{:.3}/{:.3}",
                 total_q.recall(),
                 total_q.matched,
                 total_q.objects,
                 total_q.mean_best_iou(),
                 total_q.over_seg,
+                total_q.over_seg_one_part,
                 total_q.under_seg,
                 total_q.clusters,
-                total_q.unmatched_clusters
+                total_q.unmatched_clusters,
+                total_q.overlap().0,
+                total_q.overlap().1,
+                total_q.overlap().2,
             );
         }
     }

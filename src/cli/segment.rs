@@ -236,9 +236,28 @@ pub fn frame_json(i: usize, name: &str, s: &Segmentation) -> serde_json::Value {
     serde_json::json!({
         "frame": i,
         "input": name,
+        "method": s.method,
         "clusters": clusters,
         "plane": s.plane,
         "timings_ms": s.timings,
+    })
+}
+
+/// Quality against the frame's mOSD labels as JSON (the baseline's rule plus `over1` and the
+/// overlap P/R/F).
+pub fn quality_json(q: &xtiond::pipeline::quality::Quality) -> serde_json::Value {
+    let (p, r, f) = q.overlap();
+    serde_json::json!({
+        "objects": q.objects,
+        "matched": q.matched,
+        "recall": q.recall(),
+        "mean_best_iou": q.mean_best_iou(),
+        "over_seg": q.over_seg,
+        "over_seg_one_part": q.over_seg_one_part,
+        "under_seg": q.under_seg,
+        "clusters": q.clusters,
+        "unmatched_clusters": q.unmatched_clusters,
+        "overlap": {"precision": p, "recall": r, "f": f},
     })
 }
 
@@ -282,21 +301,28 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .segment(&mut seg)
             .with_context(|| format!("segmenting {}", f.name))?;
         if a.json {
-            println!("{}", frame_json(i, &f.name, &s));
+            let mut j = frame_json(i, &f.name, &s);
+            if let Some((c, gt)) = f.cloud().and_then(|c| c.labels.as_ref().map(|g| (c, g))) {
+                let q = xtiond::pipeline::quality::score(&c.points, gt, &seg.point_labels());
+                j["quality"] = quality_json(&q);
+            }
+            println!("{j}");
         } else {
             println!(
-                "{}: {} clusters, plane {}, {:.2} ms (points {:.2}, voxel {:.2}, crop {:.2}, plane {:.2}, cluster {:.2})",
+                "{}: {} clusters, plane {}, {:.2} ms ({})",
                 f.name,
                 s.clusters.len(),
                 s.plane
                     .map(|p| format!("[{:.3}, {:.3}, {:.3}, {:.3}]", p[0], p[1], p[2], p[3]))
                     .unwrap_or_else(|| "none".into()),
                 s.timings.total,
-                s.timings.points,
-                s.timings.voxel,
-                s.timings.crop,
-                s.timings.plane,
-                s.timings.cluster
+                s.timings
+                    .stages()
+                    .iter()
+                    .filter(|(n, t)| *t > 0.0 && *n != "total")
+                    .map(|(n, t)| format!("{n} {t:.2}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
             for c in &s.clusters {
                 println!(

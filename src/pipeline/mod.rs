@@ -1,19 +1,28 @@
-//! Tabletop segmentation: depth frame → 3-D points → voxel grid → crop box → plane removal →
-//! Euclidean clusters (the glovebox paper's pipeline, its Table II values as defaults).
+//! Tabletop segmentation, two methods (`segment.method`):
 //!
-//! One module per stage ([`points`], [`voxel`], [`crop`], [`plane`], [`cluster`]) plus
-//! [`quality`] (the mOSD scoring rule of the PCL baseline). [`Segmenter`] runs the stages,
-//! each in its own `tracing` span, and keeps every buffer between frames, so that a steady
-//! stream of frames allocates only the output clusters. See `docs/segmentation.md`.
+//! - `organized` (default, [`organized`]): on the organized image, the support plane only
+//!   ([`support`]), then pixels joined unless a depth discontinuity or a concave crease
+//!   separates them ([`normals`], [`regions`]): touching and stacked objects come apart;
+//! - `euclidean`: the glovebox paper's pipeline, depth frame → 3-D points → voxel grid → crop
+//!   box → plane removal → Euclidean clusters, its Table II values as defaults; one module per
+//!   stage ([`points`], [`voxel`], [`crop`], [`plane`], [`cluster`]). The faithful baseline.
+//!
+//! [`quality`] scores either against mOSD ground truth. [`Segmenter`] runs the stages, each in
+//! its own `tracing` span, and keeps every buffer between frames, so that a steady stream of
+//! frames allocates only the output clusters. See `docs/segmentation.md`.
 
 pub mod cluster;
 pub mod crop;
+pub mod normals;
+pub(crate) mod organized;
 pub mod plane;
 pub mod points;
 pub mod quality;
+pub mod regions;
+pub mod support;
 pub mod voxel;
 
-use crate::config::{Config, SegmentConfig};
+use crate::config::{Config, SegmentConfig, SegmentMethod};
 use crate::frame::{flags, Intrinsics, RawFrame, MAX_HEIGHT, MAX_WIDTH};
 use crate::pointcloud::PointCloud;
 use std::time::Instant;
@@ -32,15 +41,37 @@ pub enum SegmentError {
     GridTooFine(String),
 }
 
-/// Milliseconds spent in each stage of one frame.
+/// Milliseconds spent in each stage of one frame (0 for the stages the method does not have:
+/// `euclidean` runs points, voxel, crop, plane, cluster; `organized` runs points (the working
+/// image and the crop box), plane, normals, edges, regions, cluster).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct StageTimings {
     pub points: f64,
     pub voxel: f64,
     pub crop: f64,
     pub plane: f64,
+    pub normals: f64,
+    pub edges: f64,
+    pub regions: f64,
     pub cluster: f64,
     pub total: f64,
+}
+
+impl StageTimings {
+    /// `(name, ms)` of every stage, in pipeline order, then the total.
+    pub fn stages(&self) -> [(&'static str, f64); 9] {
+        [
+            ("points", self.points),
+            ("voxel", self.voxel),
+            ("crop", self.crop),
+            ("plane", self.plane),
+            ("normals", self.normals),
+            ("edges", self.edges),
+            ("regions", self.regions),
+            ("cluster", self.cluster),
+            ("total", self.total),
+        ]
+    }
 }
 
 /// Point counts after each stage.
@@ -50,11 +81,12 @@ pub struct StageCounts {
     pub input: u32,
     /// Valid points.
     pub points: u32,
-    /// Voxels (only cells that intersect the crop box are formed).
+    /// Voxels (only cells that intersect the crop box are formed); `organized`: working
+    /// pixels (every `stride`-th pixel of every `stride`-th row).
     pub voxels: u32,
-    /// Voxels inside the crop box.
+    /// Voxels inside the crop box; `organized`: valid working pixels inside it.
     pub cropped: u32,
-    /// Voxels left after plane removal.
+    /// Voxels left after plane removal; `organized`: working pixels above the support plane.
     pub remaining: u32,
 }
 
@@ -63,9 +95,10 @@ pub struct StageCounts {
 pub struct Cluster {
     /// 1, 2, ... in order of decreasing size.
     pub id: u32,
-    /// Voxel-grid points (voxel centroids), metres, camera frame.
+    /// `euclidean`: voxel-grid points (voxel centroids); `organized`: the cluster's working
+    /// pixels (every `stride`-th pixel of every `stride`-th row); metres, camera frame.
     pub points: Vec<[f32; 3]>,
-    /// Mean colour of each voxel.
+    /// Colour of each point (`euclidean`: the voxel's mean).
     pub colors: Vec<[u8; 3]>,
     /// Input pixels (valid points) whose voxel is in the cluster.
     pub pixels: u32,
@@ -83,6 +116,8 @@ pub struct Cluster {
 /// The result for one frame.
 #[derive(Debug, Clone, Default)]
 pub struct Segmentation {
+    /// The method that ran (`organized` falls back to `euclidean` for unorganized clouds).
+    pub method: Option<SegmentMethod>,
     /// Clusters, largest first.
     pub clusters: Vec<Cluster>,
     /// Dominant support plane `ax + by + cz + d = 0` (unit normal towards the camera): the
@@ -114,6 +149,9 @@ pub struct Segmenter {
     fused: bool,
     /// Valid input points of the last frame.
     n_valid: u32,
+    org: organized::Organized,
+    /// The last frame went through the organized method.
+    last_organized: bool,
 }
 
 /// What `run` voxelises.
@@ -161,6 +199,8 @@ impl Segmenter {
             voxel_cluster: Vec::new(),
             fused: false,
             n_valid: 0,
+            org: Default::default(),
+            last_organized: false,
         })
     }
 
@@ -206,6 +246,27 @@ impl Segmenter {
             let _s = tracing::debug_span!("points").entered();
             self.pts.prepare_depth(depth.len(), w, ht, &k)?;
         }
+        if self.cfg.method == SegmentMethod::Organized {
+            let (tab_x, tab_y) = self.pts.ray_tables();
+            let src = organized::Source::Depth {
+                depth,
+                color,
+                width: w as usize,
+                height: ht as usize,
+                tab_x,
+                tab_y,
+            };
+            let seg = organized_result(
+                &mut self.org,
+                &self.cfg,
+                self.label_image,
+                &self.pts,
+                t0,
+                src,
+            );
+            self.last_organized = true;
+            return Ok(seg);
+        }
         let t_points = ms(t0);
         let input = Input::Depth {
             depth,
@@ -226,6 +287,27 @@ impl Segmenter {
             let _s = tracing::debug_span!("points").entered();
             self.pts.prepare_cloud(cloud)?;
         }
+        if self.cfg.method == SegmentMethod::Organized {
+            if cloud.is_organized() {
+                let src = organized::Source::Cloud {
+                    points: &cloud.points,
+                    colors: &cloud.colors,
+                    width: cloud.width as usize,
+                    height: cloud.height as usize,
+                };
+                let seg = organized_result(
+                    &mut self.org,
+                    &self.cfg,
+                    self.label_image,
+                    &self.pts,
+                    t0,
+                    src,
+                );
+                self.last_organized = true;
+                return Ok(seg);
+            }
+            tracing::debug!("unorganized cloud: the organized method falls back to euclidean");
+        }
         let t_points = ms(t0);
         self.run(t0, t_points, Input::Cloud(cloud))
     }
@@ -242,6 +324,9 @@ impl Segmenter {
 
     /// Cluster id (0 = none) of each input point of the last frame.
     pub fn point_labels(&self) -> Vec<u32> {
+        if self.last_organized {
+            return self.org.full.clone();
+        }
         let mut out = vec![0u32; self.pts.n_input];
         self.for_each_point_voxel(|i, v| out[i] = self.voxel_cluster[v as usize]);
         out
@@ -431,7 +516,9 @@ impl Segmenter {
             _ => None,
         };
         tm.total = ms(t0);
+        self.last_organized = false;
         Ok(Segmentation {
+            method: Some(SegmentMethod::Euclidean),
             clusters,
             plane: self.planes.planes.first().map(|p| p.coeffs),
             planes: self.planes.planes.clone(),
@@ -445,5 +532,59 @@ impl Segmenter {
             },
             label_image,
         })
+    }
+}
+
+/// The organized method on one frame, as a [`Segmentation`].
+fn organized_result(
+    org: &mut organized::Organized,
+    cfg: &SegmentConfig,
+    want_label_image: bool,
+    pts: &points::Points,
+    t0: Instant,
+    src: organized::Source<'_>,
+) -> Segmentation {
+    let o = org.run(src, cfg, RANSAC_SEED);
+    let t = o.times;
+    let (w, h) = src.size();
+    let label_image = want_label_image.then(|| {
+        let img = org
+            .full
+            .iter()
+            .map(|&id| if id <= u16::MAX as u32 { id as u16 } else { 0 })
+            .collect();
+        (w as u32, h as u32, img)
+    });
+    let plane = o.support.map(|s| s.coeffs);
+    Segmentation {
+        method: Some(SegmentMethod::Organized),
+        clusters: o.clusters,
+        plane,
+        planes: o
+            .support
+            .map(|s| Plane {
+                coeffs: s.coeffs,
+                inliers: s.inliers,
+            })
+            .into_iter()
+            .collect(),
+        timings: StageTimings {
+            points: t.points,
+            plane: t.plane,
+            normals: t.normals,
+            edges: t.edges,
+            regions: t.regions,
+            cluster: t.cluster,
+            total: ms(t0),
+            ..Default::default()
+        },
+        counts: StageCounts {
+            input: pts.n_input as u32,
+            points: o.valid,
+            voxels: o.working,
+            cropped: o.cropped,
+            remaining: o.candidates,
+        },
+        label_image,
     }
 }

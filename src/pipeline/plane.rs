@@ -189,8 +189,9 @@ impl PlaneRemoval {
     }
 }
 
-/// One RANSAC plane fit on the points, refitted by least squares.
-fn ransac(
+/// One RANSAC plane fit on the points, refitted by least squares (also the organized
+/// method's support-plane candidates).
+pub(crate) fn ransac(
     x: &[f32],
     y: &[f32],
     z: &[f32],

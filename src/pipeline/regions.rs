@@ -1,0 +1,508 @@
+//! Regions of the organized method: pixels joined across the edges that do not separate
+//! surfaces, in one union-find pass; then the pixels that could not be judged are shared out.
+//!
+//! The caller classifies every candidate pixel as
+//! - [`CORE`]: its surface continues smoothly (or convexly) across it in both directions,
+//! - [`CREASE`]: it lies on a concave crease, or
+//! - [`UNKNOWN`]: its normals could not be known (near a depth discontinuity or a hole);
+//!
+//! the last two are the *band*. It also marks which 4-neighbour pairs are *joinable*
+//! (depth-continuous, and of similar colour when colour is used). Then:
+//! 1. core pixels join their joinable core neighbours (union-find, one raster pass);
+//! 2. band pixels go to the nearest region through joinable neighbours (a breadth-first
+//!    growth from all regions at once, so a crease band is split down its middle and never
+//!    joins the two sides);
+//! 3. band pixels no region reaches form their own regions (small or thin objects that are all
+//!    band);
+//! 4. neighbouring regions whose joinable boundary is mostly *not* on crease pixels are one
+//!    surface cut up by unknown normals (a thin strip along an occluder, say) and merge,
+//!    cleanest boundary first; merged regions add up their boundaries, so a crease that
+//!    divides two surfaces keeps dividing them;
+//! 5. regions smaller than `min_size` join the neighbouring region they share the most
+//!    joinable boundary with (noise specks at a region's rim, pieces of a crease band), if any.
+//!
+//! Regions only ever absorb band pixels and pieces without a crease between them, so a concave
+//! crease that is band along its length always separates the two surfaces it divides.
+
+/// Not a candidate pixel.
+pub const NONE: u8 = 0;
+/// A candidate whose surface continues across it.
+pub const CORE: u8 = 1;
+/// A candidate whose normals could not be known (near a depth discontinuity or a hole).
+pub const UNKNOWN: u8 = 2;
+/// A candidate on a concave crease.
+pub const CREASE: u8 = 3;
+
+/// Bit in the edge flags: the pixel and its right neighbour may join.
+pub const JOIN_RIGHT: u8 = 1 << 2;
+/// Bit in the edge flags: the pixel and its lower neighbour may join.
+pub const JOIN_DOWN: u8 = 1 << 3;
+
+/// Region labelling with its buffers.
+#[derive(Debug, Default)]
+pub struct Regions {
+    /// Region of every pixel (0 = none), 1..=count.
+    pub label: Vec<u32>,
+    /// Pixels of region k at index k - 1.
+    pub sizes: Vec<u32>,
+    parent: Vec<u32>,
+    queue: Vec<u32>,
+    root_label: Vec<u32>,
+    adj: Vec<(u32, u32, u32)>,
+    merged: Vec<u32>,
+}
+
+#[inline]
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let g = parent[parent[i as usize] as usize];
+        parent[i as usize] = g;
+        i = g;
+    }
+    i
+}
+
+#[inline]
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    if ra != rb {
+        // the smaller index becomes the root: roots are the first pixel in raster order
+        if ra < rb {
+            parent[rb as usize] = ra;
+        } else {
+            parent[ra as usize] = rb;
+        }
+    }
+}
+
+impl Regions {
+    /// Label the `w` × `h` image: `class[i]` is [`NONE`], [`CORE`], [`UNKNOWN`] or
+    /// [`CREASE`], `edges[i]` carries [`JOIN_RIGHT`] / [`JOIN_DOWN`]. Neighbouring regions
+    /// whose joinable boundary has at most `max_crease_fraction` of its edges at a crease
+    /// pixel are merged; regions below `min_size` pixels are attached to a neighbour where they
+    /// have one.
+    pub fn run(
+        &mut self,
+        w: usize,
+        h: usize,
+        class: &[u8],
+        edges: &[u8],
+        min_size: u32,
+        max_crease_fraction: f32,
+    ) {
+        let n = w * h;
+        self.label.clear();
+        self.label.resize(n, 0);
+        self.sizes.clear();
+        if n == 0 {
+            return;
+        }
+        // 1. core pixels: union-find over joinable core neighbours
+        self.parent.clear();
+        self.parent.extend(0..n as u32);
+        for v in 0..h {
+            let row = v * w;
+            for u in 0..w {
+                let i = row + u;
+                if class[i] != CORE {
+                    continue;
+                }
+                let e = edges[i];
+                if u + 1 < w && e & JOIN_RIGHT != 0 && class[i + 1] == CORE {
+                    union(&mut self.parent, i as u32, i as u32 + 1);
+                }
+                if v + 1 < h && e & JOIN_DOWN != 0 && class[i + w] == CORE {
+                    union(&mut self.parent, i as u32, (i + w) as u32);
+                }
+            }
+        }
+        let mut count = 0u32;
+        self.root_label.clear();
+        self.root_label.resize(n, 0);
+        self.queue.clear();
+        for i in 0..n {
+            if class[i] != CORE {
+                continue;
+            }
+            let r = find(&mut self.parent, i as u32) as usize;
+            if self.root_label[r] == 0 {
+                count += 1;
+                self.root_label[r] = count;
+            }
+            self.label[i] = self.root_label[r];
+            self.queue.push(i as u32);
+        }
+        // 2. band pixels to the nearest region, breadth first from all regions at once
+        let mut head = 0;
+        while head < self.queue.len() {
+            let i = self.queue[head] as usize;
+            head += 1;
+            let l = self.label[i];
+            let (u, v) = (i % w, i / w);
+            let e = edges[i];
+            let visit = |j: usize, label: &mut Vec<u32>, queue: &mut Vec<u32>| {
+                if class[j] != NONE && label[j] == 0 {
+                    label[j] = l;
+                    queue.push(j as u32);
+                }
+            };
+            if u + 1 < w && e & JOIN_RIGHT != 0 {
+                visit(i + 1, &mut self.label, &mut self.queue);
+            }
+            if v + 1 < h && e & JOIN_DOWN != 0 {
+                visit(i + w, &mut self.label, &mut self.queue);
+            }
+            if u > 0 && edges[i - 1] & JOIN_RIGHT != 0 {
+                visit(i - 1, &mut self.label, &mut self.queue);
+            }
+            if v > 0 && edges[i - w] & JOIN_DOWN != 0 {
+                visit(i - w, &mut self.label, &mut self.queue);
+            }
+        }
+        // 3. band pixels no region reached: their own regions
+        for v in 0..h {
+            let row = v * w;
+            for u in 0..w {
+                let i = row + u;
+                if class[i] == NONE || self.label[i] != 0 {
+                    continue;
+                }
+                let e = edges[i];
+                if u + 1 < w
+                    && e & JOIN_RIGHT != 0
+                    && class[i + 1] != NONE
+                    && self.label[i + 1] == 0
+                {
+                    union(&mut self.parent, i as u32, i as u32 + 1);
+                }
+                if v + 1 < h && e & JOIN_DOWN != 0 && class[i + w] != NONE && self.label[i + w] == 0
+                {
+                    union(&mut self.parent, i as u32, (i + w) as u32);
+                }
+            }
+        }
+        for i in 0..n {
+            if class[i] == NONE || self.label[i] != 0 {
+                continue;
+            }
+            let r = find(&mut self.parent, i as u32) as usize;
+            if self.root_label[r] == 0 {
+                count += 1;
+                self.root_label[r] = count;
+            }
+            self.label[i] = self.root_label[r];
+        }
+        // 4. the region adjacency graph: the boundary edges between regions, and how many of
+        // them separate (a depth or colour edge, or a crease pixel on either side)
+        let nr = count as usize;
+        let mut sizes = vec![0u32; nr + 1];
+        for &l in &self.label {
+            sizes[l as usize] += 1;
+        }
+        self.adj.clear();
+        for v in 0..h {
+            let row = v * w;
+            for u in 0..w {
+                let i = row + u;
+                let a = self.label[i];
+                if a == 0 {
+                    continue;
+                }
+                let e = edges[i];
+                for (j, ok, joinable) in [
+                    (i + 1, u + 1 < w, e & JOIN_RIGHT != 0),
+                    (i + w, v + 1 < h, e & JOIN_DOWN != 0),
+                ] {
+                    if !ok {
+                        continue;
+                    }
+                    let b = self.label[j];
+                    if b != 0 && b != a {
+                        // what separates them here: a depth (or colour) edge, or a crease
+                        let apart = (!joinable || class[i] == CREASE || class[j] == CREASE) as u32;
+                        self.adj.push((a.min(b), a.max(b), apart));
+                    }
+                }
+            }
+        }
+        self.adj.sort_unstable();
+        let mut graph = Graph::new(nr, sizes);
+        for g in self.adj.chunk_by(|x, y| (x.0, x.1) == (y.0, y.1)) {
+            let crease = g.iter().map(|e| e.2).sum();
+            graph.add(g[0].0, g[0].1, g.len() as u32, crease);
+        }
+        // 5. regions that meet with (almost) nothing separating them are one surface (the
+        // pieces of a thin strip whose normals were unknown): merge them, the cleanest
+        // boundary first; merged regions add up their boundaries, so a crease or a depth edge
+        // still separates what it divides
+        graph.merge_smooth(max_crease_fraction);
+        // 6. small pieces join the neighbour they share the most boundary with
+        graph.merge_small(min_size);
+        self.merged.clear();
+        self.merged.extend(0..=count);
+        for r in 1..=count {
+            self.merged[r as usize] = graph.root(r);
+        }
+        // final numbering 1..: in order of first pixel
+        self.root_label.clear();
+        self.root_label.resize(nr + 1, 0);
+        let mut next = 0u32;
+        for i in 0..n {
+            let l = self.label[i];
+            if l == 0 {
+                continue;
+            }
+            let r = self.merged[l as usize] as usize;
+            if self.root_label[r] == 0 {
+                next += 1;
+                self.root_label[r] = next;
+                self.sizes.push(0);
+            }
+            let k = self.root_label[r];
+            self.label[i] = k;
+            self.sizes[k as usize - 1] += 1;
+        }
+    }
+}
+
+/// Region adjacency graph with union-find merging: per region its size and, per neighbour,
+/// the joinable boundary edges and how many of them touch a crease pixel.
+struct Graph {
+    parent: Vec<u32>,
+    size: Vec<u32>,
+    /// Neighbour lists of the roots: (neighbour root, edges, crease edges).
+    nb: Vec<Vec<(u32, u32, u32)>>,
+}
+
+impl Graph {
+    fn new(n: usize, sizes: Vec<u32>) -> Self {
+        Graph {
+            parent: (0..=n as u32).collect(),
+            size: sizes,
+            nb: vec![Vec::new(); n + 1],
+        }
+    }
+
+    fn add(&mut self, a: u32, b: u32, edges: u32, crease: u32) {
+        self.nb[a as usize].push((b, edges, crease));
+        self.nb[b as usize].push((a, edges, crease));
+    }
+
+    fn root(&mut self, r: u32) -> u32 {
+        find(&mut self.parent, r)
+    }
+
+    /// Merge `b` into `a` (both roots): sizes and boundaries add up.
+    fn merge(&mut self, a: u32, b: u32) {
+        self.parent[b as usize] = a;
+        self.size[a as usize] += self.size[b as usize];
+        let nb = std::mem::take(&mut self.nb[b as usize]);
+        let mut all = std::mem::take(&mut self.nb[a as usize]);
+        all.extend(nb);
+        // neighbours as current roots, summed, without a and b themselves
+        for e in all.iter_mut() {
+            e.0 = find(&mut self.parent, e.0);
+        }
+        all.retain(|e| e.0 != a);
+        all.sort_unstable_by_key(|e| e.0);
+        let mut out: Vec<(u32, u32, u32)> = Vec::with_capacity(all.len());
+        for e in all {
+            match out.last_mut() {
+                Some(l) if l.0 == e.0 => {
+                    l.1 += e.1;
+                    l.2 += e.2;
+                }
+                _ => out.push(e),
+            }
+        }
+        self.nb[a as usize] = out;
+    }
+
+    /// The current neighbours of root `a`, as roots, with summed boundaries.
+    fn neighbours(&mut self, a: u32) -> Vec<(u32, u32, u32)> {
+        let mut v = std::mem::take(&mut self.nb[a as usize]);
+        for e in v.iter_mut() {
+            e.0 = find(&mut self.parent, e.0);
+        }
+        v.retain(|e| e.0 != a);
+        v.sort_unstable_by_key(|e| e.0);
+        let mut out: Vec<(u32, u32, u32)> = Vec::with_capacity(v.len());
+        for e in v {
+            match out.last_mut() {
+                Some(l) if l.0 == e.0 => {
+                    l.1 += e.1;
+                    l.2 += e.2;
+                }
+                _ => out.push(e),
+            }
+        }
+        self.nb[a as usize] = out.clone();
+        out
+    }
+
+    fn merge_smooth(&mut self, max_fraction: f32) {
+        loop {
+            // the cleanest mergeable boundary of the whole graph
+            let mut best: Option<(f32, u32, u32, u32)> = None;
+            for a in 1..self.parent.len() as u32 {
+                if self.root(a) != a {
+                    continue;
+                }
+                for (b, e, c) in self.neighbours(a) {
+                    if b < a {
+                        continue;
+                    }
+                    let f = c as f32 / e as f32;
+                    if f <= max_fraction
+                        && best.is_none_or(|(bf, be, _, _)| f < bf || (f == bf && e > be))
+                    {
+                        best = Some((f, e, a, b));
+                    }
+                }
+            }
+            let Some((_, _, a, b)) = best else { break };
+            let (keep, gone) = if self.size[b as usize] > self.size[a as usize] {
+                (b, a)
+            } else {
+                (a, b)
+            };
+            self.merge(keep, gone);
+        }
+    }
+
+    fn merge_small(&mut self, min_size: u32) {
+        let mut small: Vec<u32> = (1..self.parent.len() as u32)
+            .filter(|&r| self.size[r as usize] < min_size)
+            .collect();
+        small.sort_by_key(|&r| (self.size[r as usize], r));
+        for r in small {
+            let root = self.root(r);
+            if self.size[root as usize] >= min_size {
+                continue; // grew by an earlier merge
+            }
+            let mut best: Option<(u32, u32)> = None;
+            for (b, e, _) in self.neighbours(root) {
+                if best.is_none_or(|(bb, be)| {
+                    e > be || (e == be && self.size[b as usize] > self.size[bb as usize])
+                }) {
+                    best = Some((b, e));
+                }
+            }
+            if let Some((b, _)) = best {
+                let (keep, gone) = if self.size[b as usize] >= self.size[root as usize] {
+                    (b, root)
+                } else {
+                    (root, b)
+                };
+                self.merge(keep, gone);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn all_join(w: usize, h: usize) -> Vec<u8> {
+        vec![JOIN_RIGHT | JOIN_DOWN; w * h]
+    }
+
+    #[test]
+    fn a_band_column_splits_two_core_areas_and_is_shared_out() {
+        // 10 x 4: columns 0-3 core, 4-5 band, 6-9 core; everything joinable
+        let (w, h) = (10, 4);
+        let class: Vec<u8> = (0..w * h)
+            .map(|i| {
+                if (4..6).contains(&(i % w)) {
+                    BAND
+                } else {
+                    CORE
+                }
+            })
+            .collect();
+        let mut r = Regions::default();
+        r.run(w, h, &class, &all_join(w, h), 1, 0.5);
+        assert_eq!(r.sizes, vec![20, 20]);
+        for v in 0..h {
+            for u in 0..w {
+                let want = if u < 5 { 1 } else { 2 };
+                assert_eq!(r.label[v * w + u], want, "({u}, {v})");
+            }
+        }
+    }
+
+    #[test]
+    fn a_gap_in_the_band_joins_the_sides() {
+        let (w, h) = (10, 4);
+        let class: Vec<u8> = (0..w * h)
+            .map(|i| {
+                if i % w == 5 && i / w != 2 {
+                    CREASE
+                } else {
+                    CORE
+                }
+            })
+            .collect();
+        let mut r = Regions::default();
+        r.run(w, h, &class, &all_join(w, h), 1, 0.5);
+        assert_eq!(r.sizes, vec![40]);
+    }
+
+    #[test]
+    fn depth_edges_separate_and_all_band_objects_are_kept() {
+        // two all-band blobs with no joinable edge between them
+        let (w, h) = (8, 3);
+        let class = vec![UNKNOWN; w * h];
+        let mut edges = all_join(w, h);
+        for v in 0..h {
+            edges[v * w + 3] &= !JOIN_RIGHT;
+        }
+        let mut r = Regions::default();
+        r.run(w, h, &class, &edges, 1, 0.5);
+        assert_eq!(r.sizes, vec![12, 12]);
+    }
+
+    #[test]
+    fn small_pieces_join_the_neighbour_they_touch_most() {
+        // a 6 x 6 core region, a 1-pixel core speck separated by band from it, and an isolated
+        // 2-pixel region elsewhere (no joinable neighbour: kept as it is)
+        let (w, h) = (12, 6);
+        let mut class = vec![NONE; w * h];
+        for v in 0..6 {
+            for u in 0..6 {
+                class[v * w + u] = CORE;
+            }
+        }
+        class[2 * w + 6] = CREASE;
+        class[2 * w + 7] = CORE;
+        class[5 * w + 10] = CORE;
+        class[5 * w + 11] = CORE;
+        let mut edges = all_join(w, h);
+        // the speck at (7, 2) reaches the big region only through the band pixel (6, 2); cut
+        // the band pixel from the big region so that the speck claims it
+        edges[2 * w + 5] &= !JOIN_RIGHT;
+        let mut r = Regions::default();
+        r.run(w, h, &class, &edges, 1, 0.5);
+        assert_eq!(r.sizes.len(), 3, "{:?}", r.sizes);
+        // with min_size 5 the speck (2 px with its band) has no joinable neighbour either:
+        // it and the isolated pair stay
+        r.run(w, h, &class, &edges, 5, 0.5);
+        assert_eq!(r.sizes.len(), 3);
+        // joinable again: the speck's band pixel was claimed by the big region first (breadth
+        // first: it is one step from both), the speck joins it as a small piece
+        let edges = all_join(w, h);
+        r.run(w, h, &class, &edges, 5, 0.5);
+        assert_eq!(r.sizes.iter().copied().max(), Some(38), "{:?}", r.sizes);
+        assert_eq!(r.sizes.len(), 2);
+    }
+
+    #[test]
+    fn empty_and_degenerate_images() {
+        let mut r = Regions::default();
+        r.run(0, 0, &[], &[], 10, 0.5);
+        assert!(r.sizes.is_empty());
+        r.run(3, 1, &[NONE; 3], &[0; 3], 1, 0.5);
+        assert!(r.sizes.is_empty() && r.label.iter().all(|&l| l == 0));
+    }
+}
