@@ -73,9 +73,59 @@ pub struct Object {
     /// Yaw as a unit vector (cos, sin), so no trigonometry is needed.
     pub yaw: [f64; 2],
     pub color: [u8; 3],
+    /// Height of the object's bottom above the table (0: standing on it; the height of the
+    /// object below: stacked on it).
+    pub base: f64,
+    /// Lean as (cos, sin) of a rotation about the object's own x axis through its bottom
+    /// centre ([1, 0]: upright); a leaning object rests on its neighbour.
+    pub lean: [f64; 2],
 }
 
 impl Object {
+    /// An upright object standing on the table.
+    pub fn new(name: &str, shape: Shape, at: [f64; 2], yaw: [f64; 2], color: [u8; 3]) -> Self {
+        Object {
+            name: name.into(),
+            shape,
+            at,
+            yaw,
+            color,
+            base: 0.0,
+            lean: [1.0, 0.0],
+        }
+    }
+
+    /// Table coordinates → the object's own frame (x, y across its footprint, z up from its
+    /// bottom).
+    fn to_local(&self, p: V3) -> V3 {
+        let [c, s] = self.yaw;
+        let (x, y, z) = (p[0] - self.at[0], p[1] - self.at[1], p[2] - self.base);
+        let (x, y) = (c * x + s * y, -s * x + c * y);
+        let [lc, ls] = self.lean;
+        [x, lc * y + ls * z, -ls * y + lc * z]
+    }
+
+    /// A direction of the object's own frame → table coordinates.
+    fn dir_to_table(&self, d: V3) -> V3 {
+        let [lc, ls] = self.lean;
+        let (x, y, z) = (d[0], lc * d[1] - ls * d[2], ls * d[1] + lc * d[2]);
+        let [c, s] = self.yaw;
+        [c * x - s * y, s * x + c * y, z]
+    }
+
+    /// A point of the object's own frame → table coordinates (the same arithmetic, in the
+    /// same order, as before objects could lean, so upright scenes render bit for bit alike).
+    fn point_to_table(&self, q: V3) -> V3 {
+        let [lc, ls] = self.lean;
+        let (x, y, z) = (q[0], lc * q[1] - ls * q[2], ls * q[1] + lc * q[2]);
+        let [c, s] = self.yaw;
+        [
+            self.at[0] + c * x - s * y,
+            self.at[1] + s * x + c * y,
+            z + self.base,
+        ]
+    }
+
     fn height(&self) -> f64 {
         match self.shape {
             Shape::Box { size } => size[2],
@@ -144,6 +194,8 @@ impl Default for SynthConfig {
                     at: [-0.20, 0.48],
                     yaw: [COS20, SIN20],
                     color: [200, 40, 35],
+                    base: 0.0,
+                    lean: [1.0, 0.0],
                 },
                 Object {
                     name: "blue_can".into(),
@@ -154,6 +206,8 @@ impl Default for SynthConfig {
                     at: [0.02, 0.60],
                     yaw: [1.0, 0.0],
                     color: [40, 70, 190],
+                    base: 0.0,
+                    lean: [1.0, 0.0],
                 },
                 Object {
                     name: "green_box".into(),
@@ -163,6 +217,8 @@ impl Default for SynthConfig {
                     at: [0.22, 0.45],
                     yaw: [COS35, -SIN35],
                     color: [50, 160, 60],
+                    base: 0.0,
+                    lean: [1.0, 0.0],
                 },
                 Object {
                     name: "nut".into(),
@@ -174,6 +230,8 @@ impl Default for SynthConfig {
                     at: [0.0, 0.36],
                     yaw: [1.0, 0.0],
                     color: [150, 150, 140],
+                    base: 0.0,
+                    lean: [1.0, 0.0],
                 },
                 Object {
                     name: "yellow_cup".into(),
@@ -184,9 +242,122 @@ impl Default for SynthConfig {
                     at: [0.20, 0.70],
                     yaw: [1.0, 0.0],
                     color: [220, 190, 40],
+                    base: 0.0,
+                    lean: [1.0, 0.0],
                 },
             ],
         }
+    }
+}
+
+/// Named scenes besides the default tabletop (`xtiond gen-fixture --scene NAME`): the cases
+/// where objects touch, which Euclidean clustering merges and the organized segmentation must
+/// keep apart.
+pub const SCENES: [&str; 5] = ["table", "touching", "stacked", "book", "leaning"];
+
+// cos/sin of more angles, as literals.
+const COS15: f64 = 0.965_925_826_289_068_3;
+const SIN15: f64 = 0.258_819_045_102_520_8;
+const COS25: f64 = 0.906_307_787_036_649_9;
+const SIN25: f64 = 0.422_618_261_740_699_4;
+
+impl SynthConfig {
+    /// The scene called `name` (one of [`SCENES`]), with the default camera and noise.
+    pub fn scene(name: &str) -> Result<SynthConfig, SynthError> {
+        let mut cfg = SynthConfig::default();
+        let b = |size: [f64; 3]| Shape::Box { size };
+        let upright = [1.0, 0.0];
+        cfg.objects = match name {
+            "table" => return Ok(cfg),
+            // two boxes side by side, faces touching at x = 0
+            "touching" => vec![
+                Object::new(
+                    "left_box",
+                    b([0.12, 0.08, 0.10]),
+                    [-0.06, 0.55],
+                    upright,
+                    [200, 40, 35],
+                ),
+                Object::new(
+                    "right_box",
+                    b([0.10, 0.10, 0.14]),
+                    [0.05, 0.55],
+                    upright,
+                    [40, 70, 190],
+                ),
+            ],
+            // a box lying on a larger box
+            "stacked" => vec![
+                Object::new(
+                    "bottom_box",
+                    b([0.16, 0.12, 0.06]),
+                    [0.0, 0.55],
+                    upright,
+                    [50, 160, 60],
+                ),
+                Object {
+                    base: 0.06,
+                    ..Object::new(
+                        "top_box",
+                        b([0.10, 0.08, 0.07]),
+                        [0.01, 0.55],
+                        [COS15, SIN15],
+                        [220, 190, 40],
+                    )
+                },
+            ],
+            // a flat book (a large plane facing the camera, not a table) and a can beside it
+            "book" => vec![
+                Object::new(
+                    "book",
+                    b([0.20, 0.14, 0.025]),
+                    [-0.04, 0.52],
+                    [COS15, -SIN15],
+                    [40, 70, 190],
+                ),
+                Object::new(
+                    "can",
+                    Shape::Cylinder {
+                        radius: 0.033,
+                        height: 0.12,
+                    },
+                    [0.17, 0.62],
+                    upright,
+                    [200, 40, 35],
+                ),
+            ],
+            // a can leaning 25 degrees on the side of a box (yaw 90 degrees: it leans towards +x)
+            "leaning" => vec![
+                Object::new(
+                    "box",
+                    b([0.08, 0.12, 0.15]),
+                    [0.05, 0.6],
+                    upright,
+                    [50, 160, 60],
+                ),
+                Object {
+                    base: 0.033 * SIN25,
+                    lean: [COS25, SIN25],
+                    ..Object::new(
+                        "can",
+                        Shape::Cylinder {
+                            radius: 0.033,
+                            height: 0.12,
+                        },
+                        [-0.07, 0.6],
+                        [0.0, 1.0],
+                        [220, 190, 40],
+                    )
+                },
+            ],
+            other => {
+                return Err(SynthError::Param(format!(
+                    "unknown scene `{other}` (scenes: {})",
+                    SCENES.join(", ")
+                )))
+            }
+        };
+        Ok(cfg)
     }
 }
 
@@ -255,15 +426,13 @@ fn nearer(best: &mut Option<Hit>, h: Hit) {
 
 /// Ray `o + t d` against object `obj` (surface id `id`).
 fn hit_object(obj: &Object, id: usize, o: V3, d: V3) -> Option<Hit> {
-    let [c, s] = obj.yaw;
-    // To the object's local frame (rotation by -yaw about Z).
-    let lo = [
-        c * (o[0] - obj.at[0]) + s * (o[1] - obj.at[1]),
-        -s * (o[0] - obj.at[0]) + c * (o[1] - obj.at[1]),
-        o[2],
-    ];
-    let ld = [c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]];
-    let to_world = |n: V3| [c * n[0] - s * n[1], s * n[0] + c * n[1], n[2]];
+    // To the object's own frame (translation, rotation by -yaw about Z, by -lean about x).
+    let lo = obj.to_local(o);
+    let ld = {
+        let q = obj.to_local(add(o, d));
+        sub(q, lo)
+    };
+    let to_world = |n: V3| obj.dir_to_table(n);
     let h = obj.height();
     let mut best: Option<Hit> = None;
     match obj.shape {
@@ -670,10 +839,9 @@ pub fn render(cfg: &SynthConfig) -> Result<Rendered, SynthError> {
     // Truth.
     let mut objects = Vec::new();
     for (oi, obj) in cfg.objects.iter().enumerate() {
-        let [c, s] = obj.yaw;
         let e = obj.extents();
         let hgt = obj.height();
-        let centroid = pose.to_cam([obj.at[0], obj.at[1], hgt / 2.0]);
+        let centroid = pose.to_cam(obj.point_to_table([0.0, 0.0, hgt / 2.0]));
         // Bounding box from the corners of the local box (cylinders: their square prism,
         // which bounds them; fine for a box test).
         let mut bmin = [f64::INFINITY; 3];
@@ -681,12 +849,7 @@ pub fn render(cfg: &SynthConfig) -> Result<Rendered, SynthError> {
         for &sx in &[-0.5, 0.5] {
             for &sy in &[-0.5, 0.5] {
                 for &sz in &[0.0, 1.0] {
-                    let (lx, ly) = (sx * e[0], sy * e[1]);
-                    let wp = [
-                        obj.at[0] + c * lx - s * ly,
-                        obj.at[1] + s * lx + c * ly,
-                        sz * hgt,
-                    ];
+                    let wp = obj.point_to_table([sx * e[0], sy * e[1], sz * hgt]);
                     let cp = pose.to_cam(wp);
                     for a in 0..3 {
                         bmin[a] = bmin[a].min(cp[a]);

@@ -4,7 +4,7 @@
 
 use proptest::prelude::*;
 use std::collections::HashSet;
-use xtiond::config::{ClusterMethod, PlaneMode, SegmentConfig};
+use xtiond::config::{ClusterMethod, PlaneMode, SegmentConfig, SegmentMethod};
 use xtiond::pipeline::cluster::Clustering;
 use xtiond::pipeline::voxel::{Source, VoxelGrid, NO_VOXEL};
 use xtiond::pipeline::Segmenter;
@@ -71,6 +71,7 @@ fn config() -> impl Strategy<Value = SegmentConfig> {
                 cluster_max_points: min + extra,
                 plane_mode: mode,
                 plane_iterations: it,
+                method: SegmentMethod::Euclidean,
                 ..SegmentConfig::default()
             },
         )

@@ -1,6 +1,7 @@
-//! Segmentation on synthetic depth frames (ray-cast table + balls) and bad input.
+//! The `euclidean` method (the paper's pipeline) on synthetic depth frames (ray-cast table +
+//! balls) and bad input. The organized method has its own file, `segment_organized.rs`.
 
-use xtiond::config::{ClusterMethod, PlaneMode, SegmentConfig};
+use xtiond::config::{ClusterMethod, PlaneMode, SegmentConfig, SegmentMethod};
 use xtiond::frame::{flags, Intrinsics, RawFrame};
 use xtiond::pipeline::{SegmentError, Segmenter};
 use xtiond::PointCloud;
@@ -106,7 +107,10 @@ fn intrinsics() -> Intrinsics {
 }
 
 fn cfg() -> SegmentConfig {
-    SegmentConfig::default()
+    SegmentConfig {
+        method: SegmentMethod::Euclidean,
+        ..SegmentConfig::default()
+    }
 }
 
 #[test]

@@ -7,9 +7,14 @@ pub struct Args {
     /// Output folder.
     #[arg(short, long, default_value = "fixtures")]
     output: PathBuf,
-    /// File stem: writes STEM.xrec, STEM.truth.json and STEM.labels.
+    /// File stem: writes STEM.xrec, STEM.truth.json and STEM.labels (default: the scene's
+    /// name).
+    #[arg(long)]
+    name: Option<String>,
+    /// Scene: `table` (the demo's five objects), or a case of touching objects: `touching`,
+    /// `stacked`, `book`, `leaning`.
     #[arg(long, default_value = "table")]
-    name: String,
+    scene: String,
     /// Random seed (the committed fixture uses the default).
     #[arg(long)]
     seed: Option<u64>,
@@ -25,7 +30,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let mut cfg = SynthConfig::default();
+    let mut cfg = SynthConfig::scene(&a.scene)?;
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
@@ -38,7 +43,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    let files = synth::write_fixture(&a.output, &a.name, &cfg)?;
+    let name = a.name.as_deref().unwrap_or(&a.scene);
+    let files = synth::write_fixture(&a.output, name, &cfg)?;
     for p in [&files.recording, &files.truth, &files.labels] {
         let len = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
         println!("{} ({len} bytes)", p.display());

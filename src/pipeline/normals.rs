@@ -12,17 +12,47 @@
 //! column and row the tangents use are valid. Elsewhere it is "unknown" (NaN). Normals point
 //! towards the camera.
 
+/// A rectangle of pixels, half-open: columns `c0..c1`, rows `r0..r1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Rect {
+    pub c0: usize,
+    pub c1: usize,
+    pub r0: usize,
+    pub r1: usize,
+}
+
+impl Rect {
+    /// Grown by `m` on every side, clipped to a `w` × `h` image.
+    pub fn grow(self, m: usize, w: usize, h: usize) -> Rect {
+        Rect {
+            c0: self.c0.saturating_sub(m),
+            c1: (self.c1 + m).min(w),
+            r0: self.r0.saturating_sub(m),
+            r1: (self.r1 + m).min(h),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.c0 >= self.c1 || self.r0 >= self.r1
+    }
+}
+
 /// Normals of the last image, row-major, NaN where unknown.
 #[derive(Debug, Default)]
 pub struct Normals {
     pub nx: Vec<f32>,
     pub ny: Vec<f32>,
     pub nz: Vec<f32>,
-    /// Vertical window sums of x, y, z and of `bad`.
+    /// Vertical window sums of x, y, z, of valid pixels and of `bad`.
     cs: [Vec<f32>; 3],
-    cb: Vec<u16>,
-    /// Vertical window counts of valid pixels.
     cc: Vec<u16>,
+    cb: Vec<u16>,
+    /// Horizontal window sums of x, y, z and of valid pixels.
+    rs: [Vec<f32>; 3],
+    rc: Vec<u16>,
+    /// Where the last image's normals were computed (reset there next time), and its size.
+    last: Rect,
+    dims: (usize, usize),
 }
 
 impl Normals {
@@ -37,9 +67,9 @@ impl Normals {
         [self.nx[i], self.ny[i], self.nz[i]]
     }
 
-    /// Normals of the `w` × `h` image of points `x, y, z` (z = 0 where invalid); `bad[i] != 0`
-    /// where pixel `i` is not depth-continuous with its right or lower neighbour; `rows`
-    /// limits the work to the rows whose normals are wanted (others stay unknown).
+    /// Normals of the pixels in `want` of the `w` × `h` image of points `x, y, z` (z = 0
+    /// where invalid); `bad[i] != 0` where pixel `i` is not depth-continuous with its right
+    /// or lower neighbour (read within `want` grown by `r`). Every other normal is unknown.
     ///
     /// Holes (invalid pixels) do not spoil a window: each tangent is the difference of the
     /// mean points of two window columns (rows), which lies in the surface whichever of their
@@ -54,61 +84,103 @@ impl Normals {
         z: &[f32],
         bad: &[u8],
         r: usize,
-        rows: std::ops::Range<usize>,
+        want: Rect,
     ) {
         let n = w * h;
-        for v in [&mut self.nx, &mut self.ny, &mut self.nz] {
-            v.clear();
-            v.resize(n, f32::NAN);
+        if self.dims != (w, h) {
+            self.dims = (w, h);
+            for v in [&mut self.nx, &mut self.ny, &mut self.nz] {
+                v.clear();
+                v.resize(n, f32::NAN);
+            }
+            for v in self.cs.iter_mut().chain(self.rs.iter_mut()) {
+                v.clear();
+                v.resize(n, 0.0);
+            }
+            for v in [&mut self.cc, &mut self.cb, &mut self.rc] {
+                v.clear();
+                v.resize(n, 0);
+            }
+            self.last = Rect::default();
         }
-        if w < 2 * r + 1 || h < 2 * r + 1 {
+        // forget the last image's normals
+        let l = self.last;
+        for v in l.r0..l.r1 {
+            for a in [&mut self.nx, &mut self.ny, &mut self.nz] {
+                a[v * w + l.c0..v * w + l.c1].fill(f32::NAN);
+            }
+        }
+        // pixels whose whole window is inside the image
+        let c = Rect {
+            c0: want.c0.max(r),
+            c1: want.c1.min(w.saturating_sub(r)),
+            r0: want.r0.max(r),
+            r1: want.r1.min(h.saturating_sub(r)),
+        };
+        self.last = c;
+        if c.is_empty() {
             return;
         }
-        let v0 = rows.start.max(r);
-        let v1 = rows.end.min(h - r);
-        if v0 >= v1 {
-            return;
-        }
-        for c in self.cs.iter_mut() {
-            c.clear();
-            c.resize(n, 0.0);
-        }
-        self.cb.clear();
-        self.cb.resize(n, 0);
-        self.cc.clear();
-        self.cc.resize(n, 0);
-        // vertical window sums (points, valid pixels, discontinuities) of the wanted rows
         let src = [x, y, z];
-        for v in v0..v1 {
+        // vertical sums over rows v-r..=v+r, for the columns c0-r..c1+r
+        let (u0, u1) = (c.c0 - r, c.c1 + r);
+        for v in c.r0..c.r1 {
             let row = v * w;
-            for (c, s) in self.cs.iter_mut().zip(src) {
-                let out = &mut c[row..row + w];
-                out.copy_from_slice(&s[row - r * w..row - r * w + w]);
+            for (k, s) in src.iter().enumerate() {
+                let out = &mut self.cs[k][row + u0..row + u1];
+                let top = (v - r) * w;
+                out.copy_from_slice(&s[top + u0..top + u1]);
                 for dv in 1..=2 * r {
-                    let o = row - r * w + dv * w;
-                    for (a, b) in out.iter_mut().zip(&s[o..o + w]) {
+                    let o = (v - r + dv) * w;
+                    for (a, b) in out.iter_mut().zip(&s[o + u0..o + u1]) {
                         *a += *b;
                     }
                 }
             }
+            let cc = &mut self.cc[row + u0..row + u1];
+            let cb = &mut self.cb[row + u0..row + u1];
+            cc.fill(0);
+            cb.fill(0);
             for dv in 0..=2 * r {
-                let o = row - r * w + dv * w;
-                let out = &mut self.cb[row..row + w];
-                for (a, &b) in out.iter_mut().zip(&bad[o..o + w]) {
-                    *a += b as u16;
+                let o = (v - r + dv) * w;
+                for ((a, b), (&zz, &bb)) in cc
+                    .iter_mut()
+                    .zip(cb.iter_mut())
+                    .zip(z[o + u0..o + u1].iter().zip(&bad[o + u0..o + u1]))
+                {
+                    *a += (zz != 0.0) as u16;
+                    *b += bb as u16;
                 }
-                let out = &mut self.cc[row..row + w];
-                for (a, &b) in out.iter_mut().zip(&z[o..o + w]) {
-                    *a += (b > 0.0) as u16;
+            }
+        }
+        // horizontal sums over columns u-r..=u+r, for the rows r0-r..r1+r
+        for v in c.r0 - r..c.r1 + r {
+            let row = v * w;
+            for (k, s) in src.iter().enumerate() {
+                let out = &mut self.rs[k][row + c.c0..row + c.c1];
+                out.copy_from_slice(&s[row + c.c0 - r..row + c.c1 - r]);
+                for du in 1..=2 * r {
+                    let o = row + c.c0 - r + du;
+                    for (a, b) in out.iter_mut().zip(&s[o..o + (c.c1 - c.c0)]) {
+                        *a += *b;
+                    }
+                }
+            }
+            let rc = &mut self.rc[row + c.c0..row + c.c1];
+            rc.fill(0);
+            for du in 0..=2 * r {
+                let o = row + c.c0 - r + du;
+                for (a, &zz) in rc.iter_mut().zip(&z[o..o + (c.c1 - c.c0)]) {
+                    *a += (zz != 0.0) as u16;
                 }
             }
         }
         let need = r as u16 + 1;
-        for v in v0..v1 {
+        for v in c.r0..c.r1 {
             let row = v * w;
-            for u in r..w - r {
+            for u in c.c0..c.c1 {
                 let i = row + u;
-                if z[i] <= 0.0 {
+                if z[i] == 0.0 {
                     continue;
                 }
                 // the whole window must be one surface
@@ -120,46 +192,20 @@ impl Normals {
                     continue;
                 }
                 // horizontal tangent: mean point of the column r to the right minus that of
-                // the column r to the left
-                let (cr, cl) = (self.cc[i + r], self.cc[i - r]);
-                if cr < need || cl < need {
+                // the column r to the left; vertical: of the row r below minus the row r above
+                let (ir, il, ib, it) = (i + r, i - r, i + r * w, i - r * w);
+                let (cr, cl, rb, rt) = (self.cc[ir], self.cc[il], self.rc[ib], self.rc[it]);
+                if cr < need || cl < need || rb < need || rt < need {
                     continue;
                 }
                 let (fr, fl) = (1.0 / cr as f32, 1.0 / cl as f32);
-                let t1 = [
-                    self.cs[0][i + r] * fr - self.cs[0][i - r] * fl,
-                    self.cs[1][i + r] * fr - self.cs[1][i - r] * fl,
-                    self.cs[2][i + r] * fr - self.cs[2][i - r] * fl,
-                ];
-                // vertical tangent: mean point of the row r below minus that of the row r above
-                let (a, bb) = (i + r * w - r, i - r * w - r);
-                let (mut na, mut nb) = (0u16, 0u16);
-                let mut sa = [0f32; 3];
-                let mut sb = [0f32; 3];
-                for du in 0..=2 * r {
-                    let (ja, jb) = (a + du, bb + du);
-                    if z[ja] > 0.0 {
-                        na += 1;
-                        sa[0] += x[ja];
-                        sa[1] += y[ja];
-                        sa[2] += z[ja];
-                    }
-                    if z[jb] > 0.0 {
-                        nb += 1;
-                        sb[0] += x[jb];
-                        sb[1] += y[jb];
-                        sb[2] += z[jb];
-                    }
+                let (fb, ft) = (1.0 / rb as f32, 1.0 / rt as f32);
+                let mut t1 = [0f32; 3];
+                let mut t2 = [0f32; 3];
+                for k in 0..3 {
+                    t1[k] = self.cs[k][ir] * fr - self.cs[k][il] * fl;
+                    t2[k] = self.rs[k][ib] * fb - self.rs[k][it] * ft;
                 }
-                if na < need || nb < need {
-                    continue;
-                }
-                let (fa, fb) = (1.0 / na as f32, 1.0 / nb as f32);
-                let t2 = [
-                    sa[0] * fa - sb[0] * fb,
-                    sa[1] * fa - sb[1] * fb,
-                    sa[2] * fa - sb[2] * fb,
-                ];
                 // n = t2 x t1 points towards the camera for a surface facing it
                 let mut nn = [
                     t2[1] * t1[2] - t2[2] * t1[1],
@@ -170,8 +216,7 @@ impl Normals {
                 if !(len > 0.0 && len.is_finite()) {
                     continue;
                 }
-                let p = [x[i], y[i], z[i]];
-                let s = if nn[0] * p[0] + nn[1] * p[1] + nn[2] * p[2] > 0.0 {
+                let s = if nn[0] * x[i] + nn[1] * y[i] + nn[2] * z[i] > 0.0 {
                     -1.0 / len
                 } else {
                     1.0 / len
@@ -191,6 +236,15 @@ impl Normals {
 mod tests {
     use super::*;
 
+    fn full(w: usize, h: usize) -> Rect {
+        Rect {
+            c0: 0,
+            c1: w,
+            r0: 0,
+            r1: h,
+        }
+    }
+
     /// A plane z = 1 + 0.5 x seen by a pinhole camera: every normal is the plane's.
     #[test]
     fn a_tilted_plane_has_its_normal_everywhere_and_unknown_at_borders() {
@@ -209,7 +263,7 @@ mod tests {
         }
         let bad = vec![0u8; w * h];
         let mut n = Normals::default();
-        n.compute(w, h, &x, &y, &z, &bad, 2, 0..h);
+        n.compute(w, h, &x, &y, &z, &bad, 2, full(w, h));
         let e = {
             let l = (0.25f32 + 1.0).sqrt();
             [0.5 / l, 0.0, -1.0 / l]
@@ -236,7 +290,7 @@ mod tests {
         let mut bad = vec![0u8; w * h];
         bad[10 * w + 10] = 1;
         let mut n = Normals::default();
-        n.compute(w, h, &x, &y, &z, &bad, 1, 0..h);
+        n.compute(w, h, &x, &y, &z, &bad, 1, full(w, h));
         for v in 1..h - 1 {
             for u in 1..w - 1 {
                 let near = (v as i32 - 10).abs() <= 1 && (u as i32 - 10).abs() <= 1;
@@ -249,7 +303,7 @@ mod tests {
         // hole itself none
         let mut z2 = z.clone();
         z2[10 * w + 10] = 0.0;
-        n.compute(w, h, &x, &y, &z2, &vec![0u8; w * h], 1, 0..h);
+        n.compute(w, h, &x, &y, &z2, &vec![0u8; w * h], 1, full(w, h));
         assert!(!n.known(10 * w + 10));
         assert!(
             (n.get(10 * w + 11)[2] + 1.0).abs() < 1e-6,
@@ -257,10 +311,36 @@ mod tests {
             n.get(10 * w + 11)
         );
         assert!((n.get(9 * w + 9)[2] + 1.0).abs() < 1e-6);
-        // too small an image, or no rows: nothing known, no panic
-        n.compute(2, 2, &x[..4], &y[..4], &z[..4], &bad[..4], 1, 0..2);
+        // only the wanted pixels get normals, and the last image's are forgotten
+        let want = Rect {
+            c0: 3,
+            c1: 6,
+            r0: 4,
+            r1: 5,
+        };
+        n.compute(w, h, &x, &y, &z, &bad, 1, want);
+        for i in 0..w * h {
+            let (u, v) = (i % w, i / w);
+            assert_eq!(n.known(i), (3..6).contains(&u) && v == 4, "({u}, {v})");
+        }
+        // too small an image, or nothing wanted: nothing known, no panic
+        n.compute(2, 2, &x[..4], &y[..4], &z[..4], &bad[..4], 1, full(2, 2));
         assert!(!n.known(0));
-        n.compute(w, h, &x, &y, &z, &bad, 1, 5..5);
+        n.compute(
+            w,
+            h,
+            &x,
+            &y,
+            &z,
+            &bad,
+            1,
+            Rect {
+                c0: 5,
+                c1: 5,
+                r0: 0,
+                r1: h,
+            },
+        );
         assert!((0..w * h).all(|i| !n.known(i)));
     }
 }

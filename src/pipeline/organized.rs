@@ -22,7 +22,7 @@
 //!    itself valid, in the crop box, above the plane and depth-continuous with it), size
 //!    bounds, clusters numbered largest first.
 
-use super::normals::Normals;
+use super::normals::{Normals, Rect};
 use super::regions::{Regions, CORE, CREASE, JOIN_DOWN, JOIN_RIGHT, NONE, UNKNOWN};
 use super::support::{Support, SupportFinder};
 use super::Cluster;
@@ -55,7 +55,8 @@ pub(crate) enum Source<'a> {
         tab_x: &'a [f32],
         tab_y: &'a [f32],
     },
-    /// An organized cloud (metres; invalid points have a non-finite coordinate).
+    /// An organized cloud (metres; invalid points have a non-finite coordinate or z = 0;
+    /// z may be negative, for clouds stored z-negative).
     Cloud {
         points: &'a [[f32; 3]],
         colors: &'a [[u8; 3]],
@@ -72,42 +73,74 @@ impl Source<'_> {
             }
         }
     }
+}
 
+/// Pixel access, one implementation per kind of input so that the per-pixel loops are
+/// compiled for each (no dispatch per pixel).
+trait Pixels: Copy {
+    fn size(&self) -> (usize, usize);
     /// The point at pixel (u, v), if valid.
-    #[inline]
-    fn point(&self, u: usize, v: usize) -> Option<[f32; 3]> {
-        match *self {
-            Source::Depth {
-                depth,
-                width,
-                tab_x,
-                tab_y,
-                ..
-            } => {
-                let d = depth[v * width + u];
-                if d == 0 {
-                    return None;
-                }
-                let z = d as f32 * 0.001;
-                Some([z * tab_x[u], z * tab_y[v], z])
-            }
-            Source::Cloud { points, width, .. } => {
-                let p = points[v * width + u];
-                (p[0].is_finite() && p[1].is_finite() && p[2].is_finite() && p[2] > 0.0)
-                    .then_some(p)
-            }
-        }
+    fn point(&self, u: usize, v: usize) -> Option<[f32; 3]>;
+    /// The colour of pixel `i` (row-major).
+    fn color(&self, i: usize) -> [u8; 3];
+}
+
+#[derive(Clone, Copy)]
+struct DepthPixels<'a> {
+    depth: &'a [u16],
+    color: Option<&'a [u8]>,
+    width: usize,
+    height: usize,
+    tab_x: &'a [f32],
+    tab_y: &'a [f32],
+}
+
+impl Pixels for DepthPixels<'_> {
+    fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
     }
 
-    #[inline]
-    fn color(&self, i: usize) -> [u8; 3] {
-        match *self {
-            Source::Depth { color, .. } => match color {
-                Some(c) => [c[3 * i], c[3 * i + 1], c[3 * i + 2]],
-                None => [0, 0, 0],
-            },
-            Source::Cloud { colors, .. } => colors.get(i).copied().unwrap_or([0, 0, 0]),
+    #[inline(always)]
+    fn point(&self, u: usize, v: usize) -> Option<[f32; 3]> {
+        let d = self.depth[v * self.width + u];
+        if d == 0 {
+            return None;
         }
+        let z = d as f32 * 0.001;
+        Some([z * self.tab_x[u], z * self.tab_y[v], z])
+    }
+
+    #[inline(always)]
+    fn color(&self, i: usize) -> [u8; 3] {
+        match self.color {
+            Some(c) => [c[3 * i], c[3 * i + 1], c[3 * i + 2]],
+            None => [0, 0, 0],
+        }
+    }
+}
+
+#[derive(Clone, Copy)]
+struct CloudPixels<'a> {
+    points: &'a [[f32; 3]],
+    colors: &'a [[u8; 3]],
+    width: usize,
+    height: usize,
+}
+
+impl Pixels for CloudPixels<'_> {
+    fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    #[inline(always)]
+    fn point(&self, u: usize, v: usize) -> Option<[f32; 3]> {
+        let p = self.points[v * self.width + u];
+        (p[0].is_finite() && p[1].is_finite() && p[2].is_finite() && p[2] != 0.0).then_some(p)
+    }
+
+    #[inline(always)]
+    fn color(&self, i: usize) -> [u8; 3] {
+        self.colors.get(i).copied().unwrap_or([0, 0, 0])
     }
 }
 
@@ -146,11 +179,16 @@ pub(crate) struct Organized {
     z: Vec<f32>,
     rgb: Vec<[u8; 3]>,
     flag: Vec<u8>,
-    /// CONT_* and JOIN_* bits per working pixel.
+    /// CONT_* and JOIN_* bits per working pixel (valid inside the work rectangle).
     edges: Vec<u8>,
-    /// Invalid or discontinuous, for the normals' windows.
+    /// Not depth-continuous with the right or lower neighbour, for the normals' windows.
     bad: Vec<u8>,
     class: Vec<u8>,
+    /// For crease pixels: the pixel on the side of the crease whose surface they lie on.
+    side: Vec<u32>,
+    /// The candidates' bounding box and the work rectangle around it, of the last frame.
+    bbox: Rect,
+    work: Rect,
     support: SupportFinder,
     normals: Normals,
     regions: Regions,
@@ -169,11 +207,61 @@ fn jump(o: &OrganizedConfig, z: f32) -> f32 {
     o.depth_jump_base + o.depth_jump_quad * z * z
 }
 
+#[inline]
+fn inside(p: &[f32; 3], lo: &[f32; 3], hi: &[f32; 3]) -> bool {
+    p[0] >= lo[0]
+        && p[0] <= hi[0]
+        && p[1] >= lo[1]
+        && p[1] <= hi[1]
+        && p[2] >= lo[2]
+        && p[2] <= hi[2]
+}
+
 impl Organized {
     /// Segment one organized frame.
     pub fn run(&mut self, src: Source<'_>, cfg: &SegmentConfig, seed: u64) -> Output {
+        match src {
+            Source::Depth {
+                depth,
+                color,
+                width,
+                height,
+                tab_x,
+                tab_y,
+            } => self.run_on(
+                DepthPixels {
+                    depth,
+                    color,
+                    width,
+                    height,
+                    tab_x,
+                    tab_y,
+                },
+                cfg,
+                seed,
+            ),
+            Source::Cloud {
+                points,
+                colors,
+                width,
+                height,
+            } => self.run_on(
+                CloudPixels {
+                    points,
+                    colors,
+                    width,
+                    height,
+                },
+                cfg,
+                seed,
+            ),
+        }
+    }
+
+    fn run_on<S: Pixels>(&mut self, src: S, cfg: &SegmentConfig, seed: u64) -> Output {
         let o = &cfg.organized;
         let s = o.stride.max(1) as usize;
+        let r = o.normal_radius as usize;
         let (w, h) = src.size();
         let mut out = Output::default();
         for &i in &self.written {
@@ -182,89 +270,85 @@ impl Organized {
         self.written.clear();
         self.full.resize(w * h, 0);
 
-        // 1. working image, crop box, support samples
+        // 1. the support plane from a sparse sample, then the working image with its
+        // candidates in one pass
         let t = Instant::now();
         {
-            let _s = tracing::debug_span!("points").entered();
-            self.build(src, s, cfg, &mut out);
-        }
-        out.times.points = ms(t);
-
-        // 2. support plane and candidates
-        let t = Instant::now();
-        let (rows_lo, rows_hi) = {
             let _s = tracing::debug_span!("plane").entered();
+            self.sample_support(src, cfg);
             out.support = self.support.find(
                 cfg.plane_distance,
                 cfg.plane_iterations,
                 o.support_max_tilt_deg,
                 seed,
             );
-            self.mark_candidates(out.support, cfg.plane_distance, &mut out)
-        };
+        }
         out.times.plane = ms(t);
+        let t = Instant::now();
+        {
+            let _s = tracing::debug_span!("points").entered();
+            self.build(src, s, cfg, out.support, &mut out);
+        }
+        out.times.points = ms(t);
         if out.candidates == 0 {
+            self.regions.clear();
             return out;
         }
 
-        // 3. edges and normals
-        let r = o.normal_radius as usize;
+        // 2. edges and normals, around the candidates only
+        let (gw, gh) = (self.gw, self.gh);
         let t = Instant::now();
         {
             let _s = tracing::debug_span!("normals").entered();
+            // normals are read r + 1 pixels beyond the candidates, and their windows reach
+            // r further
+            self.work = self.bbox.grow(2 * r + 2, gw, gh);
             self.mark_edges(o);
-            // normals are read up to r + 1 rows beyond the candidates
-            let lo = rows_lo.saturating_sub(r + 1);
-            let hi = (rows_hi + r + 2).min(self.gh);
-            self.normals.compute(
-                self.gw,
-                self.gh,
-                &self.x,
-                &self.y,
-                &self.z,
-                &self.bad,
-                r,
-                lo..hi,
-            );
+            let want = self.bbox.grow(r + 1, gw, gh);
+            self.normals
+                .compute(gw, gh, &self.x, &self.y, &self.z, &self.bad, r, want);
         }
         out.times.normals = ms(t);
 
-        // 4. core and band
+        // 3. core and band
         let t = Instant::now();
         {
             let _s = tracing::debug_span!("edges").entered();
-            self.classify(o, rows_lo..rows_hi + 1);
+            self.classify(o);
         }
         out.times.edges = ms(t);
 
-        // 5. regions
+        // 4. regions
         let t = Instant::now();
         {
             let _s = tracing::debug_span!("regions").entered();
             let min_grid = (o.min_pixels as usize).div_ceil(s * s) as u32;
             self.regions.run(
-                self.gw,
-                self.gh,
+                gw,
+                gh,
+                self.bbox,
                 &self.class,
                 &self.edges,
                 min_grid.max(1),
                 o.crease_boundary_fraction,
             );
+            // the growth splits a crease band down its middle; each crease pixel goes to the
+            // region of the surface it lies on instead
+            let bb = self.bbox;
+            for gv in bb.r0..bb.r1 {
+                for i in gv * gw + bb.c0..gv * gw + bb.c1 {
+                    if self.class[i] == CREASE && self.regions.label[i] != 0 {
+                        let l = self.regions.label[self.side[i] as usize];
+                        if l != 0 {
+                            self.regions.relabel(i, l);
+                        }
+                    }
+                }
+            }
         }
         out.times.regions = ms(t);
 
-        if let Ok(d) = std::env::var("XTIOND_DEBUG_DUMP") {
-            let mut b: Vec<u8> = Vec::new();
-            b.extend_from_slice(&(self.gw as u32).to_le_bytes());
-            b.extend_from_slice(&(self.gh as u32).to_le_bytes());
-            b.extend_from_slice(&self.class);
-            b.extend_from_slice(&self.edges);
-            for l in &self.regions.label {
-                b.extend_from_slice(&l.to_le_bytes());
-            }
-            let _ = std::fs::write(d, b);
-        }
-        // 6. clusters at full resolution
+        // 5. clusters at full resolution
         let t = Instant::now();
         {
             let _s = tracing::debug_span!("cluster").entered();
@@ -274,94 +358,113 @@ impl Organized {
         out
     }
 
-    /// Fill the working image and the support samples.
-    fn build(&mut self, src: Source<'_>, s: usize, cfg: &SegmentConfig, out: &mut Output) {
+    /// Support-plane samples: the cropped valid pixels on a sparse grid.
+    fn sample_support<S: Pixels>(&mut self, src: S, cfg: &SegmentConfig) {
         let (w, h) = src.size();
-        let (gw, gh) = (w.div_ceil(s), h.div_ceil(s));
-        let n = gw * gh;
-        self.gw = gw;
-        self.gh = gh;
-        for v in [&mut self.x, &mut self.y, &mut self.z] {
-            v.clear();
-            v.resize(n, 0.0);
-        }
-        self.rgb.clear();
-        self.rgb.resize(n, [0, 0, 0]);
-        self.flag.clear();
-        self.flag.resize(n, 0);
+        let step = SAMPLE_STEP_PX as usize;
         self.support.clear();
-        let step = (SAMPLE_STEP_PX as usize / s).max(1);
-        let (lo, hi) = (cfg.crop_min, cfg.crop_max);
-        let (mut valid, mut cropped) = (0u32, 0u32);
-        for gv in 0..gh {
-            let v = gv * s;
-            for gu in 0..gw {
-                let u = gu * s;
-                let Some(p) = src.point(u, v) else { continue };
-                let i = gv * gw + gu;
-                self.x[i] = p[0];
-                self.y[i] = p[1];
-                self.z[i] = p[2];
-                self.rgb[i] = src.color(v * w + u);
-                valid += 1;
-                let inside = (0..3).all(|a| p[a] >= lo[a] && p[a] <= hi[a]);
-                self.flag[i] = if inside { VALID | CROP } else { VALID };
-                if inside {
-                    cropped += 1;
-                    if gu % step == 0 && gv % step == 0 {
+        for v in (0..h).step_by(step) {
+            for u in (0..w).step_by(step) {
+                if let Some(p) = src.point(u, v) {
+                    if inside(&p, &cfg.crop_min, &cfg.crop_max) {
                         self.support.push(p);
                     }
                 }
             }
         }
+    }
+
+    /// Fill the working image: points, validity, crop box, candidates (above the support,
+    /// or every cropped pixel without one) and their colours and bounding box.
+    fn build<S: Pixels>(
+        &mut self,
+        src: S,
+        s: usize,
+        cfg: &SegmentConfig,
+        support: Option<Support>,
+        out: &mut Output,
+    ) {
+        let (w, h) = src.size();
+        let (gw, gh) = (w.div_ceil(s), h.div_ceil(s));
+        let n = gw * gh;
+        if (self.gw, self.gh) != (gw, gh) || self.x.len() != n {
+            self.gw = gw;
+            self.gh = gh;
+            for v in [&mut self.x, &mut self.y, &mut self.z] {
+                v.clear();
+                v.resize(n, 0.0);
+            }
+            self.rgb.clear();
+            self.rgb.resize(n, [0, 0, 0]);
+            self.flag.clear();
+            self.flag.resize(n, 0);
+            self.edges.clear();
+            self.edges.resize(n, 0);
+            self.bad.clear();
+            self.bad.resize(n, 0);
+            self.class.clear();
+            self.class.resize(n, NONE);
+            self.side.clear();
+            self.side.resize(n, 0);
+        }
+        let (lo, hi) = (cfg.crop_min, cfg.crop_max);
+        let m = support.map(|s| s.coeffs);
+        let dist = cfg.plane_distance;
+        let (mut valid, mut cropped, mut cand) = (0u32, 0u32, 0u32);
+        let mut bb = Rect {
+            c0: usize::MAX,
+            c1: 0,
+            r0: usize::MAX,
+            r1: 0,
+        };
+        for gv in 0..gh {
+            let v = gv * s;
+            for gu in 0..gw {
+                let u = gu * s;
+                let i = gv * gw + gu;
+                let Some(p) = src.point(u, v) else {
+                    self.x[i] = 0.0;
+                    self.y[i] = 0.0;
+                    self.z[i] = 0.0;
+                    self.flag[i] = 0;
+                    continue;
+                };
+                self.x[i] = p[0];
+                self.y[i] = p[1];
+                self.z[i] = p[2];
+                valid += 1;
+                let mut f = VALID;
+                if inside(&p, &lo, &hi) {
+                    cropped += 1;
+                    f |= CROP;
+                    let above = match m {
+                        Some(m) => m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3] > dist,
+                        None => true,
+                    };
+                    if above {
+                        f |= ABOVE;
+                        cand += 1;
+                        self.rgb[i] = src.color(v * w + u);
+                        bb.c0 = bb.c0.min(gu);
+                        bb.c1 = bb.c1.max(gu + 1);
+                        bb.r0 = bb.r0.min(gv);
+                        bb.r1 = bb.r1.max(gv + 1);
+                    }
+                }
+                self.flag[i] = f;
+            }
+        }
+        self.bbox = if cand > 0 { bb } else { Rect::default() };
         out.working = n as u32;
         out.valid = valid;
         out.cropped = cropped;
+        out.candidates = cand;
     }
 
-    /// Mark the candidates (cropped, above the plane); returns their first and last row.
-    fn mark_candidates(
-        &mut self,
-        support: Option<Support>,
-        distance: f32,
-        out: &mut Output,
-    ) -> (usize, usize) {
-        let (mut lo, mut hi) = (usize::MAX, 0usize);
-        let mut count = 0u32;
-        let m = support.map(|s| s.coeffs);
-        for gv in 0..self.gh {
-            for gu in 0..self.gw {
-                let i = gv * self.gw + gu;
-                if self.flag[i] & CROP == 0 {
-                    continue;
-                }
-                let above = match m {
-                    Some(m) => {
-                        m[0] * self.x[i] + m[1] * self.y[i] + m[2] * self.z[i] + m[3] > distance
-                    }
-                    None => true,
-                };
-                if above {
-                    self.flag[i] |= ABOVE;
-                    count += 1;
-                    lo = lo.min(gv);
-                    hi = hi.max(gv);
-                }
-            }
-        }
-        out.candidates = count;
-        (lo, hi)
-    }
-
-    /// Depth continuity and joinability of every pixel with its right and lower neighbours,
-    /// and the normals' bad mask.
+    /// Depth continuity and joinability of every pixel of the work rectangle with its right
+    /// and lower neighbours, and the normals' bad mask.
     fn mark_edges(&mut self, o: &OrganizedConfig) {
         let (gw, gh) = (self.gw, self.gh);
-        let n = gw * gh;
-        self.edges.clear();
-        self.edges.resize(n, 0);
-        self.bad.clear();
-        self.bad.resize(n, 0);
         let colour = o.colour_edge > 0.0;
         let c2 = o.colour_edge * o.colour_edge;
         let similar = |a: [u8; 3], b: [u8; 3]| {
@@ -373,9 +476,12 @@ impl Organized {
                 .sum();
             d <= c2
         };
-        for gv in 0..gh {
-            for gu in 0..gw {
+        let wk = self.work;
+        for gv in wk.r0..wk.r1 {
+            for gu in wk.c0..wk.c1 {
                 let i = gv * gw + gu;
+                self.edges[i] = 0;
+                self.bad[i] = 0;
                 if self.flag[i] & VALID == 0 {
                     continue;
                 }
@@ -406,19 +512,20 @@ impl Organized {
                         continue;
                     }
                     let zj = self.z[j];
-                    let t = jump(o, zi.max(zj));
+                    let t = jump(o, zi.abs().max(zj.abs()));
                     let dz = zj - zi;
                     // one surface: a small step, or a steep surface (seen at a grazing
                     // angle) whose slope on each side predicts the step, within the noise
                     // plus one working pixel of the sensor's lateral uncertainty
-                    let continuous = dz.abs() < t || {
-                        let (a, b) = (i - SLOPE_RUN * step, j + SLOPE_RUN * step);
-                        before && after && self.flag[a] & self.flag[b] & VALID != 0 && {
-                            let ga = (zi - self.z[a]) / SLOPE_RUN as f32;
-                            let gb = (self.z[b] - zj) / SLOPE_RUN as f32;
-                            (dz - ga).abs() < t + ga.abs() && (dz - gb).abs() < t + gb.abs()
-                        }
-                    };
+                    let continuous = dz.abs() < t
+                        || (before && after && {
+                            let (a, b) = (i - SLOPE_RUN * step, j + SLOPE_RUN * step);
+                            self.flag[a] & self.flag[b] & VALID != 0 && {
+                                let ga = (zi - self.z[a]) / SLOPE_RUN as f32;
+                                let gb = (self.z[b] - zj) / SLOPE_RUN as f32;
+                                (dz - ga).abs() < t + ga.abs() && (dz - gb).abs() < t + gb.abs()
+                            }
+                        });
                     if continuous {
                         e |= cont;
                         if self.flag[i] & self.flag[j] & ABOVE != 0
@@ -436,11 +543,9 @@ impl Organized {
         }
     }
 
-    /// Core or band for every candidate in `rows`.
-    fn classify(&mut self, o: &OrganizedConfig, rows: std::ops::Range<usize>) {
+    /// Core, crease or unknown for every candidate.
+    fn classify(&mut self, o: &OrganizedConfig) {
         let (gw, gh) = (self.gw, self.gh);
-        self.class.clear();
-        self.class.resize(gw * gh, NONE);
         let k = o.normal_radius as usize + 1;
         let cos_t = o.crease_angle_deg.to_radians().cos();
         let nm = &self.normals;
@@ -459,8 +564,13 @@ impl Organized {
             let conc = (na[0] - nb[0]) * d[0] + (na[1] - nb[1]) * d[1] + (na[2] - nb[2]) * d[2];
             Some(conc > 0.0)
         };
-        for gv in rows.start..rows.end.min(gh) {
-            for gu in 0..gw {
+        let wk = self.work;
+        for gv in wk.r0..wk.r1 {
+            self.class[gv * gw + wk.c0..gv * gw + wk.c1].fill(NONE);
+        }
+        let bb = self.bbox;
+        for gv in bb.r0..bb.r1 {
+            for gu in bb.c0..bb.c1 {
                 let i = gv * gw + gu;
                 if self.flag[i] & ABOVE == 0 {
                     continue;
@@ -485,7 +595,22 @@ impl Organized {
                     None
                 };
                 self.class[i] = match (horiz, vert) {
-                    (Some(true), _) | (_, Some(true)) => CREASE,
+                    (Some(true), _) | (_, Some(true)) => {
+                        // which of the two surfaces the pixel lies on: the one whose tangent
+                        // plane (at the sample r + 1 pixels away) it is nearer to
+                        let (a, b) = if horiz == Some(true) {
+                            (i - k, i + k)
+                        } else {
+                            (i - k * gw, i + k * gw)
+                        };
+                        let dist = |j: usize| {
+                            let n = nm.get(j);
+                            (n[0] * (x[i] - x[j]) + n[1] * (y[i] - y[j]) + n[2] * (z[i] - z[j]))
+                                .abs()
+                        };
+                        self.side[i] = if dist(a) <= dist(b) { a } else { b } as u32;
+                        CREASE
+                    }
                     (Some(false), Some(false)) => CORE,
                     _ => UNKNOWN,
                 };
@@ -494,9 +619,9 @@ impl Organized {
     }
 
     /// Clusters from the regions, with their full-resolution pixels.
-    fn assemble(
+    fn assemble<S: Pixels>(
         &mut self,
-        src: Source<'_>,
+        src: S,
         s: usize,
         cfg: &SegmentConfig,
         support: Option<Support>,
@@ -521,41 +646,66 @@ impl Organized {
             })
             .collect();
         let label = &self.regions.label;
-        for (i, &l) in label.iter().enumerate() {
-            if l == 0 {
-                continue;
-            }
-            let c = &mut clusters[l as usize - 1];
-            let p = [self.x[i], self.y[i], self.z[i]];
-            c.points.push(p);
-            c.colors.push(self.rgb[i]);
-            for a in 0..3 {
-                c.min[a] = c.min[a].min(p[a]);
-                c.max[a] = c.max[a].max(p[a]);
-            }
-        }
-        // full-resolution pixels
-        if s == 1 {
-            for (i, &l) in label.iter().enumerate() {
-                if l != 0 {
-                    clusters[l as usize - 1].indices.push(i as u32);
+        let bb = self.bbox;
+        for gv in bb.r0..bb.r1 {
+            for gu in bb.c0..bb.c1 {
+                let i = gv * gw + gu;
+                let l = label[i];
+                if l == 0 {
+                    continue;
+                }
+                let c = &mut clusters[l as usize - 1];
+                let p = [self.x[i], self.y[i], self.z[i]];
+                c.points.push(p);
+                c.colors.push(self.rgb[i]);
+                for (a, &pa) in p.iter().enumerate() {
+                    c.min[a] = c.min[a].min(pa);
+                    c.max[a] = c.max[a].max(pa);
                 }
             }
-        } else {
-            let m = support.map(|s| s.coeffs);
-            let (lo, hi) = (cfg.crop_min, cfg.crop_max);
-            for v in 0..h {
-                let gv = v / s;
-                let gv1 = (gv + 1).min(gh - 1);
-                for gu in 0..gw {
-                    let gu1 = (gu + 1).min(gw - 1);
-                    let corners = [gv * gw + gu, gv * gw + gu1, gv1 * gw + gu, gv1 * gw + gu1];
-                    if corners.iter().all(|&c| label[c] == 0) {
-                        continue;
-                    }
+        }
+        // full-resolution pixels: a pixel between working pixels takes the label of the
+        // neighbouring working pixel nearest in depth (it must be valid, cropped, above the
+        // plane and depth-continuous with it)
+        let m = support.map(|s| s.coeffs);
+        let (lo, hi) = (cfg.crop_min, cfg.crop_max);
+        for v in bb.r0 * s..(bb.r1 * s).min(h) {
+            let gv = v / s;
+            let gv1 = (gv + 1).min(gh - 1);
+            for gu in bb.c0..bb.c1 {
+                let gu1 = (gu + 1).min(gw - 1);
+                let corners = [gv * gw + gu, gv * gw + gu1, gv1 * gw + gu, gv1 * gw + gu1];
+                let l0 = label[corners[0]];
+                let same = corners.iter().all(|&c| label[c] == l0);
+                if same && l0 == 0 {
+                    continue;
+                }
+                if same {
+                    // inside one region: its pixels there join it if valid and on its surface
+                    let z0 = self.z[corners[0]];
+                    let t = jump(o, z0);
+                    let idx = &mut clusters[l0 as usize - 1].indices;
                     for u in gu * s..((gu + 1) * s).min(w) {
+                        if let Some(p) = src.point(u, v) {
+                            if (p[2] - z0).abs() < t || (u % s == 0 && v % s == 0) {
+                                idx.push((v * w + u) as u32);
+                            }
+                        }
+                    }
+                    continue;
+                }
+                for u in gu * s..((gu + 1) * s).min(w) {
+                    {
                         let Some(p) = src.point(u, v) else { continue };
-                        if !(0..3).all(|a| p[a] >= lo[a] && p[a] <= hi[a]) {
+                        if u % s == 0 && v % s == 0 {
+                            // a working pixel itself
+                            let l = label[gv * gw + gu];
+                            if l != 0 {
+                                clusters[l as usize - 1].indices.push((v * w + u) as u32);
+                            }
+                            continue;
+                        }
+                        if !inside(&p, &lo, &hi) {
                             continue;
                         }
                         if let Some(m) = m {

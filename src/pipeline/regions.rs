@@ -24,6 +24,8 @@
 //! Regions only ever absorb band pixels and pieces without a crease between them, so a concave
 //! crease that is band along its length always separates the two surfaces it divides.
 
+use super::normals::Rect;
+
 /// Not a candidate pixel.
 pub const NONE: u8 = 0;
 /// A candidate whose surface continues across it.
@@ -48,8 +50,17 @@ pub struct Regions {
     parent: Vec<u32>,
     queue: Vec<u32>,
     root_label: Vec<u32>,
-    adj: Vec<(u32, u32, u32)>,
+    /// Boundary edges: (smaller region, larger region, 0 = smooth, 1 = crease, 2 = not joinable).
+    adj: Vec<(u32, u32, u8)>,
     merged: Vec<u32>,
+    /// The rectangle labelled last (cleared before the next image) and its image's width.
+    last: Rect,
+    last_w: usize,
+}
+
+/// Row-major indices of the pixels of `r` in an image `w` wide.
+fn rect_indices(r: Rect, w: usize) -> impl Iterator<Item = usize> {
+    (r.r0..r.r1).flat_map(move |v| (v * w + r.c0)..(v * w + r.c1))
 }
 
 #[inline]
@@ -76,33 +87,66 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
 }
 
 impl Regions {
+    /// Move pixel `i` (labelled) to region `l`.
+    pub fn relabel(&mut self, i: usize, l: u32) {
+        let old = self.label[i];
+        if old != l && old != 0 && l != 0 {
+            self.sizes[old as usize - 1] -= 1;
+            self.sizes[l as usize - 1] += 1;
+            self.label[i] = l;
+        }
+    }
+
+    /// No regions (the labels of the last image are cleared).
+    pub fn clear(&mut self) {
+        for i in rect_indices(self.last, self.last_w) {
+            self.label[i] = 0;
+        }
+        self.last = Rect::default();
+        self.sizes.clear();
+    }
+
     /// Label the `w` × `h` image: `class[i]` is [`NONE`], [`CORE`], [`UNKNOWN`] or
     /// [`CREASE`], `edges[i]` carries [`JOIN_RIGHT`] / [`JOIN_DOWN`]. Neighbouring regions
     /// whose joinable boundary has at most `max_crease_fraction` of its edges at a crease
     /// pixel are merged; regions below `min_size` pixels are attached to a neighbour where they
     /// have one.
+    #[allow(clippy::too_many_arguments)]
     pub fn run(
         &mut self,
         w: usize,
         h: usize,
+        rect: Rect,
         class: &[u8],
         edges: &[u8],
         min_size: u32,
         max_crease_fraction: f32,
     ) {
         let n = w * h;
-        self.label.clear();
-        self.label.resize(n, 0);
-        self.sizes.clear();
-        if n == 0 {
+        if self.label.len() != n {
+            self.label.clear();
+            self.label.resize(n, 0);
+            self.parent.clear();
+            self.parent.resize(n, 0);
+            self.root_label.clear();
+            self.root_label.resize(n, 0);
+            self.last = Rect::default();
+        }
+        self.clear();
+        self.last = rect;
+        self.last_w = w;
+        if n == 0 || rect.is_empty() {
             return;
         }
+        // every pixel of the rectangle its own set, no labels
+        for i in rect_indices(rect, w) {
+            self.parent[i] = i as u32;
+            self.root_label[i] = 0;
+        }
         // 1. core pixels: union-find over joinable core neighbours
-        self.parent.clear();
-        self.parent.extend(0..n as u32);
-        for v in 0..h {
+        for v in rect.r0..rect.r1 {
             let row = v * w;
-            for u in 0..w {
+            for u in rect.c0..rect.c1 {
                 let i = row + u;
                 if class[i] != CORE {
                     continue;
@@ -117,10 +161,8 @@ impl Regions {
             }
         }
         let mut count = 0u32;
-        self.root_label.clear();
-        self.root_label.resize(n, 0);
         self.queue.clear();
-        for i in 0..n {
+        for i in rect_indices(rect, w) {
             if class[i] != CORE {
                 continue;
             }
@@ -160,9 +202,9 @@ impl Regions {
             }
         }
         // 3. band pixels no region reached: their own regions
-        for v in 0..h {
+        for v in rect.r0..rect.r1 {
             let row = v * w;
-            for u in 0..w {
+            for u in rect.c0..rect.c1 {
                 let i = row + u;
                 if class[i] == NONE || self.label[i] != 0 {
                     continue;
@@ -181,7 +223,7 @@ impl Regions {
                 }
             }
         }
-        for i in 0..n {
+        for i in rect_indices(rect, w) {
             if class[i] == NONE || self.label[i] != 0 {
                 continue;
             }
@@ -196,13 +238,13 @@ impl Regions {
         // them separate (a depth or colour edge, or a crease pixel on either side)
         let nr = count as usize;
         let mut sizes = vec![0u32; nr + 1];
-        for &l in &self.label {
-            sizes[l as usize] += 1;
+        for i in rect_indices(rect, w) {
+            sizes[self.label[i] as usize] += 1;
         }
         self.adj.clear();
-        for v in 0..h {
+        for v in rect.r0..rect.r1 {
             let row = v * w;
-            for u in 0..w {
+            for u in rect.c0..rect.c1 {
                 let i = row + u;
                 let a = self.label[i];
                 if a == 0 {
@@ -219,8 +261,14 @@ impl Regions {
                     let b = self.label[j];
                     if b != 0 && b != a {
                         // what separates them here: a depth (or colour) edge, or a crease
-                        let apart = (!joinable || class[i] == CREASE || class[j] == CREASE) as u32;
-                        self.adj.push((a.min(b), a.max(b), apart));
+                        let kind = if !joinable {
+                            2
+                        } else if class[i] == CREASE || class[j] == CREASE {
+                            1
+                        } else {
+                            0
+                        };
+                        self.adj.push((a.min(b), a.max(b), kind));
                     }
                 }
             }
@@ -228,8 +276,9 @@ impl Regions {
         self.adj.sort_unstable();
         let mut graph = Graph::new(nr, sizes);
         for g in self.adj.chunk_by(|x, y| (x.0, x.1) == (y.0, y.1)) {
-            let crease = g.iter().map(|e| e.2).sum();
-            graph.add(g[0].0, g[0].1, g.len() as u32, crease);
+            let apart = g.iter().filter(|e| e.2 != 0).count() as u32;
+            let joinable = g.iter().filter(|e| e.2 != 2).count() as u32;
+            graph.add(g[0].0, g[0].1, [g.len() as u32, apart, joinable]);
         }
         // 5. regions that meet with (almost) nothing separating them are one surface (the
         // pieces of a thin strip whose normals were unknown): merge them, the cleanest
@@ -244,21 +293,20 @@ impl Regions {
             self.merged[r as usize] = graph.root(r);
         }
         // final numbering 1..: in order of first pixel
-        self.root_label.clear();
-        self.root_label.resize(nr + 1, 0);
+        let mut final_label = vec![0u32; nr + 1];
         let mut next = 0u32;
-        for i in 0..n {
+        for i in rect_indices(rect, w) {
             let l = self.label[i];
             if l == 0 {
                 continue;
             }
             let r = self.merged[l as usize] as usize;
-            if self.root_label[r] == 0 {
+            if final_label[r] == 0 {
                 next += 1;
-                self.root_label[r] = next;
+                final_label[r] = next;
                 self.sizes.push(0);
             }
-            let k = self.root_label[r];
+            let k = final_label[r];
             self.label[i] = k;
             self.sizes[k as usize - 1] += 1;
         }
@@ -270,8 +318,9 @@ impl Regions {
 struct Graph {
     parent: Vec<u32>,
     size: Vec<u32>,
-    /// Neighbour lists of the roots: (neighbour root, edges, crease edges).
-    nb: Vec<Vec<(u32, u32, u32)>>,
+    /// Neighbour lists of the roots: (neighbour, [boundary edges, edges that separate,
+    /// joinable edges]).
+    nb: Vec<Vec<(u32, [u32; 3])>>,
 }
 
 impl Graph {
@@ -283,9 +332,9 @@ impl Graph {
         }
     }
 
-    fn add(&mut self, a: u32, b: u32, edges: u32, crease: u32) {
-        self.nb[a as usize].push((b, edges, crease));
-        self.nb[b as usize].push((a, edges, crease));
+    fn add(&mut self, a: u32, b: u32, counts: [u32; 3]) {
+        self.nb[a as usize].push((b, counts));
+        self.nb[b as usize].push((a, counts));
     }
 
     fn root(&mut self, r: u32) -> u32 {
@@ -305,13 +354,10 @@ impl Graph {
         }
         all.retain(|e| e.0 != a);
         all.sort_unstable_by_key(|e| e.0);
-        let mut out: Vec<(u32, u32, u32)> = Vec::with_capacity(all.len());
+        let mut out: Vec<(u32, [u32; 3])> = Vec::with_capacity(all.len());
         for e in all {
             match out.last_mut() {
-                Some(l) if l.0 == e.0 => {
-                    l.1 += e.1;
-                    l.2 += e.2;
-                }
+                Some(l) if l.0 == e.0 => (0..3).for_each(|k| l.1[k] += e.1[k]),
                 _ => out.push(e),
             }
         }
@@ -319,20 +365,17 @@ impl Graph {
     }
 
     /// The current neighbours of root `a`, as roots, with summed boundaries.
-    fn neighbours(&mut self, a: u32) -> Vec<(u32, u32, u32)> {
+    fn neighbours(&mut self, a: u32) -> Vec<(u32, [u32; 3])> {
         let mut v = std::mem::take(&mut self.nb[a as usize]);
         for e in v.iter_mut() {
             e.0 = find(&mut self.parent, e.0);
         }
         v.retain(|e| e.0 != a);
         v.sort_unstable_by_key(|e| e.0);
-        let mut out: Vec<(u32, u32, u32)> = Vec::with_capacity(v.len());
+        let mut out: Vec<(u32, [u32; 3])> = Vec::with_capacity(v.len());
         for e in v {
             match out.last_mut() {
-                Some(l) if l.0 == e.0 => {
-                    l.1 += e.1;
-                    l.2 += e.2;
-                }
+                Some(l) if l.0 == e.0 => (0..3).for_each(|k| l.1[k] += e.1[k]),
                 _ => out.push(e),
             }
         }
@@ -348,7 +391,7 @@ impl Graph {
                 if self.root(a) != a {
                     continue;
                 }
-                for (b, e, c) in self.neighbours(a) {
+                for (b, [e, c, _]) in self.neighbours(a) {
                     if b < a {
                         continue;
                     }
@@ -381,7 +424,12 @@ impl Graph {
                 continue; // grew by an earlier merge
             }
             let mut best: Option<(u32, u32)> = None;
-            for (b, e, _) in self.neighbours(root) {
+            // only across joinable (depth-continuous) boundary: a speck in front of or
+            // behind a surface is not part of it
+            for (b, [_, _, e]) in self.neighbours(root) {
+                if e == 0 {
+                    continue;
+                }
                 if best.is_none_or(|(bb, be)| {
                     e > be || (e == be && self.size[b as usize] > self.size[bb as usize])
                 }) {
@@ -404,6 +452,15 @@ impl Graph {
 mod tests {
     use super::*;
 
+    fn whole(w: usize, h: usize) -> Rect {
+        Rect {
+            c0: 0,
+            c1: w,
+            r0: 0,
+            r1: h,
+        }
+    }
+
     fn all_join(w: usize, h: usize) -> Vec<u8> {
         vec![JOIN_RIGHT | JOIN_DOWN; w * h]
     }
@@ -415,14 +472,14 @@ mod tests {
         let class: Vec<u8> = (0..w * h)
             .map(|i| {
                 if (4..6).contains(&(i % w)) {
-                    BAND
+                    CREASE
                 } else {
                     CORE
                 }
             })
             .collect();
         let mut r = Regions::default();
-        r.run(w, h, &class, &all_join(w, h), 1, 0.5);
+        r.run(w, h, whole(w, h), &class, &all_join(w, h), 1, 0.5);
         assert_eq!(r.sizes, vec![20, 20]);
         for v in 0..h {
             for u in 0..w {
@@ -445,7 +502,7 @@ mod tests {
             })
             .collect();
         let mut r = Regions::default();
-        r.run(w, h, &class, &all_join(w, h), 1, 0.5);
+        r.run(w, h, whole(w, h), &class, &all_join(w, h), 1, 0.5);
         assert_eq!(r.sizes, vec![40]);
     }
 
@@ -459,7 +516,7 @@ mod tests {
             edges[v * w + 3] &= !JOIN_RIGHT;
         }
         let mut r = Regions::default();
-        r.run(w, h, &class, &edges, 1, 0.5);
+        r.run(w, h, whole(w, h), &class, &edges, 1, 0.5);
         assert_eq!(r.sizes, vec![12, 12]);
     }
 
@@ -483,16 +540,16 @@ mod tests {
         // the band pixel from the big region so that the speck claims it
         edges[2 * w + 5] &= !JOIN_RIGHT;
         let mut r = Regions::default();
-        r.run(w, h, &class, &edges, 1, 0.5);
+        r.run(w, h, whole(w, h), &class, &edges, 1, 0.5);
         assert_eq!(r.sizes.len(), 3, "{:?}", r.sizes);
         // with min_size 5 the speck (2 px with its band) has no joinable neighbour either:
         // it and the isolated pair stay
-        r.run(w, h, &class, &edges, 5, 0.5);
+        r.run(w, h, whole(w, h), &class, &edges, 5, 0.5);
         assert_eq!(r.sizes.len(), 3);
         // joinable again: the speck's band pixel was claimed by the big region first (breadth
         // first: it is one step from both), the speck joins it as a small piece
         let edges = all_join(w, h);
-        r.run(w, h, &class, &edges, 5, 0.5);
+        r.run(w, h, whole(w, h), &class, &edges, 5, 0.5);
         assert_eq!(r.sizes.iter().copied().max(), Some(38), "{:?}", r.sizes);
         assert_eq!(r.sizes.len(), 2);
     }
@@ -500,9 +557,9 @@ mod tests {
     #[test]
     fn empty_and_degenerate_images() {
         let mut r = Regions::default();
-        r.run(0, 0, &[], &[], 10, 0.5);
+        r.run(0, 0, whole(0, 0), &[], &[], 10, 0.5);
         assert!(r.sizes.is_empty());
-        r.run(3, 1, &[NONE; 3], &[0; 3], 1, 0.5);
+        r.run(3, 1, whole(3, 1), &[NONE; 3], &[0; 3], 1, 0.5);
         assert!(r.sizes.is_empty() && r.label.iter().all(|&l| l == 0));
     }
 }
