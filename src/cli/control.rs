@@ -5,8 +5,10 @@ use xtiond::client::Client;
 
 #[derive(clap::Args)]
 pub struct GetArgs {
-    /// Dotted key (e.g. `segment.voxel_leaf`); none = the whole configuration.
-    pub key: Option<String>,
+    /// Dotted keys (e.g. `segment.voxel_leaf classify.threshold`); none = the whole
+    /// configuration. One key prints its value; several print `key = value` lines, all read
+    /// from the same configuration version.
+    pub keys: Vec<String>,
     #[command(flatten)]
     pub ipc: super::watch::IpcArgs,
 }
@@ -22,12 +24,51 @@ pub struct SetArgs {
 
 pub fn get(a: GetArgs) -> anyhow::Result<()> {
     let client = Client::connect(&a.ipc.resolve()?)?;
-    let (ok, text) = client.get(a.key.as_deref(), Duration::from_secs(3))?;
+    if a.keys.len() <= 1 {
+        let (ok, text) = client.get(a.keys.first().map(String::as_str), Duration::from_secs(3))?;
+        if !ok {
+            anyhow::bail!("{text}");
+        }
+        println!("{}", text.trim_end());
+        return Ok(());
+    }
+    // Several keys: the whole configuration in one request (one version), then each key.
+    let (ok, text) = client.get(None, Duration::from_secs(3))?;
     if !ok {
         anyhow::bail!("{text}");
     }
-    println!("{}", text.trim_end());
+    for (k, v) in pick_keys(&text, &a.keys)? {
+        println!("{k} = {v}");
+    }
     Ok(())
+}
+
+/// The values of dotted `keys` in a TOML configuration text, in the order asked, or an error
+/// naming every key it lacks (then nothing is printed).
+pub fn pick_keys(toml_text: &str, keys: &[String]) -> anyhow::Result<Vec<(String, String)>> {
+    let root: toml::Table = toml::from_str(toml_text)
+        .map_err(|e| anyhow::anyhow!("the daemon's configuration is not TOML: {e}"))?;
+    let root = toml::Value::Table(root);
+    let mut out = Vec::new();
+    let mut unknown = Vec::new();
+    for k in keys {
+        let v = k
+            .split('.')
+            .try_fold(&root, |v, part| v.get(part))
+            .filter(|_| !k.is_empty());
+        match v {
+            Some(v) => out.push((k.clone(), v.to_string())),
+            None => unknown.push(format!("`{k}`")),
+        }
+    }
+    if !unknown.is_empty() {
+        anyhow::bail!(
+            "unknown config key{} {}",
+            if unknown.len() > 1 { "s" } else { "" },
+            unknown.join(", ")
+        );
+    }
+    Ok(out)
 }
 
 pub fn set(a: SetArgs) -> anyhow::Result<()> {
