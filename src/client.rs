@@ -73,25 +73,18 @@ impl Client {
 
     /// Label name for an object's `label_id`.
     pub fn label_name(&self, id: i32) -> String {
-        match id {
-            LABEL_UNCLASSIFIED => return "unclassified".into(),
-            LABEL_UNKNOWN => return "unknown".into(),
-            _ => {}
+        if id < 0 {
+            return label_name_in(&[], id);
         }
         if let Ok(Some(t)) = self.labels.latest() {
             *self.label_names.borrow_mut() = (t.version, t.names());
         }
-        self.label_names
-            .borrow()
-            .1
-            .get(id as usize)
-            .cloned()
-            .unwrap_or_else(|| format!("label#{id}"))
+        label_name_in(&self.label_names.borrow().1, id)
     }
 
     /// All label names known so far.
     pub fn labels(&self) -> Vec<String> {
-        self.label_name(LABEL_UNKNOWN);
+        self.label_name(0);
         self.label_names.borrow().1.clone()
     }
 
@@ -117,6 +110,52 @@ impl Client {
         let (ok, _, text) = c.call(OP_SET, &assignments.join("\n"), timeout)?;
         Ok((ok, text))
     }
+}
+
+/// The name of `label_id` in a label table's names: "unclassified", "unknown", the name, or
+/// `label#N` for an id the table does not have (yet).
+pub fn label_name_in(names: &[String], id: i32) -> String {
+    match id {
+        LABEL_UNCLASSIFIED => "unclassified".into(),
+        LABEL_UNKNOWN => "unknown".into(),
+        _ => names
+            .get(id as usize)
+            .cloned()
+            .unwrap_or_else(|| format!("label#{id}")),
+    }
+}
+
+/// One detections message as JSON, label names resolved by `label_name`: the object that
+/// `xtiond watch --json` prints per frame (and the operator page's `/api/detections`).
+pub fn detections_json(d: &Detections, label_name: impl Fn(i32) -> String) -> serde_json::Value {
+    let objects: Vec<serde_json::Value> = d
+        .objects()
+        .iter()
+        .map(|o| {
+            serde_json::json!({
+                "track_id": o.track_id,
+                "label": label_name(o.label_id),
+                "label_id": o.label_id,
+                "probability": o.probability,
+                "passes": o.passes,
+                "position": o.position,
+                "yaw": o.yaw,
+                "extents": o.extents,
+                "box": {"min": o.box_min, "max": o.box_max},
+                "points": o.points,
+                "pixels": o.pixels,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "frame": d.frame_index,
+        "sequence": d.sequence,
+        "device_timestamp_us": d.device_timestamp_us,
+        "publish_time_ns": d.publish_time_ns,
+        "latency_us": d.latency_us,
+        "objects": objects,
+        "truncated": d.truncated,
+    })
 }
 
 /// The latest status of a daemon, without a full client.

@@ -21,6 +21,7 @@ pub mod client;
 pub mod config;
 pub mod daemon;
 pub mod datasets;
+pub mod draw;
 pub mod features;
 pub mod frame;
 pub mod import;

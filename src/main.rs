@@ -50,6 +50,8 @@ enum Command {
     Set(cli::control::SetArgs),
     /// Status and health of a running daemon.
     Status(cli::status::Args),
+    /// Draw what the daemon sees (objects tinted, boxed, labelled) into a PNG.
+    Snapshot(cli::snapshot::Args),
 }
 
 fn main() {
@@ -76,6 +78,7 @@ fn main() {
         Command::Get(a) => cli::control::get(a),
         Command::Set(a) => cli::control::set(a),
         Command::Status(a) => cli::status::run(a),
+        Command::Snapshot(a) => cli::snapshot::run(a),
     };
     if let Err(e) = result {
         eprintln!("xtiond: error: {}", error_line(&e));

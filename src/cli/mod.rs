@@ -12,6 +12,7 @@ pub mod probe;
 pub mod record;
 pub mod run;
 pub mod segment;
+pub mod snapshot;
 pub mod status;
 pub mod train;
 pub mod watch;

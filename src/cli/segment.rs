@@ -175,46 +175,11 @@ fn raw_to_cloud(f: &RawFrame, w: u32, h: u32) -> PointCloud {
     }
 }
 
-/// Side-by-side view: input colours | clusters over the dimmed input.
+/// Side-by-side view: input colours | clusters over the dimmed input (`xtiond::draw`).
 pub fn write_render_png(path: &Path, cloud: &PointCloud, ids: &[u16]) -> anyhow::Result<()> {
-    let (w, h) = (cloud.width as usize, cloud.height as usize);
-    let mut img = vec![0u8; w * 2 * h * 3];
-    let palette = |k: u16| -> [u8; 3] {
-        let x = (k as u32).wrapping_mul(2654435761);
-        [
-            (64 + (x >> 8) % 192) as u8,
-            (64 + (x >> 16) % 192) as u8,
-            (64 + (x >> 24) % 192) as u8,
-        ]
-    };
-    for v in 0..h {
-        for u in 0..w {
-            let i = v * w + u;
-            let c = cloud.colors.get(i).copied().unwrap_or([0, 0, 0]);
-            let valid = PointCloud::is_valid(&cloud.points[i]);
-            let o = (v * 2 * w + u) * 3;
-            img[o..o + 3].copy_from_slice(&c);
-            let g = if valid {
-                ((c[0] as u32 + c[1] as u32 + c[2] as u32) / 9) as u8
-            } else {
-                0
-            };
-            let r = if ids[i] > 0 {
-                palette(ids[i])
-            } else {
-                [g, g, g]
-            };
-            let o = (v * 2 * w + w + u) * 3;
-            img[o..o + 3].copy_from_slice(&r);
-        }
-    }
-    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(f), 2 * w as u32, h as u32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut wr = enc.write_header()?;
-    wr.write_image_data(&img)?;
-    wr.finish()?;
+    let valid: Vec<bool> = cloud.points.iter().map(PointCloud::is_valid).collect();
+    xtiond::draw::side_by_side(cloud.width, cloud.height, &cloud.colors, &valid, ids)
+        .write_png(path)?;
     Ok(())
 }
 

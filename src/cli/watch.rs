@@ -52,34 +52,7 @@ impl IpcArgs {
 
 /// One frame's detections as JSON, label names resolved.
 pub fn to_json(client: &Client, d: &Detections) -> serde_json::Value {
-    let objects: Vec<serde_json::Value> = d
-        .objects()
-        .iter()
-        .map(|o| {
-            serde_json::json!({
-                "track_id": o.track_id,
-                "label": client.label_name(o.label_id),
-                "label_id": o.label_id,
-                "probability": o.probability,
-                "passes": o.passes,
-                "position": o.position,
-                "yaw": o.yaw,
-                "extents": o.extents,
-                "box": {"min": o.box_min, "max": o.box_max},
-                "points": o.points,
-                "pixels": o.pixels,
-            })
-        })
-        .collect();
-    serde_json::json!({
-        "frame": d.frame_index,
-        "sequence": d.sequence,
-        "device_timestamp_us": d.device_timestamp_us,
-        "publish_time_ns": d.publish_time_ns,
-        "latency_us": d.latency_us,
-        "objects": objects,
-        "truncated": d.truncated,
-    })
+    xtiond::client::detections_json(d, |id| client.label_name(id))
 }
 
 /// Human-readable lines for one frame.

@@ -1,0 +1,190 @@
+//! `xtiond snapshot` through the real binary: from a recording frame, and from a running
+//! daemon (in this process, real iceoryx2). The picture must show every object of the bundled
+//! scene tinted where its pixels are, leave the background alone, and name the classes the
+//! demo model gives them.
+
+mod common;
+
+use common::OutputWithin;
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use xtiond::config::Config;
+use xtiond::daemon::{Daemon, Options};
+use xtiond::pipeline::Segmenter;
+use xtiond::recording::RecordingReader;
+use xtiond::RawFrame;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures")
+        .join(name)
+}
+
+fn truth_names() -> BTreeSet<String> {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("table.truth.json")).unwrap())
+            .unwrap();
+    v["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o["name"].as_str().unwrap().to_string())
+        .collect()
+}
+
+fn frame(i: usize) -> Box<RawFrame> {
+    let mut rec = RecordingReader::open(fixture("table.xrec")).unwrap();
+    let mut f = RawFrame::boxed_zeroed();
+    for _ in 0..=i {
+        rec.read_frame_into(&mut f).unwrap().unwrap();
+    }
+    f
+}
+
+fn decode_png(path: &Path) -> (u32, u32, Vec<u8>) {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut r = dec.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size()];
+    let info = r.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb);
+    buf.truncate(info.buffer_size());
+    (info.width, info.height, buf)
+}
+
+/// The picture against the frame it was drawn from: each object's pixels mostly changed
+/// (tinted; labels may cover a few), and a background corner untouched.
+fn check_picture(png: &Path, f: &RawFrame) {
+    let (w, h, img) = decode_png(png);
+    assert_eq!((w, h), (f.header.color_width, f.header.color_height));
+    let raw = f.color();
+    let mut seg = Segmenter::new(&Config::default().segment).unwrap();
+    let s = seg.segment_frame(f).unwrap();
+    assert_eq!(s.clusters.len(), truth_names().len());
+    for c in &s.clusters {
+        let changed = c
+            .indices
+            .iter()
+            .filter(|&&i| {
+                let i = i as usize * 3;
+                img[i..i + 3] != raw[i..i + 3]
+            })
+            .count();
+        assert!(
+            changed * 10 >= c.indices.len() * 9,
+            "cluster {}: only {changed} of {} pixels tinted",
+            c.id,
+            c.indices.len()
+        );
+    }
+    // The bottom-left corner is table, away from every object and label.
+    for (x, y) in [(5usize, 470usize), (20, 450), (630, 470)] {
+        let i = (y * w as usize + x) * 3;
+        assert_eq!(
+            img[i..i + 3],
+            raw[i..i + 3],
+            "background pixel ({x}, {y}) changed"
+        );
+    }
+}
+
+fn labels_of(json: &serde_json::Value) -> BTreeSet<String> {
+    json["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o["label"].as_str().unwrap().to_string())
+        .collect()
+}
+
+#[test]
+fn snapshot_of_a_recording_frame_tints_and_names_every_object() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("snap.png");
+    let o = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["snapshot", "--recording"])
+        .arg(fixture("table.xrec"))
+        .args(["--frame", "3", "--passes", "3", "--json", "--model"])
+        .arg(fixture("demo.model.json"))
+        .arg("-o")
+        .arg(&out)
+        .output_within(120)
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(json["frame"], 3);
+    assert_eq!(labels_of(&json), truth_names());
+    for obj in json["objects"].as_array().unwrap() {
+        assert_eq!(obj["passes"], 3, "{obj}");
+    }
+    check_picture(&out, &frame(3));
+
+    // Past the end: says how many frames there are, writes nothing.
+    let out2 = dir.path().join("none.png");
+    let o = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["snapshot", "--recording"])
+        .arg(fixture("table.xrec"))
+        .args(["--frame", "99", "-o"])
+        .arg(&out2)
+        .output_within(60)
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("has 5 frames; --frame 99 is past its end"),
+        "{err}"
+    );
+    assert!(!out2.exists());
+}
+
+#[test]
+fn snapshot_of_a_running_daemon_shows_its_latest_frame() {
+    let (ipc, _dir) = common::isolated_ipc("snap");
+    let mut cfg = Config {
+        ipc,
+        ..Config::default()
+    };
+    cfg.camera.uri = fixture("table.xrec").display().to_string();
+    cfg.camera.looping = true;
+    cfg.classify.model = Some(fixture("demo.model.json"));
+    let daemon = Daemon::start(cfg.clone(), Options::default()).unwrap();
+    let out_dir = tempfile::tempdir().unwrap();
+    let out = out_dir.path().join("live.png");
+    let o = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["snapshot", "--json", "--timeout", "20", "--prefix"])
+        .arg(&cfg.ipc.prefix)
+        .arg("--ipc-root")
+        .arg(cfg.ipc.root.as_ref().unwrap())
+        .arg("-o")
+        .arg(&out)
+        .output_within(60)
+        .unwrap();
+    daemon.stop();
+    daemon.join().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(labels_of(&json), truth_names());
+    // The recording loops: frame index i is recorded frame i mod 5.
+    let i = json["frame"].as_u64().unwrap() as usize % 5;
+    check_picture(&out, &frame(i));
+}
+
+#[test]
+fn snapshot_without_a_daemon_says_so() {
+    let (ipc, _dir) = common::isolated_ipc("snapnone");
+    let out_dir = tempfile::tempdir().unwrap();
+    let out = out_dir.path().join("none.png");
+    let o = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["snapshot", "--timeout", "0.5", "--prefix"])
+        .arg(&ipc.prefix)
+        .arg("--ipc-root")
+        .arg(ipc.root.as_ref().unwrap())
+        .arg("-o")
+        .arg(&out)
+        .output_within(60)
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no daemon is publishing"), "{err}");
+    assert!(!out.exists());
+}
