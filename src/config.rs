@@ -53,6 +53,7 @@ pub struct Config {
     pub classify: ClassifyConfig,
     pub track: TrackConfig,
     pub ipc: IpcConfig,
+    pub ui: UiConfig,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -252,6 +253,43 @@ impl Default for IpcConfig {
     }
 }
 
+/// The operator page (`ui` module): off unless `listen` is set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct UiConfig {
+    /// Serve the operator page on this address: `HOST:PORT`, or a bare `PORT` for loopback
+    /// (127.0.0.1). None = no page. Read at start (not changeable at run time).
+    pub listen: Option<String>,
+}
+
+impl UiConfig {
+    /// The socket address to listen on, if the page is on.
+    pub fn address(&self) -> Result<Option<std::net::SocketAddr>, ConfigError> {
+        let Some(l) = &self.listen else {
+            return Ok(None);
+        };
+        let l = l.trim();
+        if let Ok(port) = l.parse::<u16>() {
+            return Ok(Some(std::net::SocketAddr::from(([127, 0, 0, 1], port))));
+        }
+        use std::net::ToSocketAddrs;
+        let mut addrs = l.to_socket_addrs().map_err(|e| {
+            invalid(
+                "ui.listen",
+                format!("`{l}` is not HOST:PORT or PORT (e.g. 127.0.0.1:8080): {e}"),
+            )
+        })?;
+        // Loopback first when a name resolves to several addresses (localhost).
+        let all: Vec<_> = addrs.by_ref().collect();
+        all.iter()
+            .find(|a| a.ip().is_loopback())
+            .or(all.first())
+            .copied()
+            .map(Some)
+            .ok_or_else(|| invalid("ui.listen", format!("`{l}` resolves to no address")))
+    }
+}
+
 impl Config {
     /// Load a TOML file; unknown keys and invalid values are errors that name the key.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
@@ -407,6 +445,7 @@ impl Config {
                 format!("must be in 1..=256, got {}", ipc.max_subscribers),
             ));
         }
+        self.ui.address()?;
         Ok(())
     }
 
@@ -517,6 +556,25 @@ fps = [
             Config::from_toml_str("[segment]\ncluster_min_points = 10\ncluster_max_points = 5\n")
                 .unwrap_err();
         assert!(e.to_string().contains("cluster_min_points"), "{e}");
+    }
+
+    #[test]
+    fn ui_listen_is_off_by_default_and_a_bare_port_is_loopback() {
+        assert_eq!(Config::default().ui.address().unwrap(), None);
+        let c = Config::from_toml_str("[ui]\nlisten = \"8080\"\n").unwrap();
+        assert_eq!(
+            c.ui.address().unwrap(),
+            Some("127.0.0.1:8080".parse().unwrap())
+        );
+        let c = Config::from_toml_str("[ui]\nlisten = \"0.0.0.0:9000\"\n").unwrap();
+        assert_eq!(
+            c.ui.address().unwrap(),
+            Some("0.0.0.0:9000".parse().unwrap())
+        );
+        let e = Config::from_toml_str("[ui]\nlisten = \"nowhere\"\n").unwrap_err();
+        assert!(e.to_string().contains("ui.listen"), "{e}");
+        let e = Config::from_toml_str("[ui]\nlisten = \"127.0.0.1:99999\"\n").unwrap_err();
+        assert!(e.to_string().contains("ui.listen"), "{e}");
     }
 
     #[test]

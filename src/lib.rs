@@ -33,6 +33,7 @@ pub mod recording;
 pub mod synth;
 pub mod track;
 pub mod transport;
+pub mod ui;
 
 pub use config::Config;
 pub use frame::{FrameHeader, Intrinsics, RawFrame};

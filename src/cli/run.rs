@@ -21,6 +21,9 @@ pub struct Args {
     /// Stop after this many frames.
     #[arg(long)]
     pub frames: Option<u64>,
+    /// Serve the operator page on HOST:PORT (or a bare PORT on loopback). Overrides `ui.listen`.
+    #[arg(long, value_name = "ADDR")]
+    pub ui: Option<String>,
     /// Speak systemd's notify protocol (default: when NOTIFY_SOCKET is set).
     #[arg(long)]
     pub systemd: bool,
@@ -55,6 +58,9 @@ pub fn load_config(args: &Args) -> anyhow::Result<Config> {
     }
     if let Some(m) = &args.model {
         cfg.classify.model = Some(m.clone());
+    }
+    if let Some(u) = &args.ui {
+        cfg.ui.listen = Some(u.clone());
     }
     cfg.validate()?;
     Ok(cfg)

@@ -36,6 +36,8 @@ pub enum DaemonError {
     Panicked(&'static str),
     #[error("cannot start {0} thread: {1}")]
     Spawn(&'static str, std::io::Error),
+    #[error(transparent)]
+    Ui(#[from] crate::ui::UiError),
 }
 
 impl From<crate::pipeline::SegmentError> for DaemonError {
@@ -77,6 +79,7 @@ pub struct Daemon {
     grab: Option<JoinHandle<()>>,
     worker: Option<JoinHandle<Result<(), DaemonError>>>,
     supervisor: Option<JoinHandle<Result<(), DaemonError>>>,
+    ui: Option<crate::ui::Server>,
 }
 
 impl Daemon {
@@ -88,6 +91,8 @@ impl Daemon {
                 uri: cfg.camera.uri.clone(),
                 reason: e.to_string(),
             })?;
+        // The operator page's port first: a taken port fails the start before any thread runs.
+        let ui_listener = cfg.ui.address()?.map(crate::ui::bind).transpose()?;
         crate::transport::cleanup_dead_nodes(&cfg.ipc);
         let shared = Arc::new(Shared::new(cfg, opts.clone()));
         // The worker creates the detection services; wait until it has, so clients can open them.
@@ -126,6 +131,16 @@ impl Daemon {
                 _ => DaemonError::Panicked("supervisor"),
             });
         }
+        let ui = match ui_listener.map(|l| crate::ui::Server::start(l, shared.clone())) {
+            Some(Err(e)) => {
+                shared.stop.store(true, Ordering::SeqCst);
+                let _ = worker.join();
+                let _ = supervisor.join();
+                return Err(e.into());
+            }
+            Some(Ok(s)) => Some(s),
+            None => None,
+        };
         let s = shared.clone();
         let grab = std::thread::Builder::new()
             .name("xtiond-grab".into())
@@ -136,7 +151,18 @@ impl Daemon {
             grab: Some(grab),
             worker: Some(worker),
             supervisor: Some(supervisor),
+            ui,
         })
+    }
+
+    /// Where the operator page listens, if it is on (`ui.listen`).
+    pub fn ui_addr(&self) -> Option<std::net::SocketAddr> {
+        self.ui.as_ref().map(|u| u.addr())
+    }
+
+    /// Pictures handed to the operator page so far (0 while no page is open).
+    pub fn ui_scenes(&self) -> u64 {
+        self.shared.ui.scenes_built()
     }
 
     /// Ask every thread to stop (returns at once; `join` waits).
@@ -175,6 +201,9 @@ impl Daemon {
         let w = self.worker.take().map(|h| h.join());
         self.stop();
         let s = self.supervisor.take().map(|h| h.join());
+        if let Some(ui) = self.ui.take() {
+            ui.join();
+        }
         if let Some(Err(_)) = g {
             return Err(DaemonError::Panicked("grab"));
         }
@@ -203,6 +232,9 @@ impl Drop for Daemon {
             .flatten()
         {
             let _ = h.join();
+        }
+        if let Some(ui) = self.ui.take() {
+            ui.join();
         }
     }
 }

@@ -38,6 +38,8 @@ pub struct Shared {
     device: Mutex<String>,
     last_error: Mutex<String>,
     pub started: Instant,
+    /// Hands the operator page its pictures (only while a page asks; see `ui::tap`).
+    pub ui: crate::ui::Tap,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -63,6 +65,7 @@ impl Shared {
             device: Mutex::new(String::new()),
             last_error: Mutex::new(String::new()),
             started: Instant::now(),
+            ui: Default::default(),
         }
     }
 
@@ -84,7 +87,7 @@ impl Shared {
                 .split_once('=')
                 .ok_or_else(|| format!("`{line}` is not key=value"))?;
             let (k, v) = (k.trim(), v.trim());
-            if k.starts_with("ipc.") || k == "camera.uri" {
+            if k.starts_with("ipc.") || k.starts_with("ui.") || k == "camera.uri" {
                 return Err(format!(
                     "`{k}` cannot be changed at run time (restart the daemon)"
                 ));

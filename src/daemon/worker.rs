@@ -313,6 +313,7 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                     .counters
                     .frames_processed
                     .fetch_add(1, Ordering::SeqCst);
+                shared.ui.offer(&stages, frame, &seg, &tracks);
             }
             Err(e) => {
                 tracing::warn!(frame = frame.header.index, "frame not processed: {e}");

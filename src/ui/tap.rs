@@ -1,0 +1,98 @@
+//! The pipeline's side of the operator page: a one-slot mailbox for the latest [`Scene`].
+//!
+//! The pipeline thread calls [`Tap::offer`] after each frame. It does nothing (one atomic
+//! load) unless a page asked for a picture since the last one was delivered; then it builds a
+//! scene (copies the colour image, the clusters' pixel indices and the detections: a few
+//! hundred µs) into the slot, if the slot is free at that moment (`try_lock`: it never waits
+//! for the page). Drawing and PNG encoding happen on the page's threads, never here, so a
+//! slow or vanished browser costs the pipeline nothing, and with no page open nothing is
+//! copied or encoded at all.
+
+use crate::daemon::worker::Stages;
+use crate::draw::Scene;
+use crate::frame::RawFrame;
+use crate::pipeline::Segmentation;
+use crate::track::TrackState;
+use crate::transport::detections::Detections;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+#[derive(Default)]
+struct Slot {
+    scene: Option<Arc<Scene>>,
+    /// Scenes delivered so far (the current one's number).
+    count: u64,
+}
+
+/// The mailbox between the pipeline thread and the page.
+#[derive(Default)]
+pub struct Tap {
+    want: AtomicBool,
+    slot: Mutex<Slot>,
+    filled: Condvar,
+    /// Scenes built by the pipeline thread (for tests and the status of the page).
+    built: AtomicU64,
+}
+
+impl Tap {
+    /// Pipeline thread, after a frame: deliver a scene of it if a page is waiting for one.
+    pub fn offer(
+        &self,
+        stages: &Stages,
+        frame: &RawFrame,
+        seg: &Segmentation,
+        tracks: &[TrackState],
+    ) {
+        if !self.want.load(Ordering::Relaxed) {
+            return;
+        }
+        let Ok(mut slot) = self.slot.try_lock() else {
+            return;
+        };
+        self.want.store(false, Ordering::Relaxed);
+        let mut d = Detections::default();
+        stages.fill(frame, seg, tracks, &mut d);
+        slot.scene = Some(Arc::new(Scene::new(
+            frame,
+            &seg.clusters,
+            &d,
+            &stages.label_names(),
+        )));
+        slot.count += 1;
+        self.built.fetch_add(1, Ordering::Relaxed);
+        drop(slot);
+        self.filled.notify_all();
+    }
+
+    /// Page thread: a scene newer than number `after`, waiting up to `timeout` for the
+    /// pipeline to deliver one; else the latest there is (a stalled or ended input still shows
+    /// its last frame). Returns the scene and its number.
+    pub fn next_after(&self, after: u64, timeout: Duration) -> Option<(Arc<Scene>, u64)> {
+        let deadline = Instant::now() + timeout;
+        let mut slot = self.slot.lock().unwrap_or_else(|p| p.into_inner());
+        while slot.count <= after {
+            self.want.store(true, Ordering::Relaxed);
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            slot = self
+                .filled
+                .wait_timeout(slot, left)
+                .unwrap_or_else(|p| p.into_inner())
+                .0;
+        }
+        slot.scene.clone().map(|s| (s, slot.count))
+    }
+
+    /// The number of the latest scene delivered (0 = none yet).
+    pub fn count(&self) -> u64 {
+        self.slot.lock().unwrap_or_else(|p| p.into_inner()).count
+    }
+
+    /// Scenes the pipeline thread has built so far.
+    pub fn scenes_built(&self) -> u64 {
+        self.built.load(Ordering::Relaxed)
+    }
+}
