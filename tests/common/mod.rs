@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod http;
+
 use xtiond::config::IpcConfig;
 
 /// An iceoryx2 setup of its own (root directory and prefix), so tests run in parallel.

@@ -1,0 +1,340 @@
+//! The operator page in a real browser: headless Chromium driven through chromedriver
+//! (WebDriver over HTTP on loopback) against a daemon playing the bundled recording. It loads
+//! the page, sees the detections appear, moves a slider with the keyboard and checks that the
+//! daemon's parameter changed, sees a refused change shown as such, and saves a screenshot
+//! (`target/tmp/ui_browser.png`).
+//!
+//! Skips, saying why, where Chromium or chromedriver is missing (`.ci/run` installs the Debian
+//! packages `chromium` and `chromium-driver`). `CHROMIUM` / `CHROMEDRIVER` override the paths.
+
+mod common;
+
+use common::http::{free_port, post_json, request, Response};
+use std::collections::BTreeSet;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use xtiond::config::Config;
+use xtiond::daemon::{Daemon, Options};
+
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures")
+        .join(name)
+}
+
+fn find(var: &str, candidates: &[&str]) -> Option<PathBuf> {
+    if let Ok(p) = std::env::var(var) {
+        return Some(PathBuf::from(p)).filter(|p| p.exists());
+    }
+    candidates.iter().map(PathBuf::from).find(|p| p.exists())
+}
+
+/// chromedriver and the browser it drives, ended (session closed, driver killed) on drop,
+/// also when the test fails.
+struct Browser {
+    driver: Child,
+    addr: SocketAddr,
+    session: Option<String>,
+    _profile: tempfile::TempDir,
+}
+
+const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
+
+impl Browser {
+    fn start(chromium: &PathBuf, chromedriver: &PathBuf) -> Browser {
+        let port = free_port();
+        let driver = Command::new(chromedriver)
+            .arg(format!("--port={port}"))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {}: {e}", chromedriver.display()));
+        let addr: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+        let profile = tempfile::tempdir().unwrap();
+        let mut b = Browser {
+            driver,
+            addr,
+            session: None,
+            _profile: profile,
+        };
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            if let Ok(r) = request(addr, "GET", "/status", &[], b"", Duration::from_secs(2)) {
+                if r.status == 200 && r.json()["value"]["ready"] == true {
+                    break;
+                }
+            }
+            assert!(Instant::now() < deadline, "chromedriver not ready in 20 s");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let args = [
+            "--headless".to_string(),
+            "--no-sandbox".into(),
+            "--disable-gpu".into(),
+            "--disable-background-networking".into(),
+            "--disable-component-update".into(),
+            "--disable-sync".into(),
+            "--disable-quic".into(),
+            "--no-first-run".into(),
+            "--disable-dev-shm-usage".into(),
+            "--window-size=1280,1000".into(),
+            format!("--user-data-dir={}", b._profile.path().display()),
+        ];
+        let caps = serde_json::json!({"capabilities": {"alwaysMatch": {
+            "browserName": "chrome",
+            "goog:chromeOptions": {"binary": chromium, "args": args},
+        }}});
+        let r = post_json(addr, "/session", &caps, Duration::from_secs(90)).unwrap();
+        assert_eq!(r.status, 200, "new session: {}", r.text());
+        b.session = Some(r.json()["value"]["sessionId"].as_str().unwrap().to_string());
+        b
+    }
+
+    fn call(&self, method: &str, path: &str, body: &serde_json::Value) -> serde_json::Value {
+        let sid = self.session.as_ref().unwrap();
+        let r = request(
+            self.addr,
+            method,
+            &format!("/session/{sid}{path}"),
+            &[("Content-Type", "application/json")],
+            body.to_string().as_bytes(),
+            Duration::from_secs(60),
+        )
+        .unwrap();
+        check(&r, path);
+        r.json()["value"].clone()
+    }
+
+    fn script(&self, js: &str) -> serde_json::Value {
+        self.call(
+            "POST",
+            "/execute/sync",
+            &serde_json::json!({"script": js, "args": []}),
+        )
+    }
+
+    /// Run `js` until it returns something for which `ok` holds.
+    fn wait_for(
+        &self,
+        what: &str,
+        js: &str,
+        ok: impl Fn(&serde_json::Value) -> bool,
+    ) -> serde_json::Value {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let v = self.script(js);
+            if ok(&v) {
+                return v;
+            }
+            assert!(Instant::now() < deadline, "{what}: still {v} after 30 s");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    fn element(&self, css: &str) -> String {
+        let v = self.call(
+            "POST",
+            "/element",
+            &serde_json::json!({"using": "css selector", "value": css}),
+        );
+        v[ELEMENT].as_str().unwrap().to_string()
+    }
+}
+
+fn check(r: &Response, what: &str) {
+    assert_eq!(r.status, 200, "WebDriver {what}: {}", r.text());
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        if let Some(sid) = self.session.take() {
+            let _ = request(
+                self.addr,
+                "DELETE",
+                &format!("/session/{sid}"),
+                &[],
+                b"",
+                Duration::from_secs(20),
+            );
+        }
+        let _ = self.driver.kill();
+        let _ = self.driver.wait();
+    }
+}
+
+fn base64_decode(s: &str) -> Vec<u8> {
+    let val = |c: u8| match c {
+        b'A'..=b'Z' => Some(c - b'A'),
+        b'a'..=b'z' => Some(c - b'a' + 26),
+        b'0'..=b'9' => Some(c - b'0' + 52),
+        b'+' => Some(62),
+        b'/' => Some(63),
+        _ => None,
+    };
+    let mut out = Vec::with_capacity(s.len() * 3 / 4);
+    let (mut acc, mut bits) = (0u32, 0);
+    for v in s.bytes().filter_map(val) {
+        acc = (acc << 6) | v as u32;
+        bits += 6;
+        if bits >= 8 {
+            bits -= 8;
+            out.push((acc >> bits) as u8);
+        }
+    }
+    out
+}
+
+#[test]
+fn operator_page_in_headless_chromium() {
+    let Some(chromium) = find(
+        "CHROMIUM",
+        &["/usr/bin/chromium", "/usr/bin/chromium-browser"],
+    ) else {
+        eprintln!(
+            "SKIP: Chromium not found (apt-get install chromium chromium-driver; or set CHROMIUM)"
+        );
+        return;
+    };
+    let Some(chromedriver) = find("CHROMEDRIVER", &["/usr/bin/chromedriver"]) else {
+        eprintln!(
+            "SKIP: chromedriver not found (apt-get install chromium-driver; or set CHROMEDRIVER)"
+        );
+        return;
+    };
+
+    let (ipc, _dir) = common::isolated_ipc("browser");
+    let mut cfg = Config {
+        ipc,
+        ..Config::default()
+    };
+    cfg.camera.uri = fixture("table.xrec").display().to_string();
+    cfg.camera.looping = true;
+    cfg.classify.model = Some(fixture("demo.model.json"));
+    cfg.ui.listen = Some("127.0.0.1:0".into());
+    let daemon = Daemon::start(cfg, Options::default()).unwrap();
+    let page = format!("http://{}/", daemon.ui_addr().unwrap());
+
+    let b = Browser::start(&chromium, &chromedriver);
+    b.call("POST", "/url", &serde_json::json!({"url": page}));
+    let title = b.call("GET", "/title", &serde_json::json!({}));
+    assert!(title.as_str().unwrap().starts_with("xtiond"), "{title}");
+
+    // The detections appear in the table, with the demo model's labels.
+    let truth: BTreeSet<String> = {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(fixture("table.truth.json")).unwrap())
+                .unwrap();
+        v["objects"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|o| o["name"].as_str().unwrap().to_string())
+            .collect()
+    };
+    let labels = b.wait_for(
+        "detections table",
+        "return [...document.querySelectorAll('#detections tbody tr')]\
+         .map(tr => tr.children[1].textContent)",
+        |v| {
+            let got: BTreeSet<String> = v
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|s| s.as_str().unwrap().to_string())
+                .collect();
+            got == truth
+        },
+    );
+    eprintln!("labels in the page: {labels}");
+    // The live picture arrived (the annotated 640x480 frame), and keeps coming.
+    b.wait_for(
+        "picture",
+        "return document.getElementById('frame').naturalWidth",
+        |v| v == 640,
+    );
+    let first = daemon.ui_scenes();
+    std::thread::sleep(Duration::from_millis(1500));
+    let later = daemon.ui_scenes();
+    assert!(later >= first + 5, "{first} then {later} pictures in 1.5 s");
+    // Status figures.
+    b.wait_for(
+        "status",
+        "return document.getElementById('state').textContent",
+        |v| v == "streaming",
+    );
+    // The slider shows the value in force.
+    b.wait_for(
+        "slider value",
+        "return document.querySelector(\"input[data-key='classify.threshold']\").value",
+        |v| v == "0.5",
+    );
+
+    // Move the threshold slider one step with the keyboard, as an operator would.
+    assert_eq!(daemon.config().classify.threshold, 0.5);
+    let slider = b.element("input[data-key='classify.threshold']");
+    b.call(
+        "POST",
+        &format!("/element/{slider}/value"),
+        &serde_json::json!({"text": "\u{E014}"}),
+    );
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while daemon.config().classify.threshold != 0.51 {
+        assert!(
+            Instant::now() < deadline,
+            "threshold still {} after moving the slider",
+            daemon.config().classify.threshold
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    b.wait_for(
+        "applied message",
+        "const m = document.getElementById('message'); return [m.className, m.textContent]",
+        |v| v[0] == "ok" && v[1].as_str().unwrap().contains("classify.threshold = 0.51"),
+    );
+
+    // A refused change is shown as refused, and nothing changes.
+    let free = b.element("#free");
+    b.call(
+        "POST",
+        &format!("/element/{free}/value"),
+        &serde_json::json!({"text": "classify.threshold=0.6\nsegment.cluster_min_points=100000"}),
+    );
+    let button = b.element("#free-apply");
+    b.call(
+        "POST",
+        &format!("/element/{button}/click"),
+        &serde_json::json!({}),
+    );
+    b.wait_for(
+        "refusal message",
+        "const m = document.getElementById('message'); return [m.className, m.textContent]",
+        |v| v[0] == "error" && v[1].as_str().unwrap().contains("cluster_min_points"),
+    );
+    assert_eq!(daemon.config().classify.threshold, 0.51);
+
+    // A screenshot for a person to look at.
+    let shot = b.call("GET", "/screenshot", &serde_json::json!({}));
+    let png = base64_decode(shot.as_str().unwrap());
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let info = png::Decoder::new(std::io::Cursor::new(&png))
+        .read_info()
+        .unwrap()
+        .info()
+        .clone();
+    assert!(
+        info.width >= 800,
+        "screenshot {}x{}",
+        info.width,
+        info.height
+    );
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("ui_browser.png");
+    std::fs::write(&out, &png).unwrap();
+    eprintln!("screenshot: {}", out.display());
+
+    drop(b);
+    daemon.stop();
+    daemon.join().unwrap();
+}
