@@ -25,6 +25,33 @@ pub struct PipelineArgs {
     pub fast: bool,
     #[arg(long)]
     pub json: bool,
+    /// With the operator page on, and a page reading it as the page does (a picture when the
+    /// last has arrived, at most 10 a second; detections 5 times a second).
+    #[arg(long)]
+    pub page: bool,
+}
+
+/// A page's requests, until `stop`: pictures back to back, detections at 5 Hz.
+fn emulate_page(addr: std::net::SocketAddr, stop: &std::sync::atomic::AtomicBool) {
+    use std::io::{Read, Write};
+    let get = |path: &str| -> std::io::Result<usize> {
+        let mut s = std::net::TcpStream::connect(addr)?;
+        s.set_read_timeout(Some(Duration::from_secs(5)))?;
+        write!(s, "GET {path} HTTP/1.1\r\nHost: {addr}\r\n\r\n")?;
+        let mut b = Vec::new();
+        s.read_to_end(&mut b)?;
+        Ok(b.len())
+    };
+    let mut last_det = std::time::Instant::now();
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        let asked = std::time::Instant::now();
+        let _ = get("/api/frame.png");
+        std::thread::sleep(Duration::from_millis(100).saturating_sub(asked.elapsed()));
+        if last_det.elapsed() > Duration::from_millis(200) {
+            let _ = get("/api/detections");
+            last_det = std::time::Instant::now();
+        }
+    }
 }
 
 fn cpu_seconds() -> f64 {
@@ -51,6 +78,9 @@ pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
     let root = std::env::temp_dir().join(format!("xtiond-bench-{}", std::process::id()));
     cfg.ipc.root = Some(root.clone());
     cfg.ipc.prefix = "xtiond-bench".into();
+    if a.page {
+        cfg.ui.listen = Some("127.0.0.1:0".into());
+    }
     let total = a.warmup + a.frames;
     let daemon = Daemon::start(
         cfg.clone(),
@@ -60,6 +90,11 @@ pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
         },
     )?;
     let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5))?;
+    let page_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let page = daemon.ui_addr().map(|addr| {
+        let stop = page_stop.clone();
+        std::thread::spawn(move || emulate_page(addr, &stop))
+    });
     let mut lat_ms = Vec::new();
     let mut seen = 0u64;
     let mut cpu0 = None;
@@ -84,6 +119,12 @@ pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
     }
     let cpu = cpu_seconds() - cpu0.unwrap_or(0.0);
     let wall = wall0.map(|w| w.elapsed().as_secs_f64()).unwrap_or(0.0);
+    page_stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    if let Some(p) = page {
+        let _ = p.join();
+    }
+    let (page_pictures, (tap_mean_us, tap_max_us)) =
+        (daemon.ui_scenes(), daemon.ui_scene_time_us());
     daemon.stop();
     let r = daemon.join()?;
     drop(client);
@@ -102,6 +143,10 @@ pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
         "frames_dropped_pipeline": r.frames_dropped_pipeline,
         "frames_failed": r.frames_failed,
         "frames_dropped_device": r.frames_dropped_device,
+        "page": a.page.then(|| serde_json::json!({
+            "pictures": page_pictures,
+            "pipeline_us_per_picture": {"mean": tap_mean_us, "max": tap_max_us},
+        })),
     });
     if a.json {
         println!("{out}");
@@ -116,6 +161,11 @@ pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
             r.frames_dropped_pipeline,
             r.frames_failed
         );
+        if a.page {
+            println!(
+                "page: {page_pictures} pictures; the pipeline thread spent {tap_mean_us:.0} µs mean, {tap_max_us:.0} µs max per picture handed over"
+            );
+        }
     }
     Ok(())
 }

@@ -165,6 +165,11 @@ impl Daemon {
         self.shared.ui.scenes_built()
     }
 
+    /// The pipeline thread's time per picture for the page: (mean, max), µs.
+    pub fn ui_scene_time_us(&self) -> (f64, f64) {
+        self.shared.ui.build_time_us()
+    }
+
     /// Ask every thread to stop (returns at once; `join` waits).
     pub fn stop(&self) {
         self.shared.stop.store(true, Ordering::SeqCst);

@@ -33,6 +33,9 @@ pub struct Tap {
     filled: Condvar,
     /// Scenes built by the pipeline thread (for tests and the status of the page).
     built: AtomicU64,
+    /// Time the pipeline thread spent building them: total and longest, ns.
+    build_ns: AtomicU64,
+    build_max_ns: AtomicU64,
 }
 
 impl Tap {
@@ -51,6 +54,7 @@ impl Tap {
             return;
         };
         self.want.store(false, Ordering::Relaxed);
+        let t = Instant::now();
         let mut d = Detections::default();
         stages.fill(frame, seg, tracks, &mut d);
         slot.scene = Some(Arc::new(Scene::new(
@@ -61,6 +65,9 @@ impl Tap {
         )));
         slot.count += 1;
         self.built.fetch_add(1, Ordering::Relaxed);
+        let ns = t.elapsed().as_nanos() as u64;
+        self.build_ns.fetch_add(ns, Ordering::Relaxed);
+        self.build_max_ns.fetch_max(ns, Ordering::Relaxed);
         drop(slot);
         self.filled.notify_all();
     }
@@ -94,5 +101,14 @@ impl Tap {
     /// Scenes the pipeline thread has built so far.
     pub fn scenes_built(&self) -> u64 {
         self.built.load(Ordering::Relaxed)
+    }
+
+    /// The pipeline thread's time per scene built: (mean, max), µs.
+    pub fn build_time_us(&self) -> (f64, f64) {
+        let n = self.scenes_built().max(1) as f64;
+        (
+            self.build_ns.load(Ordering::Relaxed) as f64 / n / 1e3,
+            self.build_max_ns.load(Ordering::Relaxed) as f64 / 1e3,
+        )
     }
 }
