@@ -6,6 +6,7 @@
 //! The daemon uses [`Classifier`]: `load` a model, `predict` a cluster, [`decide`] with the
 //! configured threshold.
 
+pub mod cloud;
 pub mod dataset;
 pub mod evaluate;
 pub mod knn;
