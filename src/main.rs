@@ -52,6 +52,8 @@ enum Command {
     Status(cli::status::Args),
     /// Draw what the daemon sees (objects tinted, boxed, labelled) into a PNG.
     Snapshot(cli::snapshot::Args),
+    /// Teach a new object: save its classification cloud from several views (DIR/LABEL/*.pcd).
+    Capture(cli::capture::Args),
 }
 
 fn main() {
@@ -79,6 +81,7 @@ fn main() {
         Command::Set(a) => cli::control::set(a),
         Command::Status(a) => cli::status::run(a),
         Command::Snapshot(a) => cli::snapshot::run(a),
+        Command::Capture(a) => cli::capture::run(a),
     };
     if let Err(e) = result {
         eprintln!("xtiond: error: {}", error_line(&e));

@@ -832,6 +832,67 @@ pub fn write_fixture(
     Ok(files)
 }
 
+/// Offsets (table X, Y; metres) of the placements [`write_single_object`] cycles through.
+pub const SINGLE_PLACEMENTS: [[f64; 2]; 3] = [[0.0, 0.0], [0.07, 0.03], [-0.06, 0.06]];
+
+/// A recording of one object of `cfg` alone on the table, `poses` frames: frame i shows it
+/// turned by i·360°/poses about the table normal (a turntable), at its place in `cfg` moved by
+/// [`SINGLE_PLACEMENTS`]`[i % 3]` (so a training set made from it has several placements).
+/// Written as `<dir>/<name>.xrec`; each frame has its own sensor noise.
+pub fn write_single_object(
+    cfg: &SynthConfig,
+    name: &str,
+    poses: u32,
+    dir: &Path,
+) -> Result<PathBuf, SynthError> {
+    let Some(base) = cfg.objects.iter().find(|o| o.name == name) else {
+        return Err(SynthError::Param(format!(
+            "no object `{name}` in the scene (it has: {})",
+            cfg.objects
+                .iter()
+                .map(|o| o.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    };
+    if poses == 0 || poses > 1000 {
+        return Err(SynthError::Param(format!(
+            "poses must be in 1..=1000, got {poses}"
+        )));
+    }
+    std::fs::create_dir_all(dir).map_err(|source| SynthError::Io {
+        file: dir.display().to_string(),
+        source,
+    })?;
+    let path = dir.join(format!("{name}.xrec"));
+    let hd = header(cfg);
+    let mut wr = RecordingWriter::create(&path, &hd)?;
+    let period = 1e6 / cfg.fps as f64;
+    let (c0, s0) = (base.yaw[0], base.yaw[1]);
+    for i in 0..poses {
+        let mut sc = cfg.clone();
+        sc.frames = 1;
+        sc.seed = cfg.seed.wrapping_add(0x51_0000 + i as u64);
+        let a = std::f64::consts::TAU * i as f64 / poses as f64;
+        let (c, s) = (a.cos(), a.sin());
+        let d = SINGLE_PLACEMENTS[i as usize % SINGLE_PLACEMENTS.len()];
+        let mut o = base.clone();
+        o.yaw = [c0 * c - s0 * s, s0 * c + c0 * s];
+        o.at = [base.at[0] + d[0], base.at[1] + d[1]];
+        sc.objects = vec![o];
+        let r = render(&sc)?;
+        wr.write_parts(
+            i as u64,
+            (i as f64 * period).round() as u64,
+            hd.flags,
+            &r.depth[0],
+            Some(&r.color[0]),
+        )?;
+    }
+    wr.finish()?;
+    Ok(path)
+}
+
 /// Read a `*.truth.json` file.
 pub fn read_truth(path: &Path) -> Result<Truth, SynthError> {
     let text = std::fs::read_to_string(path).map_err(|source| SynthError::Io {

@@ -22,6 +22,13 @@ pub struct Args {
     training: Option<PathBuf>,
     #[arg(long, default_value_t = 40)]
     scenes: u32,
+    /// Instead of the recording: a recording of this object of the scene alone, turning on
+    /// the table (`OUTPUT/<name>.xrec`, `--poses` frames), for `xtiond capture`. Repeatable.
+    #[arg(long, value_name = "OBJECT")]
+    single: Vec<String>,
+    /// With --single: frames (turntable steps of 360°/poses) per recording.
+    #[arg(long, default_value_t = 12)]
+    poses: u32,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -31,6 +38,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if let Some(n) = a.frames {
         cfg.frames = n;
+    }
+    if !a.single.is_empty() {
+        for name in &a.single {
+            let p = synth::write_single_object(&cfg, name, a.poses, &a.output)?;
+            let len = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
+            println!("{} ({} poses, {len} bytes)", p.display(), a.poses);
+        }
+        return Ok(());
     }
     if let Some(dir) = &a.training {
         for (name, n) in synth::write_training_set(&cfg, a.scenes, dir)? {
