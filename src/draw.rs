@@ -87,9 +87,9 @@ impl Image {
     /// Mix `c` into one pixel with weight `alpha` (0..=1).
     pub fn blend(&mut self, x: i32, y: i32, c: Rgb, alpha: f32) {
         if let Some(i) = self.idx(x, y) {
-            for k in 0..3 {
-                let v = self.rgb[i + k] as f32 * (1.0 - alpha) + c[k] as f32 * alpha;
-                self.rgb[i + k] = v.round().clamp(0.0, 255.0) as u8;
+            for (dst, &src) in self.rgb[i..i + 3].iter_mut().zip(&c) {
+                let v = *dst as f32 * (1.0 - alpha) + src as f32 * alpha;
+                *dst = v.round().clamp(0.0, 255.0) as u8;
             }
         }
     }
@@ -354,7 +354,7 @@ impl Scene {
                 if c & 2 == 0 { min[1] } else { max[1] },
                 if c & 4 == 0 { min[2] } else { max[2] },
             ];
-            if !(p[2] > 0.01) || !p.iter().all(|v| v.is_finite()) {
+            if !p.iter().all(|v| v.is_finite()) || p[2] <= 0.01 {
                 return None;
             }
             let u = ((k.fx * p[0] / p[2] + k.cx) * sx) as i32;
@@ -764,8 +764,8 @@ mod tests {
         assert_eq!(changed(&s.image, &img, classified), 100);
         let c = palette(1);
         let i = classified[55] as usize * 3;
-        for k in 0..3 {
-            assert_eq!(img.rgb[i + k], ((100.0 + c[k] as f32) / 2.0).round() as u8);
+        for (got, &ck) in img.rgb[i..i + 3].iter().zip(&c) {
+            assert_eq!(*got, ((100.0 + ck as f32) / 2.0).round() as u8);
         }
         // The unclassified one: only the hatch bands (half of the pixels), in grey.
         let n = changed(&s.image, &img, doubtful);

@@ -114,7 +114,7 @@ pub fn view_of(
     };
     let n = [p[0], p[1], p[2]];
     let len = dot(n, n).sqrt();
-    if !(len > 0.5) {
+    if len.is_nan() || len <= 0.5 {
         return Ok(Err(Skip::NoPlane));
     }
     let (up, d) = ([n[0] / len, n[1] / len, n[2] / len], p[3] / len);
