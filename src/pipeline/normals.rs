@@ -67,9 +67,10 @@ impl Normals {
         [self.nx[i], self.ny[i], self.nz[i]]
     }
 
-    /// Normals of the pixels in `want` of the `w` × `h` image of points `x, y, z` (z = 0
-    /// where invalid); `bad[i] != 0` where pixel `i` is not depth-continuous with its right
-    /// or lower neighbour (read within `want` grown by `r`). Every other normal is unknown.
+    /// Normals of the pixels in `want` with `need[i] != 0` of the `w` × `h` image of points
+    /// `x, y, z` (z = 0 where invalid); `bad[i] != 0` where pixel `i` is not
+    /// depth-continuous with its right or lower neighbour (read within `want` grown by `r`).
+    /// Every other normal is unknown.
     ///
     /// Holes (invalid pixels) do not spoil a window: each tangent is the difference of the
     /// mean points of two window columns (rows), which lies in the surface whichever of their
@@ -85,6 +86,7 @@ impl Normals {
         bad: &[u8],
         r: usize,
         want: Rect,
+        need: &[u8],
     ) {
         let n = w * h;
         if self.dims != (w, h) {
@@ -175,12 +177,12 @@ impl Normals {
                 }
             }
         }
-        let need = r as u16 + 1;
+        let min_valid = r as u16 + 1;
         for v in c.r0..c.r1 {
             let row = v * w;
             for u in c.c0..c.c1 {
                 let i = row + u;
-                if z[i] == 0.0 {
+                if need[i] == 0 || z[i] == 0.0 {
                     continue;
                 }
                 // the whole window must be one surface
@@ -195,7 +197,7 @@ impl Normals {
                 // the column r to the left; vertical: of the row r below minus the row r above
                 let (ir, il, ib, it) = (i + r, i - r, i + r * w, i - r * w);
                 let (cr, cl, rb, rt) = (self.cc[ir], self.cc[il], self.rc[ib], self.rc[it]);
-                if cr < need || cl < need || rb < need || rt < need {
+                if cr < min_valid || cl < min_valid || rb < min_valid || rt < min_valid {
                     continue;
                 }
                 let (fr, fl) = (1.0 / cr as f32, 1.0 / cl as f32);
@@ -236,6 +238,8 @@ impl Normals {
 mod tests {
     use super::*;
 
+    const ALL: [u8; 1600] = [1; 1600];
+
     fn full(w: usize, h: usize) -> Rect {
         Rect {
             c0: 0,
@@ -263,7 +267,7 @@ mod tests {
         }
         let bad = vec![0u8; w * h];
         let mut n = Normals::default();
-        n.compute(w, h, &x, &y, &z, &bad, 2, full(w, h));
+        n.compute(w, h, &x, &y, &z, &bad, 2, full(w, h), &ALL);
         let e = {
             let l = (0.25f32 + 1.0).sqrt();
             [0.5 / l, 0.0, -1.0 / l]
@@ -290,7 +294,7 @@ mod tests {
         let mut bad = vec![0u8; w * h];
         bad[10 * w + 10] = 1;
         let mut n = Normals::default();
-        n.compute(w, h, &x, &y, &z, &bad, 1, full(w, h));
+        n.compute(w, h, &x, &y, &z, &bad, 1, full(w, h), &ALL);
         for v in 1..h - 1 {
             for u in 1..w - 1 {
                 let near = (v as i32 - 10).abs() <= 1 && (u as i32 - 10).abs() <= 1;
@@ -303,7 +307,7 @@ mod tests {
         // hole itself none
         let mut z2 = z.clone();
         z2[10 * w + 10] = 0.0;
-        n.compute(w, h, &x, &y, &z2, &vec![0u8; w * h], 1, full(w, h));
+        n.compute(w, h, &x, &y, &z2, &vec![0u8; w * h], 1, full(w, h), &ALL);
         assert!(!n.known(10 * w + 10));
         assert!(
             (n.get(10 * w + 11)[2] + 1.0).abs() < 1e-6,
@@ -318,13 +322,23 @@ mod tests {
             r0: 4,
             r1: 5,
         };
-        n.compute(w, h, &x, &y, &z, &bad, 1, want);
+        n.compute(w, h, &x, &y, &z, &bad, 1, want, &ALL);
         for i in 0..w * h {
             let (u, v) = (i % w, i / w);
             assert_eq!(n.known(i), (3..6).contains(&u) && v == 4, "({u}, {v})");
         }
         // too small an image, or nothing wanted: nothing known, no panic
-        n.compute(2, 2, &x[..4], &y[..4], &z[..4], &bad[..4], 1, full(2, 2));
+        n.compute(
+            2,
+            2,
+            &x[..4],
+            &y[..4],
+            &z[..4],
+            &bad[..4],
+            1,
+            full(2, 2),
+            &ALL,
+        );
         assert!(!n.known(0));
         n.compute(
             w,
@@ -340,6 +354,7 @@ mod tests {
                 r0: 0,
                 r1: h,
             },
+            &ALL,
         );
         assert!((0..w * h).all(|i| !n.known(i)));
     }

@@ -40,7 +40,7 @@ const CONT_DOWN: u8 = 2;
 const SLOPE_RUN: usize = 3;
 
 /// Support-plane samples: about one full-resolution pixel in this many along each axis.
-const SAMPLE_STEP_PX: u32 = 4;
+const SAMPLE_STEP_PX: u32 = 8;
 
 /// The organized input, full resolution.
 #[derive(Clone, Copy)]
@@ -184,6 +184,8 @@ pub(crate) struct Organized {
     /// Not depth-continuous with the right or lower neighbour, for the normals' windows.
     bad: Vec<u8>,
     class: Vec<u8>,
+    /// Pixels whose normal the crease test reads.
+    need: Vec<u8>,
     /// For crease pixels: the pixel on the side of the crease whose surface they lie on.
     side: Vec<u32>,
     /// The candidates' bounding box and the work rectangle around it, of the last frame.
@@ -304,9 +306,33 @@ impl Organized {
             // r further
             self.work = self.bbox.grow(2 * r + 2, gw, gh);
             self.mark_edges(o);
+            // the normals the crease test reads: r + 1 pixels left, right, above and below
+            // each candidate
             let want = self.bbox.grow(r + 1, gw, gh);
-            self.normals
-                .compute(gw, gh, &self.x, &self.y, &self.z, &self.bad, r, want);
+            for v in want.r0..want.r1 {
+                self.need[v * gw + want.c0..v * gw + want.c1].fill(0);
+            }
+            let k = r + 1;
+            let bb = self.bbox;
+            for gv in bb.r0..bb.r1 {
+                for gu in bb.c0..bb.c1 {
+                    let i = gv * gw + gu;
+                    if self.flag[i] & ABOVE == 0 {
+                        continue;
+                    }
+                    if gu >= k && gu + k < gw {
+                        self.need[i - k] = 1;
+                        self.need[i + k] = 1;
+                    }
+                    if gv >= k && gv + k < gh {
+                        self.need[i - k * gw] = 1;
+                        self.need[i + k * gw] = 1;
+                    }
+                }
+            }
+            self.normals.compute(
+                gw, gh, &self.x, &self.y, &self.z, &self.bad, r, want, &self.need,
+            );
         }
         out.times.normals = ms(t);
 
@@ -406,6 +432,8 @@ impl Organized {
             self.class.resize(n, NONE);
             self.side.clear();
             self.side.resize(n, 0);
+            self.need.clear();
+            self.need.resize(n, 0);
         }
         let (lo, hi) = (cfg.crop_min, cfg.crop_max);
         let m = support.map(|s| s.coeffs);
@@ -417,41 +445,46 @@ impl Organized {
             r0: usize::MAX,
             r1: 0,
         };
+        // without a support every cropped pixel is a candidate: a plane nothing is above
+        let m = m.unwrap_or([0.0, 0.0, 0.0, f32::INFINITY]);
         for gv in 0..gh {
             let v = gv * s;
+            let (mut c0, mut c1) = (usize::MAX, 0usize);
             for gu in 0..gw {
                 let u = gu * s;
                 let i = gv * gw + gu;
-                let Some(p) = src.point(u, v) else {
-                    self.x[i] = 0.0;
-                    self.y[i] = 0.0;
-                    self.z[i] = 0.0;
-                    self.flag[i] = 0;
-                    continue;
+                // branch-free: which pixels are valid, cropped or above the plane follows the
+                // scene, not a pattern the branch predictor could learn
+                let (p, ok) = match src.point(u, v) {
+                    Some(p) => (p, true),
+                    None => ([0.0; 3], false),
                 };
                 self.x[i] = p[0];
                 self.y[i] = p[1];
                 self.z[i] = p[2];
-                valid += 1;
-                let mut f = VALID;
-                if inside(&p, &lo, &hi) {
-                    cropped += 1;
-                    f |= CROP;
-                    let above = match m {
-                        Some(m) => m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3] > dist,
-                        None => true,
-                    };
-                    if above {
-                        f |= ABOVE;
-                        cand += 1;
-                        self.rgb[i] = src.color(v * w + u);
-                        bb.c0 = bb.c0.min(gu);
-                        bb.c1 = bb.c1.max(gu + 1);
-                        bb.r0 = bb.r0.min(gv);
-                        bb.r1 = bb.r1.max(gv + 1);
-                    }
+                let crop = ok
+                    & (p[0] >= lo[0])
+                    & (p[0] <= hi[0])
+                    & (p[1] >= lo[1])
+                    & (p[1] <= hi[1])
+                    & (p[2] >= lo[2])
+                    & (p[2] <= hi[2]);
+                let above = crop & (m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3] > dist);
+                self.flag[i] = ok as u8 * VALID | crop as u8 * CROP | above as u8 * ABOVE;
+                valid += ok as u32;
+                cropped += crop as u32;
+                if above {
+                    cand += 1;
+                    self.rgb[i] = src.color(v * w + u);
+                    c0 = c0.min(gu);
+                    c1 = gu + 1;
                 }
-                self.flag[i] = f;
+            }
+            if c1 > 0 {
+                bb.c0 = bb.c0.min(c0);
+                bb.c1 = bb.c1.max(c1);
+                bb.r0 = bb.r0.min(gv);
+                bb.r1 = gv + 1;
             }
         }
         self.bbox = if cand > 0 { bb } else { Rect::default() };
@@ -669,37 +702,50 @@ impl Organized {
         // plane and depth-continuous with it)
         let m = support.map(|s| s.coeffs);
         let (lo, hi) = (cfg.crop_min, cfg.crop_max);
-        for v in bb.r0 * s..(bb.r1 * s).min(h) {
-            let gv = v / s;
+        // per cell (the pixels between four working pixels) of a row of cells: none of its
+        // corners labelled, all with one label, or mixed
+        const EMPTY: u32 = 0;
+        const MIXED: u32 = u32::MAX;
+        let mut cells = vec![EMPTY; bb.c1 - bb.c0];
+        for gv in bb.r0..bb.r1 {
             let gv1 = (gv + 1).min(gh - 1);
             for gu in bb.c0..bb.c1 {
                 let gu1 = (gu + 1).min(gw - 1);
-                let corners = [gv * gw + gu, gv * gw + gu1, gv1 * gw + gu, gv1 * gw + gu1];
-                let l0 = label[corners[0]];
-                let same = corners.iter().all(|&c| label[c] == l0);
-                if same && l0 == 0 {
-                    continue;
-                }
-                if same {
-                    // inside one region: its pixels there join it if valid and on its surface
-                    let z0 = self.z[corners[0]];
-                    let t = jump(o, z0);
-                    let idx = &mut clusters[l0 as usize - 1].indices;
-                    for u in gu * s..((gu + 1) * s).min(w) {
-                        if let Some(p) = src.point(u, v) {
-                            if (p[2] - z0).abs() < t || (u % s == 0 && v % s == 0) {
-                                idx.push((v * w + u) as u32);
+                let l0 = label[gv * gw + gu];
+                let same = [gv * gw + gu1, gv1 * gw + gu, gv1 * gw + gu1]
+                    .iter()
+                    .all(|&c| label[c] == l0);
+                cells[gu - bb.c0] = if same { l0 } else { MIXED };
+            }
+            for v in gv * s..(gv * s + s).min(h) {
+                for gu in bb.c0..bb.c1 {
+                    let cell = cells[gu - bb.c0];
+                    if cell == EMPTY {
+                        continue;
+                    }
+                    let us = gu * s..((gu + 1) * s).min(w);
+                    if cell != MIXED {
+                        // inside one region: its pixels join it if valid and on its surface
+                        let z0 = self.z[gv * gw + gu];
+                        let t = jump(o, z0);
+                        let idx = &mut clusters[cell as usize - 1].indices;
+                        for u in us {
+                            if let Some(p) = src.point(u, v) {
+                                if (p[2] - z0).abs() < t {
+                                    idx.push((v * w + u) as u32);
+                                }
                             }
                         }
+                        continue;
                     }
-                    continue;
-                }
-                for u in gu * s..((gu + 1) * s).min(w) {
-                    {
+                    let gu1 = (gu + 1).min(gw - 1);
+                    let gv1 = (gv + 1).min(gh - 1);
+                    let corners = [gv * gw + gu, gv * gw + gu1, gv1 * gw + gu, gv1 * gw + gu1];
+                    for u in us {
                         let Some(p) = src.point(u, v) else { continue };
                         if u % s == 0 && v % s == 0 {
                             // a working pixel itself
-                            let l = label[gv * gw + gu];
+                            let l = label[corners[0]];
                             if l != 0 {
                                 clusters[l as usize - 1].indices.push((v * w + u) as u32);
                             }
@@ -714,15 +760,11 @@ impl Organized {
                                 continue;
                             }
                         }
-                        let t = jump(o, p[2]);
-                        let mut best = (0u32, t);
+                        let mut best = (0u32, jump(o, p[2]));
                         for &c in &corners {
                             let l = label[c];
-                            if l == 0 {
-                                continue;
-                            }
                             let d = (self.z[c] - p[2]).abs();
-                            if d < best.1 {
+                            if l != 0 && d < best.1 {
                                 best = (l, d);
                             }
                         }
