@@ -159,7 +159,7 @@ fn paper_vector_is_34_and_pose_invariant() {
     let colors: Vec<[u8; 3]> = (0..cloud.len())
         .map(|i| [(i * 7 % 256) as u8, (i * 3 % 256) as u8, 90])
         .collect();
-    let set = FeatureSet::parse("A,B,C,D,E,F,G,H").unwrap();
+    let set = FeatureSet::parse("A,B,C,D,E,F,G,H,I,J").unwrap();
     let f0 = set.compute(&cloud, &colors);
     assert_eq!(FeatureSet::paper_full().len(), 34);
     assert_eq!(f0.len(), set.len());
@@ -256,7 +256,7 @@ fn cph_vertical_axis_from_up() {
 
 #[test]
 fn degenerate_clouds_give_finite_values() {
-    let set = FeatureSet::parse("A,B,C,D,E,F,G,H").unwrap();
+    let set = FeatureSet::parse("A,B,C,D,E,F,G,H,I,J").unwrap();
     for cloud in [vec![], vec![[0.5, 0.5, 0.5]], vec![[0.1, 0.0, 0.0]; 10]] {
         let c = grey(cloud.len());
         let f = set.compute(&cloud, &c);
@@ -333,4 +333,79 @@ fn radial_histogram_tells_a_tube_from_a_rod_and_robust_extents() {
             0.9 * e
         );
     }
+}
+
+#[test]
+fn colour_statistics_of_a_two_colour_cloud() {
+    let i = FeatureSet::parse("I").unwrap();
+    // Half pure red (S = 1, V = 1), half mid grey (S = 0, V = 128/255).
+    let pts = grid_box([0.04, 0.02, 0.01], [5, 4, 2]);
+    let n = pts.len();
+    let cols: Vec<[u8; 3]> = (0..n)
+        .map(|k| {
+            if k % 2 == 0 {
+                [255, 0, 0]
+            } else {
+                [128, 128, 128]
+            }
+        })
+        .collect();
+    let f = i.compute(&pts, &cols);
+    assert_eq!(f.len(), 13);
+    assert!(
+        (f[0] - (255.0 + 128.0) / 2.0 / 255.0).abs() < 1e-4,
+        "mean R {}",
+        f[0]
+    );
+    assert!((f[1] - 64.0 / 255.0).abs() < 1e-4, "mean G {}", f[1]);
+    assert!((f[3] - 0.5).abs() < 1e-4, "std S {}", f[3]);
+    assert!(
+        (f[4] - (1.0 - 128.0 / 255.0) / 2.0).abs() < 1e-4,
+        "std V {}",
+        f[4]
+    );
+    // V histogram: half in bin 4 (128/255 = 0.502), half in the last bin.
+    assert!(
+        (f[5 + 4] - 0.5).abs() < 1e-6 && (f[5 + 7] - 0.5).abs() < 1e-6,
+        "{f:?}"
+    );
+    assert!((f[5..].iter().sum::<f32>() - 1.0).abs() < 1e-5);
+}
+
+#[test]
+fn slice_profile_and_occupancy_grid_of_an_l_shape() {
+    let j = FeatureSet::parse("J").unwrap();
+    // An L in the x-y plane: a 0.12 × 0.02 bar along x plus a 0.02 × 0.06 foot at its x end.
+    let mut pts = Vec::new();
+    for a in 0..=48 {
+        for b in 0..=8 {
+            pts.push([a as f32 * 0.0025, b as f32 * 0.0025, 0.0]);
+        }
+    }
+    for a in 40..=48 {
+        for b in 9..=24 {
+            pts.push([a as f32 * 0.0025, b as f32 * 0.0025, 0.0]);
+        }
+    }
+    let f = j.compute(&pts, &grey(pts.len()));
+    assert_eq!(f.len(), 42);
+    // Extents along the second axis: the foot's slice is 3x wider than the bar's slices.
+    let widths: Vec<f32> = (0..8).map(|s| f[2 * s]).collect();
+    let (lo, hi) = widths
+        .iter()
+        .fold((f32::INFINITY, 0.0f32), |(l, h), &w| (l.min(w), h.max(w)));
+    assert!(hi > 2.5 * lo && lo > 0.015, "slice widths {widths:?}");
+    // Flat: no third-axis extent, mean |z| ≈ 0.
+    assert!((0..8).all(|s| f[2 * s + 1] < 1e-3) && f[41] < 1e-3, "{f:?}");
+    // The occupancy grid sums to 1 and is uneven (the foot fills one end).
+    let g = &f[16..40];
+    assert!((g.iter().sum::<f32>() - 1.0).abs() < 1e-4);
+    let gmax = g.iter().cloned().fold(0.0f32, f32::max);
+    assert!(gmax > 2.0 / 24.0, "grid {g:?}");
+    assert!(
+        g.iter().filter(|&&v| v == 0.0).count() >= 6,
+        "empty cells {g:?}"
+    );
+    // Density: points per m² of the principal box.
+    assert!(f[40] > 1000.0, "density {}", f[40]);
 }

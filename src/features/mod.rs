@@ -4,8 +4,9 @@
 //!   principal frame ([`pca`]), grouped in families A (oriented box, [`bbox`]), B (colour,
 //!   [`colour`]), C (point count, [`count`]), D (centre-of-mass offset [`com`] + circle fits
 //!   [`circle`]); plus this project's extra families E (session-robust colour, [`colour`]) and
-//!   F (shape, [`shape`]), G (damped chromaticity, [`chroma`]) and H (radial histogram,
-//!   whole-cloud circle, robust extents, [`radial`]).
+//!   F (shape, [`shape`]), G (damped chromaticity, [`chroma`]), H (radial histogram,
+//!   whole-cloud circle, robust extents, [`radial`]), I (colour statistics, [`colourstats`])
+//!   and J (slice profile, occupancy grid, density, [`grid`]).
 //! - [`cph`]: the glovebox paper's Circular Projection Histogram (needs a vertical axis).
 //!
 //! All families except the CPH are invariant to rigid motions of the cloud, so camera-frame and
@@ -15,9 +16,11 @@ pub mod bbox;
 pub mod chroma;
 pub mod circle;
 pub mod colour;
+pub mod colourstats;
 pub mod com;
 pub mod count;
 pub mod cph;
+pub mod grid;
 pub mod pca;
 pub mod radial;
 pub mod shape;
@@ -30,7 +33,7 @@ pub use thoduka::{Family, FeatureSet};
 /// Errors of feature-set descriptions.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum FeatureError {
-    #[error("unknown feature family {0:?} (known: A, B, C, D, E, F, G, H)")]
+    #[error("unknown feature family {0:?} (known: A, B, C, D, E, F, G, H, I, J)")]
     UnknownFamily(String),
     #[error("empty feature set")]
     Empty,

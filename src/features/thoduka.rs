@@ -3,11 +3,15 @@
 //! Order (the paper's 34 = 3 + 2 + 1 + 28): A = length, width, height; B = median, mean packed
 //! colour; C = point count; D = centre-of-mass offset, then (radius, radial density, error ratio)
 //! of the whole cloud and of 8 slices along the principal axis. This project adds E (7
-//! session-robust colour values), F (15 shape values), G (5 damped-chromaticity values) and H
-//! (19 radial-histogram / robust-size values). Families always appear in the order A, B, … H
+//! session-robust colour values), F (15 shape values), G (5 damped-chromaticity values), H
+//! (19 radial-histogram / robust-size values), I (13 colour statistics) and J (42 slice-profile /
+//! occupancy-grid values). Families always appear in the order A, B, … H
 //! whatever order they were asked in.
 
-use super::{bbox, chroma, circle, colour, com, count, radial, shape, FeatureError, Prepared};
+use super::{
+    bbox, chroma, circle, colour, colourstats, com, count, grid, radial, shape, FeatureError,
+    Prepared,
+};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -30,10 +34,14 @@ pub enum Family {
     G,
     /// Whole-cloud circle + COM offset, axial × radial histogram, robust extents: 19.
     H,
+    /// Colour statistics: mean RGB, spread of S and V, 8-bin V histogram: 13.
+    I,
+    /// Slice profile (8 × 2 extents), 6 × 4 occupancy grid, density, mean |z|: 42.
+    J,
 }
 
 impl Family {
-    pub const ALL: [Family; 8] = [
+    pub const ALL: [Family; 10] = [
         Family::A,
         Family::B,
         Family::C,
@@ -42,6 +50,8 @@ impl Family {
         Family::F,
         Family::G,
         Family::H,
+        Family::I,
+        Family::J,
     ];
 
     /// Number of values the family contributes.
@@ -56,6 +66,8 @@ impl Family {
             Family::F => shape::LEN,
             Family::G => chroma::LEN,
             Family::H => radial::LEN,
+            Family::I => colourstats::LEN,
+            Family::J => grid::LEN,
         }
     }
 
@@ -126,6 +138,27 @@ impl Family {
                 v.extend(s(&["robust_length", "robust_width", "robust_height"]));
                 v
             }
+            Family::I => {
+                let mut v = s(&["mean_r", "mean_g", "mean_b", "std_saturation", "std_value"]);
+                for k in 0..colourstats::V_BINS {
+                    v.push(format!("value_hist{k}"));
+                }
+                v
+            }
+            Family::J => {
+                let mut v = Vec::new();
+                for k in 0..grid::SLICES {
+                    v.push(format!("slice{k}_extent1"));
+                    v.push(format!("slice{k}_extent2"));
+                }
+                for a in 0..grid::GRID[0] {
+                    for b in 0..grid::GRID[1] {
+                        v.push(format!("grid{a}_{b}"));
+                    }
+                }
+                v.extend(s(&["density", "mean_abs_z"]));
+                v
+            }
         }
     }
 }
@@ -162,6 +195,8 @@ impl FeatureSet {
                     'F' => Family::F,
                     'G' => Family::G,
                     'H' => Family::H,
+                    'I' => Family::I,
+                    'J' => Family::J,
                     _ => return Err(FeatureError::UnknownFamily(tok.to_string())),
                 });
             }
@@ -208,6 +243,8 @@ impl FeatureSet {
                 Family::F => shape::push(p, &mut out),
                 Family::G => chroma::push(p, &mut out),
                 Family::H => radial::push(p, &mut out),
+                Family::I => colourstats::push(p, &mut out),
+                Family::J => grid::push(p, &mut out),
             }
         }
         debug_assert_eq!(out.len(), self.len());
