@@ -170,7 +170,8 @@ impl Default for SegmentConfig {
 pub struct ClassifyConfig {
     /// Model file; none = every object is "unknown".
     pub model: Option<PathBuf>,
-    /// Below this probability the decision is "unclassified".
+    /// Below this probability the decision is "unclassified" (raised to the model's calibrated
+    /// threshold when that is higher).
     pub threshold: f32,
     /// A CPH k-NN model run beside `model` only for the object's yaw (the best-matching
     /// training view's angle), when `model` gives none (an SVM). None = yaw only from a CPH

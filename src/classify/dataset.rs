@@ -206,3 +206,105 @@ fn read_cloud(bytes: &[u8], path: &Path) -> Result<crate::pointcloud::PointCloud
             msg: e.to_string(),
         })
 }
+
+/// Smallest distance between two points of a cloud (sort-and-sweep along x), None below 2
+/// points.
+fn min_spacing(points: &[[f32; 3]]) -> Option<f32> {
+    if points.len() < 2 {
+        return None;
+    }
+    let mut p: Vec<[f32; 3]> = points.to_vec();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]));
+    let mut best = f32::INFINITY;
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            let dx = p[j][0] - p[i][0];
+            if dx >= best {
+                break;
+            }
+            let d = (dx * dx + (p[j][1] - p[i][1]).powi(2) + (p[j][2] - p[i][2]).powi(2)).sqrt();
+            if d > 0.0 && d < best {
+                best = d;
+            }
+        }
+    }
+    best.is_finite().then_some(best)
+}
+
+/// Fraction of the points that have another point within `r`.
+fn fraction_with_neighbour(points: &[[f32; 3]], r: f32) -> f32 {
+    use std::collections::HashMap;
+    let key = |p: &[f32; 3]| {
+        [
+            (p[0] / r).floor() as i64,
+            (p[1] / r).floor() as i64,
+            (p[2] / r).floor() as i64,
+        ]
+    };
+    let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
+    for (i, p) in points.iter().enumerate() {
+        grid.entry(key(p)).or_default().push(i);
+    }
+    let mut n = 0usize;
+    for (i, p) in points.iter().enumerate() {
+        let k = key(p);
+        let mut found = false;
+        'cells: for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(v) = grid.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
+                        for &j in v {
+                            let q = &points[j];
+                            let d2 = (p[0] - q[0]).powi(2)
+                                + (p[1] - q[1]).powi(2)
+                                + (p[2] - q[2]).powi(2);
+                            if j != i && d2 <= r * r {
+                                found = true;
+                                break 'cells;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        n += found as usize;
+    }
+    n as f32 / points.len().max(1) as f32
+}
+
+/// The voxel leaf (m) of a dataset whose clouds are occupied-voxel points (every point the
+/// centre of one cell of a common-size lattice, in any orientation), or None.
+///
+/// Per cloud of ≥ 10 points: the smallest point spacing `s` and the fraction of points with a
+/// neighbour within 1.01·s. A lattice makes `s` the same leaf in every cloud (to float
+/// rounding) and gives almost every point a face neighbour at exactly that distance; voxel
+/// centroids or raw sensor points give spacings that vary from cloud to cloud. The leaf is the
+/// median spacing (rounded to 10 µm) when ≥ 90 % of the clouds agree with it within 1 % and
+/// the median neighbour fraction is ≥ 0.9.
+pub fn lattice_leaf(ds: &Dataset) -> Option<f32> {
+    let mut spacing = Vec::new();
+    let mut frac = Vec::new();
+    for s in ds.samples.iter().filter(|s| s.points.len() >= 10) {
+        let Some(d) = min_spacing(&s.points) else {
+            continue;
+        };
+        spacing.push(d);
+        frac.push(fraction_with_neighbour(&s.points, d * 1.01));
+    }
+    if spacing.is_empty() {
+        return None;
+    }
+    let median = |v: &mut Vec<f32>| {
+        v.sort_by(f32::total_cmp);
+        v[v.len() / 2]
+    };
+    let leaf = median(&mut spacing.clone());
+    let agree = spacing
+        .iter()
+        .filter(|&&d| (d - leaf).abs() <= 0.01 * leaf)
+        .count();
+    if (agree as f32) < 0.9 * spacing.len() as f32 || median(&mut frac) < 0.9 {
+        return None;
+    }
+    Some((leaf * 1e5).round() / 1e5)
+}

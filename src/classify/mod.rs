@@ -1,19 +1,24 @@
-//! Object classification of segmented clusters: the RBF SVM on Thoduka et al.'s features
-//! ([`svm`]) and the CPH k-nearest-neighbour matcher ([`knn`]), both stored in one versioned model
-//! file format ([`model`]); datasets in the `DIR/<Label>/*.pcd` layout ([`dataset`]); training
-//! with cross-validation ([`train`]); evaluation ([`evaluate`], [`metrics`]).
+//! Object classification of segmented clusters: extremely randomized trees ([`trees`], the
+//! default), the RBF SVM on Thoduka et al.'s features ([`svm`]) and the CPH k-nearest-neighbour
+//! matcher ([`knn`]), all stored in one versioned model file format ([`model`]) with their
+//! calibration ([`calibrate`]); the classification cloud of a cluster ([`cloud`]); datasets in
+//! the `DIR/<Label>/*.pcd` layout ([`dataset`]); training with placement-grouped
+//! cross-validation ([`train`]); evaluation ([`evaluate`], [`metrics`]).
 //!
 //! The daemon uses [`Classifier`]: `load` a model, `predict` a cluster, [`decide`] with the
 //! configured threshold.
 
+pub mod calibrate;
 pub mod cloud;
 pub mod dataset;
 pub mod evaluate;
 pub mod knn;
 pub mod metrics;
 pub mod model;
+pub mod plot;
 pub mod svm;
 pub mod train;
+pub mod trees;
 
 pub use model::{Model, ModelError, ModelKind};
 
@@ -49,8 +54,10 @@ pub fn decide(p: &Prediction, threshold: f32) -> Option<usize> {
 #[derive(Debug, Clone)]
 pub struct Classifier {
     model: Model,
-    /// Unpacked SVMs for fast prediction (SVM models).
+    /// Unpacked SVMs for fast prediction (SVM and ensemble models).
     fast: Option<svm::FastSvm>,
+    /// Unpacked forest (tree models).
+    forest: Option<trees::FastForest>,
 }
 
 impl Classifier {
@@ -69,9 +76,29 @@ impl Classifier {
         let fast = match &model.kind {
             ModelKind::Svm(s) => svm::FastSvm::new(s),
             ModelKind::Ensemble(e) => svm::FastSvm::new(&e.svm),
-            ModelKind::Cph(_) => None,
+            ModelKind::Cph(_) | ModelKind::Trees(_) => None,
         };
-        Classifier { model, fast }
+        let forest = match &model.kind {
+            ModelKind::Trees(t) => Some(trees::FastForest::new(t)),
+            _ => None,
+        };
+        Classifier {
+            model,
+            fast,
+            forest,
+        }
+    }
+
+    /// The decision threshold chosen with the model's calibration (out-of-fold FPR within its
+    /// target), if the model has one.
+    pub fn threshold(&self) -> Option<f32> {
+        self.model.calibration.as_ref().map(|c| c.threshold)
+    }
+
+    /// The voxel leaf (m) of the model's training clouds: classify a cluster's
+    /// [`cloud::from_frame`] cloud at this leaf. None for models of version 1.
+    pub fn leaf(&self) -> Option<f32> {
+        self.model.leaf
     }
 
     pub fn model(&self) -> &Model {
@@ -85,7 +112,9 @@ impl Classifier {
     /// Classifies one cluster: `points` in metres (camera or robot frame), `colors` RGB (one per
     /// point; missing colours count as black), `up` the support-plane normal in the cloud's
     /// frame when known (CPH models need a vertical axis; without one they use
-    /// [`cph::fallback_up`]). An empty cluster gives uniform probabilities.
+    /// [`cph::fallback_up`]). An empty cluster gives uniform probabilities. The points should be
+    /// the cluster's classification cloud at [`Classifier::leaf`] ([`cloud::from_frame`]): what
+    /// the model was trained on. Probabilities are calibrated when the model has a calibration.
     pub fn predict(
         &self,
         points: &[[f32; 3]],
@@ -122,6 +151,14 @@ impl Classifier {
         }
         let (probabilities, yaw) = match &self.model.kind {
             ModelKind::Svm(s) => (self.svm_probabilities(s, points, colors), None),
+            ModelKind::Trees(t) => {
+                let f = t.features.compute(points, colors);
+                let p = match &self.forest {
+                    Some(fast) => fast.probabilities(&f),
+                    None => t.probabilities(&f),
+                };
+                (p, None)
+            }
             ModelKind::Cph(k) => {
                 let (p, yaw) = cph_probabilities(k, points, up);
                 (p, Some(yaw))
@@ -137,6 +174,10 @@ impl Classifier {
                     .collect();
                 (p, Some(yaw))
             }
+        };
+        let probabilities = match &self.model.calibration {
+            Some(c) => c.apply(&probabilities),
+            None => probabilities,
         };
         let best = knn::argmax(&probabilities);
         Prediction {

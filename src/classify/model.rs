@@ -9,8 +9,10 @@
 //! is reported as such; the SHA-256 of the body (its canonical re-serialisation, exact thanks to
 //! serde_json's `float_roundtrip`) catches edits and corruption that still parse.
 
+use super::calibrate::Calibration;
 use super::knn::KnnModel;
 use super::svm::SvmModel;
+use super::trees::TreesModel;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
@@ -18,8 +20,11 @@ use std::path::{Path, PathBuf};
 
 /// The `format` value of every model file.
 pub const FORMAT: &str = "xtiond-classifier";
-/// The version this build reads and writes.
-pub const VERSION: u32 = 1;
+/// The version this build writes. Version 2 added the tree ensemble, the calibration and the
+/// training clouds' voxel leaf; version-1 files (no calibration, no leaf) are still read.
+pub const VERSION: u32 = 2;
+/// The oldest version this build reads.
+pub const MIN_VERSION: u32 = 1;
 
 /// Model file failures.
 #[derive(Debug, thiserror::Error)]
@@ -35,7 +40,7 @@ pub enum ModelError {
         "{path} is not an xtiond classifier model (format field {found:?}, expected {FORMAT:?})"
     )]
     WrongFormat { path: PathBuf, found: String },
-    #[error("model file {path} has version {found}, this xtiond reads version {VERSION}")]
+    #[error("model file {path} has version {found}, this xtiond reads versions {MIN_VERSION} to {VERSION}")]
     WrongVersion { path: PathBuf, found: u64 },
     #[error("model file {path} is corrupt: {msg}")]
     Corrupt { path: PathBuf, msg: String },
@@ -70,6 +75,8 @@ pub enum ModelKind {
     Cph(KnnModel),
     /// Linear opinion pool of an SVM and a CPH k-NN (see [`EnsembleModel`]).
     Ensemble(EnsembleModel),
+    /// Extremely randomized trees ([`super::trees`]).
+    Trees(TreesModel),
 }
 
 /// p = svm_weight · p_svm + (1 − svm_weight) · p_cph; the yaw comes from the CPH part.
@@ -119,6 +126,15 @@ pub struct Model {
     pub classes: Vec<String>,
     pub kind: ModelKind,
     pub training: TrainingInfo,
+    /// Voxel leaf (m) of the training clouds' lattice (every point the centre of one occupied
+    /// cell), found in the data by [`super::dataset::lattice_leaf`]: the daemon builds each
+    /// cluster's classification cloud at this leaf ([`super::cloud`]). None: the training clouds
+    /// were not on a lattice (the daemon then passes the segmentation's voxel points).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leaf: Option<f32>,
+    /// Temperature and decision threshold fitted on placement-grouped out-of-fold scores.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<Calibration>,
 }
 
 #[derive(Serialize)]
@@ -149,6 +165,12 @@ impl Model {
         match &self.kind {
             ModelKind::Svm(s) => validate_svm(s, n)?,
             ModelKind::Cph(k) => validate_cph(k, n)?,
+            ModelKind::Trees(t) => {
+                if t.n_classes != n {
+                    return Err(format!("forest has {} classes, model {n}", t.n_classes));
+                }
+                t.validate()?;
+            }
             ModelKind::Ensemble(e) => {
                 validate_svm(&e.svm, n)?;
                 validate_cph(&e.cph, n)?;
@@ -159,6 +181,14 @@ impl Model {
                     ));
                 }
             }
+        }
+        if let Some(l) = self.leaf {
+            if !(l.is_finite() && l > 0.0 && l < 0.1) {
+                return Err(format!("voxel leaf {l} m outside (0, 0.1)"));
+            }
+        }
+        if let Some(c) = &self.calibration {
+            c.validate()?;
         }
         Ok(())
     }
@@ -210,7 +240,7 @@ impl Model {
                     path: p(),
                     msg: "missing or non-integer version".into(),
                 })?;
-        if version != VERSION as u64 {
+        if !(MIN_VERSION as u64..=VERSION as u64).contains(&version) {
             return Err(ModelError::WrongVersion {
                 path: p(),
                 found: version,

@@ -1,11 +1,13 @@
 //! Training with model selection by stratified k-fold cross-validation on the training data
 //! only. Features are computed once per cloud; the grid then only refits the SVMs.
 
+use super::calibrate::{self, Calibration};
 use super::dataset::Dataset;
 use super::knn::{argmax, KnnModel};
 use super::metrics::Metrics;
 use super::model::{EnsembleModel, Model, ModelKind, TrainingInfo};
 use super::svm::{normalise, SvmModel, SvmParams, SvmTrainError};
+use super::trees::{TreeParams, TreeTrainError, TreesModel};
 use super::Prediction;
 use crate::features::cph::{self, CphParams};
 use crate::features::FeatureSet;
@@ -21,6 +23,8 @@ pub enum Kind {
     Cph,
     /// SVM + CPH k-NN, probabilities pooled linearly (weights by CV).
     Ensemble,
+    /// Extremely randomized trees.
+    Trees,
 }
 
 /// What cross-validation maximises.
@@ -30,6 +34,11 @@ pub enum Selection {
     Accuracy,
     /// TPR − 2 × FPR at the decision threshold (a wrong pick costs more than no pick).
     Decision,
+    /// The robot's rule: every configuration is calibrated on its out-of-fold scores
+    /// ([`calibrate::fit`]: temperature, then the lowest threshold whose out-of-fold FPR is
+    /// within `target_fpr`); the highest TPR at that threshold wins. Configurations that meet
+    /// the target at no threshold rank below all that do, by their lowest FPR.
+    Robot,
 }
 
 /// Training configuration.
@@ -71,6 +80,16 @@ pub struct TrainConfig {
     pub augment_colour: f32,
     /// Geometry-perturbation strength of the augmented training copies ([`perturb_geometry`]).
     pub augment_geometry: f32,
+    /// Trees per forest (tree models).
+    pub trees: usize,
+    /// Features drawn per split tried (0 = √d).
+    pub max_features_grid: Vec<usize>,
+    /// Least rows per leaf tried.
+    pub min_leaf_grid: Vec<usize>,
+    /// The false-positive target of the calibrated decision rule (and of [`Selection::Robot`]).
+    pub target_fpr: f64,
+    /// Fit a [`Calibration`] on placement-grouped out-of-fold scores and store it in the model.
+    pub calibrate: bool,
 }
 
 impl TrainConfig {
@@ -95,6 +114,11 @@ impl TrainConfig {
             grouped: false,
             augment_colour: 0.3,
             augment_geometry: 0.0,
+            trees: 200,
+            max_features_grid: vec![0],
+            min_leaf_grid: vec![1],
+            target_fpr: 0.01,
+            calibrate: true,
         }
     }
 }
@@ -113,6 +137,8 @@ pub enum TrainError {
     Config(String),
     #[error(transparent)]
     Svm(#[from] SvmTrainError),
+    #[error(transparent)]
+    Trees(#[from] TreeTrainError),
 }
 
 /// Cross-validation result of one configuration.
@@ -120,8 +146,58 @@ pub enum TrainError {
 pub struct CvResult {
     pub label: String,
     pub params: BTreeMap<String, f64>,
+    /// At the configuration's own calibrated threshold under [`Selection::Robot`], else at the
+    /// configured threshold.
     pub metrics: Metrics,
     pub score: f64,
+    /// The calibration fitted on these out-of-fold scores ([`Selection::Robot`] only).
+    pub calibration: Option<Calibration>,
+    /// Out-of-fold raw probabilities, one per sample.
+    #[serde(skip)]
+    pub oof: Vec<Vec<f32>>,
+}
+
+/// The CV result of out-of-fold probabilities `oof` (raw) under `cfg`'s selection.
+fn cv_result(
+    ds: &Dataset,
+    y: &[usize],
+    cfg: &TrainConfig,
+    label: String,
+    params: BTreeMap<String, f64>,
+    oof: Vec<Vec<f32>>,
+) -> CvResult {
+    if cfg.selection == Selection::Robot {
+        let scores: Vec<(usize, Vec<f32>)> = y.iter().copied().zip(oof.iter().cloned()).collect();
+        let cal = calibrate::fit(&scores, cfg.target_fpr);
+        let res: Vec<(usize, Prediction)> = scores
+            .iter()
+            .map(|(t, p)| (*t, pred(cal.apply(p))))
+            .collect();
+        let metrics = Metrics::compute(&ds.classes, &res, cal.threshold);
+        let score = if cal.target_met { cal.tpr } else { -cal.fpr };
+        return CvResult {
+            label,
+            params,
+            metrics,
+            score,
+            calibration: Some(cal),
+            oof,
+        };
+    }
+    let res: Vec<(usize, Prediction)> = y
+        .iter()
+        .zip(&oof)
+        .map(|(&t, p)| (t, pred(p.clone())))
+        .collect();
+    let metrics = Metrics::compute(&ds.classes, &res, cfg.threshold);
+    CvResult {
+        label,
+        params,
+        score: score(&metrics, cfg.selection),
+        metrics,
+        calibration: None,
+        oof,
+    }
 }
 
 /// Stratified fold assignment (deterministic in `seed`).
@@ -336,8 +412,41 @@ pub fn cph_descriptors(ds: &Dataset, p: CphParams) -> Vec<Vec<f32>> {
 fn score(m: &Metrics, sel: Selection) -> f64 {
     match sel {
         Selection::Accuracy => m.accuracy_no_reject,
-        Selection::Decision => m.tpr - 2.0 * m.fpr,
+        Selection::Decision | Selection::Robot => m.tpr - 2.0 * m.fpr,
     }
+}
+
+/// Out-of-fold forest probabilities (rows as in [`cv_platt`]).
+#[allow(clippy::too_many_arguments)]
+pub fn cv_trees(
+    set: &FeatureSet,
+    train_rows: &[Vec<Vec<f32>>],
+    test_rows: &[Vec<f32>],
+    y: &[usize],
+    nc: usize,
+    params: TreeParams,
+    fold: &[usize],
+    k: usize,
+) -> Result<Vec<Vec<f32>>, TrainError> {
+    let n = test_rows.len();
+    let mut out = vec![Vec::new(); n];
+    for f in 0..k {
+        let tr: Vec<usize> = (0..n).filter(|&i| fold[i] != f).collect();
+        let mut xt: Vec<Vec<f32>> = Vec::new();
+        let mut yt: Vec<usize> = Vec::new();
+        for v in train_rows {
+            for &i in &tr {
+                xt.push(v[i].clone());
+                yt.push(y[i]);
+            }
+        }
+        let m = TreesModel::train(set.clone(), &xt, &yt, nc, params)?;
+        let fast = super::trees::FastForest::new(&m);
+        for i in (0..n).filter(|&i| fold[i] == f) {
+            out[i] = fast.probabilities(&test_rows[i]);
+        }
+    }
+    Ok(out)
 }
 
 fn pred(p: Vec<f32>) -> Prediction {
@@ -451,6 +560,9 @@ fn check(ds: &Dataset, cfg: &TrainConfig) -> Result<(), TrainError> {
     let empty = match cfg.kind {
         Kind::Svm => cfg.c_grid.is_empty() || cfg.eps_grid.is_empty() || cfg.power_grid.is_empty(),
         Kind::Cph => cfg.k_grid.is_empty(),
+        Kind::Trees => {
+            cfg.max_features_grid.is_empty() || cfg.min_leaf_grid.is_empty() || cfg.trees == 0
+        }
         Kind::Ensemble => {
             cfg.c_grid.is_empty()
                 || cfg.eps_grid.is_empty()
@@ -467,6 +579,15 @@ fn check(ds: &Dataset, cfg: &TrainConfig) -> Result<(), TrainError> {
     }
     if empty {
         return Err(TrainError::Config("empty hyper-parameter grid".into()));
+    }
+    if !(cfg.target_fpr >= 0.0 && cfg.target_fpr < 1.0) {
+        return Err(TrainError::Config(format!(
+            "target FPR {} outside [0, 1)",
+            cfg.target_fpr
+        )));
+    }
+    if cfg.min_leaf_grid.contains(&0) {
+        return Err(TrainError::Config("min leaf 0 (must be at least 1)".into()));
     }
     for (c, &n) in ds.classes.iter().zip(&ds.counts()) {
         if n < cfg.folds {
@@ -539,46 +660,27 @@ pub fn cross_validate(
                         params.insert("power".into(), power);
                         let label = format!("C={c} eps={:.1} (={m}×d) power={power}", m * d);
                         if cfg.kind == Kind::Svm {
-                            let res: Vec<(usize, Prediction)> = svm_p
-                                .iter()
-                                .zip(&y)
-                                .map(|(p, &t)| (t, pred(p.clone())))
-                                .collect();
-                            let metrics = Metrics::compute(&ds.classes, &res, cfg.threshold);
-                            results.push(CvResult {
-                                label,
-                                params,
-                                score: score(&metrics, cfg.selection),
-                                metrics,
-                            });
+                            results.push(cv_result(ds, &y, cfg, label, params, svm_p));
                             continue;
                         }
                         for (k, kp) in &knn {
                             for &w in &cfg.weight_grid {
                                 let wf = w as f32;
-                                let res: Vec<(usize, Prediction)> = svm_p
+                                let oof: Vec<Vec<f32>> = svm_p
                                     .iter()
                                     .zip(kp)
-                                    .zip(&y)
-                                    .map(|((a, b), &t)| {
-                                        let p = a
-                                            .iter()
+                                    .map(|(a, b)| {
+                                        a.iter()
                                             .zip(b)
                                             .map(|(x, z)| wf * x + (1.0 - wf) * z)
-                                            .collect();
-                                        (t, pred(p))
+                                            .collect()
                                     })
                                     .collect();
-                                let metrics = Metrics::compute(&ds.classes, &res, cfg.threshold);
                                 let mut params = params.clone();
                                 params.insert("k".into(), *k as f64);
                                 params.insert("svm_weight".into(), w);
-                                results.push(CvResult {
-                                    label: format!("{label} k={k} svm_weight={w}"),
-                                    params,
-                                    score: score(&metrics, cfg.selection),
-                                    metrics,
-                                });
+                                let label = format!("{label} k={k} svm_weight={w}");
+                                results.push(cv_result(ds, &y, cfg, label, params, oof));
                             }
                         }
                     }
@@ -592,21 +694,44 @@ pub fn cross_validate(
             let total = cfg.k_grid.len();
             for (i, &k) in cfg.k_grid.iter().enumerate() {
                 let probs = cv_knn(cfg.cph, k, &dsc, &y, nc, &fold, cfg.folds);
-                let res: Vec<(usize, Prediction)> = probs
-                    .into_iter()
-                    .zip(&y)
-                    .map(|(p, &t)| (t, pred(p)))
-                    .collect();
-                let metrics = Metrics::compute(&ds.classes, &res, cfg.threshold);
                 let mut params = BTreeMap::new();
                 params.insert("k".into(), k as f64);
-                results.push(CvResult {
-                    label: format!("k={k}"),
-                    params,
-                    score: score(&metrics, cfg.selection),
-                    metrics,
-                });
+                results.push(cv_result(ds, &y, cfg, format!("k={k}"), params, probs));
                 progress(i + 1, total);
+            }
+        }
+        Kind::Trees => {
+            let (variants, test) = svm_rows(ds, cfg);
+            let total = cfg.max_features_grid.len() * cfg.min_leaf_grid.len();
+            let mut done = 0;
+            for &mf in &cfg.max_features_grid {
+                for &ml in &cfg.min_leaf_grid {
+                    let tp = TreeParams {
+                        trees: cfg.trees,
+                        max_features: mf,
+                        min_leaf: ml,
+                        seed: cfg.seed,
+                    };
+                    let oof = cv_trees(
+                        &cfg.features,
+                        &variants,
+                        &test,
+                        &y,
+                        nc,
+                        tp,
+                        &fold,
+                        cfg.folds,
+                    )?;
+                    let mut params = BTreeMap::new();
+                    params.insert("max_features".into(), mf as f64);
+                    params.insert("min_leaf".into(), ml as f64);
+                    params.insert("trees".into(), cfg.trees as f64);
+                    let mfs = tp.features_per_split(cfg.features.len());
+                    let label = format!("trees={} max_features={mfs} min_leaf={ml}", cfg.trees);
+                    results.push(cv_result(ds, &y, cfg, label, params, oof));
+                    done += 1;
+                    progress(done, total);
+                }
             }
         }
     }
@@ -691,7 +816,38 @@ pub fn train(
         let d = cph_descriptors(ds, cfg.cph);
         KnnModel::train(cfg.cph, chosen.params["k"] as usize, &d, &y, nc)
     };
+    let train_trees = |config: &mut BTreeMap<String, String>| -> Result<TreesModel, TrainError> {
+        config.insert("features".into(), cfg.features.to_string());
+        config.insert("colour_augment".into(), cfg.augment.to_string());
+        if cfg.augment > 0 {
+            config.insert("augment_colour".into(), cfg.augment_colour.to_string());
+            config.insert("augment_geometry".into(), cfg.augment_geometry.to_string());
+        }
+        config.insert(
+            "tree_grid".into(),
+            serde_json::to_string(&serde_json::json!({
+                "trees": cfg.trees, "max_features": cfg.max_features_grid,
+                "min_leaf": cfg.min_leaf_grid
+            }))
+            .unwrap_or_default(),
+        );
+        let (variants, _) = svm_rows(ds, cfg);
+        let mut x = Vec::new();
+        let mut yy = Vec::new();
+        for v in variants {
+            x.extend(v);
+            yy.extend_from_slice(&y);
+        }
+        let tp = TreeParams {
+            trees: cfg.trees,
+            max_features: chosen.params["max_features"] as usize,
+            min_leaf: chosen.params["min_leaf"] as usize,
+            seed: cfg.seed,
+        };
+        Ok(TreesModel::train(cfg.features.clone(), &x, &yy, nc, tp)?)
+    };
     let kind = match cfg.kind {
+        Kind::Trees => ModelKind::Trees(train_trees(&mut config)?),
         Kind::Ensemble => {
             let svm = train_svm(&mut config)?;
             let cph = train_cph(&mut config);
@@ -704,6 +860,14 @@ pub fn train(
         Kind::Svm => ModelKind::Svm(train_svm(&mut config)?),
         Kind::Cph => ModelKind::Cph(train_cph(&mut config)),
     };
+    let calibration = if cfg.calibrate {
+        let cal = calibration_for(ds, cfg, &chosen, progress)?;
+        config.insert("target_fpr".into(), cfg.target_fpr.to_string());
+        Some(cal)
+    } else {
+        None
+    };
+    let leaf = super::dataset::lattice_leaf(ds);
     let mut cv = BTreeMap::new();
     cv.insert("tpr".into(), chosen.metrics.tpr);
     cv.insert("fpr".into(), chosen.metrics.fpr);
@@ -730,6 +894,50 @@ pub fn train(
             cv: Some(cv),
             xtiond_version: env!("CARGO_PKG_VERSION").to_string(),
         },
+        leaf,
+        calibration,
     };
     Ok((model, results))
+}
+
+/// The calibration of the selected configuration: from its own out-of-fold scores when the
+/// selection already used placement-grouped folds and the robot rule, else from a
+/// placement-grouped cross-validation of that one configuration (e.g. the paper-faithful
+/// model, selected on random folds).
+fn calibration_for(
+    ds: &Dataset,
+    cfg: &TrainConfig,
+    chosen: &CvResult,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Calibration, TrainError> {
+    if cfg.grouped {
+        if let Some(c) = &chosen.calibration {
+            return Ok(c.clone());
+        }
+    }
+    let p = &chosen.params;
+    let mut one = cfg.clone();
+    one.grouped = true;
+    one.selection = Selection::Robot;
+    match cfg.kind {
+        Kind::Svm | Kind::Ensemble => {
+            one.c_grid = vec![p["c"]];
+            one.eps_grid = vec![p["eps_per_feature"]];
+            one.power_grid = vec![p["power"]];
+            if cfg.kind == Kind::Ensemble {
+                one.k_grid = vec![p["k"] as usize];
+                one.weight_grid = vec![p["svm_weight"]];
+            }
+        }
+        Kind::Cph => one.k_grid = vec![p["k"] as usize],
+        Kind::Trees => {
+            one.max_features_grid = vec![p["max_features"] as usize];
+            one.min_leaf_grid = vec![p["min_leaf"] as usize];
+        }
+    }
+    let r = cross_validate(ds, &one, progress)?;
+    r.into_iter()
+        .next()
+        .and_then(|r| r.calibration)
+        .ok_or_else(|| TrainError::Config("no calibration result".into()))
 }

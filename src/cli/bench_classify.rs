@@ -56,6 +56,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             let t = Instant::now();
             match &clf.model().kind {
                 ModelKind::Svm(m) => sink += m.features.compute(&s.points, &s.colors)[0],
+                ModelKind::Trees(m) => sink += m.features.compute(&s.points, &s.colors)[0],
                 ModelKind::Cph(k) => sink += cph::compute(&s.points, s.up, k.cph).values[0],
                 ModelKind::Ensemble(e) => {
                     sink += e.svm.features.compute(&s.points, &s.colors)[0];
@@ -65,6 +66,20 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             feat_us.push(t.elapsed().as_secs_f64() * 1e6);
         }
     }
+    // The classification cloud (what the worker builds per cluster before the features):
+    // timed here by re-voxelising each cloud at the model's leaf.
+    let mut cloud_us = Vec::new();
+    if let Some(leaf) = clf.leaf() {
+        for _ in 0..a.repeat {
+            for s in &ds.samples {
+                let t = Instant::now();
+                let c = xtiond::classify::cloud::voxelise(&s.points, &s.colors, leaf, Some(s.up))?;
+                cloud_us.push(t.elapsed().as_secs_f64() * 1e6);
+                sink += c.len() as f32;
+            }
+        }
+    }
+    cloud_us.sort_by(f64::total_cmp);
     std::hint::black_box(sink);
     total_us.sort_by(f64::total_cmp);
     feat_us.sort_by(f64::total_cmp);
@@ -72,6 +87,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     npts.sort();
     let kind = match &clf.model().kind {
         ModelKind::Svm(m) => format!("svm {}", m.features),
+        ModelKind::Trees(m) => format!(
+            "trees {} × (max_features {}, min_leaf {}), {} features {}",
+            m.trees.len(),
+            m.params.features_per_split(m.n_features),
+            m.params.min_leaf,
+            m.n_features,
+            m.features
+        ),
         ModelKind::Cph(k) => format!("cph {}x{} k={}", k.cph.slices, k.cph.bins, k.k),
         ModelKind::Ensemble(e) => format!(
             "ensemble {:.2}·svm {} + {:.2}·cph {}x{} k={}",
@@ -92,6 +115,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 "median_points": npts[npts.len() / 2],
                 "total_us": {"median": pct(&total_us, 0.5), "p99": pct(&total_us, 0.99)},
                 "features_us": {"median": pct(&feat_us, 0.5), "p99": pct(&feat_us, 0.99)},
+                "cloud_us": {"median": pct(&cloud_us, 0.5), "p99": pct(&cloud_us, 0.99)},
+                "load_average": load_average(),
                 "release": !cfg!(debug_assertions),
             })
         );
@@ -112,6 +137,26 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             pct(&feat_us, 0.5),
             pct(&feat_us, 0.99)
         );
+        if !cloud_us.is_empty() {
+            println!(
+                "  classification cloud (voxelise at the model's leaf, not included above): median {:.1} µs, p99 {:.1} µs",
+                pct(&cloud_us, 0.5),
+                pct(&cloud_us, 0.99)
+            );
+        }
+        if let Some(l) = load_average() {
+            println!("  load average (1 min) at the end: {l:.2}");
+        }
     }
     Ok(())
+}
+
+/// The 1-minute load average (Linux), to judge a shared machine's numbers.
+fn load_average() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
 }

@@ -1,4 +1,4 @@
-//! `xtiond eval --model MODEL --data DIR [--threshold T] [--json]` and
+//! `xtiond eval --model MODEL --data DIR [--threshold T] [--json] [--plot DIR]` and
 //! `xtiond eval --train DIR --test DIR --ablation`.
 
 use anyhow::{bail, Context};
@@ -18,9 +18,13 @@ pub struct Args {
     /// Test data: DIR/<Label>/*.pcd.
     #[arg(long, required_unless_present = "ablation")]
     pub data: Option<PathBuf>,
-    /// Decision threshold on the top class probability.
-    #[arg(long, default_value_t = 0.5)]
-    pub threshold: f32,
+    /// Decision threshold on the top class probability (default: the model's calibrated
+    /// threshold, 0.5 for a model without one).
+    #[arg(long)]
+    pub threshold: Option<f32>,
+    /// Write confusion.png and risk_coverage.png into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
     /// Print the metrics as JSON.
     #[arg(long)]
     pub json: bool,
@@ -40,8 +44,10 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    if !(a.threshold > 0.0 && a.threshold <= 1.0) {
-        bail!("--threshold {} outside (0, 1]", a.threshold);
+    if let Some(t) = a.threshold {
+        if !(t > 0.0 && t <= 1.0) {
+            bail!("--threshold {t} outside (0, 1]");
+        }
     }
     if a.passes == 0 {
         bail!("--passes must be at least 1");
@@ -54,15 +60,37 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let clf = Classifier::load(model_path)?;
     let ds = Dataset::load(data).with_context(|| format!("loading {}", data.display()))?;
     let res = predict_dataset(&clf, &ds)?;
-    let m = if a.passes > 1 {
-        multipass_metrics(clf.classes(), &res, a.passes, a.seed, a.threshold)?
-    } else {
-        Metrics::compute(clf.classes(), &res, a.threshold)
+    let (threshold, rule) = match (a.threshold, clf.threshold()) {
+        (Some(t), _) => (t, "--threshold"),
+        (None, Some(t)) => (t, "the model's calibrated threshold"),
+        (None, None) => (0.5, "default, the model has no calibration"),
     };
+    let m = if a.passes > 1 {
+        multipass_metrics(clf.classes(), &res, a.passes, a.seed, threshold)?
+    } else {
+        Metrics::compute(clf.classes(), &res, threshold)
+    };
+    if let Some(dir) = &a.plot {
+        anyhow::ensure!(
+            a.passes == 1,
+            "--plot draws single-pass results; drop --passes"
+        );
+        let title = model_path
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let files = xtiond::classify::plot::write_plots(dir, clf.classes(), &res, &m, &title)?;
+        eprintln!(
+            "wrote {} and {}",
+            files.confusion.display(),
+            files.risk_coverage.display()
+        );
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&m)?);
     } else {
         println!("model {} on {}", model_path.display(), data.display());
+        println!("threshold {threshold:.2} ({rule})");
         if a.passes > 1 {
             println!(
                 "multi-pass: {} views per object fused by the tracker's Bayes filter (seed {})",
@@ -108,11 +136,12 @@ fn ablation(a: &Args) -> anyhow::Result<()> {
     let pb = super::train::bar(ABLATION.len() as u64, "ablation");
     for (i, f) in ABLATION.iter().enumerate() {
         let mut cfg = TrainConfig::paper(FeatureSet::parse(f)?);
-        cfg.threshold = a.threshold;
+        cfg.threshold = a.threshold.unwrap_or(0.5);
+        cfg.calibrate = false;
         let (model, _) = train::train(&tr, &cfg, &mut |_, _| {})?;
         let clf = Classifier::from_model(model.clone()).map_err(anyhow::Error::msg)?;
         let res = predict_dataset(&clf, &te)?;
-        let m = Metrics::compute(clf.classes(), &res, a.threshold);
+        let m = Metrics::compute(clf.classes(), &res, cfg.threshold);
         rows.push((f.to_string(), model, m));
         pb.set_position(i as u64 + 1);
     }
@@ -127,7 +156,7 @@ fn ablation(a: &Args) -> anyhow::Result<()> {
     }
     println!(
         "Ablation (paper-faithful SVM, C/width by 5-fold CV on training, threshold {:.2})",
-        a.threshold
+        a.threshold.unwrap_or(0.5)
     );
     print!("  {:<24}", "");
     for (f, _, _) in &rows {

@@ -1,4 +1,4 @@
-//! `xtiond train --data DIR --classifier svm|cph [--features A,B,C,D] -o MODEL`
+//! `xtiond train --data DIR [--classifier trees|svm|cph|ensemble] [--features A,B,C,D] -o MODEL`
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -9,6 +9,8 @@ use xtiond::features::{CphParams, FeatureSet};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
 pub enum ClassifierArg {
+    /// Extremely randomized trees (the default).
+    Trees,
     Svm,
     Cph,
     /// SVM + CPH k-NN, probabilities pooled with a CV-chosen weight.
@@ -21,6 +23,8 @@ pub enum SelectionArg {
     Accuracy,
     /// TPR − 2·FPR at the threshold.
     Decision,
+    /// Highest TPR with FPR ≤ --target-fpr at the calibrated threshold (the default).
+    Robot,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
@@ -34,8 +38,9 @@ pub struct Args {
     /// Training data: DIR/<Label>/*.pcd.
     #[arg(long)]
     pub data: PathBuf,
-    #[arg(long, value_enum, default_value = "svm")]
-    pub classifier: ClassifierArg,
+    /// Classifier (default: trees; svm with --paper).
+    #[arg(long, value_enum)]
+    pub classifier: Option<ClassifierArg>,
     /// Feature families (A box, B paper colour, C count, D circle/COM, E robust colour, F shape,
     /// G damped chromaticity, H radial histogram / robust extents).
     /// Default: the project's default set (see docs/classification.md); with --paper: A,B,C.
@@ -95,10 +100,30 @@ pub struct Args {
     /// Geometry-perturbation strength of the augmented copies (default 0.2; 0 with --paper).
     #[arg(long)]
     pub augment_geometry: Option<f32>,
+    /// Trees per forest (trees).
+    #[arg(long, default_value_t = DEFAULT_TREES)]
+    pub trees: usize,
+    /// Features drawn per split, grid (0 = √d) (trees).
+    #[arg(long, value_delimiter = ',')]
+    pub max_features: Option<Vec<usize>>,
+    /// Least training rows per leaf, grid (trees).
+    #[arg(long, value_delimiter = ',')]
+    pub min_leaf: Option<Vec<usize>>,
+    /// False-positive target of the calibrated decision rule and of `--selection robot`.
+    #[arg(long, default_value_t = 0.01)]
+    pub target_fpr: f64,
+    /// Store no calibration (temperature + threshold) in the model.
+    #[arg(long)]
+    pub no_calibration: bool,
     /// Print every CV configuration.
     #[arg(long)]
     pub verbose_cv: bool,
 }
+
+/// Trees per forest by default.
+pub const DEFAULT_TREES: usize = 200;
+/// The project's default feature set for the trees.
+pub const DEFAULT_TREE_FEATURES: &str = "A,C,D,E,F,G,H,I,J";
 
 /// The project's default feature set for the SVM.
 pub const DEFAULT_FEATURES: &str = "A,B,C";
@@ -113,27 +138,62 @@ pub const DEFAULT_AUGMENT_COLOUR: f32 = 0.3;
 pub const DEFAULT_AUGMENT_GEOMETRY: f32 = 0.2;
 
 pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
-    let feats = match (&a.features, a.paper) {
-        (Some(f), _) => f.clone(),
-        (None, true) => "A,B,C".to_string(),
-        (None, false) => DEFAULT_FEATURES.to_string(),
-    };
-    let features = FeatureSet::parse(&feats).context("--features")?;
-    let mut cfg = TrainConfig::paper(features);
-    cfg.kind = match a.classifier {
+    let classifier = a.classifier.unwrap_or(if a.paper {
+        ClassifierArg::Svm
+    } else {
+        ClassifierArg::Trees
+    });
+    let kind = match classifier {
+        ClassifierArg::Trees => Kind::Trees,
         ClassifierArg::Svm => Kind::Svm,
         ClassifierArg::Cph => Kind::Cph,
         ClassifierArg::Ensemble => Kind::Ensemble,
     };
+    anyhow::ensure!(
+        !(a.paper && kind == Kind::Trees),
+        "--paper is the paper's SVM; it does not apply to --classifier trees"
+    );
+    let feats = match (&a.features, a.paper, kind) {
+        (Some(f), _, _) => f.clone(),
+        (None, true, _) => "A,B,C".to_string(),
+        (None, false, Kind::Trees) => DEFAULT_TREE_FEATURES.to_string(),
+        (None, false, _) => DEFAULT_FEATURES.to_string(),
+    };
+    let features = FeatureSet::parse(&feats).context("--features")?;
+    let mut cfg = TrainConfig::paper(features);
+    cfg.kind = kind;
     if !a.paper {
-        cfg.selection = Selection::Decision;
-        cfg.power_grid = vec![0.5, 1.0, 2.0];
+        // The calibration's temperature is the sharpening power's job done honestly
+        // (p^power normalised = temperature 1/power on log p), so the power stays 1.
+        cfg.selection = Selection::Robot;
+        cfg.power_grid = vec![1.0];
     }
     if let Some(s) = a.selection {
         cfg.selection = match s {
             SelectionArg::Accuracy => Selection::Accuracy,
             SelectionArg::Decision => Selection::Decision,
+            SelectionArg::Robot => Selection::Robot,
         };
+    }
+    anyhow::ensure!(
+        (0.0..1.0).contains(&a.target_fpr),
+        "--target-fpr {} outside [0, 1)",
+        a.target_fpr
+    );
+    anyhow::ensure!(
+        (1..=5000).contains(&a.trees),
+        "--trees {} outside 1..=5000",
+        a.trees
+    );
+    cfg.target_fpr = a.target_fpr;
+    cfg.calibrate = !a.no_calibration;
+    cfg.trees = a.trees;
+    if let Some(v) = &a.max_features {
+        cfg.max_features_grid = v.clone();
+    }
+    if let Some(v) = &a.min_leaf {
+        anyhow::ensure!(!v.contains(&0), "--min-leaf values must be at least 1");
+        cfg.min_leaf_grid = v.clone();
     }
     if let Some(v) = &a.c {
         cfg.c_grid = v.clone();
@@ -294,6 +354,25 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    match &model.calibration {
+        Some(c) => eprintln!(
+            "calibration (placement-grouped out-of-fold, n = {}): temperature {:.3} (NLL {:.3} -> {:.3}), threshold {:.2}: CV TPR {:.3} FPR {:.3} unclassified {:.3}{}",
+            c.n,
+            c.temperature,
+            c.nll_raw,
+            c.nll,
+            c.threshold,
+            c.tpr,
+            c.fpr,
+            c.unclassified,
+            if c.target_met { "" } else { " (FPR target NOT met at any threshold <= 0.99)" }
+        ),
+        None => eprintln!("no calibration stored"),
+    }
+    match model.leaf {
+        Some(l) => eprintln!("training clouds: occupied-voxel points of a {:.2} mm lattice", l * 1e3),
+        None => eprintln!("training clouds are not on a voxel lattice: no leaf recorded (the daemon passes its segmentation voxels)"),
+    }
     model
         .save(&a.output)
         .with_context(|| format!("saving {}", a.output.display()))?;

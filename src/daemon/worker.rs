@@ -105,6 +105,16 @@ impl Stages {
         Ok(false)
     }
 
+    /// The decision threshold applied: `classify.threshold`, raised to the model's calibrated
+    /// threshold (its out-of-fold FPR target) when the model has one, so a configuration can
+    /// make the rule stricter but not looser than what the model was validated for.
+    pub fn effective_threshold(&self) -> f32 {
+        match self.classifier.as_ref().and_then(|c| c.threshold()) {
+            Some(t) => self.threshold.max(t),
+            None => self.threshold,
+        }
+    }
+
     pub fn label_names(&self) -> Vec<String> {
         self.classifier
             .as_ref()
@@ -124,14 +134,15 @@ impl Stages {
             seg.clusters
                 .iter()
                 .map(|c| {
+                    // Each model sees the cluster the way its training clouds were made.
                     let pred = self
                         .classifier
                         .as_ref()
-                        .map(|m| m.predict(&c.points, &c.colors, up));
+                        .map(|m| predict_cluster(m, frame, c, up));
                     let yaw = pred.as_ref().and_then(|p| p.yaw).or_else(|| {
                         self.pose
                             .as_ref()
-                            .and_then(|m| m.predict(&c.points, &c.colors, up).yaw)
+                            .and_then(|m| predict_cluster(m, frame, c, up).yaw)
                     });
                     Observation {
                         position: c.centroid,
@@ -144,7 +155,9 @@ impl Stages {
                 .collect()
         };
         // The tracker opens its own "track" span.
-        let tracks = self.tracker.update(&observations, self.threshold);
+        let tracks = self
+            .tracker
+            .update(&observations, self.effective_threshold());
         Ok((seg, tracks))
     }
 
@@ -192,6 +205,24 @@ impl Stages {
             };
         }
     }
+}
+
+/// Classifies a cluster on its classification cloud: rebuilt from the cluster's own pixels at
+/// the voxel leaf of the model's training clouds, on a lattice aligned with the table normal
+/// (`classify::cloud`); models without a recorded leaf get the segmentation's voxel points.
+fn predict_cluster(
+    m: &Classifier,
+    frame: &RawFrame,
+    c: &crate::pipeline::Cluster,
+    up: Option<[f32; 3]>,
+) -> crate::classify::Prediction {
+    if let Some(leaf) = m.leaf() {
+        match crate::classify::cloud::from_frame(frame, &c.indices, leaf, up) {
+            Ok(cloud) => return m.predict(&cloud.points, &cloud.colors, up),
+            Err(e) => tracing::warn!(cluster = c.id, "classification cloud: {e}"),
+        }
+    }
+    m.predict(&c.points, &c.colors, up)
 }
 
 /// Box extents along the cluster's principal axes (length ≥ width ≥ height by variance).

@@ -1,0 +1,287 @@
+//! `xtiond eval --plot DIR`: the confusion matrix and the risk–coverage curve as PNGs
+//! (plotters, bitmap backend). Text is drawn with a TrueType font found on the system
+//! (DejaVu Sans or Liberation Sans, as Debian's `fonts-dejavu-core` / `fonts-liberation` put
+//! them; `XTIOND_FONT` names another file).
+
+use super::metrics::{Metrics, UNCLASSIFIED};
+use super::Prediction;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// Plotting failures.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("no TrueType font for the plot text: set XTIOND_FONT to a .ttf file or install fonts-dejavu-core (looked in {0})")]
+    NoFont(String),
+    #[error("cannot create plot folder {path}: {source}")]
+    Dir {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot draw {path}: {msg}")]
+    Draw { path: PathBuf, msg: String },
+}
+
+const FONT_PATHS: [&str; 4] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+];
+
+static FONT: OnceLock<Result<(), String>> = OnceLock::new();
+
+/// Registers the system font as plotters' "sans-serif" (once per process).
+fn font() -> Result<(), PlotError> {
+    FONT.get_or_init(|| {
+        let mut candidates: Vec<PathBuf> = Vec::new();
+        if let Some(p) = std::env::var_os("XTIOND_FONT") {
+            candidates.push(p.into());
+        }
+        candidates.extend(FONT_PATHS.iter().map(PathBuf::from));
+        for p in &candidates {
+            if let Ok(bytes) = std::fs::read(p) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return Ok(());
+                }
+            }
+        }
+        Err(candidates
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", "))
+    })
+    .clone()
+    .map_err(PlotError::NoFont)
+}
+
+/// The files written by [`write_plots`].
+#[derive(Debug, Clone)]
+pub struct PlotFiles {
+    pub confusion: PathBuf,
+    pub risk_coverage: PathBuf,
+}
+
+/// TPR, FPR and unclassified at each threshold 0.00, 0.01, ..., 1.00.
+pub fn risk_coverage(results: &[(usize, Prediction)]) -> Vec<(f32, f64, f64, f64)> {
+    (0..=100)
+        .map(|k| {
+            let t = k as f32 / 100.0;
+            let (mut ok, mut bad) = (0usize, 0usize);
+            for (y, p) in results {
+                if p.confidence() >= t && !p.probabilities.is_empty() {
+                    if p.best == *y {
+                        ok += 1;
+                    } else {
+                        bad += 1;
+                    }
+                }
+            }
+            let n = results.len().max(1) as f64;
+            let (tpr, fpr) = (ok as f64 / n, bad as f64 / n);
+            (t, tpr, fpr, 1.0 - tpr - fpr)
+        })
+        .collect()
+}
+
+/// Writes `DIR/confusion.png` (rows true class, columns decided class and "unclassified", at
+/// `metrics.threshold`) and `DIR/risk_coverage.png` (TPR, FPR and unclassified against the
+/// threshold, with the threshold used and the 1 % FPR line). `title` heads both.
+pub fn write_plots(
+    dir: &Path,
+    classes: &[String],
+    results: &[(usize, Prediction)],
+    metrics: &Metrics,
+    title: &str,
+) -> Result<PlotFiles, PlotError> {
+    font()?;
+    std::fs::create_dir_all(dir).map_err(|source| PlotError::Dir {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let files = PlotFiles {
+        confusion: dir.join("confusion.png"),
+        risk_coverage: dir.join("risk_coverage.png"),
+    };
+    let err = |p: &Path| {
+        let p = p.to_path_buf();
+        move |e: Box<dyn std::error::Error>| PlotError::Draw {
+            path: p.clone(),
+            msg: e.to_string(),
+        }
+    };
+    confusion(&files.confusion, classes, metrics, title).map_err(err(&files.confusion))?;
+    curve(&files.risk_coverage, results, metrics.threshold, title)
+        .map_err(err(&files.risk_coverage))?;
+    Ok(files)
+}
+
+fn confusion(
+    path: &Path,
+    classes: &[String],
+    m: &Metrics,
+    title: &str,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let n = classes.len();
+    let cols: Vec<String> = classes
+        .iter()
+        .cloned()
+        .chain(std::iter::once(UNCLASSIFIED.to_string()))
+        .collect();
+    let cell = 44i32;
+    let left = 210i32;
+    let top = 70i32;
+    let bottom = 190i32;
+    let w = left + cell * cols.len() as i32 + 20;
+    let h = top + cell * n as i32 + bottom;
+    let root = BitMapBackend::new(path, (w as u32, h as u32)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let font = ("sans-serif", 15).into_font();
+    root.draw(&Text::new(
+        format!(
+            "{title}: confusion at threshold {:.2} (TPR {:.3}, FPR {:.3}, unclassified {:.3}, n = {})",
+            m.threshold, m.tpr, m.fpr, m.unclassified, m.n
+        ),
+        (10, 15),
+        ("sans-serif", 17).into_font(),
+    ))?;
+    root.draw(&Text::new(
+        "rows: true class; columns: decided class",
+        (10, 40),
+        font.clone(),
+    ))?;
+    for (i, name) in classes.iter().enumerate() {
+        let row = m.confusion.get(name);
+        let total: usize = row.map_or(0, |r| r.values().sum());
+        let y = top + i as i32 * cell;
+        root.draw(&Text::new(
+            name.clone(),
+            (10, y + cell / 2 - 8),
+            font.clone(),
+        ))?;
+        for (j, col) in cols.iter().enumerate() {
+            let v = row.and_then(|r| r.get(col)).copied().unwrap_or(0);
+            let x = left + j as i32 * cell;
+            let frac = if total > 0 {
+                v as f64 / total as f64
+            } else {
+                0.0
+            };
+            let shade = (255.0 * (1.0 - 0.85 * frac)) as u8;
+            let colour = if j == i {
+                RGBColor(shade, 255, shade)
+            } else if j == n {
+                RGBColor(255, 255, shade)
+            } else {
+                RGBColor(255, shade, shade)
+            };
+            root.draw(&Rectangle::new(
+                [(x, y), (x + cell - 1, y + cell - 1)],
+                colour.filled(),
+            ))?;
+            root.draw(&Rectangle::new(
+                [(x, y), (x + cell - 1, y + cell - 1)],
+                RGBColor(200, 200, 200),
+            ))?;
+            if v > 0 {
+                root.draw(&Text::new(
+                    v.to_string(),
+                    (x + cell / 2 - 8, y + cell / 2 - 8),
+                    font.clone(),
+                ))?;
+            }
+        }
+    }
+    // Column names, vertical, below the grid.
+    let vfont = ("sans-serif", 14)
+        .into_font()
+        .transform(FontTransform::Rotate90);
+    for (j, col) in cols.iter().enumerate() {
+        let x = left + j as i32 * cell + cell / 2 + 7;
+        root.draw(&Text::new(
+            col.clone(),
+            (x, top + n as i32 * cell + 6),
+            vfont.clone(),
+        ))?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+fn curve(
+    path: &Path,
+    results: &[(usize, Prediction)],
+    threshold: f32,
+    title: &str,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let rc = risk_coverage(results);
+    let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("{title}: risk and coverage against the threshold"),
+            ("sans-serif", 20),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0f32..1f32, 0f64..1f64)?;
+    chart
+        .configure_mesh()
+        .x_desc("threshold on the top class probability")
+        .y_desc("fraction of clusters")
+        .label_style(("sans-serif", 14))
+        .draw()?;
+    let series: [(&str, RGBColor, usize); 3] = [
+        ("TPR (correct and decided)", RGBColor(0, 140, 0), 1),
+        ("FPR (wrong and decided)", RGBColor(210, 0, 0), 2),
+        ("unclassified", RGBColor(90, 90, 200), 3),
+    ];
+    for (name, colour, k) in series {
+        let pts: Vec<(f32, f64)> = rc
+            .iter()
+            .map(|r| {
+                (
+                    r.0,
+                    match k {
+                        1 => r.1,
+                        2 => r.2,
+                        _ => r.3,
+                    },
+                )
+            })
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts, colour.stroke_width(2)))?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+    }
+    let grey = RGBColor(120, 120, 120);
+    chart
+        .draw_series(LineSeries::new(
+            vec![(threshold, 0.0), (threshold, 1.0)],
+            grey.stroke_width(1),
+        ))?
+        .label(format!("threshold used ({threshold:.2})"))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+    let pink = RGBColor(255, 120, 120);
+    chart
+        .draw_series(LineSeries::new(
+            vec![(0.0, 0.01), (1.0, 0.01)],
+            pink.stroke_width(1),
+        ))?
+        .label("FPR 0.01")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], pink));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::MiddleLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
