@@ -422,3 +422,93 @@ fn ensemble_pools_svm_and_cph_round_trips_and_gives_yaw() {
     }
     assert!(Classifier::from_model(bad).is_err());
 }
+
+#[test]
+fn trees_train_calibrate_round_trip_and_refuse_broken_forests() {
+    use xtiond::classify::ModelKind;
+    let ds = placed(6, 3);
+    let mut cfg = small_cfg(Kind::Trees);
+    cfg.trees = 30;
+    cfg.min_leaf_grid = vec![1, 2];
+    cfg.grouped = true;
+    cfg.selection = Selection::Robot;
+    let (model, cv) = train::train(&ds, &cfg, &mut |_, _| {}).unwrap();
+    assert_eq!(cv.len(), 2, "1 max_features × 2 min_leaf");
+    assert!(cv.iter().all(|r| r.calibration.is_some()));
+    let cal = model.calibration.clone().expect("calibrated");
+    assert_eq!(cal.folds, "placement");
+    assert_eq!(cal.n, ds.samples.len());
+    assert!(cal.threshold >= 0.5 && cal.temperature > 0.0);
+    assert!(matches!(model.kind, ModelKind::Trees(_)));
+    // Same seed, same model.
+    let (again, _) = train::train(&ds, &cfg, &mut |_, _| {}).unwrap();
+    assert_eq!(again, model);
+    let (_d, path) = tmp("trees.model.json");
+    model.save(&path).unwrap();
+    let loaded = Classifier::load(&path).unwrap();
+    assert_eq!(loaded.model(), &model);
+    assert_eq!(loaded.threshold(), Some(cal.threshold));
+    let direct = Classifier::from_model(model.clone()).unwrap();
+    let test = synthetic(4, 77);
+    let mut right = 0;
+    for s in &test.samples {
+        let a = direct.predict(&s.points, &s.colors, Some(s.up));
+        assert_eq!(a, loaded.predict(&s.points, &s.colors, Some(s.up)));
+        assert!((a.probabilities.iter().sum::<f32>() - 1.0).abs() < 1e-4);
+        right += (a.best == s.label) as usize;
+    }
+    assert!(right >= 11, "only {right}/12 right");
+    // A forest whose child index points outside the tree is refused, naming file and reason.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["model"]["kind"]["Trees"]["trees"][0]["right"][0] = serde_json::json!(100000);
+    let body = serde_json::to_string(&v["model"]).unwrap();
+    let model2: Model = serde_json::from_str(&body).unwrap();
+    // Re-seal with a valid checksum so only the consistency check can catch it.
+    let sealed = seal(&model2);
+    std::fs::write(&path, sealed).unwrap();
+    let e = Classifier::load(&path).unwrap_err();
+    let msg = e.to_string();
+    assert!(matches!(e, ModelError::Corrupt { .. }), "{e}");
+    assert!(
+        msg.contains("trees.model.json") && msg.contains("tree 0"),
+        "{msg}"
+    );
+    // A calibration with a threshold outside (0, 1] is refused too.
+    let mut bad = model.clone();
+    bad.calibration.as_mut().unwrap().threshold = 1.5;
+    std::fs::write(&path, seal(&bad)).unwrap();
+    let e = Classifier::load(&path).unwrap_err().to_string();
+    assert!(e.contains("threshold"), "{e}");
+}
+
+/// A model file with a valid checksum for `m` (bypassing `Model::save`'s checks).
+fn seal(m: &Model) -> String {
+    use sha2::Digest;
+    let body = serde_json::to_string(m).unwrap();
+    let hash: String = sha2::Sha256::digest(body.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    format!(
+        "{{\"format\":\"xtiond-classifier\",\"version\":2,\"sha256\":\"{hash}\",\"model\":{body}}}"
+    )
+}
+
+#[test]
+fn version_1_files_still_load_without_leaf_or_calibration() {
+    let ds = synthetic(4, 5);
+    let mut cfg = small_cfg(Kind::Svm);
+    cfg.folds = 2;
+    cfg.c_grid = vec![10.0];
+    cfg.power_grid = vec![1.0];
+    cfg.calibrate = false;
+    let (model, _) = train::train(&ds, &cfg, &mut |_, _| {}).unwrap();
+    assert!(model.calibration.is_none());
+    let (_d, path) = tmp("v1.model.json");
+    let v1 = seal(&model).replace("\"version\":2", "\"version\":1");
+    std::fs::write(&path, v1).unwrap();
+    let c = Classifier::load(&path).unwrap();
+    assert_eq!(c.leaf(), None);
+    assert_eq!(c.threshold(), None);
+}

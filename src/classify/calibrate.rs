@@ -44,6 +44,10 @@ pub struct Calibration {
     pub unclassified: f64,
     /// True when some threshold in the grid met the target.
     pub target_met: bool,
+    /// The folds of the out-of-fold scores: "placement" (grouped), or "random" when some class
+    /// has fewer than two placements to hold out.
+    #[serde(default)]
+    pub folds: String,
 }
 
 impl Calibration {
@@ -176,6 +180,7 @@ pub fn fit(scores: &[(usize, Vec<f32>)], target_fpr: f64) -> Calibration {
         fpr,
         unclassified,
         target_met: met,
+        folds: String::new(),
     }
 }
 

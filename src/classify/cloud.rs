@@ -41,7 +41,14 @@ pub enum CloudError {
 /// Lattice coordinates are kept within ±2²⁰ cells (2.6 km at 2.5 mm); points beyond are dropped.
 const CELL_RANGE: f32 = (1 << 20) as f32;
 
-/// The orthonormal lattice basis (rows) for an optional table normal.
+/// The orthonormal lattice basis (rows e₁, e₂, e₃) for an optional table normal: e₃ = `up`
+/// normalised, e₁ the input frame's x axis made perpendicular to it (its z axis when x is
+/// within ~6° of `up`), e₂ = e₃ × e₁; the identity without `up`. `q = B·p` expresses a point in
+/// this robot-like frame (z up), which is the frame of an exported training cloud.
+pub fn lattice_basis(up: Option<[f32; 3]>) -> Result<[[f32; 3]; 3], CloudError> {
+    basis(up)
+}
+
 fn basis(up: Option<[f32; 3]>) -> Result<[[f32; 3]; 3], CloudError> {
     let Some(u) = up else {
         return Ok([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);

@@ -90,6 +90,9 @@ pub struct TrainConfig {
     pub target_fpr: f64,
     /// Fit a [`Calibration`] on placement-grouped out-of-fold scores and store it in the model.
     pub calibrate: bool,
+    /// Cross-validation repeats with different fold assignments (seed + r); the out-of-fold
+    /// scores of all repeats are pooled (less dependence on one random grouping of placements).
+    pub cv_repeats: usize,
 }
 
 impl TrainConfig {
@@ -119,6 +122,7 @@ impl TrainConfig {
             min_leaf_grid: vec![1],
             target_fpr: 0.01,
             calibrate: true,
+            cv_repeats: 1,
         }
     }
 }
@@ -611,12 +615,48 @@ pub fn cross_validate(
     check(ds, cfg)?;
     let nc = ds.classes.len();
     let y: Vec<usize> = ds.samples.iter().map(|s| s.label).collect();
-    let fold = if cfg.grouped {
-        grouped_folds(&y, &placement_groups(ds), nc, cfg.folds, cfg.seed)
-    } else {
-        folds(&y, nc, cfg.folds, cfg.seed)
-    };
-    let mut results = Vec::new();
+    let repeats = cfg.cv_repeats.max(1);
+    let mut merged: Vec<RawCv> = Vec::new();
+    let mut yy: Vec<usize> = Vec::new();
+    for r in 0..repeats {
+        let seed = cfg.seed.wrapping_add(r as u64 * 1_000_003);
+        let fold = if cfg.grouped {
+            grouped_folds(&y, &placement_groups(ds), nc, cfg.folds, seed)
+        } else {
+            folds(&y, nc, cfg.folds, seed)
+        };
+        let mut one = cfg.clone();
+        one.seed = seed;
+        let raw = cv_once(ds, &one, &fold, progress)?;
+        if merged.is_empty() {
+            merged = raw;
+        } else {
+            for (m, (_, _, oof)) in merged.iter_mut().zip(raw) {
+                m.2.extend(oof);
+            }
+        }
+        yy.extend_from_slice(&y);
+    }
+    Ok(merged
+        .into_iter()
+        .map(|(label, params, oof)| cv_result(ds, &yy, cfg, label, params, oof))
+        .collect())
+}
+
+/// (label, parameters, out-of-fold probabilities) of each grid point.
+type RawCv = (String, BTreeMap<String, f64>, Vec<Vec<f32>>);
+
+/// One cross-validation over `fold` (seeded by `cfg.seed`).
+fn cv_once(
+    ds: &Dataset,
+    cfg: &TrainConfig,
+    fold: &[usize],
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Vec<RawCv>, TrainError> {
+    let nc = ds.classes.len();
+    let y: Vec<usize> = ds.samples.iter().map(|s| s.label).collect();
+    let fold = fold.to_vec();
+    let mut results: Vec<RawCv> = Vec::new();
     match cfg.kind {
         Kind::Svm | Kind::Ensemble => {
             let (variants, test) = svm_rows(ds, cfg);
@@ -660,7 +700,7 @@ pub fn cross_validate(
                         params.insert("power".into(), power);
                         let label = format!("C={c} eps={:.1} (={m}×d) power={power}", m * d);
                         if cfg.kind == Kind::Svm {
-                            results.push(cv_result(ds, &y, cfg, label, params, svm_p));
+                            results.push((label, params, svm_p));
                             continue;
                         }
                         for (k, kp) in &knn {
@@ -680,7 +720,7 @@ pub fn cross_validate(
                                 params.insert("k".into(), *k as f64);
                                 params.insert("svm_weight".into(), w);
                                 let label = format!("{label} k={k} svm_weight={w}");
-                                results.push(cv_result(ds, &y, cfg, label, params, oof));
+                                results.push((label, params, oof));
                             }
                         }
                     }
@@ -696,7 +736,7 @@ pub fn cross_validate(
                 let probs = cv_knn(cfg.cph, k, &dsc, &y, nc, &fold, cfg.folds);
                 let mut params = BTreeMap::new();
                 params.insert("k".into(), k as f64);
-                results.push(cv_result(ds, &y, cfg, format!("k={k}"), params, probs));
+                results.push((format!("k={k}"), params, probs));
                 progress(i + 1, total);
             }
         }
@@ -728,7 +768,7 @@ pub fn cross_validate(
                     params.insert("trees".into(), cfg.trees as f64);
                     let mfs = tp.features_per_split(cfg.features.len());
                     let label = format!("trees={} max_features={mfs} min_leaf={ml}", cfg.trees);
-                    results.push(cv_result(ds, &y, cfg, label, params, oof));
+                    results.push((label, params, oof));
                     done += 1;
                     progress(done, total);
                 }
@@ -910,14 +950,29 @@ fn calibration_for(
     chosen: &CvResult,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Calibration, TrainError> {
-    if cfg.grouped {
+    // Placement-grouped folds need two placements of every class (one to hold out).
+    let groups = placement_groups(ds);
+    let grouped = (0..ds.classes.len()).all(|c| {
+        let mut g: Vec<usize> = (0..ds.samples.len())
+            .filter(|&i| ds.samples[i].label == c)
+            .map(|i| groups[i])
+            .collect();
+        g.sort_unstable();
+        g.dedup();
+        g.len() >= 2
+    });
+    let folds = if grouped { "placement" } else { "random" };
+    if cfg.grouped == grouped {
         if let Some(c) = &chosen.calibration {
-            return Ok(c.clone());
+            return Ok(Calibration {
+                folds: folds.into(),
+                ..c.clone()
+            });
         }
     }
     let p = &chosen.params;
     let mut one = cfg.clone();
-    one.grouped = true;
+    one.grouped = grouped;
     one.selection = Selection::Robot;
     match cfg.kind {
         Kind::Svm | Kind::Ensemble => {
@@ -939,5 +994,9 @@ fn calibration_for(
     r.into_iter()
         .next()
         .and_then(|r| r.calibration)
+        .map(|c| Calibration {
+            folds: folds.into(),
+            ..c
+        })
         .ok_or_else(|| TrainError::Config("no calibration result".into()))
 }

@@ -112,6 +112,9 @@ pub struct Args {
     /// False-positive target of the calibrated decision rule and of `--selection robot`.
     #[arg(long, default_value_t = 0.01)]
     pub target_fpr: f64,
+    /// Cross-validation repeats (different fold assignments, out-of-fold scores pooled).
+    #[arg(long, default_value_t = 1)]
+    pub cv_repeats: usize,
     /// Store no calibration (temperature + threshold) in the model.
     #[arg(long)]
     pub no_calibration: bool,
@@ -186,6 +189,12 @@ pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
         a.trees
     );
     cfg.target_fpr = a.target_fpr;
+    anyhow::ensure!(
+        (1..=20).contains(&a.cv_repeats),
+        "--cv-repeats {} outside 1..=20",
+        a.cv_repeats
+    );
+    cfg.cv_repeats = a.cv_repeats;
     cfg.calibrate = !a.no_calibration;
     cfg.trees = a.trees;
     if let Some(v) = &a.max_features {
