@@ -844,9 +844,13 @@ pub fn read_truth(path: &Path) -> Result<Truth, SynthError> {
     })
 }
 
+/// Voxel leaf (m) of the clouds [`write_training_set`] writes: the atwork training clouds' leaf.
+pub const TRAINING_LEAF: f32 = 0.0025;
+
 /// Render `scenes` variants of `cfg` with the objects moved and turned at random (kept apart
 /// from each other on the visible table), segment each frame with the default pipeline and
-/// write every cluster that is at least 90 % one object as `dir/<object name>/<n>.pcd`: a
+/// write every cluster that is at least 90 % one object as `dir/<object name>/<n>.pcd` (its
+/// classification cloud, `classify::cloud::from_frame` at [`TRAINING_LEAF`]): a
 /// labelled training set in the layout `xtiond train` reads (the demo model is trained on it).
 /// Returns the number of clouds written per object.
 pub fn write_training_set(
@@ -925,12 +929,13 @@ pub fn write_training_set(
             let Some(oi) = r.truth.objects.iter().position(|o| o.label == label) else {
                 continue;
             };
-            let cloud = crate::pointcloud::PointCloud {
-                points: c.points.clone(),
-                colors: c.colors.clone(),
-                labels: None,
-                width: c.points.len() as u32,
-                height: 1,
+            // Exactly the cloud the daemon classifies (its classification cloud at the
+            // atwork training clouds' 2.5 mm leaf, lattice aligned with the table).
+            let up = out.plane.map(|p| [p[0], p[1], p[2]]);
+            let Ok(cloud) =
+                crate::classify::cloud::from_frame(&frame, &c.indices, TRAINING_LEAF, up)
+            else {
+                continue;
             };
             let entry = &mut counts[oi];
             let path = dir.join(&entry.0).join(format!("{}.pcd", entry.1));

@@ -16,23 +16,30 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn dev_metrics(model: &str) -> Option<(Classifier, Metrics)> {
+/// Metrics on dev at `threshold`, or at the model's calibrated threshold when None.
+fn dev_metrics_at(model: &str, threshold: Option<f32>) -> Option<(Classifier, Metrics)> {
     let atwork = xtiond::datasets::dataset("atwork")?;
     let clf = Classifier::load(&fixture(model)).expect("committed model loads");
     let ds = Dataset::load(&atwork.join("dev")).expect("dev loads");
     assert_eq!(ds.samples.len(), 300);
     let res = predict_dataset(&clf, &ds).unwrap();
-    let m = Metrics::compute(clf.classes(), &res, 0.5);
+    let t = threshold.or(clf.threshold()).unwrap_or(0.5);
+    let m = Metrics::compute(clf.classes(), &res, t);
     Some((clf, m))
+}
+
+fn dev_metrics(model: &str) -> Option<(Classifier, Metrics)> {
+    dev_metrics_at(model, Some(0.5))
 }
 
 #[test]
 fn default_model_accuracy_floor_on_dev() {
-    let Some((clf, m)) = dev_metrics("default.model.json") else {
+    let Some((clf, m)) = dev_metrics_at("default.model.json", None) else {
         return;
     };
     eprintln!(
-        "default on dev: TPR {:.3} FPR {:.3} uncl {:.3} min-class {:.3}",
+        "default (trees, calibrated threshold {:.2}) on dev: TPR {:.3} FPR {:.3} uncl {:.3} min-class {:.3}",
+        m.threshold,
         m.tpr,
         m.fpr,
         m.unclassified,
@@ -53,15 +60,38 @@ fn default_model_accuracy_floor_on_dev() {
         m.per_class
     );
     assert_eq!(clf.classes().len(), 15);
+    assert!(matches!(
+        clf.model().kind,
+        xtiond::classify::ModelKind::Trees(_)
+    ));
+    assert_eq!(
+        clf.leaf(),
+        Some(0.0025),
+        "atwork clouds are a 2.5 mm lattice"
+    );
 }
 
-// Measured (docs/classification.md): TPR 0.890, FPR 0.103, unclassified 0.007, worst class
-// 0.40 (Distance_Tube). These are regression floors, not the goals (which the default model
-// does not reach on dev; see the docs).
-const FLOOR_TPR: f64 = 0.86;
-const CEIL_FPR: f64 = 0.13;
-const CEIL_UNCL: f64 = 0.03;
-const FLOOR_CLASS: f64 = 0.35;
+// Measured (docs/classification.md, session 3): at the calibrated threshold 0.80, TPR 0.860,
+// FPR 0.067, unclassified 0.073, worst class 0.10 (Distance_Tube, 18 of 20 unclassified).
+// These are regression floors, not the goals (which the default model does not reach on dev;
+// see the docs).
+const FLOOR_TPR: f64 = 0.83;
+const CEIL_FPR: f64 = 0.09;
+const CEIL_UNCL: f64 = 0.10;
+const FLOOR_CLASS: f64 = 0.05;
+
+#[test]
+fn svm_option_floor_on_dev() {
+    let Some((_, m)) = dev_metrics_at("svm.model.json", None) else {
+        return;
+    };
+    eprintln!(
+        "svm (calibrated threshold {:.2}) on dev: TPR {:.3} FPR {:.3} uncl {:.3}",
+        m.threshold, m.tpr, m.fpr, m.unclassified
+    );
+    // Measured: TPR 0.833, FPR 0.033, unclassified 0.133 at 0.90.
+    assert!(m.tpr >= 0.80 && m.fpr <= 0.05, "{m:?}");
+}
 
 const SPREAD_MAX: f32 = 0.06;
 
@@ -74,7 +104,7 @@ fn paper_faithful_model_floor_on_dev() {
         "paper-faithful on dev: TPR {:.3} FPR {:.3} uncl {:.3}",
         m.tpr, m.fpr, m.unclassified
     );
-    // Measured: TPR 0.897, FPR 0.090, unclassified 0.013, accuracy 0.907.
+    // Measured (calibrated, at 0.5): TPR 0.900, FPR 0.090, unclassified 0.010, accuracy 0.907.
     assert!(m.tpr >= 0.86, "paper-faithful TPR {}", m.tpr);
     assert!(m.accuracy_no_reject >= 0.87);
 }
@@ -136,10 +166,19 @@ fn committed_models_were_trained_on_the_shared_training_split() {
     assert_eq!(groups("Bearing"), 3);
     assert!((4..=5).contains(&groups("Axis")));
     assert!(groups("Large_Grey_Profile") >= 18);
-    for m in ["default.model.json", "paper.model.json", "cph.model.json"] {
+    assert_eq!(xtiond::classify::dataset::lattice_leaf(&tr), Some(0.0025));
+    for m in [
+        "default.model.json",
+        "svm.model.json",
+        "paper.model.json",
+        "cph.model.json",
+    ] {
         let clf = Classifier::load(&fixture(m)).unwrap();
         assert_eq!(clf.model().training.data_hash, tr.hash, "{m}");
         assert_eq!(clf.classes(), &tr.classes[..]);
+        assert_eq!(clf.leaf(), Some(0.0025), "{m}");
+        let cal = clf.model().calibration.as_ref().expect("calibrated");
+        assert_eq!(cal.folds, "placement", "{m}");
     }
 }
 
@@ -191,17 +230,18 @@ fn cph_model_gives_yaw_on_dev() {
         "cph on dev: TPR {:.3} acc {:.3}",
         m.tpr, m.accuracy_no_reject
     );
-    // Measured: accuracy 0.600 (geometry only: black and grey profiles look alike). With the
-    // old per-cloud "towards the camera" up, every profile class scored 0; with the fitted table
-    // normal the large grey profile's camera-frame training views match its robot-frame dev
-    // clouds (measured 0.95).
+    // Measured: accuracy 0.590 at 0.5 (geometry only: black and grey profiles look alike). With
+    // the old per-cloud "towards the camera" up, every profile class scored 0; with the fitted
+    // table normal the large grey profile's camera-frame training views match its robot-frame
+    // dev clouds (measured 0.95 with k = 7 in session 2, 0.75 with the robot rule's k in
+    // session 3).
     assert!(
         m.accuracy_no_reject >= 0.52,
         "CPH k-NN accuracy {}",
         m.accuracy_no_reject
     );
     let grey = m.per_class["Large_Grey_Profile"].tpr;
-    assert!(grey >= 0.8, "Large_Grey_Profile {grey}");
+    assert!(grey >= 0.7, "Large_Grey_Profile {grey}");
     let atwork = xtiond::datasets::dataset("atwork").unwrap();
     let ds = Dataset::load_filtered(&atwork.join("dev"), |_, i| i < 2).unwrap();
     for s in &ds.samples {

@@ -112,9 +112,10 @@ pub struct Args {
     /// False-positive target of the calibrated decision rule and of `--selection robot`.
     #[arg(long, default_value_t = 0.01)]
     pub target_fpr: f64,
-    /// Cross-validation repeats (different fold assignments, out-of-fold scores pooled).
-    #[arg(long, default_value_t = 1)]
-    pub cv_repeats: usize,
+    /// Cross-validation repeats (different fold assignments, out-of-fold scores pooled);
+    /// default 3, 1 with --paper.
+    #[arg(long)]
+    pub cv_repeats: Option<usize>,
     /// Store no calibration (temperature + threshold) in the model.
     #[arg(long)]
     pub no_calibration: bool,
@@ -126,7 +127,12 @@ pub struct Args {
 /// Trees per forest by default.
 pub const DEFAULT_TREES: usize = 200;
 /// The project's default feature set for the trees.
-pub const DEFAULT_TREE_FEATURES: &str = "A,C,D,E,F,G,H,I,J";
+pub const DEFAULT_TREE_FEATURES: &str = "A,B,C,G,H";
+/// Tree grid by default: features per split (0 = √d) and least rows per leaf.
+pub const DEFAULT_MAX_FEATURES: [usize; 2] = [0, 10];
+pub const DEFAULT_MIN_LEAF: [usize; 2] = [1, 3];
+/// Cross-validation repeats by default (non-paper training).
+pub const DEFAULT_CV_REPEATS: usize = 3;
 
 /// The project's default feature set for the SVM.
 pub const DEFAULT_FEATURES: &str = "A,B,C";
@@ -189,12 +195,18 @@ pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
         a.trees
     );
     cfg.target_fpr = a.target_fpr;
+    let repeats = a
+        .cv_repeats
+        .unwrap_or(if a.paper { 1 } else { DEFAULT_CV_REPEATS });
     anyhow::ensure!(
-        (1..=20).contains(&a.cv_repeats),
-        "--cv-repeats {} outside 1..=20",
-        a.cv_repeats
+        (1..=20).contains(&repeats),
+        "--cv-repeats {repeats} outside 1..=20"
     );
-    cfg.cv_repeats = a.cv_repeats;
+    cfg.cv_repeats = repeats;
+    if kind == Kind::Trees {
+        cfg.max_features_grid = DEFAULT_MAX_FEATURES.to_vec();
+        cfg.min_leaf_grid = DEFAULT_MIN_LEAF.to_vec();
+    }
     cfg.calibrate = !a.no_calibration;
     cfg.trees = a.trees;
     if let Some(v) = &a.max_features {
