@@ -233,6 +233,7 @@ fn curve(
         .configure_mesh()
         .x_desc("threshold on the top class probability")
         .y_desc("fraction of clusters")
+        .light_line_style(RGBColor(242, 242, 242))
         .label_style(("sans-serif", 14))
         .draw()?;
     let series: [(&str, RGBColor, usize); 3] = [
@@ -259,19 +260,23 @@ fn curve(
             .label(name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
     }
-    let grey = RGBColor(120, 120, 120);
+    let grey = RGBColor(40, 40, 40);
     chart
-        .draw_series(LineSeries::new(
+        .draw_series(DashedLineSeries::new(
             vec![(threshold, 0.0), (threshold, 1.0)],
-            grey.stroke_width(1),
+            8,
+            5,
+            grey.stroke_width(2),
         ))?
         .label(format!("threshold used ({threshold:.2})"))
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
-    let pink = RGBColor(255, 120, 120);
+    let pink = RGBColor(230, 90, 90);
     chart
-        .draw_series(LineSeries::new(
+        .draw_series(DashedLineSeries::new(
             vec![(0.0, 0.01), (1.0, 0.01)],
-            pink.stroke_width(1),
+            8,
+            5,
+            pink.stroke_width(2),
         ))?
         .label("FPR 0.01")
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], pink));

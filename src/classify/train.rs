@@ -36,8 +36,9 @@ pub enum Selection {
     Decision,
     /// The robot's rule: every configuration is calibrated on its out-of-fold scores
     /// ([`calibrate::fit`]: temperature, then the lowest threshold whose out-of-fold FPR is
-    /// within `target_fpr`); the highest TPR at that threshold wins. Configurations that meet
-    /// the target at no threshold rank below all that do, by their lowest FPR.
+    /// within `target_fpr`); the highest TPR at that threshold wins (ties: the higher top-class
+    /// accuracy). Configurations that meet the target at no threshold rank below all that do,
+    /// by their lowest FPR.
     Robot,
 }
 
@@ -178,7 +179,10 @@ fn cv_result(
             .map(|(t, p)| (*t, pred(cal.apply(p))))
             .collect();
         let metrics = Metrics::compute(&ds.classes, &res, cal.threshold);
-        let score = if cal.target_met { cal.tpr } else { -cal.fpr };
+        // Ties (e.g. several configurations that decide nothing within the target) go to the
+        // higher top-class accuracy: the 1e-6 weight cannot outweigh one sample of TPR.
+        let score =
+            if cal.target_met { cal.tpr } else { -cal.fpr } + 1e-6 * metrics.accuracy_no_reject;
         return CvResult {
             label,
             params,

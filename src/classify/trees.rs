@@ -14,8 +14,8 @@
 //! Storage (model file): per tree, nodes in preorder — node `i`'s left child is `i + 1`, its right
 //! child `right[i]`; a leaf has `feature = LEAF` and `right` = its leaf number; a leaf's rows'
 //! labels are kept (`leaf_labels[leaf_end[k − 1]..leaf_end[k]]`), which is smaller than a dense
-//! class distribution per leaf. [`FastForest`] unpacks that at load into one contiguous node
-//! array and dense leaf probabilities for prediction.
+//! class distribution per leaf. [`FastForest`] unpacks that at load into one contiguous array
+//! of 8-byte nodes and sparse leaf fractions for prediction.
 
 use crate::features::FeatureSet;
 use rand::{Rng, SeedableRng};
@@ -24,6 +24,8 @@ use serde::{Deserialize, Serialize};
 
 /// `feature` value of a leaf.
 pub const LEAF: u16 = u16::MAX;
+/// Most training rows (a tree of n rows has at most 2n − 1 nodes, indexed by `u16`).
+pub const MAX_ROWS: usize = 32_767;
 
 /// Forest hyper-parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -266,6 +268,12 @@ impl TreesModel {
         if n_classes < 2 || n_classes >= LEAF as usize {
             return Err(TreeTrainError::BadParams(format!("{n_classes} classes")));
         }
+        if x.len() > MAX_ROWS {
+            return Err(TreeTrainError::BadParams(format!(
+                "{} rows; at most {MAX_ROWS} (a tree's node indices are 16-bit)",
+                x.len()
+            )));
+        }
         if x.len() != y.len() || x.is_empty() {
             return Err(TreeTrainError::Shape {
                 rows: x.len(),
@@ -337,6 +345,9 @@ impl TreesModel {
             if n == 0 || tr.threshold.len() != n || tr.right.len() != n {
                 return bad("node arrays of different lengths");
             }
+            if n > u16::MAX as usize {
+                return bad("more than 65535 nodes");
+            }
             let leaves = tr.feature.iter().filter(|&&f| f == LEAF).count();
             if leaves != tr.leaf_end.len() || 2 * leaves != n + 1 {
                 return bad("leaf count does not match the nodes");
@@ -379,15 +390,29 @@ impl TreesModel {
     }
 }
 
-/// The forest unpacked for prediction: all nodes in one array (`feature`, `threshold`, `next`:
-/// right child or, for a leaf, the offset of its dense class fractions in `leaf`), tree roots.
+/// The forest unpacked for prediction, compact so that it stays in cache: one 8-byte node
+/// (threshold, feature, right child relative to the tree's first node) per node, trees
+/// concatenated; a leaf (`feature = LEAF`) points at its run of sparse (class, fraction / trees)
+/// entries. Adding only a leaf's non-zero fractions gives the same sums as the dense
+/// distributions (adding +0.0 changes nothing), in the same tree order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FastForest {
-    nodes: Vec<(u32, f32, u32)>,
+    nodes: Vec<Node>,
     roots: Vec<u32>,
-    leaf: Vec<f32>,
+    /// Per leaf number (global): start of its entries in `entries`, end = next start.
+    leaf_start: Vec<u32>,
+    entries: Vec<(u16, f32)>,
     nc: usize,
     d: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Node {
+    /// Split: the threshold; leaf: the global leaf number's bits.
+    threshold: f32,
+    feature: u16,
+    /// Split: right child − the tree's first node; leaf: unused.
+    right: u16,
 }
 
 impl FastForest {
@@ -396,12 +421,13 @@ impl FastForest {
         let nc = m.n_classes;
         let mut nodes = Vec::new();
         let mut roots = Vec::with_capacity(m.trees.len());
-        let mut leaf = Vec::new();
+        let mut leaf_start = Vec::new();
+        let mut entries = Vec::new();
         let scale = 1.0 / m.trees.len() as f32;
         for t in &m.trees {
             let base = nodes.len() as u32;
             roots.push(base);
-            let leaf_base = leaf.len();
+            let leaf_base = leaf_start.len() as u32;
             let mut start = 0usize;
             for &e in &t.leaf_end {
                 let labels = &t.leaf_labels[start..e as usize];
@@ -410,21 +436,37 @@ impl FastForest {
                     dist[l as usize] += 1.0;
                 }
                 let w = scale / labels.len().max(1) as f32;
-                leaf.extend(dist.iter().map(|v| v * w));
+                leaf_start.push(entries.len() as u32);
+                for (c, v) in dist.iter().enumerate() {
+                    if *v > 0.0 {
+                        entries.push((c as u16, v * w));
+                    }
+                }
                 start = e as usize;
             }
             for i in 0..t.feature.len() {
-                if t.feature[i] == LEAF {
-                    nodes.push((u32::MAX, 0.0, (leaf_base + t.right[i] as usize * nc) as u32));
-                } else {
-                    nodes.push((t.feature[i] as u32, t.threshold[i], base + t.right[i]));
-                }
+                let leaf = t.feature[i] == LEAF;
+                nodes.push(Node {
+                    threshold: if leaf {
+                        f32::from_bits(leaf_base + t.right[i])
+                    } else {
+                        t.threshold[i]
+                    },
+                    feature: t.feature[i],
+                    right: if leaf {
+                        0
+                    } else {
+                        (t.right[i] as usize).min(u16::MAX as usize) as u16
+                    },
+                });
             }
         }
+        leaf_start.push(entries.len() as u32);
         FastForest {
             nodes,
             roots,
-            leaf,
+            leaf_start,
+            entries,
             nc,
             d: m.n_features,
         }
@@ -435,21 +477,23 @@ impl FastForest {
         debug_assert_eq!(x.len(), self.d);
         let mut p = vec![0f32; self.nc];
         for &r in &self.roots {
-            let mut i = r as usize;
+            let base = r as usize;
+            let mut i = base;
             loop {
-                let (f, t, next) = self.nodes[i];
-                if f == u32::MAX {
-                    let o = next as usize;
-                    for (a, b) in p.iter_mut().zip(&self.leaf[o..o + self.nc]) {
-                        *a += b;
+                let n = self.nodes[i];
+                if n.feature == LEAF {
+                    let l = n.threshold.to_bits() as usize;
+                    let (a, b) = (self.leaf_start[l] as usize, self.leaf_start[l + 1] as usize);
+                    for &(c, v) in &self.entries[a..b] {
+                        p[c as usize] += v;
                     }
                     break;
                 }
                 // NaN goes right, like any value above the threshold.
-                i = if x.get(f as usize).is_some_and(|&v| v <= t) {
+                i = if x.get(n.feature as usize).is_some_and(|&v| v <= n.threshold) {
                     i + 1
                 } else {
-                    next as usize
+                    base + n.right as usize
                 };
             }
         }
@@ -544,6 +588,49 @@ mod tests {
                 _ => t.feature[0] = 4,
             }
             assert!(broken.validate().is_err(), "{what} accepted");
+        }
+    }
+
+    /// The plain reading of the stored trees: walk each, average its leaf's label fractions.
+    fn reference(m: &TreesModel, x: &[f32]) -> Vec<f32> {
+        let mut p = vec![0f32; m.n_classes];
+        for t in &m.trees {
+            let mut i = 0usize;
+            while t.feature[i] != LEAF {
+                i = if x[t.feature[i] as usize] <= t.threshold[i] {
+                    i + 1
+                } else {
+                    t.right[i] as usize
+                };
+            }
+            let k = t.right[i] as usize;
+            let a = if k == 0 { 0 } else { t.leaf_end[k - 1] as usize };
+            let labels = &t.leaf_labels[a..t.leaf_end[k] as usize];
+            let mut dist = vec![0f32; m.n_classes];
+            for &l in labels {
+                dist[l as usize] += 1.0;
+            }
+            let w = (1.0 / m.trees.len() as f32) / labels.len() as f32;
+            for (q, d) in p.iter_mut().zip(&dist) {
+                *q += d * w;
+            }
+        }
+        p
+    }
+
+    #[test]
+    fn compact_forest_predicts_exactly_like_the_stored_trees() {
+        let (x, y) = data(120, 8);
+        let p = TreeParams {
+            trees: 25,
+            min_leaf: 2,
+            ..Default::default()
+        };
+        let m = TreesModel::train(set(), &x, &y, 3, p).unwrap();
+        let fast = FastForest::new(&m);
+        let (xt, _) = data(50, 9);
+        for r in x.iter().chain(&xt) {
+            assert_eq!(fast.probabilities(r), reference(&m, r));
         }
     }
 

@@ -58,10 +58,8 @@ pub fn fit<I: Iterator<Item = [f32; 2]> + Clone>(pts: I) -> CircleFit {
         let dx = p[0] - cx;
         let dy = p[1] - cy;
         let d = (dx * dx + dy * dy).sqrt();
-        let a = dy.atan2(dx); // -pi..pi
-        let b =
-            (((a + std::f32::consts::PI) / std::f32::consts::TAU) * ANGULAR_BINS as f32) as usize;
-        bins[b.min(ANGULAR_BINS - 1)] += 1;
+        // floor((atan2(dy, dx) + π) / 2π · 36), exactly, without atan2 away from bin edges.
+        bins[super::order::angle_bin(dy, dx, ANGULAR_BINS)] += 1;
         if d > r {
             out_sum += (d - r) as f64;
             out_n += 1;

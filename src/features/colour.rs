@@ -21,9 +21,8 @@ fn median_in_place(v: &mut [f32]) -> f32 {
     if v.is_empty() {
         return 0.0;
     }
-    let mid = v.len() / 2;
-    let (_, m, _) = v.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
-    *m
+    let mut k: Vec<u32> = v.iter().map(|&x| super::order::key(x)).collect();
+    super::order::nth(&mut k, v.len() / 2)
 }
 
 /// Family B: [median packed colour, mean packed colour].

@@ -21,6 +21,7 @@ pub mod com;
 pub mod count;
 pub mod cph;
 pub mod grid;
+pub mod order;
 pub mod pca;
 pub mod radial;
 pub mod shape;

@@ -22,12 +22,6 @@ pub const RADIAL: usize = 4;
 /// Number of family-H values.
 pub const LEN: usize = 4 + AXIAL * RADIAL + 3;
 
-fn quantile(v: &mut [f32], q: f32) -> f32 {
-    let i = ((v.len() - 1) as f32 * q).round() as usize;
-    let (_, m, _) = v.select_nth_unstable_by(i, |a, b| a.total_cmp(b));
-    *m
-}
-
 /// Family H values.
 pub fn values(p: &Prepared) -> [f32; LEN] {
     let mut out = [0.0f32; LEN];
@@ -63,12 +57,18 @@ pub fn values(p: &Prepared) -> [f32; LEN] {
         };
         out[4 + a.min(AXIAL - 1) * RADIAL + b.min(RADIAL - 1)] += w;
     }
-    let mut axis: Vec<f32> = Vec::with_capacity(n);
+    let mut axis: Vec<u32> = Vec::with_capacity(n);
+    let qi = |q: f32| ((n - 1) as f32 * q).round() as usize;
+    let (ia, ib) = (qi(0.05), qi(0.95));
     for k in 0..3 {
         axis.clear();
-        axis.extend(p.local.iter().map(|q| q[k]));
-        let lo = quantile(&mut axis, 0.05);
-        let hi = quantile(&mut axis, 0.95);
+        axis.extend(p.local.iter().map(|q| super::order::key(q[k])));
+        let (lo, hi) = if ia < ib {
+            super::order::two(&mut axis, ia, ib)
+        } else {
+            let v = super::order::nth(&mut axis, ia);
+            (v, v)
+        };
         out[4 + AXIAL * RADIAL + k] = hi - lo;
     }
     out
