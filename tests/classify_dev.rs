@@ -71,14 +71,14 @@ fn default_model_accuracy_floor_on_dev() {
     );
 }
 
-// Measured (docs/classification.md, session 3): at the calibrated threshold 0.80, TPR 0.860,
-// FPR 0.067, unclassified 0.073, worst class 0.10 (Distance_Tube, 18 of 20 unclassified).
+// Measured (docs/classification.md, session 3): at the calibrated threshold 0.81, TPR 0.870,
+// FPR 0.063, unclassified 0.067, worst class 0.30 (Distance_Tube, 14 of 20 unclassified).
 // These are regression floors, not the goals (which the default model does not reach on dev;
 // see the docs).
-const FLOOR_TPR: f64 = 0.83;
+const FLOOR_TPR: f64 = 0.84;
 const CEIL_FPR: f64 = 0.09;
 const CEIL_UNCL: f64 = 0.10;
-const FLOOR_CLASS: f64 = 0.05;
+const FLOOR_CLASS: f64 = 0.2;
 
 #[test]
 fn svm_option_floor_on_dev() {

@@ -125,7 +125,7 @@ pub struct Args {
 }
 
 /// Trees per forest by default.
-pub const DEFAULT_TREES: usize = 200;
+pub const DEFAULT_TREES: usize = 100;
 /// The project's default feature set for the trees.
 pub const DEFAULT_TREE_FEATURES: &str = "A,B,C,G,H";
 /// Tree grid by default: features per split (0 = √d) and least rows per leaf.
