@@ -41,7 +41,7 @@ enum Command {
     #[command(subcommand)]
     Bench(cli::bench::Command),
     /// Train a classifier.
-    Train(cli::train::Args),
+    Train(Box<cli::train::Args>),
     /// Evaluate a classifier.
     Eval(cli::eval::Args),
     /// Read parameters of a running daemon.
@@ -71,7 +71,7 @@ fn main() {
         Command::GenFixture(a) => cli::gen_fixture::run(a),
         Command::Segment(a) => cli::segment::run(a),
         Command::Bench(c) => cli::bench::run(c),
-        Command::Train(a) => cli::train::run(a),
+        Command::Train(a) => cli::train::run(*a),
         Command::Eval(a) => cli::eval::run(a),
         Command::Get(a) => cli::control::get(a),
         Command::Set(a) => cli::control::set(a),

@@ -61,7 +61,7 @@ fn calibrated_probabilities_match_observed_frequencies() {
     let cal = calibrate::fit(&scores, 0.01);
     // Reliability: in each bin of the calibrated top probability, the fraction correct equals
     // the mean predicted probability (raw scores are far off: they claim ~0.99 where 0.9 holds).
-    let mut bins = vec![(0.0f64, 0.0f64, 0usize); 5];
+    let mut bins = [(0.0f64, 0.0f64, 0usize); 5];
     let mut raw_gap = 0.0f64;
     for (y, p, _) in &data {
         let q = cal.apply(p);

@@ -604,7 +604,11 @@ mod tests {
                 };
             }
             let k = t.right[i] as usize;
-            let a = if k == 0 { 0 } else { t.leaf_end[k - 1] as usize };
+            let a = if k == 0 {
+                0
+            } else {
+                t.leaf_end[k - 1] as usize
+            };
             let labels = &t.leaf_labels[a..t.leaf_end[k] as usize];
             let mut dist = vec![0f32; m.n_classes];
             for &l in labels {

@@ -69,8 +69,7 @@ pub fn atan2_approx(y: f32, x: f32) -> f32 {
     let mut a = t
         * (0.999_977_26
             + s * (-0.332_623_47
-                + s * (0.193_543_46
-                    + s * (-0.116_432_87 + s * (0.052_653_32 - s * 0.011_721_20)))));
+                + s * (0.193_543_46 + s * (-0.116_432_87 + s * (0.052_653_32 - s * 0.011_721_2)))));
     if ay > ax {
         a = std::f32::consts::FRAC_PI_2 - a;
     }
@@ -140,7 +139,6 @@ mod tests {
         let mut k: Vec<u32> = x.iter().map(|&v| key(v)).collect();
         assert_eq!(nth(&mut k.clone(), 500), sorted[500]);
         assert_eq!(two(&mut k, 50, 950), (sorted[50], sorted[950]));
-        x.truncate(0);
         let mut h = [0u32; 8];
         for v in [3usize, 1, 7, 3, 3, 0] {
             h[v] += 1;

@@ -207,13 +207,23 @@ pub fn score<T: Copy + Into<u32>>(points: &[[f32; 3]], gt: &[u32], pred: &[T]) -
                 2.0 * i / (osize[o] + csize[c]) as f64
             }
         };
-        let weights: Vec<f64> = (0..no * nc).map(|k| f(k / nc.max(1), k % nc.max(1))).collect();
+        let weights: Vec<f64> = (0..no * nc)
+            .map(|k| f(k / nc.max(1), k % nc.max(1)))
+            .collect();
         let pairs = max_weight_matching(no, nc, &weights);
         let matched: u64 = pairs.iter().map(|&(o, c)| inter[o * nc + c]).sum();
         let (sc, so): (u64, u64) = (csize.iter().sum(), osize.iter().sum());
         (
-            if sc > 0 { matched as f64 / sc as f64 } else { 0.0 },
-            if so > 0 { matched as f64 / so as f64 } else { 0.0 },
+            if sc > 0 {
+                matched as f64 / sc as f64
+            } else {
+                0.0
+            },
+            if so > 0 {
+                matched as f64 / so as f64
+            } else {
+                0.0
+            },
         )
     };
     q.sum_overlap_p = op;
@@ -398,11 +408,16 @@ mod tests {
         for _ in 0..200 {
             let w: Vec<f64> = (0..20)
                 .map(|_| {
-                    seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    seed = seed
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
                     (seed >> 40) as f64 / (1u64 << 24) as f64
                 })
                 .collect();
-            let got: f64 = max_weight_matching(5, 4, &w).iter().map(|&(r, c)| w[r * 4 + c]).sum();
+            let got: f64 = max_weight_matching(5, 4, &w)
+                .iter()
+                .map(|&(r, c)| w[r * 4 + c])
+                .sum();
             let mut best = 0f64;
             let cols: Vec<usize> = (0..4).collect();
             // every injective map of the 4 columns to 5 rows
