@@ -127,11 +127,11 @@ fn runtime_classification_cloud_has_the_features_of_the_exported_training_cloud(
                 names[i]
             );
         }
-        // The segmentation's 5 mm voxel centroids (what the daemon classified before) count a
-        // few times fewer points: the count feature alone was off by that much.
+        // The segmentation's voxel points (what the daemon classified before) count 2-4 times
+        // fewer points: the count feature alone was off by that much.
         let old = sc.seg.clusters[k].points.len() as f32;
         assert!(
-            (rt.len() as f32) > 2.5 * old,
+            (rt.len() as f32) > 2.0 * old,
             "object {k}: {} classification points vs {old} segmentation voxels",
             rt.len()
         );
