@@ -21,6 +21,7 @@ pub mod client;
 pub mod config;
 pub mod daemon;
 pub mod datasets;
+pub mod draw;
 pub mod features;
 pub mod frame;
 pub mod import;
@@ -32,6 +33,7 @@ pub mod recording;
 pub mod synth;
 pub mod track;
 pub mod transport;
+pub mod ui;
 
 pub use config::Config;
 pub use frame::{FrameHeader, Intrinsics, RawFrame};

@@ -7,9 +7,14 @@ pub struct Args {
     /// Output folder.
     #[arg(short, long, default_value = "fixtures")]
     output: PathBuf,
-    /// File stem: writes STEM.xrec, STEM.truth.json and STEM.labels.
+    /// File stem: writes STEM.xrec, STEM.truth.json and STEM.labels (default: the scene's
+    /// name).
+    #[arg(long)]
+    name: Option<String>,
+    /// Scene: `table` (the demo's five objects), or a case of touching objects: `touching`,
+    /// `stacked`, `book`, `leaning`.
     #[arg(long, default_value = "table")]
-    name: String,
+    scene: String,
     /// Random seed (the committed fixture uses the default).
     #[arg(long)]
     seed: Option<u64>,
@@ -22,15 +27,30 @@ pub struct Args {
     training: Option<PathBuf>,
     #[arg(long, default_value_t = 40)]
     scenes: u32,
+    /// Instead of the recording: a recording of this object of the scene alone, turning on
+    /// the table (`OUTPUT/<name>.xrec`, `--poses` frames), for `xtiond capture`. Repeatable.
+    #[arg(long, value_name = "OBJECT")]
+    single: Vec<String>,
+    /// With --single: frames (turntable steps of 360°/poses) per recording.
+    #[arg(long, default_value_t = 12)]
+    poses: u32,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let mut cfg = SynthConfig::default();
+    let mut cfg = SynthConfig::scene(&a.scene)?;
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
     if let Some(n) = a.frames {
         cfg.frames = n;
+    }
+    if !a.single.is_empty() {
+        for name in &a.single {
+            let p = synth::write_single_object(&cfg, name, a.poses, &a.output)?;
+            let len = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
+            println!("{} ({} poses, {len} bytes)", p.display(), a.poses);
+        }
+        return Ok(());
     }
     if let Some(dir) = &a.training {
         for (name, n) in synth::write_training_set(&cfg, a.scenes, dir)? {
@@ -38,7 +58,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    let files = synth::write_fixture(&a.output, &a.name, &cfg)?;
+    let name = a.name.as_deref().unwrap_or(&a.scene);
+    let files = synth::write_fixture(&a.output, name, &cfg)?;
     for p in [&files.recording, &files.truth, &files.labels] {
         let len = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
         println!("{} ({len} bytes)", p.display());
