@@ -131,7 +131,7 @@ mod tests {
 
     #[test]
     fn selections_match_sorting() {
-        let mut x: Vec<f32> = (0..1001)
+        let x: Vec<f32> = (0..1001)
             .map(|i| ((i * 7919) % 1000) as f32 * 0.37 - 100.0)
             .collect();
         let mut sorted = x.clone();
