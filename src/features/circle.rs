@@ -60,13 +60,12 @@ pub fn fit<I: Iterator<Item = [f32; 2]> + Clone>(pts: I) -> CircleFit {
         let d = (dx * dx + dy * dy).sqrt();
         // floor((atan2(dy, dx) + π) / 2π · 36), exactly, without atan2 away from bin edges.
         bins[super::order::angle_bin(dy, dx, ANGULAR_BINS)] += 1;
-        if d > r {
-            out_sum += (d - r) as f64;
-            out_n += 1;
-        } else {
-            in_sum += (r - d) as f64;
-            in_n += 1;
-        }
+        // Selects, not branches (adding +0.0 to these non-negative sums changes nothing).
+        let out = d > r;
+        out_sum += if out { (d - r) as f64 } else { 0.0 };
+        in_sum += if out { 0.0 } else { (r - d) as f64 };
+        out_n += out as u32;
+        in_n += (!out) as u32;
     }
     let max = *bins.iter().max().unwrap() as f32;
     let mean = n as f32 / ANGULAR_BINS as f32;

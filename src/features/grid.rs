@@ -28,25 +28,26 @@ pub fn values(p: &Prepared) -> [f32; LEN] {
     }
     let (lo, hi) = (p.lo, p.hi);
     let span = [hi[0] - lo[0], hi[1] - lo[1]];
-    let cell = |x: f32, l: f32, s: f32, k: usize| -> usize {
-        if s > 0.0 {
-            (((x - l) / s * k as f32) as usize).min(k - 1)
-        } else {
-            0
-        }
-    };
+    // Cell of x in k equal cells of [l, l + s] (multiplying by k / s: one division per cloud).
+    let scale = |s: f32, k: usize| if s > 0.0 { k as f32 / s } else { 0.0 };
+    let (sl, g0s, g1s) = (
+        scale(span[0], SLICES),
+        scale(span[0], GRID[0]),
+        scale(span[1], GRID[1]),
+    );
+    let cell = |x: f32, l: f32, m: f32, k: usize| -> usize { (((x - l) * m) as usize).min(k - 1) };
     let mut smin = [[f32::INFINITY; 2]; SLICES];
     let mut smax = [[f32::NEG_INFINITY; 2]; SLICES];
     let w = 1.0 / n as f32;
     let mut absz = 0.0f64;
     for q in &p.local {
-        let s = cell(q[0], lo[0], span[0], SLICES);
+        let s = cell(q[0], lo[0], sl, SLICES);
         for a in 0..2 {
             smin[s][a] = smin[s][a].min(q[1 + a]);
             smax[s][a] = smax[s][a].max(q[1 + a]);
         }
-        let g0 = cell(q[0], lo[0], span[0], GRID[0]);
-        let g1 = cell(q[1], lo[1], span[1], GRID[1]);
+        let g0 = cell(q[0], lo[0], g0s, GRID[0]);
+        let g1 = cell(q[1], lo[1], g1s, GRID[1]);
         out[2 * SLICES + g0 * GRID[1] + g1] += w;
         absz += q[2].abs() as f64;
     }

@@ -56,8 +56,7 @@ pub struct Prepared<'a> {
 impl<'a> Prepared<'a> {
     /// Fits the principal frame and transforms the points into it.
     pub fn new(points: &[[f32; 3]], colors: &'a [[u8; 3]]) -> Prepared<'a> {
-        let pca = Pca::fit(points);
-        let local = pca.transform(points);
+        let (pca, local) = Pca::fit_local(points);
         let (lo, hi) = pca::bounds(&local);
         Prepared {
             pca,

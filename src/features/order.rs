@@ -55,27 +55,23 @@ pub fn median_counts<const N: usize>(hist: &[u32; N], n: usize) -> usize {
 }
 
 /// `atan2(y, x)` within [`ATAN2_ERR`] rad (a degree-11 odd polynomial on [0, 1] plus octant
-/// folding); used to find an angular bin, with the exact `atan2` near bin edges.
+/// folding by selects, not branches: the octant of consecutive points is unpredictable); used
+/// to find an angular bin, with the exact `atan2` near bin edges. (At the origin it gives 0,
+/// where `atan2(±0, −0)` is ±π; a bin there is found by the exact path, being on an edge.)
 #[inline]
 pub fn atan2_approx(y: f32, x: f32) -> f32 {
+    use std::f32::consts::{FRAC_PI_2, PI};
     let ax = x.abs();
     let ay = y.abs();
-    let (num, den) = if ay > ax { (ax, ay) } else { (ay, ax) };
-    if den == 0.0 {
-        return y.atan2(x);
-    }
-    let t = num / den;
+    let (num, den) = (ax.min(ay), ax.max(ay));
+    let t = if den > 0.0 { num / den } else { 0.0 };
     let s = t * t;
-    let mut a = t
+    let p = t
         * (0.999_977_26
             + s * (-0.332_623_47
                 + s * (0.193_543_46 + s * (-0.116_432_87 + s * (0.052_653_32 - s * 0.011_721_2)))));
-    if ay > ax {
-        a = std::f32::consts::FRAC_PI_2 - a;
-    }
-    if x < 0.0 {
-        a = std::f32::consts::PI - a;
-    }
+    let a = if ay > ax { FRAC_PI_2 - p } else { p };
+    let a = if x < 0.0 { PI - a } else { a };
     if y < 0.0 {
         -a
     } else {
@@ -94,7 +90,8 @@ pub fn angle_bin(y: f32, x: f32, bins: usize) -> usize {
     use std::f32::consts::{PI, TAU};
     let scale = bins as f32 / TAU;
     let f = (atan2_approx(y, x) + PI) * scale;
-    let b = f.floor();
+    // f ≥ 0, so truncation is the floor (`floor` is a libm call without SSE4.1).
+    let b = (f as u32) as f32;
     let margin = ATAN2_ERR * scale * 2.0;
     let bin = if f - b < margin || b + 1.0 - f < margin {
         (((y.atan2(x) + PI) / TAU) * bins as f32) as usize

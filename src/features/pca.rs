@@ -23,13 +23,23 @@ pub struct Pca {
 impl Pca {
     /// The principal frame of `points`. An empty cloud gives the identity frame at the origin.
     pub fn fit(points: &[[f32; 3]]) -> Pca {
+        Pca::fit_local(points).0
+    }
+
+    /// The principal frame of `points` and the points in it (exactly [`Pca::transform`] of the
+    /// result), in one pass over the points after the covariance: the local coordinates are
+    /// computed on the unsigned eigenvectors together with the third moments that fix the signs,
+    /// then negated where an axis flips (negation is exact, so the values are bit for bit those
+    /// of transforming with the final axes).
+    pub fn fit_local(points: &[[f32; 3]]) -> (Pca, Vec<[f32; 3]>) {
         let n = points.len();
         if n == 0 {
-            return Pca {
+            let pca = Pca {
                 centroid: [0.0; 3],
                 axes: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
                 eigenvalues: [0.0; 3],
             };
+            return (pca, Vec::new());
         }
         let mut c = [0.0f64; 3];
         for p in points {
@@ -68,38 +78,49 @@ impl Pca {
             axes[i] = [v[0], v[1], v[2]];
             eigenvalues[i] = eig.eigenvalues[o].max(0.0);
         }
+        // Provisional right-handed third axis; after the sign flips of axes 0 and 1 (s0, s1)
+        // the final third axis is s0·s1 times this one, exactly.
+        let a2 = Vector3::from(axes[0]).cross(&Vector3::from(axes[1]));
+        axes[2] = [a2[0], a2[1], a2[2]];
+        let mut local = Vec::with_capacity(n);
+        let (mut s30, mut s31) = (0.0f64, 0.0f64);
+        for p in points {
+            let d = [p[0] as f64 - c[0], p[1] as f64 - c[1], p[2] as f64 - c[2]];
+            let t = |a: &[f64; 3]| d[0] * a[0] + d[1] * a[1] + d[2] * a[2];
+            let (t0, t1, t2) = (t(&axes[0]), t(&axes[1]), t(&axes[2]));
+            s30 += t0 * t0 * t0;
+            s31 += t1 * t1 * t1;
+            local.push([t0 as f32, t1 as f32, t2 as f32]);
+        }
         // Deterministic signs: positive skew along axes 0 and 1 (ties: largest component > 0).
-        for axis in axes.iter_mut().take(2) {
-            let mut s3 = 0.0f64;
-            for p in points {
-                let t = (p[0] as f64 - c[0]) * axis[0]
-                    + (p[1] as f64 - c[1]) * axis[1]
-                    + (p[2] as f64 - c[2]) * axis[2];
-                s3 += t * t * t;
-            }
-            let flip = if s3.abs() > 1e-15 {
+        let flip = |axis: &[f64; 3], s3: f64| {
+            if s3.abs() > 1e-15 {
                 s3 < 0.0
             } else {
                 let big = (0..3)
                     .max_by(|&a, &b| axis[a].abs().total_cmp(&axis[b].abs()))
                     .unwrap();
                 axis[big] < 0.0
-            };
-            if flip {
-                for v in axis.iter_mut() {
+            }
+        };
+        let f = [flip(&axes[0], s30), flip(&axes[1], s31)];
+        let f2 = f[0] != f[1];
+        for (k, fl) in [f[0], f[1], f2].into_iter().enumerate() {
+            if fl {
+                for v in axes[k].iter_mut() {
                     *v = -*v;
+                }
+                for q in local.iter_mut() {
+                    q[k] = -q[k];
                 }
             }
         }
-        let a0 = Vector3::from(axes[0]);
-        let a1 = Vector3::from(axes[1]);
-        let a2 = a0.cross(&a1);
-        axes[2] = [a2[0], a2[1], a2[2]];
-        Pca {
+        let pca = Pca {
             centroid: c,
             axes,
             eigenvalues,
-        }
+        };
+        (pca, local)
     }
 
     /// `p` in the principal frame (centred, rotated).
