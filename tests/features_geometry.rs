@@ -159,7 +159,7 @@ fn paper_vector_is_34_and_pose_invariant() {
     let colors: Vec<[u8; 3]> = (0..cloud.len())
         .map(|i| [(i * 7 % 256) as u8, (i * 3 % 256) as u8, 90])
         .collect();
-    let set = FeatureSet::parse("A,B,C,D,E,F,G,H,I,J").unwrap();
+    let set = FeatureSet::parse("A,B,C,D,E,F,G,H,I,J,K,L,M").unwrap();
     let f0 = set.compute(&cloud, &colors);
     assert_eq!(FeatureSet::paper_full().len(), 34);
     assert_eq!(f0.len(), set.len());
@@ -256,7 +256,7 @@ fn cph_vertical_axis_from_up() {
 
 #[test]
 fn degenerate_clouds_give_finite_values() {
-    let set = FeatureSet::parse("A,B,C,D,E,F,G,H,I,J").unwrap();
+    let set = FeatureSet::parse("A,B,C,D,E,F,G,H,I,J,K,L,M").unwrap();
     for cloud in [vec![], vec![[0.5, 0.5, 0.5]], vec![[0.1, 0.0, 0.0]; 10]] {
         let c = grey(cloud.len());
         let f = set.compute(&cloud, &c);

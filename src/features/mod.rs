@@ -6,7 +6,10 @@
 //!   [`circle`]); plus this project's extra families E (session-robust colour, [`colour`]) and
 //!   F (shape, [`shape`]), G (damped chromaticity, [`chroma`]), H (radial histogram,
 //!   whole-cloud circle, robust extents, [`radial`]), I (colour statistics, [`colourstats`])
-//!   and J (slice profile, occupancy grid, density, [`grid`]).
+//!   and J (slice profile, occupancy grid, density, [`grid`]); for the issue-9 tree recipe K
+//!   (the paper's D as its reference code computes it, [`mean_circle`]), L (mean chromaticity,
+//!   [`chromaticity`]) and M (PCA spreads and ratios, spread of the centroid distance,
+//!   [`spread`]).
 //! - [`cph`]: the glovebox paper's Circular Projection Histogram (needs a vertical axis).
 //!
 //! All families except the CPH are invariant to rigid motions of the cloud, so camera-frame and
@@ -14,6 +17,7 @@
 
 pub mod bbox;
 pub mod chroma;
+pub mod chromaticity;
 pub mod circle;
 pub mod colour;
 pub mod colourstats;
@@ -21,10 +25,12 @@ pub mod com;
 pub mod count;
 pub mod cph;
 pub mod grid;
+pub mod mean_circle;
 pub mod order;
 pub mod pca;
 pub mod radial;
 pub mod shape;
+pub mod spread;
 pub mod thoduka;
 
 pub use cph::{Cph, CphParams};
@@ -34,7 +40,7 @@ pub use thoduka::{Family, FeatureSet};
 /// Errors of feature-set descriptions.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum FeatureError {
-    #[error("unknown feature family {0:?} (known: A, B, C, D, E, F, G, H, I, J)")]
+    #[error("unknown feature family {0:?} (known: A to M)")]
     UnknownFamily(String),
     #[error("empty feature set")]
     Empty,

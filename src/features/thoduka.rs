@@ -5,12 +5,13 @@
 //! of the whole cloud and of 8 slices along the principal axis. This project adds E (7
 //! session-robust colour values), F (15 shape values), G (5 damped-chromaticity values), H
 //! (19 radial-histogram / robust-size values), I (13 colour statistics) and J (42 slice-profile /
-//! occupancy-grid values). Families always appear in the order A, B, … H
-//! whatever order they were asked in.
+//! occupancy-grid values), and for the issue-9 tree recipe K (28: family D as the paper's
+//! reference code computes it), L (3 mean chromaticities) and M (7 spread values). Families
+//! always appear in the order A, B, … M whatever order they were asked in.
 
 use super::{
-    bbox, chroma, circle, colour, colourstats, com, count, grid, radial, shape, FeatureError,
-    Prepared,
+    bbox, chroma, chromaticity, circle, colour, colourstats, com, count, grid, mean_circle, radial,
+    shape, spread, FeatureError, Prepared,
 };
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -38,10 +39,17 @@ pub enum Family {
     I,
     /// Slice profile (8 × 2 extents), 6 × 4 occupancy grid, density, mean |z|: 42.
     J,
+    /// The paper's D as its reference computes it (mean circles on the footprint plane and on
+    /// 8 slices around the principal axis, signed COM offset): 28.
+    K,
+    /// Mean chromaticity r, g, b: 3.
+    L,
+    /// PCA spreads, their three ratios, spread of the distance to the centroid: 7.
+    M,
 }
 
 impl Family {
-    pub const ALL: [Family; 10] = [
+    pub const ALL: [Family; 13] = [
         Family::A,
         Family::B,
         Family::C,
@@ -52,6 +60,9 @@ impl Family {
         Family::H,
         Family::I,
         Family::J,
+        Family::K,
+        Family::L,
+        Family::M,
     ];
 
     /// Number of values the family contributes.
@@ -68,6 +79,9 @@ impl Family {
             Family::H => radial::LEN,
             Family::I => colourstats::LEN,
             Family::J => grid::LEN,
+            Family::K => mean_circle::LEN,
+            Family::L => chromaticity::LEN,
+            Family::M => spread::LEN,
         }
     }
 
@@ -159,6 +173,30 @@ impl Family {
                 v.extend(s(&["density", "mean_abs_z"]));
                 v
             }
+            Family::K => {
+                let mut v = s(&["ref_com_offset"]);
+                for k in 0..=mean_circle::SLICES {
+                    let p = if k == 0 {
+                        "ref_plane".to_string()
+                    } else {
+                        format!("ref_slice{}", k - 1)
+                    };
+                    v.push(format!("{p}_radius"));
+                    v.push(format!("{p}_error_ratio"));
+                    v.push(format!("{p}_radial_density"));
+                }
+                v
+            }
+            Family::L => s(&["chromaticity_r", "chromaticity_g", "chromaticity_b"]),
+            Family::M => s(&[
+                "spread0",
+                "spread1",
+                "spread2",
+                "spread1_over_spread0",
+                "spread2_over_spread0",
+                "spread2_over_spread1",
+                "std_centroid_dist",
+            ]),
         }
     }
 }
@@ -197,6 +235,9 @@ impl FeatureSet {
                     'H' => Family::H,
                     'I' => Family::I,
                     'J' => Family::J,
+                    'K' => Family::K,
+                    'L' => Family::L,
+                    'M' => Family::M,
                     _ => return Err(FeatureError::UnknownFamily(tok.to_string())),
                 });
             }
@@ -245,6 +286,9 @@ impl FeatureSet {
                 Family::H => radial::push(p, &mut out),
                 Family::I => colourstats::push(p, &mut out),
                 Family::J => grid::push(p, &mut out),
+                Family::K => mean_circle::push(p, &mut out),
+                Family::L => chromaticity::push(p, &mut out),
+                Family::M => spread::push(p, &mut out),
             }
         }
         debug_assert_eq!(out.len(), self.len());
