@@ -390,15 +390,28 @@ impl TreesModel {
     }
 }
 
-/// The forest unpacked for prediction, compact so that it stays in cache: one 8-byte node
-/// (threshold, feature, right child relative to the tree's first node) per node, trees
-/// concatenated; a leaf (`feature = LEAF`) points at its run of sparse (class, fraction / trees)
-/// entries. Adding only a leaf's non-zero fractions gives the same sums as the dense
-/// distributions (adding +0.0 changes nothing), in the same tree order.
+/// Trees walked together in lock step by [`FastForest::probabilities`].
+pub const LANES: usize = 8;
+
+/// The forest unpacked for prediction, compact and walked without branches:
+/// - one 8-byte node (threshold, feature, right child relative to the tree's first node) per
+///   node, trees concatenated; a leaf is a node that loops to itself (threshold NaN, so
+///   `x <= threshold` is false and the walk takes the "right" child, which is the leaf);
+/// - trees are walked [`LANES`] at a time in lock step, a fixed number of steps (the deepest
+///   tree of the group; groups are formed of trees of similar depth), each step a conditional
+///   select, so the CPU overlaps the lanes' loads and mispredicts nothing;
+/// - each tree's leaf is then looked up (`leaf_of`) and its sparse (class, fraction / trees)
+///   entries added **in tree order**, so the sums are bit for bit those of walking the stored
+///   trees one by one (adding only the non-zero fractions changes nothing: +0.0).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FastForest {
     nodes: Vec<Node>,
+    /// Global leaf number of each node (leaves only; read once per tree).
+    leaf_of: Vec<u32>,
     roots: Vec<u32>,
+    /// Trees in walking order (by depth) and the steps of each group of [`LANES`].
+    order: Vec<u32>,
+    steps: Vec<u16>,
     /// Per leaf number (global): start of its entries in `entries`, end = next start.
     leaf_start: Vec<u32>,
     entries: Vec<(u16, f32)>,
@@ -408,11 +421,33 @@ pub struct FastForest {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Node {
-    /// Split: the threshold; leaf: the global leaf number's bits.
+    /// Split: the threshold; leaf: NaN.
     threshold: f32,
+    /// Split: the feature; leaf: 0.
     feature: u16,
-    /// Split: right child − the tree's first node; leaf: unused.
+    /// Split: right child − the tree's first node; leaf: its own index − the first node.
     right: u16,
+}
+
+/// Depth (edges on the longest root-leaf path) of a preorder tree.
+fn depth(t: &Tree) -> usize {
+    // Preorder: a node's depth is known when it is reached; the right child's depth is pushed.
+    let n = t.feature.len();
+    let mut d = vec![0usize; n];
+    let mut max = 0;
+    for i in 0..n {
+        max = max.max(d[i]);
+        if t.feature[i] != LEAF {
+            if i + 1 < n {
+                d[i + 1] = d[i] + 1;
+            }
+            let di = d[i];
+            if let Some(r) = d.get_mut(t.right[i] as usize) {
+                *r = di + 1;
+            }
+        }
+    }
+    max
 }
 
 impl FastForest {
@@ -420,13 +455,16 @@ impl FastForest {
     pub fn new(m: &TreesModel) -> FastForest {
         let nc = m.n_classes;
         let mut nodes = Vec::new();
+        let mut leaf_of = Vec::new();
         let mut roots = Vec::with_capacity(m.trees.len());
         let mut leaf_start = Vec::new();
         let mut entries = Vec::new();
         let scale = 1.0 / m.trees.len() as f32;
+        let mut depths = Vec::with_capacity(m.trees.len());
         for t in &m.trees {
             let base = nodes.len() as u32;
             roots.push(base);
+            depths.push(depth(t));
             let leaf_base = leaf_start.len() as u32;
             let mut start = 0usize;
             for &e in &t.leaf_end {
@@ -446,25 +484,42 @@ impl FastForest {
             }
             for i in 0..t.feature.len() {
                 let leaf = t.feature[i] == LEAF;
-                nodes.push(Node {
-                    threshold: if leaf {
-                        f32::from_bits(leaf_base + t.right[i])
-                    } else {
-                        t.threshold[i]
-                    },
-                    feature: t.feature[i],
-                    right: if leaf {
-                        0
-                    } else {
-                        (t.right[i] as usize).min(u16::MAX as usize) as u16
-                    },
+                let own = |k: usize| k.min(u16::MAX as usize) as u16;
+                nodes.push(if leaf {
+                    Node {
+                        threshold: f32::NAN,
+                        feature: 0,
+                        right: own(i),
+                    }
+                } else {
+                    Node {
+                        threshold: t.threshold[i],
+                        feature: t.feature[i],
+                        right: own(t.right[i] as usize),
+                    }
                 });
+                leaf_of.push(if leaf { leaf_base + t.right[i] } else { 0 });
             }
         }
         leaf_start.push(entries.len() as u32);
+        let mut order: Vec<u32> = (0..m.trees.len() as u32).collect();
+        order.sort_by_key(|&t| (depths[t as usize], t));
+        let steps = order
+            .chunks(LANES)
+            .map(|g| {
+                g.iter()
+                    .map(|&t| depths[t as usize])
+                    .max()
+                    .unwrap_or(0)
+                    .min(u16::MAX as usize) as u16
+            })
+            .collect();
         FastForest {
             nodes,
+            leaf_of,
             roots,
+            order,
+            steps,
             leaf_start,
             entries,
             nc,
@@ -472,29 +527,40 @@ impl FastForest {
         }
     }
 
-    /// Class probabilities (sum 1) of a feature row.
+    /// Class probabilities (sum 1) of a feature row. A missing or NaN feature goes right, like
+    /// any value above the threshold.
     pub fn probabilities(&self, x: &[f32]) -> Vec<f32> {
         debug_assert_eq!(x.len(), self.d);
-        let mut p = vec![0f32; self.nc];
-        for &r in &self.roots {
-            let base = r as usize;
-            let mut i = base;
-            loop {
-                let n = self.nodes[i];
-                if n.feature == LEAF {
-                    let l = n.threshold.to_bits() as usize;
-                    let (a, b) = (self.leaf_start[l] as usize, self.leaf_start[l + 1] as usize);
-                    for &(c, v) in &self.entries[a..b] {
-                        p[c as usize] += v;
-                    }
-                    break;
+        let mut leaf = vec![0u32; self.roots.len()];
+        let at = |f: u16| x.get(f as usize).copied().unwrap_or(f32::NAN);
+        for (g, &steps) in self.order.chunks(LANES).zip(&self.steps) {
+            let mut base = [0usize; LANES];
+            for (l, b) in base.iter_mut().enumerate() {
+                // A short last group repeats its first tree in the spare lanes.
+                *b = self.roots[g.get(l).copied().unwrap_or(g[0]) as usize] as usize;
+            }
+            let mut idx = base;
+            for _ in 0..steps {
+                for l in 0..LANES {
+                    let n = self.nodes[idx[l]];
+                    let left = idx[l] + 1;
+                    let right = base[l] + n.right as usize;
+                    // A select by mask: a data-dependent branch here would mispredict half
+                    // the time.
+                    let m = ((at(n.feature) <= n.threshold) as usize).wrapping_neg();
+                    idx[l] = (left & m) | (right & !m);
                 }
-                // NaN goes right, like any value above the threshold.
-                i = if x.get(n.feature as usize).is_some_and(|&v| v <= n.threshold) {
-                    i + 1
-                } else {
-                    base + n.right as usize
-                };
+            }
+            for (l, &t) in g.iter().enumerate() {
+                leaf[t as usize] = self.leaf_of[idx[l]];
+            }
+        }
+        let mut p = vec![0f32; self.nc];
+        for &l in &leaf {
+            let l = l as usize;
+            let (a, b) = (self.leaf_start[l] as usize, self.leaf_start[l + 1] as usize);
+            for &(c, v) in &self.entries[a..b] {
+                p[c as usize] += v;
             }
         }
         p
@@ -636,6 +702,47 @@ mod tests {
         for r in x.iter().chain(&xt) {
             assert_eq!(fast.probabilities(r), reference(&m, r));
         }
+    }
+
+    #[test]
+    fn lock_step_forest_gives_exactly_the_stored_trees_probabilities() {
+        // Fully grown trees on overlapping classes have very different depths; 43 trees leave
+        // a short last group of lanes. Rows: the training rows, new rows, rows with NaN and
+        // infinite features (NaN goes right, as in the reference walk).
+        let (mut x, y) = data(200, 21);
+        for r in x.iter_mut() {
+            r[0] += 2.0 * (r[3] - 0.1 * r[2]);
+        }
+        let p = TreeParams {
+            trees: 43,
+            min_leaf: 1,
+            seed: 3,
+            ..Default::default()
+        };
+        let m = TreesModel::train(set(), &x, &y, 3, p).unwrap();
+        let depths: Vec<usize> = m.trees.iter().map(depth).collect();
+        assert!(depths.iter().max() > depths.iter().min(), "{depths:?}");
+        const { assert!(43 % LANES != 0) };
+        let fast = FastForest::new(&m);
+        let (xt, _) = data(80, 22);
+        let mut odd = Vec::new();
+        for (i, r) in xt.iter().take(8).enumerate() {
+            let mut r = r.clone();
+            r[i % 4] = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, f32::NAN][i % 4];
+            odd.push(r);
+        }
+        for r in x.iter().chain(&xt).chain(&odd) {
+            assert_eq!(fast.probabilities(r), reference(&m, r), "row {r:?}");
+        }
+        // A forest of single leaves (one class only) walks no step.
+        let one = TreesModel::train(set(), &x[..10], &[1; 10], 3, p).unwrap();
+        assert!(one.trees.iter().all(|t| t.feature.len() == 1));
+        let p1 = FastForest::new(&one).probabilities(&x[0]);
+        assert_eq!(p1, reference(&one, &x[0]));
+        assert!(
+            p1[0] == 0.0 && p1[2] == 0.0 && (p1[1] - 1.0).abs() < 1e-6,
+            "{p1:?}"
+        );
     }
 
     #[test]
