@@ -23,6 +23,9 @@ pub struct Args {
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
+    /// Also time the principal frame and each feature family of the model on its own.
+    #[arg(long)]
+    pub per_family: bool,
 }
 
 fn pct(sorted: &[f64], q: f64) -> f64 {
@@ -80,6 +83,29 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
     }
     cloud_us.sort_by(f64::total_cmp);
+    // The forest alone on precomputed feature rows (tree models).
+    let mut forest_us = Vec::new();
+    if let ModelKind::Trees(m) = &clf.model().kind {
+        let fast = xtiond::classify::trees::FastForest::new(m);
+        let rows: Vec<Vec<f32>> = ds
+            .samples
+            .iter()
+            .map(|s| m.features.compute(&s.points, &s.colors))
+            .collect();
+        for _ in 0..a.repeat {
+            for r in &rows {
+                let t = Instant::now();
+                sink += fast.probabilities(r)[0];
+                forest_us.push(t.elapsed().as_secs_f64() * 1e6);
+            }
+        }
+    }
+    forest_us.sort_by(f64::total_cmp);
+    let families = if a.per_family {
+        per_family(&clf, &ds, a.repeat, &mut sink)
+    } else {
+        Vec::new()
+    };
     std::hint::black_box(sink);
     total_us.sort_by(f64::total_cmp);
     feat_us.sort_by(f64::total_cmp);
@@ -116,8 +142,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 "total_us": {"median": pct(&total_us, 0.5), "p99": pct(&total_us, 0.99)},
                 "features_us": {"median": pct(&feat_us, 0.5), "p99": pct(&feat_us, 0.99)},
                 "cloud_us": {"median": pct(&cloud_us, 0.5), "p99": pct(&cloud_us, 0.99)},
+                "forest_us": {"median": pct(&forest_us, 0.5), "p99": pct(&forest_us, 0.99)},
                 "load_average": load_average(),
                 "release": !cfg!(debug_assertions),
+                "per_family_us": families.iter().map(|(n, m)| (n.clone(), *m)).collect::<std::collections::BTreeMap<_, _>>(),
             })
         );
     } else {
@@ -137,6 +165,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             pct(&feat_us, 0.5),
             pct(&feat_us, 0.99)
         );
+        if !forest_us.is_empty() {
+            println!(
+                "  forest alone (features precomputed): median {:.1} µs, p99 {:.1} µs",
+                pct(&forest_us, 0.5),
+                pct(&forest_us, 0.99)
+            );
+        }
         if !cloud_us.is_empty() {
             println!(
                 "  classification cloud (voxelise at the model's leaf, not included above): median {:.1} µs, p99 {:.1} µs",
@@ -144,11 +179,65 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 pct(&cloud_us, 0.99)
             );
         }
+        if !families.is_empty() {
+            let parts: Vec<String> = families
+                .iter()
+                .map(|(n, m)| format!("{n} {m:.1}"))
+                .collect();
+            println!("  per family, median µs: {}", parts.join(", "));
+        }
         if let Some(l) = load_average() {
             println!("  load average (1 min) at the end: {l:.2}");
         }
     }
     Ok(())
+}
+
+/// Median time (µs) of the principal frame (`frame`) and of each family of the model's feature
+/// set on an already prepared cloud.
+fn per_family(clf: &Classifier, ds: &Dataset, repeat: usize, sink: &mut f32) -> Vec<(String, f64)> {
+    use xtiond::features::{FeatureSet, Prepared};
+    let set = match &clf.model().kind {
+        ModelKind::Svm(m) => m.features.clone(),
+        ModelKind::Trees(m) => m.features.clone(),
+        ModelKind::Ensemble(e) => e.svm.features.clone(),
+        ModelKind::Cph(_) => return Vec::new(),
+    };
+    let mut out = Vec::new();
+    let mut frame = Vec::new();
+    for _ in 0..repeat {
+        for s in &ds.samples {
+            let t = Instant::now();
+            let p = Prepared::new(&s.points, &s.colors);
+            frame.push(t.elapsed().as_secs_f64() * 1e6);
+            *sink += p.lo[0];
+        }
+    }
+    frame.sort_by(f64::total_cmp);
+    out.push(("frame".to_string(), pct(&frame, 0.5)));
+    let prepared: Vec<Prepared> = ds
+        .samples
+        .iter()
+        .map(|s| Prepared::new(&s.points, &s.colors))
+        .collect();
+    for &f in set.families() {
+        let one = match FeatureSet::new(vec![f]) {
+            Ok(one) => one,
+            Err(_) => continue,
+        };
+        let mut us = Vec::new();
+        for _ in 0..repeat {
+            for p in &prepared {
+                let t = Instant::now();
+                let v = one.compute_prepared(p);
+                us.push(t.elapsed().as_secs_f64() * 1e6);
+                *sink += v[0];
+            }
+        }
+        us.sort_by(f64::total_cmp);
+        out.push((format!("{f:?}"), pct(&us, 0.5)));
+    }
+    out
 }
 
 /// The 1-minute load average (Linux), to judge a shared machine's numbers.
