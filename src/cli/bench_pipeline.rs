@@ -29,6 +29,10 @@ pub struct PipelineArgs {
     /// last has arrived, at most 10 a second; detections 5 times a second).
     #[arg(long)]
     pub page: bool,
+    /// Configuration and overrides (e.g. `--set segment.method=euclidean` to compare the two
+    /// segmentation methods in one session).
+    #[command(flatten)]
+    pub cfg: super::segment::ConfigArgs,
 }
 
 /// A page's requests, until `stop`: pictures back to back, detections at 5 Hz.
@@ -70,7 +74,7 @@ fn pct(sorted: &[f64], p: f64) -> f64 {
 }
 
 pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
-    let mut cfg = Config::default();
+    let mut cfg: Config = a.cfg.build()?;
     cfg.camera.uri = a.recording.display().to_string();
     cfg.camera.realtime = !a.fast;
     cfg.camera.looping = true;

@@ -58,9 +58,52 @@ pub struct Regions {
     last_w: usize,
 }
 
-/// Row-major indices of the pixels of `r` in an image `w` wide.
-fn rect_indices(r: Rect, w: usize) -> impl Iterator<Item = usize> {
-    (r.r0..r.r1).flat_map(move |v| (v * w + r.c0)..(v * w + r.c1))
+/// Row-major indices of the pixels of `r` in an image `w` wide (a plain counter: the
+/// flat_map of ranges it replaced cost a third of the stage).
+fn rect_indices(r: Rect, w: usize) -> RectIndices {
+    if r.is_empty() {
+        return RectIndices {
+            i: 0,
+            row_end: 0,
+            end: 0,
+            width: 0,
+            skip: 0,
+        };
+    }
+    let width = r.c1 - r.c0;
+    RectIndices {
+        i: r.r0 * w + r.c0,
+        row_end: r.r0 * w + r.c1,
+        end: (r.r1 - 1) * w + r.c1,
+        width,
+        skip: w - width,
+    }
+}
+
+struct RectIndices {
+    i: usize,
+    row_end: usize,
+    end: usize,
+    width: usize,
+    skip: usize,
+}
+
+impl Iterator for RectIndices {
+    type Item = usize;
+
+    #[inline]
+    fn next(&mut self) -> Option<usize> {
+        if self.i == self.row_end {
+            if self.row_end == self.end {
+                return None;
+            }
+            self.i += self.skip;
+            self.row_end = self.i + self.width;
+        }
+        let i = self.i;
+        self.i += 1;
+        Some(i)
+    }
 }
 
 #[inline]
@@ -552,6 +595,41 @@ mod tests {
         r.run(w, h, whole(w, h), &class, &edges, 5, 0.5);
         assert_eq!(r.sizes.iter().copied().max(), Some(38), "{:?}", r.sizes);
         assert_eq!(r.sizes.len(), 2);
+    }
+
+    #[test]
+    fn rect_indices_walk_the_rectangle_row_by_row() {
+        let r = Rect {
+            c0: 1,
+            c1: 3,
+            r0: 2,
+            r1: 4,
+        };
+        assert_eq!(rect_indices(r, 5).collect::<Vec<_>>(), vec![11, 12, 16, 17]);
+        let full = Rect {
+            c0: 0,
+            c1: 3,
+            r0: 0,
+            r1: 2,
+        };
+        assert_eq!(
+            rect_indices(full, 3).collect::<Vec<_>>(),
+            vec![0, 1, 2, 3, 4, 5]
+        );
+        assert_eq!(rect_indices(Rect::default(), 7).count(), 0);
+        assert_eq!(
+            rect_indices(
+                Rect {
+                    c0: 2,
+                    c1: 2,
+                    r0: 0,
+                    r1: 3
+                },
+                7
+            )
+            .count(),
+            0
+        );
     }
 
     #[test]
