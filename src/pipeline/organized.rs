@@ -470,7 +470,7 @@ impl Organized {
                     & (p[2] >= lo[2])
                     & (p[2] <= hi[2]);
                 let above = crop & (m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3] > dist);
-                self.flag[i] = ok as u8 * VALID | crop as u8 * CROP | above as u8 * ABOVE;
+                self.flag[i] = (ok as u8 * VALID) | (crop as u8 * CROP) | (above as u8 * ABOVE);
                 valid += ok as u32;
                 cropped += crop as u32;
                 if above {
