@@ -417,6 +417,25 @@ pub fn cph_descriptors(ds: &Dataset, p: CphParams) -> Vec<Vec<f32>> {
         .collect()
 }
 
+/// Metrics of a CV result's out-of-fold scores at `threshold`, after its calibration when it has
+/// one (so that CV can be read at 0.5 as well as at the calibrated threshold).
+pub fn cv_metrics_at(ds: &Dataset, r: &CvResult, threshold: f32) -> Metrics {
+    let n = ds.samples.len().max(1);
+    let res: Vec<(usize, Prediction)> = r
+        .oof
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let p = match &r.calibration {
+                Some(c) => c.apply(p),
+                None => p.clone(),
+            };
+            (ds.samples[i % n].label, pred(p))
+        })
+        .collect();
+    Metrics::compute(&ds.classes, &res, threshold)
+}
+
 fn score(m: &Metrics, sel: Selection) -> f64 {
     match sel {
         Selection::Accuracy => m.accuracy_no_reject,

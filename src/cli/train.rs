@@ -390,6 +390,25 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         ),
         None => eprintln!("no calibration stored"),
     }
+    let half = train::cv_metrics_at(&ds, b, 0.5);
+    let mut low: Vec<(&String, f64)> = half.per_class.iter().map(|(k, v)| (k, v.tpr)).collect();
+    low.sort_by(|x, y| x.1.total_cmp(&y.1));
+    eprintln!(
+        "  CV at threshold 0.5{}: TPR {:.3} FPR {:.3} unclassified {:.3}; lowest classes {}",
+        if b.calibration.is_some() {
+            " (calibrated)"
+        } else {
+            ""
+        },
+        half.tpr,
+        half.fpr,
+        half.unclassified,
+        low.iter()
+            .take(5)
+            .map(|(k, v)| format!("{k} {v:.2}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     match model.leaf {
         Some(l) => eprintln!("training clouds: occupied-voxel points of a {:.2} mm lattice", l * 1e3),
         None => eprintln!("training clouds are not on a voxel lattice: no leaf recorded (the daemon passes its segmentation voxels)"),
