@@ -17,6 +17,13 @@
 //!    to the input frame, with the mean colour (rounded) of the cell's pixels;
 //! 4. cells in ascending (k₂, k₁, k₀) order, so the result is deterministic.
 //!
+//! Cost (the worker builds one per cluster per frame): each point's cell goes into a dense grid
+//! over the cells' bounding box (`u32` slot per cell, reset after use, with one occupancy bit
+//! per cell whose in-order reading gives the output order without a sort); the grid, the ray
+//! tables of the frame's intrinsics and the other buffers are kept per thread between calls.
+//! Boxes beyond [`GRID_MAX`] cells fall back to sorting packed cell keys. Both paths give
+//! exactly the first (sort-only) implementation's cloud (tests below).
+//!
 //! Points are returned in the input (camera) frame, like the cluster's other fields; the
 //! features are invariant to rigid motions, and the lattice centres are exactly `leaf` apart.
 
@@ -99,11 +106,13 @@ pub fn voxelise(
         });
     }
     let b = basis(up)?;
-    let mut cells = Builder::new(leaf, b, points.len());
-    for (i, p) in points.iter().enumerate() {
-        cells.push(*p, colors.get(i).copied().unwrap_or([0, 0, 0]));
-    }
-    Ok(cells.finish())
+    with_scratch(|sc| {
+        let mut cells = Cells::new(sc, leaf, b);
+        for (i, p) in points.iter().enumerate() {
+            cells.push(*p, colors.get(i).copied().unwrap_or([0, 0, 0]));
+        }
+        Ok(cells.finish())
+    })
 }
 
 /// The classification cloud of the pixels `indices` (row-major `v·width + u`, as in
@@ -150,34 +159,45 @@ pub fn from_frame(
         .filter(|c| c.len() == w as usize * ht as usize * 3);
     let depth = frame.depth();
     let b = basis(up)?;
-    let mut cells = Builder::new(leaf, b, indices.len());
-    let wu = w as usize;
-    for &i in indices {
-        let iu = i as usize;
-        let Some(&d) = depth.get(iu) else {
-            return Err(CloudError::IndexOutOfRange {
-                index: i,
-                len: depth.len(),
-            });
-        };
-        if d == 0 {
-            continue;
+    with_scratch(|sc| {
+        sc.rays.update(w, ht, &k);
+        // The ray tables move out of the scratch while its cell buffers are borrowed.
+        let rays = std::mem::take(&mut sc.rays);
+        let mut cells = Cells::new(sc, leaf, b);
+        let wu = w as usize;
+        // Row of the current pixel, tracked instead of divided: cluster pixels come in row order.
+        let (mut row, mut row_start) = (0usize, 0usize);
+        let mut result = Ok(());
+        for &i in indices {
+            let iu = i as usize;
+            let Some(&d) = depth.get(iu) else {
+                result = Err(CloudError::IndexOutOfRange {
+                    index: i,
+                    len: depth.len(),
+                });
+                break;
+            };
+            if d == 0 {
+                continue;
+            }
+            if iu < row_start || iu >= row_start + wu {
+                row = iu / wu;
+                row_start = row * wu;
+            }
+            let u = iu - row_start;
+            let z = d as f32 * 0.001;
+            // The same values as pipeline::points (its ray tables hold (u − cx)/fx, (v − cy)/fy).
+            let p = [z * rays.x[u], z * rays.y[row], z];
+            let c = match color.and_then(|c| c.get(3 * iu..3 * iu + 3)) {
+                Some(c) => [c[0], c[1], c[2]],
+                None => [0, 0, 0],
+            };
+            cells.push(p, c);
         }
-        let (u, v) = (iu % wu, iu / wu);
-        let z = d as f32 * 0.001;
-        // The same expression as pipeline::points (ray tables), so the points are identical.
-        let p = [
-            z * ((u as f32 - k.cx) / k.fx),
-            z * ((v as f32 - k.cy) / k.fy),
-            z,
-        ];
-        let c = match color {
-            Some(c) => [c[3 * iu], c[3 * iu + 1], c[3 * iu + 2]],
-            None => [0, 0, 0],
-        };
-        cells.push(p, c);
-    }
-    Ok(cells.finish())
+        let out = result.map(|()| cells.finish());
+        sc.rays = rays;
+        out
+    })
 }
 
 /// The classification cloud of the points `indices` of a cloud (organized or not: point
@@ -197,94 +217,249 @@ pub fn from_cloud(
         });
     }
     let b = basis(up)?;
-    let mut cells = Builder::new(leaf, b, indices.len());
-    for &i in indices {
-        let Some(p) = cloud.points.get(i as usize) else {
-            return Err(CloudError::IndexOutOfRange {
-                index: i,
-                len: cloud.points.len(),
-            });
-        };
-        let c = cloud.colors.get(i as usize).copied().unwrap_or([0, 0, 0]);
-        cells.push(*p, c);
-    }
-    Ok(cells.finish())
+    with_scratch(|sc| {
+        let mut cells = Cells::new(sc, leaf, b);
+        for &i in indices {
+            let Some(p) = cloud.points.get(i as usize) else {
+                // (The grid is only written by `finish`, so nothing needs resetting.)
+                return Err(CloudError::IndexOutOfRange {
+                    index: i,
+                    len: cloud.points.len(),
+                });
+            };
+            let c = cloud.colors.get(i as usize).copied().unwrap_or([0, 0, 0]);
+            cells.push(*p, c);
+        }
+        Ok(cells.finish())
+    })
 }
 
-/// Cell accumulation: (packed cell key, colour) per point, sorted, then one point per run.
-struct Builder {
-    leaf: f32,
-    inv: f32,
-    b: [[f32; 3]; 3],
+/// Buffers kept between calls (per thread): the daemon builds a cloud per cluster per frame, and
+/// allocating and clearing them each time cost more than filling them.
+#[derive(Default)]
+struct Scratch {
+    /// Per input point: its cell and colour.
+    pts: Vec<([i32; 3], [u8; 3])>,
+    /// Dense grid over the cells' bounding box: 0 = empty, else 1 + the cell's slot. Only the
+    /// occupied entries are ever non-zero, and they are reset before returning.
+    grid: Vec<u32>,
+    /// Per occupied cell (slot): its cell, colour sums, count.
+    occ: Vec<([i32; 3], [u32; 3], u32)>,
+    /// One bit per grid entry, set when occupied: read in order, it gives the occupied cells in
+    /// ascending grid index without sorting; cleared while read.
+    bits: Vec<u64>,
+    /// The large-box path: (packed key, colour) per point.
     keys: Vec<(u64, [u8; 3])>,
+    rays: Rays,
 }
+
+/// Back-projection tables of one frame geometry: x[u] = (u − cx)/fx, y[v] = (v − cy)/fy.
+#[derive(Default)]
+struct Rays {
+    key: Option<(u32, u32, [u32; 4])>,
+    x: Vec<f32>,
+    y: Vec<f32>,
+}
+
+impl Rays {
+    fn update(&mut self, w: u32, h: u32, k: &Intrinsics) {
+        let key = (
+            w,
+            h,
+            [
+                k.fx.to_bits(),
+                k.fy.to_bits(),
+                k.cx.to_bits(),
+                k.cy.to_bits(),
+            ],
+        );
+        if self.key == Some(key) {
+            return;
+        }
+        self.x = (0..w).map(|u| (u as f32 - k.cx) / k.fx).collect();
+        self.y = (0..h).map(|v| (v as f32 - k.cy) / k.fy).collect();
+        self.key = Some(key);
+    }
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+}
+
+fn with_scratch<T>(f: impl FnOnce(&mut Scratch) -> T) -> T {
+    SCRATCH.with(|s| match s.try_borrow_mut() {
+        Ok(mut sc) => f(&mut sc),
+        // Not reachable (no builder calls another), but never panic over a buffer.
+        Err(_) => f(&mut Scratch::default()),
+    })
+}
+
+/// Largest cell bounding box (cells) filled through the dense grid (4 MB of `u32`: at 2.5 mm,
+/// e.g. a 30 cm profile lying diagonally, 120 × 120 × 16 cells, is a quarter of it); larger boxes
+/// (a cluster over a metre of table) sort packed keys instead.
+pub const GRID_MAX: u64 = 1 << 20;
+
+/// Smallest cell coordinate kept (`floor(q) > −2²⁰` ⟺ `q ≥ 1 − 2²⁰`).
+const Q_MIN: f32 = 1.0 - CELL_RANGE;
 
 const BITS: u32 = 21;
 const MASK: u64 = (1 << BITS) - 1;
 const BIAS: i64 = 1 << 20;
 
-impl Builder {
-    fn new(leaf: f32, b: [[f32; 3]; 3], n: usize) -> Builder {
-        Builder {
+/// Cell accumulation for one cloud: cells of the points, then one point per occupied cell in
+/// ascending (k₂, k₁, k₀) order, at the cell centre, with the rounded mean colour.
+struct Cells<'a> {
+    sc: &'a mut Scratch,
+    leaf: f32,
+    inv: f32,
+    b: [[f32; 3]; 3],
+}
+
+/// `floor(q)` for |q| < 2³¹ without a libm call (`floor` is one without SSE4.1).
+#[inline]
+fn floor_i32(q: f32) -> i32 {
+    let t = q as i32;
+    t - (q < t as f32) as i32
+}
+
+impl<'a> Cells<'a> {
+    fn new(sc: &'a mut Scratch, leaf: f32, b: [[f32; 3]; 3]) -> Cells<'a> {
+        sc.pts.clear();
+        Cells {
+            sc,
             leaf,
             inv: 1.0 / leaf,
             b,
-            keys: Vec::with_capacity(n),
         }
     }
 
+    #[inline]
     fn push(&mut self, p: [f32; 3], c: [u8; 3]) {
-        if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
+        let ([b0, b1, b2], inv) = (self.b, self.inv);
+        let q = [
+            (b0[0] * p[0] + b0[1] * p[1] + b0[2] * p[2]) * inv,
+            (b1[0] * p[0] + b1[1] * p[1] + b1[2] * p[2]) * inv,
+            (b2[0] * p[0] + b2[1] * p[1] + b2[2] * p[2]) * inv,
+        ];
+        // Cells with |floor(q)| < 2²⁰ only. A non-finite point gives a NaN or infinite q (so
+        // does an overflowing product), which fails these comparisons: it is dropped too.
+        let ok = (q[0] >= Q_MIN)
+            & (q[0] < CELL_RANGE)
+            & (q[1] >= Q_MIN)
+            & (q[1] < CELL_RANGE)
+            & (q[2] >= Q_MIN)
+            & (q[2] < CELL_RANGE);
+        if !ok {
             return;
         }
-        let mut key = 0u64;
-        for r in (0..3).rev() {
-            let q = (self.b[r][0] * p[0] + self.b[r][1] * p[1] + self.b[r][2] * p[2]) * self.inv;
-            let k = q.floor();
-            if k.abs() >= CELL_RANGE {
-                return;
-            }
-            key = (key << BITS) | ((k as i64 + BIAS) as u64 & MASK);
-        }
-        self.keys.push((key, c));
+        let k = [floor_i32(q[0]), floor_i32(q[1]), floor_i32(q[2])];
+        self.sc.pts.push((k, c));
     }
 
-    fn finish(mut self) -> PointCloud {
-        // Key order = (k2, k1, k0) ascending; colours sorted too, so the result is unique.
-        self.keys.sort_unstable();
+    fn finish(self) -> PointCloud {
+        let Cells { sc, leaf, b, .. } = self;
         let mut out = PointCloud::default();
-        let mut i = 0;
-        while i < self.keys.len() {
-            let key = self.keys[i].0;
-            let mut j = i;
-            let mut s = [0u32; 3];
-            while j < self.keys.len() && self.keys[j].0 == key {
-                let c = self.keys[j].1;
-                for a in 0..3 {
-                    s[a] += c[a] as u32;
-                }
-                j += 1;
+        if sc.pts.is_empty() {
+            out.height = 1;
+            return out;
+        }
+        // The cells' bounding box (a separate pass: it vectorises, the pushes do not).
+        let (mut lo, mut hi) = ([i32::MAX; 3], [i32::MIN; 3]);
+        for (k, _) in &sc.pts {
+            for a in 0..3 {
+                lo[a] = lo[a].min(k[a]);
+                hi[a] = hi[a].max(k[a]);
             }
-            let n = (j - i) as u32;
-            let mut q = [0f32; 3];
-            for (a, qa) in q.iter_mut().enumerate() {
-                let k = ((key >> (BITS * a as u32)) & MASK) as i64 - BIAS;
-                *qa = (k as f32 + 0.5) * self.leaf;
-            }
+        }
+        let n = [0, 1, 2].map(|a| (hi[a] as i64 - lo[a] as i64 + 1) as u64);
+        let centre = |k: [i64; 3]| {
+            let q = [
+                (k[0] as f32 + 0.5) * leaf,
+                (k[1] as f32 + 0.5) * leaf,
+                (k[2] as f32 + 0.5) * leaf,
+            ];
             // Back to the input frame: p = Bᵀ q.
-            let b = &self.b;
-            let p = [
+            [
                 b[0][0] * q[0] + b[1][0] * q[1] + b[2][0] * q[2],
                 b[0][1] * q[0] + b[1][1] * q[1] + b[2][1] * q[2],
                 b[0][2] * q[0] + b[1][2] * q[1] + b[2][2] * q[2],
-            ];
-            out.points.push(p);
-            out.colors.push([
-                ((s[0] + n / 2) / n) as u8,
-                ((s[1] + n / 2) / n) as u8,
-                ((s[2] + n / 2) / n) as u8,
-            ]);
-            i = j;
+            ]
+        };
+        let mean = |s: [u32; 3], m: u32| {
+            [
+                ((s[0] + m / 2) / m) as u8,
+                ((s[1] + m / 2) / m) as u8,
+                ((s[2] + m / 2) / m) as u8,
+            ]
+        };
+        if n[0] * n[1] * n[2] <= GRID_MAX {
+            let (n0, n01) = (n[0] as u32, (n[0] * n[1]) as u32);
+            let vol = (n[0] * n[1] * n[2]) as usize;
+            if sc.grid.len() < vol {
+                sc.grid.resize(vol, 0);
+            }
+            let words = vol.div_ceil(64);
+            if sc.bits.len() < words {
+                sc.bits.resize(words, 0);
+            }
+            sc.occ.clear();
+            for &(k, c) in &sc.pts {
+                // Row-major in (k₂, k₁, k₀): ascending grid index = the output order.
+                let g = (k[2] - lo[2]) as u32 * n01
+                    + (k[1] - lo[1]) as u32 * n0
+                    + (k[0] - lo[0]) as u32;
+                let slot = &mut sc.grid[g as usize];
+                if *slot == 0 {
+                    sc.occ.push((k, [0; 3], 0));
+                    *slot = sc.occ.len() as u32;
+                    sc.bits[g as usize / 64] |= 1 << (g % 64);
+                }
+                let e = &mut sc.occ[*slot as usize - 1];
+                for (sum, &v) in e.1.iter_mut().zip(&c) {
+                    *sum += v as u32;
+                }
+                e.2 += 1;
+            }
+            out.points.reserve(sc.occ.len());
+            out.colors.reserve(sc.occ.len());
+            for w in 0..words {
+                let mut word = std::mem::take(&mut sc.bits[w]);
+                while word != 0 {
+                    let g = w * 64 + word.trailing_zeros() as usize;
+                    word &= word - 1;
+                    let slot = std::mem::take(&mut sc.grid[g]);
+                    let (k, s, m) = sc.occ[slot as usize - 1];
+                    out.points
+                        .push(centre([k[0] as i64, k[1] as i64, k[2] as i64]));
+                    out.colors.push(mean(s, m));
+                }
+            }
+        } else {
+            sc.keys.clear();
+            sc.keys.extend(sc.pts.iter().map(|&(k, c)| {
+                let mut key = 0u64;
+                for r in (0..3).rev() {
+                    key = (key << BITS) | ((k[r] as i64 + BIAS) as u64 & MASK);
+                }
+                (key, c)
+            }));
+            sc.keys.sort_unstable_by_key(|e| e.0);
+            let mut i = 0;
+            while i < sc.keys.len() {
+                let key = sc.keys[i].0;
+                let mut j = i;
+                let mut s = [0u32; 3];
+                while j < sc.keys.len() && sc.keys[j].0 == key {
+                    for (sum, &v) in s.iter_mut().zip(&sc.keys[j].1) {
+                        *sum += v as u32;
+                    }
+                    j += 1;
+                }
+                let k = [0, 1, 2].map(|a| ((key >> (BITS * a as u32)) & MASK) as i64 - BIAS);
+                out.points.push(centre(k));
+                out.colors.push(mean(s, (j - i) as u32));
+                i = j;
+            }
         }
         out.width = out.points.len() as u32;
         out.height = 1;
@@ -336,6 +511,158 @@ mod tests {
         }
         assert_eq!(c.colors, vec![[9, 9, 9], [15, 30, 46], [1, 1, 1]]);
         assert_eq!((c.width, c.height), (3, 1));
+    }
+
+    /// The first implementation (sort of packed keys, `floor`), kept as the definition.
+    fn reference(
+        points: &[[f32; 3]],
+        colors: &[[u8; 3]],
+        leaf: f32,
+        up: Option<[f32; 3]>,
+    ) -> PointCloud {
+        let b = basis(up).unwrap();
+        let mut keys: Vec<(u64, [u8; 3])> = Vec::new();
+        'points: for (i, p) in points.iter().enumerate() {
+            if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
+                continue;
+            }
+            let mut key = 0u64;
+            for r in (0..3).rev() {
+                let q = (b[r][0] * p[0] + b[r][1] * p[1] + b[r][2] * p[2]) * (1.0 / leaf);
+                let k = q.floor();
+                if k.abs() >= CELL_RANGE {
+                    continue 'points;
+                }
+                key = (key << BITS) | ((k as i64 + BIAS) as u64 & MASK);
+            }
+            keys.push((key, colors.get(i).copied().unwrap_or([0; 3])));
+        }
+        keys.sort_unstable();
+        let mut out = PointCloud::default();
+        let mut i = 0;
+        while i < keys.len() {
+            let key = keys[i].0;
+            let mut j = i;
+            let mut s = [0u32; 3];
+            while j < keys.len() && keys[j].0 == key {
+                for (sum, &v) in s.iter_mut().zip(&keys[j].1) {
+                    *sum += v as u32;
+                }
+                j += 1;
+            }
+            let n = (j - i) as u32;
+            let q = [0, 1, 2].map(|a| {
+                let k = ((key >> (BITS * a as u32)) & MASK) as i64 - BIAS;
+                (k as f32 + 0.5) * leaf
+            });
+            out.points.push([
+                b[0][0] * q[0] + b[1][0] * q[1] + b[2][0] * q[2],
+                b[0][1] * q[0] + b[1][1] * q[1] + b[2][1] * q[2],
+                b[0][2] * q[0] + b[1][2] * q[1] + b[2][2] * q[2],
+            ]);
+            out.colors
+                .push([0, 1, 2].map(|a| ((s[a] + n / 2) / n) as u8));
+            i = j;
+        }
+        out.width = out.points.len() as u32;
+        out.height = 1;
+        out
+    }
+
+    #[test]
+    fn dense_grid_gives_exactly_the_sorted_keys_cloud_and_reuses_its_buffers() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(11);
+        let up = Some([0.0f32, -0.93, -0.37]);
+        let mut cases: Vec<(Vec<[f32; 3]>, f32)> = Vec::new();
+        // Object-sized clouds around the camera axis (negative and positive cells), a dense
+        // one (many points per cell), one over 4 m × 4 m × 1 m (~10⁹ cells, beyond GRID_MAX:
+        // the sorted path), one with non-finite and far-away points.
+        for (n, span, leaf) in [
+            (3000, 0.1f32, 0.0025f32),
+            (5000, 0.02, 0.0025),
+            (2000, 4.0, 0.0025),
+            (500, 0.3, 0.005),
+        ] {
+            let pts: Vec<[f32; 3]> = (0..n)
+                .map(|_| {
+                    [
+                        (rng.gen::<f32>() - 0.5) * span,
+                        (rng.gen::<f32>() - 0.5) * span,
+                        0.8 + rng.gen::<f32>() * span.min(1.0),
+                    ]
+                })
+                .collect();
+            cases.push((pts, leaf));
+        }
+        let mut odd = cases[0].0.clone();
+        odd[3] = [f32::NAN, 0.0, 1.0];
+        odd[7] = [1e8, 0.0, 1.0];
+        odd[9] = [f32::INFINITY, 0.0, 1.0];
+        cases.push((odd, 0.0025));
+        // Twice over, so that every case also runs on buffers left by the others.
+        for _ in 0..2 {
+            for (pts, leaf) in &cases {
+                let cols: Vec<[u8; 3]> = (0..pts.len())
+                    .map(|i| [(i * 7) as u8, (i * 13) as u8, (i * 29) as u8])
+                    .collect();
+                for u in [up, None] {
+                    let got = voxelise(pts, &cols, *leaf, u).unwrap();
+                    let want = reference(pts, &cols, *leaf, u);
+                    assert!(got.len() > 10);
+                    assert_eq!(got, want, "{} points, leaf {leaf}", pts.len());
+                }
+            }
+        }
+        SCRATCH.with(|s| {
+            let s = s.borrow();
+            assert!(s.grid.iter().all(|&g| g == 0), "grid left dirty");
+            assert!(s.bits.iter().all(|&w| w == 0), "occupancy bits left set");
+            assert!(!s.grid.is_empty() && !s.keys.is_empty(), "both paths taken");
+        });
+    }
+
+    #[test]
+    fn frame_clouds_equal_the_reference_on_the_back_projected_pixels_in_any_index_order() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);
+        let mut f = frame(64, 48);
+        for d in f.depth_mut().iter_mut() {
+            *d = if rng.gen::<f32>() < 0.1 {
+                0
+            } else {
+                700 + rng.gen_range(0..60)
+            };
+        }
+        for c in f.color_mut().iter_mut() {
+            *c = rng.gen();
+        }
+        // A block of pixels in row order, the same reversed, and a scattered subset.
+        let block: Vec<u32> = (10..40u32)
+            .flat_map(|v| (5..50u32).map(move |u| v * 64 + u))
+            .collect();
+        let reversed: Vec<u32> = block.iter().rev().copied().collect();
+        let scattered: Vec<u32> = (0..600).map(|_| rng.gen_range(0..64 * 48)).collect();
+        let k = f.header.intrinsics;
+        for idx in [&block, &reversed, &scattered] {
+            let (mut pts, mut cols) = (Vec::new(), Vec::new());
+            for &i in idx.iter() {
+                let d = f.depth()[i as usize];
+                if d == 0 {
+                    continue;
+                }
+                let (u, v) = ((i % 64) as f32, (i / 64) as f32);
+                let z = d as f32 * 0.001;
+                pts.push([z * ((u - k.cx) / k.fx), z * ((v - k.cy) / k.fy), z]);
+                let c = &f.color()[3 * i as usize..3 * i as usize + 3];
+                cols.push([c[0], c[1], c[2]]);
+            }
+            for up in [Some([0.0f32, -0.93, -0.37]), None] {
+                let got = from_frame(&f, idx, 0.0025, up).unwrap();
+                assert!(got.len() > 50);
+                assert_eq!(got, reference(&pts, &cols, 0.0025, up));
+            }
+        }
     }
 
     #[test]
