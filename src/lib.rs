@@ -15,6 +15,7 @@
 //! - results: [`client`] (library for robot controllers), [`daemon`] (grab + pipeline
 //!   threads, control, status).
 
+pub mod bitpack;
 pub mod camera;
 pub mod classify;
 pub mod client;

@@ -23,8 +23,11 @@ use std::path::Path;
 
 /// File magic, the first 8 bytes.
 pub const MAGIC: [u8; 8] = *b"XTIONREC";
-/// Format version written by this code (and the only one it reads).
-pub const VERSION: u32 = 1;
+/// Format version written by this code. Version 2 added codec 3 (delta + bit-pack); this
+/// code reads versions 1 and 2.
+pub const VERSION: u32 = 2;
+/// The oldest format version this code reads.
+pub const OLDEST_VERSION: u32 = 1;
 /// Magic at the start of every frame record.
 pub const FRAME_MAGIC: [u8; 4] = *b"XFRM";
 /// Bytes of a frame record before its payload.
@@ -42,8 +45,11 @@ pub enum Codec {
     Absent = 0,
     /// Raw little-endian `u16` depth / RGB888 bytes.
     Raw = 1,
-    /// Delta filter, then deflate.
+    /// Delta filter, then deflate (version 1's codec: small, slow to decode).
     DeltaDeflate = 2,
+    /// Delta filter, then block bit-packing ([`crate::bitpack`]): about 8x cheaper to decode
+    /// than deflate, the default since version 2.
+    DeltaPack = 3,
 }
 
 impl Codec {
@@ -52,6 +58,7 @@ impl Codec {
             0 => Some(Codec::Absent),
             1 => Some(Codec::Raw),
             2 => Some(Codec::DeltaDeflate),
+            3 => Some(Codec::DeltaPack),
             _ => None,
         }
     }
@@ -238,70 +245,171 @@ fn unzigzag(z: u16) -> i16 {
     ((z >> 1) as i16) ^ -((z & 1) as i16)
 }
 
-/// Depth → planar zig-zag deltas (low bytes of every pixel, then high bytes).
-fn filter_depth(depth: &[u16], w: usize, out: &mut Vec<u8>) {
-    let n = depth.len();
+/// Depth → zig-zag coded prediction residuals, one per pixel. The prediction is the left
+/// neighbour; the first pixel of a row: the pixel above; the very first pixel: 0.
+fn filter_depth(depth: &[u16], w: usize, out: &mut Vec<u16>) {
+    out.clear();
+    out.resize(depth.len(), 0);
+    for (y, (row, res)) in depth.chunks(w).zip(out.chunks_mut(w)).enumerate() {
+        let mut pred = if y > 0 { depth[(y - 1) * w] } else { 0 };
+        for (&d, r) in row.iter().zip(res.iter_mut()) {
+            *r = zigzag(d.wrapping_sub(pred) as i16);
+            pred = d;
+        }
+    }
+}
+
+/// Residuals → depth (the inverse of [`filter_depth`]); `res(i)` gives pixel i's residual.
+#[inline(always)]
+fn unfilter_depth_with(w: usize, depth: &mut [u16], res: impl Fn(usize) -> u16) {
+    let mut above = 0u16;
+    for (y, row) in depth.chunks_mut(w).enumerate() {
+        let mut pred = above;
+        for (x, d) in row.iter_mut().enumerate() {
+            *d = pred.wrapping_add(unzigzag(res(y * w + x)) as u16);
+            pred = *d;
+        }
+        above = row[0];
+    }
+}
+
+/// Codec 2's planes (all low bytes, then all high bytes) → depth.
+fn unfilter_depth_planes(planes: &[u8], w: usize, depth: &mut [u16]) {
+    let (lo, hi) = planes.split_at(depth.len());
+    unfilter_depth_with(w, depth, |i| lo[i] as u16 | (hi[i] as u16) << 8)
+}
+
+/// Codec 2's depth planes from the residuals.
+fn planes_of(res: &[u16], out: &mut Vec<u8>) {
+    let n = res.len();
     out.clear();
     out.resize(2 * n, 0);
     let (lo, hi) = out.split_at_mut(n);
-    for i in 0..n {
-        let pred = if i % w != 0 {
-            depth[i - 1]
-        } else if i >= w {
-            depth[i - w]
-        } else {
-            0
-        };
-        let z = zigzag(depth[i].wrapping_sub(pred) as i16);
-        lo[i] = z as u8;
-        hi[i] = (z >> 8) as u8;
+    for ((l, h), &z) in lo.iter_mut().zip(hi.iter_mut()).zip(res) {
+        *l = z as u8;
+        *h = (z >> 8) as u8;
     }
 }
 
-fn unfilter_depth(planes: &[u8], w: usize, depth: &mut [u16]) {
-    let n = depth.len();
-    let (lo, hi) = planes.split_at(n);
-    for i in 0..n {
-        let pred = if i % w != 0 {
-            depth[i - 1]
-        } else if i >= w {
-            depth[i - w]
-        } else {
-            0
-        };
-        let z = lo[i] as u16 | (hi[i] as u16) << 8;
-        depth[i] = pred.wrapping_add(unzigzag(z) as u16);
-    }
-}
-
-/// RGB888 → left-neighbour byte deltas per channel (row start: the pixel above).
+/// Codec 2's colour filter, RGB888 → per-channel byte residuals: each byte minus the same
+/// channel of the left pixel (first pixel of a row: of the pixel above; very first pixel: 0),
+/// wrapping.
 fn filter_color(rgb: &[u8], w: usize, out: &mut Vec<u8>) {
     let stride = 3 * w;
     out.clear();
-    out.extend_from_slice(rgb);
-    for i in 0..rgb.len() {
-        out[i] = rgb[i].wrapping_sub(color_prediction(rgb, i, stride));
+    out.resize(rgb.len(), 0);
+    for (y, (row, res)) in rgb.chunks(stride).zip(out.chunks_mut(stride)).enumerate() {
+        for c in 0..3.min(row.len()) {
+            let pred = if y > 0 { rgb[(y - 1) * stride + c] } else { 0 };
+            res[c] = row[c].wrapping_sub(pred);
+        }
+        for i in 3..row.len() {
+            res[i] = row[i].wrapping_sub(row[i - 3]);
+        }
     }
 }
 
+/// The inverse of [`filter_color`], in place. The running prediction of each channel stays
+/// in a register (reading it back from the byte just written, 3 bytes earlier, would wait on
+/// store-to-load forwarding for every byte).
 fn unfilter_color(buf: &mut [u8], w: usize) {
-    let stride = 3 * w;
-    // In order: each prediction reads bytes already restored.
-    for i in 0..buf.len() {
-        buf[i] = buf[i].wrapping_add(color_prediction(buf, i, stride));
+    let mut above = [0u8; 3];
+    for row in buf.chunks_mut(3 * w) {
+        let [mut r, mut g, mut b] = above;
+        for px in row.chunks_exact_mut(3) {
+            r = r.wrapping_add(px[0]);
+            g = g.wrapping_add(px[1]);
+            b = b.wrapping_add(px[2]);
+            px[0] = r;
+            px[1] = g;
+            px[2] = b;
+        }
+        if row.len() >= 3 {
+            above = [row[0], row[1], row[2]];
+        }
     }
 }
 
-/// The colour filter's prediction of byte `i`: the same channel of the pixel to the left, else
-/// of the pixel above, else 0. Filter and unfilter must agree on it exactly.
-fn color_prediction(rgb: &[u8], i: usize, stride: usize) -> u8 {
-    if i % stride >= 3 {
-        rgb[i - 3]
-    } else if i >= stride {
-        rgb[i - stride]
-    } else {
-        0
+/// Codec 3's filter: each value minus the one directly above it (first row: minus the one
+/// `left` places before it, i.e. the same channel of the left pixel; the first pixel: 0),
+/// zig-zag coded. `stride` values make a row. Predicting from above makes the inverse a
+/// plain element-wise sum of two rows, which vectorises: decoding is bound by memory, not by
+/// a chain of additions along the row.
+fn filter_up<T: UpLane>(v: &[T], stride: usize, left: usize, out: &mut Vec<T>) {
+    out.clear();
+    out.resize(v.len(), T::ZERO);
+    let first = stride.min(v.len());
+    for i in 0..first {
+        let pred = if i >= left { v[i - left] } else { T::ZERO };
+        out[i] = v[i].residual(pred);
     }
+    for ((res, row), above) in out[first..]
+        .chunks_mut(stride)
+        .zip(v[first..].chunks(stride))
+        .zip(v.chunks(stride))
+    {
+        for ((r, &x), &a) in res.iter_mut().zip(row).zip(above) {
+            *r = x.residual(a);
+        }
+    }
+}
+
+/// The inverse of [`filter_up`], in place.
+fn unfilter_up<T: UpLane>(v: &mut [T], stride: usize, left: usize) {
+    let first = stride.min(v.len());
+    for i in 0..first {
+        let pred = if i >= left { v[i - left] } else { T::ZERO };
+        v[i] = v[i].restore(pred);
+    }
+    let mut y = 1;
+    while y * stride < v.len() {
+        let (done, rest) = v.split_at_mut(y * stride);
+        let above = &done[(y - 1) * stride..];
+        let n = stride.min(rest.len());
+        let row = &mut rest[..n];
+        for (x, &a) in row.iter_mut().zip(above) {
+            *x = x.restore(a);
+        }
+        y += 1;
+    }
+}
+
+/// A value [`filter_up`] works on: wrapping difference, zig-zag coded.
+trait UpLane: Copy {
+    const ZERO: Self;
+    fn residual(self, pred: Self) -> Self;
+    fn restore(self, pred: Self) -> Self;
+}
+
+impl UpLane for u16 {
+    const ZERO: u16 = 0;
+    #[inline(always)]
+    fn residual(self, pred: u16) -> u16 {
+        zigzag(self.wrapping_sub(pred) as i16)
+    }
+    #[inline(always)]
+    fn restore(self, pred: u16) -> u16 {
+        pred.wrapping_add(unzigzag(self) as u16)
+    }
+}
+
+impl UpLane for u8 {
+    const ZERO: u8 = 0;
+    #[inline(always)]
+    fn residual(self, pred: u8) -> u8 {
+        zigzag8(self.wrapping_sub(pred) as i8)
+    }
+    #[inline(always)]
+    fn restore(self, pred: u8) -> u8 {
+        pred.wrapping_add(unzigzag8(self) as u8)
+    }
+}
+
+fn zigzag8(d: i8) -> u8 {
+    ((d << 1) ^ (d >> 7)) as u8
+}
+fn unzigzag8(z: u8) -> i8 {
+    ((z >> 1) as i8) ^ -((z & 1) as i8)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -313,8 +421,10 @@ pub struct RecordingWriter<W: Write = BufWriter<File>> {
     file: String,
     header: RecordingHeader,
     level: u32,
+    codec: Codec,
     frames: u64,
     bytes: u64,
+    residuals: Vec<u16>,
     scratch: Vec<u8>,
     depth_buf: Vec<u8>,
     color_buf: Vec<u8>,
@@ -360,17 +470,33 @@ impl<W: Write> RecordingWriter<W> {
             file: name.into(),
             header: header.clone(),
             level: 6,
+            codec: Codec::DeltaPack,
             frames: 0,
             bytes: pre.len() as u64,
+            residuals: Vec::new(),
             scratch: Vec::new(),
             depth_buf: Vec::new(),
             color_buf: Vec::new(),
         })
     }
 
-    /// Deflate level 0-9 (default 6; 1 is much faster for live recording).
+    /// Deflate level 0-9 for [`Codec::DeltaDeflate`] (default 6; 1 is much faster for live
+    /// recording). No effect on the default codec, [`Codec::DeltaPack`].
     pub fn set_compression_level(&mut self, level: u32) {
         self.level = level.min(9);
+    }
+
+    /// The codec of the frames written from now on: [`Codec::DeltaPack`] (the default) or
+    /// [`Codec::DeltaDeflate`] (about 20 % smaller, several times slower to decode). Anything
+    /// else is refused.
+    pub fn set_codec(&mut self, codec: Codec) -> Result<(), RecordingError> {
+        match codec {
+            Codec::DeltaPack | Codec::DeltaDeflate => {
+                self.codec = codec;
+                Ok(())
+            }
+            other => Err(self.mismatch(format!("cannot write frames with codec {other:?}"))),
+        }
     }
 
     pub fn header(&self) -> &RecordingHeader {
@@ -445,14 +571,33 @@ impl<W: Write> RecordingWriter<W> {
             }
         }
         let level = Compression::new(self.level);
-        filter_depth(depth, self.header.depth_width as usize, &mut self.scratch);
-        deflate(&self.scratch, level, &mut self.depth_buf).map_err(|e| self.io(e))?;
+        let codec = self.codec;
+        let pack = codec == Codec::DeltaPack;
+        let (dw, cw) = (
+            self.header.depth_width as usize,
+            self.header.color_width as usize,
+        );
+        if pack {
+            filter_up(depth, dw, 1, &mut self.residuals);
+            self.depth_buf.clear();
+            crate::bitpack::pack_u16(&self.residuals, &mut self.depth_buf);
+        } else {
+            filter_depth(depth, dw, &mut self.residuals);
+            planes_of(&self.residuals, &mut self.scratch);
+            deflate(&self.scratch, level, &mut self.depth_buf).map_err(|e| self.io(e))?;
+        }
         let mut fl = frame_flags & !flags::HAS_COLOR;
         let color_codec = if let Some(c) = color {
-            filter_color(c, self.header.color_width as usize, &mut self.scratch);
-            deflate(&self.scratch, level, &mut self.color_buf).map_err(|e| self.io(e))?;
+            if pack {
+                filter_up(c, 3 * cw, 3, &mut self.scratch);
+                self.color_buf.clear();
+                crate::bitpack::pack_u8(&self.scratch, &mut self.color_buf);
+            } else {
+                filter_color(c, cw, &mut self.scratch);
+                deflate(&self.scratch, level, &mut self.color_buf).map_err(|e| self.io(e))?;
+            }
             fl |= flags::HAS_COLOR;
-            Codec::DeltaDeflate
+            codec
         } else {
             self.color_buf.clear();
             Codec::Absent
@@ -462,7 +607,7 @@ impl<W: Write> RecordingWriter<W> {
         rec.extend_from_slice(&index.to_le_bytes());
         rec.extend_from_slice(&timestamp_us.to_le_bytes());
         rec.extend_from_slice(&fl.to_le_bytes());
-        rec.push(Codec::DeltaDeflate as u8);
+        rec.push(codec as u8);
         rec.push(color_codec as u8);
         rec.extend_from_slice(&[0, 0]);
         rec.extend_from_slice(&(self.depth_buf.len() as u32).to_le_bytes());
@@ -579,7 +724,7 @@ impl<R: Read + Seek> RecordingReader<R> {
             return Err(hdr_err(format!("file ends in the header after {n} bytes")));
         }
         let version = u32::from_le_bytes([pre[8], pre[9], pre[10], pre[11]]);
-        if version != VERSION {
+        if !(OLDEST_VERSION..=VERSION).contains(&version) {
             return Err(RecordingError::Version {
                 file: name.into(),
                 found: version,
@@ -743,11 +888,17 @@ impl<R: Read + Seek> RecordingReader<R> {
         }
         let depth_bytes = &self.payload[..depth_len];
         match Codec::from_u8(depth_codec) {
+            Some(Codec::DeltaPack) => {
+                let depth = &mut dst.depth[..npix];
+                crate::bitpack::unpack_u16(depth_bytes, depth)
+                    .map_err(|e| self.corrupt(offset, format!("depth: {e}")))?;
+                unfilter_up(depth, dw as usize, 1);
+            }
             Some(Codec::DeltaDeflate) => {
                 self.scratch.resize(2 * npix, 0);
                 inflate_exact(depth_bytes, &mut self.scratch)
                     .map_err(|m| self.corrupt(offset, format!("depth: {m}")))?;
-                unfilter_depth(&self.scratch, dw as usize, &mut dst.depth[..npix]);
+                unfilter_depth_planes(&self.scratch, dw as usize, &mut dst.depth[..npix]);
             }
             Some(Codec::Raw) => {
                 if depth_len != 2 * npix {
@@ -771,6 +922,11 @@ impl<R: Read + Seek> RecordingReader<R> {
         let color_src = &self.payload[depth_len..depth_len + color_len];
         match Codec::from_u8(color_codec) {
             Some(Codec::Absent) => {}
+            Some(Codec::DeltaPack) => {
+                crate::bitpack::unpack_u8(color_src, &mut dst.color[..cbytes])
+                    .map_err(|e| self.corrupt(offset, format!("colour: {e}")))?;
+                unfilter_up(&mut dst.color[..cbytes], 3 * hd.color_width as usize, 3);
+            }
             Some(Codec::DeltaDeflate) => {
                 inflate_exact(color_src, &mut dst.color[..cbytes])
                     .map_err(|m| self.corrupt(offset, format!("colour: {m}")))?;
@@ -863,17 +1019,75 @@ mod tests {
                 }
             })
             .collect();
-        let mut f = Vec::new();
-        filter_depth(&depth, w, &mut f);
+        let mut res = Vec::new();
+        filter_depth(&depth, w, &mut res);
+        let mut up = Vec::new();
+        filter_up(&depth, w, 1, &mut up);
+        unfilter_up(&mut up, w, 1);
+        assert_eq!(up, depth);
+        let mut planes = Vec::new();
+        planes_of(&res, &mut planes);
         let mut back = vec![0u16; depth.len()];
-        unfilter_depth(&f, w, &mut back);
+        unfilter_depth_planes(&planes, w, &mut back);
         assert_eq!(back, depth);
         let rgb: Vec<u8> = (0..w * 5 * 3).map(|i| (i * 91 % 256) as u8).collect();
+        let mut f = Vec::new();
         filter_color(&rgb, w, &mut f);
         unfilter_color(&mut f, w);
         assert_eq!(f, rgb);
+        filter_up(&rgb, 3 * w, 3, &mut f);
+        unfilter_up(&mut f, 3 * w, 3);
+        assert_eq!(f, rgb);
+        // A last row shorter than the others, and a single row.
+        filter_up(&rgb[..3 * w * 2 + 6], 3 * w, 3, &mut f);
+        unfilter_up(&mut f, 3 * w, 3);
+        assert_eq!(f, &rgb[..3 * w * 2 + 6]);
+        filter_up(&rgb[..3 * w], 3 * w, 3, &mut f);
+        unfilter_up(&mut f, 3 * w, 3);
+        assert_eq!(f, &rgb[..3 * w]);
         for d in [0i16, 1, -1, 1000, -1000, i16::MAX, i16::MIN] {
             assert_eq!(unzigzag(zigzag(d)), d);
+        }
+        for d in i8::MIN..=i8::MAX {
+            assert_eq!(unzigzag8(zigzag8(d)), d);
+        }
+    }
+
+    /// The filters are the ones version 1 documented (codec 2): the old byte-by-byte
+    /// definitions give the same residuals.
+    #[test]
+    fn filters_match_the_version_1_definition() {
+        let w = 5;
+        let depth: Vec<u16> = (0..w * 4).map(|i| (i * 7919 % 3000) as u16).collect();
+        let mut res = Vec::new();
+        filter_depth(&depth, w, &mut res);
+        for i in 0..depth.len() {
+            let pred = if i % w != 0 {
+                depth[i - 1]
+            } else if i >= w {
+                depth[i - w]
+            } else {
+                0
+            };
+            assert_eq!(
+                res[i],
+                zigzag(depth[i].wrapping_sub(pred) as i16),
+                "pixel {i}"
+            );
+        }
+        let rgb: Vec<u8> = (0..w * 4 * 3).map(|i| (i * 53 % 256) as u8).collect();
+        let mut f = Vec::new();
+        filter_color(&rgb, w, &mut f);
+        let stride = 3 * w;
+        for i in 0..rgb.len() {
+            let pred = if i % stride >= 3 {
+                rgb[i - 3]
+            } else if i >= stride {
+                rgb[i - stride]
+            } else {
+                0
+            };
+            assert_eq!(f[i], rgb[i].wrapping_sub(pred), "byte {i}");
         }
     }
 }

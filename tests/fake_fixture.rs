@@ -50,12 +50,13 @@ fn committed_fixture_equals_a_fresh_render() {
         differ > 50_000,
         "only {differ} pixels differ between frames 0 and 1"
     );
-    // Small enough to commit.
+    // Small enough to commit (the bit-packed codec 3 takes ~700 kB a frame, deflate took ~430
+    // kB but cost ~10x the CPU to decode: docs/recording-format.md, "Sizes").
     let size: u64 = ["table.xrec", "table.truth.json", "table.labels"]
         .iter()
         .map(|n| std::fs::metadata(dir.join(n)).unwrap().len())
         .sum();
-    assert!(size <= 3_000_000, "fixtures take {size} bytes");
+    assert!(size <= 4_000_000, "fixtures take {size} bytes");
 }
 
 fn backproject(t: &Truth, u: usize, v: usize, d: u16) -> [f64; 3] {
