@@ -58,8 +58,13 @@ pub struct Config {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraConfig {
-    /// Device URI: "" = first device, "Dummy", a USB URI or serial, an `.oni` or `.xrec` path.
+    /// Device URI: "" = first device, "Dummy", a USB URI, an `.oni` path, or an `.xrec` path
+    /// (fake device; faults can be injected: `REC.xrec?disconnect_every=N&...`, see
+    /// `camera::fake`).
     pub uri: String,
+    /// The camera's serial number: when set, the OpenNI2 device with this serial is opened
+    /// (found again by it after an unplug, whatever its new USB URI), and `uri` is ignored.
+    pub serial: String,
     pub width: u32,
     pub height: u32,
     pub fps: u32,
@@ -69,8 +74,11 @@ pub struct CameraConfig {
     pub sync: bool,
     /// A grab that takes longer than this counts as a stall.
     pub grab_timeout_ms: u64,
-    /// After a disconnect, retry opening the device this often.
+    /// After a disconnect, the first retry to open the device comes after this long; each
+    /// failed retry doubles the wait, up to `reconnect_max_ms`.
     pub reconnect_interval_ms: u64,
+    /// The longest wait between two retries to open a vanished device.
+    pub reconnect_max_ms: u64,
     /// Recordings: play at the recorded rate (true) or as fast as the consumer takes frames.
     pub realtime: bool,
     /// Recordings: start again at the end.
@@ -85,13 +93,15 @@ impl Default for CameraConfig {
     fn default() -> Self {
         CameraConfig {
             uri: String::new(),
+            serial: String::new(),
             width: 640,
             height: 480,
             fps: 30,
             registration: true,
             sync: true,
             grab_timeout_ms: 2000,
-            reconnect_interval_ms: 1000,
+            reconnect_interval_ms: 100,
+            reconnect_max_ms: 5000,
             realtime: true,
             looping: true,
             zero_copy: true,
@@ -390,6 +400,30 @@ impl Config {
         }
         if cam.grab_timeout_ms == 0 {
             return Err(invalid("camera.grab_timeout_ms", "must be at least 1"));
+        }
+        if cam.reconnect_interval_ms == 0 || cam.reconnect_interval_ms > 600_000 {
+            return Err(invalid(
+                "camera.reconnect_interval_ms",
+                format!("must be in 1..=600000, got {}", cam.reconnect_interval_ms),
+            ));
+        }
+        if cam.reconnect_max_ms < cam.reconnect_interval_ms || cam.reconnect_max_ms > 600_000 {
+            return Err(invalid(
+                "camera.reconnect_max_ms",
+                format!(
+                    "must be in reconnect_interval_ms ({})..=600000, got {}",
+                    cam.reconnect_interval_ms, cam.reconnect_max_ms
+                ),
+            ));
+        }
+        if !cam.serial.is_empty() && crate::camera::is_file_uri(&cam.uri) {
+            return Err(invalid(
+                "camera.serial",
+                format!(
+                    "selects an OpenNI2 device, but camera.uri is the file '{}' (set one of them)",
+                    cam.uri
+                ),
+            ));
         }
         let ipc = &self.ipc;
         if ipc.prefix.is_empty() || ipc.prefix.len() > 64 {

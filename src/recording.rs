@@ -220,6 +220,19 @@ pub enum RecordingError {
     },
 }
 
+impl RecordingError {
+    /// A problem with one frame (cut off, failed CRC, undecodable), after which the reader
+    /// can go on with the next frame; the others concern the file as a whole.
+    pub fn is_frame_error(&self) -> bool {
+        matches!(
+            self,
+            RecordingError::Truncated { .. }
+                | RecordingError::Crc { .. }
+                | RecordingError::Corrupt { .. }
+        )
+    }
+}
+
 /// What the reader says about a frame it decoded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FrameInfo {
@@ -672,6 +685,10 @@ pub struct RecordingReader<R: Read + Seek = BufReader<File>> {
     ordinal: u64,
     payload: Vec<u8>,
     scratch: Vec<u8>,
+    /// After a record whose framing was not intact: scan for the next frame magic from here.
+    resync_from: Option<u64>,
+    /// Fault injection: damage the next record read (see [`RecordingReader::damage_next_frame`]).
+    damage: bool,
 }
 
 impl RecordingReader<BufReader<File>> {
@@ -769,6 +786,8 @@ impl<R: Read + Seek> RecordingReader<R> {
             ordinal: 0,
             payload: Vec::new(),
             scratch: Vec::new(),
+            resync_from: None,
+            damage: false,
         })
     }
 
@@ -794,7 +813,14 @@ impl<R: Read + Seek> RecordingReader<R> {
             })?;
         self.pos = self.data_start;
         self.ordinal = 0;
+        self.resync_from = None;
         Ok(())
+    }
+
+    /// Fault injection (the fake device's `corrupt_every`): flip a byte of the next frame
+    /// record after reading it, so that it fails its CRC check like a record damaged on disk.
+    pub fn damage_next_frame(&mut self) {
+        self.damage = true;
     }
 
     fn truncated(&self, offset: u64, msg: String) -> RecordingError {
@@ -823,13 +849,83 @@ impl<R: Read + Seek> RecordingReader<R> {
     /// Decode the next frame into `dst` (pixels and header: index, device timestamp, sizes,
     /// intrinsics, flags; `copies` and the grab times are left to the caller). `Ok(None)` at
     /// the end of the recording.
+    ///
+    /// A damaged frame is an error ([`RecordingError::is_frame_error`]) that leaves the reader
+    /// usable: the next call reads the frame after it. When the damage hit the record's
+    /// framing (magic, lengths), the reader scans for the next frame magic first, so one bad
+    /// stretch of the file costs the frames in it, not the rest of the recording.
     pub fn read_frame_into(
         &mut self,
         dst: &mut RawFrame,
     ) -> Result<Option<FrameInfo>, RecordingError> {
+        if let Some(from) = self.resync_from.take() {
+            if !self.resync(from)? {
+                return Ok(None);
+            }
+        }
+        let offset = self.pos;
+        let r = self.read_record(dst);
+        match &r {
+            Ok(Some(_)) => self.ordinal += 1,
+            Ok(None) => {}
+            Err(e) if e.is_frame_error() => {
+                self.ordinal += 1;
+                if matches!(e, RecordingError::Crc { .. }) && !self.at_record_start()? {
+                    // The lengths may be what was damaged: look for the next record instead
+                    // of trusting them.
+                    self.resync_from = Some(offset + 4);
+                }
+            }
+            Err(_) => {}
+        }
+        r
+    }
+
+    /// Whether the input is at a frame magic or at the end (without moving).
+    fn at_record_start(&mut self) -> Result<bool, RecordingError> {
+        let mut m = [0u8; 4];
+        let n = read_full(&mut self.input, &mut m).map_err(|e| self.io(e))?;
+        self.input
+            .seek(SeekFrom::Start(self.pos))
+            .map_err(|e| self.io(e))?;
+        Ok(n == 0 || m == FRAME_MAGIC)
+    }
+
+    /// Position the input at the first frame magic at or after byte `from`; false at the end.
+    fn resync(&mut self, from: u64) -> Result<bool, RecordingError> {
+        self.input
+            .seek(SeekFrom::Start(from))
+            .map_err(|e| self.io(e))?;
+        let mut at = from;
+        let mut buf = vec![0u8; 1 << 16];
+        let mut carry = 0usize;
+        loop {
+            let n = read_full(&mut self.input, &mut buf[carry..]).map_err(|e| self.io(e))?;
+            let have = carry + n;
+            if let Some(i) = buf[..have].windows(4).position(|w| w == FRAME_MAGIC) {
+                self.pos = at + i as u64;
+                self.input
+                    .seek(SeekFrom::Start(self.pos))
+                    .map_err(|e| self.io(e))?;
+                return Ok(true);
+            }
+            if n == 0 {
+                self.pos = at + have as u64;
+                return Ok(false);
+            }
+            // Keep the last 3 bytes: a magic may straddle two reads.
+            let keep = have.min(3);
+            buf.copy_within(have - keep..have, 0);
+            at += (have - keep) as u64;
+            carry = keep;
+        }
+    }
+
+    fn read_record(&mut self, dst: &mut RawFrame) -> Result<Option<FrameInfo>, RecordingError> {
         let offset = self.pos;
         let mut fh = [0u8; FRAME_HEADER_LEN];
         let n = read_full(&mut self.input, &mut fh).map_err(|e| self.io(e))?;
+        self.pos += n as u64;
         if n == 0 {
             return Ok(None);
         }
@@ -840,6 +936,7 @@ impl<R: Read + Seek> RecordingReader<R> {
             ));
         }
         if fh[..4] != FRAME_MAGIC {
+            self.resync_from = Some(offset + 1);
             return Err(self.corrupt(offset, format!("bad frame magic {:?}", &fh[..4])));
         }
         let u64_at = |o: usize| u64::from_le_bytes(fh[o..o + 8].try_into().unwrap_or([0; 8]));
@@ -852,6 +949,7 @@ impl<R: Read + Seek> RecordingReader<R> {
         let depth_len = u32_at(28) as usize;
         let color_len = u32_at(32) as usize;
         if depth_len > MAX_PAYLOAD || color_len > MAX_PAYLOAD {
+            self.resync_from = Some(offset + 4);
             return Err(self.corrupt(
                 offset,
                 format!("payload sizes {depth_len} + {color_len} bytes exceed the frame capacity"),
@@ -860,9 +958,12 @@ impl<R: Read + Seek> RecordingReader<R> {
         let total = depth_len + color_len + 4;
         self.payload.resize(total, 0);
         let got = read_full(&mut self.input, &mut self.payload).map_err(|e| self.io(e))?;
-        self.pos += (n + got) as u64;
+        self.pos += got as u64;
         if got < total {
             return Err(self.truncated(offset, format!("{} of {} payload+CRC bytes", got, total)));
+        }
+        if std::mem::take(&mut self.damage) {
+            self.payload[0] ^= 0xFF;
         }
         let stored = u32::from_le_bytes(self.payload[total - 4..].try_into().unwrap_or([0; 4]));
         let mut h = crc32fast::Hasher::new();
@@ -966,7 +1067,6 @@ impl<R: Read + Seek> RecordingReader<R> {
             offset,
             record_len: (FRAME_HEADER_LEN + total) as u64,
         };
-        self.ordinal += 1;
         Ok(Some(info))
     }
 

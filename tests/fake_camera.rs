@@ -133,21 +133,76 @@ fn looping_keeps_indices_and_timestamps_increasing() {
     }
 }
 
+/// The case: a 6-frame recording whose 4th frame fails its CRC. The bad frame is
+/// counted and skipped, the stream goes on with the 5th, and indices only increase (it used
+/// to be taken for an unplug: frames 0, 1, 2, 0, 1, 2, ... with indices going backwards).
 #[test]
-fn corrupt_recording_is_a_camera_error() {
+fn a_corrupt_frame_is_counted_and_skipped_not_an_unplug() {
     let dir = tempfile::tempdir().unwrap();
-    let p = make(dir.path(), 3, 30.0);
+    let p = make(dir.path(), 6, 30.0);
     let mut b = std::fs::read(&p).unwrap();
-    let n = b.len();
-    b[n - 5] ^= 0xFF; // inside the last frame
+    let starts: Vec<usize> = b
+        .windows(4)
+        .enumerate()
+        .filter(|(_, w)| w == b"XFRM")
+        .map(|(i, _)| i)
+        .collect();
+    assert_eq!(starts.len(), 6);
+    b[starts[3] + 40] ^= 0xFF; // inside the 4th frame's depth payload
     std::fs::write(&p, &b).unwrap();
     let mut cam = camera::open(p.to_str().unwrap(), &cfg(false, true)).unwrap();
     let mut f = RawFrame::boxed_zeroed();
-    cam.grab(&mut f, T).unwrap();
-    cam.grab(&mut f, T).unwrap();
+    let mut depth = Vec::new();
+    let mut idx = Vec::new();
+    for _ in 0..10 {
+        cam.grab(&mut f, T).unwrap();
+        depth.push(f.depth()[0] - 1000);
+        idx.push(f.header.index);
+    }
+    assert_eq!(depth, vec![0, 1, 2, 4, 5, 0, 1, 2, 4, 5]);
+    assert!(idx.windows(2).all(|w| w[1] > w[0]), "indices {idx:?}");
+    // Recorded indices 7..=12, frame 10 missing; the second loop is shifted by 6.
+    assert_eq!(idx, vec![7, 8, 9, 11, 12, 13, 14, 15, 17, 18]);
+    assert_eq!(cam.corrupt_frames(), 2);
+    assert_eq!(cam.skipped_frames(), 0);
+}
+
+/// Damage to a record's framing (its magic) costs that frame only: the reader finds the
+/// next record. A recording without one intact frame is an error, not an endless loop.
+#[test]
+fn damaged_framing_is_skipped_and_an_all_corrupt_recording_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = make(dir.path(), 4, 30.0);
+    let mut b = std::fs::read(&p).unwrap();
+    let starts: Vec<usize> = b
+        .windows(4)
+        .enumerate()
+        .filter(|(_, w)| w == b"XFRM")
+        .map(|(i, _)| i)
+        .collect();
+    b[starts[1]] = b'Y';
+    b[starts[1] + 30] ^= 0x55; // and its length field
+    std::fs::write(&p, &b).unwrap();
+    let mut cam = camera::open(p.to_str().unwrap(), &cfg(false, false)).unwrap();
+    let mut f = RawFrame::boxed_zeroed();
+    let mut got = Vec::new();
+    loop {
+        match cam.grab(&mut f, T) {
+            Ok(()) => got.push(f.depth()[0] - 1000),
+            Err(CameraError::EndOfStream) => break,
+            Err(e) => panic!("{e}"),
+        }
+    }
+    assert_eq!(got, vec![0, 2, 3]);
+    assert_eq!(cam.corrupt_frames(), 1);
+    // Every frame damaged: an error that says so.
+    for s in &starts {
+        b[*s + 40] ^= 0xFF;
+    }
+    std::fs::write(&p, &b).unwrap();
+    let mut cam = camera::open(p.to_str().unwrap(), &cfg(false, true)).unwrap();
     let e = cam.grab(&mut f, T).unwrap_err();
-    assert!(matches!(e, CameraError::Recording(_)), "{e}");
-    assert!(e.to_string().contains("frame 2"), "{e}");
+    assert!(e.to_string().contains("no intact frame"), "{e}");
     // Opening something that is not a recording fails at open.
     let bogus = dir.path().join("bogus.xrec");
     std::fs::write(&bogus, b"hello").unwrap();
@@ -180,4 +235,106 @@ fn a_truncated_recording_names_the_problem_once() {
     let line = chain(&e);
     assert!(line.contains("file ends in the header"), "{line}");
     assert_eq!(line.matches("bad header").count(), 1, "said twice: {line}");
+}
+
+fn uri(p: &std::path::Path, faults: &str) -> String {
+    format!("{}?{faults}", p.display())
+}
+
+#[test]
+fn injected_corrupt_and_dropped_frames_are_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = make(dir.path(), 5, 30.0);
+    let mut cam =
+        camera::open(&uri(&p, "corrupt_every=4&drop_every=3"), &cfg(false, true)).unwrap();
+    let mut f = RawFrame::boxed_zeroed();
+    let mut idx = Vec::new();
+    for _ in 0..12 {
+        cam.grab(&mut f, T).unwrap();
+        idx.push(f.header.index);
+    }
+    // Produced frames 1..: 3, 6, 9, ... dropped (unless corrupt), 4, 8, 12, ... corrupt.
+    let produced = 12 + cam.corrupt_frames() + cam.skipped_frames();
+    let corrupt = produced / 4;
+    let dropped = (1..=produced).filter(|k| k % 3 == 0 && k % 4 != 0).count() as u64;
+    assert_eq!(cam.corrupt_frames(), corrupt, "produced {produced}");
+    assert_eq!(cam.skipped_frames(), dropped, "produced {produced}");
+    assert!(corrupt >= 3 && dropped >= 3);
+    assert!(idx.windows(2).all(|w| w[1] > w[0]), "indices {idx:?}");
+    // A lost frame is a gap in the indices: 7, 8, (9 dropped), (10 corrupt), 11, ...
+    assert_eq!(&idx[..3], &[7, 8, 11]);
+}
+
+#[test]
+fn an_injected_stall_times_out_then_delivers() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = make(dir.path(), 5, 30.0);
+    let mut cam = camera::open(&uri(&p, "stall_every=3&stall_ms=350"), &cfg(false, true)).unwrap();
+    let mut f = RawFrame::boxed_zeroed();
+    let t = Duration::from_millis(100);
+    cam.grab(&mut f, t).unwrap();
+    cam.grab(&mut f, t).unwrap();
+    let t0 = Instant::now();
+    let mut timeouts = 0;
+    loop {
+        match cam.grab(&mut f, t) {
+            Ok(()) => break,
+            Err(CameraError::Timeout(d)) => {
+                assert_eq!(d, t);
+                timeouts += 1;
+            }
+            Err(e) => panic!("{e}"),
+        }
+    }
+    assert_eq!(timeouts, 3, "350 ms of stall in 100 ms grabs");
+    assert!(
+        t0.elapsed() >= Duration::from_millis(340),
+        "{:?}",
+        t0.elapsed()
+    );
+    assert_eq!(f.depth()[0], 1002, "the third frame, late");
+    // The next one is not stalled.
+    let t1 = Instant::now();
+    cam.grab(&mut f, t).unwrap();
+    assert!(t1.elapsed() < Duration::from_millis(100));
+}
+
+#[test]
+fn an_injected_unplug_disconnects_until_reopened_and_can_keep_the_device_away() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = make(dir.path(), 5, 30.0);
+    let u = uri(&p, "disconnect_every=2&unplugged_ms=300");
+    let mut cam = camera::open(&u, &cfg(false, true)).unwrap();
+    let mut f = RawFrame::boxed_zeroed();
+    cam.grab(&mut f, T).unwrap();
+    cam.grab(&mut f, T).unwrap();
+    for _ in 0..2 {
+        let e = cam.grab(&mut f, T).unwrap_err();
+        assert!(matches!(e, CameraError::Disconnected(_)), "{e}");
+        assert!(e.to_string().contains("unplugged"), "{e}");
+    }
+    drop(cam);
+    // Away for 300 ms: opening fails, saying so.
+    let e = camera::open(&u, &cfg(false, true))
+        .err()
+        .expect("opened while unplugged");
+    assert!(e.to_string().contains("unplugged"), "{e}");
+    std::thread::sleep(Duration::from_millis(350));
+    let mut cam = camera::open(&u, &cfg(false, true)).unwrap();
+    cam.grab(&mut f, T).unwrap();
+    assert_eq!(
+        f.depth()[0],
+        1000,
+        "a reopened fake device starts its recording again"
+    );
+}
+
+#[test]
+fn unknown_faults_are_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = make(dir.path(), 2, 30.0);
+    let e = camera::open(&uri(&p, "disconect_every=2"), &cfg(false, true))
+        .err()
+        .expect("opened");
+    assert!(e.to_string().contains("disconect_every"), "{e}");
 }

@@ -48,13 +48,16 @@ fn detections_layout_matches_the_docs() {
 fn status_labels_control_layouts_match_the_docs() {
     assert_eq!(size_of::<LabelTable>(), 3080);
     assert_eq!(offset_of!(LabelTable, names), 8);
-    assert_eq!((size_of::<Status>(), align_of::<Status>()), (360, 8));
+    assert_eq!((size_of::<Status>(), align_of::<Status>()), (384, 8));
     assert_eq!(offset_of!(Status, uptime_ms), 8);
     assert_eq!(offset_of!(Status, fps_in), 72);
     assert_eq!(offset_of!(Status, copies_per_frame), 88);
     assert_eq!(offset_of!(Status, config_version), 96);
     assert_eq!(offset_of!(Status, device), 104);
     assert_eq!(offset_of!(Status, last_error), 200);
+    assert_eq!(offset_of!(Status, frames_corrupt), 360);
+    assert_eq!(offset_of!(Status, frames_produced), 368);
+    assert_eq!(offset_of!(Status, reconnect_delay_ms), 376);
     assert_eq!(size_of::<Request>(), 2052);
     assert_eq!(
         (

@@ -70,6 +70,7 @@ pub struct OpenNiCamera {
     looping: bool,
     last_depth_index: Option<i64>,
     skipped: u64,
+    corrupt: u64,
     disconnected: bool,
 }
 
@@ -92,11 +93,20 @@ impl OpenNiCamera {
     ) -> Result<Self, CameraError> {
         let span = tracing::info_span!("camera_open", uri = %uri);
         let _g = span.enter();
+        let ctx = Context::get()?;
+        // A camera chosen by serial: wherever it is now (after a replug it has another URI).
+        let found;
+        let uri = if opts.serial.is_empty() || super::is_file_uri(uri) {
+            uri
+        } else {
+            found = find_by_serial(&ctx, &opts.serial)?;
+            tracing::info!(serial = %opts.serial, uri = %found, "camera found by serial");
+            found.as_str()
+        };
         let open_err = |reason: String| CameraError::Open {
             uri: uri.to_string(),
             reason,
         };
-        let ctx = Context::get()?;
         // Register before opening, so a disconnect right after the open is not missed.
         let watch = match ctx.watch_devices() {
             Ok(w) => Some(w),
@@ -109,6 +119,14 @@ impl OpenNiCamera {
         // first (the Dummy driver then crashes its streams).
         let registration = Registration::new(uri, depth_alloc.is_some() || color_alloc.is_some())?;
         let device = ctx.open_device(Some(uri))?;
+        let serial = device.serial_number().unwrap_or_default();
+        if !opts.serial.is_empty() && serial != opts.serial {
+            return Err(open_err(format!(
+                "has serial '{serial}', not the configured camera.serial '{}' (another camera \
+                 was plugged in at its place?)",
+                opts.serial
+            )));
+        }
         let is_file = device.is_file();
         if is_file {
             let speed = if opts.realtime { 1.0 } else { 0.0 };
@@ -219,6 +237,7 @@ impl OpenNiCamera {
         let info = CameraInfo {
             name,
             uri: uri.to_string(),
+            serial,
             depth_width: dmode.width,
             depth_height: dmode.height,
             color_width: cmode.width,
@@ -245,6 +264,7 @@ impl OpenNiCamera {
             looping: opts.looping,
             last_depth_index: None,
             skipped: 0,
+            corrupt: 0,
             disconnected: false,
         })
     }
@@ -485,8 +505,16 @@ impl OpenNiCamera {
             if let Some((di, ci)) = self.newest_pair() {
                 let (depth, color) = self.take_pair(di, ci);
                 let pair = FramePair { depth, color };
-                self.accept(&pair)?;
-                return Ok(pair);
+                match self.accept(&pair) {
+                    Ok(()) => return Ok(pair),
+                    // A frame in the wrong format or size is the driver's fault, not the
+                    // device's absence: count it, skip it, wait for the next one.
+                    Err(e) => {
+                        self.corrupt += 1;
+                        tracing::warn!(corrupt = self.corrupt, "corrupt frame skipped: {e}");
+                        continue;
+                    }
+                }
             }
             let now = Instant::now();
             if now >= deadline {
@@ -499,6 +527,60 @@ impl OpenNiCamera {
             }
         }
     }
+}
+
+/// The URI of the connected OpenNI2 device whose serial number is `serial`: every listed
+/// device is opened (without streams) to read its serial. A device this process already has
+/// open is skipped (it is not the one that vanished).
+pub fn find_by_serial(ctx: &Arc<Context>, serial: &str) -> Result<String, CameraError> {
+    let listed = ctx.devices()?;
+    let mut seen = Vec::new();
+    for info in &listed {
+        let busy = OPEN
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .iter()
+            .any(|(u, _)| *u == info.uri);
+        let s = if busy {
+            None
+        } else {
+            match ctx.open_device(Some(&info.uri)) {
+                Ok(d) => d.serial_number(),
+                Err(e) => {
+                    tracing::debug!(uri = %info.uri, error = %e, "cannot open to read its serial");
+                    None
+                }
+            }
+        };
+        seen.push((info.uri.clone(), s));
+    }
+    pick_by_serial(serial, &seen).map_err(|reason| CameraError::Open {
+        uri: format!("serial {serial}"),
+        reason,
+    })
+}
+
+/// The URI whose serial is `serial` among `(uri, serial)` pairs, or why there is none.
+pub fn pick_by_serial(
+    serial: &str,
+    devices: &[(String, Option<String>)],
+) -> Result<String, String> {
+    if let Some((uri, _)) = devices.iter().find(|(_, s)| s.as_deref() == Some(serial)) {
+        return Ok(uri.clone());
+    }
+    let list: Vec<String> = devices
+        .iter()
+        .map(|(u, s)| format!("{u} = {}", s.as_deref().unwrap_or("?")))
+        .collect();
+    Err(if devices.is_empty() {
+        format!("no camera with serial '{serial}': no OpenNI2 device is connected")
+    } else {
+        format!(
+            "no camera with serial '{serial}' among the {} connected ({})",
+            devices.len(),
+            list.join(", ")
+        )
+    })
 }
 
 /// A synchronised depth + colour pair of OpenNI2 frames (released when dropped).
@@ -596,9 +678,22 @@ impl Camera for OpenNiCamera {
         self.skipped
     }
 
+    fn corrupt_frames(&self) -> u64 {
+        self.corrupt
+    }
+
     fn grab(&mut self, dst: &mut RawFrame, timeout: Duration) -> Result<(), CameraError> {
-        let pair = self.grab_pair(timeout)?;
-        self.copy_into(pair, dst)
+        let deadline = Instant::now() + timeout;
+        loop {
+            let pair = self.grab_pair(deadline.saturating_duration_since(Instant::now()))?;
+            match self.copy_into(pair, dst) {
+                Ok(()) => return Ok(()),
+                Err(e) => {
+                    self.corrupt += 1;
+                    tracing::warn!(corrupt = self.corrupt, "corrupt frame skipped: {e}");
+                }
+            }
+        }
     }
 }
 
@@ -623,5 +718,48 @@ impl Drop for OpenNiCamera {
         if let Some(c) = &mut self.color {
             c.stop();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn devs(list: &[(&str, Option<&str>)]) -> Vec<(String, Option<String>)> {
+        list.iter()
+            .map(|(u, s)| (u.to_string(), s.map(str::to_string)))
+            .collect()
+    }
+
+    /// After a replug the camera has another USB URI: the serial finds it there.
+    #[test]
+    fn the_serial_finds_the_camera_at_its_new_uri() {
+        let before = devs(&[
+            ("1d27/0601@2/5", Some("1207240044")),
+            ("1d27/0601@2/6", Some("99")),
+        ]);
+        assert_eq!(
+            pick_by_serial("1207240044", &before).unwrap(),
+            "1d27/0601@2/5"
+        );
+        let after = devs(&[
+            ("1d27/0601@2/6", Some("99")),
+            ("1d27/0601@3/9", Some("1207240044")),
+        ]);
+        assert_eq!(
+            pick_by_serial("1207240044", &after).unwrap(),
+            "1d27/0601@3/9"
+        );
+        let e = pick_by_serial(
+            "1207240044",
+            &devs(&[("1d27/0601@2/6", Some("99")), ("x", None)]),
+        )
+        .unwrap_err();
+        assert!(
+            e.contains("1207240044") && e.contains("1d27/0601@2/6 = 99") && e.contains("x = ?"),
+            "{e}"
+        );
+        let e = pick_by_serial("1", &[]).unwrap_err();
+        assert!(e.contains("no OpenNI2 device is connected"), "{e}");
     }
 }

@@ -1,4 +1,4 @@
-//! `Camera` for a recording (fake device).
+//! `Camera` for a recording (fake device), with fault injection.
 //!
 //! Plays an `.xrec` recording ([`crate::recording`]) behind the [`Camera`] trait: at its recorded
 //! rate (frames are due when their timestamps say, relative to the first frame delivered) when
@@ -10,19 +10,112 @@
 //! Pacing never waits longer than one second for a single frame (a gap in a recording is
 //! played shortened) and never bursts: a consumer that falls more than two frame periods behind
 //! gets the next frames immediately and the schedule restarts from there.
+//!
+//! A damaged frame in the recording (CRC mismatch, undecodable payload, cut off) is counted
+//! ([`Camera::corrupt_frames`]) and skipped: the stream goes on with the next intact frame. Only
+//! a recording without a single intact frame is an error.
+//!
+//! # Fault injection
+//!
+//! Faults named in the URI's query let tests and users rehearse failures:
+//! `REC.xrec?disconnect_every=N&stall_every=N&stall_ms=T&corrupt_every=N&drop_every=N&unplugged_ms=T`.
+//! Frames are counted as the device produces them (read from the recording), from 1, per
+//! open:
+//!
+//! | key | fault |
+//! |---|---|
+//! | `drop_every=N` | every N-th frame is lost before delivery (counted in [`Camera::skipped_frames`], a gap in the indices), as when a driver keeps only the newest frame |
+//! | `corrupt_every=N` | every N-th frame record is damaged after reading: it fails its CRC check, is counted in [`Camera::corrupt_frames`] and skipped |
+//! | `stall_every=N`, `stall_ms=T` | before every N-th frame the device delivers nothing for T ms (default 3000): longer than the grab timeout, the grab fails with [`CameraError::Timeout`] until the stall is over |
+//! | `disconnect_every=N` | after every N frames delivered the device is unplugged: every later grab fails with [`CameraError::Disconnected`] (the daemon reopens it, which starts the recording again) |
+//! | `unplugged_ms=T` | after an injected unplug, opening the same URI fails for T ms (the device is away), so reopening backs off |
+//!
+//! Unknown keys and values that are not positive integers are refused when the URI is opened.
 
 use super::{Camera, CameraError, CameraInfo};
 use crate::frame::{mono_now_ns, wall_now_ns, RawFrame};
 use crate::recording::RecordingReader;
-use std::time::Duration;
+use std::collections::HashMap;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 const MAX_GAP_US: u64 = 1_000_000;
+
+/// The faults a fake-device URI asks for (0 = off).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Faults {
+    pub disconnect_every: u64,
+    pub stall_every: u64,
+    pub stall_ms: u64,
+    pub corrupt_every: u64,
+    pub drop_every: u64,
+    pub unplugged_ms: u64,
+}
+
+impl Faults {
+    /// Parse a URI query (`key=value&...`).
+    pub fn parse(query: &str) -> Result<Faults, String> {
+        let mut f = Faults {
+            stall_ms: 3000,
+            ..Faults::default()
+        };
+        for part in query.split('&').filter(|p| !p.is_empty()) {
+            let (k, v) = part
+                .split_once('=')
+                .ok_or_else(|| format!("fault `{part}` is not key=value"))?;
+            let n: u64 = v
+                .parse()
+                .ok()
+                .filter(|&n| n > 0)
+                .ok_or_else(|| format!("fault `{k}` needs a positive integer, got `{v}`"))?;
+            let slot = match k {
+                "disconnect_every" => &mut f.disconnect_every,
+                "stall_every" => &mut f.stall_every,
+                "stall_ms" => &mut f.stall_ms,
+                "corrupt_every" => &mut f.corrupt_every,
+                "drop_every" => &mut f.drop_every,
+                "unplugged_ms" => &mut f.unplugged_ms,
+                other => {
+                    return Err(format!(
+                        "unknown fault `{other}` (known: disconnect_every, stall_every, \
+                         stall_ms, corrupt_every, drop_every, unplugged_ms)"
+                    ))
+                }
+            };
+            *slot = n;
+        }
+        Ok(f)
+    }
+
+    fn hits(every: u64, n: u64) -> bool {
+        every > 0 && n > 0 && n.is_multiple_of(every)
+    }
+}
+
+/// Fake-device URIs whose device was unplugged by `disconnect_every`, and until when opening
+/// them fails (`unplugged_ms`).
+static UNPLUGGED: Mutex<Option<HashMap<String, Instant>>> = Mutex::new(None);
+
+fn unplugged_until(uri: &str) -> Option<Instant> {
+    let g = UNPLUGGED.lock().unwrap_or_else(|e| e.into_inner());
+    g.as_ref()
+        .and_then(|m| m.get(uri).copied())
+        .filter(|&t| t > Instant::now())
+}
+
+fn unplug(uri: &str, until: Instant) {
+    let mut g = UNPLUGGED.lock().unwrap_or_else(|e| e.into_inner());
+    let m = g.get_or_insert_with(HashMap::new);
+    m.retain(|_, t| *t > Instant::now());
+    m.insert(uri.to_string(), until);
+}
 
 pub struct FakeCamera {
     info: CameraInfo,
     reader: RecordingReader,
     realtime: bool,
     looping: bool,
+    faults: Faults,
     /// Recorded index/timestamp of the first frame of the recording.
     first: Option<(u64, u64)>,
     /// Recorded index/timestamp of the last frame seen in the current loop.
@@ -37,11 +130,51 @@ pub struct FakeCamera {
     period_us: u64,
     loops: u64,
     delivered: u64,
+    /// Frames read from the recording (delivered, dropped or corrupt), for the faults.
+    produced: u64,
+    dropped: u64,
+    corrupt: u64,
+    /// An injected stall in progress: when it ends.
+    stall_until: Option<Instant>,
+    unplugged: bool,
+    last_corrupt_log: Option<Instant>,
 }
 
 impl FakeCamera {
+    /// Open a recording (no faults).
     pub fn open(
         path: &std::path::Path,
+        opts: &crate::config::CameraConfig,
+    ) -> Result<Self, CameraError> {
+        Self::open_with(path, &path.display().to_string(), Faults::default(), opts)
+    }
+
+    /// Open a fake-device URI: `REC.xrec`, or `REC.xrec?faults` (see the module docs).
+    pub fn open_uri(uri: &str, opts: &crate::config::CameraConfig) -> Result<Self, CameraError> {
+        let (path, query) = super::fake_uri(uri).ok_or_else(|| CameraError::Open {
+            uri: uri.into(),
+            reason: "not a .xrec recording".into(),
+        })?;
+        let faults = Faults::parse(query).map_err(|reason| CameraError::Open {
+            uri: uri.into(),
+            reason,
+        })?;
+        if let Some(t) = unplugged_until(uri) {
+            return Err(CameraError::Open {
+                uri: uri.into(),
+                reason: format!(
+                    "device unplugged (injected; back in {} ms)",
+                    t.saturating_duration_since(Instant::now()).as_millis()
+                ),
+            });
+        }
+        Self::open_with(std::path::Path::new(path), uri, faults, opts)
+    }
+
+    fn open_with(
+        path: &std::path::Path,
+        uri: &str,
+        faults: Faults,
         opts: &crate::config::CameraConfig,
     ) -> Result<Self, CameraError> {
         let reader = RecordingReader::open(path)?;
@@ -54,7 +187,8 @@ impl FakeCamera {
                     .unwrap_or_default(),
                 h.device
             ),
-            uri: path.display().to_string(),
+            uri: uri.to_string(),
+            serial: String::new(),
             depth_width: h.depth_width,
             depth_height: h.depth_height,
             color_width: h.color_width,
@@ -63,11 +197,15 @@ impl FakeCamera {
             intrinsics: h.intrinsics,
             registered: h.flags & crate::frame::flags::REGISTERED != 0,
         };
+        if faults != Faults::default() {
+            tracing::info!(?faults, "fake device: injecting faults");
+        }
         Ok(FakeCamera {
             info,
             reader,
             realtime: opts.realtime,
             looping: opts.looping,
+            faults,
             first: None,
             last: None,
             index_offset: 0,
@@ -77,6 +215,12 @@ impl FakeCamera {
             period_us: (1e6 / h.fps as f64).round().max(1.0) as u64,
             loops: 0,
             delivered: 0,
+            produced: 0,
+            dropped: 0,
+            corrupt: 0,
+            stall_until: None,
+            unplugged: false,
+            last_corrupt_log: None,
         })
     }
 
@@ -94,29 +238,97 @@ impl FakeCamera {
         self.reader.header()
     }
 
+    /// The next intact frame into `dst`, skipping (and counting) damaged ones and, with
+    /// `drop_every`, dropping (and counting) the injected losses.
     fn next_frame(&mut self, dst: &mut RawFrame) -> Result<(), CameraError> {
-        let mut info = self.reader.read_frame_into(dst)?;
-        if info.is_none() {
-            if !self.looping || self.first.is_none() {
-                return Err(CameraError::EndOfStream);
+        // Frames read since the last one delivered, to give up on a recording without any
+        // intact frame instead of looping over it forever.
+        let mut since_good = 0u64;
+        let mut rewound_without_good = false;
+        loop {
+            if Faults::hits(self.faults.corrupt_every, self.produced + 1) {
+                self.reader.damage_next_frame();
             }
-            let (fi, ft) = self.first.unwrap_or((0, 0));
-            let (li, lt) = self.last.unwrap_or((fi, ft));
-            self.index_offset += li.saturating_sub(fi) + 1;
-            self.ts_offset_us += lt.saturating_sub(ft) + self.period_us;
-            self.loops += 1;
-            self.reader.rewind()?;
-            info = self.reader.read_frame_into(dst)?;
+            let info = match self.reader.read_frame_into(dst) {
+                Ok(Some(info)) => info,
+                Ok(None) => {
+                    if !self.looping || self.first.is_none() && since_good == 0 {
+                        return Err(CameraError::EndOfStream);
+                    }
+                    if rewound_without_good || self.first.is_none() {
+                        return Err(CameraError::Open {
+                            uri: self.info.uri.clone(),
+                            reason: format!(
+                                "no intact frame in the recording ({since_good} read, all corrupt)"
+                            ),
+                        });
+                    }
+                    rewound_without_good = since_good > 0;
+                    let (fi, ft) = self.first.unwrap_or((0, 0));
+                    let (li, lt) = self.last.unwrap_or((fi, ft));
+                    self.index_offset += li.saturating_sub(fi) + 1;
+                    self.ts_offset_us += lt.saturating_sub(ft) + self.period_us;
+                    self.loops += 1;
+                    self.reader.rewind()?;
+                    continue;
+                }
+                Err(e) if e.is_frame_error() => {
+                    self.produced += 1;
+                    self.corrupt += 1;
+                    since_good += 1;
+                    let now = Instant::now();
+                    if self
+                        .last_corrupt_log
+                        .is_none_or(|t| now.duration_since(t) > Duration::from_secs(5))
+                    {
+                        self.last_corrupt_log = Some(now);
+                        tracing::warn!(corrupt = self.corrupt, "corrupt frame skipped: {e}");
+                    } else {
+                        tracing::debug!(corrupt = self.corrupt, "corrupt frame skipped: {e}");
+                    }
+                    continue;
+                }
+                Err(e) => return Err(e.into()),
+            };
+            self.produced += 1;
+            since_good += 1;
+            if self.first.is_none() {
+                self.first = Some((info.index, info.timestamp_us));
+            }
+            self.last = Some((info.index, info.timestamp_us));
+            if Faults::hits(self.faults.drop_every, self.produced) {
+                self.dropped += 1;
+                continue;
+            }
+            dst.header.index = info.index + self.index_offset;
+            dst.header.device_timestamp_us = info.timestamp_us + self.ts_offset_us;
+            return Ok(());
         }
-        let Some(info) = info else {
-            return Err(CameraError::EndOfStream);
+    }
+
+    /// An injected stall before the next frame: Err(Timeout) while it lasts past `timeout`.
+    fn stall(&mut self, timeout: Duration) -> Result<(), CameraError> {
+        if self.stall_until.is_none() && Faults::hits(self.faults.stall_every, self.produced + 1) {
+            tracing::info!(
+                frame = self.produced + 1,
+                ms = self.faults.stall_ms,
+                "fake device: injected stall"
+            );
+            self.stall_until = Some(Instant::now() + Duration::from_millis(self.faults.stall_ms));
+        }
+        let Some(until) = self.stall_until else {
+            return Ok(());
         };
-        if self.first.is_none() {
-            self.first = Some((info.index, info.timestamp_us));
+        let left = until.saturating_duration_since(Instant::now());
+        if left > timeout {
+            std::thread::sleep(timeout);
+            return Err(CameraError::Timeout(timeout));
         }
-        self.last = Some((info.index, info.timestamp_us));
-        dst.header.index = info.index + self.index_offset;
-        dst.header.device_timestamp_us = info.timestamp_us + self.ts_offset_us;
+        std::thread::sleep(left);
+        self.stall_until = None;
+        // The schedule starts again after the stall, as after a slow consumer.
+        self.prev = None;
+        // The stalled frame counts as produced now, so the same frame does not stall again.
         Ok(())
     }
 }
@@ -126,8 +338,37 @@ impl Camera for FakeCamera {
         &self.info
     }
 
+    fn skipped_frames(&self) -> u64 {
+        self.dropped
+    }
+
+    fn corrupt_frames(&self) -> u64 {
+        self.corrupt
+    }
+
     fn grab(&mut self, dst: &mut RawFrame, timeout: Duration) -> Result<(), CameraError> {
         let _span = tracing::trace_span!("fake_grab").entered();
+        if self.unplugged {
+            return Err(CameraError::Disconnected(format!(
+                "fake device '{}' unplugged (injected)",
+                self.info.uri
+            )));
+        }
+        if Faults::hits(self.faults.disconnect_every, self.delivered) {
+            self.unplugged = true;
+            if self.faults.unplugged_ms > 0 {
+                unplug(
+                    &self.info.uri,
+                    Instant::now() + Duration::from_millis(self.faults.unplugged_ms),
+                );
+            }
+            tracing::info!(after = self.delivered, "fake device: injected unplug");
+            return Err(CameraError::Disconnected(format!(
+                "fake device '{}' unplugged (injected after {} frames)",
+                self.info.uri, self.delivered
+            )));
+        }
+        self.stall(timeout)?;
         if self.realtime {
             // Wait before decoding, for as long as the frame is surely not due yet (one
             // recorded period, or the last gap if shorter): a camera delivers a frame when it
@@ -151,8 +392,9 @@ impl Camera for FakeCamera {
                 let due = prev_mono + gap_us * 1000;
                 let now = mono_now_ns();
                 if now < due {
-                    let wait = Duration::from_nanos(due - now);
-                    std::thread::sleep(wait.min(timeout));
+                    // Not cut short by `timeout`: a frame is never delivered before it is due
+                    // (the wait is at most MAX_GAP_US).
+                    std::thread::sleep(Duration::from_nanos(due - now));
                     // On schedule: the next frame is timed from this one's due time.
                     self.prev = Some((ts, due));
                 } else if now - due > 2 * self.period_us * 1000 {
@@ -171,5 +413,42 @@ impl Camera for FakeCamera {
         h.copies = 1;
         self.delivered += 1;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn faults_parse_and_refuse_by_name() {
+        let f = Faults::parse("disconnect_every=5&stall_every=7&stall_ms=900").unwrap();
+        assert_eq!(f.disconnect_every, 5);
+        assert_eq!(f.stall_every, 7);
+        assert_eq!(f.stall_ms, 900);
+        assert_eq!(f.corrupt_every, 0);
+        assert_eq!(Faults::parse("").unwrap().stall_ms, 3000);
+        let e = Faults::parse("corupt_every=3").unwrap_err();
+        assert!(
+            e.contains("corupt_every") && e.contains("corrupt_every"),
+            "{e}"
+        );
+        let e = Faults::parse("drop_every=0").unwrap_err();
+        assert!(e.contains("drop_every") && e.contains("positive"), "{e}");
+        assert!(Faults::parse("drop_every").is_err());
+        assert!(Faults::parse("drop_every=x").is_err());
+    }
+
+    #[test]
+    fn fake_uris_are_recognised() {
+        use crate::camera::{fake_uri, is_file_uri};
+        assert_eq!(fake_uri("a/b.xrec"), Some(("a/b.xrec", "")));
+        assert_eq!(
+            fake_uri("a/b.xrec?drop_every=3"),
+            Some(("a/b.xrec", "drop_every=3"))
+        );
+        assert_eq!(fake_uri("Dummy"), None);
+        assert!(is_file_uri("x.oni") && is_file_uri("x.xrec?stall_every=2"));
+        assert!(!is_file_uri("1d27/0601@2/5"));
     }
 }

@@ -19,8 +19,10 @@ use crate::frame::{Intrinsics, RawFrame};
 pub struct CameraInfo {
     /// Human-readable device name ("PrimeSense Carmine", "Dummy", "recording:table.xrec").
     pub name: String,
-    /// The URI it was opened with.
+    /// The URI it was opened with (for a camera chosen by serial: the URI it was found at).
     pub uri: String,
+    /// The device's serial number ("" when it reports none, or for a recording).
+    pub serial: String,
     pub depth_width: u32,
     pub depth_height: u32,
     pub color_width: u32,
@@ -91,17 +93,36 @@ pub trait Camera: Send {
     fn skipped_frames(&self) -> u64 {
         0
     }
+    /// Frames the source produced that were corrupt (bad CRC, undecodable, wrong format or
+    /// size) and were skipped so far: counted, never delivered, and not a reason to reopen.
+    fn corrupt_frames(&self) -> u64 {
+        0
+    }
 }
 
-/// Open a camera by URI: a path ending in `.xrec` is played by the fake device, a path ending
-/// in `.oni` is played by OpenNI2's file driver, anything else is an OpenNI2 device URI
-/// (`Dummy`, a USB URI, a serial number) and the empty string means the first device.
-pub fn open(uri: &str, opts: &crate::config::CameraConfig) -> Result<Box<dyn Camera>, CameraError> {
+/// The recording path of a fake-device URI (`REC.xrec` or `REC.xrec?faults`) and its query
+/// (`""` without one); `None` for any other URI.
+pub fn fake_uri(uri: &str) -> Option<(&str, &str)> {
     if uri.ends_with(".xrec") {
-        Ok(Box::new(fake::FakeCamera::open(
-            std::path::Path::new(uri),
-            opts,
-        )?))
+        return Some((uri, ""));
+    }
+    uri.find(".xrec?").map(|i| (&uri[..i + 5], &uri[i + 6..]))
+}
+
+/// Whether `uri` names a recording file (`.xrec`, with or without faults, or `.oni`) rather
+/// than a device.
+pub fn is_file_uri(uri: &str) -> bool {
+    fake_uri(uri).is_some() || uri.ends_with(".oni")
+}
+
+/// Open a camera by URI: a path ending in `.xrec` (optionally followed by `?` and faults to
+/// inject, see [`fake`]) is played by the fake device, a path ending in `.oni` is played by
+/// OpenNI2's file driver, anything else is an OpenNI2 device URI (`Dummy`, a USB URI) and the
+/// empty string means the first device; with `opts.serial` set, the OpenNI2 device with that
+/// serial number is opened whatever `uri` says.
+pub fn open(uri: &str, opts: &crate::config::CameraConfig) -> Result<Box<dyn Camera>, CameraError> {
+    if fake_uri(uri).is_some() {
+        Ok(Box::new(fake::FakeCamera::open_uri(uri, opts)?))
     } else {
         Ok(Box::new(device::OpenNiCamera::open(uri, opts)?))
     }

@@ -1,5 +1,19 @@
-//! The grab thread: camera → loaned shared-memory frame → publish. A stalled camera is
-//! counted and waited for; a vanished one is reopened every `camera.reconnect_interval_ms`.
+//! The grab thread: camera → loaned shared-memory frame → publish.
+//!
+//! - A stalled camera (no frame for `camera.grab_timeout_ms`) is counted (`stalls`) and
+//!   waited for; after [`STALLS_BEFORE_REOPEN`] stalls in a row it is closed and reopened.
+//! - A vanished camera is reopened with exponential backoff: first after
+//!   `camera.reconnect_interval_ms`, doubling per failed attempt up to
+//!   `camera.reconnect_max_ms`, back to the start once a frame arrives. A camera chosen by
+//!   `camera.serial` is looked up by serial at every attempt (it comes back with another URI).
+//! - Corrupt frames are the camera's to skip; the counts it reports (`corrupt_frames`,
+//!   `skipped_frames`) are added to the daemon's, so that at every moment
+//!   produced = published + corrupt + lost by the device.
+//! - Frame indices only ever increase, across loops of a recording and across reopens (a
+//!   reopened device counts from 0 again): the thread keeps an offset that it raises
+//!   whenever an index would not be above the last one published.
+//! - The camera is waited on in slices of at most [`GRAB_SLICE`], so a stop request is seen
+//!   within that (SIGTERM: the daemon exits within 2 s).
 //!
 //! Two ways into shared memory:
 //! - OpenNI2 devices (an Xtion, `Dummy`, `.oni` files): zero copy. OpenNI2 takes its frame
@@ -20,7 +34,72 @@ use crate::transport::status::DeviceState;
 use crate::transport::IpcError;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
+
+/// The longest single wait on the camera (a stop request is noticed between two waits).
+pub const GRAB_SLICE: Duration = Duration::from_millis(200);
+/// Stalls in a row (each `camera.grab_timeout_ms` without a frame) after which the camera is
+/// closed and opened again: a wedged USB device often recovers that way.
+pub const STALLS_BEFORE_REOPEN: u32 = 3;
+
+/// Maps each source's frame indices to ones that only increase.
+#[derive(Debug, Default)]
+pub struct Indices {
+    offset: u64,
+    last: Option<u64>,
+}
+
+impl Indices {
+    /// The published index for a source index: the source's, shifted by the offset, raised
+    /// past the last one published when it is not above it (a reopened device or a
+    /// recording started again). Gaps in a source's indices are kept.
+    pub fn map(&mut self, raw: u64) -> u64 {
+        let mut i = raw.saturating_add(self.offset);
+        if let Some(l) = self.last {
+            if i <= l {
+                self.offset = self.offset.saturating_add(l + 1 - i);
+                i = l + 1;
+            }
+        }
+        self.last = Some(i);
+        i
+    }
+}
+
+/// Reopening delays: `reconnect_interval_ms`, doubled per failed attempt, at most
+/// `reconnect_max_ms`.
+#[derive(Debug, Default)]
+pub struct Backoff {
+    next_ms: Option<u64>,
+}
+
+impl Backoff {
+    /// The delay before the next attempt (and double it for the one after).
+    pub fn next(&mut self, cfg: &CameraConfig) -> Duration {
+        let max = cfg.reconnect_max_ms.max(1);
+        let d = self
+            .next_ms
+            .unwrap_or(cfg.reconnect_interval_ms)
+            .clamp(1, max);
+        self.next_ms = Some(d.saturating_mul(2).min(max));
+        Duration::from_millis(d)
+    }
+    /// A frame arrived: the next loss starts from the first delay again.
+    pub fn reset(&mut self) {
+        self.next_ms = None;
+    }
+}
+
+/// Whether a changed camera configuration needs the camera reopened (anything read at open).
+fn needs_reopen(old: &CameraConfig, new: &CameraConfig) -> bool {
+    let strip = |c: &CameraConfig| CameraConfig {
+        grab_timeout_ms: 0,
+        reconnect_interval_ms: 0,
+        reconnect_max_ms: 0,
+        ..c.clone()
+    };
+    strip(old) != strip(new)
+}
 
 /// Loaned frames the zero-copy pool may hold (OpenNI2's newest unread frame per stream, the
 /// camera's unpaired frames, the drift between the two streams, the frames ready ahead).
@@ -66,7 +145,7 @@ impl Source {
 /// Whether frames go through the zero-copy pool: OpenNI2 devices and files, unless
 /// `camera.zero_copy` is off.
 fn uses_pool(opts: &CameraConfig) -> bool {
-    opts.zero_copy && !opts.uri.ends_with(".xrec")
+    opts.zero_copy && camera::fake_uri(&opts.uri).is_none()
 }
 
 fn open_source(opts: &CameraConfig, publisher: &mut FramePublisher) -> Result<Source, CameraError> {
@@ -111,6 +190,7 @@ fn grab_and_send(
     source: &mut Source,
     publisher: &mut FramePublisher,
     timeout: Duration,
+    indices: &mut Indices,
 ) -> Result<Result<(u64, u32), CameraError>, IpcError> {
     match source {
         Source::Copying(cam) => {
@@ -119,6 +199,7 @@ fn grab_and_send(
                 .publish_with(|frame| {
                     let _s = tracing::trace_span!("camera_grab").entered();
                     cam.grab(frame, timeout)?;
+                    frame.header.index = indices.map(frame.header.index);
                     copies = frame.header.copies;
                     Ok::<(), CameraError>(())
                 })?
@@ -133,7 +214,8 @@ fn grab_and_send(
                     Err(e) => return Ok(Err(e)),
                 }
             };
-            let header = z.camera.header_for(&pair);
+            let mut header = z.camera.header_for(&pair);
+            header.index = indices.map(header.index);
             let (slot, mut copies) = match z.pool.place(pair, header, || publisher.loan_slot().ok())
             {
                 Ok(x) => x,
@@ -172,6 +254,33 @@ fn thread_cpu_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// The counts a camera reports, added to the daemon's as they grow.
+#[derive(Default)]
+struct Seen {
+    skipped: u64,
+    corrupt: u64,
+}
+
+impl Seen {
+    fn account(&mut self, cam: &dyn Camera, shared: &Shared) {
+        let (skipped, corrupt) = (cam.skipped_frames(), cam.corrupt_frames());
+        if skipped > self.skipped {
+            shared
+                .counters
+                .frames_dropped_device
+                .fetch_add(skipped - self.skipped, Ordering::SeqCst);
+            self.skipped = skipped;
+        }
+        if corrupt > self.corrupt {
+            shared
+                .counters
+                .frames_corrupt
+                .fetch_add(corrupt - self.corrupt, Ordering::SeqCst);
+            self.corrupt = corrupt;
+        }
+    }
+}
+
 pub fn run(shared: Arc<Shared>) {
     let _span = tracing::info_span!("grab").entered();
     let cpu_start = thread_cpu_ns();
@@ -192,7 +301,18 @@ pub fn run(shared: Arc<Shared>) {
         }
     };
     let mut camera: Option<Source> = None;
-    let mut last_skipped = 0u64;
+    // The camera configuration the open camera was opened with.
+    let mut opened_with: Option<CameraConfig> = None;
+    let mut seen = Seen::default();
+    let mut indices = Indices::default();
+    let mut backoff = Backoff::default();
+    let mut next_open = Instant::now();
+    // Since when no camera has been open (for the log line when it is back).
+    let mut lost_at: Option<Instant> = None;
+    let mut failed_opens = 0u64;
+    // Time spent waiting for a frame from this camera since the last one.
+    let mut waited = Duration::ZERO;
+    let mut stalls_in_row = 0u32;
     while !shared.stopping() {
         shared
             .grab_heartbeat
@@ -202,64 +322,126 @@ pub fn run(shared: Arc<Shared>) {
                 break;
             }
         }
+        let cfg = shared.config();
+        if camera.is_some()
+            && opened_with
+                .as_ref()
+                .is_some_and(|o| needs_reopen(o, &cfg.camera))
+        {
+            tracing::info!("camera configuration changed: reopening the camera");
+            camera = None;
+            lost_at = Some(Instant::now());
+            next_open = Instant::now();
+        }
         let cam = match camera.as_mut() {
             Some(c) => c,
             None => {
-                let cfg = shared.config();
+                let now = Instant::now();
+                if now < next_open {
+                    sleep_unless_stopped(&shared, (next_open - now).min(GRAB_SLICE));
+                    continue;
+                }
                 match open_source(&cfg.camera, &mut publisher) {
                     Ok(c) => {
                         let info = c.camera().info();
                         tracing::info!(
-                            name = %info.name, uri = %info.uri, depth = %format!("{}x{}", info.depth_width, info.depth_height),
+                            name = %info.name, uri = %info.uri, serial = %info.serial,
+                            depth = %format!("{}x{}", info.depth_width, info.depth_height),
                             fps = info.fps, "camera open"
                         );
-                        shared.set_device(&format!("{} ({})", info.name, info.uri));
+                        let serial = if info.serial.is_empty() {
+                            String::new()
+                        } else {
+                            format!(" serial {}", info.serial)
+                        };
+                        shared.set_device(&format!("{} ({}){serial}", info.name, info.uri));
                         shared.set_state(DeviceState::Streaming);
+                        shared.reconnect_delay_ms.store(0, Ordering::SeqCst);
+                        if let Some(t) = lost_at.take() {
+                            shared.counters.reconnects.fetch_add(1, Ordering::SeqCst);
+                            tracing::info!(
+                                after_ms = t.elapsed().as_millis() as u64,
+                                failed_opens,
+                                "camera back"
+                            );
+                        }
+                        failed_opens = 0;
                         camera = Some(c);
-                        last_skipped = 0;
+                        opened_with = Some(cfg.camera.clone());
+                        seen = Seen::default();
+                        waited = Duration::ZERO;
+                        stalls_in_row = 0;
                         continue;
                     }
                     Err(e) => {
-                        if shared.counters.reconnects.load(Ordering::SeqCst) == 0
-                            && publisher.published() == 0
-                        {
-                            tracing::warn!("cannot open camera '{}': {e}", cfg.camera.uri);
+                        let delay = backoff.next(&cfg.camera);
+                        failed_opens += 1;
+                        let what = if cfg.camera.serial.is_empty() {
+                            format!("'{}'", cfg.camera.uri)
                         } else {
-                            tracing::debug!("camera still unavailable: {e}");
+                            format!("with serial '{}'", cfg.camera.serial)
+                        };
+                        if failed_opens == 1 {
+                            tracing::warn!(
+                                "cannot open camera {what}: {e}; retrying in {} ms",
+                                delay.as_millis()
+                            );
+                        } else {
+                            tracing::debug!(
+                                "camera still unavailable: {e}; retrying in {} ms",
+                                delay.as_millis()
+                            );
                         }
-                        shared.set_error(&e.to_string());
+                        shared.set_error(&format!(
+                            "cannot open camera {what}: {e} (attempt {failed_opens}, next in {} ms)",
+                            delay.as_millis()
+                        ));
                         shared.set_state(DeviceState::Disconnected);
-                        sleep_unless_stopped(
-                            &shared,
-                            Duration::from_millis(cfg.camera.reconnect_interval_ms),
-                        );
-                        shared.counters.reconnects.fetch_add(1, Ordering::SeqCst);
+                        shared
+                            .reconnect_delay_ms
+                            .store(delay.as_millis() as u64, Ordering::SeqCst);
+                        lost_at.get_or_insert_with(Instant::now);
+                        next_open = Instant::now() + delay;
                         continue;
                     }
                 }
             }
         };
-        let timeout = Duration::from_millis(shared.config().camera.grab_timeout_ms);
-        let result = grab_and_send(cam, &mut publisher, timeout);
+        let timeout = Duration::from_millis(cfg.camera.grab_timeout_ms);
+        let slice = GRAB_SLICE
+            .min(timeout.saturating_sub(waited))
+            .max(Duration::from_millis(1));
+        let result = grab_and_send(cam, &mut publisher, slice, &mut indices);
+        // What the camera skipped counts whatever the outcome (also before a disconnect).
+        seen.account(cam.camera(), &shared);
         match result {
             Ok(Ok((_seq, copies))) => {
                 shared.copies.store(copies, Ordering::Relaxed);
                 shared.counters.frames_in.fetch_add(1, Ordering::SeqCst);
                 shared.set_state(DeviceState::Streaming);
-                let skipped = cam.camera().skipped_frames();
-                if skipped > last_skipped {
-                    shared
-                        .counters
-                        .frames_dropped_device
-                        .fetch_add(skipped - last_skipped, Ordering::SeqCst);
-                    last_skipped = skipped;
-                }
+                waited = Duration::ZERO;
+                stalls_in_row = 0;
+                backoff.reset();
             }
-            Ok(Err(CameraError::Timeout(t))) => {
-                shared.counters.stalls.fetch_add(1, Ordering::SeqCst);
-                shared.set_state(DeviceState::Stalled);
-                shared.set_error(&format!("camera stalled: no frame within {t:?}"));
-                tracing::warn!("camera stalled: no frame within {t:?}");
+            Ok(Err(CameraError::Timeout(_))) => {
+                waited += slice;
+                if waited >= timeout {
+                    waited = Duration::ZERO;
+                    stalls_in_row += 1;
+                    shared.counters.stalls.fetch_add(1, Ordering::SeqCst);
+                    shared.set_state(DeviceState::Stalled);
+                    shared.set_error(&format!("camera stalled: no frame within {timeout:?}"));
+                    tracing::warn!("camera stalled: no frame within {timeout:?}");
+                    if stalls_in_row >= STALLS_BEFORE_REOPEN {
+                        tracing::warn!(
+                            "no frame for {} stalls in a row: reopening the camera",
+                            stalls_in_row
+                        );
+                        camera = None;
+                        lost_at = Some(Instant::now());
+                        next_open = Instant::now() + backoff.next(&cfg.camera);
+                    }
+                }
             }
             Ok(Err(CameraError::EndOfStream)) => {
                 tracing::info!("end of recording after {} frames", publisher.published());
@@ -267,13 +449,16 @@ pub fn run(shared: Arc<Shared>) {
                 break;
             }
             Ok(Err(e)) => {
-                tracing::warn!(
-                    "camera lost: {e}; reopening every {} ms",
-                    shared.config().camera.reconnect_interval_ms
-                );
+                let delay = backoff.next(&cfg.camera);
+                tracing::warn!("camera lost: {e}; reopening in {} ms", delay.as_millis());
                 shared.set_error(&e.to_string());
                 shared.set_state(DeviceState::Disconnected);
+                shared
+                    .reconnect_delay_ms
+                    .store(delay.as_millis() as u64, Ordering::SeqCst);
                 camera = None;
+                lost_at = Some(Instant::now());
+                next_open = Instant::now() + delay;
             }
             Err(e) => {
                 tracing::error!("publishing a frame failed: {e}");
@@ -282,6 +467,7 @@ pub fn run(shared: Arc<Shared>) {
             }
         }
     }
+    // Release the device before saying we are done (SIGTERM: the device is free on exit).
     drop(camera);
     let n = publisher.published();
     tracing::info!(
@@ -301,5 +487,46 @@ fn sleep_unless_stopped(shared: &Shared, d: Duration) {
     let end = std::time::Instant::now() + d;
     while !shared.stopping() && std::time::Instant::now() < end {
         std::thread::sleep(Duration::from_millis(10).min(d));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn indices_only_increase_and_keep_gaps() {
+        let mut m = Indices::default();
+        let out: Vec<u64> = [5, 6, 8, 9, 0, 1, 2, 9, 3]
+            .iter()
+            .map(|&i| m.map(i))
+            .collect();
+        // 8 after 6: the source lost frame 7 (kept); 0 after 9: a reopened source.
+        assert_eq!(out, vec![5, 6, 8, 9, 10, 11, 12, 19, 20]);
+    }
+
+    #[test]
+    fn backoff_doubles_up_to_the_cap_and_resets() {
+        let cfg = CameraConfig {
+            reconnect_interval_ms: 100,
+            reconnect_max_ms: 1000,
+            ..CameraConfig::default()
+        };
+        let mut b = Backoff::default();
+        let ms: Vec<u128> = (0..6).map(|_| b.next(&cfg).as_millis()).collect();
+        assert_eq!(ms, vec![100, 200, 400, 800, 1000, 1000]);
+        b.reset();
+        assert_eq!(b.next(&cfg).as_millis(), 100);
+    }
+
+    #[test]
+    fn only_settings_read_at_open_reopen_the_camera() {
+        let a = CameraConfig::default();
+        let mut b = a.clone();
+        b.grab_timeout_ms = 10;
+        b.reconnect_max_ms = 99_000;
+        assert!(!needs_reopen(&a, &b));
+        b.uri = "other.xrec".into();
+        assert!(needs_reopen(&a, &b));
     }
 }

@@ -60,6 +60,12 @@ pub struct Options {
 }
 
 /// What a finished run did.
+///
+/// Frame accounting: every frame the camera produced was published (`frames_in`), lost by
+/// the device before the grab (`frames_dropped_device`) or corrupt and skipped
+/// (`frames_corrupt`); every published frame was processed, dropped in the pipeline's queue
+/// or failed. Once the pipeline has drained:
+/// processed + dropped (pipeline + device) + failed + corrupt = produced.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Report {
     pub frames_in: u64,
@@ -67,8 +73,18 @@ pub struct Report {
     pub frames_dropped_pipeline: u64,
     pub frames_failed: u64,
     pub frames_dropped_device: u64,
+    /// Corrupt frames the camera skipped.
+    pub frames_corrupt: u64,
     pub stalls: u64,
+    /// Times the camera came back (was opened again after it vanished or was reopened).
     pub reconnects: u64,
+}
+
+impl Report {
+    /// Frames the camera produced: published, lost by the device, or corrupt.
+    pub fn frames_produced(&self) -> u64 {
+        self.frames_in + self.frames_dropped_device + self.frames_corrupt
+    }
 }
 
 /// A running daemon.

@@ -16,6 +16,8 @@ pub struct Counters {
     pub frames_dropped_pipeline: AtomicU64,
     pub frames_failed: AtomicU64,
     pub frames_dropped_device: AtomicU64,
+    /// Corrupt frames the camera skipped (never published).
+    pub frames_corrupt: AtomicU64,
     pub stalls: AtomicU64,
     pub reconnects: AtomicU64,
 }
@@ -28,6 +30,8 @@ pub struct Shared {
     pub counters: Counters,
     pub device_state: AtomicU32,
     pub copies: AtomicU32,
+    /// The wait before the next attempt to open a vanished camera (0 while it is open).
+    pub reconnect_delay_ms: AtomicU64,
     /// Monotonic ns of the last loop iteration of each thread (watchdog health).
     pub grab_heartbeat: AtomicU64,
     pub worker_heartbeat: AtomicU64,
@@ -55,6 +59,7 @@ impl Shared {
             counters: Counters::default(),
             device_state: AtomicU32::new(DeviceState::Starting as u32),
             copies: AtomicU32::new(0),
+            reconnect_delay_ms: AtomicU64::new(0),
             grab_heartbeat: AtomicU64::new(now),
             worker_heartbeat: AtomicU64::new(now),
             config: Mutex::new(cfg),
@@ -132,6 +137,7 @@ impl Shared {
             frames_dropped_pipeline: c.frames_dropped_pipeline.load(Ordering::SeqCst),
             frames_failed: c.frames_failed.load(Ordering::SeqCst),
             frames_dropped_device: c.frames_dropped_device.load(Ordering::SeqCst),
+            frames_corrupt: c.frames_corrupt.load(Ordering::SeqCst),
             stalls: c.stalls.load(Ordering::SeqCst),
             reconnects: c.reconnects.load(Ordering::SeqCst),
         }
@@ -162,6 +168,9 @@ impl Shared {
             fps_in: (r.frames_in - prev.0) as f32 / dt,
             fps_out: (r.frames_processed - prev.1) as f32 / dt,
             copies_per_frame: self.copies.load(Ordering::SeqCst),
+            frames_corrupt: r.frames_corrupt,
+            frames_produced: r.frames_produced(),
+            reconnect_delay_ms: self.reconnect_delay_ms.load(Ordering::SeqCst) as u32,
             config_version: self.config_version.load(Ordering::SeqCst),
             ..Status::default()
         };

@@ -34,7 +34,8 @@ impl DeviceState {
 }
 
 /// Health counters. Frame accounting: `frames_in = frames_processed + frames_dropped_pipeline
-/// + frames_in_flight`, every grabbed frame is either processed or counted as dropped.
+/// + frames_failed + frames_in_flight`, and `frames_produced = frames_in +
+/// frames_dropped_device + frames_corrupt`: every frame is processed or counted.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend, serde::Serialize)]
 #[type_name("xtiond::Status")]
@@ -73,6 +74,13 @@ pub struct Status {
     pub device: [u8; 96],
     #[serde(skip)]
     pub last_error: [u8; 160],
+    /// Corrupt frames the camera skipped (bad CRC, undecodable, wrong format).
+    pub frames_corrupt: u64,
+    /// Frames the camera produced: `frames_in + frames_dropped_device + frames_corrupt`.
+    pub frames_produced: u64,
+    /// While the camera is away: the wait before the next attempt to open it (backoff).
+    pub reconnect_delay_ms: u32,
+    pub _pad2: u32,
 }
 
 impl Default for Status {
@@ -103,6 +111,7 @@ impl Status {
         let mut v = serde_json::to_value(self).unwrap_or_default();
         if let Some(o) = v.as_object_mut() {
             o.remove("_pad");
+            o.remove("_pad2");
             o.insert(
                 "device_state".into(),
                 serde_json::to_value(self.state()).unwrap_or_default(),
