@@ -341,6 +341,9 @@ pub fn run(shared: Arc<Shared>) {
                     sleep_unless_stopped(&shared, (next_open - now).min(GRAB_SLICE));
                     continue;
                 }
+                if lost_at.is_some() {
+                    shared.counters.reconnects.fetch_add(1, Ordering::SeqCst);
+                }
                 match open_source(&cfg.camera, &mut publisher) {
                     Ok(c) => {
                         let info = c.camera().info();
@@ -358,7 +361,6 @@ pub fn run(shared: Arc<Shared>) {
                         shared.set_state(DeviceState::Streaming);
                         shared.reconnect_delay_ms.store(0, Ordering::SeqCst);
                         if let Some(t) = lost_at.take() {
-                            shared.counters.reconnects.fetch_add(1, Ordering::SeqCst);
                             tracing::info!(
                                 after_ms = t.elapsed().as_millis() as u64,
                                 failed_opens,

@@ -76,7 +76,8 @@ pub struct Report {
     /// Corrupt frames the camera skipped.
     pub frames_corrupt: u64,
     pub stalls: u64,
-    /// Times the camera came back (was opened again after it vanished or was reopened).
+    /// Attempts to open the camera again after it vanished, could not be opened, or was
+    /// reopened (successful or not).
     pub reconnects: u64,
 }
 
