@@ -96,8 +96,8 @@ pub fn load_input(path: &Path) -> anyhow::Result<Vec<InputFrame>> {
         .unwrap_or_else(|| path.display().to_string());
     match path.extension().and_then(|e| e.to_str()) {
         Some("pcd") => {
-            let cloud =
-                xtiond::pcd::read(path).with_context(|| format!("reading {}", path.display()))?;
+            // PcdError names the file itself (a context would name it twice).
+            let cloud = xtiond::pcd::read(path)?;
             Ok(vec![InputFrame {
                 name: stem,
                 data: FrameData::Cloud(cloud),

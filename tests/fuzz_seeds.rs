@@ -1,0 +1,97 @@
+//! The fuzz seed corpora (`fuzz/corpus/`, written by `fuzz/make_seeds.py` from the formats'
+//! documentation, independently of this crate's writers) are what they claim to be: valid
+//! inputs that the parsers accept, so fuzzing starts deep inside each format. This also
+//! checks `docs/recording-format.md` against the reader: a second implementation of codec 3
+//! (in Python) decodes identically.
+use std::path::{Path, PathBuf};
+use xtiond::recording::RecordingReader;
+use xtiond::RawFrame;
+
+fn corpus(target: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fuzz/corpus")
+        .join(target)
+}
+
+fn read_all(p: &Path) -> (Vec<Box<RawFrame>>, Option<String>) {
+    let mut r = RecordingReader::open(p).unwrap();
+    let mut v = Vec::new();
+    loop {
+        let mut f = RawFrame::boxed_zeroed();
+        match r.read_frame_into(&mut f) {
+            Ok(Some(_)) => v.push(f),
+            Ok(None) => return (v, None),
+            Err(e) => return (v, Some(e.to_string())),
+        }
+    }
+}
+
+#[test]
+fn recording_seeds_decode_with_every_codec_to_the_same_pixels() {
+    let (pack, e) = read_all(&corpus("recording").join("pack.xrec"));
+    assert_eq!((pack.len(), e), (2, None));
+    for name in ["deflate_v1.xrec", "raw.xrec"] {
+        let (frames, e) = read_all(&corpus("recording").join(name));
+        assert_eq!(e, None, "{name}");
+        assert_eq!(frames.len(), 2, "{name}");
+        for (a, b) in frames.iter().zip(&pack) {
+            assert!(
+                a.depth() == b.depth(),
+                "{name}: depth differs from pack.xrec"
+            );
+            assert!(
+                a.color() == b.color(),
+                "{name}: colour differs from pack.xrec"
+            );
+        }
+    }
+    // The generator's frame 1, pixel 0: (0*7+1) % 11 != 0 → 800 + 0 + 1.
+    assert_eq!(pack[1].depth()[0], 801);
+    assert_eq!(pack[0].depth()[0], 0);
+    let (d, e) = read_all(&corpus("recording").join("pack_depth_only.xrec"));
+    assert_eq!((d.len(), e), (2, None));
+    assert!(d[0].depth() == pack[0].depth());
+    let (h, e) = read_all(&corpus("recording").join("header_only.xrec"));
+    assert_eq!((h.len(), e), (0, None));
+    let (c, e) = read_all(&corpus("recording").join("cut_off.xrec"));
+    assert_eq!(c.len(), 2);
+    assert!(e.unwrap().contains("truncated"));
+}
+
+#[test]
+fn pcd_seeds_parse() {
+    for entry in std::fs::read_dir(corpus("pcd")).unwrap() {
+        let p = entry.unwrap().path();
+        let cloud = xtiond::pcd::read(&p).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(cloud.len(), 12, "{}", p.display());
+    }
+    let c = xtiond::pcd::read(corpus("pcd").join("binary_compressed.pcd")).unwrap();
+    let a = xtiond::pcd::read(corpus("pcd").join("ascii.pcd")).unwrap();
+    assert_eq!(c.points, a.points);
+    assert_eq!(c.colors, a.colors);
+    assert_eq!(c.labels, a.labels);
+}
+
+#[test]
+fn config_seeds_load_or_are_refused_by_name() {
+    for name in [
+        "defaults.toml",
+        "small.toml",
+        "arrays.toml",
+        "set_line.toml",
+    ] {
+        let text = std::fs::read_to_string(corpus("config").join(name)).unwrap();
+        if name == "set_line.toml" {
+            // A `xtiond set` line, not a file.
+            let (k, v) = text.trim().split_once('=').unwrap();
+            xtiond::config::Config::default()
+                .with_set(k.trim(), v.trim())
+                .unwrap();
+        } else {
+            xtiond::config::Config::from_toml_str(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
+    }
+    let text = std::fs::read_to_string(corpus("config").join("bad_key.toml")).unwrap();
+    let e = xtiond::config::Config::from_toml_str(&text).unwrap_err();
+    assert!(e.to_string().contains("framerate"), "{e}");
+}
