@@ -20,8 +20,24 @@ use crate::transport::labels::LabelsSubscriber;
 use crate::transport::status::{Status, StatusSubscriber};
 use crate::transport::{node, IpcError};
 use iceoryx2::prelude::*;
-use std::cell::RefCell;
-use std::time::Duration;
+use std::cell::{Cell, RefCell};
+use std::time::{Duration, Instant};
+
+/// How long [`Client::wait`] waits for the label table that a message's ids refer to, once
+/// per table version.
+pub const LABELS_WAIT: Duration = Duration::from_millis(500);
+
+/// The label table a client holds.
+#[derive(Default)]
+struct Labels {
+    version: u32,
+    names: Vec<String>,
+    /// False until a table has arrived from the daemon now running (reset when a restarted
+    /// daemon is noticed: its version numbers start again).
+    fresh: bool,
+    /// A version waited for in vain (not waited for again).
+    given_up: Option<u32>,
+}
 
 pub use crate::transport::detections::Object;
 
@@ -29,7 +45,9 @@ pub use crate::transport::detections::Object;
 pub struct Client {
     detections: DetectionsSubscriber,
     labels: LabelsSubscriber,
-    label_names: RefCell<(u32, Vec<String>)>,
+    label_names: RefCell<Labels>,
+    /// The sequence number of the last message (a smaller one: the daemon was restarted).
+    last_sequence: Cell<Option<u64>>,
     cfg: IpcConfig,
     node: Node<ipc::Service>,
 }
@@ -38,12 +56,14 @@ impl Client {
     /// Connect to the daemon's services (fails with `IpcError::NotRunning` if none is up).
     pub fn connect(cfg: &IpcConfig) -> Result<Client, IpcError> {
         let node = node(cfg, &format!("xtiond-client-{}", std::process::id()))?;
-        let detections = DetectionsSubscriber::open(&node, cfg)?;
+        // Labels first: the table (history 1) is then on its way before any detections.
         let labels = LabelsSubscriber::open(&node, cfg)?;
+        let detections = DetectionsSubscriber::open(&node, cfg)?;
         Ok(Client {
             detections,
             labels,
-            label_names: RefCell::new((0, Vec::new())),
+            label_names: RefCell::new(Labels::default()),
+            last_sequence: Cell::new(None),
             cfg: cfg.clone(),
             node,
         })
@@ -64,11 +84,64 @@ impl Client {
     }
 
     /// The next detections message (a copy of it: 5 KB), waiting up to `timeout`.
+    ///
+    /// Labels before detections: a message is returned only once the label table its ids
+    /// refer to (`labels_version`) has arrived, waiting for it up to [`LABELS_WAIT`] (the
+    /// daemon hands a new subscriber the table with its next message), so
+    /// [`Client::label_name`] never has to answer `label#N` for it. A daemon that was
+    /// restarted (sequence numbers start again) is noticed, and its own table awaited.
+    /// Across a restart the client needs nothing: it receives from the new daemon as soon as
+    /// that one publishes.
     pub fn wait(&self, timeout: Duration) -> Result<Option<Detections>, IpcError> {
-        Ok(self
-            .detections
-            .receive_timeout(timeout)?
-            .map(|s| *s.payload()))
+        let Some(sample) = self.detections.receive_timeout(timeout)? else {
+            return Ok(None);
+        };
+        let d = *sample.payload();
+        drop(sample);
+        if self
+            .last_sequence
+            .get()
+            .is_some_and(|last| d.sequence <= last)
+        {
+            tracing::info!("the daemon was restarted: waiting for its label table");
+            let mut l = self.label_names.borrow_mut();
+            l.fresh = false;
+            l.given_up = None;
+        }
+        self.last_sequence.set(Some(d.sequence));
+        self.ensure_labels(d.labels_version)?;
+        Ok(Some(d))
+    }
+
+    /// Take the newest label table received, if any.
+    fn refresh_labels(&self) -> Result<(), IpcError> {
+        if let Some(t) = self.labels.latest()? {
+            let mut l = self.label_names.borrow_mut();
+            l.version = t.version;
+            l.names = t.names();
+            l.fresh = true;
+        }
+        Ok(())
+    }
+
+    /// Wait (up to [`LABELS_WAIT`], once per version) for the table of `version`.
+    fn ensure_labels(&self, version: u32) -> Result<(), IpcError> {
+        let deadline = Instant::now() + LABELS_WAIT;
+        loop {
+            self.refresh_labels()?;
+            {
+                let l = self.label_names.borrow();
+                if l.fresh && l.version == version || l.given_up == Some(version) {
+                    return Ok(());
+                }
+            }
+            if Instant::now() >= deadline {
+                tracing::warn!(version, "label table version {version} did not arrive");
+                self.label_names.borrow_mut().given_up = Some(version);
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
     }
 
     /// Label name for an object's `label_id`.
@@ -78,12 +151,10 @@ impl Client {
             LABEL_UNKNOWN => return "unknown".into(),
             _ => {}
         }
-        if let Ok(Some(t)) = self.labels.latest() {
-            *self.label_names.borrow_mut() = (t.version, t.names());
-        }
+        let _ = self.refresh_labels();
         self.label_names
             .borrow()
-            .1
+            .names
             .get(id as usize)
             .cloned()
             .unwrap_or_else(|| format!("label#{id}"))
@@ -91,8 +162,8 @@ impl Client {
 
     /// All label names known so far.
     pub fn labels(&self) -> Vec<String> {
-        self.label_name(LABEL_UNKNOWN);
-        self.label_names.borrow().1.clone()
+        let _ = self.refresh_labels();
+        self.label_names.borrow().names.clone()
     }
 
     /// The daemon's latest status, waiting up to `timeout` for one.

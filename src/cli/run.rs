@@ -1,4 +1,11 @@
 //! `xtiond run`: the daemon, until SIGINT/SIGTERM (or the end of a non-looping recording).
+//!
+//! - SIGTERM / SIGINT: the daemon finishes the frame in hand, releases the camera, withdraws
+//!   its services and exits (measured well within 2 s: `tests/daemon_signals.rs`).
+//! - SIGHUP: reload `--config` (with the command line's overrides applied again). A file
+//!   that does not load or validate, or whose model does not load, changes nothing: the old
+//!   configuration stays and the log (and status `last_error`) says why. Under systemd
+//!   (`ExecReload=kill -HUP $MAINPID`) it notifies RELOADING=1, then READY=1.
 
 use anyhow::Context;
 use std::path::PathBuf;
@@ -27,9 +34,14 @@ pub struct Args {
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
+static RELOAD: AtomicBool = AtomicBool::new(false);
 
 extern "C" fn on_signal(_: libc::c_int) {
     STOP.store(true, Ordering::SeqCst);
+}
+
+extern "C" fn on_hangup(_: libc::c_int) {
+    RELOAD.store(true, Ordering::SeqCst);
 }
 
 /// Route SIGINT and SIGTERM to a flag the caller polls.
@@ -38,6 +50,14 @@ pub fn install_signal_handlers() {
     unsafe {
         libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+    }
+}
+
+/// Route SIGHUP to the reload flag (`xtiond run` only: elsewhere SIGHUP keeps its default).
+fn install_reload_handler() {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGHUP, on_hangup as *const () as libc::sighandler_t);
     }
 }
 
@@ -60,9 +80,41 @@ pub fn load_config(args: &Args) -> anyhow::Result<Config> {
     Ok(cfg)
 }
 
+/// SIGHUP: load the file again and apply it, or keep the old configuration and say why.
+fn reload(args: &Args, daemon: &Daemon, systemd: bool) {
+    if systemd {
+        let mut states = vec![sd_notify::NotifyState::Reloading];
+        states.extend(sd_notify::NotifyState::monotonic_usec_now().ok());
+        let _ = sd_notify::notify(&states);
+    }
+    let result = load_config(args).and_then(|cfg| Ok(daemon.reload(cfg)?));
+    match result {
+        Ok(out) => {
+            let file = args
+                .config
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_else(|| "(no --config: defaults)".into());
+            tracing::info!(
+                version = out.version,
+                "SIGHUP: configuration reloaded from {file}"
+            );
+        }
+        Err(e) => {
+            let line = format!("reload refused, the old configuration stays: {e:#}");
+            tracing::error!("SIGHUP: {line}");
+            daemon.set_error(&line);
+        }
+    }
+    if systemd {
+        let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
+    }
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = load_config(&args)?;
     install_signal_handlers();
+    install_reload_handler();
     let systemd = args.systemd || std::env::var_os("NOTIFY_SOCKET").is_some();
     let daemon = Daemon::start(
         cfg,
@@ -73,17 +125,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )
     .context("starting the daemon")?;
     while !stop_requested() && !daemon.drained() {
-        std::thread::sleep(std::time::Duration::from_millis(50));
+        if RELOAD.swap(false, Ordering::SeqCst) {
+            reload(&args, &daemon, systemd);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
     }
+    let stopping = std::time::Instant::now();
     daemon.stop();
     let report = daemon.join()?;
     tracing::info!(
-        "stopped: {} frames in, {} processed, {} dropped in the pipeline, {} failed, {} lost by the device, {} stalls, {} reconnects",
+        stop_ms = stopping.elapsed().as_millis() as u64,
+        "stopped: {} frames produced, {} in, {} processed, {} dropped in the pipeline, {} failed, {} lost by the device, {} corrupt, {} stalls, {} reconnects",
+        report.frames_produced(),
         report.frames_in,
         report.frames_processed,
         report.frames_dropped_pipeline,
         report.frames_failed,
         report.frames_dropped_device,
+        report.frames_corrupt,
         report.stalls,
         report.reconnects
     );

@@ -88,6 +88,15 @@ impl Report {
     }
 }
 
+/// What a reload applied.
+#[derive(Debug, Clone)]
+pub struct ReloadOutcome {
+    /// The configuration version now in force.
+    pub version: u64,
+    /// Settings that cannot change while running and kept their values.
+    pub kept: Vec<String>,
+}
+
 /// A running daemon.
 pub struct Daemon {
     shared: Arc<Shared>,
@@ -179,6 +188,27 @@ impl Daemon {
     /// The live configuration.
     pub fn config(&self) -> Config {
         self.shared.config()
+    }
+
+    /// Reload: check `next` completely first (ranges, and that its segmentation settings and
+    /// classifier models load), then apply it from the next frame; on any error the old
+    /// configuration stays and the error says why. `ipc.*` keeps its running values (the
+    /// returned notes name them); a changed `[camera]` reopens the camera.
+    pub fn reload(&self, next: Config) -> Result<ReloadOutcome, DaemonError> {
+        next.validate()?;
+        // What the pipeline thread will build from it, built here once to see that it can be.
+        worker::Stages::new(&next)?;
+        let (version, kept) = self.shared.replace_config(next);
+        tracing::info!(version, "configuration reloaded");
+        for k in &kept {
+            tracing::warn!("reload: {k}");
+        }
+        Ok(ReloadOutcome { version, kept })
+    }
+
+    /// Record an error in the status (`last_error`), e.g. a refused reload.
+    pub fn set_error(&self, e: &str) {
+        self.shared.set_error(e);
     }
 
     /// Wait for the threads and return what they did: the grab thread ends by itself at the

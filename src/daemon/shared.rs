@@ -105,6 +105,46 @@ impl Shared {
         Ok((v, next))
     }
 
+    /// Replace the whole configuration (a reload): `ipc.*` cannot change while running and
+    /// keeps its old values (returned as the keys left alone); everything else applies from
+    /// the next frame (a changed camera is reopened). The caller has validated `next`.
+    pub fn replace_config(&self, mut next: Config) -> (u64, Vec<String>) {
+        let mut guard = lock(&self.config);
+        let mut kept = Vec::new();
+        if next.ipc != guard.ipc {
+            for (k, old, new) in [
+                (
+                    "ipc.prefix",
+                    format!("{:?}", guard.ipc.prefix),
+                    format!("{:?}", next.ipc.prefix),
+                ),
+                (
+                    "ipc.root",
+                    format!("{:?}", guard.ipc.root),
+                    format!("{:?}", next.ipc.root),
+                ),
+                (
+                    "ipc.frame_buffer",
+                    guard.ipc.frame_buffer.to_string(),
+                    next.ipc.frame_buffer.to_string(),
+                ),
+                (
+                    "ipc.max_subscribers",
+                    guard.ipc.max_subscribers.to_string(),
+                    next.ipc.max_subscribers.to_string(),
+                ),
+            ] {
+                if old != new {
+                    kept.push(format!("{k} (stays {old}; restart the daemon for {new})"));
+                }
+            }
+            next.ipc = guard.ipc.clone();
+        }
+        *guard = next;
+        let v = self.config_version.fetch_add(1, Ordering::SeqCst) + 1;
+        (v, kept)
+    }
+
     pub fn set_state(&self, s: DeviceState) {
         self.device_state.store(s as u32, Ordering::SeqCst);
     }

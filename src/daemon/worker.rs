@@ -305,6 +305,9 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
         match stages.process(frame) {
             Ok((seg, tracks)) => {
                 let _s = tracing::debug_span!("publish").entered();
+                // Subscribers that connected meanwhile get the label table (history) now,
+                // before these detections reach them.
+                labels.update_connections();
                 detections.publish(|d| stages.fill(frame, &seg, &tracks, d))?;
                 let now = crate::frame::mono_now_ns();
                 let lat = (now.saturating_sub(frame.header.grab_mono_ns) / 1000) as u32;
