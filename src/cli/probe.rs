@@ -147,6 +147,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 &info.uri
             }
         );
+        if !info.serial.is_empty() {
+            println!(
+                "serial:      {} (camera.serial, xtiond@SERIAL.service)",
+                info.serial
+            );
+        }
         println!("frames:      {n} in {secs:.2} s");
         println!(
             "depth:       {}x{}",

@@ -22,6 +22,13 @@ pub struct Args {
     /// recording for the fake device. Overrides `camera.uri`.
     #[arg(long)]
     pub device: Option<String>,
+    /// Camera serial number: open the OpenNI2 device with this serial (found again after a
+    /// replug). Overrides `camera.serial` (the template unit `xtiond@SERIAL` passes it).
+    #[arg(long)]
+    pub serial: Option<String>,
+    /// Service prefix. Overrides `ipc.prefix` (the template unit gives each camera its own).
+    #[arg(long)]
+    pub prefix: Option<String>,
     /// Classifier model file. Overrides `classify.model`.
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -75,6 +82,12 @@ pub fn load_config(args: &Args) -> anyhow::Result<Config> {
     }
     if let Some(m) = &args.model {
         cfg.classify.model = Some(m.clone());
+    }
+    if let Some(s) = &args.serial {
+        cfg.camera.serial = s.clone();
+    }
+    if let Some(p) = &args.prefix {
+        cfg.ipc.prefix = p.clone();
     }
     cfg.validate()?;
     Ok(cfg)
