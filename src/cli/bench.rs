@@ -8,6 +8,8 @@ pub enum Command {
     Classify(ClassifyArgs),
     /// Frame-in -> detections-published latency on a recording.
     Pipeline(super::bench_pipeline::PipelineArgs),
+    /// Minutes of the whole daemon on a recording: RSS, CPU, drops, latency (one JSON object).
+    Soak(super::bench_soak::Args),
 }
 
 pub use super::bench_classify::Args as ClassifyArgs;
@@ -16,6 +18,7 @@ pub use super::bench_segment::Args as SegmentArgs;
 pub fn run(c: Command) -> anyhow::Result<()> {
     match c {
         Command::Pipeline(a) => super::bench_pipeline::run(a),
+        Command::Soak(a) => super::bench_soak::run(a),
         Command::Segment(a) => super::bench_segment::run(a),
         Command::Classify(a) => super::bench_classify::run(a),
     }

@@ -3,6 +3,7 @@ pub mod bench;
 pub mod bench_classify;
 pub mod bench_pipeline;
 pub mod bench_segment;
+pub mod bench_soak;
 pub mod control;
 pub mod demo;
 pub mod eval;
