@@ -245,7 +245,9 @@ pub struct IpcConfig {
     /// iceoryx2 root directory for this deployment (None = iceoryx2's default `/tmp/iceoryx2`).
     /// Tests set their own so that they run in parallel.
     pub root: Option<PathBuf>,
-    /// Shared-memory frame samples in flight per subscriber.
+    /// Shared-memory frame samples in flight per subscriber. 4 (133 ms at 30 fps) rides out
+    /// the scheduling stalls of a loaded 2-core machine that 2 did not (bench soak: 29 drops
+    /// in 10 min at load 11 with 2).
     pub frame_buffer: usize,
     /// Largest number of subscribers per service.
     pub max_subscribers: usize,
@@ -256,7 +258,7 @@ impl Default for IpcConfig {
         IpcConfig {
             prefix: "xtiond".into(),
             root: None,
-            frame_buffer: 2,
+            frame_buffer: 4,
             max_subscribers: 16,
         }
     }
