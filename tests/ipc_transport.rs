@@ -12,7 +12,9 @@ use xtiond::transport::{node, IpcError};
 
 #[test]
 fn frames_are_written_in_place_and_received_without_copy() {
-    let (cfg, _dir) = common::isolated_ipc("frames");
+    let (mut cfg, _dir) = common::isolated_ipc("frames");
+    // A queue of 2, so that the overflow below is seen with 3 frames.
+    cfg.frame_buffer = 2;
     let mut publisher = FramePublisher::create(&cfg).unwrap();
     let sub = FrameSubscriber::open(&cfg, "test-sub").unwrap();
     let cfg2 = cfg.clone();

@@ -84,9 +84,12 @@ fn round_trip_vga_with_colour_and_rewind() {
         assert!(r.read_frame_into(&mut dst).unwrap().is_none());
         r.rewind().unwrap();
     }
-    // Compression actually works on this noisy content: well under raw size (1.5 MB a frame).
+    // Smaller than raw (1.5 MB a frame). This content is the bit-packing codec's worst case
+    // (a pixel in 23 a random hole, colour a perfect horizontal gradient that the "up"
+    // prediction cannot see): ~1.38 MB a frame, where deflate made under half. Real frames:
+    // docs/recording-format.md, "Sizes".
     let size = std::fs::metadata(&p).unwrap().len();
-    assert!(size < 4 * 1_536_000 / 2, "{size} bytes for 4 frames");
+    assert!(size < 4 * 1_536_000 * 95 / 100, "{size} bytes for 4 frames");
 }
 
 #[test]
