@@ -33,9 +33,10 @@ impl DeviceState {
     }
 }
 
-/// Health counters. Frame accounting: `frames_in = frames_processed + frames_dropped_pipeline
-/// + frames_failed + frames_in_flight`, and `frames_produced = frames_in +
-/// frames_dropped_device + frames_corrupt`: every frame is processed or counted.
+/// Health counters. Frame accounting: `frames_in` = `frames_processed` +
+/// `frames_dropped_pipeline` + `frames_failed` + frames in flight, and `frames_produced` =
+/// `frames_in` + `frames_dropped_device` + `frames_corrupt`: every frame is processed or
+/// counted.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend, serde::Serialize)]
 #[type_name("xtiond::Status")]
