@@ -62,6 +62,12 @@ pub struct Options {
 }
 
 /// What a finished run did.
+///
+/// Frame accounting: every frame the camera produced was published (`frames_in`), lost by
+/// the device before the grab (`frames_dropped_device`) or corrupt and skipped
+/// (`frames_corrupt`); every published frame was processed, dropped in the pipeline's queue
+/// or failed. Once the pipeline has drained:
+/// processed + dropped (pipeline + device) + failed + corrupt = produced.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Report {
     pub frames_in: u64,
@@ -69,8 +75,28 @@ pub struct Report {
     pub frames_dropped_pipeline: u64,
     pub frames_failed: u64,
     pub frames_dropped_device: u64,
+    /// Corrupt frames the camera skipped.
+    pub frames_corrupt: u64,
     pub stalls: u64,
+    /// Attempts to open the camera again after it vanished, could not be opened, or was
+    /// reopened (successful or not).
     pub reconnects: u64,
+}
+
+impl Report {
+    /// Frames the camera produced: published, lost by the device, or corrupt.
+    pub fn frames_produced(&self) -> u64 {
+        self.frames_in + self.frames_dropped_device + self.frames_corrupt
+    }
+}
+
+/// What a reload applied.
+#[derive(Debug, Clone)]
+pub struct ReloadOutcome {
+    /// The configuration version now in force.
+    pub version: u64,
+    /// Settings that cannot change while running and kept their values.
+    pub kept: Vec<String>,
 }
 
 /// A running daemon.
@@ -193,6 +219,27 @@ impl Daemon {
     /// The live configuration.
     pub fn config(&self) -> Config {
         self.shared.config()
+    }
+
+    /// Reload: check `next` completely first (ranges, and that its segmentation settings and
+    /// classifier models load), then apply it from the next frame; on any error the old
+    /// configuration stays and the error says why. `ipc.*` keeps its running values (the
+    /// returned notes name them); a changed `[camera]` reopens the camera.
+    pub fn reload(&self, next: Config) -> Result<ReloadOutcome, DaemonError> {
+        next.validate()?;
+        // What the pipeline thread will build from it, built here once to see that it can be.
+        worker::Stages::new(&next)?;
+        let (version, kept) = self.shared.replace_config(next);
+        tracing::info!(version, "configuration reloaded");
+        for k in &kept {
+            tracing::warn!("reload: {k}");
+        }
+        Ok(ReloadOutcome { version, kept })
+    }
+
+    /// Record an error in the status (`last_error`), e.g. a refused reload.
+    pub fn set_error(&self, e: &str) {
+        self.shared.set_error(e);
     }
 
     /// Wait for the threads and return what they did: the grab thread ends by itself at the
