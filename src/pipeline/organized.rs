@@ -449,43 +449,64 @@ impl Organized {
         let m = m.unwrap_or([0.0, 0.0, 0.0, f32::INFINITY]);
         for gv in 0..gh {
             let v = gv * s;
+            let row = gv * gw..(gv + 1) * gw;
+            // (a) gather the row's points (strided reads of the input); an invalid pixel
+            // gets z = NaN, which fails every comparison below
+            {
+                let (xs, ys, zs) = (
+                    &mut self.x[row.clone()],
+                    &mut self.y[row.clone()],
+                    &mut self.z[row.clone()],
+                );
+                for gu in 0..gw {
+                    let p = src.point(gu * s, v).unwrap_or([0.0, 0.0, f32::NAN]);
+                    xs[gu] = p[0];
+                    ys[gu] = p[1];
+                    zs[gu] = p[2];
+                }
+            }
+            // (b) validity, crop box and support test on contiguous arrays: no branches, so
+            // the compiler runs it several pixels at a time
+            let (xs, ys) = (&self.x[row.clone()], &self.y[row.clone()]);
+            let zs = &mut self.z[row.clone()];
+            let flags = &mut self.flag[row.clone()];
+            let (mut nv, mut nc, mut na) = (0u32, 0u32, 0u32);
+            for gu in 0..gw {
+                let (x, y, z) = (xs[gu], ys[gu], zs[gu]);
+                let ok = z == z;
+                let crop = (x >= lo[0])
+                    & (x <= hi[0])
+                    & (y >= lo[1])
+                    & (y <= hi[1])
+                    & (z >= lo[2])
+                    & (z <= hi[2]);
+                let above = crop & (m[0] * x + m[1] * y + m[2] * z + m[3] > dist);
+                flags[gu] = (ok as u8 * VALID) | (crop as u8 * CROP) | (above as u8 * ABOVE);
+                // later stages read an invalid pixel's coordinates as zeros
+                zs[gu] = if ok { z } else { 0.0 };
+                nv += ok as u32;
+                nc += crop as u32;
+                na += above as u32;
+            }
+            valid += nv;
+            cropped += nc;
+            cand += na;
+            if na == 0 {
+                continue;
+            }
+            // (c) the candidates' colours and the row's extent
             let (mut c0, mut c1) = (usize::MAX, 0usize);
             for gu in 0..gw {
-                let u = gu * s;
-                let i = gv * gw + gu;
-                // branch-free: which pixels are valid, cropped or above the plane follows the
-                // scene, not a pattern the branch predictor could learn
-                let (p, ok) = match src.point(u, v) {
-                    Some(p) => (p, true),
-                    None => ([0.0; 3], false),
-                };
-                self.x[i] = p[0];
-                self.y[i] = p[1];
-                self.z[i] = p[2];
-                let crop = ok
-                    & (p[0] >= lo[0])
-                    & (p[0] <= hi[0])
-                    & (p[1] >= lo[1])
-                    & (p[1] <= hi[1])
-                    & (p[2] >= lo[2])
-                    & (p[2] <= hi[2]);
-                let above = crop & (m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3] > dist);
-                self.flag[i] = (ok as u8 * VALID) | (crop as u8 * CROP) | (above as u8 * ABOVE);
-                valid += ok as u32;
-                cropped += crop as u32;
-                if above {
-                    cand += 1;
-                    self.rgb[i] = src.color(v * w + u);
+                if flags[gu] & ABOVE != 0 {
+                    self.rgb[gv * gw + gu] = src.color(v * w + gu * s);
                     c0 = c0.min(gu);
                     c1 = gu + 1;
                 }
             }
-            if c1 > 0 {
-                bb.c0 = bb.c0.min(c0);
-                bb.c1 = bb.c1.max(c1);
-                bb.r0 = bb.r0.min(gv);
-                bb.r1 = gv + 1;
-            }
+            bb.c0 = bb.c0.min(c0);
+            bb.c1 = bb.c1.max(c1);
+            bb.r0 = bb.r0.min(gv);
+            bb.r1 = gv + 1;
         }
         self.bbox = if cand > 0 { bb } else { Rect::default() };
         out.working = n as u32;
@@ -725,13 +746,21 @@ impl Organized {
                     }
                     let us = gu * s..((gu + 1) * s).min(w);
                     if cell != MIXED {
-                        // inside one region: its pixels join it if valid and on its surface
+                        // inside one region: its pixels join it if valid, on its surface and,
+                        // like every candidate, in the crop box and above the plane (the box's
+                        // or the plane's boundary may cross the cell)
                         let z0 = self.z[gv * gw + gu];
                         let t = jump(o, z0);
                         let idx = &mut clusters[cell as usize - 1].indices;
                         for u in us {
                             if let Some(p) = src.point(u, v) {
-                                if (p[2] - z0).abs() < t {
+                                if (p[2] - z0).abs() < t
+                                    && inside(&p, &lo, &hi)
+                                    && m.is_none_or(|m| {
+                                        m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3]
+                                            > cfg.plane_distance
+                                    })
+                                {
                                     idx.push((v * w + u) as u32);
                                 }
                             }
