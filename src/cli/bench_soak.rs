@@ -8,7 +8,9 @@
 //! - `frames`: detections published in the measured span; `dropped`: frames lost in that span
 //!   (pipeline queue + device); `failed` and `corrupt` beside them;
 //! - `rss_*_kb`: the process's resident set (`VmRSS`) at the end of the warm-up, at the end,
-//!   and the largest seen (sampled once a second);
+//!   and the largest seen (sampled once a second); `rss_anon_kb` and `rss_shmem_kb`: its
+//!   private part (heap, stacks) and its shared-memory part at the start and the end;
+//!   `rss_per_minute_kb`: `VmRSS` at the start and after every minute;
 //! - `cpu_percent`: the whole process's CPU time (user + system) over wall time in the
 //!   measured span, in percent of one core;
 //! - `latency_*_ms`: grab → detections published, from every message in the span;
@@ -44,17 +46,28 @@ pub struct Args {
     pub json: bool,
 }
 
-/// Resident set size, kB (`VmRSS` in /proc/self/status).
-fn rss_kb() -> u64 {
+/// One field of /proc/self/status in kB (0 if absent).
+fn status_kb(field: &str) -> u64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
             s.lines()
-                .find(|l| l.starts_with("VmRSS:"))
+                .find(|l| l.starts_with(field))
                 .and_then(|l| l.split_whitespace().nth(1))
                 .and_then(|v| v.parse().ok())
         })
         .unwrap_or(0)
+}
+
+/// Resident set size, kB (`VmRSS` in /proc/self/status).
+fn rss_kb() -> u64 {
+    status_kb("VmRSS:")
+}
+
+/// The resident set split into its private heap and stacks (`RssAnon`) and the shared
+/// memory pages (`RssShmem`: iceoryx2's sample pools, counted once a slot is first touched).
+fn rss_split_kb() -> (u64, u64) {
+    (status_kb("RssAnon:"), status_kb("RssShmem:"))
 }
 
 /// The process's CPU time (user + system), seconds.
@@ -221,9 +234,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let cpu0 = cpu_seconds();
     let threads0 = thread_cpu();
     let rss_start = rss_kb();
+    let split_start = rss_split_kb();
     let mut rss_max = rss_start;
+    // one sample a minute (and at the start), to tell a leak (steady growth) from pools
+    // being touched for the first time (steps that stop)
+    let mut rss_series = vec![rss_start];
     let t0 = Instant::now();
     let mut last_sample = t0;
+    let mut last_minute = t0;
     let mut lat_ms = Vec::with_capacity((span.as_secs_f64() * 31.0) as usize);
     while t0.elapsed() < span && !super::run::stop_requested() {
         if let Some(d) = client.wait(Duration::from_millis(100))? {
@@ -233,11 +251,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             last_sample = Instant::now();
             rss_max = rss_max.max(rss_kb());
         }
+        if last_minute.elapsed() >= Duration::from_secs(60) {
+            last_minute = Instant::now();
+            rss_series.push(rss_kb());
+        }
     }
     let wall = t0.elapsed().as_secs_f64();
     let cpu = cpu_seconds() - cpu0;
     let threads1 = thread_cpu();
     let rss_end = rss_kb();
+    let split_end = rss_split_kb();
     rss_max = rss_max.max(rss_end);
     let r1 = daemon.report();
     daemon.stop();
@@ -267,6 +290,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "rss_start_kb": rss_start,
         "rss_end_kb": rss_end,
         "rss_max_kb": rss_max,
+        "rss_anon_kb": [split_start.0, split_end.0],
+        "rss_shmem_kb": [split_start.1, split_end.1],
+        "rss_per_minute_kb": rss_series,
         "cpu_percent": (cpu / wall.max(1e-9) * 1000.0).round() / 10.0,
         "latency_p50_ms": pct(&lat_ms, 0.5),
         "latency_p99_ms": pct(&lat_ms, 0.99),
