@@ -23,8 +23,11 @@ use std::path::Path;
 
 /// File magic, the first 8 bytes.
 pub const MAGIC: [u8; 8] = *b"XTIONREC";
-/// Format version written by this code (and the only one it reads).
-pub const VERSION: u32 = 1;
+/// Format version written by this code. Version 2 added codec 3 (delta + bit-pack); this
+/// code reads versions 1 and 2.
+pub const VERSION: u32 = 2;
+/// The oldest format version this code reads.
+pub const OLDEST_VERSION: u32 = 1;
 /// Magic at the start of every frame record.
 pub const FRAME_MAGIC: [u8; 4] = *b"XFRM";
 /// Bytes of a frame record before its payload.
@@ -42,8 +45,11 @@ pub enum Codec {
     Absent = 0,
     /// Raw little-endian `u16` depth / RGB888 bytes.
     Raw = 1,
-    /// Delta filter, then deflate.
+    /// Delta filter, then deflate (version 1's codec: small, slow to decode).
     DeltaDeflate = 2,
+    /// Delta filter, then block bit-packing ([`crate::bitpack`]): about 8x cheaper to decode
+    /// than deflate, the default since version 2.
+    DeltaPack = 3,
 }
 
 impl Codec {
@@ -52,6 +58,7 @@ impl Codec {
             0 => Some(Codec::Absent),
             1 => Some(Codec::Raw),
             2 => Some(Codec::DeltaDeflate),
+            3 => Some(Codec::DeltaPack),
             _ => None,
         }
     }
@@ -213,6 +220,19 @@ pub enum RecordingError {
     },
 }
 
+impl RecordingError {
+    /// A problem with one frame (cut off, failed CRC, undecodable), after which the reader
+    /// can go on with the next frame; the others concern the file as a whole.
+    pub fn is_frame_error(&self) -> bool {
+        matches!(
+            self,
+            RecordingError::Truncated { .. }
+                | RecordingError::Crc { .. }
+                | RecordingError::Corrupt { .. }
+        )
+    }
+}
+
 /// What the reader says about a frame it decoded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FrameInfo {
@@ -238,70 +258,171 @@ fn unzigzag(z: u16) -> i16 {
     ((z >> 1) as i16) ^ -((z & 1) as i16)
 }
 
-/// Depth → planar zig-zag deltas (low bytes of every pixel, then high bytes).
-fn filter_depth(depth: &[u16], w: usize, out: &mut Vec<u8>) {
-    let n = depth.len();
+/// Depth → zig-zag coded prediction residuals, one per pixel. The prediction is the left
+/// neighbour; the first pixel of a row: the pixel above; the very first pixel: 0.
+fn filter_depth(depth: &[u16], w: usize, out: &mut Vec<u16>) {
+    out.clear();
+    out.resize(depth.len(), 0);
+    for (y, (row, res)) in depth.chunks(w).zip(out.chunks_mut(w)).enumerate() {
+        let mut pred = if y > 0 { depth[(y - 1) * w] } else { 0 };
+        for (&d, r) in row.iter().zip(res.iter_mut()) {
+            *r = zigzag(d.wrapping_sub(pred) as i16);
+            pred = d;
+        }
+    }
+}
+
+/// Residuals → depth (the inverse of [`filter_depth`]); `res(i)` gives pixel i's residual.
+#[inline(always)]
+fn unfilter_depth_with(w: usize, depth: &mut [u16], res: impl Fn(usize) -> u16) {
+    let mut above = 0u16;
+    for (y, row) in depth.chunks_mut(w).enumerate() {
+        let mut pred = above;
+        for (x, d) in row.iter_mut().enumerate() {
+            *d = pred.wrapping_add(unzigzag(res(y * w + x)) as u16);
+            pred = *d;
+        }
+        above = row[0];
+    }
+}
+
+/// Codec 2's planes (all low bytes, then all high bytes) → depth.
+fn unfilter_depth_planes(planes: &[u8], w: usize, depth: &mut [u16]) {
+    let (lo, hi) = planes.split_at(depth.len());
+    unfilter_depth_with(w, depth, |i| lo[i] as u16 | (hi[i] as u16) << 8)
+}
+
+/// Codec 2's depth planes from the residuals.
+fn planes_of(res: &[u16], out: &mut Vec<u8>) {
+    let n = res.len();
     out.clear();
     out.resize(2 * n, 0);
     let (lo, hi) = out.split_at_mut(n);
-    for i in 0..n {
-        let pred = if i % w != 0 {
-            depth[i - 1]
-        } else if i >= w {
-            depth[i - w]
-        } else {
-            0
-        };
-        let z = zigzag(depth[i].wrapping_sub(pred) as i16);
-        lo[i] = z as u8;
-        hi[i] = (z >> 8) as u8;
+    for ((l, h), &z) in lo.iter_mut().zip(hi.iter_mut()).zip(res) {
+        *l = z as u8;
+        *h = (z >> 8) as u8;
     }
 }
 
-fn unfilter_depth(planes: &[u8], w: usize, depth: &mut [u16]) {
-    let n = depth.len();
-    let (lo, hi) = planes.split_at(n);
-    for i in 0..n {
-        let pred = if i % w != 0 {
-            depth[i - 1]
-        } else if i >= w {
-            depth[i - w]
-        } else {
-            0
-        };
-        let z = lo[i] as u16 | (hi[i] as u16) << 8;
-        depth[i] = pred.wrapping_add(unzigzag(z) as u16);
-    }
-}
-
-/// RGB888 → left-neighbour byte deltas per channel (row start: the pixel above).
+/// Codec 2's colour filter, RGB888 → per-channel byte residuals: each byte minus the same
+/// channel of the left pixel (first pixel of a row: of the pixel above; very first pixel: 0),
+/// wrapping.
 fn filter_color(rgb: &[u8], w: usize, out: &mut Vec<u8>) {
     let stride = 3 * w;
     out.clear();
-    out.extend_from_slice(rgb);
-    for i in 0..rgb.len() {
-        out[i] = rgb[i].wrapping_sub(color_prediction(rgb, i, stride));
+    out.resize(rgb.len(), 0);
+    for (y, (row, res)) in rgb.chunks(stride).zip(out.chunks_mut(stride)).enumerate() {
+        for c in 0..3.min(row.len()) {
+            let pred = if y > 0 { rgb[(y - 1) * stride + c] } else { 0 };
+            res[c] = row[c].wrapping_sub(pred);
+        }
+        for i in 3..row.len() {
+            res[i] = row[i].wrapping_sub(row[i - 3]);
+        }
     }
 }
 
+/// The inverse of [`filter_color`], in place. The running prediction of each channel stays
+/// in a register (reading it back from the byte just written, 3 bytes earlier, would wait on
+/// store-to-load forwarding for every byte).
 fn unfilter_color(buf: &mut [u8], w: usize) {
-    let stride = 3 * w;
-    // In order: each prediction reads bytes already restored.
-    for i in 0..buf.len() {
-        buf[i] = buf[i].wrapping_add(color_prediction(buf, i, stride));
+    let mut above = [0u8; 3];
+    for row in buf.chunks_mut(3 * w) {
+        let [mut r, mut g, mut b] = above;
+        for px in row.chunks_exact_mut(3) {
+            r = r.wrapping_add(px[0]);
+            g = g.wrapping_add(px[1]);
+            b = b.wrapping_add(px[2]);
+            px[0] = r;
+            px[1] = g;
+            px[2] = b;
+        }
+        if row.len() >= 3 {
+            above = [row[0], row[1], row[2]];
+        }
     }
 }
 
-/// The colour filter's prediction of byte `i`: the same channel of the pixel to the left, else
-/// of the pixel above, else 0. Filter and unfilter must agree on it exactly.
-fn color_prediction(rgb: &[u8], i: usize, stride: usize) -> u8 {
-    if i % stride >= 3 {
-        rgb[i - 3]
-    } else if i >= stride {
-        rgb[i - stride]
-    } else {
-        0
+/// Codec 3's filter: each value minus the one directly above it (first row: minus the one
+/// `left` places before it, i.e. the same channel of the left pixel; the first pixel: 0),
+/// zig-zag coded. `stride` values make a row. Predicting from above makes the inverse a
+/// plain element-wise sum of two rows, which vectorises: decoding is bound by memory, not by
+/// a chain of additions along the row.
+fn filter_up<T: UpLane>(v: &[T], stride: usize, left: usize, out: &mut Vec<T>) {
+    out.clear();
+    out.resize(v.len(), T::ZERO);
+    let first = stride.min(v.len());
+    for i in 0..first {
+        let pred = if i >= left { v[i - left] } else { T::ZERO };
+        out[i] = v[i].residual(pred);
     }
+    for ((res, row), above) in out[first..]
+        .chunks_mut(stride)
+        .zip(v[first..].chunks(stride))
+        .zip(v.chunks(stride))
+    {
+        for ((r, &x), &a) in res.iter_mut().zip(row).zip(above) {
+            *r = x.residual(a);
+        }
+    }
+}
+
+/// The inverse of [`filter_up`], in place.
+fn unfilter_up<T: UpLane>(v: &mut [T], stride: usize, left: usize) {
+    let first = stride.min(v.len());
+    for i in 0..first {
+        let pred = if i >= left { v[i - left] } else { T::ZERO };
+        v[i] = v[i].restore(pred);
+    }
+    let mut y = 1;
+    while y * stride < v.len() {
+        let (done, rest) = v.split_at_mut(y * stride);
+        let above = &done[(y - 1) * stride..];
+        let n = stride.min(rest.len());
+        let row = &mut rest[..n];
+        for (x, &a) in row.iter_mut().zip(above) {
+            *x = x.restore(a);
+        }
+        y += 1;
+    }
+}
+
+/// A value [`filter_up`] works on: wrapping difference, zig-zag coded.
+trait UpLane: Copy {
+    const ZERO: Self;
+    fn residual(self, pred: Self) -> Self;
+    fn restore(self, pred: Self) -> Self;
+}
+
+impl UpLane for u16 {
+    const ZERO: u16 = 0;
+    #[inline(always)]
+    fn residual(self, pred: u16) -> u16 {
+        zigzag(self.wrapping_sub(pred) as i16)
+    }
+    #[inline(always)]
+    fn restore(self, pred: u16) -> u16 {
+        pred.wrapping_add(unzigzag(self) as u16)
+    }
+}
+
+impl UpLane for u8 {
+    const ZERO: u8 = 0;
+    #[inline(always)]
+    fn residual(self, pred: u8) -> u8 {
+        zigzag8(self.wrapping_sub(pred) as i8)
+    }
+    #[inline(always)]
+    fn restore(self, pred: u8) -> u8 {
+        pred.wrapping_add(unzigzag8(self) as u8)
+    }
+}
+
+fn zigzag8(d: i8) -> u8 {
+    ((d << 1) ^ (d >> 7)) as u8
+}
+fn unzigzag8(z: u8) -> i8 {
+    ((z >> 1) as i8) ^ -((z & 1) as i8)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -313,8 +434,10 @@ pub struct RecordingWriter<W: Write = BufWriter<File>> {
     file: String,
     header: RecordingHeader,
     level: u32,
+    codec: Codec,
     frames: u64,
     bytes: u64,
+    residuals: Vec<u16>,
     scratch: Vec<u8>,
     depth_buf: Vec<u8>,
     color_buf: Vec<u8>,
@@ -360,17 +483,33 @@ impl<W: Write> RecordingWriter<W> {
             file: name.into(),
             header: header.clone(),
             level: 6,
+            codec: Codec::DeltaPack,
             frames: 0,
             bytes: pre.len() as u64,
+            residuals: Vec::new(),
             scratch: Vec::new(),
             depth_buf: Vec::new(),
             color_buf: Vec::new(),
         })
     }
 
-    /// Deflate level 0-9 (default 6; 1 is much faster for live recording).
+    /// Deflate level 0-9 for [`Codec::DeltaDeflate`] (default 6; 1 is much faster for live
+    /// recording). No effect on the default codec, [`Codec::DeltaPack`].
     pub fn set_compression_level(&mut self, level: u32) {
         self.level = level.min(9);
+    }
+
+    /// The codec of the frames written from now on: [`Codec::DeltaPack`] (the default) or
+    /// [`Codec::DeltaDeflate`] (about 20 % smaller, several times slower to decode). Anything
+    /// else is refused.
+    pub fn set_codec(&mut self, codec: Codec) -> Result<(), RecordingError> {
+        match codec {
+            Codec::DeltaPack | Codec::DeltaDeflate => {
+                self.codec = codec;
+                Ok(())
+            }
+            other => Err(self.mismatch(format!("cannot write frames with codec {other:?}"))),
+        }
     }
 
     pub fn header(&self) -> &RecordingHeader {
@@ -445,14 +584,33 @@ impl<W: Write> RecordingWriter<W> {
             }
         }
         let level = Compression::new(self.level);
-        filter_depth(depth, self.header.depth_width as usize, &mut self.scratch);
-        deflate(&self.scratch, level, &mut self.depth_buf).map_err(|e| self.io(e))?;
+        let codec = self.codec;
+        let pack = codec == Codec::DeltaPack;
+        let (dw, cw) = (
+            self.header.depth_width as usize,
+            self.header.color_width as usize,
+        );
+        if pack {
+            filter_up(depth, dw, 1, &mut self.residuals);
+            self.depth_buf.clear();
+            crate::bitpack::pack_u16(&self.residuals, &mut self.depth_buf);
+        } else {
+            filter_depth(depth, dw, &mut self.residuals);
+            planes_of(&self.residuals, &mut self.scratch);
+            deflate(&self.scratch, level, &mut self.depth_buf).map_err(|e| self.io(e))?;
+        }
         let mut fl = frame_flags & !flags::HAS_COLOR;
         let color_codec = if let Some(c) = color {
-            filter_color(c, self.header.color_width as usize, &mut self.scratch);
-            deflate(&self.scratch, level, &mut self.color_buf).map_err(|e| self.io(e))?;
+            if pack {
+                filter_up(c, 3 * cw, 3, &mut self.scratch);
+                self.color_buf.clear();
+                crate::bitpack::pack_u8(&self.scratch, &mut self.color_buf);
+            } else {
+                filter_color(c, cw, &mut self.scratch);
+                deflate(&self.scratch, level, &mut self.color_buf).map_err(|e| self.io(e))?;
+            }
             fl |= flags::HAS_COLOR;
-            Codec::DeltaDeflate
+            codec
         } else {
             self.color_buf.clear();
             Codec::Absent
@@ -462,7 +620,7 @@ impl<W: Write> RecordingWriter<W> {
         rec.extend_from_slice(&index.to_le_bytes());
         rec.extend_from_slice(&timestamp_us.to_le_bytes());
         rec.extend_from_slice(&fl.to_le_bytes());
-        rec.push(Codec::DeltaDeflate as u8);
+        rec.push(codec as u8);
         rec.push(color_codec as u8);
         rec.extend_from_slice(&[0, 0]);
         rec.extend_from_slice(&(self.depth_buf.len() as u32).to_le_bytes());
@@ -527,6 +685,10 @@ pub struct RecordingReader<R: Read + Seek = BufReader<File>> {
     ordinal: u64,
     payload: Vec<u8>,
     scratch: Vec<u8>,
+    /// After a record whose framing was not intact: scan for the next frame magic from here.
+    resync_from: Option<u64>,
+    /// Fault injection: damage the next record read (see [`RecordingReader::damage_next_frame`]).
+    damage: bool,
 }
 
 impl RecordingReader<BufReader<File>> {
@@ -579,7 +741,7 @@ impl<R: Read + Seek> RecordingReader<R> {
             return Err(hdr_err(format!("file ends in the header after {n} bytes")));
         }
         let version = u32::from_le_bytes([pre[8], pre[9], pre[10], pre[11]]);
-        if version != VERSION {
+        if !(OLDEST_VERSION..=VERSION).contains(&version) {
             return Err(RecordingError::Version {
                 file: name.into(),
                 found: version,
@@ -624,6 +786,8 @@ impl<R: Read + Seek> RecordingReader<R> {
             ordinal: 0,
             payload: Vec::new(),
             scratch: Vec::new(),
+            resync_from: None,
+            damage: false,
         })
     }
 
@@ -649,7 +813,14 @@ impl<R: Read + Seek> RecordingReader<R> {
             })?;
         self.pos = self.data_start;
         self.ordinal = 0;
+        self.resync_from = None;
         Ok(())
+    }
+
+    /// Fault injection (the fake device's `corrupt_every`): flip a byte of the next frame
+    /// record after reading it, so that it fails its CRC check like a record damaged on disk.
+    pub fn damage_next_frame(&mut self) {
+        self.damage = true;
     }
 
     fn truncated(&self, offset: u64, msg: String) -> RecordingError {
@@ -678,13 +849,83 @@ impl<R: Read + Seek> RecordingReader<R> {
     /// Decode the next frame into `dst` (pixels and header: index, device timestamp, sizes,
     /// intrinsics, flags; `copies` and the grab times are left to the caller). `Ok(None)` at
     /// the end of the recording.
+    ///
+    /// A damaged frame is an error ([`RecordingError::is_frame_error`]) that leaves the reader
+    /// usable: the next call reads the frame after it. When the damage hit the record's
+    /// framing (magic, lengths), the reader scans for the next frame magic first, so one bad
+    /// stretch of the file costs the frames in it, not the rest of the recording.
     pub fn read_frame_into(
         &mut self,
         dst: &mut RawFrame,
     ) -> Result<Option<FrameInfo>, RecordingError> {
+        if let Some(from) = self.resync_from.take() {
+            if !self.resync(from)? {
+                return Ok(None);
+            }
+        }
+        let offset = self.pos;
+        let r = self.read_record(dst);
+        match &r {
+            Ok(Some(_)) => self.ordinal += 1,
+            Ok(None) => {}
+            Err(e) if e.is_frame_error() => {
+                self.ordinal += 1;
+                if matches!(e, RecordingError::Crc { .. }) && !self.at_record_start()? {
+                    // The lengths may be what was damaged: look for the next record instead
+                    // of trusting them.
+                    self.resync_from = Some(offset + 4);
+                }
+            }
+            Err(_) => {}
+        }
+        r
+    }
+
+    /// Whether the input is at a frame magic or at the end (without moving).
+    fn at_record_start(&mut self) -> Result<bool, RecordingError> {
+        let mut m = [0u8; 4];
+        let n = read_full(&mut self.input, &mut m).map_err(|e| self.io(e))?;
+        self.input
+            .seek(SeekFrom::Start(self.pos))
+            .map_err(|e| self.io(e))?;
+        Ok(n == 0 || m == FRAME_MAGIC)
+    }
+
+    /// Position the input at the first frame magic at or after byte `from`; false at the end.
+    fn resync(&mut self, from: u64) -> Result<bool, RecordingError> {
+        self.input
+            .seek(SeekFrom::Start(from))
+            .map_err(|e| self.io(e))?;
+        let mut at = from;
+        let mut buf = vec![0u8; 1 << 16];
+        let mut carry = 0usize;
+        loop {
+            let n = read_full(&mut self.input, &mut buf[carry..]).map_err(|e| self.io(e))?;
+            let have = carry + n;
+            if let Some(i) = buf[..have].windows(4).position(|w| w == FRAME_MAGIC) {
+                self.pos = at + i as u64;
+                self.input
+                    .seek(SeekFrom::Start(self.pos))
+                    .map_err(|e| self.io(e))?;
+                return Ok(true);
+            }
+            if n == 0 {
+                self.pos = at + have as u64;
+                return Ok(false);
+            }
+            // Keep the last 3 bytes: a magic may straddle two reads.
+            let keep = have.min(3);
+            buf.copy_within(have - keep..have, 0);
+            at += (have - keep) as u64;
+            carry = keep;
+        }
+    }
+
+    fn read_record(&mut self, dst: &mut RawFrame) -> Result<Option<FrameInfo>, RecordingError> {
         let offset = self.pos;
         let mut fh = [0u8; FRAME_HEADER_LEN];
         let n = read_full(&mut self.input, &mut fh).map_err(|e| self.io(e))?;
+        self.pos += n as u64;
         if n == 0 {
             return Ok(None);
         }
@@ -695,6 +936,7 @@ impl<R: Read + Seek> RecordingReader<R> {
             ));
         }
         if fh[..4] != FRAME_MAGIC {
+            self.resync_from = Some(offset + 1);
             return Err(self.corrupt(offset, format!("bad frame magic {:?}", &fh[..4])));
         }
         let u64_at = |o: usize| u64::from_le_bytes(fh[o..o + 8].try_into().unwrap_or([0; 8]));
@@ -707,6 +949,7 @@ impl<R: Read + Seek> RecordingReader<R> {
         let depth_len = u32_at(28) as usize;
         let color_len = u32_at(32) as usize;
         if depth_len > MAX_PAYLOAD || color_len > MAX_PAYLOAD {
+            self.resync_from = Some(offset + 4);
             return Err(self.corrupt(
                 offset,
                 format!("payload sizes {depth_len} + {color_len} bytes exceed the frame capacity"),
@@ -715,9 +958,12 @@ impl<R: Read + Seek> RecordingReader<R> {
         let total = depth_len + color_len + 4;
         self.payload.resize(total, 0);
         let got = read_full(&mut self.input, &mut self.payload).map_err(|e| self.io(e))?;
-        self.pos += (n + got) as u64;
+        self.pos += got as u64;
         if got < total {
             return Err(self.truncated(offset, format!("{} of {} payload+CRC bytes", got, total)));
+        }
+        if std::mem::take(&mut self.damage) {
+            self.payload[0] ^= 0xFF;
         }
         let stored = u32::from_le_bytes(self.payload[total - 4..].try_into().unwrap_or([0; 4]));
         let mut h = crc32fast::Hasher::new();
@@ -743,11 +989,17 @@ impl<R: Read + Seek> RecordingReader<R> {
         }
         let depth_bytes = &self.payload[..depth_len];
         match Codec::from_u8(depth_codec) {
+            Some(Codec::DeltaPack) => {
+                let depth = &mut dst.depth[..npix];
+                crate::bitpack::unpack_u16(depth_bytes, depth)
+                    .map_err(|e| self.corrupt(offset, format!("depth: {e}")))?;
+                unfilter_up(depth, dw as usize, 1);
+            }
             Some(Codec::DeltaDeflate) => {
                 self.scratch.resize(2 * npix, 0);
                 inflate_exact(depth_bytes, &mut self.scratch)
                     .map_err(|m| self.corrupt(offset, format!("depth: {m}")))?;
-                unfilter_depth(&self.scratch, dw as usize, &mut dst.depth[..npix]);
+                unfilter_depth_planes(&self.scratch, dw as usize, &mut dst.depth[..npix]);
             }
             Some(Codec::Raw) => {
                 if depth_len != 2 * npix {
@@ -771,6 +1023,11 @@ impl<R: Read + Seek> RecordingReader<R> {
         let color_src = &self.payload[depth_len..depth_len + color_len];
         match Codec::from_u8(color_codec) {
             Some(Codec::Absent) => {}
+            Some(Codec::DeltaPack) => {
+                crate::bitpack::unpack_u8(color_src, &mut dst.color[..cbytes])
+                    .map_err(|e| self.corrupt(offset, format!("colour: {e}")))?;
+                unfilter_up(&mut dst.color[..cbytes], 3 * hd.color_width as usize, 3);
+            }
             Some(Codec::DeltaDeflate) => {
                 inflate_exact(color_src, &mut dst.color[..cbytes])
                     .map_err(|m| self.corrupt(offset, format!("colour: {m}")))?;
@@ -810,7 +1067,6 @@ impl<R: Read + Seek> RecordingReader<R> {
             offset,
             record_len: (FRAME_HEADER_LEN + total) as u64,
         };
-        self.ordinal += 1;
         Ok(Some(info))
     }
 
@@ -863,17 +1119,75 @@ mod tests {
                 }
             })
             .collect();
-        let mut f = Vec::new();
-        filter_depth(&depth, w, &mut f);
+        let mut res = Vec::new();
+        filter_depth(&depth, w, &mut res);
+        let mut up = Vec::new();
+        filter_up(&depth, w, 1, &mut up);
+        unfilter_up(&mut up, w, 1);
+        assert_eq!(up, depth);
+        let mut planes = Vec::new();
+        planes_of(&res, &mut planes);
         let mut back = vec![0u16; depth.len()];
-        unfilter_depth(&f, w, &mut back);
+        unfilter_depth_planes(&planes, w, &mut back);
         assert_eq!(back, depth);
         let rgb: Vec<u8> = (0..w * 5 * 3).map(|i| (i * 91 % 256) as u8).collect();
+        let mut f = Vec::new();
         filter_color(&rgb, w, &mut f);
         unfilter_color(&mut f, w);
         assert_eq!(f, rgb);
+        filter_up(&rgb, 3 * w, 3, &mut f);
+        unfilter_up(&mut f, 3 * w, 3);
+        assert_eq!(f, rgb);
+        // A last row shorter than the others, and a single row.
+        filter_up(&rgb[..3 * w * 2 + 6], 3 * w, 3, &mut f);
+        unfilter_up(&mut f, 3 * w, 3);
+        assert_eq!(f, &rgb[..3 * w * 2 + 6]);
+        filter_up(&rgb[..3 * w], 3 * w, 3, &mut f);
+        unfilter_up(&mut f, 3 * w, 3);
+        assert_eq!(f, &rgb[..3 * w]);
         for d in [0i16, 1, -1, 1000, -1000, i16::MAX, i16::MIN] {
             assert_eq!(unzigzag(zigzag(d)), d);
+        }
+        for d in i8::MIN..=i8::MAX {
+            assert_eq!(unzigzag8(zigzag8(d)), d);
+        }
+    }
+
+    /// The filters are the ones version 1 documented (codec 2): the old byte-by-byte
+    /// definitions give the same residuals.
+    #[test]
+    fn filters_match_the_version_1_definition() {
+        let w = 5;
+        let depth: Vec<u16> = (0..w * 4).map(|i| (i * 7919 % 3000) as u16).collect();
+        let mut res = Vec::new();
+        filter_depth(&depth, w, &mut res);
+        for i in 0..depth.len() {
+            let pred = if i % w != 0 {
+                depth[i - 1]
+            } else if i >= w {
+                depth[i - w]
+            } else {
+                0
+            };
+            assert_eq!(
+                res[i],
+                zigzag(depth[i].wrapping_sub(pred) as i16),
+                "pixel {i}"
+            );
+        }
+        let rgb: Vec<u8> = (0..w * 4 * 3).map(|i| (i * 53 % 256) as u8).collect();
+        let mut f = Vec::new();
+        filter_color(&rgb, w, &mut f);
+        let stride = 3 * w;
+        for i in 0..rgb.len() {
+            let pred = if i % stride >= 3 {
+                rgb[i - 3]
+            } else if i >= stride {
+                rgb[i - stride]
+            } else {
+                0
+            };
+            assert_eq!(f[i], rgb[i].wrapping_sub(pred), "byte {i}");
         }
     }
 }

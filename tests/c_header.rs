@@ -95,7 +95,11 @@ fn rust_layout() -> BTreeSet<Fact> {
             _pad,
             config_version,
             device,
-            last_error
+            last_error,
+            frames_corrupt,
+            frames_produced,
+            reconnect_delay_ms,
+            _pad2
         ]
     );
     facts!(s, "xtiond_control_request_t", Request, [op, text]);
@@ -337,6 +341,7 @@ int main(int argc, char **argv) {
     s.frames_failed = 14; s.frames_dropped_device = 15; s.stalls = 16; s.reconnects = 17;
     s.fps_in = 29.5f; s.fps_out = 28.25f; s.latency_p50_us = 3600; s.latency_p99_us = 5500;
     s.copies_per_frame = 1; s.config_version = 18;
+    s.frames_corrupt = 19; s.frames_produced = 20; s.reconnect_delay_ms = 21;
     strcpy((char *)s.device, "Dummy");
     strcpy((char *)s.last_error, "none");
     put(argv[1], "status", &s, sizeof s);
@@ -436,15 +441,18 @@ fn values_written_in_c_read_back_in_rust() {
             s.frames_dropped_device,
             s.stalls,
             s.reconnects,
-            s.config_version
+            s.config_version,
+            s.frames_corrupt,
+            s.frames_produced
         ],
-        [11, 12, 13, 14, 15, 16, 17, 18]
+        [11, 12, 13, 14, 15, 16, 17, 18, 19, 20]
     );
     assert_eq!((s.fps_in, s.fps_out), (29.5, 28.25));
     assert_eq!(
         (s.latency_p50_us, s.latency_p99_us, s.copies_per_frame),
         (3600, 5500, 1)
     );
+    assert_eq!(s.reconnect_delay_ms, 21);
     assert_eq!(
         (s.device_name(), s.last_error()),
         ("Dummy".into(), "none".into())

@@ -142,6 +142,10 @@ typedef struct xtiond_status {
     uint64_t config_version;        /* parameter changes applied */
     uint8_t device[96];             /* device name and URI, NUL-padded */
     uint8_t last_error[160];        /* NUL-padded */
+    uint64_t frames_corrupt;        /* corrupt frames the camera skipped */
+    uint64_t frames_produced;       /* = frames_in + frames_dropped_device + frames_corrupt */
+    uint32_t reconnect_delay_ms;    /* while the camera is away: wait before the next attempt */
+    uint32_t _pad2;
 } xtiond_status_t;
 
 /* ---- control (request-response) ---------------------------------------------------------- */
@@ -250,7 +254,7 @@ XTIOND_ASSERT_OFFSET(xtiond_label_table_t, version, 0);
 XTIOND_ASSERT_OFFSET(xtiond_label_table_t, count, 4);
 XTIOND_ASSERT_OFFSET(xtiond_label_table_t, names, 8);
 
-XTIOND_ASSERT_SIZE(xtiond_status_t, 360);
+XTIOND_ASSERT_SIZE(xtiond_status_t, 384);
 XTIOND_ASSERT_ALIGN(xtiond_status_t, 8);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, pid, 0);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, device_state, 4);
@@ -271,6 +275,10 @@ XTIOND_ASSERT_OFFSET(xtiond_status_t, _pad, 92);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, config_version, 96);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, device, 104);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, last_error, 200);
+XTIOND_ASSERT_OFFSET(xtiond_status_t, frames_corrupt, 360);
+XTIOND_ASSERT_OFFSET(xtiond_status_t, frames_produced, 368);
+XTIOND_ASSERT_OFFSET(xtiond_status_t, reconnect_delay_ms, 376);
+XTIOND_ASSERT_OFFSET(xtiond_status_t, _pad2, 380);
 
 XTIOND_ASSERT_SIZE(xtiond_control_request_t, 2052);
 XTIOND_ASSERT_ALIGN(xtiond_control_request_t, 4);
