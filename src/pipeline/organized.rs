@@ -473,7 +473,7 @@ impl Organized {
             let (mut nv, mut nc, mut na) = (0u32, 0u32, 0u32);
             for gu in 0..gw {
                 let (x, y, z) = (xs[gu], ys[gu], zs[gu]);
-                let ok = z == z;
+                let ok = !z.is_nan();
                 let crop = (x >= lo[0])
                     & (x <= hi[0])
                     & (y >= lo[1])
@@ -496,8 +496,8 @@ impl Organized {
             }
             // (c) the candidates' colours and the row's extent
             let (mut c0, mut c1) = (usize::MAX, 0usize);
-            for gu in 0..gw {
-                if flags[gu] & ABOVE != 0 {
+            for (gu, &f) in flags.iter().enumerate() {
+                if f & ABOVE != 0 {
                     self.rgb[gv * gw + gu] = src.color(v * w + gu * s);
                     c0 = c0.min(gu);
                     c1 = gu + 1;
