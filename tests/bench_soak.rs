@@ -56,6 +56,24 @@ fn soak_prints_its_json_object() {
         n("latency_p50_ms") > 0.0 && n("latency_p99_ms") >= n("latency_p50_ms"),
         "{v}"
     );
+    // the resident set's parts: private and shared memory, each non-zero, at start and end,
+    // and the per-minute series starts with the start value
+    for k in ["rss_anon_kb", "rss_shmem_kb"] {
+        let pair = v[k].as_array().unwrap_or_else(|| panic!("{k} in {v}"));
+        assert_eq!(pair.len(), 2, "{k}: {v}");
+        assert!(
+            pair.iter().all(|x| x.as_f64().is_some_and(|x| x > 0.0)),
+            "{k}: {v}"
+        );
+    }
+    let series = v["rss_per_minute_kb"]
+        .as_array()
+        .expect("rss_per_minute_kb");
+    assert_eq!(
+        series.first().and_then(|x| x.as_f64()),
+        Some(n("rss_start_kb")),
+        "{v}"
+    );
     let split = &v["cpu_ms_per_frame"];
     for k in ["decode", "segment", "classify"] {
         assert!(split[k].as_f64().is_some_and(|x| x > 0.0), "{k}: {v}");

@@ -230,6 +230,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     while started.elapsed() < warmup && !super::run::stop_requested() {
         let _ = client.wait(Duration::from_millis(100))?;
     }
+    // the latency buffer is written once before the start is measured, so that its pages
+    // (8 bytes a frame) do not show up as growth of the daemon
+    let mut lat_ms: Vec<f64> = vec![1.0; (span.as_secs_f64() * 31.0) as usize + 64];
+    lat_ms.clear();
     let r0 = daemon.report();
     let cpu0 = cpu_seconds();
     let threads0 = thread_cpu();
@@ -242,7 +246,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let mut last_sample = t0;
     let mut last_minute = t0;
-    let mut lat_ms = Vec::with_capacity((span.as_secs_f64() * 31.0) as usize);
     while t0.elapsed() < span && !super::run::stop_requested() {
         if let Some(d) = client.wait(Duration::from_millis(100))? {
             lat_ms.push(d.latency_us as f64 / 1000.0);
