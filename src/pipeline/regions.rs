@@ -391,25 +391,20 @@ impl Graph {
         let nb = std::mem::take(&mut self.nb[b as usize]);
         let mut all = std::mem::take(&mut self.nb[a as usize]);
         all.extend(nb);
-        // neighbours as current roots, summed, without a and b themselves
-        for e in all.iter_mut() {
-            e.0 = find(&mut self.parent, e.0);
-        }
-        all.retain(|e| e.0 != a);
-        all.sort_unstable_by_key(|e| e.0);
-        let mut out: Vec<(u32, [u32; 3])> = Vec::with_capacity(all.len());
-        for e in all {
-            match out.last_mut() {
-                Some(l) if l.0 == e.0 => (0..3).for_each(|k| l.1[k] += e.1[k]),
-                _ => out.push(e),
-            }
-        }
-        self.nb[a as usize] = out;
+        self.nb[a as usize] = self.canonical(a, all);
     }
 
     /// The current neighbours of root `a`, as roots, with summed boundaries.
     fn neighbours(&mut self, a: u32) -> Vec<(u32, [u32; 3])> {
-        let mut v = std::mem::take(&mut self.nb[a as usize]);
+        let v = std::mem::take(&mut self.nb[a as usize]);
+        let out = self.canonical(a, v);
+        self.nb[a as usize] = out.clone();
+        out
+    }
+
+    /// A neighbour list of root `a` as current roots, one entry per root with the boundary
+    /// counts summed, without `a` itself (nor anything merged into it).
+    fn canonical(&mut self, a: u32, mut v: Vec<(u32, [u32; 3])>) -> Vec<(u32, [u32; 3])> {
         for e in v.iter_mut() {
             e.0 = find(&mut self.parent, e.0);
         }
@@ -422,7 +417,6 @@ impl Graph {
                 _ => out.push(e),
             }
         }
-        self.nb[a as usize] = out.clone();
         out
     }
 
