@@ -455,6 +455,23 @@ pub fn cv_trees(
     fold: &[usize],
     k: usize,
 ) -> Result<Vec<Vec<f32>>, TrainError> {
+    out_of_fold(train_rows, test_rows, y, fold, k, |xt, yt| {
+        let m = TreesModel::train(set.clone(), xt, yt, nc, params)?;
+        let fast = super::trees::FastForest::new(&m);
+        Ok(move |x: &[f32]| fast.probabilities(x))
+    })
+}
+
+/// Out-of-fold scores: for each of the `k` folds, `fit` trains on every variant of the other
+/// folds' samples and returns the scorer applied to the fold's held-out rows.
+fn out_of_fold<S: Fn(&[f32]) -> Vec<f32>>(
+    train_rows: &[Vec<Vec<f32>>],
+    test_rows: &[Vec<f32>],
+    y: &[usize],
+    fold: &[usize],
+    k: usize,
+    mut fit: impl FnMut(&[Vec<f32>], &[usize]) -> Result<S, TrainError>,
+) -> Result<Vec<Vec<f32>>, TrainError> {
     let n = test_rows.len();
     let mut out = vec![Vec::new(); n];
     for f in 0..k {
@@ -467,10 +484,9 @@ pub fn cv_trees(
                 yt.push(y[i]);
             }
         }
-        let m = TreesModel::train(set.clone(), &xt, &yt, nc, params)?;
-        let fast = super::trees::FastForest::new(&m);
+        let score = fit(&xt, &yt)?;
         for i in (0..n).filter(|&i| fold[i] == f) {
-            out[i] = fast.probabilities(&test_rows[i]);
+            out[i] = score(&test_rows[i]);
         }
     }
     Ok(out)
@@ -499,24 +515,10 @@ pub fn cv_platt(
     fold: &[usize],
     k: usize,
 ) -> Result<Vec<Vec<f32>>, TrainError> {
-    let n = test_rows.len();
-    let mut out = vec![Vec::new(); n];
-    for f in 0..k {
-        let tr: Vec<usize> = (0..n).filter(|&i| fold[i] != f).collect();
-        let mut xt: Vec<Vec<f32>> = Vec::new();
-        let mut yt: Vec<usize> = Vec::new();
-        for v in train_rows {
-            for &i in &tr {
-                xt.push(v[i].clone());
-                yt.push(y[i]);
-            }
-        }
-        let m = SvmModel::train(set.clone(), &xt, &yt, nc, params)?;
-        for i in (0..n).filter(|&i| fold[i] == f) {
-            out[i] = m.platt(&test_rows[i]);
-        }
-    }
-    Ok(out)
+    out_of_fold(train_rows, test_rows, y, fold, k, |xt, yt| {
+        let m = SvmModel::train(set.clone(), xt, yt, nc, params)?;
+        Ok(move |x: &[f32]| m.platt(x))
+    })
 }
 
 /// Training variants (clean + `augment` colour-perturbed copies) and held-out rows.
