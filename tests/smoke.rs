@@ -183,7 +183,19 @@ fn bad_input_gives_one_error_line_that_names_the_problem_once() {
     std::fs::write(&bad_key, "[segment]\nvoxel_leef = 0.005\n").unwrap();
     let missing_model = dir.path().join("missing.model.json");
     let fixture = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/table.xrec");
+    // not a recording: the demo says so at once instead of retrying it like a lost camera
+    let not_recording = dir.path().join("garbage.xrec");
+    std::fs::write(&not_recording, [0x5au8; 4096]).unwrap();
     let cases: Vec<(Vec<String>, String, &str)> = vec![
+        (
+            vec![
+                "demo".into(),
+                "--recording".into(),
+                not_recording.display().to_string(),
+            ],
+            not_recording.display().to_string(),
+            "not an xtiond recording",
+        ),
         (
             vec![
                 "run".into(),

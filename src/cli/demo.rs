@@ -39,6 +39,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             recording.display()
         );
     }
+    // A demo's recording that cannot be read will not heal: say why now, instead of the
+    // daemon retrying it like an unplugged camera while the client waits for nothing.
+    let is_oni = recording
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("oni"));
+    if !is_oni {
+        xtiond::recording::RecordingReader::open(&recording)?;
+    }
     let mut cfg = Config::default();
     cfg.camera.uri = recording.display().to_string();
     cfg.camera.realtime = !a.fast;
