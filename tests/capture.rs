@@ -5,9 +5,10 @@
 //! cloud the daemon classifies (`classify::cloud` of each cluster's pixels).
 
 mod common;
+use common::fixture;
 
 use common::OutputWithin;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 use xtiond::classify::{cloud, Classifier};
 use xtiond::config::Config;
@@ -17,12 +18,6 @@ use xtiond::RawFrame;
 
 const OBJECTS: [(&str, f32); 2] = [("red_box", 0.12), ("blue_can", 0.11)];
 const POSES: usize = 12;
-
-fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures")
-        .join(name)
-}
 
 fn xtiond(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_xtiond"))

@@ -3,18 +3,12 @@
 //! on exactly `../shared/datasets/atwork/training`), and the `xtiond eval --json` shape.
 
 mod common;
+use common::fixture;
 use common::OutputWithin;
-use std::path::PathBuf;
 use xtiond::classify::dataset::Dataset;
 use xtiond::classify::evaluate::predict_dataset;
 use xtiond::classify::metrics::Metrics;
 use xtiond::classify::Classifier;
-
-fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures")
-        .join(name)
-}
 
 /// Metrics on dev at `threshold`, or at the model's calibrated threshold when None.
 fn dev_metrics_at(model: &str, threshold: Option<f32>) -> Option<(Classifier, Metrics)> {

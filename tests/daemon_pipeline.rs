@@ -2,18 +2,12 @@
 //! pipeline → detections, read by subscribers in other threads over real iceoryx2.
 
 mod common;
+use common::fixture;
 
-use std::path::PathBuf;
 use std::time::Duration;
 use xtiond::client::Client;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
-
-fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures")
-        .join(name)
-}
 
 fn fixture_object_count() -> usize {
     let text =

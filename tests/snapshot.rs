@@ -4,34 +4,17 @@
 //! demo model gives them.
 
 mod common;
+use common::{fixture, truth_names};
 
 use common::OutputWithin;
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
 use xtiond::pipeline::Segmenter;
 use xtiond::recording::RecordingReader;
 use xtiond::RawFrame;
-
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures")
-        .join(name)
-}
-
-fn truth_names() -> BTreeSet<String> {
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(fixture("table.truth.json")).unwrap())
-            .unwrap();
-    v["objects"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|o| o["name"].as_str().unwrap().to_string())
-        .collect()
-}
 
 fn frame(i: usize) -> Box<RawFrame> {
     let mut rec = RecordingReader::open(fixture("table.xrec")).unwrap();

@@ -8,6 +8,7 @@
 //! packages `chromium` and `chromium-driver`). `CHROMIUM` / `CHROMEDRIVER` override the paths.
 
 mod common;
+use common::fixture;
 
 use common::http::{free_port, post_json, request, Response};
 use std::collections::BTreeSet;
@@ -17,12 +18,6 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
-
-fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures")
-        .join(name)
-}
 
 fn find(var: &str, candidates: &[&str]) -> Option<PathBuf> {
     if let Ok(p) = std::env::var(var) {

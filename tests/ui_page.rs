@@ -3,32 +3,14 @@
 //! pictures only while asked for, and stalled clients that cost the pipeline nothing.
 
 mod common;
+use common::{fixture, truth_names};
 
 use common::http::{get, request, Response};
 use std::collections::BTreeSet;
 use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
-
-fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures")
-        .join(name)
-}
-
-fn truth_names() -> BTreeSet<String> {
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(fixture("table.truth.json")).unwrap())
-            .unwrap();
-    v["objects"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|o| o["name"].as_str().unwrap().to_string())
-        .collect()
-}
 
 fn start(tag: &str) -> (Daemon, SocketAddr, tempfile::TempDir) {
     let (ipc, dir) = common::isolated_ipc(tag);

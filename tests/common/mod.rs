@@ -3,7 +3,29 @@
 
 pub mod http;
 
+use std::collections::BTreeSet;
+use std::path::PathBuf;
 use xtiond::config::IpcConfig;
+
+/// A file in the repository's `fixtures/`.
+pub fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures")
+        .join(name)
+}
+
+/// The names of the objects in the demo scene (`fixtures/table.truth.json`).
+pub fn truth_names() -> BTreeSet<String> {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("table.truth.json")).unwrap())
+            .unwrap();
+    v["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o["name"].as_str().unwrap().to_string())
+        .collect()
+}
 
 /// An iceoryx2 setup of its own (root directory and prefix), so tests run in parallel.
 pub fn isolated_ipc(tag: &str) -> (IpcConfig, tempfile::TempDir) {
