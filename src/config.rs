@@ -7,6 +7,8 @@
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+pub use xtiond_client::IpcConfig;
+
 /// Configuration errors; each names the key and the problem.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -311,33 +313,6 @@ impl Default for TrackConfig {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct IpcConfig {
-    /// Service-name prefix: services are `<prefix>/frames`, `<prefix>/detections`, ...
-    pub prefix: String,
-    /// iceoryx2 root directory for this deployment (None = iceoryx2's default `/tmp/iceoryx2`).
-    /// Tests set their own so that they run in parallel.
-    pub root: Option<PathBuf>,
-    /// Shared-memory frame samples in flight per subscriber. 4 (133 ms at 30 fps) rides out
-    /// the scheduling stalls of a loaded 2-core machine that 2 did not (bench soak: 29 drops
-    /// in 10 min at load 11 with 2).
-    pub frame_buffer: usize,
-    /// Largest number of subscribers per service.
-    pub max_subscribers: usize,
-}
-
-impl Default for IpcConfig {
-    fn default() -> Self {
-        IpcConfig {
-            prefix: "xtiond".into(),
-            root: None,
-            frame_buffer: 4,
-            max_subscribers: 16,
-        }
-    }
-}
-
 /// The operator page (`ui` module): off unless `listen` is set.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -558,8 +533,8 @@ impl Config {
         let cam = &self.camera;
         if cam.width == 0
             || cam.height == 0
-            || cam.width as usize > crate::frame::MAX_WIDTH
-            || cam.height as usize > crate::frame::MAX_HEIGHT
+            || cam.width as usize > xtiond_client::frame::MAX_WIDTH
+            || cam.height as usize > xtiond_client::frame::MAX_HEIGHT
         {
             return Err(invalid(
                 "camera.width",

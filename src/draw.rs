@@ -11,10 +11,10 @@
 //! boxes, the detections and label names); it is cheap to build from the pipeline's output
 //! and is drawn with [`Scene::render`].
 
-use crate::frame::{flags, Intrinsics, RawFrame};
 use crate::pipeline::Cluster;
-use crate::transport::detections::{Detections, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN};
 use std::path::Path;
+use xtiond_client::frame::{flags, Intrinsics, RawFrame};
+use xtiond_client::transport::detections::{Detections, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN};
 
 /// Drawing errors.
 #[derive(Debug, thiserror::Error)]
@@ -277,7 +277,7 @@ impl Scene {
 
     /// The name shown for a label id.
     pub fn label_name(&self, id: i32) -> String {
-        crate::client::label_name_in(&self.labels, id)
+        xtiond_client::client::label_name_in(&self.labels, id)
     }
 
     /// For each detected object, the index of its cluster: the one with the same box (the

@@ -6,36 +6,30 @@
 //! Data flow, one module per concept:
 //! - sensor: [`camera`] (the `Camera` trait; [`camera::openni`] safe OpenNI2 layer over
 //!   `openni2-sys`, [`camera::device`] OpenNI2 camera, [`camera::fake`] file-backed fake device),
-//!   [`recording`] (this project's recording format), [`pcd`] + [`lzf`] (PCD files),
-//!   [`import`] (PCD frames → recording), [`synth`] (synthetic fixture scenes);
-//! - frames: [`frame`] (the shared-memory frame pair), [`transport`] (iceoryx2 services);
+//!   [`formats`] (this project's recording format, PCD files, PCD frames → recording),
+//!   [`synth`] (synthetic fixture scenes);
+//! - frames and messages: the `xtiond-client` crate (the shared-memory frame pair, every
+//!   message type and the iceoryx2 services at both ends);
+//! - [`geometry`]: point clouds, intrinsics and small vector math used by every stage;
 //! - pipeline: [`pipeline`] (points → voxel → crop → plane → cluster), [`features`] (Thoduka
 //!   et al.'s 34 features, the CPH), [`classify`] (RBF SVM, CPH k-NN, model files), [`track`]
 //!   (association, naive Bayes filter, Kalman filter);
-//! - results: [`client`] (library for robot controllers), [`daemon`] (grab + pipeline
-//!   threads, control, status).
+//! - results: `xtiond_client::client` (library for robot controllers), [`daemon`] (grab +
+//!   pipeline threads, control, status), [`ui`] (the operator page), [`draw`] (annotated images).
 
-pub mod bitpack;
 pub mod camera;
 pub mod classify;
-pub mod client;
 pub mod config;
 pub mod daemon;
-pub mod datasets;
 pub mod draw;
 pub mod features;
-pub mod frame;
-pub mod import;
-pub mod lzf;
-pub mod pcd;
+pub mod formats;
+pub mod geometry;
 pub mod pipeline;
-pub mod pointcloud;
-pub mod recording;
 pub mod synth;
 pub mod track;
-pub mod transport;
 pub mod ui;
 
 pub use config::Config;
-pub use frame::{FrameHeader, Intrinsics, RawFrame};
-pub use pointcloud::PointCloud;
+pub use geometry::PointCloud;
+pub use xtiond_client::frame::{FrameHeader, Intrinsics, RawFrame};

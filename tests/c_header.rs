@@ -8,11 +8,11 @@ use std::collections::BTreeSet;
 use std::mem::{align_of, offset_of, size_of};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use xtiond::frame::{FrameHeader, Intrinsics, RawFrame};
-use xtiond::transport::control::{Request, Response};
-use xtiond::transport::detections::{Detections, Object};
-use xtiond::transport::labels::LabelTable;
-use xtiond::transport::status::Status;
+use xtiond_client::frame::{FrameHeader, Intrinsics, RawFrame};
+use xtiond_client::transport::control::{Request, Response};
+use xtiond_client::transport::detections::{Detections, Object};
+use xtiond_client::transport::labels::LabelTable;
+use xtiond_client::transport::status::Status;
 
 const HEADER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/c/xtiond_ipc.h");
 
@@ -465,7 +465,7 @@ fn values_written_in_c_read_back_in_rust() {
     let r = read_as::<Response>(out.join("response"));
     assert_eq!((r.ok, r.version), (1, 0x1122334455667788));
     assert_eq!(
-        xtiond::transport::get_str(&r.text),
+        xtiond_client::transport::get_str(&r.text),
         "segment.voxel_leaf = 0.004\n"
     );
 

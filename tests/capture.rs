@@ -12,8 +12,8 @@ use std::path::Path;
 use std::process::{Command, Output};
 use xtiond::classify::{cloud, Classifier};
 use xtiond::config::Config;
+use xtiond::formats::recording::RecordingReader;
 use xtiond::pipeline::Segmenter;
-use xtiond::recording::RecordingReader;
 use xtiond::RawFrame;
 
 const OBJECTS: [(&str, f32); 2] = [("red_box", 0.12), ("blue_can", 0.11)];
@@ -94,7 +94,7 @@ fn capture_train_and_classify_the_demo_scene() {
             }
             // A valid PCD: the object standing on the table in the table frame (z up from
             // the table top), points on the 2.5 mm lattice.
-            let c = xtiond::pcd::read(&path).unwrap();
+            let c = xtiond::formats::pcd::read(&path).unwrap();
             assert!(
                 c.points.len() > 300,
                 "{}: {} points",

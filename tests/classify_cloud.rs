@@ -8,10 +8,10 @@
 use xtiond::classify::cloud;
 use xtiond::classify::dataset::{lattice_leaf, Dataset};
 use xtiond::features::FeatureSet;
-use xtiond::frame::{flags, RawFrame};
+use xtiond::geometry::pointcloud::PointCloud;
 use xtiond::pipeline::Segmenter;
-use xtiond::pointcloud::PointCloud;
 use xtiond::synth::{self, SynthConfig};
+use xtiond_client::frame::{flags, RawFrame};
 
 const LEAF: f32 = 0.0025;
 
@@ -77,7 +77,12 @@ fn export(dir: &std::path::Path, clouds: &[(String, PointCloud)]) -> Dataset {
     for (n, (class, c)) in clouds.iter().enumerate() {
         let d = dir.join(class);
         std::fs::create_dir_all(&d).unwrap();
-        xtiond::pcd::write(d.join(format!("{n}.pcd")), c, xtiond::pcd::DataKind::Ascii).unwrap();
+        xtiond::formats::pcd::write(
+            d.join(format!("{n}.pcd")),
+            c,
+            xtiond::formats::pcd::DataKind::Ascii,
+        )
+        .unwrap();
     }
     Dataset::load(dir).unwrap()
 }

@@ -12,7 +12,7 @@ use xtiond::classify::Classifier;
 
 /// Metrics on dev at `threshold`, or at the model's calibrated threshold when None.
 fn dev_metrics_at(model: &str, threshold: Option<f32>) -> Option<(Classifier, Metrics)> {
-    let atwork = xtiond::datasets::dataset("atwork")?;
+    let atwork = xtiond::formats::datasets::dataset("atwork")?;
     let clf = Classifier::load(&fixture(model)).expect("committed model loads");
     let ds = Dataset::load(&atwork.join("dev")).expect("dev loads");
     assert_eq!(ds.samples.len(), 300);
@@ -105,7 +105,7 @@ fn paper_faithful_model_floor_on_dev() {
 
 #[test]
 fn committed_models_were_trained_on_the_shared_training_split() {
-    let Some(atwork) = xtiond::datasets::dataset("atwork") else {
+    let Some(atwork) = xtiond::formats::datasets::dataset("atwork") else {
         return;
     };
     let tr = Dataset::load(&atwork.join("training")).unwrap();
@@ -178,7 +178,7 @@ fn committed_models_were_trained_on_the_shared_training_split() {
 
 #[test]
 fn eval_json_has_the_documented_fields() {
-    let Some(atwork) = xtiond::datasets::dataset("atwork") else {
+    let Some(atwork) = xtiond::formats::datasets::dataset("atwork") else {
         return;
     };
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_xtiond"))
@@ -236,7 +236,7 @@ fn cph_model_gives_yaw_on_dev() {
     );
     let grey = m.per_class["Large_Grey_Profile"].tpr;
     assert!(grey >= 0.7, "Large_Grey_Profile {grey}");
-    let atwork = xtiond::datasets::dataset("atwork").unwrap();
+    let atwork = xtiond::formats::datasets::dataset("atwork").unwrap();
     let ds = Dataset::load_filtered(&atwork.join("dev"), |_, i| i < 2).unwrap();
     for s in &ds.samples {
         let p = clf.predict(&s.points, &s.colors, Some(s.up));

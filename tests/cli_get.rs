@@ -6,9 +6,9 @@ mod common;
 use common::OutputWithin;
 use std::process::Command;
 use std::time::Duration;
-use xtiond::client::Client;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
+use xtiond_client::client::Client;
 
 fn xtiond(cfg: &Config, args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_xtiond"))

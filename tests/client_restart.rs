@@ -8,9 +8,9 @@ mod common;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use xtiond::client::Client;
 use xtiond::config::{Config, IpcConfig};
 use xtiond::daemon::{Daemon, Options};
+use xtiond_client::client::Client;
 
 const FIXTURES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures");
 

@@ -7,7 +7,7 @@ mod common;
 use std::time::Duration;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
-use xtiond::transport::frames::FrameSubscriber;
+use xtiond_client::transport::frames::FrameSubscriber;
 
 #[test]
 fn dummy_device_frames_flow_through_the_daemon() {

@@ -10,10 +10,10 @@ mod common;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use xtiond::client::Client;
 use xtiond::config::{Config, IpcConfig};
 use xtiond::daemon::{Daemon, Options, Report};
-use xtiond::transport::status::{DeviceState, Status};
+use xtiond_client::client::Client;
+use xtiond_client::transport::status::{DeviceState, Status};
 
 fn fixture(faults: &str) -> String {
     format!(

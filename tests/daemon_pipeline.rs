@@ -5,9 +5,9 @@ mod common;
 use common::fixture;
 
 use std::time::Duration;
-use xtiond::client::Client;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
+use xtiond_client::client::Client;
 
 fn fixture_object_count() -> usize {
     let text =

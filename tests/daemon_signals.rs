@@ -9,9 +9,9 @@ use std::io::Read;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use xtiond::client::Client;
 use xtiond::config::IpcConfig;
-use xtiond::transport::IpcError;
+use xtiond_client::client::Client;
+use xtiond_client::transport::IpcError;
 
 fn write_config(path: &Path, ipc: &IpcConfig, camera: &str, extra: &str) {
     std::fs::write(

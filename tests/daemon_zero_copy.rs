@@ -10,9 +10,9 @@ mod common;
 use std::time::{Duration, Instant};
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
-use xtiond::frame::RawFrame;
-use xtiond::transport::frames::FrameSubscriber;
-use xtiond::transport::status::StatusSubscriber;
+use xtiond_client::frame::RawFrame;
+use xtiond_client::transport::frames::FrameSubscriber;
+use xtiond_client::transport::status::StatusSubscriber;
 
 const FRAMES: u64 = 45;
 
@@ -87,7 +87,7 @@ fn run_dummy(zero_copy: bool, want_copies: u32) {
     )
     .unwrap();
     let sub = FrameSubscriber::open(&ipc, "zero-copy-reader").unwrap();
-    let node = xtiond::transport::node(&ipc, "zero-copy-status").unwrap();
+    let node = xtiond_client::transport::node(&ipc, "zero-copy-status").unwrap();
     let status = StatusSubscriber::open(&node, &ipc).unwrap();
 
     let mut checked = 0;

@@ -2,7 +2,7 @@
 //! `reading X: X: data truncated: ...`).
 mod common;
 use common::OutputWithin;
-use xtiond::pcd::DataKind;
+use xtiond::formats::pcd::DataKind;
 use xtiond::PointCloud;
 
 fn cloud() -> PointCloud {
@@ -27,10 +27,10 @@ fn a_truncated_pcd_names_the_file_once() {
         DataKind::Ascii,
     ] {
         let p = dir.path().join(format!("cut-{}.pcd", kind.as_str()));
-        let b = xtiond::pcd::to_bytes(&cloud(), kind);
+        let b = xtiond::formats::pcd::to_bytes(&cloud(), kind);
         std::fs::write(&p, &b[..b.len() - 40]).unwrap();
         // The library's error.
-        let e = xtiond::pcd::read(&p).unwrap_err().to_string();
+        let e = xtiond::formats::pcd::read(&p).unwrap_err().to_string();
         let name = p.display().to_string();
         assert_eq!(e.matches(&name).count(), 1, "{e}");
         // The binary's line.

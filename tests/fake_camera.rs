@@ -4,8 +4,8 @@
 use std::time::{Duration, Instant};
 use xtiond::camera::{self, Camera, CameraError};
 use xtiond::config::CameraConfig;
-use xtiond::frame::{flags, Intrinsics, RawFrame};
-use xtiond::recording::{RecordingHeader, RecordingWriter};
+use xtiond::formats::recording::{RecordingHeader, RecordingWriter};
+use xtiond_client::frame::{flags, Intrinsics, RawFrame};
 
 const W: u32 = 64;
 const H: u32 = 48;

@@ -4,9 +4,9 @@
 use std::path::PathBuf;
 use xtiond::camera;
 use xtiond::config::{CameraConfig, Config};
-use xtiond::frame::RawFrame;
-use xtiond::recording::RecordingReader;
+use xtiond::formats::recording::RecordingReader;
 use xtiond::synth::{self, SynthConfig, Truth};
+use xtiond_client::frame::RawFrame;
 
 fn fixtures() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures")
@@ -37,7 +37,7 @@ fn committed_fixture_equals_a_fresh_render() {
     assert!(r.read_frame_into(&mut f).unwrap().is_none());
     let truth = synth::read_truth(&dir.join("table.truth.json")).unwrap();
     assert_eq!(truth, fresh.truth, "truth differs: {REGEN}");
-    let labels = xtiond::import::read_labels(&dir.join("table.labels")).unwrap();
+    let labels = xtiond::formats::import::read_labels(&dir.join("table.labels")).unwrap();
     assert_eq!(labels.frames.len(), cfg.frames);
     assert!(labels.frames[0].1 == fresh.labels, "labels differ: {REGEN}");
     // Frames have independent noise.
@@ -73,7 +73,7 @@ fn backproject(t: &Truth, u: usize, v: usize, d: u16) -> [f64; 3] {
 fn ground_truth_matches_the_depth_image() {
     let dir = fixtures();
     let t = synth::read_truth(&dir.join("table.truth.json")).unwrap();
-    let labels = xtiond::import::read_labels(&dir.join("table.labels")).unwrap();
+    let labels = xtiond::formats::import::read_labels(&dir.join("table.labels")).unwrap();
     let labels = &labels.frames[0].1;
     let mut r = RecordingReader::open(dir.join("table.xrec")).unwrap();
     let mut f = RawFrame::boxed_zeroed();

@@ -4,7 +4,7 @@
 //! checks `docs/recording-format.md` against the reader: a second implementation of codec 3
 //! (in Python) decodes identically.
 use std::path::{Path, PathBuf};
-use xtiond::recording::RecordingReader;
+use xtiond::formats::recording::RecordingReader;
 use xtiond::RawFrame;
 
 fn corpus(target: &str) -> PathBuf {
@@ -62,11 +62,11 @@ fn recording_seeds_decode_with_every_codec_to_the_same_pixels() {
 fn pcd_seeds_parse() {
     for entry in std::fs::read_dir(corpus("pcd")).unwrap() {
         let p = entry.unwrap().path();
-        let cloud = xtiond::pcd::read(&p).unwrap_or_else(|e| panic!("{e}"));
+        let cloud = xtiond::formats::pcd::read(&p).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(cloud.len(), 12, "{}", p.display());
     }
-    let c = xtiond::pcd::read(corpus("pcd").join("binary_compressed.pcd")).unwrap();
-    let a = xtiond::pcd::read(corpus("pcd").join("ascii.pcd")).unwrap();
+    let c = xtiond::formats::pcd::read(corpus("pcd").join("binary_compressed.pcd")).unwrap();
+    let a = xtiond::formats::pcd::read(corpus("pcd").join("ascii.pcd")).unwrap();
     assert_eq!(c.points, a.points);
     assert_eq!(c.colors, a.colors);
     assert_eq!(c.labels, a.labels);

@@ -1,11 +1,11 @@
 //! The real organized frames import: all 12 mOSD frames (with their labels) and the PCL
 //! tutorial scene (stored y-up/z-negative, mirrored on import).
-use xtiond::datasets::dataset;
-use xtiond::frame::RawFrame;
-use xtiond::import::{self, ImportOptions};
-use xtiond::pcd;
-use xtiond::recording::RecordingReader;
+use xtiond::formats::datasets::dataset;
+use xtiond::formats::import::{self, ImportOptions};
+use xtiond::formats::pcd;
+use xtiond::formats::recording::RecordingReader;
 use xtiond::PointCloud;
+use xtiond_client::frame::RawFrame;
 
 fn near(a: f32, b: f32, tol: f32) -> bool {
     (a - b).abs() <= tol

@@ -1,11 +1,11 @@
 //! Import of hand-made organized clouds with known intrinsics, in every PCD DATA kind; the
 //! y-up/z-negative convention; clear errors for unorganized or empty input.
 use std::path::PathBuf;
-use xtiond::frame::RawFrame;
-use xtiond::import::{self, ImportError, ImportOptions};
-use xtiond::pcd::{self, DataKind};
-use xtiond::recording::RecordingReader;
+use xtiond::formats::import::{self, ImportError, ImportOptions};
+use xtiond::formats::pcd::{self, DataKind};
+use xtiond::formats::recording::RecordingReader;
 use xtiond::PointCloud;
+use xtiond_client::frame::RawFrame;
 
 /// A 80x60 organized cloud of a tilted plane seen by a pinhole camera (fx=fy=100, cx=39.5,
 /// cy=29.5) with a NaN border and colours by position; labels by quadrant.

@@ -3,12 +3,12 @@
 mod common;
 
 use std::time::Duration;
-use xtiond::frame::RawFrame;
-use xtiond::transport::control::{ControlClient, ControlServer, OP_SET};
-use xtiond::transport::detections::{DetectionsPublisher, DetectionsSubscriber};
-use xtiond::transport::frames::{FramePublisher, FrameSubscriber};
-use xtiond::transport::labels::{LabelTable, LabelsPublisher, LabelsSubscriber};
-use xtiond::transport::{node, IpcError};
+use xtiond_client::frame::RawFrame;
+use xtiond_client::transport::control::{ControlClient, ControlServer, OP_SET};
+use xtiond_client::transport::detections::{DetectionsPublisher, DetectionsSubscriber};
+use xtiond_client::transport::frames::{FramePublisher, FrameSubscriber};
+use xtiond_client::transport::labels::{LabelTable, LabelsPublisher, LabelsSubscriber};
+use xtiond_client::transport::{node, IpcError};
 
 #[test]
 fn frames_are_written_in_place_and_received_without_copy() {

@@ -1,11 +1,11 @@
 //! The message layouts documented in docs/ipc.md, checked field by field.
 
 use std::mem::{align_of, offset_of, size_of};
-use xtiond::frame::{FrameHeader, RawFrame};
-use xtiond::transport::control::{Request, Response};
-use xtiond::transport::detections::{Detections, Object};
-use xtiond::transport::labels::LabelTable;
-use xtiond::transport::status::Status;
+use xtiond_client::frame::{FrameHeader, RawFrame};
+use xtiond_client::transport::control::{Request, Response};
+use xtiond_client::transport::detections::{Detections, Object};
+use xtiond_client::transport::labels::LabelTable;
+use xtiond_client::transport::status::Status;
 
 #[test]
 fn detections_layout_matches_the_docs() {

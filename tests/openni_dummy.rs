@@ -13,7 +13,7 @@ use std::time::Duration;
 use xtiond::camera::openni::{self, Context, DeviceEvent, PixelFormat, SensorType, VideoMode};
 use xtiond::camera::{device::OpenNiCamera, Camera, CameraError};
 use xtiond::config::CameraConfig;
-use xtiond::frame::{flags, RawFrame};
+use xtiond_client::frame::{flags, RawFrame};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 

@@ -8,8 +8,8 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use xtiond::camera::{device::OpenNiCamera, Camera, CameraError};
 use xtiond::config::CameraConfig;
-use xtiond::frame::RawFrame;
-use xtiond::recording::RecordingReader;
+use xtiond::formats::recording::RecordingReader;
+use xtiond_client::frame::RawFrame;
 
 static SERIAL: Mutex<()> = Mutex::new(());
 

@@ -11,7 +11,7 @@ use xtiond::camera::device::OpenNiCamera;
 use xtiond::camera::openni::{Context, FrameAllocator, PixelFormat, SensorType};
 use xtiond::camera::Camera;
 use xtiond::config::CameraConfig;
-use xtiond::frame::RawFrame;
+use xtiond_client::frame::RawFrame;
 
 static SERIAL: Mutex<()> = Mutex::new(());
 

@@ -1,7 +1,7 @@
 //! The real PCD files in ../shared parse: mOSD (binary_compressed, label x y z rgba), the PCL
 //! tutorial scene and a sample of the atwork object clouds (ascii x y z rgb).
-use xtiond::datasets::dataset;
-use xtiond::pcd;
+use xtiond::formats::datasets::dataset;
+use xtiond::formats::pcd;
 use xtiond::PointCloud;
 
 fn nan_count(c: &PointCloud) -> usize {

@@ -1,6 +1,6 @@
 //! Hand-made PCD files in every DATA kind round-trip; corrupt and truncated files are errors.
 use proptest::prelude::*;
-use xtiond::pcd::{self, DataKind, PcdError};
+use xtiond::formats::pcd::{self, DataKind, PcdError};
 use xtiond::PointCloud;
 
 fn organized_cloud(w: u32, h: u32, seed: u32) -> PointCloud {

@@ -5,9 +5,9 @@ mod common;
 
 use std::process::{Command, Stdio};
 use std::time::Duration;
-use xtiond::transport::detections::DetectionsPublisher;
-use xtiond::transport::labels::{LabelTable, LabelsPublisher};
-use xtiond::transport::node;
+use xtiond_client::transport::detections::DetectionsPublisher;
+use xtiond_client::transport::labels::{LabelTable, LabelsPublisher};
+use xtiond_client::transport::node;
 
 fn python_with_iceoryx2() -> bool {
     Command::new("python3")

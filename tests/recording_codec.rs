@@ -1,11 +1,11 @@
 //! The recording codecs: codec 3 (delta + bit-pack, the default since format version 2) and
 //! codec 2 (delta + deflate, version 1's) decode to the same pixels; version-1 files stay
 //! readable; a corrupt bit-packed payload is an error naming the frame, never a panic.
-use xtiond::frame::{flags, Intrinsics, RawFrame};
-use xtiond::recording::{
+use xtiond::formats::recording::{
     Codec, RecordingError, RecordingHeader, RecordingReader, RecordingWriter, FRAME_HEADER_LEN,
     VERSION,
 };
+use xtiond_client::frame::{flags, Intrinsics, RawFrame};
 
 const W: u32 = 96;
 const H: u32 = 64;

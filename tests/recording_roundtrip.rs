@@ -1,8 +1,10 @@
 //! Recordings written by `RecordingWriter` read back identically, as a stream, with rewind;
 //! corrupt recordings (truncated, flipped bytes, bad magic/version, oversize) give errors naming
 //! the file, the frame and its byte offset.
-use xtiond::frame::{flags, Intrinsics, RawFrame};
-use xtiond::recording::{RecordingError, RecordingHeader, RecordingReader, RecordingWriter};
+use xtiond::formats::recording::{
+    RecordingError, RecordingHeader, RecordingReader, RecordingWriter,
+};
+use xtiond_client::frame::{flags, Intrinsics, RawFrame};
 
 fn header(w: u32, h: u32, color: bool) -> RecordingHeader {
     let mut hd = RecordingHeader::vga("test", Intrinsics::nominal(w, h));

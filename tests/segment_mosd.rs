@@ -3,7 +3,7 @@
 //! methods, plus the pcl-scenes milk frame (stored y-up, z-negative).
 
 use xtiond::config::{SegmentConfig, SegmentMethod};
-use xtiond::datasets::dataset;
+use xtiond::formats::datasets::dataset;
 use xtiond::pipeline::quality::{score, Quality};
 use xtiond::pipeline::Segmenter;
 
@@ -50,7 +50,7 @@ fn score_set(set: &str, cfg: &SegmentConfig) -> Option<Quality> {
     seg.set_label_image(true);
     let mut total = Quality::default();
     for f in &files {
-        let cloud = xtiond::pcd::read(f).unwrap();
+        let cloud = xtiond::formats::pcd::read(f).unwrap();
         let gt = cloud.labels.as_ref().expect("mOSD frames carry labels");
         let r = seg.segment_cloud(&cloud).unwrap();
         assert_eq!(r.method, Some(cfg.method));
@@ -146,7 +146,7 @@ fn milk_scene(method: SegmentMethod) {
     let Some(dir) = dataset("pcl-scenes") else {
         return;
     };
-    let cloud = xtiond::pcd::read(dir.join("milk_cartoon_all_small_clorox.pcd")).unwrap();
+    let cloud = xtiond::formats::pcd::read(dir.join("milk_cartoon_all_small_clorox.pcd")).unwrap();
     let base = SegmentConfig {
         method,
         ..SegmentConfig::default()

@@ -6,10 +6,10 @@
 use proptest::prelude::*;
 use std::collections::HashSet;
 use xtiond::config::{Config, SegmentConfig, SegmentMethod};
-use xtiond::frame::{flags, Intrinsics, RawFrame};
 use xtiond::pipeline::{Segmentation, Segmenter};
 use xtiond::synth::{self, SynthConfig};
 use xtiond::PointCloud;
+use xtiond_client::frame::{flags, Intrinsics, RawFrame};
 
 /// A frame pair from a rendered synthetic frame.
 fn frame_of(r: &synth::Rendered, f: usize) -> Box<RawFrame> {

@@ -2,9 +2,9 @@
 //! balls) and bad input. The organized method has its own file, `segment_organized.rs`.
 
 use xtiond::config::{ClusterMethod, PlaneMode, SegmentConfig, SegmentMethod};
-use xtiond::frame::{flags, Intrinsics, RawFrame};
 use xtiond::pipeline::{SegmentError, Segmenter};
 use xtiond::PointCloud;
+use xtiond_client::frame::{flags, Intrinsics, RawFrame};
 
 const W: u32 = 640;
 const H: u32 = 480;

@@ -137,7 +137,7 @@ fn smoke_fixture_run_watch_status_get_set() {
 
 #[test]
 fn smoke_real_mosd_frames() {
-    let Some(mosd) = xtiond::datasets::dataset("mosd") else {
+    let Some(mosd) = xtiond::formats::datasets::dataset("mosd") else {
         return;
     };
     let (ipc, dir) = common::isolated_ipc("smoke-mosd");

@@ -12,8 +12,8 @@ use std::path::Path;
 use std::process::Command;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
+use xtiond::formats::recording::RecordingReader;
 use xtiond::pipeline::Segmenter;
-use xtiond::recording::RecordingReader;
 use xtiond::RawFrame;
 
 fn frame(i: usize) -> Box<RawFrame> {

@@ -4,10 +4,10 @@
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 use xtiond::config::Config;
-use xtiond::frame::RawFrame;
-use xtiond::recording::RecordingReader;
+use xtiond::formats::recording::RecordingReader;
 use xtiond::synth;
 use xtiond::track::{Observation, Tracker};
+use xtiond_client::frame::RawFrame;
 
 #[test]
 fn each_fixture_object_keeps_one_track_over_the_recording() {

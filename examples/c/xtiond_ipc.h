@@ -65,7 +65,7 @@ extern "C" {
 #define XTIOND_LABEL_UNKNOWN (-2)      /* daemon runs without a model */
 
 /* One object. Camera frame: x right, y down, z forward; metres, radians.
- * Rust: xtiond::transport::detections::Object */
+ * Rust: xtiond_client::transport::detections::Object */
 typedef struct xtiond_object {
     uint32_t track_id;    /* stable while the object is tracked */
     int32_t label_id;     /* index into the label table, or XTIOND_LABEL_* */
@@ -80,7 +80,7 @@ typedef struct xtiond_object {
     uint32_t pixels;      /* image pixels in the cluster */
 } xtiond_object_t;
 
-/* One processed frame. Rust: xtiond::transport::detections::Detections ("xtiond::Detections") */
+/* One processed frame. Rust: xtiond_client::transport::detections::Detections ("xtiond::Detections") */
 typedef struct xtiond_detections {
     XTIOND_TYPE_NAME("xtiond::Detections")
     uint64_t frame_index;         /* the source's frame index (docs/ipc.md: against sequence) */
@@ -102,7 +102,7 @@ typedef struct xtiond_detections {
 #define XTIOND_LABEL_LEN 48
 
 /* 64 names of 48 bytes each, NUL-padded UTF-8 (a name of 48 bytes has no NUL: at most 47 are
- * written). names[label_id] is the name of label_id. Rust: xtiond::transport::labels::LabelTable */
+ * written). names[label_id] is the name of label_id. Rust: xtiond_client::transport::labels::LabelTable */
 typedef struct xtiond_label_table {
     XTIOND_TYPE_NAME("xtiond::LabelTable")
     uint32_t version; /* 1 at every start of the daemon, +1 per model loaded at run time */
@@ -120,7 +120,7 @@ enum xtiond_device_state {
     XTIOND_DEVICE_ENDED = 4
 };
 
-/* Health, about 5 times a second. Rust: xtiond::transport::status::Status ("xtiond::Status") */
+/* Health, about 5 times a second. Rust: xtiond_client::transport::status::Status ("xtiond::Status") */
 typedef struct xtiond_status {
     XTIOND_TYPE_NAME("xtiond::Status")
     uint32_t pid;
@@ -157,14 +157,14 @@ typedef struct xtiond_status {
 
 /* GET: text = a dotted key, or empty for the whole configuration (TOML).
  * SET: text = key=value lines, applied together or not at all.
- * Rust: xtiond::transport::control::Request ("xtiond::ControlRequest") */
+ * Rust: xtiond_client::transport::control::Request ("xtiond::ControlRequest") */
 typedef struct xtiond_control_request {
     XTIOND_TYPE_NAME("xtiond::ControlRequest")
     uint32_t op;
     uint8_t text[XTIOND_CONTROL_TEXT_LEN]; /* NUL-terminated UTF-8 */
 } xtiond_control_request_t;
 
-/* Rust: xtiond::transport::control::Response ("xtiond::ControlResponse") */
+/* Rust: xtiond_client::transport::control::Response ("xtiond::ControlResponse") */
 typedef struct xtiond_control_response {
     XTIOND_TYPE_NAME("xtiond::ControlResponse")
     uint32_t ok;       /* 1 done, 0 refused (text says why) */
@@ -183,12 +183,12 @@ typedef struct xtiond_control_response {
  * alignment (8) is accepted. */
 #define XTIOND_FRAME_PAYLOAD_ALIGNMENT 64
 
-/* Rust: xtiond::frame::Intrinsics */
+/* Rust: xtiond_client::frame::Intrinsics */
 typedef struct xtiond_intrinsics {
     float fx, fy, cx, cy;
 } xtiond_intrinsics_t;
 
-/* Rust: xtiond::frame::FrameHeader */
+/* Rust: xtiond_client::frame::FrameHeader */
 typedef struct xtiond_frame_header {
     uint64_t index;               /* source frame index */
     uint64_t sequence;            /* daemon's publish count */
@@ -205,7 +205,7 @@ typedef struct xtiond_frame_header {
 } xtiond_frame_header_t;
 
 /* One registered depth + colour pair, 1.5 MB: read it in place from the sample, never copy it
- * onto the stack. Rust: xtiond::frame::RawFrame ("xtiond::RawFrame") */
+ * onto the stack. Rust: xtiond_client::frame::RawFrame ("xtiond::RawFrame") */
 typedef struct xtiond_raw_frame {
     XTIOND_TYPE_NAME("xtiond::RawFrame")
     xtiond_frame_header_t header;

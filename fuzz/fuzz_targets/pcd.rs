@@ -4,7 +4,7 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    if let Ok(f) = xtiond::pcd::parse_named(data, "fuzz.pcd") {
+    if let Ok(f) = xtiond::formats::pcd::parse_named(data, "fuzz.pcd") {
         // What was parsed is consistent: one point per declared point.
         let _ = f.cloud.len();
     }

@@ -4,7 +4,7 @@
 #![no_main]
 use libfuzzer_sys::fuzz_target;
 use std::sync::Mutex;
-use xtiond::recording::RecordingReader;
+use xtiond::formats::recording::RecordingReader;
 use xtiond::RawFrame;
 
 // One 1.5 MB frame for all runs (allocating it per input would dominate the run time).

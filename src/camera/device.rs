@@ -12,9 +12,11 @@ use super::openni::{
 };
 use super::{Camera, CameraError, CameraInfo};
 use crate::config::CameraConfig;
-use crate::frame::{flags, FrameHeader, Intrinsics, RawFrame, MAX_HEIGHT, MAX_PIXELS, MAX_WIDTH};
 use std::collections::VecDeque;
 use std::sync::Arc;
+use xtiond_client::frame::{
+    flags, FrameHeader, Intrinsics, RawFrame, MAX_HEIGHT, MAX_PIXELS, MAX_WIDTH,
+};
 
 /// Unpaired frames kept per stream while pairing (the streams of the `Dummy` driver run on
 /// independent threads and drift apart by a few frames).
@@ -401,8 +403,8 @@ impl OpenNiCamera {
         let mut h = FrameHeader {
             index: d.index().max(0) as u64,
             device_timestamp_us: d.timestamp_us(),
-            grab_time_ns: crate::frame::wall_now_ns(),
-            grab_mono_ns: crate::frame::mono_now_ns(),
+            grab_time_ns: xtiond_client::frame::wall_now_ns(),
+            grab_mono_ns: xtiond_client::frame::mono_now_ns(),
             depth_width: d.width(),
             depth_height: d.height(),
             intrinsics: self.info.intrinsics,

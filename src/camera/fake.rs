@@ -1,6 +1,6 @@
 //! `Camera` for a recording (fake device), with fault injection.
 //!
-//! Plays an `.xrec` recording ([`crate::recording`]) behind the [`Camera`] trait: at its recorded
+//! Plays an `.xrec` recording ([`crate::formats::recording`]) behind the [`Camera`] trait: at its recorded
 //! rate (frames are due when their timestamps say, relative to the first frame delivered) when
 //! `CameraConfig.realtime`, or as fast as the consumer calls `grab` otherwise. With
 //! `CameraConfig.looping` it starts again at the end, and keeps frame indices and timestamps
@@ -33,11 +33,11 @@
 //! Unknown keys and values that are not positive integers are refused when the URI is opened.
 
 use super::{Camera, CameraError, CameraInfo};
-use crate::frame::{mono_now_ns, wall_now_ns, RawFrame};
-use crate::recording::RecordingReader;
+use crate::formats::recording::RecordingReader;
 use std::collections::HashMap;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
+use xtiond_client::frame::{mono_now_ns, wall_now_ns, RawFrame};
 
 const MAX_GAP_US: u64 = 1_000_000;
 
@@ -195,7 +195,7 @@ impl FakeCamera {
             color_height: h.color_height,
             fps: h.fps,
             intrinsics: h.intrinsics,
-            registered: h.flags & crate::frame::flags::REGISTERED != 0,
+            registered: h.flags & xtiond_client::frame::flags::REGISTERED != 0,
         };
         if faults != Faults::default() {
             tracing::info!(?faults, "fake device: injecting faults");
@@ -234,7 +234,7 @@ impl FakeCamera {
     }
 
     /// The recording's header.
-    pub fn header(&self) -> &crate::recording::RecordingHeader {
+    pub fn header(&self) -> &crate::formats::recording::RecordingHeader {
         self.reader.header()
     }
 

@@ -12,7 +12,7 @@ pub mod fake;
 pub mod openni;
 pub mod zero_copy;
 
-use crate::frame::{Intrinsics, RawFrame};
+use xtiond_client::frame::{Intrinsics, RawFrame};
 
 /// What a camera says about itself.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -42,7 +42,7 @@ pub enum CameraError {
     #[error("OpenNI2: {0}")]
     OpenNi(openni::OniError),
     #[error("recording: {0}")]
-    Recording(crate::recording::RecordingError),
+    Recording(crate::formats::recording::RecordingError),
     #[error("no frame within {0:?} (camera stalled)")]
     Timeout(std::time::Duration),
     #[error("camera disconnected: {0}")]
@@ -74,8 +74,8 @@ impl From<openni::OniError> for CameraError {
     }
 }
 
-impl From<crate::recording::RecordingError> for CameraError {
-    fn from(e: crate::recording::RecordingError) -> Self {
+impl From<crate::formats::recording::RecordingError> for CameraError {
+    fn from(e: crate::formats::recording::RecordingError) -> Self {
         CameraError::Recording(e)
     }
 }

@@ -33,14 +33,21 @@
 use super::device::{copy_frame_color, copy_frame_depth, FramePair};
 use super::openni::FrameAllocator;
 use super::CameraError;
-use crate::frame::{FrameHeader, RawFrame, MAX_PIXELS};
 use std::alloc::Layout;
 use std::collections::{BTreeMap, HashMap};
 use std::sync::{Arc, Mutex, MutexGuard};
+use xtiond_client::frame::{FrameHeader, RawFrame, MAX_PIXELS};
 
 /// A loaned frame the pool may hand to the driver: its address stays valid while it is held.
 pub trait FrameBuffer {
     fn frame_ptr(&self) -> *mut RawFrame;
+}
+
+/// A frame slot loaned from the frames service: the driver writes into shared memory.
+impl FrameBuffer for xtiond_client::transport::frames::FrameSlot {
+    fn frame_ptr(&self) -> *mut RawFrame {
+        self.as_ptr()
+    }
 }
 
 /// Which image of a [`RawFrame`].

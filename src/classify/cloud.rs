@@ -27,8 +27,8 @@
 //! Points are returned in the input (camera) frame, like the cluster's other fields; the
 //! features are invariant to rigid motions, and the lattice centres are exactly `leaf` apart.
 
-use crate::frame::{flags, Intrinsics, RawFrame};
-use crate::pointcloud::PointCloud;
+use crate::geometry::pointcloud::PointCloud;
+use xtiond_client::frame::{flags, Intrinsics, RawFrame};
 
 /// Failures of the classification-cloud builder.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -131,13 +131,13 @@ pub fn from_frame(
     let (w, ht) = (h.depth_width, h.depth_height);
     if w == 0
         || ht == 0
-        || w as usize > crate::frame::MAX_WIDTH
-        || ht as usize > crate::frame::MAX_HEIGHT
+        || w as usize > xtiond_client::frame::MAX_WIDTH
+        || ht as usize > xtiond_client::frame::MAX_HEIGHT
     {
         return Err(CloudError::BadFrame(format!(
             "depth size {w}x{ht} outside 1x1..={}x{}",
-            crate::frame::MAX_WIDTH,
-            crate::frame::MAX_HEIGHT
+            xtiond_client::frame::MAX_WIDTH,
+            xtiond_client::frame::MAX_HEIGHT
         )));
     }
     let k = if h.intrinsics == Intrinsics::default() {

@@ -198,8 +198,11 @@ pub fn shared_camera_up(samples: &mut [Sample]) -> Option<[f32; 3]> {
     Some(n)
 }
 
-fn read_cloud(bytes: &[u8], path: &Path) -> Result<crate::pointcloud::PointCloud, DatasetError> {
-    crate::pcd::parse_named(bytes, &path.display().to_string())
+fn read_cloud(
+    bytes: &[u8],
+    path: &Path,
+) -> Result<crate::geometry::pointcloud::PointCloud, DatasetError> {
+    crate::formats::pcd::parse_named(bytes, &path.display().to_string())
         .map(|f| f.cloud)
         .map_err(|e| DatasetError::Pcd {
             path: path.to_path_buf(),

@@ -125,7 +125,9 @@ impl Classifier {
         let pts: Vec<[f32; 3]>;
         let cols: Vec<[u8; 3]>;
         // Keep only finite points; pad colours.
-        let (points, colors) = if points.iter().all(crate::pointcloud::PointCloud::is_valid)
+        let (points, colors) = if points
+            .iter()
+            .all(crate::geometry::pointcloud::PointCloud::is_valid)
             && colors.len() == points.len()
         {
             (points, colors)
@@ -133,7 +135,7 @@ impl Classifier {
             let mut p = Vec::with_capacity(points.len());
             let mut c = Vec::with_capacity(points.len());
             for (i, q) in points.iter().enumerate() {
-                if crate::pointcloud::PointCloud::is_valid(q) {
+                if crate::geometry::pointcloud::PointCloud::is_valid(q) {
                     p.push(*q);
                     c.push(colors.get(i).copied().unwrap_or([0, 0, 0]));
                 }

@@ -4,9 +4,9 @@
 
 use std::path::PathBuf;
 use std::time::Duration;
-use xtiond::client::Client;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
+use xtiond_client::client::Client;
 
 #[derive(clap::Args)]
 pub struct PipelineArgs {

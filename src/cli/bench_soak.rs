@@ -24,9 +24,9 @@
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-use xtiond::client::Client;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
+use xtiond_client::client::Client;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -154,7 +154,7 @@ fn this_thread_cpu_ns() -> u64 {
 /// Decode, segmentation, classification, each measured apart on `passes` loops of the
 /// recording: thread CPU ms per frame.
 fn stage_costs(cfg: &Config, recording: &Path, passes: usize) -> anyhow::Result<[f64; 3]> {
-    let mut reader = xtiond::recording::RecordingReader::open(recording)?;
+    let mut reader = xtiond::formats::recording::RecordingReader::open(recording)?;
     // The frames (at most 64) for the pipeline stages, decoded untimed.
     let mut frames = Vec::new();
     loop {

@@ -21,9 +21,9 @@ use std::time::Duration;
 use xtiond::camera::{self, CameraError};
 use xtiond::classify::cloud;
 use xtiond::config::Config;
-use xtiond::pcd::DataKind;
+use xtiond::formats::pcd::DataKind;
+use xtiond::geometry::pointcloud::PointCloud;
 use xtiond::pipeline::Segmenter;
-use xtiond::pointcloud::PointCloud;
 use xtiond::RawFrame;
 
 /// The classification cloud's lattice (the atwork training clouds' 2.5 mm; see
@@ -204,7 +204,7 @@ pub struct ViewInfo<'a> {
 
 /// Write a view as binary PCD with the comment lines after the PCD's first line.
 pub fn save_view(path: &Path, cloud: &PointCloud, info: &ViewInfo) -> anyhow::Result<()> {
-    let bytes = xtiond::pcd::to_bytes(cloud, DataKind::Binary);
+    let bytes = xtiond::formats::pcd::to_bytes(cloud, DataKind::Binary);
     let nl = bytes.iter().position(|&b| b == b'\n').map_or(0, |i| i + 1);
     let comment = format!(
         "# xtiond capture: label {} view {} of {} view_angle_deg {:.1}\n\
@@ -347,7 +347,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 angle_deg: angle,
                 frame_index: frame.header.index,
                 device: &device,
-                unix_ns: xtiond::frame::wall_now_ns(),
+                unix_ns: xtiond_client::frame::wall_now_ns(),
                 leaf: a.leaf,
                 up: view.up,
             },

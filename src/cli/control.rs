@@ -1,7 +1,7 @@
 //! `xtiond get` / `xtiond set`: parameters of a running daemon over its control service.
 
 use std::time::Duration;
-use xtiond::client::Client;
+use xtiond_client::client::Client;
 
 #[derive(clap::Args)]
 pub struct GetArgs {

@@ -4,9 +4,9 @@
 
 use std::path::PathBuf;
 use std::time::Duration;
-use xtiond::client::Client;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
+use xtiond_client::client::Client;
 
 const FIXTURE_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures");
 
@@ -45,7 +45,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("oni"));
     if !is_oni {
-        xtiond::recording::RecordingReader::open(&recording)?;
+        xtiond::formats::recording::RecordingReader::open(&recording)?;
     }
     let mut cfg = Config::default();
     cfg.camera.uri = recording.display().to_string();

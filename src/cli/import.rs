@@ -1,6 +1,6 @@
 //! `xtiond import FRAME.pcd... -o REC.xrec [--fps 30]`
 use std::path::PathBuf;
-use xtiond::import::{self, ImportOptions};
+use xtiond::formats::import::{self, ImportOptions};
 
 #[derive(clap::Args)]
 pub struct Args {

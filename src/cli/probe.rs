@@ -3,7 +3,7 @@ use anyhow::Context as _;
 use std::time::{Duration, Instant};
 use xtiond::camera::{self, CameraError};
 use xtiond::config::CameraConfig;
-use xtiond::frame::{flags, RawFrame};
+use xtiond_client::frame::{flags, RawFrame};
 
 #[derive(clap::Args)]
 pub struct Args {

@@ -9,8 +9,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 use xtiond::camera::{self, device::OpenNiCamera, CameraError};
 use xtiond::config::CameraConfig;
-use xtiond::frame::RawFrame;
-use xtiond::recording::{CreationInfo, RecordingHeader, RecordingWriter};
+use xtiond::formats::recording::{CreationInfo, RecordingHeader, RecordingWriter};
+use xtiond_client::frame::RawFrame;
 
 #[derive(clap::Args)]
 pub struct Args {

@@ -97,14 +97,14 @@ pub fn load_input(path: &Path) -> anyhow::Result<Vec<InputFrame>> {
     match path.extension().and_then(|e| e.to_str()) {
         Some("pcd") => {
             // PcdError names the file itself (a context would name it twice).
-            let cloud = xtiond::pcd::read(path)?;
+            let cloud = xtiond::formats::pcd::read(path)?;
             Ok(vec![InputFrame {
                 name: stem,
                 data: FrameData::Cloud(cloud),
             }])
         }
         Some("xrec") => {
-            let mut rec = xtiond::recording::RecordingReader::open(path)?;
+            let mut rec = xtiond::formats::recording::RecordingReader::open(path)?;
             let mut out = Vec::new();
             loop {
                 let mut f = RawFrame::boxed_zeroed();

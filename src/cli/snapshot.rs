@@ -12,15 +12,15 @@
 use anyhow::{bail, Context};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use xtiond::client::{detections_json, label_name_in, Client};
 use xtiond::config::Config;
 use xtiond::daemon::worker::Stages;
 use xtiond::draw::Scene;
+use xtiond::formats::recording::RecordingReader;
 use xtiond::pipeline::Segmenter;
-use xtiond::recording::RecordingReader;
-use xtiond::transport::detections::Detections;
-use xtiond::transport::frames::FrameSubscriber;
 use xtiond::RawFrame;
+use xtiond_client::client::{detections_json, label_name_in, Client};
+use xtiond_client::transport::detections::Detections;
+use xtiond_client::transport::frames::FrameSubscriber;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -126,9 +126,9 @@ fn from_recording(a: &Args, path: &PathBuf, frame: u64) -> anyhow::Result<Scene>
             continue;
         }
         f.header.sequence = k;
-        let now = xtiond::frame::mono_now_ns();
+        let now = xtiond_client::frame::mono_now_ns();
         f.header.grab_mono_ns = now;
-        f.header.grab_time_ns = xtiond::frame::wall_now_ns();
+        f.header.grab_time_ns = xtiond_client::frame::wall_now_ns();
         let (seg, tracks) = stages
             .process(&f)
             .with_context(|| format!("{} frame {k}", path.display()))?;

@@ -12,8 +12,9 @@ pub struct Args {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let ipc = a.ipc.resolve()?;
-    let node = xtiond::transport::node(&ipc, &format!("xtiond-status-{}", std::process::id()))?;
-    let s = xtiond::client::read_status(&node, &ipc, Duration::from_secs(3))?;
+    let node =
+        xtiond_client::transport::node(&ipc, &format!("xtiond-status-{}", std::process::id()))?;
+    let s = xtiond_client::client::read_status(&node, &ipc, Duration::from_secs(3))?;
     if a.json {
         println!("{}", s.to_json());
     } else {

@@ -1,9 +1,9 @@
 //! `xtiond watch`: print the detections a running daemon publishes.
 
 use std::time::Duration;
-use xtiond::client::Client;
 use xtiond::config::{Config, IpcConfig};
-use xtiond::transport::detections::Detections;
+use xtiond_client::client::Client;
+use xtiond_client::transport::detections::Detections;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -52,7 +52,7 @@ impl IpcArgs {
 
 /// One frame's detections as JSON, label names resolved.
 pub fn to_json(client: &Client, d: &Detections) -> serde_json::Value {
-    xtiond::client::detections_json(d, |id| client.label_name(id))
+    xtiond_client::client::detections_json(d, |id| client.label_name(id))
 }
 
 /// Human-readable lines for one frame.

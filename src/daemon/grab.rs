@@ -29,12 +29,12 @@ use crate::camera::device::OpenNiCamera;
 use crate::camera::zero_copy::{PairPool, PlaceError};
 use crate::camera::{self, Camera, CameraError};
 use crate::config::CameraConfig;
-use crate::transport::frames::{FramePublisher, FrameSlot, COPY_LOANS};
-use crate::transport::status::DeviceState;
-use crate::transport::IpcError;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use xtiond_client::transport::frames::{FramePublisher, FrameSlot, COPY_LOANS};
+use xtiond_client::transport::status::DeviceState;
+use xtiond_client::transport::IpcError;
 
 /// The longest single wait on the camera (a stop request is noticed between two waits).
 pub const GRAB_SLICE: Duration = Duration::from_millis(200);
@@ -222,7 +222,7 @@ fn grab_and_send(
                 Err(PlaceError::Camera(e)) => return Ok(Err(e)),
                 Err(e @ PlaceError::NoFrame) => {
                     return Err(IpcError::Port {
-                        service: crate::transport::frames::SERVICE.into(),
+                        service: xtiond_client::transport::frames::SERVICE.into(),
                         message: e.to_string(),
                     })
                 }
@@ -316,7 +316,7 @@ pub fn run(shared: Arc<Shared>) {
     while !shared.stopping() {
         shared
             .grab_heartbeat
-            .store(crate::frame::mono_now_ns(), Ordering::Relaxed);
+            .store(xtiond_client::frame::mono_now_ns(), Ordering::Relaxed);
         if let Some(max) = shared.opts.max_frames {
             if publisher.published() >= max {
                 break;

@@ -22,7 +22,7 @@ use std::thread::JoinHandle;
 #[derive(Debug, thiserror::Error)]
 pub enum DaemonError {
     #[error(transparent)]
-    Ipc(#[from] crate::transport::IpcError),
+    Ipc(#[from] xtiond_client::transport::IpcError),
     #[error(transparent)]
     Camera(#[from] crate::camera::CameraError),
     // Not `#[from]` (which would make them sources too): `{:#}` would print them twice.
@@ -119,7 +119,7 @@ impl Daemon {
             })?;
         // The operator page's port first: a taken port fails the start before any thread runs.
         let ui_listener = cfg.ui.address()?.map(crate::ui::bind).transpose()?;
-        crate::transport::cleanup_dead_nodes(&cfg.ipc);
+        xtiond_client::transport::cleanup_dead_nodes(&cfg.ipc);
         let shared = Arc::new(Shared::new(cfg, opts.clone()));
         // The worker creates the detection services; wait until it has, so clients can open them.
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();

@@ -3,11 +3,11 @@
 
 use super::{Options, Report};
 use crate::config::Config;
-use crate::transport::status::{DeviceState, Status};
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
+use xtiond_client::transport::status::{DeviceState, Status};
 
 #[derive(Default)]
 pub struct Counters {
@@ -52,7 +52,7 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 
 impl Shared {
     pub fn new(cfg: Config, opts: Options) -> Shared {
-        let now = crate::frame::mono_now_ns();
+        let now = xtiond_client::frame::mono_now_ns();
         Shared {
             opts,
             stop: AtomicBool::new(false),
@@ -217,7 +217,7 @@ impl Shared {
             config_version: self.config_version.load(Ordering::SeqCst),
             ..Status::default()
         };
-        let mono = crate::frame::mono_now_ns();
+        let mono = xtiond_client::frame::mono_now_ns();
         let mut lat: Vec<u32> = lock(&self.latencies)
             .iter()
             .filter(|(t, _)| mono.saturating_sub(*t) <= 1_000_000_000)

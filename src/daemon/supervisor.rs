@@ -4,16 +4,16 @@
 
 use super::shared::Shared;
 use super::DaemonError;
-use crate::transport::control::{ControlServer, OP_GET, OP_SET};
-use crate::transport::status::StatusPublisher;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use xtiond_client::transport::control::{ControlServer, OP_GET, OP_SET};
+use xtiond_client::transport::status::StatusPublisher;
 
 pub fn run(shared: Arc<Shared>, ready: std::sync::mpsc::Sender<()>) -> Result<(), DaemonError> {
     let _span = tracing::info_span!("supervisor").entered();
     let cfg = shared.config();
-    let node = crate::transport::node(&cfg.ipc, "xtiond-supervisor")?;
+    let node = xtiond_client::transport::node(&cfg.ipc, "xtiond-supervisor")?;
     let control = ControlServer::create(&node, &cfg.ipc)?;
     let status = StatusPublisher::create(&node, &cfg.ipc)?;
     let _ = ready.send(());
@@ -70,7 +70,7 @@ pub fn run(shared: Arc<Shared>, ready: std::sync::mpsc::Sender<()>) -> Result<()
 /// Both worker threads went round their loops recently (a stalled camera still loops: the grab
 /// has a timeout; a wedged thread does not, and then systemd restarts us).
 fn healthy(shared: &Shared, within: Duration) -> bool {
-    let now = crate::frame::mono_now_ns();
+    let now = xtiond_client::frame::mono_now_ns();
     let w = within.as_nanos() as u64 + 3_000_000_000;
     let g = now.saturating_sub(shared.grab_heartbeat.load(Ordering::Relaxed)) < w
         || shared.grab_done.load(Ordering::SeqCst);

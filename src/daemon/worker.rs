@@ -6,18 +6,18 @@ use super::shared::Shared;
 use super::DaemonError;
 use crate::classify::Classifier;
 use crate::config::Config;
-use crate::frame::RawFrame;
 use crate::pipeline::{Segmentation, Segmenter};
 use crate::track::{Observation, TrackState, Tracker};
-use crate::transport::detections::{
-    Detections, DetectionsPublisher, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN, MAX_OBJECTS,
-};
-use crate::transport::frames::FrameSubscriber;
-use crate::transport::labels::{LabelTable, LabelsPublisher};
 use std::sync::atomic::Ordering;
 use std::sync::mpsc::Sender;
 use std::sync::Arc;
 use std::time::Duration;
+use xtiond_client::frame::RawFrame;
+use xtiond_client::transport::detections::{
+    Detections, DetectionsPublisher, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN, MAX_OBJECTS,
+};
+use xtiond_client::transport::frames::FrameSubscriber;
+use xtiond_client::transport::labels::{LabelTable, LabelsPublisher};
 
 /// Everything the pipeline thread computes per frame; usable without the transport (tests,
 /// benchmarks, `xtiond segment`).
@@ -175,7 +175,8 @@ impl Stages {
         d.device_timestamp_us = h.device_timestamp_us;
         d.grab_time_ns = h.grab_time_ns;
         d.labels_version = self.labels_version;
-        d.latency_us = (crate::frame::mono_now_ns().saturating_sub(h.grab_mono_ns) / 1000) as u32;
+        d.latency_us =
+            (xtiond_client::frame::mono_now_ns().saturating_sub(h.grab_mono_ns) / 1000) as u32;
         d.plane = seg.plane.unwrap_or([0.0; 4]);
         let seen: Vec<&TrackState> = tracks.iter().filter(|t| t.observation.is_some()).collect();
         d.num_objects = seen.len().min(MAX_OBJECTS) as u32;
@@ -254,7 +255,7 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
     let mut cfg = shared.config();
     let setup = (|| {
         let frames = FrameSubscriber::open_or_create(&cfg.ipc, "xtiond-pipeline")?;
-        let node = crate::transport::node(&cfg.ipc, "xtiond-results")?;
+        let node = xtiond_client::transport::node(&cfg.ipc, "xtiond-results")?;
         let detections = DetectionsPublisher::create(&node, &cfg.ipc)?;
         let labels = LabelsPublisher::create(&node, &cfg.ipc)?;
         let stages = Stages::new(&cfg)?;
@@ -272,7 +273,9 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
         Err(e) => {
             let msg = e.to_string();
             let _ = ready.send(Err(e));
-            return Err(DaemonError::Ipc(crate::transport::IpcError::Setup(msg)));
+            return Err(DaemonError::Ipc(xtiond_client::transport::IpcError::Setup(
+                msg,
+            )));
         }
     };
     let mut version = shared.config_version.load(Ordering::SeqCst);
@@ -281,7 +284,7 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
     loop {
         shared
             .worker_heartbeat
-            .store(crate::frame::mono_now_ns(), Ordering::Relaxed);
+            .store(xtiond_client::frame::mono_now_ns(), Ordering::Relaxed);
         labels.update_connections();
         let v = shared.config_version.load(Ordering::SeqCst);
         if v != version {
@@ -340,7 +343,7 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                 // before these detections reach them.
                 labels.update_connections();
                 detections.publish(|d| stages.fill(frame, &seg, &tracks, d))?;
-                let now = crate::frame::mono_now_ns();
+                let now = xtiond_client::frame::mono_now_ns();
                 let lat = (now.saturating_sub(frame.header.grab_mono_ns) / 1000) as u32;
                 shared.record_latency(now, lat);
                 shared

@@ -23,9 +23,9 @@ pub mod support;
 pub mod voxel;
 
 use crate::config::{Config, SegmentConfig, SegmentMethod};
-use crate::frame::{flags, Intrinsics, RawFrame, MAX_HEIGHT, MAX_WIDTH};
-use crate::pointcloud::PointCloud;
+use crate::geometry::pointcloud::PointCloud;
 use std::time::Instant;
+use xtiond_client::frame::{flags, Intrinsics, RawFrame, MAX_HEIGHT, MAX_WIDTH};
 
 pub use plane::Plane;
 

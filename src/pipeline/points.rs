@@ -5,8 +5,8 @@
 //! input point) it came from, so that later stages can map results back to the image.
 
 use super::SegmentError;
-use crate::frame::Intrinsics;
-use crate::pointcloud::PointCloud;
+use crate::geometry::pointcloud::PointCloud;
+use xtiond_client::frame::Intrinsics;
 
 /// The valid points of one frame. Buffers are reused across frames.
 #[derive(Debug, Default)]

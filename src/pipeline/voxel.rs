@@ -977,7 +977,7 @@ mod tests {
 
     #[test]
     fn the_fused_pass_forms_the_same_voxels_from_clouds_and_depth() {
-        use crate::frame::Intrinsics;
+        use xtiond_client::frame::Intrinsics;
         // a slanted surface seen by a 64x48 camera, holes, a far wall outside the crop box
         let (w, h) = (64u32, 48u32);
         let k = Intrinsics::nominal(w, h);

@@ -30,13 +30,8 @@ pub mod tap;
 
 pub use tap::Tap;
 
-use crate::client::{detections_json, label_name_in};
 use crate::config::IpcConfig;
 use crate::daemon::shared::Shared;
-use crate::transport::control::{ControlClient, OP_GET, OP_SET};
-use crate::transport::detections::DetectionsSubscriber;
-use crate::transport::labels::LabelsSubscriber;
-use crate::transport::status::StatusSubscriber;
 use http::{respond, respond_json, Request};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -44,6 +39,11 @@ use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
+use xtiond_client::client::{detections_json, label_name_in};
+use xtiond_client::transport::control::{ControlClient, OP_GET, OP_SET};
+use xtiond_client::transport::detections::DetectionsSubscriber;
+use xtiond_client::transport::labels::LabelsSubscriber;
+use xtiond_client::transport::status::StatusSubscriber;
 
 /// Connections served at once; more are answered 503 at once.
 pub const MAX_CONNECTIONS: usize = 16;
@@ -180,12 +180,13 @@ fn ipc_thread(
 ) {
     let ipc: IpcConfig = shared.config().ipc;
     let setup = (|| {
-        let node = crate::transport::node(&ipc, &format!("xtiond-ui-{}", std::process::id()))?;
+        let node =
+            xtiond_client::transport::node(&ipc, &format!("xtiond-ui-{}", std::process::id()))?;
         let det = DetectionsSubscriber::open(&node, &ipc)?;
         let labels = LabelsSubscriber::open(&node, &ipc)?;
         let status = StatusSubscriber::open(&node, &ipc)?;
         let control = ControlClient::open(&node, &ipc)?;
-        Ok::<_, crate::transport::IpcError>((node, det, labels, status, control))
+        Ok::<_, xtiond_client::transport::IpcError>((node, det, labels, status, control))
     })();
     let (_node, det, labels, status, control) = match setup {
         Ok(s) => {
@@ -216,7 +217,7 @@ fn ipc_thread(
             if let Some(s) = status.latest()? {
                 *lock(&bridge.status) = Some(s.to_json());
             }
-            Ok::<_, crate::transport::IpcError>(())
+            Ok::<_, xtiond_client::transport::IpcError>(())
         })();
         if let Err(e) = result {
             tracing::warn!("operator page: {e}");

@@ -10,13 +10,13 @@
 
 use crate::daemon::worker::Stages;
 use crate::draw::Scene;
-use crate::frame::RawFrame;
 use crate::pipeline::Segmentation;
 use crate::track::TrackState;
-use crate::transport::detections::Detections;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
+use xtiond_client::frame::RawFrame;
+use xtiond_client::transport::detections::Detections;
 
 #[derive(Default)]
 struct Slot {

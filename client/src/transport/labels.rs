@@ -2,7 +2,7 @@
 //! client that connects later still gets it.
 
 use super::{get_str, latest, port_error, publisher_error, pubsub, put_str, IpcError, PubSubSpec};
-use crate::config::IpcConfig;
+use crate::IpcConfig;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;

@@ -14,12 +14,12 @@
 //!
 //! [`rewind`]: RecordingReader::rewind
 
-use crate::frame::{flags, Intrinsics, RawFrame, MAX_PIXELS};
 use flate2::{read::DeflateDecoder, write::DeflateEncoder, Compression};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::Path;
+use xtiond_client::frame::{flags, Intrinsics, RawFrame, MAX_PIXELS};
 
 /// File magic, the first 8 bytes.
 pub const MAGIC: [u8; 8] = *b"XTIONREC";
@@ -47,7 +47,7 @@ pub enum Codec {
     Raw = 1,
     /// Delta filter, then deflate (version 1's codec: small, slow to decode).
     DeltaDeflate = 2,
-    /// Delta filter, then block bit-packing ([`crate::bitpack`]): about 8x cheaper to decode
+    /// Delta filter, then block bit-packing ([`crate::formats::bitpack`]): about 8x cheaper to decode
     /// than deflate, the default since version 2.
     DeltaPack = 3,
 }
@@ -90,7 +90,7 @@ pub struct RecordingHeader {
     pub intrinsics: Intrinsics,
     /// Nominal frame rate (pacing uses the frame timestamps).
     pub fps: f32,
-    /// [`crate::frame::flags`] that hold for the whole recording.
+    /// [`xtiond_client::frame::flags`] that hold for the whole recording.
     pub flags: u32,
     #[serde(default)]
     pub created: CreationInfo,
@@ -123,7 +123,8 @@ impl RecordingHeader {
     /// Check the sizes fit a [`RawFrame`] and make sense.
     fn validate(&self, file: &str) -> Result<(), RecordingError> {
         let fits = |w: u32, h: u32| {
-            w as usize <= crate::frame::MAX_WIDTH && h as usize <= crate::frame::MAX_HEIGHT
+            w as usize <= xtiond_client::frame::MAX_WIDTH
+                && h as usize <= xtiond_client::frame::MAX_HEIGHT
         };
         for (what, w, h) in [
             ("depth", self.depth_width, self.depth_height),
@@ -178,8 +179,8 @@ pub enum RecordingError {
     Header { file: String, msg: String },
     #[error(
         "{file}: {what} size {w}x{h} is larger than the shared-memory frame ({}x{})",
-        crate::frame::MAX_WIDTH,
-        crate::frame::MAX_HEIGHT
+        xtiond_client::frame::MAX_WIDTH,
+        xtiond_client::frame::MAX_HEIGHT
     )]
     TooLarge {
         file: String,
@@ -593,7 +594,7 @@ impl<W: Write> RecordingWriter<W> {
         if pack {
             filter_up(depth, dw, 1, &mut self.residuals);
             self.depth_buf.clear();
-            crate::bitpack::pack_u16(&self.residuals, &mut self.depth_buf);
+            crate::formats::bitpack::pack_u16(&self.residuals, &mut self.depth_buf);
         } else {
             filter_depth(depth, dw, &mut self.residuals);
             planes_of(&self.residuals, &mut self.scratch);
@@ -604,7 +605,7 @@ impl<W: Write> RecordingWriter<W> {
             if pack {
                 filter_up(c, 3 * cw, 3, &mut self.scratch);
                 self.color_buf.clear();
-                crate::bitpack::pack_u8(&self.scratch, &mut self.color_buf);
+                crate::formats::bitpack::pack_u8(&self.scratch, &mut self.color_buf);
             } else {
                 filter_color(c, cw, &mut self.scratch);
                 deflate(&self.scratch, level, &mut self.color_buf).map_err(|e| self.io(e))?;
@@ -991,7 +992,7 @@ impl<R: Read + Seek> RecordingReader<R> {
         match Codec::from_u8(depth_codec) {
             Some(Codec::DeltaPack) => {
                 let depth = &mut dst.depth[..npix];
-                crate::bitpack::unpack_u16(depth_bytes, depth)
+                crate::formats::bitpack::unpack_u16(depth_bytes, depth)
                     .map_err(|e| self.corrupt(offset, format!("depth: {e}")))?;
                 unfilter_up(depth, dw as usize, 1);
             }
@@ -1024,7 +1025,7 @@ impl<R: Read + Seek> RecordingReader<R> {
         match Codec::from_u8(color_codec) {
             Some(Codec::Absent) => {}
             Some(Codec::DeltaPack) => {
-                crate::bitpack::unpack_u8(color_src, &mut dst.color[..cbytes])
+                crate::formats::bitpack::unpack_u8(color_src, &mut dst.color[..cbytes])
                     .map_err(|e| self.corrupt(offset, format!("colour: {e}")))?;
                 unfilter_up(&mut dst.color[..cbytes], 3 * hd.color_width as usize, 3);
             }

@@ -1,7 +1,7 @@
 //! The status service: the daemon's health, published 5 times a second, rates over the last second (history 1).
 
 use super::{get_str, latest, port_error, publisher_error, pubsub, put_str, IpcError, PubSubSpec};
-use crate::config::IpcConfig;
+use crate::IpcConfig;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;

@@ -13,13 +13,13 @@
 //! Labels (mOSD ground truth) are kept in [`ImportedFrame::labels`] and written, one `u16` per
 //! depth pixel, to a sidecar file beside the recording (`REC.labels`, see [`LabelWriter`]).
 
-use crate::frame::{flags, Intrinsics, MAX_HEIGHT, MAX_WIDTH};
-use crate::pcd::{self, PcdError};
-use crate::pointcloud::PointCloud;
-use crate::recording::{CreationInfo, RecordingError, RecordingHeader, RecordingWriter};
+use crate::formats::pcd::{self, PcdError};
+use crate::formats::recording::{CreationInfo, RecordingError, RecordingHeader, RecordingWriter};
+use crate::geometry::pointcloud::PointCloud;
 use flate2::{read::DeflateDecoder, write::DeflateEncoder, Compression};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
+use xtiond_client::frame::{flags, Intrinsics, MAX_HEIGHT, MAX_WIDTH};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {
@@ -285,7 +285,7 @@ impl Default for ImportOptions {
             fps: 30.0,
             device: "imported PCD frames".into(),
             write_labels: true,
-            unix_time_s: crate::frame::wall_now_ns() / 1_000_000_000,
+            unix_time_s: xtiond_client::frame::wall_now_ns() / 1_000_000_000,
         }
     }
 }

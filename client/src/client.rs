@@ -2,8 +2,8 @@
 //! objects, look up label names; read status; get and set parameters.
 //!
 //! ```no_run
-//! let cfg = xtiond::config::IpcConfig::default();
-//! let client = xtiond::client::Client::connect(&cfg).unwrap();
+//! let cfg = xtiond_client::IpcConfig::default();
+//! let client = xtiond_client::Client::connect(&cfg).unwrap();
 //! while let Some(d) = client.wait(std::time::Duration::from_secs(1)).unwrap() {
 //!     for o in d.objects() {
 //!         println!("{} at {:?}", client.label_name(o.label_id), o.position);
@@ -11,7 +11,6 @@
 //! }
 //! ```
 
-use crate::config::IpcConfig;
 use crate::transport::control::{ControlClient, OP_GET, OP_SET};
 use crate::transport::detections::{
     Detections, DetectionsSubscriber, LABEL_UNCLASSIFIED, LABEL_UNKNOWN,
@@ -19,6 +18,7 @@ use crate::transport::detections::{
 use crate::transport::labels::LabelsSubscriber;
 use crate::transport::status::{Status, StatusSubscriber};
 use crate::transport::{node, IpcError};
+use crate::IpcConfig;
 use iceoryx2::prelude::*;
 use std::cell::{Cell, RefCell};
 use std::time::{Duration, Instant};

@@ -23,7 +23,7 @@ pub mod frames;
 pub mod labels;
 pub mod status;
 
-use crate::config::IpcConfig;
+use crate::IpcConfig;
 use iceoryx2::prelude::*;
 
 /// Transport errors, with the service they concern.

@@ -15,8 +15,8 @@
 //! Every malformed input gives a [`PcdError`] naming the file, and the header line or field
 //! where it went wrong; nothing here panics on bad input.
 
-use crate::lzf::{self, LzfError};
-use crate::pointcloud::PointCloud;
+use crate::formats::lzf::{self, LzfError};
+use crate::geometry::pointcloud::PointCloud;
 use std::path::Path;
 
 /// Errors reading or writing a PCD file. `file` is the path, or `<memory>` for [`parse`].

@@ -2,7 +2,7 @@
 //! Layout documented field by field in `docs/ipc.md`.
 
 use super::{event, port_error, publisher_error, pubsub, receive_timeout, IpcError, PubSubSpec};
-use crate::config::IpcConfig;
+use crate::IpcConfig;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;

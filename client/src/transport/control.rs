@@ -6,7 +6,7 @@
 //! changes.
 
 use super::{get_str, open_error, port_error, put_str, server_error, service_name, IpcError};
-use crate::config::IpcConfig;
+use crate::IpcConfig;
 use iceoryx2::port::client::Client;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;

@@ -21,19 +21,19 @@
 //! visible pixel count and pixel box, and the table plane. A label sidecar (mOSD convention:
 //! 0 = none, 1 = table, 20, 30, ... = objects) is written beside the recording.
 
-use crate::frame::{flags, Intrinsics};
-use crate::recording::{CreationInfo, RecordingError, RecordingHeader, RecordingWriter};
+use crate::formats::recording::{CreationInfo, RecordingError, RecordingHeader, RecordingWriter};
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use xtiond_client::frame::{flags, Intrinsics};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SynthError {
     #[error(transparent)]
     Recording(#[from] RecordingError),
     #[error(transparent)]
-    Import(#[from] crate::import::ImportError),
+    Import(#[from] crate::formats::import::ImportError),
     #[error("{file}: {source}")]
     Io {
         file: String,
@@ -659,8 +659,8 @@ fn validate(cfg: &SynthConfig) -> Result<(), SynthError> {
     let bad = |m: &str| Err(SynthError::Param(m.into()));
     if cfg.width == 0
         || cfg.height == 0
-        || cfg.width as usize > crate::frame::MAX_WIDTH
-        || cfg.height as usize > crate::frame::MAX_HEIGHT
+        || cfg.width as usize > xtiond_client::frame::MAX_WIDTH
+        || cfg.height as usize > xtiond_client::frame::MAX_HEIGHT
     {
         return bad("image size must be within 1..=640 x 1..=480");
     }
@@ -978,7 +978,7 @@ pub fn write_fixture(
         )?;
     }
     wr.finish()?;
-    let mut lw = crate::import::LabelWriter::create(&files.labels, cfg.width, cfg.height)?;
+    let mut lw = crate::formats::import::LabelWriter::create(&files.labels, cfg.width, cfg.height)?;
     let l32: Vec<u32> = r.labels.iter().map(|&l| l as u32).collect();
     for f in 0..cfg.frames {
         lw.write(f as u64, &l32)?;
@@ -1087,7 +1087,7 @@ pub fn write_training_set(
     let mut seg = crate::pipeline::Segmenter::new(&crate::config::SegmentConfig::default())
         .map_err(|e| SynthError::Param(format!("segmenter: {e}")))?;
     seg.set_label_image(true);
-    let mut frame = crate::frame::RawFrame::boxed_zeroed();
+    let mut frame = xtiond_client::frame::RawFrame::boxed_zeroed();
     let mut counts: Vec<(String, u32)> = cfg.objects.iter().map(|o| (o.name.clone(), 0)).collect();
     for o in &cfg.objects {
         let d = dir.join(&o.name);
@@ -1122,7 +1122,7 @@ pub fn write_training_set(
         (h.depth_width, h.depth_height, h.color_width, h.color_height) =
             (sc.width, sc.height, sc.width, sc.height);
         h.intrinsics = sc.intrinsics;
-        h.flags = crate::frame::flags::REGISTERED | crate::frame::flags::HAS_COLOR;
+        h.flags = xtiond_client::frame::flags::REGISTERED | xtiond_client::frame::flags::HAS_COLOR;
         frame.depth_mut().copy_from_slice(&r.depth[0]);
         frame.color_mut().copy_from_slice(&r.color[0]);
         let Ok(out) = seg.segment_frame(&frame) else {
@@ -1165,7 +1165,7 @@ pub fn write_training_set(
             let path = dir.join(&entry.0).join(format!("{}.pcd", entry.1));
             std::fs::write(
                 &path,
-                crate::pcd::to_bytes(&cloud, crate::pcd::DataKind::Binary),
+                crate::formats::pcd::to_bytes(&cloud, crate::formats::pcd::DataKind::Binary),
             )
             .map_err(|source| SynthError::Io {
                 file: path.display().to_string(),
@@ -1189,7 +1189,7 @@ mod training_set_tests {
         assert_eq!(counts.len(), cfg.objects.len());
         for (name, n) in &counts {
             assert!(*n >= 2, "{name}: {n} clouds from 3 scenes");
-            let first = crate::pcd::read(dir.path().join(name).join("0.pcd")).unwrap();
+            let first = crate::formats::pcd::read(dir.path().join(name).join("0.pcd")).unwrap();
             assert!(first.len() > 30, "{name}: {} points", first.len());
         }
     }

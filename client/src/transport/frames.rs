@@ -4,8 +4,8 @@
 use super::{
     event, node, open_error, port_error, publisher_error, receive_timeout, service_name, IpcError,
 };
-use crate::config::IpcConfig;
 use crate::frame::RawFrame;
+use crate::IpcConfig;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -88,12 +88,6 @@ impl std::fmt::Debug for FrameSlot {
 impl FrameSlot {
     /// Where the frame lives in shared memory.
     pub fn as_ptr(&self) -> *mut RawFrame {
-        self.ptr
-    }
-}
-
-impl crate::camera::zero_copy::FrameBuffer for FrameSlot {
-    fn frame_ptr(&self) -> *mut RawFrame {
         self.ptr
     }
 }

@@ -1,0 +1,32 @@
+//! Where a daemon's services are: the `[ipc]` section of the daemon's configuration, which a
+//! client needs too (the same prefix and root as the daemon it talks to).
+
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IpcConfig {
+    /// Service-name prefix: services are `<prefix>/frames`, `<prefix>/detections`, ...
+    pub prefix: String,
+    /// iceoryx2 root directory for this deployment (None = iceoryx2's default `/tmp/iceoryx2`).
+    /// Tests set their own so that they run in parallel.
+    pub root: Option<PathBuf>,
+    /// Shared-memory frame samples in flight per subscriber. 4 (133 ms at 30 fps) rides out
+    /// the scheduling stalls of a loaded 2-core machine that 2 did not (bench soak: 29 drops
+    /// in 10 min at load 11 with 2).
+    pub frame_buffer: usize,
+    /// Largest number of subscribers per service.
+    pub max_subscribers: usize,
+}
+
+impl Default for IpcConfig {
+    fn default() -> Self {
+        IpcConfig {
+            prefix: "xtiond".into(),
+            root: None,
+            frame_buffer: 4,
+            max_subscribers: 16,
+        }
+    }
+}

@@ -1,0 +1,11 @@
+//! File formats: this project's recording format ([`recording`], with [`bitpack`] for its
+//! depth/colour residual codec), PCD point-cloud files ([`pcd`], with [`lzf`] for
+//! `binary_compressed`), organized PCD frames turned into recordings ([`import`]), and where the
+//! real datasets are found ([`datasets`]).
+
+pub mod bitpack;
+pub mod datasets;
+pub mod import;
+pub mod lzf;
+pub mod pcd;
+pub mod recording;
