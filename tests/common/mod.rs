@@ -114,3 +114,11 @@ pub fn pixel_centroid(
     }
     (n > 0.0).then(|| (sx / n, sy / n))
 }
+
+/// Tests that open OpenNI2 in this process take this lock: OpenNI2 is one global session per
+/// process (a watch sees the devices opened by every test, and the Dummy driver crashes when
+/// the session ends while another test's streams stop), so they run one at a time.
+pub fn openni_lock() -> std::sync::MutexGuard<'static, ()> {
+    static OPENNI: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    OPENNI.lock().unwrap_or_else(|e| e.into_inner())
+}

@@ -8,7 +8,7 @@
 //! running, so the unit itself cannot be started here; the tracing checks what it would
 //! forbid.) Tests skip, saying so, without systemd-analyze or strace.
 
-mod common;
+use crate::common;
 
 use common::OutputWithin;
 use std::collections::BTreeSet;

@@ -1,7 +1,7 @@
 //! `xtiond run` speaks systemd's notify protocol: READY, STATUS, WATCHDOG while healthy, STOPPING.
 //! The test plays systemd: it owns the NOTIFY_SOCKET and reads what the daemon sends.
 
-mod common;
+use crate::common;
 
 use std::os::unix::net::UnixDatagram;
 use std::process::{Command, Stdio};

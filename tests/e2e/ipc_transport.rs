@@ -1,6 +1,6 @@
 //! The iceoryx2 services, really published and received across threads.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 use xtiond_client::frame::RawFrame;

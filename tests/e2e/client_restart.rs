@@ -3,7 +3,7 @@
 //! the new daemon starts despite the dead one's iceoryx2 state (cleaned at start); and a
 //! client never sees a label id before its table (`label#N`), however late it connects.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};

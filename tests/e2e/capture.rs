@@ -4,7 +4,7 @@
 //! model classifies the matching objects of the demo scene (`fixtures/table.xrec`) from the
 //! cloud the daemon classifies (`classify::cloud` of each cluster's pixels).
 
-mod common;
+use crate::common;
 use common::fixture;
 
 use common::OutputWithin;

@@ -2,7 +2,7 @@
 //! bindings: frames reach shared memory with the driver's sizes and a raw-frame subscriber reads
 //! them in place; every frame is processed or counted.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 use xtiond::config::Config;
@@ -11,6 +11,7 @@ use xtiond_client::transport::frames::FrameSubscriber;
 
 #[test]
 fn dummy_device_frames_flow_through_the_daemon() {
+    let _openni = common::openni_lock();
     let (ipc, _dir) = common::isolated_ipc("dummy");
     let mut cfg = Config {
         ipc: ipc.clone(),

@@ -1,7 +1,7 @@
 //! Eight clients at once — one reading slowly, one killed with SIGKILL mid-run — never stall
 //! or crash the daemon; every frame is processed or counted as dropped.
 
-mod common;
+use crate::common;
 
 use std::path::PathBuf;
 use std::process::{Command, Stdio};

@@ -1,6 +1,6 @@
 //! The binary's error lines name the file once (`X: data truncated: ...`, not
 //! `reading X: X: data truncated: ...`).
-mod common;
+use crate::common;
 use common::OutputWithin;
 use xtiond::formats::pcd::DataKind;
 use xtiond::PointCloud;

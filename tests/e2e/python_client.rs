@@ -1,7 +1,7 @@
 //! The Python example client (official `iceoryx2` PyPI binding) reads what Rust publishes.
 //! Skips, saying so, when python3 or the `iceoryx2` module is missing (`.ci/run` installs it).
 
-mod common;
+use crate::common;
 
 use std::process::{Command, Stdio};
 use std::time::Duration;

@@ -3,7 +3,7 @@
 //! scene tinted where its pixels are, leave the background alone, and name the classes the
 //! demo model gives them.
 
-mod common;
+use crate::common;
 use common::{fixture, truth_names};
 
 use common::OutputWithin;

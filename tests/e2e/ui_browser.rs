@@ -7,7 +7,7 @@
 //! Skips, saying why, where Chromium or chromedriver is missing (`.ci/run` installs the Debian
 //! packages `chromium` and `chromium-driver`). `CHROMIUM` / `CHROMEDRIVER` override the paths.
 
-mod common;
+use crate::common;
 use common::fixture;
 
 use common::http::{free_port, post_json, request, Response};

@@ -1,7 +1,7 @@
 //! The whole daemon in-process: fake camera (bundled fixture) → shared-memory frames →
 //! pipeline → detections, read by subscribers in other threads over real iceoryx2.
 
-mod common;
+use crate::common;
 use common::fixture;
 
 use std::time::Duration;

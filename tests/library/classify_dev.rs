@@ -2,7 +2,7 @@
 //! `dev` for the default model and the paper-faithful one, provenance (the models were trained
 //! on exactly `../shared/datasets/atwork/training`), and the `xtiond eval --json` shape.
 
-mod common;
+use crate::common;
 use common::fixture;
 use common::OutputWithin;
 use xtiond::classify::dataset::Dataset;

@@ -5,7 +5,7 @@
 //! from, that frame indices in detections only increase, and that every frame the camera
 //! produced is accounted for.
 
-mod common;
+use crate::common;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};

@@ -3,7 +3,7 @@
 //! device; SIGHUP reloads the config file, and a bad file keeps the old configuration and
 //! says why.
 
-mod common;
+use crate::common;
 
 use std::io::Read;
 use std::path::Path;

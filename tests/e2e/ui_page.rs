@@ -2,7 +2,7 @@
 //! real iceoryx2, real sockets on loopback): every endpoint, refusals, the set protection,
 //! pictures only while asked for, and stalled clients that cost the pipeline nothing.
 
-mod common;
+use crate::common;
 use common::{fixture, truth_names};
 
 use common::http::{get, request, Response};
@@ -102,8 +102,11 @@ fn page_serves_detections_status_config_pictures_and_sets_parameters() {
     );
 
     // Status: as `status --json`.
+    // (The status message is sent 5 times a second: wait for one sent after the first frame.)
     let s = get_until(addr, "/api/status", |r| {
-        r.status == 200 && r.json()["device_state"] == "streaming"
+        r.status == 200
+            && r.json()["device_state"] == "streaming"
+            && r.json()["frames_processed"].as_u64() > Some(0)
     })
     .json();
     assert!(s["frames_processed"].as_u64().unwrap() > 0, "{s}");

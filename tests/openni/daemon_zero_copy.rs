@@ -5,7 +5,7 @@
 //! `copies = 0`, the pixels are the Dummy driver's pattern for that frame (depth and colour
 //! of one device frame in one sample), and every frame is processed or counted dropped.
 
-mod common;
+use crate::common;
 
 use std::time::{Duration, Instant};
 use xtiond::config::Config;
@@ -18,10 +18,8 @@ const FRAMES: u64 = 45;
 
 /// One daemon on the Dummy device at a time: OpenNI2 keeps one frame-buffer allocator per
 /// sensor, so two cameras on one device in one process cannot both be zero copy.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+    common::openni_lock()
 }
 
 /// Check a frame is the Dummy driver's frame `header.index` in both images: depth's top row

@@ -1,17 +1,15 @@
 //! `xtiond record` through real libOpenNI2 (Dummy device): `.oni` via OpenNI2's recorder and
 //! `.xrec` via xtiond's recording writer, and what playing them back does.
 
-mod common;
+use crate::common;
 use common::OutputWithin;
 use std::process::Command;
-use std::sync::Mutex;
+
 use std::time::{Duration, Instant};
 use xtiond::camera::{device::OpenNiCamera, Camera, CameraError};
 use xtiond::config::CameraConfig;
 use xtiond::formats::recording::RecordingReader;
 use xtiond_client::frame::RawFrame;
-
-static SERIAL: Mutex<()> = Mutex::new(());
 
 fn xtiond(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_xtiond"))
@@ -36,7 +34,7 @@ fn record_dummy(frames: u32, out: &std::path::Path) -> std::process::Output {
 
 #[test]
 fn record_dummy_to_oni_creates_a_file_whose_playback_fails_cleanly() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::openni_lock();
     let dir = tempfile::tempdir().unwrap();
     let oni = dir.path().join("dummy.oni");
     let out = record_dummy(8, &oni);
@@ -98,7 +96,7 @@ fn record_dummy_to_oni_creates_a_file_whose_playback_fails_cleanly() {
 
 #[test]
 fn record_dummy_to_xrec_and_probe_it() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::openni_lock();
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("dummy.xrec");
     let out = record_dummy(12, &rec);
@@ -168,7 +166,7 @@ fn record_rejects_unknown_output_types() {
 
 #[test]
 fn recording_into_a_missing_folder_says_which_folder_once() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::openni_lock();
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("no/such/folder");
     let out = record_dummy(2, &missing.join("x.oni"));

@@ -1,7 +1,7 @@
 //! `xtiond get` with one key, several keys, and unknown keys, against a daemon in this process
 //! (its own iceoryx2 root and prefix), through the real binary.
 
-mod common;
+use crate::common;
 
 use common::OutputWithin;
 use std::process::Command;

@@ -3,6 +3,7 @@
 //! (the pointer of every frame is one we handed out, and the driver's pixels are in it), and
 //! that every buffer is given back.
 
+use crate::common;
 use std::alloc::Layout;
 use std::collections::{HashMap, HashSet};
 use std::sync::{Arc, Mutex};
@@ -12,8 +13,6 @@ use xtiond::camera::openni::{Context, FrameAllocator, PixelFormat, SensorType};
 use xtiond::camera::Camera;
 use xtiond::config::CameraConfig;
 use xtiond_client::frame::RawFrame;
-
-static SERIAL: Mutex<()> = Mutex::new(());
 
 /// Dummy's frame threads are not joined: under load one may still be handing back its last
 /// buffer just after everything was dropped, so give it up to 2 s (a buffer never freed still
@@ -78,7 +77,7 @@ impl Tracking {
 
 #[test]
 fn dummy_driver_writes_frames_into_our_buffers() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::openni_lock();
     let depth_alloc = Arc::new(Tracking::default());
     let color_alloc = Arc::new(Tracking::default());
     {
@@ -129,7 +128,7 @@ fn dummy_driver_writes_frames_into_our_buffers() {
 
 #[test]
 fn camera_pairs_from_our_buffers_with_zero_copies() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::openni_lock();
     let depth_alloc = Arc::new(Tracking::default());
     let color_alloc = Arc::new(Tracking::default());
     let cfg = CameraConfig {
@@ -230,7 +229,7 @@ fn shows_dummy_frame(f: &RawFrame) -> bool {
 #[test]
 fn starved_pool_splits_pairs_and_copies_them_correctly() {
     use xtiond::camera::zero_copy::PairPool;
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::openni_lock();
     // Two frames at most, one ready ahead: the streams often find no pooled frame at their
     // cursor (heap buffer), so pairs come in place, split (one image copied) and fresh.
     let mut pool = PairPool::<HeapFrame>::new(2, 1);
@@ -295,7 +294,7 @@ fn starved_pool_splits_pairs_and_copies_them_correctly() {
 #[test]
 fn a_device_with_custom_buffers_is_not_opened_twice() {
     use xtiond::camera::CameraError;
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::openni_lock();
     let cfg = CameraConfig {
         uri: "Dummy".into(),
         ..CameraConfig::default()

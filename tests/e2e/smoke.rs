@@ -3,7 +3,7 @@
 //! Runs on the bundled fixture everywhere, and on the real mOSD frames (imported with
 //! `xtiond import`) when ../shared is present.
 
-mod common;
+use crate::common;
 use common::OutputWithin;
 
 use std::path::{Path, PathBuf};

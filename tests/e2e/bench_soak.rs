@@ -1,6 +1,6 @@
 //! `xtiond bench soak` prints the one JSON object the issue specifies, with numbers that
 //! hang together (a few seconds here; the 10-minute run is a benchmark, see README).
-mod common;
+use crate::common;
 use common::OutputWithin;
 
 #[test]

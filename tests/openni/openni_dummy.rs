@@ -6,19 +6,17 @@
 //! they are serialised with a static mutex (the Dummy driver hands the same device object to
 //! concurrent opens of the same URI).
 
-mod common;
+use crate::common;
 use common::OutputWithin;
-use std::sync::Mutex;
+
 use std::time::Duration;
 use xtiond::camera::openni::{self, Context, DeviceEvent, PixelFormat, SensorType, VideoMode};
 use xtiond::camera::{device::OpenNiCamera, Camera, CameraError};
 use xtiond::config::CameraConfig;
 use xtiond_client::frame::{flags, RawFrame};
 
-static SERIAL: Mutex<()> = Mutex::new(());
-
 fn lock() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+    common::openni_lock()
 }
 
 fn dummy_config() -> CameraConfig {

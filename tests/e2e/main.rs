@@ -1,0 +1,23 @@
+//! End-to-end tests: OpenNI2's Dummy device through our bindings, the daemon's threads and services over real iceoryx2, the `xtiond` binary, the systemd units, the C header, the Python client and the operator page in a browser; in one test binary.
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod bench_soak;
+mod c_header;
+mod capture;
+mod cli_get;
+mod client_restart;
+mod daemon_faults;
+mod daemon_pipeline;
+mod daemon_robustness;
+mod daemon_signals;
+mod error_lines;
+mod ipc_transport;
+mod python_client;
+mod smoke;
+mod snapshot;
+mod systemd_notify;
+mod systemd_unit;
+mod ui_browser;
+mod ui_page;

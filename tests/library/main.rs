@@ -1,0 +1,28 @@
+//! Library tests: formats, features, classifiers, segmentation and tracking on synthetic and real data, in one test binary.
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod classify_calibration;
+mod classify_cloud;
+mod classify_dev;
+mod classify_model;
+mod fake_camera;
+mod fake_fixture;
+mod features_geometry;
+mod fuzz_seeds;
+mod import_real;
+mod import_synthetic;
+mod layout;
+mod pcd_real;
+mod pcd_roundtrip;
+mod recording_codec;
+mod recording_roundtrip;
+mod segment_mosd;
+mod segment_organized;
+mod segment_proptest;
+mod segment_synthetic;
+mod track_filters;
+mod track_fixture;
+mod track_multipass;
+mod track_tracker;
