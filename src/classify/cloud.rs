@@ -145,22 +145,17 @@ pub fn from_frame(
     } else {
         h.intrinsics
     };
-    if !(k.fx.is_finite() && k.fy.is_finite() && k.cx.is_finite() && k.cy.is_finite())
-        || k.fx <= 0.0
-        || k.fy <= 0.0
-    {
-        return Err(CloudError::BadFrame(format!(
-            "invalid intrinsics fx={} fy={} cx={} cy={}",
-            k.fx, k.fy, k.cx, k.cy
-        )));
-    }
+    crate::geometry::rays::check(&k).map_err(|e| CloudError::BadFrame(e.to_string()))?;
     let color = (h.flags & flags::HAS_COLOR != 0 && h.color_width == w && h.color_height == ht)
         .then(|| frame.color())
         .filter(|c| c.len() == w as usize * ht as usize * 3);
     let depth = frame.depth();
     let b = basis(up)?;
     with_scratch(|sc| {
-        sc.rays.update(w, ht, &k);
+        // (Checked above: the update cannot fail.)
+        if let Err(e) = sc.rays.update(w, ht, &k) {
+            return Err(CloudError::BadFrame(e.to_string()));
+        }
         // The ray tables move out of the scratch while its cell buffers are borrowed.
         let rays = std::mem::take(&mut sc.rays);
         let mut cells = Cells::new(sc, leaf, b);
@@ -185,9 +180,7 @@ pub fn from_frame(
                 row_start = row * wu;
             }
             let u = iu - row_start;
-            let z = d as f32 * 0.001;
-            // The same values as pipeline::points (its ray tables hold (u − cx)/fx, (v − cy)/fy).
-            let p = [z * rays.x[u], z * rays.y[row], z];
+            let p = rays.point_mm(u, row, d);
             let c = match color.and_then(|c| c.get(3 * iu..3 * iu + 3)) {
                 Some(c) => [c[0], c[1], c[2]],
                 None => [0, 0, 0],
@@ -250,36 +243,7 @@ struct Scratch {
     bits: Vec<u64>,
     /// The large-box path: (packed key, colour) per point.
     keys: Vec<(u64, [u8; 3])>,
-    rays: Rays,
-}
-
-/// Back-projection tables of one frame geometry: x[u] = (u − cx)/fx, y[v] = (v − cy)/fy.
-#[derive(Default)]
-struct Rays {
-    key: Option<(u32, u32, [u32; 4])>,
-    x: Vec<f32>,
-    y: Vec<f32>,
-}
-
-impl Rays {
-    fn update(&mut self, w: u32, h: u32, k: &Intrinsics) {
-        let key = (
-            w,
-            h,
-            [
-                k.fx.to_bits(),
-                k.fy.to_bits(),
-                k.cx.to_bits(),
-                k.cy.to_bits(),
-            ],
-        );
-        if self.key == Some(key) {
-            return;
-        }
-        self.x = (0..w).map(|u| (u as f32 - k.cx) / k.fx).collect();
-        self.y = (0..h).map(|v| (v as f32 - k.cy) / k.fy).collect();
-        self.key = Some(key);
-    }
+    rays: crate::geometry::Rays,
 }
 
 thread_local! {

@@ -6,6 +6,7 @@
 
 use super::SegmentError;
 use crate::geometry::pointcloud::PointCloud;
+use crate::geometry::Rays;
 use xtiond_client::frame::Intrinsics;
 
 /// The valid points of one frame. Buffers are reused across frames.
@@ -21,10 +22,8 @@ pub struct Points {
     pub n_input: usize,
     /// Image size for organized inputs.
     pub organized: Option<(u32, u32)>,
-    // back-projection tables, cached per intrinsics
-    tab_key: Option<(u32, u32, [u32; 4])>,
-    tab_x: Vec<f32>,
-    tab_y: Vec<f32>,
+    /// Back-projection tables, cached per intrinsics.
+    rays: Rays,
 }
 
 impl Points {
@@ -52,30 +51,9 @@ impl Points {
                 "depth image has {depth_len} pixels, header says {width}x{height}"
             )));
         }
-        if !(k.fx.is_finite() && k.fy.is_finite() && k.cx.is_finite() && k.cy.is_finite())
-            || k.fx <= 0.0
-            || k.fy <= 0.0
-        {
-            return Err(SegmentError::BadFrame(format!(
-                "invalid intrinsics fx={} fy={} cx={} cy={}",
-                k.fx, k.fy, k.cx, k.cy
-            )));
-        }
-        let key = (
-            width,
-            height,
-            [
-                k.fx.to_bits(),
-                k.fy.to_bits(),
-                k.cx.to_bits(),
-                k.cy.to_bits(),
-            ],
-        );
-        if self.tab_key != Some(key) {
-            self.tab_x = (0..w).map(|u| (u as f32 - k.cx) / k.fx).collect();
-            self.tab_y = (0..h).map(|v| (v as f32 - k.cy) / k.fy).collect();
-            self.tab_key = Some(key);
-        }
+        self.rays
+            .update(width, height, k)
+            .map_err(|e| SegmentError::BadFrame(e.to_string()))?;
         self.n_input = w * h;
         self.organized = Some((width, height));
         Ok(())
@@ -83,7 +61,7 @@ impl Points {
 
     /// `(u - cx) / fx` per column and `(v - cy) / fy` per row of the last prepared image.
     pub fn ray_tables(&self) -> (&[f32], &[f32]) {
-        (&self.tab_x, &self.tab_y)
+        (&self.rays.x, &self.rays.y)
     }
 
     /// Back-project a depth image in millimetres (0 = no measurement) with pinhole intrinsics.
@@ -104,14 +82,12 @@ impl Points {
         self.rgb.reserve(w * h);
         for v in 0..h {
             let row = &depth[v * w..(v + 1) * w];
-            let ty = self.tab_y[v];
             for (u, &d) in row.iter().enumerate() {
                 if d == 0 {
                     continue;
                 }
-                let z = d as f32 * 0.001;
                 let i = v * w + u;
-                self.xyz.push([z * self.tab_x[u], z * ty, z]);
+                self.xyz.push(self.rays.point_mm(u, v, d));
                 self.src.push(i as u32);
                 self.rgb.push(match color {
                     Some(c) => [c[3 * i], c[3 * i + 1], c[3 * i + 2]],
