@@ -150,6 +150,15 @@ fn body_hash(m: &Model) -> Result<String, serde_json::Error> {
     Ok(hex(&Sha256::digest(s.as_bytes())))
 }
 
+/// The model body's bytes as [`Model::save`] writes them: everything after `"model":` up to
+/// the file's closing brace (`model` is the last field). None if the text does not end so.
+fn raw_body(text: &str) -> Option<&[u8]> {
+    let t = text.trim_end();
+    let start = t.find("\"model\":")? + "\"model\":".len();
+    let end = t.len().checked_sub(1)?;
+    (t.ends_with('}') && start <= end).then(|| &t.as_bytes()[start..end])
+}
+
 /// Lower-case hex.
 pub fn hex(b: &[u8]) -> String {
     b.iter().map(|x| format!("{x:02x}")).collect()
@@ -269,7 +278,12 @@ impl Model {
             path: p(),
             msg: e.to_string(),
         })?;
-        if computed != stored {
+        // The checksum covers the body as written. A file written before the feature families
+        // had names stores them as letters, which now re-serialise as names: its body's own
+        // bytes still carry the stored checksum.
+        if computed != stored
+            && raw_body(text).map(|b| hex(&Sha256::digest(b))) != Some(stored.clone())
+        {
             return Err(ModelError::Checksum {
                 path: p(),
                 stored,

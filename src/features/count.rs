@@ -1,4 +1,4 @@
-//! Family C: the number of points. The clouds are voxelised on a 2.5 mm grid, so this is the
+//! Family C `count`: the number of points. The clouds are voxelised on a 2.5 mm grid, so this is the
 //! number of occupied voxels, i.e. a measure of the visible surface area.
 
 use super::Prepared;

@@ -11,6 +11,7 @@
 //! vertical), so a matched training view yields the object's yaw.
 
 use super::FeatureError;
+use crate::geometry::vec3;
 use serde::{Deserialize, Serialize};
 use std::f32::consts::{PI, TAU};
 
@@ -57,35 +58,22 @@ pub struct Cph {
     pub yaw: f32,
 }
 
+/// `v` divided by its length (not multiplied by the reciprocal: the stored CPH models were
+/// trained on these exact values), or None when the length is below 1e-9 or not finite.
 fn normalize(v: [f32; 3]) -> Option<[f32; 3]> {
-    let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    let n = vec3::norm(v);
     (n > 1e-9 && n.is_finite()).then(|| [v[0] / n, v[1] / n, v[2] / n])
-}
-
-fn dot(a: &[f32; 3], b: &[f32; 3]) -> f32 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: &[f32; 3], b: &[f32; 3]) -> [f32; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
 }
 
 /// The horizontal basis (e1, e2) for a vertical `up` (unit): e1 = frame x projected, or frame y
 /// when x is nearly vertical; e2 = up × e1.
 pub fn horizontal_basis(up: &[f32; 3]) -> ([f32; 3], [f32; 3]) {
-    let project = |a: [f32; 3]| {
-        let d = dot(&a, up);
-        [a[0] - d * up[0], a[1] - d * up[1], a[2] - d * up[2]]
-    };
+    let project = |a: [f32; 3]| vec3::sub(a, vec3::scale(*up, vec3::dot(a, *up)));
     let e1 = normalize(project([1.0, 0.0, 0.0]))
-        .filter(|_| dot(&[1.0, 0.0, 0.0], up).abs() < 0.95)
+        .filter(|_| vec3::dot([1.0, 0.0, 0.0], *up).abs() < 0.95)
         .or_else(|| normalize(project([0.0, 1.0, 0.0])))
         .unwrap_or([1.0, 0.0, 0.0]);
-    let e2 = cross(up, &e1);
+    let e2 = vec3::cross(*up, e1);
     (e1, e2)
 }
 
@@ -136,8 +124,8 @@ pub fn compute(points: &[[f32; 3]], up: [f32; 3], params: CphParams) -> Cph {
     let mut hv: Vec<[f32; 3]> = Vec::with_capacity(n);
     let (mut sxx, mut sxy, mut syy) = (0.0f64, 0.0f64, 0.0f64);
     for p in points {
-        let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
-        let h = [dot(&d, &e1), dot(&d, &e2), dot(&d, &up)];
+        let d = vec3::sub(*p, c);
+        let h = [vec3::dot(d, e1), vec3::dot(d, e2), vec3::dot(d, up)];
         sxx += (h[0] * h[0]) as f64;
         sxy += (h[0] * h[1]) as f64;
         syy += (h[1] * h[1]) as f64;

@@ -1,4 +1,4 @@
-//! Family J (beyond the papers; the shape cues of the issue-9 tree model), all in the principal
+//! Family J `grid` (beyond the papers; shape cues of the tree recipe), all in the principal
 //! frame:
 //! - the extents along axes 1 and 2 (m) of 8 equal slices of the box along the principal axis
 //!   (0 for an empty slice): the profile of the object along its length;

@@ -1,46 +1,40 @@
-//! Features of a segmented object cloud.
+//! Features of a segmented object cloud, one file per concept:
 //!
-//! - [`thoduka`]: the 34 features of Thoduka et al. (RoboCup@Work), computed in the cloud's
-//!   principal frame ([`pca`]), grouped in families A (oriented box, [`bbox`]), B (colour,
-//!   [`colour`]), C (point count, [`count`]), D (centre-of-mass offset [`com`] + circle fits
-//!   [`circle`]); plus this project's extra families E (session-robust colour, [`colour`]) and
-//!   F (shape, [`shape`]), G (damped chromaticity, [`chroma`]), H (radial histogram,
-//!   whole-cloud circle, robust extents, [`radial`]), I (colour statistics, [`colourstats`])
-//!   and J (slice profile, occupancy grid, density, [`grid`]); for the issue-9 tree recipe K
-//!   (the paper's D as its reference code computes it, [`mean_circle`]), L (mean chromaticity,
-//!   [`chromaticity`]) and M (PCA spreads and ratios, spread of the centroid distance,
-//!   [`spread`]).
-//! - [`cph`]: the glovebox paper's Circular Projection Histogram (needs a vertical axis).
+//! - [`family`]: the families by name (letters A–M as aliases) and [`FeatureSet`], which
+//!   computes a feature vector; all families but the CPH are computed in the cloud's principal
+//!   frame ([`pca`]);
+//! - shape: [`extents`] (A), [`count`] (C), [`circles`] (D `circles`, K `reference_circles`),
+//!   [`spread`] (F `spread_histogram`, M `spread_ratios`), [`radial`] (H), [`grid`] (J);
+//! - colour: [`packed_colour`] (B, the paper's), [`hsv`] (E `hsv`, I `hsv_histogram`),
+//!   [`chromaticity`] (G `damped_chromaticity`, L `mean_chromaticity`);
+//! - [`cph`]: the glovebox paper's Circular Projection Histogram (needs a vertical axis);
+//! - [`order`]: exact fast order statistics and angle bins the families share.
 //!
 //! All families except the CPH are invariant to rigid motions of the cloud, so camera-frame and
 //! robot-frame clouds give the same values.
 
-pub mod bbox;
-pub mod chroma;
 pub mod chromaticity;
-pub mod circle;
-pub mod colour;
-pub mod colourstats;
-pub mod com;
+pub mod circles;
 pub mod count;
 pub mod cph;
+pub mod extents;
+pub mod family;
 pub mod grid;
-pub mod mean_circle;
+pub mod hsv;
 pub mod order;
+pub mod packed_colour;
 pub mod pca;
 pub mod radial;
-pub mod shape;
 pub mod spread;
-pub mod thoduka;
 
 pub use cph::{Cph, CphParams};
+pub use family::{Family, FeatureSet};
 pub use pca::Pca;
-pub use thoduka::{Family, FeatureSet};
 
 /// Errors of feature-set descriptions.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum FeatureError {
-    #[error("unknown feature family {0:?} (known: A to M)")]
+    #[error("unknown feature family {name:?} (known: {known})", name = .0, known = Family::catalogue())]
     UnknownFamily(String),
     #[error("empty feature set")]
     Empty,

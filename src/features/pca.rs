@@ -81,13 +81,13 @@ impl Pca {
         // Provisional right-handed third axis; after the sign flips of axes 0 and 1 (s0, s1)
         // the final third axis is s0·s1 times this one, exactly.
         let a2 = Vector3::from(axes[0]).cross(&Vector3::from(axes[1]));
-        axes[2] = [a2[0], a2[1], a2[2]];
+        axes[2] = a2.into();
+        let unit: [Vector3<f64>; 3] = axes.map(Vector3::from);
         let mut local = Vec::with_capacity(n);
         let (mut s30, mut s31) = (0.0f64, 0.0f64);
         for p in points {
-            let d = [p[0] as f64 - c[0], p[1] as f64 - c[1], p[2] as f64 - c[2]];
-            let t = |a: &[f64; 3]| d[0] * a[0] + d[1] * a[1] + d[2] * a[2];
-            let (t0, t1, t2) = (t(&axes[0]), t(&axes[1]), t(&axes[2]));
+            let d = offset(p, &c);
+            let (t0, t1, t2) = (d.dot(&unit[0]), d.dot(&unit[1]), d.dot(&unit[2]));
             s30 += t0 * t0 * t0;
             s31 += t1 * t1 * t1;
             local.push([t0 as f32, t1 as f32, t2 as f32]);
@@ -126,22 +126,21 @@ impl Pca {
     /// `p` in the principal frame (centred, rotated).
     #[inline]
     pub fn to_local(&self, p: &[f32; 3]) -> [f32; 3] {
-        let d = [
-            p[0] as f64 - self.centroid[0],
-            p[1] as f64 - self.centroid[1],
-            p[2] as f64 - self.centroid[2],
-        ];
-        let mut out = [0.0f32; 3];
-        for (o, a) in out.iter_mut().zip(&self.axes) {
-            *o = (d[0] * a[0] + d[1] * a[1] + d[2] * a[2]) as f32;
-        }
-        out
+        let d = offset(p, &self.centroid);
+        self.axes.map(|a| d.dot(&Vector3::from(a)) as f32)
     }
 
     /// All points in the principal frame.
     pub fn transform(&self, points: &[[f32; 3]]) -> Vec<[f32; 3]> {
         points.iter().map(|p| self.to_local(p)).collect()
     }
+}
+
+/// `p − c` in f64 (nalgebra's 3-vector dot product is `a₀b₀ + a₁b₁ + a₂b₂` in that order, the
+/// arithmetic this frame has always used).
+#[inline]
+fn offset(p: &[f32; 3], c: &[f64; 3]) -> Vector3<f64> {
+    Vector3::new(p[0] as f64 - c[0], p[1] as f64 - c[1], p[2] as f64 - c[2])
 }
 
 /// Per-axis minimum and maximum of local points (zeros when empty).

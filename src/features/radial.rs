@@ -1,4 +1,4 @@
-//! Family H (beyond the papers): where the points lie around the principal axis, and a robust
+//! Family H `radial` (beyond the papers): where the points lie around the principal axis, and a robust
 //! size.
 //!
 //! - The whole-cloud circle fit of family D (radius, radial density, error ratio) and the
@@ -13,7 +13,8 @@
 //! Everything is computed in the principal frame, with absolute values where the axis sign is a
 //! convention, so the family is invariant to rigid motions.
 
-use super::{circle, com, Prepared};
+use super::circles::paper as circle;
+use super::Prepared;
 
 /// Axial bins of the histogram.
 pub const AXIAL: usize = 3;
@@ -33,7 +34,7 @@ pub fn values(p: &Prepared) -> [f32; LEN] {
     out[0] = c.radius;
     out[1] = c.radial_density;
     out[2] = c.error_ratio;
-    out[3] = com::offset(p);
+    out[3] = circle::com_offset(p);
     let mut amax = 0.0f32;
     let mut rmax = 0.0f32;
     let mut rad: Vec<f32> = Vec::with_capacity(n);

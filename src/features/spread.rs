@@ -1,102 +1,166 @@
-//! Family M (the spread cues of the issue-9 tree recipe), from the principal frame: the square
-//! roots of the three PCA variances σ₀ ≥ σ₁ ≥ σ₂ (m), their ratios σ₁/σ₀, σ₂/σ₀, σ₂/σ₁ (rods,
-//! plates and blobs), and the standard deviation of the points' distances from the centroid (m):
-//! how far the surface is from a sphere around its centre. (Family F, [`super::shape`], has the
-//! first five, the mean distance and a distance histogram.)
+//! How the points spread about the centroid, in the principal frame: the square roots of the
+//! PCA variances and their ratios, and the distances of the points from the centroid. Two
+//! families: F `spread_histogram` ([`histogram`]: with the mean distance and a distance
+//! histogram) and M `spread_ratios` ([`ratios`]: with all three ratios).
 
-use super::Prepared;
+/// Family F `spread_histogram` (beyond the paper): extra pose-invariant shape cues, all from the principal frame.
+/// The square roots of the three PCA variances (m), the ratios sqrt(λ2/λ1) and sqrt(λ3/λ1),
+/// the mean and the standard deviation of the points' distances from the centroid (m), and an
+/// 8-bin histogram (fractions) of those distances divided by the largest one.
+pub mod histogram {
+    use super::super::Prepared;
+    use crate::geometry::vec3;
 
-/// Number of family-M values.
-pub const LEN: usize = 7;
+    /// Bins of the distance histogram.
+    pub const HIST_BINS: usize = 8;
+    /// Number of family-F values.
+    pub const LEN: usize = 3 + 2 + 2 + HIST_BINS;
 
-/// Family M values.
-pub fn values(p: &Prepared) -> [f32; LEN] {
-    let mut out = [0.0f32; LEN];
-    let n = p.local.len();
-    if n == 0 {
-        return out;
-    }
-    let ev = p.pca.eigenvalues;
-    let s = [ev[0].sqrt(), ev[1].sqrt(), ev[2].sqrt()];
-    out[0] = s[0] as f32;
-    out[1] = s[1] as f32;
-    out[2] = s[2] as f32;
-    let ratio = |a: f64, b: f64| if b > 0.0 { (a / b) as f32 } else { 0.0 };
-    out[3] = ratio(s[1], s[0]);
-    out[4] = ratio(s[2], s[0]);
-    out[5] = ratio(s[2], s[1]);
-    let (mut s1, mut s2) = (0.0f64, 0.0f64);
-    for q in &p.local {
-        let r = ((q[0] * q[0] + q[1] * q[1] + q[2] * q[2]) as f64).sqrt();
-        s1 += r;
-        s2 += r * r;
-    }
-    let mean = s1 / n as f64;
-    out[6] = (s2 / n as f64 - mean * mean).max(0.0).sqrt() as f32;
-    out
-}
-
-/// Appends family M.
-pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-    out.extend_from_slice(&values(p));
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn spreads_ratios_and_distance_spread_of_known_clouds() {
-        // Points ±3 along x, ±2 along y, ±1 along z (two each): variances 9·2/6, 4·2/6, 1·2/6.
-        let pts: Vec<[f32; 3]> = vec![
-            [3.0, 0.0, 0.0],
-            [-3.0, 0.0, 0.0],
-            [0.0, 2.0, 0.0],
-            [0.0, -2.0, 0.0],
-            [0.0, 0.0, 1.0],
-            [0.0, 0.0, -1.0],
-        ];
-        let c = vec![[0u8; 3]; pts.len()];
-        let v = values(&Prepared::new(&pts, &c));
-        let s = [3.0f32, 2.0, 1.0].map(|a| (a * a / 3.0f32).sqrt());
-        for k in 0..3 {
-            assert!((v[k] - s[k]).abs() < 1e-5, "{v:?}");
+    /// Family F values.
+    pub fn values(p: &Prepared) -> [f32; LEN] {
+        let mut out = [0.0f32; LEN];
+        let n = p.local.len();
+        if n == 0 {
+            return out;
         }
-        assert!((v[3] - 2.0 / 3.0).abs() < 1e-5);
-        assert!((v[4] - 1.0 / 3.0).abs() < 1e-5);
-        assert!((v[5] - 0.5).abs() < 1e-5);
-        // Distances from the centroid 3, 3, 2, 2, 1, 1: mean 2, standard deviation √(2/3).
-        assert!((v[6] - (2.0f32 / 3.0).sqrt()).abs() < 1e-5, "{}", v[6]);
+        let ev = p.pca.eigenvalues;
+        let s = [ev[0].sqrt(), ev[1].sqrt(), ev[2].sqrt()];
+        out[0] = s[0] as f32;
+        out[1] = s[1] as f32;
+        out[2] = s[2] as f32;
+        if s[0] > 0.0 {
+            out[3] = (s[1] / s[0]) as f32;
+            out[4] = (s[2] / s[0]) as f32;
+        }
+        let mut dmax = 0.0f32;
+        let (mut s1, mut s2) = (0.0f64, 0.0f64);
+        let mut d: Vec<f32> = Vec::with_capacity(n);
+        for q in &p.local {
+            let r = vec3::norm(*q);
+            dmax = dmax.max(r);
+            s1 += r as f64;
+            s2 += (r as f64) * (r as f64);
+            d.push(r);
+        }
+        let mean = s1 / n as f64;
+        out[5] = mean as f32;
+        out[6] = (s2 / n as f64 - mean * mean).max(0.0).sqrt() as f32;
+        if dmax > 0.0 {
+            for r in d {
+                let b = ((r / dmax) * HIST_BINS as f32) as usize;
+                out[7 + b.min(HIST_BINS - 1)] += 1.0 / n as f32;
+            }
+        }
+        out
     }
 
-    #[test]
-    fn a_sphere_has_no_distance_spread_and_a_line_no_ratios() {
-        // 200 points on a sphere of radius 5 cm (Fibonacci lattice).
-        let n = 200;
-        let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
-        let pts: Vec<[f32; 3]> = (0..n)
-            .map(|i| {
-                let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
-                let r = (1.0 - z * z).sqrt();
-                let t = golden * i as f32;
-                [0.05 * r * t.cos(), 0.05 * r * t.sin(), 0.05 * z]
-            })
-            .collect();
-        let c = vec![[0u8; 3]; n];
-        let v = values(&Prepared::new(&pts, &c));
-        // (f32 points: the distances agree to ~1e-6 of 5 cm, far below the 2.5 mm lattice cells.)
-        assert!(v[6] < 2e-5, "{}", v[6]);
-        assert!(v[3] > 0.95 && v[4] > 0.95, "{v:?}");
-        // On a line the second and third spreads are zero and so are the ratios (no division
-        // by zero).
-        let line: Vec<[f32; 3]> = (0..10).map(|i| [i as f32 * 0.01, 0.0, 0.0]).collect();
-        let v = values(&Prepared::new(&line, &c[..10]));
-        assert!(v.iter().all(|x| x.is_finite()), "{v:?}");
-        assert!(v[0] > 0.02 && v[1] < 1e-6 && v[2] < 1e-6, "{v:?}");
-        assert!(
-            v[3] < 1e-4 && v[4] < 1e-4 && (0.0..=1.0).contains(&v[5]),
-            "{v:?}"
-        );
-        assert_eq!(values(&Prepared::new(&[], &[])), [0.0; LEN]);
+    /// Appends family F.
+    pub fn push(p: &Prepared, out: &mut Vec<f32>) {
+        out.extend_from_slice(&values(p));
+    }
+}
+
+/// Family M `spread_ratios` (the spread cues of the tree recipe), from the principal frame: the square
+/// roots of the three PCA variances σ₀ ≥ σ₁ ≥ σ₂ (m), their ratios σ₁/σ₀, σ₂/σ₀, σ₂/σ₁ (rods,
+/// plates and blobs), and the standard deviation of the points' distances from the centroid (m):
+/// how far the surface is from a sphere around its centre. (Family F, [`histogram`], has the
+/// first five, the mean distance and a distance histogram.)
+pub mod ratios {
+    use super::super::Prepared;
+    use crate::geometry::vec3;
+
+    /// Number of family-M values.
+    pub const LEN: usize = 7;
+
+    /// Family M values.
+    pub fn values(p: &Prepared) -> [f32; LEN] {
+        let mut out = [0.0f32; LEN];
+        let n = p.local.len();
+        if n == 0 {
+            return out;
+        }
+        let ev = p.pca.eigenvalues;
+        let s = [ev[0].sqrt(), ev[1].sqrt(), ev[2].sqrt()];
+        out[0] = s[0] as f32;
+        out[1] = s[1] as f32;
+        out[2] = s[2] as f32;
+        let ratio = |a: f64, b: f64| if b > 0.0 { (a / b) as f32 } else { 0.0 };
+        out[3] = ratio(s[1], s[0]);
+        out[4] = ratio(s[2], s[0]);
+        out[5] = ratio(s[2], s[1]);
+        let (mut s1, mut s2) = (0.0f64, 0.0f64);
+        for q in &p.local {
+            let r = (vec3::norm2(*q) as f64).sqrt();
+            s1 += r;
+            s2 += r * r;
+        }
+        let mean = s1 / n as f64;
+        out[6] = (s2 / n as f64 - mean * mean).max(0.0).sqrt() as f32;
+        out
+    }
+
+    /// Appends family M.
+    pub fn push(p: &Prepared, out: &mut Vec<f32>) {
+        out.extend_from_slice(&values(p));
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        #[test]
+        fn spreads_ratios_and_distance_spread_of_known_clouds() {
+            // Points ±3 along x, ±2 along y, ±1 along z (two each): variances 9·2/6, 4·2/6, 1·2/6.
+            let pts: Vec<[f32; 3]> = vec![
+                [3.0, 0.0, 0.0],
+                [-3.0, 0.0, 0.0],
+                [0.0, 2.0, 0.0],
+                [0.0, -2.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [0.0, 0.0, -1.0],
+            ];
+            let c = vec![[0u8; 3]; pts.len()];
+            let v = values(&Prepared::new(&pts, &c));
+            let s = [3.0f32, 2.0, 1.0].map(|a| (a * a / 3.0f32).sqrt());
+            for k in 0..3 {
+                assert!((v[k] - s[k]).abs() < 1e-5, "{v:?}");
+            }
+            assert!((v[3] - 2.0 / 3.0).abs() < 1e-5);
+            assert!((v[4] - 1.0 / 3.0).abs() < 1e-5);
+            assert!((v[5] - 0.5).abs() < 1e-5);
+            // Distances from the centroid 3, 3, 2, 2, 1, 1: mean 2, standard deviation √(2/3).
+            assert!((v[6] - (2.0f32 / 3.0).sqrt()).abs() < 1e-5, "{}", v[6]);
+        }
+
+        #[test]
+        fn a_sphere_has_no_distance_spread_and_a_line_no_ratios() {
+            // 200 points on a sphere of radius 5 cm (Fibonacci lattice).
+            let n = 200;
+            let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
+            let pts: Vec<[f32; 3]> = (0..n)
+                .map(|i| {
+                    let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+                    let r = (1.0 - z * z).sqrt();
+                    let t = golden * i as f32;
+                    [0.05 * r * t.cos(), 0.05 * r * t.sin(), 0.05 * z]
+                })
+                .collect();
+            let c = vec![[0u8; 3]; n];
+            let v = values(&Prepared::new(&pts, &c));
+            // (f32 points: the distances agree to ~1e-6 of 5 cm, far below the 2.5 mm lattice cells.)
+            assert!(v[6] < 2e-5, "{}", v[6]);
+            assert!(v[3] > 0.95 && v[4] > 0.95, "{v:?}");
+            // On a line the second and third spreads are zero and so are the ratios (no division
+            // by zero).
+            let line: Vec<[f32; 3]> = (0..10).map(|i| [i as f32 * 0.01, 0.0, 0.0]).collect();
+            let v = values(&Prepared::new(&line, &c[..10]));
+            assert!(v.iter().all(|x| x.is_finite()), "{v:?}");
+            assert!(v[0] > 0.02 && v[1] < 1e-6 && v[2] < 1e-6, "{v:?}");
+            assert!(
+                v[3] < 1e-4 && v[4] < 1e-4 && (0.0..=1.0).contains(&v[5]),
+                "{v:?}"
+            );
+            assert_eq!(values(&Prepared::new(&[], &[])), [0.0; LEN]);
+        }
     }
 }

@@ -1,6 +1,6 @@
 //! Feature values on hand-made clouds with known answers.
 
-use xtiond::features::circle;
+use xtiond::features::circles::paper as circle;
 use xtiond::features::cph::{self, CphParams};
 use xtiond::features::{FeatureSet, Prepared};
 

@@ -10,6 +10,7 @@ mod classify_model;
 mod fake_camera;
 mod fake_fixture;
 mod features_geometry;
+mod features_golden;
 mod fuzz_seeds;
 mod import_real;
 mod import_synthetic;

@@ -1,4 +1,4 @@
-//! Family A: the oriented bounding box (length, width, height along the principal axes).
+//! Family A `extents`: the oriented bounding box (length, width, height along the principal axes).
 
 use super::Prepared;
 

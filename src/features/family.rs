@@ -1,0 +1,364 @@
+//! Feature families and feature sets.
+//!
+//! Each family is named by what it computes; the letters A–M it had first stay as aliases
+//! (command line, and model files written before the names, which store the letters), so
+//! `A,B,C,G,H` and `extents,packed_colour,count,damped_chromaticity,radial` are the same set.
+//!
+//! The paper's 34 (Thoduka et al.) = `extents` (A, 3: length, width, height), `packed_colour`
+//! (B, 2: median, mean packed colour), `count` (C, 1), `circles` (D, 28: centre-of-mass offset,
+//! then radius, radial density, error ratio of the whole cloud and of 8 slices along the
+//! principal axis). This project adds `hsv` (E, 7), `spread_histogram` (F, 15),
+//! `damped_chromaticity` (G, 5), `radial` (H, 19), `hsv_histogram` (I, 13), `grid` (J, 42), and
+//! for the tree recipe `reference_circles` (K, 28: family D as the paper's reference code
+//! computes it), `mean_chromaticity` (L, 3) and `spread_ratios` (M, 7). Families always appear
+//! in the order A, B, … M whatever order they were asked in.
+
+use super::{
+    chromaticity, circles, count, extents, grid, hsv, packed_colour, radial, spread, FeatureError,
+    Prepared,
+};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// A feature family (declared in the order of its letter, which is the order of the values in
+/// a feature vector).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Family {
+    /// A: oriented bounding box extents (length, width, height): 3.
+    #[serde(alias = "A")]
+    Extents,
+    /// B: the paper's colour (median, mean packed rgb): 2.
+    #[serde(alias = "B")]
+    PackedColour,
+    /// C: number of points (occupied voxels): 1.
+    #[serde(alias = "C")]
+    Count,
+    /// D: centre-of-mass offset + circle fits on the whole cloud and 8 slices: 28.
+    #[serde(alias = "D")]
+    Circles,
+    /// E: session-robust colour: per-channel medians, saturation, value, hue vector: 7.
+    #[serde(alias = "E")]
+    Hsv,
+    /// F: PCA spreads and ratios, centroid-distance statistics and histogram: 15.
+    #[serde(alias = "F")]
+    SpreadHistogram,
+    /// G: damped chromaticity, chroma and log intensity: 5.
+    #[serde(alias = "G")]
+    DampedChromaticity,
+    /// H: whole-cloud circle + COM offset, axial × radial histogram, robust extents: 19.
+    #[serde(alias = "H")]
+    Radial,
+    /// I: colour statistics: mean RGB, spread of S and V, 8-bin V histogram: 13.
+    #[serde(alias = "I")]
+    HsvHistogram,
+    /// J: slice profile (8 × 2 extents), 6 × 4 occupancy grid, density, mean |z|: 42.
+    #[serde(alias = "J")]
+    Grid,
+    /// K: the paper's D as its reference computes it (mean circles on the footprint plane and
+    /// on 8 slices around the principal axis, signed COM offset): 28.
+    #[serde(alias = "K")]
+    ReferenceCircles,
+    /// L: mean chromaticity r, g, b: 3.
+    #[serde(alias = "L")]
+    MeanChromaticity,
+    /// M: PCA spreads, their three ratios, spread of the distance to the centroid: 7.
+    #[serde(alias = "M")]
+    SpreadRatios,
+}
+
+impl Family {
+    pub const ALL: [Family; 13] = [
+        Family::Extents,
+        Family::PackedColour,
+        Family::Count,
+        Family::Circles,
+        Family::Hsv,
+        Family::SpreadHistogram,
+        Family::DampedChromaticity,
+        Family::Radial,
+        Family::HsvHistogram,
+        Family::Grid,
+        Family::ReferenceCircles,
+        Family::MeanChromaticity,
+        Family::SpreadRatios,
+    ];
+
+    /// The family's name (command line, config, model files).
+    pub fn name(self) -> &'static str {
+        match self {
+            Family::Extents => "extents",
+            Family::PackedColour => "packed_colour",
+            Family::Count => "count",
+            Family::Circles => "circles",
+            Family::Hsv => "hsv",
+            Family::SpreadHistogram => "spread_histogram",
+            Family::DampedChromaticity => "damped_chromaticity",
+            Family::Radial => "radial",
+            Family::HsvHistogram => "hsv_histogram",
+            Family::Grid => "grid",
+            Family::ReferenceCircles => "reference_circles",
+            Family::MeanChromaticity => "mean_chromaticity",
+            Family::SpreadRatios => "spread_ratios",
+        }
+    }
+
+    /// The family's first name, a letter A–M (still accepted everywhere).
+    pub fn letter(self) -> char {
+        (b'A' + Family::ALL.iter().position(|&f| f == self).unwrap_or(0) as u8) as char
+    }
+
+    /// The family of a name or letter (case-insensitive, `-` for `_`).
+    pub fn from_name(s: &str) -> Option<Family> {
+        let s = s.trim().to_ascii_lowercase().replace('-', "_");
+        Family::ALL.into_iter().find(|f| {
+            f.name() == s || (s.len() == 1 && f.letter().to_ascii_lowercase().to_string() == s)
+        })
+    }
+
+    /// Every name with its letter, for messages: "extents (A), packed_colour (B), ...".
+    pub fn catalogue() -> String {
+        Family::ALL
+            .iter()
+            .map(|f| format!("{} ({})", f.name(), f.letter()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// Number of values the family contributes.
+    #[allow(clippy::len_without_is_empty)]
+    pub fn len(self) -> usize {
+        match self {
+            Family::Extents => 3,
+            Family::PackedColour => 2,
+            Family::Count => 1,
+            Family::Circles => circles::paper::LEN,
+            Family::Hsv => hsv::summary::LEN,
+            Family::SpreadHistogram => spread::histogram::LEN,
+            Family::DampedChromaticity => chromaticity::damped::LEN,
+            Family::Radial => radial::LEN,
+            Family::HsvHistogram => hsv::histogram::LEN,
+            Family::Grid => grid::LEN,
+            Family::ReferenceCircles => circles::reference::LEN,
+            Family::MeanChromaticity => chromaticity::mean::LEN,
+            Family::SpreadRatios => spread::ratios::LEN,
+        }
+    }
+
+    /// Names of the family's values.
+    pub fn names(self) -> Vec<String> {
+        let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        match self {
+            Family::Extents => s(&["length", "width", "height"]),
+            Family::PackedColour => s(&["median_packed_rgb", "mean_packed_rgb"]),
+            Family::Count => s(&["n_points"]),
+            Family::Circles => {
+                let mut v = s(&["com_offset"]);
+                for k in 0..=circles::paper::SLICES {
+                    let p = if k == 0 {
+                        "circle".to_string()
+                    } else {
+                        format!("slice{}", k - 1)
+                    };
+                    v.push(format!("{p}_radius"));
+                    v.push(format!("{p}_radial_density"));
+                    v.push(format!("{p}_error_ratio"));
+                }
+                v
+            }
+            Family::Hsv => s(&[
+                "median_r",
+                "median_g",
+                "median_b",
+                "mean_saturation",
+                "mean_value",
+                "hue_cos_sat",
+                "hue_sin_sat",
+            ]),
+            Family::SpreadHistogram => {
+                let mut v = s(&[
+                    "sigma0",
+                    "sigma1",
+                    "sigma2",
+                    "sigma1_over_sigma0",
+                    "sigma2_over_sigma0",
+                    "mean_centroid_dist",
+                    "std_centroid_dist",
+                ]);
+                for k in 0..spread::histogram::HIST_BINS {
+                    v.push(format!("dist_hist{k}"));
+                }
+                v
+            }
+            Family::DampedChromaticity => s(&[
+                "median_r_chromaticity",
+                "median_g_chromaticity",
+                "median_chroma",
+                "median_damped_saturation",
+                "log_median_intensity",
+            ]),
+            Family::Radial => {
+                let mut v = s(&[
+                    "circle_radius",
+                    "circle_radial_density",
+                    "circle_error_ratio",
+                    "com_offset",
+                ]);
+                for a in 0..radial::AXIAL {
+                    for r in 0..radial::RADIAL {
+                        v.push(format!("axial{a}_radial{r}"));
+                    }
+                }
+                v.extend(s(&["robust_length", "robust_width", "robust_height"]));
+                v
+            }
+            Family::HsvHistogram => {
+                let mut v = s(&["mean_r", "mean_g", "mean_b", "std_saturation", "std_value"]);
+                for k in 0..hsv::histogram::V_BINS {
+                    v.push(format!("value_hist{k}"));
+                }
+                v
+            }
+            Family::Grid => {
+                let mut v = Vec::new();
+                for k in 0..grid::SLICES {
+                    v.push(format!("slice{k}_extent1"));
+                    v.push(format!("slice{k}_extent2"));
+                }
+                for a in 0..grid::GRID[0] {
+                    for b in 0..grid::GRID[1] {
+                        v.push(format!("grid{a}_{b}"));
+                    }
+                }
+                v.extend(s(&["density", "mean_abs_z"]));
+                v
+            }
+            Family::ReferenceCircles => {
+                let mut v = s(&["ref_com_offset"]);
+                for k in 0..=circles::reference::SLICES {
+                    let p = if k == 0 {
+                        "ref_plane".to_string()
+                    } else {
+                        format!("ref_slice{}", k - 1)
+                    };
+                    v.push(format!("{p}_radius"));
+                    v.push(format!("{p}_error_ratio"));
+                    v.push(format!("{p}_radial_density"));
+                }
+                v
+            }
+            Family::MeanChromaticity => s(&["chromaticity_r", "chromaticity_g", "chromaticity_b"]),
+            Family::SpreadRatios => s(&[
+                "spread0",
+                "spread1",
+                "spread2",
+                "spread1_over_spread0",
+                "spread2_over_spread0",
+                "spread2_over_spread1",
+                "std_centroid_dist",
+            ]),
+        }
+    }
+}
+
+/// A sorted, duplicate-free set of families.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct FeatureSet(Vec<Family>);
+
+impl FeatureSet {
+    /// Builds a set (sorted, deduplicated); empty is an error.
+    pub fn new(mut f: Vec<Family>) -> Result<FeatureSet, FeatureError> {
+        f.sort();
+        f.dedup();
+        if f.is_empty() {
+            return Err(FeatureError::Empty);
+        }
+        Ok(FeatureSet(f))
+    }
+    /// The paper's set A,B,C,D (34 values).
+    pub fn paper_full() -> FeatureSet {
+        FeatureSet(vec![
+            Family::Extents,
+            Family::PackedColour,
+            Family::Count,
+            Family::Circles,
+        ])
+    }
+    /// Parses a list of family names or letters: "extents,count", "A,B,C", "ABC", "A+C"
+    /// (case-insensitive; commas, '+' or spaces between names; letters may run together).
+    pub fn parse(s: &str) -> Result<FeatureSet, FeatureError> {
+        let mut f = Vec::new();
+        for tok in s.split([',', '+', ' ']).filter(|t| !t.is_empty()) {
+            if let Some(x) = Family::from_name(tok) {
+                f.push(x);
+                continue;
+            }
+            for ch in tok.chars() {
+                match Family::from_name(&ch.to_string()) {
+                    Some(x) if ch.is_ascii_alphabetic() => f.push(x),
+                    _ => return Err(FeatureError::UnknownFamily(tok.to_string())),
+                }
+            }
+        }
+        FeatureSet::new(f)
+    }
+    pub fn families(&self) -> &[Family] {
+        &self.0
+    }
+    pub fn contains(&self, f: Family) -> bool {
+        self.0.contains(&f)
+    }
+    /// Total number of values.
+    pub fn len(&self) -> usize {
+        self.0.iter().map(|f| f.len()).sum()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+    /// Names of all values, in vector order.
+    pub fn names(&self) -> Vec<String> {
+        self.0.iter().flat_map(|f| f.names()).collect()
+    }
+
+    /// The feature vector of a cloud.
+    pub fn compute(&self, points: &[[f32; 3]], colors: &[[u8; 3]]) -> Vec<f32> {
+        let p = Prepared::new(points, colors);
+        self.compute_prepared(&p)
+    }
+
+    /// The feature vector of an already prepared cloud.
+    pub fn compute_prepared(&self, p: &Prepared) -> Vec<f32> {
+        let mut out = Vec::with_capacity(self.len());
+        for f in &self.0 {
+            match f {
+                Family::Extents => extents::push(p, &mut out),
+                Family::PackedColour => packed_colour::push(p, &mut out),
+                Family::Count => count::push(p, &mut out),
+                Family::Circles => circles::paper::push(p, &mut out),
+                Family::Hsv => hsv::summary::push(p, &mut out),
+                Family::SpreadHistogram => spread::histogram::push(p, &mut out),
+                Family::DampedChromaticity => chromaticity::damped::push(p, &mut out),
+                Family::Radial => radial::push(p, &mut out),
+                Family::HsvHistogram => hsv::histogram::push(p, &mut out),
+                Family::Grid => grid::push(p, &mut out),
+                Family::ReferenceCircles => circles::reference::push(p, &mut out),
+                Family::MeanChromaticity => chromaticity::mean::push(p, &mut out),
+                Family::SpreadRatios => spread::ratios::push(p, &mut out),
+            }
+        }
+        debug_assert_eq!(out.len(), self.len());
+        out
+    }
+}
+
+impl fmt::Display for FeatureSet {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let s: Vec<&str> = self.0.iter().map(|x| x.name()).collect();
+        write!(f, "{}", s.join(","))
+    }
+}
+
+/// The paper's 34 features (extents, packed_colour, count, circles = A, B, C, D) of a cloud.
+pub fn features34(points: &[[f32; 3]], colors: &[[u8; 3]]) -> Vec<f32> {
+    FeatureSet::paper_full().compute(points, colors)
+}
