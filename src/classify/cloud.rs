@@ -28,6 +28,7 @@
 //! features are invariant to rigid motions, and the lattice centres are exactly `leaf` apart.
 
 use crate::geometry::pointcloud::PointCloud;
+use crate::geometry::vec3;
 use xtiond_client::frame::{flags, Intrinsics, RawFrame};
 
 /// Failures of the classification-cloud builder.
@@ -56,28 +57,33 @@ pub fn lattice_basis(up: Option<[f32; 3]>) -> Result<[[f32; 3]; 3], CloudError> 
     basis(up)
 }
 
+/// `Bᵀ q`: lattice coordinates `q` back in the input frame (the rows of `b` are the lattice axes).
+#[inline]
+fn to_input(b: &[[f32; 3]; 3], q: [f32; 3]) -> [f32; 3] {
+    vec3::add(
+        vec3::add(vec3::scale(b[0], q[0]), vec3::scale(b[1], q[1])),
+        vec3::scale(b[2], q[2]),
+    )
+}
+
 fn basis(up: Option<[f32; 3]>) -> Result<[[f32; 3]; 3], CloudError> {
     let Some(u) = up else {
         return Ok([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
     };
-    let n = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+    let n = vec3::norm(u);
     if !n.is_finite() || n < 1e-6 {
         return Err(CloudError::BadUp(u));
     }
     let z = [u[0] / n, u[1] / n, u[2] / n];
     // e1 = the input's x axis without its `up` part (its z axis if x is nearly vertical).
     let mut x = [1.0 - z[0] * z[0], -z[0] * z[1], -z[0] * z[2]];
-    let mut l = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+    let mut l = vec3::norm(x);
     if l < 0.1 {
         x = [-z[2] * z[0], -z[2] * z[1], 1.0 - z[2] * z[2]];
-        l = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+        l = vec3::norm(x);
     }
     let x = [x[0] / l, x[1] / l, x[2] / l];
-    let y = [
-        z[1] * x[2] - z[2] * x[1],
-        z[2] * x[0] - z[0] * x[2],
-        z[0] * x[1] - z[1] * x[0],
-    ];
+    let y = vec3::cross(z, x);
     Ok([x, y, z])
 }
 
@@ -301,9 +307,9 @@ impl<'a> Cells<'a> {
     fn push(&mut self, p: [f32; 3], c: [u8; 3]) {
         let ([b0, b1, b2], inv) = (self.b, self.inv);
         let q = [
-            (b0[0] * p[0] + b0[1] * p[1] + b0[2] * p[2]) * inv,
-            (b1[0] * p[0] + b1[1] * p[1] + b1[2] * p[2]) * inv,
-            (b2[0] * p[0] + b2[1] * p[1] + b2[2] * p[2]) * inv,
+            vec3::dot(b0, p) * inv,
+            vec3::dot(b1, p) * inv,
+            vec3::dot(b2, p) * inv,
         ];
         // Cells with |floor(q)| < 2²⁰ only. A non-finite point gives a NaN or infinite q (so
         // does an overflowing product), which fails these comparisons: it is dropped too.
@@ -343,11 +349,7 @@ impl<'a> Cells<'a> {
                 (k[2] as f32 + 0.5) * leaf,
             ];
             // Back to the input frame: p = Bᵀ q.
-            [
-                b[0][0] * q[0] + b[1][0] * q[1] + b[2][0] * q[2],
-                b[0][1] * q[0] + b[1][1] * q[1] + b[2][1] * q[2],
-                b[0][2] * q[0] + b[1][2] * q[1] + b[2][2] * q[2],
-            ]
+            to_input(&b, q)
         };
         let mean = |s: [u32; 3], m: u32| {
             [
@@ -492,7 +494,7 @@ mod tests {
             }
             let mut key = 0u64;
             for r in (0..3).rev() {
-                let q = (b[r][0] * p[0] + b[r][1] * p[1] + b[r][2] * p[2]) * (1.0 / leaf);
+                let q = vec3::dot(b[r], *p) * (1.0 / leaf);
                 let k = q.floor();
                 if k.abs() >= CELL_RANGE {
                     continue 'points;
@@ -519,11 +521,7 @@ mod tests {
                 let k = ((key >> (BITS * a as u32)) & MASK) as i64 - BIAS;
                 (k as f32 + 0.5) * leaf
             });
-            out.points.push([
-                b[0][0] * q[0] + b[1][0] * q[1] + b[2][0] * q[2],
-                b[0][1] * q[0] + b[1][1] * q[1] + b[2][1] * q[2],
-                b[0][2] * q[0] + b[1][2] * q[1] + b[2][2] * q[2],
-            ]);
+            out.points.push(to_input(&b, q));
             out.colors
                 .push([0, 1, 2].map(|a| ((s[a] + n / 2) / n) as u8));
             i = j;
@@ -656,10 +654,8 @@ mod tests {
         assert_eq!(aligned.len(), 20 * 20);
         assert!(camera.len() > 480, "camera-axis lattice: {}", camera.len());
         // Neighbouring centres are exactly one leaf apart in any frame.
-        let d = |p: [f32; 3], q: [f32; 3]| {
-            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-        };
-        assert!((d(aligned.points[0], aligned.points[1]) - 0.0025).abs() < 1e-6);
+        let d = vec3::dist2(aligned.points[0], aligned.points[1]).sqrt();
+        assert!((d - 0.0025).abs() < 1e-6);
     }
 
     #[test]

@@ -225,7 +225,7 @@ fn min_spacing(points: &[[f32; 3]]) -> Option<f32> {
             if dx >= best {
                 break;
             }
-            let d = (dx * dx + (p[j][1] - p[i][1]).powi(2) + (p[j][2] - p[i][2]).powi(2)).sqrt();
+            let d = crate::geometry::vec3::dist2(p[j], p[i]).sqrt();
             if d > 0.0 && d < best {
                 best = d;
             }

@@ -11,6 +11,7 @@ use super::trees::{TreeParams, TreeTrainError, TreesModel};
 use super::Prediction;
 use crate::features::cph::{self, CphParams};
 use crate::features::FeatureSet;
+use crate::geometry::vec3;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -238,15 +239,10 @@ pub fn placement_groups(ds: &Dataset) -> Vec<usize> {
         let n = s.points.len().max(1) as f32;
         let mut c = [0.0f32; 3];
         for p in &s.points {
-            for k in 0..3 {
-                c[k] += p[k] / n;
-            }
+            c = vec3::add(c, [p[0] / n, p[1] / n, p[2] / n]);
         }
-        let same = prev.is_some_and(|(l, q)| {
-            l == s.label
-                && ((c[0] - q[0]).powi(2) + (c[1] - q[1]).powi(2) + (c[2] - q[2]).powi(2)).sqrt()
-                    <= PLACEMENT_GAP
-        });
+        let same =
+            prev.is_some_and(|(l, q)| l == s.label && vec3::dist2(c, q).sqrt() <= PLACEMENT_GAP);
         if !same && prev.is_some() {
             next += 1;
         }
@@ -350,7 +346,7 @@ pub fn perturb_geometry(
             2.0 * rng.gen::<f32>() - 1.0,
             2.0 * rng.gen::<f32>() - 1.0,
         ];
-        let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let l = vec3::norm(v);
         if l > 0.1 && l <= 1.0 {
             break [v[0] / l, v[1] / l, v[2] / l];
         }
@@ -360,7 +356,7 @@ pub fn perturb_geometry(
     let mut proj: Vec<(f32, usize)> = points
         .iter()
         .enumerate()
-        .map(|(i, p)| (p[0] * d[0] + p[1] * d[1] + p[2] * d[2], i))
+        .map(|(i, p)| (vec3::dot(*p, d), i))
         .collect();
     proj.sort_by(|a, b| a.0.total_cmp(&b.0));
     let start = ((n as f32 * cut) as usize).min(n - 8);
