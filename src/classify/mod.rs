@@ -8,13 +8,16 @@
 //! The daemon uses [`Classifier`]: `load` a model, `predict` a cluster, [`decide`] with the
 //! configured threshold.
 
+pub mod augment;
 pub mod calibrate;
 pub mod cloud;
+pub mod cv;
 pub mod dataset;
 pub mod evaluate;
 pub mod knn;
 pub mod metrics;
 pub mod model;
+pub mod placement;
 pub mod plot;
 pub mod svm;
 pub mod train;

@@ -14,7 +14,6 @@
 /// the median intensity ln(0.05 + (r + g + b) / 765), which still tells black from grey but
 /// turns a brightness gain into a shift of that one value.
 pub mod damped {
-    use super::super::Prepared;
 
     /// Number of family-G values.
     pub const LEN: usize = 5;
@@ -53,11 +52,6 @@ pub mod damped {
         out[4] = (0.05 + out[4]).ln();
         out
     }
-
-    /// Appends family G.
-    pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-        out.extend_from_slice(&values(p.colors));
-    }
 }
 
 /// Family L `mean_chromaticity` (the chromaticity of the tree recipe): the mean chromaticity of
@@ -65,7 +59,6 @@ pub mod damped {
 /// does not change when the light gets brighter or dimmer, only when its colour changes. (Family
 /// G, [`damped`], is the damped, median variant.)
 pub mod mean {
-    use super::super::Prepared;
 
     /// Number of family-L values.
     pub const LEN: usize = 3;
@@ -89,11 +82,6 @@ pub mod mean {
         }
         let n = colors.len() as f64;
         [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32]
-    }
-
-    /// Appends family L.
-    pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-        out.extend_from_slice(&values(p.colors));
     }
 
     #[cfg(test)]

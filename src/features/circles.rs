@@ -130,13 +130,15 @@ pub mod paper {
         out
     }
 
-    /// Appends family D: the centre-of-mass offset, then radius, radial density, error ratio of
-    /// the whole cloud and of each slice.
-    pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-        out.push(com_offset(p));
-        for f in fits(p) {
-            out.extend_from_slice(&[f.radius, f.radial_density, f.error_ratio]);
+    /// Family D: the centre-of-mass offset, then radius, radial density, error ratio of the
+    /// whole cloud and of each slice.
+    pub fn values(p: &Prepared) -> [f32; LEN] {
+        let mut out = [0.0f32; LEN];
+        out[0] = com_offset(p);
+        for (k, f) in fits(p).iter().enumerate() {
+            out[1 + 3 * k..4 + 3 * k].copy_from_slice(&[f.radius, f.radial_density, f.error_ratio]);
         }
+        out
     }
 }
 
@@ -321,11 +323,6 @@ pub mod reference {
             out[4 + 3 * k..7 + 3 * k].copy_from_slice(&f);
         }
         out
-    }
-
-    /// Appends family K.
-    pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-        out.extend_from_slice(&values(p));
     }
 
     #[cfg(test)]

@@ -3,7 +3,7 @@
 
 use super::Prepared;
 
-/// Appends the point count.
-pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-    out.push(p.local.len() as f32);
+/// The point count.
+pub fn values(p: &Prepared) -> [f32; 1] {
+    [p.local.len() as f32]
 }

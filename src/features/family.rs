@@ -331,19 +331,23 @@ impl FeatureSet {
         let mut out = Vec::with_capacity(self.len());
         for f in &self.0 {
             match f {
-                Family::Extents => extents::push(p, &mut out),
-                Family::PackedColour => packed_colour::push(p, &mut out),
-                Family::Count => count::push(p, &mut out),
-                Family::Circles => circles::paper::push(p, &mut out),
-                Family::Hsv => hsv::summary::push(p, &mut out),
-                Family::SpreadHistogram => spread::histogram::push(p, &mut out),
-                Family::DampedChromaticity => chromaticity::damped::push(p, &mut out),
-                Family::Radial => radial::push(p, &mut out),
-                Family::HsvHistogram => hsv::histogram::push(p, &mut out),
-                Family::Grid => grid::push(p, &mut out),
-                Family::ReferenceCircles => circles::reference::push(p, &mut out),
-                Family::MeanChromaticity => chromaticity::mean::push(p, &mut out),
-                Family::SpreadRatios => spread::ratios::push(p, &mut out),
+                Family::Extents => out.extend_from_slice(&extents::values(p)),
+                Family::PackedColour => out.extend_from_slice(&packed_colour::values(p.colors)),
+                Family::Count => out.extend_from_slice(&count::values(p)),
+                Family::Circles => out.extend_from_slice(&circles::paper::values(p)),
+                Family::Hsv => out.extend_from_slice(&hsv::summary::values(p.colors)),
+                Family::SpreadHistogram => out.extend_from_slice(&spread::histogram::values(p)),
+                Family::DampedChromaticity => {
+                    out.extend_from_slice(&chromaticity::damped::values(p.colors))
+                }
+                Family::Radial => out.extend_from_slice(&radial::values(p)),
+                Family::HsvHistogram => out.extend_from_slice(&hsv::histogram::values(p.colors)),
+                Family::Grid => out.extend_from_slice(&grid::values(p)),
+                Family::ReferenceCircles => out.extend_from_slice(&circles::reference::values(p)),
+                Family::MeanChromaticity => {
+                    out.extend_from_slice(&chromaticity::mean::values(p.colors))
+                }
+                Family::SpreadRatios => out.extend_from_slice(&spread::ratios::values(p)),
             }
         }
         debug_assert_eq!(out.len(), self.len());

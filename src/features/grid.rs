@@ -63,8 +63,3 @@ pub fn values(p: &Prepared) -> [f32; LEN] {
     out[LEN - 1] = (absz / n as f64) as f32;
     out
 }
-
-/// Appends family J.
-pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-    out.extend_from_slice(&values(p));
-}

@@ -61,7 +61,6 @@ pub fn sin_cos_sextants(h6: f32) -> (f32, f32) {
 /// sessions): per-channel medians (/255), mean saturation, mean value (brightness) and the
 /// saturation-weighted mean hue as a unit-circle vector (cos, sin) × mean saturation.
 pub mod summary {
-    use super::super::Prepared;
     use super::{hsv6, sin_cos_sextants};
 
     /// Number of family-E values.
@@ -91,11 +90,6 @@ pub mod summary {
             |k: usize| super::super::order::median_counts(&hist[k], colors.len()) as f32 / 255.0;
         [med(0), med(1), med(2), ss / n, sv / n, hx / n, hy / n]
     }
-
-    /// Appends family E.
-    pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-        out.extend_from_slice(&values(p.colors));
-    }
 }
 
 /// Family I `hsv_histogram` (beyond the papers; the colour statistics of the tree recipe):
@@ -103,7 +97,6 @@ pub mod summary {
 /// the cloud, and an 8-bin histogram (fractions) of HSV value. Trees split on any of them;
 /// which ones survive a change of session is for the placement-grouped CV to say.
 pub mod histogram {
-    use super::super::Prepared;
     use super::hsv;
 
     /// Bins of the value histogram.
@@ -140,11 +133,6 @@ pub mod histogram {
         out[3] = sd(s1, s2);
         out[4] = sd(v1, v2);
         out
-    }
-
-    /// Appends family I.
-    pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-        out.extend_from_slice(&values(p.colors));
     }
 }
 

@@ -3,7 +3,6 @@
 //! is this integer times 2^-149, so up to a constant factor this is exactly what the paper's
 //! reference computes, and like it the mean is dominated by the red channel.
 
-use super::Prepared;
 
 /// Packed 0x00RRGGBB as a float in [0, 1).
 #[inline]
@@ -27,9 +26,4 @@ pub fn values(colors: &[[u8; 3]]) -> [f32; 2] {
     let mut v: Vec<f32> = colors.iter().map(packed).collect();
     let mean = (v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64) as f32;
     [median_in_place(&mut v), mean]
-}
-
-/// Appends family B.
-pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-    out.extend_from_slice(&values(p.colors));
 }

@@ -74,8 +74,3 @@ pub fn values(p: &Prepared) -> [f32; LEN] {
     }
     out
 }
-
-/// Appends family H.
-pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-    out.extend_from_slice(&values(p));
-}

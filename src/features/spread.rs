@@ -3,8 +3,27 @@
 //! families: F `spread_histogram` ([`histogram`]: with the mean distance and a distance
 //! histogram) and M `spread_ratios` ([`ratios`]: with all three ratios).
 
-/// Family F `spread_histogram` (beyond the paper): extra pose-invariant shape cues, all from the principal frame.
-/// The square roots of the three PCA variances (m), the ratios sqrt(λ2/λ1) and sqrt(λ3/λ1),
+use super::Prepared;
+
+/// σ₀ ≥ σ₁ ≥ σ₂: the square roots of the PCA variances (m), and the first three values of both
+/// families (as f32).
+fn sigmas(p: &Prepared, out: &mut [f32]) -> [f64; 3] {
+    let s = p.pca.eigenvalues.map(f64::sqrt);
+    out[..3].copy_from_slice(&s.map(|v| v as f32));
+    s
+}
+
+/// `a / b`, or 0 when `b` is 0.
+fn ratio(a: f64, b: f64) -> f32 {
+    if b > 0.0 {
+        (a / b) as f32
+    } else {
+        0.0
+    }
+}
+
+/// Family F `spread_histogram` (beyond the paper): extra pose-invariant shape cues, all from the
+/// principal frame. The square roots of the three PCA variances (m), the ratios sqrt(λ2/λ1) and sqrt(λ3/λ1),
 /// the mean and the standard deviation of the points' distances from the centroid (m), and an
 /// 8-bin histogram (fractions) of those distances divided by the largest one.
 pub mod histogram {
@@ -23,15 +42,9 @@ pub mod histogram {
         if n == 0 {
             return out;
         }
-        let ev = p.pca.eigenvalues;
-        let s = [ev[0].sqrt(), ev[1].sqrt(), ev[2].sqrt()];
-        out[0] = s[0] as f32;
-        out[1] = s[1] as f32;
-        out[2] = s[2] as f32;
-        if s[0] > 0.0 {
-            out[3] = (s[1] / s[0]) as f32;
-            out[4] = (s[2] / s[0]) as f32;
-        }
+        let s = super::sigmas(p, &mut out);
+        out[3] = super::ratio(s[1], s[0]);
+        out[4] = super::ratio(s[2], s[0]);
         let mut dmax = 0.0f32;
         let (mut s1, mut s2) = (0.0f64, 0.0f64);
         let mut d: Vec<f32> = Vec::with_capacity(n);
@@ -53,15 +66,10 @@ pub mod histogram {
         }
         out
     }
-
-    /// Appends family F.
-    pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-        out.extend_from_slice(&values(p));
-    }
 }
 
-/// Family M `spread_ratios` (the spread cues of the tree recipe), from the principal frame: the square
-/// roots of the three PCA variances σ₀ ≥ σ₁ ≥ σ₂ (m), their ratios σ₁/σ₀, σ₂/σ₀, σ₂/σ₁ (rods,
+/// Family M `spread_ratios` (the spread cues of the tree recipe), from the principal frame: the
+/// square roots of the three PCA variances σ₀ ≥ σ₁ ≥ σ₂ (m), their ratios σ₁/σ₀, σ₂/σ₀, σ₂/σ₁ (rods,
 /// plates and blobs), and the standard deviation of the points' distances from the centroid (m):
 /// how far the surface is from a sphere around its centre. (Family F, [`histogram`], has the
 /// first five, the mean distance and a distance histogram.)
@@ -79,15 +87,10 @@ pub mod ratios {
         if n == 0 {
             return out;
         }
-        let ev = p.pca.eigenvalues;
-        let s = [ev[0].sqrt(), ev[1].sqrt(), ev[2].sqrt()];
-        out[0] = s[0] as f32;
-        out[1] = s[1] as f32;
-        out[2] = s[2] as f32;
-        let ratio = |a: f64, b: f64| if b > 0.0 { (a / b) as f32 } else { 0.0 };
-        out[3] = ratio(s[1], s[0]);
-        out[4] = ratio(s[2], s[0]);
-        out[5] = ratio(s[2], s[1]);
+        let s = super::sigmas(p, &mut out);
+        out[3] = super::ratio(s[1], s[0]);
+        out[4] = super::ratio(s[2], s[0]);
+        out[5] = super::ratio(s[2], s[1]);
         let (mut s1, mut s2) = (0.0f64, 0.0f64);
         for q in &p.local {
             let r = (vec3::norm2(*q) as f64).sqrt();
@@ -97,11 +100,6 @@ pub mod ratios {
         let mean = s1 / n as f64;
         out[6] = (s2 / n as f64 - mean * mean).max(0.0).sqrt() as f32;
         out
-    }
-
-    /// Appends family M.
-    pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-        out.extend_from_slice(&values(p));
     }
 
     #[cfg(test)]
