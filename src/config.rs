@@ -293,9 +293,12 @@ pub struct TrackConfig {
     /// they multiply the posterior, so one bad pass cannot zero a class (bounds one pass's
     /// likelihood ratio to 1/floor). In (0, 0.5].
     pub likelihood_floor: f32,
-    /// Naive Bayes filter: no class's posterior drops below this, so a long-lived track can
-    /// still change its mind within a few passes. In (0, 0.01].
+    /// Class filter: no hypothesis's posterior drops below this. In (0, 0.01].
     pub posterior_floor: f32,
+    /// Class filter: the passes it remembers (an exponentially weighted mean of the last this
+    /// many passes' log-likelihoods; a swapped object takes about half as many passes to take
+    /// over its track). In [1, 100000].
+    pub memory: f32,
 }
 
 impl Default for TrackConfig {
@@ -307,8 +310,9 @@ impl Default for TrackConfig {
             measurement_noise_pos: 1e-4,
             process_noise_yaw: 1e-3,
             measurement_noise_yaw: 0.05,
-            likelihood_floor: 0.01,
+            likelihood_floor: 1e-3,
             posterior_floor: 1e-4,
+            memory: 30.0,
         }
     }
 }
@@ -528,6 +532,12 @@ impl Config {
             return Err(invalid(
                 "track.posterior_floor",
                 format!("must be in (0, 0.01], got {}", t.posterior_floor),
+            ));
+        }
+        if !(t.memory >= 1.0 && t.memory <= 100_000.0) {
+            return Err(invalid(
+                "track.memory",
+                format!("must be in [1, 100000] passes, got {}", t.memory),
             ));
         }
         let cam = &self.camera;

@@ -5,7 +5,7 @@
 use super::augment::{cph_descriptors, svm_rows};
 use super::calibrate::{self, Calibration};
 use super::dataset::Dataset;
-use super::knn::{argmax, KnnModel};
+use super::knn::KnnModel;
 use super::metrics::Metrics;
 use super::placement::{folds, grouped_folds, placement_groups};
 use super::svm::{normalise, SvmModel, SvmParams};
@@ -155,12 +155,7 @@ fn out_of_fold<S: Fn(&[f32]) -> Vec<f32>>(
 }
 
 fn pred(p: Vec<f32>) -> Prediction {
-    let best = argmax(&p);
-    Prediction {
-        probabilities: p,
-        best,
-        yaw: None,
-    }
+    Prediction::of(p)
 }
 
 /// Out-of-fold raw Platt vectors of an SVM configuration.

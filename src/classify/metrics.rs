@@ -1,14 +1,18 @@
 //! The paper's metrics at a probability threshold: Table 2 (TPR = correct / total, FPR =
 //! wrong-but-classified / total, unclassified / total), Table 3 (per class) and the confusion
-//! matrix. Serialises to the `xtiond eval --json` shape.
+//! matrix, plus the clouds called "unknown object" (models with an unknown hypothesis; on a set
+//! of known objects those are misses, like unclassified ones, not false positives). Serialises
+//! to the `xtiond eval --json` shape.
 
-use super::{decide, Prediction};
+use super::{decide_open, Decision, Prediction};
 
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// Name of the confusion matrix's reject column.
 pub const UNCLASSIFIED: &str = "unclassified";
+/// Name of the confusion matrix's unknown-object column.
+pub const UNKNOWN: &str = "unknown";
 
 /// Per-class rates (over that class's samples).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -16,6 +20,9 @@ pub struct ClassMetrics {
     pub tpr: f64,
     pub fpr: f64,
     pub unclassified: f64,
+    /// Called "unknown object".
+    #[serde(default)]
+    pub unknown: f64,
     pub n: usize,
 }
 
@@ -25,6 +32,9 @@ pub struct Metrics {
     pub tpr: f64,
     pub fpr: f64,
     pub unclassified: f64,
+    /// Called "unknown object".
+    #[serde(default)]
+    pub unknown: f64,
     /// Accuracy of the top class with no rejection.
     pub accuracy_no_reject: f64,
     pub per_class: BTreeMap<String, ClassMetrics>,
@@ -37,9 +47,9 @@ pub struct Metrics {
 impl Metrics {
     /// Metrics of `(true class, prediction)` pairs (classes index `classes`).
     pub fn compute(classes: &[String], results: &[(usize, Prediction)], threshold: f32) -> Metrics {
-        let items: Vec<(usize, Option<usize>, usize)> = results
+        let items: Vec<(usize, Decision, usize)> = results
             .iter()
-            .map(|(t, p)| (*t, decide(p, threshold), p.best))
+            .map(|(t, p)| (*t, decide_open(p, threshold), p.best))
             .collect();
         Self::from_decisions(classes, &items, threshold)
     }
@@ -47,13 +57,14 @@ impl Metrics {
     /// Metrics of `(true class, decision, top class without rejection)` triples.
     pub fn from_decisions(
         classes: &[String],
-        results: &[(usize, Option<usize>, usize)],
+        results: &[(usize, Decision, usize)],
         threshold: f32,
     ) -> Metrics {
         let nc = classes.len();
         let mut correct = vec![0usize; nc];
         let mut wrong = vec![0usize; nc];
         let mut rejected = vec![0usize; nc];
+        let mut unknown = vec![0usize; nc];
         let mut n = vec![0usize; nc];
         let mut top_ok = 0usize;
         let mut confusion: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
@@ -64,17 +75,21 @@ impl Metrics {
             }
             let row = confusion.entry(classes[t].clone()).or_default();
             match decision {
-                Some(c) if c == t => {
+                Decision::Class(c) if c == t => {
                     correct[t] += 1;
                     *row.entry(classes[c].clone()).or_default() += 1;
                 }
-                Some(c) => {
+                Decision::Class(c) => {
                     wrong[t] += 1;
                     *row.entry(classes[c].clone()).or_default() += 1;
                 }
-                None => {
+                Decision::Unclassified => {
                     rejected[t] += 1;
                     *row.entry(UNCLASSIFIED.to_string()).or_default() += 1;
+                }
+                Decision::Unknown => {
+                    unknown[t] += 1;
+                    *row.entry(UNKNOWN.to_string()).or_default() += 1;
                 }
             }
         }
@@ -91,6 +106,7 @@ impl Metrics {
                     tpr: rate(correct[c], n[c]),
                     fpr: rate(wrong[c], n[c]),
                     unclassified: rate(rejected[c], n[c]),
+                    unknown: rate(unknown[c], n[c]),
                     n: n[c],
                 },
             );
@@ -99,6 +115,7 @@ impl Metrics {
             tpr: rate(correct.iter().sum(), total),
             fpr: rate(wrong.iter().sum(), total),
             unclassified: rate(rejected.iter().sum(), total),
+            unknown: rate(unknown.iter().sum(), total),
             accuracy_no_reject: rate(top_ok, total),
             per_class,
             confusion,
@@ -121,32 +138,32 @@ impl Metrics {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "Table 2 (threshold {:.2}, n = {}): TPR {:.3}  FPR {:.3}  unclassified {:.3}  (accuracy without rejection {:.3})",
-            self.threshold, self.n, self.tpr, self.fpr, self.unclassified, self.accuracy_no_reject
+            "Table 2 (threshold {:.2}, n = {}): TPR {:.3}  FPR {:.3}  unclassified {:.3}  unknown {:.3}  (accuracy without rejection {:.3})",
+            self.threshold, self.n, self.tpr, self.fpr, self.unclassified, self.unknown, self.accuracy_no_reject
         );
         let _ = writeln!(s, "\nTable 3 (per class):");
         let _ = writeln!(
             s,
-            "  {:<22} {:>6} {:>6} {:>7} {:>4}",
-            "class", "TPR", "FPR", "uncl.", "n"
+            "  {:<22} {:>6} {:>6} {:>7} {:>7} {:>4}",
+            "class", "TPR", "FPR", "uncl.", "unknown", "n"
         );
         for (name, c) in &self.per_class {
             let _ = writeln!(
                 s,
-                "  {:<22} {:>6.3} {:>6.3} {:>7.3} {:>4}",
-                name, c.tpr, c.fpr, c.unclassified, c.n
+                "  {:<22} {:>6.3} {:>6.3} {:>7.3} {:>7.3} {:>4}",
+                name, c.tpr, c.fpr, c.unclassified, c.unknown, c.n
             );
         }
         let _ = writeln!(
             s,
-            "\nConfusion matrix (rows: true class, columns: predicted; '-' = unclassified):"
+            "\nConfusion matrix (rows: true class, columns: predicted; '-' = unclassified, '?' = unknown):"
         );
         let short: Vec<String> = (0..classes.len()).map(|i| i.to_string()).collect();
         let _ = write!(s, "  {:<22}", "");
         for sh in &short {
             let _ = write!(s, " {:>4}", sh);
         }
-        let _ = writeln!(s, " {:>4}", "-");
+        let _ = writeln!(s, " {:>4} {:>4}", "-", "?");
         for name in classes {
             let Some(row) = self.confusion.get(name) else {
                 continue;
@@ -157,8 +174,10 @@ impl Metrics {
                 let v = row.get(col).copied().unwrap_or(0);
                 let _ = write!(s, " {:>4}", if v == 0 { ".".into() } else { v.to_string() });
             }
+            let cell = |v: usize| if v == 0 { ".".into() } else { v.to_string() };
             let v = row.get(UNCLASSIFIED).copied().unwrap_or(0);
-            let _ = writeln!(s, " {:>4}", if v == 0 { ".".into() } else { v.to_string() });
+            let u = row.get(UNKNOWN).copied().unwrap_or(0);
+            let _ = writeln!(s, " {:>4} {:>4}", cell(v), cell(u));
         }
         s
     }

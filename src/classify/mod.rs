@@ -5,8 +5,9 @@
 //! the `DIR/<Label>/*.pcd` layout ([`dataset`]); training with placement-grouped
 //! cross-validation ([`train`]); evaluation ([`evaluate`], [`metrics`]).
 //!
-//! The daemon uses [`Classifier`]: `load` a model, `predict` a cluster, [`decide`] with the
-//! configured threshold.
+//! The daemon uses [`Classifier`]: `load` a model, `predict` a cluster, [`decide`] (or
+//! [`decide_open`], with the unknown-object hypothesis of [`novelty`]) with the configured
+//! threshold.
 
 pub mod augment;
 pub mod calibrate;
@@ -17,6 +18,7 @@ pub mod evaluate;
 pub mod knn;
 pub mod metrics;
 pub mod model;
+pub mod novelty;
 pub mod placement;
 pub mod plot;
 pub mod svm;
@@ -25,7 +27,7 @@ pub mod trees;
 
 pub use model::{Model, ModelError, ModelKind};
 
-use crate::features::cph;
+use crate::features::{cph, Prepared};
 use std::path::Path;
 
 /// Class probabilities of one cluster.
@@ -38,19 +40,73 @@ pub struct Prediction {
     /// Yaw (rad) of the object about `up`, from the best CPH view (CPH models only, and only
     /// meaningful up to the object's symmetry).
     pub yaw: Option<f32>,
+    /// The unknown-object hypothesis (models with a novelty part).
+    pub novelty: Option<novelty::Assessment>,
+    /// False when the cluster's features were not finite: the probabilities are then uniform
+    /// and carry no evidence (the daemon does not fuse such a pass).
+    pub finite: bool,
 }
 
 impl Prediction {
+    /// A prediction of the probabilities `p` (finite, no novelty, no yaw).
+    pub fn of(p: Vec<f32>) -> Prediction {
+        let best = knn::argmax(&p);
+        Prediction {
+            probabilities: p,
+            best,
+            yaw: None,
+            novelty: None,
+            finite: true,
+        }
+    }
+
     /// The probability of the best class.
     pub fn confidence(&self) -> f32 {
         self.probabilities.get(self.best).copied().unwrap_or(0.0)
     }
+
+    /// What one pass contributes to a track: the classes' probabilities with the unknown
+    /// hypothesis appended when the model has one (K + 1 values), else the K probabilities.
+    pub fn hypotheses(&self) -> Vec<f32> {
+        match &self.novelty {
+            Some(n) => n.hypotheses.clone(),
+            None => self.probabilities.clone(),
+        }
+    }
+}
+
+/// What is published for a cluster or a track.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Decision {
+    /// One of the model's classes.
+    Class(usize),
+    /// Not sure yet: no hypothesis reaches the threshold.
+    Unclassified,
+    /// None of the objects the model knows (its unknown hypothesis reaches the threshold).
+    Unknown,
 }
 
 /// The top class if its probability reaches `threshold`, else `None` ("unclassified": a wrong
 /// pick costs more than no pick).
 pub fn decide(p: &Prediction, threshold: f32) -> Option<usize> {
     (p.confidence() >= threshold && !p.probabilities.is_empty()).then_some(p.best)
+}
+
+/// The decision over the classes and, when the model has one, the unknown hypothesis: the
+/// most probable hypothesis if it reaches `threshold`, else unclassified.
+pub fn decide_open(p: &Prediction, threshold: f32) -> Decision {
+    let h = p.hypotheses();
+    if h.is_empty() || !p.finite {
+        return Decision::Unclassified;
+    }
+    let b = knn::argmax(&h);
+    if h[b] < threshold {
+        Decision::Unclassified
+    } else if b < p.probabilities.len() {
+        Decision::Class(b)
+    } else {
+        Decision::Unknown
+    }
 }
 
 /// A loaded classifier model (either kind).
@@ -108,6 +164,47 @@ impl Classifier {
         &self.model
     }
 
+    /// True when the model has the unknown-object hypothesis ([`novelty`]).
+    pub fn has_novelty(&self) -> bool {
+        self.model.novelty.is_some()
+    }
+
+    /// Hypotheses a track fuses: the classes, and "unknown" (last) with a novelty part.
+    pub fn num_hypotheses(&self) -> usize {
+        self.model.classes.len() + self.has_novelty() as usize
+    }
+
+    /// κ, the effective-passes exponent fitted on placement tracks, if the model has a fusion
+    /// calibration (None: passes are fused as independent).
+    pub fn evidence_exponent(&self) -> Option<f32> {
+        self.model.fusion.as_ref().map(|f| f.evidence_exponent)
+    }
+
+    /// What the model does in an open world, one line each (for the log and `status`).
+    pub fn describe_open_world(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        match &self.model.novelty {
+            Some(n) => v.push(format!(
+                "unknown-object hypothesis: known objects at new placements called unknown at about {:.1} % (calibrated on {} held-out training clouds)",
+                100.0 * n.rate,
+                n.calibration.len()
+            )),
+            None => v.push(
+                "no unknown-object hypothesis (model without a novelty part): every object is named or unclassified, never \"unknown\"".into(),
+            ),
+        }
+        match &self.model.fusion {
+            Some(f) => v.push(format!(
+                "fusion calibrated on placement tracks: n passes weigh as n^{:.2} independent ones",
+                f.evidence_exponent
+            )),
+            None => {
+                v.push("fusion not calibrated: every pass counts as independent evidence".into())
+            }
+        }
+        v
+    }
+
     pub fn classes(&self) -> &[String] {
         &self.model.classes
     }
@@ -149,27 +246,35 @@ impl Classifier {
         };
         if points.is_empty() {
             return Prediction {
-                probabilities: vec![1.0 / n as f32; n],
-                best: 0,
-                yaw: None,
+                finite: true,
+                ..Prediction::of(vec![1.0 / n as f32; n])
             };
         }
-        let (probabilities, yaw) = match &self.model.kind {
-            ModelKind::Svm(s) => (self.svm_probabilities(s, points, colors), None),
+        // One principal frame for the classifier's features and the novelty description.
+        let prep = match &self.model.kind {
+            ModelKind::Cph(_) => None,
+            _ => Some(Prepared::new(points, colors)),
+        };
+        let (probabilities, yaw, finite) = match &self.model.kind {
+            ModelKind::Svm(s) => {
+                let f = s.features.compute_prepared(prep.as_ref().unwrap());
+                (self.svm_probabilities(s, &f), None, all_finite(&f))
+            }
             ModelKind::Trees(t) => {
-                let f = t.features.compute(points, colors);
+                let f = t.features.compute_prepared(prep.as_ref().unwrap());
                 let p = match &self.forest {
                     Some(fast) => fast.probabilities(&f),
                     None => t.probabilities(&f),
                 };
-                (p, None)
+                (p, None, all_finite(&f))
             }
             ModelKind::Cph(k) => {
                 let (p, yaw) = cph_probabilities(k, points, up);
-                (p, Some(yaw))
+                (p, Some(yaw), true)
             }
             ModelKind::Ensemble(e) => {
-                let ps = self.svm_probabilities(&e.svm, points, colors);
+                let f = e.svm.features.compute_prepared(prep.as_ref().unwrap());
+                let ps = self.svm_probabilities(&e.svm, &f);
                 let (pc, yaw) = cph_probabilities(&e.cph, points, up);
                 let w = e.svm_weight as f32;
                 let p = ps
@@ -177,33 +282,49 @@ impl Classifier {
                     .zip(&pc)
                     .map(|(a, b)| w * a + (1.0 - w) * b)
                     .collect();
-                (p, Some(yaw))
+                (p, Some(yaw), all_finite(&f))
             }
         };
+        if !finite || !all_finite(&probabilities) {
+            // A non-finite feature carries no evidence: uniform, and marked so.
+            return Prediction {
+                finite: false,
+                ..Prediction::of(vec![1.0 / n as f32; n])
+            };
+        }
         let probabilities = match &self.model.calibration {
             Some(c) => c.apply(&probabilities),
             None => probabilities,
         };
         let best = knn::argmax(&probabilities);
+        let mut finite = true;
+        let novelty = match (&self.model.novelty, &prep) {
+            (Some(nv), Some(prep)) => {
+                let a = nv.assess(&probabilities, &novelty::describe(prep));
+                finite = a.is_some();
+                a
+            }
+            _ => None,
+        };
         Prediction {
             probabilities,
             best,
             yaw,
+            novelty,
+            finite,
         }
     }
 
-    fn svm_probabilities(
-        &self,
-        s: &svm::SvmModel,
-        points: &[[f32; 3]],
-        colors: &[[u8; 3]],
-    ) -> Vec<f32> {
-        let f = s.features.compute(points, colors);
+    fn svm_probabilities(&self, s: &svm::SvmModel, f: &[f32]) -> Vec<f32> {
         match &self.fast {
-            Some(fast) => svm::normalise(&fast.platt(&s.standardise(&f)), s.params.power),
-            None => s.probabilities(&f),
+            Some(fast) => svm::normalise(&fast.platt(&s.standardise(f)), s.params.power),
+            None => s.probabilities(f),
         }
     }
+}
+
+fn all_finite(v: &[f32]) -> bool {
+    v.iter().all(|x| x.is_finite())
 }
 
 /// k-NN probabilities and yaw of a CPH model (`up` falls back to [`cph::fallback_up`]).

@@ -290,3 +290,92 @@ fn curve(
     root.present()?;
     Ok(())
 }
+
+/// One line of a reliability diagram: its name and its bins (mean probability, fraction right,
+/// count).
+pub type ReliabilitySeries = (String, Vec<(f64, f64, usize)>);
+
+/// Writes a reliability diagram: for each series (a name and equal-width bins of the top
+/// probability as (mean probability, fraction right, count)), the fraction right against the
+/// mean probability, with the diagonal of perfect calibration.
+pub fn write_reliability(
+    path: &Path,
+    series: &[ReliabilitySeries],
+    title: &str,
+) -> Result<(), PlotError> {
+    font()?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| PlotError::Dir {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    reliability(path, series, title).map_err(|e| PlotError::Draw {
+        path: path.to_path_buf(),
+        msg: e.to_string(),
+    })
+}
+
+fn reliability(
+    path: &Path,
+    series: &[ReliabilitySeries],
+    title: &str,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let root = BitMapBackend::new(path, (800, 700)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("{title}: reliability of the fused probability"),
+            ("sans-serif", 20),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0f64..1f64, 0f64..1f64)?;
+    chart
+        .configure_mesh()
+        .x_desc("published probability of the top hypothesis (bin mean)")
+        .y_desc("fraction of tracks right")
+        .light_line_style(RGBColor(242, 242, 242))
+        .label_style(("sans-serif", 14))
+        .draw()?;
+    let grey = RGBColor(120, 120, 120);
+    chart
+        .draw_series(DashedLineSeries::new(
+            vec![(0.0, 0.0), (1.0, 1.0)],
+            8,
+            5,
+            grey.stroke_width(1),
+        ))?
+        .label("perfectly calibrated")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+    let colours = [
+        RGBColor(0, 110, 200),
+        RGBColor(210, 90, 0),
+        RGBColor(0, 150, 60),
+        RGBColor(150, 0, 150),
+        RGBColor(90, 90, 90),
+    ];
+    for (k, (name, bins)) in series.iter().enumerate() {
+        let colour = colours[k % colours.len()];
+        let pts: Vec<(f64, f64)> = bins
+            .iter()
+            .filter(|b| b.2 > 0)
+            .map(|b| (b.0, b.1))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))?
+            .label(name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+        chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()?;
+    root.present()?;
+    Ok(())
+}

@@ -7,10 +7,12 @@ use super::calibrate::Calibration;
 use super::dataset::Dataset;
 use super::knn::KnnModel;
 use super::model::{EnsembleModel, Model, ModelKind, TrainingInfo};
+use super::novelty::{self, Novelty};
 use super::svm::{SvmModel, SvmParams, SvmTrainError};
 use super::trees::{TreeParams, TreeTrainError, TreesModel};
 use crate::features::cph::CphParams;
 use crate::features::FeatureSet;
+use crate::features::Prepared;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -99,6 +101,9 @@ pub struct TrainConfig {
     /// Cross-validation repeats with different fold assignments (seed + r); the out-of-fold
     /// scores of all repeats are pooled (less dependence on one random grouping of placements).
     pub cv_repeats: usize,
+    /// Fit the unknown-object hypothesis ([`super::novelty`]) with this rate of known objects
+    /// (at new placements) called unknown; None = no novelty part.
+    pub novelty_rate: Option<f64>,
 }
 
 impl TrainConfig {
@@ -129,6 +134,7 @@ impl TrainConfig {
             target_fpr: 0.01,
             calibrate: true,
             cv_repeats: 1,
+            novelty_rate: Some(super::novelty::DEFAULT_RATE),
         }
     }
 }
@@ -269,6 +275,23 @@ pub fn train(
     } else {
         None
     };
+    let novelty = match cfg.novelty_rate {
+        Some(rate) => {
+            let t = calibration.as_ref().map_or(cfg.threshold, |c| c.threshold);
+            match fit_novelty(ds, rate, t) {
+                Ok((nv, _)) => {
+                    config.insert("novelty_rate".into(), rate.to_string());
+                    Some(nv)
+                }
+                Err(e) => {
+                    tracing::warn!("no unknown-object hypothesis: {e}");
+                    config.insert("novelty".into(), format!("none: {e}"));
+                    None
+                }
+            }
+        }
+        None => None,
+    };
     let leaf = super::dataset::lattice_leaf(ds);
     let mut cv = BTreeMap::new();
     cv.insert("tpr".into(), chosen.metrics.tpr);
@@ -298,8 +321,86 @@ pub fn train(
         },
         leaf,
         calibration,
+        novelty,
+        fusion: None,
     };
     Ok((model, results))
+}
+
+/// The unknown-object hypothesis of a dataset's clean clouds (see [`Novelty::fit`]), with each
+/// cloud's held-out score.
+pub fn fit_novelty(
+    ds: &Dataset,
+    rate: f64,
+    threshold: f32,
+) -> Result<(Novelty, Vec<Option<f32>>), String> {
+    let rows = novelty_rows(ds);
+    let labels: Vec<usize> = ds.samples.iter().map(|s| s.label).collect();
+    Novelty::fit(
+        &rows,
+        &labels,
+        &placement_groups(ds),
+        ds.classes.len(),
+        rate,
+        threshold,
+    )
+}
+
+/// The novelty description of every cloud of a dataset.
+pub fn novelty_rows(ds: &Dataset) -> Vec<[f32; novelty::DIMS]> {
+    ds.samples
+        .iter()
+        .map(|s| novelty::describe(&Prepared::new(&s.points, &s.colors)))
+        .collect()
+}
+
+/// Out-of-fold `(true class, hypotheses)` per score and each one's placement group.
+pub type HeldOut = (Vec<(usize, Vec<f32>)>, Vec<usize>);
+
+/// What each training cloud would give a track at a new placement: its out-of-fold
+/// probabilities from the selected configuration's cross-validation (all repeats, calibrated
+/// like the model) with the unknown hypothesis from its held-out novelty score when the model
+/// has one. One `(true class, hypotheses)` per out-of-fold score, `repeat × sample` order, and
+/// each one's placement group (unique per repeat). None when `results` do not hold the model's
+/// selected configuration.
+pub fn held_out_hypotheses(
+    ds: &Dataset,
+    model: &Model,
+    results: &[CvResult],
+) -> Option<HeldOut> {
+    let selected = model.training.config.get("selected")?;
+    let r = results.iter().find(|r| &r.label == selected)?;
+    let n = ds.samples.len();
+    if n == 0 || r.oof.len() % n != 0 {
+        return None;
+    }
+    let groups = placement_groups(ds);
+    let span = groups.iter().max().map_or(1, |g| g + 1);
+    let (rows, held) = match &model.novelty {
+        Some(nv) => {
+            let t = model.calibration.as_ref().map_or(0.5, |c| c.threshold);
+            let (_, held) = fit_novelty(ds, nv.rate, t).ok()?;
+            (novelty_rows(ds), held)
+        }
+        None => (Vec::new(), Vec::new()),
+    };
+    let mut out = Vec::with_capacity(r.oof.len());
+    let mut gs = Vec::with_capacity(r.oof.len());
+    for (k, p) in r.oof.iter().enumerate() {
+        let i = k % n;
+        let y = ds.samples[i].label;
+        let p = match &model.calibration {
+            Some(c) => c.apply(p),
+            None => p.clone(),
+        };
+        let h = match &model.novelty {
+            Some(nv) => nv.held_out_hypotheses(&p, &rows[i], y, held[i]),
+            None => p,
+        };
+        out.push((y, h));
+        gs.push(groups[i] + (k / n) * span);
+    }
+    Some((out, gs))
 }
 
 /// The calibration of the selected configuration: from its own out-of-fold scores when the

@@ -56,10 +56,11 @@ impl Stages {
             Some(p) => Some(Classifier::load(p)?),
             None => None,
         };
-        let n = classifier.as_ref().map_or(0, |c| c.classes().len());
+        let n = classifier.as_ref().map_or(0, |c| c.num_hypotheses());
         let mut tracker = Tracker::new(&cfg.track, n);
         if let Some(c) = &classifier {
             tracker.set_yaw_symmetry(&crate::track::default_yaw_symmetry(c.classes()));
+            open_world(&mut tracker, c, cfg.classify.model.as_deref());
         }
         Ok(Stages {
             segmenter,
@@ -88,9 +89,12 @@ impl Stages {
                 Some(p) => Some(Classifier::load(p)?),
                 None => None,
             };
-            let n = classifier.as_ref().map_or(0, |c| c.classes().len());
+            let n = classifier.as_ref().map_or(0, |c| c.num_hypotheses());
             // Keep track ids and positions; only the class posteriors start again.
             self.tracker.set_num_classes(n);
+            if let Some(c) = &classifier {
+                open_world(&mut self.tracker, c, cfg.classify.model.as_deref());
+            }
             self.tracker.set_yaw_symmetry(
                 &classifier
                     .as_ref()
@@ -149,7 +153,8 @@ impl Stages {
                         extents: principal_extents(&c.points),
                         points: c.points.len() as u32,
                         yaw,
-                        probabilities: pred.map(|p| p.probabilities),
+                        // A pass whose features were not finite carries no evidence.
+                        probabilities: pred.filter(|p| p.finite).map(|p| p.hypotheses()),
                     }
                 })
                 .collect()
@@ -185,10 +190,12 @@ impl Stages {
             let c = &seg.clusters[t.observation.unwrap_or(0)];
             *o = Object {
                 track_id: t.id,
-                label_id: match (self.classifier.is_some(), t.label) {
-                    (false, _) => LABEL_UNKNOWN,
-                    (true, None) => LABEL_UNCLASSIFIED,
-                    (true, Some(l)) => l as i32,
+                label_id: match (&self.classifier, t.label) {
+                    (None, _) => LABEL_UNKNOWN,
+                    (Some(_), None) => LABEL_UNCLASSIFIED,
+                    // The hypothesis after the classes: none of the objects the model knows.
+                    (Some(c), Some(l)) if l >= c.classes().len() => LABEL_UNKNOWN,
+                    (Some(_), Some(l)) => l as i32,
                 },
                 probability: if self.classifier.is_some() {
                     t.probability
@@ -204,6 +211,23 @@ impl Stages {
                 points: c.points.len() as u32,
                 pixels: c.pixels,
             };
+        }
+    }
+}
+
+/// The model's open-world behaviour for the tracker (κ of its fusion calibration), and in the
+/// log (whether it has an unknown-object hypothesis).
+fn open_world(tracker: &mut Tracker, c: &Classifier, path: Option<&std::path::Path>) {
+    tracker.set_evidence_exponent(
+        c.evidence_exponent()
+            .unwrap_or(crate::track::bayes::UNCALIBRATED_EXPONENT),
+    );
+    let name = path.map(|p| p.display().to_string()).unwrap_or_default();
+    for line in c.describe_open_world() {
+        if c.has_novelty() {
+            tracing::info!("model {name}: {line}");
+        } else {
+            tracing::warn!("model {name}: {line}");
         }
     }
 }

@@ -58,10 +58,21 @@ pub fn values(p: &Prepared) -> [f32; LEN] {
         };
         out[4 + a.min(AXIAL - 1) * RADIAL + b.min(RADIAL - 1)] += w;
     }
+    out[4 + AXIAL * RADIAL..].copy_from_slice(&robust_extents(p));
+    out
+}
+
+/// The 5 %-95 % spread of the points along each principal axis (m); zeros when empty.
+pub fn robust_extents(p: &Prepared) -> [f32; 3] {
+    let n = p.local.len();
+    let mut out = [0.0f32; 3];
+    if n == 0 {
+        return out;
+    }
     let mut axis: Vec<u32> = Vec::with_capacity(n);
     let qi = |q: f32| ((n - 1) as f32 * q).round() as usize;
     let (ia, ib) = (qi(0.05), qi(0.95));
-    for k in 0..3 {
+    for (k, o) in out.iter_mut().enumerate() {
         axis.clear();
         axis.extend(p.local.iter().map(|q| super::order::key(q[k])));
         let (lo, hi) = if ia < ib {
@@ -70,7 +81,7 @@ pub fn values(p: &Prepared) -> [f32; LEN] {
             let v = super::order::nth(&mut axis, ia);
             (v, v)
         };
-        out[4 + AXIAL * RADIAL + k] = hi - lo;
+        *o = hi - lo;
     }
     out
 }

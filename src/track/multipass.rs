@@ -1,11 +1,18 @@
-//! Offline multi-pass evaluation (`xtiond eval --passes N --seed S`).
+//! Offline multi-pass evaluation (`xtiond eval --passes N --views placement|random`).
 //!
 //! What a "pass" is: one look at an object, i.e. one classifier output for one segmented cloud
 //! of it. In the daemon every frame in which a track gets class probabilities is a pass; offline
-//! the test set has no tracks, so a track of N passes is simulated by fusing N test clouds of the
-//! same true class.
+//! the test set has no tracks, so a track of N passes is simulated from N test clouds, in one
+//! of two ways ([`Views`]); every test cloud starts exactly one track, so each counts once and
+//! the class balance of the test set is kept.
 //!
-//! Rule: for every test cloud `i` (true class `c`), draw N−1 *other* test clouds of class `c`
+//! **Placement views** (what a robot looking at a still object gets): the track of cloud `i`
+//! cycles through the clouds of `i`'s placement in file order, starting at `i` (`i`, `i+1`, …,
+//! wrapping round; a placement of 8 clouds fused over 40 passes sees each 5 times). Placements
+//! are given per cloud ([`crate::classify::placement::placement_groups`]).
+//!
+//! **Random views** (several placements of the class, as if the object were moved between
+//! looks): for every test cloud `i` (true class `c`), draw N−1 *other* test clouds of class `c`
 //! with the seeded generator, fuse the probability vectors of `i` and of the drawn clouds (in
 //! that order) through the same [`BayesFilter`] the daemon's tracker uses (same floors), and
 //! decide with the threshold: the fused best class if its posterior ≥ threshold, else
@@ -64,10 +71,70 @@ pub fn evaluate_with(
         .collect())
 }
 
-/// The fused filters themselves, one `(true class, BayesFilter after N passes)` per test cloud
-/// in input order, for callers that want the fused posterior (`posterior()`, `best()`) rather
-/// than only the decision. The draws depend only on the input, `passes` and `seed` (not on
-/// any threshold), so decisions at different thresholds come from the same fused tracks.
+/// How the passes of a simulated track are chosen (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Views {
+    /// Cycle through the clouds of the first cloud's placement, in file order.
+    Placement,
+    /// Draw other clouds of the same class (seeded).
+    Random,
+}
+
+/// Fused tracks with views of either kind: `groups[i]` is cloud `i`'s placement (used by
+/// [`Views::Placement`]; clouds of one placement are taken in input order). One
+/// `(true class, filter)` per cloud, in input order.
+pub fn fuse_views(
+    params: BayesParams,
+    predictions: &[(usize, Vec<f32>)],
+    groups: &[usize],
+    num_classes: usize,
+    passes: usize,
+    views: Views,
+    seed: u64,
+) -> Result<Vec<(usize, BayesFilter)>, TrackError> {
+    if views == Views::Random {
+        return fuse_with(params, predictions, num_classes, passes, seed);
+    }
+    let err = |m: String| Err(TrackError::Multipass(m));
+    if passes == 0 {
+        return err("passes must be at least 1".into());
+    }
+    if groups.len() != predictions.len() {
+        return err(format!(
+            "{} placement ids for {} clouds",
+            groups.len(),
+            predictions.len()
+        ));
+    }
+    let mut members: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
+    for (i, (c, p)) in predictions.iter().enumerate() {
+        if *c >= num_classes {
+            return err(format!(
+                "cloud {i}: true class {c} out of range (num_classes {num_classes})"
+            ));
+        }
+        if let Err(e) = validate_probabilities(p, num_classes) {
+            return err(format!("cloud {i}: {e}"));
+        }
+        members.entry(groups[i]).or_default().push(i);
+    }
+    let mut out = Vec::with_capacity(predictions.len());
+    for (i, (c, _)) in predictions.iter().enumerate() {
+        let run = &members[&groups[i]];
+        let start = run.iter().position(|&j| j == i).unwrap_or(0);
+        let mut f = BayesFilter::new(num_classes, params);
+        for k in 0..passes {
+            f.update(&predictions[run[(start + k) % run.len()]].1)?;
+        }
+        out.push((*c, f));
+    }
+    Ok(out)
+}
+
+/// The fused filters of random views, one `(true class, BayesFilter after N passes)` per test
+/// cloud in input order, for callers that want the fused posterior (`posterior()`, `best()`)
+/// rather than only the decision. The draws depend only on the input, `passes` and `seed` (not
+/// on any threshold), so decisions at different thresholds come from the same fused tracks.
 pub fn fuse_with(
     params: BayesParams,
     predictions: &[(usize, Vec<f32>)],
@@ -161,4 +228,153 @@ impl Counts {
             self.correct as f64 / self.total as f64
         }
     }
+}
+
+/// Reliability of fused tracks: how often the published (top) hypothesis is right, against the
+/// probability the filter gives it.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+pub struct Reliability {
+    /// Per equal-width bin of the top probability: (mean top probability, fraction right, tracks).
+    pub bins: Vec<(f64, f64, usize)>,
+    /// Expected calibration error: Σ_bins n_b / n · |accuracy_b − confidence_b|.
+    pub ece: f64,
+    /// Tracks whose top probability is ≥ 0.9, and how many of those are right.
+    pub at_09: usize,
+    pub right_at_09: usize,
+    pub tracks: usize,
+}
+
+impl Reliability {
+    /// Of `(true class, fused filter)` tracks, in `bins` bins of the top probability. A track
+    /// whose top hypothesis is not a class (`>= classes`, the unknown hypothesis) counts as wrong.
+    pub fn of(tracks: &[(usize, BayesFilter)], bins: usize) -> Reliability {
+        let bins = bins.max(1);
+        let mut acc = vec![(0.0f64, 0usize, 0usize); bins];
+        let (mut at, mut right_at) = (0usize, 0usize);
+        for (t, f) in tracks {
+            let Some((b, p)) = f.best() else { continue };
+            let k = ((p as f64 * bins as f64) as usize).min(bins - 1);
+            let ok = b == *t;
+            acc[k].0 += p as f64;
+            acc[k].1 += ok as usize;
+            acc[k].2 += 1;
+            if p >= 0.9 {
+                at += 1;
+                right_at += ok as usize;
+            }
+        }
+        let n: usize = acc.iter().map(|a| a.2).sum();
+        let mut ece = 0.0;
+        let bins: Vec<(f64, f64, usize)> = acc
+            .iter()
+            .map(|&(s, ok, m)| {
+                if m == 0 {
+                    return (0.0, 0.0, 0);
+                }
+                let (conf, a) = (s / m as f64, ok as f64 / m as f64);
+                ece += m as f64 / n.max(1) as f64 * (a - conf).abs();
+                (conf, a, m)
+            })
+            .collect();
+        Reliability {
+            bins,
+            ece,
+            at_09: at,
+            right_at_09: right_at,
+            tracks: n,
+        }
+    }
+}
+
+/// The result of [`fit_exponent`]: the chosen κ and, per κ tried, the mean negative
+/// log-likelihood of the true class and the false-positive rate at the threshold of placement
+/// tracks of every length given (pooled), and the same rate of single passes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExponentFit {
+    pub evidence_exponent: f32,
+    /// (κ, mean NLL, worst FPR over the track lengths).
+    pub nll: Vec<(f32, f64)>,
+    pub fpr: Vec<(f32, f64)>,
+    /// FPR of single passes.
+    pub fpr_single: f64,
+    pub tracks: usize,
+}
+
+/// Chooses κ ([`BayesParams::evidence_exponent`]) on placement tracks: every cloud starts a
+/// track of each length in `passes` over its placement ([`Views::Placement`]). The rule: the
+/// largest κ of `grid` (the most evidence a track may gather) whose tracks of no length
+/// publish a wrong class (a class index below `classes`, at `threshold`) more often than
+/// single passes do, within one sample — looking longer at a still object must not make the
+/// robot less safe; 0 when none qualifies. The mean negative log-likelihood of the true class
+/// is reported beside it. `predictions` are out-of-fold (the clouds' own
+/// placements never trained on).
+#[allow(clippy::too_many_arguments)]
+pub fn fit_exponent(
+    params: BayesParams,
+    predictions: &[(usize, Vec<f32>)],
+    groups: &[usize],
+    num_hypotheses: usize,
+    classes: usize,
+    threshold: f32,
+    passes: &[usize],
+    grid: &[f32],
+) -> Result<ExponentFit, TrackError> {
+    if grid.is_empty() || passes.is_empty() {
+        return Err(TrackError::Multipass("empty κ grid or pass list".into()));
+    }
+    let wrong = |fused: &[(usize, BayesFilter)]| {
+        let bad = fused
+            .iter()
+            .filter(|(t, f)| f.decide(threshold).is_some_and(|c| c < classes && c != *t))
+            .count();
+        bad as f64 / fused.len().max(1) as f64
+    };
+    let single = wrong(&fuse_views(
+        params,
+        predictions,
+        groups,
+        num_hypotheses,
+        1,
+        Views::Placement,
+        0,
+    )?);
+    let (mut nll, mut fpr) = (Vec::new(), Vec::new());
+    let mut tracks = 0;
+    for &k in grid {
+        let p = params.with_exponent(k);
+        let (mut s, mut n, mut worst) = (0.0f64, 0usize, 0.0f64);
+        for &np in passes {
+            let fused = fuse_views(
+                p,
+                predictions,
+                groups,
+                num_hypotheses,
+                np,
+                Views::Placement,
+                0,
+            )?;
+            for (t, f) in &fused {
+                s -= (f.posterior()[*t] as f64).max(1e-12).ln();
+                n += 1;
+            }
+            worst = worst.max(wrong(&fused));
+        }
+        tracks = n;
+        nll.push((k, s / n.max(1) as f64));
+        fpr.push((k, worst));
+    }
+    // One sample of slack, so that equal counts are equal.
+    let slack = 1.0 / predictions.len().max(1) as f64;
+    let best = fpr
+        .iter()
+        .filter(|(_, w)| *w <= single + slack)
+        .map(|(k, _)| *k)
+        .fold(None::<f32>, |b, k| Some(b.map_or(k, |b| b.max(k))));
+    Ok(ExponentFit {
+        evidence_exponent: best.unwrap_or(0.0),
+        nll,
+        fpr,
+        fpr_single: single,
+        tracks,
+    })
 }

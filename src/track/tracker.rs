@@ -123,6 +123,8 @@ pub struct Tracker {
     frame: u64,
     /// Rotational symmetry order per class (missing = 1, no symmetry; 0 = continuous).
     symmetry: Vec<u32>,
+    /// κ of the class filter (from the model's fusion calibration).
+    evidence_exponent: f32,
 }
 
 impl Tracker {
@@ -134,13 +136,30 @@ impl Tracker {
             next_id: 1,
             frame: 0,
             symmetry: Vec::new(),
+            evidence_exponent: super::bayes::UNCALIBRATED_EXPONENT,
+        }
+    }
+
+    /// The class filter's parameters: the floors and memory of the configuration, κ of the
+    /// model.
+    fn bayes_params(&self) -> BayesParams {
+        BayesParams::from(&self.cfg).with_exponent(self.evidence_exponent)
+    }
+
+    /// κ of the class filter ([`BayesParams::evidence_exponent`]), usually the model's fusion
+    /// calibration; applies to existing tracks from now on.
+    pub fn set_evidence_exponent(&mut self, evidence_exponent: f32) {
+        self.evidence_exponent = evidence_exponent.clamp(0.0, 1.0);
+        let bp = self.bayes_params();
+        for t in &mut self.tracks {
+            t.bayes.set_params(bp);
         }
     }
 
     /// New parameters, applied from the next frame to existing tracks too (their state is kept).
     pub fn set_config(&mut self, cfg: &TrackConfig) {
         self.cfg = cfg.clone();
-        let (bp, kp) = (BayesParams::from(cfg), KalmanParams::from(cfg));
+        let (bp, kp) = (self.bayes_params(), KalmanParams::from(cfg));
         for t in &mut self.tracks {
             t.bayes.set_params(bp);
             t.pose.set_params(kp);
@@ -152,8 +171,9 @@ impl Tracker {
         &self.cfg
     }
 
-    /// A different classifier (number of classes): every track's class posterior restarts from
-    /// the uniform prior; positions and ids are kept.
+    /// A different classifier (number of hypotheses: its classes, plus one with an
+    /// unknown-object hypothesis): every track's posterior restarts from the uniform prior;
+    /// positions and ids are kept.
     pub fn set_num_classes(&mut self, num_classes: usize) {
         if num_classes == self.num_classes {
             return;
@@ -312,7 +332,7 @@ impl Tracker {
             .map(|o| o.as_ref().map_or([f32::NAN; 3], |o| o.position))
             .collect();
         let a = associate(&track_pos, &obs_pos, self.cfg.gate);
-        let (bp, kp) = (BayesParams::from(&self.cfg), KalmanParams::from(&self.cfg));
+        let (bp, kp) = (self.bayes_params(), KalmanParams::from(&self.cfg));
 
         for (ti, oi) in a.track_observation.iter().enumerate() {
             let Some(oi) = *oi else { continue };

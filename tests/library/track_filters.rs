@@ -55,12 +55,17 @@ fn bayes_converges_to_the_true_class_from_noisy_passes() {
 
 #[test]
 fn bayes_floor_prevents_collapse() {
-    let mut floored = BayesFilter::new(3, BayesParams::default());
+    let floors = BayesParams {
+        likelihood_floor: 0.01,
+        ..BayesParams::default()
+    };
+    let mut floored = BayesFilter::new(3, floors);
     let mut raw = BayesFilter::new(
         3,
         BayesParams {
             likelihood_floor: 1e-12,
             posterior_floor: 1e-12,
+            ..BayesParams::default()
         },
     );
     for f in [&mut floored, &mut raw] {
@@ -107,6 +112,7 @@ fn bayes_recovers_from_a_confident_wrong_pass() {
     let (_, end, post) = run(BayesParams {
         likelihood_floor: 1e-12,
         posterior_floor: 1e-12,
+        ..BayesParams::default()
     });
     assert_eq!(end, Some(1), "{post:?}");
 }

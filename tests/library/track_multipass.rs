@@ -136,6 +136,7 @@ fn bad_input_is_a_typed_error() {
         BayesParams {
             likelihood_floor: 0.5,
             posterior_floor: 1e-4,
+            ..BayesParams::default()
         },
         &[(0, vec![0.7, 0.3])],
         2,
