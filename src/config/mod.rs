@@ -673,7 +673,7 @@ mod tests {
     #[test]
     fn defaults_are_valid_and_match_the_bundled_file() {
         Config::default().validate().unwrap();
-        let text = include_str!("../config/xtiond.toml");
+        let text = include_str!("../../config/xtiond.toml");
         assert_eq!(Config::from_toml_str(text).unwrap(), Config::default());
     }
 
