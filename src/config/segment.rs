@@ -1,0 +1,141 @@
+//! `[segment]` and `[segment.organized]`: the segmentation method and its parameters.
+
+use serde::{Deserialize, Serialize};
+
+/// How planes are removed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlaneMode {
+    /// The paper's rule: remove planes until fewer than `remaining_fraction` of the points remain.
+    Multi,
+    /// Remove only the dominant support plane.
+    Single,
+}
+
+/// How Euclidean clusters are computed (both give the same clusters).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ClusterMethod {
+    /// Breadth-first search with radius queries on a kiddo k-d tree (the reference).
+    KdTree,
+    /// Union-find over a grid of tolerance/sqrt(3) cells (exact, faster).
+    Grid,
+}
+
+/// Which segmentation method runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SegmentMethod {
+    /// Edge-aware connected components on the organized image above the support plane only
+    /// (separates touching and stacked objects). Unorganized clouds fall back to `Euclidean`.
+    Organized,
+    /// The glovebox paper's pipeline: voxel grid, crop, RANSAC plane removal, Euclidean
+    /// clusters (the faithful baseline, same clusters as PCL).
+    Euclidean,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SegmentConfig {
+    /// `organized` (default) or `euclidean` (the paper's pipeline).
+    pub method: SegmentMethod,
+    /// Voxel-grid leaf size, metres.
+    pub voxel_leaf: f32,
+    /// Crop box minimum corner (x, y, z) in the camera frame, metres.
+    pub crop_min: [f32; 3],
+    /// Crop box maximum corner, metres.
+    pub crop_max: [f32; 3],
+    pub plane_mode: PlaneMode,
+    /// RANSAC iterations per plane.
+    pub plane_iterations: u32,
+    /// RANSAC inlier distance, metres.
+    pub plane_distance: f32,
+    /// Multi mode: stop removing planes once fewer than this fraction of the cropped points remain.
+    pub plane_remaining_fraction: f32,
+    /// Euclidean clustering tolerance, metres.
+    pub cluster_tolerance: f32,
+    /// Smallest cluster kept, in voxel-grid points. Default 50: the paper's 300 counted raw
+    /// points, and object clusters on the shared mOSD frames average 6.6 pixels per 5 mm voxel
+    /// (300 / 6.6 ≈ 45); see docs/segmentation.md.
+    pub cluster_min_points: u32,
+    /// Largest cluster kept, in voxel-grid points.
+    pub cluster_max_points: u32,
+    /// Algorithm for the Euclidean clusters.
+    pub cluster_method: ClusterMethod,
+    /// Parameters of the organized method (crop box, `plane_distance` and `plane_iterations`
+    /// above are shared with it).
+    pub organized: OrganizedConfig,
+}
+
+/// The organized, edge-aware method (`segment.method = "organized"`). Values come from the
+/// sensor's physics, not from fitting frames: see docs/segmentation.md.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OrganizedConfig {
+    /// Work on every `stride`-th pixel of every `stride`-th row (1 = full resolution); the
+    /// objects' pixels are then assigned at full resolution. 1..=4.
+    pub stride: u32,
+    /// Two neighbouring pixels are on one surface only if their depths differ by less than
+    /// `depth_jump_base + depth_jump_quad * z^2` (metres; the Kinect-class depth noise and
+    /// quantisation grow with z^2).
+    pub depth_jump_base: f32,
+    /// See `depth_jump_base` (1/m).
+    pub depth_jump_quad: f32,
+    /// Surface normals average the tangents over a (2r+1)^2 window of working pixels.
+    pub normal_radius: u32,
+    /// A pixel lies on a concave crease when the normals on its two sides (each from a window
+    /// that does not reach it) bend towards each other by more than this angle, degrees.
+    pub crease_angle_deg: f32,
+    /// Two regions that meet (depth-continuously) merge unless at least this fraction of
+    /// their boundary lies on crease pixels: pieces of one surface that unknown normals cut
+    /// apart merge, surfaces that a crease divides stay apart. In [0, 1].
+    pub crease_boundary_fraction: f32,
+    /// Neighbours whose colours differ by more than this (Euclidean RGB distance, 0..=442) are
+    /// not joined; 0 = colour is not used (colour edges help on some scenes and hurt on others).
+    pub colour_edge: f32,
+    /// Objects smaller than this (full-resolution pixels) are attached to the neighbour they
+    /// touch most, or dropped.
+    pub min_pixels: u32,
+    /// Objects larger than this (full-resolution pixels) are dropped.
+    pub max_pixels: u32,
+    /// The support plane must face the camera: the angle between its normal and the view ray
+    /// to its points is at most this, degrees.
+    pub support_max_tilt_deg: f32,
+}
+
+impl Default for OrganizedConfig {
+    fn default() -> Self {
+        OrganizedConfig {
+            stride: 2,
+            depth_jump_base: 0.003,
+            depth_jump_quad: 0.01,
+            normal_radius: 2,
+            crease_angle_deg: 25.0,
+            crease_boundary_fraction: 0.5,
+            colour_edge: 0.0,
+            min_pixels: 150,
+            max_pixels: 200_000,
+            support_max_tilt_deg: 85.0,
+        }
+    }
+}
+
+impl Default for SegmentConfig {
+    fn default() -> Self {
+        SegmentConfig {
+            method: SegmentMethod::Organized,
+            voxel_leaf: 0.005,
+            crop_min: [-0.4, -0.6, 0.2],
+            crop_max: [0.4, 0.35, 1.4],
+            plane_mode: PlaneMode::Multi,
+            plane_iterations: 50,
+            plane_distance: 0.01,
+            plane_remaining_fraction: 0.3,
+            cluster_tolerance: 0.02,
+            cluster_min_points: 50,
+            cluster_max_points: 25000,
+            cluster_method: ClusterMethod::Grid,
+            organized: OrganizedConfig::default(),
+        }
+    }
+}

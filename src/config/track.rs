@@ -1,0 +1,42 @@
+//! `[track]`: association gate, track expiry, Kalman and naive Bayes filter parameters.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackConfig {
+    /// A cluster joins a track whose predicted centroid is within this distance, metres.
+    pub gate: f32,
+    /// A track unseen for this many frames is dropped.
+    pub expire_frames: u32,
+    /// Kalman process noise (position, m² per frame).
+    pub process_noise_pos: f32,
+    /// Kalman measurement noise (position, m²).
+    pub measurement_noise_pos: f32,
+    /// Kalman process noise (yaw, rad² per frame).
+    pub process_noise_yaw: f32,
+    /// Kalman measurement noise (yaw, rad²).
+    pub measurement_noise_yaw: f32,
+    /// Naive Bayes filter: each pass's class probabilities are raised to at least this before
+    /// they multiply the posterior, so one bad pass cannot zero a class (bounds one pass's
+    /// likelihood ratio to 1/floor). In (0, 0.5].
+    pub likelihood_floor: f32,
+    /// Naive Bayes filter: no class's posterior drops below this, so a long-lived track can
+    /// still change its mind within a few passes. In (0, 0.01].
+    pub posterior_floor: f32,
+}
+
+impl Default for TrackConfig {
+    fn default() -> Self {
+        TrackConfig {
+            gate: 0.05,
+            expire_frames: 15,
+            process_noise_pos: 1e-6,
+            measurement_noise_pos: 1e-4,
+            process_noise_yaw: 1e-3,
+            measurement_noise_yaw: 0.05,
+            likelihood_floor: 0.01,
+            posterior_floor: 1e-4,
+        }
+    }
+}

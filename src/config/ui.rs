@@ -1,0 +1,41 @@
+//! `[ui]`: the operator page.
+
+use super::{invalid, ConfigError};
+use serde::{Deserialize, Serialize};
+
+/// The operator page (`ui` module): off unless `listen` is set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct UiConfig {
+    /// Serve the operator page on this address: `HOST:PORT`, or a bare `PORT` for loopback
+    /// (127.0.0.1). None = no page. Read at start (not changeable at run time).
+    pub listen: Option<String>,
+}
+
+impl UiConfig {
+    /// The socket address to listen on, if the page is on.
+    pub fn address(&self) -> Result<Option<std::net::SocketAddr>, ConfigError> {
+        let Some(l) = &self.listen else {
+            return Ok(None);
+        };
+        let l = l.trim();
+        if let Ok(port) = l.parse::<u16>() {
+            return Ok(Some(std::net::SocketAddr::from(([127, 0, 0, 1], port))));
+        }
+        use std::net::ToSocketAddrs;
+        let mut addrs = l.to_socket_addrs().map_err(|e| {
+            invalid(
+                "ui.listen",
+                format!("`{l}` is not HOST:PORT or PORT (e.g. 127.0.0.1:8080): {e}"),
+            )
+        })?;
+        // Loopback first when a name resolves to several addresses (localhost).
+        let all: Vec<_> = addrs.by_ref().collect();
+        all.iter()
+            .find(|a| a.ip().is_loopback())
+            .or(all.first())
+            .copied()
+            .map(Some)
+            .ok_or_else(|| invalid("ui.listen", format!("`{l}` resolves to no address")))
+    }
+}
