@@ -98,7 +98,7 @@ impl OpenNiCamera {
         let ctx = Context::get()?;
         // A camera chosen by serial: wherever it is now (after a replug it has another URI).
         let found;
-        let uri = if opts.serial.is_empty() || super::is_file_uri(uri) {
+        let uri = if opts.serial.is_empty() || crate::config::is_file_uri(uri) {
             uri
         } else {
             found = find_by_serial(&ctx, &opts.serial)?;

@@ -33,6 +33,7 @@
 //! Unknown keys and values that are not positive integers are refused when the URI is opened.
 
 use super::{Camera, CameraError, CameraInfo};
+use crate::config::fake_uri;
 use crate::formats::recording::RecordingReader;
 use std::collections::HashMap;
 use std::sync::Mutex;
@@ -151,7 +152,7 @@ impl FakeCamera {
 
     /// Open a fake-device URI: `REC.xrec`, or `REC.xrec?faults` (see the module docs).
     pub fn open_uri(uri: &str, opts: &crate::config::CameraConfig) -> Result<Self, CameraError> {
-        let (path, query) = super::fake_uri(uri).ok_or_else(|| CameraError::Open {
+        let (path, query) = fake_uri(uri).ok_or_else(|| CameraError::Open {
             uri: uri.into(),
             reason: "not a .xrec recording".into(),
         })?;
@@ -437,18 +438,5 @@ mod tests {
         assert!(e.contains("drop_every") && e.contains("positive"), "{e}");
         assert!(Faults::parse("drop_every").is_err());
         assert!(Faults::parse("drop_every=x").is_err());
-    }
-
-    #[test]
-    fn fake_uris_are_recognised() {
-        use crate::camera::{fake_uri, is_file_uri};
-        assert_eq!(fake_uri("a/b.xrec"), Some(("a/b.xrec", "")));
-        assert_eq!(
-            fake_uri("a/b.xrec?drop_every=3"),
-            Some(("a/b.xrec", "drop_every=3"))
-        );
-        assert_eq!(fake_uri("Dummy"), None);
-        assert!(is_file_uri("x.oni") && is_file_uri("x.xrec?stall_every=2"));
-        assert!(!is_file_uri("1d27/0601@2/5"));
     }
 }

@@ -12,6 +12,8 @@ pub mod fake;
 pub mod openni;
 pub mod zero_copy;
 
+use crate::config::fake_uri;
+
 use xtiond_client::frame::{Intrinsics, RawFrame};
 
 /// What a camera says about itself.
@@ -98,21 +100,6 @@ pub trait Camera: Send {
     fn corrupt_frames(&self) -> u64 {
         0
     }
-}
-
-/// The recording path of a fake-device URI (`REC.xrec` or `REC.xrec?faults`) and its query
-/// (`""` without one); `None` for any other URI.
-pub fn fake_uri(uri: &str) -> Option<(&str, &str)> {
-    if uri.ends_with(".xrec") {
-        return Some((uri, ""));
-    }
-    uri.find(".xrec?").map(|i| (&uri[..i + 5], &uri[i + 6..]))
-}
-
-/// Whether `uri` names a recording file (`.xrec`, with or without faults, or `.oni`) rather
-/// than a device.
-pub fn is_file_uri(uri: &str) -> bool {
-    fake_uri(uri).is_some() || uri.ends_with(".oni")
 }
 
 /// Open a camera by URI: a path ending in `.xrec` (optionally followed by `?` and faults to

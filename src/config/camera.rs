@@ -1,6 +1,8 @@
 //! `[camera]`: which device, its modes, and how stalls and disconnects are handled.
 
+use super::{ConfigError, Keys, Section};
 use serde::{Deserialize, Serialize};
+use xtiond_client::frame::{MAX_HEIGHT, MAX_WIDTH};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -53,5 +55,76 @@ impl Default for CameraConfig {
             looping: true,
             zero_copy: true,
         }
+    }
+}
+
+impl Section for CameraConfig {
+    const NAME: &'static str = "camera";
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let k = Keys::of(self);
+        let (w, h) = (self.width as usize, self.height as usize);
+        k.ensure(
+            (1..=MAX_WIDTH).contains(&w) && (1..=MAX_HEIGHT).contains(&h),
+            "width",
+            || format!("{}x{} outside 1x1..=640x480", self.width, self.height),
+        )?;
+        k.ensure((1..=120).contains(&self.fps), "fps", || {
+            format!("must be in 1..=120, got {}", self.fps)
+        })?;
+        k.ensure(self.grab_timeout_ms > 0, "grab_timeout_ms", || {
+            "must be at least 1"
+        })?;
+        let (first, max) = (self.reconnect_interval_ms, self.reconnect_max_ms);
+        k.ensure(
+            (1..=600_000).contains(&first),
+            "reconnect_interval_ms",
+            || format!("must be in 1..=600000, got {first}"),
+        )?;
+        k.ensure((first..=600_000).contains(&max), "reconnect_max_ms", || {
+            format!("must be in reconnect_interval_ms ({first})..=600000, got {max}")
+        })?;
+        k.ensure(
+            self.serial.is_empty() || !is_file_uri(&self.uri),
+            "serial",
+            || {
+                format!(
+                    "selects an OpenNI2 device, but camera.uri is the file '{}' (set one of them)",
+                    self.uri
+                )
+            },
+        )
+    }
+}
+
+/// The recording path of a fake-device URI (`REC.xrec` or `REC.xrec?faults`) and its query
+/// (`""` without one); `None` for any other URI.
+pub fn fake_uri(uri: &str) -> Option<(&str, &str)> {
+    if uri.ends_with(".xrec") {
+        return Some((uri, ""));
+    }
+    uri.find(".xrec?").map(|i| (&uri[..i + 5], &uri[i + 6..]))
+}
+
+/// Whether `uri` names a recording file (`.xrec`, with or without faults, or `.oni`) rather
+/// than a device.
+pub fn is_file_uri(uri: &str) -> bool {
+    fake_uri(uri).is_some() || uri.ends_with(".oni")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fake_uris_split_path_and_faults() {
+        assert_eq!(fake_uri("a/b.xrec"), Some(("a/b.xrec", "")));
+        assert_eq!(
+            fake_uri("a/b.xrec?drop_every=3"),
+            Some(("a/b.xrec", "drop_every=3"))
+        );
+        assert_eq!(fake_uri("Dummy"), None);
+        assert!(is_file_uri("x.oni") && is_file_uri("x.xrec?stall_every=2"));
+        assert!(!is_file_uri("1d27/0601@2/5"));
     }
 }

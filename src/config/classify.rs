@@ -1,5 +1,6 @@
 //! `[classify]`: the classifier model files and the decision threshold.
 
+use super::{ConfigError, Keys, Section};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -24,5 +25,16 @@ impl Default for ClassifyConfig {
             threshold: 0.5,
             pose_model: None,
         }
+    }
+}
+
+impl Section for ClassifyConfig {
+    const NAME: &'static str = "classify";
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let t = self.threshold;
+        Keys::of(self).ensure((0.0..=1.0).contains(&t), "threshold", || {
+            format!("must be in [0, 1], got {t}")
+        })
     }
 }

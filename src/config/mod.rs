@@ -11,11 +11,12 @@ pub use xtiond_client::IpcConfig;
 
 mod camera;
 mod classify;
+mod ipc;
 mod segment;
 mod track;
 mod ui;
 
-pub use camera::CameraConfig;
+pub use camera::{fake_uri, is_file_uri, CameraConfig};
 pub use classify::ClassifyConfig;
 pub use segment::{ClusterMethod, OrganizedConfig, PlaneMode, SegmentConfig, SegmentMethod};
 pub use track::TrackConfig;
@@ -59,6 +60,57 @@ fn invalid(key: &str, reason: impl Into<String>) -> ConfigError {
     }
 }
 
+/// A section of the configuration file (`[camera]`, `[segment]`, `[segment.organized]`, ...):
+/// it checks its own values, and its errors name the key as `NAME.key`.
+pub trait Section {
+    /// The section's name in the file.
+    const NAME: &'static str;
+    /// Check every value's range (and how values of this section fit together).
+    fn validate(&self) -> Result<(), ConfigError>;
+}
+
+/// The range checks of one section: each error names its key as `section.key`.
+struct Keys(&'static str);
+
+impl Keys {
+    fn of<S: Section>(_: &S) -> Keys {
+        Keys(S::NAME)
+    }
+
+    /// The error for `key` of this section.
+    fn invalid(&self, key: &str, reason: impl Into<String>) -> ConfigError {
+        invalid(&format!("{}.{key}", self.0), reason)
+    }
+
+    /// `ok`, or the error for `key` with the reason `why()` gives.
+    fn ensure<R: Into<String>>(
+        &self,
+        ok: bool,
+        key: &str,
+        why: impl FnOnce() -> R,
+    ) -> Result<(), ConfigError> {
+        if ok {
+            Ok(())
+        } else {
+            Err(self.invalid(key, why()))
+        }
+    }
+
+    /// A positive finite number.
+    fn positive(&self, key: &str, v: f32) -> Result<(), ConfigError> {
+        self.ensure(v.is_finite() && v > 0.0, key, || {
+            format!("must be a positive finite number, got {v}")
+        })
+    }
+
+    /// A finite number in [0, max].
+    fn within(&self, key: &str, v: f32, max: f32) -> Result<(), ConfigError> {
+        self.ensure(v.is_finite() && (0.0..=max).contains(&v), key, || {
+            format!("must be in [0, {max}], got {v}")
+        })
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
@@ -96,222 +148,14 @@ impl Config {
         Ok(cfg)
     }
 
-    /// Check every value's range.
+    /// Check every value's range, section by section (each [`Section`] checks its own keys).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let s = &self.segment;
-        let pos = |key: &str, v: f32| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(invalid(
-                    key,
-                    format!("must be a positive finite number, got {v}"),
-                ))
-            }
-        };
-        pos("segment.voxel_leaf", s.voxel_leaf)?;
-        if s.voxel_leaf > 0.5 {
-            return Err(invalid(
-                "segment.voxel_leaf",
-                format!("{} m is absurdly large (max 0.5)", s.voxel_leaf),
-            ));
-        }
-        for i in 0..3 {
-            if !(s.crop_min[i].is_finite() && s.crop_max[i].is_finite())
-                || s.crop_min[i] >= s.crop_max[i]
-            {
-                return Err(invalid(
-                    "segment.crop_min",
-                    format!(
-                        "crop_min[{i}] = {} must be finite and below crop_max[{i}] = {}",
-                        s.crop_min[i], s.crop_max[i]
-                    ),
-                ));
-            }
-        }
-        if s.plane_iterations == 0 || s.plane_iterations > 100_000 {
-            return Err(invalid(
-                "segment.plane_iterations",
-                format!("must be in 1..=100000, got {}", s.plane_iterations),
-            ));
-        }
-        pos("segment.plane_distance", s.plane_distance)?;
-        if !(s.plane_remaining_fraction > 0.0 && s.plane_remaining_fraction <= 1.0) {
-            return Err(invalid(
-                "segment.plane_remaining_fraction",
-                format!("must be in (0, 1], got {}", s.plane_remaining_fraction),
-            ));
-        }
-        pos("segment.cluster_tolerance", s.cluster_tolerance)?;
-        if s.cluster_min_points == 0 {
-            return Err(invalid("segment.cluster_min_points", "must be at least 1"));
-        }
-        if s.cluster_min_points > s.cluster_max_points {
-            return Err(invalid(
-                "segment.cluster_min_points",
-                format!(
-                    "min {} is above cluster_max_points {}",
-                    s.cluster_min_points, s.cluster_max_points
-                ),
-            ));
-        }
-        let o = &s.organized;
-        if !(1..=4).contains(&o.stride) {
-            return Err(invalid(
-                "segment.organized.stride",
-                format!("must be in 1..=4, got {}", o.stride),
-            ));
-        }
-        let nonneg = |key: &str, v: f32, max: f32| {
-            if v.is_finite() && (0.0..=max).contains(&v) {
-                Ok(())
-            } else {
-                Err(invalid(key, format!("must be in [0, {max}], got {v}")))
-            }
-        };
-        nonneg("segment.organized.depth_jump_base", o.depth_jump_base, 1.0)?;
-        nonneg("segment.organized.depth_jump_quad", o.depth_jump_quad, 1.0)?;
-        if o.depth_jump_base + o.depth_jump_quad <= 0.0 {
-            return Err(invalid(
-                "segment.organized.depth_jump_base",
-                "depth_jump_base and depth_jump_quad cannot both be 0 (no pixel would join)",
-            ));
-        }
-        if !(1..=8).contains(&o.normal_radius) {
-            return Err(invalid(
-                "segment.organized.normal_radius",
-                format!("must be in 1..=8, got {}", o.normal_radius),
-            ));
-        }
-        if !(o.crease_angle_deg.is_finite()
-            && o.crease_angle_deg > 0.0
-            && o.crease_angle_deg < 180.0)
-        {
-            return Err(invalid(
-                "segment.organized.crease_angle_deg",
-                format!("must be in (0, 180) degrees, got {}", o.crease_angle_deg),
-            ));
-        }
-        nonneg("segment.organized.colour_edge", o.colour_edge, 442.0)?;
-        nonneg(
-            "segment.organized.crease_boundary_fraction",
-            o.crease_boundary_fraction,
-            1.0,
-        )?;
-        if o.min_pixels == 0 || o.min_pixels > o.max_pixels {
-            return Err(invalid(
-                "segment.organized.min_pixels",
-                format!(
-                    "must be in 1..=max_pixels ({}), got {}",
-                    o.max_pixels, o.min_pixels
-                ),
-            ));
-        }
-        if !(o.support_max_tilt_deg.is_finite()
-            && o.support_max_tilt_deg > 0.0
-            && o.support_max_tilt_deg <= 90.0)
-        {
-            return Err(invalid(
-                "segment.organized.support_max_tilt_deg",
-                format!("must be in (0, 90] degrees, got {}", o.support_max_tilt_deg),
-            ));
-        }
-        let c = &self.classify;
-        if !(c.threshold >= 0.0 && c.threshold <= 1.0) {
-            return Err(invalid(
-                "classify.threshold",
-                format!("must be in [0, 1], got {}", c.threshold),
-            ));
-        }
-        let t = &self.track;
-        pos("track.gate", t.gate)?;
-        if t.expire_frames == 0 {
-            return Err(invalid("track.expire_frames", "must be at least 1"));
-        }
-        pos("track.process_noise_pos", t.process_noise_pos)?;
-        pos("track.measurement_noise_pos", t.measurement_noise_pos)?;
-        pos("track.process_noise_yaw", t.process_noise_yaw)?;
-        pos("track.measurement_noise_yaw", t.measurement_noise_yaw)?;
-        if t.gate > 10.0 {
-            return Err(invalid(
-                "track.gate",
-                format!("{} m is absurdly large (max 10)", t.gate),
-            ));
-        }
-        if !(t.likelihood_floor > 0.0 && t.likelihood_floor <= 0.5) {
-            return Err(invalid(
-                "track.likelihood_floor",
-                format!("must be in (0, 0.5], got {}", t.likelihood_floor),
-            ));
-        }
-        if !(t.posterior_floor > 0.0 && t.posterior_floor <= 0.01) {
-            return Err(invalid(
-                "track.posterior_floor",
-                format!("must be in (0, 0.01], got {}", t.posterior_floor),
-            ));
-        }
-        let cam = &self.camera;
-        if cam.width == 0
-            || cam.height == 0
-            || cam.width as usize > xtiond_client::frame::MAX_WIDTH
-            || cam.height as usize > xtiond_client::frame::MAX_HEIGHT
-        {
-            return Err(invalid(
-                "camera.width",
-                format!("{}x{} outside 1x1..=640x480", cam.width, cam.height),
-            ));
-        }
-        if cam.fps == 0 || cam.fps > 120 {
-            return Err(invalid(
-                "camera.fps",
-                format!("must be in 1..=120, got {}", cam.fps),
-            ));
-        }
-        if cam.grab_timeout_ms == 0 {
-            return Err(invalid("camera.grab_timeout_ms", "must be at least 1"));
-        }
-        if cam.reconnect_interval_ms == 0 || cam.reconnect_interval_ms > 600_000 {
-            return Err(invalid(
-                "camera.reconnect_interval_ms",
-                format!("must be in 1..=600000, got {}", cam.reconnect_interval_ms),
-            ));
-        }
-        if cam.reconnect_max_ms < cam.reconnect_interval_ms || cam.reconnect_max_ms > 600_000 {
-            return Err(invalid(
-                "camera.reconnect_max_ms",
-                format!(
-                    "must be in reconnect_interval_ms ({})..=600000, got {}",
-                    cam.reconnect_interval_ms, cam.reconnect_max_ms
-                ),
-            ));
-        }
-        if !cam.serial.is_empty() && crate::camera::is_file_uri(&cam.uri) {
-            return Err(invalid(
-                "camera.serial",
-                format!(
-                    "selects an OpenNI2 device, but camera.uri is the file '{}' (set one of them)",
-                    cam.uri
-                ),
-            ));
-        }
-        let ipc = &self.ipc;
-        if ipc.prefix.is_empty() || ipc.prefix.len() > 64 {
-            return Err(invalid("ipc.prefix", "must be 1..=64 characters"));
-        }
-        if ipc.frame_buffer == 0 || ipc.frame_buffer > 16 {
-            return Err(invalid(
-                "ipc.frame_buffer",
-                format!("must be in 1..=16, got {}", ipc.frame_buffer),
-            ));
-        }
-        if ipc.max_subscribers == 0 || ipc.max_subscribers > 256 {
-            return Err(invalid(
-                "ipc.max_subscribers",
-                format!("must be in 1..=256, got {}", ipc.max_subscribers),
-            ));
-        }
-        self.ui.address()?;
-        Ok(())
+        self.segment.validate()?;
+        self.classify.validate()?;
+        self.track.validate()?;
+        self.camera.validate()?;
+        self.ipc.validate()?;
+        self.ui.validate()
     }
 
     /// The value at a dotted key (`segment.voxel_leaf`) as TOML text, or the whole config.
@@ -454,5 +298,139 @@ fps = [
         assert_eq!(d.segment.plane_mode, PlaneMode::Single);
         assert_eq!(c.get(Some("segment.plane_iterations")).unwrap(), "50");
         assert_eq!(c.get(Some("segment.voxel_leaf")).unwrap(), "0.005");
+    }
+
+    /// Each section refuses its own bad values with the message the whole file gets, naming
+    /// the key `section.key`.
+    #[test]
+    fn each_section_names_its_own_keys() {
+        let cases = [
+            (
+                "[segment]\nvoxel_leaf = -0.01",
+                "invalid value for `segment.voxel_leaf`: must be a positive finite number, got -0.01",
+            ),
+            (
+                "[segment]\ncrop_min = [0.0, 0.0, 2.0]",
+                "invalid value for `segment.crop_min`: crop_min[2] = 2 must be finite and below crop_max[2] = 1.4",
+            ),
+            (
+                "[segment.organized]\nstride = 9",
+                "invalid value for `segment.organized.stride`: must be in 1..=4, got 9",
+            ),
+            (
+                "[segment.organized]\ncolour_edge = 500.0",
+                "invalid value for `segment.organized.colour_edge`: must be in [0, 442], got 500",
+            ),
+            (
+                "[classify]\nthreshold = 2.0",
+                "invalid value for `classify.threshold`: must be in [0, 1], got 2",
+            ),
+            (
+                "[track]\ngate = 20.0",
+                "invalid value for `track.gate`: 20 m is absurdly large (max 10)",
+            ),
+            (
+                "[track]\nexpire_frames = 0",
+                "invalid value for `track.expire_frames`: must be at least 1",
+            ),
+            (
+                "[camera]\nfps = 0",
+                "invalid value for `camera.fps`: must be in 1..=120, got 0",
+            ),
+            (
+                "[camera]\nwidth = 1280",
+                "invalid value for `camera.width`: 1280x480 outside 1x1..=640x480",
+            ),
+            (
+                "[camera]\nreconnect_interval_ms = 200\nreconnect_max_ms = 100",
+                "invalid value for `camera.reconnect_max_ms`: must be in reconnect_interval_ms (200)..=600000, got 100",
+            ),
+            (
+                "[camera]\nserial = \"1207240044\"\nuri = \"scene.xrec?faults=1\"",
+                "invalid value for `camera.serial`: selects an OpenNI2 device, but camera.uri is the file 'scene.xrec?faults=1' (set one of them)",
+            ),
+            (
+                "[ipc]\nprefix = \"\"",
+                "invalid value for `ipc.prefix`: must be 1..=64 characters",
+            ),
+            (
+                "[ipc]\nframe_buffer = 0",
+                "invalid value for `ipc.frame_buffer`: must be in 1..=16, got 0",
+            ),
+        ];
+        for (text, want) in cases {
+            let cfg: Config = toml::from_str(text).unwrap();
+            let whole = Config::from_toml_str(text).unwrap_err().to_string();
+            assert_eq!(whole, want, "{text}");
+            // The section alone says the same.
+            let section = [
+                cfg.segment.validate(),
+                cfg.classify.validate(),
+                cfg.track.validate(),
+                cfg.camera.validate(),
+                cfg.ipc.validate(),
+                cfg.ui.validate(),
+            ]
+            .into_iter()
+            .find_map(Result::err)
+            .unwrap();
+            assert_eq!(section.to_string(), want, "{text}");
+        }
+        // The organized sub-section checks itself too.
+        let o = OrganizedConfig {
+            min_pixels: 0,
+            ..OrganizedConfig::default()
+        };
+        assert_eq!(
+            o.validate().unwrap_err().to_string(),
+            "invalid value for `segment.organized.min_pixels`: must be in 1..=max_pixels (200000), got 0"
+        );
+        for s in [
+            Config::default().segment.validate(),
+            Config::default().camera.validate(),
+            Config::default().ipc.validate(),
+        ] {
+            s.unwrap();
+        }
+    }
+
+    /// Every key, optional ones included, is spelled out in `config/xtiond.toml` (optional
+    /// ones commented out, as `# key = ...`), under its own section.
+    #[test]
+    fn the_bundled_file_lists_every_key() {
+        let text = include_str!("../../config/xtiond.toml");
+        let mut all = Config::default();
+        all.classify.model = Some("m".into());
+        all.classify.pose_model = Some("p".into());
+        all.ipc.root = Some("r".into());
+        all.ui.listen = Some("1".into());
+        let root = toml::Value::try_from(&all).unwrap();
+        fn leaves(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
+            for (k, v) in v.as_table().unwrap() {
+                match v {
+                    toml::Value::Table(_) => leaves(&format!("{prefix}{k}."), v, out),
+                    _ => out.push((prefix.trim_end_matches('.').to_string(), k.clone())),
+                }
+            }
+        }
+        let mut keys = Vec::new();
+        leaves("", &root, &mut keys);
+        assert!(keys.len() > 50, "{}", keys.len());
+        // The file's lines by section: `[a.b]` starts section `a.b`.
+        let mut section = String::new();
+        let mut listed = std::collections::HashSet::new();
+        for line in text.lines() {
+            let l = line.trim();
+            if let Some(rest) = l.strip_prefix('[') {
+                section = rest.split(']').next().unwrap().to_string();
+                continue;
+            }
+            let l = l.trim_start_matches('#').trim();
+            if let Some((k, _)) = l.split_once('=') {
+                listed.insert((section.clone(), k.trim().to_string()));
+            }
+        }
+        let missing: Vec<_> = keys.iter().filter(|k| !listed.contains(*k)).collect();
+        assert!(missing.is_empty(), "not in config/xtiond.toml: {missing:?}");
     }
 }

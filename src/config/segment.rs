@@ -1,5 +1,6 @@
 //! `[segment]` and `[segment.organized]`: the segmentation method and its parameters.
 
+use super::{ConfigError, Keys, Section};
 use serde::{Deserialize, Serialize};
 
 /// How planes are removed.
@@ -137,5 +138,106 @@ impl Default for SegmentConfig {
             cluster_method: ClusterMethod::Grid,
             organized: OrganizedConfig::default(),
         }
+    }
+}
+
+impl Section for SegmentConfig {
+    const NAME: &'static str = "segment";
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let k = Keys::of(self);
+        k.positive("voxel_leaf", self.voxel_leaf)?;
+        k.ensure(self.voxel_leaf <= 0.5, "voxel_leaf", || {
+            format!("{} m is absurdly large (max 0.5)", self.voxel_leaf)
+        })?;
+        let (lo, hi) = (self.crop_min, self.crop_max);
+        for i in 0..3 {
+            k.ensure(
+                lo[i].is_finite() && hi[i].is_finite() && lo[i] < hi[i],
+                "crop_min",
+                || {
+                    format!(
+                        "crop_min[{i}] = {} must be finite and below crop_max[{i}] = {}",
+                        lo[i], hi[i]
+                    )
+                },
+            )?;
+        }
+        k.ensure(
+            (1..=100_000).contains(&self.plane_iterations),
+            "plane_iterations",
+            || format!("must be in 1..=100000, got {}", self.plane_iterations),
+        )?;
+        k.positive("plane_distance", self.plane_distance)?;
+        let f = self.plane_remaining_fraction;
+        k.ensure(f > 0.0 && f <= 1.0, "plane_remaining_fraction", || {
+            format!("must be in (0, 1], got {f}")
+        })?;
+        k.positive("cluster_tolerance", self.cluster_tolerance)?;
+        k.ensure(self.cluster_min_points > 0, "cluster_min_points", || {
+            "must be at least 1"
+        })?;
+        k.ensure(
+            self.cluster_min_points <= self.cluster_max_points,
+            "cluster_min_points",
+            || {
+                format!(
+                    "min {} is above cluster_max_points {}",
+                    self.cluster_min_points, self.cluster_max_points
+                )
+            },
+        )?;
+        self.organized.validate()
+    }
+}
+
+impl Section for OrganizedConfig {
+    const NAME: &'static str = "segment.organized";
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let k = Keys::of(self);
+        k.ensure((1..=4).contains(&self.stride), "stride", || {
+            format!("must be in 1..=4, got {}", self.stride)
+        })?;
+        k.within("depth_jump_base", self.depth_jump_base, 1.0)?;
+        k.within("depth_jump_quad", self.depth_jump_quad, 1.0)?;
+        k.ensure(
+            self.depth_jump_base + self.depth_jump_quad > 0.0,
+            "depth_jump_base",
+            || "depth_jump_base and depth_jump_quad cannot both be 0 (no pixel would join)",
+        )?;
+        k.ensure(
+            (1..=8).contains(&self.normal_radius),
+            "normal_radius",
+            || format!("must be in 1..=8, got {}", self.normal_radius),
+        )?;
+        let a = self.crease_angle_deg;
+        k.ensure(
+            a.is_finite() && a > 0.0 && a < 180.0,
+            "crease_angle_deg",
+            || format!("must be in (0, 180) degrees, got {a}"),
+        )?;
+        k.within("colour_edge", self.colour_edge, 442.0)?;
+        k.within(
+            "crease_boundary_fraction",
+            self.crease_boundary_fraction,
+            1.0,
+        )?;
+        k.ensure(
+            self.min_pixels > 0 && self.min_pixels <= self.max_pixels,
+            "min_pixels",
+            || {
+                format!(
+                    "must be in 1..=max_pixels ({}), got {}",
+                    self.max_pixels, self.min_pixels
+                )
+            },
+        )?;
+        let t = self.support_max_tilt_deg;
+        k.ensure(
+            t.is_finite() && t > 0.0 && t <= 90.0,
+            "support_max_tilt_deg",
+            || format!("must be in (0, 90] degrees, got {t}"),
+        )
     }
 }

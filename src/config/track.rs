@@ -1,5 +1,6 @@
 //! `[track]`: association gate, track expiry, Kalman and naive Bayes filter parameters.
 
+use super::{ConfigError, Keys, Section};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -38,5 +39,32 @@ impl Default for TrackConfig {
             likelihood_floor: 0.01,
             posterior_floor: 1e-4,
         }
+    }
+}
+
+impl Section for TrackConfig {
+    const NAME: &'static str = "track";
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let k = Keys::of(self);
+        k.positive("gate", self.gate)?;
+        k.ensure(self.expire_frames > 0, "expire_frames", || {
+            "must be at least 1"
+        })?;
+        k.positive("process_noise_pos", self.process_noise_pos)?;
+        k.positive("measurement_noise_pos", self.measurement_noise_pos)?;
+        k.positive("process_noise_yaw", self.process_noise_yaw)?;
+        k.positive("measurement_noise_yaw", self.measurement_noise_yaw)?;
+        k.ensure(self.gate <= 10.0, "gate", || {
+            format!("{} m is absurdly large (max 10)", self.gate)
+        })?;
+        let f = self.likelihood_floor;
+        k.ensure(f > 0.0 && f <= 0.5, "likelihood_floor", || {
+            format!("must be in (0, 0.5], got {f}")
+        })?;
+        let f = self.posterior_floor;
+        k.ensure(f > 0.0 && f <= 0.01, "posterior_floor", || {
+            format!("must be in (0, 0.01], got {f}")
+        })
     }
 }

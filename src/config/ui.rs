@@ -1,6 +1,6 @@
 //! `[ui]`: the operator page.
 
-use super::{invalid, ConfigError};
+use super::{invalid, ConfigError, Section};
 use serde::{Deserialize, Serialize};
 
 /// The operator page (`ui` module): off unless `listen` is set.
@@ -37,5 +37,14 @@ impl UiConfig {
             .copied()
             .map(Some)
             .ok_or_else(|| invalid("ui.listen", format!("`{l}` resolves to no address")))
+    }
+}
+
+impl Section for UiConfig {
+    const NAME: &'static str = "ui";
+
+    /// The address must parse (or resolve).
+    fn validate(&self) -> Result<(), ConfigError> {
+        self.address().map(|_| ())
     }
 }

@@ -145,7 +145,7 @@ impl Source {
 /// Whether frames go through the zero-copy pool: OpenNI2 devices and files, unless
 /// `camera.zero_copy` is off.
 fn uses_pool(opts: &CameraConfig) -> bool {
-    opts.zero_copy && camera::fake_uri(&opts.uri).is_none()
+    opts.zero_copy && crate::config::fake_uri(&opts.uri).is_none()
 }
 
 fn open_source(opts: &CameraConfig, publisher: &mut FramePublisher) -> Result<Source, CameraError> {

@@ -1,0 +1,26 @@
+//! `[ipc]`: where the daemon's services are. Its type, [`IpcConfig`], lives in the
+//! `xtiond-client` crate (a client needs the same section); its ranges are checked here.
+
+use super::{ConfigError, Keys, Section};
+use xtiond_client::IpcConfig;
+
+impl Section for IpcConfig {
+    const NAME: &'static str = "ipc";
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let k = Keys::of(self);
+        k.ensure((1..=64).contains(&self.prefix.len()), "prefix", || {
+            "must be 1..=64 characters"
+        })?;
+        k.ensure(
+            (1..=16).contains(&self.frame_buffer),
+            "frame_buffer",
+            || format!("must be in 1..=16, got {}", self.frame_buffer),
+        )?;
+        k.ensure(
+            (1..=256).contains(&self.max_subscribers),
+            "max_subscribers",
+            || format!("must be in 1..=256, got {}", self.max_subscribers),
+        )
+    }
+}
