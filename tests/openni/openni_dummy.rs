@@ -375,3 +375,41 @@ fn pairs_are_the_same_device_frame_even_with_a_slow_consumer() {
     assert!(checked >= 10, "{checked} pairs checked");
     assert!(cam.skipped_frames() > 0);
 }
+
+/// Properties are read into buffers of their own C type. The Dummy driver checks the size of
+/// the one it answers (VIDEO_MODE): through the typed constant it succeeds; the same id read
+/// as a 4-byte integer (possible only through the `unsafe` escape hatch) is refused. What it
+/// does not support is a typed error naming the property.
+#[test]
+fn typed_properties_on_the_dummy_device() {
+    use xtiond::camera::openni::property::{device, stream, Property};
+    let _g = lock();
+    let ctx = Context::get().unwrap();
+    let dev = ctx.open_device(Some("Dummy")).unwrap();
+    let depth = dev.create_stream(SensorType::Depth).unwrap();
+    let mode = depth.get_property(stream::VIDEO_MODE).unwrap();
+    assert_eq!(
+        mode,
+        VideoMode {
+            format: PixelFormat::Depth1Mm,
+            width: 320,
+            height: 240,
+            fps: 30
+        }
+    );
+    assert_eq!(depth.video_mode().unwrap(), mode);
+    // SAFETY: deliberately the wrong type, to show the driver refuses a wrongly sized buffer
+    // (it writes nothing then).
+    let wrong: Property<_, i32> =
+        unsafe { Property::custom(stream::VIDEO_MODE.id(), "VIDEO_MODE") };
+    let e = depth.get_property(wrong).unwrap_err();
+    assert_eq!(e.call, "oniStreamGetProperty");
+    let e = depth.get_property(stream::MIRRORING).unwrap_err();
+    assert!(e.is_unsupported(), "{e}");
+    assert!(e.to_string().contains("MIRRORING"), "{e}");
+    let e = dev.get_property(device::SERIAL_NUMBER).unwrap_err();
+    assert!(e.to_string().contains("SERIAL_NUMBER"), "{e}");
+    assert_eq!(dev.serial_number(), None);
+    assert!(!dev.is_property_supported(device::PLAYBACK_SPEED));
+    assert_eq!(dev.registration(), None);
+}

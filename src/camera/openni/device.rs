@@ -1,10 +1,11 @@
 //! An open OpenNI2 device ([`Device`]) and what OpenNI2 says about it ([`DeviceInfo`]).
 
 use super::mode::{modes_of, SensorType, VideoMode};
+use super::property::{self, ImageRegistration, OfDevice, Property, Value};
 use super::stream::Stream;
 use super::{check, context::Context, cstr_field, status, sys, OniError};
 use std::cell::Cell;
-use std::ffi::{c_char, c_int, CString};
+use std::ffi::CString;
 use std::marker::PhantomData;
 use std::path::Path;
 use std::sync::Arc;
@@ -168,21 +169,19 @@ impl Device {
 
     /// Turn depth-to-colour registration on or off (`ONI_DEVICE_PROPERTY_IMAGE_REGISTRATION`).
     pub fn set_registration(&self, on: bool) -> Result<(), OniError> {
-        let mode: sys::OniImageRegistrationMode = if on {
-            sys::OniImageRegistrationMode_ONI_IMAGE_REGISTRATION_DEPTH_TO_COLOR
+        let mode = if on {
+            ImageRegistration::DepthToColor
         } else {
-            sys::OniImageRegistrationMode_ONI_IMAGE_REGISTRATION_OFF
+            ImageRegistration::Off
         };
-        self.set_property(sys::ONI_DEVICE_PROPERTY_IMAGE_REGISTRATION as i32, &mode)
+        self.set_property(property::device::IMAGE_REGISTRATION, &mode)
     }
 
     /// The current registration mode, if the driver reports it.
     pub fn registration(&self) -> Option<bool> {
-        self.get_property::<sys::OniImageRegistrationMode>(
-            sys::ONI_DEVICE_PROPERTY_IMAGE_REGISTRATION as i32,
-        )
-        .ok()
-        .map(|m| m == sys::OniImageRegistrationMode_ONI_IMAGE_REGISTRATION_DEPTH_TO_COLOR)
+        self.get_property(property::device::IMAGE_REGISTRATION)
+            .ok()
+            .map(|m| m == ImageRegistration::DepthToColor)
     }
 
     /// Hardware/driver depth-colour frame sync (`oniDeviceEnableDepthColorSync`).
@@ -202,65 +201,50 @@ impl Device {
     /// Whether this device is a file played by OpenNI2's file driver (it has the playback
     /// speed property).
     pub fn is_file(&self) -> bool {
-        self.is_property_supported(sys::ONI_DEVICE_PROPERTY_PLAYBACK_SPEED as i32)
+        self.is_property_supported(property::device::PLAYBACK_SPEED)
     }
 
     /// File playback speed: 1.0 real time, 0.0 as fast as possible (the reader's pace),
     /// -1.0 manual.
     pub fn set_playback_speed(&self, speed: f32) -> Result<(), OniError> {
-        self.set_property(sys::ONI_DEVICE_PROPERTY_PLAYBACK_SPEED as i32, &speed)
+        self.set_property(property::device::PLAYBACK_SPEED, &speed)
     }
 
     /// File playback: start again at the end.
     pub fn set_playback_repeat(&self, on: bool) -> Result<(), OniError> {
-        let v: sys::OniBool = on as sys::OniBool;
-        self.set_property(sys::ONI_DEVICE_PROPERTY_PLAYBACK_REPEAT_ENABLED as i32, &v)
+        self.set_property(property::device::PLAYBACK_REPEAT_ENABLED, &on)
     }
 
     /// The device's serial number, if it reports one.
     pub fn serial_number(&self) -> Option<String> {
-        let mut buf = [0 as c_char; 256];
-        let mut size = buf.len() as c_int;
-        // SAFETY: valid handle; `buf` has `size` bytes.
-        let st = unsafe {
-            sys::oniDeviceGetProperty(
-                self.h(),
-                sys::ONI_DEVICE_PROPERTY_SERIAL_NUMBER as i32,
-                buf.as_mut_ptr().cast(),
-                &mut size,
-            )
-        };
-        (st == sys::OniStatus_ONI_STATUS_OK).then(|| cstr_field(&buf))
+        self.get_property(property::device::SERIAL_NUMBER).ok()
     }
 
     /// Whether the driver supports a device property.
-    pub fn is_property_supported(&self, id: i32) -> bool {
+    pub fn is_property_supported<T: Value>(&self, p: Property<OfDevice, T>) -> bool {
         // SAFETY: valid open handle.
-        unsafe { sys::oniDeviceIsPropertySupported(self.h(), id) != 0 }
+        unsafe { sys::oniDeviceIsPropertySupported(self.h(), p.id()) != 0 }
     }
 
-    /// Set a plain-data device property.
-    pub fn set_property<T: Copy>(&self, id: i32, value: &T) -> Result<(), OniError> {
-        // SAFETY: `value` points to size_of::<T>() readable bytes for the call.
-        check("oniDeviceSetProperty", unsafe {
-            sys::oniDeviceSetProperty(
-                self.h(),
-                id,
-                (value as *const T).cast(),
-                std::mem::size_of::<T>() as c_int,
-            )
+    /// Set a device property (the value's type is the property's).
+    pub fn set_property<T: Value>(
+        &self,
+        p: Property<OfDevice, T>,
+        value: &T,
+    ) -> Result<(), OniError> {
+        p.write("oniDeviceSetProperty", value, |id, data, size| {
+            // SAFETY: valid open handle; `data` points to `size` readable bytes of the
+            // property's own C type for the call (`Property::write`).
+            unsafe { sys::oniDeviceSetProperty(self.h(), id, data, size) }
         })
     }
 
-    /// Get a plain-data device property. `T` must be valid for any bit pattern the driver
-    /// writes (integers, floats, `#[repr(C)]` structs of them).
-    pub fn get_property<T: Copy + Default>(&self, id: i32) -> Result<T, OniError> {
-        let mut v = T::default();
-        let mut size = std::mem::size_of::<T>() as c_int;
-        // SAFETY: `v` has `size` writable bytes; OpenNI2 writes at most `size` bytes.
-        check("oniDeviceGetProperty", unsafe {
-            sys::oniDeviceGetProperty(self.h(), id, (&mut v as *mut T).cast(), &mut size)
-        })?;
-        Ok(v)
+    /// Read a device property into a value of its own type.
+    pub fn get_property<T: Value>(&self, p: Property<OfDevice, T>) -> Result<T, OniError> {
+        p.read("oniDeviceGetProperty", |id, data, size| {
+            // SAFETY: valid open handle; `data` has `*size` writable bytes, a buffer of the
+            // property's own C type (`Property::read`); OpenNI2 writes at most that many.
+            unsafe { sys::oniDeviceGetProperty(self.h(), id, data, size) }
+        })
     }
 }

@@ -5,6 +5,7 @@ use super::context::{note_stop, sleep_until};
 use super::device::{Device, DeviceHandle};
 use super::frame::Frame;
 use super::mode::{modes_of, SensorType, VideoMode};
+use super::property::{self, OfStream, Property, Value};
 use super::{check, status, sys, FrameAllocator, OniError, DRIVER_THREAD_GRACE};
 use std::cell::Cell;
 use std::ffi::c_int;
@@ -132,14 +133,12 @@ impl Stream {
 
     /// The current video mode.
     pub fn video_mode(&self) -> Result<VideoMode, OniError> {
-        let m: sys::OniVideoMode = self.get_property(sys::ONI_STREAM_PROPERTY_VIDEO_MODE as i32)?;
-        Ok(VideoMode::from_raw(&m))
+        self.get_property(property::stream::VIDEO_MODE)
     }
 
     /// Set the video mode (while stopped, for most drivers).
     pub fn set_video_mode(&mut self, mode: &VideoMode) -> Result<(), OniError> {
-        let raw = mode.raw();
-        self.set_property(sys::ONI_STREAM_PROPERTY_VIDEO_MODE as i32, &raw)
+        self.set_property(property::stream::VIDEO_MODE, mode)
     }
 
     /// Choose the offered mode closest to `want` (see [`VideoMode::closest`]), set it unless it
@@ -235,49 +234,45 @@ impl Stream {
 
     /// Horizontal field of view, radians.
     pub fn horizontal_fov(&self) -> Result<f32, OniError> {
-        self.get_property(sys::ONI_STREAM_PROPERTY_HORIZONTAL_FOV as i32)
+        self.get_property(property::stream::HORIZONTAL_FOV)
     }
 
     /// Vertical field of view, radians.
     pub fn vertical_fov(&self) -> Result<f32, OniError> {
-        self.get_property(sys::ONI_STREAM_PROPERTY_VERTICAL_FOV as i32)
+        self.get_property(property::stream::VERTICAL_FOV)
     }
 
     /// Mirroring on or off, where supported.
     pub fn set_mirroring(&mut self, on: bool) -> Result<(), OniError> {
-        let v: sys::OniBool = on as sys::OniBool;
-        self.set_property(sys::ONI_STREAM_PROPERTY_MIRRORING as i32, &v)
+        self.set_property(property::stream::MIRRORING, &on)
     }
 
     /// Whether the driver supports a stream property.
-    pub fn is_property_supported(&self, id: i32) -> bool {
+    pub fn is_property_supported<T: Value>(&self, p: Property<OfStream, T>) -> bool {
         // SAFETY: valid stream handle.
-        unsafe { sys::oniStreamIsPropertySupported(self.h(), id) != 0 }
+        unsafe { sys::oniStreamIsPropertySupported(self.h(), p.id()) != 0 }
     }
 
-    /// Set a plain-data stream property.
-    pub fn set_property<T: Copy>(&mut self, id: i32, value: &T) -> Result<(), OniError> {
-        // SAFETY: `value` points to size_of::<T>() readable bytes for the call.
-        check("oniStreamSetProperty", unsafe {
-            sys::oniStreamSetProperty(
-                self.h(),
-                id,
-                (value as *const T).cast(),
-                std::mem::size_of::<T>() as c_int,
-            )
+    /// Set a stream property (the value's type is the property's).
+    pub fn set_property<T: Value>(
+        &mut self,
+        p: Property<OfStream, T>,
+        value: &T,
+    ) -> Result<(), OniError> {
+        p.write("oniStreamSetProperty", value, |id, data, size| {
+            // SAFETY: valid stream handle; `data` points to `size` readable bytes of the
+            // property's own C type for the call (`Property::write`).
+            unsafe { sys::oniStreamSetProperty(self.h(), id, data, size) }
         })
     }
 
-    /// Get a plain-data stream property (`T`: integers, floats or `#[repr(C)]` structs of
-    /// them, valid for any bit pattern).
-    pub fn get_property<T: Copy + Default>(&self, id: i32) -> Result<T, OniError> {
-        let mut v = T::default();
-        let mut size = std::mem::size_of::<T>() as c_int;
-        // SAFETY: `v` has `size` writable bytes.
-        check("oniStreamGetProperty", unsafe {
-            sys::oniStreamGetProperty(self.h(), id, (&mut v as *mut T).cast(), &mut size)
-        })?;
-        Ok(v)
+    /// Read a stream property into a value of its own type.
+    pub fn get_property<T: Value>(&self, p: Property<OfStream, T>) -> Result<T, OniError> {
+        p.read("oniStreamGetProperty", |id, data, size| {
+            // SAFETY: valid stream handle; `data` has `*size` writable bytes, a buffer of the
+            // property's own C type (`Property::read`); OpenNI2 writes at most that many.
+            unsafe { sys::oniStreamGetProperty(self.h(), id, data, size) }
+        })
     }
 
     /// Let OpenNI2 take frame buffers from `allocator` instead of its own heap
