@@ -157,7 +157,9 @@ impl Daemon {
                 _ => DaemonError::Panicked("supervisor"),
             });
         }
-        let ui = match ui_listener.map(|l| crate::ui::Server::start(l, shared.clone())) {
+        let ui_host: Arc<dyn crate::ui::Host> = shared.clone();
+        let ipc = shared.config().ipc;
+        let ui = match ui_listener.map(|l| crate::ui::Server::start(l, ipc, ui_host)) {
             Some(Err(e)) => {
                 shared.stop.store(true, Ordering::SeqCst);
                 let _ = worker.join();

@@ -3,6 +3,7 @@
 
 use super::{Options, Report};
 use crate::config::Config;
+use crate::ui::Tap;
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::Mutex;
@@ -43,7 +44,18 @@ pub struct Shared {
     last_error: Mutex<String>,
     pub started: Instant,
     /// Hands the operator page its pictures (only while a page asks; see `ui::tap`).
-    pub ui: crate::ui::Tap,
+    pub ui: Tap,
+}
+
+/// The operator page's view of the daemon: the stop flag and the picture tap, nothing else.
+impl crate::ui::Host for Shared {
+    fn stopping(&self) -> bool {
+        Shared::stopping(self)
+    }
+
+    fn tap(&self) -> &Tap {
+        &self.ui
+    }
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {

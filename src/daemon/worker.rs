@@ -6,6 +6,7 @@ use super::shared::Shared;
 use super::DaemonError;
 use crate::classify::Classifier;
 use crate::config::Config;
+use crate::draw::Scene;
 use crate::pipeline::{Segmentation, Segmenter};
 use crate::track::{Observation, TrackState, Tracker};
 use std::sync::atomic::Ordering;
@@ -350,7 +351,11 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                     .counters
                     .frames_processed
                     .fetch_add(1, Ordering::SeqCst);
-                shared.ui.offer(&stages, frame, &seg, &tracks);
+                shared.ui.offer(|| {
+                    let mut d = Detections::default();
+                    stages.fill(frame, &seg, &tracks, &mut d);
+                    Scene::new(frame, &seg.clusters, &d, &stages.label_names())
+                });
             }
             Err(e) => {
                 tracing::warn!(frame = frame.header.index, "frame not processed: {e}");

@@ -31,7 +31,6 @@ pub mod tap;
 pub use tap::Tap;
 
 use crate::config::IpcConfig;
-use crate::daemon::shared::Shared;
 use http::{respond, respond_json, Request};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -69,6 +68,15 @@ pub enum UiError {
 /// start before any thread runs).
 pub fn bind(addr: SocketAddr) -> Result<TcpListener, UiError> {
     TcpListener::bind(addr).map_err(|source| UiError::Bind { addr, source })
+}
+
+/// What the page needs from the process serving it: when to stop, and the tap the pipeline
+/// hands pictures through. The daemon implements it; the page knows nothing else of it.
+pub trait Host: Send + Sync + 'static {
+    /// True once the page should stop serving (the daemon is stopping).
+    fn stopping(&self) -> bool;
+    /// The mailbox the pipeline thread fills with pictures.
+    fn tap(&self) -> &Tap;
 }
 
 /// A control request from a connection thread to the IPC thread.
@@ -112,8 +120,13 @@ pub struct Server {
 }
 
 impl Server {
-    /// Serve the page on `listener` until `shared` says stop.
-    pub fn start(listener: TcpListener, shared: Arc<Shared>) -> Result<Server, UiError> {
+    /// Serve the page on `listener` until `host` says stop; detections, status and
+    /// parameters come from the services at `ipc`.
+    pub fn start(
+        listener: TcpListener,
+        ipc: IpcConfig,
+        host: Arc<dyn Host>,
+    ) -> Result<Server, UiError> {
         let addr = listener
             .local_addr()
             .map_err(|e| UiError::Ipc(format!("listener address: {e}")))?;
@@ -128,10 +141,10 @@ impl Server {
         });
         let (ready_tx, ready_rx) = mpsc::channel();
         let ipc = {
-            let (shared, bridge) = (shared.clone(), bridge.clone());
+            let (host, bridge) = (host.clone(), bridge.clone());
             std::thread::Builder::new()
                 .name("xtiond-ui-ipc".into())
-                .spawn(move || ipc_thread(&shared, &bridge, calls_rx, ready_tx))
+                .spawn(move || ipc_thread(&ipc, &*host, &bridge, calls_rx, ready_tx))
                 .map_err(|e| UiError::Spawn("IPC", e))?
         };
         match ready_rx.recv() {
@@ -146,10 +159,9 @@ impl Server {
             }
         }
         let accept = {
-            let shared = shared.clone();
             std::thread::Builder::new()
                 .name("xtiond-ui".into())
-                .spawn(move || accept_loop(listener, &shared, &bridge))
+                .spawn(move || accept_loop(listener, &host, &bridge))
                 .map_err(|e| UiError::Spawn("accept", e))?
         };
         tracing::info!("operator page on http://{addr}/");
@@ -173,19 +185,19 @@ impl Server {
 }
 
 fn ipc_thread(
-    shared: &Shared,
+    ipc: &IpcConfig,
+    host: &dyn Host,
     bridge: &Bridge,
     calls: mpsc::Receiver<Call>,
     ready: mpsc::Sender<Result<(), String>>,
 ) {
-    let ipc: IpcConfig = shared.config().ipc;
     let setup = (|| {
         let node =
-            xtiond_client::transport::node(&ipc, &format!("xtiond-ui-{}", std::process::id()))?;
-        let det = DetectionsSubscriber::open(&node, &ipc)?;
-        let labels = LabelsSubscriber::open(&node, &ipc)?;
-        let status = StatusSubscriber::open(&node, &ipc)?;
-        let control = ControlClient::open(&node, &ipc)?;
+            xtiond_client::transport::node(ipc, &format!("xtiond-ui-{}", std::process::id()))?;
+        let det = DetectionsSubscriber::open(&node, ipc)?;
+        let labels = LabelsSubscriber::open(&node, ipc)?;
+        let status = StatusSubscriber::open(&node, ipc)?;
+        let control = ControlClient::open(&node, ipc)?;
         Ok::<_, xtiond_client::transport::IpcError>((node, det, labels, status, control))
     })();
     let (_node, det, labels, status, control) = match setup {
@@ -199,7 +211,7 @@ fn ipc_thread(
         }
     };
     let mut names: Vec<String> = Vec::new();
-    while !shared.stopping() {
+    while !host.stopping() {
         let result = (|| {
             let mut last = det
                 .receive_timeout(Duration::from_millis(50))?
@@ -232,9 +244,9 @@ fn ipc_thread(
     }
 }
 
-fn accept_loop(listener: TcpListener, shared: &Arc<Shared>, bridge: &Arc<Bridge>) {
+fn accept_loop(listener: TcpListener, host: &Arc<dyn Host>, bridge: &Arc<Bridge>) {
     let active = Arc::new(AtomicUsize::new(0));
-    while !shared.stopping() {
+    while !host.stopping() {
         match listener.accept() {
             Ok((stream, _peer)) => {
                 let _ = stream.set_nonblocking(false);
@@ -248,11 +260,11 @@ fn accept_loop(listener: TcpListener, shared: &Arc<Shared>, bridge: &Arc<Bridge>
                     continue;
                 }
                 active.fetch_add(1, Ordering::SeqCst);
-                let (shared, bridge, active2) = (shared.clone(), bridge.clone(), active.clone());
+                let (host, bridge, active2) = (host.clone(), bridge.clone(), active.clone());
                 let spawned = std::thread::Builder::new()
                     .name("xtiond-ui-conn".into())
                     .spawn(move || {
-                        serve(&stream, &shared, &bridge);
+                        serve(&stream, host.tap(), &bridge);
                         active2.fetch_sub(1, Ordering::SeqCst);
                     });
                 if spawned.is_err() {
@@ -279,7 +291,7 @@ fn error_json(stream: &TcpStream, status: u16, msg: &str) {
 }
 
 /// Answer one connection.
-fn serve(stream: &TcpStream, shared: &Shared, bridge: &Bridge) {
+fn serve(stream: &TcpStream, tap: &Tap, bridge: &Bridge) {
     let req = match http::read_request(stream) {
         Ok(r) => r,
         Err(http::BadRequest(status, msg)) => return error_json(stream, status, &msg),
@@ -293,7 +305,7 @@ fn serve(stream: &TcpStream, shared: &Shared, bridge: &Bridge) {
             &[],
             PAGE.as_bytes(),
         ),
-        ("/api/frame.png", true, _) => frame_png(stream, shared),
+        ("/api/frame.png", true, _) => frame_png(stream, tap),
         ("/api/detections", true, _) => match lock(&bridge.detections).clone() {
             Some(v) => respond_json(stream, 200, &v),
             None => error_json(stream, 503, "no detections published yet"),
@@ -328,8 +340,7 @@ fn serve(stream: &TcpStream, shared: &Shared, bridge: &Bridge) {
     }
 }
 
-fn frame_png(stream: &TcpStream, shared: &Shared) {
-    let tap = &shared.ui;
+fn frame_png(stream: &TcpStream, tap: &Tap) {
     let Some((scene, n)) = tap.next_after(tap.count(), FRAME_WAIT) else {
         return error_json(stream, 503, "no frame processed yet");
     };

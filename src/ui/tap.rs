@@ -1,22 +1,18 @@
 //! The pipeline's side of the operator page: a one-slot mailbox for the latest [`Scene`].
 //!
-//! The pipeline thread calls [`Tap::offer`] after each frame. It does nothing (one atomic
-//! load) unless a page asked for a picture since the last one was delivered; then it builds a
-//! scene (copies the colour image, the clusters' pixel indices and the detections: a few
-//! hundred µs) into the slot, if the slot is free at that moment (`try_lock`: it never waits
-//! for the page). Drawing and PNG encoding happen on the page's threads, never here, so a
+//! The pipeline thread calls [`Tap::offer`] after each frame with a way to build the scene.
+//! It does nothing (one atomic load) unless a page asked for a picture since the last one was
+//! delivered; then it builds the scene (the daemon copies the colour image, the clusters'
+//! pixel indices and the detections: a few hundred µs) into the slot, if the slot is free at
+//! that moment (`try_lock`: it never waits for the page). The tap knows only scenes, not the
+//! pipeline that makes them. Drawing and PNG encoding happen on the page's threads, never here, so a
 //! slow or vanished browser costs the pipeline nothing, and with no page open nothing is
 //! copied or encoded at all.
 
-use crate::daemon::worker::Stages;
 use crate::draw::Scene;
-use crate::pipeline::Segmentation;
-use crate::track::TrackState;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
-use xtiond_client::frame::RawFrame;
-use xtiond_client::transport::detections::Detections;
 
 #[derive(Default)]
 struct Slot {
@@ -39,14 +35,9 @@ pub struct Tap {
 }
 
 impl Tap {
-    /// Pipeline thread, after a frame: deliver a scene of it if a page is waiting for one.
-    pub fn offer(
-        &self,
-        stages: &Stages,
-        frame: &RawFrame,
-        seg: &Segmentation,
-        tracks: &[TrackState],
-    ) {
+    /// Pipeline thread, after a frame: deliver a scene of it (`build` makes it, only when a
+    /// page is waiting for one and the slot is free).
+    pub fn offer(&self, build: impl FnOnce() -> Scene) {
         if !self.want.load(Ordering::Relaxed) {
             return;
         }
@@ -55,14 +46,7 @@ impl Tap {
         };
         self.want.store(false, Ordering::Relaxed);
         let t = Instant::now();
-        let mut d = Detections::default();
-        stages.fill(frame, seg, tracks, &mut d);
-        slot.scene = Some(Arc::new(Scene::new(
-            frame,
-            &seg.clusters,
-            &d,
-            &stages.label_names(),
-        )));
+        slot.scene = Some(Arc::new(build()));
         slot.count += 1;
         self.built.fetch_add(1, Ordering::Relaxed);
         let ns = t.elapsed().as_nanos() as u64;
