@@ -29,7 +29,7 @@ use crate::camera::device::OpenNiCamera;
 use crate::camera::zero_copy::{PairPool, PlaceError};
 use crate::camera::{self, Camera, CameraError};
 use crate::config::CameraConfig;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use xtiond_client::transport::frames::{FramePublisher, FrameSlot, COPY_LOANS};
@@ -186,24 +186,33 @@ fn open_source(opts: &CameraConfig, publisher: &mut FramePublisher) -> Result<So
 }
 
 /// Grab one pair into shared memory and send it: the frame's sequence number and copies.
+/// Grab a frame pair into a loaned sample and send it. `frames_in` counts it just before it
+/// is sent (and not if the send fails), so the pipeline can never have processed a frame
+/// that `frames_in` does not count yet.
 fn grab_and_send(
     source: &mut Source,
     publisher: &mut FramePublisher,
     timeout: Duration,
     indices: &mut Indices,
+    frames_in: &AtomicU64,
 ) -> Result<Result<(u64, u32), CameraError>, IpcError> {
     match source {
         Source::Copying(cam) => {
             let mut copies = 0;
-            Ok(publisher
-                .publish_with(|frame| {
-                    let _s = tracing::trace_span!("camera_grab").entered();
-                    cam.grab(frame, timeout)?;
-                    frame.header.index = indices.map(frame.header.index);
-                    copies = frame.header.copies;
-                    Ok::<(), CameraError>(())
-                })?
-                .map(|seq| (seq, copies)))
+            let mut counted = false;
+            let sent = publisher.publish_with(|frame| {
+                let _s = tracing::trace_span!("camera_grab").entered();
+                cam.grab(frame, timeout)?;
+                frame.header.index = indices.map(frame.header.index);
+                copies = frame.header.copies;
+                frames_in.fetch_add(1, Ordering::SeqCst);
+                counted = true;
+                Ok::<(), CameraError>(())
+            });
+            if sent.is_err() && counted {
+                frames_in.fetch_sub(1, Ordering::SeqCst);
+            }
+            Ok(sent?.map(|seq| (seq, copies)))
         }
         Source::ZeroCopy(z) => {
             z.pool.refill(|| publisher.loan_slot().ok());
@@ -236,7 +245,10 @@ fn grab_and_send(
             // SAFETY: `place` wrote the header and the pixels are where the driver or the copy
             // put them; it released OpenNI2's frames, so no driver writes this frame any more
             // (a taken frame is never handed out again).
-            let seq = unsafe { publisher.send_slot(slot) }?;
+            frames_in.fetch_add(1, Ordering::SeqCst);
+            let seq = unsafe { publisher.send_slot(slot) }.inspect_err(|_| {
+                frames_in.fetch_sub(1, Ordering::SeqCst);
+            })?;
             z.pool.reclaim();
             Ok(Ok((seq, copies)))
         }
@@ -413,13 +425,18 @@ pub fn run(shared: Arc<Shared>) {
         let slice = GRAB_SLICE
             .min(timeout.saturating_sub(waited))
             .max(Duration::from_millis(1));
-        let result = grab_and_send(cam, &mut publisher, slice, &mut indices);
+        let result = grab_and_send(
+            cam,
+            &mut publisher,
+            slice,
+            &mut indices,
+            &shared.counters.frames_in,
+        );
         // What the camera skipped counts whatever the outcome (also before a disconnect).
         seen.account(cam.camera(), &shared);
         match result {
             Ok(Ok((_seq, copies))) => {
                 shared.copies.store(copies, Ordering::Relaxed);
-                shared.counters.frames_in.fetch_add(1, Ordering::SeqCst);
                 shared.set_state(DeviceState::Streaming);
                 waited = Duration::ZERO;
                 stalls_in_row = 0;

@@ -184,13 +184,19 @@ impl Shared {
         }
     }
 
+    /// The counters now. The pipeline's (processed, dropped, failed) are read before
+    /// `frames_in`: a frame is counted in before it is sent, so what the pipeline has done
+    /// with never exceeds what came in, even while frames move.
     pub fn report(&self) -> Report {
         let c = &self.counters;
+        let frames_processed = c.frames_processed.load(Ordering::SeqCst);
+        let frames_dropped_pipeline = c.frames_dropped_pipeline.load(Ordering::SeqCst);
+        let frames_failed = c.frames_failed.load(Ordering::SeqCst);
         Report {
             frames_in: c.frames_in.load(Ordering::SeqCst),
-            frames_processed: c.frames_processed.load(Ordering::SeqCst),
-            frames_dropped_pipeline: c.frames_dropped_pipeline.load(Ordering::SeqCst),
-            frames_failed: c.frames_failed.load(Ordering::SeqCst),
+            frames_processed,
+            frames_dropped_pipeline,
+            frames_failed,
             frames_dropped_device: c.frames_dropped_device.load(Ordering::SeqCst),
             frames_corrupt: c.frames_corrupt.load(Ordering::SeqCst),
             stalls: c.stalls.load(Ordering::SeqCst),
