@@ -1,0 +1,318 @@
+//! What a synthetic scene holds: objects ([`Shape`], [`Object`]) on a table seen by a camera
+//! ([`SynthConfig`]), and the named scenes.
+
+use super::v3::V3;
+use super::SynthError;
+use serde::{Deserialize, Serialize};
+use xtiond_client::frame::Intrinsics;
+
+/// Object shapes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "shape")]
+pub enum Shape {
+    /// Length (local x), width (local y), height, metres.
+    Box { size: [f64; 3] },
+    /// Radius, height.
+    Cylinder { radius: f64, height: f64 },
+    /// A nut-like ring: outer and inner radius, height.
+    Ring { outer: f64, inner: f64, height: f64 },
+}
+
+/// An object standing on the table (table coordinates: X right, Y away from the camera, Z up,
+/// origin on the table top below the camera).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Object {
+    pub name: String,
+    pub shape: Shape,
+    /// Footprint centre on the table.
+    pub at: [f64; 2],
+    /// Yaw as a unit vector (cos, sin), so no trigonometry is needed.
+    pub yaw: [f64; 2],
+    pub color: [u8; 3],
+    /// Height of the object's bottom above the table (0: standing on it; the height of the
+    /// object below: stacked on it).
+    pub base: f64,
+    /// Lean as (cos, sin) of a rotation about the object's own x axis through its bottom
+    /// centre ([1, 0]: upright); a leaning object rests on its neighbour.
+    pub lean: [f64; 2],
+}
+
+impl Object {
+    /// An upright object standing on the table.
+    pub fn new(name: &str, shape: Shape, at: [f64; 2], yaw: [f64; 2], color: [u8; 3]) -> Self {
+        Object {
+            name: name.into(),
+            shape,
+            at,
+            yaw,
+            color,
+            base: 0.0,
+            lean: [1.0, 0.0],
+        }
+    }
+
+    /// Table coordinates → the object's own frame (x, y across its footprint, z up from its
+    /// bottom).
+    pub(super) fn to_local(&self, p: V3) -> V3 {
+        let [c, s] = self.yaw;
+        let (x, y, z) = (p[0] - self.at[0], p[1] - self.at[1], p[2] - self.base);
+        let (x, y) = (c * x + s * y, -s * x + c * y);
+        let [lc, ls] = self.lean;
+        [x, lc * y + ls * z, -ls * y + lc * z]
+    }
+
+    /// A direction of the object's own frame → table coordinates.
+    pub(super) fn dir_to_table(&self, d: V3) -> V3 {
+        let [lc, ls] = self.lean;
+        let (x, y, z) = (d[0], lc * d[1] - ls * d[2], ls * d[1] + lc * d[2]);
+        let [c, s] = self.yaw;
+        [c * x - s * y, s * x + c * y, z]
+    }
+
+    /// A point of the object's own frame → table coordinates (the same arithmetic, in the
+    /// same order, as before objects could lean, so upright scenes render bit for bit alike).
+    pub(super) fn point_to_table(&self, q: V3) -> V3 {
+        let [lc, ls] = self.lean;
+        let (x, y, z) = (q[0], lc * q[1] - ls * q[2], ls * q[1] + lc * q[2]);
+        let [c, s] = self.yaw;
+        [
+            self.at[0] + c * x - s * y,
+            self.at[1] + s * x + c * y,
+            z + self.base,
+        ]
+    }
+
+    pub(super) fn height(&self) -> f64 {
+        match self.shape {
+            Shape::Box { size } => size[2],
+            Shape::Cylinder { height, .. } | Shape::Ring { height, .. } => height,
+        }
+    }
+    /// Size along (local x, local y, z).
+    pub(super) fn extents(&self) -> [f64; 3] {
+        match self.shape {
+            Shape::Box { size } => size,
+            Shape::Cylinder { radius, height } => [2.0 * radius, 2.0 * radius, height],
+            Shape::Ring { outer, height, .. } => [2.0 * outer, 2.0 * outer, height],
+        }
+    }
+}
+
+/// Scene and sensor parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SynthConfig {
+    pub seed: u64,
+    pub frames: usize,
+    pub width: u32,
+    pub height: u32,
+    pub intrinsics: Intrinsics,
+    pub fps: f32,
+    /// Camera height above the table top, metres.
+    pub camera_height: f64,
+    /// Downward tilt as (cos, sin).
+    pub tilt: [f64; 2],
+    /// Table top: X range and Y range (table coordinates).
+    pub table_x: [f64; 2],
+    pub table_y: [f64; 2],
+    /// Floor below the table top (negative Z).
+    pub floor_z: f64,
+    pub objects: Vec<Object>,
+}
+
+// cos/sin of the angles used, as literals (deterministic everywhere).
+const COS50: f64 = 0.642_787_609_686_539_3;
+const SIN50: f64 = 0.766_044_443_118_978;
+const COS20: f64 = 0.939_692_620_785_908_4;
+const SIN20: f64 = 0.342_020_143_325_668_7;
+const COS35: f64 = 0.819_152_044_288_992;
+const SIN35: f64 = 0.573_576_436_351_046;
+
+impl Default for SynthConfig {
+    fn default() -> Self {
+        SynthConfig {
+            seed: 20261214,
+            frames: 5,
+            width: 640,
+            height: 480,
+            intrinsics: Intrinsics::nominal(640, 480),
+            fps: 30.0,
+            camera_height: 0.6,
+            tilt: [COS50, SIN50],
+            table_x: [-0.6, 0.6],
+            table_y: [0.1, 1.1],
+            floor_z: -0.72,
+            objects: vec![
+                Object {
+                    name: "red_box".into(),
+                    shape: Shape::Box {
+                        size: [0.10, 0.06, 0.12],
+                    },
+                    at: [-0.20, 0.48],
+                    yaw: [COS20, SIN20],
+                    color: [200, 40, 35],
+                    base: 0.0,
+                    lean: [1.0, 0.0],
+                },
+                Object {
+                    name: "blue_can".into(),
+                    shape: Shape::Cylinder {
+                        radius: 0.035,
+                        height: 0.11,
+                    },
+                    at: [0.02, 0.60],
+                    yaw: [1.0, 0.0],
+                    color: [40, 70, 190],
+                    base: 0.0,
+                    lean: [1.0, 0.0],
+                },
+                Object {
+                    name: "green_box".into(),
+                    shape: Shape::Box {
+                        size: [0.14, 0.09, 0.05],
+                    },
+                    at: [0.22, 0.45],
+                    yaw: [COS35, -SIN35],
+                    color: [50, 160, 60],
+                    base: 0.0,
+                    lean: [1.0, 0.0],
+                },
+                Object {
+                    name: "nut".into(),
+                    shape: Shape::Ring {
+                        outer: 0.03,
+                        inner: 0.014,
+                        height: 0.02,
+                    },
+                    at: [0.0, 0.36],
+                    yaw: [1.0, 0.0],
+                    color: [150, 150, 140],
+                    base: 0.0,
+                    lean: [1.0, 0.0],
+                },
+                Object {
+                    name: "yellow_cup".into(),
+                    shape: Shape::Cylinder {
+                        radius: 0.04,
+                        height: 0.09,
+                    },
+                    at: [0.20, 0.70],
+                    yaw: [1.0, 0.0],
+                    color: [220, 190, 40],
+                    base: 0.0,
+                    lean: [1.0, 0.0],
+                },
+            ],
+        }
+    }
+}
+
+/// Named scenes besides the default tabletop (`xtiond gen-fixture --scene NAME`): the cases
+/// where objects touch, which Euclidean clustering merges and the organized segmentation must
+/// keep apart.
+pub const SCENES: [&str; 5] = ["table", "touching", "stacked", "book", "leaning"];
+
+// cos/sin of more angles, as literals.
+const COS15: f64 = 0.965_925_826_289_068_3;
+const SIN15: f64 = 0.258_819_045_102_520_8;
+const COS25: f64 = 0.906_307_787_036_649_9;
+const SIN25: f64 = 0.422_618_261_740_699_4;
+
+impl SynthConfig {
+    /// The scene called `name` (one of [`SCENES`]), with the default camera and noise.
+    pub fn scene(name: &str) -> Result<SynthConfig, SynthError> {
+        let mut cfg = SynthConfig::default();
+        let b = |size: [f64; 3]| Shape::Box { size };
+        let upright = [1.0, 0.0];
+        cfg.objects = match name {
+            "table" => return Ok(cfg),
+            // two boxes side by side, faces touching at x = 0
+            "touching" => vec![
+                Object::new(
+                    "left_box",
+                    b([0.12, 0.08, 0.10]),
+                    [-0.06, 0.55],
+                    upright,
+                    [200, 40, 35],
+                ),
+                Object::new(
+                    "right_box",
+                    b([0.10, 0.10, 0.14]),
+                    [0.05, 0.55],
+                    upright,
+                    [40, 70, 190],
+                ),
+            ],
+            // a box lying on a larger box
+            "stacked" => vec![
+                Object::new(
+                    "bottom_box",
+                    b([0.16, 0.12, 0.06]),
+                    [0.0, 0.55],
+                    upright,
+                    [50, 160, 60],
+                ),
+                Object {
+                    base: 0.06,
+                    ..Object::new(
+                        "top_box",
+                        b([0.10, 0.08, 0.07]),
+                        [0.01, 0.55],
+                        [COS15, SIN15],
+                        [220, 190, 40],
+                    )
+                },
+            ],
+            // a flat book (a large plane facing the camera, not a table) and a can beside it
+            "book" => vec![
+                Object::new(
+                    "book",
+                    b([0.20, 0.14, 0.025]),
+                    [-0.04, 0.52],
+                    [COS15, -SIN15],
+                    [40, 70, 190],
+                ),
+                Object::new(
+                    "can",
+                    Shape::Cylinder {
+                        radius: 0.033,
+                        height: 0.12,
+                    },
+                    [0.17, 0.62],
+                    upright,
+                    [200, 40, 35],
+                ),
+            ],
+            // a can leaning 25 degrees on the side of a box (yaw 90 degrees: it leans towards +x)
+            "leaning" => vec![
+                Object::new(
+                    "box",
+                    b([0.08, 0.12, 0.15]),
+                    [0.05, 0.6],
+                    upright,
+                    [50, 160, 60],
+                ),
+                Object {
+                    base: 0.033 * SIN25,
+                    lean: [COS25, SIN25],
+                    ..Object::new(
+                        "can",
+                        Shape::Cylinder {
+                            radius: 0.033,
+                            height: 0.12,
+                        },
+                        [-0.07, 0.6],
+                        [0.0, 1.0],
+                        [220, 190, 40],
+                    )
+                },
+            ],
+            other => {
+                return Err(SynthError::Param(format!(
+                    "unknown scene `{other}` (scenes: {})",
+                    SCENES.join(", ")
+                )))
+            }
+        };
+        Ok(cfg)
+    }
+}
