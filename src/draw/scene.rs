@@ -1,0 +1,445 @@
+//! Drawing one processed frame: each object's pixels tinted, its box and its label.
+
+use super::image::{palette, Image, Rect, Rgb};
+use super::text::GLYPH_ADVANCE;
+use crate::pipeline::Cluster;
+use xtiond_client::frame::{Intrinsics, RawFrame};
+use xtiond_client::transport::detections::{Detections, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN};
+
+const UNCLASSIFIED: Rgb = [215, 215, 215];
+const UNKNOWN: Rgb = [150, 225, 235];
+const BLACK: Rgb = [0, 0, 0];
+pub(super) const WHITE: Rgb = [255, 255, 255];
+
+/// One cluster's pixels and box, as far as drawing needs it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ClusterMask {
+    /// Pixel indices (v × depth width + u), as [`Cluster::indices`].
+    pub indices: Vec<u32>,
+    pub min: [f32; 3],
+    pub max: [f32; 3],
+    pub centroid: [f32; 3],
+}
+
+impl From<&Cluster> for ClusterMask {
+    fn from(c: &Cluster) -> Self {
+        ClusterMask {
+            indices: c.indices.clone(),
+            min: c.min,
+            max: c.max,
+            centroid: c.centroid,
+        }
+    }
+}
+
+/// Everything needed to draw one processed frame.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    pub image: Image,
+    /// Size of the depth image the cluster indices refer to.
+    pub depth_width: u32,
+    pub depth_height: u32,
+    pub intrinsics: Intrinsics,
+    pub frame_index: u64,
+    pub sequence: u64,
+    pub clusters: Vec<ClusterMask>,
+    pub detections: Box<Detections>,
+    /// The label table the detections' ids refer to.
+    pub labels: Vec<String>,
+}
+
+impl Scene {
+    /// A scene of `frame`, its clusters and the detections made from them.
+    pub fn new(
+        frame: &RawFrame,
+        clusters: &[Cluster],
+        detections: &Detections,
+        labels: &[String],
+    ) -> Scene {
+        let h = &frame.header;
+        Scene {
+            image: Image::from_frame(frame),
+            depth_width: h.depth_width,
+            depth_height: h.depth_height,
+            intrinsics: if h.intrinsics == Intrinsics::default() {
+                Intrinsics::nominal(h.depth_width, h.depth_height)
+            } else {
+                h.intrinsics
+            },
+            frame_index: h.index,
+            sequence: h.sequence,
+            clusters: clusters.iter().map(ClusterMask::from).collect(),
+            detections: Box::new(*detections),
+            labels: labels.to_vec(),
+        }
+    }
+
+    /// The name shown for a label id.
+    pub fn label_name(&self, id: i32) -> String {
+        xtiond_client::client::label_name_in(&self.labels, id)
+    }
+
+    /// For each detected object, the index of its cluster: the one with the same box (the
+    /// daemon copies it from the cluster), else the nearest centroid within 3 cm, else none.
+    pub fn match_clusters(&self) -> Vec<Option<usize>> {
+        let objects = self.detections.objects();
+        let mut taken = vec![false; self.clusters.len()];
+        let mut out = vec![None; objects.len()];
+        for (k, o) in objects.iter().enumerate() {
+            if let Some(j) = (0..self.clusters.len()).find(|&j| {
+                !taken[j] && self.clusters[j].min == o.box_min && self.clusters[j].max == o.box_max
+            }) {
+                taken[j] = true;
+                out[k] = Some(j);
+            }
+        }
+        for (k, o) in objects.iter().enumerate() {
+            if out[k].is_some() {
+                continue;
+            }
+            let centre = [
+                (o.box_min[0] + o.box_max[0]) / 2.0,
+                (o.box_min[1] + o.box_max[1]) / 2.0,
+                (o.box_min[2] + o.box_max[2]) / 2.0,
+            ];
+            let best = (0..self.clusters.len())
+                .filter(|&j| !taken[j])
+                .map(|j| {
+                    let c = &self.clusters[j];
+                    let cc = [
+                        (c.min[0] + c.max[0]) / 2.0,
+                        (c.min[1] + c.max[1]) / 2.0,
+                        (c.min[2] + c.max[2]) / 2.0,
+                    ];
+                    let d2: f32 = (0..3).map(|a| (cc[a] - centre[a]).powi(2)).sum();
+                    (j, d2)
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((j, d2)) = best {
+                if d2 < 0.03 * 0.03 {
+                    taken[j] = true;
+                    out[k] = Some(j);
+                }
+            }
+        }
+        out
+    }
+
+    /// The image pixel (in `self.image`) of depth pixel index `i`.
+    fn image_xy(&self, i: u32) -> (i32, i32) {
+        let dw = self.depth_width.max(1);
+        let (u, v) = (i % dw, i / dw);
+        if self.image.width == dw && self.image.height == self.depth_height {
+            (u as i32, v as i32)
+        } else {
+            (
+                (u as u64 * self.image.width as u64 / dw as u64) as i32,
+                (v as u64 * self.image.height as u64 / self.depth_height.max(1) as u64) as i32,
+            )
+        }
+    }
+
+    /// The image rectangle of a camera-frame box (its projected corners), if in front.
+    fn project_box(&self, min: [f32; 3], max: [f32; 3]) -> Option<Rect> {
+        let k = &self.intrinsics;
+        let (sx, sy) = (
+            self.image.width as f32 / self.depth_width.max(1) as f32,
+            self.image.height as f32 / self.depth_height.max(1) as f32,
+        );
+        let mut r: Option<Rect> = None;
+        for c in 0..8 {
+            let p = [
+                if c & 1 == 0 { min[0] } else { max[0] },
+                if c & 2 == 0 { min[1] } else { max[1] },
+                if c & 4 == 0 { min[2] } else { max[2] },
+            ];
+            if !p.iter().all(|v| v.is_finite()) || p[2] <= 0.01 {
+                return None;
+            }
+            let u = ((k.fx * p[0] / p[2] + k.cx) * sx) as i32;
+            let v = ((k.fy * p[1] / p[2] + k.cy) * sy) as i32;
+            r = Some(match r {
+                None => Rect {
+                    x0: u,
+                    y0: v,
+                    x1: u,
+                    y1: v,
+                },
+                Some(r) => Rect {
+                    x0: r.x0.min(u),
+                    y0: r.y0.min(v),
+                    x1: r.x1.max(u),
+                    y1: r.y1.max(v),
+                },
+            });
+        }
+        r
+    }
+
+    /// The annotated image.
+    pub fn render(&self) -> Image {
+        let mut img = self.image.clone();
+        let matched = self.match_clusters();
+        let objects = self.detections.objects();
+        let mut labels = Vec::new();
+        for (o, m) in objects.iter().zip(&matched) {
+            let style = Style::of(o);
+            let mut bbox: Option<Rect> = None;
+            if let Some(j) = m {
+                for &i in &self.clusters[*j].indices {
+                    let (x, y) = self.image_xy(i);
+                    match style {
+                        Style::Class(c) => img.blend(x, y, c, 0.5),
+                        // Hatched: every other diagonal band.
+                        Style::Doubt(c) => {
+                            if (x + y).rem_euclid(6) < 3 {
+                                img.blend(x, y, c, 0.6)
+                            }
+                        }
+                    }
+                    bbox = Some(match bbox {
+                        None => Rect {
+                            x0: x,
+                            y0: y,
+                            x1: x,
+                            y1: y,
+                        },
+                        Some(r) => Rect {
+                            x0: r.x0.min(x),
+                            y0: r.y0.min(y),
+                            x1: r.x1.max(x),
+                            y1: r.y1.max(y),
+                        },
+                    });
+                }
+            }
+            let Some(r) = bbox.or_else(|| self.project_box(o.box_min, o.box_max)) else {
+                continue;
+            };
+            let r = Rect {
+                x0: r.x0 - 2,
+                y0: r.y0 - 2,
+                x1: r.x1 + 2,
+                y1: r.y1 + 2,
+            };
+            match style {
+                Style::Class(c) => img.rect(r, c, 2, 0),
+                Style::Doubt(c) => img.rect(r, c, 2, 6),
+            }
+            labels.push((r, o, style));
+        }
+        // Labels after all tints and boxes, so no tint covers a label.
+        for (r, o, style) in labels {
+            self.draw_label(&mut img, r, o, style);
+        }
+        let header = format!(
+            "frame {}  seq {}  {} object{}{}",
+            self.frame_index,
+            self.sequence,
+            objects.len(),
+            if objects.len() == 1 { "" } else { "s" },
+            if self.detections.truncated > 0 {
+                format!(" (+{} not carried)", self.detections.truncated)
+            } else {
+                String::new()
+            }
+        );
+        let w = (header.chars().count() as i32) * GLYPH_ADVANCE + 4;
+        img.fill_rect(0, 0, w, 10, BLACK);
+        img.text(2, 2, &header, WHITE, 1);
+        img
+    }
+
+    fn draw_label(&self, img: &mut Image, r: Rect, o: &Object, style: Style) {
+        let name = self.label_name(o.label_id);
+        let line1 = match o.label_id {
+            LABEL_UNKNOWN => format!("#{} unknown", o.track_id),
+            LABEL_UNCLASSIFIED => format!("#{} unclassified {:.2}", o.track_id, o.probability),
+            _ => format!("#{} {} {:.2}", o.track_id, name, o.probability),
+        };
+        let line2 = format!(
+            "{:+.3} {:+.3} {:.3} m  yaw {:+.0}°",
+            o.position[0],
+            o.position[1],
+            o.position[2],
+            o.yaw.to_degrees()
+        );
+        let (s1, s2) = (2, 1);
+        let w = (line1.chars().count() as i32 * GLYPH_ADVANCE * s1)
+            .max(line2.chars().count() as i32 * GLYPH_ADVANCE * s2)
+            + 6;
+        let h = 7 * s1 + 7 * s2 + 9;
+        // Above the box if there is room, else inside its top edge; within the image.
+        let mut y = r.y0 - h;
+        if y < 12 {
+            y = (r.y0 + 3).max(12);
+        }
+        let x = r.x0.clamp(0, (img.width as i32 - w).max(0));
+        let y = y.min(img.height as i32 - h).max(0);
+        match style {
+            Style::Class(c) => {
+                img.fill_rect(x, y, x + w - 1, y + h - 1, c);
+                img.text(x + 3, y + 3, &line1, BLACK, s1);
+                img.text(x + 3, y + 6 + 7 * s1, &line2, BLACK, s2);
+            }
+            Style::Doubt(c) => {
+                img.fill_rect(x, y, x + w - 1, y + h - 1, BLACK);
+                img.rect(
+                    Rect {
+                        x0: x,
+                        y0: y,
+                        x1: x + w - 1,
+                        y1: y + h - 1,
+                    },
+                    c,
+                    1,
+                    0,
+                );
+                img.text(x + 3, y + 3, &line1, c, s1);
+                img.text(x + 3, y + 6 + 7 * s1, &line2, c, s2);
+            }
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Style {
+    /// A decision: the class's colour.
+    Class(Rgb),
+    /// No decision (unclassified or no model): hatched, dashed.
+    Doubt(Rgb),
+}
+
+impl Style {
+    fn of(o: &Object) -> Style {
+        match o.label_id {
+            LABEL_UNKNOWN => Style::Doubt(UNKNOWN),
+            l if l < 0 => Style::Doubt(UNCLASSIFIED),
+            l => Style::Class(palette(l as u32)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use xtiond_client::frame::flags;
+
+    /// A 320×120 grey frame with two 10×10 objects: one classified (label 1), one not.
+    const W: u32 = 320;
+    const H: u32 = 120;
+
+    fn two_object_scene(second_label: i32) -> Scene {
+        let mut f = RawFrame::boxed_zeroed();
+        let h = &mut f.header;
+        (h.depth_width, h.depth_height, h.color_width, h.color_height) = (W, H, W, H);
+        h.flags = flags::HAS_COLOR | flags::REGISTERED;
+        f.color_mut().fill(100);
+        let block = |u0: u32, v0: u32| -> Vec<u32> {
+            (v0..v0 + 10)
+                .flat_map(|v| (u0..u0 + 10).map(move |u| v * W + u))
+                .collect()
+        };
+        let clusters = vec![
+            ClusterMask {
+                indices: block(10, 80),
+                min: [0.0, 0.0, 1.0],
+                max: [0.1, 0.1, 1.1],
+                centroid: [0.05, 0.05, 1.05],
+            },
+            ClusterMask {
+                indices: block(200, 80),
+                min: [0.3, 0.0, 1.0],
+                max: [0.4, 0.1, 1.1],
+                centroid: [0.35, 0.05, 1.05],
+            },
+        ];
+        let mut d = Detections {
+            num_objects: 2,
+            ..Default::default()
+        };
+        // Objects in the other order than the clusters: pairing is by box.
+        for (o, (c, l)) in d
+            .objects
+            .iter_mut()
+            .zip([(&clusters[1], second_label), (&clusters[0], 1)])
+        {
+            o.label_id = l;
+            o.probability = 0.9;
+            o.box_min = c.min;
+            o.box_max = c.max;
+            o.position = c.centroid;
+        }
+        let mut s = Scene::new(&f, &[], &d, &["a".into(), "b".into()]);
+        s.clusters = clusters;
+        s
+    }
+
+    fn changed(a: &Image, b: &Image, idx: &[u32]) -> usize {
+        idx.iter()
+            .filter(|&&i| {
+                a.rgb[i as usize * 3..i as usize * 3 + 3]
+                    != b.rgb[i as usize * 3..i as usize * 3 + 3]
+            })
+            .count()
+    }
+
+    #[test]
+    fn classified_pixels_are_tinted_unclassified_ones_hatched() {
+        let s = two_object_scene(LABEL_UNCLASSIFIED);
+        assert_eq!(s.match_clusters(), vec![Some(1), Some(0)]);
+        let img = s.render();
+        let (classified, doubtful) = (&s.clusters[0].indices, &s.clusters[1].indices);
+        // Every pixel of the classified object carries its class colour at half weight.
+        assert_eq!(changed(&s.image, &img, classified), 100);
+        let c = palette(1);
+        let i = classified[55] as usize * 3;
+        for (got, &ck) in img.rgb[i..i + 3].iter().zip(&c) {
+            assert_eq!(*got, ((100.0 + ck as f32) / 2.0).round() as u8);
+        }
+        // The unclassified one: only the hatch bands (half of the pixels), in grey.
+        let n = changed(&s.image, &img, doubtful);
+        assert!((40..=60).contains(&n), "{n} of 100 hatched");
+        let grey = doubtful
+            .iter()
+            .map(|&i| &img.rgb[i as usize * 3..i as usize * 3 + 3])
+            .filter(|p| p != &[100, 100, 100])
+            .all(|p| p[0] == p[1] && p[1] == p[2]);
+        assert!(grey, "unclassified tint is grey");
+        // Boxes 2 px outside the pixels: solid for the decision, dashed for the doubt.
+        let on_line = |x0: i32, x1: i32, y: i32| {
+            (x0..=x1)
+                .filter(|&x| img.rgb[((y * W as i32 + x) * 3) as usize..][..3] != [100, 100, 100])
+                .count()
+        };
+        assert_eq!(on_line(8, 21, 91), 14, "solid bottom edge");
+        let dashed = on_line(198, 211, 91);
+        assert!(
+            (5..=9).contains(&dashed),
+            "dashed bottom edge: {dashed} of 14"
+        );
+        // Far from both: untouched.
+        assert_eq!(
+            &img.rgb[((H - 1) * W + W - 1) as usize * 3..][..3],
+            &[100, 100, 100]
+        );
+    }
+
+    #[test]
+    fn an_object_without_its_cluster_gets_its_projected_box() {
+        let mut s = two_object_scene(0);
+        s.clusters.clear();
+        assert_eq!(s.match_clusters(), vec![None, None]);
+        let img = s.render();
+        // Nothing tinted, but each object's box, projected with the intrinsics, is drawn.
+        let k = s.intrinsics;
+        let u = (k.fx * 0.3 / 1.1 + k.cx) as i32 - 2;
+        let v = (k.fy * 0.1 / 1.0 + k.cy) as i32 + 2;
+        assert!(
+            (v - 3..=v + 3).any(|y| (0..H as i32).contains(&y)
+                && img.rgb[((y * W as i32 + u.clamp(0, W as i32 - 1)) * 3) as usize..][..3]
+                    != [100, 100, 100]),
+            "box edge near ({u}, {v})"
+        );
+    }
+}
