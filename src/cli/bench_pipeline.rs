@@ -32,7 +32,7 @@ pub struct PipelineArgs {
     /// Configuration and overrides (e.g. `--set segment.method=euclidean` to compare the two
     /// segmentation methods in one session).
     #[command(flatten)]
-    pub cfg: super::segment::ConfigArgs,
+    pub cfg: super::segment::Params,
 }
 
 /// A page's requests, until `stop`: pictures back to back, detections at 5 Hz.

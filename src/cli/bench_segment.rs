@@ -2,7 +2,7 @@
 //! frames/s over all inputs after warm-up (plus `cpu`: the thread's CPU time per frame), plus quality against mOSD labels when the inputs
 //! carry them (the PCL baseline's rule, `xtiond::pipeline::quality`).
 
-use super::segment::{load_input, ConfigArgs, InputFrame};
+use super::segment::{load_input, InputFrame, Params};
 use anyhow::Context;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -27,7 +27,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1)]
     pub warmup: usize,
     #[command(flatten)]
-    pub cfg: ConfigArgs,
+    pub cfg: Params,
 }
 
 /// Linear-interpolated percentile (numpy's default, as in the PCL baseline), q in [0, 100].

@@ -20,7 +20,7 @@ use std::sync::mpsc;
 use std::time::Duration;
 use xtiond::camera::{self, CameraError};
 use xtiond::classify::cloud;
-use xtiond::config::Config;
+use xtiond::config::{is_file_uri, Config};
 use xtiond::formats::pcd::DataKind;
 use xtiond::geometry::pointcloud::PointCloud;
 use xtiond::pipeline::Segmenter;
@@ -44,10 +44,10 @@ pub struct Args {
     /// Take a view every K frames (0: only when Enter is pressed).
     #[arg(long, default_value_t = 0)]
     pub every: u64,
-    /// Camera: an OpenNI2 URI, an .oni file or an .xrec recording (default: camera.uri of
-    /// --config, "" = the first OpenNI2 device). Recordings play once, as fast as they go.
-    #[arg(long)]
-    pub device: Option<String>,
+    /// The camera (default: camera.uri of --config). Recordings play once: as fast as they
+    /// go with --every, at their rate otherwise.
+    #[command(flatten)]
+    pub device: super::args::DeviceArgs,
     /// Degrees the object turns between views (the view angle in each file is view × step).
     /// Default: 360 / views, one turn.
     #[arg(long)]
@@ -55,12 +55,10 @@ pub struct Args {
     /// Lattice of the classification cloud, metres (the model's training leaf).
     #[arg(long, default_value_t = DEFAULT_LEAF)]
     pub leaf: f32,
-    /// The daemon's configuration (segmentation parameters, camera); defaults otherwise.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Override a parameter, e.g. `--set segment.cluster_min_points=30` (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
+    /// The daemon's configuration (segmentation parameters, camera) and overrides, e.g.
+    /// `--set segment.cluster_min_points=30`.
+    #[command(flatten)]
+    pub cfg: super::args::ConfigArgs,
 }
 
 /// Why a view was not taken.
@@ -236,6 +234,21 @@ pub fn save_view(path: &Path, cloud: &PointCloud, info: &ViewInfo) -> anyhow::Re
     std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))
 }
 
+/// The configuration capture runs with: `--config`, `--set`, then `--device`; a recording
+/// plays once (at its rate unless views are taken every K frames).
+pub fn config(a: &Args) -> anyhow::Result<Config> {
+    let mut cfg = a.cfg.load()?;
+    if let Some(d) = &a.device.device {
+        cfg.camera.uri = d.clone();
+    }
+    if is_file_uri(&cfg.camera.uri) {
+        cfg.camera.looping = false;
+        cfg.camera.realtime = a.every == 0;
+    }
+    cfg.validate()?;
+    Ok(cfg)
+}
+
 pub fn run(a: Args) -> anyhow::Result<()> {
     if a.label.is_empty() || a.label.contains(['/', '\\']) || a.label == "." || a.label == ".." {
         bail!("--label `{}` must be a plain folder name", a.label);
@@ -243,25 +256,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if a.views == 0 {
         bail!("--views must be at least 1");
     }
-    let mut cfg = match &a.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
-    for kv in &a.set {
-        let (k, v) = kv
-            .split_once('=')
-            .with_context(|| format!("--set needs KEY=VALUE, got `{kv}`"))?;
-        cfg = cfg.with_set(k.trim(), v.trim())?;
-    }
-    if let Some(d) = &a.device {
-        cfg.camera.uri = d.clone();
-    }
-    let recording = cfg.camera.uri.ends_with(".xrec") || cfg.camera.uri.ends_with(".oni");
-    if recording {
-        cfg.camera.looping = false;
-        cfg.camera.realtime = a.every == 0;
-    }
-    cfg.validate()?;
+    let cfg = config(&a)?;
     cloud::voxelise(&[], &[], a.leaf, None).context("--leaf")?;
     let step = a.step.unwrap_or(360.0 / a.views as f32);
     let enter = if a.every == 0 {

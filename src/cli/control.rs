@@ -10,7 +10,7 @@ pub struct GetArgs {
     /// from the same configuration version.
     pub keys: Vec<String>,
     #[command(flatten)]
-    pub ipc: super::watch::IpcArgs,
+    pub daemon: super::args::DaemonArgs,
 }
 
 #[derive(clap::Args)]
@@ -19,11 +19,11 @@ pub struct SetArgs {
     #[arg(required = true)]
     pub assignments: Vec<String>,
     #[command(flatten)]
-    pub ipc: super::watch::IpcArgs,
+    pub daemon: super::args::DaemonArgs,
 }
 
 pub fn get(a: GetArgs) -> anyhow::Result<()> {
-    let client = Client::connect(&a.ipc.resolve()?)?;
+    let client = Client::connect(&a.daemon.resolve()?)?;
     if a.keys.len() <= 1 {
         let (ok, text) = client.get(a.keys.first().map(String::as_str), Duration::from_secs(3))?;
         if !ok {
@@ -72,7 +72,7 @@ pub fn pick_keys(toml_text: &str, keys: &[String]) -> anyhow::Result<Vec<(String
 }
 
 pub fn set(a: SetArgs) -> anyhow::Result<()> {
-    let client = Client::connect(&a.ipc.resolve()?)?;
+    let client = Client::connect(&a.daemon.resolve()?)?;
     let (ok, text) = client.set(&a.assignments, Duration::from_secs(3))?;
     if !ok {
         anyhow::bail!("refused, nothing changed: {text}");

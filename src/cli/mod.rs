@@ -1,4 +1,5 @@
-//! One module per subcommand.
+//! One module per subcommand, and [`args`]: the arguments several of them share.
+pub mod args;
 pub mod bench;
 pub mod bench_classify;
 pub mod bench_pipeline;

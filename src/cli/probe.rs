@@ -7,9 +7,8 @@ use xtiond_client::frame::{flags, RawFrame};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Device URI: "" = first device, `Dummy`, a USB URI, an `.oni` or `.xrec` path.
-    #[arg(long, short = 'd', default_value = "")]
-    pub device: String,
+    #[command(flatten)]
+    pub device: super::args::DeviceArgs,
     /// Frame pairs to read.
     #[arg(long, short = 'n', default_value_t = 30)]
     pub frames: u64,
@@ -68,15 +67,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     anyhow::ensure!(a.frames > 0, "--frames must be at least 1");
     let cfg = CameraConfig {
-        uri: a.device.clone(),
+        uri: a.device.uri().to_string(),
         // Recordings: as fast as we read, once through.
         realtime: false,
         looping: false,
         ..CameraConfig::default()
     };
     let started = Instant::now();
-    let mut cam = camera::open(&a.device, &cfg)
-        .with_context(|| format!("cannot open camera '{}'", a.device))?;
+    let mut cam = camera::open(a.device.uri(), &cfg)
+        .with_context(|| format!("cannot open camera '{}'", a.device.uri()))?;
     let info = cam.info().clone();
     let mut frame = RawFrame::boxed_zeroed();
     let timeout = Duration::from_millis(a.timeout_ms.max(1));
@@ -125,7 +124,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         registered &= h.flags & flags::REGISTERED != 0;
         n += 1;
     }
-    anyhow::ensure!(n > 0, "camera '{}' delivered no frames", a.device);
+    anyhow::ensure!(n > 0, "camera '{}' delivered no frames", a.device.uri());
     let report = Report {
         frames: n,
         depth: dsize,

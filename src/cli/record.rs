@@ -14,10 +14,9 @@ use xtiond_client::frame::RawFrame;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Device URI: "" = first device, `Dummy`, a USB URI, an `.oni` path (or, for `.xrec`
-    /// output, also an `.xrec` path).
-    #[arg(long, short = 'd', default_value = "")]
-    pub device: String,
+    /// The camera (for `.oni` output an OpenNI2 device or `.oni` file, not an `.xrec`).
+    #[command(flatten)]
+    pub device: super::args::DeviceArgs,
     /// Frame pairs to record.
     #[arg(long, short = 'n', default_value_t = 30)]
     pub frames: u64,
@@ -38,7 +37,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .unwrap_or("")
         .to_ascii_lowercase();
     let cfg = CameraConfig {
-        uri: a.device.clone(),
+        uri: a.device.uri().to_string(),
         realtime: true,
         looping: false,
         ..CameraConfig::default()
@@ -55,7 +54,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let size = std::fs::metadata(&a.output).map(|m| m.len()).unwrap_or(0);
     eprintln!(
         "recorded {n} frame pairs from '{}' to {} ({size} bytes)",
-        a.device,
+        a.device.uri(),
         a.output.display()
     );
     Ok(())
@@ -63,11 +62,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 
 fn record_oni(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Result<u64> {
     anyhow::ensure!(
-        !a.device.ends_with(".xrec"),
+        xtiond::config::fake_uri(a.device.uri()).is_none(),
         "an .xrec recording cannot be recorded to .oni (OpenNI2 records OpenNI2 devices only)"
     );
-    let mut cam = OpenNiCamera::open(&a.device, cfg)
-        .with_context(|| format!("cannot open camera '{}'", a.device))?;
+    let mut cam = OpenNiCamera::open(a.device.uri(), cfg)
+        .with_context(|| format!("cannot open camera '{}'", a.device.uri()))?;
     // The error names the file and why.
     let mut rec = cam.start_recording(&a.output)?;
     let mut frame = RawFrame::boxed_zeroed();
@@ -88,8 +87,8 @@ fn record_oni(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Result
 }
 
 fn record_xrec(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Result<u64> {
-    let mut cam = camera::open(&a.device, cfg)
-        .with_context(|| format!("cannot open camera '{}'", a.device))?;
+    let mut cam = camera::open(a.device.uri(), cfg)
+        .with_context(|| format!("cannot open camera '{}'", a.device.uri()))?;
     let info = cam.info().clone();
     let mut frame = RawFrame::boxed_zeroed();
     // The first pair tells the flags that hold for the recording.
@@ -110,10 +109,10 @@ fn record_xrec(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Resul
                 .duration_since(std::time::UNIX_EPOCH)
                 .map(|d| d.as_secs())
                 .unwrap_or(0),
-            source: if a.device.is_empty() {
+            source: if a.device.uri().is_empty() {
                 "first OpenNI2 device".into()
             } else {
-                a.device.clone()
+                a.device.uri().to_string()
             },
         },
     };

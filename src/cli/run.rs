@@ -2,7 +2,7 @@
 //!
 //! - SIGTERM / SIGINT: the daemon finishes the frame in hand, releases the camera, withdraws
 //!   its services and exits (measured well within 2 s: `tests/daemon_signals.rs`).
-//! - SIGHUP: reload `--config` (with the command line's overrides applied again). A file
+//! - SIGHUP: reload `--config` (with the command line's `--set` and overrides applied again). A file
 //!   that does not load or validate, or whose model does not load, changes nothing: the old
 //!   configuration stays and the log (and status `last_error`) says why. Under systemd
 //!   (`ExecReload=kill -HUP $MAINPID`) it notifies RELOADING=1, then READY=1.
@@ -15,20 +15,16 @@ use xtiond::daemon::{Daemon, Options};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Configuration file (TOML); defaults apply to keys it leaves out.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Device URI: an OpenNI2 URI (`Dummy`, a USB URI, a serial), an `.oni` file, or an `.xrec`
-    /// recording for the fake device. Overrides `camera.uri`.
-    #[arg(long)]
-    pub device: Option<String>,
+    #[command(flatten)]
+    pub cfg: super::args::ConfigArgs,
+    #[command(flatten)]
+    pub device: super::args::DeviceArgs,
     /// Camera serial number: open the OpenNI2 device with this serial (found again after a
     /// replug). Overrides `camera.serial` (the template unit `xtiond@SERIAL` passes it).
     #[arg(long)]
     pub serial: Option<String>,
-    /// Service prefix. Overrides `ipc.prefix` (the template unit gives each camera its own).
-    #[arg(long)]
-    pub prefix: Option<String>,
+    #[command(flatten)]
+    pub ipc: super::args::IpcArgs,
     /// Classifier model file. Overrides `classify.model`.
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -75,12 +71,10 @@ pub fn stop_requested() -> bool {
     STOP.load(Ordering::SeqCst)
 }
 
+/// `--config`, then `--set`, then this command's own flags (they win), validated.
 pub fn load_config(args: &Args) -> anyhow::Result<Config> {
-    let mut cfg = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
-    if let Some(d) = &args.device {
+    let mut cfg = args.cfg.load()?;
+    if let Some(d) = &args.device.device {
         cfg.camera.uri = d.clone();
     }
     if let Some(m) = &args.model {
@@ -92,9 +86,7 @@ pub fn load_config(args: &Args) -> anyhow::Result<Config> {
     if let Some(s) = &args.serial {
         cfg.camera.serial = s.clone();
     }
-    if let Some(p) = &args.prefix {
-        cfg.ipc.prefix = p.clone();
-    }
+    args.ipc.apply(&mut cfg.ipc);
     cfg.validate()?;
     Ok(cfg)
 }
@@ -110,6 +102,7 @@ fn reload(args: &Args, daemon: &Daemon, systemd: bool) {
     match result {
         Ok(out) => {
             let file = args
+                .cfg
                 .config
                 .as_ref()
                 .map(|p| p.display().to_string())

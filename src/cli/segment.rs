@@ -7,38 +7,21 @@ use xtiond::config::Config;
 use xtiond::pipeline::{SegmentError, Segmentation, Segmenter};
 use xtiond::{PointCloud, RawFrame};
 
-/// Options shared by `segment` and `bench segment`: where the parameters come from.
+/// The parameters of `segment`, `bench segment` and `bench pipeline`: `--config`, `--set`
+/// and a crop box.
 #[derive(clap::Args, Clone, Debug, Default)]
-pub struct ConfigArgs {
-    /// Configuration file (default: built-in defaults = config/xtiond.toml).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Override a parameter, e.g. `--set segment.plane_mode=single` (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
+pub struct Params {
+    #[command(flatten)]
+    pub cfg: super::args::ConfigArgs,
     /// Crop box override `x0,x1,y0,y1,z0,z1` in metres (e.g. `-0.4,0.4,-0.35,0.6,-1.4,-0.2` for
     /// a cloud stored y-up, z-negative).
     #[arg(long, value_name = "X0,X1,Y0,Y1,Z0,Z1", allow_hyphen_values = true)]
     pub crop: Option<String>,
 }
 
-impl ConfigArgs {
+impl Params {
     pub fn build(&self) -> anyhow::Result<Config> {
-        let mut cfg = match &self.config {
-            Some(p) => Config::load(p)?,
-            None => Config::default(),
-        };
-        for kv in &self.set {
-            let (k, v) = kv
-                .split_once('=')
-                .with_context(|| format!("--set needs KEY=VALUE, got `{kv}`"))?;
-            let k = if k.contains('.') {
-                k.to_string()
-            } else {
-                format!("segment.{k}")
-            };
-            cfg = cfg.with_set(&k, v)?;
-        }
+        let mut cfg = self.cfg.load()?;
         if let Some(c) = &self.crop {
             let v: Vec<f32> = c
                 .split(',')
@@ -143,7 +126,7 @@ pub struct Args {
     #[arg(long, value_name = "OUT")]
     pub render: Option<PathBuf>,
     #[command(flatten)]
-    pub cfg: ConfigArgs,
+    pub cfg: Params,
 }
 
 /// An organized cloud of a raw frame's depth (for drawing only: z in metres, x = y = 0).

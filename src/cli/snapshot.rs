@@ -24,7 +24,8 @@ use xtiond_client::transport::frames::FrameSubscriber;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Take the frame from this recording (.xrec) instead of a running daemon.
+    /// Take the frame from this recording (.xrec) instead of a running daemon; --config and
+    /// --set then give the parameters (without it, only their `[ipc]` section counts).
     #[arg(long, requires = "frame")]
     pub recording: Option<PathBuf>,
     /// With --recording: the frame (0 = the first).
@@ -37,9 +38,6 @@ pub struct Args {
     /// With --recording: classifier model (overrides the config's classify.model).
     #[arg(long, requires = "recording")]
     pub model: Option<PathBuf>,
-    /// With --recording: override a parameter, e.g. `--set classify.threshold=0.6`.
-    #[arg(long = "set", value_name = "KEY=VALUE", requires = "recording")]
-    pub set: Vec<String>,
     /// The PNG to write.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -49,10 +47,10 @@ pub struct Args {
     /// Without --recording: give up after this many seconds without a matching frame.
     #[arg(long, default_value_t = 5.0)]
     pub timeout: f64,
-    /// The daemon's configuration file: with --recording the parameters (defaults otherwise),
-    /// without it only its [ipc] section. --prefix / --ipc-root: where a running daemon is.
+    /// `--config` / `--set`: with --recording the parameters (the defaults otherwise); without
+    /// it only their `[ipc]` section, with --prefix / --ipc-root: where the daemon is.
     #[command(flatten)]
-    pub ipc: super::watch::IpcArgs,
+    pub daemon: super::args::DaemonArgs,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -93,21 +91,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn from_recording(a: &Args, path: &PathBuf, frame: u64) -> anyhow::Result<Scene> {
-    let mut cfg = match &a.ipc.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
-    for kv in &a.set {
-        let (k, v) = kv
-            .split_once('=')
-            .with_context(|| format!("--set needs KEY=VALUE, got `{kv}`"))?;
-        cfg = cfg.with_set(k.trim(), v.trim())?;
-    }
+/// The parameters a recording's frame goes through: `--config`, `--set`, then `--model`.
+pub fn config(a: &Args) -> anyhow::Result<Config> {
+    let mut cfg = a.daemon.cfg.load()?;
     if let Some(m) = &a.model {
         cfg.classify.model = Some(m.clone());
     }
     cfg.validate()?;
+    Ok(cfg)
+}
+
+fn from_recording(a: &Args, path: &PathBuf, frame: u64) -> anyhow::Result<Scene> {
+    let cfg = config(a)?;
     if a.passes == 0 {
         bail!("--passes must be at least 1");
     }
@@ -152,7 +147,7 @@ fn copy_frame(src: &RawFrame) -> Box<RawFrame> {
 }
 
 fn from_daemon(a: &Args) -> anyhow::Result<Scene> {
-    let ipc = a.ipc.resolve()?;
+    let ipc = a.daemon.resolve()?;
     let timeout = Duration::from_secs_f64(a.timeout.max(0.1));
     let client = Client::connect_timeout(&ipc, timeout.min(Duration::from_secs(5)))?;
     let frames = FrameSubscriber::open(&ipc, &format!("xtiond-snapshot-{}", std::process::id()))?;

@@ -7,11 +7,11 @@ pub struct Args {
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
-    pub ipc: super::watch::IpcArgs,
+    pub daemon: super::args::DaemonArgs,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let ipc = a.ipc.resolve()?;
+    let ipc = a.daemon.resolve()?;
     let node =
         xtiond_client::transport::node(&ipc, &format!("xtiond-status-{}", std::process::id()))?;
     let s = xtiond_client::client::read_status(&node, &ipc, Duration::from_secs(3))?;

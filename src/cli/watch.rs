@@ -1,7 +1,6 @@
 //! `xtiond watch`: print the detections a running daemon publishes.
 
 use std::time::Duration;
-use xtiond::config::{Config, IpcConfig};
 use xtiond_client::client::Client;
 use xtiond_client::transport::detections::Detections;
 
@@ -17,37 +16,7 @@ pub struct Args {
     #[arg(long, default_value_t = 10.0)]
     pub timeout: f64,
     #[command(flatten)]
-    pub ipc: IpcArgs,
-}
-
-/// Where the daemon's services are (must match the daemon's `[ipc]`).
-#[derive(clap::Args, Clone)]
-pub struct IpcArgs {
-    /// The daemon's configuration file (only its `[ipc]` section is used).
-    #[arg(long)]
-    pub config: Option<std::path::PathBuf>,
-    /// Service prefix (overrides the config's `ipc.prefix`).
-    #[arg(long)]
-    pub prefix: Option<String>,
-    /// iceoryx2 root directory (overrides the config's `ipc.root`).
-    #[arg(long)]
-    pub ipc_root: Option<std::path::PathBuf>,
-}
-
-impl IpcArgs {
-    pub fn resolve(&self) -> anyhow::Result<IpcConfig> {
-        let mut ipc = match &self.config {
-            Some(p) => Config::load(p)?.ipc,
-            None => IpcConfig::default(),
-        };
-        if let Some(p) = &self.prefix {
-            ipc.prefix = p.clone();
-        }
-        if let Some(r) = &self.ipc_root {
-            ipc.root = Some(r.clone());
-        }
-        Ok(ipc)
-    }
+    pub daemon: super::args::DaemonArgs,
 }
 
 /// One frame's detections as JSON, label names resolved.
@@ -118,7 +87,7 @@ pub fn print_loop(
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let ipc = a.ipc.resolve()?;
+    let ipc = a.daemon.resolve()?;
     let client = Client::connect_timeout(&ipc, Duration::from_secs_f64(a.timeout.min(5.0)))?;
     super::run::install_signal_handlers();
     print_loop(

@@ -158,6 +158,29 @@ impl Config {
         self.ui.validate()
     }
 
+    /// Every dotted key (`camera.uri`, ..., `segment.organized.stride`, ...), optional ones
+    /// (`classify.model`, `ipc.root`, `ui.listen`, ...) included, sorted.
+    pub fn keys() -> Vec<String> {
+        let mut all = Config::default();
+        all.classify.model = Some(PathBuf::new());
+        all.classify.pose_model = Some(PathBuf::new());
+        all.ipc.root = Some(PathBuf::new());
+        all.ui.listen = Some(String::new());
+        fn leaves(prefix: &str, v: &toml::Value, out: &mut Vec<String>) {
+            for (k, v) in v.as_table().into_iter().flatten() {
+                match v {
+                    toml::Value::Table(_) => leaves(&format!("{prefix}{k}."), v, out),
+                    _ => out.push(format!("{prefix}{k}")),
+                }
+            }
+        }
+        let mut out = Vec::new();
+        if let Ok(root) = toml::Value::try_from(&all) {
+            leaves("", &root, &mut out);
+        }
+        out
+    }
+
     /// The value at a dotted key (`segment.voxel_leaf`) as TOML text, or the whole config.
     pub fn get(&self, key: Option<&str>) -> Result<String, ConfigError> {
         let mut root =
@@ -399,22 +422,13 @@ fps = [
     #[test]
     fn the_bundled_file_lists_every_key() {
         let text = include_str!("../../config/xtiond.toml");
-        let mut all = Config::default();
-        all.classify.model = Some("m".into());
-        all.classify.pose_model = Some("p".into());
-        all.ipc.root = Some("r".into());
-        all.ui.listen = Some("1".into());
-        let root = toml::Value::try_from(&all).unwrap();
-        fn leaves(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
-            for (k, v) in v.as_table().unwrap() {
-                match v {
-                    toml::Value::Table(_) => leaves(&format!("{prefix}{k}."), v, out),
-                    _ => out.push((prefix.trim_end_matches('.').to_string(), k.clone())),
-                }
-            }
-        }
-        let mut keys = Vec::new();
-        leaves("", &root, &mut keys);
+        let keys: Vec<(String, String)> = Config::keys()
+            .into_iter()
+            .map(|k| {
+                let (section, key) = k.rsplit_once('.').unwrap();
+                (section.to_string(), key.to_string())
+            })
+            .collect();
         assert!(keys.len() > 50, "{}", keys.len());
         // The file's lines by section: `[a.b]` starts section `a.b`.
         let mut section = String::new();

@@ -1,0 +1,325 @@
+//! The arguments several subcommands share, defined once so that each means the same
+//! everywhere:
+//!
+//! - [`ConfigArgs`]: `--config FILE` and `--set KEY=VALUE`. A key is always the full dotted
+//!   key of the configuration file, `xtiond get` and `xtiond set` (`segment.plane_mode`,
+//!   `segment.organized.stride`, `classify.threshold`, `ipc.prefix`); a bare `plane_mode` is
+//!   refused with the full key it may mean. The sets apply in order after the file.
+//! - [`IpcArgs`]: `--prefix` and `--ipc-root`, where a daemon's services are (they override
+//!   `ipc.prefix` and `ipc.root`).
+//! - [`DeviceArgs`]: `--device URI`, the camera (overrides `camera.uri`).
+//!
+//! A subcommand's own flags (`--model`, `--device`, ...) apply after `--set`, so they win
+//! where both name the same key.
+
+use anyhow::Context;
+use std::path::PathBuf;
+use xtiond::config::{Config, ConfigError, IpcConfig};
+
+/// Where the parameters come from.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ConfigArgs {
+    /// Configuration file (TOML, as config/xtiond.toml); the built-in defaults for the keys it
+    /// leaves out.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Override one parameter: its full key as in the file, `section.key=value` (e.g.
+    /// `--set segment.plane_mode=single`, `--set segment.organized.stride=1`). Repeatable;
+    /// applied in order, after --config.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+impl ConfigArgs {
+    /// The file (or the defaults) with every `--set` applied, validated.
+    pub fn load(&self) -> anyhow::Result<Config> {
+        let cfg = match &self.config {
+            Some(p) => Config::load(p)?,
+            None => Config::default(),
+        };
+        apply_sets(cfg, &self.set)
+    }
+}
+
+/// `cfg` with each `KEY=VALUE` of `sets` applied in order (each validated).
+pub fn apply_sets(mut cfg: Config, sets: &[String]) -> anyhow::Result<Config> {
+    for kv in sets {
+        let (k, v) = kv
+            .split_once('=')
+            .with_context(|| format!("--set needs KEY=VALUE, got `{kv}`"))?;
+        let k = k.trim();
+        cfg = cfg.with_set(k, v.trim()).map_err(|e| match e {
+            ConfigError::UnknownKey(_) => anyhow::anyhow!("{e}{}", full_key_hint(k)),
+            e => e.into(),
+        })?;
+    }
+    Ok(cfg)
+}
+
+/// For a key without its section: the full keys it may have meant.
+fn full_key_hint(key: &str) -> String {
+    if key.contains('.') {
+        return String::new();
+    }
+    let full: Vec<String> = Config::keys()
+        .into_iter()
+        .filter(|k| k.rsplit('.').next() == Some(key))
+        .map(|k| format!("`{k}`"))
+        .collect();
+    if full.is_empty() {
+        " (--set takes the full key, section.key)".into()
+    } else {
+        format!(" (--set takes the full key: {})", full.join(" or "))
+    }
+}
+
+/// Where a daemon's services are (the daemon's `[ipc]` section, overridden here).
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct IpcArgs {
+    /// Service prefix (overrides `ipc.prefix`; the template unit `xtiond@SERIAL` gives each
+    /// camera its own).
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// iceoryx2 root directory (overrides `ipc.root`).
+    #[arg(long, value_name = "DIR")]
+    pub ipc_root: Option<PathBuf>,
+}
+
+impl IpcArgs {
+    /// Apply the overrides to `ipc`.
+    pub fn apply(&self, ipc: &mut IpcConfig) {
+        if let Some(p) = &self.prefix {
+            ipc.prefix = p.clone();
+        }
+        if let Some(r) = &self.ipc_root {
+            ipc.root = Some(r.clone());
+        }
+    }
+}
+
+/// The configuration's `[ipc]` section (`--config`, `--set`) with `--prefix` / `--ipc-root`:
+/// where a running daemon is, for its clients.
+#[derive(clap::Args, Clone, Debug, Default)]
+#[command(next_help_heading = "Where the daemon is (the [ipc] section of --config / --set)")]
+pub struct DaemonArgs {
+    #[command(flatten)]
+    pub cfg: ConfigArgs,
+    #[command(flatten)]
+    pub ipc: IpcArgs,
+}
+
+impl DaemonArgs {
+    pub fn resolve(&self) -> anyhow::Result<IpcConfig> {
+        let mut ipc = self.cfg.load()?.ipc;
+        self.ipc.apply(&mut ipc);
+        Ok(ipc)
+    }
+}
+
+/// The camera.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct DeviceArgs {
+    /// Camera URI: "" = the first OpenNI2 device, `Dummy` (OpenNI2's test driver), a USB URI,
+    /// an `.oni` file (OpenNI2's player) or an `.xrec` recording (the fake device; faults
+    /// injected as `REC.xrec?disconnect_every=N&...`). Overrides `camera.uri`.
+    #[arg(long, short = 'd', value_name = "URI")]
+    pub device: Option<String>,
+}
+
+impl DeviceArgs {
+    /// The URI given ("" = the first OpenNI2 device when none is).
+    pub fn uri(&self) -> &str {
+        self.device.as_deref().unwrap_or("")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    fn parse(args: &[&str]) -> crate::Command {
+        let mut v = vec!["xtiond"];
+        v.extend_from_slice(args);
+        crate::Cli::try_parse_from(v)
+            .unwrap_or_else(|e| panic!("{args:?}: {e}"))
+            .command
+    }
+
+    /// The configuration each subcommand that takes `--config` / `--set` builds from the
+    /// same arguments.
+    fn configs(common: &[&str]) -> Vec<(&'static str, Config)> {
+        let with = |head: &[&str]| {
+            let mut v: Vec<&str> = head.to_vec();
+            v.extend_from_slice(common);
+            parse(&v)
+        };
+        let mut out = Vec::new();
+        if let crate::Command::Run(a) = with(&["run"]) {
+            out.push(("run", crate::cli::run::load_config(&a).unwrap()));
+        }
+        if let crate::Command::Segment(a) = with(&["segment", "x.pcd"]) {
+            out.push(("segment", a.cfg.build().unwrap()));
+        }
+        if let crate::Command::Bench(crate::cli::bench::Command::Segment(a)) =
+            with(&["bench", "segment", "x.pcd"])
+        {
+            out.push(("bench segment", a.cfg.build().unwrap()));
+        }
+        if let crate::Command::Bench(crate::cli::bench::Command::Pipeline(a)) =
+            with(&["bench", "pipeline", "x.xrec"])
+        {
+            out.push(("bench pipeline", a.cfg.build().unwrap()));
+        }
+        if let crate::Command::Capture(a) = with(&["capture", "--label", "l", "--out", "o"]) {
+            out.push(("capture", crate::cli::capture::config(&a).unwrap()));
+        }
+        if let crate::Command::Snapshot(a) = with(&[
+            "snapshot",
+            "--recording",
+            "r.xrec",
+            "--frame",
+            "0",
+            "-o",
+            "s.png",
+        ]) {
+            out.push(("snapshot", crate::cli::snapshot::config(&a).unwrap()));
+        }
+        for (name, head) in [
+            ("watch", &["watch"][..]),
+            ("status", &["status"][..]),
+            ("get", &["get"][..]),
+            ("set", &["set", "classify.threshold=0.5"][..]),
+        ] {
+            let ipc = match with(head) {
+                crate::Command::Watch(a) => a.daemon.resolve(),
+                crate::Command::Status(a) => a.daemon.resolve(),
+                crate::Command::Get(a) => a.daemon.resolve(),
+                crate::Command::Set(a) => a.daemon.resolve(),
+                _ => unreachable!(),
+            };
+            out.push((
+                name,
+                Config {
+                    ipc: ipc.unwrap(),
+                    ..Config::default()
+                },
+            ));
+        }
+        out
+    }
+
+    #[test]
+    fn the_same_set_gives_the_same_config_in_every_subcommand() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("x.toml");
+        std::fs::write(
+            &file,
+            "[segment]\nplane_mode = \"single\"\n[ipc]\nprefix = \"from-file\"\n",
+        )
+        .unwrap();
+        let file = file.to_str().unwrap();
+        let common = [
+            "--config",
+            file,
+            "--set",
+            "segment.organized.stride=1",
+            "--set",
+            "classify.threshold=0.7",
+            "--set",
+            "ipc.prefix=from-set",
+            "--set",
+            "segment.voxel_leaf = 0.004",
+        ];
+        let mut want = Config::default();
+        want.segment.plane_mode = xtiond::config::PlaneMode::Single;
+        want.segment.organized.stride = 1;
+        want.classify.threshold = 0.7;
+        want.segment.voxel_leaf = 0.004;
+        want.ipc.prefix = "from-set".into();
+        let all = configs(&common);
+        assert_eq!(
+            all.len(),
+            10,
+            "{:?}",
+            all.iter().map(|c| c.0).collect::<Vec<_>>()
+        );
+        for (name, got) in &all {
+            assert_eq!(got.ipc, want.ipc, "{name}");
+            if ["watch", "status", "get", "set"].contains(name) {
+                continue; // clients use only [ipc]
+            }
+            assert_eq!(got.segment, want.segment, "{name}");
+            assert_eq!(got.classify, want.classify, "{name}");
+            assert_eq!(got.track, want.track, "{name}");
+            assert_eq!(got.camera, want.camera, "{name}");
+        }
+        // The subcommands' own flags win over --set.
+        if let crate::Command::Run(a) = parse(&[
+            "run",
+            "--set",
+            "ipc.prefix=a",
+            "--prefix",
+            "b",
+            "--set",
+            "camera.uri=x.xrec",
+            "--device",
+            "Dummy",
+        ]) {
+            let c = crate::cli::run::load_config(&a).unwrap();
+            assert_eq!(
+                (c.ipc.prefix.as_str(), c.camera.uri.as_str()),
+                ("b", "Dummy")
+            );
+        } else {
+            unreachable!()
+        }
+    }
+
+    #[test]
+    fn a_bare_key_is_refused_with_the_full_key_everywhere() {
+        let common = ["--set", "plane_mode=single"];
+        let run = |head: &[&str]| -> String {
+            let mut v: Vec<&str> = head.to_vec();
+            v.extend_from_slice(&common);
+            let e = match parse(&v) {
+                crate::Command::Run(a) => crate::cli::run::load_config(&a).unwrap_err(),
+                crate::Command::Segment(a) => a.cfg.build().unwrap_err(),
+                crate::Command::Capture(a) => crate::cli::capture::config(&a).unwrap_err(),
+                crate::Command::Snapshot(a) => crate::cli::snapshot::config(&a).unwrap_err(),
+                crate::Command::Watch(a) => a.daemon.resolve().unwrap_err(),
+                _ => unreachable!(),
+            };
+            format!("{e:#}")
+        };
+        let want = "unknown config key `plane_mode` (--set takes the full key: \
+                    `segment.plane_mode`)";
+        for head in [
+            &["run"][..],
+            &["segment", "x.pcd"],
+            &["capture", "--label", "l", "--out", "o"],
+            &[
+                "snapshot",
+                "--recording",
+                "r.xrec",
+                "--frame",
+                "0",
+                "-o",
+                "s.png",
+            ],
+            &["watch"],
+        ] {
+            assert_eq!(run(head), want, "{head:?}");
+        }
+        // Any section's key; a misspelt full key gets no hint.
+        let e = apply_sets(Config::default(), &["uri=Dummy".into()]).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "unknown config key `uri` (--set takes the full key: `camera.uri`)"
+        );
+        let e = apply_sets(Config::default(), &["segment.nope=1".into()]).unwrap_err();
+        assert_eq!(e.to_string(), "unknown config key `segment.nope`");
+        let e = apply_sets(Config::default(), &["nope".into()]).unwrap_err();
+        assert_eq!(e.to_string(), "--set needs KEY=VALUE, got `nope`");
+    }
+}
