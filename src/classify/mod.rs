@@ -15,6 +15,7 @@ pub mod evaluate;
 pub mod knn;
 pub mod metrics;
 pub mod model;
+#[cfg(feature = "plot")]
 pub mod plot;
 pub mod svm;
 pub mod train;

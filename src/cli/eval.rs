@@ -43,7 +43,19 @@ pub struct Args {
     pub seed: u64,
 }
 
+/// `--plot` needs the `plot` feature: without it, say so before any work is done.
+fn plot_available(asked: bool, built_with_plot: bool) -> anyhow::Result<()> {
+    if asked && !built_with_plot {
+        bail!(
+            "--plot: this xtiond is built without plotting (cargo feature `plot`, on by \
+             default, left out of the .deb); build it with `--features plot`, or drop --plot"
+        );
+    }
+    Ok(())
+}
+
 pub fn run(a: Args) -> anyhow::Result<()> {
+    plot_available(a.plot.is_some(), cfg!(feature = "plot"))?;
     if let Some(t) = a.threshold {
         if !(t > 0.0 && t <= 1.0) {
             bail!("--threshold {t} outside (0, 1]");
@@ -79,12 +91,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .file_name()
             .map(|f| f.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let files = xtiond::classify::plot::write_plots(dir, clf.classes(), &res, &m, &title)?;
-        eprintln!(
-            "wrote {} and {}",
-            files.confusion.display(),
-            files.risk_coverage.display()
-        );
+        #[cfg(feature = "plot")]
+        {
+            let files = xtiond::classify::plot::write_plots(dir, clf.classes(), &res, &m, &title)?;
+            eprintln!(
+                "wrote {} and {}",
+                files.confusion.display(),
+                files.risk_coverage.display()
+            );
+        }
+        #[cfg(not(feature = "plot"))]
+        let _ = (dir, title);
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&m)?);
@@ -190,4 +207,15 @@ fn ablation(a: &Args) -> anyhow::Result<()> {
     println!();
     let _: Option<&Model> = None;
     Ok(())
+}
+
+#[cfg(test)]
+mod plot_tests {
+    #[test]
+    fn plot_without_the_feature_is_a_clear_error() {
+        let e = super::plot_available(true, false).unwrap_err().to_string();
+        assert!(e.contains("--plot") && e.contains("feature `plot`"), "{e}");
+        super::plot_available(true, true).unwrap();
+        super::plot_available(false, false).unwrap();
+    }
 }
