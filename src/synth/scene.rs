@@ -142,65 +142,55 @@ impl Default for SynthConfig {
             table_y: [0.1, 1.1],
             floor_z: -0.72,
             objects: vec![
-                Object {
-                    name: "red_box".into(),
-                    shape: Shape::Box {
+                Object::new(
+                    "red_box",
+                    Shape::Box {
                         size: [0.10, 0.06, 0.12],
                     },
-                    at: [-0.20, 0.48],
-                    yaw: [COS20, SIN20],
-                    color: [200, 40, 35],
-                    base: 0.0,
-                    lean: [1.0, 0.0],
-                },
-                Object {
-                    name: "blue_can".into(),
-                    shape: Shape::Cylinder {
+                    [-0.20, 0.48],
+                    [COS20, SIN20],
+                    [200, 40, 35],
+                ),
+                Object::new(
+                    "blue_can",
+                    Shape::Cylinder {
                         radius: 0.035,
                         height: 0.11,
                     },
-                    at: [0.02, 0.60],
-                    yaw: [1.0, 0.0],
-                    color: [40, 70, 190],
-                    base: 0.0,
-                    lean: [1.0, 0.0],
-                },
-                Object {
-                    name: "green_box".into(),
-                    shape: Shape::Box {
+                    [0.02, 0.60],
+                    [1.0, 0.0],
+                    [40, 70, 190],
+                ),
+                Object::new(
+                    "green_box",
+                    Shape::Box {
                         size: [0.14, 0.09, 0.05],
                     },
-                    at: [0.22, 0.45],
-                    yaw: [COS35, -SIN35],
-                    color: [50, 160, 60],
-                    base: 0.0,
-                    lean: [1.0, 0.0],
-                },
-                Object {
-                    name: "nut".into(),
-                    shape: Shape::Ring {
+                    [0.22, 0.45],
+                    [COS35, -SIN35],
+                    [50, 160, 60],
+                ),
+                Object::new(
+                    "nut",
+                    Shape::Ring {
                         outer: 0.03,
                         inner: 0.014,
                         height: 0.02,
                     },
-                    at: [0.0, 0.36],
-                    yaw: [1.0, 0.0],
-                    color: [150, 150, 140],
-                    base: 0.0,
-                    lean: [1.0, 0.0],
-                },
-                Object {
-                    name: "yellow_cup".into(),
-                    shape: Shape::Cylinder {
+                    [0.0, 0.36],
+                    [1.0, 0.0],
+                    [150, 150, 140],
+                ),
+                Object::new(
+                    "yellow_cup",
+                    Shape::Cylinder {
                         radius: 0.04,
                         height: 0.09,
                     },
-                    at: [0.20, 0.70],
-                    yaw: [1.0, 0.0],
-                    color: [220, 190, 40],
-                    base: 0.0,
-                    lean: [1.0, 0.0],
-                },
+                    [0.20, 0.70],
+                    [1.0, 0.0],
+                    [220, 190, 40],
+                ),
             ],
         }
     }

@@ -145,6 +145,16 @@ impl Builder {
     }
 }
 
+/// Bytes of the point records (POINTS × point size), or the error when that overflows.
+fn data_bytes(h: &PcdHeader, name: &str) -> Result<usize, PcdError> {
+    h.point_bytes()
+        .checked_mul(h.points)
+        .ok_or_else(|| PcdError::Truncated {
+            file: name.into(),
+            msg: "POINTS x point size overflows".into(),
+        })
+}
+
 pub(super) fn decode_binary(
     h: &PcdHeader,
     data: &[u8],
@@ -152,12 +162,7 @@ pub(super) fn decode_binary(
 ) -> Result<PointCloud, PcdError> {
     let lay = layout(h, name)?;
     let pb = h.point_bytes();
-    let need = pb
-        .checked_mul(h.points)
-        .ok_or_else(|| PcdError::Truncated {
-            file: name.into(),
-            msg: "POINTS x point size overflows".into(),
-        })?;
+    let need = data_bytes(h, name)?;
     if data.len() < need {
         return Err(PcdError::Truncated {
             file: name.into(),
@@ -200,12 +205,7 @@ pub(super) fn decode_compressed(
     let csize = u32::from_le_bytes([data[0], data[1], data[2], data[3]]) as usize;
     let usize_ = u32::from_le_bytes([data[4], data[5], data[6], data[7]]) as usize;
     let pb = h.point_bytes();
-    let need = pb
-        .checked_mul(h.points)
-        .ok_or_else(|| PcdError::Truncated {
-            file: name.into(),
-            msg: "POINTS x point size overflows".into(),
-        })?;
+    let need = data_bytes(h, name)?;
     if usize_ != need {
         return Err(PcdError::BadField {
             file: name.into(),

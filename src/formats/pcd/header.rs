@@ -62,6 +62,13 @@ pub fn parse_header(bytes: &[u8], name: &str) -> Result<(PcdHeader, usize, usize
                 )
             })
         };
+        // WIDTH and HEIGHT: one integer that fits a u32.
+        let dim = |what: &str| -> Result<u32, PcdError> {
+            let v = one(what)?;
+            uint(what, v)?
+                .try_into()
+                .map_err(|_| herr(line_no, format!("{what} {v} too large")))
+        };
         match key.to_ascii_uppercase().as_str() {
             "VERSION" => version = one("VERSION")?.to_string(),
             "FIELDS" | "COLUMNS" => {
@@ -108,22 +115,8 @@ pub fn parse_header(bytes: &[u8], name: &str) -> Result<(PcdHeader, usize, usize
                     .collect::<Result<Vec<_>, _>>()?;
                 counts = Some(v);
             }
-            "WIDTH" => {
-                let v = one("WIDTH")?;
-                width = Some(
-                    uint("WIDTH", v)?
-                        .try_into()
-                        .map_err(|_| herr(line_no, format!("WIDTH {v} too large")))?,
-                );
-            }
-            "HEIGHT" => {
-                let v = one("HEIGHT")?;
-                height = Some(
-                    uint("HEIGHT", v)?
-                        .try_into()
-                        .map_err(|_| herr(line_no, format!("HEIGHT {v} too large")))?,
-                );
-            }
+            "WIDTH" => width = Some(dim("WIDTH")?),
+            "HEIGHT" => height = Some(dim("HEIGHT")?),
             "VIEWPOINT" => {
                 if rest.len() != 7 {
                     return Err(herr(line_no, "VIEWPOINT needs 7 numbers".into()));
