@@ -9,6 +9,7 @@
 
 use super::openni::{
     self, Context, Device, DeviceEvent, DeviceWatch, Frame, FrameAllocator, PixelFormat, Stream,
+    VideoMode,
 };
 use super::{Camera, CameraError, CameraInfo};
 use crate::config::CameraConfig;
@@ -142,29 +143,37 @@ impl OpenNiCamera {
         if !device.has_sensor(openni::SensorType::Depth) {
             return Err(open_err("the device has no depth sensor".into()));
         }
-        let want = |format| openni::VideoMode {
-            format,
-            width: opts.width,
-            height: opts.height,
-            fps: opts.fps,
-        };
-        let mut depth = device.create_stream(openni::SensorType::Depth)?;
-        let dmode = depth.configure(&want(PixelFormat::Depth1Mm))?;
-        if dmode.format != PixelFormat::Depth1Mm {
-            return Err(open_err(format!(
-                "depth stream offers no 1 mm depth format (got {dmode})"
-            )));
-        }
-        check_size(dmode.width, dmode.height)?;
-        let mut color = if device.has_sensor(openni::SensorType::Color) {
-            let mut s = device.create_stream(openni::SensorType::Color)?;
-            let cmode = s.configure(&want(PixelFormat::Rgb888))?;
-            if cmode.format != PixelFormat::Rgb888 {
+        // A stream of `sensor` in `format` at the configured size and rate (or the closest
+        // the device offers), refused when it has no such format or does not fit.
+        let stream = |sensor, format, what: &str, named: &str| -> Result<_, CameraError> {
+            let mut s = device.create_stream(sensor)?;
+            let mode = s.configure(&VideoMode {
+                format,
+                width: opts.width,
+                height: opts.height,
+                fps: opts.fps,
+            })?;
+            if mode.format != format {
                 return Err(open_err(format!(
-                    "colour stream offers no RGB888 format (got {cmode})"
+                    "{what} stream offers no {named} format (got {mode})"
                 )));
             }
-            check_size(cmode.width, cmode.height)?;
+            check_size(mode.width, mode.height)?;
+            Ok::<(Stream, VideoMode), CameraError>((s, mode))
+        };
+        let (mut depth, dmode) = stream(
+            openni::SensorType::Depth,
+            PixelFormat::Depth1Mm,
+            "depth",
+            "1 mm depth",
+        )?;
+        let mut color = if device.has_sensor(openni::SensorType::Color) {
+            let (s, _) = stream(
+                openni::SensorType::Color,
+                PixelFormat::Rgb888,
+                "colour",
+                "RGB888",
+            )?;
             Some(s)
         } else {
             tracing::warn!("the device has no colour sensor: depth only");

@@ -7,14 +7,18 @@
 //!   refused with the full key it may mean. The sets apply in order after the file.
 //! - [`IpcArgs`]: `--prefix` and `--ipc-root`, where a daemon's services are (they override
 //!   `ipc.prefix` and `ipc.root`).
-//! - [`DeviceArgs`]: `--device URI`, the camera (overrides `camera.uri`).
+//! - [`DeviceArgs`]: `--device URI`, the camera (overrides `camera.uri`), and [`FramesArgs`]:
+//!   how many frame pairs to take from it.
 //!
 //! A subcommand's own flags (`--model`, `--device`, ...) apply after `--set`, so they win
 //! where both name the same key.
 
 use anyhow::Context;
 use std::path::PathBuf;
+use std::time::Duration;
+use xtiond::camera::{Camera, CameraError};
 use xtiond::config::{Config, ConfigError, IpcConfig};
+use xtiond_client::frame::RawFrame;
 
 /// Where the parameters come from.
 #[derive(clap::Args, Clone, Debug, Default)]
@@ -133,6 +137,38 @@ impl DeviceArgs {
     }
 }
 
+/// How many frame pairs to take from a camera, and how long to wait for each.
+#[derive(clap::Args, Clone, Debug)]
+pub struct FramesArgs {
+    /// Frame pairs to take.
+    #[arg(long, short = 'n', default_value_t = 30)]
+    pub frames: u64,
+    /// Per-frame timeout, milliseconds.
+    #[arg(long, default_value_t = 2000)]
+    pub timeout_ms: u64,
+}
+
+impl FramesArgs {
+    /// `--frames`, refused when 0.
+    pub fn count(&self) -> anyhow::Result<u64> {
+        anyhow::ensure!(self.frames > 0, "--frames must be at least 1");
+        Ok(self.frames)
+    }
+
+    /// Grab pair `n + 1` of `--frames` into `frame`: `Ok(false)` at the end of a recording, an
+    /// error saying which pair otherwise.
+    pub fn grab(&self, cam: &mut dyn Camera, frame: &mut RawFrame, n: u64) -> anyhow::Result<bool> {
+        let timeout = Duration::from_millis(self.timeout_ms.max(1));
+        match cam.grab(frame, timeout) {
+            Ok(()) => Ok(true),
+            Err(CameraError::EndOfStream) => Ok(false),
+            Err(e) => {
+                Err(e).with_context(|| format!("grabbing frame {} of {}", n + 1, self.frames))
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -146,35 +182,14 @@ mod tests {
             .command
     }
 
-    /// The configuration each subcommand that takes `--config` / `--set` builds from the
-    /// same arguments.
-    fn configs(common: &[&str]) -> Vec<(&'static str, Config)> {
-        let with = |head: &[&str]| {
-            let mut v: Vec<&str> = head.to_vec();
-            v.extend_from_slice(common);
-            parse(&v)
-        };
-        let mut out = Vec::new();
-        if let crate::Command::Run(a) = with(&["run"]) {
-            out.push(("run", crate::cli::run::load_config(&a).unwrap()));
-        }
-        if let crate::Command::Segment(a) = with(&["segment", "x.pcd"]) {
-            out.push(("segment", a.cfg.build().unwrap()));
-        }
-        if let crate::Command::Bench(crate::cli::bench::Command::Segment(a)) =
-            with(&["bench", "segment", "x.pcd"])
-        {
-            out.push(("bench segment", a.cfg.build().unwrap()));
-        }
-        if let crate::Command::Bench(crate::cli::bench::Command::Pipeline(a)) =
-            with(&["bench", "pipeline", "x.xrec"])
-        {
-            out.push(("bench pipeline", a.cfg.build().unwrap()));
-        }
-        if let crate::Command::Capture(a) = with(&["capture", "--label", "l", "--out", "o"]) {
-            out.push(("capture", crate::cli::capture::config(&a).unwrap()));
-        }
-        if let crate::Command::Snapshot(a) = with(&[
+    /// Each subcommand that takes `--config` / `--set`, with what else it needs.
+    const HEADS: [&[&str]; 10] = [
+        &["run"],
+        &["segment", "x.pcd"],
+        &["bench", "segment", "x.pcd"],
+        &["bench", "pipeline", "x.xrec"],
+        &["capture", "--label", "l", "--out", "o"],
+        &[
             "snapshot",
             "--recording",
             "r.xrec",
@@ -182,31 +197,39 @@ mod tests {
             "0",
             "-o",
             "s.png",
-        ]) {
-            out.push(("snapshot", crate::cli::snapshot::config(&a).unwrap()));
+        ],
+        &["watch"],
+        &["status"],
+        &["get"],
+        &["set", "classify.threshold=0.5"],
+    ];
+
+    /// The configuration subcommand `head` builds with `common` arguments (the clients, which
+    /// read only `[ipc]`: the defaults with that section), and whether it is a client.
+    fn config_of(head: &[&str], common: &[&str]) -> (anyhow::Result<Config>, bool) {
+        let mut v: Vec<&str> = head.to_vec();
+        v.extend_from_slice(common);
+        let client = |ipc: anyhow::Result<IpcConfig>| {
+            let cfg = ipc.map(|ipc| Config {
+                ipc,
+                ..Config::default()
+            });
+            (cfg, true)
+        };
+        use crate::cli::{bench, capture, run, snapshot};
+        match parse(&v) {
+            crate::Command::Run(a) => (run::load_config(&a), false),
+            crate::Command::Segment(a) => (a.cfg.build(), false),
+            crate::Command::Bench(bench::Command::Segment(a)) => (a.cfg.build(), false),
+            crate::Command::Bench(bench::Command::Pipeline(a)) => (a.cfg.build(), false),
+            crate::Command::Capture(a) => (capture::config(&a), false),
+            crate::Command::Snapshot(a) => (snapshot::config(&a), false),
+            crate::Command::Watch(a) => client(a.daemon.resolve()),
+            crate::Command::Status(a) => client(a.daemon.resolve()),
+            crate::Command::Get(a) => client(a.daemon.resolve()),
+            crate::Command::Set(a) => client(a.daemon.resolve()),
+            _ => unreachable!("{head:?}"),
         }
-        for (name, head) in [
-            ("watch", &["watch"][..]),
-            ("status", &["status"][..]),
-            ("get", &["get"][..]),
-            ("set", &["set", "classify.threshold=0.5"][..]),
-        ] {
-            let ipc = match with(head) {
-                crate::Command::Watch(a) => a.daemon.resolve(),
-                crate::Command::Status(a) => a.daemon.resolve(),
-                crate::Command::Get(a) => a.daemon.resolve(),
-                crate::Command::Set(a) => a.daemon.resolve(),
-                _ => unreachable!(),
-            };
-            out.push((
-                name,
-                Config {
-                    ipc: ipc.unwrap(),
-                    ..Config::default()
-                },
-            ));
-        }
-        out
     }
 
     #[test]
@@ -237,22 +260,13 @@ mod tests {
         want.classify.threshold = 0.7;
         want.segment.voxel_leaf = 0.004;
         want.ipc.prefix = "from-set".into();
-        let all = configs(&common);
-        assert_eq!(
-            all.len(),
-            10,
-            "{:?}",
-            all.iter().map(|c| c.0).collect::<Vec<_>>()
-        );
-        for (name, got) in &all {
-            assert_eq!(got.ipc, want.ipc, "{name}");
-            if ["watch", "status", "get", "set"].contains(name) {
-                continue; // clients use only [ipc]
+        for head in HEADS {
+            let (got, client) = config_of(head, &common);
+            let got = got.unwrap_or_else(|e| panic!("{head:?}: {e:#}"));
+            assert_eq!(got.ipc, want.ipc, "{head:?}");
+            if !client {
+                assert_eq!(got, want, "{head:?}");
             }
-            assert_eq!(got.segment, want.segment, "{name}");
-            assert_eq!(got.classify, want.classify, "{name}");
-            assert_eq!(got.track, want.track, "{name}");
-            assert_eq!(got.camera, want.camera, "{name}");
         }
         // The subcommands' own flags win over --set.
         if let crate::Command::Run(a) = parse(&[
@@ -278,38 +292,11 @@ mod tests {
 
     #[test]
     fn a_bare_key_is_refused_with_the_full_key_everywhere() {
-        let common = ["--set", "plane_mode=single"];
-        let run = |head: &[&str]| -> String {
-            let mut v: Vec<&str> = head.to_vec();
-            v.extend_from_slice(&common);
-            let e = match parse(&v) {
-                crate::Command::Run(a) => crate::cli::run::load_config(&a).unwrap_err(),
-                crate::Command::Segment(a) => a.cfg.build().unwrap_err(),
-                crate::Command::Capture(a) => crate::cli::capture::config(&a).unwrap_err(),
-                crate::Command::Snapshot(a) => crate::cli::snapshot::config(&a).unwrap_err(),
-                crate::Command::Watch(a) => a.daemon.resolve().unwrap_err(),
-                _ => unreachable!(),
-            };
-            format!("{e:#}")
-        };
         let want = "unknown config key `plane_mode` (--set takes the full key: \
                     `segment.plane_mode`)";
-        for head in [
-            &["run"][..],
-            &["segment", "x.pcd"],
-            &["capture", "--label", "l", "--out", "o"],
-            &[
-                "snapshot",
-                "--recording",
-                "r.xrec",
-                "--frame",
-                "0",
-                "-o",
-                "s.png",
-            ],
-            &["watch"],
-        ] {
-            assert_eq!(run(head), want, "{head:?}");
+        for head in HEADS {
+            let (got, _) = config_of(head, &["--set", "plane_mode=single"]);
+            assert_eq!(format!("{:#}", got.unwrap_err()), want, "{head:?}");
         }
         // Any section's key; a misspelt full key gets no hint.
         let e = apply_sets(Config::default(), &["uri=Dummy".into()]).unwrap_err();

@@ -2,6 +2,7 @@
 //! CPU per frame, running the real daemon at the recording's rate with a subscriber reading
 //! every message over iceoryx2.
 
+use super::bench::{cpu_seconds, nearest_rank};
 use std::path::PathBuf;
 use std::time::Duration;
 use xtiond::config::Config;
@@ -56,21 +57,6 @@ fn emulate_page(addr: std::net::SocketAddr, stop: &std::sync::atomic::AtomicBool
             last_det = std::time::Instant::now();
         }
     }
-}
-
-fn cpu_seconds() -> f64 {
-    // SAFETY: getrusage writes into the struct we own.
-    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
-    let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 * 1e-6;
-    t(ru.ru_utime) + t(ru.ru_stime)
-}
-
-fn pct(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((sorted.len() as f64 * p).ceil() as usize).clamp(1, sorted.len()) - 1]
 }
 
 pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
@@ -139,7 +125,7 @@ pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
         "recording": a.recording.display().to_string(),
         "realtime": !a.fast,
         "frames_measured": lat_ms.len(),
-        "latency_ms": {"p50": pct(&lat_ms, 0.5), "p99": pct(&lat_ms, 0.99), "max": lat_ms.last().copied().unwrap_or(f64::NAN)},
+        "latency_ms": {"p50": nearest_rank(&lat_ms, 0.5), "p99": nearest_rank(&lat_ms, 0.99), "max": lat_ms.last().copied().unwrap_or(f64::NAN)},
         "cpu_ms_per_frame": cpu * 1000.0 / n,
         "fps": lat_ms.len() as f64 / wall.max(1e-9),
         "frames_in": r.frames_in,
@@ -158,8 +144,8 @@ pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
         println!(
             "pipeline: {} frames, latency p50 {:.2} ms, p99 {:.2} ms, CPU {:.2} ms/frame (whole process), {:.1} fps, dropped {} (pipeline) {} (failed)",
             lat_ms.len(),
-            pct(&lat_ms, 0.5),
-            pct(&lat_ms, 0.99),
+            nearest_rank(&lat_ms, 0.5),
+            nearest_rank(&lat_ms, 0.99),
             cpu * 1000.0 / n,
             lat_ms.len() as f64 / wall.max(1e-9),
             r.frames_dropped_pipeline,

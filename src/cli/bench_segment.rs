@@ -69,16 +69,7 @@ fn get(s: &Sample, k: usize) -> f64 {
 
 /// CPU time of the calling thread, ms.
 fn thread_cpu_ms() -> f64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime only writes the timespec we pass
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    if rc != 0 {
-        return f64::NAN;
-    }
-    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
+    xtiond::daemon::thread_cpu_ns() as f64 * 1e-6
 }
 
 struct FrameResult {

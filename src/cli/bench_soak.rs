@@ -22,9 +22,11 @@
 //!   (thread CPU time per frame), so the pipeline thread's share can be told apart;
 //! - `load_average`: the machine's 1-minute load at the start and the end (a shared machine).
 
+use super::bench::{cpu_seconds, nearest_rank};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use xtiond::config::Config;
+use xtiond::daemon::thread_cpu_ns;
 use xtiond::daemon::{Daemon, Options};
 use xtiond_client::client::Client;
 
@@ -68,15 +70,6 @@ fn rss_kb() -> u64 {
 /// memory pages (`RssShmem`: iceoryx2's sample pools, counted once a slot is first touched).
 fn rss_split_kb() -> (u64, u64) {
     (status_kb("RssAnon:"), status_kb("RssShmem:"))
-}
-
-/// The process's CPU time (user + system), seconds.
-fn cpu_seconds() -> f64 {
-    // SAFETY: getrusage writes into the struct we own.
-    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
-    let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 * 1e-6;
-    t(ru.ru_utime) + t(ru.ru_stime)
 }
 
 /// CPU seconds of each of this process's threads, by thread name (`/proc/self/task/*/stat`).
@@ -133,24 +126,6 @@ fn load_average() -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-fn pct(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((sorted.len() as f64 * p).ceil() as usize).clamp(1, sorted.len()) - 1]
-}
-
-/// CPU time of this thread, ns.
-fn this_thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
 /// Decode, segmentation, classification, each measured apart on `passes` loops of the
 /// recording: thread CPU ms per frame.
 fn stage_costs(cfg: &Config, recording: &Path, passes: usize) -> anyhow::Result<[f64; 3]> {
@@ -167,7 +142,7 @@ fn stage_costs(cfg: &Config, recording: &Path, passes: usize) -> anyhow::Result<
     // Decoding into one frame whose pages are already there, like the grab thread's loaned
     // shared-memory samples.
     let mut scratch = xtiond::RawFrame::boxed_zeroed();
-    let t = this_thread_cpu_ns();
+    let t = thread_cpu_ns();
     let mut decoded = 0u64;
     for _ in 0..passes {
         reader.rewind()?;
@@ -175,21 +150,21 @@ fn stage_costs(cfg: &Config, recording: &Path, passes: usize) -> anyhow::Result<
             decoded += 1;
         }
     }
-    let decode = (this_thread_cpu_ns() - t) as f64 / 1e6 / decoded.max(1) as f64;
+    let decode = (thread_cpu_ns() - t) as f64 / 1e6 / decoded.max(1) as f64;
     let mut stages = xtiond::daemon::worker::Stages::new(cfg)?;
     let n = (frames.len() * passes).max(1) as f64;
     let mut segs = Vec::new();
-    let t = this_thread_cpu_ns();
+    let t = thread_cpu_ns();
     for _ in 0..passes {
         segs.clear();
         for f in &frames {
             segs.push(stages.segmenter.segment_frame(f)?);
         }
     }
-    let segment = (this_thread_cpu_ns() - t) as f64 / 1e6 / n;
+    let segment = (thread_cpu_ns() - t) as f64 / 1e6 / n;
     // Features + classifier (and the pose model, if any) on every cluster, as the pipeline
     // thread runs them.
-    let t = this_thread_cpu_ns();
+    let t = thread_cpu_ns();
     for _ in 0..passes {
         for seg in &segs {
             let up = seg.plane.map(|p| [p[0], p[1], p[2]]);
@@ -203,7 +178,7 @@ fn stage_costs(cfg: &Config, recording: &Path, passes: usize) -> anyhow::Result<
             }
         }
     }
-    let classify = (this_thread_cpu_ns() - t) as f64 / 1e6 / n;
+    let classify = (thread_cpu_ns() - t) as f64 / 1e6 / n;
     Ok([decode, segment, classify])
 }
 
@@ -297,8 +272,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "rss_shmem_kb": [split_start.1, split_end.1],
         "rss_per_minute_kb": rss_series,
         "cpu_percent": (cpu / wall.max(1e-9) * 1000.0).round() / 10.0,
-        "latency_p50_ms": pct(&lat_ms, 0.5),
-        "latency_p99_ms": pct(&lat_ms, 0.99),
+        "latency_p50_ms": nearest_rank(&lat_ms, 0.5),
+        "latency_p99_ms": nearest_rank(&lat_ms, 0.99),
         "cpu_threads_percent": roles,
         "cpu_ms_per_frame": {"decode": decode, "segment": segment, "classify": classify},
         "recording": a.recording.display().to_string(),
@@ -317,8 +292,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             rss_end,
             rss_max,
             cpu / wall.max(1e-9) * 100.0,
-            pct(&lat_ms, 0.5),
-            pct(&lat_ms, 0.99)
+            nearest_rank(&lat_ms, 0.5),
+            nearest_rank(&lat_ms, 0.99)
         );
     }
     Ok(())

@@ -1,7 +1,7 @@
 //! `xtiond probe`: open a camera, read N frame pairs, report what came.
 use anyhow::Context as _;
-use std::time::{Duration, Instant};
-use xtiond::camera::{self, CameraError};
+use std::time::Instant;
+use xtiond::camera;
 use xtiond::config::CameraConfig;
 use xtiond_client::frame::{flags, RawFrame};
 
@@ -9,15 +9,11 @@ use xtiond_client::frame::{flags, RawFrame};
 pub struct Args {
     #[command(flatten)]
     pub device: super::args::DeviceArgs,
-    /// Frame pairs to read.
-    #[arg(long, short = 'n', default_value_t = 30)]
-    pub frames: u64,
+    #[command(flatten)]
+    pub take: super::args::FramesArgs,
     /// Print one JSON object instead of a human-readable summary.
     #[arg(long)]
     pub json: bool,
-    /// Per-frame timeout, milliseconds.
-    #[arg(long, default_value_t = 2000)]
-    pub timeout_ms: u64,
     /// List the devices OpenNI2 sees (`oniGetDeviceList`; the `Dummy` device is never
     /// listed) instead of probing one.
     #[arg(long)]
@@ -65,7 +61,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if a.list {
         return list(a.json);
     }
-    anyhow::ensure!(a.frames > 0, "--frames must be at least 1");
+    let frames = a.take.count()?;
     let cfg = CameraConfig {
         uri: a.device.uri().to_string(),
         // Recordings: as fast as we read, once through.
@@ -78,7 +74,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .with_context(|| format!("cannot open camera '{}'", a.device.uri()))?;
     let info = cam.info().clone();
     let mut frame = RawFrame::boxed_zeroed();
-    let timeout = Duration::from_millis(a.timeout_ms.max(1));
     let (mut n, mut first, mut last, mut monotonic) = (0u64, 0u64, 0u64, true);
     let (mut dsize, mut csize) = (
         Size {
@@ -91,14 +86,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         },
     );
     let mut registered = true;
-    while n < a.frames {
-        match cam.grab(&mut frame, timeout) {
-            Ok(()) => {}
-            Err(CameraError::EndOfStream) => break,
-            Err(e) => {
-                return Err(e).with_context(|| format!("grabbing frame {} of {}", n + 1, a.frames))
-            }
-        }
+    while n < frames && a.take.grab(&mut *cam, &mut frame, n)? {
         let h = &frame.header;
         if n == 0 {
             first = h.device_timestamp_us;

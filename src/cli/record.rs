@@ -6,8 +6,7 @@
 //! every frame without it); see `docs/openni.md`. Record the Dummy device to `.xrec` instead.
 use anyhow::Context as _;
 use std::path::PathBuf;
-use std::time::Duration;
-use xtiond::camera::{self, device::OpenNiCamera, CameraError};
+use xtiond::camera::{self, device::OpenNiCamera};
 use xtiond::config::CameraConfig;
 use xtiond::formats::recording::{CreationInfo, RecordingHeader, RecordingWriter};
 use xtiond_client::frame::RawFrame;
@@ -17,19 +16,15 @@ pub struct Args {
     /// The camera (for `.oni` output an OpenNI2 device or `.oni` file, not an `.xrec`).
     #[command(flatten)]
     pub device: super::args::DeviceArgs,
-    /// Frame pairs to record.
-    #[arg(long, short = 'n', default_value_t = 30)]
-    pub frames: u64,
+    #[command(flatten)]
+    pub take: super::args::FramesArgs,
     /// Output file: `*.oni` (OpenNI2 recorder) or `*.xrec` (xtiond recording).
     #[arg(long, short = 'o')]
     pub output: PathBuf,
-    /// Per-frame timeout, milliseconds.
-    #[arg(long, default_value_t = 2000)]
-    pub timeout_ms: u64,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    anyhow::ensure!(a.frames > 0, "--frames must be at least 1");
+    a.take.count()?;
     let ext = a
         .output
         .extension()
@@ -42,10 +37,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         looping: false,
         ..CameraConfig::default()
     };
-    let timeout = Duration::from_millis(a.timeout_ms.max(1));
     let n = match ext.as_str() {
-        "oni" => record_oni(&a, &cfg, timeout)?,
-        "xrec" => record_xrec(&a, &cfg, timeout)?,
+        "oni" => record_oni(&a, &cfg)?,
+        "xrec" => record_xrec(&a, &cfg)?,
         _ => anyhow::bail!(
             "output '{}': the file name must end in .oni or .xrec",
             a.output.display()
@@ -60,7 +54,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn record_oni(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Result<u64> {
+fn record_oni(a: &Args, cfg: &CameraConfig) -> anyhow::Result<u64> {
     anyhow::ensure!(
         xtiond::config::fake_uri(a.device.uri()).is_none(),
         "an .xrec recording cannot be recorded to .oni (OpenNI2 records OpenNI2 devices only)"
@@ -71,14 +65,8 @@ fn record_oni(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Result
     let mut rec = cam.start_recording(&a.output)?;
     let mut frame = RawFrame::boxed_zeroed();
     let mut n = 0;
-    while n < a.frames {
-        match camera::Camera::grab(&mut cam, &mut frame, timeout) {
-            Ok(()) => n += 1,
-            Err(CameraError::EndOfStream) => break,
-            Err(e) => {
-                return Err(e).with_context(|| format!("grabbing frame {} of {}", n + 1, a.frames))
-            }
-        }
+    while n < a.take.frames && a.take.grab(&mut cam, &mut frame, n)? {
+        n += 1;
     }
     rec.stop();
     drop(rec);
@@ -86,14 +74,15 @@ fn record_oni(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Result
     Ok(n)
 }
 
-fn record_xrec(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Result<u64> {
+fn record_xrec(a: &Args, cfg: &CameraConfig) -> anyhow::Result<u64> {
     let mut cam = camera::open(a.device.uri(), cfg)
         .with_context(|| format!("cannot open camera '{}'", a.device.uri()))?;
     let info = cam.info().clone();
     let mut frame = RawFrame::boxed_zeroed();
     // The first pair tells the flags that hold for the recording.
-    cam.grab(&mut frame, timeout)
-        .with_context(|| format!("grabbing frame 1 of {}", a.frames))?;
+    if !a.take.grab(&mut *cam, &mut frame, 0)? {
+        anyhow::bail!("camera '{}' delivered no frames", a.device.uri());
+    }
     let header = RecordingHeader {
         device: info.name.clone(),
         depth_width: frame.header.depth_width,
@@ -120,14 +109,7 @@ fn record_xrec(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Resul
         .with_context(|| format!("cannot create {}", a.output.display()))?;
     w.write_frame(&frame)?;
     let mut n = 1;
-    while n < a.frames {
-        match cam.grab(&mut frame, timeout) {
-            Ok(()) => {}
-            Err(CameraError::EndOfStream) => break,
-            Err(e) => {
-                return Err(e).with_context(|| format!("grabbing frame {} of {}", n + 1, a.frames))
-            }
-        }
+    while n < a.take.frames && a.take.grab(&mut *cam, &mut frame, n)? {
         w.write_frame(&frame)
             .with_context(|| format!("writing frame {} to {}", n + 1, a.output.display()))?;
         n += 1;

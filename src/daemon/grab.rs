@@ -24,7 +24,8 @@
 //! - Anything else (the `.xrec` fake device): the camera decodes into a loaned sample
 //!   (`copies = 1`).
 
-use super::shared::Shared;
+use super::shared::{count_excess, Shared};
+use super::thread_cpu_ns;
 use crate::camera::device::OpenNiCamera;
 use crate::camera::zero_copy::{PairPool, PlaceError};
 use crate::camera::{self, Camera, CameraError};
@@ -255,17 +256,6 @@ fn grab_and_send(
     }
 }
 
-/// CPU time this thread has used, ns.
-fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
 /// The counts a camera reports, added to the daemon's as they grow.
 #[derive(Default)]
 struct Seen {
@@ -276,20 +266,11 @@ struct Seen {
 impl Seen {
     fn account(&mut self, cam: &dyn Camera, shared: &Shared) {
         let (skipped, corrupt) = (cam.skipped_frames(), cam.corrupt_frames());
-        if skipped > self.skipped {
-            shared
-                .counters
-                .frames_dropped_device
-                .fetch_add(skipped - self.skipped, Ordering::SeqCst);
-            self.skipped = skipped;
-        }
-        if corrupt > self.corrupt {
-            shared
-                .counters
-                .frames_corrupt
-                .fetch_add(corrupt - self.corrupt, Ordering::SeqCst);
-            self.corrupt = corrupt;
-        }
+        let c = &shared.counters;
+        count_excess(&c.frames_dropped_device, skipped, self.skipped);
+        count_excess(&c.frames_corrupt, corrupt, self.corrupt);
+        self.skipped = self.skipped.max(skipped);
+        self.corrupt = self.corrupt.max(corrupt);
     }
 }
 

@@ -52,6 +52,18 @@ impl From<crate::classify::ModelError> for DaemonError {
     }
 }
 
+/// CPU time the calling thread has used, ns (the grab thread's cost per frame, and the
+/// benchmarks' per-stage costs, which wall time on a shared machine would not tell).
+pub fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
 /// How to run.
 #[derive(Debug, Clone, Default)]
 pub struct Options {

@@ -58,6 +58,14 @@ impl crate::ui::Host for Shared {
     }
 }
 
+/// Add to `counter` how far `now` is beyond `before` (nothing when it is not): frames a
+/// source reports lost or corrupt since last asked, sequence numbers skipped.
+pub fn count_excess(counter: &AtomicU64, now: u64, before: u64) {
+    if now > before {
+        counter.fetch_add(now - before, Ordering::SeqCst);
+    }
+}
+
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }

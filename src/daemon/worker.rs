@@ -2,7 +2,7 @@
 //! track, publish detections. Frame accounting: a gap in the frames' sequence numbers is a
 //! frame this thread never saw (it was overwritten in its queue) and is counted as dropped.
 
-use super::shared::Shared;
+use super::shared::{count_excess, Shared};
 use super::DaemonError;
 use crate::classify::Classifier;
 use crate::config::Config;
@@ -316,25 +316,19 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                 // Input ended: whatever was published and is not in our queue was dropped.
                 let published = shared.counters.frames_in.load(Ordering::SeqCst);
                 let seen = expected_seq.unwrap_or(0);
-                if published > seen {
-                    shared
-                        .counters
-                        .frames_dropped_pipeline
-                        .fetch_add(published - seen, Ordering::SeqCst);
-                }
+                count_excess(&shared.counters.frames_dropped_pipeline, published, seen);
                 break;
             }
             continue;
         };
         let frame: &RawFrame = sample.payload();
         let seq = frame.header.sequence;
-        let exp = expected_seq.unwrap_or(0);
-        if seq > exp {
-            shared
-                .counters
-                .frames_dropped_pipeline
-                .fetch_add(seq - exp, Ordering::SeqCst);
-        }
+        // A gap in the sequence numbers: frames overwritten in the queue before we got them.
+        count_excess(
+            &shared.counters.frames_dropped_pipeline,
+            seq,
+            expected_seq.unwrap_or(0),
+        );
         expected_seq = Some(seq + 1);
         shared.copies.store(frame.header.copies, Ordering::Relaxed);
         match stages.process(frame) {
