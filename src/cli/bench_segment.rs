@@ -2,18 +2,16 @@
 //! frames/s over all inputs after warm-up (plus `cpu`: the thread's CPU time per frame), plus quality against mOSD labels when the inputs
 //! carry them (the PCL baseline's rule, `xtiond::pipeline::quality`).
 
-use super::segment::{load_input, InputFrame, Params};
+use super::segment::{InputFrame, Inputs, Params};
 use anyhow::Context;
-use std::path::PathBuf;
 use std::time::Instant;
 use xtiond::pipeline::quality::{self, Quality};
 use xtiond::pipeline::{Segmenter, StageTimings};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Organized PCD frames or recordings.
-    #[arg(required = true)]
-    pub inputs: Vec<PathBuf>,
+    #[command(flatten)]
+    pub inputs: Inputs,
     /// Print one JSON object (summary plus per-frame quality) instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -82,10 +80,7 @@ struct FrameResult {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let cfg = a.cfg.build()?;
-    let mut frames: Vec<InputFrame> = Vec::new();
-    for p in &a.inputs {
-        frames.extend(load_input(p)?);
-    }
+    let frames: Vec<InputFrame> = a.inputs.load()?;
     let threads = a.threads.max(1);
     let reps = a.reps.max(1);
     let t_wall = Instant::now();

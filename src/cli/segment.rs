@@ -108,11 +108,29 @@ pub fn load_input(path: &Path) -> anyhow::Result<Vec<InputFrame>> {
     }
 }
 
+/// The input frames of `segment` and `bench segment`.
 #[derive(clap::Args)]
-pub struct Args {
+pub struct Inputs {
     /// Organized PCD frames or recordings.
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
+}
+
+impl Inputs {
+    /// Every frame of every input, in order.
+    pub fn load(&self) -> anyhow::Result<Vec<InputFrame>> {
+        let mut frames = Vec::new();
+        for p in &self.inputs {
+            frames.extend(load_input(p)?);
+        }
+        Ok(frames)
+    }
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    pub inputs: Inputs,
     /// One JSON object per frame on stdout.
     #[arg(long)]
     pub json: bool,
@@ -226,10 +244,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let cfg = a.cfg.build()?;
     let mut seg = Segmenter::new(&cfg.segment)?;
     seg.set_label_image(a.label_image.is_some() || a.render.is_some());
-    let mut frames = Vec::new();
-    for p in &a.inputs {
-        frames.extend(load_input(p)?);
-    }
+    let frames = a.inputs.load()?;
     let many = frames.len() > 1;
     for out in [&a.label_image, &a.render].into_iter().flatten() {
         if many {
