@@ -2,7 +2,7 @@
 //! CPU per frame, running the real daemon at the recording's rate with a subscriber reading
 //! every message over iceoryx2.
 
-use super::bench::{cpu_seconds, nearest_rank};
+use super::measure::{cpu_seconds, nearest_rank};
 use std::path::PathBuf;
 use std::time::Duration;
 use xtiond::config::Config;

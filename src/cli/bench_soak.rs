@@ -22,7 +22,7 @@
 //!   (thread CPU time per frame), so the pipeline thread's share can be told apart;
 //! - `load_average`: the machine's 1-minute load at the start and the end (a shared machine).
 
-use super::bench::{cpu_seconds, nearest_rank};
+use super::measure::{cpu_seconds, nearest_rank};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use xtiond::config::Config;

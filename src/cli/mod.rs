@@ -11,6 +11,7 @@ pub mod demo;
 pub mod eval;
 pub mod gen_fixture;
 pub mod import;
+pub mod measure;
 pub mod probe;
 pub mod record;
 pub mod run;

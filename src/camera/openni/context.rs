@@ -1,9 +1,7 @@
 //! The process-wide OpenNI2 state: [`Context`] (`oniInitialize` / `oniShutdown`) and the
 //! record of stream stops that the driver-thread grace is measured from.
 
-use super::{allocator, device::DeviceInfo, sys, watch::DeviceWatch, DRIVER_THREAD_GRACE};
-use super::{check, device::Device, OniError};
-use std::ffi::c_int;
+use super::{allocator, sys, OniError, DRIVER_THREAD_GRACE};
 use std::sync::{Arc, Mutex, MutexGuard, Weak};
 use std::time::Instant;
 
@@ -91,39 +89,6 @@ impl Context {
         // SAFETY: plain FFI call returning a struct by value; OpenNI2 is initialised.
         let v = unsafe { sys::oniGetVersion() };
         (v.major, v.minor, v.maintenance, v.build)
-    }
-
-    /// The devices OpenNI2's drivers currently know (`oniGetDeviceList`). Note that the
-    /// `Dummy` test device is not listed; it opens by URI.
-    pub fn devices(self: &Arc<Self>) -> Result<Vec<DeviceInfo>, OniError> {
-        let mut list: *mut sys::OniDeviceInfo = std::ptr::null_mut();
-        let mut n: c_int = 0;
-        // SAFETY: out-pointers to locals; OpenNI2 allocates the array, released below.
-        check("oniGetDeviceList", unsafe {
-            sys::oniGetDeviceList(&mut list, &mut n)
-        })?;
-        let mut out = Vec::with_capacity(n.max(0) as usize);
-        if !list.is_null() {
-            for i in 0..n.max(0) as usize {
-                // SAFETY: OpenNI2 returned an array of `n` device infos at `list`.
-                let info = unsafe { &*list.add(i) };
-                out.push(DeviceInfo::from_raw(info));
-            }
-            // SAFETY: `list` came from oniGetDeviceList and is released exactly once.
-            unsafe { sys::oniReleaseDeviceList(list) };
-        }
-        Ok(out)
-    }
-
-    /// Open a device: `None` (or `Some("")`) opens the first device, otherwise an OpenNI2 URI
-    /// (`Dummy`, a USB URI) or the path of an `.oni` file (played by OpenNI2's file driver).
-    pub fn open_device(self: &Arc<Self>, uri: Option<&str>) -> Result<Device, OniError> {
-        Device::open(self, uri)
-    }
-
-    /// Watch device connect / disconnect / state events (`oniRegisterDeviceCallbacks`).
-    pub fn watch_devices(self: &Arc<Self>) -> Result<DeviceWatch, OniError> {
-        DeviceWatch::new(self)
     }
 }
 

@@ -2,10 +2,9 @@
 
 use super::mode::{modes_of, SensorType, VideoMode};
 use super::property::{self, ImageRegistration, OfDevice, Property, Value};
-use super::stream::Stream;
 use super::{check, context::Context, cstr_field, status, sys, OniError};
 use std::cell::Cell;
-use std::ffi::CString;
+use std::ffi::{c_int, CString};
 use std::marker::PhantomData;
 use std::path::Path;
 use std::sync::Arc;
@@ -18,6 +17,37 @@ pub struct DeviceInfo {
     pub vendor: String,
     pub usb_vendor_id: u16,
     pub usb_product_id: u16,
+}
+
+/// Listing and opening devices: methods of [`Context`] defined beside what they return.
+impl Context {
+    /// The devices OpenNI2's drivers currently know (`oniGetDeviceList`). Note that the
+    /// `Dummy` test device is not listed; it opens by URI.
+    pub fn devices(self: &Arc<Self>) -> Result<Vec<DeviceInfo>, OniError> {
+        let mut list: *mut sys::OniDeviceInfo = std::ptr::null_mut();
+        let mut n: c_int = 0;
+        // SAFETY: out-pointers to locals; OpenNI2 allocates the array, released below.
+        check("oniGetDeviceList", unsafe {
+            sys::oniGetDeviceList(&mut list, &mut n)
+        })?;
+        let mut out = Vec::with_capacity(n.max(0) as usize);
+        if !list.is_null() {
+            for i in 0..n.max(0) as usize {
+                // SAFETY: OpenNI2 returned an array of `n` device infos at `list`.
+                let info = unsafe { &*list.add(i) };
+                out.push(DeviceInfo::from_raw(info));
+            }
+            // SAFETY: `list` came from oniGetDeviceList and is released exactly once.
+            unsafe { sys::oniReleaseDeviceList(list) };
+        }
+        Ok(out)
+    }
+
+    /// Open a device: `None` (or `Some("")`) opens the first device, otherwise an OpenNI2 URI
+    /// (`Dummy`, a USB URI) or the path of an `.oni` file (played by OpenNI2's file driver).
+    pub fn open_device(self: &Arc<Self>, uri: Option<&str>) -> Result<Device, OniError> {
+        Device::open(self, uri)
+    }
 }
 
 impl DeviceInfo {
@@ -149,11 +179,6 @@ impl Device {
         // SAFETY: valid open handle; the sensor info belongs to the device and stays valid
         // while it is open; we copy the modes out.
         unsafe { modes_of(sys::oniDeviceGetSensorInfo(self.h(), sensor.raw())) }
-    }
-
-    /// Create a stream of this sensor (not started).
-    pub fn create_stream(&self, sensor: SensorType) -> Result<Stream, OniError> {
-        Stream::create(self, sensor)
     }
 
     /// Whether the device supports depth-to-colour registration.

@@ -1,9 +1,10 @@
 //! A frame read from a stream ([`Frame`]).
 
 use super::mode::{PixelFormat, SensorType, VideoMode};
-use super::stream::StreamHandle;
-use super::sys;
+use super::stream::{wait_for_any, Stream, StreamHandle};
+use super::{check, status, sys, OniError};
 use std::sync::Arc;
+use std::time::Duration;
 
 /// A frame read from a stream; released (`oniFrameRelease`) on drop.
 pub struct Frame {
@@ -26,6 +27,47 @@ impl std::fmt::Debug for Frame {
             .field("height", &self.height())
             .field("format", &self.pixel_format())
             .finish()
+    }
+}
+
+/// Reading frames: methods of [`Stream`] defined beside what they return.
+impl Stream {
+    /// Wait up to `timeout` for a new frame and read it. A timeout is an error with
+    /// `is_timeout()`.
+    pub fn read_frame(&mut self, timeout: Duration) -> Result<Frame, OniError> {
+        wait_for_any(&[&*self], timeout)?;
+        self.read_ready_frame()
+    }
+
+    /// Read the frame [`wait_for_any`] said is ready (blocks if none is).
+    pub fn read_ready_frame(&mut self) -> Result<Frame, OniError> {
+        if !self.is_started() {
+            return Err(OniError::own(
+                "oniStreamReadFrame",
+                status::OUT_OF_FLOW,
+                format!("{:?} stream is not started", self.sensor()),
+            ));
+        }
+        let mut f: *mut sys::OniFrame = std::ptr::null_mut();
+        // SAFETY: valid started stream; `f` is an out-pointer; on success OpenNI2 gives us a
+        // reference to the frame that Frame releases on drop.
+        check("oniStreamReadFrame", unsafe {
+            sys::oniStreamReadFrame(self.h(), &mut f)
+        })?;
+        if f.is_null() {
+            return Err(OniError::own(
+                "oniStreamReadFrame",
+                status::ERROR,
+                "returned no frame",
+            ));
+        }
+        self.s
+            .delivered
+            .store(true, std::sync::atomic::Ordering::SeqCst);
+        Ok(Frame {
+            f,
+            _stream: self.s.clone(),
+        })
     }
 }
 

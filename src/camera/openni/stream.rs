@@ -3,7 +3,6 @@
 use super::allocator::{alloc_trampoline, free_trampoline, AllocCookie, ALLOC_COOKIES};
 use super::context::{note_stop, sleep_until};
 use super::device::{Device, DeviceHandle};
-use super::frame::Frame;
 use super::mode::{modes_of, SensorType, VideoMode};
 use super::property::{self, OfStream, Property, Value};
 use super::{check, status, sys, FrameAllocator, OniError, DRIVER_THREAD_GRACE};
@@ -21,7 +20,7 @@ pub(super) struct StreamHandle {
     started: std::sync::atomic::AtomicBool,
     /// When the stream was last started, and whether a frame was read since.
     started_at: Mutex<Option<Instant>>,
-    delivered: std::sync::atomic::AtomicBool,
+    pub(super) delivered: std::sync::atomic::AtomicBool,
     _dev: Arc<DeviceHandle>,
 }
 
@@ -88,6 +87,14 @@ impl std::fmt::Debug for Stream {
     }
 }
 
+/// Making streams: a method of [`Device`] defined beside what it returns.
+impl Device {
+    /// Create a stream of this sensor (not started).
+    pub fn create_stream(&self, sensor: SensorType) -> Result<Stream, OniError> {
+        Stream::create(self, sensor)
+    }
+}
+
 impl Stream {
     pub(super) fn create(dev: &Device, sensor: SensorType) -> Result<Stream, OniError> {
         if !dev.has_sensor(sensor) {
@@ -116,7 +123,7 @@ impl Stream {
         })
     }
 
-    fn h(&self) -> sys::OniStreamHandle {
+    pub(super) fn h(&self) -> sys::OniStreamHandle {
         self.s.handle
     }
 
@@ -192,44 +199,6 @@ impl Stream {
     /// Whether the stream is started.
     pub fn is_started(&self) -> bool {
         self.s.started.load(std::sync::atomic::Ordering::SeqCst)
-    }
-
-    /// Wait up to `timeout` for a new frame and read it. A timeout is an error with
-    /// `is_timeout()`.
-    pub fn read_frame(&mut self, timeout: Duration) -> Result<Frame, OniError> {
-        wait_for_any(&[&*self], timeout)?;
-        self.read_ready_frame()
-    }
-
-    /// Read the frame [`wait_for_any`] said is ready (blocks if none is).
-    pub fn read_ready_frame(&mut self) -> Result<Frame, OniError> {
-        if !self.is_started() {
-            return Err(OniError::own(
-                "oniStreamReadFrame",
-                status::OUT_OF_FLOW,
-                format!("{:?} stream is not started", self.sensor),
-            ));
-        }
-        let mut f: *mut sys::OniFrame = std::ptr::null_mut();
-        // SAFETY: valid started stream; `f` is an out-pointer; on success OpenNI2 gives us a
-        // reference to the frame that Frame releases on drop.
-        check("oniStreamReadFrame", unsafe {
-            sys::oniStreamReadFrame(self.h(), &mut f)
-        })?;
-        if f.is_null() {
-            return Err(OniError::own(
-                "oniStreamReadFrame",
-                status::ERROR,
-                "returned no frame",
-            ));
-        }
-        self.s
-            .delivered
-            .store(true, std::sync::atomic::Ordering::SeqCst);
-        Ok(Frame {
-            f,
-            _stream: self.s.clone(),
-        })
     }
 
     /// Horizontal field of view, radians.

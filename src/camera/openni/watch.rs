@@ -66,6 +66,14 @@ pub struct DeviceWatch {
 // the cookie is a heap EventSender (Mutex<Sender>, Send + Sync) freed after unregistering.
 unsafe impl Send for DeviceWatch {}
 
+/// Watching devices: a method of [`Context`] defined beside what it returns.
+impl Context {
+    /// Watch device connect / disconnect / state events (`oniRegisterDeviceCallbacks`).
+    pub fn watch_devices(self: &Arc<Self>) -> Result<DeviceWatch, OniError> {
+        DeviceWatch::new(self)
+    }
+}
+
 impl DeviceWatch {
     pub(super) fn new(ctx: &Arc<Context>) -> Result<Self, OniError> {
         let (tx, rx) = std::sync::mpsc::channel();
