@@ -7,9 +7,14 @@
 //! OpenNI2 is always that type's C representation: no caller can read a property into a buffer
 //! of the wrong size or type, or ask a stream for a device property.
 //!
-//! ```ignore
+//! ```no_run
+//! use xtiond::camera::openni::{property, Context, OniError, SensorType, VideoMode};
+//! let ctx = Context::get()?;
+//! let device = ctx.open_device(Some("Dummy"))?;
+//! let stream = device.create_stream(SensorType::Depth)?;
 //! let mode: VideoMode = stream.get_property(property::stream::VIDEO_MODE)?;
 //! device.set_property(property::device::PLAYBACK_SPEED, &0.0)?;
+//! # Ok::<(), OniError>(())
 //! ```
 //!
 //! A driver's own properties (the PS1080's `XN_MODULE_PROPERTY_*`) are not listed here:
