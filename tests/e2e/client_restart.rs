@@ -1,47 +1,20 @@
 //! A client that stays up across a daemon killed with SIGKILL and started again receives
 //! detections within 1 s of the new daemon's first frame, with the new daemon's label table;
-//! the new daemon starts despite the dead one's iceoryx2 state (cleaned at start); and a
-//! client never sees a label id before its table (`label#N`), however late it connects.
+//! the new daemon starts despite the dead one's iceoryx2 state (cleaned at start); a client
+//! never sees a label id before its table (`label#N`), however late it connects. And the
+//! client's own view of the daemon: killed → gone (its process dead) within the silence,
+//! started again → back, restarted with the new pid, label names from the new daemon's table
+//! (another model: other names under the same table version); stopped (SIGSTOP) → gone after
+//! exactly the silence, continued → back, not restarted; terminated → gone (stopped) at once.
 
 use crate::common;
 
-use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use super::daemon_process::{model_classes, write_config, DaemonProcess, FIXTURES};
+use std::process::Command;
 use std::time::{Duration, Instant};
-use xtiond::config::{Config, IpcConfig};
+use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
-use xtiond_client::client::Client;
-
-const FIXTURES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures");
-
-fn write_config(path: &Path, ipc: &IpcConfig) {
-    std::fs::write(
-        path,
-        format!(
-            "[camera]\nuri = \"{FIXTURES}/table.xrec\"\n\n[classify]\nmodel = \"{FIXTURES}/demo.model.json\"\n\n\
-             [ipc]\nprefix = \"{}\"\nroot = \"{}\"\n",
-            ipc.prefix,
-            ipc.root.as_ref().unwrap().display()
-        ),
-    )
-    .unwrap();
-}
-
-fn spawn(cfg: &Path) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_xtiond"))
-        .args(["run", "--config", cfg.to_str().unwrap()])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap()
-}
-
-fn kill9(child: &mut Child) {
-    // SAFETY: kill(2) on our own child's pid.
-    unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
-    child.wait().unwrap();
-}
+use xtiond_client::client::{Client, ClientOptions, DaemonState, Event, GoneReason};
 
 fn wall_ns() -> u64 {
     std::time::SystemTime::now()
@@ -53,9 +26,8 @@ fn wall_ns() -> u64 {
 #[test]
 fn a_client_receives_again_within_1_s_of_a_restarted_daemons_first_frame() {
     let (ipc, dir) = common::isolated_ipc("restart");
-    let cfg = dir.path().join("xtiond.toml");
-    write_config(&cfg, &ipc);
-    let mut first = spawn(&cfg);
+    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    let mut first = DaemonProcess::spawn(&cfg);
     let client = Client::connect_timeout(&ipc, Duration::from_secs(20)).unwrap();
     let t0 = Instant::now();
     let mut before = 0;
@@ -69,12 +41,14 @@ fn a_client_receives_again_within_1_s_of_a_restarted_daemons_first_frame() {
         );
     }
     for round in 0..2 {
-        kill9(&mut first);
-        // The client keeps waiting without errors while no daemon runs.
+        first.kill9();
+        // What the daemon sent before it died is still delivered; then the client keeps
+        // waiting without errors while no daemon runs.
+        while client.wait(Duration::ZERO).unwrap().is_some() {}
         for _ in 0..3 {
             assert!(client.wait(Duration::from_millis(100)).unwrap().is_none());
         }
-        first = spawn(&cfg);
+        first = DaemonProcess::spawn(&cfg);
         let t1 = Instant::now();
         let d = loop {
             if let Some(d) = client.wait(Duration::from_millis(100)).unwrap() {
@@ -109,7 +83,7 @@ fn a_client_receives_again_within_1_s_of_a_restarted_daemons_first_frame() {
         }
         assert!(!client.labels().is_empty());
     }
-    kill9(&mut first);
+    first.kill9();
 }
 
 #[test]
@@ -183,4 +157,211 @@ fn watch_never_prints_an_unresolved_label() {
     }
     daemon.stop();
     daemon.join().unwrap();
+}
+
+/// The next event, within `timeout` (panics naming `what` otherwise).
+fn next_event(client: &Client, what: &str, timeout: Duration) -> Event {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if let Some(e) = client.next(left.min(Duration::from_millis(200))).unwrap() {
+            return e;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{what}: nothing within {timeout:?}"
+        );
+    }
+}
+
+/// Detections with objects whose labels resolve (the daemon is up and classifying).
+fn until_classified(client: &Client, what: &str) {
+    let t0 = Instant::now();
+    loop {
+        if let Event::Detections(d) = next_event(client, what, Duration::from_secs(30)) {
+            if d.objects().iter().any(|o| o.label_id >= 0) {
+                return;
+            }
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "{what}: no classified object"
+        );
+    }
+}
+
+#[test]
+fn a_killed_daemon_is_gone_at_once_and_a_new_one_followed_with_its_own_labels() {
+    let (ipc, dir) = common::isolated_ipc("gone-died");
+    let demo = write_config(dir.path(), &ipc, "demo.model.json");
+    // Another model: other names, the same table version (1) in both daemons.
+    let atwork = write_config(dir.path(), &ipc, "default.model.json");
+    let first = DaemonProcess::spawn(&demo);
+    // A silence long enough that only iceoryx2's view of the dead process can be the reason.
+    let silence = Duration::from_secs(5);
+    let opts = ClientOptions {
+        silence,
+        ..ClientOptions::default()
+    };
+    let client = Client::connect_timeout_with(&ipc, &opts, Duration::from_secs(20)).unwrap();
+    until_classified(&client, "first daemon");
+    assert_eq!(client.labels(), model_classes("demo.model.json"));
+    assert_eq!(
+        client.status(Duration::from_secs(5)).unwrap().pid,
+        first.pid()
+    );
+    assert_eq!(client.daemon_pid(), Some(first.pid()));
+    let first_pid = first.pid();
+    first.kill9();
+    let killed = Instant::now();
+    let gone = loop {
+        match next_event(&client, "gone", silence + Duration::from_secs(2)) {
+            Event::Detections(_) => continue,
+            e => break e,
+        }
+    };
+    let after = killed.elapsed();
+    eprintln!("gone {after:?} after the SIGKILL: {gone:?}");
+    assert!(
+        matches!(
+            gone,
+            Event::Gone {
+                reason: GoneReason::Died,
+                ..
+            }
+        ),
+        "{gone:?}"
+    );
+    assert!(after < silence, "{after:?}");
+    assert_eq!(client.daemon_state(), DaemonState::Gone(GoneReason::Died));
+    // Nothing more while no daemon runs.
+    assert!(client.next(Duration::from_millis(300)).unwrap().is_none());
+
+    let second = DaemonProcess::spawn(&atwork);
+    let started = Instant::now();
+    let atwork_names = model_classes("default.model.json");
+    let (mut back, mut restarted, mut detections) = (false, None, 0);
+    while !(back && restarted.is_some() && detections >= 10) {
+        match next_event(&client, "the second daemon", Duration::from_secs(30)) {
+            Event::Back => {
+                assert!(!back && detections == 0, "back once, before any detections");
+                back = true;
+            }
+            Event::Restarted { pid } => {
+                assert!(back && restarted.is_none(), "restarted once, after back");
+                restarted = Some(pid);
+            }
+            Event::Detections(d) => {
+                assert!(back, "detections of the new daemon come after back");
+                // From the first message on: the new daemon's table, not the old one that has
+                // the same version.
+                assert_eq!(client.labels(), atwork_names, "sequence {}", d.sequence);
+                for o in d.objects().iter().filter(|o| o.label_id >= 0) {
+                    let name = client.label_name(o.label_id);
+                    assert!(atwork_names.contains(&name), "{name} for {o:?}");
+                }
+                detections += 1;
+            }
+            e => panic!("unexpected {e:?}"),
+        }
+    }
+    eprintln!(
+        "back and restarted {:?} after the new daemon's start",
+        started.elapsed()
+    );
+    assert_eq!(restarted, Some(second.pid()));
+    assert_ne!(second.pid(), first_pid);
+    assert_eq!(client.daemon_state(), DaemonState::Up);
+    second.kill9();
+}
+
+#[test]
+fn a_stopped_daemon_is_gone_after_the_silence_and_back_when_it_continues() {
+    let (ipc, dir) = common::isolated_ipc("gone-silent");
+    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    let daemon = DaemonProcess::spawn(&cfg);
+    let silence = Duration::from_millis(1500);
+    let opts = ClientOptions {
+        silence,
+        ..ClientOptions::default()
+    };
+    let client = Client::connect_timeout_with(&ipc, &opts, Duration::from_secs(20)).unwrap();
+    until_classified(&client, "daemon");
+    // Drain what is queued, then stop the daemon (its process stays alive: only the silence
+    // can tell).
+    while client.next(Duration::ZERO).unwrap().is_some() {}
+    daemon.signal(libc::SIGSTOP);
+    let stopped = Instant::now();
+    let gone = loop {
+        match next_event(&client, "gone", silence + Duration::from_secs(3)) {
+            Event::Detections(_) => continue,
+            e => break e,
+        }
+    };
+    let after = stopped.elapsed();
+    eprintln!("gone {after:?} after the SIGSTOP: {gone:?}");
+    let Event::Gone { reason, silent_for } = gone else {
+        panic!("{gone:?}")
+    };
+    assert_eq!(reason, GoneReason::Silent);
+    assert!(silent_for >= silence, "{silent_for:?}");
+    // The last message came at most one status period before the stop.
+    assert!(after + Duration::from_millis(250) >= silence, "{after:?}");
+    assert!(after <= silence + Duration::from_millis(1500), "{after:?}");
+    daemon.signal(libc::SIGCONT);
+    let e = next_event(&client, "back", Duration::from_secs(10));
+    assert!(matches!(e, Event::Back), "{e:?}");
+    // The same daemon: no restart, the same labels.
+    for _ in 0..10 {
+        match next_event(&client, "detections", Duration::from_secs(10)) {
+            Event::Detections(d) => {
+                for o in d.objects() {
+                    assert!(
+                        !client.label_name(o.label_id).starts_with("label#"),
+                        "{o:?}"
+                    );
+                }
+            }
+            e => panic!("unexpected {e:?}"),
+        }
+    }
+    assert_eq!(client.daemon_pid(), Some(daemon.pid()));
+    assert_eq!(client.labels(), model_classes("demo.model.json"));
+    daemon.kill9();
+}
+
+#[test]
+fn a_terminated_daemon_is_gone_at_once() {
+    let (ipc, dir) = common::isolated_ipc("gone-stopped");
+    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    let daemon = DaemonProcess::spawn(&cfg);
+    let silence = Duration::from_secs(5);
+    let opts = ClientOptions {
+        silence,
+        ..ClientOptions::default()
+    };
+    let client = Client::connect_timeout_with(&ipc, &opts, Duration::from_secs(20)).unwrap();
+    until_classified(&client, "daemon");
+    daemon.signal(libc::SIGTERM);
+    assert!(daemon.wait(Duration::from_secs(10)).success());
+    let exited = Instant::now();
+    let gone = loop {
+        match next_event(&client, "gone", silence + Duration::from_secs(2)) {
+            Event::Detections(_) => continue,
+            e => break e,
+        }
+    };
+    let after = exited.elapsed();
+    eprintln!("gone {after:?} after the daemon exited: {gone:?}");
+    assert!(
+        matches!(
+            gone,
+            Event::Gone {
+                reason: GoneReason::Stopped,
+                ..
+            }
+        ),
+        "{gone:?}"
+    );
+    assert!(after < Duration::from_secs(2), "{after:?}");
 }

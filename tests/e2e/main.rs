@@ -10,6 +10,7 @@ mod cli_get;
 mod client_restart;
 mod daemon_faults;
 mod daemon_pipeline;
+mod daemon_process;
 mod daemon_robustness;
 mod daemon_signals;
 mod error_lines;

@@ -3,12 +3,14 @@
 
 use super::{event, port_error, publisher_error, pubsub, receive_timeout, IpcError, PubSubSpec};
 use crate::IpcConfig;
+use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use std::time::Duration;
 
 pub const SERVICE: &str = "detections";
@@ -151,11 +153,13 @@ impl DetectionsPublisher {
 pub struct DetectionsSubscriber {
     subscriber: Subscriber<ipc::Service, Detections, ()>,
     listener: Listener<ipc::Service>,
+    service: PubSubFactory<ipc::Service, Detections, ()>,
 }
 
 impl DetectionsSubscriber {
     pub fn open(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
-        let subscriber = pubsub::<Detections>(node, cfg, &SPEC, false)?
+        let service = pubsub::<Detections>(node, cfg, &SPEC, false)?;
+        let subscriber = service
             .subscriber_builder()
             .buffer_size(64)
             .create()
@@ -167,6 +171,7 @@ impl DetectionsSubscriber {
         Ok(DetectionsSubscriber {
             subscriber,
             listener,
+            service,
         })
     }
 
@@ -181,4 +186,52 @@ impl DetectionsSubscriber {
     ) -> Result<Option<Sample<ipc::Service, Detections, ()>>, IpcError> {
         receive_timeout(&self.listener, SERVICE, timeout, || self.try_receive())
     }
+
+    /// Wait up to `timeout` for the daemon's "detections were published" event (or a signal);
+    /// then [`DetectionsSubscriber::try_receive`] until it returns nothing.
+    pub fn wait_notified(&self, timeout: Duration) -> Result<(), IpcError> {
+        match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(port(e)),
+        }
+    }
+
+    /// Whether a live process publishes the detections. After a SIGKILL the dead daemon's
+    /// publisher stays registered (until a new daemon, or anyone, cleans up after it); iceoryx2
+    /// can tell that its node is dead.
+    pub fn publisher(&self) -> PublisherLiveness {
+        let mut nodes = Vec::new();
+        self.service.dynamic_config().list_publishers(|p| {
+            nodes.push(p.node_id);
+            CallbackProgression::Continue
+        });
+        if nodes.is_empty() {
+            return PublisherLiveness::None;
+        }
+        let mut dead = 0;
+        let listed = self.service.nodes(|state| {
+            if let NodeState::Dead(view) = &state {
+                if nodes.contains(view.id()) {
+                    dead += 1;
+                }
+            }
+            CallbackProgression::Continue
+        });
+        if listed.is_ok() && dead == nodes.len() {
+            PublisherLiveness::Dead
+        } else {
+            PublisherLiveness::Alive
+        }
+    }
+}
+
+/// See [`DetectionsSubscriber::publisher`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PublisherLiveness {
+    /// A publisher whose process is alive (or whose state cannot be read).
+    Alive,
+    /// Publishers are registered, and every one of their processes is dead.
+    Dead,
+    /// No publisher is registered (the daemon withdrew its services).
+    None,
 }

@@ -1,0 +1,462 @@
+//! The client a robot controller uses: wait for detections with a timeout, label names,
+//! status, get and set parameters; and the daemon's comings and goings (gone, back,
+//! restarted), handled by the client itself.
+//!
+//! ```no_run
+//! use std::time::Duration;
+//! use xtiond_client::client::{Client, Event};
+//!
+//! let cfg = xtiond_client::IpcConfig::default();
+//! let client = Client::connect_timeout(&cfg, Duration::from_secs(5)).unwrap();
+//! loop {
+//!     match client.next(Duration::from_secs(1)).unwrap() {
+//!         Some(Event::Detections(d)) => {
+//!             for o in d.objects() {
+//!                 println!("{} at {:?}", client.label_name(o.label_id), o.position);
+//!             }
+//!         }
+//!         Some(Event::Gone { reason, .. }) => eprintln!("daemon gone ({reason:?}): stop the arm"),
+//!         Some(Event::Back) => eprintln!("daemon back"),
+//!         Some(Event::Restarted { pid }) => eprintln!("a new daemon, pid {pid}: tracks start again"),
+//!         None => {} // nothing within the timeout
+//!     }
+//! }
+//! ```
+
+mod labels;
+mod liveness;
+
+pub use liveness::{DaemonState, GoneReason};
+
+use crate::transport::control::{ControlClient, OP_GET, OP_SET};
+use crate::transport::detections::{
+    Detections, DetectionsSubscriber, LABEL_UNCLASSIFIED, LABEL_UNKNOWN,
+};
+use crate::transport::status::{Status, StatusSubscriber};
+use crate::transport::{node, IpcError};
+use crate::IpcConfig;
+use iceoryx2::prelude::*;
+use labels::LabelCache;
+use liveness::{Change, Liveness};
+use std::cell::{Cell, RefCell};
+use std::time::{Duration, Instant};
+
+/// How long [`Client::wait`] waits for the label table that a message's ids refer to, once
+/// per table version (the default of [`ClientOptions::labels_wait`]).
+pub const LABELS_WAIT: Duration = Duration::from_millis(500);
+
+/// The default of [`ClientOptions::silence`]: 5 status periods.
+pub const SILENCE: Duration = Duration::from_millis(1000);
+
+/// A status is the daemon's current one for this long after it arrived (it publishes one
+/// every 200 ms).
+const STATUS_FRESH: Duration = Duration::from_millis(1000);
+
+/// The longest a waiting client sleeps before it looks at the status again.
+const POLL: Duration = Duration::from_millis(100);
+
+/// How often a client whose daemon had no status service yet tries to open it again.
+const STATUS_RETRY: Duration = Duration::from_millis(500);
+
+pub use crate::transport::detections::Object;
+
+/// How a [`Client`] behaves.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClientOptions {
+    /// No detections and no status for this long: the daemon is reported gone
+    /// ([`Event::Gone`] with [`GoneReason::Silent`]). The daemon publishes status 5 times a
+    /// second, detections once per frame, so anything much above 200 ms works; the default is
+    /// [`SILENCE`]. A daemon whose process died, or that stopped, is reported gone sooner
+    /// (about 100–200 ms), from iceoryx2's own view of its node.
+    pub silence: Duration,
+    /// How long a message is held back for the label table its ids refer to (default
+    /// [`LABELS_WAIT`]).
+    pub labels_wait: Duration,
+}
+
+impl Default for ClientOptions {
+    fn default() -> Self {
+        ClientOptions {
+            silence: SILENCE,
+            labels_wait: LABELS_WAIT,
+        }
+    }
+}
+
+/// What [`Client::next`] returns.
+// One message, copied (as `Client::wait` returns it): no allocation per message.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy)]
+pub enum Event {
+    /// One processed frame's detections; its label ids resolve with [`Client::label_name`].
+    Detections(Detections),
+    /// The daemon went away: stop relying on the last detections. Reported once; the client
+    /// keeps waiting and resumes by itself ([`Event::Back`]).
+    Gone {
+        reason: GoneReason,
+        /// Time since the last message from the daemon.
+        silent_for: Duration,
+    },
+    /// Messages again after [`Event::Gone`] (the same daemon, or a new one: then
+    /// [`Event::Restarted`] follows as soon as its status arrives).
+    Back,
+    /// Another daemon process (a new pid in status): its track ids and label table are its
+    /// own, its sequence numbers start at 0. The client already follows its label table.
+    Restarted { pid: u32 },
+}
+
+/// A connection to a daemon. Not `Send`: use it on the thread that connected (iceoryx2's
+/// ports belong to their thread); every thread that needs one connects its own.
+pub struct Client {
+    detections: DetectionsSubscriber,
+    /// Opened at connect, or later if the daemon had not created its status service yet.
+    status: RefCell<Option<StatusSubscriber>>,
+    status_retry_at: Cell<Instant>,
+    labels: RefCell<LabelCache>,
+    liveness: RefCell<Liveness>,
+    last_status: Cell<Option<(Status, Instant)>>,
+    /// A message received while an event was to be returned first.
+    pending: Cell<Option<Detections>>,
+    labels_wait: Cell<Duration>,
+    cfg: IpcConfig,
+    node: Node<ipc::Service>,
+}
+
+impl Client {
+    /// Connect to the daemon's services (fails with `IpcError::NotRunning` if none is up).
+    pub fn connect(cfg: &IpcConfig) -> Result<Client, IpcError> {
+        Client::connect_with(cfg, &ClientOptions::default())
+    }
+
+    /// [`Client::connect`] with options.
+    pub fn connect_with(cfg: &IpcConfig, opts: &ClientOptions) -> Result<Client, IpcError> {
+        let node = node(cfg, &format!("xtiond-client-{}", std::process::id()))?;
+        // Labels first: the table (history 1) is then on its way before any detections.
+        let labels = LabelCache::open(&node, cfg)?;
+        let detections = DetectionsSubscriber::open(&node, cfg)?;
+        let status = open_status(&node, cfg)?;
+        Ok(Client {
+            detections,
+            status: RefCell::new(status),
+            status_retry_at: Cell::new(Instant::now() + STATUS_RETRY),
+            labels: RefCell::new(labels),
+            liveness: RefCell::new(Liveness::new(opts.silence, Instant::now())),
+            last_status: Cell::new(None),
+            pending: Cell::new(None),
+            labels_wait: Cell::new(opts.labels_wait),
+            cfg: cfg.clone(),
+            node,
+        })
+    }
+
+    /// Connect, retrying until `timeout` (for clients that start together with the daemon).
+    pub fn connect_timeout(cfg: &IpcConfig, timeout: Duration) -> Result<Client, IpcError> {
+        Client::connect_timeout_with(cfg, &ClientOptions::default(), timeout)
+    }
+
+    /// [`Client::connect_timeout`] with options.
+    pub fn connect_timeout_with(
+        cfg: &IpcConfig,
+        opts: &ClientOptions,
+        timeout: Duration,
+    ) -> Result<Client, IpcError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            match Client::connect_with(cfg, opts) {
+                Ok(c) => return Ok(c),
+                Err(IpcError::NotRunning { .. }) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(50))
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    /// The next detections message (a copy of it: 5 KB), waiting up to `timeout`; `None` when
+    /// none came. The daemon's comings and goings are handled (see [`Client::next`]) but not
+    /// reported: a controller that must know when the daemon is gone uses [`Client::next`]
+    /// (or [`Client::daemon_state`]).
+    ///
+    /// Labels before detections: a message is returned only once the label table its ids
+    /// refer to (`labels_version`) has arrived from the daemon that sent it, waiting for it up
+    /// to [`ClientOptions::labels_wait`] (the daemon hands a new subscriber the table with its
+    /// next message), so [`Client::label_name`] never has to answer `label#N` for it.
+    pub fn wait(&self, timeout: Duration) -> Result<Option<Detections>, IpcError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.next(left)? {
+                Some(Event::Detections(d)) => return Ok(Some(d)),
+                Some(_) if !left.is_zero() => continue,
+                _ => return Ok(None),
+            }
+        }
+    }
+
+    /// The next event, waiting up to `timeout`: detections, or a change of the daemon's
+    /// state, each change reported once:
+    ///
+    /// - [`Event::Gone`]: nothing from the daemon for [`ClientOptions::silence`], or sooner
+    ///   when iceoryx2 shows that its process died (SIGKILL, a crash) or that it withdrew
+    ///   its services (stopped);
+    /// - [`Event::Back`]: messages again after that;
+    /// - [`Event::Restarted`]: a status with a new pid (also when a daemon was replaced
+    ///   faster than the silence).
+    ///
+    /// On every restart noticed (a new pid, sequence numbers starting again, or messages
+    /// after a silence) the client opens the label table's service again and holds the next
+    /// message back until the new daemon's table has arrived: label names always come from
+    /// the daemon that sent the message. Across a restart the client needs nothing else: it
+    /// receives from the new daemon as soon as that one publishes.
+    pub fn next(&self, timeout: Duration) -> Result<Option<Event>, IpcError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(e) = self.take_event()? {
+                return Ok(Some(e));
+            }
+            if let Some(sample) = self.detections.try_receive()? {
+                let d = *sample.payload();
+                drop(sample);
+                let reopen = self
+                    .liveness
+                    .borrow_mut()
+                    .on_detections(d.sequence, Instant::now());
+                if reopen {
+                    self.reopen_labels()?;
+                }
+                // A change that came with it is reported first.
+                self.pending.set(Some(d));
+                continue;
+            }
+            let now = Instant::now();
+            self.liveness
+                .borrow_mut()
+                .check(now, || self.detections.publisher());
+            if let Some(e) = self.take_event()? {
+                return Ok(Some(e));
+            }
+            if now >= deadline {
+                return Ok(None);
+            }
+            let mut wake = deadline.min(now + POLL);
+            if let Some(t) = self.liveness.borrow().next_check_at(now) {
+                wake = wake.min(t);
+            }
+            self.detections
+                .wait_notified(wake.saturating_duration_since(now))?;
+        }
+    }
+
+    /// A change, else the message held back (its label table awaited), after the status.
+    fn take_event(&self) -> Result<Option<Event>, IpcError> {
+        self.poll_status()?;
+        if let Some(c) = self.liveness.borrow_mut().pop() {
+            return Ok(Some(match c {
+                Change::Gone { reason, silent_for } => Event::Gone { reason, silent_for },
+                Change::Back => Event::Back,
+                Change::Restarted { pid } => Event::Restarted { pid },
+            }));
+        }
+        if let Some(d) = self.pending.take() {
+            self.labels
+                .borrow_mut()
+                .ensure(d.labels_version, self.labels_wait.get())?;
+            return Ok(Some(Event::Detections(d)));
+        }
+        Ok(None)
+    }
+
+    /// Take the newest status, if one arrived, and what it says about the daemon.
+    fn poll_status(&self) -> Result<(), IpcError> {
+        let mut sub = self.status.borrow_mut();
+        if sub.is_none() && Instant::now() >= self.status_retry_at.get() {
+            self.status_retry_at.set(Instant::now() + STATUS_RETRY);
+            *sub = open_status(&self.node, &self.cfg)?;
+        }
+        let Some(sub) = sub.as_ref() else {
+            return Ok(());
+        };
+        if let Some(s) = sub.latest()? {
+            let now = Instant::now();
+            self.last_status.set(Some((s, now)));
+            let reopen = self.liveness.borrow_mut().on_status(s.pid, now);
+            if reopen {
+                self.reopen_labels()?;
+            }
+        }
+        Ok(())
+    }
+
+    fn reopen_labels(&self) -> Result<(), IpcError> {
+        tracing::info!("the daemon may have been restarted: taking its label table anew");
+        self.labels.borrow_mut().reopen(&self.node, &self.cfg)
+    }
+
+    /// The daemon as this client last saw it (updated by [`Client::next`], [`Client::wait`]
+    /// and [`Client::status`]).
+    pub fn daemon_state(&self) -> DaemonState {
+        self.liveness.borrow().state()
+    }
+
+    /// The daemon's pid, from its last status (None before the first).
+    pub fn daemon_pid(&self) -> Option<u32> {
+        self.liveness.borrow().pid()
+    }
+
+    /// Change [`ClientOptions::silence`].
+    pub fn set_silence(&self, silence: Duration) {
+        self.liveness.borrow_mut().set_silence(silence);
+    }
+
+    /// Label name for an object's `label_id`.
+    pub fn label_name(&self, id: i32) -> String {
+        if id < 0 {
+            return label_name_in(&[], id);
+        }
+        let mut l = self.labels.borrow_mut();
+        let _ = l.refresh();
+        label_name_in(l.names(), id)
+    }
+
+    /// All label names known so far.
+    pub fn labels(&self) -> Vec<String> {
+        let mut l = self.labels.borrow_mut();
+        let _ = l.refresh();
+        l.names().to_vec()
+    }
+
+    /// The version of the label table held (0 before the first; versions start at 1 with
+    /// every daemon).
+    pub fn labels_version(&self) -> u32 {
+        let mut l = self.labels.borrow_mut();
+        let _ = l.refresh();
+        l.version()
+    }
+
+    /// The daemon's current status: the last one received if it is recent (the daemon sends
+    /// 5 a second), else the next, waiting up to `timeout` (`IpcError::Timeout` when none
+    /// comes: the daemon is not running).
+    pub fn status(&self, timeout: Duration) -> Result<Status, IpcError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            self.poll_status()?;
+            if let Some((s, at)) = self.last_status.get() {
+                if at.elapsed() < STATUS_FRESH {
+                    return Ok(s);
+                }
+            }
+            if Instant::now() >= deadline {
+                return Err(IpcError::Timeout(timeout));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// Read a parameter (or all of them, as TOML), waiting up to `timeout` for the answer
+    /// (and for the control service of a daemon that is still starting).
+    pub fn get(&self, key: Option<&str>, timeout: Duration) -> Result<(bool, String), IpcError> {
+        self.control(OP_GET, key.unwrap_or(""), timeout)
+    }
+
+    /// Set parameters (`key=value` each); all-or-nothing.
+    pub fn set(
+        &self,
+        assignments: &[String],
+        timeout: Duration,
+    ) -> Result<(bool, String), IpcError> {
+        self.control(OP_SET, &assignments.join("\n"), timeout)
+    }
+
+    fn control(&self, op: u32, text: &str, timeout: Duration) -> Result<(bool, String), IpcError> {
+        let deadline = Instant::now() + timeout;
+        let c = loop {
+            match ControlClient::open(&self.node, &self.cfg) {
+                Err(IpcError::NotRunning { .. }) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(20))
+                }
+                r => break r?,
+            }
+        };
+        let left = deadline.saturating_duration_since(Instant::now());
+        let (ok, _, text) = c.call(op, text, left)?;
+        Ok((ok, text))
+    }
+}
+
+/// The status service, if the daemon has created it yet (it does so in another thread than
+/// the detections).
+fn open_status(
+    node: &Node<ipc::Service>,
+    cfg: &IpcConfig,
+) -> Result<Option<StatusSubscriber>, IpcError> {
+    match StatusSubscriber::open(node, cfg) {
+        Ok(s) => Ok(Some(s)),
+        Err(IpcError::NotRunning { .. }) => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
+/// The name of `label_id` in a label table's names: "unclassified", "unknown", the name, or
+/// `label#N` for an id the table does not have (yet).
+pub fn label_name_in(names: &[String], id: i32) -> String {
+    match id {
+        LABEL_UNCLASSIFIED => "unclassified".into(),
+        LABEL_UNKNOWN => "unknown".into(),
+        _ => names
+            .get(id as usize)
+            .cloned()
+            .unwrap_or_else(|| format!("label#{id}")),
+    }
+}
+
+/// One detections message as JSON, label names resolved by `label_name`: the object that
+/// `xtiond watch --json` prints per frame (and the operator page's `/api/detections`).
+pub fn detections_json(d: &Detections, label_name: impl Fn(i32) -> String) -> serde_json::Value {
+    let objects: Vec<serde_json::Value> = d
+        .objects()
+        .iter()
+        .map(|o| {
+            serde_json::json!({
+                "track_id": o.track_id,
+                "label": label_name(o.label_id),
+                "label_id": o.label_id,
+                "probability": o.probability,
+                "passes": o.passes,
+                "position": o.position,
+                "yaw": o.yaw,
+                "extents": o.extents,
+                "box": {"min": o.box_min, "max": o.box_max},
+                "points": o.points,
+                "pixels": o.pixels,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "frame": d.frame_index,
+        "sequence": d.sequence,
+        "device_timestamp_us": d.device_timestamp_us,
+        "publish_time_ns": d.publish_time_ns,
+        "latency_us": d.latency_us,
+        "objects": objects,
+        "truncated": d.truncated,
+    })
+}
+
+/// The latest status of a daemon, without a full client.
+pub fn read_status(
+    node: &Node<ipc::Service>,
+    cfg: &IpcConfig,
+    timeout: Duration,
+) -> Result<Status, IpcError> {
+    let sub = StatusSubscriber::open(node, cfg)?;
+    let deadline = std::time::Instant::now() + timeout;
+    loop {
+        if let Some(s) = sub.latest()? {
+            return Ok(s);
+        }
+        if std::time::Instant::now() >= deadline {
+            return Err(IpcError::Timeout(timeout));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
