@@ -4,6 +4,7 @@
 mod common;
 
 mod bench_soak;
+mod c_client;
 mod c_header;
 mod capture;
 mod cli_get;
