@@ -8,6 +8,7 @@ mod c_client;
 mod c_header;
 mod capture;
 mod cli_get;
+mod client_crate;
 mod client_restart;
 mod daemon_faults;
 mod daemon_pipeline;
