@@ -3,9 +3,14 @@
 binding (`pip install iceoryx2==0.10.0`, the version matching the daemon's crate).
 
 The structures mirror docs/ipc.md byte for byte; the iceoryx2 type names must match the Rust
-ones (`xtiond::Detections`, `xtiond::LabelTable`).
+ones (`xtiond::Detections`, `xtiond::LabelTable`, `xtiond::Status`).
 
-    python3 examples/python/watch_detections.py [--prefix xtiond] [--root DIR] [--count N] [--json]
+It follows the daemon as the Rust client does (docs/ipc.md, "Restarts"): no detections and no
+status for --silence-ms: "gone"; messages again: "back"; a status with another pid:
+"restarted"; and on every restart noticed it takes the label table from a new subscriber.
+
+    python3 examples/python/watch_detections.py [--prefix xtiond] [--root DIR] [--count N]
+        [--json] [--silence-ms 1000] [--timeout S]
 """
 
 import argparse
@@ -76,6 +81,38 @@ class LabelTable(ctypes.Structure):
         return out
 
 
+class Status(ctypes.Structure):
+    _fields_ = [
+        ("pid", ctypes.c_uint32),
+        ("device_state", ctypes.c_uint32),
+        ("uptime_ms", ctypes.c_uint64),
+        ("frames_in", ctypes.c_uint64),
+        ("frames_processed", ctypes.c_uint64),
+        ("frames_dropped_pipeline", ctypes.c_uint64),
+        ("frames_failed", ctypes.c_uint64),
+        ("frames_dropped_device", ctypes.c_uint64),
+        ("stalls", ctypes.c_uint64),
+        ("reconnects", ctypes.c_uint64),
+        ("fps_in", ctypes.c_float),
+        ("fps_out", ctypes.c_float),
+        ("latency_p50_us", ctypes.c_uint32),
+        ("latency_p99_us", ctypes.c_uint32),
+        ("copies_per_frame", ctypes.c_uint32),
+        ("_pad", ctypes.c_uint32),
+        ("config_version", ctypes.c_uint64),
+        ("device", ctypes.c_uint8 * 96),
+        ("last_error", ctypes.c_uint8 * 160),
+        ("frames_corrupt", ctypes.c_uint64),
+        ("frames_produced", ctypes.c_uint64),
+        ("reconnect_delay_ms", ctypes.c_uint32),
+        ("_pad2", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "xtiond::Status"
+
+
 def label_name(labels, label_id):
     if label_id == LABEL_UNCLASSIFIED:
         return "unclassified"
@@ -84,12 +121,96 @@ def label_name(labels, label_id):
     return labels[label_id] if 0 <= label_id < len(labels) else f"label#{label_id}"
 
 
+def open_pubsub(node, name, payload):
+    return node.service_builder(iox2.ServiceName.new(name)).publish_subscribe(payload).open()
+
+
+class Labels:
+    """The label table, from a subscriber opened anew on every restart (history 1 hands a new
+    subscriber the current table; the old one may have consumed the new daemon's table
+    before the restart was noticed). The names are kept meanwhile, but marked stale."""
+
+    def __init__(self, node, prefix):
+        self.node, self.name = node, f"{prefix}/labels"
+        self.names, self.version, self.fresh = [], 0, False
+        self.subscriber = open_pubsub(node, self.name, LabelTable).subscriber_builder().create()
+
+    def reopen(self):
+        self.subscriber = open_pubsub(self.node, self.name, LabelTable).subscriber_builder().create()
+        self.fresh = False
+
+    def refresh(self):
+        while True:
+            s = self.subscriber.receive()
+            if s is None:
+                return
+            t = s.payload().contents
+            self.names, self.version, self.fresh = t.names_list(), t.version, True
+
+    def ensure(self, version, wait=0.5):
+        """Wait (up to `wait` s) for the table a message refers to, from the daemon now running."""
+        deadline = time.monotonic() + wait
+        while True:
+            self.refresh()
+            if (self.fresh and self.version >= version) or time.monotonic() >= deadline:
+                return
+            time.sleep(0.001)
+
+
+class DaemonWatch:
+    """Is the daemon there? The same rules as the Rust client (client/src/client/liveness.rs),
+    without its view of dead processes (the Python binding does not say which node a publisher
+    belongs to): silence, or no publisher at all (the daemon stopped)."""
+
+    def __init__(self, silence):
+        self.silence, self.gone, self.last = silence, None, time.monotonic()
+        self.pid, self.last_sequence, self.reopened_unconfirmed = None, None, False
+
+    def _activity(self, events):
+        self.last = time.monotonic()
+        if self.gone is not None:
+            self.gone = None
+            events.append({"event": "back"})
+            return True
+        return False
+
+    def on_status(self, pid, events):
+        reopen = self._activity(events)
+        if self.pid is not None and self.pid != pid:
+            events.append({"event": "restarted", "pid": pid})
+            self.last_sequence = None
+            reopen = reopen or not self.reopened_unconfirmed
+        self.pid, self.reopened_unconfirmed = pid, False
+        return reopen
+
+    def on_detections(self, sequence, events):
+        reopen = self._activity(events)
+        if self.last_sequence is not None and sequence <= self.last_sequence:
+            reopen = True
+        self.last_sequence = sequence
+        if reopen:
+            self.reopened_unconfirmed = True
+        return reopen
+
+    def check(self, publishers, events):
+        if self.gone is not None:
+            return
+        silent = time.monotonic() - self.last
+        if silent >= self.silence:
+            self.gone = "silent"
+        elif silent >= 0.1 and publishers() == 0:
+            self.gone = "stopped"
+        if self.gone is not None:
+            events.append({"event": "gone", "reason": self.gone, "silent_for_ms": round(silent * 1000)})
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--prefix", default="xtiond")
     ap.add_argument("--root", default=None, help="iceoryx2 root directory (the daemon's ipc.root)")
-    ap.add_argument("--count", type=int, default=10)
-    ap.add_argument("--timeout", type=float, default=10.0)
+    ap.add_argument("--count", type=int, default=10, help="detections messages to print")
+    ap.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the daemon to appear")
+    ap.add_argument("--silence-ms", type=int, default=1000, help="no message for this long: the daemon is gone")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
@@ -103,11 +224,8 @@ def main() -> int:
     deadline = time.monotonic() + args.timeout
     while True:
         try:
-            det_service = (
-                node.service_builder(iox2.ServiceName.new(f"{args.prefix}/detections"))
-                .publish_subscribe(Detections)
-                .open()
-            )
+            det_service = open_pubsub(node, f"{args.prefix}/detections", Detections)
+            labels = Labels(node, args.prefix)
             break
         except Exception as e:  # the daemon may not be up yet
             if time.monotonic() > deadline:
@@ -117,61 +235,71 @@ def main() -> int:
     subscriber = det_service.subscriber_builder().create()
     event = node.service_builder(iox2.ServiceName.new(f"{args.prefix}/detections")).event().open()
     listener = event.listener_builder().create()
-    labels_service = (
-        node.service_builder(iox2.ServiceName.new(f"{args.prefix}/labels"))
-        .publish_subscribe(LabelTable)
-        .open()
-    )
-    labels_sub = labels_service.subscriber_builder().create()
-    labels = []
+    status_sub, status_retry = None, 0.0
+    watch = DaemonWatch(args.silence_ms / 1000.0)
 
-    def poll_labels(labels):
-        while True:
-            s = labels_sub.receive()
+    def emit(rec, text):
+        print(json.dumps(rec) if args.json else text, flush=True)
+
+    def poll_status(events):
+        nonlocal status_sub, status_retry
+        if status_sub is None and time.monotonic() >= status_retry:
+            status_retry = time.monotonic() + 0.5
+            try:  # created by another thread of the daemon than the detections
+                status_sub = open_pubsub(node, f"{args.prefix}/status", Status).subscriber_builder().create()
+            except Exception:
+                return
+        last = None
+        while status_sub is not None:
+            s = status_sub.receive()
             if s is None:
-                return labels
-            labels = s.payload().contents.names_list()
+                break
+            last = s.payload().contents.pid
+        if last is not None and watch.on_status(last, events):
+            labels.reopen()
 
     # The label table is published with history 1: it arrives once the daemon has seen us.
-    label_deadline = time.monotonic() + 2.0
-    while not labels and time.monotonic() < label_deadline:
-        labels = poll_labels(labels)
-        time.sleep(0.01)
+    labels.ensure(1, wait=2.0)
 
     got = 0
-    last = time.monotonic()
     while got < args.count:
-        listener.timed_wait(iox2.Duration.from_millis(200))
-        labels = poll_labels(labels)
-        while got < args.count:
-            sample = subscriber.receive()
-            if sample is None:
-                break
-            d = sample.payload().contents
-            objects = []
-            for o in d.objects[: min(d.num_objects, MAX_OBJECTS)]:
-                objects.append(
-                    {
-                        "track_id": o.track_id,
-                        "label_id": o.label_id,
-                        "label": label_name(labels, o.label_id),
-                        "probability": o.probability,
-                        "passes": o.passes,
-                        "position": list(o.position),
-                        "yaw": o.yaw,
-                        "points": o.points,
-                    }
-                )
-            rec = {"frame": d.frame_index, "sequence": d.sequence, "latency_us": d.latency_us, "objects": objects}
-            if args.json:
-                print(json.dumps(rec), flush=True)
-            else:
-                print(f"frame {d.frame_index}: {len(objects)} objects " + ", ".join(f"{o['label']}#{o['track_id']}" for o in objects), flush=True)
-            got += 1
-            last = time.monotonic()
-        if time.monotonic() - last > args.timeout:
-            print(f"no detections for {args.timeout} s", file=sys.stderr)
-            return 3
+        events = []
+        poll_status(events)
+        sample = subscriber.receive()
+        d = None
+        if sample is not None:
+            d = Detections.from_buffer_copy(sample.payload().contents)
+            del sample
+            if watch.on_detections(d.sequence, events):
+                labels.reopen()
+        else:
+            watch.check(lambda: det_service.dynamic_config.number_of_publishers, events)
+        for e in events:
+            text = {"gone": lambda e: f"daemon gone ({e['reason']}, silent for {e['silent_for_ms']} ms)",
+                    "back": lambda e: "daemon back",
+                    "restarted": lambda e: f"a new daemon, pid {e['pid']}"}[e["event"]](e)
+            emit(e, text)
+        if d is None:
+            listener.timed_wait(iox2.Duration.from_millis(100))
+            continue
+        labels.ensure(d.labels_version)
+        objects = []
+        for o in d.objects[: min(d.num_objects, MAX_OBJECTS)]:
+            objects.append(
+                {
+                    "track_id": o.track_id,
+                    "label_id": o.label_id,
+                    "label": label_name(labels.names, o.label_id),
+                    "probability": o.probability,
+                    "passes": o.passes,
+                    "position": list(o.position),
+                    "yaw": o.yaw,
+                    "points": o.points,
+                }
+            )
+        rec = {"frame": d.frame_index, "sequence": d.sequence, "latency_us": d.latency_us, "objects": objects}
+        emit(rec, f"frame {d.frame_index}: {len(objects)} objects " + ", ".join(f"{o['label']}#{o['track_id']}" for o in objects))
+        got += 1
     return 0
 
 

@@ -1,10 +1,15 @@
-//! The Python example client (official `iceoryx2` PyPI binding) reads what Rust publishes.
-//! Skips, saying so, when python3 or the `iceoryx2` module is missing (`.ci/run` installs it).
+//! The Python example client (official `iceoryx2` PyPI binding) reads what Rust publishes;
+//! and, like the Rust client, reports a killed daemon gone after the silence, resumes with a
+//! new one (back, restarted with its pid) and names its objects from the new daemon's label
+//! table. Skips, saying so, when python3 or the `iceoryx2` module is missing (`.ci/run`
+//! installs it).
 
 use crate::common;
 
+use super::daemon_process::{model_classes, write_config, DaemonProcess, LineReader};
+
 use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use xtiond_client::transport::detections::DetectionsPublisher;
 use xtiond_client::transport::labels::{LabelTable, LabelsPublisher};
 use xtiond_client::transport::node;
@@ -96,7 +101,8 @@ fn python_client_reads_published_detections() {
     );
     let lines: Vec<serde_json::Value> = stdout
         .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v.get("event").is_none())
         .collect();
     assert_eq!(lines.len(), 5);
     let mut prev = None;
@@ -119,4 +125,91 @@ fn python_client_reads_published_detections() {
             "z {z} for seq {seq}"
         );
     }
+}
+
+#[test]
+fn python_client_follows_a_killed_and_restarted_daemon() {
+    if !python_with_iceoryx2() {
+        eprintln!(
+            "SKIP: python3 with the `iceoryx2` module is missing (pip install iceoryx2==0.10.0)"
+        );
+        return;
+    }
+    let (ipc, dir) = common::isolated_ipc("py-restart");
+    let demo = write_config(dir.path(), &ipc, "demo.model.json");
+    let atwork = write_config(dir.path(), &ipc, "default.model.json");
+    let first = DaemonProcess::spawn(&demo);
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/python/watch_detections.py"
+    );
+    let silence = Duration::from_millis(1500);
+    let mut py = LineReader::spawn(
+        Command::new("python3")
+            .arg(script)
+            .args(["--prefix", &ipc.prefix, "--root"])
+            .arg(ipc.root.as_ref().unwrap())
+            .args([
+                "--count",
+                "1000000",
+                "--json",
+                "--timeout",
+                "30",
+                "--silence-ms",
+            ])
+            .arg(silence.as_millis().to_string()),
+    );
+    let json = |l: &str| serde_json::from_str::<serde_json::Value>(l).unwrap();
+    let demo_names = model_classes("demo.model.json");
+    let atwork_names = model_classes("default.model.json");
+    // Every object named from `names` (or unclassified): never label#N, never the other
+    // daemon's names.
+    let named_from = |v: &serde_json::Value, names: &[String]| {
+        v["objects"].as_array().unwrap().iter().all(|o| {
+            let l = o["label"].as_str().unwrap();
+            l == "unclassified" || names.iter().any(|n| n == l)
+        })
+    };
+    let classified = |v: &serde_json::Value| {
+        v["objects"]
+            .as_array()
+            .is_some_and(|o| o.iter().any(|o| o["label_id"].as_i64().unwrap() >= 0))
+    };
+    py.expect("a classified object", Duration::from_secs(40), |l| {
+        let v = json(l);
+        classified(&v) && {
+            assert!(named_from(&v, &demo_names), "{l}");
+            true
+        }
+    });
+    first.kill9();
+    let killed = Instant::now();
+    let (t, line) = py.expect("gone", silence + Duration::from_secs(3), |l| {
+        json(l).get("event").is_some()
+    });
+    let after = t.duration_since(killed);
+    eprintln!("Python client: `{line}` {after:?} after the SIGKILL");
+    assert_eq!(json(&line)["event"], "gone", "{line}");
+    assert!(after <= silence + Duration::from_secs(1), "{after:?}");
+    let second = DaemonProcess::spawn(&atwork);
+    let (_, line) = py.expect("back", Duration::from_secs(30), |l| {
+        json(l).get("event").is_some()
+    });
+    assert_eq!(json(&line)["event"], "back", "{line}");
+    py.expect("restarted", Duration::from_secs(30), |l| {
+        let v = json(l);
+        if v.get("event").is_none() {
+            // Detections of the new daemon before its status: already its names.
+            assert!(named_from(&v, &atwork_names), "{l}");
+            return false;
+        }
+        assert_eq!(v["event"], "restarted", "{l}");
+        assert_eq!(v["pid"], second.pid(), "{l}");
+        true
+    });
+    for _ in 0..10 {
+        let (_, l) = py.expect("detections", Duration::from_secs(30), |_| true);
+        assert!(named_from(&json(&l), &atwork_names), "{l}");
+    }
+    second.kill9();
 }
