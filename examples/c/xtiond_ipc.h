@@ -3,9 +3,15 @@
  *
  * Every struct here is byte for byte the Rust `#[repr(C)]` type named in its comment
  * (little-endian x86-64, no pointers). docs/ipc.md describes each field and each service;
- * tests/c_header.rs compiles this header with the system C and C++ compilers and checks every
- * size, alignment and offset asserted at the bottom against the Rust layout, and the value of
- * every field written from C and read back by Rust.
+ * tests/e2e/c_header.rs compiles this header with the system C and C++ compilers and checks
+ * every size, alignment and offset asserted at the bottom against the Rust layout, and the
+ * value of every field written from C and read back by Rust.
+ *
+ * A controller that links libxtiond_client (xtiond_client.h, which includes this header for
+ * the message structs) needs nothing of iceoryx2: the rest of this comment concerns programs
+ * that use iceoryx2's own C or C++ bindings instead. Those must be iceoryx2 0.10.0's, built
+ * from iceoryx2's repository at the tag v0.10.0 (iceoryx2-ffi/c with cargo, then iceoryx2-c /
+ * iceoryx2-cxx with CMake; not on crates.io): docs/ipc.md, "With iceoryx2's own bindings".
  *
  * iceoryx2 checks a payload's type NAME, size and alignment when a client opens a service: a
  * wrong name fails with a bare `IncompatibleTypes`. The names are the XTIOND_TYPE_NAME_*
@@ -13,7 +19,9 @@
  *   - C (iceoryx2-ffi):  iox2_service_builder_pub_sub_set_payload_type_details(builder,
  *       iox2_type_variant_e_FIXED_SIZE, XTIOND_TYPE_NAME_DETECTIONS,
  *       strlen(XTIOND_TYPE_NAME_DETECTIONS), sizeof(xtiond_detections_t),
- *       alignof(xtiond_detections_t));  (the user header stays iceoryx2's default, "()").
+ *       XTIOND_ALIGNOF(xtiond_detections_t));  (the user header stays iceoryx2's default,
+ *       "()"; XTIOND_ALIGNOF is C11's _Alignof, or C++'s alignof: plain alignof in C needs
+ *       <stdalign.h>).
  *   - C++ (iceoryx2-cxx): each struct carries `static constexpr const char* IOX2_TYPE_NAME`
  *       when compiled as C++, which iceoryx2-cxx uses as the type name; use the struct as the
  *       payload type directly: `.publish_subscribe<xtiond_detections_t>()`.
@@ -213,7 +221,7 @@ typedef struct xtiond_raw_frame {
     uint8_t color[XTIOND_MAX_PIXELS * 3]; /* RGB888, row-major, color_width x color_height valid */
 } xtiond_raw_frame_t;
 
-/* ---- layout checks (tests/c_header.rs compares every number with the Rust types) ---------- */
+/* ---- layout checks (tests/e2e/c_header.rs compares every number with the Rust types) ------ */
 
 #define XTIOND_ASSERT_SIZE(T, n) XTIOND_STATIC_ASSERT(sizeof(T) == (n), #T " size")
 #define XTIOND_ASSERT_ALIGN(T, n) XTIOND_STATIC_ASSERT(XTIOND_ALIGNOF(T) == (n), #T " alignment")

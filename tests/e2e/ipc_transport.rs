@@ -5,7 +5,9 @@ use crate::common;
 use std::time::Duration;
 use xtiond_client::frame::RawFrame;
 use xtiond_client::transport::control::{ControlClient, ControlServer, OP_SET};
-use xtiond_client::transport::detections::{DetectionsPublisher, DetectionsSubscriber};
+use xtiond_client::transport::detections::{
+    DetectionsPublisher, DetectionsSubscriber, PublisherLiveness,
+};
 use xtiond_client::transport::frames::{FramePublisher, FrameSubscriber};
 use xtiond_client::transport::labels::{LabelTable, LabelsPublisher, LabelsSubscriber};
 use xtiond_client::transport::{node, IpcError};
@@ -168,4 +170,24 @@ fn labels_reach_late_subscribers_and_control_round_trips() {
         table,
         Some((3, vec!["M20".to_string(), "F20_20_B".to_string()]))
     );
+}
+
+#[test]
+fn a_subscriber_sees_whether_its_publisher_is_there() {
+    let (cfg, _dir) = common::isolated_ipc("liveness");
+    let daemon = node(&cfg, "daemon").unwrap();
+    let publisher = DetectionsPublisher::create(&daemon, &cfg).unwrap();
+    let client = node(&cfg, "client").unwrap();
+    let sub = DetectionsSubscriber::open(&client, &cfg).unwrap();
+    assert_eq!(sub.publisher(), PublisherLiveness::Alive);
+    // The publisher withdrawn (as a daemon that stops does): none, while the service stays.
+    drop(publisher);
+    drop(daemon);
+    assert_eq!(sub.publisher(), PublisherLiveness::None);
+    assert!(sub.try_receive().unwrap().is_none());
+    // A new one on the same service: alive again. (A killed publisher, seen as dead:
+    // tests/e2e/client_restart.rs.)
+    let daemon = node(&cfg, "daemon2").unwrap();
+    let _publisher = DetectionsPublisher::create(&daemon, &cfg).unwrap();
+    assert_eq!(sub.publisher(), PublisherLiveness::Alive);
 }
