@@ -478,6 +478,8 @@ fn through_the_c_abi_a_killed_daemon_is_gone_and_a_new_one_followed() {
     );
     let (ipc, dir) = common::isolated_ipc("c-restart");
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    // The second daemon with another model: other names under the same table version.
+    let atwork = write_config(dir.path(), &ipc, "default.model.json");
     let first = DaemonProcess::spawn(&cfg);
     let silence = Duration::from_millis(1500);
     let mut c = LineReader::spawn(
@@ -506,7 +508,7 @@ fn through_the_c_abi_a_killed_daemon_is_gone_and_a_new_one_followed() {
     assert!(line.starts_with("event gone state="), "{line}");
     // Within the silence (+ margin for a loaded machine); its process is seen dead sooner.
     assert!(after <= silence + Duration::from_secs(1), "{after:?}");
-    let second = DaemonProcess::spawn(&cfg);
+    let second = DaemonProcess::spawn(&atwork);
     c.expect("back", Duration::from_secs(30), |l| l == "event back");
     let (_, restarted) = c.expect("restarted", Duration::from_secs(30), |l| {
         l.starts_with("event restarted")
@@ -514,14 +516,29 @@ fn through_the_c_abi_a_killed_daemon_is_gone_and_a_new_one_followed() {
     assert_eq!(restarted, format!("event restarted pid={}", second.pid()));
     let events: Vec<&String> = c.seen.iter().filter(|l| l.starts_with("event ")).collect();
     assert_eq!(events.len(), 3, "gone, back, restarted: {events:?}");
-    // The new daemon's objects, named (never label#N: asserted in `labelled`).
-    for _ in 0..5 {
+    // The new daemon's objects, named from its table: never label#N, never the old names.
+    let atwork_names = model_classes("default.model.json");
+    for _ in 0..10 {
         c.expect(
-            "a classified object of the new daemon",
+            "detections of the new daemon",
             Duration::from_secs(30),
-            labelled,
+            |l| l.starts_with("det "),
         );
     }
+    let (mut objects, mut classified) = (0, 0);
+    for l in c.seen.iter().skip_while(|l| !l.starts_with("event back")) {
+        if l.starts_with("obj ") {
+            let name = fields(l)["label"];
+            assert!(
+                name == "unclassified" || atwork_names.iter().any(|n| n == name),
+                "{l}"
+            );
+            objects += 1;
+            classified += usize::from(name != "unclassified");
+        }
+    }
+    eprintln!("C client: {objects} objects of the new daemon, {classified} classified");
+    assert!(objects > 0);
     second.kill9();
 }
 
