@@ -1,8 +1,8 @@
 //! Tabletop segmentation, two methods (`segment.method`):
 //!
 //! - `organized` (default, [`organized`]): on the organized image, the support plane only
-//!   ([`support`]), then pixels joined unless a depth discontinuity or a concave crease
-//!   separates them ([`normals`], [`regions`]): touching and stacked objects come apart;
+//!   ([`organized::support`]), then pixels joined unless a depth discontinuity or a concave
+//!   crease separates them ([`organized::normals`], [`organized::regions`]): touching and stacked objects come apart;
 //! - `euclidean`: the glovebox paper's pipeline, depth frame → 3-D points → voxel grid → crop
 //!   box → plane removal → Euclidean clusters, its Table II values as defaults; one module per
 //!   stage ([`points`], [`voxel`], [`crop`], [`plane`], [`cluster`]). The faithful baseline.
@@ -13,13 +13,10 @@
 
 pub mod cluster;
 pub mod crop;
-pub mod normals;
-pub(crate) mod organized;
+pub mod organized;
 pub mod plane;
 pub mod points;
 pub mod quality;
-pub mod regions;
-pub mod support;
 pub mod voxel;
 
 use crate::config::{Config, SegmentConfig, SegmentMethod};

@@ -6,27 +6,31 @@
 //!
 //! 1. **points** — the working image: every `stride`-th pixel of every `stride`-th row,
 //!    back-projected, with validity and the crop box;
-//! 2. **plane** — the support surface only ([`super::support`]); candidates are the valid
+//! 2. **plane** — the support surface only ([`support`]); candidates are the valid
 //!    pixels in the crop box more than `plane_distance` above it;
-//! 3. **normals** — ([`super::normals`]) from (2r+1)² windows that hold one surface;
+//! 3. **normals** — ([`normals`]) from (2r+1)² windows that hold one surface;
 //! 4. **edges** — neighbours join when their depths differ by less than
 //!    `depth_jump_base + depth_jump_quad·z²` (and, optionally, their colours by less than
 //!    `colour_edge`). A candidate lies on a concave crease when the normals n₁, n₂ at r+1
 //!    pixels on either side (windows that do not reach it) differ by more than
 //!    `crease_angle_deg` and bend towards each other, (n₁ − n₂)·(p₂ − p₁) > 0; crease pixels
 //!    and those whose normals are unknown are *band*, the rest *core*;
-//! 5. **regions** — ([`super::regions`]) core pixels joined in one union-find pass, band
+//! 5. **regions** — ([`regions`]) core pixels joined in one union-find pass, band
 //!    pixels shared out to the nearest region, small pieces attached to their neighbour;
 //! 6. **cluster** — each region's pixels at full resolution (a pixel between working pixels
 //!    takes the label of the neighbouring working pixel nearest to it in depth, if it is
 //!    itself valid, in the crop box, above the plane and depth-continuous with it), size
 //!    bounds, clusters numbered largest first.
 
-use super::normals::{Normals, Rect};
-use super::regions::{Regions, CORE, CREASE, JOIN_DOWN, JOIN_RIGHT, NONE, UNKNOWN};
-use super::support::{Support, SupportFinder};
 use super::Cluster;
 use crate::config::{OrganizedConfig, SegmentConfig};
+use normals::{Normals, Rect};
+use regions::{Regions, CORE, CREASE, JOIN_DOWN, JOIN_RIGHT, NONE, UNKNOWN};
+use support::{Support, SupportFinder};
+
+pub mod normals;
+pub mod regions;
+pub mod support;
 use std::time::Instant;
 
 const VALID: u8 = 1;

@@ -8,12 +8,12 @@
 //!   *below* it. A box top fails this (the table around the box is below it), the table
 //!   passes (only what is beyond its edge can be below it).
 //!
-//! Candidates come from RANSAC ([`super::plane`]'s, with its least-squares refit) on a
+//! Candidates come from RANSAC ([`crate::pipeline::plane`]'s, with its least-squares refit) on a
 //! subsample of the cropped pixels, largest first; a rejected candidate's inliers are taken
 //! out and the next one is fitted, up to [`MAX_CANDIDATES`].
 
-use super::plane::{ransac, PlaneParams};
 use crate::config::PlaneMode;
+use crate::pipeline::plane::{ransac, PlaneParams};
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 

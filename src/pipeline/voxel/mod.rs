@@ -11,7 +11,7 @@
 //! Cells are found by an LSD radix sort of `(cell key, point index)` packed into one `u64`, so
 //! the cost is linear in the number of points and independent of the scene.
 
-use super::SegmentError;
+use crate::pipeline::SegmentError;
 
 /// Marks a point that belongs to no voxel (its cell lies outside the crop box).
 pub const NO_VOXEL: u32 = u32::MAX;
@@ -995,7 +995,7 @@ mod tests {
         }
         let color: Vec<u8> = (0..w * h * 3).map(|i| (i * 37 % 251) as u8).collect();
         let (lo, hi) = ([-0.4, -0.6, 0.2], [0.4, 0.35, 1.4]);
-        let mut pts = super::super::points::Points::default();
+        let mut pts = crate::pipeline::points::Points::default();
         pts.from_depth(&depth, Some(&color), w, h, &k).unwrap();
         let mut a = VoxelGrid::default();
         a.run(&pts.xyz, &pts.rgb, 0.005, lo, hi).unwrap();
