@@ -110,6 +110,40 @@ pub struct Cluster {
     pub max: [f32; 3],
 }
 
+impl Cluster {
+    /// A cluster with no points yet (id 0), room for `points` points and `pixels` indices.
+    pub(crate) fn empty(points: usize, pixels: usize) -> Cluster {
+        Cluster {
+            id: 0,
+            points: Vec::with_capacity(points),
+            colors: Vec::with_capacity(points),
+            pixels: 0,
+            indices: Vec::with_capacity(pixels),
+            centroid: [0.0; 3],
+            min: [f32::INFINITY; 3],
+            max: [f32::NEG_INFINITY; 3],
+        }
+    }
+}
+
+/// Mean of the points (summed in f64); the origin when there are none.
+pub(crate) fn mean_point(pts: &[[f32; 3]]) -> [f32; 3] {
+    let mut s = [0f64; 3];
+    for p in pts {
+        for a in 0..3 {
+            s[a] += p[a] as f64;
+        }
+    }
+    let n = pts.len().max(1) as f64;
+    [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32]
+}
+
+/// `v` emptied and refilled with `n` copies of `x` (a per-pixel buffer for a new image size).
+pub(crate) fn reset<T: Clone>(v: &mut Vec<T>, n: usize, x: T) {
+    v.clear();
+    v.resize(n, x);
+}
+
 /// The result for one frame.
 #[derive(Debug, Clone, Default)]
 pub struct Segmentation {
@@ -244,25 +278,16 @@ impl Segmenter {
             self.pts.prepare_depth(depth.len(), w, ht, &k)?;
         }
         if self.cfg.method == SegmentMethod::Organized {
-            let (tab_x, tab_y) = self.pts.ray_tables();
-            let src = organized::Source::Depth {
+            let src = organized::Source::Depth(organized::DepthPixels {
                 depth,
                 color,
                 width: w as usize,
                 height: ht as usize,
-                tab_x,
-                tab_y,
-            };
-            let seg = organized_result(
-                &mut self.org,
-                &self.cfg,
-                self.label_image,
-                &self.pts,
-                t0,
-                src,
-            );
+                rays: self.pts.rays(),
+            });
             self.last_organized = true;
-            return Ok(seg);
+            let (org, cfg, n) = (&mut self.org, &self.cfg, self.pts.n_input);
+            return Ok(organized_result(org, cfg, self.label_image, n, t0, src));
         }
         let t_points = ms(t0);
         let input = Input::Depth {
@@ -286,22 +311,15 @@ impl Segmenter {
         }
         if self.cfg.method == SegmentMethod::Organized {
             if cloud.is_organized() {
-                let src = organized::Source::Cloud {
+                let src = organized::Source::Cloud(organized::CloudPixels {
                     points: &cloud.points,
                     colors: &cloud.colors,
                     width: cloud.width as usize,
                     height: cloud.height as usize,
-                };
-                let seg = organized_result(
-                    &mut self.org,
-                    &self.cfg,
-                    self.label_image,
-                    &self.pts,
-                    t0,
-                    src,
-                );
+                });
                 self.last_organized = true;
-                return Ok(seg);
+                let (org, cfg, n) = (&mut self.org, &self.cfg, self.pts.n_input);
+                return Ok(organized_result(org, cfg, self.label_image, n, t0, src));
             }
             tracing::debug!("unorganized cloud: the organized method falls back to euclidean");
         }
@@ -339,16 +357,12 @@ impl Segmenter {
                 color,
                 width,
                 ..
-            } => {
-                let (tab_x, tab_y) = self.pts.ray_tables();
-                voxel::Source::Depth {
-                    depth,
-                    color,
-                    width: width as usize,
-                    tab_x,
-                    tab_y,
-                }
-            }
+            } => voxel::Source::Depth {
+                depth,
+                color,
+                width: width as usize,
+                rays: self.pts.rays(),
+            },
             Input::Cloud(c) => voxel::Source::Cloud {
                 points: &c.points,
                 colors: &c.colors,
@@ -451,13 +465,7 @@ impl Segmenter {
             .enumerate()
             .map(|(k, &s)| Cluster {
                 id: k as u32 + 1,
-                points: Vec::with_capacity(s as usize),
-                colors: Vec::with_capacity(s as usize),
-                pixels: 0,
-                indices: Vec::new(),
-                centroid: [0.0; 3],
-                min: [f32::INFINITY; 3],
-                max: [f32::NEG_INFINITY; 3],
+                ..Cluster::empty(s as usize, 0)
             })
             .collect();
         self.voxel_cluster.clear();
@@ -479,14 +487,7 @@ impl Segmenter {
             }
         }
         for c in &mut clusters {
-            let mut s = [0f64; 3];
-            for p in &c.points {
-                for a in 0..3 {
-                    s[a] += p[a] as f64;
-                }
-            }
-            let n = c.points.len().max(1) as f64;
-            c.centroid = [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32];
+            c.centroid = mean_point(&c.points);
         }
         for c in &mut clusters {
             c.indices.reserve_exact(c.pixels as usize);
@@ -537,7 +538,7 @@ fn organized_result(
     org: &mut organized::Organized,
     cfg: &SegmentConfig,
     want_label_image: bool,
-    pts: &points::Points,
+    n_input: usize,
     t0: Instant,
     src: organized::Source<'_>,
 ) -> Segmentation {
@@ -576,7 +577,7 @@ fn organized_result(
             ..Default::default()
         },
         counts: StageCounts {
-            input: pts.n_input as u32,
+            input: n_input as u32,
             points: o.valid,
             voxels: o.working,
             cropped: o.cropped,

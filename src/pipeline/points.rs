@@ -36,7 +36,7 @@ impl Points {
     }
 
     /// Check a depth image's size and intrinsics and prepare the back-projection tables
-    /// ([`Points::ray_tables`]) without producing any point: for the fused voxel pass.
+    /// ([`Points::rays`]) without producing any point: for the fused voxel pass.
     pub fn prepare_depth(
         &mut self,
         depth_len: usize,
@@ -59,9 +59,9 @@ impl Points {
         Ok(())
     }
 
-    /// `(u - cx) / fx` per column and `(v - cy) / fy` per row of the last prepared image.
-    pub fn ray_tables(&self) -> (&[f32], &[f32]) {
-        (&self.rays.x, &self.rays.y)
+    /// The back-projection of the last prepared image.
+    pub fn rays(&self) -> &Rays {
+        &self.rays
     }
 
     /// Back-project a depth image in millimetres (0 = no measurement) with pinhole intrinsics.

@@ -11,6 +11,7 @@
 //! Cells are found by an LSD radix sort of `(cell key, point index)` packed into one `u64`, so
 //! the cost is linear in the number of points and independent of the scene.
 
+use crate::geometry::Rays;
 use crate::pipeline::SegmentError;
 
 /// Marks a point that belongs to no voxel (its cell lies outside the crop box).
@@ -204,13 +205,12 @@ pub enum Source<'a> {
         colors: &'a [[u8; 3]],
     },
     /// Depth in mm (0 = none), rows `width` long, optional RGB888 of the same size, and the
-    /// back-projection tables `(u - cx) / fx` per column and `(v - cy) / fy` per row.
+    /// image's back-projection.
     Depth {
         depth: &'a [u16],
         color: Option<&'a [u8]>,
         width: usize,
-        tab_x: &'a [f32],
-        tab_y: &'a [f32],
+        rays: &'a Rays,
     },
 }
 
@@ -710,12 +710,11 @@ impl VoxelGrid {
                 depth,
                 color,
                 width,
-                tab_x,
-                tab_y,
+                rays,
             } => {
                 for (v, row) in depth.chunks_exact(width).enumerate() {
-                    let ty = tab_y[v];
-                    for (k, (d, tx)) in row.chunks(CH).zip(tab_x[..width].chunks(CH)).enumerate() {
+                    let ty = rays.y[v];
+                    for (k, (d, tx)) in row.chunks(CH).zip(rays.x[..width].chunks(CH)).enumerate() {
                         valid += keys_depth(avx2, &g, d, tx, ty, ch);
                         let base = v * width + k * CH;
                         pix_key[base..base + d.len()].copy_from_slice(&ch.key[..d.len()]);
@@ -1003,13 +1002,11 @@ mod tests {
         let mut b = VoxelGrid::default();
         for _ in 0..2 {
             // twice: the dense table is emptied after each frame
-            let (tab_x, tab_y) = pts.ray_tables();
             let src = Source::Depth {
                 depth: &depth,
                 color: Some(&color),
                 width: w as usize,
-                tab_x,
-                tab_y,
+                rays: pts.rays(),
             };
             let valid = b.run_fused(src, 0.005, lo, hi).unwrap().unwrap();
             assert_eq!(valid as usize, pts.len());

@@ -1,0 +1,165 @@
+//! The **cluster** stage of the organized method: each region's pixels at full resolution (a
+//! pixel between working pixels takes the label of the neighbouring working pixel nearest in
+//! depth, if it is valid, in the crop box, above the plane and depth-continuous with it), the
+//! size bounds, and the clusters numbered largest first.
+
+use super::pixels::Pixels;
+use super::regions::Regions;
+use super::support::Support;
+use super::working::{jump, plane_distance, WorkImage};
+use crate::config::SegmentConfig;
+use crate::pipeline::crop::inside;
+use crate::pipeline::Cluster;
+
+/// Per cell (the pixels between four working pixels) of a row of cells: none of its corners
+/// labelled, all with one label, or mixed.
+const EMPTY: u32 = 0;
+const MIXED: u32 = u32::MAX;
+
+/// Clusters from the regions, with their full-resolution pixels (stride `s`); the kept
+/// clusters' ids are written into `full` (one per input pixel) and their pixels appended to
+/// `written`.
+#[allow(clippy::too_many_arguments)]
+pub fn assemble<S: Pixels>(
+    img: &WorkImage,
+    regions: &Regions,
+    src: S,
+    s: usize,
+    cfg: &SegmentConfig,
+    support: Option<Support>,
+    full: &mut [u32],
+    written: &mut Vec<u32>,
+) -> Vec<Cluster> {
+    let o = &cfg.organized;
+    let (w, h) = src.size();
+    let (gw, gh) = (img.gw, img.gh);
+    let nreg = regions.sizes.len();
+    let mut clusters: Vec<Cluster> = regions
+        .sizes
+        .iter()
+        .map(|&sz| Cluster::empty(sz as usize, sz as usize * s * s))
+        .collect();
+    let label = &regions.label;
+    let bb = img.bbox;
+    for gv in bb.r0..bb.r1 {
+        for gu in bb.c0..bb.c1 {
+            let i = gv * gw + gu;
+            let l = label[i];
+            if l == 0 {
+                continue;
+            }
+            let c = &mut clusters[l as usize - 1];
+            let p = img.point(i);
+            c.points.push(p);
+            c.colors.push(img.rgb[i]);
+            for (a, &pa) in p.iter().enumerate() {
+                c.min[a] = c.min[a].min(pa);
+                c.max[a] = c.max[a].max(pa);
+            }
+        }
+    }
+    // full-resolution pixels: a pixel between working pixels takes the label of the
+    // neighbouring working pixel nearest in depth (it must be valid, cropped, above the
+    // plane and depth-continuous with it)
+    let m = support.map(|s| s.coeffs);
+    let (lo, hi) = (cfg.crop_min, cfg.crop_max);
+    let mut cells = vec![EMPTY; bb.c1 - bb.c0];
+    for gv in bb.r0..bb.r1 {
+        let gv1 = (gv + 1).min(gh - 1);
+        for gu in bb.c0..bb.c1 {
+            let gu1 = (gu + 1).min(gw - 1);
+            let l0 = label[gv * gw + gu];
+            let same = [gv * gw + gu1, gv1 * gw + gu, gv1 * gw + gu1]
+                .iter()
+                .all(|&c| label[c] == l0);
+            cells[gu - bb.c0] = if same { l0 } else { MIXED };
+        }
+        for v in gv * s..(gv * s + s).min(h) {
+            for gu in bb.c0..bb.c1 {
+                let cell = cells[gu - bb.c0];
+                if cell == EMPTY {
+                    continue;
+                }
+                let us = gu * s..((gu + 1) * s).min(w);
+                if cell != MIXED {
+                    // inside one region: its pixels join it if valid, on its surface and,
+                    // like every candidate, in the crop box and above the plane (the box's
+                    // or the plane's boundary may cross the cell)
+                    let z0 = img.z[gv * gw + gu];
+                    let t = jump(o, z0);
+                    let idx = &mut clusters[cell as usize - 1].indices;
+                    for u in us {
+                        if let Some(p) = src.point(u, v) {
+                            if (p[2] - z0).abs() < t
+                                && inside(&p, &lo, &hi)
+                                && m.is_none_or(|m| plane_distance(&m, p) > cfg.plane_distance)
+                            {
+                                idx.push((v * w + u) as u32);
+                            }
+                        }
+                    }
+                    continue;
+                }
+                let gu1 = (gu + 1).min(gw - 1);
+                let gv1 = (gv + 1).min(gh - 1);
+                let corners = [gv * gw + gu, gv * gw + gu1, gv1 * gw + gu, gv1 * gw + gu1];
+                for u in us {
+                    let Some(p) = src.point(u, v) else { continue };
+                    if u % s == 0 && v % s == 0 {
+                        // a working pixel itself
+                        let l = label[corners[0]];
+                        if l != 0 {
+                            clusters[l as usize - 1].indices.push((v * w + u) as u32);
+                        }
+                        continue;
+                    }
+                    if !inside(&p, &lo, &hi) {
+                        continue;
+                    }
+                    if let Some(m) = m {
+                        if plane_distance(&m, p) <= cfg.plane_distance {
+                            continue;
+                        }
+                    }
+                    let mut best = (0u32, jump(o, p[2]));
+                    for &c in &corners {
+                        let l = label[c];
+                        let d = (img.z[c] - p[2]).abs();
+                        if l != 0 && d < best.1 {
+                            best = (l, d);
+                        }
+                    }
+                    if best.0 != 0 {
+                        clusters[best.0 as usize - 1]
+                            .indices
+                            .push((v * w + u) as u32);
+                    }
+                }
+            }
+        }
+    }
+    // size bounds, largest first
+    let mut order: Vec<usize> = (0..nreg)
+        .filter(|&k| {
+            let n = clusters[k].indices.len() as u32;
+            n >= o.min_pixels && n <= o.max_pixels
+        })
+        .collect();
+    order.sort_by_key(|&k| (std::cmp::Reverse(clusters[k].indices.len()), k));
+    let mut slots: Vec<Option<Cluster>> = clusters.into_iter().map(Some).collect();
+    let mut kept = Vec::with_capacity(order.len());
+    for (rank, &k) in order.iter().enumerate() {
+        let Some(mut c) = slots[k].take() else {
+            continue;
+        };
+        c.id = rank as u32 + 1;
+        c.pixels = c.indices.len() as u32;
+        c.centroid = crate::pipeline::mean_point(&c.points);
+        for &i in &c.indices {
+            full[i as usize] = c.id;
+        }
+        written.extend_from_slice(&c.indices);
+        kept.push(c);
+    }
+    kept
+}

@@ -1,0 +1,221 @@
+//! The **edges** of the organized method: which neighbouring working pixels are one surface
+//! (depth continuity, with the slope-predicted step for surfaces seen at a grazing angle, and
+//! optionally colour), and which candidates lie on a concave crease (core, crease or unknown).
+
+use super::normals::{Normals, Rect};
+use super::regions::{CORE, CREASE, JOIN_DOWN, JOIN_RIGHT, NONE, UNKNOWN};
+use super::working::{jump, WorkImage, ABOVE, VALID};
+use crate::config::OrganizedConfig;
+use crate::geometry::vec3::{dot, sub};
+use crate::pipeline::reset;
+
+/// Edge-flag bits: depth-continuous with the right / lower neighbour.
+pub const CONT_RIGHT: u8 = 1;
+pub const CONT_DOWN: u8 = 2;
+
+/// Working pixels on each side from which a steep surface's slope is estimated.
+const SLOPE_RUN: usize = 3;
+
+/// Per-pixel edge buffers (kept between frames).
+#[derive(Debug, Default)]
+pub struct Edges {
+    /// CONT_* and JOIN_* bits per working pixel (valid inside the work rectangle).
+    pub edges: Vec<u8>,
+    /// Not depth-continuous with the right or lower neighbour, for the normals' windows.
+    pub bad: Vec<u8>,
+    /// NONE, CORE, UNKNOWN or CREASE per pixel.
+    pub class: Vec<u8>,
+    /// Pixels whose normal the crease test reads.
+    pub need: Vec<u8>,
+    /// For crease pixels: the pixel on the side of the crease whose surface they lie on.
+    pub side: Vec<u32>,
+    /// The rectangle the edges were marked in (the candidates' box plus the normals' reach).
+    pub work: Rect,
+}
+
+impl Edges {
+    /// Buffers for an image of `n` working pixels.
+    pub fn resize(&mut self, n: usize) {
+        reset(&mut self.edges, n, 0);
+        reset(&mut self.bad, n, 0);
+        reset(&mut self.class, n, NONE);
+        reset(&mut self.side, n, 0);
+        reset(&mut self.need, n, 0);
+    }
+
+    /// Depth continuity and joinability of every pixel of `work` with its right and lower
+    /// neighbours, and the normals' bad mask.
+    pub fn mark(&mut self, img: &WorkImage, work: Rect, o: &OrganizedConfig) {
+        self.work = work;
+        let (gw, gh) = (img.gw, img.gh);
+        let (flag, z) = (&img.flag, &img.z);
+        let colour = o.colour_edge > 0.0;
+        let c2 = o.colour_edge * o.colour_edge;
+        let similar = |a: [u8; 3], b: [u8; 3]| {
+            let d: f32 = (0..3)
+                .map(|k| {
+                    let e = a[k] as f32 - b[k] as f32;
+                    e * e
+                })
+                .sum();
+            d <= c2
+        };
+        for gv in work.r0..work.r1 {
+            for gu in work.c0..work.c1 {
+                let i = gv * gw + gu;
+                self.edges[i] = 0;
+                self.bad[i] = 0;
+                if flag[i] & VALID == 0 {
+                    continue;
+                }
+                let zi = z[i];
+                let mut e = 0u8;
+                let mut bad = 0u8;
+                for (j, step, cont, join, ok, before, after) in [
+                    (
+                        i + 1,
+                        1,
+                        CONT_RIGHT,
+                        JOIN_RIGHT,
+                        gu + 1 < gw,
+                        gu >= SLOPE_RUN,
+                        gu + 1 + SLOPE_RUN < gw,
+                    ),
+                    (
+                        i + gw,
+                        gw,
+                        CONT_DOWN,
+                        JOIN_DOWN,
+                        gv + 1 < gh,
+                        gv >= SLOPE_RUN,
+                        gv + 1 + SLOPE_RUN < gh,
+                    ),
+                ] {
+                    if !ok || flag[j] & VALID == 0 {
+                        continue;
+                    }
+                    let zj = z[j];
+                    let t = jump(o, zi.abs().max(zj.abs()));
+                    let dz = zj - zi;
+                    // one surface: a small step, or a steep surface (seen at a grazing
+                    // angle) whose slope on each side predicts the step, within the noise
+                    // plus one working pixel of the sensor's lateral uncertainty
+                    let continuous = dz.abs() < t
+                        || (before && after && {
+                            let (a, b) = (i - SLOPE_RUN * step, j + SLOPE_RUN * step);
+                            flag[a] & flag[b] & VALID != 0 && {
+                                let ga = (zi - z[a]) / SLOPE_RUN as f32;
+                                let gb = (z[b] - zj) / SLOPE_RUN as f32;
+                                (dz - ga).abs() < t + ga.abs() && (dz - gb).abs() < t + gb.abs()
+                            }
+                        });
+                    if continuous {
+                        e |= cont;
+                        if flag[i] & flag[j] & ABOVE != 0
+                            && (!colour || similar(img.rgb[i], img.rgb[j]))
+                        {
+                            e |= join;
+                        }
+                    } else {
+                        bad = 1;
+                    }
+                }
+                self.edges[i] = e;
+                self.bad[i] = bad;
+            }
+        }
+    }
+
+    /// Mark (in `need`) the normals the crease test reads: `k` pixels left, right, above and
+    /// below each candidate; `want` is the rectangle they lie in (cleared first).
+    pub fn mark_needed(&mut self, img: &WorkImage, want: Rect, k: usize) {
+        let (gw, gh) = (img.gw, img.gh);
+        for v in want.r0..want.r1 {
+            self.need[v * gw + want.c0..v * gw + want.c1].fill(0);
+        }
+        let bb = img.bbox;
+        for gv in bb.r0..bb.r1 {
+            for gu in bb.c0..bb.c1 {
+                let i = gv * gw + gu;
+                if !img.candidate(i) {
+                    continue;
+                }
+                if gu >= k && gu + k < gw {
+                    self.need[i - k] = 1;
+                    self.need[i + k] = 1;
+                }
+                if gv >= k && gv + k < gh {
+                    self.need[i - k * gw] = 1;
+                    self.need[i + k * gw] = 1;
+                }
+            }
+        }
+    }
+
+    /// Core, crease or unknown for every candidate.
+    pub fn classify(&mut self, img: &WorkImage, nm: &Normals, o: &OrganizedConfig) {
+        let (gw, gh) = (img.gw, img.gh);
+        let k = o.normal_radius as usize + 1;
+        let cos_t = o.crease_angle_deg.to_radians().cos();
+        // Some(true): a concave crease between a and b; Some(false): none; None: unknown.
+        let crease = |a: usize, b: usize| -> Option<bool> {
+            if !(nm.known(a) && nm.known(b)) {
+                return None;
+            }
+            let (na, nb) = (nm.get(a), nm.get(b));
+            if dot(na, nb) >= cos_t {
+                return Some(false);
+            }
+            Some(dot(sub(na, nb), sub(img.point(b), img.point(a))) > 0.0)
+        };
+        let wk = self.work;
+        for gv in wk.r0..wk.r1 {
+            self.class[gv * gw + wk.c0..gv * gw + wk.c1].fill(NONE);
+        }
+        let bb = img.bbox;
+        for gv in bb.r0..bb.r1 {
+            for gu in bb.c0..bb.c1 {
+                let i = gv * gw + gu;
+                if !img.candidate(i) {
+                    continue;
+                }
+                let e = self.edges[i];
+                let horiz = if gu >= k
+                    && gu + k < gw
+                    && e & CONT_RIGHT != 0
+                    && self.edges[i - 1] & CONT_RIGHT != 0
+                {
+                    crease(i - k, i + k)
+                } else {
+                    None
+                };
+                let vert = if gv >= k
+                    && gv + k < gh
+                    && e & CONT_DOWN != 0
+                    && self.edges[i - gw] & CONT_DOWN != 0
+                {
+                    crease(i - k * gw, i + k * gw)
+                } else {
+                    None
+                };
+                self.class[i] = match (horiz, vert) {
+                    (Some(true), _) | (_, Some(true)) => {
+                        // which of the two surfaces the pixel lies on: the one whose tangent
+                        // plane (at the sample r + 1 pixels away) it is nearer to
+                        let (a, b) = if horiz == Some(true) {
+                            (i - k, i + k)
+                        } else {
+                            (i - k * gw, i + k * gw)
+                        };
+                        let p = img.point(i);
+                        let dist = |j: usize| dot(nm.get(j), sub(p, img.point(j))).abs();
+                        self.side[i] = if dist(a) <= dist(b) { a } else { b } as u32;
+                        CREASE
+                    }
+                    (Some(false), Some(false)) => CORE,
+                    _ => UNKNOWN,
+                };
+            }
+        }
+    }
+}

@@ -1,0 +1,90 @@
+//! The organized input, full resolution: a depth frame (back-projected through
+//! [`Rays`]) or an organized cloud. One [`Pixels`] implementation per kind of input, so that
+//! the per-pixel loops of the stages are compiled for each (no dispatch per pixel).
+
+use crate::geometry::{vec3, Rays};
+
+/// The input of one frame.
+#[derive(Clone, Copy)]
+pub(crate) enum Source<'a> {
+    Depth(DepthPixels<'a>),
+    Cloud(CloudPixels<'a>),
+}
+
+impl Source<'_> {
+    pub(crate) fn size(&self) -> (usize, usize) {
+        match self {
+            Source::Depth(d) => d.size(),
+            Source::Cloud(c) => c.size(),
+        }
+    }
+}
+
+/// Pixel access.
+pub(crate) trait Pixels: Copy {
+    fn size(&self) -> (usize, usize);
+    /// The point at pixel (u, v), if valid.
+    fn point(&self, u: usize, v: usize) -> Option<[f32; 3]>;
+    /// The colour of pixel `i` (row-major); black without colour.
+    fn color(&self, i: usize) -> [u8; 3];
+}
+
+/// Depth in millimetres (0 = none), optional RGB888, and the frame's ray tables.
+#[derive(Clone, Copy)]
+pub(crate) struct DepthPixels<'a> {
+    pub depth: &'a [u16],
+    pub color: Option<&'a [u8]>,
+    pub width: usize,
+    pub height: usize,
+    pub rays: &'a Rays,
+}
+
+impl Pixels for DepthPixels<'_> {
+    fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    #[inline(always)]
+    fn point(&self, u: usize, v: usize) -> Option<[f32; 3]> {
+        let d = self.depth[v * self.width + u];
+        if d == 0 {
+            return None;
+        }
+        Some(self.rays.point_mm(u, v, d))
+    }
+
+    #[inline(always)]
+    fn color(&self, i: usize) -> [u8; 3] {
+        match self.color {
+            Some(c) => [c[3 * i], c[3 * i + 1], c[3 * i + 2]],
+            None => [0, 0, 0],
+        }
+    }
+}
+
+/// An organized cloud (metres; invalid points have a non-finite coordinate or z = 0; z may be
+/// negative, for clouds stored z-negative).
+#[derive(Clone, Copy)]
+pub(crate) struct CloudPixels<'a> {
+    pub points: &'a [[f32; 3]],
+    pub colors: &'a [[u8; 3]],
+    pub width: usize,
+    pub height: usize,
+}
+
+impl Pixels for CloudPixels<'_> {
+    fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    #[inline(always)]
+    fn point(&self, u: usize, v: usize) -> Option<[f32; 3]> {
+        let p = self.points[v * self.width + u];
+        (vec3::is_finite(p) && p[2] != 0.0).then_some(p)
+    }
+
+    #[inline(always)]
+    fn color(&self, i: usize) -> [u8; 3] {
+        self.colors.get(i).copied().unwrap_or([0, 0, 0])
+    }
+}
