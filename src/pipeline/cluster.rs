@@ -164,7 +164,7 @@ impl Clustering {
             let key = c[2] * nxy + c[1] * nx + c[0];
             self.keys.push((key << idx_bits) | i as u64);
         }
-        super::voxel::radix_sort(&mut self.keys, &mut self.scratch, idx_bits, key_bits);
+        super::radix::radix_sort(&mut self.keys, &mut self.scratch, idx_bits, key_bits);
         let mask = (1u64 << idx_bits) - 1;
         self.sorted.clear();
         self.order.clear();

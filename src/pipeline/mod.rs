@@ -17,6 +17,7 @@ pub mod organized;
 pub mod plane;
 pub mod points;
 pub mod quality;
+mod radix;
 pub mod voxel;
 
 use crate::config::{Config, SegmentConfig, SegmentMethod};
