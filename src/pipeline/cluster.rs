@@ -12,6 +12,7 @@
 //!   cells at most two cells apart a point-pair test that stops at the first link and is skipped
 //!   when the two cells are already joined. Exact, and several times faster.
 
+use crate::geometry::vec3::{dist2, norm2};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 pub use crate::config::ClusterMethod;
@@ -237,19 +238,16 @@ impl Clustering {
                 // the float operations are monotonic), so a far box rules out every pair
                 let ((lc, hc), (ld, hd)) = (self.cell_box[c], self.cell_box[d as usize]);
                 let g = [0, 1, 2].map(|a| (ld[a] - hc[a]).max(lc[a] - hd[a]).max(0.0));
-                if g[0] * g[0] + g[1] * g[1] + g[2] * g[2] > r2 {
+                if norm2(g) > r2 {
                     continue;
                 }
                 let (d0, d1) = (
                     self.cell_start[d as usize] as usize,
                     self.cell_start[d as usize + 1] as usize,
                 );
-                let linked = self.sorted[c0..c1].iter().any(|p| {
-                    self.sorted[d0..d1].iter().any(|q| {
-                        let e = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
-                        e[0] * e[0] + e[1] * e[1] + e[2] * e[2] <= r2
-                    })
-                });
+                let linked = self.sorted[c0..c1]
+                    .iter()
+                    .any(|p| self.sorted[d0..d1].iter().any(|&q| dist2(*p, q) <= r2));
                 if linked {
                     let (a, b) = if ra < rb { (ra, rb) } else { (rb, ra) };
                     self.parent[b as usize] = a;

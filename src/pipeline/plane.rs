@@ -13,6 +13,7 @@
 //! hypothesis is abandoned as soon as it can no longer beat the best one.
 
 use crate::config::PlaneMode;
+use crate::geometry::vec3::{cross, dot, norm, sub};
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -63,8 +64,7 @@ fn count_within(x: &[f32], y: &[f32], z: &[f32], m: &[f32; 4], t: f32, need: usi
         let end = (start + CHUNK).min(n);
         let mut c = 0u32;
         for i in start..end {
-            let d = m[0] * x[i] + m[1] * y[i] + m[2] * z[i] + m[3];
-            c += (d.abs() <= t) as u32;
+            c += (signed_distance(m, [x[i], y[i], z[i]]).abs() <= t) as u32;
         }
         cnt += c as usize;
         start = end;
@@ -73,6 +73,12 @@ fn count_within(x: &[f32], y: &[f32], z: &[f32], m: &[f32; 4], t: f32, need: usi
         }
     }
     cnt
+}
+
+/// Signed distance of `p` from the plane `m` (`ax + by + cz + d`, unit normal).
+#[inline(always)]
+pub fn signed_distance(m: &[f32; 4], p: [f32; 3]) -> f32 {
+    dot([m[0], m[1], m[2]], p) + m[3]
 }
 
 /// Least-squares plane through the points (PCA: normal = eigenvector of the smallest
@@ -166,8 +172,7 @@ impl PlaneRemoval {
             self.next.clear();
             let mut inl = 0u32;
             for (j, &i) in self.remaining.iter().enumerate() {
-                let d = model[0] * ax[j] + model[1] * ay[j] + model[2] * az[j] + model[3];
-                if d.abs() <= p.distance {
+                if signed_distance(&model, [ax[j], ay[j], az[j]]).abs() <= p.distance {
                     self.plane_of[i as usize] = k;
                     inl += 1;
                 } else {
@@ -221,25 +226,14 @@ pub(crate) fn ransac(
             let a = [x[i0], y[i0], z[i0]];
             let b = [x[i1], y[i1], z[i1]];
             let c = [x[i2], y[i2], z[i2]];
-            let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-            let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-            let nr = [
-                u[1] * v[2] - u[2] * v[1],
-                u[2] * v[0] - u[0] * v[2],
-                u[0] * v[1] - u[1] * v[0],
-            ];
-            let len = (nr[0] * nr[0] + nr[1] * nr[1] + nr[2] * nr[2]).sqrt();
+            let nr = cross(sub(b, a), sub(c, a));
+            let len = norm(nr);
             if !(len.is_finite() && len > 1e-12) {
                 skipped += 1;
                 continue;
             }
-            let nr = [nr[0] / len, nr[1] / len, nr[2] / len];
-            let m = [
-                nr[0],
-                nr[1],
-                nr[2],
-                -(nr[0] * a[0] + nr[1] * a[1] + nr[2] * a[2]),
-            ];
+            let nr = nr.map(|e| e / len);
+            let m = [nr[0], nr[1], nr[2], -dot(nr, a)];
             let cnt = count_within(x, y, z, &m, p.distance, best_count + 1);
             if cnt > best_count {
                 best_count = cnt;
@@ -253,8 +247,7 @@ pub(crate) fn ransac(
         let m = best?;
         // least-squares refit on the inliers (PCL: optimizeModelCoefficients)
         let t = p.distance;
-        let inl =
-            (0..n).filter(move |&i| (m[0] * x[i] + m[1] * y[i] + m[2] * z[i] + m[3]).abs() <= t);
+        let inl = (0..n).filter(move |&i| signed_distance(&m, [x[i], y[i], z[i]]).abs() <= t);
         let refit = fit_plane(inl.map(|i| [x[i], y[i], z[i]]));
         Some(refit.unwrap_or_else(|| orient(m)))
     }

@@ -6,9 +6,10 @@
 use super::pixels::Pixels;
 use super::regions::Regions;
 use super::support::Support;
-use super::working::{jump, plane_distance, WorkImage};
+use super::working::{jump, WorkImage};
 use crate::config::SegmentConfig;
 use crate::pipeline::crop::inside;
+use crate::pipeline::plane::signed_distance;
 use crate::pipeline::Cluster;
 
 /// Per cell (the pixels between four working pixels) of a row of cells: none of its corners
@@ -92,7 +93,7 @@ pub fn assemble<S: Pixels>(
                         if let Some(p) = src.point(u, v) {
                             if (p[2] - z0).abs() < t
                                 && inside(&p, &lo, &hi)
-                                && m.is_none_or(|m| plane_distance(&m, p) > cfg.plane_distance)
+                                && m.is_none_or(|m| signed_distance(&m, p) > cfg.plane_distance)
                             {
                                 idx.push((v * w + u) as u32);
                             }
@@ -117,7 +118,7 @@ pub fn assemble<S: Pixels>(
                         continue;
                     }
                     if let Some(m) = m {
-                        if plane_distance(&m, p) <= cfg.plane_distance {
+                        if signed_distance(&m, p) <= cfg.plane_distance {
                             continue;
                         }
                     }

@@ -133,23 +133,17 @@ impl Edges {
         for v in want.r0..want.r1 {
             self.need[v * gw + want.c0..v * gw + want.c1].fill(0);
         }
-        let bb = img.bbox;
-        for gv in bb.r0..bb.r1 {
-            for gu in bb.c0..bb.c1 {
-                let i = gv * gw + gu;
-                if !img.candidate(i) {
-                    continue;
-                }
-                if gu >= k && gu + k < gw {
-                    self.need[i - k] = 1;
-                    self.need[i + k] = 1;
-                }
-                if gv >= k && gv + k < gh {
-                    self.need[i - k * gw] = 1;
-                    self.need[i + k * gw] = 1;
-                }
+        let need = &mut self.need;
+        img.for_each_candidate(|i, gu, gv| {
+            if gu >= k && gu + k < gw {
+                need[i - k] = 1;
+                need[i + k] = 1;
             }
-        }
+            if gv >= k && gv + k < gh {
+                need[i - k * gw] = 1;
+                need[i + k * gw] = 1;
+            }
+        });
     }
 
     /// Core, crease or unknown for every candidate.
@@ -172,6 +166,8 @@ impl Edges {
         for gv in wk.r0..wk.r1 {
             self.class[gv * gw + wk.c0..gv * gw + wk.c1].fill(NONE);
         }
+        let (edges, class, side) = (&self.edges, &mut self.class, &mut self.side);
+        // the walk written out: through for_each_candidate's closure it cost 10 % more
         let bb = img.bbox;
         for gv in bb.r0..bb.r1 {
             for gu in bb.c0..bb.c1 {
@@ -179,11 +175,11 @@ impl Edges {
                 if !img.candidate(i) {
                     continue;
                 }
-                let e = self.edges[i];
+                let e = edges[i];
                 let horiz = if gu >= k
                     && gu + k < gw
                     && e & CONT_RIGHT != 0
-                    && self.edges[i - 1] & CONT_RIGHT != 0
+                    && edges[i - 1] & CONT_RIGHT != 0
                 {
                     crease(i - k, i + k)
                 } else {
@@ -192,13 +188,13 @@ impl Edges {
                 let vert = if gv >= k
                     && gv + k < gh
                     && e & CONT_DOWN != 0
-                    && self.edges[i - gw] & CONT_DOWN != 0
+                    && edges[i - gw] & CONT_DOWN != 0
                 {
                     crease(i - k * gw, i + k * gw)
                 } else {
                     None
                 };
-                self.class[i] = match (horiz, vert) {
+                class[i] = match (horiz, vert) {
                     (Some(true), _) | (_, Some(true)) => {
                         // which of the two surfaces the pixel lies on: the one whose tangent
                         // plane (at the sample r + 1 pixels away) it is nearer to
@@ -209,7 +205,7 @@ impl Edges {
                         };
                         let p = img.point(i);
                         let dist = |j: usize| dot(nm.get(j), sub(p, img.point(j))).abs();
-                        self.side[i] = if dist(a) <= dist(b) { a } else { b } as u32;
+                        side[i] = if dist(a) <= dist(b) { a } else { b } as u32;
                         CREASE
                     }
                     (Some(false), Some(false)) => CORE,

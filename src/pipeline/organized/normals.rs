@@ -12,6 +12,8 @@
 //! column and row the tangents use are valid. Elsewhere it is "unknown" (NaN). Normals point
 //! towards the camera.
 
+use crate::geometry::vec3::{cross, dot, normalize, scale};
+
 /// A rectangle of pixels, half-open: columns `c0..c1`, rows `r0..r1`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Rect {
@@ -209,23 +211,15 @@ impl Normals {
                     t2[k] = self.rs[k][ib] * fb - self.rs[k][it] * ft;
                 }
                 // n = t2 x t1 points towards the camera for a surface facing it
-                let mut nn = [
-                    t2[1] * t1[2] - t2[2] * t1[1],
-                    t2[2] * t1[0] - t2[0] * t1[2],
-                    t2[0] * t1[1] - t2[1] * t1[0],
-                ];
-                let len = (nn[0] * nn[0] + nn[1] * nn[1] + nn[2] * nn[2]).sqrt();
-                if !(len > 0.0 && len.is_finite()) {
+                let nn = cross(t2, t1);
+                let Some(unit) = normalize(nn) else {
                     continue;
-                }
-                let s = if nn[0] * x[i] + nn[1] * y[i] + nn[2] * z[i] > 0.0 {
-                    -1.0 / len
-                } else {
-                    1.0 / len
                 };
-                for c in nn.iter_mut() {
-                    *c *= s;
-                }
+                let nn = if dot(nn, [x[i], y[i], z[i]]) > 0.0 {
+                    scale(unit, -1.0)
+                } else {
+                    unit
+                };
                 self.nx[i] = nn[0];
                 self.ny[i] = nn[1];
                 self.nz[i] = nn[2];

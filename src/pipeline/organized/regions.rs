@@ -25,6 +25,7 @@
 //! crease that is band along its length always separates the two surfaces it divides.
 
 use super::normals::Rect;
+use crate::pipeline::reset;
 
 /// Not a candidate pixel.
 pub const NONE: u8 = 0;
@@ -129,7 +130,67 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
     }
 }
 
+/// The pixels a union-find pass joins.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Pass {
+    /// Core pixels.
+    Core,
+    /// Candidates (core or band) without a region yet.
+    Unreached,
+}
+
+impl Pass {
+    #[inline(always)]
+    fn member(self, class: &[u8], label: &[u32], i: usize) -> bool {
+        match self {
+            Pass::Core => class[i] == CORE,
+            Pass::Unreached => class[i] != NONE && label[i] == 0,
+        }
+    }
+}
+
 impl Regions {
+    /// Union-find over the joinable neighbours that are both members of `pass`.
+    #[inline(always)]
+    fn join(&mut self, pass: Pass, w: usize, h: usize, rect: Rect, class: &[u8], edges: &[u8]) {
+        for v in rect.r0..rect.r1 {
+            let row = v * w;
+            for u in rect.c0..rect.c1 {
+                let i = row + u;
+                if !pass.member(class, &self.label, i) {
+                    continue;
+                }
+                let e = edges[i];
+                if u + 1 < w && e & JOIN_RIGHT != 0 && pass.member(class, &self.label, i + 1) {
+                    union(&mut self.parent, i as u32, i as u32 + 1);
+                }
+                if v + 1 < h && e & JOIN_DOWN != 0 && pass.member(class, &self.label, i + w) {
+                    union(&mut self.parent, i as u32, (i + w) as u32);
+                }
+            }
+        }
+    }
+
+    /// A new region (numbered from `count + 1`) for each set of the members of `pass`; the
+    /// core pixels also seed the breadth-first growth.
+    #[inline(always)]
+    fn number(&mut self, pass: Pass, w: usize, rect: Rect, class: &[u8], count: &mut u32) {
+        for i in rect_indices(rect, w) {
+            if !pass.member(class, &self.label, i) {
+                continue;
+            }
+            let r = find(&mut self.parent, i as u32) as usize;
+            if self.root_label[r] == 0 {
+                *count += 1;
+                self.root_label[r] = *count;
+            }
+            self.label[i] = self.root_label[r];
+            if pass == Pass::Core {
+                self.queue.push(i as u32);
+            }
+        }
+    }
+
     /// Move pixel `i` (labelled) to region `l`.
     pub fn relabel(&mut self, i: usize, l: u32) {
         let old = self.label[i];
@@ -167,12 +228,9 @@ impl Regions {
     ) {
         let n = w * h;
         if self.label.len() != n {
-            self.label.clear();
-            self.label.resize(n, 0);
-            self.parent.clear();
-            self.parent.resize(n, 0);
-            self.root_label.clear();
-            self.root_label.resize(n, 0);
+            reset(&mut self.label, n, 0);
+            reset(&mut self.parent, n, 0);
+            reset(&mut self.root_label, n, 0);
             self.last = Rect::default();
         }
         self.clear();
@@ -187,36 +245,10 @@ impl Regions {
             self.root_label[i] = 0;
         }
         // 1. core pixels: union-find over joinable core neighbours
-        for v in rect.r0..rect.r1 {
-            let row = v * w;
-            for u in rect.c0..rect.c1 {
-                let i = row + u;
-                if class[i] != CORE {
-                    continue;
-                }
-                let e = edges[i];
-                if u + 1 < w && e & JOIN_RIGHT != 0 && class[i + 1] == CORE {
-                    union(&mut self.parent, i as u32, i as u32 + 1);
-                }
-                if v + 1 < h && e & JOIN_DOWN != 0 && class[i + w] == CORE {
-                    union(&mut self.parent, i as u32, (i + w) as u32);
-                }
-            }
-        }
+        self.join(Pass::Core, w, h, rect, class, edges);
         let mut count = 0u32;
         self.queue.clear();
-        for i in rect_indices(rect, w) {
-            if class[i] != CORE {
-                continue;
-            }
-            let r = find(&mut self.parent, i as u32) as usize;
-            if self.root_label[r] == 0 {
-                count += 1;
-                self.root_label[r] = count;
-            }
-            self.label[i] = self.root_label[r];
-            self.queue.push(i as u32);
-        }
+        self.number(Pass::Core, w, rect, class, &mut count);
         // 2. band pixels to the nearest region, breadth first from all regions at once
         let mut head = 0;
         while head < self.queue.len() {
@@ -245,38 +277,8 @@ impl Regions {
             }
         }
         // 3. band pixels no region reached: their own regions
-        for v in rect.r0..rect.r1 {
-            let row = v * w;
-            for u in rect.c0..rect.c1 {
-                let i = row + u;
-                if class[i] == NONE || self.label[i] != 0 {
-                    continue;
-                }
-                let e = edges[i];
-                if u + 1 < w
-                    && e & JOIN_RIGHT != 0
-                    && class[i + 1] != NONE
-                    && self.label[i + 1] == 0
-                {
-                    union(&mut self.parent, i as u32, i as u32 + 1);
-                }
-                if v + 1 < h && e & JOIN_DOWN != 0 && class[i + w] != NONE && self.label[i + w] == 0
-                {
-                    union(&mut self.parent, i as u32, (i + w) as u32);
-                }
-            }
-        }
-        for i in rect_indices(rect, w) {
-            if class[i] == NONE || self.label[i] != 0 {
-                continue;
-            }
-            let r = find(&mut self.parent, i as u32) as usize;
-            if self.root_label[r] == 0 {
-                count += 1;
-                self.root_label[r] = count;
-            }
-            self.label[i] = self.root_label[r];
-        }
+        self.join(Pass::Unreached, w, h, rect, class, edges);
+        self.number(Pass::Unreached, w, rect, class, &mut count);
         // 4. the region adjacency graph: the boundary edges between regions, and how many of
         // them separate (a depth or colour edge, or a crease pixel on either side)
         let nr = count as usize;
@@ -498,6 +500,13 @@ mod tests {
         }
     }
 
+    /// A `w` x `h` class image: CREASE where `crease(u, v)`, CORE elsewhere.
+    fn creases_where(w: usize, h: usize, crease: impl Fn(usize, usize) -> bool) -> Vec<u8> {
+        (0..w * h)
+            .map(|i| if crease(i % w, i / w) { CREASE } else { CORE })
+            .collect()
+    }
+
     fn all_join(w: usize, h: usize) -> Vec<u8> {
         vec![JOIN_RIGHT | JOIN_DOWN; w * h]
     }
@@ -506,15 +515,7 @@ mod tests {
     fn a_band_column_splits_two_core_areas_and_is_shared_out() {
         // 10 x 4: columns 0-3 core, 4-5 band, 6-9 core; everything joinable
         let (w, h) = (10, 4);
-        let class: Vec<u8> = (0..w * h)
-            .map(|i| {
-                if (4..6).contains(&(i % w)) {
-                    CREASE
-                } else {
-                    CORE
-                }
-            })
-            .collect();
+        let class = creases_where(w, h, |u, _| (4..6).contains(&u));
         let mut r = Regions::default();
         r.run(w, h, whole(w, h), &class, &all_join(w, h), 1, 0.5);
         assert_eq!(r.sizes, vec![20, 20]);
@@ -529,15 +530,7 @@ mod tests {
     #[test]
     fn a_gap_in_the_band_joins_the_sides() {
         let (w, h) = (10, 4);
-        let class: Vec<u8> = (0..w * h)
-            .map(|i| {
-                if i % w == 5 && i / w != 2 {
-                    CREASE
-                } else {
-                    CORE
-                }
-            })
-            .collect();
+        let class = creases_where(w, h, |u, v| u == 5 && v != 2);
         let mut r = Regions::default();
         r.run(w, h, whole(w, h), &class, &all_join(w, h), 1, 0.5);
         assert_eq!(r.sizes, vec![40]);

@@ -13,7 +13,7 @@
 //! out and the next one is fitted, up to [`MAX_CANDIDATES`].
 
 use crate::config::PlaneMode;
-use crate::pipeline::plane::{ransac, PlaneParams};
+use crate::pipeline::plane::{ransac, signed_distance, PlaneParams};
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -100,8 +100,7 @@ impl SupportFinder {
             let (mut inl, mut c) = (0u32, [0f64; 3]);
             self.keep.clear();
             for i in 0..ax.len() {
-                let d = m[0] * ax[i] + m[1] * ay[i] + m[2] * az[i] + m[3];
-                let is_in = d.abs() <= distance;
+                let is_in = signed_distance(&m, [ax[i], ay[i], az[i]]).abs() <= distance;
                 if is_in {
                     inl += 1;
                     c[0] += ax[i] as f64;
@@ -115,9 +114,7 @@ impl SupportFinder {
             }
             let below_t = -BELOW_DISTANCES * distance;
             let below = (0..n)
-                .filter(|&i| {
-                    m[0] * self.x[i] + m[1] * self.y[i] + m[2] * self.z[i] + m[3] < below_t
-                })
+                .filter(|&i| signed_distance(&m, [self.x[i], self.y[i], self.z[i]]) < below_t)
                 .count();
             let c = [c[0] / inl as f64, c[1] / inl as f64, c[2] / inl as f64];
             let len = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();

@@ -8,6 +8,7 @@ use super::pixels::Pixels;
 use super::support::{Support, SupportFinder};
 use crate::config::{OrganizedConfig, SegmentConfig};
 use crate::pipeline::crop::inside;
+use crate::pipeline::plane::signed_distance;
 use crate::pipeline::reset;
 
 /// Flag bits of a working pixel.
@@ -22,12 +23,6 @@ const SAMPLE_STEP_PX: u32 = 8;
 #[inline]
 pub fn jump(o: &OrganizedConfig, z: f32) -> f32 {
     o.depth_jump_base + o.depth_jump_quad * z * z
-}
-
-/// Signed distance of `p` from the plane `m` (`ax + by + cz + d`).
-#[inline(always)]
-pub fn plane_distance(m: &[f32; 4], p: [f32; 3]) -> f32 {
-    crate::geometry::vec3::dot([m[0], m[1], m[2]], p) + m[3]
 }
 
 /// Counts of one working image.
@@ -68,6 +63,20 @@ impl WorkImage {
     #[inline(always)]
     pub fn candidate(&self, i: usize) -> bool {
         self.flag[i] & ABOVE != 0
+    }
+
+    /// `f(i, gu, gv)` for every candidate `i` = (gu, gv), in raster order.
+    #[inline(always)]
+    pub fn for_each_candidate(&self, mut f: impl FnMut(usize, usize, usize)) {
+        let bb = self.bbox;
+        for gv in bb.r0..bb.r1 {
+            for gu in bb.c0..bb.c1 {
+                let i = gv * self.gw + gu;
+                if self.candidate(i) {
+                    f(i, gu, gv);
+                }
+            }
+        }
     }
 
     /// Fill `finder` with the cropped valid pixels on a sparse grid.
@@ -154,7 +163,7 @@ impl WorkImage {
                     & (y <= hi[1])
                     & (z >= lo[2])
                     & (z <= hi[2]);
-                let above = crop & (plane_distance(&m, [x, y, z]) > dist);
+                let above = crop & (signed_distance(&m, [x, y, z]) > dist);
                 flags[gu] = (ok as u8 * VALID) | (crop as u8 * CROP) | (above as u8 * ABOVE);
                 // later stages read an invalid pixel's coordinates as zeros
                 zs[gu] = if ok { z } else { 0.0 };

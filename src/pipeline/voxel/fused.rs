@@ -371,6 +371,7 @@ impl VoxelGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::pipeline::voxel::testing::same_voxel;
     use crate::pipeline::voxel::{cell_range, floor_i64, NO_VOXEL};
 
     /// `b` (input-indexed, from the fused pass over `n` inputs of which `src` are the valid
@@ -387,17 +388,7 @@ mod tests {
             if va == NO_VOXEL {
                 continue;
             }
-            let m = &mut map[vb as usize];
-            if *m == u32::MAX {
-                *m = va;
-            }
-            assert_eq!(*m, va, "point {i}");
-            assert_eq!(a.counts[va as usize], b.counts[vb as usize]);
-            assert_eq!(a.colors[va as usize], b.colors[vb as usize]);
-            for k in 0..3 {
-                let d = a.centroids[va as usize][k] - b.centroids[vb as usize][k];
-                assert!(d.abs() < 1e-6);
-            }
+            same_voxel(a, va, b, vb, &mut map, i as usize);
         }
         for (i, &v) in bv.iter().enumerate() {
             assert!(valid[i] || v == NO_VOXEL, "invalid input {i} in a voxel");

@@ -180,9 +180,7 @@ impl VoxelGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    const BIG: [f32; 3] = [-10.0, -10.0, -10.0];
-    const BIG_MAX: [f32; 3] = [10.0, 10.0, 10.0];
+    use crate::pipeline::voxel::testing::{same_voxel, BIG, BIG_MAX};
 
     #[test]
     fn the_hashed_grid_forms_the_same_voxels() {
@@ -211,17 +209,7 @@ mod tests {
             // same partition of the points: map b's voxel ids to a's
             let mut map = vec![u32::MAX; b.len()];
             for (i, (&va, &vb)) in a.point_voxel.iter().zip(&b.point_voxel).enumerate() {
-                let m = &mut map[vb as usize];
-                if *m == u32::MAX {
-                    *m = va;
-                }
-                assert_eq!(*m, va, "point {i}");
-                assert_eq!(a.counts[va as usize], b.counts[vb as usize]);
-                assert_eq!(a.colors[va as usize], b.colors[vb as usize]);
-                for k in 0..3 {
-                    let d = a.centroids[va as usize][k] - b.centroids[vb as usize][k];
-                    assert!(d.abs() < 1e-6);
-                }
+                same_voxel(&a, va, &b, vb, &mut map, i);
             }
         }
         // the table is reusable and grows when needed

@@ -229,12 +229,36 @@ impl VoxelGrid {
     }
 }
 
+/// Test helpers shared by the variants' tests.
+#[cfg(test)]
+pub(super) mod testing {
+    use super::VoxelGrid;
+
+    /// A crop box that holds everything the tests make.
+    pub const BIG: [f32; 3] = [-10.0, -10.0, -10.0];
+    pub const BIG_MAX: [f32; 3] = [10.0, 10.0, 10.0];
+
+    /// Voxel `vb` of `b` is voxel `va` of `a` (count, colour, centroid), and `map` (b's ids to
+    /// a's, `u32::MAX` = not seen yet) stays one-to-one: the same partition of the points.
+    pub fn same_voxel(a: &VoxelGrid, va: u32, b: &VoxelGrid, vb: u32, map: &mut [u32], i: usize) {
+        let m = &mut map[vb as usize];
+        if *m == u32::MAX {
+            *m = va;
+        }
+        assert_eq!(*m, va, "point {i}");
+        assert_eq!(a.counts[va as usize], b.counts[vb as usize]);
+        assert_eq!(a.colors[va as usize], b.colors[vb as usize]);
+        for k in 0..3 {
+            let d = a.centroids[va as usize][k] - b.centroids[vb as usize][k];
+            assert!(d.abs() < 1e-6);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    use super::testing::{BIG, BIG_MAX};
     use super::*;
-
-    const BIG: [f32; 3] = [-10.0, -10.0, -10.0];
-    const BIG_MAX: [f32; 3] = [10.0, 10.0, 10.0];
 
     #[test]
     fn floor_without_libm_matches_floor() {

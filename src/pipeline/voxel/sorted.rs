@@ -69,9 +69,7 @@ impl VoxelGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    const BIG: [f32; 3] = [-10.0, -10.0, -10.0];
-    const BIG_MAX: [f32; 3] = [10.0, 10.0, 10.0];
+    use crate::pipeline::voxel::testing::{BIG, BIG_MAX};
 
     #[test]
     fn points_in_one_cell_average_into_one_voxel() {
