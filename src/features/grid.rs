@@ -1,4 +1,4 @@
-//! Family J (beyond the papers; the shape cues of the issue-9 tree model), all in the principal
+//! Family J `grid` (beyond the papers; shape cues of the tree recipe), all in the principal
 //! frame:
 //! - the extents along axes 1 and 2 (m) of 8 equal slices of the box along the principal axis
 //!   (0 for an empty slice): the profile of the object along its length;
@@ -62,9 +62,4 @@ pub fn values(p: &Prepared) -> [f32; LEN] {
     out[LEN - 2] = n as f32 / area;
     out[LEN - 1] = (absz / n as f64) as f32;
     out
-}
-
-/// Appends family J.
-pub fn push(p: &Prepared, out: &mut Vec<f32>) {
-    out.extend_from_slice(&values(p));
 }
