@@ -8,12 +8,12 @@
 //!   *below* it. A box top fails this (the table around the box is below it), the table
 //!   passes (only what is beyond its edge can be below it).
 //!
-//! Candidates come from RANSAC ([`super::plane`]'s, with its least-squares refit) on a
+//! Candidates come from RANSAC ([`crate::pipeline::plane`]'s, with its least-squares refit) on a
 //! subsample of the cropped pixels, largest first; a rejected candidate's inliers are taken
 //! out and the next one is fitted, up to [`MAX_CANDIDATES`].
 
-use super::plane::{ransac, PlaneParams};
 use crate::config::PlaneMode;
+use crate::pipeline::plane::{ransac, signed_distance, PlaneParams};
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -100,8 +100,7 @@ impl SupportFinder {
             let (mut inl, mut c) = (0u32, [0f64; 3]);
             self.keep.clear();
             for i in 0..ax.len() {
-                let d = m[0] * ax[i] + m[1] * ay[i] + m[2] * az[i] + m[3];
-                let is_in = d.abs() <= distance;
+                let is_in = signed_distance(&m, [ax[i], ay[i], az[i]]).abs() <= distance;
                 if is_in {
                     inl += 1;
                     c[0] += ax[i] as f64;
@@ -115,9 +114,7 @@ impl SupportFinder {
             }
             let below_t = -BELOW_DISTANCES * distance;
             let below = (0..n)
-                .filter(|&i| {
-                    m[0] * self.x[i] + m[1] * self.y[i] + m[2] * self.z[i] + m[3] < below_t
-                })
+                .filter(|&i| signed_distance(&m, [self.x[i], self.y[i], self.z[i]]) < below_t)
                 .count();
             let c = [c[0] / inl as f64, c[1] / inl as f64, c[2] / inl as f64];
             let len = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
