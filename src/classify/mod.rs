@@ -20,6 +20,7 @@ pub mod metrics;
 pub mod model;
 pub mod novelty;
 pub mod placement;
+#[cfg(feature = "plot")]
 pub mod plot;
 pub mod svm;
 pub mod train;

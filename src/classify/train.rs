@@ -363,11 +363,7 @@ pub type HeldOut = (Vec<(usize, Vec<f32>)>, Vec<usize>);
 /// has one. One `(true class, hypotheses)` per out-of-fold score, `repeat × sample` order, and
 /// each one's placement group (unique per repeat). None when `results` do not hold the model's
 /// selected configuration.
-pub fn held_out_hypotheses(
-    ds: &Dataset,
-    model: &Model,
-    results: &[CvResult],
-) -> Option<HeldOut> {
+pub fn held_out_hypotheses(ds: &Dataset, model: &Model, results: &[CvResult]) -> Option<HeldOut> {
     let selected = model.training.config.get("selected")?;
     let r = results.iter().find(|r| &r.label == selected)?;
     let n = ds.samples.len();

@@ -2,18 +2,16 @@
 //! frames/s over all inputs after warm-up (plus `cpu`: the thread's CPU time per frame), plus quality against mOSD labels when the inputs
 //! carry them (the PCL baseline's rule, `xtiond::pipeline::quality`).
 
-use super::segment::{load_input, ConfigArgs, InputFrame};
+use super::segment::{InputFrame, Inputs, Params};
 use anyhow::Context;
-use std::path::PathBuf;
 use std::time::Instant;
 use xtiond::pipeline::quality::{self, Quality};
 use xtiond::pipeline::{Segmenter, StageTimings};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Organized PCD frames or recordings.
-    #[arg(required = true)]
-    pub inputs: Vec<PathBuf>,
+    #[command(flatten)]
+    pub inputs: Inputs,
     /// Print one JSON object (summary plus per-frame quality) instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -27,7 +25,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1)]
     pub warmup: usize,
     #[command(flatten)]
-    pub cfg: ConfigArgs,
+    pub cfg: Params,
 }
 
 /// Linear-interpolated percentile (numpy's default, as in the PCL baseline), q in [0, 100].
@@ -69,16 +67,7 @@ fn get(s: &Sample, k: usize) -> f64 {
 
 /// CPU time of the calling thread, ms.
 fn thread_cpu_ms() -> f64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime only writes the timespec we pass
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    if rc != 0 {
-        return f64::NAN;
-    }
-    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
+    xtiond::daemon::thread_cpu_ns() as f64 * 1e-6
 }
 
 struct FrameResult {
@@ -91,10 +80,7 @@ struct FrameResult {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let cfg = a.cfg.build()?;
-    let mut frames: Vec<InputFrame> = Vec::new();
-    for p in &a.inputs {
-        frames.extend(load_input(p)?);
-    }
+    let frames: Vec<InputFrame> = a.inputs.load()?;
     let threads = a.threads.max(1);
     let reps = a.reps.max(1);
     let t_wall = Instant::now();

@@ -1,4 +1,5 @@
-//! One module per subcommand.
+//! One module per subcommand, and [`args`]: the arguments several of them share.
+pub mod args;
 pub mod bench;
 pub mod bench_classify;
 pub mod bench_pipeline;
@@ -10,6 +11,7 @@ pub mod demo;
 pub mod eval;
 pub mod gen_fixture;
 pub mod import;
+pub mod measure;
 pub mod probe;
 pub mod record;
 pub mod run;

@@ -6,31 +6,25 @@
 //! every frame without it); see `docs/openni.md`. Record the Dummy device to `.xrec` instead.
 use anyhow::Context as _;
 use std::path::PathBuf;
-use std::time::Duration;
-use xtiond::camera::{self, device::OpenNiCamera, CameraError};
+use xtiond::camera::{self, device::OpenNiCamera};
 use xtiond::config::CameraConfig;
 use xtiond::formats::recording::{CreationInfo, RecordingHeader, RecordingWriter};
 use xtiond_client::frame::RawFrame;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Device URI: "" = first device, `Dummy`, a USB URI, an `.oni` path (or, for `.xrec`
-    /// output, also an `.xrec` path).
-    #[arg(long, short = 'd', default_value = "")]
-    pub device: String,
-    /// Frame pairs to record.
-    #[arg(long, short = 'n', default_value_t = 30)]
-    pub frames: u64,
+    /// The camera (for `.oni` output an OpenNI2 device or `.oni` file, not an `.xrec`).
+    #[command(flatten)]
+    pub device: super::args::DeviceArgs,
+    #[command(flatten)]
+    pub take: super::args::FramesArgs,
     /// Output file: `*.oni` (OpenNI2 recorder) or `*.xrec` (xtiond recording).
     #[arg(long, short = 'o')]
     pub output: PathBuf,
-    /// Per-frame timeout, milliseconds.
-    #[arg(long, default_value_t = 2000)]
-    pub timeout_ms: u64,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    anyhow::ensure!(a.frames > 0, "--frames must be at least 1");
+    a.take.count()?;
     let ext = a
         .output
         .extension()
@@ -38,15 +32,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .unwrap_or("")
         .to_ascii_lowercase();
     let cfg = CameraConfig {
-        uri: a.device.clone(),
+        uri: a.device.uri().to_string(),
         realtime: true,
         looping: false,
         ..CameraConfig::default()
     };
-    let timeout = Duration::from_millis(a.timeout_ms.max(1));
     let n = match ext.as_str() {
-        "oni" => record_oni(&a, &cfg, timeout)?,
-        "xrec" => record_xrec(&a, &cfg, timeout)?,
+        "oni" => record_oni(&a, &cfg)?,
+        "xrec" => record_xrec(&a, &cfg)?,
         _ => anyhow::bail!(
             "output '{}': the file name must end in .oni or .xrec",
             a.output.display()
@@ -55,31 +48,25 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let size = std::fs::metadata(&a.output).map(|m| m.len()).unwrap_or(0);
     eprintln!(
         "recorded {n} frame pairs from '{}' to {} ({size} bytes)",
-        a.device,
+        a.device.uri(),
         a.output.display()
     );
     Ok(())
 }
 
-fn record_oni(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Result<u64> {
+fn record_oni(a: &Args, cfg: &CameraConfig) -> anyhow::Result<u64> {
     anyhow::ensure!(
-        !a.device.ends_with(".xrec"),
+        xtiond::config::fake_uri(a.device.uri()).is_none(),
         "an .xrec recording cannot be recorded to .oni (OpenNI2 records OpenNI2 devices only)"
     );
-    let mut cam = OpenNiCamera::open(&a.device, cfg)
-        .with_context(|| format!("cannot open camera '{}'", a.device))?;
+    let mut cam = OpenNiCamera::open(a.device.uri(), cfg)
+        .with_context(|| format!("cannot open camera '{}'", a.device.uri()))?;
     // The error names the file and why.
     let mut rec = cam.start_recording(&a.output)?;
     let mut frame = RawFrame::boxed_zeroed();
     let mut n = 0;
-    while n < a.frames {
-        match camera::Camera::grab(&mut cam, &mut frame, timeout) {
-            Ok(()) => n += 1,
-            Err(CameraError::EndOfStream) => break,
-            Err(e) => {
-                return Err(e).with_context(|| format!("grabbing frame {} of {}", n + 1, a.frames))
-            }
-        }
+    while n < a.take.frames && a.take.grab(&mut cam, &mut frame, n)? {
+        n += 1;
     }
     rec.stop();
     drop(rec);
@@ -87,14 +74,15 @@ fn record_oni(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Result
     Ok(n)
 }
 
-fn record_xrec(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Result<u64> {
-    let mut cam = camera::open(&a.device, cfg)
-        .with_context(|| format!("cannot open camera '{}'", a.device))?;
+fn record_xrec(a: &Args, cfg: &CameraConfig) -> anyhow::Result<u64> {
+    let mut cam = camera::open(a.device.uri(), cfg)
+        .with_context(|| format!("cannot open camera '{}'", a.device.uri()))?;
     let info = cam.info().clone();
     let mut frame = RawFrame::boxed_zeroed();
     // The first pair tells the flags that hold for the recording.
-    cam.grab(&mut frame, timeout)
-        .with_context(|| format!("grabbing frame 1 of {}", a.frames))?;
+    if !a.take.grab(&mut *cam, &mut frame, 0)? {
+        anyhow::bail!("camera '{}' delivered no frames", a.device.uri());
+    }
     let header = RecordingHeader {
         device: info.name.clone(),
         depth_width: frame.header.depth_width,
@@ -110,10 +98,10 @@ fn record_xrec(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Resul
                 .duration_since(std::time::UNIX_EPOCH)
                 .map(|d| d.as_secs())
                 .unwrap_or(0),
-            source: if a.device.is_empty() {
+            source: if a.device.uri().is_empty() {
                 "first OpenNI2 device".into()
             } else {
-                a.device.clone()
+                a.device.uri().to_string()
             },
         },
     };
@@ -121,14 +109,7 @@ fn record_xrec(a: &Args, cfg: &CameraConfig, timeout: Duration) -> anyhow::Resul
         .with_context(|| format!("cannot create {}", a.output.display()))?;
     w.write_frame(&frame)?;
     let mut n = 1;
-    while n < a.frames {
-        match cam.grab(&mut frame, timeout) {
-            Ok(()) => {}
-            Err(CameraError::EndOfStream) => break,
-            Err(e) => {
-                return Err(e).with_context(|| format!("grabbing frame {} of {}", n + 1, a.frames))
-            }
-        }
+    while n < a.take.frames && a.take.grab(&mut *cam, &mut frame, n)? {
         w.write_frame(&frame)
             .with_context(|| format!("writing frame {} to {}", n + 1, a.output.display()))?;
         n += 1;

@@ -3,6 +3,7 @@
 
 use super::{Options, Report};
 use crate::config::Config;
+use crate::ui::Tap;
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::Mutex;
@@ -43,7 +44,26 @@ pub struct Shared {
     last_error: Mutex<String>,
     pub started: Instant,
     /// Hands the operator page its pictures (only while a page asks; see `ui::tap`).
-    pub ui: crate::ui::Tap,
+    pub ui: Tap,
+}
+
+/// The operator page's view of the daemon: the stop flag and the picture tap, nothing else.
+impl crate::ui::Host for Shared {
+    fn stopping(&self) -> bool {
+        Shared::stopping(self)
+    }
+
+    fn tap(&self) -> &Tap {
+        &self.ui
+    }
+}
+
+/// Add to `counter` how far `now` is beyond `before` (nothing when it is not): frames a
+/// source reports lost or corrupt since last asked, sequence numbers skipped.
+pub fn count_excess(counter: &AtomicU64, now: u64, before: u64) {
+    if now > before {
+        counter.fetch_add(now - before, Ordering::SeqCst);
+    }
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -172,13 +192,19 @@ impl Shared {
         }
     }
 
+    /// The counters now. The pipeline's (processed, dropped, failed) are read before
+    /// `frames_in`: a frame is counted in before it is sent, so what the pipeline has done
+    /// with never exceeds what came in, even while frames move.
     pub fn report(&self) -> Report {
         let c = &self.counters;
+        let frames_processed = c.frames_processed.load(Ordering::SeqCst);
+        let frames_dropped_pipeline = c.frames_dropped_pipeline.load(Ordering::SeqCst);
+        let frames_failed = c.frames_failed.load(Ordering::SeqCst);
         Report {
             frames_in: c.frames_in.load(Ordering::SeqCst),
-            frames_processed: c.frames_processed.load(Ordering::SeqCst),
-            frames_dropped_pipeline: c.frames_dropped_pipeline.load(Ordering::SeqCst),
-            frames_failed: c.frames_failed.load(Ordering::SeqCst),
+            frames_processed,
+            frames_dropped_pipeline,
+            frames_failed,
             frames_dropped_device: c.frames_dropped_device.load(Ordering::SeqCst),
             frames_corrupt: c.frames_corrupt.load(Ordering::SeqCst),
             stalls: c.stalls.load(Ordering::SeqCst),

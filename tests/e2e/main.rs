@@ -4,12 +4,15 @@
 mod common;
 
 mod bench_soak;
+mod c_client;
 mod c_header;
 mod capture;
 mod cli_get;
+mod client_crate;
 mod client_restart;
 mod daemon_faults;
 mod daemon_pipeline;
+mod daemon_process;
 mod daemon_robustness;
 mod daemon_signals;
 mod error_lines;

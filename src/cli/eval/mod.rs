@@ -77,7 +77,75 @@ pub struct Args {
     pub config: Option<PathBuf>,
 }
 
+/// `--plot` needs the `plot` feature: without it, say so before any work is done.
+fn plot_available(asked: bool, built_with_plot: bool) -> anyhow::Result<()> {
+    if asked && !built_with_plot {
+        bail!(
+            "--plot: this xtiond is built without plotting (cargo feature `plot`, on by \
+             default, left out of the .deb); build it with `--features plot`, or drop --plot"
+        );
+    }
+    Ok(())
+}
+
+/// The rows of a run: passes per track, their metrics and reliability.
+type Rows = [(usize, Metrics, Reliability)];
+
+/// confusion.png, risk_coverage.png (single passes) and reliability.png (every track length).
+#[cfg(feature = "plot")]
+fn plots(
+    dir: &std::path::Path,
+    model_path: &std::path::Path,
+    clf: &Classifier,
+    res: &[(usize, Prediction)],
+    single: &Metrics,
+    rows: &Rows,
+    views: ViewsArg,
+) -> anyhow::Result<()> {
+    let title = model_path
+        .file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let files = xtiond::classify::plot::write_plots(dir, clf.classes(), res, single, &title)?;
+    let series: Vec<xtiond::classify::plot::ReliabilitySeries> = rows
+        .iter()
+        .map(|(n, _, r)| {
+            (
+                format!(
+                    "{n} pass{} ({views:?} views), ECE {:.3}",
+                    if *n == 1 { "" } else { "es" },
+                    r.ece
+                ),
+                r.bins.clone(),
+            )
+        })
+        .collect();
+    let rel = dir.join("reliability.png");
+    xtiond::classify::plot::write_reliability(&rel, &series, &title)?;
+    eprintln!(
+        "wrote {}, {} and {}",
+        files.confusion.display(),
+        files.risk_coverage.display(),
+        rel.display()
+    );
+    Ok(())
+}
+
+#[cfg(not(feature = "plot"))]
+fn plots(
+    _: &std::path::Path,
+    _: &std::path::Path,
+    _: &Classifier,
+    _: &[(usize, Prediction)],
+    _: &Metrics,
+    _: &Rows,
+    _: ViewsArg,
+) -> anyhow::Result<()> {
+    Ok(())
+}
+
 pub fn run(a: Args) -> anyhow::Result<()> {
+    plot_available(a.plot.is_some(), cfg!(feature = "plot"))?;
     if let Some(t) = a.threshold {
         if !(t > 0.0 && t <= 1.0) {
             bail!("--threshold {t} outside (0, 1]");
@@ -122,34 +190,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         rows.push((n, m, rel));
     }
     if let Some(dir) = &a.plot {
-        let title = model_path
-            .file_name()
-            .map(|f| f.to_string_lossy().into_owned())
-            .unwrap_or_default();
         let single = Metrics::compute(clf.classes(), &res, threshold);
-        let files = xtiond::classify::plot::write_plots(dir, clf.classes(), &res, &single, &title)?;
-        let series: Vec<xtiond::classify::plot::ReliabilitySeries> = rows
-            .iter()
-            .map(|(n, _, r)| {
-                (
-                    format!(
-                        "{n} pass{} ({:?} views), ECE {:.3}",
-                        if *n == 1 { "" } else { "es" },
-                        a.views,
-                        r.ece
-                    ),
-                    r.bins.clone(),
-                )
-            })
-            .collect();
-        let rel = dir.join("reliability.png");
-        xtiond::classify::plot::write_reliability(&rel, &series, &title)?;
-        eprintln!(
-            "wrote {}, {} and {}",
-            files.confusion.display(),
-            files.risk_coverage.display(),
-            rel.display()
-        );
+        plots(dir, model_path, &clf, &res, &single, &rows, a.views)?;
     }
     if a.json {
         let one = |m: &Metrics, r: &Reliability| {
@@ -330,4 +372,15 @@ fn ablation(a: &Args) -> anyhow::Result<()> {
     }
     println!();
     Ok(())
+}
+
+#[cfg(test)]
+mod plot_tests {
+    #[test]
+    fn plot_without_the_feature_is_a_clear_error() {
+        let e = super::plot_available(true, false).unwrap_err().to_string();
+        assert!(e.contains("--plot") && e.contains("feature `plot`"), "{e}");
+        super::plot_available(true, true).unwrap();
+        super::plot_available(false, false).unwrap();
+    }
 }
