@@ -175,12 +175,6 @@ impl Classifier {
         self.model.classes.len() + self.has_novelty() as usize
     }
 
-    /// κ, the effective-passes exponent fitted on placement tracks, if the model has a fusion
-    /// calibration (None: passes are fused as independent).
-    pub fn evidence_exponent(&self) -> Option<f32> {
-        self.model.fusion.as_ref().map(|f| f.evidence_exponent)
-    }
-
     /// What the model does in an open world, one line each (for the log and `status`).
     pub fn describe_open_world(&self) -> Vec<String> {
         let mut v = Vec::new();
@@ -193,15 +187,6 @@ impl Classifier {
             None => v.push(
                 "no unknown-object hypothesis (model without a novelty part): every object is named or unclassified, never \"unknown\"".into(),
             ),
-        }
-        match &self.model.fusion {
-            Some(f) => v.push(format!(
-                "fusion calibrated on placement tracks: n passes weigh as n^{:.2} independent ones",
-                f.evidence_exponent
-            )),
-            None => {
-                v.push("fusion not calibrated: every pass counts as independent evidence".into())
-            }
         }
         v
     }

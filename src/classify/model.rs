@@ -22,10 +22,8 @@ use std::path::{Path, PathBuf};
 /// The `format` value of every model file.
 pub const FORMAT: &str = "xtiond-classifier";
 /// The version this build writes. Version 2 added the tree ensemble, the calibration and the
-/// training clouds' voxel leaf; version 3 the unknown-object hypothesis ([`Novelty`]) and the
-/// fusion calibration ([`FusionCalibration`]), and names the feature families (older files'
-/// letters still read). Files of versions 1 and 2 are still read: they have no unknown
-/// hypothesis and an uncalibrated fusion.
+/// training clouds' voxel leaf; version 3 the unknown-object hypothesis ([`Novelty`]). Files
+/// of versions 1 and 2 are still read: they have no unknown hypothesis.
 pub const VERSION: u32 = 3;
 /// The oldest version this build reads.
 pub const MIN_VERSION: u32 = 1;
@@ -143,39 +141,6 @@ pub struct Model {
     /// of and has no "unknown").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub novelty: Option<Novelty>,
-    /// How the tracker weighs repeated passes, fitted on placement tracks (version 3).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub fusion: Option<FusionCalibration>,
-}
-
-/// The tracker's fusion fitted on placement tracks of out-of-fold training clouds: n passes
-/// weigh as n^κ independent ones (see `track::bayes`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FusionCalibration {
-    /// κ in [0, 1].
-    pub evidence_exponent: f32,
-    /// The filter memory (passes) it was fitted with.
-    pub memory: f32,
-    /// Track lengths fitted on, and the number of tracks.
-    pub passes: Vec<usize>,
-    pub tracks: usize,
-    /// Mean negative log-likelihood of the true class per κ tried.
-    pub nll: Vec<(f32, f64)>,
-}
-
-impl FusionCalibration {
-    fn validate(&self) -> Result<(), String> {
-        if !(0.0..=1.0).contains(&self.evidence_exponent) {
-            return Err(format!(
-                "fusion calibration: exponent {} outside [0, 1]",
-                self.evidence_exponent
-            ));
-        }
-        if self.memory.is_nan() || self.memory < 1.0 {
-            return Err(format!("fusion calibration: memory {}", self.memory));
-        }
-        Ok(())
-    }
 }
 
 #[derive(Serialize)]
@@ -248,9 +213,6 @@ impl Model {
                     nv.n_classes
                 ));
             }
-        }
-        if let Some(f) = &self.fusion {
-            f.validate()?;
         }
         Ok(())
     }

@@ -322,7 +322,6 @@ pub fn train(
         leaf,
         calibration,
         novelty,
-        fusion: None,
     };
     Ok((model, results))
 }

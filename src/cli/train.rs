@@ -129,9 +129,6 @@ pub struct Args {
     /// Store no unknown-object hypothesis (the model then never says "unknown").
     #[arg(long)]
     pub no_novelty: bool,
-    /// Store no fusion calibration (the tracker then counts every pass as independent).
-    #[arg(long)]
-    pub no_fusion_calibration: bool,
 }
 
 /// Trees per forest by default.
@@ -348,7 +345,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         pb.set_length(total as u64);
         pb.set_position(done as u64);
     };
-    let (mut model, results) = train::train(&ds, &cfg, &mut progress)?;
+    let (model, results) = train::train(&ds, &cfg, &mut progress)?;
     pb.finish();
     if a.verbose_cv {
         for r in &results {
@@ -429,7 +426,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         Some(l) => eprintln!("training clouds: occupied-voxel points of a {:.2} mm lattice", l * 1e3),
         None => eprintln!("training clouds are not on a voxel lattice: no leaf recorded (the daemon passes its segmentation voxels)"),
     }
-    open_world(&ds, &mut model, &results, !a.no_fusion_calibration)?;
+    open_world(&ds, &model, &results)?;
     model
         .save(&a.output)
         .with_context(|| format!("saving {}", a.output.display()))?;
@@ -437,19 +434,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Track lengths the fusion calibration is fitted on (placement tracks).
-pub const FUSION_PASSES: [usize; 5] = [2, 5, 10, 20, 40];
-
 /// The open-world part of a trained model, on its out-of-fold training clouds: the novelty
-/// rule's effect on one pass, κ fitted on placement tracks (stored as the model's fusion
-/// calibration), and placement tracks of 1, 5 and 40 passes with it.
+/// rule's calibration, and placement tracks of 1, 5 and 40 passes fused by the tracker's
+/// filter (the clouds' views as the daemon forms them).
 fn open_world(
     ds: &Dataset,
-    model: &mut xtiond::classify::Model,
+    model: &xtiond::classify::Model,
     results: &[train::CvResult],
-    fit_fusion: bool,
 ) -> anyhow::Result<()> {
-    use xtiond::classify::model::FusionCalibration;
     use xtiond::track::multipass::{self, Reliability, Views};
     use xtiond::track::BayesParams;
     match &model.novelty {
@@ -463,88 +455,19 @@ fn open_world(
         None => eprintln!("no unknown-object hypothesis stored"),
     }
     let Some((preds, groups)) = train::held_out_hypotheses(ds, model, results) else {
-        eprintln!("no out-of-fold scores of the selected configuration: fusion not calibrated");
+        eprintln!("no out-of-fold scores of the selected configuration: no track estimate");
         return Ok(());
     };
     let k = model.classes.len();
     let h = k + model.novelty.is_some() as usize;
     let threshold = model.calibration.as_ref().map_or(0.5, |c| c.threshold);
-    let params = BayesParams::default();
-    if fit_fusion {
-        let fit = multipass::fit_exponent(
-            params,
-            &preds,
-            &groups,
-            h,
-            k,
-            threshold,
-            &FUSION_PASSES,
-            &(0..=10).map(|i| i as f32 / 10.0).collect::<Vec<_>>(),
-        )?;
-        eprintln!(
-            "fusion on placement tracks of {:?} passes ({} tracks): kappa {:.1}, the largest whose tracks publish no more wrong classes than single passes (FPR {:.3}); per kappa: NLL, worst FPR: {}",
-            FUSION_PASSES,
-            fit.tracks,
-            fit.evidence_exponent,
-            fit.fpr_single,
-            fit.nll
-                .iter()
-                .zip(&fit.fpr)
-                .map(|((k, v), (_, w))| format!("{k:.1} {v:.3} {w:.3}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
-        model.fusion = Some(FusionCalibration {
-            evidence_exponent: fit.evidence_exponent,
-            memory: params.memory,
-            passes: FUSION_PASSES.to_vec(),
-            tracks: fit.tracks,
-            nll: fit.nll,
-        });
-    }
-    // Every κ tried, at the model's threshold: the table docs/tracking.md quotes.
-    let track_rates = |kappa: f32, n: usize| -> anyhow::Result<(f64, f64, f64, usize, usize)> {
-        let fused = multipass::fuse_views(
-            params.with_exponent(kappa),
-            &preds,
-            &groups,
-            h,
-            n,
-            Views::Placement,
-            0,
-        )?;
-        let (mut ok, mut bad) = (0usize, 0usize);
-        for (t, f) in &fused {
-            match f.decide(threshold) {
-                Some(c) if c == *t => ok += 1,
-                Some(c) if c < k => bad += 1,
-                _ => {}
-            }
-        }
-        let r = Reliability::of(&fused, 10);
-        let m = fused.len().max(1) as f64;
-        Ok((ok as f64 / m, bad as f64 / m, r.ece, r.right_at_09, r.at_09))
-    };
-    eprintln!("  kappa | 5 passes: TPR FPR ECE p>=0.9 right | 40 passes: TPR FPR ECE p>=0.9 right");
-    for i in 0..=10 {
-        let kk = i as f32 / 10.0;
-        let a5 = track_rates(kk, 5)?;
-        let a40 = track_rates(kk, 40)?;
-        eprintln!(
-            "  {kk:.1}   | {:.3} {:.3} {:.3} {}/{} | {:.3} {:.3} {:.3} {}/{}",
-            a5.0, a5.1, a5.2, a5.3, a5.4, a40.0, a40.1, a40.2, a40.3, a40.4
-        );
-    }
-    let kappa = model
-        .fusion
-        .as_ref()
-        .map_or(xtiond::track::bayes::UNCALIBRATED_EXPONENT, |f| {
-            f.evidence_exponent
-        });
+    let keys = xtiond::classify::evaluate::view_keys(ds);
+    let keys: Vec<_> = (0..preds.len()).map(|i| keys[i % keys.len()]).collect();
     for n in [1usize, 5, 40] {
         let fused = multipass::fuse_views(
-            params.with_exponent(kappa),
+            BayesParams::default(),
             &preds,
+            &keys,
             &groups,
             h,
             n,

@@ -1,4 +1,4 @@
-//! `[track]`: association gate, track expiry, Kalman and naive Bayes filter parameters.
+//! `[track]`: association gate, track expiry, Kalman and class filter parameters.
 
 use super::{ConfigError, Keys, Section};
 use serde::{Deserialize, Serialize};
@@ -25,9 +25,15 @@ pub struct TrackConfig {
     /// Class filter: no hypothesis's posterior drops below this. In (0, 0.01].
     pub posterior_floor: f32,
     /// Class filter: the passes it remembers (an exponentially weighted mean of the last this
-    /// many passes' log-likelihoods; a swapped object takes about half as many passes to take
-    /// over its track). In [1, 100000].
+    /// many passes' log-likelihoods in each view; a swapped object takes about ln 2 · memory
+    /// passes to take over its track, and a view unseen for this many passes is forgotten).
+    /// In [1, 100000].
     pub memory: f32,
+    /// Class filter: a pass whose cluster centroid or any extent differs by this much (m) from
+    /// every view the track has is a new view (independent evidence); closer passes are the
+    /// same view and are averaged. 0: every pass is a view of its own (the classical naive
+    /// Bayes product). In [0, 1].
+    pub view_step: f32,
 }
 
 impl Default for TrackConfig {
@@ -42,6 +48,7 @@ impl Default for TrackConfig {
             likelihood_floor: 1e-3,
             posterior_floor: 1e-4,
             memory: 30.0,
+            view_step: 0.015,
         }
     }
 }
@@ -73,6 +80,10 @@ impl Section for TrackConfig {
         let m = self.memory;
         k.ensure((1.0..=100_000.0).contains(&m), "memory", || {
             format!("must be in [1, 100000] passes, got {m}")
+        })?;
+        let v = self.view_step;
+        k.ensure((0.0..=1.0).contains(&v), "view_step", || {
+            format!("must be in [0, 1] m, got {v}")
         })
     }
 }

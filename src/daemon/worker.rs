@@ -93,8 +93,9 @@ impl Stages {
             let n = classifier.as_ref().map_or(0, |c| c.num_hypotheses());
             // Keep track ids and positions; only the class posteriors start again.
             self.tracker.set_num_classes(n);
-            if let Some(c) = &classifier {
-                open_world(&mut self.tracker, c, cfg.classify.model.as_deref());
+            match &classifier {
+                Some(c) => open_world(&mut self.tracker, c, cfg.classify.model.as_deref()),
+                None => self.tracker.set_unknown_hypothesis(None),
             }
             self.tracker.set_yaw_symmetry(
                 &classifier
@@ -216,13 +217,10 @@ impl Stages {
     }
 }
 
-/// The model's open-world behaviour for the tracker (κ of its fusion calibration), and in the
-/// log (whether it has an unknown-object hypothesis).
+/// The model's open-world behaviour for the tracker (which hypothesis is "unknown"), and in
+/// the log (whether it has one).
 fn open_world(tracker: &mut Tracker, c: &Classifier, path: Option<&std::path::Path>) {
-    tracker.set_evidence_exponent(
-        c.evidence_exponent()
-            .unwrap_or(crate::track::bayes::UNCALIBRATED_EXPONENT),
-    );
+    tracker.set_unknown_hypothesis(c.has_novelty().then_some(c.classes().len()));
     let name = path.map(|p| p.display().to_string()).unwrap_or_default();
     for line in c.describe_open_world() {
         if c.has_novelty() {

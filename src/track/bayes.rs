@@ -1,23 +1,33 @@
-//! Fusion of class probability vectors over passes, respecting that passes of a still object
+//! Fusion of class probability vectors over passes, respecting that passes of one still view
 //! are not independent.
 //!
 //! Each pass's vector `p_t` (the classifier's calibrated class probabilities, and with a
-//! novelty model the unknown hypothesis as the last entry) is floored and taken in log space,
-//! `l_t(h) = ln max(p_t(h) / Σ p_t, likelihood_floor)`. The filter keeps the exponentially
-//! weighted mean of these over the last `memory` passes and the total weight `W`:
+//! novelty model the unknown-object hypothesis as the last entry) is floored and taken in log
+//! space, `l_t(h) = ln max(p_t(h) / Σ p_t, likelihood_floor)`.
+//!
+//! **Views.** A depth camera that looks at a still object sees the same surface from the same
+//! place every frame: consecutive frames differ by sensor noise, not by new information, and a
+//! classifier's errors on them are the same errors (a whole placement of a known object is
+//! misclassified together, and an unknown object is called the same wrong class every frame).
+//! So the filter groups its passes into *views*: a pass belongs to an existing view when its
+//! cluster's centroid and each of its extents are within `view_step` (default 15 mm) of those of
+//! the view's first pass, else it opens a new view. 15 mm is the step at which a labelled
+//! dataset's consecutive frames are counted as a new placement of the object
+//! ([`crate::classify::placement::PLACEMENT_GAP`]): below it, frames are the same placement.
+//! Within a view the passes are averaged (an exponentially weighted mean over the last `memory`
+//! passes of the view), and distinct views multiply as independent evidence:
 //!
 //! ```text
-//! W_t = λ W_{t−1} + 1,    m_t = m_{t−1} + (l_t − m_{t−1}) / W_t,    λ = 1 − 1/memory
-//! posterior_t(h) ∝ exp(W_t^κ · m_t(h))          (then every h raised to posterior_floor)
+//! m_v = weighted mean of l_t over the passes t of view v
+//! posterior(h) ∝ exp(Σ_v m_v(h))          (then every h raised to posterior_floor)
 //! ```
 //!
-//! `W^κ` is the effective number of independent passes. κ = 1 with an unbounded memory is the
-//! naive Bayes product (every pass new evidence); κ = 0 is the geometric mean of the passes:
-//! any number of identical passes gives exactly the posterior of one. The model file's fusion
-//! calibration fits κ on placement tracks of out-of-fold training clouds (several passes over
-//! the near-identical clouds of one placement, as a robot looking at a still object gets them;
-//! see `docs/tracking.md`); a model without one fuses with κ = 1. The memory also bounds how long
-//! an old object holds a track whose object was swapped (about `memory / 2` passes).
+//! Forty identical frames give exactly the posterior of one; an object seen from several places
+//! (the camera or the object moved) gathers evidence view by view, like the naive Bayes product
+//! of the classical filter. A pass without view information (`update`) is a view of its own. A
+//! view not updated during the last `memory` passes is forgotten, so a swapped object takes a
+//! track over within about `ln 2 · memory` passes (21 at the default 30) even when it looks
+//! the same size.
 //!
 //! The posterior floor keeps every hypothesis alive and caps the reported confidence at
 //! `1 − (H−1)·posterior_floor`.
@@ -25,18 +35,16 @@
 use super::TrackError;
 use crate::config::TrackConfig;
 
-/// κ for a model without a fusion calibration: every pass counts as independent.
-pub const UNCALIBRATED_EXPONENT: f32 = 1.0;
-
-/// The parameters of [`BayesFilter`]: floors and memory from `[track]`, κ from the model.
+/// The parameters of [`BayesFilter`], from `[track]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BayesParams {
     pub likelihood_floor: f32,
     pub posterior_floor: f32,
-    /// Passes the filter remembers (λ = 1 − 1/memory; ≥ 1, `f32::INFINITY` = all).
+    /// Passes a view's mean remembers (λ = 1 − 1/memory; ≥ 1, `f32::INFINITY` = all), and
+    /// passes after which a view not seen again is forgotten.
     pub memory: f32,
-    /// κ: the effective number of independent passes is W^κ (0 ≤ κ ≤ 1).
-    pub evidence_exponent: f32,
+    /// Centroid and extent change (m) that makes a pass a new view.
+    pub view_step: f32,
 }
 
 impl Default for BayesParams {
@@ -51,18 +59,32 @@ impl From<&TrackConfig> for BayesParams {
             likelihood_floor: c.likelihood_floor,
             posterior_floor: c.posterior_floor,
             memory: c.memory,
-            evidence_exponent: UNCALIBRATED_EXPONENT,
+            view_step: c.view_step,
         }
     }
 }
 
-impl BayesParams {
-    /// The same parameters with the model's κ.
-    pub fn with_exponent(self, evidence_exponent: f32) -> Self {
-        BayesParams {
-            evidence_exponent,
-            ..self
-        }
+/// Where a pass was seen from: the cluster's centroid (m, camera frame) and extents (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViewKey {
+    pub centroid: [f32; 3],
+    pub extents: [f32; 3],
+}
+
+impl ViewKey {
+    /// True when `other` is within `step` of this view in centroid distance and every extent.
+    pub fn same_view(&self, other: &ViewKey, step: f32) -> bool {
+        let d2: f32 = (0..3)
+            .map(|i| (self.centroid[i] - other.centroid[i]).powi(2))
+            .sum();
+        d2.sqrt() < step && (0..3).all(|i| (self.extents[i] - other.extents[i]).abs() < step)
+    }
+
+    fn finite(&self) -> bool {
+        self.centroid
+            .iter()
+            .chain(&self.extents)
+            .all(|v| v.is_finite())
     }
 }
 
@@ -89,14 +111,21 @@ pub fn validate_probabilities(p: &[f32], expected: usize) -> Result<(), TrackErr
     Ok(())
 }
 
+/// One view of a track: its first pass's key, the weighted mean of its passes' floored
+/// log-likelihoods, their total weight, and the pass count at its last update.
+#[derive(Debug, Clone, PartialEq)]
+struct View {
+    key: Option<ViewKey>,
+    mean: Vec<f64>,
+    weight: f64,
+    last: u32,
+}
+
 /// Per-track posterior over the hypotheses (classes, and "unknown" last when the model has a
-/// novelty part), fused over passes. See the module docs.
+/// novelty part), fused over passes view by view. See the module docs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BayesFilter {
-    /// Weighted mean of the passes' floored log-likelihoods, one per hypothesis.
-    mean: Vec<f64>,
-    /// Total weight W of the remembered passes.
-    weight: f64,
+    views: Vec<View>,
     /// The normalised, floored log posterior (kept up to date by `update`).
     log_post: Vec<f64>,
     passes: u32,
@@ -107,8 +136,7 @@ impl BayesFilter {
     /// A uniform prior over `num_classes` hypotheses.
     pub fn new(num_classes: usize, params: BayesParams) -> Self {
         let mut f = BayesFilter {
-            mean: Vec::new(),
-            weight: 0.0,
+            views: Vec::new(),
             log_post: Vec::new(),
             passes: 0,
             params,
@@ -124,18 +152,14 @@ impl BayesFilter {
         } else {
             0.0
         };
-        self.mean = vec![0.0; num_classes];
+        self.views.clear();
         self.log_post = vec![u; num_classes];
-        self.weight = 0.0;
         self.passes = 0;
     }
 
-    /// New parameters; they apply from the next pass (the posterior is recomputed now).
+    /// New parameters; they apply from the next pass.
     pub fn set_params(&mut self, params: BayesParams) {
         self.params = params;
-        if self.passes > 0 {
-            self.refresh();
-        }
     }
 
     pub fn params(&self) -> BayesParams {
@@ -146,43 +170,74 @@ impl BayesFilter {
         self.log_post.len()
     }
 
-    /// Number of passes fused so far.
+    /// Passes fused since the last reset.
     pub fn passes(&self) -> u32 {
         self.passes
     }
 
-    /// The effective number of independent passes, W^κ (0 before the first pass).
-    pub fn effective_passes(&self) -> f64 {
-        if self.passes == 0 {
-            0.0
-        } else {
-            self.weight
-                .powf(self.params.evidence_exponent.clamp(0.0, 1.0) as f64)
-        }
+    /// Distinct views the posterior rests on (the independent evidence it counts).
+    pub fn views(&self) -> usize {
+        self.views.len()
+    }
+
+    /// Fuse one pass without view information: it counts as a view of its own (the classical
+    /// naive Bayes pass). See [`BayesFilter::update_view`].
+    pub fn update(&mut self, probabilities: &[f32]) -> Result<(), TrackError> {
+        self.update_view(probabilities, None)
     }
 
     /// Fuse one pass's probabilities (need not be normalised; one entry per hypothesis, finite,
-    /// ≥ 0, not all 0). On error the filter is unchanged.
-    pub fn update(&mut self, probabilities: &[f32]) -> Result<(), TrackError> {
+    /// ≥ 0, not all 0) seen from `key`. On error the filter is unchanged.
+    pub fn update_view(
+        &mut self,
+        probabilities: &[f32],
+        key: Option<ViewKey>,
+    ) -> Result<(), TrackError> {
         let k = self.log_post.len();
         validate_probabilities(probabilities, k)?;
+        let key = key.filter(ViewKey::finite);
         self.passes += 1;
         if k == 0 {
             return Ok(());
         }
         let sum: f64 = probabilities.iter().map(|&v| v as f64).sum();
         let lf = (self.params.likelihood_floor as f64).clamp(1e-12, 1.0);
+        let l = probabilities
+            .iter()
+            .map(|&p| ((p as f64) / sum).max(lf).ln());
         let memory = (self.params.memory as f64).max(1.0);
-        let lambda = if memory.is_finite() {
-            1.0 - 1.0 / memory
-        } else {
-            1.0
-        };
-        self.weight = lambda * self.weight + 1.0;
-        let w = self.weight;
-        for (m, &p) in self.mean.iter_mut().zip(probabilities) {
-            let l = ((p as f64) / sum).max(lf).ln();
-            *m += (l - *m) / w;
+        let now = self.passes;
+        // Views unseen for `memory` passes are forgotten.
+        if memory.is_finite() {
+            self.views.retain(|v| ((now - v.last) as f64) < memory);
+        }
+        let step = self.params.view_step;
+        let same = key.and_then(|q| {
+            self.views
+                .iter()
+                .position(|v| v.key.is_some_and(|r| r.same_view(&q, step)))
+        });
+        match same {
+            Some(j) => {
+                let v = &mut self.views[j];
+                let lambda = if memory.is_finite() {
+                    1.0 - 1.0 / memory
+                } else {
+                    1.0
+                };
+                v.weight = lambda * v.weight + 1.0;
+                let w = v.weight;
+                for (m, l) in v.mean.iter_mut().zip(l) {
+                    *m += (l - *m) / w;
+                }
+                v.last = now;
+            }
+            None => self.views.push(View {
+                key,
+                mean: l.collect(),
+                weight: 1.0,
+                last: now,
+            }),
         }
         self.refresh();
         Ok(())
@@ -193,17 +248,16 @@ impl BayesFilter {
         if k == 0 {
             return;
         }
-        let n = self.effective_passes();
-        for (lp, m) in self.log_post.iter_mut().zip(&self.mean) {
-            *lp = n * m;
+        for (h, lp) in self.log_post.iter_mut().enumerate() {
+            *lp = self.views.iter().map(|v| v.mean[h]).sum();
         }
         normalise(&mut self.log_post);
         // The posterior floor, kept below 1/(2K) so that it can never flatten the posterior.
-        let pf = (self.params.posterior_floor as f64).clamp(1e-300, 0.5 / k as f64);
-        let lpf = pf.ln();
-        if self.log_post.iter().any(|&v| v < lpf) {
-            for v in &mut self.log_post {
-                *v = v.max(lpf);
+        let pf = (self.params.posterior_floor as f64).min(0.5 / k as f64);
+        if pf > 0.0 {
+            let lpf = pf.ln();
+            for lp in &mut self.log_post {
+                *lp = lp.max(lpf);
             }
             normalise(&mut self.log_post);
         }
@@ -251,14 +305,20 @@ mod tests {
     fn naive() -> BayesParams {
         BayesParams {
             memory: f32::INFINITY,
-            evidence_exponent: 1.0,
             ..BayesParams::default()
         }
     }
 
+    fn at(x: f32) -> Option<ViewKey> {
+        Some(ViewKey {
+            centroid: [x, 0.0, 1.0],
+            extents: [0.1, 0.05, 0.02],
+        })
+    }
+
     #[test]
     fn uniform_prior_and_single_pass() {
-        for params in [naive(), naive().with_exponent(0.0), BayesParams::default()] {
+        for params in [naive(), BayesParams::default()] {
             let mut f = BayesFilter::new(3, params);
             assert_eq!(f.decide(0.0), None, "no pass yet: unclassified");
             let p = f.posterior();
@@ -291,7 +351,7 @@ mod tests {
     }
 
     #[test]
-    fn naive_product_with_kappa_one_and_no_forgetting() {
+    fn passes_without_a_view_multiply_like_naive_bayes() {
         let mut f = BayesFilter::new(2, naive());
         f.update(&[0.6, 0.4]).unwrap();
         f.update(&[0.6, 0.4]).unwrap();
@@ -301,27 +361,58 @@ mod tests {
             "{:?}",
             f.posterior()
         );
+        assert_eq!(f.views(), 2);
+    }
+
+    #[test]
+    fn identical_frames_of_one_view_weigh_as_one_and_new_views_add_evidence() {
+        let mut f = BayesFilter::new(2, BayesParams::default());
+        for _ in 0..40 {
+            f.update_view(&[0.8, 0.2], at(0.0)).unwrap();
+        }
+        assert_eq!(f.views(), 1);
+        assert!((f.posterior()[0] - 0.8).abs() < 1e-5, "{:?}", f.posterior());
+        // 5 mm away: the same view; 20 mm away: a new one.
+        f.update_view(&[0.8, 0.2], at(0.005)).unwrap();
+        assert_eq!(f.views(), 1);
+        f.update_view(&[0.8, 0.2], at(0.02)).unwrap();
+        assert_eq!(f.views(), 2);
+        let want = 0.64 / (0.64 + 0.04);
+        assert!(
+            (f.posterior()[0] - want).abs() < 1e-4,
+            "{:?}",
+            f.posterior()
+        );
     }
 
     #[test]
     fn hundreds_of_passes_stay_finite_and_floored_and_a_swap_wins_within_the_memory() {
         let mut f = BayesFilter::new(4, BayesParams::default());
         for _ in 0..1000 {
-            f.update(&[1.0, 0.0, 0.0, 0.0]).unwrap();
+            f.update_view(&[1.0, 0.0, 0.0, 0.0], at(0.0)).unwrap();
         }
         let p = f.posterior();
         assert!(p.iter().all(|v| v.is_finite()));
         assert!(p[1] >= 0.9e-4, "posterior floor holds: {p:?}");
+        // Another object of the same size at the same place.
         let memory = f.params().memory as usize;
         let mut took = None;
         for k in 1..=memory {
-            f.update(&[0.0, 1.0, 0.0, 0.0]).unwrap();
+            f.update_view(&[0.0, 1.0, 0.0, 0.0], at(0.0)).unwrap();
             if f.decide(0.5) == Some(1) {
                 took = Some(k);
                 break;
             }
         }
         let k = took.expect("the new object wins within the memory");
-        assert!(k <= memory / 2 + 1, "{k} passes");
+        // The old mean halves after ln 2 · memory passes.
+        let half = (std::f64::consts::LN_2 * memory as f64).ceil() as usize;
+        assert!(k <= half + 1, "{k} passes");
+        // Passes without views: only the last `memory` are kept.
+        let mut g = BayesFilter::new(2, BayesParams::default());
+        for _ in 0..100 {
+            g.update(&[0.6, 0.4]).unwrap();
+        }
+        assert!(g.views() <= memory, "{}", g.views());
     }
 }

@@ -24,7 +24,7 @@
 //! its class is fused alone (1 pass). One `Xoshiro256PlusPlus` stream seeded with `seed`, the
 //! clouds taken in input order: the same input and seed give the same result.
 
-use super::bayes::{validate_probabilities, BayesFilter, BayesParams};
+use super::bayes::{validate_probabilities, BayesFilter, BayesParams, ViewKey};
 use super::TrackError;
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -81,21 +81,32 @@ pub enum Views {
 }
 
 /// Fused tracks with views of either kind: `groups[i]` is cloud `i`'s placement (used by
-/// [`Views::Placement`]; clouds of one placement are taken in input order). One
-/// `(true class, filter)` per cloud, in input order.
+/// [`Views::Placement`]; clouds of one placement are taken in input order), `keys[i]` where it
+/// was seen from (centroid and extents: the filter's views, as the daemon's tracker forms
+/// them; empty = every pass a view of its own). One `(true class, filter)` per cloud, in
+/// input order.
+#[allow(clippy::too_many_arguments)]
 pub fn fuse_views(
     params: BayesParams,
     predictions: &[(usize, Vec<f32>)],
+    keys: &[ViewKey],
     groups: &[usize],
     num_classes: usize,
     passes: usize,
     views: Views,
     seed: u64,
 ) -> Result<Vec<(usize, BayesFilter)>, TrackError> {
-    if views == Views::Random {
-        return fuse_with(params, predictions, num_classes, passes, seed);
-    }
     let err = |m: String| Err(TrackError::Multipass(m));
+    if !keys.is_empty() && keys.len() != predictions.len() {
+        return err(format!(
+            "{} view keys for {} clouds",
+            keys.len(),
+            predictions.len()
+        ));
+    }
+    if views == Views::Random {
+        return fuse_random(params, predictions, keys, num_classes, passes, seed);
+    }
     if passes == 0 {
         return err("passes must be at least 1".into());
     }
@@ -124,7 +135,8 @@ pub fn fuse_views(
         let start = run.iter().position(|&j| j == i).unwrap_or(0);
         let mut f = BayesFilter::new(num_classes, params);
         for k in 0..passes {
-            f.update(&predictions[run[(start + k) % run.len()]].1)?;
+            let j = run[(start + k) % run.len()];
+            f.update_view(&predictions[j].1, keys.get(j).copied())?;
         }
         out.push((*c, f));
     }
@@ -142,6 +154,19 @@ pub fn fuse_with(
     passes: usize,
     seed: u64,
 ) -> Result<Vec<(usize, BayesFilter)>, TrackError> {
+    fuse_random(params, predictions, &[], num_classes, passes, seed)
+}
+
+/// [`fuse_with`] with each cloud's view key (`keys` empty: none).
+fn fuse_random(
+    params: BayesParams,
+    predictions: &[(usize, Vec<f32>)],
+    keys: &[ViewKey],
+    num_classes: usize,
+    passes: usize,
+    seed: u64,
+) -> Result<Vec<(usize, BayesFilter)>, TrackError> {
+    let key = |j: usize| keys.get(j).copied();
     let err = |m: String| Err(TrackError::Multipass(m));
     if passes == 0 {
         return err("passes must be at least 1".into());
@@ -167,7 +192,7 @@ pub fn fuse_with(
     let mut pool: Vec<usize> = Vec::new();
     for (i, (c, p)) in predictions.iter().enumerate() {
         let mut f = BayesFilter::new(num_classes, params);
-        f.update(p)?;
+        f.update_view(p, key(i))?;
         pool.clear();
         pool.extend(by_class[*c].iter().copied().filter(|&j| j != i));
         let extra = passes - 1;
@@ -177,12 +202,12 @@ pub fn fuse_with(
                 for k in 0..extra {
                     let j = rng.gen_range(k..pool.len());
                     pool.swap(k, j);
-                    f.update(&predictions[pool[k]].1)?;
+                    f.update_view(&predictions[pool[k]].1, key(pool[k]))?;
                 }
             } else {
                 for _ in 0..extra {
                     let j = pool[rng.gen_range(0..pool.len())];
-                    f.update(&predictions[j].1)?;
+                    f.update_view(&predictions[j].1, key(j))?;
                 }
             }
         }
@@ -242,6 +267,8 @@ pub struct Reliability {
     pub at_09: usize,
     pub right_at_09: usize,
     pub tracks: usize,
+    /// Mean number of distinct views per track (the independent evidence the filter counted).
+    pub mean_views: f64,
 }
 
 impl Reliability {
@@ -282,99 +309,8 @@ impl Reliability {
             at_09: at,
             right_at_09: right_at,
             tracks: n,
+            mean_views: tracks.iter().map(|(_, f)| f.views() as f64).sum::<f64>()
+                / tracks.len().max(1) as f64,
         }
     }
-}
-
-/// The result of [`fit_exponent`]: the chosen κ and, per κ tried, the mean negative
-/// log-likelihood of the true class and the false-positive rate at the threshold of placement
-/// tracks of every length given (pooled), and the same rate of single passes.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ExponentFit {
-    pub evidence_exponent: f32,
-    /// (κ, mean NLL, worst FPR over the track lengths).
-    pub nll: Vec<(f32, f64)>,
-    pub fpr: Vec<(f32, f64)>,
-    /// FPR of single passes.
-    pub fpr_single: f64,
-    pub tracks: usize,
-}
-
-/// Chooses κ ([`BayesParams::evidence_exponent`]) on placement tracks: every cloud starts a
-/// track of each length in `passes` over its placement ([`Views::Placement`]). The rule: the
-/// largest κ of `grid` (the most evidence a track may gather) whose tracks of no length
-/// publish a wrong class (a class index below `classes`, at `threshold`) more often than
-/// single passes do, within one sample — looking longer at a still object must not make the
-/// robot less safe; 0 when none qualifies. The mean negative log-likelihood of the true class
-/// is reported beside it. `predictions` are out-of-fold (the clouds' own
-/// placements never trained on).
-#[allow(clippy::too_many_arguments)]
-pub fn fit_exponent(
-    params: BayesParams,
-    predictions: &[(usize, Vec<f32>)],
-    groups: &[usize],
-    num_hypotheses: usize,
-    classes: usize,
-    threshold: f32,
-    passes: &[usize],
-    grid: &[f32],
-) -> Result<ExponentFit, TrackError> {
-    if grid.is_empty() || passes.is_empty() {
-        return Err(TrackError::Multipass("empty κ grid or pass list".into()));
-    }
-    let wrong = |fused: &[(usize, BayesFilter)]| {
-        let bad = fused
-            .iter()
-            .filter(|(t, f)| f.decide(threshold).is_some_and(|c| c < classes && c != *t))
-            .count();
-        bad as f64 / fused.len().max(1) as f64
-    };
-    let single = wrong(&fuse_views(
-        params,
-        predictions,
-        groups,
-        num_hypotheses,
-        1,
-        Views::Placement,
-        0,
-    )?);
-    let (mut nll, mut fpr) = (Vec::new(), Vec::new());
-    let mut tracks = 0;
-    for &k in grid {
-        let p = params.with_exponent(k);
-        let (mut s, mut n, mut worst) = (0.0f64, 0usize, 0.0f64);
-        for &np in passes {
-            let fused = fuse_views(
-                p,
-                predictions,
-                groups,
-                num_hypotheses,
-                np,
-                Views::Placement,
-                0,
-            )?;
-            for (t, f) in &fused {
-                s -= (f.posterior()[*t] as f64).max(1e-12).ln();
-                n += 1;
-            }
-            worst = worst.max(wrong(&fused));
-        }
-        tracks = n;
-        nll.push((k, s / n.max(1) as f64));
-        fpr.push((k, worst));
-    }
-    // One sample of slack, so that equal counts are equal.
-    let slack = 1.0 / predictions.len().max(1) as f64;
-    let best = fpr
-        .iter()
-        .filter(|(_, w)| *w <= single + slack)
-        .map(|(k, _)| *k)
-        .fold(None::<f32>, |b, k| Some(b.map_or(k, |b| b.max(k))));
-    Ok(ExponentFit {
-        evidence_exponent: best.unwrap_or(0.0),
-        nll,
-        fpr,
-        fpr_single: single,
-        tracks,
-    })
 }

@@ -19,7 +19,7 @@
 //! after 2³²−1 tracks, skipping 0 and ids still alive.
 
 use super::associate::associate;
-use super::bayes::{validate_probabilities, BayesFilter, BayesParams};
+use super::bayes::{validate_probabilities, BayesFilter, BayesParams, ViewKey};
 use super::kalman::{KalmanParams, PoseFilter};
 use super::TrackError;
 use crate::config::TrackConfig;
@@ -76,8 +76,13 @@ pub struct TrackState {
     pub label: Option<usize>,
     /// Fused posterior of the best class (0 before the first classified pass).
     pub probability: f32,
-    /// Naive Bayes passes fused (frames in which this track got class probabilities).
+    /// Passes fused (frames in which this track got class probabilities).
     pub passes: u32,
+    /// Fused posterior of "none of the objects the model knows" (0 for a model without an
+    /// unknown-object hypothesis, and before the first pass).
+    pub p_unknown: f32,
+    /// Distinct views the fused posterior rests on (see [`super::bayes`]).
+    pub views: u32,
     /// Kalman-filtered centroid, m.
     pub position: [f32; 3],
     /// Kalman-filtered yaw in (-π, π], rad (0 if never measured or the class is rotationally
@@ -113,6 +118,14 @@ struct Clean<'a> {
     yaw: Option<f32>,
 }
 
+/// Where an observation was seen from, for the class filter's views.
+fn view_of(o: &Clean) -> ViewKey {
+    ViewKey {
+        centroid: o.position,
+        extents: o.extents,
+    }
+}
+
 /// Multi-object tracker; see the module docs.
 #[derive(Debug, Clone)]
 pub struct Tracker {
@@ -123,8 +136,8 @@ pub struct Tracker {
     frame: u64,
     /// Rotational symmetry order per class (missing = 1, no symmetry; 0 = continuous).
     symmetry: Vec<u32>,
-    /// κ of the class filter (from the model's fusion calibration).
-    evidence_exponent: f32,
+    /// Index of the unknown-object hypothesis among the filter's (None: the model has none).
+    unknown: Option<usize>,
 }
 
 impl Tracker {
@@ -136,24 +149,24 @@ impl Tracker {
             next_id: 1,
             frame: 0,
             symmetry: Vec::new(),
-            evidence_exponent: super::bayes::UNCALIBRATED_EXPONENT,
+            unknown: None,
         }
     }
 
-    /// The class filter's parameters: the floors and memory of the configuration, κ of the
-    /// model.
+    /// The class filter's parameters (from the configuration).
     fn bayes_params(&self) -> BayesParams {
-        BayesParams::from(&self.cfg).with_exponent(self.evidence_exponent)
+        BayesParams::from(&self.cfg)
     }
 
-    /// κ of the class filter ([`BayesParams::evidence_exponent`]), usually the model's fusion
-    /// calibration; applies to existing tracks from now on.
-    pub fn set_evidence_exponent(&mut self, evidence_exponent: f32) {
-        self.evidence_exponent = evidence_exponent.clamp(0.0, 1.0);
-        let bp = self.bayes_params();
-        for t in &mut self.tracks {
-            t.bayes.set_params(bp);
-        }
+    /// Which hypothesis is "none of the objects the model knows" (the last one of a model with
+    /// a novelty part; None without). Tracks then report its posterior as `p_unknown`.
+    pub fn set_unknown_hypothesis(&mut self, index: Option<usize>) {
+        self.unknown = index.filter(|&i| i < self.num_classes);
+    }
+
+    /// The unknown-object hypothesis's index, if any.
+    pub fn unknown_hypothesis(&self) -> Option<usize> {
+        self.unknown
     }
 
     /// New parameters, applied from the next frame to existing tracks too (their state is kept).
@@ -179,6 +192,7 @@ impl Tracker {
             return;
         }
         self.num_classes = num_classes;
+        self.unknown = self.unknown.filter(|&i| i < num_classes);
         for t in &mut self.tracks {
             t.bayes.reset(num_classes);
         }
@@ -347,7 +361,7 @@ impl Tracker {
             t.pose.update_position(o.position);
             if let Some(p) = o.probabilities {
                 // Checked above: cannot fail.
-                let _ = t.bayes.update(p);
+                let _ = t.bayes.update_view(p, Some(view_of(o)));
             }
             if let Some(y) = o.yaw {
                 t.pose.update_yaw(y, sym);
@@ -365,7 +379,7 @@ impl Tracker {
             }
             let mut bayes = BayesFilter::new(self.num_classes, bp);
             if let Some(p) = o.probabilities {
-                let _ = bayes.update(p);
+                let _ = bayes.update_view(p, Some(view_of(o)));
             }
             let yaw = if self.symmetry_of(&bayes, threshold) == 0 {
                 None
@@ -429,6 +443,11 @@ impl Tracker {
             label,
             probability,
             passes: t.bayes.passes(),
+            p_unknown: match (self.unknown, t.bayes.passes()) {
+                (Some(u), 1..) => t.bayes.posterior().get(u).copied().unwrap_or(0.0),
+                _ => 0.0,
+            },
+            views: t.bayes.views() as u32,
             position: t.pose.position(),
             yaw,
             extents: t.extents,

@@ -105,14 +105,19 @@ fn bayes_recovers_from_a_confident_wrong_pass() {
         f.update(&good).unwrap();
         (after_wrong, f.decide(0.5), f.posterior())
     };
-    let (after_wrong, end, post) = run(BayesParams::default());
+    // A floor of 0.01: one pass can shift a class against another by at most 100x.
+    let floored = BayesParams {
+        likelihood_floor: 0.01,
+        ..BayesParams::default()
+    };
+    let (after_wrong, end, post) = run(floored);
     assert_eq!(after_wrong, Some(1), "the wrong pass did win for a moment");
     assert_eq!(end, Some(0), "not recovered after 3 good passes: {post:?}");
     // The same sequence without the floor never recovers: the floor is what makes it work.
     let (_, end, post) = run(BayesParams {
         likelihood_floor: 1e-12,
         posterior_floor: 1e-12,
-        ..BayesParams::default()
+        ..floored
     });
     assert_eq!(end, Some(1), "{post:?}");
 }

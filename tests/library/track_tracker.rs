@@ -138,10 +138,20 @@ fn labels_become_confident_over_passes() {
     o.yaw = Some(0.5);
     let s = tr.update(std::slice::from_ref(&o), 0.6)[0].clone();
     assert_eq!((s.label, s.passes), (None, 1), "{s:?}");
+    // The same still view again and again is one view: no more confident than one pass.
+    for _ in 0..10 {
+        let still = tr.update(std::slice::from_ref(&o), 0.6)[0].clone();
+        assert_eq!((still.label, still.views), (None, 1), "{still:?}");
+        assert!((still.probability - s.probability).abs() < 1e-5, "{still:?}");
+    }
+    // Seen differently (turned: its visible length 2 cm longer each time), each view is new
+    // evidence.
     let mut last = s;
-    for n in 2..=4 {
+    for n in 1..=3 {
+        o.extents[0] += 0.02;
         last = tr.update(std::slice::from_ref(&o), 0.6)[0].clone();
-        assert_eq!(last.passes, n);
+        assert_eq!(last.passes, 11 + n);
+        assert_eq!(last.views, 1 + n);
     }
     assert_eq!(last.label, Some(2), "{last:?}");
     assert!(last.probability > 0.6);
@@ -149,7 +159,7 @@ fn labels_become_confident_over_passes() {
     // A frame without a classifier result does not count as a pass.
     let mut bare = o.clone();
     bare.probabilities = None;
-    assert_eq!(tr.update(&[bare], 0.6)[0].passes, 4);
+    assert_eq!(tr.update(&[bare], 0.6)[0].passes, 14);
 }
 
 #[test]

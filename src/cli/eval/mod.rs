@@ -9,12 +9,14 @@ use anyhow::{bail, Context};
 use std::io::Write;
 use std::path::PathBuf;
 use xtiond::classify::dataset::Dataset;
-use xtiond::classify::evaluate::predict_dataset;
+use xtiond::classify::evaluate::{predict_dataset, view_keys};
 use xtiond::classify::metrics::Metrics;
 use xtiond::classify::placement::placement_groups;
 use xtiond::classify::train::{self, TrainConfig};
 use xtiond::classify::{Classifier, Decision, Prediction};
+use xtiond::config::Config;
 use xtiond::features::FeatureSet;
+use xtiond::track::bayes::ViewKey;
 use xtiond::track::multipass::{self, Reliability, Views};
 use xtiond::track::BayesParams;
 
@@ -72,7 +74,8 @@ pub struct Args {
     /// With --scenes: ground truth (`*.truth.json`); without it every known label is wrong.
     #[arg(long, value_name = "T.json", requires = "scenes")]
     pub truth: Option<PathBuf>,
-    /// With --scenes: daemon configuration (default: built-in defaults).
+    /// Daemon configuration (default: built-in defaults): the tracker's filter parameters, and
+    /// with --scenes every stage's.
     #[arg(long)]
     pub config: Option<PathBuf>,
 }
@@ -184,9 +187,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         ViewsArg::Random => Views::Random,
     };
     let groups = placement_groups(&ds);
+    let keys = view_keys(&ds);
+    let params = match &a.config {
+        Some(p) => BayesParams::from(&Config::load(p)?.track),
+        None => BayesParams::default(),
+    };
     let mut rows = Vec::new();
     for &n in &a.passes {
-        let (m, rel) = track_metrics(&clf, &res, &groups, n, views, a.seed, threshold)?;
+        let (m, rel) = track_metrics(
+            &clf, params, &res, &keys, &groups, n, views, a.seed, threshold,
+        )?;
         rows.push((n, m, rel));
     }
     if let Some(dir) = &a.plot {
@@ -223,10 +233,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     for (n, m, r) in &rows {
         if *n > 1 || a.passes.len() > 1 {
             println!(
-                "\n{n} pass{} per track, {:?} views (fused by the tracker's filter, κ = {:.2}): ECE {:.3}, published at p >= 0.9: {} of {} right",
+                "\n{n} pass{} per track, {:?} views (fused by the tracker's filter): ECE {:.3}, published at p >= 0.9: {} of {} right",
                 if *n == 1 { "" } else { "es" },
                 a.views,
-                exponent(&clf),
                 r.ece,
                 r.right_at_09,
                 r.at_09
@@ -238,10 +247,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 }
 
 /// Metrics and reliability of tracks of `passes` passes over `views` (one track per cloud;
-/// the hypotheses include "unknown" when the model has a novelty part).
+/// the hypotheses include "unknown" when the model has a novelty part), fused by the
+/// tracker's filter with `params`.
+#[allow(clippy::too_many_arguments)]
 pub fn track_metrics(
     clf: &Classifier,
+    params: BayesParams,
     res: &[(usize, Prediction)],
+    keys: &[ViewKey],
     groups: &[usize],
     passes: usize,
     views: Views,
@@ -251,8 +264,7 @@ pub fn track_metrics(
     let h = clf.num_hypotheses();
     let k = clf.classes().len();
     let preds: Vec<(usize, Vec<f32>)> = res.iter().map(|(t, p)| (*t, p.hypotheses())).collect();
-    let params = BayesParams::default().with_exponent(exponent(clf));
-    let fused = multipass::fuse_views(params, &preds, groups, h, passes, views, seed)?;
+    let fused = multipass::fuse_views(params, &preds, keys, groups, h, passes, views, seed)?;
     let items: Vec<(usize, Decision, usize)> = fused
         .iter()
         .map(|(t, f)| {
@@ -269,12 +281,6 @@ pub fn track_metrics(
         .collect();
     let m = Metrics::from_decisions(clf.classes(), &items, threshold);
     Ok((m, Reliability::of(&fused, 10)))
-}
-
-/// κ of the model's fusion calibration, or the uncalibrated 1 (independent passes).
-pub fn exponent(clf: &Classifier) -> f32 {
-    clf.evidence_exponent()
-        .unwrap_or(xtiond::track::bayes::UNCALIBRATED_EXPONENT)
 }
 
 /// One JSON line per cloud.
