@@ -16,9 +16,8 @@
 //! clouds come in a few distinct poses (a tube standing or lying).
 //!
 //! **Calibration.** Every training cloud is scored against the other placements of its own class
-//! (its placement held out of the nearest-neighbour search; the spreads are the class's over all
-//! its placements, as the deployed model uses them): what a known object at a new placement
-//! scores. Those scores, sorted, are stored; the p-value of a score `s` is the
+//! (its placement held out of both the nearest-neighbour search and the spreads): what a known
+//! object at a new placement scores. Those scores, sorted, are stored; the p-value of a score `s` is the
 //! fraction of them at least as large ((1 + #{≥ s}) / (n + 1), continued by an exponential tail
 //! beyond the largest). The unknown hypothesis of one pass is then
 //!
@@ -38,7 +37,7 @@ use serde::{Deserialize, Serialize};
 /// Number of values of the description.
 pub const DIMS: usize = 11;
 /// Default rate of known objects (at new placements) that the rule may call unknown.
-pub const DEFAULT_RATE: f64 = 0.02;
+pub const DEFAULT_RATE: f64 = 0.1;
 
 /// Names of the description's values.
 pub const NAMES: [&str; DIMS] = [
@@ -191,10 +190,14 @@ impl Novelty {
         let floor = floor_of(&all);
         let scale_of =
             |s: &[f64; DIMS]| -> [f32; DIMS] { std::array::from_fn(|d| s[d].max(floor[d]) as f32) };
-        // Scores of each placement against the rest of its class.
+        // Scores of each placement against the rest of its class, divided by the spread of
+        // the rest (floored like every class's): exactly what the deployed model does with a
+        // placement it has never seen. (A spread that included the held-out placement would
+        // leak it: held-out scores came out small and new placements were then called unknown
+        // at 9x the rate asked for.)
         let mut calibration = Vec::new();
         let mut held_out = vec![None; rows.len()];
-        for (c, spread) in all.iter().enumerate() {
+        for c in 0..n_classes {
             let mut gs: Vec<usize> = (0..rows.len())
                 .filter(|&i| labels[i] == c)
                 .map(|i| groups[i])
@@ -209,11 +212,8 @@ impl Novelty {
                     .filter(|&i| labels[i] == c && groups[i] != g)
                     .collect();
                 let rr: Vec<[f32; DIMS]> = rest.iter().map(|&i| rows[i]).collect();
-                // Divided by the class's spread over all its placements, as the deployed
-                // model divides a new placement's distance (a spread without the held-out
-                // placement would be the within-placement noise of the rest: with two
-                // placements, every new one would look new).
-                let inv = scale_of(spread).map(|v| 1.0 / v);
+                let spread = spreads(&rr, &vec![0; rr.len()], 1)[0];
+                let inv = scale_of(&spread).map(|v| 1.0 / v);
                 for i in (0..rows.len()).filter(|&i| labels[i] == c && groups[i] == g) {
                     let best = rr
                         .iter()

@@ -7,6 +7,7 @@ mod classify_calibration;
 mod classify_cloud;
 mod classify_dev;
 mod classify_model;
+mod classify_novelty;
 mod fake_camera;
 mod fake_fixture;
 mod features_geometry;

@@ -142,7 +142,10 @@ fn labels_become_confident_over_passes() {
     for _ in 0..10 {
         let still = tr.update(std::slice::from_ref(&o), 0.6)[0].clone();
         assert_eq!((still.label, still.views), (None, 1), "{still:?}");
-        assert!((still.probability - s.probability).abs() < 1e-5, "{still:?}");
+        assert!(
+            (still.probability - s.probability).abs() < 1e-5,
+            "{still:?}"
+        );
     }
     // Seen differently (turned: its visible length 2 cm longer each time), each view is new
     // evidence.
