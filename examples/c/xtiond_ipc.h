@@ -70,7 +70,7 @@ extern "C" {
 
 #define XTIOND_MAX_OBJECTS 64
 #define XTIOND_LABEL_UNCLASSIFIED (-1) /* classifier below classify.threshold */
-#define XTIOND_LABEL_UNKNOWN (-2)      /* daemon runs without a model */
+#define XTIOND_LABEL_UNKNOWN (-2)      /* none of the objects the model knows, or no model */
 
 /* One object. Camera frame: x right, y down, z forward; metres, radians.
  * Rust: xtiond_client::transport::detections::Object */

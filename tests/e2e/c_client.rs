@@ -529,12 +529,15 @@ fn through_the_c_abi_a_killed_daemon_is_gone_and_a_new_one_followed() {
     for l in c.seen.iter().skip_while(|l| !l.starts_with("event back")) {
         if l.starts_with("obj ") {
             let name = fields(l)["label"];
+            // "unknown": none of the objects the model knows (the fixture's are not atwork's).
             assert!(
-                name == "unclassified" || atwork_names.iter().any(|n| n == name),
+                name == "unclassified"
+                    || name == "unknown"
+                    || atwork_names.iter().any(|n| n == name),
                 "{l}"
             );
             objects += 1;
-            classified += usize::from(name != "unclassified");
+            classified += usize::from(name != "unclassified" && name != "unknown");
         }
     }
     eprintln!("C client: {objects} objects of the new daemon, {classified} classified");

@@ -167,7 +167,8 @@ fn python_client_follows_a_killed_and_restarted_daemon() {
     let named_from = |v: &serde_json::Value, names: &[String]| {
         v["objects"].as_array().unwrap().iter().all(|o| {
             let l = o["label"].as_str().unwrap();
-            l == "unclassified" || names.iter().any(|n| n == l)
+            // "unknown": none of the objects the model knows.
+            l == "unclassified" || l == "unknown" || names.iter().any(|n| n == l)
         })
     };
     let classified = |v: &serde_json::Value| {

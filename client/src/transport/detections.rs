@@ -19,7 +19,9 @@ pub const MAX_OBJECTS: usize = 64;
 
 /// `label_id` of an object whose classifier was not confident enough ("unclassified").
 pub const LABEL_UNCLASSIFIED: i32 = -1;
-/// `label_id` when the daemon runs without a classifier model ("unknown").
+/// `label_id` of an object that is none of the objects the model knows (the model's
+/// unknown-object hypothesis is sure enough), or of every object when the daemon runs without a
+/// classifier model ("unknown").
 pub const LABEL_UNKNOWN: i32 = -2;
 
 /// One object on the work surface (camera frame: x right, y down, z forward, metres).
