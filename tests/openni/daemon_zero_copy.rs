@@ -164,7 +164,7 @@ fn without_zero_copy_each_frame_is_copied_once() {
 
 /// Stopping the daemon while frames flow and a subscriber still holds a sample the driver
 /// wrote: no crash (the pool is closed before the streams stop, the samples outlive the
-/// driver threads), three times in one process (OpenNI2 shut down and started again).
+/// driver threads), three times in one process (one OpenNI2 session, devices reopened).
 #[test]
 fn stopping_mid_stream_with_a_held_sample_is_clean() {
     let _g = serial();

@@ -1,4 +1,4 @@
-//! OpenNI2 in this process: its Dummy device through our bindings, the zero-copy allocator, the recorder, and the daemon on Dummy. One test binary of their own: OpenNI2 is one session per process, and its re-initialisation after a shutdown touches threads of the previous session, which other tests' thread churn can unmap.
+//! OpenNI2 in this process: its Dummy device through our bindings, the zero-copy allocator, the recorder, and the daemon on Dummy. One test binary of their own: OpenNI2 is one session per process (initialised once, never shut down), shared by these tests under `common::openni_lock()`.
 
 #[path = "../common/mod.rs"]
 mod common;

@@ -175,9 +175,8 @@ fn slow_consumer_skips_are_counted() {
 fn open_stream_close_three_times_without_crash() {
     let _g = lock();
     for round in 0..3 {
-        // Everything (including OpenNI2 itself: no other user is alive) is torn down at the
-        // end of each round, right after streaming: the safe layer must wait out the Dummy
-        // driver's unjoined frame threads.
+        // The camera and its streams are torn down at the end of each round, right after
+        // streaming: the safe layer must wait out the Dummy driver's unjoined frame threads.
         let mut cam = OpenNiCamera::open("Dummy", &dummy_config())
             .unwrap_or_else(|e| panic!("round {round}: {e}"));
         let mut frame = RawFrame::boxed_zeroed();
@@ -187,7 +186,7 @@ fn open_stream_close_three_times_without_crash() {
         assert_eq!(frame.header.depth_width, 320);
         drop(cam);
     }
-    // And the raw layer: stop and drop immediately, shut down immediately.
+    // And the raw layer: stop and drop immediately.
     for _ in 0..3 {
         let ctx = Context::get().unwrap();
         let dev = ctx.open_device(Some("Dummy")).unwrap();
@@ -241,20 +240,40 @@ fn bogus_uri_gives_openni_error_text() {
     assert!(err.to_string().contains("does not exist"), "{err}");
 }
 
+/// The Dummy driver announces its device once per OpenNI2 session, when it is first opened,
+/// and OpenNI2 is one session per process: the check runs in a child process of this test
+/// binary (this same test, with `XTIOND_FRESH_OPENNI` set), where the session is fresh.
 #[test]
 fn device_callbacks_report_dummy_connect() {
-    let _g = lock();
+    if std::env::var_os("XTIOND_FRESH_OPENNI").is_none() {
+        let _g = lock();
+        let out = std::process::Command::new(std::env::current_exe().unwrap())
+            .args([
+                "--exact",
+                "openni_dummy::device_callbacks_report_dummy_connect",
+                "--test-threads",
+                "1",
+                "--nocapture",
+            ])
+            .env("XTIOND_FRESH_OPENNI", "1")
+            .output_within(180)
+            .expect("runs the test binary");
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success() && stdout.contains("1 passed"),
+            "child: {stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        return;
+    }
     let ctx = Context::get().unwrap();
     let watch = ctx.watch_devices().unwrap();
-    // The Dummy driver announces its device when it is first opened in this OpenNI2 session;
-    // make it a fresh session by opening only after the watch exists.
+    // Opened only after the watch exists, in a session where nothing opened it before.
     let _dev = ctx.open_device(Some("Dummy")).unwrap();
     let mut events = Vec::new();
     while let Some(ev) = watch.next_timeout(Duration::from_millis(300)) {
         events.push(ev);
     }
-    // Tests are serialised and each drops its context, so this is a fresh OpenNI2 session:
-    // exactly one connect, for Dummy.
     assert_eq!(events.len(), 1, "{events:?}");
     match &events[0] {
         DeviceEvent::Connected(i) => assert_eq!(i.uri, "Dummy"),

@@ -109,7 +109,7 @@ fn dummy_driver_writes_frames_into_our_buffers() {
         d.stop();
         c.stop();
     }
-    // Everything dropped, OpenNI2 shut down: every buffer came back exactly once.
+    // Everything dropped (streams destroyed): every buffer came back exactly once.
     for (name, a) in [("depth", &depth_alloc), ("colour", &color_alloc)] {
         settle(a);
         let s = a.state.lock().unwrap();
@@ -283,7 +283,7 @@ fn starved_pool_splits_pairs_and_copies_them_correctly() {
     assert!(s.split + s.fresh > 0 && s.in_place > 0, "{s:?}");
     pool.close();
     drop(cam);
-    // OpenNI2 shut down (no other user in this test binary): every heap buffer came back.
+    // The camera and its streams are destroyed: every heap buffer came back.
     assert_eq!(pool.heap_outstanding(), 0, "{s:?}");
 }
 

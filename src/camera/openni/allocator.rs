@@ -21,7 +21,7 @@ pub(super) unsafe extern "C" fn alloc_trampoline(size: c_int, cookie: *mut c_voi
     if cookie.is_null() || size < 0 {
         return std::ptr::null_mut();
     }
-    // SAFETY: `cookie` is a Box<AllocCookie> kept alive by the context until shutdown.
+    // SAFETY: `cookie` is a Box<AllocCookie> kept alive (ALLOC_COOKIES) for the process's lifetime.
     let a = unsafe { &*(cookie as *const AllocCookie) };
     // A panic must not unwind into C.
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| a.allocate(size as usize)))
@@ -39,15 +39,7 @@ pub(super) unsafe extern "C" fn free_trampoline(data: *mut c_void, cookie: *mut 
 }
 
 /// Allocator cookies handed to OpenNI2. OpenNI2 may free frame buffers after the stream is
-/// destroyed (frames still referenced, frame pools), so cookies live until `oniShutdown`.
+/// destroyed (frames still referenced, frame pools), and it is never shut down (see
+/// [`super::Context`]), so cookies live as long as the process: one small box per allocator
+/// installed (per stream opened with custom buffers).
 pub(super) static ALLOC_COOKIES: Mutex<Vec<usize>> = Mutex::new(Vec::new());
-
-/// Free the allocator cookies after shutdown. Called with the GLOBAL lock held, right after
-/// `oniShutdown` in `Context::drop`.
-pub(super) fn free_alloc_cookies() {
-    let mut v = ALLOC_COOKIES.lock().unwrap_or_else(|e| e.into_inner());
-    for p in v.drain(..) {
-        // SAFETY: each pointer is a Box<AllocCookie> handed to OpenNI2, which was shut down.
-        drop(unsafe { Box::from_raw(p as *mut AllocCookie) });
-    }
-}

@@ -1,26 +1,21 @@
-//! The process-wide OpenNI2 state: [`Context`] (`oniInitialize` / `oniShutdown`) and the
+//! The process-wide OpenNI2 state: [`Context`] (`oniInitialize`, once per process) and the
 //! record of stream stops that the driver-thread grace is measured from.
 
-use super::{allocator, sys, OniError, DRIVER_THREAD_GRACE};
-use std::sync::{Arc, Mutex, MutexGuard, Weak};
+use super::{sys, OniError};
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Instant;
 
 /// Process-wide OpenNI2 state, guarded by [`GLOBAL`].
 struct Global {
-    /// The live context, if any.
-    current: Weak<Context>,
-    /// Contexts created and not yet dropped (a dropping context may overlap a new one).
-    live: usize,
-    /// Whether `oniInitialize` succeeded and `oniShutdown` has not run since.
-    initialized: bool,
+    /// The context, once `oniInitialize` has succeeded. It is never dropped: OpenNI2 is
+    /// initialised once per process and never shut down (see [`Context`]).
+    current: Option<Arc<Context>>,
     /// When the most recent stream was stopped (drivers' threads may still be running).
     last_stop: Option<Instant>,
 }
 
 static GLOBAL: Mutex<Global> = Mutex::new(Global {
-    current: Weak::new(),
-    live: 0,
-    initialized: false,
+    current: None,
     last_stop: None,
 });
 
@@ -43,11 +38,16 @@ pub(super) fn sleep_until(t: Instant) {
     }
 }
 
-/// OpenNI2, initialised (`oniInitialize(2002)`) once per process while any user exists.
+/// OpenNI2, initialised (`oniInitialize(2002)`) once per process, on first use, and never
+/// shut down while the process lives.
 ///
 /// Obtain it with [`Context::get`]; every device, stream, frame and recorder holds a clone of
-/// the `Arc`, and `oniShutdown` runs when the last one is dropped (after the driver-thread
-/// grace period following the last stream stop). A later `get` initialises OpenNI2 again.
+/// the `Arc`. OpenNI2 cannot be initialised again safely after `oniShutdown`: its drivers keep
+/// threads of the previous session (the `Dummy` driver never joins its frame threads), and a
+/// second `oniInitialize` in the same process crashed in those threads. A process that loses
+/// its camera and reopens it (unplug, replug) therefore reuses the one session; OpenNI2's
+/// device-connected events and device list follow the hardware within it. The operating
+/// system releases everything at exit.
 pub struct Context {
     _private: (),
 }
@@ -59,28 +59,26 @@ impl std::fmt::Debug for Context {
 }
 
 impl Context {
-    /// The process's OpenNI2 context, initialising OpenNI2 if nobody uses it yet.
+    /// The process's OpenNI2 context, initialising OpenNI2 on first use. A failed
+    /// initialisation is balanced and reported; a later call tries again.
     pub fn get() -> Result<Arc<Context>, OniError> {
         let mut g = global();
-        if let Some(c) = g.current.upgrade() {
-            return Ok(c);
+        if let Some(c) = &g.current {
+            return Ok(Arc::clone(c));
         }
-        if !g.initialized {
-            // SAFETY: plain FFI call; serialised with oniShutdown by the GLOBAL lock.
-            let st = unsafe { sys::oniInitialize(sys::ONI_API_VERSION) };
-            if st != sys::OniStatus_ONI_STATUS_OK {
-                let e = OniError::last("oniInitialize", st);
-                // OpenNI2 counts initialisations, also failed ones: balance it.
-                // SAFETY: as above.
-                unsafe { sys::oniShutdown() };
-                return Err(e);
-            }
-            g.initialized = true;
-            tracing::debug!(version = %version_string(), "OpenNI2 initialised");
+        // SAFETY: plain FFI call; serialised by the GLOBAL lock, and OpenNI2 is not
+        // initialised in this process yet (`current` is set only on success, never cleared).
+        let st = unsafe { sys::oniInitialize(sys::ONI_API_VERSION) };
+        if st != sys::OniStatus_ONI_STATUS_OK {
+            let e = OniError::last("oniInitialize", st);
+            // OpenNI2 counts initialisations, also failed ones: balance it.
+            // SAFETY: as above; nothing of this failed session is in use.
+            unsafe { sys::oniShutdown() };
+            return Err(e);
         }
+        tracing::debug!(version = %version_string(), "OpenNI2 initialised");
         let c = Arc::new(Context { _private: () });
-        g.current = Arc::downgrade(&c);
-        g.live += 1;
+        g.current = Some(Arc::clone(&c));
         Ok(c)
     }
 
@@ -89,26 +87,6 @@ impl Context {
         // SAFETY: plain FFI call returning a struct by value; OpenNI2 is initialised.
         let v = unsafe { sys::oniGetVersion() };
         (v.major, v.minor, v.maintenance, v.build)
-    }
-}
-
-impl Drop for Context {
-    fn drop(&mut self) {
-        let mut g = global();
-        g.live -= 1;
-        if g.live == 0 && g.initialized {
-            // Drivers may still run frame threads for a moment after the last stop.
-            if let Some(t) = g.last_stop {
-                sleep_until(t + DRIVER_THREAD_GRACE);
-            }
-            // SAFETY: the last context is gone, so no device, stream, frame or recorder of
-            // ours remains (they all hold an Arc<Context>); serialised by the GLOBAL lock.
-            unsafe { sys::oniShutdown() };
-            allocator::free_alloc_cookies();
-            g.initialized = false;
-            g.last_stop = None;
-            tracing::debug!("OpenNI2 shut down");
-        }
     }
 }
 

@@ -1,8 +1,9 @@
 //! Safe layer over `openni2-sys` (OpenNI2's C API).
 //!
 //! Every type owns its OpenNI2 handle and releases it on drop, and every type that depends on
-//! OpenNI2 being initialised holds an `Arc<Context>`, so `oniShutdown` can never run before
-//! the last device, stream, frame or recorder is gone:
+//! OpenNI2 being initialised holds an `Arc<Context>`. OpenNI2 is initialised once per process
+//! and never shut down (re-initialising it after a shutdown crashed in the previous session's
+//! driver threads; see [`Context`]):
 //!
 //! ```text
 //! Context  <- Device <- Stream <- Frame
@@ -15,8 +16,8 @@
 //! later and touches the stream again). Destroying a stream or shutting OpenNI2 down in that
 //! window crashes the process. This layer makes that impossible for callers: a stream remembers
 //! when it was stopped and its drop waits until [`DRIVER_THREAD_GRACE`] has passed before
-//! `oniStreamDestroy`; every stop is also recorded in the process-wide state, and the context
-//! waits for the same grace after the last stop before `oniShutdown`.
+//! `oniStreamDestroy`; every stop is also recorded in the process-wide state, and a recorder
+//! waits for the same grace before it is destroyed.
 //!
 //! See `docs/openni.md` for what was checked against which driver.
 
@@ -44,7 +45,7 @@ use openni2_sys as sys;
 use std::ffi::{c_char, CStr};
 use std::time::Duration;
 
-/// How long a stream must have been stopped before it is destroyed or OpenNI2 is shut down.
+/// How long a stream must have been stopped before it (or a recorder it fed) is destroyed.
 /// The `Dummy` driver's threads sleep 33 ms between frames; 50 ms was enough in practice.
 pub const DRIVER_THREAD_GRACE: Duration = Duration::from_millis(100);
 

@@ -261,7 +261,7 @@ impl Stream {
         }
         let cookie: *mut AllocCookie = Box::into_raw(Box::new(allocator));
         // SAFETY: the trampolines match OpenNI2's callback types; the cookie is kept alive
-        // (ALLOC_COOKIES) until oniShutdown, after which OpenNI2 frees no more buffers.
+        // (ALLOC_COOKIES) for the process's lifetime, so OpenNI2 may free buffers at any time.
         let st = unsafe {
             sys::oniStreamSetFrameBuffersAllocator(
                 self.h(),
