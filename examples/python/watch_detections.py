@@ -165,6 +165,12 @@ class DaemonWatch:
     def __init__(self, silence):
         self.silence, self.gone, self.last = silence, None, time.monotonic()
         self.pid, self.last_sequence, self.reopened_unconfirmed = None, None, False
+        # The sequence went down (a new daemon) and no status came since: the next status is a
+        # restart even if the old daemon was killed before any status of it reached us.
+        self.sequence_restarted = False
+        # The first pid came from a status after detections without one: if the sequence then
+        # goes down, that status was already the new daemon's.
+        self.adopted_in_gap = False
 
     def _activity(self, events):
         self.last = time.monotonic()
@@ -176,17 +182,23 @@ class DaemonWatch:
 
     def on_status(self, pid, events):
         reopen = self._activity(events)
-        if self.pid is not None and self.pid != pid:
+        if (self.pid is not None and self.pid != pid) or (self.pid is None and self.sequence_restarted):
             events.append({"event": "restarted", "pid": pid})
             self.last_sequence = None
             reopen = reopen or not self.reopened_unconfirmed
-        self.pid, self.reopened_unconfirmed = pid, False
+        self.adopted_in_gap = self.pid is None and self.last_sequence is not None
+        self.pid, self.reopened_unconfirmed, self.sequence_restarted = pid, False, False
         return reopen
 
     def on_detections(self, sequence, events):
         reopen = self._activity(events)
         if self.last_sequence is not None and sequence <= self.last_sequence:
             reopen = True
+            if self.pid is not None and self.adopted_in_gap:
+                events.append({"event": "restarted", "pid": self.pid})
+            else:
+                self.sequence_restarted = True
+        self.adopted_in_gap = False
         self.last_sequence = sequence
         if reopen:
             self.reopened_unconfirmed = True
@@ -235,18 +247,24 @@ def main() -> int:
     subscriber = det_service.subscriber_builder().create()
     event = node.service_builder(iox2.ServiceName.new(f"{args.prefix}/detections")).event().open()
     listener = event.listener_builder().create()
-    status_sub, status_retry = None, 0.0
+    status_sub, status_retry, status_last = None, 0.0, time.monotonic()
     watch = DaemonWatch(args.silence_ms / 1000.0)
 
     def emit(rec, text):
         print(json.dumps(rec) if args.json else text, flush=True)
 
     def poll_status(events):
-        nonlocal status_sub, status_retry
+        nonlocal status_sub, status_retry, status_last
+        now = time.monotonic()
+        if status_sub is not None and watch.gone is None and now - status_last > 2 * watch.silence:
+            # Detections flow but no status for this long (it comes 5 times a second): the
+            # subscriber belongs to a status service that a restarted daemon made anew.
+            status_sub = None
         if status_sub is None and time.monotonic() >= status_retry:
             status_retry = time.monotonic() + 0.5
             try:  # created by another thread of the daemon than the detections
                 status_sub = open_pubsub(node, f"{args.prefix}/status", Status).subscriber_builder().create()
+                status_last = time.monotonic()
             except Exception:
                 return
         last = None
@@ -255,6 +273,7 @@ def main() -> int:
             if s is None:
                 break
             last = s.payload().contents.pid
+            status_last = time.monotonic()
         if last is not None and watch.on_status(last, events):
             labels.reopen()
 

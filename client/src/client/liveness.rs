@@ -64,6 +64,12 @@ pub struct Liveness {
     /// The label table was opened again for a restart that no status has confirmed yet (so a
     /// status with a new pid need not open it once more).
     reopened_unconfirmed: bool,
+    /// The detections' sequence went down (a new daemon) and no status has arrived since: the
+    /// next status is a restart even if no earlier status told the old daemon's pid.
+    sequence_restarted: bool,
+    /// The first pid was learned from a status that came after detections without one: if the
+    /// next detections' sequence goes down, that status was already the new daemon's.
+    adopted_in_gap: bool,
     changes: VecDeque<Change>,
 }
 
@@ -77,6 +83,8 @@ impl Liveness {
             pid: None,
             last_sequence: None,
             reopened_unconfirmed: false,
+            sequence_restarted: false,
+            adopted_in_gap: false,
             changes: VecDeque::new(),
         }
     }
@@ -114,17 +122,22 @@ impl Liveness {
     /// A status message with `pid` arrived. True if the label table must be opened again.
     pub fn on_status(&mut self, pid: u32, now: Instant) -> bool {
         let mut reopen = self.activity(now);
-        match self.pid {
-            Some(p) if p != pid => {
-                self.changes.push_back(Change::Restarted { pid });
-                // Sequence numbers start again with the new daemon: do not compare its first
-                // ones with the old daemon's.
-                self.last_sequence = None;
-                reopen |= !self.reopened_unconfirmed;
-            }
-            _ => {}
+        let restarted = match self.pid {
+            Some(p) => p != pid,
+            // No status from the old daemon was seen (it was killed before its first one
+            // reached us), but its detections were, and the sequence started again.
+            None => self.sequence_restarted,
+        };
+        if restarted {
+            self.changes.push_back(Change::Restarted { pid });
+            // Sequence numbers start again with the new daemon: do not compare its first
+            // ones with the old daemon's.
+            self.last_sequence = None;
+            reopen |= !self.reopened_unconfirmed;
         }
+        self.adopted_in_gap = self.pid.is_none() && self.last_sequence.is_some();
         self.pid = Some(pid);
+        self.sequence_restarted = false;
         // This status is the confirmation (same pid: the same daemon; another: handled above).
         self.reopened_unconfirmed = false;
         reopen
@@ -138,7 +151,15 @@ impl Liveness {
         // whose status has not arrived yet.
         if self.last_sequence.is_some_and(|last| sequence <= last) {
             reopen = true;
+            match self.pid {
+                // The status that gave us the pid came between the two daemons' detections.
+                Some(pid) if self.adopted_in_gap => {
+                    self.changes.push_back(Change::Restarted { pid });
+                }
+                _ => self.sequence_restarted = true,
+            }
         }
+        self.adopted_in_gap = false;
         self.last_sequence = Some(sequence);
         if reopen {
             self.reopened_unconfirmed = true;
@@ -295,6 +316,35 @@ mod tests {
         assert_eq!(l.pop(), Some(Change::Restarted { pid: 9 }));
         // A later restart of that daemon opens it again.
         assert!(l.on_status(10, ms(t0, 4)));
+    }
+
+    #[test]
+    fn a_restart_is_reported_when_the_old_daemon_never_sent_a_status() {
+        let t0 = Instant::now();
+        let mut l = Liveness::new(S, t0);
+        // The first daemon's detections, then it dies before any status of it arrived.
+        l.on_detections(40, t0);
+        l.on_detections(41, ms(t0, 1));
+        // The new daemon: its sequence starts again, then its status.
+        assert!(l.on_detections(0, ms(t0, 2)));
+        assert!(!l.on_status(9, ms(t0, 3)));
+        assert_eq!(l.pop(), Some(Change::Restarted { pid: 9 }));
+        assert_eq!(l.pid(), Some(9));
+        // The new daemon's status arrives before its detections (and none of the old one's did).
+        let mut l = Liveness::new(S, t0);
+        l.on_detections(40, t0);
+        assert!(!l.on_status(9, ms(t0, 1)));
+        assert_eq!(l.pop(), None, "not known yet to be another daemon");
+        assert!(l.on_detections(0, ms(t0, 2)));
+        assert_eq!(l.pop(), Some(Change::Restarted { pid: 9 }));
+        assert!(!l.on_detections(1, ms(t0, 3)));
+        assert!(!l.on_status(9, ms(t0, 4)));
+        assert_eq!(l.pop(), None, "reported once");
+        // A first status without any sign of a restart is just adopted.
+        let mut l = Liveness::new(S, t0);
+        l.on_detections(40, t0);
+        assert!(!l.on_status(7, ms(t0, 1)));
+        assert_eq!(l.pop(), None);
     }
 
     #[test]
