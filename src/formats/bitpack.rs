@@ -72,42 +72,35 @@ fn pack(values: impl Iterator<Item = u32>, n: usize, out: &mut Vec<u8>) {
     }
 }
 
+/// `match w { 0 => fill 0, 1 => unpack_block::<1>, ..., _ => the widest }` for one lane type.
+macro_rules! unpack_by_width {
+    ($b:expr, $w:expr, $dst:expr; $($n:literal)*; $widest:literal) => {
+        match $w {
+            0 => $dst.fill(0),
+            $($n => unpack_block::<$n, _>($b, $dst),)*
+            _ => unpack_block::<$widest, _>($b, $dst),
+        }
+    };
+}
+
 /// Unpack exactly `out.len()` values from `src` (all of it: trailing bytes are an error).
 pub fn unpack_u16(src: &[u8], out: &mut [u16]) -> Result<(), PackError> {
-    unpack(src, out, 16, |b, w, dst: &mut [u16]| match w {
-        0 => dst.fill(0),
-        1 => unpack_block::<1, _>(b, dst),
-        2 => unpack_block::<2, _>(b, dst),
-        3 => unpack_block::<3, _>(b, dst),
-        4 => unpack_block::<4, _>(b, dst),
-        5 => unpack_block::<5, _>(b, dst),
-        6 => unpack_block::<6, _>(b, dst),
-        7 => unpack_block::<7, _>(b, dst),
-        8 => unpack_block::<8, _>(b, dst),
-        9 => unpack_block::<9, _>(b, dst),
-        10 => unpack_block::<10, _>(b, dst),
-        11 => unpack_block::<11, _>(b, dst),
-        12 => unpack_block::<12, _>(b, dst),
-        13 => unpack_block::<13, _>(b, dst),
-        14 => unpack_block::<14, _>(b, dst),
-        15 => unpack_block::<15, _>(b, dst),
-        _ => unpack_block::<16, _>(b, dst),
-    })
+    unpack(
+        src,
+        out,
+        16,
+        |b, w, dst: &mut [u16]| unpack_by_width!(b, w, dst; 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15; 16),
+    )
 }
 
 /// Unpack exactly `out.len()` values from `src` (all of it: trailing bytes are an error).
 pub fn unpack_u8(src: &[u8], out: &mut [u8]) -> Result<(), PackError> {
-    unpack(src, out, 8, |b, w, dst: &mut [u8]| match w {
-        0 => dst.fill(0),
-        1 => unpack_block::<1, _>(b, dst),
-        2 => unpack_block::<2, _>(b, dst),
-        3 => unpack_block::<3, _>(b, dst),
-        4 => unpack_block::<4, _>(b, dst),
-        5 => unpack_block::<5, _>(b, dst),
-        6 => unpack_block::<6, _>(b, dst),
-        7 => unpack_block::<7, _>(b, dst),
-        _ => unpack_block::<8, _>(b, dst),
-    })
+    unpack(
+        src,
+        out,
+        8,
+        |b, w, dst: &mut [u8]| unpack_by_width!(b, w, dst; 1 2 3 4 5 6 7; 8),
+    )
 }
 
 /// A value type blocks unpack into.

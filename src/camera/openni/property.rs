@@ -311,72 +311,53 @@ impl Value for String {
     }
 }
 
+/// `NAME: Type = SYS_ID` lines as `pub const NAME: Property<Owner, Type>` constants named by
+/// their `NAME` (doc comments carried over).
+macro_rules! properties {
+    ($owner:ty; $($(#[$doc:meta])* $name:ident: $t:ty = $id:ident;)*) => {
+        $($(#[$doc])* pub const $name: Property<$owner, $t> =
+            Property::known(sys::$id, stringify!($name));)*
+    };
+}
+
 /// Device properties (`ONI_DEVICE_PROPERTY_*`).
 pub mod device {
     use super::{sys, ImageRegistration, OfDevice, Property};
 
-    pub const FIRMWARE_VERSION: Property<OfDevice, String> = Property::known(
-        sys::ONI_DEVICE_PROPERTY_FIRMWARE_VERSION,
-        "FIRMWARE_VERSION",
-    );
-    pub const HARDWARE_VERSION: Property<OfDevice, i32> = Property::known(
-        sys::ONI_DEVICE_PROPERTY_HARDWARE_VERSION,
-        "HARDWARE_VERSION",
-    );
-    pub const SERIAL_NUMBER: Property<OfDevice, String> =
-        Property::known(sys::ONI_DEVICE_PROPERTY_SERIAL_NUMBER, "SERIAL_NUMBER");
-    pub const ERROR_STATE: Property<OfDevice, i32> =
-        Property::known(sys::ONI_DEVICE_PROPERTY_ERROR_STATE, "ERROR_STATE");
-    pub const IMAGE_REGISTRATION: Property<OfDevice, ImageRegistration> = Property::known(
-        sys::ONI_DEVICE_PROPERTY_IMAGE_REGISTRATION,
-        "IMAGE_REGISTRATION",
-    );
-    /// File playback: 1.0 real time, 0.0 as fast as the reader goes, -1.0 manual.
-    pub const PLAYBACK_SPEED: Property<OfDevice, f32> =
-        Property::known(sys::ONI_DEVICE_PROPERTY_PLAYBACK_SPEED, "PLAYBACK_SPEED");
-    /// File playback: start again at the end.
-    pub const PLAYBACK_REPEAT_ENABLED: Property<OfDevice, bool> = Property::known(
-        sys::ONI_DEVICE_PROPERTY_PLAYBACK_REPEAT_ENABLED,
-        "PLAYBACK_REPEAT_ENABLED",
-    );
+    properties! { OfDevice;
+        FIRMWARE_VERSION: String = ONI_DEVICE_PROPERTY_FIRMWARE_VERSION;
+        HARDWARE_VERSION: i32 = ONI_DEVICE_PROPERTY_HARDWARE_VERSION;
+        SERIAL_NUMBER: String = ONI_DEVICE_PROPERTY_SERIAL_NUMBER;
+        ERROR_STATE: i32 = ONI_DEVICE_PROPERTY_ERROR_STATE;
+        IMAGE_REGISTRATION: ImageRegistration = ONI_DEVICE_PROPERTY_IMAGE_REGISTRATION;
+        /// File playback: 1.0 real time, 0.0 as fast as the reader goes, -1.0 manual.
+        PLAYBACK_SPEED: f32 = ONI_DEVICE_PROPERTY_PLAYBACK_SPEED;
+        /// File playback: start again at the end.
+        PLAYBACK_REPEAT_ENABLED: bool = ONI_DEVICE_PROPERTY_PLAYBACK_REPEAT_ENABLED;
+    }
 }
 
 /// Stream properties (`ONI_STREAM_PROPERTY_*`).
 pub mod stream {
     use super::{sys, Cropping, OfStream, Property, VideoMode};
 
-    pub const CROPPING: Property<OfStream, Cropping> =
-        Property::known(sys::ONI_STREAM_PROPERTY_CROPPING, "CROPPING");
-    /// Radians.
-    pub const HORIZONTAL_FOV: Property<OfStream, f32> =
-        Property::known(sys::ONI_STREAM_PROPERTY_HORIZONTAL_FOV, "HORIZONTAL_FOV");
-    /// Radians.
-    pub const VERTICAL_FOV: Property<OfStream, f32> =
-        Property::known(sys::ONI_STREAM_PROPERTY_VERTICAL_FOV, "VERTICAL_FOV");
-    pub const VIDEO_MODE: Property<OfStream, VideoMode> =
-        Property::known(sys::ONI_STREAM_PROPERTY_VIDEO_MODE, "VIDEO_MODE");
-    pub const MAX_VALUE: Property<OfStream, i32> =
-        Property::known(sys::ONI_STREAM_PROPERTY_MAX_VALUE, "MAX_VALUE");
-    pub const MIN_VALUE: Property<OfStream, i32> =
-        Property::known(sys::ONI_STREAM_PROPERTY_MIN_VALUE, "MIN_VALUE");
-    pub const STRIDE: Property<OfStream, i32> =
-        Property::known(sys::ONI_STREAM_PROPERTY_STRIDE, "STRIDE");
-    pub const MIRRORING: Property<OfStream, bool> =
-        Property::known(sys::ONI_STREAM_PROPERTY_MIRRORING, "MIRRORING");
-    pub const NUMBER_OF_FRAMES: Property<OfStream, i32> = Property::known(
-        sys::ONI_STREAM_PROPERTY_NUMBER_OF_FRAMES,
-        "NUMBER_OF_FRAMES",
-    );
-    pub const AUTO_WHITE_BALANCE: Property<OfStream, bool> = Property::known(
-        sys::ONI_STREAM_PROPERTY_AUTO_WHITE_BALANCE,
-        "AUTO_WHITE_BALANCE",
-    );
-    pub const AUTO_EXPOSURE: Property<OfStream, bool> =
-        Property::known(sys::ONI_STREAM_PROPERTY_AUTO_EXPOSURE, "AUTO_EXPOSURE");
-    pub const EXPOSURE: Property<OfStream, i32> =
-        Property::known(sys::ONI_STREAM_PROPERTY_EXPOSURE, "EXPOSURE");
-    pub const GAIN: Property<OfStream, i32> =
-        Property::known(sys::ONI_STREAM_PROPERTY_GAIN, "GAIN");
+    properties! { OfStream;
+        CROPPING: Cropping = ONI_STREAM_PROPERTY_CROPPING;
+        /// Radians.
+        HORIZONTAL_FOV: f32 = ONI_STREAM_PROPERTY_HORIZONTAL_FOV;
+        /// Radians.
+        VERTICAL_FOV: f32 = ONI_STREAM_PROPERTY_VERTICAL_FOV;
+        VIDEO_MODE: VideoMode = ONI_STREAM_PROPERTY_VIDEO_MODE;
+        MAX_VALUE: i32 = ONI_STREAM_PROPERTY_MAX_VALUE;
+        MIN_VALUE: i32 = ONI_STREAM_PROPERTY_MIN_VALUE;
+        STRIDE: i32 = ONI_STREAM_PROPERTY_STRIDE;
+        MIRRORING: bool = ONI_STREAM_PROPERTY_MIRRORING;
+        NUMBER_OF_FRAMES: i32 = ONI_STREAM_PROPERTY_NUMBER_OF_FRAMES;
+        AUTO_WHITE_BALANCE: bool = ONI_STREAM_PROPERTY_AUTO_WHITE_BALANCE;
+        AUTO_EXPOSURE: bool = ONI_STREAM_PROPERTY_AUTO_EXPOSURE;
+        EXPOSURE: i32 = ONI_STREAM_PROPERTY_EXPOSURE;
+        GAIN: i32 = ONI_STREAM_PROPERTY_GAIN;
+    }
 }
 
 #[cfg(test)]

@@ -147,29 +147,24 @@ pub(super) trait UpLane: Copy {
     fn restore(self, pred: Self) -> Self;
 }
 
-impl UpLane for u16 {
-    const ZERO: u16 = 0;
-    #[inline(always)]
-    fn residual(self, pred: u16) -> u16 {
-        zigzag(self.wrapping_sub(pred) as i16)
-    }
-    #[inline(always)]
-    fn restore(self, pred: u16) -> u16 {
-        pred.wrapping_add(unzigzag(self) as u16)
-    }
+/// Wrapping difference to the prediction, zig-zag coded with `$zig` (and back with `$unzig`).
+macro_rules! up_lane {
+    ($t:ty, $signed:ty, $zig:ident, $unzig:ident) => {
+        impl UpLane for $t {
+            const ZERO: $t = 0;
+            #[inline(always)]
+            fn residual(self, pred: $t) -> $t {
+                $zig(self.wrapping_sub(pred) as $signed)
+            }
+            #[inline(always)]
+            fn restore(self, pred: $t) -> $t {
+                pred.wrapping_add($unzig(self) as $t)
+            }
+        }
+    };
 }
-
-impl UpLane for u8 {
-    const ZERO: u8 = 0;
-    #[inline(always)]
-    fn residual(self, pred: u8) -> u8 {
-        zigzag8(self.wrapping_sub(pred) as i8)
-    }
-    #[inline(always)]
-    fn restore(self, pred: u8) -> u8 {
-        pred.wrapping_add(unzigzag8(self) as u8)
-    }
-}
+up_lane!(u16, i16, zigzag, unzigzag);
+up_lane!(u8, i8, zigzag8, unzigzag8);
 
 fn zigzag8(d: i8) -> u8 {
     ((d << 1) ^ (d >> 7)) as u8

@@ -161,6 +161,19 @@ impl RecordingHeader {
     }
 }
 
+/// `op(path)` (open or create the file), with an I/O error naming the file; also returns the
+/// name used in every later error.
+fn file_op<F>(
+    path: &std::path::Path,
+    op: impl FnOnce(&std::path::Path) -> std::io::Result<F>,
+) -> Result<(F, String), RecordingError> {
+    let file = path.display().to_string();
+    match op(path) {
+        Ok(f) => Ok((f, file)),
+        Err(source) => Err(RecordingError::Io { file, source }),
+    }
+}
+
 /// Errors reading or writing a recording.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {

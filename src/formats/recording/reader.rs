@@ -30,12 +30,7 @@ pub struct RecordingReader<R: Read + Seek = BufReader<File>> {
 impl RecordingReader<BufReader<File>> {
     /// Open `path` and read its header.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, RecordingError> {
-        let path = path.as_ref();
-        let file = path.display().to_string();
-        let f = File::open(path).map_err(|source| RecordingError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let (f, file) = super::file_op(path.as_ref(), |p| File::open(p))?;
         RecordingReader::new(BufReader::with_capacity(1 << 16, f), &file)
     }
 }

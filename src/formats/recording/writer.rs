@@ -31,12 +31,7 @@ impl RecordingWriter<BufWriter<File>> {
         path: impl AsRef<Path>,
         header: &RecordingHeader,
     ) -> Result<Self, RecordingError> {
-        let path = path.as_ref();
-        let file = path.display().to_string();
-        let f = File::create(path).map_err(|source| RecordingError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let (f, file) = super::file_op(path.as_ref(), |p| File::create(p))?;
         RecordingWriter::new(BufWriter::new(f), &file, header)
     }
 }
