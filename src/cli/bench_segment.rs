@@ -5,7 +5,7 @@
 use super::segment::{InputFrame, Inputs, Params};
 use anyhow::Context;
 use std::time::Instant;
-use xtiond::pipeline::quality::{self, Quality};
+use xtiond::pipeline::quality::{self, FrameDetail, Quality};
 use xtiond::pipeline::{Segmenter, StageTimings};
 
 #[derive(clap::Args)]
@@ -24,6 +24,11 @@ pub struct Args {
     /// Untimed warm-up passes over all frames.
     #[arg(long, default_value_t = 1)]
     pub warmup: usize,
+    /// List the N worst frames with labels (most missed, single-part over- and
+    /// under-segmented objects, then the lowest overlap F) and what failed in each, by
+    /// object and cluster id (the ids of `segment --label-image`).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub worst: usize,
     #[command(flatten)]
     pub cfg: Params,
 }
@@ -75,7 +80,86 @@ struct FrameResult {
     clusters: usize,
     sizes: Vec<usize>,
     counts: xtiond::pipeline::StageCounts,
-    quality: Option<Quality>,
+    quality: Option<(Quality, FrameDetail)>,
+}
+
+/// How badly a frame failed: missed + single-part over + under objects, then 1 - overlap F.
+fn badness(q: &Quality) -> (u32, f64) {
+    (
+        (q.objects - q.matched) + q.over_seg_one_part + q.under_seg,
+        1.0 - q.overlap().2,
+    )
+}
+
+/// The N worst frames with labels, worst first.
+fn worst(results: &[FrameResult], n: usize) -> Vec<&FrameResult> {
+    let mut v: Vec<&FrameResult> = results.iter().filter(|r| r.quality.is_some()).collect();
+    v.sort_by(|a, b| {
+        let (qa, qb) = (
+            &a.quality.as_ref().unwrap().0,
+            &b.quality.as_ref().unwrap().0,
+        );
+        badness(qb)
+            .partial_cmp(&badness(qa))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    v.truncate(n);
+    v
+}
+
+/// What failed in a frame, as JSON: missed objects, over-segmented objects (with the
+/// clusters and their shares), under-segmenting clusters (with the objects they hold).
+fn failures_json(d: &FrameDetail) -> serde_json::Value {
+    let missed: Vec<_> = d
+        .objects
+        .iter()
+        .filter(|o| o.missed())
+        .map(|o| serde_json::json!({"object": o.object, "points": o.points, "best_cluster": o.best_cluster, "best_iou": o.best_iou}))
+        .collect();
+    let over: Vec<_> = d
+        .objects
+        .iter()
+        .filter(|o| o.over())
+        .map(|o| serde_json::json!({"object": o.object, "one_part": o.one_part, "clusters": o.covering}))
+        .collect();
+    let under: Vec<_> = d
+        .under
+        .iter()
+        .map(|(c, objs)| serde_json::json!({"cluster": c, "objects": objs}))
+        .collect();
+    serde_json::json!({"missed": missed, "over": over, "under": under})
+}
+
+/// The same as text lines.
+fn failures_text(d: &FrameDetail) -> Vec<String> {
+    let mut out = Vec::new();
+    for o in d.objects.iter().filter(|o| o.missed()) {
+        out.push(format!(
+            "  missed: object {} ({} points; best cluster {}, IoU {:.2})",
+            o.object, o.points, o.best_cluster, o.best_iou
+        ));
+    }
+    for o in d.objects.iter().filter(|o| o.over()) {
+        let parts: Vec<String> = o
+            .covering
+            .iter()
+            .map(|(c, f)| format!("{c} ({:.0} %)", 100.0 * f))
+            .collect();
+        out.push(format!(
+            "  over{}: object {} in clusters {}",
+            if o.one_part { " (one part)" } else { "" },
+            o.object,
+            parts.join(", ")
+        ));
+    }
+    for (c, objs) in &d.under {
+        let objs: Vec<String> = objs.iter().map(|o| o.to_string()).collect();
+        out.push(format!(
+            "  under: cluster {c} holds objects {}",
+            objs.join(", ")
+        ));
+    }
+    out
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -136,10 +220,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         let q = f.cloud().and_then(|c| {
             c.labels.as_ref().map(|gt| {
                 let pred = seg.point_labels();
-                quality::score(&c.points, gt, &pred)
+                quality::score_detailed(&c.points, gt, &pred)
             })
         });
-        if let Some(q) = &q {
+        if let Some((q, _)) = &q {
             total_q.add(q);
             any_q = true;
         }
@@ -184,7 +268,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     "counts": r.counts,
                     "clusters": r.clusters,
                     "cluster_sizes": r.sizes,
-                    "quality": r.quality,
+                    "quality": r.quality.as_ref().map(|q| &q.0),
+                })
+            })
+            .collect();
+        let worst_frames: Vec<_> = worst(&results, a.worst)
+            .into_iter()
+            .map(|r| {
+                let (q, d) = r.quality.as_ref().unwrap();
+                serde_json::json!({
+                    "input": r.name,
+                    "quality": super::segment::quality_json(q),
+                    "failures": failures_json(d),
                 })
             })
             .collect();
@@ -201,6 +296,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             "quality": any_q.then(|| super::segment::quality_json(&total_q)),
             "config": cfg.segment,
             "per_frame": per_frame,
+            "worst": worst_frames,
         });
         println!("{out}");
     } else {
@@ -225,7 +321,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             let q = r
                 .quality
                 .as_ref()
-                .map(|q| {
+                .map(|(q, _)| {
                     format!(
                         "  objects {} matched {} over {} (one-part {}) under {}",
                         q.objects, q.matched, q.over_seg, q.over_seg_one_part, q.under_seg
@@ -236,6 +332,29 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 "{:<24} voxels {:>6} cropped {:>6} remaining {:>6} clusters {:?}{q}",
                 r.name, r.counts.voxels, r.counts.cropped, r.counts.remaining, r.sizes
             );
+        }
+        if a.worst > 0 {
+            let w = worst(&results, a.worst);
+            println!(
+                "worst {} frames (missed + one-part over + under objects, then overlap F):",
+                w.len()
+            );
+            for r in w {
+                let (q, d) = r.quality.as_ref().unwrap();
+                println!(
+                    "{}: objects {} matched {}, over {} (one-part {}), under {}, overlap F {:.3}",
+                    r.name,
+                    q.objects,
+                    q.matched,
+                    q.over_seg,
+                    q.over_seg_one_part,
+                    q.under_seg,
+                    q.overlap().2
+                );
+                for l in failures_text(d) {
+                    println!("{l}");
+                }
+            }
         }
         if any_q {
             println!(

@@ -92,10 +92,56 @@ impl Quality {
     }
 }
 
+/// One ground-truth object of a frame, as the rule saw it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ObjectDetail {
+    /// Object id: the mOSD label divided by 10.
+    pub object: u32,
+    /// Valid points.
+    pub points: u64,
+    /// Counted (at least [`MIN_OBJECT_PX`] points).
+    pub counted: bool,
+    /// Annotated as one part (one label value).
+    pub one_part: bool,
+    /// The cluster of the best IoU (0 = none) and that IoU.
+    pub best_cluster: u32,
+    pub best_iou: f64,
+    /// Clusters holding at least [`COVER_FRAC`] of the object: (cluster id, share).
+    pub covering: Vec<(u32, f64)>,
+}
+
+impl ObjectDetail {
+    /// No cluster with IoU ≥ [`IOU_MATCH`].
+    pub fn missed(&self) -> bool {
+        self.counted && self.best_iou < IOU_MATCH
+    }
+    /// Split into two or more clusters (`over`).
+    pub fn over(&self) -> bool {
+        self.counted && self.covering.len() >= 2
+    }
+}
+
+/// What went right and wrong in one frame: every object, and the under-segmenting clusters
+/// with the counted objects each holds.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct FrameDetail {
+    pub objects: Vec<ObjectDetail>,
+    pub under: Vec<(u32, Vec<u32>)>,
+}
+
 /// Score one frame. `points` are the original points (validity = all three coordinates
 /// finite), `gt` their labels, `pred` the cluster id of each point (0 = none), all the same
 /// length.
 pub fn score<T: Copy + Into<u32>>(points: &[[f32; 3]], gt: &[u32], pred: &[T]) -> Quality {
+    score_detailed(points, gt, pred).0
+}
+
+/// [`score`], and per object and cluster what the score is made of.
+pub fn score_detailed<T: Copy + Into<u32>>(
+    points: &[[f32; 3]],
+    gt: &[u32],
+    pred: &[T],
+) -> (Quality, FrameDetail) {
     let n = points.len().min(gt.len()).min(pred.len());
     let valid = |i: usize| {
         let p = &points[i];
@@ -155,15 +201,33 @@ pub fn score<T: Copy + Into<u32>>(points: &[[f32; 3]], gt: &[u32], pred: &[T]) -
         ..Default::default()
     };
     let mut counted = vec![false; no];
+    let mut detail = FrameDetail::default();
+    let ids: Vec<u32> = obj_index.keys().copied().collect();
     for o in 0..no {
         let mut best = 0f64;
+        let mut best_c = 0u32;
         let mut covering = 0;
+        let mut cover = Vec::new();
         for c in 0..nc {
-            best = best.max(iou(o, c));
+            let v = iou(o, c);
+            if v > best {
+                best = v;
+                best_c = c as u32 + 1;
+            }
             if inter[o * nc + c] as f64 >= COVER_FRAC * osize[o] as f64 {
                 covering += 1;
+                cover.push((c as u32 + 1, inter[o * nc + c] as f64 / osize[o] as f64));
             }
         }
+        detail.objects.push(ObjectDetail {
+            object: ids[o],
+            points: osize[o],
+            counted: osize[o] >= MIN_OBJECT_PX,
+            one_part: one_part[o],
+            best_cluster: best_c,
+            best_iou: best,
+            covering: cover,
+        });
         if osize[o] < MIN_OBJECT_PX {
             q.small_ignored += 1;
             continue;
@@ -182,16 +246,17 @@ pub fn score<T: Copy + Into<u32>>(points: &[[f32; 3]], gt: &[u32], pred: &[T]) -
         }
     }
     for c in 0..nc {
-        let mut covered = 0;
+        let mut covered = Vec::new();
         let mut best = 0f64;
         for o in 0..no {
             best = best.max(iou(o, c));
             if counted[o] && inter[o * nc + c] as f64 >= COVER_FRAC * osize[o] as f64 {
-                covered += 1;
+                covered.push(ids[o]);
             }
         }
-        if covered >= 2 {
+        if covered.len() >= 2 {
             q.under_seg += 1;
+            detail.under.push((c as u32 + 1, covered));
         }
         if best < IOU_MATCH {
             q.unmatched_clusters += 1;
@@ -233,7 +298,7 @@ pub fn score<T: Copy + Into<u32>>(points: &[[f32; 3]], gt: &[u32], pred: &[T]) -
     } else {
         0.0
     };
-    q
+    (q, detail)
 }
 
 /// A one-to-one matching of rows to columns that maximises the summed weight (`weights` is
@@ -348,6 +413,20 @@ mod tests {
         let q = score(&pts, &gt, &pred);
         assert_eq!((q.matched, q.over_seg, q.under_seg), (1, 1, 0));
         assert!((q.recall() - 0.5).abs() < 1e-12);
+        // the details name what failed: object 2 over (clusters 1, 2), object 3 missed
+        let (_, d) = score_detailed(&pts, &gt, &pred);
+        let o2 = d.objects.iter().find(|o| o.object == 2).unwrap();
+        assert!(o2.over() && !o2.missed() && !o2.one_part);
+        assert_eq!(
+            o2.covering.iter().map(|c| c.0).collect::<Vec<_>>(),
+            vec![1, 2]
+        );
+        assert_eq!((o2.best_cluster, o2.points), (2, 200));
+        let o3 = d.objects.iter().find(|o| o.object == 3).unwrap();
+        assert!(o3.missed() && !o3.over() && o3.best_cluster == 0);
+        pred[..400].fill(1);
+        let (_, d) = score_detailed(&pts, &gt, &pred);
+        assert_eq!(d.under, vec![(1, vec![2, 3])]);
         // a small object is ignored
         gt[200..400].fill(0);
         gt[200..250].fill(40);
