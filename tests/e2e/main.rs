@@ -3,6 +3,7 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod bench_segment;
 mod bench_soak;
 mod c_client;
 mod c_header;
