@@ -6,14 +6,15 @@
 //!
 //! - [`associate`]: cluster → track association by centroid distance with a gate (greedy
 //!   global-nearest-neighbour, see that module for the rule and why it is not Hungarian);
-//! - [`bayes`]: a naive Bayes filter over class probability vectors (log space, floored), so
-//!   a label becomes confident within a few passes and a single bad pass cannot zero a class;
+//! - [`bayes`]: a Bayes filter over class probability vectors (log space, floored) that fuses
+//!   views rather than frames: passes of one still view are averaged, distinct views multiply,
+//!   so looking longer at a still object never makes a label surer than one look;
 //! - [`kalman`]: a constant-position Kalman filter on position (3-D) and yaw, the yaw wrapped to
 //!   (-π, π] with an angle-aware innovation (and optional rotational symmetry per class);
 //! - [`tracker`]: [`Tracker`], the API the daemon calls once per frame; tracks expire when
 //!   unseen for `track.expire_frames` frames;
-//! - [`multipass`]: the offline multi-pass metric of `xtiond eval --passes N`, fusing test
-//!   clouds through the same [`BayesFilter`] the daemon uses.
+//! - [`multipass`]: the offline multi-pass metric of `xtiond eval --passes N --views
+//!   placement|random`, fusing test clouds through the same [`BayesFilter`] the daemon uses.
 //!
 //! `docs/tracking.md` describes the method and its parameters.
 

@@ -1,12 +1,13 @@
-//! [`Tracker`]: association + naive Bayes + Kalman, one [`Tracker::update`] per frame.
+//! [`Tracker`]: association + class filter over views + Kalman, one [`Tracker::update`] per frame.
 //!
 //! Per frame:
 //! 1. every live track is predicted one frame (its Kalman variances grow);
 //! 2. observations are associated to tracks by centroid distance within `track.gate`
 //!    ([`super::associate`]);
-//! 3. a matched track fuses the observation: Kalman update of position and yaw, one naive Bayes
-//!    pass if the observation has class probabilities (`passes` counts these), extents and point
-//!    count replaced by the observation's;
+//! 3. a matched track fuses the observation: Kalman update of position and yaw, one class
+//!    filter pass if the observation has class probabilities (`passes` counts these; the
+//!    observation's centroid and extents say which view it is, [`super::bayes`]), extents and
+//!    point count replaced by the observation's;
 //! 4. every unmatched observation starts a new track with a new id;
 //! 5. a track unseen for `track.expire_frames` consecutive frames is dropped (with
 //!    `expire_frames = 1` a track is dropped as soon as one frame misses it).
