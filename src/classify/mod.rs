@@ -241,10 +241,15 @@ impl Classifier {
             ModelKind::Cph(_) => None,
             _ => Some(Prepared::new(points, colors)),
         };
+        // The feature vector and its set, when the model computed one (the novelty
+        // description reuses its families).
+        let mut feats: Option<(&crate::features::FeatureSet, Vec<f32>)> = None;
         let (probabilities, yaw, finite) = match &self.model.kind {
             ModelKind::Svm(s) => {
                 let f = s.features.compute_prepared(prep.as_ref().unwrap());
-                (self.svm_probabilities(s, &f), None, all_finite(&f))
+                let r = (self.svm_probabilities(s, &f), None, all_finite(&f));
+                feats = Some((&s.features, f));
+                r
             }
             ModelKind::Trees(t) => {
                 let f = t.features.compute_prepared(prep.as_ref().unwrap());
@@ -252,7 +257,9 @@ impl Classifier {
                     Some(fast) => fast.probabilities(&f),
                     None => t.probabilities(&f),
                 };
-                (p, None, all_finite(&f))
+                let ok = all_finite(&f);
+                feats = Some((&t.features, f));
+                (p, None, ok)
             }
             ModelKind::Cph(k) => {
                 let (p, yaw) = cph_probabilities(k, points, up);
@@ -268,7 +275,9 @@ impl Classifier {
                     .zip(&pc)
                     .map(|(a, b)| w * a + (1.0 - w) * b)
                     .collect();
-                (p, Some(yaw), all_finite(&f))
+                let ok = all_finite(&f);
+                feats = Some((&e.svm.features, f));
+                (p, Some(yaw), ok)
             }
         };
         if !finite || !all_finite(&probabilities) {
@@ -286,7 +295,8 @@ impl Classifier {
         let mut finite = true;
         let novelty = match (&self.model.novelty, &prep) {
             (Some(nv), Some(prep)) => {
-                let a = nv.assess(&probabilities, &novelty::describe(prep));
+                let z = novelty::describe_with(prep, feats.as_ref().map(|(s, f)| (*s, &f[..])));
+                let a = nv.assess(&probabilities, &z);
                 finite = a.is_some();
                 a
             }

@@ -31,7 +31,7 @@
 //! to the novelty rule at about `rate` (0.02 by default), by construction and measured on the
 //! held-out placements.
 
-use crate::features::{chromaticity, extents, radial, Prepared};
+use crate::features::{chromaticity, extents, radial, Family, FeatureSet, Prepared};
 use serde::{Deserialize, Serialize};
 
 /// Number of values of the description.
@@ -56,10 +56,35 @@ pub const NAMES: [&str; DIMS] = [
 
 /// The description of a cloud (see the module docs).
 pub fn describe(p: &Prepared) -> [f32; DIMS] {
+    describe_with(p, None)
+}
+
+/// [`describe`], taking the extents, robust extents and damped chromaticity from the cloud's
+/// feature vector `f` of `set` when it has those families (the default model's do: the
+/// description then costs almost nothing beyond the classifier's features).
+pub fn describe_with(p: &Prepared, features: Option<(&FeatureSet, &[f32])>) -> [f32; DIMS] {
     let ln = |v: f32| v.max(1e-3).ln();
-    let e = extents::values(p);
-    let r = radial::robust_extents(p);
-    let c = chromaticity::damped::values(p.colors);
+    let (mut e, mut r, mut c) = (None, None, None);
+    if let Some((set, f)) = features {
+        let mut at = 0;
+        for fam in set.families() {
+            let n = fam.len();
+            let Some(v) = f.get(at..at + n) else { break };
+            match fam {
+                Family::Extents => e = Some([v[0], v[1], v[2]]),
+                Family::Radial => r = Some([v[n - 3], v[n - 2], v[n - 1]]),
+                Family::DampedChromaticity => c = Some([v[0], v[1], v[2], v[3]]),
+                _ => {}
+            }
+            at += n;
+        }
+    }
+    let e = e.unwrap_or_else(|| extents::values(p));
+    let r = r.unwrap_or_else(|| radial::robust_extents(p));
+    let c = c.unwrap_or_else(|| {
+        let d = chromaticity::damped::values(p.colors);
+        [d[0], d[1], d[2], d[3]]
+    });
     [
         ln(e[0]),
         ln(e[1]),
@@ -397,5 +422,35 @@ impl Novelty {
             p_unknown: hypotheses[self.n_classes],
             hypotheses,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_description_from_the_features_is_the_description() {
+        let points: Vec<[f32; 3]> = (0..400)
+            .map(|i| {
+                let t = i as f32;
+                [
+                    (t * 0.37).sin() * 0.04,
+                    (t * 0.11).cos() * 0.02,
+                    0.7 + (t * 0.05).sin() * 0.01,
+                ]
+            })
+            .collect();
+        let colors: Vec<[u8; 3]> = (0..400)
+            .map(|i| [(i % 200) as u8, 90, (i % 50) as u8])
+            .collect();
+        let p = Prepared::new(&points, &colors);
+        let set = FeatureSet::parse("A,B,C,G,H").unwrap();
+        let f = set.compute_prepared(&p);
+        assert_eq!(describe_with(&p, Some((&set, &f))), describe(&p));
+        // A set without those families computes them.
+        let other = FeatureSet::parse("B,C").unwrap();
+        let g = other.compute_prepared(&p);
+        assert_eq!(describe_with(&p, Some((&other, &g))), describe(&p));
     }
 }
