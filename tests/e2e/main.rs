@@ -17,6 +17,7 @@ mod daemon_process;
 mod daemon_robustness;
 mod daemon_signals;
 mod error_lines;
+mod eval_scenes;
 mod ipc_transport;
 mod python_client;
 mod smoke;
