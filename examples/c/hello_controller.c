@@ -12,8 +12,8 @@
  *
  * One line per fact, for people and for tests/e2e/c_client.rs:
  *   status pid=P state=S device=D frames_in=N
- *   det seq=S frame=F objects=N labels_version=V
- *   obj seq=S track=T label=NAME label_id=I p=P pos=X,Y,Z
+ *   det seq=S frame=F objects=N labels_version=V layout=L out=O no_plane=B
+ *   obj seq=S track=T label=NAME label_id=I p=P p_unknown=Q pos=X,Y,Z yaw=A box=X0,Y0,Z0,X1,Y1,Z1
  *   event gone state=S | event back | event restarted pid=P
  *   get KEY = VALUE
  *   set KEY=VALUE: ok | set KEY=VALUE: refused: REASON
@@ -75,17 +75,22 @@ int main(int argc, char **argv) {
         } else if (rc == XTIOND_OK) {
             received++;
             printf("det seq=%" PRIu64 " frame=%" PRIu64 " objects=%" PRIu32
-                   " labels_version=%" PRIu32 "\n",
-                   d.sequence, d.frame_index, d.num_objects, d.labels_version);
+                   " labels_version=%" PRIu32 " layout=%" PRIu32 " out=%" PRIu32
+                   " no_plane=%" PRIu32 "\n",
+                   d.sequence, d.frame_index, d.num_objects, d.labels_version, d.layout,
+                   d.frame, d.no_plane);
             uint32_t n = d.num_objects < XTIOND_MAX_OBJECTS ? d.num_objects : XTIOND_MAX_OBJECTS;
             for (uint32_t i = 0; i < n; i++) {
                 const xtiond_object_t *o = &d.objects[i];
                 if ((rc = xtiond_label_name(client, o->label_id, name, sizeof name)) != XTIOND_OK)
                     return fail("label name", rc);
                 printf("obj seq=%" PRIu64 " track=%" PRIu32 " label=%s label_id=%" PRId32
-                       " p=%.9g pos=%.9g,%.9g,%.9g\n",
+                       " p=%.9g p_unknown=%.9g pos=%.9g,%.9g,%.9g yaw=%.9g"
+                       " box=%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n",
                        d.sequence, o->track_id, name, o->label_id, o->probability,
-                       o->position[0], o->position[1], o->position[2]);
+                       o->p_unknown, o->position[0], o->position[1], o->position[2], o->yaw,
+                       o->box_min[0], o->box_min[1], o->box_min[2], o->box_max[0],
+                       o->box_max[1], o->box_max[2]);
             }
         } else {
             return fail("wait", rc);

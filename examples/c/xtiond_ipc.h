@@ -58,7 +58,7 @@ extern "C" {
 #define XTIOND_SERVICE_CONTROL "control"       /* request-response */
 
 #define XTIOND_TYPE_NAME_RAW_FRAME "xtiond::RawFrame"
-#define XTIOND_TYPE_NAME_DETECTIONS "xtiond::Detections"
+#define XTIOND_TYPE_NAME_DETECTIONS "xtiond::Detections.v2"
 #define XTIOND_TYPE_NAME_LABEL_TABLE "xtiond::LabelTable"
 #define XTIOND_TYPE_NAME_STATUS "xtiond::Status"
 #define XTIOND_TYPE_NAME_CONTROL_REQUEST "xtiond::ControlRequest"
@@ -72,25 +72,38 @@ extern "C" {
 #define XTIOND_LABEL_UNCLASSIFIED (-1) /* classifier below classify.threshold */
 #define XTIOND_LABEL_UNKNOWN (-2)      /* daemon runs without a model */
 
-/* One object. Camera frame: x right, y down, z forward; metres, radians.
+/* The detections layout this header describes (xtiond_detections_t.layout, and the ".v2" of
+ * its type name): a client built with another one cannot open the service (IncompatibleTypes),
+ * and a reader of raw memory should check `layout` first. */
+#define XTIOND_DETECTIONS_LAYOUT 2
+
+/* xtiond_detections_t.frame: the frame of positions, boxes and yaws (output.frame). */
+#define XTIOND_FRAME_CAMERA 0 /* optical: x right, y down, z forward */
+#define XTIOND_FRAME_TABLE 1  /* z up from the support plane, origin below the camera */
+#define XTIOND_FRAME_BASE 2   /* the robot's base (output.base_from_camera) */
+
+/* One object, in the message's frame; metres, radians.
  * Rust: xtiond_client::transport::detections::Object */
 typedef struct xtiond_object {
     uint32_t track_id;    /* stable while the object is tracked */
     int32_t label_id;     /* index into the label table, or XTIOND_LABEL_* */
     float probability;    /* fused probability of label_id */
+    float p_unknown;      /* probability of none of the known classes (0: not estimated) */
     uint32_t passes;      /* frames in which this track was observed */
     float position[3];    /* Kalman-filtered centroid */
-    float yaw;            /* about the support-plane normal (0 if no view matched) */
+    float yaw;            /* camera: about the plane normal; table/base: about z (0 if no view matched) */
     float extents[3];     /* box extents along the principal axes */
-    float box_min[3];     /* axis-aligned box, camera frame */
+    float box_min[3];     /* axis-aligned box in the message's frame */
     float box_max[3];
     uint32_t points;      /* cluster points after the voxel grid */
     uint32_t pixels;      /* image pixels in the cluster */
 } xtiond_object_t;
 
-/* One processed frame. Rust: xtiond_client::transport::detections::Detections ("xtiond::Detections") */
+/* One processed frame. Rust: xtiond_client::transport::detections::Detections ("xtiond::Detections.v2") */
 typedef struct xtiond_detections {
-    XTIOND_TYPE_NAME("xtiond::Detections")
+    XTIOND_TYPE_NAME("xtiond::Detections.v2")
+    uint32_t layout;              /* XTIOND_DETECTIONS_LAYOUT of the daemon */
+    uint32_t frame;               /* XTIOND_FRAME_* of the numbers below */
     uint64_t frame_index;         /* the source's frame index (docs/ipc.md: against sequence) */
     uint64_t sequence;            /* the daemon's frame count since it started */
     uint64_t device_timestamp_us;
@@ -100,7 +113,11 @@ typedef struct xtiond_detections {
     uint32_t num_objects;         /* valid entries in objects */
     uint32_t truncated;           /* objects found beyond XTIOND_MAX_OBJECTS */
     uint32_t labels_version;      /* the label table version the label ids refer to */
-    float plane[4];               /* support plane a x + b y + c z + d = 0 (zeros: none) */
+    float plane[4];               /* support plane a x + b y + c z + d = 0, camera frame (zeros: none) */
+    float output_from_camera[12]; /* row-major [R | t]: p_frame = R p_camera + t (identity: camera) */
+    uint32_t no_plane;            /* 1: the table frame was asked for, this frame has no plane;
+                                     the numbers are then in the camera frame */
+    uint32_t _pad;
     xtiond_object_t objects[XTIOND_MAX_OBJECTS];
 } xtiond_detections_t;
 
@@ -146,7 +163,7 @@ typedef struct xtiond_status {
     uint32_t latency_p50_us;        /* grab -> publish, last second */
     uint32_t latency_p99_us;
     uint32_t copies_per_frame;
-    uint32_t _pad;
+    uint32_t no_plane;              /* 1: output.frame = "table" and the last frame had no plane */
     uint64_t config_version;        /* parameter changes applied */
     uint8_t device[96];             /* device name and URI, NUL-padded */
     uint8_t last_error[160];        /* NUL-padded */
@@ -228,33 +245,39 @@ typedef struct xtiond_raw_frame {
 #define XTIOND_ASSERT_OFFSET(T, f, n) \
     XTIOND_STATIC_ASSERT(offsetof(T, f) == (n), #T "." #f " offset")
 
-XTIOND_ASSERT_SIZE(xtiond_object_t, 76);
+XTIOND_ASSERT_SIZE(xtiond_object_t, 80);
 XTIOND_ASSERT_ALIGN(xtiond_object_t, 4);
 XTIOND_ASSERT_OFFSET(xtiond_object_t, track_id, 0);
 XTIOND_ASSERT_OFFSET(xtiond_object_t, label_id, 4);
 XTIOND_ASSERT_OFFSET(xtiond_object_t, probability, 8);
-XTIOND_ASSERT_OFFSET(xtiond_object_t, passes, 12);
-XTIOND_ASSERT_OFFSET(xtiond_object_t, position, 16);
-XTIOND_ASSERT_OFFSET(xtiond_object_t, yaw, 28);
-XTIOND_ASSERT_OFFSET(xtiond_object_t, extents, 32);
-XTIOND_ASSERT_OFFSET(xtiond_object_t, box_min, 44);
-XTIOND_ASSERT_OFFSET(xtiond_object_t, box_max, 56);
-XTIOND_ASSERT_OFFSET(xtiond_object_t, points, 68);
-XTIOND_ASSERT_OFFSET(xtiond_object_t, pixels, 72);
+XTIOND_ASSERT_OFFSET(xtiond_object_t, p_unknown, 12);
+XTIOND_ASSERT_OFFSET(xtiond_object_t, passes, 16);
+XTIOND_ASSERT_OFFSET(xtiond_object_t, position, 20);
+XTIOND_ASSERT_OFFSET(xtiond_object_t, yaw, 32);
+XTIOND_ASSERT_OFFSET(xtiond_object_t, extents, 36);
+XTIOND_ASSERT_OFFSET(xtiond_object_t, box_min, 48);
+XTIOND_ASSERT_OFFSET(xtiond_object_t, box_max, 60);
+XTIOND_ASSERT_OFFSET(xtiond_object_t, points, 72);
+XTIOND_ASSERT_OFFSET(xtiond_object_t, pixels, 76);
 
-XTIOND_ASSERT_SIZE(xtiond_detections_t, 4936);
+XTIOND_ASSERT_SIZE(xtiond_detections_t, 5256);
 XTIOND_ASSERT_ALIGN(xtiond_detections_t, 8);
-XTIOND_ASSERT_OFFSET(xtiond_detections_t, frame_index, 0);
-XTIOND_ASSERT_OFFSET(xtiond_detections_t, sequence, 8);
-XTIOND_ASSERT_OFFSET(xtiond_detections_t, device_timestamp_us, 16);
-XTIOND_ASSERT_OFFSET(xtiond_detections_t, grab_time_ns, 24);
-XTIOND_ASSERT_OFFSET(xtiond_detections_t, publish_time_ns, 32);
-XTIOND_ASSERT_OFFSET(xtiond_detections_t, latency_us, 40);
-XTIOND_ASSERT_OFFSET(xtiond_detections_t, num_objects, 44);
-XTIOND_ASSERT_OFFSET(xtiond_detections_t, truncated, 48);
-XTIOND_ASSERT_OFFSET(xtiond_detections_t, labels_version, 52);
-XTIOND_ASSERT_OFFSET(xtiond_detections_t, plane, 56);
-XTIOND_ASSERT_OFFSET(xtiond_detections_t, objects, 72);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, layout, 0);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, frame, 4);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, frame_index, 8);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, sequence, 16);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, device_timestamp_us, 24);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, grab_time_ns, 32);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, publish_time_ns, 40);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, latency_us, 48);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, num_objects, 52);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, truncated, 56);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, labels_version, 60);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, plane, 64);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, output_from_camera, 80);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, no_plane, 128);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, _pad, 132);
+XTIOND_ASSERT_OFFSET(xtiond_detections_t, objects, 136);
 
 XTIOND_ASSERT_SIZE(xtiond_label_table_t, 3080);
 XTIOND_ASSERT_ALIGN(xtiond_label_table_t, 4);
@@ -279,7 +302,7 @@ XTIOND_ASSERT_OFFSET(xtiond_status_t, fps_out, 76);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, latency_p50_us, 80);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, latency_p99_us, 84);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, copies_per_frame, 88);
-XTIOND_ASSERT_OFFSET(xtiond_status_t, _pad, 92);
+XTIOND_ASSERT_OFFSET(xtiond_status_t, no_plane, 92);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, config_version, 96);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, device, 104);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, last_error, 200);

@@ -148,15 +148,19 @@ int main(int argc, char** argv) try {
             const auto& d = std::get<xtiond_detections_t>(*e);
             received++;
             std::printf("det seq=%" PRIu64 " frame=%" PRIu64 " objects=%" PRIu32
-                        " labels_version=%" PRIu32 "\n",
-                        d.sequence, d.frame_index, d.num_objects, d.labels_version);
+                        " labels_version=%" PRIu32 " layout=%" PRIu32 " out=%" PRIu32
+                        " no_plane=%" PRIu32 "\n",
+                        d.sequence, d.frame_index, d.num_objects, d.labels_version, d.layout,
+                        d.frame, d.no_plane);
             for (uint32_t i = 0; i < d.num_objects && i < XTIOND_MAX_OBJECTS; i++) {
                 const auto& o = d.objects[i];
                 std::printf("obj seq=%" PRIu64 " track=%" PRIu32 " label=%s label_id=%" PRId32
-                            " p=%.9g pos=%.9g,%.9g,%.9g\n",
+                            " p=%.9g p_unknown=%.9g pos=%.9g,%.9g,%.9g yaw=%.9g"
+                            " box=%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n",
                             d.sequence, o.track_id, client.label_name(o.label_id).c_str(),
-                            o.label_id, o.probability, o.position[0], o.position[1],
-                            o.position[2]);
+                            o.label_id, o.probability, o.p_unknown, o.position[0],
+                            o.position[1], o.position[2], o.yaw, o.box_min[0], o.box_min[1],
+                            o.box_min[2], o.box_max[0], o.box_max[1], o.box_max[2]);
             }
         }
         std::fflush(stdout);

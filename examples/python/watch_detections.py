@@ -3,7 +3,9 @@
 binding (`pip install iceoryx2==0.10.0`, the version matching the daemon's crate).
 
 The structures mirror docs/ipc.md byte for byte; the iceoryx2 type names must match the Rust
-ones (`xtiond::Detections`, `xtiond::LabelTable`, `xtiond::Status`).
+ones (`xtiond::Detections.v2`, `xtiond::LabelTable`, `xtiond::Status`). The ".v2" is the
+detections layout (LAYOUT below): against a daemon with another one, opening the service fails
+with iceoryx2's IncompatibleTypes, reported as such.
 
 It follows the daemon as the Rust client does (docs/ipc.md, "Restarts"): no detections and no
 status for --silence-ms: "gone"; messages again: "back"; a status with another pid:
@@ -24,6 +26,8 @@ import iceoryx2 as iox2
 MAX_OBJECTS = 64
 LABEL_UNCLASSIFIED = -1
 LABEL_UNKNOWN = -2
+LAYOUT = 2
+FRAMES = {0: "camera", 1: "table", 2: "base"}
 
 
 class Object(ctypes.Structure):
@@ -31,6 +35,7 @@ class Object(ctypes.Structure):
         ("track_id", ctypes.c_uint32),
         ("label_id", ctypes.c_int32),
         ("probability", ctypes.c_float),
+        ("p_unknown", ctypes.c_float),
         ("passes", ctypes.c_uint32),
         ("position", ctypes.c_float * 3),
         ("yaw", ctypes.c_float),
@@ -44,6 +49,8 @@ class Object(ctypes.Structure):
 
 class Detections(ctypes.Structure):
     _fields_ = [
+        ("layout", ctypes.c_uint32),
+        ("frame", ctypes.c_uint32),
         ("frame_index", ctypes.c_uint64),
         ("sequence", ctypes.c_uint64),
         ("device_timestamp_us", ctypes.c_uint64),
@@ -54,12 +61,15 @@ class Detections(ctypes.Structure):
         ("truncated", ctypes.c_uint32),
         ("labels_version", ctypes.c_uint32),
         ("plane", ctypes.c_float * 4),
+        ("output_from_camera", ctypes.c_float * 12),
+        ("no_plane", ctypes.c_uint32),
+        ("_pad", ctypes.c_uint32),
         ("objects", Object * MAX_OBJECTS),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "xtiond::Detections"
+        return "xtiond::Detections.v2"
 
 
 class LabelTable(ctypes.Structure):
@@ -98,7 +108,7 @@ class Status(ctypes.Structure):
         ("latency_p50_us", ctypes.c_uint32),
         ("latency_p99_us", ctypes.c_uint32),
         ("copies_per_frame", ctypes.c_uint32),
-        ("_pad", ctypes.c_uint32),
+        ("no_plane", ctypes.c_uint32),
         ("config_version", ctypes.c_uint64),
         ("device", ctypes.c_uint8 * 96),
         ("last_error", ctypes.c_uint8 * 160),
@@ -228,6 +238,11 @@ def main() -> int:
             labels = Labels(node, args.prefix)
             break
         except Exception as e:  # the daemon may not be up yet
+            if "IncompatibleTypes" in repr(e):
+                print(f"cannot open {args.prefix}/detections: the daemon publishes another message "
+                      f"layout than this client's {Detections.type_name()} (docs/ipc.md, \"Layout versions\")",
+                      file=sys.stderr)
+                return 3
             if time.monotonic() > deadline:
                 print(f"cannot open {args.prefix}/detections: {e!r} (is xtiond running as this user?)", file=sys.stderr)
                 return 2
@@ -282,6 +297,9 @@ def main() -> int:
         if d is None:
             listener.timed_wait(iox2.Duration.from_millis(100))
             continue
+        if d.layout != LAYOUT:
+            print(f"detections layout {d.layout}, this client reads {LAYOUT}", file=sys.stderr)
+            return 3
         labels.ensure(d.labels_version)
         objects = []
         for o in d.objects[: min(d.num_objects, MAX_OBJECTS)]:
@@ -291,13 +309,28 @@ def main() -> int:
                     "label_id": o.label_id,
                     "label": label_name(labels.names, o.label_id),
                     "probability": o.probability,
+                    "p_unknown": o.p_unknown,
                     "passes": o.passes,
                     "position": list(o.position),
                     "yaw": o.yaw,
+                    "extents": list(o.extents),
+                    "box": {"min": list(o.box_min), "max": list(o.box_max)},
                     "points": o.points,
+                    "pixels": o.pixels,
                 }
             )
-        rec = {"frame": d.frame_index, "sequence": d.sequence, "latency_us": d.latency_us, "objects": objects}
+        rec = {
+            "layout": d.layout,
+            "frame": d.frame_index,
+            "output_frame": FRAMES.get(d.frame, f"frame#{d.frame}"),
+            "output_from_camera": list(d.output_from_camera),
+            "no_plane": d.no_plane != 0,
+            "plane": list(d.plane),
+            "sequence": d.sequence,
+            "latency_us": d.latency_us,
+            "objects": objects,
+            "truncated": d.truncated,
+        }
         emit(rec, f"frame {d.frame_index}: {len(objects)} objects " + ", ".join(f"{o['label']}#{o['track_id']}" for o in objects))
         got += 1
     return 0

@@ -27,17 +27,24 @@ pub fn to_json(client: &Client, d: &Detections) -> serde_json::Value {
 /// Human-readable lines for one frame.
 pub fn to_text(client: &Client, d: &Detections) -> String {
     let mut s = format!(
-        "frame {:>6}  {:>2} objects  latency {:>5.2} ms\n",
+        "frame {:>6}  {:>2} objects  latency {:>5.2} ms  in the {} frame{}\n",
         d.frame_index,
         d.num_objects,
-        d.latency_us as f64 / 1000.0
+        d.latency_us as f64 / 1000.0,
+        xtiond_client::transport::detections::frame_name(d.frame),
+        if d.no_plane != 0 {
+            " (no support plane: the table frame is not available)"
+        } else {
+            ""
+        }
     );
     for o in d.objects() {
         s.push_str(&format!(
-            "  #{:<4} {:<16} p={:.2} ({} passes)  at ({:+.3}, {:+.3}, {:+.3}) m  yaw {:+.0}°  {:.0}x{:.0}x{:.0} mm  {} pts\n",
+            "  #{:<4} {:<16} p={:.2} p_unknown={:.2} ({} passes)  at ({:+.3}, {:+.3}, {:+.3}) m  yaw {:+.0}°  {:.0}x{:.0}x{:.0} mm  {} pts\n",
             o.track_id,
             client.label_name(o.label_id),
             o.probability,
+            o.p_unknown,
             o.passes,
             o.position[0],
             o.position[1],

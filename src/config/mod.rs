@@ -12,12 +12,14 @@ pub use xtiond_client::IpcConfig;
 mod camera;
 mod classify;
 mod ipc;
+mod output;
 mod segment;
 mod track;
 mod ui;
 
 pub use camera::{fake_uri, is_file_uri, CameraConfig};
 pub use classify::ClassifyConfig;
+pub use output::{OutputConfig, OutputFrame};
 pub use segment::{ClusterMethod, OrganizedConfig, PlaneMode, SegmentConfig, SegmentMethod};
 pub use track::TrackConfig;
 pub use ui::UiConfig;
@@ -120,6 +122,7 @@ pub struct Config {
     pub track: TrackConfig,
     pub ipc: IpcConfig,
     pub ui: UiConfig,
+    pub output: OutputConfig,
 }
 
 impl Config {
@@ -145,7 +148,14 @@ impl Config {
             message: one_line(text, &e),
         })?;
         cfg.validate()?;
-        Ok(cfg)
+        Ok(cfg.normalized())
+    }
+
+    /// The same configuration with its values in canonical form (the base quaternion of unit
+    /// length); call after [`Config::validate`].
+    pub fn normalized(mut self) -> Config {
+        self.output = self.output.normalized();
+        self
     }
 
     /// Check every value's range, section by section (each [`Section`] checks its own keys).
@@ -155,7 +165,8 @@ impl Config {
         self.track.validate()?;
         self.camera.validate()?;
         self.ipc.validate()?;
-        self.ui.validate()
+        self.ui.validate()?;
+        self.output.validate()
     }
 
     /// Every dotted key (`camera.uri`, ..., `segment.organized.stride`, ...), optional ones
@@ -235,7 +246,7 @@ impl Config {
             .try_into()
             .map_err(|e: toml::de::Error| invalid(key, e.to_string()))?;
         cfg.validate()?;
-        Ok(cfg)
+        Ok(cfg.normalized())
     }
 }
 
@@ -377,6 +388,14 @@ fps = [
                 "invalid value for `ipc.prefix`: must be 1..=64 characters",
             ),
             (
+                "[output]\nbase_from_camera = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+                "invalid value for `output.base_from_camera`: the quaternion [qx, qy, qz, qw] has zero length ([0.0, 0.0, 0.0, 0.0]); the identity is [0, 0, 0, 1]",
+            ),
+            (
+                "[output]\nbase_from_camera = [0.0, 0.0, 1e300, 0.0, 0.0, 0.0, 1.0]",
+                "invalid value for `output.base_from_camera`: the translation [tx, ty, tz] must be finite metres within ±100, got [0.0, 0.0, 1e300]",
+            ),
+            (
                 "[ipc]\nframe_buffer = 0",
                 "invalid value for `ipc.frame_buffer`: must be in 1..=16, got 0",
             ),
@@ -393,6 +412,7 @@ fps = [
                 cfg.camera.validate(),
                 cfg.ipc.validate(),
                 cfg.ui.validate(),
+                cfg.output.validate(),
             ]
             .into_iter()
             .find_map(Result::err)

@@ -8,6 +8,7 @@
 //! - [`shared`]: the counters and the live configuration the three share.
 
 pub mod grab;
+pub mod output;
 pub mod shared;
 pub mod supervisor;
 pub mod worker;

@@ -31,6 +31,8 @@ pub struct Shared {
     pub counters: Counters,
     pub device_state: AtomicU32,
     pub copies: AtomicU32,
+    /// The last processed frame asked for the table frame and had no support plane.
+    pub no_plane: AtomicBool,
     /// The wait before the next attempt to open a vanished camera (0 while it is open).
     pub reconnect_delay_ms: AtomicU64,
     /// Monotonic ns of the last loop iteration of each thread (watchdog health).
@@ -81,6 +83,7 @@ impl Shared {
             counters: Counters::default(),
             device_state: AtomicU32::new(DeviceState::Starting as u32),
             copies: AtomicU32::new(0),
+            no_plane: AtomicBool::new(false),
             reconnect_delay_ms: AtomicU64::new(0),
             grab_heartbeat: AtomicU64::new(now),
             worker_heartbeat: AtomicU64::new(now),
@@ -237,6 +240,7 @@ impl Shared {
             fps_in: (r.frames_in - prev.0) as f32 / dt,
             fps_out: (r.frames_processed - prev.1) as f32 / dt,
             copies_per_frame: self.copies.load(Ordering::SeqCst),
+            no_plane: self.no_plane.load(Ordering::SeqCst) as u32,
             frames_corrupt: r.frames_corrupt,
             frames_produced: r.frames_produced(),
             reconnect_delay_ms: self.reconnect_delay_ms.load(Ordering::SeqCst) as u32,

@@ -32,6 +32,8 @@ pub struct Stages {
     pub pose: Option<Classifier>,
     pose_path: Option<std::path::PathBuf>,
     pub labels_version: u32,
+    /// The frame detections are published in (`[output]`).
+    pub output: super::output::Output,
 }
 
 /// Loads `classify.pose_model`: it must be a CPH model (only those give yaw).
@@ -71,6 +73,7 @@ impl Stages {
             pose: load_pose(&cfg.classify.pose_model)?,
             pose_path: cfg.classify.pose_model.clone(),
             labels_version: 1,
+            output: super::output::Output::new(&cfg.output)?,
         })
     }
 
@@ -78,6 +81,7 @@ impl Stages {
     /// changed (another model was loaded).
     pub fn reconfigure(&mut self, cfg: &Config) -> Result<bool, DaemonError> {
         self.segmenter.set_config(&cfg.segment)?;
+        self.output = super::output::Output::new(&cfg.output)?;
         self.tracker.set_config(&cfg.track);
         self.threshold = cfg.classify.threshold;
         if cfg.classify.pose_model != self.pose_path {
@@ -179,11 +183,19 @@ impl Stages {
         d.latency_us =
             (xtiond_client::frame::mono_now_ns().saturating_sub(h.grab_mono_ns) / 1000) as u32;
         d.plane = seg.plane.unwrap_or([0.0; 4]);
+        let out = {
+            let _s = tracing::debug_span!("output").entered();
+            self.output.resolve(seg.plane)
+        };
+        d.frame = out.frame;
+        d.output_from_camera = out.pose.to_rows();
+        d.no_plane = out.no_plane as u32;
         let seen: Vec<&TrackState> = tracks.iter().filter(|t| t.observation.is_some()).collect();
         d.num_objects = seen.len().min(MAX_OBJECTS) as u32;
         d.truncated = seen.len().saturating_sub(MAX_OBJECTS) as u32;
         for (o, t) in d.objects.iter_mut().zip(seen) {
             let c = &seg.clusters[t.observation.unwrap_or(0)];
+            let (box_min, box_max) = out.bounds(&c.points, (c.min, c.max));
             *o = Object {
                 track_id: t.id,
                 label_id: match (self.classifier.is_some(), t.label) {
@@ -196,12 +208,14 @@ impl Stages {
                 } else {
                     0.0
                 },
+                // Open-world confidence is not estimated yet.
+                p_unknown: 0.0,
                 passes: t.passes,
-                position: t.position,
-                yaw: t.yaw,
+                position: out.position(t.position),
+                yaw: out.yaw(t.yaw, || crate::features::cph::fallback_up(&c.points)),
                 extents: t.extents,
-                box_min: c.min,
-                box_max: c.max,
+                box_min,
+                box_max,
                 points: c.points.len() as u32,
                 pixels: c.pixels,
             };
@@ -338,6 +352,8 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                 // before these detections reach them.
                 labels.update_connections();
                 detections.publish(|d| stages.fill(frame, &seg, &tracks, d))?;
+                let no_plane = stages.output.resolve(seg.plane).no_plane;
+                shared.no_plane.store(no_plane, Ordering::Relaxed);
                 let now = xtiond_client::frame::mono_now_ns();
                 let lat = (now.saturating_sub(frame.header.grab_mono_ns) / 1000) as u32;
                 shared.record_latency(now, lat);

@@ -2,6 +2,7 @@
 
 use super::image::{palette, Image, Rect, Rgb};
 use super::text::GLYPH_ADVANCE;
+use crate::geometry::frame::Pose;
 use crate::pipeline::Cluster;
 use xtiond_client::frame::{Intrinsics, RawFrame};
 use xtiond_client::transport::detections::{Detections, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN};
@@ -16,6 +17,7 @@ pub(super) const WHITE: Rgb = [255, 255, 255];
 pub struct ClusterMask {
     /// Pixel indices (v × depth width + u), as [`Cluster::indices`].
     pub indices: Vec<u32>,
+    /// Its box in the detections' frame (as the daemon computes the objects' boxes).
     pub min: [f32; 3],
     pub max: [f32; 3],
     pub centroid: [f32; 3],
@@ -68,7 +70,21 @@ impl Scene {
             },
             frame_index: h.index,
             sequence: h.sequence,
-            clusters: clusters.iter().map(ClusterMask::from).collect(),
+            clusters: {
+                let pose = Pose::from_rows(&detections.output_from_camera);
+                clusters
+                    .iter()
+                    .map(|c| {
+                        let (min, max) = pose.cluster_bounds(&c.points, (c.min, c.max));
+                        ClusterMask {
+                            min,
+                            max,
+                            centroid: pose.apply(c.centroid),
+                            ..ClusterMask::from(c)
+                        }
+                    })
+                    .collect()
+            },
             detections: Box::new(*detections),
             labels: labels.to_vec(),
         }
@@ -139,8 +155,10 @@ impl Scene {
         }
     }
 
-    /// The image rectangle of a camera-frame box (its projected corners), if in front.
+    /// The image rectangle of a box in the detections' frame (its corners moved back to the
+    /// camera and projected), if in front.
     fn project_box(&self, min: [f32; 3], max: [f32; 3]) -> Option<Rect> {
+        let to_camera = Pose::from_rows(&self.detections.output_from_camera).inverse();
         let k = &self.intrinsics;
         let (sx, sy) = (
             self.image.width as f32 / self.depth_width.max(1) as f32,
@@ -148,11 +166,11 @@ impl Scene {
         );
         let mut r: Option<Rect> = None;
         for c in 0..8 {
-            let p = [
+            let p = to_camera.apply([
                 if c & 1 == 0 { min[0] } else { max[0] },
                 if c & 2 == 0 { min[1] } else { max[1] },
                 if c & 4 == 0 { min[2] } else { max[2] },
-            ];
+            ]);
             if !p.iter().all(|v| v.is_finite()) || p[2] <= 0.01 {
                 return None;
             }

@@ -68,13 +68,7 @@ fn normalize(v: [f32; 3]) -> Option<[f32; 3]> {
 /// The horizontal basis (e1, e2) for a vertical `up` (unit): e1 = frame x projected, or frame y
 /// when x is nearly vertical; e2 = up × e1.
 pub fn horizontal_basis(up: &[f32; 3]) -> ([f32; 3], [f32; 3]) {
-    let project = |a: [f32; 3]| vec3::sub(a, vec3::scale(*up, vec3::dot(a, *up)));
-    let e1 = normalize(project([1.0, 0.0, 0.0]))
-        .filter(|_| vec3::dot([1.0, 0.0, 0.0], *up).abs() < 0.95)
-        .or_else(|| normalize(project([0.0, 1.0, 0.0])))
-        .unwrap_or([1.0, 0.0, 0.0]);
-    let e2 = vec3::cross(*up, e1);
-    (e1, e2)
+    crate::geometry::frame::horizontal_basis(*up)
 }
 
 /// The vertical axis to use when the caller does not know it, for clouds like the atwork

@@ -1,9 +1,12 @@
 //! Geometry shared by every stage: point clouds ([`pointcloud`]), the pinhole camera's
-//! back-projection and projection ([`rays`]), and small vector math on `[f32; 3]` ([`vec3`]).
+//! back-projection and projection ([`rays`]), small vector math on `[f32; 3]` ([`vec3`]), and the
+//! rigid transforms into the output frames ([`frame`]).
 
+pub mod frame;
 pub mod pointcloud;
 pub mod rays;
 pub mod vec3;
 
+pub use frame::Pose;
 pub use pointcloud::PointCloud;
 pub use rays::{BadIntrinsics, Rays};

@@ -337,6 +337,12 @@ fn c_and_cxx_examples_print_what_the_rust_client_reads() {
     let examples = examples(tmp.path());
     let (ipc, dir) = common::isolated_ipc("c-examples");
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    // In the robot's base frame, so every coordinate went through a transform.
+    let mut text = std::fs::read_to_string(&cfg).unwrap();
+    text.push_str(
+        "\n[output]\nframe = \"base\"\nbase_from_camera = [0.1, -0.2, 0.3, 0.1, 0.2, 0.3, 0.9]\n",
+    );
+    std::fs::write(&cfg, text).unwrap();
     let daemon = DaemonProcess::spawn(&cfg);
     let client = Client::connect_timeout(&ipc, Duration::from_secs(20)).unwrap();
     let names = model_classes("demo.model.json");
@@ -414,6 +420,14 @@ fn check_example_output(
             d.labels_version.to_string(),
             "{what}: {l}"
         );
+        assert_eq!(f["layout"], d.layout.to_string(), "{what}: {l}");
+        assert_eq!(f["out"], d.frame.to_string(), "{what}: {l}");
+        assert_eq!(
+            d.frame,
+            xtiond_client::transport::detections::FRAME_BASE,
+            "{what}"
+        );
+        assert_eq!(f["no_plane"], d.no_plane.to_string(), "{what}: {l}");
         let objs: Vec<&String> = lines
             .iter()
             .filter(|o| o.starts_with(&format!("obj seq={seq} ")))
@@ -434,6 +448,14 @@ fn check_example_output(
                 "{what}: {line}"
             );
             assert_eq!(f32s(f["pos"]), o.position.to_vec(), "{what}: {line}");
+            assert_eq!(
+                f["p_unknown"].parse::<f32>().unwrap(),
+                o.p_unknown,
+                "{what}: {line}"
+            );
+            assert_eq!(f["yaw"].parse::<f32>().unwrap(), o.yaw, "{what}: {line}");
+            let b: Vec<f32> = o.box_min.iter().chain(&o.box_max).copied().collect();
+            assert_eq!(f32s(f["box"]), b, "{what}: {line}");
             objects += 1;
         }
     }

@@ -38,6 +38,7 @@ fn rust_layout() -> BTreeSet<Fact> {
             track_id,
             label_id,
             probability,
+            p_unknown,
             passes,
             position,
             yaw,
@@ -53,6 +54,8 @@ fn rust_layout() -> BTreeSet<Fact> {
         "xtiond_detections_t",
         Detections,
         [
+            layout,
+            frame,
             frame_index,
             sequence,
             device_timestamp_us,
@@ -63,6 +66,9 @@ fn rust_layout() -> BTreeSet<Fact> {
             truncated,
             labels_version,
             plane,
+            output_from_camera,
+            no_plane,
+            _pad,
             objects
         ]
     );
@@ -92,7 +98,7 @@ fn rust_layout() -> BTreeSet<Fact> {
             latency_p50_us,
             latency_p99_us,
             copies_per_frame,
-            _pad,
+            no_plane,
             config_version,
             device,
             last_error,
@@ -309,6 +315,8 @@ static void put(const char *dir, const char *name, const void *p, size_t n) {
 
 int main(int argc, char **argv) {
     if (argc != 2) return 2;
+    d.layout = XTIOND_DETECTIONS_LAYOUT;
+    d.frame = XTIOND_FRAME_BASE;
     d.frame_index = 0x0102030405060708ull;
     d.sequence = 77;
     d.device_timestamp_us = 123456789ull;
@@ -319,11 +327,14 @@ int main(int argc, char **argv) {
     d.truncated = 3;
     d.labels_version = 9;
     d.plane[0] = 0.25f; d.plane[1] = -0.5f; d.plane[2] = 0.75f; d.plane[3] = -1.125f;
+    for (int k = 0; k < 12; k++) d.output_from_camera[k] = 0.5f * (float)k - 1.0f;
+    d.no_plane = 1;
     for (int i = 0; i < 2; i++) {
         xtiond_object_t *o = &d.objects[i];
         o->track_id = 100 + i;
         o->label_id = i == 0 ? 5 : XTIOND_LABEL_UNCLASSIFIED;
         o->probability = 0.875f;
+        o->p_unknown = 0.0625f + 0.25f * (float)i;
         o->passes = 12 + i;
         o->position[0] = 0.1f; o->position[1] = -0.2f; o->position[2] = 0.9f + i;
         o->yaw = 1.5f;
@@ -340,7 +351,7 @@ int main(int argc, char **argv) {
     s.frames_in = 11; s.frames_processed = 12; s.frames_dropped_pipeline = 13;
     s.frames_failed = 14; s.frames_dropped_device = 15; s.stalls = 16; s.reconnects = 17;
     s.fps_in = 29.5f; s.fps_out = 28.25f; s.latency_p50_us = 3600; s.latency_p99_us = 5500;
-    s.copies_per_frame = 1; s.config_version = 18;
+    s.copies_per_frame = 1; s.no_plane = 1; s.config_version = 18;
     s.frames_corrupt = 19; s.frames_produced = 20; s.reconnect_delay_ms = 21;
     strcpy((char *)s.device, "Dummy");
     strcpy((char *)s.last_error, "none");
@@ -413,6 +424,16 @@ fn values_written_in_c_read_back_in_rust() {
         (4321, 2, 3, 9)
     );
     assert_eq!(d.plane, [0.25, -0.5, 0.75, -1.125]);
+    assert_eq!(
+        (d.layout, d.frame, d.no_plane),
+        (
+            xtiond_client::transport::detections::LAYOUT_VERSION,
+            xtiond_client::transport::detections::FRAME_BASE,
+            1
+        )
+    );
+    let m: Vec<f32> = (0..12).map(|k| 0.5 * k as f32 - 1.0).collect();
+    assert_eq!(d.output_from_camera.to_vec(), m);
     for (i, o) in d.objects().iter().enumerate() {
         assert_eq!(o.track_id, 100 + i as u32);
         assert_eq!(o.label_id, if i == 0 { 5 } else { -1 });
@@ -420,6 +441,7 @@ fn values_written_in_c_read_back_in_rust() {
             (o.probability, o.passes, o.yaw),
             (0.875, 12 + i as u32, 1.5)
         );
+        assert_eq!(o.p_unknown, 0.0625 + 0.25 * i as f32);
         assert_eq!(o.position, [0.1, -0.2, 0.9 + i as f32]);
         assert_eq!(o.extents, [0.05, 0.02, 0.01]);
         assert_eq!(
@@ -452,7 +474,7 @@ fn values_written_in_c_read_back_in_rust() {
         (s.latency_p50_us, s.latency_p99_us, s.copies_per_frame),
         (3600, 5500, 1)
     );
-    assert_eq!(s.reconnect_delay_ms, 21);
+    assert_eq!((s.reconnect_delay_ms, s.no_plane), (21, 1));
     assert_eq!(
         (s.device_name(), s.last_error()),
         ("Dummy".into(), "none".into())

@@ -17,6 +17,7 @@ mod daemon_robustness;
 mod daemon_signals;
 mod error_lines;
 mod ipc_transport;
+mod layout_version;
 mod python_client;
 mod smoke;
 mod snapshot;

@@ -10,7 +10,8 @@ use super::daemon_process::{model_classes, write_config, DaemonProcess, LineRead
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use xtiond_client::transport::detections::DetectionsPublisher;
+use xtiond_client::client::{detections_json, label_name_in};
+use xtiond_client::transport::detections::{Detections, DetectionsPublisher, FRAME_TABLE};
 use xtiond_client::transport::labels::{LabelTable, LabelsPublisher};
 use xtiond_client::transport::node;
 
@@ -70,24 +71,42 @@ fn python_client_reads_published_detections() {
     });
     let deadline = std::time::Instant::now() + Duration::from_secs(30);
     let mut i = 0u64;
+    let mut sent = std::collections::BTreeMap::new();
     while !done.load(std::sync::atomic::Ordering::SeqCst) {
         assert!(
             std::time::Instant::now() < deadline,
             "python client did not finish in 30 s"
         );
         labels.update_connections();
-        det.publish(|d| {
+        let fill = |d: &mut Detections| {
             d.frame_index = 1000 + i;
             d.sequence = i;
+            d.frame = FRAME_TABLE;
+            d.output_from_camera = std::array::from_fn(|k| 0.25 * k as f32 - 1.5);
+            d.no_plane = (i % 2) as u32;
+            d.plane = [0.0, -0.8, -0.6, 0.7];
+            d.truncated = 3;
             d.num_objects = 2;
             d.objects[0].track_id = 7;
             d.objects[0].label_id = 1;
             d.objects[0].probability = 0.75;
+            d.objects[0].p_unknown = 0.125;
+            d.objects[0].passes = 4;
             d.objects[0].position = [0.1, -0.2, 0.9 + i as f32 * 0.001];
+            d.objects[0].yaw = -1.25;
+            d.objects[0].extents = [0.05, 0.03, 0.01];
+            d.objects[0].box_min = [0.07, -0.22, 0.0];
+            d.objects[0].box_max = [0.13, -0.18, 0.02];
+            d.objects[0].points = 321;
+            d.objects[0].pixels = 1234;
             d.objects[1].track_id = 8;
             d.objects[1].label_id = -1;
-        })
-        .unwrap();
+            d.objects[1].p_unknown = 0.9;
+        };
+        let mut copy = Detections::default();
+        fill(&mut copy);
+        sent.insert(i, copy);
+        det.publish(fill).unwrap();
         i += 1;
         std::thread::sleep(Duration::from_millis(30));
     }
@@ -124,6 +143,38 @@ fn python_client_reads_published_detections() {
             (z - (0.9 + seq as f64 * 0.001)).abs() < 1e-5,
             "z {z} for seq {seq}"
         );
+        // Every field the Python client prints is the one `watch --json` prints, exactly.
+        let names = ["M20".to_string(), "Axis".to_string()];
+        let rust = detections_json(&sent[&seq], |id| label_name_in(&names, id));
+        same_fields(v, &rust, "");
+    }
+}
+
+/// Each key of `py` has the same value in `rust` (numbers compared as f32: Python prints the
+/// f32 widened to a double, serde_json the shortest f32 text).
+fn same_fields(py: &serde_json::Value, rust: &serde_json::Value, at: &str) {
+    use serde_json::Value as V;
+    match (py, rust) {
+        (V::Object(p), V::Object(r)) => {
+            for (k, pv) in p {
+                let rv = r
+                    .get(k)
+                    .unwrap_or_else(|| panic!("{at}.{k}: not in watch --json"));
+                same_fields(pv, rv, &format!("{at}.{k}"));
+            }
+        }
+        (V::Array(p), V::Array(r)) => {
+            assert_eq!(p.len(), r.len(), "{at}");
+            for (k, (pv, rv)) in p.iter().zip(r).enumerate() {
+                same_fields(pv, rv, &format!("{at}[{k}]"));
+            }
+        }
+        (V::Number(p), V::Number(r)) => assert_eq!(
+            p.as_f64().unwrap() as f32,
+            r.as_f64().unwrap() as f32,
+            "{at}"
+        ),
+        (p, r) => assert_eq!(p, r, "{at}"),
     }
 }
 

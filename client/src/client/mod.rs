@@ -421,6 +421,7 @@ pub fn detections_json(d: &Detections, label_name: impl Fn(i32) -> String) -> se
                 "label": label_name(o.label_id),
                 "label_id": o.label_id,
                 "probability": o.probability,
+                "p_unknown": o.p_unknown,
                 "passes": o.passes,
                 "position": o.position,
                 "yaw": o.yaw,
@@ -432,7 +433,12 @@ pub fn detections_json(d: &Detections, label_name: impl Fn(i32) -> String) -> se
         })
         .collect();
     serde_json::json!({
+        "layout": d.layout,
         "frame": d.frame_index,
+        "output_frame": crate::transport::detections::frame_name(d.frame),
+        "output_from_camera": d.output_from_camera,
+        "no_plane": d.no_plane != 0,
+        "plane": d.plane,
         "sequence": d.sequence,
         "device_timestamp_us": d.device_timestamp_us,
         "publish_time_ns": d.publish_time_ns,

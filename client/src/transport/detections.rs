@@ -22,7 +22,36 @@ pub const LABEL_UNCLASSIFIED: i32 = -1;
 /// `label_id` when the daemon runs without a classifier model ("unknown").
 pub const LABEL_UNKNOWN: i32 = -2;
 
-/// One object on the work surface (camera frame: x right, y down, z forward, metres).
+/// The layout of [`Detections`] this crate reads and writes, also in its iceoryx2 type name
+/// ([`TYPE_NAME`]): a client built for another layout cannot open the service (the daemon's
+/// iceoryx2 refuses it, [`crate::transport::IpcError::Incompatible`]), and `layout` lets a
+/// reader of raw shared memory check too. History: 1 = camera frame only; 2 = output frames,
+/// `p_unknown`.
+pub const LAYOUT_VERSION: u32 = 2;
+/// The iceoryx2 type name of [`Detections`], with its layout version.
+pub const TYPE_NAME: &str = "xtiond::Detections.v2";
+
+/// `frame` of a message whose numbers are in the camera's optical frame.
+pub const FRAME_CAMERA: u32 = 0;
+/// ... in the table frame (z up from the support plane, see docs/ipc.md).
+pub const FRAME_TABLE: u32 = 1;
+/// ... in the robot's base frame (`output.base_from_camera`).
+pub const FRAME_BASE: u32 = 2;
+
+/// The name of a frame id: "camera", "table", "base", or "frame#N".
+pub fn frame_name(id: u32) -> String {
+    match id {
+        FRAME_CAMERA => "camera".into(),
+        FRAME_TABLE => "table".into(),
+        FRAME_BASE => "base".into(),
+        n => format!("frame#{n}"),
+    }
+}
+
+/// The row-major 3×4 identity `[R | t]`.
+pub const IDENTITY_3X4: [f32; 12] = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+
+/// One object on the work surface, in the message's `frame` (metres, radians).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 pub struct Object {
@@ -32,15 +61,20 @@ pub struct Object {
     pub label_id: i32,
     /// Probability of `label_id` after fusing `passes` observations (0 when unknown).
     pub probability: f32,
+    /// Probability that the object is none of the known classes (0 until the daemon
+    /// estimates it).
+    pub p_unknown: f32,
     /// Frames in which this track was observed.
     pub passes: u32,
     /// Filtered centroid, metres.
     pub position: [f32; 3],
-    /// Filtered yaw about the support-plane normal, radians (0 when no view matched).
+    /// Filtered yaw, radians (0 when no view matched): camera frame, about the support-plane
+    /// normal from the camera's x axis projected onto the plane; table and base frames, about
+    /// their z axis from their x axis.
     pub yaw: f32,
     /// Box extents along the object's principal axes (length, width, height), metres.
     pub extents: [f32; 3],
-    /// Axis-aligned bounding box in the camera frame, metres.
+    /// Axis-aligned bounding box in the message's frame, metres.
     pub box_min: [f32; 3],
     pub box_max: [f32; 3],
     /// Points of the cluster after the voxel grid.
@@ -52,8 +86,12 @@ pub struct Object {
 /// One processed frame's detections.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("xtiond::Detections")]
+#[type_name("xtiond::Detections.v2")]
 pub struct Detections {
+    /// [`LAYOUT_VERSION`] of the publisher.
+    pub layout: u32,
+    /// The frame the positions, boxes and yaws are in: FRAME_CAMERA, FRAME_TABLE, FRAME_BASE.
+    pub frame: u32,
     /// Source frame index (device or recording).
     pub frame_index: u64,
     /// The daemon's frame sequence number (gaps = frames the pipeline dropped, counted in status).
@@ -72,14 +110,24 @@ pub struct Detections {
     pub truncated: u32,
     /// Version of the label table the label ids refer to.
     pub labels_version: u32,
-    /// Support plane a·x + b·y + c·z + d = 0 (all zero when none was found).
+    /// Support plane a·x + b·y + c·z + d = 0, camera frame (all zero when none was found).
     pub plane: [f32; 4],
+    /// The camera→`frame` transform used, row-major 3×4 `[R | t]`: p_frame = R·p_camera + t
+    /// (the identity in the camera frame). Camera coordinates are Rᵀ·(p − t).
+    pub output_from_camera: [f32; 12],
+    /// 1 when the table frame was asked for but this frame has no support plane: the numbers
+    /// are then in the camera frame (`frame` = FRAME_CAMERA, the identity transform), never
+    /// an older frame's table.
+    pub no_plane: u32,
+    pub _pad: u32,
     pub objects: [Object; MAX_OBJECTS],
 }
 
 impl Default for Detections {
     fn default() -> Self {
         Detections {
+            layout: LAYOUT_VERSION,
+            frame: FRAME_CAMERA,
             frame_index: 0,
             sequence: 0,
             device_timestamp_us: 0,
@@ -90,6 +138,9 @@ impl Default for Detections {
             truncated: 0,
             labels_version: 0,
             plane: [0.0; 4],
+            output_from_camera: IDENTITY_3X4,
+            no_plane: 0,
+            _pad: 0,
             objects: [Object::default(); MAX_OBJECTS],
         }
     }

@@ -47,6 +47,17 @@ pub enum IpcError {
         message: String,
         owner: String,
     },
+    #[error(
+        "service `{service}` carries another message layout than this client reads \
+         (the client's is `{expected}`; iceoryx2: {message}): the daemon and this client come \
+         from different xtiond releases; build the client against the daemon's xtiond-client \
+         or xtiond_ipc.h (docs/ipc.md, \"Layout versions\")"
+    )]
+    Incompatible {
+        service: String,
+        expected: String,
+        message: String,
+    },
     #[error("port on `{service}`: {message}")]
     Port { service: String, message: String },
     #[error(
@@ -194,9 +205,28 @@ pub(crate) fn pubsub<T: std::fmt::Debug + ZeroCopySend + 'static>(
     }
     if create {
         b.open_or_create()
-            .map_err(|e| open_error(cfg, spec.what, e))
+            .map_err(|e| layout_error::<T>(open_error(cfg, spec.what, e)))
     } else {
-        b.open().map_err(|e| open_error(cfg, spec.what, e))
+        b.open()
+            .map_err(|e| layout_error::<T>(open_error(cfg, spec.what, e)))
+    }
+}
+
+/// An open refused because the service's payload type is another one than `T` (another
+/// layout version): [`IpcError::Incompatible`], naming the layout this side expects.
+fn layout_error<T: ZeroCopySend>(e: IpcError) -> IpcError {
+    match e {
+        IpcError::Service { service, message }
+            if message.contains("IncompatibleTypes") || message.contains("IncompatibleType") =>
+        {
+            IpcError::Incompatible {
+                service,
+                // SAFETY: type_name only reads the name the derive gave the type.
+                expected: unsafe { <T as ZeroCopySend>::type_name() }.to_string(),
+                message,
+            }
+        }
+        e => e,
     }
 }
 

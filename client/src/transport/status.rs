@@ -67,7 +67,9 @@ pub struct Status {
     pub latency_p99_us: u32,
     /// Copies of the pixels between driver and shared memory, last frame.
     pub copies_per_frame: u32,
-    pub _pad: u32,
+    /// 1 when `output.frame` is "table" and the last processed frame had no support plane
+    /// (its detections are in the camera frame, flagged `no_plane`).
+    pub no_plane: u32,
     /// Parameter changes applied so far.
     pub config_version: u64,
     /// NUL-padded device name and URI.
@@ -111,7 +113,6 @@ impl Status {
     pub fn to_json(&self) -> serde_json::Value {
         let mut v = serde_json::to_value(self).unwrap_or_default();
         if let Some(o) = v.as_object_mut() {
-            o.remove("_pad");
             o.remove("_pad2");
             o.insert(
                 "device_state".into(),
