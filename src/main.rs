@@ -52,6 +52,9 @@ enum Command {
     Status(cli::status::Args),
     /// Draw what the daemon sees (objects tinted, boxed, labelled) into a PNG.
     Snapshot(cli::snapshot::Args),
+    /// Calibration helpers (`calibrate table`: the support plane and the table frame).
+    #[command(subcommand)]
+    Calibrate(cli::calibrate::Command),
     /// Teach a new object: save its classification cloud from several views (DIR/LABEL/*.pcd).
     Capture(cli::capture::Args),
 }
@@ -82,6 +85,7 @@ fn main() {
         Command::Status(a) => cli::status::run(a),
         Command::Snapshot(a) => cli::snapshot::run(a),
         Command::Capture(a) => cli::capture::run(a),
+        Command::Calibrate(c) => cli::calibrate::run(c),
     };
     if let Err(e) = result {
         eprintln!("xtiond: error: {}", error_line(&e));

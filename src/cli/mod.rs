@@ -5,6 +5,7 @@ pub mod bench_classify;
 pub mod bench_pipeline;
 pub mod bench_segment;
 pub mod bench_soak;
+pub mod calibrate;
 pub mod capture;
 pub mod control;
 pub mod demo;

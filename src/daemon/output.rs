@@ -8,7 +8,7 @@
 //! With `frame = "table"` and no support plane in a frame, the message says so (`no_plane`)
 //! and its numbers are in the camera frame: never an older frame's table.
 
-use crate::config::{ConfigError, OutputConfig, OutputFrame};
+use crate::config::{Config, ConfigError, OutputFrame};
 use crate::geometry::frame::{table_from_camera, Pose};
 use crate::geometry::vec3::V3;
 use xtiond_client::transport::detections::{FRAME_CAMERA, FRAME_TABLE};
@@ -19,7 +19,14 @@ pub struct Output {
     pub frame: OutputFrame,
     /// base←camera (`output.base_from_camera`, normalised).
     pub base: Pose,
+    /// `segment.plane_distance`: the segmentation removed every point this close to the
+    /// plane as the table's.
+    pub plane_band: f32,
 }
+
+/// A table-frame box whose bottom is within this many `plane_band`s of the plane belongs to
+/// an object resting on the table (its lowest points went with the table's inliers).
+const RESTING: f32 = 1.5;
 
 /// One frame's camera→output transform.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,13 +38,16 @@ pub struct FramePose {
     pub no_plane: bool,
     /// The support plane's normal (camera frame, towards the camera), if any.
     pub up: Option<V3>,
+    /// Table frame: box bottoms up to this height are put on the plane (z = 0).
+    pub resting: Option<f32>,
 }
 
 impl Output {
-    pub fn new(cfg: &OutputConfig) -> Result<Output, ConfigError> {
+    pub fn new(cfg: &Config) -> Result<Output, ConfigError> {
         Ok(Output {
-            frame: cfg.frame,
-            base: cfg.base_pose()?,
+            frame: cfg.output.frame,
+            base: cfg.output.base_pose()?,
+            plane_band: cfg.segment.plane_distance,
         })
     }
 
@@ -49,6 +59,7 @@ impl Output {
             pose: Pose::IDENTITY,
             no_plane: false,
             up,
+            resting: None,
         };
         match self.frame {
             OutputFrame::Camera => camera,
@@ -61,6 +72,7 @@ impl Output {
                 Some(pose) => FramePose {
                     frame: self.frame.id(),
                     pose,
+                    resting: Some(RESTING * self.plane_band),
                     ..camera
                 },
                 None => FramePose {
@@ -79,9 +91,17 @@ impl FramePose {
     }
 
     /// A cluster's axis-aligned box in the output frame, from its camera-frame points (the
-    /// camera-frame box itself when the output is the camera frame).
+    /// camera-frame box itself when the output is the camera frame). In the table frame, an
+    /// object resting on the table (its lowest point within the plane's inlier band, which
+    /// the segmentation took as table) has its box bottom on the plane, z = 0.
     pub fn bounds(&self, points: &[V3], camera_box: (V3, V3)) -> (V3, V3) {
-        self.pose.cluster_bounds(points, camera_box)
+        let (mut lo, hi) = self.pose.cluster_bounds(points, camera_box);
+        if let Some(r) = self.resting {
+            if lo[2] <= r {
+                lo[2] = lo[2].min(0.0);
+            }
+        }
+        (lo, hi)
     }
 
     /// A yaw measured about the plane normal `up` (camera frame; without a plane, the
@@ -101,11 +121,9 @@ mod tests {
 
     #[test]
     fn no_plane_in_the_table_frame_falls_back_to_the_camera_frame_and_says_so() {
-        let out = Output::new(&OutputConfig {
-            frame: OutputFrame::Table,
-            ..OutputConfig::default()
-        })
-        .unwrap();
+        let mut cfg = Config::default();
+        cfg.output.frame = OutputFrame::Table;
+        let out = Output::new(&cfg).unwrap();
         let none = out.resolve(None);
         assert!(none.no_plane);
         assert_eq!(none.frame, FRAME_CAMERA);
@@ -115,5 +133,14 @@ mod tests {
         assert_eq!(some.frame, OutputFrame::Table.id());
         // A point on the plane (y = 0.5, below the camera in its y-down frame) is at z = 0.
         assert!(some.position([0.2, 0.5, 1.0])[2].abs() < 1e-6);
+        // A box starting within the plane band (segment.plane_distance, 1 cm) rests on the
+        // table: its bottom goes to z = 0. One starting higher keeps its bottom.
+        let resting = [[0.0, 0.5 - 0.011, 1.0], [0.0, 0.5 - 0.05, 1.0]];
+        let (lo, hi) = some.bounds(&resting, (resting[1], resting[0]));
+        assert_eq!(lo[2], 0.0);
+        assert!((hi[2] - 0.05).abs() < 1e-6);
+        let lifted = [[0.0, 0.5 - 0.03, 1.0], [0.0, 0.5 - 0.05, 1.0]];
+        let (lo, _) = some.bounds(&lifted, (lifted[1], lifted[0]));
+        assert!((lo[2] - 0.03).abs() < 1e-6);
     }
 }

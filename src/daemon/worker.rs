@@ -73,7 +73,7 @@ impl Stages {
             pose: load_pose(&cfg.classify.pose_model)?,
             pose_path: cfg.classify.pose_model.clone(),
             labels_version: 1,
-            output: super::output::Output::new(&cfg.output)?,
+            output: super::output::Output::new(cfg)?,
         })
     }
 
@@ -81,7 +81,7 @@ impl Stages {
     /// changed (another model was loaded).
     pub fn reconfigure(&mut self, cfg: &Config) -> Result<bool, DaemonError> {
         self.segmenter.set_config(&cfg.segment)?;
-        self.output = super::output::Output::new(&cfg.output)?;
+        self.output = super::output::Output::new(cfg)?;
         self.tracker.set_config(&cfg.track);
         self.threshold = cfg.classify.threshold;
         if cfg.classify.pose_model != self.pose_path {

@@ -285,6 +285,60 @@ pub fn table_from_camera(plane: [f32; 4]) -> Option<Pose> {
     })
 }
 
+/// The mean of several observations of one plane (each oriented towards the camera first):
+/// the normalised mean normal and the mean camera distance, with their spread.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct MeanPlane {
+    /// `a·x + b·y + c·z + d = 0`, unit normal towards the camera.
+    pub plane: [f32; 4],
+    /// Planes averaged.
+    pub count: usize,
+    /// Root-mean-square angle between each plane's normal and the mean, degrees.
+    pub normal_rms_deg: f32,
+    /// Standard deviation of the camera's distance to each plane, metres.
+    pub distance_std_m: f32,
+}
+
+/// [`MeanPlane`] of `planes`; None when none is usable (finite, with a normal).
+pub fn mean_plane(planes: &[[f32; 4]]) -> Option<MeanPlane> {
+    let oriented: Vec<(V3, f64)> = planes
+        .iter()
+        .filter_map(|p| {
+            let t = table_from_camera(*p)?;
+            Some((t.r[2], t.t[2] as f64))
+        })
+        .collect();
+    if oriented.is_empty() {
+        return None;
+    }
+    let k = oriented.len() as f64;
+    let mut n = [0.0f64; 3];
+    let mut d = 0.0f64;
+    for (m, di) in &oriented {
+        for j in 0..3 {
+            n[j] += m[j] as f64;
+        }
+        d += di;
+    }
+    let n = vec3::normalize(n.map(|v| (v / k) as f32))?;
+    let d = d / k;
+    let (mut a2, mut d2) = (0.0f64, 0.0f64);
+    for (m, di) in &oriented {
+        // atan2 of |cross| and dot: exact for small angles (acos of f32 is not).
+        let a = (vec3::norm(vec3::cross(*m, n)) as f64)
+            .atan2(vec3::dot(*m, n) as f64)
+            .to_degrees();
+        a2 += a * a;
+        d2 += (di - d) * (di - d);
+    }
+    Some(MeanPlane {
+        plane: [n[0], n[1], n[2], d as f32],
+        count: oriented.len(),
+        normal_rms_deg: (a2 / k).sqrt() as f32,
+        distance_std_m: (d2 / k).sqrt() as f32,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -367,6 +421,28 @@ mod tests {
             (got - (0.2 + std::f32::consts::FRAC_PI_2)).abs() < 1e-5,
             "{got}"
         );
+    }
+
+    #[test]
+    fn planes_average_after_orienting_them_towards_the_camera() {
+        let a = [0.0, -0.6, -0.8, 0.7];
+        let b = [0.0, 0.6, 0.8, -0.7]; // the same plane, flipped
+        let c = [0.0, -0.8, -0.6, 0.8];
+        let m = mean_plane(&[a, b, c, [0.0; 4]]).unwrap();
+        assert_eq!(m.count, 3);
+        let n = vec3::normalize([0.0, -2.0 * 0.6 - 0.8, -2.0 * 0.8 - 0.6]).unwrap();
+        assert!(
+            close([m.plane[0], m.plane[1], m.plane[2]], n, 1e-6),
+            "{m:?}"
+        );
+        assert!((m.plane[3] - (0.7 + 0.7 + 0.8) / 3.0).abs() < 1e-6);
+        assert!(m.normal_rms_deg > 1.0 && m.distance_std_m > 0.01, "{m:?}");
+        let same = mean_plane(&[a, a]).unwrap();
+        assert!(
+            same.normal_rms_deg < 1e-3 && same.distance_std_m < 1e-7,
+            "{same:?}"
+        );
+        assert!(mean_plane(&[[0.0; 4]]).is_none());
     }
 
     #[test]

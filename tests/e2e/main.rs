@@ -6,6 +6,7 @@ mod common;
 mod bench_soak;
 mod c_client;
 mod c_header;
+mod calibrate;
 mod capture;
 mod cli_get;
 mod client_crate;

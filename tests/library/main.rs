@@ -15,6 +15,7 @@ mod fuzz_seeds;
 mod import_real;
 mod import_synthetic;
 mod layout;
+mod output_frame;
 mod pcd_real;
 mod pcd_roundtrip;
 mod recording_codec;
