@@ -8,6 +8,8 @@ pub enum Command {
     Classify(ClassifyArgs),
     /// Frame-in -> detections-published latency on a recording.
     Pipeline(super::bench_pipeline::PipelineArgs),
+    /// The output frame's transform per frame (camera, table, base).
+    Frame(super::bench_frame::Args),
     /// Minutes of the whole daemon on a recording: RSS, CPU, drops, latency (one JSON object).
     Soak(super::bench_soak::Args),
 }
@@ -21,5 +23,6 @@ pub fn run(c: Command) -> anyhow::Result<()> {
         Command::Soak(a) => super::bench_soak::run(a),
         Command::Segment(a) => super::bench_segment::run(a),
         Command::Classify(a) => super::bench_classify::run(a),
+        Command::Frame(a) => super::bench_frame::run(a),
     }
 }

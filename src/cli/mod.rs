@@ -2,6 +2,7 @@
 pub mod args;
 pub mod bench;
 pub mod bench_classify;
+pub mod bench_frame;
 pub mod bench_pipeline;
 pub mod bench_segment;
 pub mod bench_soak;

@@ -4,14 +4,17 @@
 //! cluster view of `xtiond segment --render`.
 //!
 //! Classified objects: their class's colour, a solid box, a filled label. Unclassified (below
-//! `classify.threshold`) and unknown (no model) objects: a hatched grey tint, a dashed box and
-//! an outlined label, so they are not mistaken for a decision.
+//! `classify.threshold`) objects: a hatched grey tint, a dashed box and an outlined label;
+//! unknown objects (none of the known classes, or no model): a dotted cyan tint, a dotted box
+//! and an outlined "?" label; so neither is mistaken for a decision, nor for each other.
+//! Labels are placed so that none covers another ([`labels`]).
 //!
 //! A [`Scene`] is what is needed to draw one frame (the colour image, the clusters' pixels and
 //! boxes, the detections and label names); it is cheap to build from the pipeline's output
 //! and is drawn with [`Scene::render`].
 
 mod image;
+pub mod labels;
 mod scene;
 mod text;
 

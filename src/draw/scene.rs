@@ -5,7 +5,9 @@ use super::text::GLYPH_ADVANCE;
 use crate::geometry::frame::Pose;
 use crate::pipeline::Cluster;
 use xtiond_client::frame::{Intrinsics, RawFrame};
-use xtiond_client::transport::detections::{Detections, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN};
+use xtiond_client::transport::detections::{
+    frame_name, Detections, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN,
+};
 
 const UNCLASSIFIED: Rgb = [215, 215, 215];
 const UNKNOWN: Rgb = [150, 225, 235];
@@ -196,11 +198,19 @@ impl Scene {
 
     /// The annotated image.
     pub fn render(&self) -> Image {
+        self.render_labelled().0
+    }
+
+    /// The annotated image and, per detected object (in the detections' order), the label
+    /// box drawn for it (None: not drawn, its object could not be found in the image or no
+    /// room was left). Labels never overlap each other nor the header, and stay inside the
+    /// image ([`super::labels`]).
+    pub fn render_labelled(&self) -> (Image, Vec<Option<Rect>>) {
         let mut img = self.image.clone();
         let matched = self.match_clusters();
         let objects = self.detections.objects();
-        let mut labels = Vec::new();
-        for (o, m) in objects.iter().zip(&matched) {
+        let mut anchors: Vec<(usize, Rect, Style)> = Vec::new();
+        for (k, (o, m)) in objects.iter().zip(&matched).enumerate() {
             let style = Style::of(o);
             let mut bbox: Option<Rect> = None;
             if let Some(j) = m {
@@ -212,6 +222,12 @@ impl Scene {
                         Style::Doubt(c) => {
                             if (x + y).rem_euclid(6) < 3 {
                                 img.blend(x, y, c, 0.6)
+                            }
+                        }
+                        // Dotted: one pixel in four, brighter.
+                        Style::Unknown(c) => {
+                            if x.rem_euclid(2) == 0 && y.rem_euclid(2) == 0 {
+                                img.blend(x, y, c, 0.8)
                             }
                         }
                     }
@@ -243,15 +259,13 @@ impl Scene {
             match style {
                 Style::Class(c) => img.rect(r, c, 2, 0),
                 Style::Doubt(c) => img.rect(r, c, 2, 6),
+                Style::Unknown(c) => img.rect(r, c, 1, 2),
             }
-            labels.push((r, o, style));
+            anchors.push((k, r, style));
         }
-        // Labels after all tints and boxes, so no tint covers a label.
-        for (r, o, style) in labels {
-            self.draw_label(&mut img, r, o, style);
-        }
+        let no_plane = self.detections.no_plane != 0;
         let header = format!(
-            "frame {}  seq {}  {} object{}{}",
+            "frame {}  seq {}  {} object{}{}  {} frame{}",
             self.frame_index,
             self.sequence,
             objects.len(),
@@ -260,61 +274,126 @@ impl Scene {
                 format!(" (+{} not carried)", self.detections.truncated)
             } else {
                 String::new()
+            },
+            frame_name(self.detections.frame),
+            if no_plane {
+                "  NO PLANE: table frame unavailable"
+            } else {
+                ""
             }
         );
-        let w = (header.chars().count() as i32) * GLYPH_ADVANCE + 4;
-        img.fill_rect(0, 0, w, 10, BLACK);
-        img.text(2, 2, &header, WHITE, 1);
-        img
+        let hw = (header.chars().count() as i32) * GLYPH_ADVANCE + 4;
+        let header_box = Rect {
+            x0: 0,
+            y0: 0,
+            x1: hw - 1,
+            y1: 10,
+        };
+        // Full labels (name at twice the size) if they all find room, else compact ones.
+        let (iw, ih) = (img.width as i32, img.height as i32);
+        let boxes: Vec<Rect> = anchors.iter().map(|a| a.1).collect();
+        let mut placed = Vec::new();
+        let mut texts = Vec::new();
+        for compact in [false, true] {
+            texts = anchors
+                .iter()
+                .map(|(k, _, _)| LabelText::of(self, &objects[*k], compact))
+                .collect::<Vec<_>>();
+            let sizes: Vec<(i32, i32)> = texts.iter().map(LabelText::size).collect();
+            placed = super::labels::place(&boxes, &sizes, iw, ih, &[header_box]);
+            if placed.iter().all(|p| p.rect.is_some()) {
+                break;
+            }
+        }
+        let mut out = vec![None; objects.len()];
+        // Leader lines first, so no line crosses a label.
+        for ((_, r, style), p) in anchors.iter().zip(&placed) {
+            if let (Some(l), true) = (p.rect, p.moved) {
+                super::labels::leader(&mut img, &l, r, style.colour());
+            }
+        }
+        for (((k, _, style), p), t) in anchors.iter().zip(&placed).zip(&texts) {
+            if let Some(l) = p.rect {
+                t.draw(&mut img, l, *style);
+                out[*k] = Some(l);
+            }
+        }
+        img.fill_rect(0, 0, hw, 10, BLACK);
+        img.text(
+            2,
+            2,
+            &header,
+            if no_plane { [255, 90, 90] } else { WHITE },
+            1,
+        );
+        (img, out)
     }
+}
 
-    fn draw_label(&self, img: &mut Image, r: Rect, o: &Object, style: Style) {
-        let name = self.label_name(o.label_id);
+/// One label's two lines and their text sizes.
+struct LabelText {
+    line1: String,
+    line2: String,
+    s1: i32,
+    s2: i32,
+}
+
+impl LabelText {
+    fn of(scene: &Scene, o: &Object, compact: bool) -> LabelText {
+        let name = scene.label_name(o.label_id);
         let line1 = match o.label_id {
-            LABEL_UNKNOWN => format!("#{} unknown", o.track_id),
+            LABEL_UNKNOWN => format!("#{} ? unknown", o.track_id),
             LABEL_UNCLASSIFIED => format!("#{} unclassified {:.2}", o.track_id, o.probability),
             _ => format!("#{} {} {:.2}", o.track_id, name, o.probability),
         };
-        let line2 = format!(
-            "{:+.3} {:+.3} {:.3} m  yaw {:+.0}°",
-            o.position[0],
-            o.position[1],
-            o.position[2],
-            o.yaw.to_degrees()
-        );
-        let (s1, s2) = (2, 1);
-        let w = (line1.chars().count() as i32 * GLYPH_ADVANCE * s1)
-            .max(line2.chars().count() as i32 * GLYPH_ADVANCE * s2)
-            + 6;
-        let h = 7 * s1 + 7 * s2 + 9;
-        // Above the box if there is room, else inside its top edge; within the image.
-        let mut y = r.y0 - h;
-        if y < 12 {
-            y = (r.y0 + 3).max(12);
+        let line2 = if compact {
+            format!(
+                "{:+.2} {:+.2} {:.2}",
+                o.position[0], o.position[1], o.position[2]
+            )
+        } else {
+            format!(
+                "{:+.3} {:+.3} {:.3} m  yaw {:+.0}°",
+                o.position[0],
+                o.position[1],
+                o.position[2],
+                o.yaw.to_degrees()
+            )
+        };
+        LabelText {
+            line1,
+            line2,
+            s1: if compact { 1 } else { 2 },
+            s2: 1,
         }
-        let x = r.x0.clamp(0, (img.width as i32 - w).max(0));
-        let y = y.min(img.height as i32 - h).max(0);
+    }
+
+    fn size(&self) -> (i32, i32) {
+        let w = (self.line1.chars().count() as i32 * GLYPH_ADVANCE * self.s1)
+            .max(self.line2.chars().count() as i32 * GLYPH_ADVANCE * self.s2)
+            + 6;
+        (w, 7 * self.s1 + 7 * self.s2 + 9)
+    }
+
+    fn draw(&self, img: &mut Image, r: Rect, style: Style) {
+        let (x, y) = (r.x0, r.y0);
+        let (s1, s2) = (self.s1, self.s2);
         match style {
             Style::Class(c) => {
-                img.fill_rect(x, y, x + w - 1, y + h - 1, c);
-                img.text(x + 3, y + 3, &line1, BLACK, s1);
-                img.text(x + 3, y + 6 + 7 * s1, &line2, BLACK, s2);
+                img.fill_rect(r.x0, r.y0, r.x1, r.y1, c);
+                img.text(x + 3, y + 3, &self.line1, BLACK, s1);
+                img.text(x + 3, y + 6 + 7 * s1, &self.line2, BLACK, s2);
             }
-            Style::Doubt(c) => {
-                img.fill_rect(x, y, x + w - 1, y + h - 1, BLACK);
-                img.rect(
-                    Rect {
-                        x0: x,
-                        y0: y,
-                        x1: x + w - 1,
-                        y1: y + h - 1,
-                    },
-                    c,
-                    1,
-                    0,
-                );
-                img.text(x + 3, y + 3, &line1, c, s1);
-                img.text(x + 3, y + 6 + 7 * s1, &line2, c, s2);
+            Style::Doubt(c) | Style::Unknown(c) => {
+                img.fill_rect(r.x0, r.y0, r.x1, r.y1, BLACK);
+                let dash = if matches!(style, Style::Unknown(_)) {
+                    2
+                } else {
+                    0
+                };
+                img.rect(r, c, 1, dash);
+                img.text(x + 3, y + 3, &self.line1, c, s1);
+                img.text(x + 3, y + 6 + 7 * s1, &self.line2, c, s2);
             }
         }
     }
@@ -324,16 +403,24 @@ impl Scene {
 enum Style {
     /// A decision: the class's colour.
     Class(Rgb),
-    /// No decision (unclassified or no model): hatched, dashed.
+    /// No decision (below the threshold, "unclassified"): grey, hatched, dashed box.
     Doubt(Rgb),
+    /// None of the known classes / no model ("unknown"): cyan, dotted, dotted box, "?".
+    Unknown(Rgb),
 }
 
 impl Style {
     fn of(o: &Object) -> Style {
         match o.label_id {
-            LABEL_UNKNOWN => Style::Doubt(UNKNOWN),
+            LABEL_UNKNOWN => Style::Unknown(UNKNOWN),
             l if l < 0 => Style::Doubt(UNCLASSIFIED),
             l => Style::Class(palette(l as u32)),
+        }
+    }
+
+    fn colour(&self) -> Rgb {
+        match *self {
+            Style::Class(c) | Style::Doubt(c) | Style::Unknown(c) => c,
         }
     }
 }

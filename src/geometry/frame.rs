@@ -193,17 +193,47 @@ impl Pose {
     }
 
     /// The axis-aligned box, in the output frame, of `points` (camera frame); None when empty.
+    /// Eight points at a time in eight lanes, so the compiler keeps them in vector registers
+    /// (the cost of the table and base frames is this loop: `xtiond bench frame`).
     pub fn bounds(&self, points: &[V3]) -> Option<(V3, V3)> {
-        let mut lo = [f32::INFINITY; 3];
-        let mut hi = [f32::NEG_INFINITY; 3];
-        for p in points {
-            let q = self.rotate(*p);
+        if points.is_empty() {
+            return None;
+        }
+        const L: usize = 8;
+        let r = &self.r;
+        let mut lo = [[f32::INFINITY; L]; 3];
+        let mut hi = [[f32::NEG_INFINITY; L]; 3];
+        let chunks = points.chunks_exact(L);
+        let rest = chunks.remainder();
+        for c in chunks {
             for k in 0..3 {
-                lo[k] = lo[k].min(q[k]);
-                hi[k] = hi[k].max(q[k]);
+                let mut q = [0.0f32; L];
+                for j in 0..L {
+                    q[j] = r[k][0] * c[j][0] + r[k][1] * c[j][1] + r[k][2] * c[j][2];
+                }
+                for j in 0..L {
+                    // Compare-and-select (not f32::min) vectorises; the points are finite.
+                    lo[k][j] = if q[j] < lo[k][j] { q[j] } else { lo[k][j] };
+                    hi[k][j] = if q[j] > hi[k][j] { q[j] } else { hi[k][j] };
+                }
             }
         }
-        (!points.is_empty()).then(|| (vec3::add(lo, self.t), vec3::add(hi, self.t)))
+        let mut l = [f32::INFINITY; 3];
+        let mut h = [f32::NEG_INFINITY; 3];
+        for k in 0..3 {
+            for j in 0..L {
+                l[k] = l[k].min(lo[k][j]);
+                h[k] = h[k].max(hi[k][j]);
+            }
+        }
+        for p in rest {
+            let q = self.rotate(*p);
+            for k in 0..3 {
+                l[k] = l[k].min(q[k]);
+                h[k] = h[k].max(q[k]);
+            }
+        }
+        Some((vec3::add(l, self.t), vec3::add(h, self.t)))
     }
 
     /// [`Pose::bounds`] of a cluster's points, or its camera-frame box `camera_box` itself
@@ -453,5 +483,24 @@ mod tests {
         assert!(close(lo, [-2.0, 0.0, 1.0], 1e-6), "{lo:?}");
         assert!(close(hi, [0.0, 1.0, 4.0], 1e-6), "{hi:?}");
         assert!(p.bounds(&[]).is_none());
+        // Many points (the eight-lane loop and its remainder): the box of each point moved.
+        let many: Vec<V3> = (0..37)
+            .map(|i| {
+                let f = i as f32;
+                [(f * 0.37).sin(), (f * 0.11).cos() * 2.0, f * 0.01 - 0.2]
+            })
+            .collect();
+        let (lo, hi) = p.bounds(&many).unwrap();
+        for k in 0..3 {
+            let want_lo = many
+                .iter()
+                .map(|q| p.apply(*q)[k])
+                .fold(f32::INFINITY, f32::min);
+            let want_hi = many
+                .iter()
+                .map(|q| p.apply(*q)[k])
+                .fold(f32::NEG_INFINITY, f32::max);
+            assert!((lo[k] - want_lo).abs() < 1e-6 && (hi[k] - want_hi).abs() < 1e-6);
+        }
     }
 }
