@@ -531,6 +531,35 @@ mod tests {
     }
 
     #[test]
+    fn unknown_and_unclassified_objects_look_different() {
+        let tint = |label: i32| {
+            let s = two_object_scene(label);
+            let img = s.render();
+            let px: Vec<[u8; 3]> = s.clusters[1]
+                .indices
+                .iter()
+                .map(|&i| {
+                    let i = i as usize * 3;
+                    [img.rgb[i], img.rgb[i + 1], img.rgb[i + 2]]
+                })
+                .filter(|p| p != &[100, 100, 100])
+                .collect();
+            px
+        };
+        let (unknown, unclassified) = (tint(LABEL_UNKNOWN), tint(LABEL_UNCLASSIFIED));
+        // Dotted (a quarter of the pixels) against hatched (half of them) ...
+        assert_eq!(unknown.len(), 25, "unknown: {} tinted", unknown.len());
+        assert!(
+            (40..=60).contains(&unclassified.len()),
+            "{}",
+            unclassified.len()
+        );
+        // ... in another colour: cyan against grey.
+        assert!(unknown.iter().all(|p| p[2] > p[0]), "{:?}", unknown[0]);
+        assert!(unclassified.iter().all(|p| p[0] == p[1] && p[1] == p[2]));
+    }
+
+    #[test]
     fn an_object_without_its_cluster_gets_its_projected_box() {
         let mut s = two_object_scene(0);
         s.clusters.clear();

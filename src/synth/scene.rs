@@ -199,7 +199,7 @@ impl Default for SynthConfig {
 /// Named scenes besides the default tabletop (`xtiond gen-fixture --scene NAME`): the cases
 /// where objects touch, which Euclidean clustering merges and the organized segmentation must
 /// keep apart.
-pub const SCENES: [&str; 5] = ["table", "touching", "stacked", "book", "leaning"];
+pub const SCENES: [&str; 6] = ["table", "touching", "stacked", "book", "leaning", "clutter"];
 
 // cos/sin of more angles, as literals.
 const COS15: f64 = 0.965_925_826_289_068_3;
@@ -296,6 +296,30 @@ impl SynthConfig {
                     )
                 },
             ],
+            // seventeen small objects in rows, 3-4 cm apart: a busy frame for the view's labels
+            "clutter" => (0..17)
+                .map(|k| {
+                    let (col, row) = ((k % 6) as f64, (k / 6) as f64);
+                    let at = [-0.2 + col * 0.08 + row * 0.02, 0.46 + row * 0.1];
+                    let shade = (40 + 11 * k) as u8;
+                    let shape = match k % 3 {
+                        0 => b([0.045, 0.035, 0.04 + 0.005 * row]),
+                        1 => Shape::Cylinder {
+                            radius: 0.02,
+                            height: 0.05,
+                        },
+                        _ => b([0.05, 0.03, 0.03]),
+                    };
+                    let yaw = if k % 2 == 0 { upright } else { [COS15, SIN15] };
+                    Object::new(
+                        &format!("part{k:02}"),
+                        shape,
+                        at,
+                        yaw,
+                        [shade, 255 - shade, (90 + 7 * k) as u8],
+                    )
+                })
+                .collect(),
             other => {
                 return Err(SynthError::Param(format!(
                     "unknown scene `{other}` (scenes: {})",

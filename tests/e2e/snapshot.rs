@@ -171,3 +171,56 @@ fn snapshot_without_a_daemon_says_so() {
     assert!(err.contains("no daemon is publishing"), "{err}");
     assert!(!out.exists());
 }
+
+/// A busy frame (the synthetic `clutter` scene: seventeen objects in rows a few centimetres
+/// apart): `snapshot --json` gives every object a label box, inside 640×480, none overlapping
+/// another.
+#[test]
+fn seventeen_labels_neither_overlap_nor_leave_the_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let gen = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["gen-fixture", "--scene", "clutter", "--frames", "1", "-o"])
+        .arg(dir.path())
+        .output_within(60)
+        .unwrap();
+    assert!(
+        gen.status.success(),
+        "{}",
+        String::from_utf8_lossy(&gen.stderr)
+    );
+    let png = dir.path().join("clutter.png");
+    let o = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["snapshot", "--json", "--frame", "0", "--recording"])
+        .arg(dir.path().join("clutter.xrec"))
+        .arg("--model")
+        .arg(fixture("demo.model.json"))
+        .arg("-o")
+        .arg(&png)
+        .output_within(60)
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let objects = j["objects"].as_array().unwrap();
+    assert_eq!(objects.len(), 17, "{j}");
+    let boxes: Vec<[i64; 4]> = objects
+        .iter()
+        .map(|o| {
+            let b = o["label_box"]
+                .as_array()
+                .unwrap_or_else(|| panic!("no label box: {o}"));
+            [0, 1, 2, 3].map(|k| b[k].as_i64().unwrap())
+        })
+        .collect();
+    let (w, h, _) = decode_png(&png);
+    assert_eq!((w, h), (640, 480));
+    for (i, a) in boxes.iter().enumerate() {
+        assert!(
+            a[0] >= 0 && a[1] >= 0 && a[2] < 640 && a[3] < 480 && a[0] <= a[2] && a[1] <= a[3],
+            "label {i} {a:?} outside the image"
+        );
+        for (k, b) in boxes.iter().enumerate().skip(i + 1) {
+            let apart = a[2] < b[0] || b[2] < a[0] || a[3] < b[1] || b[3] < a[1];
+            assert!(apart, "labels {i} {a:?} and {k} {b:?} overlap");
+        }
+    }
+}
