@@ -58,14 +58,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         (Some(rec), Some(i)) => from_recording(&a, rec, i)?,
         _ => from_daemon(&a)?,
     };
-    let (image, label_boxes) = scene.render_labelled();
-    image.write_png(&a.output)?;
+    let drawn = scene.draw();
+    drawn.image.write_png(&a.output)?;
     let d = &scene.detections;
     if a.json {
         let mut j = detections_json(d, |id| label_name_in(&scene.labels, id));
         // Where each object's label was drawn, [x0, y0, x1, y1] pixels inclusive (null: none).
         if let Some(objs) = j.get_mut("objects").and_then(|o| o.as_array_mut()) {
-            for (o, b) in objs.iter_mut().zip(&label_boxes) {
+            for (o, b) in objs.iter_mut().zip(&drawn.label_boxes) {
                 o["label_box"] = match b {
                     Some(r) => serde_json::json!([r.x0, r.y0, r.x1, r.y1]),
                     None => serde_json::Value::Null,

@@ -34,6 +34,8 @@ pub struct Stages {
     pub labels_version: u32,
     /// The frame detections are published in (`[output]`).
     pub output: super::output::Output,
+    /// The last frame's class probabilities per observation (for the page's details).
+    probabilities: Vec<Option<Vec<f32>>>,
 }
 
 /// Loads `classify.pose_model`: it must be a CPH model (only those give yaw).
@@ -74,6 +76,7 @@ impl Stages {
             pose_path: cfg.classify.pose_model.clone(),
             labels_version: 1,
             output: super::output::Output::new(cfg)?,
+            probabilities: Vec::new(),
         })
     }
 
@@ -159,6 +162,10 @@ impl Stages {
                 })
                 .collect()
         };
+        self.probabilities = observations
+            .iter()
+            .map(|o| o.probabilities.clone())
+            .collect();
         // The tracker opens its own "track" span.
         let tracks = self
             .tracker
@@ -220,6 +227,29 @@ impl Stages {
                 pixels: c.pixels,
             };
         }
+    }
+}
+
+impl Stages {
+    /// Per seen track (the detections' order), this frame's three most probable classes.
+    pub fn top_classes(&self, tracks: &[TrackState]) -> Vec<Vec<(String, f32)>> {
+        let names = self.label_names();
+        tracks
+            .iter()
+            .filter_map(|t| t.observation)
+            .take(MAX_OBJECTS)
+            .map(|i| {
+                let Some(Some(p)) = self.probabilities.get(i) else {
+                    return Vec::new();
+                };
+                let mut v: Vec<(usize, f32)> = p.iter().copied().enumerate().collect();
+                v.sort_by(|a, b| b.1.total_cmp(&a.1));
+                v.into_iter()
+                    .take(3)
+                    .map(|(k, p)| (names.get(k).cloned().unwrap_or_default(), p))
+                    .collect()
+            })
+            .collect()
     }
 }
 
@@ -364,7 +394,9 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                 shared.ui.offer(|| {
                     let mut d = Detections::default();
                     stages.fill(frame, &seg, &tracks, &mut d);
-                    Scene::new(frame, &seg.clusters, &d, &stages.label_names())
+                    let mut s = Scene::new(frame, &seg.clusters, &d, &stages.label_names());
+                    s.top_classes = stages.top_classes(&tracks);
+                    s
                 });
             }
             Err(e) => {

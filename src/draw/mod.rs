@@ -19,7 +19,7 @@ mod scene;
 mod text;
 
 pub use image::{palette, side_by_side, Image, Rect, Rgb};
-pub use scene::{ClusterMask, Scene};
+pub use scene::{ClusterMask, Drawn, Scene};
 pub use text::GLYPH_ADVANCE;
 
 /// Drawing errors.

@@ -50,6 +50,19 @@ pub struct Scene {
     pub detections: Box<Detections>,
     /// The label table the detections' ids refer to.
     pub labels: Vec<String>,
+    /// Per object (detections order): this frame's classifier probabilities of its top
+    /// classes, best first (empty when not known, e.g. no model).
+    pub top_classes: Vec<Vec<(String, f32)>>,
+}
+
+/// A drawn scene and where its objects and their labels went.
+#[derive(Debug, Clone)]
+pub struct Drawn {
+    pub image: Image,
+    /// Per object (detections order): its label's box (None: not drawn).
+    pub label_boxes: Vec<Option<Rect>>,
+    /// Per object: the box drawn around it (None: not found in the image).
+    pub object_boxes: Vec<Option<Rect>>,
 }
 
 impl Scene {
@@ -89,6 +102,7 @@ impl Scene {
             },
             detections: Box::new(*detections),
             labels: labels.to_vec(),
+            top_classes: Vec::new(),
         }
     }
 
@@ -198,14 +212,43 @@ impl Scene {
 
     /// The annotated image.
     pub fn render(&self) -> Image {
-        self.render_labelled().0
+        self.draw().image
+    }
+
+    /// The objects as the page shows them when one is clicked: the detections' JSON (as
+    /// `watch --json`) with each object's drawn `box` and `label_box` in pixels
+    /// ([x0, y0, x1, y1]) and its `top_classes`.
+    pub fn objects_json(&self, drawn: &Drawn) -> serde_json::Value {
+        let mut j =
+            xtiond_client::client::detections_json(&self.detections, |id| self.label_name(id));
+        let px = |r: &Option<Rect>| match r {
+            Some(r) => serde_json::json!([r.x0, r.y0, r.x1, r.y1]),
+            None => serde_json::Value::Null,
+        };
+        if let Some(objs) = j.get_mut("objects").and_then(|o| o.as_array_mut()) {
+            for (k, o) in objs.iter_mut().enumerate() {
+                o["label_box"] = px(drawn.label_boxes.get(k).unwrap_or(&None));
+                o["pixel_box"] = px(drawn.object_boxes.get(k).unwrap_or(&None));
+                o["top_classes"] = self
+                    .top_classes
+                    .get(k)
+                    .map(|t| {
+                        t.iter()
+                            .map(|(n, p)| serde_json::json!({"label": n, "probability": p}))
+                            .collect::<Vec<_>>()
+                    })
+                    .unwrap_or_default()
+                    .into();
+            }
+        }
+        j
     }
 
     /// The annotated image and, per detected object (in the detections' order), the label
     /// box drawn for it (None: not drawn, its object could not be found in the image or no
     /// room was left). Labels never overlap each other nor the header, and stay inside the
     /// image ([`super::labels`]).
-    pub fn render_labelled(&self) -> (Image, Vec<Option<Rect>>) {
+    pub fn draw(&self) -> Drawn {
         let mut img = self.image.clone();
         let matched = self.match_clusters();
         let objects = self.detections.objects();
@@ -306,6 +349,10 @@ impl Scene {
             }
         }
         let mut out = vec![None; objects.len()];
+        let mut object_boxes = vec![None; objects.len()];
+        for (k, r, _) in &anchors {
+            object_boxes[*k] = Some(*r);
+        }
         // Leader lines first, so no line crosses a label.
         for ((_, r, style), p) in anchors.iter().zip(&placed) {
             if let (Some(l), true) = (p.rect, p.moved) {
@@ -326,7 +373,11 @@ impl Scene {
             if no_plane { [255, 90, 90] } else { WHITE },
             1,
         );
-        (img, out)
+        Drawn {
+            image: img,
+            label_boxes: out,
+            object_boxes,
+        }
     }
 }
 

@@ -7,6 +7,7 @@
 //! | `GET /` | the page: live annotated image, detections table, status, parameter sliders |
 //! | `GET /api/frame.png` | the next frame drawn as `xtiond snapshot` draws it (waits ≤ 1 s for it) |
 //! | `GET /api/detections` | the latest detections, the JSON `xtiond watch --json` prints |
+//! | `GET /api/objects` | the objects of the last picture served: as detections, with each one's drawn `pixel_box` and `label_box` and its `top_classes` |
 //! | `GET /api/status` | the latest status, as `xtiond status --json` |
 //! | `GET /api/config` | the whole configuration in force, as JSON |
 //! | `POST /api/set` | `key=value` lines (or a JSON object), as `xtiond set`: all or nothing |
@@ -89,6 +90,8 @@ struct Call {
 /// What the IPC thread last read, for the connection threads.
 struct Bridge {
     detections: Mutex<Option<serde_json::Value>>,
+    /// The objects of the last picture served (`/api/objects`: where each was drawn).
+    objects: Mutex<Option<serde_json::Value>>,
     status: Mutex<Option<serde_json::Value>>,
     calls: Mutex<mpsc::Sender<Call>>,
 }
@@ -136,6 +139,7 @@ impl Server {
         let (calls_tx, calls_rx) = mpsc::channel();
         let bridge = Arc::new(Bridge {
             detections: Mutex::new(None),
+            objects: Mutex::new(None),
             status: Mutex::new(None),
             calls: Mutex::new(calls_tx),
         });
@@ -305,7 +309,11 @@ fn serve(stream: &TcpStream, tap: &Tap, bridge: &Bridge) {
             &[],
             PAGE.as_bytes(),
         ),
-        ("/api/frame.png", true, _) => frame_png(stream, tap),
+        ("/api/frame.png", true, _) => frame_png(stream, tap, bridge),
+        ("/api/objects", true, _) => match lock(&bridge.objects).clone() {
+            Some(v) => respond_json(stream, 200, &v),
+            None => error_json(stream, 503, "no picture served yet"),
+        },
         ("/api/detections", true, _) => match lock(&bridge.detections).clone() {
             Some(v) => respond_json(stream, 200, &v),
             None => error_json(stream, 503, "no detections published yet"),
@@ -329,7 +337,7 @@ fn serve(stream: &TcpStream, tap: &Tap, bridge: &Bridge) {
         ("/api/set", _, true) => set(stream, &req, bridge),
         (
             "/" | "/index.html" | "/api/frame.png" | "/api/detections" | "/api/status"
-            | "/api/config",
+            | "/api/config" | "/api/objects",
             _,
             _,
         )
@@ -340,11 +348,13 @@ fn serve(stream: &TcpStream, tap: &Tap, bridge: &Bridge) {
     }
 }
 
-fn frame_png(stream: &TcpStream, tap: &Tap) {
+fn frame_png(stream: &TcpStream, tap: &Tap, bridge: &Bridge) {
     let Some((scene, n)) = tap.next_after(tap.count(), FRAME_WAIT) else {
         return error_json(stream, 503, "no frame processed yet");
     };
-    match scene.render().to_png(true) {
+    let drawn = scene.draw();
+    *lock(&bridge.objects) = Some(scene.objects_json(&drawn));
+    match drawn.image.to_png(true) {
         Ok(png) => respond(
             stream,
             200,

@@ -310,6 +310,78 @@ fn operator_page_in_headless_chromium() {
     );
     assert_eq!(daemon.config().classify.threshold, 0.51);
 
+    // Only the running method's parameters are shown: the organized ones, not the voxel grid.
+    let shown =
+        |key: &str| format!("return !document.querySelector(\".param[data-key='{key}']\").hidden");
+    b.wait_for("organized rows", &shown("segment.organized.stride"), |v| {
+        v == true
+    });
+    b.wait_for("euclidean rows hidden", &shown("segment.voxel_leaf"), |v| {
+        v == false
+    });
+    // Switch the method with the selector: the daemon runs it, the page shows its parameters.
+    let euclidean = b.element("#method option[value='euclidean']");
+    b.call(
+        "POST",
+        &format!("/element/{euclidean}/click"),
+        &serde_json::json!({}),
+    );
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while daemon.config().segment.method != xtiond::config::SegmentMethod::Euclidean {
+        assert!(Instant::now() < deadline, "method not switched");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    b.wait_for("euclidean rows", &shown("segment.voxel_leaf"), |v| {
+        v == true
+    });
+    b.wait_for(
+        "organized rows hidden",
+        &shown("segment.organized.stride"),
+        |v| v == false,
+    );
+    b.wait_for(
+        "method read back",
+        "return document.getElementById('method').value",
+        |v| v == "euclidean",
+    );
+    // Switch the output frame: the daemon publishes in it, the page says so.
+    let table = b.element("#output-frame option[value='table']");
+    b.call(
+        "POST",
+        &format!("/element/{table}/click"),
+        &serde_json::json!({}),
+    );
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while daemon.config().output.frame != xtiond::config::OutputFrame::Table {
+        assert!(Instant::now() < deadline, "output frame not switched");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    b.wait_for(
+        "frame shown",
+        "return [document.getElementById('output-frame').value,          document.getElementById('frame-name').textContent]",
+        |v| v[0] == "table" && v[1] == "table frame",
+    );
+    // Click an object (its row; the table is redrawn 5 times a second, so find and click it
+    // in one step): its details, with its pose in the table frame.
+    let track = b.script(
+        "const tr = document.querySelector('#detections tbody tr'); tr.click(); \
+         return tr.children[0].textContent",
+    );
+    let details = b.wait_for(
+        "object details",
+        "return Object.fromEntries([...document.querySelectorAll('#details dd')]         .map(dd => [dd.dataset.field, dd.textContent]))",
+        |v| v["position"].as_str().is_some_and(|p| p.contains("table frame")),
+    );
+    eprintln!("details of the clicked object: {details}");
+    assert_eq!(details["track"].as_str(), track.as_str());
+    for field in ["label", "top classes", "passes", "yaw", "box"] {
+        assert!(details[field].is_string(), "{field} missing: {details}");
+    }
+    assert!(
+        !details["top classes"].as_str().unwrap().starts_with('—'),
+        "{details}"
+    );
+
     // A screenshot for a person to look at.
     let shot = b.call("GET", "/screenshot", &serde_json::json!({}));
     let png = base64_decode(shot.as_str().unwrap());

@@ -76,6 +76,11 @@ fn page_serves_detections_status_config_pictures_and_sets_parameters() {
         "latency_us",
         "objects",
         "truncated",
+        "layout",
+        "output_frame",
+        "output_from_camera",
+        "no_plane",
+        "plane",
     ]
     .into();
     assert_eq!(keys, watch_keys);
