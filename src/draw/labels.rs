@@ -4,10 +4,10 @@
 //! Greedy, in order of the objects' tops (top first): a label tries the spots next to its
 //! box (above, below, right, left), moved inside the image; the first clear of the labels
 //! already placed, of the reserved areas (the header) and of the objects' boxes (its own
-//! too) wins. Failing all of them, the free spot nearest to "above its
-//! box" on a 2-pixel lattice over the whole image (covering another object's box counts as
-//! far). A label that fits nowhere is not placed ([`Placement::rect`] None): the caller can
-//! retry with smaller labels.
+//! too) wins. Failing all of them, the spot nearest to "above its box" (square rings of
+//! growing radius, a 2-pixel lattice over the whole image) clear of labels and boxes, else
+//! the nearest clear of labels only. A label that fits nowhere is not placed
+//! ([`Placement::rect`] None): the caller can retry with smaller labels.
 
 use super::image::{Image, Rect, Rgb};
 
