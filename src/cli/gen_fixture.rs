@@ -11,8 +11,8 @@ pub struct Args {
     /// name).
     #[arg(long)]
     name: Option<String>,
-    /// Scene: `table` (the demo's five objects), or a case of touching objects: `touching`,
-    /// `stacked`, `book`, `leaning`.
+    /// Scene: `table` (the demo's five objects), a case of touching objects (`touching`,
+    /// `stacked`, `book`, `leaning`), or `clutter` (seventeen small objects, a busy view).
     #[arg(long, default_value = "table")]
     scene: String,
     /// Random seed (the committed fixture uses the default).

@@ -9,11 +9,12 @@ use xtiond_client::transport::status::Status;
 
 #[test]
 fn detections_layout_matches_the_docs() {
-    assert_eq!((size_of::<Object>(), align_of::<Object>()), (76, 4));
+    assert_eq!((size_of::<Object>(), align_of::<Object>()), (80, 4));
     let o = [
         offset_of!(Object, track_id),
         offset_of!(Object, label_id),
         offset_of!(Object, probability),
+        offset_of!(Object, p_unknown),
         offset_of!(Object, passes),
         offset_of!(Object, position),
         offset_of!(Object, yaw),
@@ -23,12 +24,14 @@ fn detections_layout_matches_the_docs() {
         offset_of!(Object, points),
         offset_of!(Object, pixels),
     ];
-    assert_eq!(o, [0, 4, 8, 12, 16, 28, 32, 44, 56, 68, 72]);
+    assert_eq!(o, [0, 4, 8, 12, 16, 20, 32, 36, 48, 60, 72, 76]);
     assert_eq!(
         (size_of::<Detections>(), align_of::<Detections>()),
-        (4936, 8)
+        (5256, 8)
     );
     let d = [
+        offset_of!(Detections, layout),
+        offset_of!(Detections, frame),
         offset_of!(Detections, frame_index),
         offset_of!(Detections, sequence),
         offset_of!(Detections, device_timestamp_us),
@@ -39,9 +42,14 @@ fn detections_layout_matches_the_docs() {
         offset_of!(Detections, truncated),
         offset_of!(Detections, labels_version),
         offset_of!(Detections, plane),
+        offset_of!(Detections, output_from_camera),
+        offset_of!(Detections, no_plane),
         offset_of!(Detections, objects),
     ];
-    assert_eq!(d, [0, 8, 16, 24, 32, 40, 44, 48, 52, 56, 72]);
+    assert_eq!(
+        d,
+        [0, 4, 8, 16, 24, 32, 40, 48, 52, 56, 60, 64, 80, 128, 136]
+    );
 }
 
 #[test]
@@ -52,6 +60,7 @@ fn status_labels_control_layouts_match_the_docs() {
     assert_eq!(offset_of!(Status, uptime_ms), 8);
     assert_eq!(offset_of!(Status, fps_in), 72);
     assert_eq!(offset_of!(Status, copies_per_frame), 88);
+    assert_eq!(offset_of!(Status, no_plane), 92);
     assert_eq!(offset_of!(Status, config_version), 96);
     assert_eq!(offset_of!(Status, device), 104);
     assert_eq!(offset_of!(Status, last_error), 200);

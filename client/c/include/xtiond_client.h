@@ -110,7 +110,10 @@ int xtiond_set_silence(xtiond_client_t *client, uint32_t silence_ms);
  *   XTIOND_RESTARTED  another daemon process (new pid): its track ids and its label table are
  *                     its own, its sequence numbers start at 0; label names already follow it;
  *   XTIOND_TIMEOUT    none of these within the timeout;
- * or an error. *out is written only with XTIOND_OK. */
+ * or an error. *out is written only with XTIOND_OK, in the layout of xtiond_ipc.h
+ * (XTIOND_DETECTIONS_LAYOUT; out->frame says which frame its numbers are in). A daemon of
+ * another detections layout is refused when the client opens (XTIOND_ERR_IPC, the message
+ * says "another message layout" and names this library's), never read. */
 int xtiond_wait(xtiond_client_t *client, uint32_t timeout_ms, xtiond_detections_t *out);
 
 /* The daemon as the client last saw it: XTIOND_DAEMON_UP or a gone state, into *state. */
