@@ -32,6 +32,10 @@ pub struct Stages {
     pub pose: Option<Classifier>,
     pose_path: Option<std::path::PathBuf>,
     pub labels_version: u32,
+    /// The frame detections are published in (`[output]`).
+    pub output: super::output::Output,
+    /// The last frame's class probabilities per observation (for the page's details).
+    probabilities: Vec<Option<Vec<f32>>>,
 }
 
 /// Loads `classify.pose_model`: it must be a CPH model (only those give yaw).
@@ -72,6 +76,8 @@ impl Stages {
             pose: load_pose(&cfg.classify.pose_model)?,
             pose_path: cfg.classify.pose_model.clone(),
             labels_version: 1,
+            output: super::output::Output::new(cfg)?,
+            probabilities: Vec::new(),
         })
     }
 
@@ -79,6 +85,7 @@ impl Stages {
     /// changed (another model was loaded).
     pub fn reconfigure(&mut self, cfg: &Config) -> Result<bool, DaemonError> {
         self.segmenter.set_config(&cfg.segment)?;
+        self.output = super::output::Output::new(cfg)?;
         self.tracker.set_config(&cfg.track);
         self.threshold = cfg.classify.threshold;
         if cfg.classify.pose_model != self.pose_path {
@@ -161,6 +168,10 @@ impl Stages {
                 })
                 .collect()
         };
+        self.probabilities = observations
+            .iter()
+            .map(|o| o.probabilities.clone())
+            .collect();
         // The tracker opens its own "track" span.
         let tracks = self
             .tracker
@@ -185,11 +196,19 @@ impl Stages {
         d.latency_us =
             (xtiond_client::frame::mono_now_ns().saturating_sub(h.grab_mono_ns) / 1000) as u32;
         d.plane = seg.plane.unwrap_or([0.0; 4]);
+        let out = {
+            let _s = tracing::debug_span!("output").entered();
+            self.output.resolve(seg.plane)
+        };
+        d.frame = out.frame;
+        d.output_from_camera = out.pose.to_rows();
+        d.no_plane = out.no_plane as u32;
         let seen: Vec<&TrackState> = tracks.iter().filter(|t| t.observation.is_some()).collect();
         d.num_objects = seen.len().min(MAX_OBJECTS) as u32;
         d.truncated = seen.len().saturating_sub(MAX_OBJECTS) as u32;
         for (o, t) in d.objects.iter_mut().zip(seen) {
             let c = &seg.clusters[t.observation.unwrap_or(0)];
+            let (box_min, box_max) = out.bounds(&c.points, (c.min, c.max));
             *o = Object {
                 track_id: t.id,
                 label_id: match (&self.classifier, t.label) {
@@ -204,12 +223,19 @@ impl Stages {
                 } else {
                     0.0
                 },
+                // The filter's "none of the objects the model knows" (0 for a model without
+                // that hypothesis).
+                p_unknown: if self.classifier.is_some() {
+                    t.p_unknown
+                } else {
+                    0.0
+                },
                 passes: t.passes,
-                position: t.position,
-                yaw: t.yaw,
+                position: out.position(t.position),
+                yaw: out.yaw(t.yaw, || crate::features::cph::fallback_up(&c.points)),
                 extents: t.extents,
-                box_min: c.min,
-                box_max: c.max,
+                box_min,
+                box_max,
                 points: c.points.len() as u32,
                 pixels: c.pixels,
             };
@@ -228,6 +254,29 @@ fn open_world(tracker: &mut Tracker, c: &Classifier, path: Option<&std::path::Pa
         } else {
             tracing::warn!("model {name}: {line}");
         }
+    }
+}
+
+impl Stages {
+    /// Per seen track (the detections' order), this frame's three most probable classes.
+    pub fn top_classes(&self, tracks: &[TrackState]) -> Vec<Vec<(String, f32)>> {
+        let names = self.label_names();
+        tracks
+            .iter()
+            .filter_map(|t| t.observation)
+            .take(MAX_OBJECTS)
+            .map(|i| {
+                let Some(Some(p)) = self.probabilities.get(i) else {
+                    return Vec::new();
+                };
+                let mut v: Vec<(usize, f32)> = p.iter().copied().enumerate().collect();
+                v.sort_by(|a, b| b.1.total_cmp(&a.1));
+                v.into_iter()
+                    .take(3)
+                    .map(|(k, p)| (names.get(k).cloned().unwrap_or_default(), p))
+                    .collect()
+            })
+            .collect()
     }
 }
 
@@ -360,6 +409,8 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                 // before these detections reach them.
                 labels.update_connections();
                 detections.publish(|d| stages.fill(frame, &seg, &tracks, d))?;
+                let no_plane = stages.output.resolve(seg.plane).no_plane;
+                shared.no_plane.store(no_plane, Ordering::Relaxed);
                 let now = xtiond_client::frame::mono_now_ns();
                 let lat = (now.saturating_sub(frame.header.grab_mono_ns) / 1000) as u32;
                 shared.record_latency(now, lat);
@@ -370,7 +421,9 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                 shared.ui.offer(|| {
                     let mut d = Detections::default();
                     stages.fill(frame, &seg, &tracks, &mut d);
-                    Scene::new(frame, &seg.clusters, &d, &stages.label_names())
+                    let mut s = Scene::new(frame, &seg.clusters, &d, &stages.label_names());
+                    s.top_classes = stages.top_classes(&tracks);
+                    s
                 });
             }
             Err(e) => {

@@ -2,9 +2,12 @@
 
 use super::image::{palette, Image, Rect, Rgb};
 use super::text::GLYPH_ADVANCE;
+use crate::geometry::frame::Pose;
 use crate::pipeline::Cluster;
 use xtiond_client::frame::{Intrinsics, RawFrame};
-use xtiond_client::transport::detections::{Detections, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN};
+use xtiond_client::transport::detections::{
+    frame_name, Detections, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN,
+};
 
 const UNCLASSIFIED: Rgb = [215, 215, 215];
 const UNKNOWN: Rgb = [150, 225, 235];
@@ -16,6 +19,7 @@ pub(super) const WHITE: Rgb = [255, 255, 255];
 pub struct ClusterMask {
     /// Pixel indices (v × depth width + u), as [`Cluster::indices`].
     pub indices: Vec<u32>,
+    /// Its box in the detections' frame (as the daemon computes the objects' boxes).
     pub min: [f32; 3],
     pub max: [f32; 3],
     pub centroid: [f32; 3],
@@ -46,6 +50,19 @@ pub struct Scene {
     pub detections: Box<Detections>,
     /// The label table the detections' ids refer to.
     pub labels: Vec<String>,
+    /// Per object (detections order): this frame's classifier probabilities of its top
+    /// classes, best first (empty when not known, e.g. no model).
+    pub top_classes: Vec<Vec<(String, f32)>>,
+}
+
+/// A drawn scene and where its objects and their labels went.
+#[derive(Debug, Clone)]
+pub struct Drawn {
+    pub image: Image,
+    /// Per object (detections order): its label's box (None: not drawn).
+    pub label_boxes: Vec<Option<Rect>>,
+    /// Per object: the box drawn around it (None: not found in the image).
+    pub object_boxes: Vec<Option<Rect>>,
 }
 
 impl Scene {
@@ -68,9 +85,24 @@ impl Scene {
             },
             frame_index: h.index,
             sequence: h.sequence,
-            clusters: clusters.iter().map(ClusterMask::from).collect(),
+            clusters: {
+                let pose = Pose::from_rows(&detections.output_from_camera);
+                clusters
+                    .iter()
+                    .map(|c| {
+                        let (min, max) = pose.cluster_bounds(&c.points, (c.min, c.max));
+                        ClusterMask {
+                            min,
+                            max,
+                            centroid: pose.apply(c.centroid),
+                            ..ClusterMask::from(c)
+                        }
+                    })
+                    .collect()
+            },
             detections: Box::new(*detections),
             labels: labels.to_vec(),
+            top_classes: Vec::new(),
         }
     }
 
@@ -139,8 +171,10 @@ impl Scene {
         }
     }
 
-    /// The image rectangle of a camera-frame box (its projected corners), if in front.
+    /// The image rectangle of a box in the detections' frame (its corners moved back to the
+    /// camera and projected), if in front.
     fn project_box(&self, min: [f32; 3], max: [f32; 3]) -> Option<Rect> {
+        let to_camera = Pose::from_rows(&self.detections.output_from_camera).inverse();
         let k = &self.intrinsics;
         let (sx, sy) = (
             self.image.width as f32 / self.depth_width.max(1) as f32,
@@ -148,11 +182,11 @@ impl Scene {
         );
         let mut r: Option<Rect> = None;
         for c in 0..8 {
-            let p = [
+            let p = to_camera.apply([
                 if c & 1 == 0 { min[0] } else { max[0] },
                 if c & 2 == 0 { min[1] } else { max[1] },
                 if c & 4 == 0 { min[2] } else { max[2] },
-            ];
+            ]);
             if !p.iter().all(|v| v.is_finite()) || p[2] <= 0.01 {
                 return None;
             }
@@ -178,11 +212,48 @@ impl Scene {
 
     /// The annotated image.
     pub fn render(&self) -> Image {
+        self.draw().image
+    }
+
+    /// The objects as the page shows them when one is clicked: the detections' JSON (as
+    /// `watch --json`) with each object's drawn `box` and `label_box` in pixels
+    /// ([x0, y0, x1, y1]) and its `top_classes`.
+    pub fn objects_json(&self, drawn: &Drawn) -> serde_json::Value {
+        let mut j =
+            xtiond_client::client::detections_json(&self.detections, |id| self.label_name(id));
+        let px = |r: &Option<Rect>| match r {
+            Some(r) => serde_json::json!([r.x0, r.y0, r.x1, r.y1]),
+            None => serde_json::Value::Null,
+        };
+        if let Some(objs) = j.get_mut("objects").and_then(|o| o.as_array_mut()) {
+            for (k, o) in objs.iter_mut().enumerate() {
+                o["label_box"] = px(drawn.label_boxes.get(k).unwrap_or(&None));
+                o["pixel_box"] = px(drawn.object_boxes.get(k).unwrap_or(&None));
+                o["top_classes"] = self
+                    .top_classes
+                    .get(k)
+                    .map(|t| {
+                        t.iter()
+                            .map(|(n, p)| serde_json::json!({"label": n, "probability": p}))
+                            .collect::<Vec<_>>()
+                    })
+                    .unwrap_or_default()
+                    .into();
+            }
+        }
+        j
+    }
+
+    /// The annotated image and, per detected object (in the detections' order), the label
+    /// box drawn for it (None: not drawn, its object could not be found in the image or no
+    /// room was left). Labels never overlap each other nor the header, and stay inside the
+    /// image ([`super::labels`]).
+    pub fn draw(&self) -> Drawn {
         let mut img = self.image.clone();
         let matched = self.match_clusters();
         let objects = self.detections.objects();
-        let mut labels = Vec::new();
-        for (o, m) in objects.iter().zip(&matched) {
+        let mut anchors: Vec<(usize, Rect, Style)> = Vec::new();
+        for (k, (o, m)) in objects.iter().zip(&matched).enumerate() {
             let style = Style::of(o);
             let mut bbox: Option<Rect> = None;
             if let Some(j) = m {
@@ -194,6 +265,12 @@ impl Scene {
                         Style::Doubt(c) => {
                             if (x + y).rem_euclid(6) < 3 {
                                 img.blend(x, y, c, 0.6)
+                            }
+                        }
+                        // Dotted: one pixel in four, brighter.
+                        Style::Unknown(c) => {
+                            if x.rem_euclid(2) == 0 && y.rem_euclid(2) == 0 {
+                                img.blend(x, y, c, 0.8)
                             }
                         }
                     }
@@ -225,15 +302,13 @@ impl Scene {
             match style {
                 Style::Class(c) => img.rect(r, c, 2, 0),
                 Style::Doubt(c) => img.rect(r, c, 2, 6),
+                Style::Unknown(c) => img.rect(r, c, 1, 2),
             }
-            labels.push((r, o, style));
+            anchors.push((k, r, style));
         }
-        // Labels after all tints and boxes, so no tint covers a label.
-        for (r, o, style) in labels {
-            self.draw_label(&mut img, r, o, style);
-        }
+        let no_plane = self.detections.no_plane != 0;
         let header = format!(
-            "frame {}  seq {}  {} object{}{}",
+            "frame {}  seq {}  {} object{}{}  {} frame{}",
             self.frame_index,
             self.sequence,
             objects.len(),
@@ -242,61 +317,134 @@ impl Scene {
                 format!(" (+{} not carried)", self.detections.truncated)
             } else {
                 String::new()
+            },
+            frame_name(self.detections.frame),
+            if no_plane {
+                "  NO PLANE: table frame unavailable"
+            } else {
+                ""
             }
         );
-        let w = (header.chars().count() as i32) * GLYPH_ADVANCE + 4;
-        img.fill_rect(0, 0, w, 10, BLACK);
-        img.text(2, 2, &header, WHITE, 1);
-        img
+        let hw = (header.chars().count() as i32) * GLYPH_ADVANCE + 4;
+        let header_box = Rect {
+            x0: 0,
+            y0: 0,
+            x1: hw - 1,
+            y1: 10,
+        };
+        // Full labels (name at twice the size) if they all find room, else compact ones.
+        let (iw, ih) = (img.width as i32, img.height as i32);
+        let boxes: Vec<Rect> = anchors.iter().map(|a| a.1).collect();
+        let mut placed = Vec::new();
+        let mut texts = Vec::new();
+        for compact in [false, true] {
+            texts = anchors
+                .iter()
+                .map(|(k, _, _)| LabelText::of(self, &objects[*k], compact))
+                .collect::<Vec<_>>();
+            let sizes: Vec<(i32, i32)> = texts.iter().map(LabelText::size).collect();
+            placed = super::labels::place(&boxes, &sizes, iw, ih, &[header_box]);
+            if placed.iter().all(|p| p.rect.is_some()) {
+                break;
+            }
+        }
+        let mut out = vec![None; objects.len()];
+        let mut object_boxes = vec![None; objects.len()];
+        for (k, r, _) in &anchors {
+            object_boxes[*k] = Some(*r);
+        }
+        // Leader lines first, so no line crosses a label.
+        for ((_, r, style), p) in anchors.iter().zip(&placed) {
+            if let (Some(l), true) = (p.rect, p.moved) {
+                super::labels::leader(&mut img, &l, r, style.colour());
+            }
+        }
+        for (((k, _, style), p), t) in anchors.iter().zip(&placed).zip(&texts) {
+            if let Some(l) = p.rect {
+                t.draw(&mut img, l, *style);
+                out[*k] = Some(l);
+            }
+        }
+        img.fill_rect(0, 0, hw, 10, BLACK);
+        img.text(
+            2,
+            2,
+            &header,
+            if no_plane { [255, 90, 90] } else { WHITE },
+            1,
+        );
+        Drawn {
+            image: img,
+            label_boxes: out,
+            object_boxes,
+        }
     }
+}
 
-    fn draw_label(&self, img: &mut Image, r: Rect, o: &Object, style: Style) {
-        let name = self.label_name(o.label_id);
+/// One label's two lines and their text sizes.
+struct LabelText {
+    line1: String,
+    line2: String,
+    s1: i32,
+    s2: i32,
+}
+
+impl LabelText {
+    fn of(scene: &Scene, o: &Object, compact: bool) -> LabelText {
+        let name = scene.label_name(o.label_id);
         let line1 = match o.label_id {
-            LABEL_UNKNOWN => format!("#{} unknown", o.track_id),
+            LABEL_UNKNOWN => format!("#{} ? unknown", o.track_id),
             LABEL_UNCLASSIFIED => format!("#{} unclassified {:.2}", o.track_id, o.probability),
             _ => format!("#{} {} {:.2}", o.track_id, name, o.probability),
         };
-        let line2 = format!(
-            "{:+.3} {:+.3} {:.3} m  yaw {:+.0}°",
-            o.position[0],
-            o.position[1],
-            o.position[2],
-            o.yaw.to_degrees()
-        );
-        let (s1, s2) = (2, 1);
-        let w = (line1.chars().count() as i32 * GLYPH_ADVANCE * s1)
-            .max(line2.chars().count() as i32 * GLYPH_ADVANCE * s2)
-            + 6;
-        let h = 7 * s1 + 7 * s2 + 9;
-        // Above the box if there is room, else inside its top edge; within the image.
-        let mut y = r.y0 - h;
-        if y < 12 {
-            y = (r.y0 + 3).max(12);
+        let line2 = if compact {
+            format!(
+                "{:+.2} {:+.2} {:.2}",
+                o.position[0], o.position[1], o.position[2]
+            )
+        } else {
+            format!(
+                "{:+.3} {:+.3} {:.3} m  yaw {:+.0}°",
+                o.position[0],
+                o.position[1],
+                o.position[2],
+                o.yaw.to_degrees()
+            )
+        };
+        LabelText {
+            line1,
+            line2,
+            s1: if compact { 1 } else { 2 },
+            s2: 1,
         }
-        let x = r.x0.clamp(0, (img.width as i32 - w).max(0));
-        let y = y.min(img.height as i32 - h).max(0);
+    }
+
+    fn size(&self) -> (i32, i32) {
+        let w = (self.line1.chars().count() as i32 * GLYPH_ADVANCE * self.s1)
+            .max(self.line2.chars().count() as i32 * GLYPH_ADVANCE * self.s2)
+            + 6;
+        (w, 7 * self.s1 + 7 * self.s2 + 9)
+    }
+
+    fn draw(&self, img: &mut Image, r: Rect, style: Style) {
+        let (x, y) = (r.x0, r.y0);
+        let (s1, s2) = (self.s1, self.s2);
         match style {
             Style::Class(c) => {
-                img.fill_rect(x, y, x + w - 1, y + h - 1, c);
-                img.text(x + 3, y + 3, &line1, BLACK, s1);
-                img.text(x + 3, y + 6 + 7 * s1, &line2, BLACK, s2);
+                img.fill_rect(r.x0, r.y0, r.x1, r.y1, c);
+                img.text(x + 3, y + 3, &self.line1, BLACK, s1);
+                img.text(x + 3, y + 6 + 7 * s1, &self.line2, BLACK, s2);
             }
-            Style::Doubt(c) => {
-                img.fill_rect(x, y, x + w - 1, y + h - 1, BLACK);
-                img.rect(
-                    Rect {
-                        x0: x,
-                        y0: y,
-                        x1: x + w - 1,
-                        y1: y + h - 1,
-                    },
-                    c,
-                    1,
-                    0,
-                );
-                img.text(x + 3, y + 3, &line1, c, s1);
-                img.text(x + 3, y + 6 + 7 * s1, &line2, c, s2);
+            Style::Doubt(c) | Style::Unknown(c) => {
+                img.fill_rect(r.x0, r.y0, r.x1, r.y1, BLACK);
+                let dash = if matches!(style, Style::Unknown(_)) {
+                    2
+                } else {
+                    0
+                };
+                img.rect(r, c, 1, dash);
+                img.text(x + 3, y + 3, &self.line1, c, s1);
+                img.text(x + 3, y + 6 + 7 * s1, &self.line2, c, s2);
             }
         }
     }
@@ -306,16 +454,24 @@ impl Scene {
 enum Style {
     /// A decision: the class's colour.
     Class(Rgb),
-    /// No decision (unclassified or no model): hatched, dashed.
+    /// No decision (below the threshold, "unclassified"): grey, hatched, dashed box.
     Doubt(Rgb),
+    /// None of the known classes / no model ("unknown"): cyan, dotted, dotted box, "?".
+    Unknown(Rgb),
 }
 
 impl Style {
     fn of(o: &Object) -> Style {
         match o.label_id {
-            LABEL_UNKNOWN => Style::Doubt(UNKNOWN),
+            LABEL_UNKNOWN => Style::Unknown(UNKNOWN),
             l if l < 0 => Style::Doubt(UNCLASSIFIED),
             l => Style::Class(palette(l as u32)),
+        }
+    }
+
+    fn colour(&self) -> Rgb {
+        match *self {
+            Style::Class(c) | Style::Doubt(c) | Style::Unknown(c) => c,
         }
     }
 }
@@ -423,6 +579,35 @@ mod tests {
             &img.rgb[((H - 1) * W + W - 1) as usize * 3..][..3],
             &[100, 100, 100]
         );
+    }
+
+    #[test]
+    fn unknown_and_unclassified_objects_look_different() {
+        let tint = |label: i32| {
+            let s = two_object_scene(label);
+            let img = s.render();
+            let px: Vec<[u8; 3]> = s.clusters[1]
+                .indices
+                .iter()
+                .map(|&i| {
+                    let i = i as usize * 3;
+                    [img.rgb[i], img.rgb[i + 1], img.rgb[i + 2]]
+                })
+                .filter(|p| p != &[100, 100, 100])
+                .collect();
+            px
+        };
+        let (unknown, unclassified) = (tint(LABEL_UNKNOWN), tint(LABEL_UNCLASSIFIED));
+        // Dotted (a quarter of the pixels) against hatched (half of them) ...
+        assert_eq!(unknown.len(), 25, "unknown: {} tinted", unknown.len());
+        assert!(
+            (40..=60).contains(&unclassified.len()),
+            "{}",
+            unclassified.len()
+        );
+        // ... in another colour: cyan against grey.
+        assert!(unknown.iter().all(|p| p[2] > p[0]), "{:?}", unknown[0]);
+        assert!(unclassified.iter().all(|p| p[0] == p[1] && p[1] == p[2]));
     }
 
     #[test]
