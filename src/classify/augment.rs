@@ -2,7 +2,7 @@
 //! simulate another recording session (colour) or another segmentation (geometry).
 
 use super::dataset::Dataset;
-use super::train::TrainConfig;
+use super::recipe::TrainConfig;
 use crate::features::cph::{self, CphParams};
 use crate::features::FeatureSet;
 use crate::geometry::vec3;

@@ -135,7 +135,7 @@ impl Dataset {
             root: dir.to_path_buf(),
             classes: names,
             samples,
-            hash: super::model::hex(&h.finalize()),
+            hash: format!("{:x}", h.finalize()),
         })
     }
 

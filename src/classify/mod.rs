@@ -22,6 +22,7 @@ pub mod novelty;
 pub mod placement;
 #[cfg(feature = "plot")]
 pub mod plot;
+pub mod recipe;
 pub mod svm;
 pub mod train;
 pub mod trees;

@@ -461,7 +461,7 @@ fn open_world(
     let k = model.classes.len();
     let h = k + model.novelty.is_some() as usize;
     let threshold = model.calibration.as_ref().map_or(0.5, |c| c.threshold);
-    let keys = xtiond::classify::evaluate::view_keys(ds);
+    let keys = xtiond::track::multipass::view_keys(ds);
     let keys: Vec<_> = (0..preds.len()).map(|i| keys[i % keys.len()]).collect();
     for n in [1usize, 5, 40] {
         let fused = multipass::fuse_views(

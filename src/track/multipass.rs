@@ -314,3 +314,24 @@ impl Reliability {
         }
     }
 }
+
+/// Where each cloud of `ds` was seen from, for the tracker's views: its centroid (m, camera
+/// frame) and its extents along its principal axes (m).
+pub fn view_keys(ds: &crate::classify::dataset::Dataset) -> Vec<super::bayes::ViewKey> {
+    ds.samples
+        .iter()
+        .map(|s| {
+            let n = s.points.len().max(1) as f32;
+            let mut c = [0.0f32; 3];
+            for p in &s.points {
+                c = crate::geometry::vec3::add(c, *p);
+            }
+            super::bayes::ViewKey {
+                centroid: c.map(|v| v / n),
+                extents: crate::features::extents::values(&crate::features::Prepared::new(
+                    &s.points, &s.colors,
+                )),
+            }
+        })
+        .collect()
+}

@@ -6,7 +6,7 @@
 use crate::common::fixture;
 use std::path::PathBuf;
 use xtiond::classify::dataset::Dataset;
-use xtiond::classify::evaluate::{predict_dataset, view_keys};
+use xtiond::classify::evaluate::predict_dataset;
 use xtiond::classify::novelty::Novelty;
 use xtiond::classify::placement::{grouped_folds, placement_groups, PLACEMENT_GAP};
 use xtiond::classify::train::novelty_rows;
@@ -15,6 +15,7 @@ use xtiond::config::Config;
 use xtiond::daemon::worker::Stages;
 use xtiond::formats::import::{import, ImportOptions};
 use xtiond::formats::recording::RecordingReader;
+use xtiond::track::multipass::view_keys;
 use xtiond::track::Tracker;
 use xtiond::RawFrame;
 

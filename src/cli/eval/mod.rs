@@ -9,7 +9,7 @@ use anyhow::{bail, Context};
 use std::io::Write;
 use std::path::PathBuf;
 use xtiond::classify::dataset::Dataset;
-use xtiond::classify::evaluate::{predict_dataset, view_keys};
+use xtiond::classify::evaluate::predict_dataset;
 use xtiond::classify::metrics::Metrics;
 use xtiond::classify::placement::placement_groups;
 use xtiond::classify::train::{self, TrainConfig};
@@ -17,6 +17,7 @@ use xtiond::classify::{Classifier, Decision, Prediction};
 use xtiond::config::Config;
 use xtiond::features::FeatureSet;
 use xtiond::track::bayes::ViewKey;
+use xtiond::track::multipass::view_keys;
 use xtiond::track::multipass::{self, Reliability, Views};
 use xtiond::track::BayesParams;
 
