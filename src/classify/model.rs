@@ -222,8 +222,10 @@ impl Model {
     /// Reads and checks a model file.
     pub fn load(path: &Path) -> Result<Model, ModelError> {
         let p = || path.to_path_buf();
+        // Only a regular file within the size limit: a path may name /dev/zero or a FIFO.
         let text =
-            std::fs::read_to_string(path).map_err(|source| ModelError::Io { path: p(), source })?;
+            crate::formats::file::read_regular_text(path, crate::formats::file::MAX_MODEL_BYTES)
+                .map_err(|source| ModelError::Io { path: p(), source })?;
         Self::from_json(&text, path)
     }
 

@@ -73,7 +73,9 @@ pub fn pick_keys(toml_text: &str, keys: &[String]) -> anyhow::Result<Vec<(String
 
 pub fn set(a: SetArgs) -> anyhow::Result<()> {
     let client = Client::connect(&a.daemon.resolve()?)?;
-    let (ok, text) = client.set(&a.assignments, Duration::from_secs(3))?;
+    // A change is checked before it is accepted (model files loaded, a frame tried): allow
+    // for the daemon's deadlines.
+    let (ok, text) = client.set(&a.assignments, Duration::from_secs(15))?;
     if !ok {
         anyhow::bail!("refused, nothing changed: {text}");
     }

@@ -3,7 +3,9 @@
 //! - SIGTERM / SIGINT: the daemon finishes the frame in hand, releases the camera, withdraws
 //!   its services and exits (measured well within 2 s: `tests/daemon_signals.rs`).
 //! - SIGHUP: reload `--config` (with the command line's `--set` and overrides applied again). A file
-//!   that does not load or validate, or whose model does not load, changes nothing: the old
+//!   that does not load or validate, that is empty or leaves out a key the running file sets,
+//!   that changes a key fixed at start (`camera.uri`, `ipc.*`, `ui.*`), whose model does not
+//!   load, or with which the pipeline fails on a recent frame, changes nothing: the old
 //!   configuration stays and the log (and status `last_error`) says why. Under systemd
 //!   (`ExecReload=kill -HUP $MAINPID`) it notifies RELOADING=1, then READY=1.
 
@@ -91,16 +93,63 @@ pub fn load_config(args: &Args) -> anyhow::Result<Config> {
     Ok(cfg)
 }
 
+/// The dotted keys the `--config` file sets (none without one).
+fn file_keys(args: &Args) -> anyhow::Result<Vec<String>> {
+    let Some(p) = &args.cfg.config else {
+        return Ok(Vec::new());
+    };
+    let text = xtiond::formats::file::read_regular_text(p, xtiond::formats::file::MAX_CONFIG_BYTES)
+        .with_context(|| format!("cannot read config file {}", p.display()))?;
+    Ok(Config::keys_in(&text))
+}
+
+/// The configuration a reload would apply, and the keys its file sets. Refused: a file that
+/// does not load or validate, an empty file, and a file that leaves out a key the running
+/// file sets (a file caught half-written would otherwise put keys back to their defaults).
+fn reload_config(args: &Args, running_keys: &[String]) -> anyhow::Result<(Config, Vec<String>)> {
+    let cfg = load_config(args)?;
+    let keys = file_keys(args)?;
+    if let Some(p) = &args.cfg.config {
+        if keys.is_empty() {
+            anyhow::bail!(
+                "config file {} sets no key (empty?); a reload needs the whole configuration",
+                p.display()
+            );
+        }
+        let missing: Vec<String> = running_keys
+            .iter()
+            .filter(|k| !keys.contains(k))
+            .map(|k| format!("`{k}`"))
+            .collect();
+        if !missing.is_empty() {
+            anyhow::bail!(
+                "config file {} leaves out {} that the running configuration's file sets ({}): a \
+                 reload never puts a key back to its default by omission (write the value, or \
+                 restart the daemon)",
+                p.display(),
+                if missing.len() == 1 { "a key" } else { "keys" },
+                missing.join(", ")
+            );
+        }
+    }
+    Ok((cfg, keys))
+}
+
 /// SIGHUP: load the file again and apply it, or keep the old configuration and say why.
-fn reload(args: &Args, daemon: &Daemon, systemd: bool) {
+/// A SIGTERM meanwhile ends the checks (refused) so that the daemon stops at once.
+fn reload(args: &Args, daemon: &Daemon, systemd: bool, running_keys: &mut Vec<String>) {
     if systemd {
         let mut states = vec![sd_notify::NotifyState::Reloading];
         states.extend(sd_notify::NotifyState::monotonic_usec_now().ok());
         let _ = sd_notify::notify(&states);
     }
-    let result = load_config(args).and_then(|cfg| Ok(daemon.reload(cfg)?));
+    let result = reload_config(args, running_keys).and_then(|(cfg, keys)| {
+        let out = daemon.reload_until(cfg, &stop_requested)?;
+        Ok((out, keys))
+    });
     match result {
-        Ok(out) => {
+        Ok((out, keys)) => {
+            *running_keys = keys;
             let file = args
                 .cfg
                 .config
@@ -125,6 +174,7 @@ fn reload(args: &Args, daemon: &Daemon, systemd: bool) {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = load_config(&args)?;
+    let mut running_keys = file_keys(&args)?;
     install_signal_handlers();
     install_reload_handler();
     let systemd = args.systemd || std::env::var_os("NOTIFY_SOCKET").is_some();
@@ -138,7 +188,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     .context("starting the daemon")?;
     while !stop_requested() && !daemon.drained() {
         if RELOAD.swap(false, Ordering::SeqCst) {
-            reload(&args, &daemon, systemd);
+            reload(&args, &daemon, systemd, &mut running_keys);
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
     }

@@ -64,11 +64,12 @@ impl Section for CameraConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         let k = Keys::of(self);
         let (w, h) = (self.width as usize, self.height as usize);
-        k.ensure(
-            (1..=MAX_WIDTH).contains(&w) && (1..=MAX_HEIGHT).contains(&h),
-            "width",
-            || format!("{}x{} outside 1x1..=640x480", self.width, self.height),
-        )?;
+        k.ensure((1..=MAX_WIDTH).contains(&w), "width", || {
+            format!("{}x{} outside 1x1..=640x480", self.width, self.height)
+        })?;
+        k.ensure((1..=MAX_HEIGHT).contains(&h), "height", || {
+            format!("{}x{} outside 1x1..=640x480", self.width, self.height)
+        })?;
         k.ensure((1..=120).contains(&self.fps), "fps", || {
             format!("must be in 1..=120, got {}", self.fps)
         })?;

@@ -103,6 +103,17 @@ impl Keys {
         })
     }
 
+    /// A length the depth sensor can resolve: at least [`segment::MIN_LENGTH`].
+    fn resolvable(&self, key: &str, v: f32) -> Result<(), ConfigError> {
+        let min = segment::MIN_LENGTH;
+        self.ensure(v >= min, key, || {
+            format!(
+                "{v} m is finer than the depth sensor resolves (its depth step is about 0.7 mm \
+                 at 0.5 m); at least {min} m"
+            )
+        })
+    }
+
     /// A finite number in [0, max].
     fn within(&self, key: &str, v: f32, max: f32) -> Result<(), ConfigError> {
         self.ensure(v.is_finite() && (0.0..=max).contains(&v), key, || {
@@ -125,10 +136,12 @@ pub struct Config {
 impl Config {
     /// Load a TOML file; unknown keys and invalid values are errors that name the key.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text =
+            crate::formats::file::read_regular_text(path, crate::formats::file::MAX_CONFIG_BYTES)
+                .map_err(|source| ConfigError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
         Self::from_toml_str(&text).map_err(|e| match e {
             ConfigError::Parse { message, .. } => ConfigError::Parse {
                 path: path.to_path_buf(),
@@ -178,6 +191,69 @@ impl Config {
         if let Ok(root) = toml::Value::try_from(&all) {
             leaves("", &root, &mut out);
         }
+        out
+    }
+
+    /// Keys that cannot change while the daemon runs (`set` and a reload refuse them):
+    /// `camera.uri`, every `ipc.*` (the services exist) and every `ui.*` (the page listens).
+    pub fn is_fixed_key(key: &str) -> bool {
+        key == "camera.uri" || key.starts_with("ipc.") || key.starts_with("ui.")
+    }
+
+    /// The dotted keys whose values differ between `self` and `other`, sorted (an optional
+    /// key set in one and not the other counts).
+    pub fn changed_keys(&self, other: &Config) -> Vec<String> {
+        let (a, b) = (self.flat(), other.flat());
+        let mut keys: Vec<String> = a
+            .iter()
+            .filter(|(k, v)| b.get(*k) != Some(v))
+            .map(|(k, _)| k.clone())
+            .chain(b.keys().filter(|k| !a.contains_key(*k)).cloned())
+            .collect();
+        keys.sort();
+        keys.dedup();
+        keys
+    }
+
+    /// Every set key and its value as TOML text.
+    fn flat(&self) -> std::collections::BTreeMap<String, String> {
+        fn leaves(
+            prefix: &str,
+            v: &toml::Value,
+            out: &mut std::collections::BTreeMap<String, String>,
+        ) {
+            for (k, v) in v.as_table().into_iter().flatten() {
+                match v {
+                    toml::Value::Table(_) => leaves(&format!("{prefix}{k}."), v, out),
+                    _ => {
+                        out.insert(format!("{prefix}{k}"), v.to_string());
+                    }
+                }
+            }
+        }
+        let mut out = std::collections::BTreeMap::new();
+        if let Ok(root) = toml::Value::try_from(self) {
+            leaves("", &root, &mut out);
+        }
+        out
+    }
+
+    /// The dotted keys a TOML text sets (whatever their values), e.g. to see which keys a
+    /// configuration file spells out. Text that is not TOML sets none.
+    pub fn keys_in(text: &str) -> Vec<String> {
+        fn leaves(prefix: &str, t: &toml::Table, out: &mut Vec<String>) {
+            for (k, v) in t {
+                match v {
+                    toml::Value::Table(t) => leaves(&format!("{prefix}{k}."), t, out),
+                    _ => out.push(format!("{prefix}{k}")),
+                }
+            }
+        }
+        let mut out = Vec::new();
+        if let Ok(t) = toml::from_str::<toml::Table>(text) {
+            leaves("", &t, &mut out);
+        }
+        out.sort();
         out
     }
 
@@ -363,6 +439,14 @@ fps = [
             (
                 "[camera]\nwidth = 1280",
                 "invalid value for `camera.width`: 1280x480 outside 1x1..=640x480",
+            ),
+            (
+                "[camera]\nheight = 100000",
+                "invalid value for `camera.height`: 640x100000 outside 1x1..=640x480",
+            ),
+            (
+                "[segment]\nvoxel_leaf = 1e-30",
+                "invalid value for `segment.voxel_leaf`: 0.000000000000000000000000000001 m is finer than the depth sensor resolves (its depth step is about 0.7 mm at 0.5 m); at least 0.0005 m",
             ),
             (
                 "[camera]\nreconnect_interval_ms = 200\nreconnect_max_ms = 100",

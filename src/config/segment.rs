@@ -35,6 +35,11 @@ pub enum SegmentMethod {
     Euclidean,
 }
 
+/// The finest length (m) a segmentation parameter may ask for: the depth sensor's step is
+/// about 0.7 mm at 0.5 m (its near range) and grows with the square of the distance, so a
+/// voxel, tolerance or plane distance below this separates nothing the sensor measures.
+pub const MIN_LENGTH: f32 = 0.0005;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SegmentConfig {
@@ -147,6 +152,7 @@ impl Section for SegmentConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         let k = Keys::of(self);
         k.positive("voxel_leaf", self.voxel_leaf)?;
+        k.resolvable("voxel_leaf", self.voxel_leaf)?;
         k.ensure(self.voxel_leaf <= 0.5, "voxel_leaf", || {
             format!("{} m is absurdly large (max 0.5)", self.voxel_leaf)
         })?;
@@ -169,11 +175,13 @@ impl Section for SegmentConfig {
             || format!("must be in 1..=100000, got {}", self.plane_iterations),
         )?;
         k.positive("plane_distance", self.plane_distance)?;
+        k.resolvable("plane_distance", self.plane_distance)?;
         let f = self.plane_remaining_fraction;
         k.ensure(f > 0.0 && f <= 1.0, "plane_remaining_fraction", || {
             format!("must be in (0, 1], got {f}")
         })?;
         k.positive("cluster_tolerance", self.cluster_tolerance)?;
+        k.resolvable("cluster_tolerance", self.cluster_tolerance)?;
         k.ensure(self.cluster_min_points > 0, "cluster_min_points", || {
             "must be at least 1"
         })?;

@@ -5,9 +5,13 @@
 //! - [`grab`]: the grab thread, including stall detection and reopening a vanished camera;
 //! - [`worker`]: the pipeline thread and its frame accounting;
 //! - [`supervisor`]: control, status and the systemd protocol;
-//! - [`shared`]: the counters and the live configuration the three share.
+//! - [`shared`]: the counters and the live configuration the three share;
+//! - [`models`]: the model files a configuration names, checked and loaded before it is
+//!   accepted; [`dry_run`]: a change tried on a recent frame before it is accepted.
 
+pub mod dry_run;
 pub mod grab;
+pub mod models;
 pub mod shared;
 pub mod supervisor;
 pub mod worker;
@@ -38,6 +42,9 @@ pub enum DaemonError {
     Spawn(&'static str, std::io::Error),
     #[error(transparent)]
     Ui(#[from] crate::ui::UiError),
+    /// A configuration change that was checked and refused (the reason).
+    #[error("{0}")]
+    Refused(String),
 }
 
 impl From<crate::pipeline::SegmentError> for DaemonError {
@@ -107,8 +114,6 @@ impl Report {
 pub struct ReloadOutcome {
     /// The configuration version now in force.
     pub version: u64,
-    /// Settings that cannot change while running and kept their values.
-    pub kept: Vec<String>,
 }
 
 /// A running daemon.
@@ -132,7 +137,9 @@ impl Daemon {
         // The operator page's port first: a taken port fails the start before any thread runs.
         let ui_listener = cfg.ui.address()?.map(crate::ui::bind).transpose()?;
         xtiond_client::transport::cleanup_dead_nodes(&cfg.ipc);
-        let shared = Arc::new(Shared::new(cfg, opts.clone()));
+        // The models here, before any thread: the pipeline never reads a file.
+        let models = models::Models::load_now(&cfg.classify)?;
+        let shared = Arc::new(Shared::new(cfg, models, opts.clone()));
         // The worker creates the detection services; wait until it has, so clients can open them.
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let s = shared.clone();
@@ -235,20 +242,26 @@ impl Daemon {
         self.shared.config()
     }
 
-    /// Reload: check `next` completely first (ranges, and that its segmentation settings and
-    /// classifier models load), then apply it from the next frame; on any error the old
-    /// configuration stays and the error says why. `ipc.*` keeps its running values (the
-    /// returned notes name them); a changed `[camera]` reopens the camera.
+    /// Reload: check `next` completely first (ranges; keys that cannot change at run time,
+    /// named; the model files it names, loaded off the pipeline thread within a deadline; the
+    /// whole pipeline on a recent frame), then apply it from the next frame; on any error the
+    /// old configuration stays and the error says why.
     pub fn reload(&self, next: Config) -> Result<ReloadOutcome, DaemonError> {
-        next.validate()?;
-        // What the pipeline thread will build from it, built here once to see that it can be.
-        worker::Stages::new(&next)?;
-        let (version, kept) = self.shared.replace_config(next);
+        self.reload_until(next, &|| false)
+    }
+
+    /// As [`Daemon::reload`]; `cancel` returning true ends the checks early (refused).
+    pub fn reload_until(
+        &self,
+        next: Config,
+        cancel: &dyn Fn() -> bool,
+    ) -> Result<ReloadOutcome, DaemonError> {
+        let version = self
+            .shared
+            .propose(next, cancel)
+            .map_err(DaemonError::Refused)?;
         tracing::info!(version, "configuration reloaded");
-        for k in &kept {
-            tracing::warn!("reload: {k}");
-        }
-        Ok(ReloadOutcome { version, kept })
+        Ok(ReloadOutcome { version })
     }
 
     /// Record an error in the status (`last_error`), e.g. a refused reload.

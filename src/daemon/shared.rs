@@ -1,6 +1,8 @@
 //! State shared by the daemon's threads: counters (atomics), the live configuration, the
 //! latency window.
 
+use super::dry_run::LastFrame;
+use super::models::Models;
 use super::{Options, Report};
 use crate::config::Config;
 use crate::ui::Tap;
@@ -36,8 +38,13 @@ pub struct Shared {
     /// Monotonic ns of the last loop iteration of each thread (watchdog health).
     pub grab_heartbeat: AtomicU64,
     pub worker_heartbeat: AtomicU64,
-    config: Mutex<Config>,
+    /// The configuration in force and the models it names (changed together).
+    config: Mutex<(Config, Models)>,
     pub config_version: AtomicU64,
+    /// Held while a change is checked and applied: one change at a time.
+    changing: Mutex<()>,
+    /// A recent frame for trying a change on (see `dry_run`).
+    pub last_frame: LastFrame,
     /// (monotonic ns at publish, grab→publish latency µs) over the recent past.
     latencies: Mutex<VecDeque<(u64, u32)>>,
     device: Mutex<String>,
@@ -71,7 +78,7 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 }
 
 impl Shared {
-    pub fn new(cfg: Config, opts: Options) -> Shared {
+    pub fn new(cfg: Config, models: Models, opts: Options) -> Shared {
         let now = xtiond_client::frame::mono_now_ns();
         Shared {
             opts,
@@ -84,8 +91,10 @@ impl Shared {
             reconnect_delay_ms: AtomicU64::new(0),
             grab_heartbeat: AtomicU64::new(now),
             worker_heartbeat: AtomicU64::new(now),
-            config: Mutex::new(cfg),
+            config: Mutex::new((cfg, models)),
             config_version: AtomicU64::new(0),
+            changing: Mutex::new(()),
+            last_frame: LastFrame::default(),
             latencies: Mutex::new(VecDeque::new()),
             device: Mutex::new(String::new()),
             last_error: Mutex::new(String::new()),
@@ -99,20 +108,27 @@ impl Shared {
     }
 
     pub fn config(&self) -> Config {
+        lock(&self.config).0.clone()
+    }
+
+    /// The configuration in force and the models it names.
+    pub fn config_and_models(&self) -> (Config, Models) {
         lock(&self.config).clone()
     }
 
     /// Apply `key=value` lines all-or-nothing; returns the new version or the reason.
+    /// Keys that cannot change at run time are refused by name; the result is then checked
+    /// as [`Shared::propose`] checks every change.
     pub fn set_config(&self, assignments: &str) -> Result<(u64, Config), String> {
-        let mut guard = lock(&self.config);
-        let mut next = guard.clone();
+        let _one = lock(&self.changing);
+        let mut next = self.config();
         let mut n = 0;
         for line in assignments.lines().map(str::trim).filter(|l| !l.is_empty()) {
             let (k, v) = line
                 .split_once('=')
                 .ok_or_else(|| format!("`{line}` is not key=value"))?;
             let (k, v) = (k.trim(), v.trim());
-            if k.starts_with("ipc.") || k.starts_with("ui.") || k == "camera.uri" {
+            if Config::is_fixed_key(k) {
                 return Err(format!(
                     "`{k}` cannot be changed at run time (restart the daemon)"
                 ));
@@ -123,49 +139,40 @@ impl Shared {
         if n == 0 {
             return Err("no key=value given".into());
         }
-        *guard = next.clone();
-        let v = self.config_version.fetch_add(1, Ordering::SeqCst) + 1;
+        let v = self.check_and_apply(next.clone(), &|| self.stopping())?;
         Ok((v, next))
     }
 
-    /// Replace the whole configuration (a reload): `ipc.*` cannot change while running and
-    /// keeps its old values (returned as the keys left alone); everything else applies from
-    /// the next frame (a changed camera is reopened). The caller has validated `next`.
-    pub fn replace_config(&self, mut next: Config) -> (u64, Vec<String>) {
-        let mut guard = lock(&self.config);
-        let mut kept = Vec::new();
-        if next.ipc != guard.ipc {
-            for (k, old, new) in [
-                (
-                    "ipc.prefix",
-                    format!("{:?}", guard.ipc.prefix),
-                    format!("{:?}", next.ipc.prefix),
-                ),
-                (
-                    "ipc.root",
-                    format!("{:?}", guard.ipc.root),
-                    format!("{:?}", next.ipc.root),
-                ),
-                (
-                    "ipc.frame_buffer",
-                    guard.ipc.frame_buffer.to_string(),
-                    next.ipc.frame_buffer.to_string(),
-                ),
-                (
-                    "ipc.max_subscribers",
-                    guard.ipc.max_subscribers.to_string(),
-                    next.ipc.max_subscribers.to_string(),
-                ),
-            ] {
-                if old != new {
-                    kept.push(format!("{k} (stays {old}; restart the daemon for {new})"));
-                }
-            }
-            next.ipc = guard.ipc.clone();
+    /// Replace the whole configuration (a reload), checked as every change is
+    /// ([`Shared::propose`]). `cancel` ends waits early (the process is stopping).
+    pub fn propose(&self, next: Config, cancel: &dyn Fn() -> bool) -> Result<u64, String> {
+        let _one = lock(&self.changing);
+        self.check_and_apply(next, &|| cancel() || self.stopping())
+    }
+
+    /// Every value's range; no key that cannot change at run time changed (named); the model
+    /// files it names load (off the pipeline thread, within a deadline); the whole pipeline
+    /// runs on a recent frame with it. Only then it replaces the configuration in force, with
+    /// its models, from the next frame on. On any error nothing changes.
+    fn check_and_apply(&self, next: Config, cancel: &dyn Fn() -> bool) -> Result<u64, String> {
+        next.validate().map_err(|e| e.to_string())?;
+        let (current, models) = self.config_and_models();
+        let fixed: Vec<String> = current
+            .changed_keys(&next)
+            .into_iter()
+            .filter(|k| Config::is_fixed_key(k))
+            .map(|k| format!("`{k}`"))
+            .collect();
+        if !fixed.is_empty() {
+            return Err(format!(
+                "{} cannot be changed at run time (restart the daemon)",
+                fixed.join(", ")
+            ));
         }
-        *guard = next;
-        let v = self.config_version.fetch_add(1, Ordering::SeqCst) + 1;
-        (v, kept)
+        let models = models.load_changed(&next.classify, cancel)?;
+        super::dry_run::try_on_last_frame(&self.last_frame, &next, &models, cancel)?;
+        *lock(&self.config) = (next, models);
+        Ok(self.config_version.fetch_add(1, Ordering::SeqCst) + 1)
     }
 
     pub fn set_state(&self, s: DeviceState) {

@@ -2,6 +2,7 @@
 //! track, publish detections. Frame accounting: a gap in the frames' sequence numbers is a
 //! frame this thread never saw (it was overwritten in its queue) and is counted as dropped.
 
+use super::models::Models;
 use super::shared::{count_excess, Shared};
 use super::DaemonError;
 use crate::classify::Classifier;
@@ -24,39 +25,27 @@ use xtiond_client::transport::labels::{LabelTable, LabelsPublisher};
 /// benchmarks, `xtiond segment`).
 pub struct Stages {
     pub segmenter: Segmenter,
-    pub classifier: Option<Classifier>,
+    pub classifier: Option<Arc<Classifier>>,
     pub tracker: Tracker,
     pub threshold: f32,
     model_path: Option<std::path::PathBuf>,
     /// CPH model run only for yaw when `classifier` gives none (`classify.pose_model`).
-    pub pose: Option<Classifier>,
+    pub pose: Option<Arc<Classifier>>,
     pose_path: Option<std::path::PathBuf>,
     pub labels_version: u32,
 }
 
-/// Loads `classify.pose_model`: it must be a CPH model (only those give yaw).
-fn load_pose(path: &Option<std::path::PathBuf>) -> Result<Option<Classifier>, DaemonError> {
-    let Some(p) = path else { return Ok(None) };
-    let c = Classifier::load(p)?;
-    if !matches!(c.model().kind, crate::classify::ModelKind::Cph(_)) {
-        return Err(DaemonError::Config(crate::config::ConfigError::Invalid {
-            key: "classify.pose_model".into(),
-            reason: format!(
-                "'{}' is not a CPH k-NN model (only CPH views give a yaw)",
-                p.display()
-            ),
-        }));
-    }
-    Ok(Some(c))
-}
-
 impl Stages {
+    /// The stages `cfg` describes, its models loaded from their files on this thread.
     pub fn new(cfg: &Config) -> Result<Stages, DaemonError> {
+        Self::with_models(cfg, &Models::load_now(&cfg.classify)?)
+    }
+
+    /// The stages `cfg` describes with models already loaded (`models` must be what
+    /// `cfg.classify` names): nothing is read from disk.
+    pub fn with_models(cfg: &Config, models: &Models) -> Result<Stages, DaemonError> {
         let segmenter = Segmenter::new(&cfg.segment)?;
-        let classifier = match &cfg.classify.model {
-            Some(p) => Some(Classifier::load(p)?),
-            None => None,
-        };
+        let classifier = models.classifier();
         let n = classifier.as_ref().map_or(0, |c| c.classes().len());
         let mut tracker = Tracker::new(&cfg.track, n);
         if let Some(c) = &classifier {
@@ -68,27 +57,24 @@ impl Stages {
             classifier,
             threshold: cfg.classify.threshold,
             model_path: cfg.classify.model.clone(),
-            pose: load_pose(&cfg.classify.pose_model)?,
+            pose: models.pose(),
             pose_path: cfg.classify.pose_model.clone(),
             labels_version: 1,
         })
     }
 
-    /// Apply a changed configuration from the next frame on. Returns true if the label table
-    /// changed (another model was loaded).
-    pub fn reconfigure(&mut self, cfg: &Config) -> Result<bool, DaemonError> {
+    /// Apply a changed configuration from the next frame on, with the models it names already
+    /// loaded (`models`). Returns true if the label table changed (another model).
+    pub fn reconfigure(&mut self, cfg: &Config, models: &Models) -> Result<bool, DaemonError> {
         self.segmenter.set_config(&cfg.segment)?;
         self.tracker.set_config(&cfg.track);
         self.threshold = cfg.classify.threshold;
         if cfg.classify.pose_model != self.pose_path {
-            self.pose = load_pose(&cfg.classify.pose_model)?;
+            self.pose = models.pose();
             self.pose_path = cfg.classify.pose_model.clone();
         }
         if cfg.classify.model != self.model_path {
-            let classifier = match &cfg.classify.model {
-                Some(p) => Some(Classifier::load(p)?),
-                None => None,
-            };
+            let classifier = models.classifier();
             let n = classifier.as_ref().map_or(0, |c| c.classes().len());
             // Keep track ids and positions; only the class posteriors start again.
             self.tracker.set_num_classes(n);
@@ -253,13 +239,13 @@ pub fn run(shared: Arc<Shared>, ready: Sender<Result<(), DaemonError>>) -> Resul
 
 fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result<(), DaemonError> {
     let _span = tracing::info_span!("pipeline").entered();
-    let mut cfg = shared.config();
+    let (mut cfg, models) = shared.config_and_models();
     let setup = (|| {
         let frames = FrameSubscriber::open_or_create(&cfg.ipc, "xtiond-pipeline")?;
         let node = xtiond_client::transport::node(&cfg.ipc, "xtiond-results")?;
         let detections = DetectionsPublisher::create(&node, &cfg.ipc)?;
         let labels = LabelsPublisher::create(&node, &cfg.ipc)?;
-        let stages = Stages::new(&cfg)?;
+        let stages = Stages::with_models(&cfg, &models)?;
         labels.publish(&LabelTable::new(
             stages.labels_version,
             &stages.label_names(),
@@ -290,8 +276,9 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
         let v = shared.config_version.load(Ordering::SeqCst);
         if v != version {
             version = v;
-            cfg = shared.config();
-            match stages.reconfigure(&cfg) {
+            let (c, models) = shared.config_and_models();
+            cfg = c;
+            match stages.reconfigure(&cfg, &models) {
                 Ok(true) => labels.publish(&LabelTable::new(
                     stages.labels_version,
                     &stages.label_names(),
@@ -345,6 +332,7 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                     .counters
                     .frames_processed
                     .fetch_add(1, Ordering::SeqCst);
+                shared.last_frame.offer(frame);
                 shared.ui.offer(|| {
                     let mut d = Detections::default();
                     stages.fill(frame, &seg, &tracks, &mut d);

@@ -3,7 +3,6 @@
 //! is this integer times 2^-149, so up to a constant factor this is exactly what the paper's
 //! reference computes, and like it the mean is dominated by the red channel.
 
-
 /// Packed 0x00RRGGBB as a float in [0, 1).
 #[inline]
 pub fn packed(c: &[u8; 3]) -> f32 {

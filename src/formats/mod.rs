@@ -1,10 +1,12 @@
 //! File formats: this project's recording format ([`recording`], with [`bitpack`] for its
 //! depth/colour residual codec), PCD point-cloud files ([`pcd`], with [`lzf`] for
 //! `binary_compressed`), organized PCD frames turned into recordings ([`import`]), and where the
-//! real datasets are found ([`datasets`]).
+//! real datasets are found ([`datasets`]); [`file`] reads a named file only if it is a regular
+//! file within a size limit.
 
 pub mod bitpack;
 pub mod datasets;
+pub mod file;
 pub mod import;
 pub mod lzf;
 pub mod pcd;

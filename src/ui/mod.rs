@@ -49,6 +49,9 @@ pub const MAX_CONNECTIONS: usize = 16;
 /// How long `/api/frame.png` waits for the next frame before it serves the last one.
 const FRAME_WAIT: Duration = Duration::from_secs(1);
 const PAGE: &str = include_str!("page.html");
+/// How long a control request may take: a change is checked (model files loaded within
+/// their deadline, a frame tried) before the daemon answers.
+const CALL_TIMEOUT: Duration = Duration::from_secs(12);
 
 /// Errors starting the page.
 #[derive(Debug, thiserror::Error)]
@@ -108,8 +111,13 @@ impl Bridge {
                 reply: tx,
             })
             .map_err(|_| "the page's IPC thread has stopped".to_string())?;
-        rx.recv_timeout(Duration::from_secs(5))
-            .map_err(|_| "no answer from the control service within 5 s".to_string())?
+        rx.recv_timeout(CALL_TIMEOUT + Duration::from_secs(1))
+            .map_err(|_| {
+                format!(
+                    "no answer from the control service within {} s",
+                    CALL_TIMEOUT.as_secs() + 1
+                )
+            })?
     }
 }
 
@@ -237,7 +245,7 @@ fn ipc_thread(
         }
         while let Ok(call) = calls.try_recv() {
             let r = control
-                .call(call.op, &call.text, Duration::from_secs(3))
+                .call(call.op, &call.text, CALL_TIMEOUT)
                 .map_err(|e| e.to_string());
             let _ = call.reply.send(r);
         }

@@ -161,10 +161,11 @@ pub fn read(path: impl AsRef<Path>) -> Result<PointCloud, PcdError> {
 pub fn read_file(path: impl AsRef<Path>) -> Result<PcdFile, PcdError> {
     let path = path.as_ref();
     let name = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| PcdError::Io {
-        file: name.clone(),
-        source,
-    })?;
+    let bytes = crate::formats::file::read_regular(path, crate::formats::file::MAX_DATA_BYTES)
+        .map_err(|source| PcdError::Io {
+            file: name.clone(),
+            source,
+        })?;
     parse_named(&bytes, &name)
 }
 
