@@ -215,6 +215,11 @@ impl Config {
         keys
     }
 
+    /// The dotted keys that have a value in `self` (unset optional keys left out).
+    fn keys_set(&self) -> std::collections::BTreeSet<String> {
+        self.flat().into_keys().collect()
+    }
+
     /// Every set key and its value as TOML text.
     fn flat(&self) -> std::collections::BTreeMap<String, String> {
         fn leaves(
@@ -282,11 +287,22 @@ impl Config {
         let mut root =
             toml::Value::try_from(self).map_err(|e| invalid("<config>", e.to_string()))?;
         let parts: Vec<&str> = key.split('.').collect();
+        // An optional key that is unset (`classify.pose_model`) is not in the tree yet: put it
+        // there with a placeholder of its type (all optional keys are strings or paths).
+        let optional =
+            !Config::keys_set(self).contains(key) && Config::keys().iter().any(|k| k == key);
         let mut slot = &mut root;
-        for part in &parts {
-            slot = slot
+        for (i, part) in parts.iter().enumerate() {
+            let table = slot
                 .as_table_mut()
-                .and_then(|t| t.get_mut(*part))
+                .ok_or_else(|| ConfigError::UnknownKey(key.to_string()))?;
+            if optional && i + 1 == parts.len() {
+                table
+                    .entry(part.to_string())
+                    .or_insert_with(|| toml::Value::String(String::new()));
+            }
+            slot = table
+                .get_mut(*part)
                 .ok_or_else(|| ConfigError::UnknownKey(key.to_string()))?;
         }
         let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {

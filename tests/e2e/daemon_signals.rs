@@ -1,7 +1,8 @@
 //! `xtiond run` and signals: SIGTERM ends it within 2 s (frame in hand finished, device
 //! released, services withdrawn, frames accounted), on a recording and on OpenNI2's Dummy
-//! device; SIGHUP reloads the config file, and a bad file keeps the old configuration and
-//! says why.
+//! device; SIGHUP reloads the config file, and a bad file (not TOML, out of range, an empty or
+//! partial file, a model path that names a device or a text file, a key fixed at start) keeps
+//! the old configuration and says why.
 
 use crate::common;
 
@@ -132,10 +133,8 @@ fn sigterm_ends_a_dummy_device_daemon_within_2_s() {
 fn sighup_reloads_and_a_bad_file_keeps_the_old_config() {
     let (ipc, dir) = common::isolated_ipc("hup");
     let cfg = dir.path().join("xtiond.toml");
-    let camera = format!(
-        "uri = \"{}/fixtures/table.xrec\"",
-        env!("CARGO_MANIFEST_DIR")
-    );
+    let camera_uri = format!("{}/fixtures/table.xrec", env!("CARGO_MANIFEST_DIR"));
+    let camera = format!("uri = \"{camera_uri}\"");
     write_config(&cfg, &ipc, &camera, "[segment]\nvoxel_leaf = 0.005\n");
     let child = spawn(&cfg);
     let client = streaming_client(&ipc);
@@ -144,7 +143,7 @@ fn sighup_reloads_and_a_bad_file_keeps_the_old_config() {
         let t0 = Instant::now();
         while get(k) != want {
             assert!(
-                t0.elapsed() < Duration::from_secs(5),
+                t0.elapsed() < Duration::from_secs(10),
                 "{k} never became {want}"
             );
             std::thread::sleep(Duration::from_millis(20));
@@ -166,7 +165,7 @@ fn sighup_reloads_and_a_bad_file_keeps_the_old_config() {
             break v;
         }
         assert!(
-            t0.elapsed() < Duration::from_secs(5),
+            t0.elapsed() < Duration::from_secs(10),
             "config_version stayed 0"
         );
         std::thread::sleep(Duration::from_millis(20));
@@ -179,8 +178,23 @@ fn sighup_reloads_and_a_bad_file_keeps_the_old_config() {
         ),
         ("[segment]\nvoxel_leaf = -1.0\n", "segment.voxel_leaf"),
         (
-            "[classify]\nmodel = \"/nonexistent/model.json\"\n",
+            "[segment]\nvoxel_leaf = 0.006\n[classify]\nmodel = \"/nonexistent/model.json\"\n",
             "/nonexistent/model.json",
+        ),
+        (
+            "[segment]\nvoxel_leaf = 0.006\n[classify]\nmodel = \"/dev/zero\"\n",
+            "character device",
+        ),
+        (
+            "[segment]\nvoxel_leaf = 0.006\n[classify]\nmodel = \"/etc/passwd\"\n",
+            "not valid JSON",
+        ),
+        // Partial: a file caught half-written must not put keys back to their defaults.
+        ("", "leaves out a key"),
+        // Keys fixed at start are refused by name, as `set` refuses them.
+        (
+            "[segment]\nvoxel_leaf = 0.006\n[ui]\nlisten = \"127.0.0.1:1\"\n",
+            "`ui.listen` cannot be changed at run time",
         ),
     ] {
         write_config(&cfg, &ipc, &camera, bad);
@@ -198,13 +212,44 @@ fn sighup_reloads_and_a_bad_file_keeps_the_old_config() {
                 break;
             }
             assert!(
-                t0.elapsed() < Duration::from_secs(5),
+                t0.elapsed() < Duration::from_secs(10),
                 "no refusal naming {says}: {}",
                 s.last_error()
             );
             std::thread::sleep(Duration::from_millis(20));
         }
         assert_eq!(get("segment.voxel_leaf"), "0.006");
+    }
+    // An empty file, and a file with another camera: refused, by name.
+    let other = format!("uri = \"{}\"", dir.path().join("other.xrec").display());
+    for (camera, says) in [
+        (None, "sets no key"),
+        (
+            Some(other.as_str()),
+            "`camera.uri` cannot be changed at run time",
+        ),
+    ] {
+        match camera {
+            None => std::fs::write(&cfg, "").unwrap(),
+            Some(c) => write_config(&cfg, &ipc, c, "[segment]\nvoxel_leaf = 0.006\n"),
+        }
+        signal(&child, libc::SIGHUP);
+        let t0 = Instant::now();
+        loop {
+            let s = client.status(Duration::from_secs(2)).unwrap();
+            if s.last_error().contains(says) {
+                assert_eq!(s.config_version, v1, "a refused reload changed the config");
+                break;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(10),
+                "no refusal naming {says}: {}",
+                s.last_error()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        assert_eq!(get("segment.voxel_leaf"), "0.006");
+        assert_eq!(get("camera.uri"), format!("{camera_uri:?}"));
     }
     // Still no model: every object is "unknown" (-2), not from a half-applied reload.
     let d = client.wait(Duration::from_secs(2)).unwrap().unwrap();

@@ -1,0 +1,228 @@
+//! Hostile parameters against a running daemon process: a model path that names a device, a
+//! FIFO, a directory, a text file, an oversized or truncated file; a parameter that passes its
+//! range check but makes every frame fail. Each is refused to the caller (non-zero exit,
+//! ok = 0, the reason), and nothing changes: the configuration version, what `get` reports,
+//! the model that classifies, the frames that keep coming. SIGTERM still ends the daemon
+//! promptly, even while a change is being checked.
+
+use crate::common;
+use crate::daemon_process::{write_config, DaemonProcess, FIXTURES};
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+use xtiond::config::IpcConfig;
+use xtiond_client::client::Client;
+
+/// The daemon's resident memory, kB.
+fn rss_kb(pid: u32) -> u64 {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    s.lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap()
+}
+
+fn mkfifo(path: &Path) {
+    let c = std::ffi::CString::new(path.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo on a path in our own temporary directory.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+}
+
+fn streaming(ipc: &IpcConfig) -> Client {
+    let c = Client::connect_timeout(ipc, Duration::from_secs(30)).unwrap();
+    let t0 = Instant::now();
+    while c.wait(Duration::from_millis(200)).unwrap().is_none() {
+        assert!(t0.elapsed() < Duration::from_secs(30), "no detections");
+    }
+    c
+}
+
+/// `xtiond set --config CFG ASSIGNMENTS...`: exit status and stderr.
+fn cli_set(cfg: &Path, assignments: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .arg("set")
+        .args(["--config", cfg.to_str().unwrap()])
+        .args(assignments)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// The paths a hostile caller might name as a model, and what the refusal must say.
+fn hostile_model_paths(dir: &Path) -> Vec<(PathBuf, &'static str)> {
+    let fifo = dir.join("model.fifo");
+    mkfifo(&fifo);
+    let big = dir.join("big.model.json");
+    std::fs::File::create(&big)
+        .unwrap()
+        .set_len(100 << 20)
+        .unwrap();
+    let truncated = dir.join("truncated.model.json");
+    let whole = std::fs::read(format!("{FIXTURES}/demo.model.json")).unwrap();
+    std::fs::write(&truncated, &whole[..whole.len() / 2]).unwrap();
+    vec![
+        ("/dev/zero".into(), "character device"),
+        (fifo, "FIFO"),
+        ("/etc/passwd".into(), "not valid JSON"),
+        (dir.to_path_buf(), "directory"),
+        (big, "over the limit"),
+        (truncated, "truncated"),
+        ("/nonexistent/model.json".into(), "No such file"),
+    ]
+}
+
+#[test]
+fn a_model_path_that_is_not_a_model_is_refused_and_nothing_changes() {
+    let (ipc, dir) = common::isolated_ipc("hostile-model");
+    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    let daemon = DaemonProcess::spawn(&cfg);
+    let client = streaming(&ipc);
+    let model_before = client
+        .get(Some("classify.model"), Duration::from_secs(5))
+        .unwrap();
+    let version_before = client
+        .status(Duration::from_secs(5))
+        .unwrap()
+        .config_version;
+    let labels_before = client.labels();
+    assert!(!labels_before.is_empty(), "the demo model has classes");
+    for (path, says) in hostile_model_paths(dir.path()) {
+        let value = format!("classify.model=\"{}\"", path.display());
+        let t0 = Instant::now();
+        let (ok, err) = cli_set(&cfg, &[&value]);
+        assert!(!ok, "{value} was accepted");
+        assert!(
+            err.contains("refused") && err.contains("classify.model") && err.contains(says),
+            "{value}: {err}"
+        );
+        // The pose model takes the same checks, through the client library (ok = 0).
+        let (ok, reason) = client
+            .set(
+                &[format!("classify.pose_model=\"{}\"", path.display())],
+                Duration::from_secs(15),
+            )
+            .unwrap();
+        assert!(
+            !ok && reason.contains(says),
+            "pose_model {path:?}: {reason}"
+        );
+        eprintln!("{} refused in {:?}", path.display(), t0.elapsed());
+    }
+    // Nothing changed: the same model, version and labels, and frames still come.
+    assert_eq!(
+        client
+            .get(Some("classify.model"), Duration::from_secs(5))
+            .unwrap(),
+        model_before
+    );
+    let s = client.status(Duration::from_secs(5)).unwrap();
+    assert_eq!(
+        s.config_version, version_before,
+        "a refused set changed the version"
+    );
+    assert!(s.last_error().is_empty(), "{}", s.last_error());
+    let d = client
+        .wait(Duration::from_secs(5))
+        .unwrap()
+        .expect("frames stopped");
+    assert_eq!(client.labels(), labels_before);
+    assert_eq!(d.labels_version, 1, "the model was reloaded");
+    let rss = rss_kb(daemon.pid());
+    assert!(rss < 200 * 1024, "RSS {rss} kB after the attack");
+    // A good change still goes through.
+    let (ok, err) = cli_set(&cfg, &["classify.threshold=0.6"]);
+    assert!(ok, "{err}");
+    daemon.signal(libc::SIGTERM);
+    let t0 = Instant::now();
+    assert!(daemon.wait(Duration::from_secs(10)).success());
+    assert!(t0.elapsed() < Duration::from_secs(2), "{:?}", t0.elapsed());
+}
+
+#[test]
+fn a_parameter_that_makes_every_frame_fail_is_refused_with_the_stage_error() {
+    let (ipc, dir) = common::isolated_ipc("hostile-dry");
+    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    let _daemon = DaemonProcess::spawn(&cfg);
+    let client = streaming(&ipc);
+    let before = client.status(Duration::from_secs(5)).unwrap();
+    // In range for the range checks (finite, min below max), but the Euclidean method's voxel
+    // grid over so large a crop box has more cells than it can number: every frame would fail.
+    let (ok, err) = cli_set(
+        &cfg,
+        &[
+            "segment.method=euclidean",
+            "segment.crop_min=[-1e20, -1e20, -1e20]",
+            "segment.crop_max=[1e20, 1e20, 1e20]",
+        ],
+    );
+    assert!(!ok, "accepted");
+    assert!(
+        err.contains("tried on frame") && err.contains("voxel grid too fine"),
+        "{err}"
+    );
+    // Out of what the sensor can mean: refused by the range check, naming the key.
+    let (ok, err) = cli_set(
+        &cfg,
+        &["segment.method=euclidean", "segment.voxel_leaf=1e-30"],
+    );
+    assert!(!ok);
+    assert!(
+        err.contains("segment.voxel_leaf") && err.contains("resolves"),
+        "{err}"
+    );
+    assert_eq!(
+        client
+            .get(Some("segment.method"), Duration::from_secs(5))
+            .unwrap()
+            .1,
+        "\"organized\""
+    );
+    // Still processing every frame: none failed since.
+    std::thread::sleep(Duration::from_millis(500));
+    let after = client.status(Duration::from_secs(5)).unwrap();
+    assert_eq!(after.config_version, before.config_version);
+    assert_eq!(after.frames_failed, 0, "{}", after.last_error());
+    assert!(after.frames_processed > before.frames_processed);
+    // The same change that works is accepted (the dry run does not refuse good values).
+    let (ok, err) = cli_set(
+        &cfg,
+        &["segment.method=euclidean", "segment.voxel_leaf=0.006"],
+    );
+    assert!(ok, "{err}");
+}
+
+#[test]
+fn sigterm_ends_the_daemon_promptly_while_a_change_is_checked() {
+    let (ipc, dir) = common::isolated_ipc("hostile-term");
+    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    let daemon = DaemonProcess::spawn(&cfg);
+    let client = streaming(&ipc);
+    // A large file of valid JSON (inside the size limit) takes a while to parse.
+    let slow = dir.path().join("slow.model.json");
+    let mut text = String::from(
+        r#"{"format": "xtiond-classifier", "version": 2, "sha256": "0", "model": {"classes": ["#,
+    );
+    for i in 0..3_000_000 {
+        text.push_str(&format!("\"c{i}\","));
+    }
+    text.push_str("\"end\"]}}");
+    std::fs::write(&slow, text).unwrap();
+    let (cfg2, slow2) = (cfg.clone(), slow.clone());
+    let setter = std::thread::spawn(move || {
+        cli_set(&cfg2, &[&format!("classify.model=\"{}\"", slow2.display())])
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    drop(client);
+    daemon.signal(libc::SIGTERM);
+    let t0 = Instant::now();
+    assert!(daemon.wait(Duration::from_secs(10)).success());
+    let took = t0.elapsed();
+    assert!(took < Duration::from_secs(2), "SIGTERM took {took:?}");
+    // The set did not succeed (refused, or the daemon went away).
+    let (ok, err) = setter.join().unwrap();
+    assert!(!ok, "{err}");
+}
