@@ -10,6 +10,11 @@ pub struct UiConfig {
     /// Serve the operator page on this address: `HOST:PORT`, or a bare `PORT` for loopback
     /// (127.0.0.1). None = no page. Read at start (not changeable at run time).
     pub listen: Option<String>,
+    /// Host names the page answers to besides IP addresses and `localhost` (e.g. the
+    /// machine's name, `robot-3.local`). A request naming any other host in its `Host` header
+    /// is refused (421): a web page on a name that merely resolves to this machine (DNS
+    /// rebinding) cannot use the page.
+    pub hosts: Vec<String>,
 }
 
 impl UiConfig {
@@ -43,8 +48,24 @@ impl UiConfig {
 impl Section for UiConfig {
     const NAME: &'static str = "ui";
 
-    /// The address must parse (or resolve).
+    /// The address must parse (or resolve); host names are names, without a port.
     fn validate(&self) -> Result<(), ConfigError> {
-        self.address().map(|_| ())
+        self.address()?;
+        for h in &self.hosts {
+            let ok = !h.is_empty()
+                && h.len() <= 253
+                && h.bytes()
+                    .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'.');
+            if !ok {
+                return Err(invalid(
+                    "ui.hosts",
+                    format!(
+                        "`{}` is not a host name (letters, digits, '-', '.'; no port)",
+                        h.escape_debug()
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 }

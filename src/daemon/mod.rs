@@ -177,8 +177,8 @@ impl Daemon {
             });
         }
         let ui_host: Arc<dyn crate::ui::Host> = shared.clone();
-        let ipc = shared.config().ipc;
-        let ui = match ui_listener.map(|l| crate::ui::Server::start(l, ipc, ui_host)) {
+        let (ipc, names) = (shared.config().ipc, shared.config().ui.hosts);
+        let ui = match ui_listener.map(|l| crate::ui::Server::start(l, ipc, ui_host, names)) {
             Some(Err(e)) => {
                 shared.stop.store(true, Ordering::SeqCst);
                 let _ = worker.join();
@@ -205,6 +205,11 @@ impl Daemon {
     /// Where the operator page listens, if it is on (`ui.listen`).
     pub fn ui_addr(&self) -> Option<std::net::SocketAddr> {
         self.ui.as_ref().map(|u| u.addr())
+    }
+
+    /// PNG pictures the operator page encoded so far (at most one per frame).
+    pub fn ui_pictures_encoded(&self) -> u64 {
+        self.ui.as_ref().map_or(0, |u| u.pictures_encoded())
     }
 
     /// Pictures handed to the operator page so far (0 while no page is open).

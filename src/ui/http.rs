@@ -1,9 +1,12 @@
 //! Just enough HTTP/1.1 for the operator page: one request per connection (`Connection:
-//! close`), bounded header and body sizes, timeouts on both directions.
+//! close`), bounded header and body sizes, timeouts on both directions, and a deadline for the
+//! whole request (a client sending a byte a second cannot hold a connection for long).
+//! Repeated `Content-Length` or `Host` headers are refused (400): which one a proxy in front
+//! would believe is anyone's guess.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// Largest request head (request line + headers) accepted.
 const MAX_HEAD: usize = 16 * 1024;
@@ -11,6 +14,43 @@ const MAX_HEAD: usize = 16 * 1024;
 pub const MAX_BODY: usize = 64 * 1024;
 /// A client that sends or reads nothing for this long is dropped.
 pub const IO_TIMEOUT: Duration = Duration::from_secs(5);
+/// The whole request (line, headers and body) must have arrived within this long (408).
+pub const REQUEST_DEADLINE: Duration = Duration::from_secs(5);
+
+/// A stream whose reads end at a deadline: each read waits at most until then.
+struct Deadline<'a> {
+    stream: &'a TcpStream,
+    until: Instant,
+}
+
+impl Read for Deadline<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let left = self.until.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::TimedOut,
+                "request deadline passed",
+            ));
+        }
+        self.stream.set_read_timeout(Some(left.min(IO_TIMEOUT)))?;
+        let mut s = self.stream;
+        s.read(buf)
+    }
+}
+
+/// The status and text for a failed read: 408 once the deadline or the idle timeout passed.
+fn read_error(what: &str, e: std::io::Error) -> BadRequest {
+    match e.kind() {
+        std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock => BadRequest(
+            408,
+            format!(
+                "{what}: the request did not arrive within {} s",
+                REQUEST_DEADLINE.as_secs()
+            ),
+        ),
+        _ => BadRequest(400, format!("{what}: {e}")),
+    }
+}
 
 /// One parsed request.
 #[derive(Debug, Default)]
@@ -37,18 +77,21 @@ impl Request {
 #[derive(Debug)]
 pub struct BadRequest(pub u16, pub String);
 
-/// Read one request from `stream` (timeouts set here).
+/// Read one request from `stream` (timeouts and the deadline set here).
 pub fn read_request(stream: &TcpStream) -> Result<Request, BadRequest> {
-    let _ = stream.set_read_timeout(Some(IO_TIMEOUT));
     let _ = stream.set_write_timeout(Some(IO_TIMEOUT));
-    let mut r = BufReader::new(stream.take((MAX_HEAD + MAX_BODY) as u64));
+    let timed = Deadline {
+        stream,
+        until: Instant::now() + REQUEST_DEADLINE,
+    };
+    let mut r = BufReader::new(timed.take((MAX_HEAD + MAX_BODY) as u64));
     let mut line = String::new();
     let mut head = 0;
     let mut next_line = |r: &mut BufReader<_>, line: &mut String| -> Result<(), BadRequest> {
         line.clear();
         let n = r
             .read_line(line)
-            .map_err(|e| BadRequest(400, format!("reading the request: {e}")))?;
+            .map_err(|e| read_error("reading the request", e))?;
         head += n;
         if n == 0 {
             return Err(BadRequest(
@@ -92,6 +135,11 @@ pub fn read_request(stream: &TcpStream) -> Result<Request, BadRequest> {
         req.headers
             .push((k.trim().to_ascii_lowercase(), v.trim().to_string()));
     }
+    for once in ["content-length", "host"] {
+        if req.headers.iter().filter(|(k, _)| k == once).count() > 1 {
+            return Err(BadRequest(400, format!("more than one {once} header")));
+        }
+    }
     if let Some(len) = req.header("content-length") {
         let len: usize = len
             .parse()
@@ -104,7 +152,7 @@ pub fn read_request(stream: &TcpStream) -> Result<Request, BadRequest> {
         }
         req.body = vec![0; len];
         r.read_exact(&mut req.body)
-            .map_err(|e| BadRequest(400, format!("reading the body: {e}")))?;
+            .map_err(|e| read_error("reading the body", e))?;
     } else if req.header("transfer-encoding").is_some() {
         return Err(BadRequest(411, "send a Content-Length".into()));
     }
@@ -118,6 +166,8 @@ fn reason(status: u16) -> &'static str {
         403 => "Forbidden",
         404 => "Not Found",
         405 => "Method Not Allowed",
+        408 => "Request Timeout",
+        421 => "Misdirected Request",
         409 => "Conflict",
         411 => "Length Required",
         413 => "Payload Too Large",

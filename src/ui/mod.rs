@@ -16,9 +16,17 @@
 //! carry (each object's pixels): the pipeline thread hands it over through the [`Tap`], and
 //! only when a page is waiting for a picture.
 //!
-//! A slow or vanished browser never slows the pipeline: each connection has its own thread
-//! with 5 s timeouts (at most [`MAX_CONNECTIONS`] at once; more get 503), drawing and encoding
-//! happen there, and the pipeline never waits for the tap (see [`tap`]).
+//! A slow, vanished or greedy browser never slows the pipeline: each connection has its own
+//! thread, scheduled only on CPU time nothing else wants (`SCHED_IDLE`), with 5 s idle timeouts and a 5 s
+//! deadline for the whole request (408 after); at most [`MAX_CONNECTIONS`] at once and
+//! [`MAX_PER_CLIENT`] from one address (more get 503 at once). Drawing and encoding happen on
+//! those threads, once per picture whatever the number of clients ([`png`]: one shared PNG per
+//! frame, at most 10 a second), and the pipeline never waits for the tap (see [`tap`]).
+//!
+//! Every request must name the page's own host in its `Host` header: an IP address or
+//! `localhost` (with the page's port), or one of the names in `ui.hosts`; else 421. A web page
+//! on a name the attacker controls that resolves to this machine (DNS rebinding) sends its own
+//! name, and so can neither read the configuration nor set parameters.
 //!
 //! `POST /api/set` changes what a robot does: it is refused (403) unless it carries the
 //! header `X-Xtiond: 1`, which a page of another origin cannot send without the browser's
@@ -26,6 +34,7 @@
 //! site than the one served.
 
 pub mod http;
+pub mod png;
 pub mod tap;
 
 pub use tap::Tap;
@@ -45,9 +54,11 @@ use xtiond_client::transport::labels::LabelsSubscriber;
 use xtiond_client::transport::status::StatusSubscriber;
 
 /// Connections served at once; more are answered 503 at once.
-pub const MAX_CONNECTIONS: usize = 16;
-/// How long `/api/frame.png` waits for the next frame before it serves the last one.
-const FRAME_WAIT: Duration = Duration::from_secs(1);
+pub const MAX_CONNECTIONS: usize = 32;
+/// Connections served at once from one client address (a browser opens up to 6).
+pub const MAX_PER_CLIENT: usize = 8;
+/// The connection threads' nice value: below the pipeline, which runs at the process's.
+const CONNECTION_NICE: libc::c_int = 10;
 const PAGE: &str = include_str!("page.html");
 /// How long a control request may take: a change is checked (model files loaded within
 /// their deadline, a frame tried) before the daemon answers.
@@ -89,11 +100,15 @@ struct Call {
     reply: mpsc::Sender<Result<(bool, u64, String), String>>,
 }
 
-/// What the IPC thread last read, for the connection threads.
+/// What the IPC thread last read, for the connection threads; and the shared picture.
 struct Bridge {
     detections: Mutex<Option<serde_json::Value>>,
     status: Mutex<Option<serde_json::Value>>,
     calls: Mutex<mpsc::Sender<Call>>,
+    pictures: png::Pictures,
+    /// The page's port and the host names it answers to besides IP addresses and localhost.
+    port: u16,
+    names: Vec<String>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -125,15 +140,18 @@ impl Bridge {
 pub struct Server {
     addr: SocketAddr,
     threads: Vec<JoinHandle<()>>,
+    bridge: Arc<Bridge>,
 }
 
 impl Server {
     /// Serve the page on `listener` until `host` says stop; detections, status and
-    /// parameters come from the services at `ipc`.
+    /// parameters come from the services at `ipc`. `names`: the host names (`ui.hosts`) the
+    /// page answers to besides IP addresses and `localhost`.
     pub fn start(
         listener: TcpListener,
         ipc: IpcConfig,
         host: Arc<dyn Host>,
+        names: Vec<String>,
     ) -> Result<Server, UiError> {
         let addr = listener
             .local_addr()
@@ -146,6 +164,9 @@ impl Server {
             detections: Mutex::new(None),
             status: Mutex::new(None),
             calls: Mutex::new(calls_tx),
+            pictures: png::Pictures::default(),
+            port: addr.port(),
+            names: names.into_iter().map(|n| n.to_ascii_lowercase()).collect(),
         });
         let (ready_tx, ready_rx) = mpsc::channel();
         let ipc = {
@@ -167,21 +188,31 @@ impl Server {
             }
         }
         let accept = {
+            let bridge = bridge.clone();
             std::thread::Builder::new()
                 .name("xtiond-ui".into())
-                .spawn(move || accept_loop(listener, &host, &bridge))
+                .spawn(move || {
+                    lower_priority();
+                    accept_loop(listener, &host, &bridge)
+                })
                 .map_err(|e| UiError::Spawn("accept", e))?
         };
         tracing::info!("operator page on http://{addr}/");
         Ok(Server {
             addr,
             threads: vec![ipc, accept],
+            bridge,
         })
     }
 
     /// The address it listens on (the real port when 0 was asked for).
     pub fn addr(&self) -> SocketAddr {
         self.addr
+    }
+
+    /// PNG pictures encoded so far (at most one per frame, whatever the number of clients).
+    pub fn pictures_encoded(&self) -> u64 {
+        self.bridge.pictures.encoded()
     }
 
     /// Wait for its threads (they end once the daemon is stopping).
@@ -252,31 +283,54 @@ fn ipc_thread(
     }
 }
 
+/// Connections open now from each client address.
+type PerClient = Arc<Mutex<std::collections::HashMap<std::net::IpAddr, usize>>>;
+
 fn accept_loop(listener: TcpListener, host: &Arc<dyn Host>, bridge: &Arc<Bridge>) {
     let active = Arc::new(AtomicUsize::new(0));
+    let per_client: PerClient = Default::default();
     while !host.stopping() {
         match listener.accept() {
-            Ok((stream, _peer)) => {
+            Ok((stream, peer)) => {
                 let _ = stream.set_nonblocking(false);
-                if active.load(Ordering::SeqCst) >= MAX_CONNECTIONS {
+                let ip = peer.ip();
+                let from_it = lock(&per_client).get(&ip).copied().unwrap_or(0);
+                if active.load(Ordering::SeqCst) >= MAX_CONNECTIONS || from_it >= MAX_PER_CLIENT {
                     let _ = stream.set_write_timeout(Some(Duration::from_millis(200)));
-                    respond_json(
-                        &stream,
-                        503,
-                        &serde_json::json!({"error": "too many connections"}),
-                    );
+                    let why = if from_it >= MAX_PER_CLIENT {
+                        format!("too many connections from {ip} (at most {MAX_PER_CLIENT})")
+                    } else {
+                        format!("too many connections (at most {MAX_CONNECTIONS})")
+                    };
+                    respond_json(&stream, 503, &serde_json::json!({ "error": why }));
                     continue;
                 }
                 active.fetch_add(1, Ordering::SeqCst);
-                let (host, bridge, active2) = (host.clone(), bridge.clone(), active.clone());
+                *lock(&per_client).entry(ip).or_insert(0) += 1;
+                let release = {
+                    let (active, per_client) = (active.clone(), per_client.clone());
+                    move || {
+                        active.fetch_sub(1, Ordering::SeqCst);
+                        let mut m = lock(&per_client);
+                        if let Some(n) = m.get_mut(&ip) {
+                            *n -= 1;
+                            if *n == 0 {
+                                m.remove(&ip);
+                            }
+                        }
+                    }
+                };
+                let (host, bridge) = (host.clone(), bridge.clone());
+                let release2 = release.clone();
                 let spawned = std::thread::Builder::new()
                     .name("xtiond-ui-conn".into())
                     .spawn(move || {
+                        lower_priority();
                         serve(&stream, host.tap(), &bridge);
-                        active2.fetch_sub(1, Ordering::SeqCst);
+                        release2();
                     });
                 if spawned.is_err() {
-                    active.fetch_sub(1, Ordering::SeqCst);
+                    release();
                 }
             }
             Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
@@ -288,6 +342,50 @@ fn accept_loop(listener: TcpListener, host: &Arc<dyn Host>, bridge: &Arc<Bridge>
             }
         }
     }
+}
+
+/// Run the calling thread only on CPU time nothing else wants (`SCHED_IDLE`; nice +10 where
+/// that is refused): the pipeline, and everything else on the machine, goes first, so the
+/// page's work (accepting, parsing, drawing, encoding, writing) never takes the pipeline's
+/// time. On a saturated machine the page slows down instead.
+pub fn lower_priority() {
+    // SAFETY: both calls change only the calling thread's own scheduling (Linux: per-thread
+    // policies and nice values; switching to SCHED_IDLE needs no privilege).
+    unsafe {
+        let param = libc::sched_param { sched_priority: 0 };
+        if libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) != 0 {
+            let tid = libc::gettid();
+            libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, CONNECTION_NICE);
+        }
+    }
+}
+
+/// Whether a `Host` header names this page: an IP address or `localhost`, or one of the
+/// configured `names`, with the page's port (or none, for port 80).
+fn host_allowed(host: &str, port: u16, names: &[String]) -> bool {
+    let host = host.trim().to_ascii_lowercase();
+    let (name, p) = if let Some(rest) = host.strip_prefix('[') {
+        let Some((ip, after)) = rest.split_once(']') else {
+            return false;
+        };
+        if ip.parse::<std::net::Ipv6Addr>().is_err() {
+            return false;
+        }
+        (ip.to_string(), after.strip_prefix(':'))
+    } else {
+        match host.rsplit_once(':') {
+            Some((n, p)) => (n.to_string(), Some(p)),
+            None => (host.clone(), None),
+        }
+    };
+    let port_ok = match p {
+        Some(p) => p.parse::<u16>() == Ok(port),
+        None => port == 80,
+    };
+    let name_ok = name.parse::<std::net::IpAddr>().is_ok()
+        || name == "localhost"
+        || names.contains(&name);
+    port_ok && name_ok
 }
 
 fn error_json(stream: &TcpStream, status: u16, msg: &str) {
@@ -304,6 +402,20 @@ fn serve(stream: &TcpStream, tap: &Tap, bridge: &Bridge) {
         Ok(r) => r,
         Err(http::BadRequest(status, msg)) => return error_json(stream, status, &msg),
     };
+    match req.header("host") {
+        Some(h) if host_allowed(h, bridge.port, &bridge.names) => {}
+        Some(h) => {
+            return error_json(
+                stream,
+                421,
+                &format!(
+                    "this page does not answer to the host `{h}` (an IP address, localhost, or a \
+                     name in ui.hosts)"
+                ),
+            )
+        }
+        None => return error_json(stream, 400, "no Host header"),
+    }
     let get = req.method == "GET";
     match (req.path.as_str(), get, req.method == "POST") {
         ("/" | "/index.html", true, _) => respond(
@@ -313,7 +425,7 @@ fn serve(stream: &TcpStream, tap: &Tap, bridge: &Bridge) {
             &[],
             PAGE.as_bytes(),
         ),
-        ("/api/frame.png", true, _) => frame_png(stream, tap),
+        ("/api/frame.png", true, _) => frame_png(stream, tap, &bridge.pictures),
         ("/api/detections", true, _) => match lock(&bridge.detections).clone() {
             Some(v) => respond_json(stream, 200, &v),
             None => error_json(stream, 503, "no detections published yet"),
@@ -348,23 +460,21 @@ fn serve(stream: &TcpStream, tap: &Tap, bridge: &Bridge) {
     }
 }
 
-fn frame_png(stream: &TcpStream, tap: &Tap) {
-    let Some((scene, n)) = tap.next_after(tap.count(), FRAME_WAIT) else {
-        return error_json(stream, 503, "no frame processed yet");
-    };
-    match scene.render().to_png(true) {
-        Ok(png) => respond(
+fn frame_png(stream: &TcpStream, tap: &Tap, pictures: &png::Pictures) {
+    match pictures.next(tap) {
+        Ok(p) => respond(
             stream,
             200,
             "image/png",
             &[
-                ("X-Frame-Index", scene.frame_index.to_string()),
-                ("X-Scene", n.to_string()),
-                ("X-Objects", scene.detections.num_objects.to_string()),
+                ("X-Frame-Index", p.frame_index.to_string()),
+                ("X-Scene", p.scene.to_string()),
+                ("X-Objects", p.objects.to_string()),
+                ("X-Encoded", pictures.encoded().to_string()),
             ],
-            &png,
+            &p.png,
         ),
-        Err(e) => error_json(stream, 500, &e.to_string()),
+        Err(e) => error_json(stream, 503, &e),
     }
 }
 
@@ -424,6 +534,34 @@ fn set(stream: &TcpStream, req: &Request, bridge: &Bridge) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_the_pages_own_hosts_are_answered() {
+        let names = vec!["robot-3.local".to_string()];
+        for ok in [
+            "127.0.0.1:8080",
+            "localhost:8080",
+            "LOCALHOST:8080",
+            "[::1]:8080",
+            "192.168.1.20:8080",
+            "robot-3.local:8080",
+        ] {
+            assert!(host_allowed(ok, 8080, &names), "{ok}");
+        }
+        for bad in [
+            "evil.example:8080",
+            "evil.example",
+            "127.0.0.1:9090",
+            "127.0.0.1",
+            "localhost.evil.example:8080",
+            "[::1",
+            "[evil]:8080",
+            "",
+        ] {
+            assert!(!host_allowed(bad, 8080, &names), "{bad}");
+        }
+        assert!(host_allowed("localhost", 80, &[]));
+    }
 
     #[test]
     fn set_bodies_become_assignment_lines() {

@@ -224,7 +224,8 @@ fn stalled_and_vanished_clients_cost_the_pipeline_nothing() {
     let mut stalled = Vec::new();
     for _ in 0..xtiond::ui::MAX_CONNECTIONS {
         let mut s = std::net::TcpStream::connect(addr).unwrap();
-        s.write_all(b"GET /api/frame.png HT").unwrap();
+        // Beyond the per-client limit the page answers 503 and closes: the write may fail.
+        let _ = s.write_all(b"GET /api/frame.png HT");
         stalled.push(s);
     }
     std::thread::sleep(Duration::from_millis(300));
