@@ -18,6 +18,10 @@ pub struct IpcConfig {
     pub frame_buffer: usize,
     /// Largest number of subscribers per service.
     pub max_subscribers: usize,
+    /// Control clients (`xtiond get`/`set`, the operator page, controllers that change
+    /// parameters) connected at once. Each `xtiond get` or `set` holds one only while it
+    /// runs; a controller holds one while it is connected. Read by the daemon at start.
+    pub max_control_clients: usize,
 }
 
 impl Default for IpcConfig {
@@ -27,6 +31,7 @@ impl Default for IpcConfig {
             root: None,
             frame_buffer: 4,
             max_subscribers: 16,
+            max_control_clients: 64,
         }
     }
 }

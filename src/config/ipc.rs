@@ -21,6 +21,16 @@ impl Section for IpcConfig {
             (1..=256).contains(&self.max_subscribers),
             "max_subscribers",
             || format!("must be in 1..=256, got {}", self.max_subscribers),
+        )?;
+        k.ensure(
+            (4..=1024).contains(&self.max_control_clients),
+            "max_control_clients",
+            || {
+                format!(
+                    "must be in 4..=1024 (the page and the command line need slots too), got {}",
+                    self.max_control_clients
+                )
+            },
         )
     }
 }

@@ -382,9 +382,8 @@ fn host_allowed(host: &str, port: u16, names: &[String]) -> bool {
         Some(p) => p.parse::<u16>() == Ok(port),
         None => port == 80,
     };
-    let name_ok = name.parse::<std::net::IpAddr>().is_ok()
-        || name == "localhost"
-        || names.contains(&name);
+    let name_ok =
+        name.parse::<std::net::IpAddr>().is_ok() || name == "localhost" || names.contains(&name);
     port_ok && name_ok
 }
 

@@ -226,3 +226,58 @@ fn sigterm_ends_the_daemon_promptly_while_a_change_is_checked() {
     let (ok, err) = setter.join().unwrap();
     assert!(!ok, "{err}");
 }
+
+/// `xtiond get --config CFG KEY`: exit status, stdout and stderr.
+fn cli_get(cfg: &Path, key: &str) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["get", "--config", cfg.to_str().unwrap(), key])
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn held_control_clients_leave_slots_and_a_full_service_names_its_limit() {
+    use xtiond_client::transport::control::ControlClient;
+    let (ipc, dir) = common::isolated_ipc("hostile-slots");
+    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    let daemon = DaemonProcess::spawn(&cfg);
+    let _client = streaming(&ipc);
+    let node = xtiond_client::transport::node(&ipc, "hostile-holder").unwrap();
+    // Sixteen controllers that connect and hold on (what made `get` fail before).
+    let held: Vec<ControlClient> = (0..16)
+        .map(|_| ControlClient::open(&node, &ipc).unwrap())
+        .collect();
+    let (ok, out, err) = cli_get(&cfg, "segment.voxel_leaf");
+    assert!(ok, "{err}");
+    assert_eq!(out.trim(), "0.005");
+    drop(held);
+    drop(daemon);
+
+    // A daemon with few slots: once they are taken, the refusal says so and names the key.
+    let (ipc, dir) = common::isolated_ipc("hostile-slots4");
+    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(&cfg, format!("{text}max_control_clients = 4\n")).unwrap();
+    let _daemon = DaemonProcess::spawn(&cfg);
+    let _client = streaming(&ipc);
+    let node = xtiond_client::transport::node(&ipc, "hostile-holder").unwrap();
+    let held: Vec<ControlClient> = (0..4)
+        .map(|_| ControlClient::open(&node, &ipc).unwrap())
+        .collect();
+    let (ok, _, err) = cli_get(&cfg, "segment.voxel_leaf");
+    assert!(!ok);
+    assert!(
+        err.contains("all 4 control client slots are taken")
+            && err.contains("ipc.max_control_clients"),
+        "{err}"
+    );
+    drop(held);
+    let (ok, out, err) = cli_get(&cfg, "segment.voxel_leaf");
+    assert!(ok, "{err}");
+    assert_eq!(out.trim(), "0.005");
+}

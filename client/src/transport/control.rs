@@ -49,11 +49,13 @@ fn factory(node: &Node<ipc::Service>, cfg: &IpcConfig, create: bool) -> Result<F
     let b = node
         .service_builder(&service_name(cfg, SERVICE)?)
         .request_response::<Request, Response>()
-        .max_clients(cfg.max_subscribers)
         .max_servers(1)
         .max_active_requests_per_client(2);
     if create {
-        b.open_or_create().map_err(|e| open_error(cfg, SERVICE, e))
+        // The daemon sets the number of client slots; a client takes whatever it set.
+        b.max_clients(cfg.max_control_clients)
+            .open_or_create()
+            .map_err(|e| open_error(cfg, SERVICE, e))
     } else {
         b.open().map_err(|e| open_error(cfg, SERVICE, e))
     }
@@ -103,12 +105,22 @@ pub struct ControlClient(Client<ipc::Service, Request, (), Response, ()>);
 
 impl ControlClient {
     pub fn open(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
-        Ok(ControlClient(
-            factory(node, cfg, false)?
-                .client_builder()
-                .create()
-                .map_err(port)?,
-        ))
+        use iceoryx2::service::port_factory::client::ClientCreateError as E;
+        let f = factory(node, cfg, false)?;
+        let slots = f.static_config().max_clients();
+        Ok(ControlClient(f.client_builder().create().map_err(
+            |e| match e {
+                E::ExceedsMaxSupportedClients => IpcError::Port {
+                    service: SERVICE.into(),
+                    message: format!(
+                        "all {slots} control client slots are taken (other xtiond get/set, the \
+                         operator page and controllers hold them); the daemon's \
+                         ipc.max_control_clients sets how many"
+                    ),
+                },
+                e => port(e),
+            },
+        )?))
     }
 
     /// Send a request and wait for the answer: `(ok, version, text)`.
