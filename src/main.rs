@@ -57,6 +57,7 @@ enum Command {
 }
 
 fn main() {
+    cli::pipe::install();
     let cli = Cli::parse();
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -84,6 +85,10 @@ fn main() {
         Command::Capture(a) => cli::capture::run(a),
     };
     if let Err(e) = result {
+        if cli::pipe::is_broken_pipe(&e) {
+            // The reader went away (`| head`): nothing more to say, and nothing went wrong.
+            std::process::exit(0);
+        }
         eprintln!("xtiond: error: {}", error_line(&e));
         std::process::exit(1);
     }

@@ -253,11 +253,13 @@ impl FakeCamera {
             let info = match self.reader.read_frame_into(dst) {
                 Ok(Some(info)) => info,
                 Ok(None) => {
-                    if !self.looping || self.first.is_none() && since_good == 0 {
+                    // A whole pass without an intact frame: the file will not heal.
+                    let hopeless = rewound_without_good || self.first.is_none() && since_good > 0;
+                    if !hopeless && (!self.looping || self.first.is_none()) {
                         return Err(CameraError::EndOfStream);
                     }
-                    if rewound_without_good || self.first.is_none() {
-                        return Err(CameraError::Open {
+                    if hopeless {
+                        return Err(CameraError::Unplayable {
                             uri: self.info.uri.clone(),
                             reason: format!(
                                 "no intact frame in the recording ({since_good} read, all corrupt)"

@@ -60,6 +60,10 @@ pub enum CameraError {
     },
     #[error("cannot open camera '{uri}': {reason}")]
     Open { uri: String, reason: String },
+    /// A recording that cannot be played and will not heal by reopening it (a whole pass
+    /// over it gave no intact frame): the daemon ends instead of retrying.
+    #[error("cannot play '{uri}': {reason}")]
+    Unplayable { uri: String, reason: String },
     /// The device is already open in this process and one of the two opens wants custom
     /// frame buffers: OpenNI2 keeps one allocator per sensor, so both would get the other's
     /// buffers (and could read them after they are gone).

@@ -60,6 +60,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .filter(|p| p.exists() && cfg.classify.model.is_some());
     let root = std::env::temp_dir().join(format!("xtiond-demo-{}", std::process::id()));
     cfg.ipc.root = Some(root.clone());
+    // Removed however the demo ends (also on an error, or a reader that went away); declared
+    // before the daemon, so dropped after it.
+    let _root = RemoveOnDrop(root);
     cfg.ipc.prefix = "xtiond-demo".into();
     super::run::install_signal_handlers();
     eprintln!(
@@ -114,10 +117,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     daemon.stop();
     let r = daemon.join()?;
     drop(client);
-    let _ = std::fs::remove_dir_all(&root);
     eprintln!(
         "xtiond demo: {} frames grabbed, {} processed, {} dropped, {} failed; the client received {}",
         r.frames_in, r.frames_processed, r.frames_dropped_pipeline, r.frames_failed, received
     );
     Ok(())
+}
+
+/// A directory removed when this is dropped.
+struct RemoveOnDrop(PathBuf);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }

@@ -12,6 +12,7 @@ pub mod eval;
 pub mod gen_fixture;
 pub mod import;
 pub mod measure;
+pub mod pipe;
 pub mod probe;
 pub mod record;
 pub mod run;

@@ -6,6 +6,8 @@
 //!   `camera.reconnect_interval_ms`, doubling per failed attempt up to
 //!   `camera.reconnect_max_ms`, back to the start once a frame arrives. A camera chosen by
 //!   `camera.serial` is looked up by serial at every attempt (it comes back with another URI).
+//! - A recording that gives no intact frame in a whole pass ([`CameraError::Unplayable`]) ends
+//!   the input, and the daemon's run ends with that error: reopening a file will not heal it.
 //! - Corrupt frames are the camera's to skip; the counts it reports (`corrupt_frames`,
 //!   `skipped_frames`) are added to the daemon's, so that at every moment
 //!   produced = published + corrupt + lost by the device.
@@ -442,6 +444,15 @@ pub fn run(shared: Arc<Shared>) {
                         next_open = Instant::now() + backoff.next(&cfg.camera);
                     }
                 }
+            }
+            Ok(Err(e @ CameraError::Unplayable { .. })) => {
+                // Reopening a file gives the same bytes: end, and say why (the daemon's
+                // run ends with this error).
+                tracing::error!("{e}; not retrying");
+                shared.set_error(&e.to_string());
+                shared.set_input_error(&e.to_string());
+                shared.set_state(DeviceState::Ended);
+                break;
             }
             Ok(Err(CameraError::EndOfStream)) => {
                 tracing::info!("end of recording after {} frames", publisher.published());

@@ -42,6 +42,9 @@ pub enum DaemonError {
     Spawn(&'static str, std::io::Error),
     #[error(transparent)]
     Ui(#[from] crate::ui::UiError),
+    /// The input ended for good (a recording with no intact frame): the reason.
+    #[error("camera: {0}")]
+    Input(String),
     /// A configuration change that was checked and refused (the reason).
     #[error("{0}")]
     Refused(String),
@@ -276,7 +279,8 @@ impl Daemon {
 
     /// Wait for the threads and return what they did: the grab thread ends by itself at the
     /// end of its input; the others end when asked to (`stop`) or when input ended and the
-    /// pipeline has drained.
+    /// pipeline has drained. An input that ended for good (a recording with no intact frame)
+    /// is an error.
     pub fn join(mut self) -> Result<Report, DaemonError> {
         let g = self.grab.take().map(|h| h.join());
         if let Some(Err(_)) = g {
@@ -300,6 +304,9 @@ impl Daemon {
             Some(Err(_)) => return Err(DaemonError::Panicked("supervisor")),
             Some(Ok(Err(e))) => return Err(e),
             _ => {}
+        }
+        if let Some(e) = self.shared.input_error() {
+            return Err(DaemonError::Input(e));
         }
         Ok(self.shared.report())
     }

@@ -49,6 +49,8 @@ pub struct Shared {
     latencies: Mutex<VecDeque<(u64, u32)>>,
     device: Mutex<String>,
     last_error: Mutex<String>,
+    /// Why the input ended for good (an unplayable recording), if it did.
+    input_error: Mutex<Option<String>>,
     pub started: Instant,
     /// Hands the operator page its pictures (only while a page asks; see `ui::tap`).
     pub ui: Tap,
@@ -98,6 +100,7 @@ impl Shared {
             latencies: Mutex::new(VecDeque::new()),
             device: Mutex::new(String::new()),
             last_error: Mutex::new(String::new()),
+            input_error: Mutex::new(None),
             started: Instant::now(),
             ui: Default::default(),
         }
@@ -181,6 +184,16 @@ impl Shared {
 
     pub fn set_device(&self, s: &str) {
         *lock(&self.device) = s.to_string();
+    }
+
+    /// The input ended for good because of `s` (the run ends with this error).
+    pub fn set_input_error(&self, s: &str) {
+        *lock(&self.input_error) = Some(s.to_string());
+    }
+
+    /// Why the input ended for good, if it did.
+    pub fn input_error(&self) -> Option<String> {
+        lock(&self.input_error).clone()
     }
 
     pub fn set_error(&self, s: &str) {

@@ -16,6 +16,7 @@ mod daemon_process;
 mod daemon_robustness;
 mod daemon_signals;
 mod error_lines;
+mod hostile_inputs;
 mod hostile_page;
 mod hostile_params;
 mod ipc_transport;
