@@ -176,6 +176,85 @@ pub fn parse(bytes: &[u8]) -> Result<PointCloud, PcdError> {
 
 /// Parse PCD bytes; `name` is used in error messages.
 pub fn parse_named(bytes: &[u8], name: &str) -> Result<PcdFile, PcdError> {
+    parse_untidy(bytes, name).map_err(PcdError::tidy)
+}
+
+/// The longest piece of a file's own text an error quotes.
+const MAX_QUOTE: usize = 120;
+
+/// `s` fit to quote in a one-line message: control characters (NUL, newlines, escapes)
+/// escaped, and at most [`MAX_QUOTE`] characters with the rest counted.
+pub fn quote(s: &str) -> String {
+    let mut out = String::new();
+    for (n, c) in s.chars().enumerate() {
+        if n == MAX_QUOTE {
+            let rest = s.chars().count() - n;
+            out.push_str(&format!("... ({rest} more characters)"));
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+impl PcdError {
+    /// The same error with every piece of the file's text in it quoted with [`quote`]: a
+    /// hostile file can put NUL bytes, terminal escapes or megabytes into its header, and none
+    /// of that reaches a log line or a terminal.
+    pub fn tidy(self) -> PcdError {
+        use PcdError::*;
+        match self {
+            Io { file, source } => Io {
+                file: quote(&file),
+                source,
+            },
+            Header { file, line, msg } => Header {
+                file: quote(&file),
+                line,
+                msg: quote(&msg),
+            },
+            MissingField {
+                file,
+                field,
+                fields,
+            } => MissingField {
+                file: quote(&file),
+                field: quote(&field),
+                fields: quote(&fields),
+            },
+            BadField { file, field, msg } => BadField {
+                file: quote(&file),
+                field: quote(&field),
+                msg: quote(&msg),
+            },
+            Truncated { file, msg } => Truncated {
+                file: quote(&file),
+                msg: quote(&msg),
+            },
+            Lzf { file, source } => Lzf {
+                file: quote(&file),
+                source,
+            },
+            Ascii {
+                file,
+                line,
+                field,
+                msg,
+            } => Ascii {
+                file: quote(&file),
+                line,
+                field: quote(&field),
+                msg: quote(&msg),
+            },
+        }
+    }
+}
+
+fn parse_untidy(bytes: &[u8], name: &str) -> Result<PcdFile, PcdError> {
     let (header, data_start, data_line) = parse_header(bytes, name)?;
     let cloud = match header.data {
         DataKind::Ascii => decode_ascii(&header, &bytes[data_start..], data_line, name)?,
