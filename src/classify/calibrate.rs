@@ -61,8 +61,12 @@ impl Calibration {
         if !(self.temperature.is_finite() && self.temperature > 0.0) {
             return Err(format!("calibration temperature {}", self.temperature));
         }
-        if !(self.floor.is_finite() && self.floor >= 0.0) {
-            return Err(format!("calibration floor {}", self.floor));
+        // A floor near 1 swamps every probability (all classes equal: nothing classified).
+        if !(self.floor.is_finite() && (0.0..0.1).contains(&self.floor)) {
+            return Err(format!(
+                "calibration floor {} outside [0, 0.1) (training writes {FLOOR})",
+                self.floor
+            ));
         }
         if !(self.threshold > 0.0 && self.threshold <= 1.0) {
             return Err(format!("calibration threshold {}", self.threshold));

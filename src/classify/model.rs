@@ -108,6 +108,9 @@ fn validate_svm(s: &SvmModel, n: usize) -> Result<(), String> {
 
 fn validate_cph(k: &KnnModel, n: usize) -> Result<(), String> {
     k.cph.validate().map_err(|e| e.to_string())?;
+    if k.k == 0 {
+        return Err("k-NN with k = 0 (no neighbour would vote)".into());
+    }
     if k.dims != k.cph.len()
         || k.views.len() != k.dims * k.view_class.len()
         || k.view_angle.len() != k.view_class.len()
@@ -170,6 +173,17 @@ impl Model {
         let n = self.classes.len();
         if n < 2 {
             return Err(format!("{n} classes"));
+        }
+        // Names are printed (watch, the page, logs): none empty, none with control characters.
+        if let Some(c) = self
+            .classes
+            .iter()
+            .find(|c| c.trim().is_empty() || c.chars().any(char::is_control))
+        {
+            return Err(format!(
+                "class name \"{}\" is empty or has control characters",
+                c.escape_debug()
+            ));
         }
         match &self.kind {
             ModelKind::Svm(s) => validate_svm(s, n)?,

@@ -36,7 +36,9 @@ pub fn to_text(client: &Client, d: &Detections) -> String {
         s.push_str(&format!(
             "  #{:<4} {:<16} p={:.2} ({} passes)  at ({:+.3}, {:+.3}, {:+.3}) m  yaw {:+.0}°  {:.0}x{:.0}x{:.0} mm  {} pts\n",
             o.track_id,
-            client.label_name(o.label_id),
+            // A name is printed escaped: a label table cannot write control characters to
+            // the terminal.
+            client.label_name(o.label_id).escape_debug().to_string(),
             o.probability,
             o.passes,
             o.position[0],

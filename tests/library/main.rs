@@ -15,6 +15,7 @@ mod fuzz_seeds;
 mod import_real;
 mod import_synthetic;
 mod layout;
+mod model_hostile;
 mod pcd_hostile;
 mod pcd_real;
 mod pcd_roundtrip;
