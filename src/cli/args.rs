@@ -60,15 +60,10 @@ pub fn apply_sets(mut cfg: Config, sets: &[String]) -> anyhow::Result<Config> {
     Ok(cfg)
 }
 
-/// For a key without its section: the full keys it may have meant; for an optional key
-/// that is unset (`classify.model`): where it can be given.
+/// For a key without its section: the full keys it may have meant.
 fn full_key_hint(key: &str) -> String {
     if key.contains('.') {
-        return if Config::keys().iter().any(|k| k == key) {
-            " (an optional key that is unset: give it in the --config file)".into()
-        } else {
-            String::new()
-        };
+        return String::new();
     }
     let full: Vec<String> = Config::keys()
         .into_iter()
@@ -311,12 +306,9 @@ mod tests {
         );
         let e = apply_sets(Config::default(), &["segment.nope=1".into()]).unwrap_err();
         assert_eq!(e.to_string(), "unknown config key `segment.nope`");
-        let e = apply_sets(Config::default(), &["classify.model=m.json".into()]).unwrap_err();
-        assert_eq!(
-            e.to_string(),
-            "unknown config key `classify.model` (an optional key that is unset: give it in \
-             the --config file)"
-        );
+        // An optional key that is unset can be set like any other.
+        let c = apply_sets(Config::default(), &["classify.model=m.json".into()]).unwrap();
+        assert_eq!(c.classify.model, Some(PathBuf::from("m.json")));
         let e = apply_sets(Config::default(), &["nope".into()]).unwrap_err();
         assert_eq!(e.to_string(), "--set needs KEY=VALUE, got `nope`");
     }

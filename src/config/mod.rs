@@ -194,6 +194,30 @@ impl Config {
         out
     }
 
+    /// A copy with the `key=value` lines of a control SET applied, all or nothing (blank lines
+    /// ignored); keys that cannot change at run time are refused by name.
+    pub fn with_assignments(&self, text: &str) -> Result<Config, String> {
+        let mut next = self.clone();
+        let mut n = 0;
+        for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
+            let (k, v) = line
+                .split_once('=')
+                .ok_or_else(|| format!("`{}` is not key=value", line.escape_debug()))?;
+            let (k, v) = (k.trim(), v.trim());
+            if Config::is_fixed_key(k) {
+                return Err(format!(
+                    "`{k}` cannot be changed at run time (restart the daemon)"
+                ));
+            }
+            next = next.with_set(k, v).map_err(|e| e.to_string())?;
+            n += 1;
+        }
+        if n == 0 {
+            return Err("no key=value given".into());
+        }
+        Ok(next)
+    }
+
     /// Keys that cannot change while the daemon runs (`set` and a reload refuse them):
     /// `camera.uri`, every `ipc.*` (the services exist) and every `ui.*` (the page listens).
     pub fn is_fixed_key(key: &str) -> bool {

@@ -124,24 +124,7 @@ impl Shared {
     /// as [`Shared::propose`] checks every change.
     pub fn set_config(&self, assignments: &str) -> Result<(u64, Config), String> {
         let _one = lock(&self.changing);
-        let mut next = self.config();
-        let mut n = 0;
-        for line in assignments.lines().map(str::trim).filter(|l| !l.is_empty()) {
-            let (k, v) = line
-                .split_once('=')
-                .ok_or_else(|| format!("`{line}` is not key=value"))?;
-            let (k, v) = (k.trim(), v.trim());
-            if Config::is_fixed_key(k) {
-                return Err(format!(
-                    "`{k}` cannot be changed at run time (restart the daemon)"
-                ));
-            }
-            next = next.with_set(k, v).map_err(|e| e.to_string())?;
-            n += 1;
-        }
-        if n == 0 {
-            return Err("no key=value given".into());
-        }
+        let next = self.config().with_assignments(assignments)?;
         let v = self.check_and_apply(next.clone(), &|| self.stopping())?;
         Ok((v, next))
     }

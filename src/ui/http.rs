@@ -80,11 +80,16 @@ pub struct BadRequest(pub u16, pub String);
 /// Read one request from `stream` (timeouts and the deadline set here).
 pub fn read_request(stream: &TcpStream) -> Result<Request, BadRequest> {
     let _ = stream.set_write_timeout(Some(IO_TIMEOUT));
-    let timed = Deadline {
+    parse_request(Deadline {
         stream,
         until: Instant::now() + REQUEST_DEADLINE,
-    };
-    let mut r = BufReader::new(timed.take((MAX_HEAD + MAX_BODY) as u64));
+    })
+}
+
+/// Parse one request from `reader` (a connection, or the bytes a fuzzer makes), reading at
+/// most the largest head and body accepted.
+pub fn parse_request(reader: impl Read) -> Result<Request, BadRequest> {
+    let mut r = BufReader::new(reader.take((MAX_HEAD + MAX_BODY) as u64));
     let mut line = String::new();
     let mut head = 0;
     let mut next_line = |r: &mut BufReader<_>, line: &mut String| -> Result<(), BadRequest> {

@@ -17,11 +17,12 @@
 //! only when a page is waiting for a picture.
 //!
 //! A slow, vanished or greedy browser never slows the pipeline: each connection has its own
-//! thread, scheduled only on CPU time nothing else wants (`SCHED_IDLE`), with 5 s idle timeouts and a 5 s
-//! deadline for the whole request (408 after); at most [`MAX_CONNECTIONS`] at once and
-//! [`MAX_PER_CLIENT`] from one address (more get 503 at once). Drawing and encoding happen on
-//! those threads, once per picture whatever the number of clients ([`png`]: one shared PNG per
-//! frame, at most 10 a second), and the pipeline never waits for the tap (see [`tap`]).
+//! thread, below the pipeline's priority (nice +10), with 5 s idle timeouts and a 5 s deadline
+//! for the whole request (408 after); at most [`MAX_CONNECTIONS`] at once and
+//! [`MAX_PER_CLIENT`] from one address (more get 503 at once). Drawing and encoding happen once
+//! per picture whatever the number of clients ([`png`]: one shared PNG per frame, at most 10 a
+//! second), on a thread at the lowest priority (nice +19), and the pipeline never waits for the
+//! tap (see [`tap`]).
 //!
 //! Every request must name the page's own host in its `Host` header: an IP address or
 //! `localhost` (with the page's port), or one of the names in `ui.hosts`; else 421. A web page
@@ -59,6 +60,8 @@ pub const MAX_CONNECTIONS: usize = 32;
 pub const MAX_PER_CLIENT: usize = 8;
 /// The connection threads' nice value: below the pipeline, which runs at the process's.
 const CONNECTION_NICE: libc::c_int = 10;
+/// The picture encoder's nice value: the lowest there is.
+const ENCODER_NICE: libc::c_int = 19;
 const PAGE: &str = include_str!("page.html");
 /// How long a control request may take: a change is checked (model files loaded within
 /// their deadline, a frame tried) before the daemon answers.
@@ -344,19 +347,25 @@ fn accept_loop(listener: TcpListener, host: &Arc<dyn Host>, bridge: &Arc<Bridge>
     }
 }
 
-/// Run the calling thread only on CPU time nothing else wants (`SCHED_IDLE`; nice +10 where
-/// that is refused): the pipeline, and everything else on the machine, goes first, so the
-/// page's work (accepting, parsing, drawing, encoding, writing) never takes the pipeline's
-/// time. On a saturated machine the page slows down instead.
+/// Run the calling thread below the pipeline's priority (nice +10): when both want the CPU,
+/// the scheduler gives the pipeline about nine tenths of it.
 pub fn lower_priority() {
-    // SAFETY: both calls change only the calling thread's own scheduling (Linux: per-thread
-    // policies and nice values; switching to SCHED_IDLE needs no privilege).
+    // SAFETY: setpriority on the calling thread's own id (Linux: per-thread nice values).
     unsafe {
-        let param = libc::sched_param { sched_priority: 0 };
-        if libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) != 0 {
-            let tid = libc::gettid();
-            libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, CONNECTION_NICE);
-        }
+        let tid = libc::gettid();
+        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, CONNECTION_NICE);
+    }
+}
+
+/// Run the calling thread at the lowest priority a thread can have without leaving the
+/// normal scheduler (nice +19: when it and the pipeline both want the CPU, the pipeline gets
+/// about 98 % of it), for drawing and encoding pictures, the page's one heavy piece of work.
+/// (`SCHED_IDLE` would starve the page entirely on a busy machine.)
+pub fn idle_priority() {
+    // SAFETY: setpriority on the calling thread's own id (Linux: per-thread nice values).
+    unsafe {
+        let tid = libc::gettid();
+        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, ENCODER_NICE);
     }
 }
 

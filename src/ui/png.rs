@@ -6,8 +6,8 @@
 //! encodes it), and every other client waits for that result and gets the same bytes. A client
 //! always waits for a picture newer than the one current when it asked (up to
 //! [`WAIT`]), so a client polling as fast as it can gets at most `MAX_RATE` answers a second.
-//! The encoding runs on a connection thread, which runs below the pipeline's priority
-//! (see `ui`), never on the pipeline thread.
+//! The drawing and encoding run on a short-lived thread at the lowest priority (nice +19),
+//! never on the pipeline thread.
 
 use super::tap::Tap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -127,7 +127,19 @@ impl Pictures {
         if n == previous {
             return Ok(None);
         }
-        let png = scene.render().to_png(true).map_err(|e| e.to_string())?;
+        // Drawn and encoded on a thread of its own at the lowest priority: under load the
+        // picture waits, not the pipeline.
+        let png = std::thread::scope(|s| {
+            std::thread::Builder::new()
+                .name("xtiond-ui-png".into())
+                .spawn_scoped(s, || {
+                    super::idle_priority();
+                    scene.render().to_png(true).map_err(|e| e.to_string())
+                })
+                .map_err(|e| format!("cannot start the encoder: {e}"))?
+                .join()
+                .map_err(|_| "the encoder panicked".to_string())?
+        })?;
         self.encoded.fetch_add(1, Ordering::Relaxed);
         Ok(Some(Picture {
             png,

@@ -95,3 +95,33 @@ fn config_seeds_load_or_are_refused_by_name() {
     let e = xtiond::config::Config::from_toml_str(&text).unwrap_err();
     assert!(e.to_string().contains("framerate"), "{e}");
 }
+
+/// The request parser's and the control text's seeds parse as they say.
+#[test]
+fn http_and_control_seeds_parse_as_named() {
+    use xtiond::ui::http;
+    let bytes = |t: &str, f: &str| std::fs::read(corpus(t).join(f)).unwrap();
+    let get = http::parse_request(&bytes("http", "get.txt")[..]).unwrap();
+    assert_eq!(
+        (get.method.as_str(), get.path.as_str()),
+        ("GET", "/api/frame.png")
+    );
+    let post = http::parse_request(&bytes("http", "post.txt")[..]).unwrap();
+    assert_eq!(post.body, b"classify.threshold=0.6");
+    let http::BadRequest(status, _) =
+        http::parse_request(&bytes("http", "dup_length.txt")[..]).unwrap_err();
+    assert_eq!(status, 400);
+    let text = |f: &str| xtiond_client::transport::get_str(&bytes("control", f));
+    let c = xtiond::config::Config::default();
+    assert_eq!(
+        c.with_assignments(&text("set.txt"))
+            .unwrap()
+            .classify
+            .threshold,
+        0.6
+    );
+    assert!(c.with_assignments(&text("model.txt")).is_ok());
+    let e = c.with_assignments(&text("fixed.txt")).unwrap_err();
+    assert!(e.contains("camera.uri"), "{e}");
+    assert_eq!(c.get(Some(text("get.txt").trim())).unwrap(), "2");
+}
