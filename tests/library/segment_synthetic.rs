@@ -327,11 +327,19 @@ fn absurd_parameters_are_rejected_with_the_key_named() {
     };
     seg.set_config(&finer).unwrap();
     assert_eq!(seg.config().voxel_leaf, 0.01);
+    // a leaf finer than the sensor resolves is refused by name
+    let e = Segmenter::new(&SegmentConfig {
+        voxel_leaf: 1e-7,
+        ..cfg()
+    })
+    .err()
+    .unwrap();
+    assert!(e.to_string().contains("segment.voxel_leaf"), "{e}");
     // a leaf that is valid but far too fine for the crop box is a clear error, not a panic
     let fine = SegmentConfig {
-        voxel_leaf: 1e-7,
-        crop_min: [-1e6, -1e6, -1e6],
-        crop_max: [1e6, 1e6, 1e6],
+        voxel_leaf: 0.0005,
+        crop_min: [-1e13, -1e13, -1e13],
+        crop_max: [1e13, 1e13, 1e13],
         ..cfg()
     };
     let mut seg = Segmenter::new(&fine).unwrap();
