@@ -21,7 +21,7 @@
 //! for the whole request (408 after); at most [`MAX_CONNECTIONS`] at once and
 //! [`MAX_PER_CLIENT`] from one address (more get 503 at once). Drawing and encoding happen once
 //! per picture whatever the number of clients ([`png`]: one shared PNG per frame, at most 10 a
-//! second), on a thread at the lowest priority (nice +19), and the pipeline never waits for the
+//! second), on a thread far below the pipeline's priority (nice +15), and the pipeline never waits for the
 //! tap (see [`tap`]).
 //!
 //! Every request must name the page's own host in its `Host` header: an IP address or
@@ -60,8 +60,8 @@ pub const MAX_CONNECTIONS: usize = 32;
 pub const MAX_PER_CLIENT: usize = 8;
 /// The connection threads' nice value: below the pipeline, which runs at the process's.
 const CONNECTION_NICE: libc::c_int = 10;
-/// The picture encoder's nice value: the lowest there is.
-const ENCODER_NICE: libc::c_int = 19;
+/// The picture encoder's nice value.
+const ENCODER_NICE: libc::c_int = 15;
 const PAGE: &str = include_str!("page.html");
 /// How long a control request may take: a change is checked (model files loaded within
 /// their deadline, a frame tried) before the daemon answers.
@@ -357,10 +357,10 @@ pub fn lower_priority() {
     }
 }
 
-/// Run the calling thread at the lowest priority a thread can have without leaving the
-/// normal scheduler (nice +19: when it and the pipeline both want the CPU, the pipeline gets
-/// about 98 % of it), for drawing and encoding pictures, the page's one heavy piece of work.
-/// (`SCHED_IDLE` would starve the page entirely on a busy machine.)
+/// Run the calling thread far below the pipeline's priority (nice +15: when it and the
+/// pipeline both want the CPU, the pipeline gets about 97 % of it), for drawing and encoding
+/// pictures, the page's one heavy piece of work. (`SCHED_IDLE`, or +19, starved the picture
+/// on a busy machine.)
 pub fn idle_priority() {
     // SAFETY: setpriority on the calling thread's own id (Linux: per-thread nice values).
     unsafe {

@@ -6,7 +6,7 @@
 //! encodes it), and every other client waits for that result and gets the same bytes. A client
 //! always waits for a picture newer than the one current when it asked (up to
 //! [`WAIT`]), so a client polling as fast as it can gets at most `MAX_RATE` answers a second.
-//! The drawing and encoding run on a short-lived thread at the lowest priority (nice +19),
+//! The drawing and encoding run on a short-lived thread far below the pipeline (nice +15),
 //! never on the pipeline thread.
 
 use super::tap::Tap;
@@ -127,7 +127,7 @@ impl Pictures {
         if n == previous {
             return Ok(None);
         }
-        // Drawn and encoded on a thread of its own at the lowest priority: under load the
+        // Drawn and encoded on a thread of its own far below the pipeline: under load the
         // picture waits, not the pipeline.
         let png = std::thread::scope(|s| {
             std::thread::Builder::new()
