@@ -110,6 +110,9 @@ fn validate_svm(s: &SvmModel, n: usize) -> Result<(), String> {
 
 fn validate_cph(k: &KnnModel, n: usize) -> Result<(), String> {
     k.cph.validate().map_err(|e| e.to_string())?;
+    if k.k == 0 {
+        return Err("k-NN with k = 0 (no neighbour would vote)".into());
+    }
     if k.dims != k.cph.len()
         || k.views.len() != k.dims * k.view_class.len()
         || k.view_angle.len() != k.view_class.len()
@@ -177,6 +180,17 @@ impl Model {
         if n < 2 {
             return Err(format!("{n} classes"));
         }
+        // Names are printed (watch, the page, logs): none empty, none with control characters.
+        if let Some(c) = self
+            .classes
+            .iter()
+            .find(|c| c.trim().is_empty() || c.chars().any(char::is_control))
+        {
+            return Err(format!(
+                "class name \"{}\" is empty or has control characters",
+                c.escape_debug()
+            ));
+        }
         match &self.kind {
             ModelKind::Svm(s) => validate_svm(s, n)?,
             ModelKind::Cph(k) => validate_cph(k, n)?,
@@ -237,8 +251,10 @@ impl Model {
     /// Reads and checks a model file.
     pub fn load(path: &Path) -> Result<Model, ModelError> {
         let p = || path.to_path_buf();
+        // Only a regular file within the size limit: a path may name /dev/zero or a FIFO.
         let text =
-            std::fs::read_to_string(path).map_err(|source| ModelError::Io { path: p(), source })?;
+            crate::formats::file::read_regular_text(path, crate::formats::file::MAX_MODEL_BYTES)
+                .map_err(|source| ModelError::Io { path: p(), source })?;
         Self::from_json(&text, path)
     }
 

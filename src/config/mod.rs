@@ -105,6 +105,17 @@ impl Keys {
         })
     }
 
+    /// A length the depth sensor can resolve: at least [`segment::MIN_LENGTH`].
+    fn resolvable(&self, key: &str, v: f32) -> Result<(), ConfigError> {
+        let min = segment::MIN_LENGTH;
+        self.ensure(v >= min, key, || {
+            format!(
+                "{v} m is finer than the depth sensor resolves (its depth step is about 0.7 mm \
+                 at 0.5 m); at least {min} m"
+            )
+        })
+    }
+
     /// A finite number in [0, max].
     fn within(&self, key: &str, v: f32, max: f32) -> Result<(), ConfigError> {
         self.ensure(v.is_finite() && (0.0..=max).contains(&v), key, || {
@@ -128,10 +139,12 @@ pub struct Config {
 impl Config {
     /// Load a TOML file; unknown keys and invalid values are errors that name the key.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text =
+            crate::formats::file::read_regular_text(path, crate::formats::file::MAX_CONFIG_BYTES)
+                .map_err(|source| ConfigError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
         Self::from_toml_str(&text).map_err(|e| match e {
             ConfigError::Parse { message, .. } => ConfigError::Parse {
                 path: path.to_path_buf(),
@@ -192,6 +205,98 @@ impl Config {
         out
     }
 
+    /// A copy with the `key=value` lines of a control SET applied, all or nothing (blank lines
+    /// ignored); keys that cannot change at run time are refused by name.
+    pub fn with_assignments(&self, text: &str) -> Result<Config, String> {
+        let mut next = self.clone();
+        let mut n = 0;
+        for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
+            let (k, v) = line
+                .split_once('=')
+                .ok_or_else(|| format!("`{}` is not key=value", line.escape_debug()))?;
+            let (k, v) = (k.trim(), v.trim());
+            if Config::is_fixed_key(k) {
+                return Err(format!(
+                    "`{k}` cannot be changed at run time (restart the daemon)"
+                ));
+            }
+            next = next.with_set(k, v).map_err(|e| e.to_string())?;
+            n += 1;
+        }
+        if n == 0 {
+            return Err("no key=value given".into());
+        }
+        Ok(next)
+    }
+
+    /// Keys that cannot change while the daemon runs (`set` and a reload refuse them):
+    /// `camera.uri`, every `ipc.*` (the services exist) and every `ui.*` (the page listens).
+    pub fn is_fixed_key(key: &str) -> bool {
+        key == "camera.uri" || key.starts_with("ipc.") || key.starts_with("ui.")
+    }
+
+    /// The dotted keys whose values differ between `self` and `other`, sorted (an optional
+    /// key set in one and not the other counts).
+    pub fn changed_keys(&self, other: &Config) -> Vec<String> {
+        let (a, b) = (self.flat(), other.flat());
+        let mut keys: Vec<String> = a
+            .iter()
+            .filter(|(k, v)| b.get(*k) != Some(v))
+            .map(|(k, _)| k.clone())
+            .chain(b.keys().filter(|k| !a.contains_key(*k)).cloned())
+            .collect();
+        keys.sort();
+        keys.dedup();
+        keys
+    }
+
+    /// The dotted keys that have a value in `self` (unset optional keys left out).
+    fn keys_set(&self) -> std::collections::BTreeSet<String> {
+        self.flat().into_keys().collect()
+    }
+
+    /// Every set key and its value as TOML text.
+    fn flat(&self) -> std::collections::BTreeMap<String, String> {
+        fn leaves(
+            prefix: &str,
+            v: &toml::Value,
+            out: &mut std::collections::BTreeMap<String, String>,
+        ) {
+            for (k, v) in v.as_table().into_iter().flatten() {
+                match v {
+                    toml::Value::Table(_) => leaves(&format!("{prefix}{k}."), v, out),
+                    _ => {
+                        out.insert(format!("{prefix}{k}"), v.to_string());
+                    }
+                }
+            }
+        }
+        let mut out = std::collections::BTreeMap::new();
+        if let Ok(root) = toml::Value::try_from(self) {
+            leaves("", &root, &mut out);
+        }
+        out
+    }
+
+    /// The dotted keys a TOML text sets (whatever their values), e.g. to see which keys a
+    /// configuration file spells out. Text that is not TOML sets none.
+    pub fn keys_in(text: &str) -> Vec<String> {
+        fn leaves(prefix: &str, t: &toml::Table, out: &mut Vec<String>) {
+            for (k, v) in t {
+                match v {
+                    toml::Value::Table(t) => leaves(&format!("{prefix}{k}."), t, out),
+                    _ => out.push(format!("{prefix}{k}")),
+                }
+            }
+        }
+        let mut out = Vec::new();
+        if let Ok(t) = toml::from_str::<toml::Table>(text) {
+            leaves("", &t, &mut out);
+        }
+        out.sort();
+        out
+    }
+
     /// The value at a dotted key (`segment.voxel_leaf`) as TOML text, or the whole config.
     pub fn get(&self, key: Option<&str>) -> Result<String, ConfigError> {
         let mut root =
@@ -217,11 +322,22 @@ impl Config {
         let mut root =
             toml::Value::try_from(self).map_err(|e| invalid("<config>", e.to_string()))?;
         let parts: Vec<&str> = key.split('.').collect();
+        // An optional key that is unset (`classify.pose_model`) is not in the tree yet: put it
+        // there with a placeholder of its type (all optional keys are strings or paths).
+        let optional =
+            !Config::keys_set(self).contains(key) && Config::keys().iter().any(|k| k == key);
         let mut slot = &mut root;
-        for part in &parts {
-            slot = slot
+        for (i, part) in parts.iter().enumerate() {
+            let table = slot
                 .as_table_mut()
-                .and_then(|t| t.get_mut(*part))
+                .ok_or_else(|| ConfigError::UnknownKey(key.to_string()))?;
+            if optional && i + 1 == parts.len() {
+                table
+                    .entry(part.to_string())
+                    .or_insert_with(|| toml::Value::String(String::new()));
+            }
+            slot = table
+                .get_mut(*part)
                 .ok_or_else(|| ConfigError::UnknownKey(key.to_string()))?;
         }
         let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
@@ -374,6 +490,14 @@ fps = [
             (
                 "[camera]\nwidth = 1280",
                 "invalid value for `camera.width`: 1280x480 outside 1x1..=640x480",
+            ),
+            (
+                "[camera]\nheight = 100000",
+                "invalid value for `camera.height`: 640x100000 outside 1x1..=640x480",
+            ),
+            (
+                "[segment]\nvoxel_leaf = 1e-30",
+                "invalid value for `segment.voxel_leaf`: 0.000000000000000000000000000001 m is finer than the depth sensor resolves (its depth step is about 0.7 mm at 0.5 m); at least 0.0005 m",
             ),
             (
                 "[camera]\nreconnect_interval_ms = 200\nreconnect_max_ms = 100",

@@ -5,9 +5,14 @@
 //! - [`grab`]: the grab thread, including stall detection and reopening a vanished camera;
 //! - [`worker`]: the pipeline thread and its frame accounting;
 //! - [`supervisor`]: control, status and the systemd protocol;
-//! - [`shared`]: the counters and the live configuration the three share.
+//! - [`shared`]: the counters and the live configuration the three share;
+//! - [`models`]: the model files a configuration names, checked and loaded before it is
+//!   accepted; [`dry_run`]: a change tried on a recent frame before it is accepted;
+//! - [`output`]: positions, boxes and yaws moved into the configured output frame.
 
+pub mod dry_run;
 pub mod grab;
+pub mod models;
 pub mod output;
 pub mod shared;
 pub mod supervisor;
@@ -39,6 +44,12 @@ pub enum DaemonError {
     Spawn(&'static str, std::io::Error),
     #[error(transparent)]
     Ui(#[from] crate::ui::UiError),
+    /// The input ended for good (a recording with no intact frame): the reason.
+    #[error("camera: {0}")]
+    Input(String),
+    /// A configuration change that was checked and refused (the reason).
+    #[error("{0}")]
+    Refused(String),
 }
 
 impl From<crate::pipeline::SegmentError> for DaemonError {
@@ -108,8 +119,6 @@ impl Report {
 pub struct ReloadOutcome {
     /// The configuration version now in force.
     pub version: u64,
-    /// Settings that cannot change while running and kept their values.
-    pub kept: Vec<String>,
 }
 
 /// A running daemon.
@@ -133,7 +142,9 @@ impl Daemon {
         // The operator page's port first: a taken port fails the start before any thread runs.
         let ui_listener = cfg.ui.address()?.map(crate::ui::bind).transpose()?;
         xtiond_client::transport::cleanup_dead_nodes(&cfg.ipc);
-        let shared = Arc::new(Shared::new(cfg, opts.clone()));
+        // The models here, before any thread: the pipeline never reads a file.
+        let models = models::Models::load_now(&cfg.classify)?;
+        let shared = Arc::new(Shared::new(cfg, models, opts.clone()));
         // The worker creates the detection services; wait until it has, so clients can open them.
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let s = shared.clone();
@@ -171,8 +182,8 @@ impl Daemon {
             });
         }
         let ui_host: Arc<dyn crate::ui::Host> = shared.clone();
-        let ipc = shared.config().ipc;
-        let ui = match ui_listener.map(|l| crate::ui::Server::start(l, ipc, ui_host)) {
+        let (ipc, names) = (shared.config().ipc, shared.config().ui.hosts);
+        let ui = match ui_listener.map(|l| crate::ui::Server::start(l, ipc, ui_host, names)) {
             Some(Err(e)) => {
                 shared.stop.store(true, Ordering::SeqCst);
                 let _ = worker.join();
@@ -199,6 +210,11 @@ impl Daemon {
     /// Where the operator page listens, if it is on (`ui.listen`).
     pub fn ui_addr(&self) -> Option<std::net::SocketAddr> {
         self.ui.as_ref().map(|u| u.addr())
+    }
+
+    /// PNG pictures the operator page encoded so far (at most one per frame).
+    pub fn ui_pictures_encoded(&self) -> u64 {
+        self.ui.as_ref().map_or(0, |u| u.pictures_encoded())
     }
 
     /// Pictures handed to the operator page so far (0 while no page is open).
@@ -236,20 +252,26 @@ impl Daemon {
         self.shared.config()
     }
 
-    /// Reload: check `next` completely first (ranges, and that its segmentation settings and
-    /// classifier models load), then apply it from the next frame; on any error the old
-    /// configuration stays and the error says why. `ipc.*` keeps its running values (the
-    /// returned notes name them); a changed `[camera]` reopens the camera.
+    /// Reload: check `next` completely first (ranges; keys that cannot change at run time,
+    /// named; the model files it names, loaded off the pipeline thread within a deadline; the
+    /// whole pipeline on a recent frame), then apply it from the next frame; on any error the
+    /// old configuration stays and the error says why.
     pub fn reload(&self, next: Config) -> Result<ReloadOutcome, DaemonError> {
-        next.validate()?;
-        // What the pipeline thread will build from it, built here once to see that it can be.
-        worker::Stages::new(&next)?;
-        let (version, kept) = self.shared.replace_config(next);
+        self.reload_until(next, &|| false)
+    }
+
+    /// As [`Daemon::reload`]; `cancel` returning true ends the checks early (refused).
+    pub fn reload_until(
+        &self,
+        next: Config,
+        cancel: &dyn Fn() -> bool,
+    ) -> Result<ReloadOutcome, DaemonError> {
+        let version = self
+            .shared
+            .propose(next, cancel)
+            .map_err(DaemonError::Refused)?;
         tracing::info!(version, "configuration reloaded");
-        for k in &kept {
-            tracing::warn!("reload: {k}");
-        }
-        Ok(ReloadOutcome { version, kept })
+        Ok(ReloadOutcome { version })
     }
 
     /// Record an error in the status (`last_error`), e.g. a refused reload.
@@ -259,7 +281,8 @@ impl Daemon {
 
     /// Wait for the threads and return what they did: the grab thread ends by itself at the
     /// end of its input; the others end when asked to (`stop`) or when input ended and the
-    /// pipeline has drained.
+    /// pipeline has drained. An input that ended for good (a recording with no intact frame)
+    /// is an error.
     pub fn join(mut self) -> Result<Report, DaemonError> {
         let g = self.grab.take().map(|h| h.join());
         if let Some(Err(_)) = g {
@@ -283,6 +306,9 @@ impl Daemon {
             Some(Err(_)) => return Err(DaemonError::Panicked("supervisor")),
             Some(Ok(Err(e))) => return Err(e),
             _ => {}
+        }
+        if let Some(e) = self.shared.input_error() {
+            return Err(DaemonError::Input(e));
         }
         Ok(self.shared.report())
     }

@@ -17,9 +17,18 @@
 //! carry (each object's pixels): the pipeline thread hands it over through the [`Tap`], and
 //! only when a page is waiting for a picture.
 //!
-//! A slow or vanished browser never slows the pipeline: each connection has its own thread
-//! with 5 s timeouts (at most [`MAX_CONNECTIONS`] at once; more get 503), drawing and encoding
-//! happen there, and the pipeline never waits for the tap (see [`tap`]).
+//! A slow, vanished or greedy browser never slows the pipeline: each connection has its own
+//! thread, below the pipeline's priority (nice +10), with 5 s idle timeouts and a 5 s deadline
+//! for the whole request (408 after); at most [`MAX_CONNECTIONS`] at once and
+//! [`MAX_PER_CLIENT`] from one address (more get 503 at once). Drawing and encoding happen once
+//! per picture whatever the number of clients ([`png`]: one shared PNG per frame, at most 10 a
+//! second), on a thread far below the pipeline's priority (nice +15), and the pipeline never waits for the
+//! tap (see [`tap`]).
+//!
+//! Every request must name the page's own host in its `Host` header: an IP address or
+//! `localhost` (with the page's port), or one of the names in `ui.hosts`; else 421. A web page
+//! on a name the attacker controls that resolves to this machine (DNS rebinding) sends its own
+//! name, and so can neither read the configuration nor set parameters.
 //!
 //! `POST /api/set` changes what a robot does: it is refused (403) unless it carries the
 //! header `X-Xtiond: 1`, which a page of another origin cannot send without the browser's
@@ -27,6 +36,7 @@
 //! site than the one served.
 
 pub mod http;
+pub mod png;
 pub mod tap;
 
 pub use tap::Tap;
@@ -46,10 +56,17 @@ use xtiond_client::transport::labels::LabelsSubscriber;
 use xtiond_client::transport::status::StatusSubscriber;
 
 /// Connections served at once; more are answered 503 at once.
-pub const MAX_CONNECTIONS: usize = 16;
-/// How long `/api/frame.png` waits for the next frame before it serves the last one.
-const FRAME_WAIT: Duration = Duration::from_secs(1);
+pub const MAX_CONNECTIONS: usize = 32;
+/// Connections served at once from one client address (a browser opens up to 6).
+pub const MAX_PER_CLIENT: usize = 8;
+/// The connection threads' nice value: below the pipeline, which runs at the process's.
+const CONNECTION_NICE: libc::c_int = 10;
+/// The picture encoder's nice value.
+const ENCODER_NICE: libc::c_int = 15;
 const PAGE: &str = include_str!("page.html");
+/// How long a control request may take: a change is checked (model files loaded within
+/// their deadline, a frame tried) before the daemon answers.
+const CALL_TIMEOUT: Duration = Duration::from_secs(12);
 
 /// Errors starting the page.
 #[derive(Debug, thiserror::Error)]
@@ -87,13 +104,17 @@ struct Call {
     reply: mpsc::Sender<Result<(bool, u64, String), String>>,
 }
 
-/// What the IPC thread last read, for the connection threads.
+/// What the IPC thread last read, for the connection threads; and the shared picture.
 struct Bridge {
     detections: Mutex<Option<serde_json::Value>>,
     /// The objects of the last picture served (`/api/objects`: where each was drawn).
     objects: Mutex<Option<serde_json::Value>>,
     status: Mutex<Option<serde_json::Value>>,
     calls: Mutex<mpsc::Sender<Call>>,
+    pictures: png::Pictures,
+    /// The page's port and the host names it answers to besides IP addresses and localhost.
+    port: u16,
+    names: Vec<String>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -111,8 +132,13 @@ impl Bridge {
                 reply: tx,
             })
             .map_err(|_| "the page's IPC thread has stopped".to_string())?;
-        rx.recv_timeout(Duration::from_secs(5))
-            .map_err(|_| "no answer from the control service within 5 s".to_string())?
+        rx.recv_timeout(CALL_TIMEOUT + Duration::from_secs(1))
+            .map_err(|_| {
+                format!(
+                    "no answer from the control service within {} s",
+                    CALL_TIMEOUT.as_secs() + 1
+                )
+            })?
     }
 }
 
@@ -120,15 +146,18 @@ impl Bridge {
 pub struct Server {
     addr: SocketAddr,
     threads: Vec<JoinHandle<()>>,
+    bridge: Arc<Bridge>,
 }
 
 impl Server {
     /// Serve the page on `listener` until `host` says stop; detections, status and
-    /// parameters come from the services at `ipc`.
+    /// parameters come from the services at `ipc`. `names`: the host names (`ui.hosts`) the
+    /// page answers to besides IP addresses and `localhost`.
     pub fn start(
         listener: TcpListener,
         ipc: IpcConfig,
         host: Arc<dyn Host>,
+        names: Vec<String>,
     ) -> Result<Server, UiError> {
         let addr = listener
             .local_addr()
@@ -142,6 +171,9 @@ impl Server {
             objects: Mutex::new(None),
             status: Mutex::new(None),
             calls: Mutex::new(calls_tx),
+            pictures: png::Pictures::default(),
+            port: addr.port(),
+            names: names.into_iter().map(|n| n.to_ascii_lowercase()).collect(),
         });
         let (ready_tx, ready_rx) = mpsc::channel();
         let ipc = {
@@ -163,21 +195,31 @@ impl Server {
             }
         }
         let accept = {
+            let bridge = bridge.clone();
             std::thread::Builder::new()
                 .name("xtiond-ui".into())
-                .spawn(move || accept_loop(listener, &host, &bridge))
+                .spawn(move || {
+                    lower_priority();
+                    accept_loop(listener, &host, &bridge)
+                })
                 .map_err(|e| UiError::Spawn("accept", e))?
         };
         tracing::info!("operator page on http://{addr}/");
         Ok(Server {
             addr,
             threads: vec![ipc, accept],
+            bridge,
         })
     }
 
     /// The address it listens on (the real port when 0 was asked for).
     pub fn addr(&self) -> SocketAddr {
         self.addr
+    }
+
+    /// PNG pictures encoded so far (at most one per frame, whatever the number of clients).
+    pub fn pictures_encoded(&self) -> u64 {
+        self.bridge.pictures.encoded()
     }
 
     /// Wait for its threads (they end once the daemon is stopping).
@@ -241,38 +283,61 @@ fn ipc_thread(
         }
         while let Ok(call) = calls.try_recv() {
             let r = control
-                .call(call.op, &call.text, Duration::from_secs(3))
+                .call(call.op, &call.text, CALL_TIMEOUT)
                 .map_err(|e| e.to_string());
             let _ = call.reply.send(r);
         }
     }
 }
 
+/// Connections open now from each client address.
+type PerClient = Arc<Mutex<std::collections::HashMap<std::net::IpAddr, usize>>>;
+
 fn accept_loop(listener: TcpListener, host: &Arc<dyn Host>, bridge: &Arc<Bridge>) {
     let active = Arc::new(AtomicUsize::new(0));
+    let per_client: PerClient = Default::default();
     while !host.stopping() {
         match listener.accept() {
-            Ok((stream, _peer)) => {
+            Ok((stream, peer)) => {
                 let _ = stream.set_nonblocking(false);
-                if active.load(Ordering::SeqCst) >= MAX_CONNECTIONS {
+                let ip = peer.ip();
+                let from_it = lock(&per_client).get(&ip).copied().unwrap_or(0);
+                if active.load(Ordering::SeqCst) >= MAX_CONNECTIONS || from_it >= MAX_PER_CLIENT {
                     let _ = stream.set_write_timeout(Some(Duration::from_millis(200)));
-                    respond_json(
-                        &stream,
-                        503,
-                        &serde_json::json!({"error": "too many connections"}),
-                    );
+                    let why = if from_it >= MAX_PER_CLIENT {
+                        format!("too many connections from {ip} (at most {MAX_PER_CLIENT})")
+                    } else {
+                        format!("too many connections (at most {MAX_CONNECTIONS})")
+                    };
+                    respond_json(&stream, 503, &serde_json::json!({ "error": why }));
                     continue;
                 }
                 active.fetch_add(1, Ordering::SeqCst);
-                let (host, bridge, active2) = (host.clone(), bridge.clone(), active.clone());
+                *lock(&per_client).entry(ip).or_insert(0) += 1;
+                let release = {
+                    let (active, per_client) = (active.clone(), per_client.clone());
+                    move || {
+                        active.fetch_sub(1, Ordering::SeqCst);
+                        let mut m = lock(&per_client);
+                        if let Some(n) = m.get_mut(&ip) {
+                            *n -= 1;
+                            if *n == 0 {
+                                m.remove(&ip);
+                            }
+                        }
+                    }
+                };
+                let (host, bridge) = (host.clone(), bridge.clone());
+                let release2 = release.clone();
                 let spawned = std::thread::Builder::new()
                     .name("xtiond-ui-conn".into())
                     .spawn(move || {
+                        lower_priority();
                         serve(&stream, host.tap(), &bridge);
-                        active2.fetch_sub(1, Ordering::SeqCst);
+                        release2();
                     });
                 if spawned.is_err() {
-                    active.fetch_sub(1, Ordering::SeqCst);
+                    release();
                 }
             }
             Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
@@ -284,6 +349,55 @@ fn accept_loop(listener: TcpListener, host: &Arc<dyn Host>, bridge: &Arc<Bridge>
             }
         }
     }
+}
+
+/// Run the calling thread below the pipeline's priority (nice +10): when both want the CPU,
+/// the scheduler gives the pipeline about nine tenths of it.
+pub fn lower_priority() {
+    // SAFETY: setpriority on the calling thread's own id (Linux: per-thread nice values).
+    unsafe {
+        let tid = libc::gettid();
+        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, CONNECTION_NICE);
+    }
+}
+
+/// Run the calling thread far below the pipeline's priority (nice +15: when it and the
+/// pipeline both want the CPU, the pipeline gets about 97 % of it), for drawing and encoding
+/// pictures, the page's one heavy piece of work. (`SCHED_IDLE`, or +19, starved the picture
+/// on a busy machine.)
+pub fn idle_priority() {
+    // SAFETY: setpriority on the calling thread's own id (Linux: per-thread nice values).
+    unsafe {
+        let tid = libc::gettid();
+        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, ENCODER_NICE);
+    }
+}
+
+/// Whether a `Host` header names this page: an IP address or `localhost`, or one of the
+/// configured `names`, with the page's port (or none, for port 80).
+fn host_allowed(host: &str, port: u16, names: &[String]) -> bool {
+    let host = host.trim().to_ascii_lowercase();
+    let (name, p) = if let Some(rest) = host.strip_prefix('[') {
+        let Some((ip, after)) = rest.split_once(']') else {
+            return false;
+        };
+        if ip.parse::<std::net::Ipv6Addr>().is_err() {
+            return false;
+        }
+        (ip.to_string(), after.strip_prefix(':'))
+    } else {
+        match host.rsplit_once(':') {
+            Some((n, p)) => (n.to_string(), Some(p)),
+            None => (host.clone(), None),
+        }
+    };
+    let port_ok = match p {
+        Some(p) => p.parse::<u16>() == Ok(port),
+        None => port == 80,
+    };
+    let name_ok =
+        name.parse::<std::net::IpAddr>().is_ok() || name == "localhost" || names.contains(&name);
+    port_ok && name_ok
 }
 
 fn error_json(stream: &TcpStream, status: u16, msg: &str) {
@@ -300,6 +414,20 @@ fn serve(stream: &TcpStream, tap: &Tap, bridge: &Bridge) {
         Ok(r) => r,
         Err(http::BadRequest(status, msg)) => return error_json(stream, status, &msg),
     };
+    match req.header("host") {
+        Some(h) if host_allowed(h, bridge.port, &bridge.names) => {}
+        Some(h) => {
+            return error_json(
+                stream,
+                421,
+                &format!(
+                    "this page does not answer to the host `{h}` (an IP address, localhost, or a \
+                     name in ui.hosts)"
+                ),
+            )
+        }
+        None => return error_json(stream, 400, "no Host header"),
+    }
     let get = req.method == "GET";
     match (req.path.as_str(), get, req.method == "POST") {
         ("/" | "/index.html", true, _) => respond(
@@ -349,24 +477,24 @@ fn serve(stream: &TcpStream, tap: &Tap, bridge: &Bridge) {
 }
 
 fn frame_png(stream: &TcpStream, tap: &Tap, bridge: &Bridge) {
-    let Some((scene, n)) = tap.next_after(tap.count(), FRAME_WAIT) else {
-        return error_json(stream, 503, "no frame processed yet");
-    };
-    let drawn = scene.draw();
-    *lock(&bridge.objects) = Some(scene.objects_json(&drawn));
-    match drawn.image.to_png(true) {
-        Ok(png) => respond(
-            stream,
-            200,
-            "image/png",
-            &[
-                ("X-Frame-Index", scene.frame_index.to_string()),
-                ("X-Scene", n.to_string()),
-                ("X-Objects", scene.detections.num_objects.to_string()),
-            ],
-            &png,
-        ),
-        Err(e) => error_json(stream, 500, &e.to_string()),
+    let pictures = &bridge.pictures;
+    match pictures.next(tap) {
+        Ok(p) => {
+            *lock(&bridge.objects) = Some(p.objects_json.clone());
+            respond(
+                stream,
+                200,
+                "image/png",
+                &[
+                    ("X-Frame-Index", p.frame_index.to_string()),
+                    ("X-Scene", p.scene.to_string()),
+                    ("X-Objects", p.objects.to_string()),
+                    ("X-Encoded", pictures.encoded().to_string()),
+                ],
+                &p.png,
+            )
+        }
+        Err(e) => error_json(stream, 503, &e),
     }
 }
 
@@ -426,6 +554,34 @@ fn set(stream: &TcpStream, req: &Request, bridge: &Bridge) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_the_pages_own_hosts_are_answered() {
+        let names = vec!["robot-3.local".to_string()];
+        for ok in [
+            "127.0.0.1:8080",
+            "localhost:8080",
+            "LOCALHOST:8080",
+            "[::1]:8080",
+            "192.168.1.20:8080",
+            "robot-3.local:8080",
+        ] {
+            assert!(host_allowed(ok, 8080, &names), "{ok}");
+        }
+        for bad in [
+            "evil.example:8080",
+            "evil.example",
+            "127.0.0.1:9090",
+            "127.0.0.1",
+            "localhost.evil.example:8080",
+            "[::1",
+            "[evil]:8080",
+            "",
+        ] {
+            assert!(!host_allowed(bad, 8080, &names), "{bad}");
+        }
+        assert!(host_allowed("localhost", 80, &[]));
+    }
 
     #[test]
     fn set_bodies_become_assignment_lines() {

@@ -8,6 +8,7 @@
 
 use crate::common::fixture;
 use xtiond::config::{Config, OutputFrame};
+use xtiond::daemon::models::Models;
 use xtiond::daemon::worker::Stages;
 use xtiond::formats::recording::RecordingReader;
 use xtiond::geometry::frame::Pose;
@@ -144,10 +145,11 @@ fn switching_the_frame_at_run_time_keeps_the_tracks() {
         OutputFrame::Table,
         OutputFrame::Camera,
     ];
+    let models = Models::load_now(&config(OutputFrame::Camera).classify).unwrap();
     let mixed = run(
         &mut Stages::new(&config(OutputFrame::Camera)).unwrap(),
         |i, s| {
-            s.reconfigure(&config(frames[i])).unwrap();
+            s.reconfigure(&config(frames[i]), &models).unwrap();
         },
     );
     for (i, (c, m)) in cam.iter().zip(&mixed).enumerate() {
