@@ -346,6 +346,9 @@ fn c_and_cxx_examples_print_what_the_rust_client_reads() {
     let daemon = DaemonProcess::spawn(&cfg);
     let client = Client::connect_timeout(&ipc, Duration::from_secs(20)).unwrap();
     let names = model_classes("demo.model.json");
+    // Everything the Rust client reads, over both rounds: an example's first message can be
+    // the service's history sample, published (and read here) before its round began.
+    let mut rust: BTreeMap<u64, Detections> = BTreeMap::new();
     for (round, (what, exe)) in examples.iter().enumerate() {
         let value = format!("0.{}", 55 + round);
         let before = client
@@ -359,7 +362,6 @@ fn c_and_cxx_examples_print_what_the_rust_client_reads() {
                 .arg(format!("classify.threshold={value}")),
         );
         // The Rust client reads beside it, from before its first message to after its last.
-        let mut rust: BTreeMap<u64, Detections> = BTreeMap::new();
         let t0 = Instant::now();
         let mut exited_at: Option<Instant> = None;
         while exited_at.is_none_or(|t| t.elapsed() < Duration::from_millis(300)) {
