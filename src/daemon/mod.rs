@@ -7,11 +7,14 @@
 //! - [`supervisor`]: control, status and the systemd protocol;
 //! - [`shared`]: the counters and the live configuration the three share;
 //! - [`models`]: the model files a configuration names, checked and loaded before it is
-//!   accepted; [`dry_run`]: a change tried on a recent frame before it is accepted;
+//!   accepted; [`dry_run`]: a change tried on a recent frame ([`last_frame`]) before it is
+//!   accepted; [`change`]: how a change is checked and applied;
 //! - [`output`]: positions, boxes and yaws moved into the configured output frame.
 
+pub mod change;
 pub mod dry_run;
 pub mod grab;
+pub mod last_frame;
 pub mod models;
 pub mod output;
 pub mod shared;

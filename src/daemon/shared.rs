@@ -1,7 +1,7 @@
 //! State shared by the daemon's threads: counters (atomics), the live configuration, the
 //! latency window.
 
-use super::dry_run::LastFrame;
+use super::last_frame::LastFrame;
 use super::models::Models;
 use super::{Options, Report};
 use crate::config::Config;
@@ -41,11 +41,11 @@ pub struct Shared {
     pub grab_heartbeat: AtomicU64,
     pub worker_heartbeat: AtomicU64,
     /// The configuration in force and the models it names (changed together).
-    config: Mutex<(Config, Models)>,
+    pub(super) config: Mutex<(Config, Models)>,
     pub config_version: AtomicU64,
     /// Held while a change is checked and applied: one change at a time.
-    changing: Mutex<()>,
-    /// A recent frame for trying a change on (see `dry_run`).
+    pub(super) changing: Mutex<()>,
+    /// A recent frame for trying a change on (see `last_frame`, `dry_run`).
     pub last_frame: LastFrame,
     /// (monotonic ns at publish, grab→publish latency µs) over the recent past.
     latencies: Mutex<VecDeque<(u64, u32)>>,
@@ -77,7 +77,7 @@ pub fn count_excess(counter: &AtomicU64, now: u64, before: u64) {
     }
 }
 
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+pub(super) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
@@ -120,48 +120,6 @@ impl Shared {
     /// The configuration in force and the models it names.
     pub fn config_and_models(&self) -> (Config, Models) {
         lock(&self.config).clone()
-    }
-
-    /// Apply `key=value` lines all-or-nothing; returns the new version or the reason.
-    /// Keys that cannot change at run time are refused by name; the result is then checked
-    /// as [`Shared::propose`] checks every change.
-    pub fn set_config(&self, assignments: &str) -> Result<(u64, Config), String> {
-        let _one = lock(&self.changing);
-        let next = self.config().with_assignments(assignments)?;
-        let v = self.check_and_apply(next.clone(), &|| self.stopping())?;
-        Ok((v, next))
-    }
-
-    /// Replace the whole configuration (a reload), checked as every change is
-    /// ([`Shared::propose`]). `cancel` ends waits early (the process is stopping).
-    pub fn propose(&self, next: Config, cancel: &dyn Fn() -> bool) -> Result<u64, String> {
-        let _one = lock(&self.changing);
-        self.check_and_apply(next, &|| cancel() || self.stopping())
-    }
-
-    /// Every value's range; no key that cannot change at run time changed (named); the model
-    /// files it names load (off the pipeline thread, within a deadline); the whole pipeline
-    /// runs on a recent frame with it. Only then it replaces the configuration in force, with
-    /// its models, from the next frame on. On any error nothing changes.
-    fn check_and_apply(&self, next: Config, cancel: &dyn Fn() -> bool) -> Result<u64, String> {
-        next.validate().map_err(|e| e.to_string())?;
-        let (current, models) = self.config_and_models();
-        let fixed: Vec<String> = current
-            .changed_keys(&next)
-            .into_iter()
-            .filter(|k| Config::is_fixed_key(k))
-            .map(|k| format!("`{k}`"))
-            .collect();
-        if !fixed.is_empty() {
-            return Err(format!(
-                "{} cannot be changed at run time (restart the daemon)",
-                fixed.join(", ")
-            ));
-        }
-        let models = models.load_changed(&next.classify, cancel)?;
-        super::dry_run::try_on_last_frame(&self.last_frame, &next, &models, cancel)?;
-        *lock(&self.config) = (next, models);
-        Ok(self.config_version.fetch_add(1, Ordering::SeqCst) + 1)
     }
 
     pub fn set_state(&self, s: DeviceState) {
