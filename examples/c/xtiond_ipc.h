@@ -170,8 +170,13 @@ typedef struct xtiond_status {
     uint64_t frames_corrupt;        /* corrupt frames the camera skipped */
     uint64_t frames_produced;       /* = frames_in + frames_dropped_device + frames_corrupt */
     uint32_t reconnect_delay_ms;    /* while the camera is away: wait before the next attempt */
-    uint32_t _pad2;
+    uint32_t open_world;            /* XTIOND_OPEN_WORLD_*: can the model say "unknown"? */
 } xtiond_status_t;
+
+/* xtiond_status_t.open_world (daemons before the field wrote 0) */
+#define XTIOND_OPEN_WORLD_NO_MODEL 0u  /* no classifier: nothing is named */
+#define XTIOND_OPEN_WORLD_CLOSED 1u    /* no unknown-object hypothesis: objects it was not taught may be named */
+#define XTIOND_OPEN_WORLD_OPEN 2u      /* objects unlike the training data are published as unknown */
 
 /* ---- control (request-response) ---------------------------------------------------------- */
 
@@ -309,7 +314,7 @@ XTIOND_ASSERT_OFFSET(xtiond_status_t, last_error, 200);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, frames_corrupt, 360);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, frames_produced, 368);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, reconnect_delay_ms, 376);
-XTIOND_ASSERT_OFFSET(xtiond_status_t, _pad2, 380);
+XTIOND_ASSERT_OFFSET(xtiond_status_t, open_world, 380);
 
 XTIOND_ASSERT_SIZE(xtiond_control_request_t, 2052);
 XTIOND_ASSERT_ALIGN(xtiond_control_request_t, 4);

@@ -115,7 +115,7 @@ class Status(ctypes.Structure):
         ("frames_corrupt", ctypes.c_uint64),
         ("frames_produced", ctypes.c_uint64),
         ("reconnect_delay_ms", ctypes.c_uint32),
-        ("_pad2", ctypes.c_uint32),
+        ("open_world", ctypes.c_uint32),  # 0 no model, 1 closed (never "unknown"), 2 open
     ]
 
     @staticmethod

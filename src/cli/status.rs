@@ -41,6 +41,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             "copies      {} per frame (driver → shared memory)",
             s.copies_per_frame
         );
+        use xtiond_client::transport::status::open_world;
+        println!(
+            "model       {}",
+            match s.open_world {
+                open_world::OPEN => "open world: objects unlike its training data are published as unknown",
+                open_world::CLOSED => "no unknown-object hypothesis: an object it was not taught may be named",
+                _ => "none loaded: objects are not named",
+            }
+        );
         if !s.last_error().is_empty() {
             println!("last error  {}", s.last_error());
         }

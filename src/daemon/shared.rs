@@ -122,6 +122,16 @@ impl Shared {
         lock(&self.config).clone()
     }
 
+    /// What the model in force says of objects it was not taught (`Status::open_world`).
+    pub fn open_world(&self) -> u32 {
+        use xtiond_client::transport::status::open_world::{CLOSED, NO_MODEL, OPEN};
+        match lock(&self.config).1.classifier() {
+            None => NO_MODEL,
+            Some(c) if c.has_novelty() => OPEN,
+            Some(_) => CLOSED,
+        }
+    }
+
     pub fn set_state(&self, s: DeviceState) {
         self.device_state.store(s as u32, Ordering::SeqCst);
     }
@@ -202,6 +212,7 @@ impl Shared {
             fps_out: (r.frames_processed - prev.1) as f32 / dt,
             copies_per_frame: self.copies.load(Ordering::SeqCst),
             no_plane: self.no_plane.load(Ordering::SeqCst) as u32,
+            open_world: self.open_world(),
             frames_corrupt: r.frames_corrupt,
             frames_produced: r.frames_produced(),
             reconnect_delay_ms: self.reconnect_delay_ms.load(Ordering::SeqCst) as u32,

@@ -105,7 +105,7 @@ fn rust_layout() -> BTreeSet<Fact> {
             frames_corrupt,
             frames_produced,
             reconnect_delay_ms,
-            _pad2
+            open_world
         ]
     );
     facts!(s, "xtiond_control_request_t", Request, [op, text]);

@@ -83,8 +83,32 @@ pub struct Status {
     pub frames_produced: u64,
     /// While the camera is away: the wait before the next attempt to open it (backoff).
     pub reconnect_delay_ms: u32,
-    pub _pad2: u32,
+    /// What the loaded model can say about objects it was not taught: one of [`open_world`]'s values.
+    /// (Daemons before this field wrote 0 here.)
+    pub open_world: u32,
 }
+
+/// Values of [`Status::open_world`].
+pub mod open_world {
+    /// No classifier is loaded (or the daemon predates the field): nothing is named.
+    pub const NO_MODEL: u32 = 0;
+    /// The model has no unknown-object hypothesis (no novelty part): every object is named
+    /// or unclassified, never "unknown", so an object it was not taught may be named.
+    pub const CLOSED: u32 = 1;
+    /// The model has the unknown-object hypothesis: objects unlike its training data are
+    /// published as unknown.
+    pub const OPEN: u32 = 2;
+    /// The value as a word, for JSON and logs.
+    pub fn name(v: u32) -> &'static str {
+        match v {
+            NO_MODEL => "no_model",
+            CLOSED => "closed",
+            OPEN => "open",
+            _ => "invalid",
+        }
+    }
+}
+
 
 impl Default for Status {
     fn default() -> Self {
@@ -113,7 +137,10 @@ impl Status {
     pub fn to_json(&self) -> serde_json::Value {
         let mut v = serde_json::to_value(self).unwrap_or_default();
         if let Some(o) = v.as_object_mut() {
-            o.remove("_pad2");
+            o.insert(
+                "open_world".into(),
+                open_world::name(self.open_world).into(),
+            );
             o.insert(
                 "device_state".into(),
                 serde_json::to_value(self.state()).unwrap_or_default(),
