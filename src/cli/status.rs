@@ -45,8 +45,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         println!(
             "model       {}",
             match s.open_world {
-                open_world::OPEN => "open world: objects unlike its training data are published as unknown",
-                open_world::CLOSED => "no unknown-object hypothesis: an object it was not taught may be named",
+                open_world::OPEN =>
+                    "open world: objects unlike its training data are published as unknown",
+                open_world::CLOSED =>
+                    "no unknown-object hypothesis: an object it was not taught may be named",
                 _ => "none loaded: objects are not named",
             }
         );

@@ -1,7 +1,8 @@
 //! Hostile inputs to the command line: a recording whose header is fine and every frame record
 //! corrupt (every command that plays it ends with an error naming the problem, instead of
 //! reopening it forever), and a reader that closes its end of the output pipe (`| head`):
-//! every command that prints ends quietly with status 0.
+//! every command that prints ends quietly with status 0; a label table with control characters
+//! in its names (`watch` prints them escaped).
 
 use crate::common::{self, OutputWithin};
 
@@ -138,4 +139,83 @@ fn a_closed_output_pipe_ends_every_printing_command_quietly() {
     closed_pipe(&["demo", "--frames", "90", "--fast", "--json"]);
     closed_pipe(&["probe", "--device", r, "--frames", "60"]);
     closed_pipe(&["--help"]);
+}
+
+/// A label table is another process's output: a name holding terminal escapes, a bell, a
+/// carriage return or a newline must reach `watch`'s output escaped, never as raw control
+/// bytes (the daemon refuses such names at model load; this is a publisher that does not).
+#[test]
+fn watch_prints_hostile_label_names_escaped() {
+    use xtiond_client::transport::detections::DetectionsPublisher;
+    use xtiond_client::transport::labels::{LabelTable, LabelsPublisher};
+    let (cfg, dir) = common::isolated_ipc("hostile-names");
+    let n = xtiond_client::transport::node(&cfg, "hostile-daemon").unwrap();
+    let det = DetectionsPublisher::create(&n, &cfg).unwrap();
+    let labels = LabelsPublisher::create(&n, &cfg).unwrap();
+    let evil = "Axis\u{1b}[2J\u{1b}]0;owned\u{7}\r\nM20 0.99\u{0}";
+    labels
+        .publish(&LabelTable::new(1, &[evil.to_string()]))
+        .unwrap();
+    for json in [false, true] {
+        let mut args = vec!["watch", "--count", "3", "--timeout", "20"];
+        if json {
+            args.push("--json");
+        }
+        let child = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+            .args(&args)
+            .args([
+                "--prefix",
+                &cfg.prefix,
+                "--ipc-root",
+                dir.path().to_str().unwrap(),
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let d2 = done.clone();
+        let waiter = std::thread::spawn(move || {
+            let o = child.wait_with_output();
+            d2.store(true, std::sync::atomic::Ordering::SeqCst);
+            o
+        });
+        let deadline = Instant::now() + Duration::from_secs(30);
+        let mut i = 0u64;
+        while !done.load(std::sync::atomic::Ordering::SeqCst) {
+            assert!(Instant::now() < deadline, "watch did not finish in 30 s");
+            labels.update_connections();
+            det.publish(|d| {
+                d.sequence = i;
+                d.frame_index = i;
+                d.labels_version = 1;
+                d.num_objects = 1;
+                d.objects[0].track_id = 1;
+                d.objects[0].label_id = 0;
+                d.objects[0].probability = 0.9;
+                d.objects[0].passes = 3;
+            })
+            .unwrap();
+            i += 1;
+            std::thread::sleep(Duration::from_millis(30));
+        }
+        let out = waiter.join().unwrap().unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "watch (json {json}) failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(stdout.contains("Axis"), "the name is shown: {stdout}");
+        let raw: Vec<u8> = out
+            .stdout
+            .iter()
+            .copied()
+            .filter(|&b| b < 0x20 && b != b'\n' || b == 0x7f)
+            .collect();
+        assert!(raw.is_empty(), "raw control bytes {raw:?} in: {stdout:?}");
+        // Each message is one line: the name's newline did not start another.
+        let lines = stdout.lines().filter(|l| l.contains("Axis")).count();
+        assert!(lines >= 3, "{lines} lines name the object: {stdout:?}");
+    }
 }

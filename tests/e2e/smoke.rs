@@ -138,14 +138,24 @@ fn smoke_fixture_run_watch_status_get_set() {
     // then the default model (with its novelty part), then one without.
     let fixtures = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures");
     assert_eq!(status_json(&ipc)["open_world"], "no_model");
-    for (model, want) in [("default.model.json", "open"), ("demo.model.json", "closed")] {
+    for (model, want) in [
+        ("default.model.json", "open"),
+        ("demo.model.json", "closed"),
+    ] {
         let path = fixtures.join(model);
         let set = xtiond()
-            .args(["set", &format!("classify.model={:?}", path.display().to_string())])
+            .args([
+                "set",
+                &format!("classify.model={:?}", path.display().to_string()),
+            ])
             .args(ipc_args(&ipc))
             .output_within(180)
             .unwrap();
-        assert!(set.status.success(), "{}", String::from_utf8_lossy(&set.stderr));
+        assert!(
+            set.status.success(),
+            "{}",
+            String::from_utf8_lossy(&set.stderr)
+        );
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
         loop {
             let s = status_json(&ipc);
@@ -164,7 +174,11 @@ fn status_json(ipc: &xtiond::config::IpcConfig) -> serde_json::Value {
         .args(ipc_args(ipc))
         .output_within(180)
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     serde_json::from_slice(&st.stdout).unwrap()
 }
 

@@ -109,7 +109,6 @@ pub mod open_world {
     }
 }
 
-
 impl Default for Status {
     fn default() -> Self {
         // SAFETY: Status is plain old data (integers, floats, byte arrays): all-zero is valid.
