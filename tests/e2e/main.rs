@@ -19,6 +19,7 @@ mod daemon_robustness;
 mod daemon_signals;
 mod error_lines;
 mod eval_scenes;
+mod frame_hoarders;
 mod hostile_inputs;
 mod hostile_page;
 mod hostile_params;
