@@ -60,9 +60,9 @@ pub const MAX_CONNECTIONS: usize = 32;
 /// Connections served at once from one client address (a browser opens up to 6).
 pub const MAX_PER_CLIENT: usize = 8;
 /// The connection threads' nice value: below the pipeline, which runs at the process's.
-const CONNECTION_NICE: libc::c_int = 10;
+pub const CONNECTION_NICE: libc::c_int = 10;
 /// The picture encoder's nice value.
-const ENCODER_NICE: libc::c_int = 15;
+pub const ENCODER_NICE: libc::c_int = 15;
 const PAGE: &str = include_str!("page.html");
 /// How long a control request may take: a change is checked (model files loaded within
 /// their deadline, a frame tried) before the daemon answers.
@@ -199,7 +199,7 @@ impl Server {
             std::thread::Builder::new()
                 .name("xtiond-ui".into())
                 .spawn(move || {
-                    lower_priority();
+                    run_below_pipeline(CONNECTION_NICE);
                     accept_loop(listener, &host, &bridge)
                 })
                 .map_err(|e| UiError::Spawn("accept", e))?
@@ -332,7 +332,7 @@ fn accept_loop(listener: TcpListener, host: &Arc<dyn Host>, bridge: &Arc<Bridge>
                 let spawned = std::thread::Builder::new()
                     .name("xtiond-ui-conn".into())
                     .spawn(move || {
-                        lower_priority();
+                        run_below_pipeline(CONNECTION_NICE);
                         serve(&stream, host.tap(), &bridge);
                         release2();
                     });
@@ -351,25 +351,16 @@ fn accept_loop(listener: TcpListener, host: &Arc<dyn Host>, bridge: &Arc<Bridge>
     }
 }
 
-/// Run the calling thread below the pipeline's priority (nice +10): when both want the CPU,
-/// the scheduler gives the pipeline about nine tenths of it.
-pub fn lower_priority() {
-    // SAFETY: setpriority on the calling thread's own id (Linux: per-thread nice values).
+/// Run the calling thread at `nice` (Linux: per-thread nice values), below the pipeline,
+/// which runs at the process's own: at +10, when both want the CPU, the scheduler gives the
+/// pipeline about nine tenths of it; at +15 about 97 %. The page's connections run at
+/// [`CONNECTION_NICE`], its picture encoder (its one heavy piece of work) at [`ENCODER_NICE`]
+/// (`SCHED_IDLE`, or +19, starved the picture on a busy machine).
+pub fn run_below_pipeline(nice: libc::c_int) {
+    // SAFETY: setpriority on the calling thread's own id.
     unsafe {
         let tid = libc::gettid();
-        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, CONNECTION_NICE);
-    }
-}
-
-/// Run the calling thread far below the pipeline's priority (nice +15: when it and the
-/// pipeline both want the CPU, the pipeline gets about 97 % of it), for drawing and encoding
-/// pictures, the page's one heavy piece of work. (`SCHED_IDLE`, or +19, starved the picture
-/// on a busy machine.)
-pub fn idle_priority() {
-    // SAFETY: setpriority on the calling thread's own id (Linux: per-thread nice values).
-    unsafe {
-        let tid = libc::gettid();
-        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, ENCODER_NICE);
+        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, nice);
     }
 }
 

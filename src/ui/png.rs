@@ -135,7 +135,7 @@ impl Pictures {
             std::thread::Builder::new()
                 .name("xtiond-ui-png".into())
                 .spawn_scoped(s, || {
-                    super::idle_priority();
+                    super::run_below_pipeline(super::ENCODER_NICE);
                     let drawn = scene.draw();
                     let json = scene.objects_json(&drawn);
                     let png = drawn.image.to_png(true).map_err(|e| e.to_string())?;

@@ -239,7 +239,7 @@ fn twenty_pollers_share_one_encoding_per_picture_and_cost_the_pipeline_no_frame(
                 // The clients' own work (here in the daemon's process) runs at the page's
                 // priority: what is measured is what the page costs the pipeline, not what
                 // the test's clients cost the machine.
-                xtiond::ui::lower_priority();
+                xtiond::ui::run_below_pipeline(xtiond::ui::CONNECTION_NICE);
                 let (mut ok, mut other) = (0u64, 0u64);
                 while t0.elapsed() < polling {
                     match get(addr, "/api/frame.png") {

@@ -281,3 +281,64 @@ fn held_control_clients_leave_slots_and_a_full_service_names_its_limit() {
     assert!(ok, "{err}");
     assert_eq!(out.trim(), "0.005");
 }
+
+/// A controller that sends changes back to back, each one tried on a frame before it is
+/// accepted, costs the pipeline no more frames than the same time without it: trials run
+/// below the pipeline's priority, one at a time, and every change is answered. (Switching
+/// `segment.method` back and forth five times a second does cost frames: the pipeline thread
+/// builds the other method's stages at each switch.)
+#[test]
+fn a_flood_of_changes_costs_the_pipeline_no_frame() {
+    let (ipc, dir) = common::isolated_ipc("hostile-flood");
+    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    let _daemon = DaemonProcess::spawn(&cfg);
+    let client = streaming(&ipc);
+    let period = Duration::from_secs(4);
+    // (processed, dropped) over `period`, while `during` runs.
+    let measure = |during: &mut dyn FnMut()| {
+        let before = client.status(Duration::from_secs(5)).unwrap();
+        let t0 = Instant::now();
+        while t0.elapsed() < period {
+            during();
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        let after = client.status(Duration::from_secs(5)).unwrap();
+        assert_eq!(after.frames_failed, 0, "{}", after.last_error());
+        (
+            after.frames_processed - before.frames_processed,
+            after.frames_dropped_pipeline - before.frames_dropped_pipeline,
+            after.config_version - before.config_version,
+        )
+    };
+    let quiet = measure(&mut || std::thread::sleep(Duration::from_millis(50)));
+    let (mut answered, mut accepted) = (0u64, 0u64);
+    let flood = measure(&mut || {
+        let a = match answered % 4 {
+            0 => "classify.threshold=0.65",
+            1 => "segment.plane_distance=0.012",
+            2 => "track.gate=0.06",
+            _ => "segment.plane_distance=0.01",
+        };
+        let (ok, why) = client
+            .set(&[a.to_string()], Duration::from_secs(15))
+            .unwrap();
+        if !ok {
+            eprintln!("{a}: refused: {why}");
+        }
+        answered += 1;
+        accepted += ok as u64;
+    });
+    eprintln!(
+        "quiet: {} processed, {} dropped; flood of {answered} changes ({accepted} accepted): {} processed, {} dropped",
+        quiet.0, quiet.1, flood.0, flood.1
+    );
+    assert!(
+        answered >= 8,
+        "only {answered} changes answered in {period:?}"
+    );
+    assert_eq!(flood.2, accepted, "every accepted change counted once");
+    assert!(
+        flood.1 <= quiet.1 + 2 && flood.0 as f64 >= 0.9 * quiet.0 as f64,
+        "the flood cost the pipeline frames: quiet {quiet:?}, flood {flood:?}"
+    );
+}
