@@ -1,8 +1,10 @@
 //! Eight clients at once — one reading slowly, one killed with SIGKILL mid-run — never stall
-//! or crash the daemon; every frame is processed or counted as dropped.
+//! or crash the daemon; every frame is processed or counted as dropped. More crashed clients
+//! than there are slots leave room for the next.
 
 use crate::common;
 
+use std::io::Read;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -123,4 +125,75 @@ fn eight_clients_one_slow_one_killed() {
         slow >= 5 && slow < r.frames_processed,
         "the slow client reads some, not all: {slow}"
     );
+}
+
+/// More crashed clients than the detections service has subscriber slots (16): each `watch`
+/// is killed with SIGKILL once it reads, leaving its port behind. Their slots come back (a
+/// new node clears dead ones), so the next client still connects and reads, and the daemon
+/// never noticed.
+#[test]
+fn more_crashed_clients_than_slots_leave_room_for_the_next() {
+    let (ipc, _dir) = common::isolated_ipc("crashed");
+    let mut cfg = Config {
+        ipc: ipc.clone(),
+        ..Config::default()
+    };
+    cfg.camera.uri = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/table.xrec")
+        .display()
+        .to_string();
+    cfg.camera.realtime = true;
+    cfg.camera.looping = true;
+    let daemon = Daemon::start(
+        cfg,
+        Options {
+            max_frames: None,
+            systemd: false,
+        },
+    )
+    .unwrap();
+    let root = ipc.root.as_ref().unwrap().to_str().unwrap().to_string();
+    let crashes = ipc.max_subscribers + 4;
+    for i in 0..crashes {
+        let mut victim = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+            .args([
+                "watch",
+                "--json",
+                "--prefix",
+                &ipc.prefix,
+                "--ipc-root",
+                &root,
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Wait for its first line: it is connected and reading.
+        let mut out = victim.stdout.take().unwrap();
+        let mut byte = [0u8; 1];
+        let t0 = Instant::now();
+        loop {
+            match out.read(&mut byte) {
+                Ok(1) if byte[0] == b'\n' => break,
+                Ok(1) => {}
+                _ => {
+                    let mut err = String::new();
+                    let _ = victim.stderr.take().unwrap().read_to_string(&mut err);
+                    panic!("client {i} of {crashes} ended without reading: {err}");
+                }
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(20),
+                "client {i} never read"
+            );
+        }
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe { libc::kill(victim.id() as i32, libc::SIGKILL) };
+        let _ = victim.wait();
+    }
+    let late = Client::connect_timeout(&ipc, Duration::from_secs(5)).unwrap();
+    assert!(late.wait(Duration::from_secs(5)).unwrap().is_some());
+    daemon.stop();
+    let r = daemon.join().unwrap();
+    assert_eq!(r.frames_failed, 0, "{r:?}");
 }
