@@ -3,7 +3,7 @@
 //! that of the pixel above it reuses its voxel, the rest look their cell up in an
 //! open-addressing (Fibonacci-hashed) table.
 
-use super::{CellIndex, VoxelGrid, EMPTY, EMPTY32, NO_VOXEL};
+use super::{add_point, CellIndex, VoxelGrid, EMPTY, EMPTY32, NO_VOXEL};
 use crate::pipeline::SegmentError;
 
 #[inline(always)]
@@ -112,13 +112,7 @@ impl VoxelGrid {
             }
             self.point_voxel[i] = vid;
             // sum the run in registers; flushed into the voxel when the run ends
-            acc_p[0] += p[0];
-            acc_p[1] += p[1];
-            acc_p[2] += p[2];
-            let c = rgb[i];
-            acc_c[0] += c[0] as u32;
-            acc_c[1] += c[1] as u32;
-            acc_c[2] += c[2] as u32;
+            add_point(&mut acc_p, &mut acc_c, p, &rgb[i]);
             acc_n += 1;
         }
         if run_vid != NO_VOXEL {

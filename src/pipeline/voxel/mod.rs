@@ -155,6 +155,15 @@ impl CellIndex {
     }
 }
 
+/// Add a point and its colour to a cell's running sums (the hashed and sorted passes).
+#[inline(always)]
+fn add_point(sum: &mut [f32; 3], color_sum: &mut [u32; 3], p: &[f32; 3], c: &[u8; 3]) {
+    for a in 0..3 {
+        sum[a] += p[a];
+        color_sum[a] += c[a] as u32;
+    }
+}
+
 impl VoxelGrid {
     /// Append a voxel: the mean of `m` points summing to `s`, colours summing to `c`.
     #[inline]

@@ -2,7 +2,7 @@
 //! `(cell key, point index)` packed into one `u64`, so the cost is linear in the number of
 //! points and independent of the scene; voxels come out in cell order (z slowest, x fastest).
 
-use super::{CellIndex, VoxelGrid, NO_VOXEL};
+use super::{add_point, CellIndex, VoxelGrid, NO_VOXEL};
 use crate::pipeline::radix::radix_sort;
 use crate::pipeline::SegmentError;
 
@@ -49,14 +49,7 @@ impl VoxelGrid {
             let vid = self.centroids.len() as u32;
             while j < keys.len() && keys[j] >> idx_bits == k {
                 let i = (keys[j] & mask) as usize;
-                let p = xyz[i];
-                s[0] += p[0];
-                s[1] += p[1];
-                s[2] += p[2];
-                let col = rgb[i];
-                c[0] += col[0] as u32;
-                c[1] += col[1] as u32;
-                c[2] += col[2] as u32;
+                add_point(&mut s, &mut c, &xyz[i], &rgb[i]);
                 self.point_voxel[i] = vid;
                 j += 1;
             }
