@@ -70,18 +70,12 @@ impl Section for CameraConfig {
         k.ensure((1..=MAX_HEIGHT).contains(&h), "height", || {
             format!("{}x{} outside 1x1..=640x480", self.width, self.height)
         })?;
-        k.ensure((1..=120).contains(&self.fps), "fps", || {
-            format!("must be in 1..=120, got {}", self.fps)
-        })?;
+        k.in_range("fps", self.fps, 1..=120)?;
         k.ensure(self.grab_timeout_ms > 0, "grab_timeout_ms", || {
             "must be at least 1"
         })?;
         let (first, max) = (self.reconnect_interval_ms, self.reconnect_max_ms);
-        k.ensure(
-            (1..=600_000).contains(&first),
-            "reconnect_interval_ms",
-            || format!("must be in 1..=600000, got {first}"),
-        )?;
+        k.in_range("reconnect_interval_ms", first, 1..=600_000)?;
         k.ensure((first..=600_000).contains(&max), "reconnect_max_ms", || {
             format!("must be in reconnect_interval_ms ({first})..=600000, got {max}")
         })?;

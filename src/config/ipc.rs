@@ -12,16 +12,8 @@ impl Section for IpcConfig {
         k.ensure((1..=64).contains(&self.prefix.len()), "prefix", || {
             "must be 1..=64 characters"
         })?;
-        k.ensure(
-            (1..=16).contains(&self.frame_buffer),
-            "frame_buffer",
-            || format!("must be in 1..=16, got {}", self.frame_buffer),
-        )?;
-        k.ensure(
-            (1..=256).contains(&self.max_subscribers),
-            "max_subscribers",
-            || format!("must be in 1..=256, got {}", self.max_subscribers),
-        )?;
+        k.in_range("frame_buffer", self.frame_buffer, 1..=16)?;
+        k.in_range("max_subscribers", self.max_subscribers, 1..=256)?;
         k.ensure(
             (4..=1024).contains(&self.max_control_clients),
             "max_control_clients",

@@ -116,6 +116,21 @@ impl Keys {
         })
     }
 
+    /// A whole number in `range`: the error says the range and the value.
+    fn in_range<T>(
+        &self,
+        key: &str,
+        v: T,
+        range: std::ops::RangeInclusive<T>,
+    ) -> Result<(), ConfigError>
+    where
+        T: PartialOrd + std::fmt::Display,
+    {
+        self.ensure(range.contains(&v), key, || {
+            format!("must be in {}..={}, got {v}", range.start(), range.end())
+        })
+    }
+
     /// A finite number in [0, max].
     fn within(&self, key: &str, v: f32, max: f32) -> Result<(), ConfigError> {
         self.ensure(v.is_finite() && (0.0..=max).contains(&v), key, || {

@@ -169,11 +169,7 @@ impl Section for SegmentConfig {
                 },
             )?;
         }
-        k.ensure(
-            (1..=100_000).contains(&self.plane_iterations),
-            "plane_iterations",
-            || format!("must be in 1..=100000, got {}", self.plane_iterations),
-        )?;
+        k.in_range("plane_iterations", self.plane_iterations, 1..=100_000)?;
         k.positive("plane_distance", self.plane_distance)?;
         k.resolvable("plane_distance", self.plane_distance)?;
         let f = self.plane_remaining_fraction;
@@ -204,9 +200,7 @@ impl Section for OrganizedConfig {
 
     fn validate(&self) -> Result<(), ConfigError> {
         let k = Keys::of(self);
-        k.ensure((1..=4).contains(&self.stride), "stride", || {
-            format!("must be in 1..=4, got {}", self.stride)
-        })?;
+        k.in_range("stride", self.stride, 1..=4)?;
         k.within("depth_jump_base", self.depth_jump_base, 1.0)?;
         k.within("depth_jump_quad", self.depth_jump_quad, 1.0)?;
         k.ensure(
@@ -214,11 +208,7 @@ impl Section for OrganizedConfig {
             "depth_jump_base",
             || "depth_jump_base and depth_jump_quad cannot both be 0 (no pixel would join)",
         )?;
-        k.ensure(
-            (1..=8).contains(&self.normal_radius),
-            "normal_radius",
-            || format!("must be in 1..=8, got {}", self.normal_radius),
-        )?;
+        k.in_range("normal_radius", self.normal_radius, 1..=8)?;
         let a = self.crease_angle_deg;
         k.ensure(
             a.is_finite() && a > 0.0 && a < 180.0,
