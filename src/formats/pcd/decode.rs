@@ -1,6 +1,6 @@
 //! Point data → [`PointCloud`]: `ascii`, `binary` and `binary_compressed` (LZF).
 
-use super::{PcdError, PcdField, PcdHeader};
+use super::{DataKind, PcdError, PcdField, PcdHeader};
 use crate::formats::lzf;
 use crate::geometry::pointcloud::PointCloud;
 
@@ -145,62 +145,95 @@ impl Builder {
     }
 }
 
+/// The error for point data that ends before what the header promises.
+fn truncated(name: &str, msg: impl Into<String>) -> PcdError {
+    PcdError::Truncated {
+        file: name.into(),
+        msg: msg.into(),
+    }
+}
+
 /// Bytes of the point records (POINTS × point size), or the error when that overflows.
 fn data_bytes(h: &PcdHeader, name: &str) -> Result<usize, PcdError> {
     h.point_bytes()
         .checked_mul(h.points)
-        .ok_or_else(|| PcdError::Truncated {
-            file: name.into(),
-            msg: "POINTS x point size overflows".into(),
-        })
+        .ok_or_else(|| truncated(name, "POINTS x point size overflows"))
 }
 
-pub(super) fn decode_binary(
+/// The point data after the header, decoded as its `DATA` line says: the layout of the fields
+/// and the cloud they fill are the same for the three encodings.
+pub(super) fn decode(
     h: &PcdHeader,
     data: &[u8],
+    data_line: usize,
     name: &str,
 ) -> Result<PointCloud, PcdError> {
     let lay = layout(h, name)?;
+    match h.data {
+        DataKind::Ascii => decode_ascii(h, &lay, data, data_line, name),
+        DataKind::Binary => {
+            let records = binary_records(h, data, name)?;
+            let mut b = Builder::new(h, &lay);
+            let pb = h.point_bytes();
+            for i in 0..h.points {
+                let rec = &records[i * pb..(i + 1) * pb];
+                let mut off = 0;
+                for (f, &role) in h.fields.iter().zip(&lay.roles) {
+                    if role != Role::Skip {
+                        b.set(role, f, i, &rec[off..off + f.size]);
+                    }
+                    off += f.bytes();
+                }
+            }
+            Ok(b.cloud)
+        }
+        DataKind::BinaryCompressed => {
+            let columns = decompress(h, data, name)?;
+            let mut b = Builder::new(h, &lay);
+            let mut base = 0usize;
+            for (f, &role) in h.fields.iter().zip(&lay.roles) {
+                let fb = f.bytes();
+                if role != Role::Skip {
+                    for i in 0..h.points {
+                        let o = base + i * fb;
+                        b.set(role, f, i, &columns[o..o + f.size]);
+                    }
+                }
+                base += fb * h.points;
+            }
+            Ok(b.cloud)
+        }
+    }
+}
+
+/// `binary` data: the POINTS point records, one after another (checked to be there).
+fn binary_records<'a>(h: &PcdHeader, data: &'a [u8], name: &str) -> Result<&'a [u8], PcdError> {
     let pb = h.point_bytes();
     let need = data_bytes(h, name)?;
     if data.len() < need {
-        return Err(PcdError::Truncated {
-            file: name.into(),
-            msg: format!(
+        return Err(truncated(
+            name,
+            format!(
                 "{} points of {pb} bytes need {need} bytes of binary data, the file has {}",
                 h.points,
                 data.len()
             ),
-        });
+        ));
     }
-    let mut b = Builder::new(h, &lay);
-    for i in 0..h.points {
-        let rec = &data[i * pb..(i + 1) * pb];
-        let mut off = 0;
-        for (f, &role) in h.fields.iter().zip(&lay.roles) {
-            if role != Role::Skip {
-                b.set(role, f, i, &rec[off..off + f.size]);
-            }
-            off += f.bytes();
-        }
-    }
-    Ok(b.cloud)
+    Ok(&data[..need])
 }
 
-pub(super) fn decode_compressed(
-    h: &PcdHeader,
-    data: &[u8],
-    name: &str,
-) -> Result<PointCloud, PcdError> {
-    let lay = layout(h, name)?;
+/// `binary_compressed` data (compressed and uncompressed size, then LZF) uncompressed: each
+/// field's values for all points, one field after another.
+fn decompress(h: &PcdHeader, data: &[u8], name: &str) -> Result<Vec<u8>, PcdError> {
     if data.len() < 8 {
-        return Err(PcdError::Truncated {
-            file: name.into(),
-            msg: format!(
+        return Err(truncated(
+            name,
+            format!(
                 "binary_compressed needs an 8-byte size header, the file has {} bytes of data",
                 data.len()
             ),
-        });
+        ));
     }
     let csize = u32::from_le_bytes([data[0], data[1], data[2], data[3]]) as usize;
     let usize_ = u32::from_le_bytes([data[4], data[5], data[6], data[7]]) as usize;
@@ -217,35 +250,21 @@ pub(super) fn decode_compressed(
         });
     }
     if data.len() - 8 < csize {
-        return Err(PcdError::Truncated {
-            file: name.into(),
-            msg: format!(
+        return Err(truncated(
+            name,
+            format!(
                 "compressed size is {csize} bytes but only {} follow",
                 data.len() - 8
             ),
-        });
+        ));
     }
-    let raw = if need == 0 {
-        Vec::new()
-    } else {
-        lzf::decompress(&data[8..8 + csize], need).map_err(|source| PcdError::Lzf {
-            file: name.into(),
-            source,
-        })?
-    };
-    let mut b = Builder::new(h, &lay);
-    let mut base = 0usize;
-    for (f, &role) in h.fields.iter().zip(&lay.roles) {
-        let fb = f.bytes();
-        if role != Role::Skip {
-            for i in 0..h.points {
-                let o = base + i * fb;
-                b.set(role, f, i, &raw[o..o + f.size]);
-            }
-        }
-        base += fb * h.points;
+    if need == 0 {
+        return Ok(Vec::new());
     }
-    Ok(b.cloud)
+    lzf::decompress(&data[8..8 + csize], need).map_err(|source| PcdError::Lzf {
+        file: name.into(),
+        source,
+    })
 }
 
 fn parse_float_tok(t: &str) -> Option<f64> {
@@ -256,13 +275,13 @@ fn parse_float_tok(t: &str) -> Option<f64> {
     t.parse::<f64>().ok()
 }
 
-pub(super) fn decode_ascii(
+fn decode_ascii(
     h: &PcdHeader,
+    lay: &Layout,
     data: &[u8],
     data_line: usize,
     name: &str,
 ) -> Result<PointCloud, PcdError> {
-    let lay = layout(h, name)?;
     let text = std::str::from_utf8(data).map_err(|e| PcdError::Ascii {
         file: name.into(),
         line: data_line
@@ -276,16 +295,16 @@ pub(super) fn decode_ascii(
     })?;
     // Never allocate from the header alone beyond what the text could hold.
     if h.points > text.len() / 2 + 1 {
-        return Err(PcdError::Truncated {
-            file: name.into(),
-            msg: format!(
+        return Err(truncated(
+            name,
+            format!(
                 "POINTS {} but only {} bytes of ascii data",
                 h.points,
                 text.len()
             ),
-        });
+        ));
     }
-    let mut b = Builder::new(h, &lay);
+    let mut b = Builder::new(h, lay);
     let mut i = 0usize;
     for (line, l) in (data_line + 1..).zip(text.lines()) {
         let l = l.trim();
@@ -354,10 +373,10 @@ pub(super) fn decode_ascii(
         i += 1;
     }
     if i < h.points {
-        return Err(PcdError::Truncated {
-            file: name.into(),
-            msg: format!("POINTS {} but only {i} ascii point lines", h.points),
-        });
+        return Err(truncated(
+            name,
+            format!("POINTS {} but only {i} ascii point lines", h.points),
+        ));
     }
     Ok(b.cloud)
 }

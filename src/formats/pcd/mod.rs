@@ -24,7 +24,7 @@ pub use write::{to_bytes, write};
 
 use crate::formats::lzf::LzfError;
 use crate::geometry::pointcloud::PointCloud;
-use decode::{decode_ascii, decode_binary, decode_compressed};
+use decode::decode;
 use std::path::Path;
 
 /// Errors reading or writing a PCD file. `file` is the path, or `<memory>` for [`parse`].
@@ -256,10 +256,6 @@ impl PcdError {
 
 fn parse_untidy(bytes: &[u8], name: &str) -> Result<PcdFile, PcdError> {
     let (header, data_start, data_line) = parse_header(bytes, name)?;
-    let cloud = match header.data {
-        DataKind::Ascii => decode_ascii(&header, &bytes[data_start..], data_line, name)?,
-        DataKind::Binary => decode_binary(&header, &bytes[data_start..], name)?,
-        DataKind::BinaryCompressed => decode_compressed(&header, &bytes[data_start..], name)?,
-    };
+    let cloud = decode(&header, &bytes[data_start..], data_line, name)?;
     Ok(PcdFile { header, cloud })
 }
