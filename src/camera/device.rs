@@ -745,22 +745,26 @@ mod tests {
     /// After a replug the camera has another USB URI: the serial finds it there.
     #[test]
     fn the_serial_finds_the_camera_at_its_new_uri() {
-        let before = devs(&[
-            ("1d27/0601@2/5", Some("1207240044")),
-            ("1d27/0601@2/6", Some("99")),
-        ]);
-        assert_eq!(
-            pick_by_serial("1207240044", &before).unwrap(),
-            "1d27/0601@2/5"
-        );
-        let after = devs(&[
-            ("1d27/0601@2/6", Some("99")),
-            ("1d27/0601@3/9", Some("1207240044")),
-        ]);
-        assert_eq!(
-            pick_by_serial("1207240044", &after).unwrap(),
-            "1d27/0601@3/9"
-        );
+        // (connected devices, where the serial is): before the replug and after it
+        let replug = [
+            (
+                [
+                    ("1d27/0601@2/5", Some("1207240044")),
+                    ("1d27/0601@2/6", Some("99")),
+                ],
+                "1d27/0601@2/5",
+            ),
+            (
+                [
+                    ("1d27/0601@2/6", Some("99")),
+                    ("1d27/0601@3/9", Some("1207240044")),
+                ],
+                "1d27/0601@3/9",
+            ),
+        ];
+        for (connected, at) in replug {
+            assert_eq!(pick_by_serial("1207240044", &devs(&connected)).unwrap(), at);
+        }
         let e = pick_by_serial(
             "1207240044",
             &devs(&[("1d27/0601@2/6", Some("99")), ("x", None)]),

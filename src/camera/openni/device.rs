@@ -1,7 +1,7 @@
 //! An open OpenNI2 device ([`Device`]) and what OpenNI2 says about it ([`DeviceInfo`]).
 
 use super::mode::{modes_of, SensorType, VideoMode};
-use super::property::{self, ImageRegistration, OfDevice, Property, Value};
+use super::property::{self, property_methods, ImageRegistration, OfDevice, Property, Value};
 use super::{check, context::Context, cstr_field, status, sys, OniError};
 use std::cell::Cell;
 use std::ffi::{c_int, CString};
@@ -245,31 +245,12 @@ impl Device {
         self.get_property(property::device::SERIAL_NUMBER).ok()
     }
 
-    /// Whether the driver supports a device property.
-    pub fn is_property_supported<T: Value>(&self, p: Property<OfDevice, T>) -> bool {
-        // SAFETY: valid open handle.
-        unsafe { sys::oniDeviceIsPropertySupported(self.h(), p.id()) != 0 }
-    }
-
-    /// Set a device property (the value's type is the property's).
-    pub fn set_property<T: Value>(
-        &self,
-        p: Property<OfDevice, T>,
-        value: &T,
-    ) -> Result<(), OniError> {
-        p.write("oniDeviceSetProperty", value, |id, data, size| {
-            // SAFETY: valid open handle; `data` points to `size` readable bytes of the
-            // property's own C type for the call (`Property::write`).
-            unsafe { sys::oniDeviceSetProperty(self.h(), id, data, size) }
-        })
-    }
-
-    /// Read a device property into a value of its own type.
-    pub fn get_property<T: Value>(&self, p: Property<OfDevice, T>) -> Result<T, OniError> {
-        p.read("oniDeviceGetProperty", |id, data, size| {
-            // SAFETY: valid open handle; `data` has `*size` writable bytes, a buffer of the
-            // property's own C type (`Property::read`); OpenNI2 writes at most that many.
-            unsafe { sys::oniDeviceGetProperty(self.h(), id, data, size) }
-        })
-    }
+    property_methods!(
+        OfDevice,
+        "device",
+        (&self),
+        oniDeviceIsPropertySupported,
+        oniDeviceSetProperty,
+        oniDeviceGetProperty
+    );
 }

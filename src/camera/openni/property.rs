@@ -311,6 +311,51 @@ impl Value for String {
     }
 }
 
+/// The typed property methods of a handle owner (`Device`, `Stream`): `is_property_supported`,
+/// `set_property` and `get_property` over OpenNI2's three calls for that owner, written once for
+/// both. The third argument is the receiver of `set_property`, `(&self)` or `(&mut self)`; then
+/// the names of the `is supported`, `set` and `get` calls. The type the methods are for must
+/// have `fn h(&self)` returning its open handle.
+macro_rules! property_methods {
+    ($owner:ty, $what:literal, (&self), $($calls:ident),+) => {
+        property_methods!(@ $owner, $what, [], $($calls),+);
+    };
+    ($owner:ty, $what:literal, (&mut self), $($calls:ident),+) => {
+        property_methods!(@ $owner, $what, [mut], $($calls),+);
+    };
+    (@ $owner:ty, $what:literal, [$($set_mut:tt)?], $is_supported:ident, $set:ident, $get:ident) => {
+        #[doc = concat!("Whether the driver supports a ", $what, " property.")]
+        pub fn is_property_supported<T: Value>(&self, p: Property<$owner, T>) -> bool {
+            // SAFETY: `self.h()` is this owner's open handle.
+            unsafe { sys::$is_supported(self.h(), p.id()) != 0 }
+        }
+
+        #[doc = concat!("Set a ", $what, " property (the value's type is the property's).")]
+        pub fn set_property<T: Value>(
+            &$($set_mut)? self,
+            p: Property<$owner, T>,
+            value: &T,
+        ) -> Result<(), OniError> {
+            p.write(stringify!($set), value, |id, data, size| {
+                // SAFETY: `self.h()` is this owner's open handle; `data` points to `size`
+                // readable bytes of the property's own C type for the call (`Property::write`).
+                unsafe { sys::$set(self.h(), id, data, size) }
+            })
+        }
+
+        #[doc = concat!("Read a ", $what, " property into a value of its own type.")]
+        pub fn get_property<T: Value>(&self, p: Property<$owner, T>) -> Result<T, OniError> {
+            p.read(stringify!($get), |id, data, size| {
+                // SAFETY: `self.h()` is this owner's open handle; `data` has `*size` writable
+                // bytes, a buffer of the property's own C type (`Property::read`); OpenNI2
+                // writes at most that many.
+                unsafe { sys::$get(self.h(), id, data, size) }
+            })
+        }
+    };
+}
+pub(super) use property_methods;
+
 /// `NAME: Type = SYS_ID` lines as `pub const NAME: Property<Owner, Type>` constants named by
 /// their `NAME` (doc comments carried over).
 macro_rules! properties {

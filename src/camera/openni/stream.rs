@@ -4,7 +4,7 @@ use super::allocator::{alloc_trampoline, free_trampoline, AllocCookie, ALLOC_COO
 use super::context::{note_stop, sleep_until};
 use super::device::{Device, DeviceHandle};
 use super::mode::{modes_of, SensorType, VideoMode};
-use super::property::{self, OfStream, Property, Value};
+use super::property::{self, property_methods, OfStream, Property, Value};
 use super::{check, status, sys, FrameAllocator, OniError, DRIVER_THREAD_GRACE};
 use std::cell::Cell;
 use std::ffi::c_int;
@@ -216,33 +216,14 @@ impl Stream {
         self.set_property(property::stream::MIRRORING, &on)
     }
 
-    /// Whether the driver supports a stream property.
-    pub fn is_property_supported<T: Value>(&self, p: Property<OfStream, T>) -> bool {
-        // SAFETY: valid stream handle.
-        unsafe { sys::oniStreamIsPropertySupported(self.h(), p.id()) != 0 }
-    }
-
-    /// Set a stream property (the value's type is the property's).
-    pub fn set_property<T: Value>(
-        &mut self,
-        p: Property<OfStream, T>,
-        value: &T,
-    ) -> Result<(), OniError> {
-        p.write("oniStreamSetProperty", value, |id, data, size| {
-            // SAFETY: valid stream handle; `data` points to `size` readable bytes of the
-            // property's own C type for the call (`Property::write`).
-            unsafe { sys::oniStreamSetProperty(self.h(), id, data, size) }
-        })
-    }
-
-    /// Read a stream property into a value of its own type.
-    pub fn get_property<T: Value>(&self, p: Property<OfStream, T>) -> Result<T, OniError> {
-        p.read("oniStreamGetProperty", |id, data, size| {
-            // SAFETY: valid stream handle; `data` has `*size` writable bytes, a buffer of the
-            // property's own C type (`Property::read`); OpenNI2 writes at most that many.
-            unsafe { sys::oniStreamGetProperty(self.h(), id, data, size) }
-        })
-    }
+    property_methods!(
+        OfStream,
+        "stream",
+        (&mut self),
+        oniStreamIsPropertySupported,
+        oniStreamSetProperty,
+        oniStreamGetProperty
+    );
 
     /// Let OpenNI2 take frame buffers from `allocator` instead of its own heap
     /// (`oniStreamSetFrameBuffersAllocator`). Only while the stream is stopped. Whether the
