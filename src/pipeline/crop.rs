@@ -1,28 +1,25 @@
 //! Stage 3: crop box in the camera frame (bounds inclusive, like PCL's `CropBox`).
 
+use super::columns::Columns;
+
 /// The voxels inside the crop box, as indices into the voxel grid plus a copy of their
 /// coordinates in structure-of-arrays form for the plane stage.
 #[derive(Debug, Default)]
 pub struct Cropped {
     /// Voxel index of each kept point.
     pub voxel: Vec<u32>,
-    pub x: Vec<f32>,
-    pub y: Vec<f32>,
-    pub z: Vec<f32>,
+    /// The kept points, in the same order.
+    pub points: Columns,
 }
 
 impl Cropped {
     pub fn run(&mut self, centroids: &[[f32; 3]], min: [f32; 3], max: [f32; 3]) {
         self.voxel.clear();
-        self.x.clear();
-        self.y.clear();
-        self.z.clear();
+        self.points.clear();
         for (i, p) in centroids.iter().enumerate() {
             if inside(p, &min, &max) {
                 self.voxel.push(i as u32);
-                self.x.push(p[0]);
-                self.y.push(p[1]);
-                self.z.push(p[2]);
+                self.points.push(*p);
             }
         }
     }
@@ -62,6 +59,6 @@ mod tests {
         let mut c = Cropped::default();
         c.run(&pts, [-0.4, -0.6, 0.2], [0.4, 0.35, 1.4]);
         assert_eq!(c.voxel, vec![0, 1]);
-        assert_eq!(c.z, vec![1.0, 1.4]);
+        assert_eq!(c.points.z, vec![1.0, 1.4]);
     }
 }

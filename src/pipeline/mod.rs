@@ -12,6 +12,7 @@
 //! frames allocates only the output clusters. See `docs/segmentation.md`.
 
 pub mod cluster;
+pub mod columns;
 pub mod crop;
 pub mod organized;
 pub mod plane;
@@ -437,8 +438,12 @@ impl Segmenter {
                 remaining_fraction: cfg.plane_remaining_fraction,
                 seed: RANSAC_SEED,
             };
-            self.planes
-                .run(&self.crop.x, &self.crop.y, &self.crop.z, &p);
+            self.planes.run(
+                &self.crop.points.x,
+                &self.crop.points.y,
+                &self.crop.points.z,
+                &p,
+            );
         }
         tm.plane = ms(t);
 
@@ -447,9 +452,7 @@ impl Segmenter {
             let _s = tracing::debug_span!("cluster").entered();
             self.rem_pts.clear();
             for &j in &self.planes.remaining {
-                let j = j as usize;
-                self.rem_pts
-                    .push([self.crop.x[j], self.crop.y[j], self.crop.z[j]]);
+                self.rem_pts.push(self.crop.points.get(j as usize));
             }
             self.clus.run(
                 &self.rem_pts,

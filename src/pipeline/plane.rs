@@ -14,6 +14,7 @@
 
 use crate::config::PlaneMode;
 use crate::geometry::vec3::{cross, dot, norm, sub};
+use crate::pipeline::columns::Columns;
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -45,9 +46,8 @@ pub struct PlaneRemoval {
     pub planes: Vec<Plane>,
     /// Per input point: 0 = no plane, k = inlier of plane k (1-based).
     pub plane_of: Vec<u8>,
-    ax: Vec<f32>,
-    ay: Vec<f32>,
-    az: Vec<f32>,
+    /// The active points, compacted (after the first plane).
+    active: Columns,
     next: Vec<u32>,
 }
 
@@ -150,19 +150,16 @@ impl PlaneRemoval {
             // compact the active points (all of them at first: no copy needed)
             let first = self.planes.is_empty();
             if !first {
-                self.ax.clear();
-                self.ay.clear();
-                self.az.clear();
+                self.active.clear();
                 for &i in &self.remaining {
-                    self.ax.push(x[i as usize]);
-                    self.ay.push(y[i as usize]);
-                    self.az.push(z[i as usize]);
+                    let i = i as usize;
+                    self.active.push([x[i], y[i], z[i]]);
                 }
             }
             let (ax, ay, az) = if first {
                 (x, y, z)
             } else {
-                (&self.ax[..], &self.ay[..], &self.az[..])
+                (&self.active.x[..], &self.active.y[..], &self.active.z[..])
             };
             let Some(model) = ransac(ax, ay, az, &mut rng, p) else {
                 break;

@@ -13,6 +13,7 @@
 //! out and the next one is fitted, up to [`MAX_CANDIDATES`].
 
 use crate::config::PlaneMode;
+use crate::pipeline::columns::Columns;
 use crate::pipeline::plane::{ransac, signed_distance, PlaneParams};
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -38,34 +39,28 @@ pub struct Support {
 /// Buffers for [`SupportFinder::find`].
 #[derive(Debug, Default)]
 pub struct SupportFinder {
-    x: Vec<f32>,
-    y: Vec<f32>,
-    z: Vec<f32>,
+    samples: Columns,
     keep: Vec<bool>,
 }
 
 impl SupportFinder {
     /// Empties the sample set.
     pub fn clear(&mut self) {
-        self.x.clear();
-        self.y.clear();
-        self.z.clear();
+        self.samples.clear();
     }
 
     /// Adds one sampled point.
     #[inline]
     pub fn push(&mut self, p: [f32; 3]) {
-        self.x.push(p[0]);
-        self.y.push(p[1]);
-        self.z.push(p[2]);
+        self.samples.push(p);
     }
 
     pub fn len(&self) -> usize {
-        self.x.len()
+        self.samples.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.x.is_empty()
+        self.samples.is_empty()
     }
 
     /// The support plane of the pushed samples, if any candidate qualifies.
@@ -76,7 +71,7 @@ impl SupportFinder {
         max_tilt_deg: f32,
         seed: u64,
     ) -> Option<Support> {
-        let n = self.x.len();
+        let n = self.samples.len();
         if n < 3 {
             return None;
         }
@@ -89,23 +84,25 @@ impl SupportFinder {
         };
         let cos_tilt = max_tilt_deg.to_radians().cos();
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-        let (mut ax, mut ay, mut az) = (self.x.clone(), self.y.clone(), self.z.clone());
+        // the candidates' points: all samples at first, then those no rejected plane took
+        let mut a = self.samples.clone();
         for _ in 0..MAX_CANDIDATES {
-            if ax.len() < 3 {
+            if a.len() < 3 {
                 return None;
             }
-            let m = ransac(&ax, &ay, &az, &mut rng, &p)?;
+            let m = ransac(&a.x, &a.y, &a.z, &mut rng, &p)?;
             // inliers (among the remaining candidates' points), their centroid, and points
             // below the plane among all samples
             let (mut inl, mut c) = (0u32, [0f64; 3]);
             self.keep.clear();
-            for i in 0..ax.len() {
-                let is_in = signed_distance(&m, [ax[i], ay[i], az[i]]).abs() <= distance;
+            for i in 0..a.len() {
+                let q = a.get(i);
+                let is_in = signed_distance(&m, q).abs() <= distance;
                 if is_in {
                     inl += 1;
-                    c[0] += ax[i] as f64;
-                    c[1] += ay[i] as f64;
-                    c[2] += az[i] as f64;
+                    c[0] += q[0] as f64;
+                    c[1] += q[1] as f64;
+                    c[2] += q[2] as f64;
                 }
                 self.keep.push(!is_in);
             }
@@ -114,7 +111,7 @@ impl SupportFinder {
             }
             let below_t = -BELOW_DISTANCES * distance;
             let below = (0..n)
-                .filter(|&i| signed_distance(&m, [self.x[i], self.y[i], self.z[i]]) < below_t)
+                .filter(|&i| signed_distance(&m, self.samples.get(i)) < below_t)
                 .count();
             let c = [c[0] / inl as f64, c[1] / inl as f64, c[2] / inl as f64];
             let len = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
@@ -132,18 +129,7 @@ impl SupportFinder {
                 });
             }
             // take this plane's inliers out and try the next largest
-            let mut j = 0;
-            for i in 0..ax.len() {
-                if self.keep[i] {
-                    ax[j] = ax[i];
-                    ay[j] = ay[i];
-                    az[j] = az[i];
-                    j += 1;
-                }
-            }
-            ax.truncate(j);
-            ay.truncate(j);
-            az.truncate(j);
+            a.retain(&self.keep);
         }
         None
     }
