@@ -24,28 +24,48 @@ pub const MIN_OBJECT_PX: u64 = 100;
 pub const IOU_MATCH: f64 = 0.5;
 pub const COVER_FRAC: f64 = 0.2;
 
-/// Scores of one frame (or sums over frames).
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
-pub struct Quality {
-    pub frames: u32,
-    /// Ground-truth objects with ≥ 100 valid points.
-    pub objects: u32,
-    pub small_ignored: u32,
-    /// Objects with a cluster of IoU ≥ 0.5.
-    pub matched: u32,
-    pub over_seg: u32,
-    /// Over-segmentations of objects annotated as one part.
-    pub over_seg_one_part: u32,
-    pub under_seg: u32,
-    pub clusters: u32,
-    /// Clusters with IoU < 0.5 against every object.
-    pub unmatched_clusters: u32,
-    pub sum_best_iou: f64,
-    /// Sums over frames of the overlap precision, recall and F-measure (UOIS-Net's protocol);
-    /// see [`Quality::overlap`].
-    pub sum_overlap_p: f64,
-    pub sum_overlap_r: f64,
-    pub sum_overlap_f: f64,
+/// A struct of counts and sums with `add`, which adds another's field by field: the fields
+/// are listed once, so none can be left out of the sum over frames.
+macro_rules! summed {
+    ($(#[$m:meta])* pub struct $name:ident { $($(#[$fm:meta])* pub $f:ident: $t:ty,)* }) => {
+        $(#[$m])*
+        pub struct $name {
+            $($(#[$fm])* pub $f: $t,)*
+        }
+
+        impl $name {
+            /// Adds `o`'s counts and sums to these (frames to a total).
+            pub fn add(&mut self, o: &$name) {
+                $(self.$f += o.$f;)*
+            }
+        }
+    };
+}
+
+summed! {
+    /// Scores of one frame (or sums over frames).
+    #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+    pub struct Quality {
+        pub frames: u32,
+        /// Ground-truth objects with ≥ 100 valid points.
+        pub objects: u32,
+        pub small_ignored: u32,
+        /// Objects with a cluster of IoU ≥ 0.5.
+        pub matched: u32,
+        pub over_seg: u32,
+        /// Over-segmentations of objects annotated as one part.
+        pub over_seg_one_part: u32,
+        pub under_seg: u32,
+        pub clusters: u32,
+        /// Clusters with IoU < 0.5 against every object.
+        pub unmatched_clusters: u32,
+        pub sum_best_iou: f64,
+        /// Sums over frames of the overlap precision, recall and F-measure (UOIS-Net's protocol);
+        /// see [`Quality::overlap`].
+        pub sum_overlap_p: f64,
+        pub sum_overlap_r: f64,
+        pub sum_overlap_f: f64,
+    }
 }
 
 impl Quality {
@@ -73,22 +93,6 @@ impl Quality {
             self.sum_overlap_r / n,
             self.sum_overlap_f / n,
         )
-    }
-
-    pub fn add(&mut self, o: &Quality) {
-        self.frames += o.frames;
-        self.objects += o.objects;
-        self.small_ignored += o.small_ignored;
-        self.matched += o.matched;
-        self.over_seg += o.over_seg;
-        self.over_seg_one_part += o.over_seg_one_part;
-        self.under_seg += o.under_seg;
-        self.clusters += o.clusters;
-        self.unmatched_clusters += o.unmatched_clusters;
-        self.sum_best_iou += o.sum_best_iou;
-        self.sum_overlap_p += o.sum_overlap_p;
-        self.sum_overlap_r += o.sum_overlap_r;
-        self.sum_overlap_f += o.sum_overlap_f;
     }
 }
 
