@@ -51,6 +51,24 @@ impl Object {
         }
     }
 
+    /// This object standing on `below` (its bottom at the top of `below`).
+    pub fn on(self, below: &Object) -> Self {
+        Object {
+            base: below.base + below.height(),
+            ..self
+        }
+    }
+
+    /// This object leaning by `lean` (cos, sin) about its own x axis, raised so that the edge
+    /// of its bottom it tips over stays on the table.
+    pub fn leaning(self, lean: [f64; 2]) -> Self {
+        Object {
+            base: self.base + self.extents()[1] / 2.0 * lean[1],
+            lean,
+            ..self
+        }
+    }
+
     /// Table coordinates → the object's own frame (x, y across its footprint, z up from its
     /// bottom).
     pub(super) fn to_local(&self, p: V3) -> V3 {
@@ -119,6 +137,13 @@ pub struct SynthConfig {
     pub objects: Vec<Object>,
 }
 
+// The paints of the objects (RGB), shared by the scenes.
+const RED: [u8; 3] = [200, 40, 35];
+const BLUE: [u8; 3] = [40, 70, 190];
+const GREEN: [u8; 3] = [50, 160, 60];
+const YELLOW: [u8; 3] = [220, 190, 40];
+const STEEL: [u8; 3] = [150, 150, 140];
+
 // cos/sin of the angles used, as literals (deterministic everywhere).
 const COS50: f64 = 0.642_787_609_686_539_3;
 const SIN50: f64 = 0.766_044_443_118_978;
@@ -149,7 +174,7 @@ impl Default for SynthConfig {
                     },
                     [-0.20, 0.48],
                     [COS20, SIN20],
-                    [200, 40, 35],
+                    RED,
                 ),
                 Object::new(
                     "blue_can",
@@ -159,7 +184,7 @@ impl Default for SynthConfig {
                     },
                     [0.02, 0.60],
                     [1.0, 0.0],
-                    [40, 70, 190],
+                    BLUE,
                 ),
                 Object::new(
                     "green_box",
@@ -168,7 +193,7 @@ impl Default for SynthConfig {
                     },
                     [0.22, 0.45],
                     [COS35, -SIN35],
-                    [50, 160, 60],
+                    GREEN,
                 ),
                 Object::new(
                     "nut",
@@ -179,7 +204,7 @@ impl Default for SynthConfig {
                     },
                     [0.0, 0.36],
                     [1.0, 0.0],
-                    [150, 150, 140],
+                    STEEL,
                 ),
                 Object::new(
                     "yellow_cup",
@@ -189,7 +214,7 @@ impl Default for SynthConfig {
                     },
                     [0.20, 0.70],
                     [1.0, 0.0],
-                    [220, 190, 40],
+                    YELLOW,
                 ),
             ],
         }
@@ -207,6 +232,12 @@ const SIN15: f64 = 0.258_819_045_102_520_8;
 const COS25: f64 = 0.906_307_787_036_649_9;
 const SIN25: f64 = 0.422_618_261_740_699_4;
 
+/// The can of the `book` and `leaning` scenes.
+const CAN: Shape = Shape::Cylinder {
+    radius: 0.033,
+    height: 0.12,
+};
+
 impl SynthConfig {
     /// The scene called `name` (one of [`SCENES`]), with the default camera and noise.
     pub fn scene(name: &str) -> Result<SynthConfig, SynthError> {
@@ -222,36 +253,35 @@ impl SynthConfig {
                     b([0.12, 0.08, 0.10]),
                     [-0.06, 0.55],
                     upright,
-                    [200, 40, 35],
+                    RED,
                 ),
                 Object::new(
                     "right_box",
                     b([0.10, 0.10, 0.14]),
                     [0.05, 0.55],
                     upright,
-                    [40, 70, 190],
+                    BLUE,
                 ),
             ],
             // a box lying on a larger box
-            "stacked" => vec![
-                Object::new(
+            "stacked" => {
+                let bottom = Object::new(
                     "bottom_box",
                     b([0.16, 0.12, 0.06]),
                     [0.0, 0.55],
                     upright,
-                    [50, 160, 60],
-                ),
-                Object {
-                    base: 0.06,
-                    ..Object::new(
-                        "top_box",
-                        b([0.10, 0.08, 0.07]),
-                        [0.01, 0.55],
-                        [COS15, SIN15],
-                        [220, 190, 40],
-                    )
-                },
-            ],
+                    GREEN,
+                );
+                let top = Object::new(
+                    "top_box",
+                    b([0.10, 0.08, 0.07]),
+                    [0.01, 0.55],
+                    [COS15, SIN15],
+                    YELLOW,
+                )
+                .on(&bottom);
+                vec![bottom, top]
+            }
             // a flat book (a large plane facing the camera, not a table) and a can beside it
             "book" => vec![
                 Object::new(
@@ -259,42 +289,14 @@ impl SynthConfig {
                     b([0.20, 0.14, 0.025]),
                     [-0.04, 0.52],
                     [COS15, -SIN15],
-                    [40, 70, 190],
+                    BLUE,
                 ),
-                Object::new(
-                    "can",
-                    Shape::Cylinder {
-                        radius: 0.033,
-                        height: 0.12,
-                    },
-                    [0.17, 0.62],
-                    upright,
-                    [200, 40, 35],
-                ),
+                Object::new("can", CAN, [0.17, 0.62], upright, RED),
             ],
             // a can leaning 25 degrees on the side of a box (yaw 90 degrees: it leans towards +x)
             "leaning" => vec![
-                Object::new(
-                    "box",
-                    b([0.08, 0.12, 0.15]),
-                    [0.05, 0.6],
-                    upright,
-                    [50, 160, 60],
-                ),
-                Object {
-                    base: 0.033 * SIN25,
-                    lean: [COS25, SIN25],
-                    ..Object::new(
-                        "can",
-                        Shape::Cylinder {
-                            radius: 0.033,
-                            height: 0.12,
-                        },
-                        [-0.07, 0.6],
-                        [0.0, 1.0],
-                        [220, 190, 40],
-                    )
-                },
+                Object::new("box", b([0.08, 0.12, 0.15]), [0.05, 0.6], upright, GREEN),
+                Object::new("can", CAN, [-0.07, 0.6], [0.0, 1.0], YELLOW).leaning([COS25, SIN25]),
             ],
             // seventeen small objects in rows, 3-4 cm apart: a busy frame for the view's labels
             "clutter" => (0..17)
