@@ -49,16 +49,21 @@ mod tests {
 
     #[test]
     fn keeps_points_in_the_box_bounds_included() {
-        let pts = [
-            [0.0, 0.0, 1.0],
-            [0.4, 0.35, 1.4],
-            [0.41, 0.0, 1.0],
-            [0.0, 0.0, 0.1],
-            [f32::NAN, 0.0, 1.0],
+        // each point, and whether the box [-0.4, -0.6, 0.2]..[0.4, 0.35, 1.4] keeps it
+        let cases = [
+            ([0.0, 0.0, 1.0], true),
+            ([0.4, 0.35, 1.4], true), // on the far corner: bounds are inside
+            ([0.41, 0.0, 1.0], false),
+            ([0.0, 0.0, 0.1], false),
+            ([f32::NAN, 0.0, 1.0], false), // NaN is inside no box
         ];
+        let pts: Vec<[f32; 3]> = cases.iter().map(|&(p, _)| p).collect();
         let mut c = Cropped::default();
         c.run(&pts, [-0.4, -0.6, 0.2], [0.4, 0.35, 1.4]);
-        assert_eq!(c.voxel, vec![0, 1]);
+        let kept: Vec<u32> = (0..cases.len() as u32)
+            .filter(|&i| cases[i as usize].1)
+            .collect();
+        assert_eq!(c.voxel, kept);
         assert_eq!(c.points.z, vec![1.0, 1.4]);
     }
 }
