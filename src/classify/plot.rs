@@ -5,6 +5,9 @@
 
 use super::metrics::{Metrics, UNCLASSIFIED};
 use super::Prediction;
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -218,24 +221,8 @@ fn curve(
     title: &str,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let rc = risk_coverage(results);
-    let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!("{title}: risk and coverage against the threshold"),
-            ("sans-serif", 20),
-        )
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(55)
-        .build_cartesian_2d(0f32..1f32, 0f64..1f64)?;
-    chart
-        .configure_mesh()
-        .x_desc("threshold on the top class probability")
-        .y_desc("fraction of clusters")
-        .light_line_style(RGBColor(242, 242, 242))
-        .label_style(("sans-serif", 14))
-        .draw()?;
+    let root = BitMapBackend::new(path, RISK_COVERAGE.size).into_drawing_area();
+    let mut chart = panel(&root, &RISK_COVERAGE, title, 0f32..1f32)?;
     let series: [(&str, RGBColor, usize); 3] = [
         ("TPR (correct and decided)", RGBColor(0, 140, 0), 1),
         ("FPR (wrong and decided)", RGBColor(210, 0, 0), 2),
@@ -255,39 +242,123 @@ fn curve(
                 )
             })
             .collect();
-        chart
-            .draw_series(LineSeries::new(pts, colour.stroke_width(2)))?
-            .label(name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+        trace(&mut chart, Stroke::Solid, pts, colour, name)?;
     }
     let grey = RGBColor(40, 40, 40);
-    chart
-        .draw_series(DashedLineSeries::new(
-            vec![(threshold, 0.0), (threshold, 1.0)],
-            8,
-            5,
-            grey.stroke_width(2),
-        ))?
-        .label(format!("threshold used ({threshold:.2})"))
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+    let used = format!("threshold used ({threshold:.2})");
+    let ends = vec![(threshold, 0.0), (threshold, 1.0)];
+    trace(&mut chart, Stroke::Dashed(2), ends, grey, used)?;
     let pink = RGBColor(230, 90, 90);
+    let ends = vec![(0.0, 0.01), (1.0, 0.01)];
+    trace(&mut chart, Stroke::Dashed(2), ends, pink, "FPR 0.01")?;
+    legend(&mut chart, SeriesLabelPosition::MiddleLeft)?;
+    root.present()?;
+    Ok(())
+}
+
+/// What tells the line plots apart: their size in pixels, what the caption says after the
+/// title, and the descriptions of the axes.
+struct Panel {
+    size: (u32, u32),
+    caption: &'static str,
+    x_desc: &'static str,
+    y_desc: &'static str,
+}
+
+const RISK_COVERAGE: Panel = Panel {
+    size: (900, 600),
+    caption: "risk and coverage against the threshold",
+    x_desc: "threshold on the top class probability",
+    y_desc: "fraction of clusters",
+};
+
+const RELIABILITY: Panel = Panel {
+    size: (800, 700),
+    caption: "reliability of the fused probability",
+    x_desc: "published probability of the top hypothesis (bin mean)",
+    y_desc: "fraction of tracks right",
+};
+
+/// The chart both line plots share: white, titled, `x` across and a fraction 0..1 up, with
+/// the mesh and the axis descriptions drawn.
+fn panel<'a, X>(
+    root: &DrawingArea<BitMapBackend<'a>, Shift>,
+    panel: &Panel,
+    title: &str,
+    x: X,
+) -> Result<Chart<'a, X::CoordDescType>, Box<dyn std::error::Error>>
+where
+    X: AsRangedCoord,
+    X::CoordDescType: ValueFormatter<X::Value>,
+{
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(root)
+        .caption(format!("{title}: {}", panel.caption), ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(x, 0f64..1f64)?;
     chart
-        .draw_series(DashedLineSeries::new(
-            vec![(0.0, 0.01), (1.0, 0.01)],
-            8,
-            5,
-            pink.stroke_width(2),
-        ))?
-        .label("FPR 0.01")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], pink));
+        .configure_mesh()
+        .x_desc(panel.x_desc)
+        .y_desc(panel.y_desc)
+        .light_line_style(RGBColor(242, 242, 242))
+        .label_style(("sans-serif", 14))
+        .draw()?;
+    Ok(chart)
+}
+
+/// A chart of [`panel`]: `X` across, a fraction up.
+type Chart<'a, X> = ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, RangedCoordf64>>;
+
+/// The short line that stands for a series in the legend.
+fn swatch(colour: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour)
+}
+
+/// How a [`trace`] is stroked.
+#[derive(Clone, Copy)]
+enum Stroke {
+    /// Solid, two pixels wide (the data).
+    Solid,
+    /// Dashes of 8 pixels, 5 apart, this many pixels wide (the references).
+    Dashed(u32),
+}
+
+/// A line through `pts`, named in the legend by a swatch of its colour.
+fn trace<X>(
+    chart: &mut Chart<'_, X>,
+    stroke: Stroke,
+    pts: Vec<(X::ValueType, f64)>,
+    colour: RGBColor,
+    name: impl Into<String>,
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    X: Ranged,
+    X::ValueType: Clone + 'static,
+{
+    let anno = match stroke {
+        Stroke::Solid => chart.draw_series(LineSeries::new(pts, colour.stroke_width(2)))?,
+        Stroke::Dashed(width) => {
+            chart.draw_series(DashedLineSeries::new(pts, 8, 5, colour.stroke_width(width)))?
+        }
+    };
+    anno.label(name).legend(swatch(colour));
+    Ok(())
+}
+
+/// The legend box, at `position`.
+fn legend<X: Ranged>(
+    chart: &mut Chart<'_, X>,
+    position: SeriesLabelPosition,
+) -> Result<(), Box<dyn std::error::Error>> {
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::MiddleLeft)
+        .position(position)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 14))
         .draw()?;
-    root.present()?;
     Ok(())
 }
 
@@ -321,34 +392,17 @@ fn reliability(
     series: &[ReliabilitySeries],
     title: &str,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let root = BitMapBackend::new(path, (800, 700)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!("{title}: reliability of the fused probability"),
-            ("sans-serif", 20),
-        )
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(55)
-        .build_cartesian_2d(0f64..1f64, 0f64..1f64)?;
-    chart
-        .configure_mesh()
-        .x_desc("published probability of the top hypothesis (bin mean)")
-        .y_desc("fraction of tracks right")
-        .light_line_style(RGBColor(242, 242, 242))
-        .label_style(("sans-serif", 14))
-        .draw()?;
+    let root = BitMapBackend::new(path, RELIABILITY.size).into_drawing_area();
+    let mut chart = panel(&root, &RELIABILITY, title, 0f64..1f64)?;
     let grey = RGBColor(120, 120, 120);
-    chart
-        .draw_series(DashedLineSeries::new(
-            vec![(0.0, 0.0), (1.0, 1.0)],
-            8,
-            5,
-            grey.stroke_width(1),
-        ))?
-        .label("perfectly calibrated")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+    let diagonal = vec![(0.0, 0.0), (1.0, 1.0)];
+    trace(
+        &mut chart,
+        Stroke::Dashed(1),
+        diagonal,
+        grey,
+        "perfectly calibrated",
+    )?;
     let colours = [
         RGBColor(0, 110, 200),
         RGBColor(210, 90, 0),
@@ -363,19 +417,10 @@ fn reliability(
             .filter(|b| b.2 > 0)
             .map(|b| (b.0, b.1))
             .collect();
-        chart
-            .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))?
-            .label(name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+        trace(&mut chart, Stroke::Solid, pts.clone(), colour, name.clone())?;
         chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()?;
+    legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
     root.present()?;
     Ok(())
 }
