@@ -13,6 +13,34 @@ fn sigmas(p: &Prepared, out: &mut [f32]) -> [f64; 3] {
     s
 }
 
+/// The five values both families start with, σ₀, σ₁, σ₂, σ₁/σ₀ and σ₂/σ₀, in `out[..5]`, and
+/// the sigmas; `None` (and `out` untouched) for a cloud without points.
+fn leading(p: &Prepared, out: &mut [f32]) -> Option<[f64; 3]> {
+    if p.local.is_empty() {
+        return None;
+    }
+    let s = sigmas(p, out);
+    out[3] = ratio(s[1], s[0]);
+    out[4] = ratio(s[2], s[0]);
+    Some(s)
+}
+
+/// The mean and the (population) standard deviation of the distances, from their sum and the
+/// sum of their squares; (0, 0) for none.
+fn mean_sd(distances: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut n, mut s1, mut s2) = (0usize, 0.0f64, 0.0f64);
+    for r in distances {
+        n += 1;
+        s1 += r;
+        s2 += r * r;
+    }
+    if n == 0 {
+        return (0.0, 0.0);
+    }
+    let mean = s1 / n as f64;
+    (mean, (s2 / n as f64 - mean * mean).max(0.0).sqrt())
+}
+
 /// `a / b`, or 0 when `b` is 0.
 fn ratio(a: f64, b: f64) -> f32 {
     if b > 0.0 {
@@ -38,26 +66,15 @@ pub mod histogram {
     /// Family F values.
     pub fn values(p: &Prepared) -> [f32; LEN] {
         let mut out = [0.0f32; LEN];
-        let n = p.local.len();
-        if n == 0 {
+        if super::leading(p, &mut out).is_none() {
             return out;
         }
-        let s = super::sigmas(p, &mut out);
-        out[3] = super::ratio(s[1], s[0]);
-        out[4] = super::ratio(s[2], s[0]);
-        let mut dmax = 0.0f32;
-        let (mut s1, mut s2) = (0.0f64, 0.0f64);
-        let mut d: Vec<f32> = Vec::with_capacity(n);
-        for q in &p.local {
-            let r = vec3::norm(*q);
-            dmax = dmax.max(r);
-            s1 += r as f64;
-            s2 += (r as f64) * (r as f64);
-            d.push(r);
-        }
-        let mean = s1 / n as f64;
+        let n = p.local.len();
+        let d: Vec<f32> = p.local.iter().map(|q| vec3::norm(*q)).collect();
+        let dmax = d.iter().fold(0.0f32, |m, &r| m.max(r));
+        let (mean, sd) = super::mean_sd(d.iter().map(|&r| r as f64));
         out[5] = mean as f32;
-        out[6] = (s2 / n as f64 - mean * mean).max(0.0).sqrt() as f32;
+        out[6] = sd as f32;
         if dmax > 0.0 {
             for r in d {
                 let b = ((r / dmax) * HIST_BINS as f32) as usize;
@@ -83,22 +100,12 @@ pub mod ratios {
     /// Family M values.
     pub fn values(p: &Prepared) -> [f32; LEN] {
         let mut out = [0.0f32; LEN];
-        let n = p.local.len();
-        if n == 0 {
+        let Some(s) = super::leading(p, &mut out) else {
             return out;
-        }
-        let s = super::sigmas(p, &mut out);
-        out[3] = super::ratio(s[1], s[0]);
-        out[4] = super::ratio(s[2], s[0]);
+        };
         out[5] = super::ratio(s[2], s[1]);
-        let (mut s1, mut s2) = (0.0f64, 0.0f64);
-        for q in &p.local {
-            let r = (vec3::norm2(*q) as f64).sqrt();
-            s1 += r;
-            s2 += r * r;
-        }
-        let mean = s1 / n as f64;
-        out[6] = (s2 / n as f64 - mean * mean).max(0.0).sqrt() as f32;
+        let distances = p.local.iter().map(|q| (vec3::norm2(*q) as f64).sqrt());
+        out[6] = super::mean_sd(distances).1 as f32;
         out
     }
 
