@@ -158,3 +158,16 @@ pub fn svm_rows(ds: &Dataset, cfg: &TrainConfig) -> (Vec<Vec<Vec<f32>>>, Vec<Vec
     };
     (variants, test)
 }
+
+/// The rows a final model trains on: every training variant of [`svm_rows`] (clean first, then
+/// the augmented copies), stacked, with each row's label.
+pub fn stacked_training_rows(ds: &Dataset, cfg: &TrainConfig) -> (Vec<Vec<f32>>, Vec<usize>) {
+    let (variants, _) = svm_rows(ds, cfg);
+    let mut x = Vec::new();
+    let mut y = Vec::new();
+    for v in variants {
+        x.extend(v);
+        y.extend(ds.samples.iter().map(|s| s.label));
+    }
+    (x, y)
+}

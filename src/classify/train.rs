@@ -3,6 +3,7 @@
 //! configuration trained on all of it (with its augmented rows, [`super::augment`]) and
 //! calibrated on its out-of-fold scores.
 
+use super::augment::stacked_training_rows;
 use super::calibrate::Calibration;
 use super::dataset::Dataset;
 use super::knn::KnnModel;
@@ -20,6 +21,16 @@ pub use super::augment::{
 pub use super::cv::{best, cross_validate, cv_knn, cv_metrics_at, cv_platt, cv_trees, CvResult};
 pub use super::placement::{folds, grouped_folds, placement_groups, PLACEMENT_GAP};
 pub use super::recipe::{Kind, Selection, TrainConfig, TrainError};
+
+/// Notes in the model's configuration how its training rows were augmented: the number of
+/// perturbed copies, and how strongly they were perturbed when there are any.
+fn record_augmentation(config: &mut BTreeMap<String, String>, cfg: &TrainConfig) {
+    config.insert("colour_augment".into(), cfg.augment.to_string());
+    if cfg.augment > 0 {
+        config.insert("augment_colour".into(), cfg.augment_colour.to_string());
+        config.insert("augment_geometry".into(), cfg.augment_geometry.to_string());
+    }
+}
 
 /// Cross-validates, then trains the selected configuration on all of `ds`.
 pub fn train(
@@ -63,19 +74,9 @@ pub fn train(
     let train_svm = |config: &mut BTreeMap<String, String>| -> Result<SvmModel, TrainError> {
         config.insert("features".into(), cfg.features.to_string());
         config.insert("colour_shift_cv".into(), cfg.colour_shift.to_string());
-        config.insert("colour_augment".into(), cfg.augment.to_string());
         config.insert("geometry_shift_cv".into(), cfg.geometry_shift.to_string());
-        if cfg.augment > 0 {
-            config.insert("augment_colour".into(), cfg.augment_colour.to_string());
-            config.insert("augment_geometry".into(), cfg.augment_geometry.to_string());
-        }
-        let (variants, _) = svm_rows(ds, cfg);
-        let mut x = Vec::new();
-        let mut yy = Vec::new();
-        for v in variants {
-            x.extend(v);
-            yy.extend_from_slice(&y);
-        }
+        record_augmentation(config, cfg);
+        let (x, yy) = stacked_training_rows(ds, cfg);
         let params = SvmParams {
             c: chosen.params["c"],
             eps: chosen.params["eps"],
@@ -90,11 +91,7 @@ pub fn train(
     };
     let train_trees = |config: &mut BTreeMap<String, String>| -> Result<TreesModel, TrainError> {
         config.insert("features".into(), cfg.features.to_string());
-        config.insert("colour_augment".into(), cfg.augment.to_string());
-        if cfg.augment > 0 {
-            config.insert("augment_colour".into(), cfg.augment_colour.to_string());
-            config.insert("augment_geometry".into(), cfg.augment_geometry.to_string());
-        }
+        record_augmentation(config, cfg);
         config.insert(
             "tree_grid".into(),
             serde_json::to_string(&serde_json::json!({
@@ -103,13 +100,7 @@ pub fn train(
             }))
             .unwrap_or_default(),
         );
-        let (variants, _) = svm_rows(ds, cfg);
-        let mut x = Vec::new();
-        let mut yy = Vec::new();
-        for v in variants {
-            x.extend(v);
-            yy.extend_from_slice(&y);
-        }
+        let (x, yy) = stacked_training_rows(ds, cfg);
         let tp = TreeParams {
             trees: cfg.trees,
             max_features: chosen.params["max_features"] as usize,
