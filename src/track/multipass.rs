@@ -117,17 +117,10 @@ pub fn fuse_views(
             predictions.len()
         ));
     }
+    check_clouds(predictions, num_classes)?;
     let mut members: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
-    for (i, (c, p)) in predictions.iter().enumerate() {
-        if *c >= num_classes {
-            return err(format!(
-                "cloud {i}: true class {c} out of range (num_classes {num_classes})"
-            ));
-        }
-        if let Err(e) = validate_probabilities(p, num_classes) {
-            return err(format!("cloud {i}: {e}"));
-        }
-        members.entry(groups[i]).or_default().push(i);
+    for (i, &g) in groups.iter().enumerate() {
+        members.entry(g).or_default().push(i);
     }
     let mut out = Vec::with_capacity(predictions.len());
     for (i, (c, _)) in predictions.iter().enumerate() {
@@ -174,16 +167,9 @@ fn fuse_random(
     if num_classes == 0 {
         return err("num_classes must be at least 1".into());
     }
+    check_clouds(predictions, num_classes)?;
     let mut by_class: Vec<Vec<usize>> = vec![Vec::new(); num_classes];
-    for (i, (c, p)) in predictions.iter().enumerate() {
-        if *c >= num_classes {
-            return err(format!(
-                "cloud {i}: true class {c} out of range (num_classes {num_classes})"
-            ));
-        }
-        if let Err(e) = validate_probabilities(p, num_classes) {
-            return err(format!("cloud {i}: {e}"));
-        }
+    for (i, (c, _)) in predictions.iter().enumerate() {
         by_class[*c].push(i);
     }
 
@@ -214,6 +200,23 @@ fn fuse_random(
         out.push((*c, f));
     }
     Ok(out)
+}
+
+/// Every cloud's true class is below `num_classes` and its probabilities are a distribution
+/// over them; else the first cloud that is not, and why.
+fn check_clouds(predictions: &[(usize, Vec<f32>)], num_classes: usize) -> Result<(), TrackError> {
+    let err = |m: String| Err(TrackError::Multipass(m));
+    for (i, (c, p)) in predictions.iter().enumerate() {
+        if *c >= num_classes {
+            return err(format!(
+                "cloud {i}: true class {c} out of range (num_classes {num_classes})"
+            ));
+        }
+        if let Err(e) = validate_probabilities(p, num_classes) {
+            return err(format!("cloud {i}: {e}"));
+        }
+    }
+    Ok(())
 }
 
 /// Counts over multi-pass decisions (the classification metrics proper, per class and with
