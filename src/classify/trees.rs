@@ -575,6 +575,19 @@ mod tests {
         FeatureSet::parse("A,C").unwrap()
     }
 
+    /// Fully grown trees (the defaults), this many.
+    fn forest(trees: usize) -> TreeParams {
+        TreeParams {
+            trees,
+            ..Default::default()
+        }
+    }
+
+    /// A forest of the three test classes on `set()`.
+    fn fit(x: &[Vec<f32>], y: &[usize], p: TreeParams) -> TreesModel {
+        TreesModel::train(set(), x, y, 3, p).unwrap()
+    }
+
     /// Two noisy Gaussian-ish blobs per class in 4-D (class c near (c, c, 0, 0)).
     fn data(n: usize, seed: u64) -> (Vec<Vec<f32>>, Vec<usize>) {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
@@ -596,11 +609,7 @@ mod tests {
     #[test]
     fn separable_classes_are_learnt_and_probabilities_sum_to_one() {
         let (x, y) = data(150, 3);
-        let p = TreeParams {
-            trees: 50,
-            ..Default::default()
-        };
-        let m = TreesModel::train(set(), &x, &y, 3, p).unwrap();
+        let m = fit(&x, &y, forest(50));
         assert_eq!(m.trees.len(), 50);
         let (xt, yt) = data(60, 4);
         let fast = FastForest::new(&m);
@@ -622,14 +631,13 @@ mod tests {
     fn deterministic_in_the_seed_and_validated_layout() {
         let (x, y) = data(90, 5);
         let p = TreeParams {
-            trees: 9,
             seed: 7,
-            ..Default::default()
+            ..forest(9)
         };
-        let a = TreesModel::train(set(), &x, &y, 3, p).unwrap();
-        let b = TreesModel::train(set(), &x, &y, 3, p).unwrap();
+        let a = fit(&x, &y, p);
+        let b = fit(&x, &y, p);
         assert_eq!(a, b);
-        let c = TreesModel::train(set(), &x, &y, 3, TreeParams { seed: 8, ..p }).unwrap();
+        let c = fit(&x, &y, TreeParams { seed: 8, ..p });
         assert_ne!(a.trees, c.trees);
         // Every tree is a valid preorder binary tree holding each row once (A,C has 4 values,
         // the rows have 4 features).
@@ -692,11 +700,10 @@ mod tests {
     fn compact_forest_predicts_exactly_like_the_stored_trees() {
         let (x, y) = data(120, 8);
         let p = TreeParams {
-            trees: 25,
             min_leaf: 2,
-            ..Default::default()
+            ..forest(25)
         };
-        let m = TreesModel::train(set(), &x, &y, 3, p).unwrap();
+        let m = fit(&x, &y, p);
         let fast = FastForest::new(&m);
         let (xt, _) = data(50, 9);
         for r in x.iter().chain(&xt) {
@@ -714,12 +721,11 @@ mod tests {
             r[0] += 2.0 * (r[3] - 0.1 * r[2]);
         }
         let p = TreeParams {
-            trees: 43,
             min_leaf: 1,
             seed: 3,
-            ..Default::default()
+            ..forest(43)
         };
-        let m = TreesModel::train(set(), &x, &y, 3, p).unwrap();
+        let m = fit(&x, &y, p);
         let depths: Vec<usize> = m.trees.iter().map(depth).collect();
         assert!(depths.iter().max() > depths.iter().min(), "{depths:?}");
         const { assert!(43 % LANES != 0) };
@@ -735,7 +741,7 @@ mod tests {
             assert_eq!(fast.probabilities(r), reference(&m, r), "row {r:?}");
         }
         // A forest of single leaves (one class only) walks no step.
-        let one = TreesModel::train(set(), &x[..10], &[1; 10], 3, p).unwrap();
+        let one = fit(&x[..10], &[1; 10], p);
         assert!(one.trees.iter().all(|t| t.feature.len() == 1));
         let p1 = FastForest::new(&one).probabilities(&x[0]);
         assert_eq!(p1, reference(&one, &x[0]));
@@ -749,11 +755,10 @@ mod tests {
     fn min_leaf_bounds_the_leaves_and_bad_input_is_refused() {
         let (x, y) = data(90, 6);
         let p = TreeParams {
-            trees: 5,
             min_leaf: 5,
-            ..Default::default()
+            ..forest(5)
         };
-        let m = TreesModel::train(set(), &x, &y, 3, p).unwrap();
+        let m = fit(&x, &y, p);
         for t in &m.trees {
             let mut s = 0u32;
             for &e in &t.leaf_end {
