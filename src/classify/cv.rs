@@ -105,20 +105,25 @@ fn score(m: &Metrics, sel: Selection) -> f64 {
     }
 }
 
-/// Out-of-fold forest probabilities (rows as in [`cv_platt`]).
-#[allow(clippy::too_many_arguments)]
-pub fn cv_trees(
-    set: &FeatureSet,
-    train_rows: &[Vec<Vec<f32>>],
-    test_rows: &[Vec<f32>],
-    y: &[usize],
-    nc: usize,
-    params: TreeParams,
-    fold: &[usize],
-    k: usize,
-) -> Result<Vec<Vec<f32>>, TrainError> {
-    out_of_fold(train_rows, test_rows, y, fold, k, |xt, yt| {
-        let m = TreesModel::train(set.clone(), xt, yt, nc, params)?;
+/// What the SVM and the forest cross-validations share: the rows to train on and to score, their
+/// labels, the number of classes and the folds.
+pub struct FoldRows<'a> {
+    pub set: &'a FeatureSet,
+    /// `train_rows[v][i]`: variant v (0 = clean, then colour-augmented copies) of sample i.
+    pub train_rows: &'a [Vec<Vec<f32>>],
+    /// `test_rows[i]`: what sample i looks like when held out.
+    pub test_rows: &'a [Vec<f32>],
+    pub y: &'a [usize],
+    pub nc: usize,
+    /// `fold[i]`: the fold sample i is held out in, below `k`.
+    pub fold: &'a [usize],
+    pub k: usize,
+}
+
+/// Out-of-fold forest probabilities.
+pub fn cv_trees(rows: &FoldRows, params: TreeParams) -> Result<Vec<Vec<f32>>, TrainError> {
+    out_of_fold(rows, |xt, yt| {
+        let m = TreesModel::train(rows.set.clone(), xt, yt, rows.nc, params)?;
         let fast = super::trees::FastForest::new(&m);
         Ok(move |x: &[f32]| fast.probabilities(x))
     })
@@ -127,13 +132,17 @@ pub fn cv_trees(
 /// Out-of-fold scores: for each of the `k` folds, `fit` trains on every variant of the other
 /// folds' samples and returns the scorer applied to the fold's held-out rows.
 fn out_of_fold<S: Fn(&[f32]) -> Vec<f32>>(
-    train_rows: &[Vec<Vec<f32>>],
-    test_rows: &[Vec<f32>],
-    y: &[usize],
-    fold: &[usize],
-    k: usize,
+    rows: &FoldRows,
     mut fit: impl FnMut(&[Vec<f32>], &[usize]) -> Result<S, TrainError>,
 ) -> Result<Vec<Vec<f32>>, TrainError> {
+    let FoldRows {
+        train_rows,
+        test_rows,
+        y,
+        fold,
+        k,
+        ..
+    } = *rows;
     let n = test_rows.len();
     let mut out = vec![Vec::new(); n];
     for f in 0..k {
@@ -159,21 +168,9 @@ fn pred(p: Vec<f32>) -> Prediction {
 }
 
 /// Out-of-fold raw Platt vectors of an SVM configuration.
-/// `train_rows[v][i]`: variant v (0 = clean, then colour-augmented copies) of sample i;
-/// `test_rows[i]`: what sample i looks like when held out.
-#[allow(clippy::too_many_arguments)]
-pub fn cv_platt(
-    set: &FeatureSet,
-    train_rows: &[Vec<Vec<f32>>],
-    test_rows: &[Vec<f32>],
-    y: &[usize],
-    nc: usize,
-    params: SvmParams,
-    fold: &[usize],
-    k: usize,
-) -> Result<Vec<Vec<f32>>, TrainError> {
-    out_of_fold(train_rows, test_rows, y, fold, k, |xt, yt| {
-        let m = SvmModel::train(set.clone(), xt, yt, nc, params)?;
+pub fn cv_platt(rows: &FoldRows, params: SvmParams) -> Result<Vec<Vec<f32>>, TrainError> {
+    out_of_fold(rows, |xt, yt| {
+        let m = SvmModel::train(rows.set.clone(), xt, yt, rows.nc, params)?;
         Ok(move |x: &[f32]| m.platt(x))
     })
 }
@@ -310,9 +307,22 @@ fn cv_once(
     let y: Vec<usize> = ds.samples.iter().map(|s| s.label).collect();
     let fold = fold.to_vec();
     let mut results: Vec<RawCv> = Vec::new();
+    // The feature rows of the SVM and the forest (k-NN alone reads CPH descriptors instead).
+    let (variants, test) = match cfg.kind {
+        Kind::Cph => (Vec::new(), Vec::new()),
+        Kind::Svm | Kind::Ensemble | Kind::Trees => svm_rows(ds, cfg),
+    };
+    let rows = FoldRows {
+        set: &cfg.features,
+        train_rows: &variants,
+        test_rows: &test,
+        y: &y,
+        nc,
+        fold: &fold,
+        k: cfg.folds,
+    };
     match cfg.kind {
         Kind::Svm | Kind::Ensemble => {
-            let (variants, test) = svm_rows(ds, cfg);
             // Out-of-fold k-NN probabilities per k (ensemble only), on the same folds.
             let knn: Vec<(usize, Vec<Vec<f32>>)> = if cfg.kind == Kind::Ensemble {
                 let dsc = cph_descriptors(ds, cfg.cph);
@@ -333,16 +343,7 @@ fn cv_once(
                         eps: m * d,
                         power: 1.0,
                     };
-                    let platt = cv_platt(
-                        &cfg.features,
-                        &variants,
-                        &test,
-                        &y,
-                        nc,
-                        params,
-                        &fold,
-                        cfg.folds,
-                    )?;
+                    let platt = cv_platt(&rows, params)?;
                     for &power in &cfg.power_grid {
                         let svm_p: Vec<Vec<f32>> =
                             platt.iter().map(|p| normalise(p, power)).collect();
@@ -394,7 +395,6 @@ fn cv_once(
             }
         }
         Kind::Trees => {
-            let (variants, test) = svm_rows(ds, cfg);
             let total = cfg.max_features_grid.len() * cfg.min_leaf_grid.len();
             let mut done = 0;
             for &mf in &cfg.max_features_grid {
@@ -405,16 +405,7 @@ fn cv_once(
                         min_leaf: ml,
                         seed: cfg.seed,
                     };
-                    let oof = cv_trees(
-                        &cfg.features,
-                        &variants,
-                        &test,
-                        &y,
-                        nc,
-                        tp,
-                        &fold,
-                        cfg.folds,
-                    )?;
+                    let oof = cv_trees(&rows, tp)?;
                     let mut params = BTreeMap::new();
                     params.insert("max_features".into(), mf as f64);
                     params.insert("min_leaf".into(), ml as f64);
