@@ -152,20 +152,11 @@ impl Family {
             Family::Extents => s(&["length", "width", "height"]),
             Family::PackedColour => s(&["median_packed_rgb", "mean_packed_rgb"]),
             Family::Count => s(&["n_points"]),
-            Family::Circles => {
-                let mut v = s(&["com_offset"]);
-                for k in 0..=circles::paper::SLICES {
-                    let p = if k == 0 {
-                        "circle".to_string()
-                    } else {
-                        format!("slice{}", k - 1)
-                    };
-                    v.push(format!("{p}_radius"));
-                    v.push(format!("{p}_radial_density"));
-                    v.push(format!("{p}_error_ratio"));
-                }
-                v
-            }
+            Family::Circles => circle_names(
+                ["com_offset", "circle", "slice"],
+                circles::paper::SLICES,
+                ["radius", "radial_density", "error_ratio"],
+            ),
             Family::Hsv => s(&[
                 "median_r",
                 "median_g",
@@ -185,9 +176,7 @@ impl Family {
                     "mean_centroid_dist",
                     "std_centroid_dist",
                 ]);
-                for k in 0..spread::histogram::HIST_BINS {
-                    v.push(format!("dist_hist{k}"));
-                }
+                v.extend(numbered("dist_hist", spread::histogram::HIST_BINS));
                 v
             }
             Family::DampedChromaticity => s(&[
@@ -214,9 +203,7 @@ impl Family {
             }
             Family::HsvHistogram => {
                 let mut v = s(&["mean_r", "mean_g", "mean_b", "std_saturation", "std_value"]);
-                for k in 0..hsv::histogram::V_BINS {
-                    v.push(format!("value_hist{k}"));
-                }
+                v.extend(numbered("value_hist", hsv::histogram::V_BINS));
                 v
             }
             Family::Grid => {
@@ -233,20 +220,11 @@ impl Family {
                 v.extend(s(&["density", "mean_abs_z"]));
                 v
             }
-            Family::ReferenceCircles => {
-                let mut v = s(&["ref_com_offset"]);
-                for k in 0..=circles::reference::SLICES {
-                    let p = if k == 0 {
-                        "ref_plane".to_string()
-                    } else {
-                        format!("ref_slice{}", k - 1)
-                    };
-                    v.push(format!("{p}_radius"));
-                    v.push(format!("{p}_error_ratio"));
-                    v.push(format!("{p}_radial_density"));
-                }
-                v
-            }
+            Family::ReferenceCircles => circle_names(
+                ["ref_com_offset", "ref_plane", "ref_slice"],
+                circles::reference::SLICES,
+                ["radius", "error_ratio", "radial_density"],
+            ),
             Family::MeanChromaticity => s(&["chromaticity_r", "chromaticity_g", "chromaticity_b"]),
             Family::SpreadRatios => s(&[
                 "spread0",
@@ -259,6 +237,31 @@ impl Family {
             ]),
         }
     }
+}
+
+/// `prefix0`, `prefix1`, ... (`n` names).
+fn numbered(prefix: &str, n: usize) -> impl Iterator<Item = String> + '_ {
+    (0..n).map(move |k| format!("{prefix}{k}"))
+}
+
+/// The names of a circle family: its centre-of-mass offset, then each of `measures` for the
+/// whole cluster and for each of the `slices` slices (`[offset, whole, slice]` name them:
+/// `{whole}_{measure}`, `{slice}{k}_{measure}`).
+fn circle_names(
+    [offset, whole, slice]: [&str; 3],
+    slices: usize,
+    measures: [&str; 3],
+) -> Vec<String> {
+    let mut v = vec![offset.to_string()];
+    for k in 0..=slices {
+        let p = if k == 0 {
+            whole.to_string()
+        } else {
+            format!("{slice}{}", k - 1)
+        };
+        v.extend(measures.iter().map(|m| format!("{p}_{m}")));
+    }
+    v
 }
 
 /// A sorted, duplicate-free set of families.
