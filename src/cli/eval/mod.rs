@@ -93,6 +93,7 @@ fn plot_available(asked: bool, built_with_plot: bool) -> anyhow::Result<()> {
 }
 
 /// The rows of a run: passes per track, their metrics and reliability.
+#[cfg(feature = "plot")]
 type Rows = [(usize, Metrics, Reliability)];
 
 /// confusion.png, risk_coverage.png (single passes) and reliability.png (every track length).
@@ -132,19 +133,6 @@ fn plots(
         files.risk_coverage.display(),
         rel.display()
     );
-    Ok(())
-}
-
-#[cfg(not(feature = "plot"))]
-fn plots(
-    _: &std::path::Path,
-    _: &std::path::Path,
-    _: &Classifier,
-    _: &[(usize, Prediction)],
-    _: &Metrics,
-    _: &Rows,
-    _: ViewsArg,
-) -> anyhow::Result<()> {
     Ok(())
 }
 
@@ -200,6 +188,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         )?;
         rows.push((n, m, rel));
     }
+    // (Without the feature `plot_available` has refused --plot already.)
+    #[cfg(feature = "plot")]
     if let Some(dir) = &a.plot {
         let single = Metrics::compute(clf.classes(), &res, threshold);
         plots(dir, model_path, &clf, &res, &single, &rows, a.views)?;
