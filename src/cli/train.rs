@@ -249,17 +249,18 @@ pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
         cfg.augment = DEFAULT_AUGMENT;
         cfg.geometry_shift = DEFAULT_GEOMETRY_SHIFT;
     }
-    if let Some(s) = a.colour_shift {
-        anyhow::ensure!((0.0..1.0).contains(&s), "--colour-shift {s} outside [0, 1)");
-        cfg.colour_shift = s;
-    }
-    if let Some(g) = a.geometry_shift {
-        anyhow::ensure!(
-            (0.0..0.9).contains(&g),
-            "--geometry-shift {g} outside [0, 0.9)"
-        );
-        cfg.geometry_shift = g;
-    }
+    set_within(
+        &mut cfg.colour_shift,
+        a.colour_shift,
+        0.0..1.0,
+        "--colour-shift",
+    )?;
+    set_within(
+        &mut cfg.geometry_shift,
+        a.geometry_shift,
+        0.0..0.9,
+        "--geometry-shift",
+    )?;
     if let Some(n) = a.augment {
         anyhow::ensure!(n <= 10, "--augment {n} > 10");
         cfg.augment = n;
@@ -268,20 +269,18 @@ pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
         cfg.augment_colour = DEFAULT_AUGMENT_COLOUR;
         cfg.augment_geometry = DEFAULT_AUGMENT_GEOMETRY;
     }
-    if let Some(s) = a.augment_colour {
-        anyhow::ensure!(
-            (0.0..1.0).contains(&s),
-            "--augment-colour {s} outside [0, 1)"
-        );
-        cfg.augment_colour = s;
-    }
-    if let Some(g) = a.augment_geometry {
-        anyhow::ensure!(
-            (0.0..0.9).contains(&g),
-            "--augment-geometry {g} outside [0, 0.9)"
-        );
-        cfg.augment_geometry = g;
-    }
+    set_within(
+        &mut cfg.augment_colour,
+        a.augment_colour,
+        0.0..1.0,
+        "--augment-colour",
+    )?;
+    set_within(
+        &mut cfg.augment_geometry,
+        a.augment_geometry,
+        0.0..0.9,
+        "--augment-geometry",
+    )?;
     cfg.grouped = match a.cv_folds {
         Some(FoldsArg::Placement) => true,
         Some(FoldsArg::Random) => false,
@@ -295,6 +294,26 @@ pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
         bins: a.cph_bins,
     };
     Ok(cfg)
+}
+
+/// Sets `*target` to the flag's value when it was given, refusing one outside `range`
+/// (`{flag} {v} outside [start, end)`).
+fn set_within(
+    target: &mut f32,
+    value: Option<f32>,
+    range: std::ops::Range<f32>,
+    flag: &str,
+) -> anyhow::Result<()> {
+    if let Some(v) = value {
+        anyhow::ensure!(
+            range.contains(&v),
+            "{flag} {v} outside [{}, {})",
+            range.start,
+            range.end
+        );
+        *target = v;
+    }
+    Ok(())
 }
 
 pub fn bar(total: u64, msg: &str) -> ProgressBar {
