@@ -95,6 +95,18 @@ fn check_leaf(leaf: f32) -> Result<(), CloudError> {
     }
 }
 
+/// A usable leaf, and one colour per point or none.
+fn check_points(leaf: f32, points: &[[f32; 3]], colors: &[[u8; 3]]) -> Result<(), CloudError> {
+    check_leaf(leaf)?;
+    if !colors.is_empty() && colors.len() != points.len() {
+        return Err(CloudError::ColourCount {
+            points: points.len(),
+            colors: colors.len(),
+        });
+    }
+    Ok(())
+}
+
 /// Occupied-voxel points of `points` (with one colour each, or none: black) on a `leaf` lattice
 /// aligned with `up` (see the module docs). The core of [`from_frame`] and [`from_cloud`]; also
 /// what a training-cloud export applies. Non-finite points are skipped.
@@ -104,13 +116,7 @@ pub fn voxelise(
     leaf: f32,
     up: Option<[f32; 3]>,
 ) -> Result<PointCloud, CloudError> {
-    check_leaf(leaf)?;
-    if !colors.is_empty() && colors.len() != points.len() {
-        return Err(CloudError::ColourCount {
-            points: points.len(),
-            colors: colors.len(),
-        });
-    }
+    check_points(leaf, points, colors)?;
     let b = basis(up)?;
     with_scratch(|sc| {
         let mut cells = Cells::new(sc, leaf, b);
@@ -208,13 +214,7 @@ pub fn from_cloud(
     leaf: f32,
     up: Option<[f32; 3]>,
 ) -> Result<PointCloud, CloudError> {
-    check_leaf(leaf)?;
-    if !cloud.colors.is_empty() && cloud.colors.len() != cloud.points.len() {
-        return Err(CloudError::ColourCount {
-            points: cloud.points.len(),
-            colors: cloud.colors.len(),
-        });
-    }
+    check_points(leaf, &cloud.points, &cloud.colors)?;
     let b = basis(up)?;
     with_scratch(|sc| {
         let mut cells = Cells::new(sc, leaf, b);
