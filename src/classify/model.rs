@@ -261,6 +261,7 @@ impl Model {
     /// Parses a model file's text (`path` is only used in errors).
     pub fn from_json(text: &str, path: &Path) -> Result<Model, ModelError> {
         let p = || path.to_path_buf();
+        let corrupt = |msg: String| ModelError::Corrupt { path: p(), msg };
         let mut v: serde_json::Value =
             serde_json::from_str(text).map_err(|e| ModelError::NotJson {
                 path: p(),
@@ -273,13 +274,10 @@ impl Model {
                 found: format.to_string(),
             });
         }
-        let version =
-            v.get("version")
-                .and_then(|x| x.as_u64())
-                .ok_or_else(|| ModelError::Corrupt {
-                    path: p(),
-                    msg: "missing or non-integer version".into(),
-                })?;
+        let version = v
+            .get("version")
+            .and_then(|x| x.as_u64())
+            .ok_or_else(|| corrupt("missing or non-integer version".into()))?;
         if !(MIN_VERSION as u64..=VERSION as u64).contains(&version) {
             return Err(ModelError::WrongVersion {
                 path: p(),
@@ -289,26 +287,14 @@ impl Model {
         let stored = v
             .get("sha256")
             .and_then(|x| x.as_str())
-            .ok_or_else(|| ModelError::Corrupt {
-                path: p(),
-                msg: "missing sha256".into(),
-            })?
+            .ok_or_else(|| corrupt("missing sha256".into()))?
             .to_string();
         let body = v
             .get_mut("model")
             .map(|m| m.take())
-            .ok_or_else(|| ModelError::Corrupt {
-                path: p(),
-                msg: "missing model".into(),
-            })?;
-        let model: Model = serde_json::from_value(body).map_err(|e| ModelError::Corrupt {
-            path: p(),
-            msg: e.to_string(),
-        })?;
-        let computed = body_hash(&model).map_err(|e| ModelError::Corrupt {
-            path: p(),
-            msg: e.to_string(),
-        })?;
+            .ok_or_else(|| corrupt("missing model".into()))?;
+        let model: Model = serde_json::from_value(body).map_err(|e| corrupt(e.to_string()))?;
+        let computed = body_hash(&model).map_err(|e| corrupt(e.to_string()))?;
         // The checksum covers the body as written. A file written before the feature families
         // had names stores them as letters, which now re-serialise as names: its body's own
         // bytes still carry the stored checksum.
@@ -321,9 +307,7 @@ impl Model {
                 computed,
             });
         }
-        model
-            .validate()
-            .map_err(|msg| ModelError::Corrupt { path: p(), msg })?;
+        model.validate().map_err(corrupt)?;
         Ok(model)
     }
 }
