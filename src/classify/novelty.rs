@@ -223,12 +223,7 @@ impl Novelty {
         let mut calibration = Vec::new();
         let mut held_out = vec![None; rows.len()];
         for c in 0..n_classes {
-            let mut gs: Vec<usize> = (0..rows.len())
-                .filter(|&i| labels[i] == c)
-                .map(|i| groups[i])
-                .collect();
-            gs.sort_unstable();
-            gs.dedup();
+            let gs = super::placement::class_placements(labels, groups, c);
             if gs.len() < 2 {
                 continue;
             }

@@ -10,6 +10,17 @@ use crate::geometry::vec3;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 
+/// The placements (group ids) of class `c`, ascending, each once.
+pub(crate) fn class_placements(labels: &[usize], groups: &[usize], c: usize) -> Vec<usize> {
+    let mut ids: Vec<usize> = (0..labels.len())
+        .filter(|&i| labels[i] == c)
+        .map(|i| groups[i])
+        .collect();
+    ids.sort_unstable();
+    ids.dedup();
+    ids
+}
+
 /// Stratified fold assignment (deterministic in `seed`).
 pub fn folds(labels: &[usize], n_classes: usize, k: usize, seed: u64) -> Vec<usize> {
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
@@ -78,13 +89,7 @@ pub fn grouped_folds(
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut f = vec![0usize; labels.len()];
     for c in 0..n_classes {
-        let mut ids: Vec<usize> = (0..labels.len())
-            .filter(|&i| labels[i] == c)
-            .map(|i| groups[i])
-            .collect();
-        ids.dedup();
-        ids.sort_unstable();
-        ids.dedup();
+        let mut ids = class_placements(labels, groups, c);
         ids.shuffle(&mut rng);
         let mut load = vec![0usize; k];
         for (r, g) in ids.into_iter().enumerate() {
