@@ -575,10 +575,12 @@ mod tests {
         FeatureSet::parse("A,C").unwrap()
     }
 
-    /// Fully grown trees (the defaults), this many.
-    fn forest(trees: usize) -> TreeParams {
+    /// The knobs the tests turn: trees, least rows per leaf, seed (√d features per split).
+    fn params(trees: usize, min_leaf: usize, seed: u64) -> TreeParams {
         TreeParams {
             trees,
+            min_leaf,
+            seed,
             ..Default::default()
         }
     }
@@ -609,7 +611,7 @@ mod tests {
     #[test]
     fn separable_classes_are_learnt_and_probabilities_sum_to_one() {
         let (x, y) = data(150, 3);
-        let m = fit(&x, &y, forest(50));
+        let m = fit(&x, &y, params(50, 1, 1));
         assert_eq!(m.trees.len(), 50);
         let (xt, yt) = data(60, 4);
         let fast = FastForest::new(&m);
@@ -630,10 +632,7 @@ mod tests {
     #[test]
     fn deterministic_in_the_seed_and_validated_layout() {
         let (x, y) = data(90, 5);
-        let p = TreeParams {
-            seed: 7,
-            ..forest(9)
-        };
+        let p = params(9, 1, 7);
         let a = fit(&x, &y, p);
         let b = fit(&x, &y, p);
         assert_eq!(a, b);
@@ -699,10 +698,7 @@ mod tests {
     #[test]
     fn compact_forest_predicts_exactly_like_the_stored_trees() {
         let (x, y) = data(120, 8);
-        let p = TreeParams {
-            min_leaf: 2,
-            ..forest(25)
-        };
+        let p = params(25, 2, 1);
         let m = fit(&x, &y, p);
         let fast = FastForest::new(&m);
         let (xt, _) = data(50, 9);
@@ -720,11 +716,7 @@ mod tests {
         for r in x.iter_mut() {
             r[0] += 2.0 * (r[3] - 0.1 * r[2]);
         }
-        let p = TreeParams {
-            min_leaf: 1,
-            seed: 3,
-            ..forest(43)
-        };
+        let p = params(43, 1, 3);
         let m = fit(&x, &y, p);
         let depths: Vec<usize> = m.trees.iter().map(depth).collect();
         assert!(depths.iter().max() > depths.iter().min(), "{depths:?}");
@@ -754,10 +746,7 @@ mod tests {
     #[test]
     fn min_leaf_bounds_the_leaves_and_bad_input_is_refused() {
         let (x, y) = data(90, 6);
-        let p = TreeParams {
-            min_leaf: 5,
-            ..forest(5)
-        };
+        let p = params(5, 5, 1);
         let m = fit(&x, &y, p);
         for t in &m.trees {
             let mut s = 0u32;
