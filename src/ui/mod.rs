@@ -47,8 +47,9 @@ use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
+use std::sync::{Condvar, MutexGuard};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use xtiond_client::client::{detections_json, label_name_in};
 use xtiond_client::transport::control::{ControlClient, OP_GET, OP_SET};
 use xtiond_client::transport::detections::DetectionsSubscriber;
@@ -362,6 +363,23 @@ pub fn run_below_pipeline(nice: libc::c_int) {
         let tid = libc::gettid();
         libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, nice);
     }
+}
+
+/// Wait on `cv` for a notification, at most until `deadline`: `Ok` with the guard after a
+/// wait, `Err` with it untouched when the deadline has already passed.
+fn wait_until<'a, T>(
+    cv: &Condvar,
+    guard: MutexGuard<'a, T>,
+    deadline: Instant,
+) -> Result<MutexGuard<'a, T>, MutexGuard<'a, T>> {
+    let left = deadline.saturating_duration_since(Instant::now());
+    if left.is_zero() {
+        return Err(guard);
+    }
+    Ok(cv
+        .wait_timeout(guard, left)
+        .unwrap_or_else(|p| p.into_inner())
+        .0)
 }
 
 /// Whether a `Host` header names this page: an IP address or `localhost`, or one of the

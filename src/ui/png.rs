@@ -91,15 +91,13 @@ impl Pictures {
                 self.done.notify_all();
                 break;
             }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                break;
+            match super::wait_until(&self.done, st, deadline) {
+                Ok(s) => st = s,
+                Err(s) => {
+                    st = s;
+                    break;
+                }
             }
-            st = self
-                .done
-                .wait_timeout(st, left)
-                .unwrap_or_else(|p| p.into_inner())
-                .0;
         }
         match (&st.latest, &st.error) {
             (Some(p), _) => Ok(p.clone()),

@@ -64,15 +64,13 @@ impl Tap {
         let mut slot = self.slot.lock().unwrap_or_else(|p| p.into_inner());
         while slot.count <= after {
             self.want.store(true, Ordering::Relaxed);
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                break;
+            match super::wait_until(&self.filled, slot, deadline) {
+                Ok(s) => slot = s,
+                Err(s) => {
+                    slot = s;
+                    break;
+                }
             }
-            slot = self
-                .filled
-                .wait_timeout(slot, left)
-                .unwrap_or_else(|p| p.into_inner())
-                .0;
         }
         slot.scene.clone().map(|s| (s, slot.count))
     }
