@@ -38,17 +38,36 @@ struct Browser {
 const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
 
 impl Browser {
+    /// chromedriver and a browser session. On a loaded machine Chromium now and then exits
+    /// while it starts ("session not created: Chrome instance exited"); each try starts
+    /// afresh (new driver, new profile), and the last failure shows the driver's log.
     fn start(chromium: &PathBuf, chromedriver: &PathBuf) -> Browser {
+        let mut failures = Vec::new();
+        for _ in 0..3 {
+            match Browser::try_start(chromium, chromedriver) {
+                Ok(b) => return b,
+                Err(e) => failures.push(e),
+            }
+        }
+        panic!(
+            "no browser session in 3 tries:\n{}",
+            failures.join("\n---\n")
+        );
+    }
+
+    fn try_start(chromium: &PathBuf, chromedriver: &PathBuf) -> Result<Browser, String> {
         let port = free_port();
+        let profile = tempfile::tempdir().unwrap();
+        let log = profile.path().join("chromedriver.log");
         let driver = Command::new(chromedriver)
             .arg(format!("--port={port}"))
+            .arg(format!("--log-path={}", log.display()))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
             .unwrap_or_else(|e| panic!("starting {}: {e}", chromedriver.display()));
         let addr: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
-        let profile = tempfile::tempdir().unwrap();
         let mut b = Browser {
             driver,
             addr,
@@ -62,7 +81,9 @@ impl Browser {
                     break;
                 }
             }
-            assert!(Instant::now() < deadline, "chromedriver not ready in 20 s");
+            if Instant::now() > deadline {
+                return Err("chromedriver not ready in 20 s".into());
+            }
             std::thread::sleep(Duration::from_millis(100));
         }
         let args = [
@@ -82,10 +103,21 @@ impl Browser {
             "browserName": "chrome",
             "goog:chromeOptions": {"binary": chromium, "args": args},
         }}});
-        let r = post_json(addr, "/session", &caps, Duration::from_secs(90)).unwrap();
-        assert_eq!(r.status, 200, "new session: {}", r.text());
+        let r = post_json(addr, "/session", &caps, Duration::from_secs(90))
+            .map_err(|e| format!("new session: {e}"))?;
+        if r.status != 200 {
+            let text = std::fs::read_to_string(&log).unwrap_or_default();
+            let tail: Vec<&str> = text.lines().rev().take(15).collect();
+            let tail: Vec<&str> = tail.into_iter().rev().collect();
+            return Err(format!(
+                "new session: {} {}\nchromedriver log (end):\n{}",
+                r.status,
+                r.text(),
+                tail.join("\n")
+            ));
+        }
         b.session = Some(r.json()["value"]["sessionId"].as_str().unwrap().to_string());
-        b
+        Ok(b)
     }
 
     fn call(&self, method: &str, path: &str, body: &serde_json::Value) -> serde_json::Value {
