@@ -41,6 +41,23 @@ pub fn isolated_ipc(tag: &str) -> (IpcConfig, tempfile::TempDir) {
     (cfg, dir)
 }
 
+/// The daemon's defaults playing `uri` as a camera would: at 30 fps, over and over.
+pub fn live_config(ipc: &IpcConfig, uri: &str) -> xtiond::config::Config {
+    let mut cfg = xtiond::config::Config {
+        ipc: ipc.clone(),
+        ..Default::default()
+    };
+    cfg.camera.uri = uri.to_string();
+    cfg.camera.realtime = true;
+    cfg.camera.looping = true;
+    cfg
+}
+
+/// [`live_config`] of the bundled recording.
+pub fn live_fixture_config(ipc: &IpcConfig) -> xtiond::config::Config {
+    live_config(ipc, &fixture("table.xrec").display().to_string())
+}
+
 /// `Command::output` with a deadline: a child still running after `secs` is killed and the
 /// call fails naming the command, so a hung subprocess fails its test instead of the whole
 /// CI run (OpenNI2 has deadlocked in a child before; see `Recorder`'s drop).

@@ -23,13 +23,7 @@ fn fixture(faults: &str) -> String {
 }
 
 fn config(ipc: &IpcConfig, uri: String) -> Config {
-    let mut cfg = Config {
-        ipc: ipc.clone(),
-        ..Config::default()
-    };
-    cfg.camera.uri = uri;
-    cfg.camera.realtime = true;
-    cfg.camera.looping = true;
+    let mut cfg = common::live_config(ipc, &uri);
     cfg.ipc.frame_buffer = 4;
     cfg
 }

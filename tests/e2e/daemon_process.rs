@@ -1,6 +1,6 @@
 //! Helpers for tests that run the daemon as its own process (to kill it with SIGKILL, stop it
-//! with SIGSTOP, or run clients in other languages against it), and that read a child's
-//! output line by line as it comes.
+//! with SIGSTOP, or run clients in other languages against it), that read a child's
+//! output line by line as it comes, and that play the daemon's part for a client.
 
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
@@ -197,4 +197,37 @@ pub fn model_classes(model: &str) -> Vec<String> {
         .iter()
         .map(|c| c.as_str().unwrap().to_string())
         .collect()
+}
+
+/// Play the daemon for a client process: publish detections at about 30 Hz (`fill(i, d)` for
+/// the i-th message, and the label table kept reachable for late subscribers) until `child`
+/// exits; its output. Fails the test if it runs longer than `limit`.
+pub fn publish_until_exit(
+    child: Child,
+    det: &xtiond_client::transport::detections::DetectionsPublisher,
+    labels: &xtiond_client::transport::labels::LabelsPublisher,
+    limit: Duration,
+    mut fill: impl FnMut(u64, &mut xtiond_client::transport::detections::Detections),
+) -> std::process::Output {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let done = std::sync::Arc::new(AtomicBool::new(false));
+    let d2 = done.clone();
+    let waiter = std::thread::spawn(move || {
+        let o = child.wait_with_output();
+        d2.store(true, Ordering::SeqCst);
+        o
+    });
+    let deadline = Instant::now() + limit;
+    let mut i = 0u64;
+    while !done.load(Ordering::SeqCst) {
+        assert!(
+            Instant::now() < deadline,
+            "the client did not finish in {limit:?}"
+        );
+        labels.update_connections();
+        det.publish(|d| fill(i, d)).unwrap();
+        i += 1;
+        std::thread::sleep(Duration::from_millis(30));
+    }
+    waiter.join().unwrap().unwrap()
 }

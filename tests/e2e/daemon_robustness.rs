@@ -5,28 +5,17 @@
 use crate::common;
 
 use std::io::Read;
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
 use xtiond_client::client::Client;
 
 #[test]
 fn eight_clients_one_slow_one_killed() {
     let (ipc, _dir) = common::isolated_ipc("robust");
-    let mut cfg = Config {
-        ipc: ipc.clone(),
-        ..Config::default()
-    };
-    cfg.camera.uri = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures/table.xrec")
-        .display()
-        .to_string();
-    cfg.camera.realtime = true; // 30 fps, like a camera
-    cfg.camera.looping = true;
+    let mut cfg = common::live_fixture_config(&ipc);
     // A short queue absorbs scheduling hiccups of a loaded CI machine; drops are still counted.
     cfg.ipc.frame_buffer = 4;
     let frames = 90u64;
@@ -134,18 +123,8 @@ fn eight_clients_one_slow_one_killed() {
 #[test]
 fn more_crashed_clients_than_slots_leave_room_for_the_next() {
     let (ipc, _dir) = common::isolated_ipc("crashed");
-    let mut cfg = Config {
-        ipc: ipc.clone(),
-        ..Config::default()
-    };
-    cfg.camera.uri = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures/table.xrec")
-        .display()
-        .to_string();
-    cfg.camera.realtime = true;
-    cfg.camera.looping = true;
     let daemon = Daemon::start(
-        cfg,
+        common::live_fixture_config(&ipc),
         Options {
             max_frames: None,
             systemd: false,

@@ -5,27 +5,16 @@
 
 use crate::common;
 
-use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
 use xtiond_client::transport::frames::FrameSubscriber;
 
 #[test]
 fn frame_hoarders_cannot_starve_the_daemon() {
     let (ipc, _dir) = common::isolated_ipc("hoard");
-    let mut cfg = Config {
-        ipc: ipc.clone(),
-        ..Config::default()
-    };
-    cfg.camera.uri = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures/table.xrec")
-        .display()
-        .to_string();
-    cfg.camera.realtime = true;
-    cfg.camera.looping = true;
+    let cfg = common::live_fixture_config(&ipc);
     let frames = 120u64;
     let daemon = Daemon::start(
         cfg.clone(),

@@ -173,19 +173,12 @@ fn watch_prints_hostile_label_names_escaped() {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let d2 = done.clone();
-        let waiter = std::thread::spawn(move || {
-            let o = child.wait_with_output();
-            d2.store(true, std::sync::atomic::Ordering::SeqCst);
-            o
-        });
-        let deadline = Instant::now() + Duration::from_secs(30);
-        let mut i = 0u64;
-        while !done.load(std::sync::atomic::Ordering::SeqCst) {
-            assert!(Instant::now() < deadline, "watch did not finish in 30 s");
-            labels.update_connections();
-            det.publish(|d| {
+        let out = crate::daemon_process::publish_until_exit(
+            child,
+            &det,
+            &labels,
+            Duration::from_secs(30),
+            |i, d| {
                 d.sequence = i;
                 d.frame_index = i;
                 d.labels_version = 1;
@@ -194,12 +187,8 @@ fn watch_prints_hostile_label_names_escaped() {
                 d.objects[0].label_id = 0;
                 d.objects[0].probability = 0.9;
                 d.objects[0].passes = 3;
-            })
-            .unwrap();
-            i += 1;
-            std::thread::sleep(Duration::from_millis(30));
-        }
-        let out = waiter.join().unwrap().unwrap();
+            },
+        );
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(
             out.status.success(),

@@ -62,55 +62,44 @@ fn python_client_reads_published_detections() {
         .spawn()
         .unwrap();
     // Publish at ~30 Hz until the client has read its five messages and exited.
-    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let d2 = done.clone();
-    let waiter = std::thread::spawn(move || {
-        let o = child.wait_with_output();
-        d2.store(true, std::sync::atomic::Ordering::SeqCst);
-        o
-    });
-    let deadline = std::time::Instant::now() + Duration::from_secs(30);
-    let mut i = 0u64;
     let mut sent = std::collections::BTreeMap::new();
-    while !done.load(std::sync::atomic::Ordering::SeqCst) {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "python client did not finish in 30 s"
-        );
-        labels.update_connections();
-        let fill = |d: &mut Detections| {
-            d.frame_index = 1000 + i;
-            d.sequence = i;
-            d.frame = FRAME_TABLE;
-            d.output_from_camera = std::array::from_fn(|k| 0.25 * k as f32 - 1.5);
-            d.no_plane = (i % 2) as u32;
-            d.plane = [0.0, -0.8, -0.6, 0.7];
-            d.truncated = 3;
-            d.num_objects = 2;
-            d.objects[0].track_id = 7;
-            d.objects[0].label_id = 1;
-            d.objects[0].probability = 0.75;
-            d.objects[0].p_unknown = 0.125;
-            d.objects[0].passes = 4;
-            d.objects[0].position = [0.1, -0.2, 0.9 + i as f32 * 0.001];
-            d.objects[0].yaw = -1.25;
-            d.objects[0].extents = [0.05, 0.03, 0.01];
-            d.objects[0].box_min = [0.07, -0.22, 0.0];
-            d.objects[0].box_max = [0.13, -0.18, 0.02];
-            d.objects[0].points = 321;
-            d.objects[0].pixels = 1234;
-            d.objects[1].track_id = 8;
-            d.objects[1].label_id = -1;
-            d.objects[1].p_unknown = 0.9;
-        };
-        let mut copy = Detections::default();
-        fill(&mut copy);
-        sent.insert(i, copy);
-        det.publish(fill).unwrap();
-        i += 1;
-        std::thread::sleep(Duration::from_millis(30));
-    }
-    let output = waiter.join().unwrap().unwrap();
+    let fill = |i: u64, d: &mut Detections| {
+        d.frame_index = 1000 + i;
+        d.sequence = i;
+        d.frame = FRAME_TABLE;
+        d.output_from_camera = std::array::from_fn(|k| 0.25 * k as f32 - 1.5);
+        d.no_plane = (i % 2) as u32;
+        d.plane = [0.0, -0.8, -0.6, 0.7];
+        d.truncated = 3;
+        d.num_objects = 2;
+        d.objects[0].track_id = 7;
+        d.objects[0].label_id = 1;
+        d.objects[0].probability = 0.75;
+        d.objects[0].p_unknown = 0.125;
+        d.objects[0].passes = 4;
+        d.objects[0].position = [0.1, -0.2, 0.9 + i as f32 * 0.001];
+        d.objects[0].yaw = -1.25;
+        d.objects[0].extents = [0.05, 0.03, 0.01];
+        d.objects[0].box_min = [0.07, -0.22, 0.0];
+        d.objects[0].box_max = [0.13, -0.18, 0.02];
+        d.objects[0].points = 321;
+        d.objects[0].pixels = 1234;
+        d.objects[1].track_id = 8;
+        d.objects[1].label_id = -1;
+        d.objects[1].p_unknown = 0.9;
+    };
+    let output = crate::daemon_process::publish_until_exit(
+        child,
+        &det,
+        &labels,
+        Duration::from_secs(30),
+        |i, d| {
+            let mut copy = Detections::default();
+            fill(i, &mut copy);
+            sent.insert(i, copy);
+            fill(i, d);
+        },
+    );
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(
         output.status.success(),

@@ -54,18 +54,17 @@ fn start_daemon(recording: &Path, ipc: &xtiond::config::IpcConfig, dir: &Path) -
 }
 
 fn watch_json(ipc: &xtiond::config::IpcConfig, count: u32) -> Vec<serde_json::Value> {
-    let out = xtiond()
-        .args([
+    let out = at_daemon(
+        ipc,
+        &[
             "watch",
             "--json",
             "--count",
             &count.to_string(),
             "--timeout",
             "20",
-        ])
-        .args(ipc_args(ipc))
-        .output_within(180)
-        .unwrap();
+        ],
+    );
     assert!(
         out.status.success(),
         "watch failed: {}",
@@ -93,44 +92,22 @@ fn smoke_fixture_run_watch_status_get_set() {
     // Status is published 5 times a second; the newest one soon shows the stream.
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
     loop {
-        let st = xtiond()
-            .args(["status", "--json"])
-            .args(ipc_args(&ipc))
-            .output_within(180)
-            .unwrap();
-        assert!(
-            st.status.success(),
-            "{}",
-            String::from_utf8_lossy(&st.stderr)
-        );
-        let s: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+        let s = status_json(&ipc);
         if s["device_state"] == "streaming" && s["frames_in"].as_u64().unwrap() >= 10 {
             break;
         }
         assert!(std::time::Instant::now() < deadline, "status: {s}");
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
-    let set = xtiond()
-        .args(["set", "segment.cluster_tolerance=0.03"])
-        .args(ipc_args(&ipc))
-        .output_within(180)
-        .unwrap();
+    let set = at_daemon(&ipc, &["set", "segment.cluster_tolerance=0.03"]);
     assert!(
         set.status.success(),
         "{}",
         String::from_utf8_lossy(&set.stderr)
     );
-    let get = xtiond()
-        .args(["get", "segment.cluster_tolerance"])
-        .args(ipc_args(&ipc))
-        .output_within(180)
-        .unwrap();
+    let get = at_daemon(&ipc, &["get", "segment.cluster_tolerance"]);
     assert_eq!(String::from_utf8_lossy(&get.stdout).trim(), "0.03");
-    let bad = xtiond()
-        .args(["set", "segment.cluster_tolerance=0"])
-        .args(ipc_args(&ipc))
-        .output_within(180)
-        .unwrap();
+    let bad = at_daemon(&ipc, &["set", "segment.cluster_tolerance=0"]);
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("segment.cluster_tolerance"));
 
@@ -143,14 +120,13 @@ fn smoke_fixture_run_watch_status_get_set() {
         ("demo.model.json", "closed"),
     ] {
         let path = fixtures.join(model);
-        let set = xtiond()
-            .args([
+        let set = at_daemon(
+            &ipc,
+            &[
                 "set",
                 &format!("classify.model={:?}", path.display().to_string()),
-            ])
-            .args(ipc_args(&ipc))
-            .output_within(180)
-            .unwrap();
+            ],
+        );
         assert!(
             set.status.success(),
             "{}",
@@ -168,12 +144,17 @@ fn smoke_fixture_run_watch_status_get_set() {
     }
 }
 
-fn status_json(ipc: &xtiond::config::IpcConfig) -> serde_json::Value {
-    let st = xtiond()
-        .args(["status", "--json"])
+/// `xtiond ARGS --prefix P --ipc-root R` against the test's daemon.
+fn at_daemon(ipc: &xtiond::config::IpcConfig, args: &[&str]) -> std::process::Output {
+    xtiond()
+        .args(args)
         .args(ipc_args(ipc))
         .output_within(180)
-        .unwrap();
+        .unwrap()
+}
+
+fn status_json(ipc: &xtiond::config::IpcConfig) -> serde_json::Value {
+    let st = at_daemon(ipc, &["status", "--json"]);
     assert!(
         st.status.success(),
         "{}",
