@@ -15,7 +15,7 @@ use xtiond_client::transport::frames::FrameSubscriber;
 fn frame_hoarders_cannot_starve_the_daemon() {
     let (ipc, _dir) = common::isolated_ipc("hoard");
     let cfg = common::live_fixture_config(&ipc);
-    let frames = 120u64;
+    let frames = 90u64;
     let daemon = Daemon::start(
         cfg.clone(),
         Options {

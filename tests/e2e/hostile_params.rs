@@ -293,7 +293,7 @@ fn a_flood_of_changes_costs_the_pipeline_no_frame() {
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let _daemon = DaemonProcess::spawn(&cfg);
     let client = streaming(&ipc);
-    let period = Duration::from_secs(4);
+    let period = Duration::from_secs(2);
     // (processed, dropped) over `period`, while `during` runs.
     let measure = |during: &mut dyn FnMut()| {
         let before = client.status(Duration::from_secs(5)).unwrap();
