@@ -40,17 +40,23 @@ const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
 impl Browser {
     /// chromedriver and a browser session. On a loaded machine Chromium now and then exits
     /// while it starts ("session not created: Chrome instance exited"); each try starts
-    /// afresh (new driver, new profile), and the last failure shows the driver's log.
+    /// afresh (new driver, new profile), and a failure shows the end of the driver's log
+    /// (all of it in `target/tmp/ui_browser-chromedriver-PORT.log`).
     fn start(chromium: &PathBuf, chromedriver: &PathBuf) -> Browser {
         let mut failures = Vec::new();
-        for _ in 0..3 {
+        for k in 0..5 {
+            if k > 0 {
+                // Failures come in bursts (three in a row within a second were seen): wait
+                // longer each time, 1 + 2 + 4 + 8 s in all.
+                std::thread::sleep(Duration::from_secs(1 << (k - 1)));
+            }
             match Browser::try_start(chromium, chromedriver) {
                 Ok(b) => return b,
                 Err(e) => failures.push(e),
             }
         }
         panic!(
-            "no browser session in 3 tries:\n{}",
+            "no browser session in 5 tries:\n{}",
             failures.join("\n---\n")
         );
     }
@@ -62,6 +68,7 @@ impl Browser {
         let driver = Command::new(chromedriver)
             .arg(format!("--port={port}"))
             .arg(format!("--log-path={}", log.display()))
+            .arg("--verbose")
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -96,6 +103,10 @@ impl Browser {
             "--disable-quic".into(),
             "--no-first-run".into(),
             "--disable-dev-shm-usage".into(),
+            // DevTools over a pipe, not a port: with a port, chromedriver picks a free one
+            // and Chrome binds it later, and the other tests' connections can take it in
+            // between (Chrome then exits at once).
+            "--remote-debugging-pipe".into(),
             "--window-size=1280,1000".into(),
             format!("--user-data-dir={}", b._profile.path().display()),
         ];
@@ -107,6 +118,9 @@ impl Browser {
             .map_err(|e| format!("new session: {e}"))?;
         if r.status != 200 {
             let text = std::fs::read_to_string(&log).unwrap_or_default();
+            let keep = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+                .join(format!("ui_browser-chromedriver-{port}.log"));
+            let _ = std::fs::write(&keep, &text);
             let tail: Vec<&str> = text.lines().rev().take(15).collect();
             let tail: Vec<&str> = tail.into_iter().rev().collect();
             return Err(format!(
