@@ -65,13 +65,33 @@ impl Browser {
         let port = free_port();
         let profile = tempfile::tempdir().unwrap();
         let log = profile.path().join("chromedriver.log");
-        let driver = Command::new(chromedriver)
-            .arg(format!("--port={port}"))
+        let inherited = signal_state();
+        let mut cmd = Command::new(chromedriver);
+        cmd.arg(format!("--port={port}"))
             .arg(format!("--log-path={}", log.display()))
             .arg("--verbose")
             .stdin(Stdio::null())
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(Stdio::null());
+        // Chromium needs its signals as a fresh process has them. This test process runs many
+        // other tests' threads and libraries beside this one, and a signal ignored or blocked
+        // here would pass through exec to chromedriver and Chromium (whose browser process
+        // then dies at start-up: seen under the full suite).
+        // SAFETY: between fork and exec only async-signal-safe calls (signal, sigprocmask).
+        unsafe {
+            std::os::unix::process::CommandExt::pre_exec(&mut cmd, || {
+                for sig in 1..32 {
+                    if sig != libc::SIGKILL && sig != libc::SIGSTOP {
+                        libc::signal(sig, libc::SIG_DFL);
+                    }
+                }
+                let mut none: libc::sigset_t = std::mem::zeroed();
+                libc::sigemptyset(&mut none);
+                libc::sigprocmask(libc::SIG_SETMASK, &none, std::ptr::null_mut());
+                Ok(())
+            });
+        }
+        let driver = cmd
             .spawn()
             .unwrap_or_else(|e| panic!("starting {}: {e}", chromedriver.display()));
         let addr: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
@@ -103,10 +123,6 @@ impl Browser {
             "--disable-quic".into(),
             "--no-first-run".into(),
             "--disable-dev-shm-usage".into(),
-            // DevTools over a pipe, not a port: with a port, chromedriver picks a free one
-            // and Chrome binds it later, and the other tests' connections can take it in
-            // between (Chrome then exits at once).
-            "--remote-debugging-pipe".into(),
             "--window-size=1280,1000".into(),
             format!("--user-data-dir={}", b._profile.path().display()),
         ];
@@ -124,7 +140,7 @@ impl Browser {
             let tail: Vec<&str> = text.lines().rev().take(15).collect();
             let tail: Vec<&str> = tail.into_iter().rev().collect();
             return Err(format!(
-                "new session: {} {}\nchromedriver log (end):\n{}",
+                "new session ({inherited}): {} {}\nchromedriver log (end):\n{}",
                 r.status,
                 r.text(),
                 tail.join("\n")
@@ -204,6 +220,29 @@ impl Drop for Browser {
         let _ = self.driver.kill();
         let _ = self.driver.wait();
     }
+}
+
+/// This process's signals that a child would inherit through exec: those ignored (process-wide)
+/// and those blocked in the calling thread.
+fn signal_state() -> String {
+    let (mut ignored, mut blocked) = (Vec::new(), Vec::new());
+    // SAFETY: reading dispositions and the thread's mask into local, zeroed structures.
+    unsafe {
+        let mut mask: libc::sigset_t = std::mem::zeroed();
+        libc::pthread_sigmask(libc::SIG_BLOCK, std::ptr::null(), &mut mask);
+        for sig in 1..32 {
+            let mut old: libc::sigaction = std::mem::zeroed();
+            if libc::sigaction(sig, std::ptr::null(), &mut old) == 0
+                && old.sa_sigaction == libc::SIG_IGN
+            {
+                ignored.push(sig);
+            }
+            if libc::sigismember(&mask, sig) == 1 {
+                blocked.push(sig);
+            }
+        }
+    }
+    format!("signals ignored here {ignored:?}, blocked {blocked:?}; reset for chromedriver")
 }
 
 fn base64_decode(s: &str) -> Vec<u8> {
