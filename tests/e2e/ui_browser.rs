@@ -44,19 +44,22 @@ impl Browser {
     /// (all of it in `target/tmp/ui_browser-chromedriver-PORT.log`).
     fn start(chromium: &PathBuf, chromedriver: &PathBuf) -> Browser {
         let mut failures = Vec::new();
-        for k in 0..5 {
-            if k > 0 {
-                // Failures come in bursts (three in a row within a second were seen): wait
-                // longer each time, 1 + 2 + 4 + 8 s in all.
-                std::thread::sleep(Duration::from_secs(1 << (k - 1)));
-            }
+        // Failures come in bursts that last seconds (five tries within 16 s all failed once):
+        // wait longer each time, a minute in all.
+        for (k, wait) in [0u64, 1, 2, 4, 8, 16, 30].into_iter().enumerate() {
+            std::thread::sleep(Duration::from_secs(wait));
             match Browser::try_start(chromium, chromedriver) {
-                Ok(b) => return b,
+                Ok(b) => {
+                    if k > 0 {
+                        eprintln!("browser session after {k} failed tries");
+                    }
+                    return b;
+                }
                 Err(e) => failures.push(e),
             }
         }
         panic!(
-            "no browser session in 5 tries:\n{}",
+            "no browser session in 7 tries over a minute:\n{}",
             failures.join("\n---\n")
         );
     }
