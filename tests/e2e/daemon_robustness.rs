@@ -46,15 +46,7 @@ fn eight_clients_one_slow_one_killed() {
         }));
     }
     // The eighth: a separate process, killed mid-run.
-    let mut victim = Command::new(env!("CARGO_BIN_EXE_xtiond"))
-        .args([
-            "watch",
-            "--json",
-            "--prefix",
-            &ipc.prefix,
-            "--ipc-root",
-            ipc.root.as_ref().unwrap().to_str().unwrap(),
-        ])
+    let mut victim = watch_json(&ipc)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -131,18 +123,9 @@ fn more_crashed_clients_than_slots_leave_room_for_the_next() {
         },
     )
     .unwrap();
-    let root = ipc.root.as_ref().unwrap().to_str().unwrap().to_string();
     let crashes = ipc.max_subscribers + 4;
     for i in 0..crashes {
-        let mut victim = Command::new(env!("CARGO_BIN_EXE_xtiond"))
-            .args([
-                "watch",
-                "--json",
-                "--prefix",
-                &ipc.prefix,
-                "--ipc-root",
-                &root,
-            ])
+        let mut victim = watch_json(&ipc)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -175,4 +158,12 @@ fn more_crashed_clients_than_slots_leave_room_for_the_next() {
     daemon.stop();
     let r = daemon.join().unwrap();
     assert_eq!(r.frames_failed, 0, "{r:?}");
+}
+
+/// `xtiond watch --json` against the test's own iceoryx2 setup.
+fn watch_json(ipc: &xtiond::config::IpcConfig) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_xtiond"));
+    c.args(["watch", "--json", "--prefix", &ipc.prefix, "--ipc-root"])
+        .arg(ipc.root.as_ref().unwrap());
+    c
 }
