@@ -60,7 +60,7 @@ extern "C" {
 #define XTIOND_TYPE_NAME_RAW_FRAME "xtiond::RawFrame"
 #define XTIOND_TYPE_NAME_DETECTIONS "xtiond::Detections.v2"
 #define XTIOND_TYPE_NAME_LABEL_TABLE "xtiond::LabelTable"
-#define XTIOND_TYPE_NAME_STATUS "xtiond::Status"
+#define XTIOND_TYPE_NAME_STATUS "xtiond::Status.v2"
 #define XTIOND_TYPE_NAME_CONTROL_REQUEST "xtiond::ControlRequest"
 #define XTIOND_TYPE_NAME_CONTROL_RESPONSE "xtiond::ControlResponse"
 /* The user header of every service: iceoryx2's default, the Rust unit type. */
@@ -145,9 +145,9 @@ enum xtiond_device_state {
     XTIOND_DEVICE_ENDED = 4
 };
 
-/* Health, about 5 times a second. Rust: xtiond_client::transport::status::Status ("xtiond::Status") */
+/* Health, about 5 times a second. Rust: xtiond_client::transport::status::Status ("xtiond::Status.v2") */
 typedef struct xtiond_status {
-    XTIOND_TYPE_NAME("xtiond::Status")
+    XTIOND_TYPE_NAME("xtiond::Status.v2")
     uint32_t pid;
     uint32_t device_state;          /* enum xtiond_device_state */
     uint64_t uptime_ms;
@@ -171,6 +171,10 @@ typedef struct xtiond_status {
     uint64_t frames_produced;       /* = frames_in + frames_dropped_device + frames_corrupt */
     uint32_t reconnect_delay_ms;    /* while the camera is away: wait before the next attempt */
     uint32_t open_world;            /* XTIOND_OPEN_WORLD_*: can the model say "unknown"? */
+    uint8_t model_sha256[32];       /* SHA-256 of the classify.model file in force (zeros: none) */
+    uint8_t pose_model_sha256[32];  /* of the classify.pose_model file in force (zeros: none) */
+    uint32_t pipeline_stuck;        /* 1: the camera delivers but the pipeline processes nothing */
+    uint32_t _pad;
 } xtiond_status_t;
 
 /* xtiond_status_t.open_world (daemons before the field wrote 0) */
@@ -290,7 +294,7 @@ XTIOND_ASSERT_OFFSET(xtiond_label_table_t, version, 0);
 XTIOND_ASSERT_OFFSET(xtiond_label_table_t, count, 4);
 XTIOND_ASSERT_OFFSET(xtiond_label_table_t, names, 8);
 
-XTIOND_ASSERT_SIZE(xtiond_status_t, 384);
+XTIOND_ASSERT_SIZE(xtiond_status_t, 456);
 XTIOND_ASSERT_ALIGN(xtiond_status_t, 8);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, pid, 0);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, device_state, 4);
@@ -315,6 +319,10 @@ XTIOND_ASSERT_OFFSET(xtiond_status_t, frames_corrupt, 360);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, frames_produced, 368);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, reconnect_delay_ms, 376);
 XTIOND_ASSERT_OFFSET(xtiond_status_t, open_world, 380);
+XTIOND_ASSERT_OFFSET(xtiond_status_t, model_sha256, 384);
+XTIOND_ASSERT_OFFSET(xtiond_status_t, pose_model_sha256, 416);
+XTIOND_ASSERT_OFFSET(xtiond_status_t, pipeline_stuck, 448);
+XTIOND_ASSERT_OFFSET(xtiond_status_t, _pad, 452);
 
 XTIOND_ASSERT_SIZE(xtiond_control_request_t, 2052);
 XTIOND_ASSERT_ALIGN(xtiond_control_request_t, 4);

@@ -3,8 +3,8 @@
 binding (`pip install iceoryx2==0.10.0`, the version matching the daemon's crate).
 
 The structures mirror docs/ipc.md byte for byte; the iceoryx2 type names must match the Rust
-ones (`xtiond::Detections.v2`, `xtiond::LabelTable`, `xtiond::Status`). The ".v2" is the
-detections layout (LAYOUT below): against a daemon with another one, opening the service fails
+ones (`xtiond::Detections.v2`, `xtiond::LabelTable`, `xtiond::Status.v2`). The ".v2" is the
+detections layout (LAYOUT below) and the status layout: against a daemon with another one, opening the service fails
 with iceoryx2's IncompatibleTypes, reported as such.
 
 It follows the daemon as the Rust client does (docs/ipc.md, "Restarts"): no detections and no
@@ -116,11 +116,15 @@ class Status(ctypes.Structure):
         ("frames_produced", ctypes.c_uint64),
         ("reconnect_delay_ms", ctypes.c_uint32),
         ("open_world", ctypes.c_uint32),  # 0 no model, 1 closed (never "unknown"), 2 open
+        ("model_sha256", ctypes.c_uint8 * 32),  # of the classify.model file in force (zeros: none)
+        ("pose_model_sha256", ctypes.c_uint8 * 32),
+        ("pipeline_stuck", ctypes.c_uint32),  # 1: the camera delivers, the pipeline processes nothing
+        ("_pad", ctypes.c_uint32),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "xtiond::Status"
+        return "xtiond::Status.v2"
 
 
 def label_name(labels, label_id):

@@ -105,7 +105,11 @@ fn rust_layout() -> BTreeSet<Fact> {
             frames_corrupt,
             frames_produced,
             reconnect_delay_ms,
-            open_world
+            open_world,
+            model_sha256,
+            pose_model_sha256,
+            pipeline_stuck,
+            _pad
         ]
     );
     facts!(s, "xtiond_control_request_t", Request, [op, text]);

@@ -56,7 +56,7 @@ fn detections_layout_matches_the_docs() {
 fn status_labels_control_layouts_match_the_docs() {
     assert_eq!(size_of::<LabelTable>(), 3080);
     assert_eq!(offset_of!(LabelTable, names), 8);
-    assert_eq!((size_of::<Status>(), align_of::<Status>()), (384, 8));
+    assert_eq!((size_of::<Status>(), align_of::<Status>()), (456, 8));
     assert_eq!(offset_of!(Status, uptime_ms), 8);
     assert_eq!(offset_of!(Status, fps_in), 72);
     assert_eq!(offset_of!(Status, copies_per_frame), 88);
@@ -67,6 +67,9 @@ fn status_labels_control_layouts_match_the_docs() {
     assert_eq!(offset_of!(Status, frames_corrupt), 360);
     assert_eq!(offset_of!(Status, frames_produced), 368);
     assert_eq!(offset_of!(Status, reconnect_delay_ms), 376);
+    assert_eq!(offset_of!(Status, model_sha256), 384);
+    assert_eq!(offset_of!(Status, pose_model_sha256), 416);
+    assert_eq!(offset_of!(Status, pipeline_stuck), 448);
     assert_eq!(size_of::<Request>(), 2052);
     assert_eq!(
         (

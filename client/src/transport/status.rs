@@ -1,6 +1,9 @@
 //! The status service: the daemon's health, published 5 times a second, rates over the last second (history 1).
 
-use super::{get_str, latest, port_error, publisher_error, pubsub, put_str, IpcError, PubSubSpec};
+use super::{
+    get_str, latest, port_error, publisher_error, pubsub, put_str, subscriber_error,
+    subscriber_slots, IpcError, PubSubSpec,
+};
 use crate::IpcConfig;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -39,7 +42,7 @@ impl DeviceState {
 /// counted.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend, serde::Serialize)]
-#[type_name("xtiond::Status")]
+#[type_name("xtiond::Status.v2")]
 pub struct Status {
     pub pid: u32,
     /// See [`DeviceState`].
@@ -86,7 +89,26 @@ pub struct Status {
     /// What the loaded model can say about objects it was not taught: one of [`open_world`]'s values.
     /// (Daemons before this field wrote 0 here.)
     pub open_world: u32,
+    /// SHA-256 of the `classify.model` file in force, as it was read (what `sha256sum` prints
+    /// for that file); all zero without a model. A file changed on disk since is not the
+    /// running model until a reload or a `set` naming it loads it.
+    #[serde(skip)]
+    pub model_sha256: [u8; 32],
+    /// SHA-256 of the `classify.pose_model` file in force (all zero: none).
+    #[serde(skip)]
+    pub pose_model_sha256: [u8; 32],
+    /// 1 while the pipeline processes nothing although the camera delivers: no frame
+    /// processed for [`PIPELINE_STUCK_MS`] while the camera streams (`last_error` says why;
+    /// the daemon stops its systemd watchdog pings meanwhile). 0 otherwise.
+    pub pipeline_stuck: u32,
+    /// Padding (0).
+    #[serde(skip)]
+    pub _pad: u32,
 }
+
+/// How long the pipeline may process nothing while the camera streams before status reports
+/// it stuck ([`Status::pipeline_stuck`]).
+pub const PIPELINE_STUCK_MS: u64 = 5000;
 
 /// Values of [`Status::open_world`].
 pub mod open_world {
@@ -132,6 +154,14 @@ impl Status {
     pub fn state(&self) -> DeviceState {
         DeviceState::from_u32(self.device_state)
     }
+    /// [`Status::model_sha256`] in lower-case hex, or "" without a model.
+    pub fn model_sha256_hex(&self) -> String {
+        sha_hex(&self.model_sha256)
+    }
+    /// [`Status::pose_model_sha256`] in lower-case hex, or "" without a pose model.
+    pub fn pose_model_sha256_hex(&self) -> String {
+        sha_hex(&self.pose_model_sha256)
+    }
     /// As JSON, with the names and the state spelled out.
     pub fn to_json(&self) -> serde_json::Value {
         let mut v = serde_json::to_value(self).unwrap_or_default();
@@ -146,9 +176,23 @@ impl Status {
             );
             o.insert("device".into(), self.device_name().into());
             o.insert("last_error".into(), self.last_error().into());
+            o.insert("model_sha256".into(), self.model_sha256_hex().into());
+            o.insert(
+                "pose_model_sha256".into(),
+                self.pose_model_sha256_hex().into(),
+            );
+            o.insert("pipeline_stuck".into(), (self.pipeline_stuck != 0).into());
         }
         v
     }
+}
+
+/// A SHA-256 as lower-case hex; "" for all zeros (none).
+fn sha_hex(b: &[u8; 32]) -> String {
+    if b.iter().all(|&x| x == 0) {
+        return String::new();
+    }
+    b.iter().map(|x| format!("{x:02x}")).collect()
 }
 
 const SPEC: PubSubSpec = PubSubSpec {
@@ -156,6 +200,7 @@ const SPEC: PubSubSpec = PubSubSpec {
     buffer: 4,
     history: 1,
     borrowed: None,
+    per_client: 2,
 };
 
 fn port(e: impl std::fmt::Debug) -> IpcError {
@@ -169,6 +214,7 @@ impl StatusPublisher {
         Ok(StatusPublisher(
             pubsub::<Status>(node, cfg, &SPEC, true)?
                 .publisher_builder()
+                .set_degradation_handler(super::on_degradation(SERVICE))
                 .create()
                 .map_err(publisher_error(cfg, SERVICE))?,
         ))
@@ -190,7 +236,11 @@ impl StatusSubscriber {
             pubsub::<Status>(node, cfg, &SPEC, false)?
                 .subscriber_builder()
                 .create()
-                .map_err(port)?,
+                .map_err(subscriber_error(
+                    cfg,
+                    SERVICE,
+                    subscriber_slots(cfg, SPEC.per_client),
+                ))?,
         ))
     }
     pub fn latest(&self) -> Result<Option<Status>, IpcError> {
