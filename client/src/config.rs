@@ -16,7 +16,11 @@ pub struct IpcConfig {
     /// the scheduling stalls of a loaded 2-core machine that 2 did not (bench soak: 29 drops
     /// in 10 min at load 11 with 2).
     pub frame_buffer: usize,
-    /// Largest number of subscribers per service.
+    /// Clients connected at once (controllers, `xtiond watch`, the operator page): the
+    /// subscribers each data service admits (the label table and status services twice as
+    /// many and eight more: a client holds two label subscribers across a daemon's restart,
+    /// and tools read status beside the clients). Each costs the frames service
+    /// `2 × frame_buffer + 1` frames of shared memory.
     pub max_subscribers: usize,
     /// Control clients (`xtiond get`/`set`, the operator page, controllers that change
     /// parameters) connected at once. Each `xtiond get` or `set` holds one only while it

@@ -7,6 +7,7 @@
 
 use super::{get_str, open_error, port_error, put_str, server_error, service_name, IpcError};
 use crate::IpcConfig;
+use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::port::client::Client;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
@@ -54,6 +55,7 @@ fn factory(node: &Node<ipc::Service>, cfg: &IpcConfig, create: bool) -> Result<F
     if create {
         // The daemon sets the number of client slots; a client takes whatever it set.
         b.max_clients(cfg.max_control_clients)
+            .max_nodes(super::node_slots(cfg.max_control_clients))
             .open_or_create()
             .map_err(|e| open_error(cfg, SERVICE, e))
     } else {
@@ -84,19 +86,51 @@ impl ControlServer {
         mut handle: impl FnMut(u32, &str) -> (bool, u64, String),
     ) -> Result<usize, IpcError> {
         let mut n = 0;
-        while let Some(req) = self.0.receive().map_err(port)? {
-            let (ok, version, reply) = handle(req.payload().op, &get_str(&req.payload().text));
-            let resp = req.loan_uninit().map_err(port)?;
-            let mut r = Response {
-                ok: ok as u32,
-                version,
-                text: [0; REPLY_LEN],
-            };
-            put_str(&mut r.text, &reply);
-            resp.write_payload(r).send().map_err(port)?;
+        while let Some(req) = self.receive()? {
+            let (ok, version, reply) = handle(req.op(), &req.text());
+            req.respond(ok, version, &reply)?;
             n += 1;
         }
         Ok(n)
+    }
+
+    /// The next request, if one is waiting: answer it now or later ([`Incoming::respond`]),
+    /// on this thread.
+    pub fn receive(&self) -> Result<Option<Incoming>, IpcError> {
+        Ok(self.0.receive().map_err(port)?.map(Incoming))
+    }
+}
+
+/// A request received and not answered yet. Its caller waits for the answer until its own
+/// timeout; [`Incoming::is_connected`] turns false once it has stopped waiting.
+pub struct Incoming(ActiveRequest<ipc::Service, Request, (), Response, ()>);
+
+impl Incoming {
+    pub fn op(&self) -> u32 {
+        self.0.payload().op
+    }
+
+    pub fn text(&self) -> String {
+        get_str(&self.0.payload().text)
+    }
+
+    /// False once the caller has stopped waiting for the answer (its timeout, or it closed
+    /// its client): an answer would reach nobody.
+    pub fn is_connected(&self) -> bool {
+        self.0.is_connected()
+    }
+
+    /// Send the answer: `ok` (applied or refused), the configuration version, the text.
+    pub fn respond(self, ok: bool, version: u64, reply: &str) -> Result<(), IpcError> {
+        let resp = self.0.loan_uninit().map_err(port)?;
+        let mut r = Response {
+            ok: ok as u32,
+            version,
+            text: [0; REPLY_LEN],
+        };
+        put_str(&mut r.text, reply);
+        resp.write_payload(r).send().map_err(port)?;
+        Ok(())
     }
 }
 

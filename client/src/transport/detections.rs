@@ -1,7 +1,10 @@
 //! The detections service: one message per processed frame, what robot controllers read.
 //! Layout documented field by field in `docs/ipc.md`.
 
-use super::{event, port_error, publisher_error, pubsub, receive_timeout, IpcError, PubSubSpec};
+use super::{
+    event, port_error, publisher_error, pubsub, receive_timeout, subscriber_error,
+    subscriber_slots, IpcError, PubSubSpec,
+};
 use crate::IpcConfig;
 use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
@@ -160,6 +163,7 @@ const SPEC: PubSubSpec = PubSubSpec {
     buffer: 64,
     history: 1,
     borrowed: None,
+    per_client: 1,
 };
 
 fn port(e: impl std::fmt::Debug) -> IpcError {
@@ -177,6 +181,7 @@ impl DetectionsPublisher {
     pub fn create(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
         let publisher = pubsub::<Detections>(node, cfg, &SPEC, true)?
             .publisher_builder()
+            .set_degradation_handler(super::on_degradation(SERVICE))
             .max_loaned_samples(2)
             .create()
             .map_err(publisher_error(cfg, SERVICE))?;
@@ -216,7 +221,11 @@ impl DetectionsSubscriber {
             .subscriber_builder()
             .buffer_size(64)
             .create()
-            .map_err(port)?;
+            .map_err(subscriber_error(
+                cfg,
+                SERVICE,
+                subscriber_slots(cfg, SPEC.per_client),
+            ))?;
         let listener = event(node, cfg, SERVICE, false)?
             .listener_builder()
             .create()

@@ -45,6 +45,7 @@ fn frames_service(
         .subscriber_max_buffer_size(n)
         .history_size(0)
         .max_subscribers(cfg.max_subscribers)
+        .max_nodes(super::node_slots(cfg.max_subscribers))
         .max_publishers(1)
         .subscriber_max_borrowed_samples(n + 1);
     if create {
@@ -106,6 +107,7 @@ impl FramePublisher {
         let port = port_error(SERVICE);
         let publisher = frames_service(&node, cfg, true)?
             .publisher_builder()
+            .set_degradation_handler(super::on_degradation(SERVICE))
             .max_loaned_samples(max_loans.max(1))
             .create()
             .map_err(publisher_error(cfg, SERVICE))?;
@@ -211,9 +213,10 @@ impl FrameSubscriber {
         let port = port_error(SERVICE);
         let subscriber = frames_service(&node, cfg, create)?
             .subscriber_builder()
+            .set_degradation_handler(super::on_degradation(SERVICE))
             .buffer_size(cfg.frame_buffer.max(1))
             .create()
-            .map_err(|e| port(&e))?;
+            .map_err(super::subscriber_error(cfg, SERVICE, cfg.max_subscribers))?;
         let listener = event(&node, cfg, SERVICE, create)?
             .listener_builder()
             .create()

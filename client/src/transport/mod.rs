@@ -21,7 +21,10 @@ pub mod control;
 pub mod detections;
 pub mod frames;
 pub mod labels;
+pub mod state;
 pub mod status;
+
+pub use state::cleanup_dead_nodes;
 
 use crate::IpcConfig;
 use iceoryx2::prelude::*;
@@ -67,6 +70,87 @@ pub enum IpcError {
     AlreadyRunning { service: String, prefix: String },
     #[error("timed out after {0:?} waiting for the daemon")]
     Timeout(std::time::Duration),
+    /// The process has (nearly) all the file descriptors its limit allows: iceoryx2 needs
+    /// some for every service, port and connection.
+    #[error(
+        "{what}: too many open files (limit {limit}): raise the limit (`ulimit -n`, \
+         `LimitNOFILE=` in the systemd unit) or connect fewer clients"
+    )]
+    TooManyOpenFiles { what: String, limit: u64 },
+    /// A service's stored state cannot be read (a crashed process left it so), and living
+    /// processes still use it.
+    #[error(
+        "service `{service}`: its stored state is unreadable (iceoryx2: {message}), left by a \
+         crashed process{}. Stop {}, then start the daemon again (it removes the state \
+         itself), or remove {} by hand; or remove the whole iceoryx2 root {} and its \
+         /dev/shm/iox2_* segments while nothing of xtiond runs",
+        if pids.is_empty() { String::new() } else { format!(", and processes {pids:?} still use it") },
+        if pids.is_empty() { "every xtiond client".to_string() } else { format!("processes {pids:?}") },
+        if files.is_empty() { "its files".to_string() } else {
+            files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", ")
+        },
+        root.display()
+    )]
+    CorruptState {
+        service: String,
+        message: String,
+        pids: Vec<u32>,
+        files: Vec<std::path::PathBuf>,
+        root: std::path::PathBuf,
+    },
+    /// Every subscriber slot of a service is taken.
+    #[error(
+        "service `{service}`: all {slots} subscriber slots are taken ({clients} clients \
+         connected, as the daemon's `ipc.max_subscribers` = {clients} allows; raise it and \
+         restart the daemon, or close a client)"
+    )]
+    SubscribersFull {
+        service: String,
+        slots: usize,
+        clients: usize,
+    },
+}
+
+/// Descriptors kept free for what iceoryx2 opens at once (a port: its segment, its
+/// connections, a lock): fewer than this left and a failure is reported as the limit's.
+const FD_HEADROOM: u64 = 16;
+
+/// The process's open file descriptors and its limit (`RLIMIT_NOFILE`, soft).
+pub fn open_files() -> (u64, u64) {
+    let mut r = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit writes into the rlimit we own.
+    let limit = if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) } == 0 {
+        r.rlim_cur
+    } else {
+        u64::MAX
+    };
+    let open = std::fs::read_dir("/proc/self/fd")
+        .map(|d| d.count() as u64)
+        // Out of descriptors, the directory itself cannot be opened.
+        .unwrap_or(limit);
+    (open, limit)
+}
+
+/// The file descriptor limit, if this process has (nearly) reached it: what an iceoryx2
+/// failure then really means.
+pub fn fd_limit_reached() -> Option<u64> {
+    let (open, limit) = open_files();
+    (limit != u64::MAX && open + FD_HEADROOM >= limit).then_some(limit)
+}
+
+/// `e` about `what`, or [`IpcError::TooManyOpenFiles`] when the process is out of file
+/// descriptors (iceoryx2's own errors do not say so).
+pub(crate) fn or_fd_limit(what: &str, e: IpcError) -> IpcError {
+    match fd_limit_reached() {
+        Some(limit) => IpcError::TooManyOpenFiles {
+            what: what.to_string(),
+            limit,
+        },
+        None => e,
+    }
 }
 
 /// The iceoryx2 configuration for an [`IpcConfig`]: its root path, if set.
@@ -100,7 +184,12 @@ pub fn node(cfg: &IpcConfig, name: &str) -> Result<Node<ipc::Service>, IpcError>
         // The daemon installs its own SIGINT/SIGTERM handling.
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| IpcError::Setup(format!("creating node {name}: {e:?}")))
+        .map_err(|e| {
+            or_fd_limit(
+                &format!("creating iceoryx2 node {name}"),
+                IpcError::Setup(format!("creating node {name}: {e:?}")),
+            )
+        })
 }
 
 /// `<prefix>/<what>` as an iceoryx2 service name.
@@ -115,6 +204,12 @@ pub(crate) fn open_error(cfg: &IpcConfig, service: &str, e: impl std::fmt::Debug
     let service = format!("{}/{}", cfg.prefix, service);
     if message.contains("DoesNotExist") {
         return IpcError::NotRunning { service };
+    }
+    if let Some(limit) = fd_limit_reached() {
+        return IpcError::TooManyOpenFiles {
+            what: format!("service `{service}`"),
+            limit,
+        };
     }
     if message.contains("InsufficientPermissions")
         || message.contains("Permission")
@@ -145,18 +240,6 @@ pub fn foreign_owner(cfg: &IpcConfig) -> Option<String> {
     (meta.uid() != me).then(|| format!("uid {}", meta.uid()))
 }
 
-/// Remove what crashed processes left behind (dead nodes' ports and files).
-pub fn cleanup_dead_nodes(cfg: &IpcConfig) {
-    if let Ok(config) = iox_config(cfg) {
-        let _ = Node::<ipc::Service>::list(&config, |state| {
-            if let NodeState::Dead(view) = state {
-                let _ = view.try_remove_stale_resources();
-            }
-            CallbackProgression::Continue
-        });
-    }
-}
-
 /// Copy a string into a fixed NUL-padded byte array (truncating at a char boundary).
 pub fn put_str<const N: usize>(dst: &mut [u8; N], s: &str) {
     dst.fill(0);
@@ -180,7 +263,27 @@ pub(crate) struct PubSubSpec {
     pub buffer: usize,
     pub history: usize,
     pub borrowed: Option<usize>,
+    /// Subscriber slots per client: 2 for the services a client may hold two subscribers of
+    /// (the label table across a restart: a new subscriber while the old one is still open),
+    /// or that tools open beside the clients (`xtiond status`).
+    pub per_client: usize,
 }
+
+/// Subscribers of a service: `per_client` for each of the `ipc.max_subscribers` clients, and
+/// as many again of tools for the services tools read (status, labels) — see [`PubSubSpec`].
+pub fn subscriber_slots(cfg: &IpcConfig, per_client: usize) -> usize {
+    cfg.max_subscribers.max(1) * per_client.max(1) + if per_client > 1 { 8 } else { 0 }
+}
+
+/// Processes (iceoryx2 nodes) a service admits: one per subscriber slot, the daemon's own
+/// threads and the operator page.
+pub fn node_slots(subscribers: usize) -> usize {
+    subscribers + DAEMON_NODES
+}
+
+/// Nodes of the daemon that may use one service: its grab, pipeline and supervisor threads,
+/// the operator page, and one to spare.
+const DAEMON_NODES: usize = 5;
 
 /// Open (or, for the daemon, create) the publish-subscribe service `<prefix>/<what>`.
 pub(crate) fn pubsub<T: std::fmt::Debug + ZeroCopySend + 'static>(
@@ -192,13 +295,15 @@ pub(crate) fn pubsub<T: std::fmt::Debug + ZeroCopySend + 'static>(
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
     IpcError,
 > {
+    let subscribers = subscriber_slots(cfg, spec.per_client);
     let mut b = node
         .service_builder(&service_name(cfg, spec.what)?)
         .publish_subscribe::<T>()
         .enable_safe_overflow(true)
         .subscriber_max_buffer_size(spec.buffer)
         .history_size(spec.history)
-        .max_subscribers(cfg.max_subscribers)
+        .max_subscribers(subscribers)
+        .max_nodes(node_slots(subscribers))
         .max_publishers(1);
     if let Some(n) = spec.borrowed {
         b = b.subscriber_max_borrowed_samples(n);
@@ -240,7 +345,8 @@ pub(crate) fn event(
     let b = node
         .service_builder(&service_name(cfg, what)?)
         .event()
-        .max_listeners(cfg.max_subscribers + 4);
+        .max_listeners(cfg.max_subscribers + 4)
+        .max_nodes(node_slots(cfg.max_subscribers + 4));
     if create {
         b.open_or_create().map_err(|e| open_error(cfg, what, e))
     } else {
@@ -248,11 +354,94 @@ pub(crate) fn event(
     }
 }
 
-/// A port error on `what`.
+/// A port error on `what` (or the file descriptor limit, when that is what it is).
 pub(crate) fn port_error(what: &'static str) -> impl Fn(&dyn std::fmt::Debug) -> IpcError {
-    move |e| IpcError::Port {
-        service: what.into(),
-        message: format!("{e:?}"),
+    move |e| {
+        or_fd_limit(
+            &format!("port on `{what}`"),
+            IpcError::Port {
+                service: what.into(),
+                message: format!("{e:?}"),
+            },
+        )
+    }
+}
+
+/// The degradation handler of this process's ports on `what`: iceoryx2 could not connect
+/// one of them to another process's (a new subscriber, a publisher: the segment cannot be
+/// opened or mapped). iceoryx2 itself would print the port's whole state, tens of kilobytes,
+/// at every attempt; this says it once a minute at most, as "too many open files (limit N)"
+/// when that is the cause, and keeps the port running for the connections that work.
+pub(crate) fn on_degradation(
+    what: &'static str,
+) -> impl Fn(
+    iceoryx2::port::DegradationCause,
+    &iceoryx2::port::DegradationInfo,
+) -> iceoryx2::port::DegradationAction
+       + Send
+       + 'static {
+    move |cause, _info| {
+        let cause = match cause {
+            iceoryx2::port::DegradationCause::FailedToEstablishConnection => "failed to connect",
+            iceoryx2::port::DegradationCause::ConnectionCorrupted => "connection corrupted",
+        };
+        report_connection_failure(what, cause);
+        iceoryx2::port::DegradationAction::Ignore
+    }
+}
+
+/// Connections iceoryx2 could not make so far in this process ([`on_degradation`]).
+pub fn connection_failures() -> u64 {
+    CONNECTION_FAILURES.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+static CONNECTION_FAILURES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+/// Monotonic seconds (+1) of the last connection failure reported in the log (0: none yet).
+static LAST_REPORTED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+fn report_connection_failure(what: &str, cause: &str) {
+    use std::sync::atomic::Ordering;
+    let n = CONNECTION_FAILURES.fetch_add(1, Ordering::Relaxed) + 1;
+    let now = crate::frame::mono_now_ns() / 1_000_000_000 + 1;
+    let last = LAST_REPORTED.load(Ordering::Relaxed);
+    if last != 0 && now < last + 60 {
+        return;
+    }
+    if LAST_REPORTED
+        .compare_exchange(last, now, Ordering::Relaxed, Ordering::Relaxed)
+        .is_err()
+    {
+        return;
+    }
+    match fd_limit_reached() {
+        Some(limit) => tracing::error!(
+            "service `{what}`: a connection to another process's port could not be made: too \
+             many open files (limit {limit}); raise the limit (`ulimit -n`, `LimitNOFILE=` in \
+             the systemd unit) or connect fewer clients ({n} so far; said again in a minute \
+             at most)"
+        ),
+        None => tracing::warn!(
+            "service `{what}`: a connection to another process's port could not be made \
+             ({cause}: its shared memory cannot be opened or mapped; {n} so far; said again in \
+             a minute at most)"
+        ),
+    }
+}
+
+/// Creating a subscriber of `what`: all slots taken is said with the key that sets them.
+pub(crate) fn subscriber_error<'a>(
+    cfg: &'a IpcConfig,
+    what: &'static str,
+    slots: usize,
+) -> impl Fn(iceoryx2::port::subscriber::SubscriberCreateError) -> IpcError + 'a {
+    use iceoryx2::port::subscriber::SubscriberCreateError as E;
+    move |e| match e {
+        E::ExceedsMaxSupportedSubscribers => IpcError::SubscribersFull {
+            service: format!("{}/{}", cfg.prefix, what),
+            slots,
+            clients: cfg.max_subscribers,
+        },
+        e => port_error(what)(&e),
     }
 }
 
