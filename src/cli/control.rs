@@ -1,7 +1,7 @@
 //! `xtiond get` / `xtiond set`: parameters of a running daemon over its control service.
 
 use std::time::Duration;
-use xtiond_client::client::Client;
+use xtiond_client::client::{get_parameter, set_parameters};
 
 #[derive(clap::Args)]
 pub struct GetArgs {
@@ -23,9 +23,15 @@ pub struct SetArgs {
 }
 
 pub fn get(a: GetArgs) -> anyhow::Result<()> {
-    let client = Client::connect(&a.daemon.resolve()?)?;
+    // The control service alone: a daemon whose clients hold every subscriber slot still
+    // answers.
+    let ipc = a.daemon.resolve()?;
     if a.keys.len() <= 1 {
-        let (ok, text) = client.get(a.keys.first().map(String::as_str), Duration::from_secs(3))?;
+        let (ok, text) = get_parameter(
+            &ipc,
+            a.keys.first().map(String::as_str),
+            Duration::from_secs(3),
+        )?;
         if !ok {
             anyhow::bail!("{text}");
         }
@@ -33,7 +39,7 @@ pub fn get(a: GetArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     // Several keys: the whole configuration in one request (one version), then each key.
-    let (ok, text) = client.get(None, Duration::from_secs(3))?;
+    let (ok, text) = get_parameter(&ipc, None, Duration::from_secs(3))?;
     if !ok {
         anyhow::bail!("{text}");
     }
@@ -72,10 +78,13 @@ pub fn pick_keys(toml_text: &str, keys: &[String]) -> anyhow::Result<Vec<(String
 }
 
 pub fn set(a: SetArgs) -> anyhow::Result<()> {
-    let client = Client::connect(&a.daemon.resolve()?)?;
     // A change is checked before it is accepted (model files loaded, a frame tried): allow
     // for the daemon's deadlines.
-    let (ok, text) = client.set(&a.assignments, Duration::from_secs(15))?;
+    let (ok, text) = set_parameters(
+        &a.daemon.resolve()?,
+        &a.assignments,
+        Duration::from_secs(15),
+    )?;
     if !ok {
         anyhow::bail!("refused, nothing changed: {text}");
     }

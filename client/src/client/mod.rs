@@ -368,19 +368,54 @@ impl Client {
     }
 
     fn control(&self, op: u32, text: &str, timeout: Duration) -> Result<(bool, String), IpcError> {
-        let deadline = Instant::now() + timeout;
-        let c = loop {
-            match ControlClient::open(&self.node, &self.cfg) {
-                Err(IpcError::NotRunning { .. }) if Instant::now() < deadline => {
-                    std::thread::sleep(Duration::from_millis(20))
-                }
-                r => break r?,
-            }
-        };
-        let left = deadline.saturating_duration_since(Instant::now());
-        let (ok, _, text) = c.call(op, text, left)?;
-        Ok((ok, text))
+        control_call(&self.node, &self.cfg, op, text, timeout, true)
     }
+}
+
+/// Read a parameter (or all of them, as TOML) over the daemon's control service alone, as
+/// [`Client::get`] does, without subscribing to anything: what a tool that only reads or
+/// changes parameters needs (`xtiond get`), so it takes no subscriber slot of any service.
+/// No daemon: [`IpcError::NotRunning`] at once.
+pub fn get_parameter(
+    cfg: &IpcConfig,
+    key: Option<&str>,
+    timeout: Duration,
+) -> Result<(bool, String), IpcError> {
+    let node = node(cfg, &format!("xtiond-control-{}", std::process::id()))?;
+    control_call(&node, cfg, OP_GET, key.unwrap_or(""), timeout, false)
+}
+
+/// Set parameters over the control service alone, as [`Client::set`] does (see
+/// [`get_parameter`]).
+pub fn set_parameters(
+    cfg: &IpcConfig,
+    assignments: &[String],
+    timeout: Duration,
+) -> Result<(bool, String), IpcError> {
+    let node = node(cfg, &format!("xtiond-control-{}", std::process::id()))?;
+    control_call(&node, cfg, OP_SET, &assignments.join("\n"), timeout, false)
+}
+
+fn control_call(
+    node: &Node<ipc::Service>,
+    cfg: &IpcConfig,
+    op: u32,
+    text: &str,
+    timeout: Duration,
+    wait_for_daemon: bool,
+) -> Result<(bool, String), IpcError> {
+    let deadline = Instant::now() + timeout;
+    let c = loop {
+        match ControlClient::open(node, cfg) {
+            Err(IpcError::NotRunning { .. }) if wait_for_daemon && Instant::now() < deadline => {
+                std::thread::sleep(Duration::from_millis(20))
+            }
+            r => break r?,
+        }
+    };
+    let left = deadline.saturating_duration_since(Instant::now());
+    let (ok, _, text) = c.call(op, text, left)?;
+    Ok((ok, text))
 }
 
 /// The status service, if the daemon has created it yet (it does so in another thread than
