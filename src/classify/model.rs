@@ -27,6 +27,10 @@ pub const FORMAT: &str = "xtiond-classifier";
 pub const VERSION: u32 = 3;
 /// The oldest version this build reads.
 pub const MIN_VERSION: u32 = 1;
+/// The most memory parsing a model file may take ([`crate::formats::json_bounds::parse_cost`],
+/// beyond the text): 4 bytes for each byte of the largest file. A model file of numbers takes
+/// 1–3.4 bytes per byte; one of tiny arrays or strings would take up to 16.
+pub const MAX_PARSE_BYTES: u64 = 4 * crate::formats::file::MAX_MODEL_BYTES;
 
 /// Model file failures.
 #[derive(Debug, thiserror::Error)]
@@ -180,6 +184,9 @@ impl Model {
         if n < 2 {
             return Err(format!("{n} classes"));
         }
+        // Names are published in the label table as they are: none cut, merged, past its end,
+        // or taken for a name clients print for something else.
+        xtiond_client::transport::labels::check_names(&self.classes)?;
         // Names are printed (watch, the page, logs): none empty, none with control characters.
         if let Some(c) = self
             .classes
@@ -262,21 +269,26 @@ impl Model {
     pub fn from_json(text: &str, path: &Path) -> Result<Model, ModelError> {
         let p = || path.to_path_buf();
         let corrupt = |msg: String| ModelError::Corrupt { path: p(), msg };
-        let mut v: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| ModelError::NotJson {
-                path: p(),
-                msg: e.to_string(),
-            })?;
-        let format = v.get("format").and_then(|f| f.as_str()).unwrap_or("");
+        // Nothing is built until the text is known to be JSON, a model file's head, and
+        // within the parse budget: a hostile file costs little more than its own bytes.
+        use crate::formats::json_bounds::{check_syntax, parse_cost, Head};
+        let not_json = |e: serde_json::Error| ModelError::NotJson {
+            path: p(),
+            msg: e.to_string(),
+        };
+        check_syntax(text).map_err(not_json)?;
+        let head = Head::read(text, &["format", "version", "sha256", "model"])
+            .map_err(|e| corrupt(e.to_string()))?
+            .unwrap_or_default();
+        let format = head.str("format").unwrap_or("");
         if format != FORMAT {
             return Err(ModelError::WrongFormat {
                 path: p(),
                 found: format.to_string(),
             });
         }
-        let version = v
-            .get("version")
-            .and_then(|x| x.as_u64())
+        let version = head
+            .u64("version")
             .ok_or_else(|| corrupt("missing or non-integer version".into()))?;
         if !(MIN_VERSION as u64..=VERSION as u64).contains(&version) {
             return Err(ModelError::WrongVersion {
@@ -284,16 +296,29 @@ impl Model {
                 found: version,
             });
         }
-        let stored = v
-            .get("sha256")
-            .and_then(|x| x.as_str())
+        let stored = head
+            .str("sha256")
             .ok_or_else(|| corrupt("missing sha256".into()))?
             .to_string();
-        let body = v
-            .get_mut("model")
-            .map(|m| m.take())
-            .ok_or_else(|| corrupt("missing model".into()))?;
-        let model: Model = serde_json::from_value(body).map_err(|e| corrupt(e.to_string()))?;
+        if !head.has("model") {
+            return Err(corrupt("missing model".into()));
+        }
+        let cost = parse_cost(text);
+        if cost > MAX_PARSE_BYTES {
+            return Err(corrupt(format!(
+                "its JSON would take about {} MB to parse (arrays, objects and strings of a few \
+                 bytes each), over the limit of {} MB",
+                cost >> 20,
+                MAX_PARSE_BYTES >> 20
+            )));
+        }
+        #[derive(Deserialize)]
+        struct Body {
+            model: Model,
+        }
+        let model = serde_json::from_str::<Body>(text)
+            .map_err(|e| corrupt(e.to_string()))?
+            .model;
         let computed = body_hash(&model).map_err(|e| corrupt(e.to_string()))?;
         // The checksum covers the body as written. A file written before the feature families
         // had names stores them as letters, which now re-serialise as names: its body's own

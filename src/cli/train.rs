@@ -330,6 +330,9 @@ pub fn bar(total: u64, msg: &str) -> ProgressBar {
 pub fn run(a: Args) -> anyhow::Result<()> {
     let cfg = config_from(&a)?;
     let ds = Dataset::load(&a.data).with_context(|| format!("loading {}", a.data.display()))?;
+    // Before any training: names the label table could not publish as they are.
+    xtiond_client::transport::labels::check_names(&ds.classes)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", a.data.display()))?;
     eprintln!(
         "training {:?} on {} clouds, {} classes ({}), {}-fold CV",
         cfg.kind,
