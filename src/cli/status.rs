@@ -52,6 +52,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 _ => "none loaded: objects are not named",
             }
         );
+        if !s.model_sha256_hex().is_empty() {
+            println!("model file  sha256 {}", s.model_sha256_hex());
+        }
+        if !s.pose_model_sha256_hex().is_empty() {
+            println!("pose model  sha256 {}", s.pose_model_sha256_hex());
+        }
+        if s.pipeline_stuck != 0 {
+            println!("pipeline    STUCK: the camera streams, no frame processed (watchdog pings stopped)");
+        }
         if !s.last_error().is_empty() {
             println!("last error  {}", s.last_error());
         }

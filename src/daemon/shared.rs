@@ -35,6 +35,11 @@ pub struct Shared {
     pub copies: AtomicU32,
     /// The last processed frame asked for the table frame and had no support plane.
     pub no_plane: AtomicBool,
+    /// The camera streams but the pipeline has processed nothing for a while (the supervisor
+    /// judges it; status says it and the watchdog pings stop).
+    pub pipeline_stuck: AtomicBool,
+    /// Why, while it is (status leads its `last_error` with it).
+    stuck_reason: Mutex<String>,
     /// The wait before the next attempt to open a vanished camera (0 while it is open).
     pub reconnect_delay_ms: AtomicU64,
     /// Monotonic ns of the last loop iteration of each thread (watchdog health).
@@ -93,6 +98,8 @@ impl Shared {
             device_state: AtomicU32::new(DeviceState::Starting as u32),
             copies: AtomicU32::new(0),
             no_plane: AtomicBool::new(false),
+            pipeline_stuck: AtomicBool::new(false),
+            stuck_reason: Mutex::new(String::new()),
             reconnect_delay_ms: AtomicU64::new(0),
             grab_heartbeat: AtomicU64::new(now),
             worker_heartbeat: AtomicU64::new(now),
@@ -111,6 +118,18 @@ impl Shared {
 
     pub fn stopping(&self) -> bool {
         self.stop.load(Ordering::SeqCst)
+    }
+
+    /// See [`Shared::pipeline_stuck`] (the field).
+    pub fn pipeline_stuck(&self) -> bool {
+        self.pipeline_stuck.load(Ordering::SeqCst)
+    }
+
+    /// The pipeline is stuck for `reason` (None: it is not).
+    pub fn set_stuck(&self, reason: Option<String>) {
+        self.pipeline_stuck
+            .store(reason.is_some(), Ordering::SeqCst);
+        *lock(&self.stuck_reason) = reason.unwrap_or_default();
     }
 
     pub fn config(&self) -> Config {
@@ -217,8 +236,14 @@ impl Shared {
             frames_produced: r.frames_produced(),
             reconnect_delay_ms: self.reconnect_delay_ms.load(Ordering::SeqCst) as u32,
             config_version: self.config_version.load(Ordering::SeqCst),
+            pipeline_stuck: self.pipeline_stuck() as u32,
             ..Status::default()
         };
+        {
+            let models = &lock(&self.config).1;
+            s.model_sha256 = models.model_sha256();
+            s.pose_model_sha256 = models.pose_sha256();
+        }
         let mono = xtiond_client::frame::mono_now_ns();
         let mut lat: Vec<u32> = lock(&self.latencies)
             .iter()
@@ -232,7 +257,13 @@ impl Shared {
                 lat[((lat.len() as f64 * 0.99).ceil() as usize).clamp(1, lat.len()) - 1];
         }
         s.set_device_name(&lock(&self.device));
-        s.set_last_error(&lock(&self.last_error));
+        let last = lock(&self.last_error).clone();
+        let stuck = lock(&self.stuck_reason).clone();
+        s.set_last_error(&match (stuck.is_empty(), last.is_empty()) {
+            (true, _) => last,
+            (false, true) => stuck,
+            (false, false) => format!("{stuck}; last error: {last}"),
+        });
         s
     }
 }

@@ -77,17 +77,27 @@ impl Stages {
         self.output = super::output::Output::new(cfg)?;
         self.tracker.set_config(&cfg.track);
         self.threshold = cfg.classify.threshold;
-        if cfg.classify.pose_model != self.pose_path {
+        // Another model is another loaded file, whatever its path (a file changed on disk
+        // and named again is loaded anew at the same path).
+        let same = |a: &Option<Arc<Classifier>>, b: &Option<Arc<Classifier>>| match (a, b) {
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            (None, None) => true,
+            _ => false,
+        };
+        if !same(&models.pose(), &self.pose) {
             self.pose = models.pose();
             self.pose_path = cfg.classify.pose_model.clone();
         }
-        if cfg.classify.model != self.model_path {
+        if !same(&models.classifier(), &self.classifier) {
             let classifier = models.classifier();
             let n = classifier.as_ref().map_or(0, |c| c.num_hypotheses());
             // Keep track ids and positions; only the class posteriors start again.
             self.tracker.set_num_classes(n);
             match &classifier {
-                Some(c) => open_world(&mut self.tracker, c, cfg.classify.model.as_deref()),
+                Some(c) => {
+                    open_world(&mut self.tracker, c, cfg.classify.model.as_deref());
+                    describe_open_world(c, cfg.classify.model.as_deref());
+                }
                 None => self.tracker.set_unknown_hypothesis(None),
             }
             self.tracker.set_yaw_symmetry(
@@ -229,10 +239,14 @@ impl Stages {
     }
 }
 
-/// The model's open-world behaviour for the tracker (which hypothesis is "unknown"), and in
-/// the log (whether it has one).
-fn open_world(tracker: &mut Tracker, c: &Classifier, path: Option<&std::path::Path>) {
+/// The model's open-world behaviour for the tracker (which hypothesis is "unknown").
+fn open_world(tracker: &mut Tracker, c: &Classifier, _path: Option<&std::path::Path>) {
     tracker.set_unknown_hypothesis(c.has_novelty().then_some(c.classes().len()));
+}
+
+/// The model's open-world behaviour in the log (whether it has an unknown hypothesis): once
+/// when the pipeline starts with it or takes it up, not for every trial of a change.
+fn describe_open_world(c: &Classifier, path: Option<&std::path::Path>) {
     let name = path.map(|p| p.display().to_string()).unwrap_or_default();
     for line in c.describe_open_world() {
         if c.has_novelty() {
@@ -317,10 +331,22 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
         let detections = DetectionsPublisher::create(&node, &cfg.ipc)?;
         let labels = LabelsPublisher::create(&node, &cfg.ipc)?;
         let stages = Stages::with_models(&cfg, &models)?;
+        if let Some(c) = &stages.classifier {
+            describe_open_world(c, cfg.classify.model.as_deref());
+        }
         labels.publish(&LabelTable::new(
             stages.labels_version,
             &stages.label_names(),
         ))?;
+        // Before the camera's first frame: see `warmup`.
+        match super::warmup::warm_up(&cfg, &models) {
+            Some((t, n)) => tracing::info!(
+                ms = t.as_millis() as u64,
+                objects = n,
+                "pipeline warmed up on a synthetic cluttered frame"
+            ),
+            None => tracing::debug!("pipeline not warmed up (no synthetic frame)"),
+        }
         Ok::<_, DaemonError>((frames, node, detections, labels, stages))
     })();
     let (frames, _node, detections, labels, mut stages) = match setup {
