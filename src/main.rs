@@ -69,6 +69,7 @@ fn main() {
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
+    xtiond::daemon::iceoryx_log::install();
     let result = match cli.command {
         Command::Run(a) => cli::run::run(a),
         Command::Demo(a) => cli::demo::run(a),

@@ -147,8 +147,18 @@ impl Source {
 
 /// Whether frames go through the zero-copy pool: OpenNI2 devices and files, unless
 /// `camera.zero_copy` is off.
-fn uses_pool(opts: &CameraConfig) -> bool {
+pub fn uses_pool(opts: &CameraConfig) -> bool {
     opts.zero_copy && crate::config::fake_uri(&opts.uri).is_none()
+}
+
+/// Frame samples the grab thread may hold loaned at once: the zero-copy pool and the copying
+/// path's, or the copying path's alone.
+pub fn frame_loans(opts: &CameraConfig) -> usize {
+    if uses_pool(opts) {
+        POOL_FRAMES + COPY_LOANS
+    } else {
+        COPY_LOANS
+    }
 }
 
 fn open_source(opts: &CameraConfig, publisher: &mut FramePublisher) -> Result<Source, CameraError> {
@@ -276,25 +286,31 @@ impl Seen {
     }
 }
 
-pub fn run(shared: Arc<Shared>) {
+/// The grab thread. `ready` gets `Ok` once the frames publisher exists (then the camera is
+/// opened, and reopened as long as the daemon runs), or the reason it could not be made: the
+/// daemon's start then fails.
+pub fn run(
+    shared: Arc<Shared>,
+    ready: std::sync::mpsc::Sender<Result<(), super::DaemonError>>,
+) -> Result<(), super::DaemonError> {
     let _span = tracing::info_span!("grab").entered();
     let cpu_start = thread_cpu_ns();
     let cfg = shared.config();
-    let loans = if uses_pool(&cfg.camera) {
-        POOL_FRAMES + COPY_LOANS
-    } else {
-        COPY_LOANS
-    };
+    let loans = frame_loans(&cfg.camera);
+    let before = super::resources::segments_in_creation();
     let mut publisher = match FramePublisher::create_with_loans(&cfg.ipc, loans) {
         Ok(p) => p,
         Err(e) => {
-            tracing::error!("cannot create the frames service: {e}");
+            // iceoryx2 leaves a segment it could not map behind, half made: remove it.
+            super::resources::remove_new_segments_in_creation(&before);
             shared.set_error(&e.to_string());
             shared.set_state(DeviceState::Ended);
             shared.grab_done.store(true, Ordering::SeqCst);
-            return;
+            let _ = ready.send(Err(e.into()));
+            return Ok(());
         }
     };
+    let _ = ready.send(Ok(()));
     let mut camera: Option<Source> = None;
     // The camera configuration the open camera was opened with.
     let mut opened_with: Option<CameraConfig> = None;
@@ -371,6 +387,7 @@ pub fn run(shared: Arc<Shared>) {
                         continue;
                     }
                     Err(e) => {
+                        let e = with_fd_limit(e.to_string());
                         let delay = backoff.next(&cfg.camera);
                         failed_opens += 1;
                         let what = if cfg.camera.serial.is_empty() {
@@ -492,6 +509,16 @@ pub fn run(shared: Arc<Shared>) {
         shared.set_state(DeviceState::Ended);
     }
     shared.grab_done.store(true, Ordering::SeqCst);
+    Ok(())
+}
+
+/// An error, with "too many open files (limit N)" when the process is out of descriptors
+/// (a camera that cannot be opened for that reason is no camera fault).
+fn with_fd_limit(e: String) -> String {
+    match xtiond_client::transport::fd_limit_reached() {
+        Some(limit) => format!("{e}: too many open files (limit {limit})"),
+        None => e,
+    }
 }
 
 fn sleep_unless_stopped(shared: &Shared, d: Duration) {

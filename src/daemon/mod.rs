@@ -3,22 +3,30 @@
 //! status, systemd notifications and watchdog).
 //!
 //! - [`grab`]: the grab thread, including stall detection and reopening a vanished camera;
-//! - [`worker`]: the pipeline thread and its frame accounting;
+//! - [`worker`]: the pipeline thread and its frame accounting ([`warmup`]: warm before the
+//!   camera's first frame);
 //! - [`supervisor`]: control, status and the systemd protocol;
 //! - [`shared`]: the counters and the live configuration the three share;
 //! - [`models`]: the model files a configuration names, checked and loaded before it is
 //!   accepted; [`dry_run`]: a change tried on a recent frame ([`last_frame`]) before it is
-//!   accepted; [`change`]: how a change is checked and applied;
-//! - [`output`]: positions, boxes and yaws moved into the configured output frame.
+//!   accepted; [`change`]: how a change is checked and applied; [`control`]: control requests,
+//!   each change checked off the supervisor and applied only while its caller waits;
+//! - [`output`]: positions, boxes and yaws moved into the configured output frame;
+//! - [`resources`]: what the daemon needs of the machine (/dev/shm, address space, file
+//!   descriptors), checked at start; [`iceoryx_log`]: iceoryx2's messages in our log.
 
 pub mod change;
+pub mod control;
 pub mod dry_run;
 pub mod grab;
+pub mod iceoryx_log;
 pub mod last_frame;
 pub mod models;
 pub mod output;
+pub mod resources;
 pub mod shared;
 pub mod supervisor;
+pub mod warmup;
 pub mod worker;
 
 use crate::config::Config;
@@ -53,6 +61,9 @@ pub enum DaemonError {
     /// A configuration change that was checked and refused (the reason).
     #[error("{0}")]
     Refused(String),
+    /// The machine cannot give the daemon what its configuration needs (the sizes, the keys).
+    #[error("{0}")]
+    Resources(String),
 }
 
 impl From<crate::pipeline::SegmentError> for DaemonError {
@@ -124,10 +135,37 @@ pub struct ReloadOutcome {
     pub version: u64,
 }
 
+/// Start one of the daemon's threads (`xtiond-NAME`).
+fn spawn(
+    name: &'static str,
+    f: impl FnOnce() -> Result<(), DaemonError> + Send + 'static,
+) -> Result<JoinHandle<Result<(), DaemonError>>, DaemonError> {
+    std::thread::Builder::new()
+        .name(format!("xtiond-{name}"))
+        .spawn(f)
+        .map_err(|e| DaemonError::Spawn(name, e))
+}
+
+/// Wait until the thread in `handle` says its services exist; if it cannot make them, its
+/// error (the thread is joined: it has ended).
+fn started<M: Into<Result<(), DaemonError>>>(
+    ready: std::sync::mpsc::Receiver<M>,
+    handle: &mut Option<JoinHandle<Result<(), DaemonError>>>,
+    name: &'static str,
+) -> Result<(), DaemonError> {
+    match ready.recv() {
+        Ok(m) => m.into(),
+        Err(_) => Err(match handle.take().map(|h| h.join()) {
+            Some(Ok(Err(e))) => e,
+            _ => DaemonError::Panicked(name),
+        }),
+    }
+}
+
 /// A running daemon.
 pub struct Daemon {
     shared: Arc<Shared>,
-    grab: Option<JoinHandle<()>>,
+    grab: Option<JoinHandle<Result<(), DaemonError>>>,
     worker: Option<JoinHandle<Result<(), DaemonError>>>,
     supervisor: Option<JoinHandle<Result<(), DaemonError>>>,
     ui: Option<crate::ui::Server>,
@@ -142,72 +180,49 @@ impl Daemon {
                 uri: cfg.camera.uri.clone(),
                 reason: e.to_string(),
             })?;
+        iceoryx_log::install();
         // The operator page's port first: a taken port fails the start before any thread runs.
         let ui_listener = cfg.ui.address()?.map(crate::ui::bind).transpose()?;
         xtiond_client::transport::cleanup_dead_nodes(&cfg.ipc);
+        // Services a crash left unreadable: removed (no living process uses them) or named.
+        xtiond_client::transport::state::repair_services(&cfg.ipc)?;
+        // After the cleanup (a crashed daemon's segments are gone), before anything is made.
+        resources::check(&cfg)?;
         // The models here, before any thread: the pipeline never reads a file.
         let models = models::Models::load_now(&cfg.classify)?;
         let shared = Arc::new(Shared::new(cfg, models, opts.clone()));
+        // From here on a failed start drops `d`, which stops and joins the threads started so
+        // far: their ports and services are removed before the error is returned.
+        let mut d = Daemon {
+            shared: shared.clone(),
+            grab: None,
+            worker: None,
+            supervisor: None,
+            ui: None,
+        };
         // The worker creates the detection services; wait until it has, so clients can open them.
-        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let (tx, rx) = std::sync::mpsc::channel();
         let s = shared.clone();
-        let worker = std::thread::Builder::new()
-            .name("xtiond-pipeline".into())
-            .spawn(move || worker::run(s, ready_tx))
-            .map_err(|e| DaemonError::Spawn("pipeline", e))?;
-        match ready_rx.recv() {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => {
-                let _ = worker.join();
-                return Err(e);
-            }
-            Err(_) => {
-                return Err(match worker.join() {
-                    Ok(Err(e)) => e,
-                    _ => DaemonError::Panicked("pipeline"),
-                })
-            }
-        }
+        d.worker = Some(spawn("pipeline", move || worker::run(s, tx))?);
+        started(rx, &mut d.worker, "pipeline")?;
         // Likewise the supervisor's control and status services: a request sent before the
         // server exists would be lost.
+        let (tx, rx) = std::sync::mpsc::channel();
         let s = shared.clone();
-        let (sup_tx, sup_rx) = std::sync::mpsc::channel();
-        let supervisor = std::thread::Builder::new()
-            .name("xtiond-supervisor".into())
-            .spawn(move || supervisor::run(s, sup_tx))
-            .map_err(|e| DaemonError::Spawn("supervisor", e))?;
-        if sup_rx.recv().is_err() {
-            shared.stop.store(true, Ordering::SeqCst);
-            let _ = worker.join();
-            return Err(match supervisor.join() {
-                Ok(Err(e)) => e,
-                _ => DaemonError::Panicked("supervisor"),
-            });
-        }
+        d.supervisor = Some(spawn("supervisor", move || supervisor::run(s, tx))?);
+        started(rx, &mut d.supervisor, "supervisor")?;
+        // And the grab thread's frames publisher: a daemon that cannot publish frames has not
+        // started (it exits non-zero, so that systemd restarts it).
+        let (tx, rx) = std::sync::mpsc::channel();
+        let s = shared.clone();
+        d.grab = Some(spawn("grab", move || grab::run(s, tx))?);
+        started(rx, &mut d.grab, "grab")?;
         let ui_host: Arc<dyn crate::ui::Host> = shared.clone();
         let (ipc, names) = (shared.config().ipc, shared.config().ui.hosts);
-        let ui = match ui_listener.map(|l| crate::ui::Server::start(l, ipc, ui_host, names)) {
-            Some(Err(e)) => {
-                shared.stop.store(true, Ordering::SeqCst);
-                let _ = worker.join();
-                let _ = supervisor.join();
-                return Err(e.into());
-            }
-            Some(Ok(s)) => Some(s),
-            None => None,
-        };
-        let s = shared.clone();
-        let grab = std::thread::Builder::new()
-            .name("xtiond-grab".into())
-            .spawn(move || grab::run(s))
-            .map_err(|e| DaemonError::Spawn("grab", e))?;
-        Ok(Daemon {
-            shared,
-            grab: Some(grab),
-            worker: Some(worker),
-            supervisor: Some(supervisor),
-            ui,
-        })
+        if let Some(l) = ui_listener {
+            d.ui = Some(crate::ui::Server::start(l, ipc, ui_host, names)?);
+        }
+        Ok(d)
     }
 
     /// Where the operator page listens, if it is on (`ui.listen`).
@@ -288,7 +303,7 @@ impl Daemon {
     /// is an error.
     pub fn join(mut self) -> Result<Report, DaemonError> {
         let g = self.grab.take().map(|h| h.join());
-        if let Some(Err(_)) = g {
+        if !matches!(g, Some(Ok(Ok(())))) {
             self.stop();
         }
         let w = self.worker.take().map(|h| h.join());
@@ -297,8 +312,10 @@ impl Daemon {
         if let Some(ui) = self.ui.take() {
             ui.join();
         }
-        if let Some(Err(_)) = g {
-            return Err(DaemonError::Panicked("grab"));
+        match g {
+            Some(Err(_)) => return Err(DaemonError::Panicked("grab")),
+            Some(Ok(Err(e))) => return Err(e),
+            _ => {}
         }
         match w {
             Some(Err(_)) => return Err(DaemonError::Panicked("pipeline")),
@@ -320,6 +337,11 @@ impl Daemon {
 impl Drop for Daemon {
     fn drop(&mut self) {
         self.stop();
+        if self.grab.is_none() {
+            // A start that failed before the grab thread ran: nothing more will come for
+            // the pipeline to wait for.
+            self.shared.grab_done.store(true, Ordering::SeqCst);
+        }
         for h in [self.grab.take()].into_iter().flatten() {
             let _ = h.join();
         }
