@@ -15,6 +15,7 @@ mod features_golden;
 mod fuzz_seeds;
 mod import_real;
 mod import_synthetic;
+mod label_names;
 mod layout;
 mod model_hostile;
 mod output_frame;

@@ -1,0 +1,170 @@
+//! Slow changes cost the daemon's schedule nothing, and a change its caller was told failed
+//! never takes effect. Four concurrent `set classify.model=` of a 36 MB model file that loads
+//! for about a second before it is refused, then a `set classify.threshold=0.55` whose caller
+//! gives up after 2 s: the watchdog pings (WatchdogSec 2 s) and the STATUS lines keep coming
+//! on time throughout, every slow set is answered before its caller's timeout, and the
+//! threshold the caller was told nothing about stays as it was.
+
+use crate::common;
+use crate::daemon_process::{write_config, FIXTURES};
+
+use std::os::unix::net::UnixDatagram;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use xtiond::classify::{Model, ModelKind};
+use xtiond_client::client::Client;
+
+/// A model file of about 36 MB that parses, carries a correct checksum, and is refused at
+/// the end of its load (k = 0): slow to refuse, whatever the machine.
+fn slow_model(dir: &Path) -> std::path::PathBuf {
+    let mut m = Model::load(&Path::new(FIXTURES).join("cph.model.json")).unwrap();
+    let ModelKind::Cph(k) = &mut m.kind else {
+        panic!("not CPH")
+    };
+    let (views, class, angle) = (k.views.clone(), k.view_class.clone(), k.view_angle.clone());
+    for _ in 0..23 {
+        k.views.extend_from_slice(&views);
+        k.view_class.extend_from_slice(&class);
+        k.view_angle.extend_from_slice(&angle);
+    }
+    k.k = 0;
+    let path = dir.join("slow.model.json");
+    m.save(&path).unwrap();
+    path
+}
+
+/// What the test's systemd socket received, with when.
+type Notes = Arc<Mutex<Vec<(Instant, String)>>>;
+
+fn listen(
+    sock: UnixDatagram,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+) -> (Notes, std::thread::JoinHandle<()>) {
+    let notes: Notes = Arc::default();
+    let n = notes.clone();
+    let t = std::thread::spawn(move || {
+        sock.set_read_timeout(Some(Duration::from_millis(50)))
+            .unwrap();
+        let mut buf = [0u8; 4096];
+        while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+            if let Ok(len) = sock.recv(&mut buf) {
+                let msg = String::from_utf8_lossy(&buf[..len]).into_owned();
+                n.lock().unwrap().push((Instant::now(), msg));
+            }
+        }
+    });
+    (notes, t)
+}
+
+/// The longest time between two notifications containing `what` within `[from, to]`
+/// (counting from `from` to the first and from the last to `to`).
+fn longest_gap(notes: &[(Instant, String)], what: &str, from: Instant, to: Instant) -> Duration {
+    let mut last = from;
+    let mut worst = Duration::ZERO;
+    for (t, m) in notes
+        .iter()
+        .filter(|(t, m)| m.contains(what) && *t >= from && *t <= to)
+    {
+        worst = worst.max(t.duration_since(last));
+        last = *t;
+        let _ = m;
+    }
+    worst.max(to.duration_since(last))
+}
+
+#[test]
+fn slow_changes_keep_the_watchdog_on_time_and_a_change_given_up_on_never_applies() {
+    let (ipc, dir) = common::isolated_ipc("slow-set");
+    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    let slow = slow_model(dir.path());
+    let sock_path = dir.path().join("notify.sock");
+    let sock = UnixDatagram::bind(&sock_path).unwrap();
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (notes, listener) = listen(sock, stop.clone());
+    let mut daemon = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["run", "--config", cfg.to_str().unwrap()])
+        .env("NOTIFY_SOCKET", &sock_path)
+        .env("WATCHDOG_USEC", "2000000")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let client = Client::connect_timeout(&ipc, Duration::from_secs(30)).unwrap();
+    let t0 = Instant::now();
+    while client.wait(Duration::from_millis(200)).unwrap().is_none() {
+        assert!(t0.elapsed() < Duration::from_secs(30), "no detections");
+    }
+    let flood_start = Instant::now();
+    let value = format!("classify.model=\"{}\"", slow.display());
+    let setters: Vec<_> = (0..4)
+        .map(|_| {
+            let (ipc, value) = (ipc.clone(), value.clone());
+            std::thread::spawn(move || {
+                let c = Client::connect(&ipc).unwrap();
+                let t = Instant::now();
+                let r = c.set(&[value], Duration::from_secs(20));
+                (t.elapsed(), r.map_err(|e| e.to_string()))
+            })
+        })
+        .collect();
+    // Behind them, a change whose caller waits 2 s only.
+    std::thread::sleep(Duration::from_millis(300));
+    let quick = client.set(&["classify.threshold=0.55".into()], Duration::from_secs(2));
+    let answers: Vec<_> = setters.into_iter().map(|t| t.join().unwrap()).collect();
+    let flood_end = Instant::now();
+    eprintln!(
+        "flood of {:?}: {answers:?}; threshold set: {quick:?}",
+        flood_end - flood_start
+    );
+    for (took, r) in &answers {
+        let (ok, reason) = r.as_ref().expect("every slow set is answered in time");
+        assert!(!ok, "the slow model was accepted");
+        // Refused after its load, or for the one before it still loading, or for its own
+        // load's deadline, or its change's: each said.
+        assert!(
+            [
+                "k = 0",
+                "not applied",
+                "still loading",
+                "did not load within"
+            ]
+            .iter()
+            .any(|s| reason.contains(s)),
+            "{reason}"
+        );
+        assert!(*took < Duration::from_secs(15), "{took:?}");
+    }
+    // The watchdog (pings every second for WatchdogSec = 2 s) and STATUS (every second)
+    // kept their schedule while the changes were checked.
+    std::thread::sleep(Duration::from_millis(300));
+    let seen = notes.lock().unwrap().clone();
+    let ping_gap = longest_gap(&seen, "WATCHDOG=1", flood_start, flood_end);
+    let status_gap = longest_gap(&seen, "STATUS=", flood_start, flood_end);
+    eprintln!("longest gaps: watchdog {ping_gap:?}, status {status_gap:?}");
+    assert!(
+        ping_gap < Duration::from_millis(1900),
+        "no watchdog ping for {ping_gap:?} (systemd kills after 2 s)"
+    );
+    assert!(
+        status_gap < Duration::from_millis(2500),
+        "no STATUS for {status_gap:?}"
+    );
+    // The threshold: in force if and only if its caller was told so, now and later.
+    let told_applied = matches!(&quick, Ok((true, _)));
+    std::thread::sleep(Duration::from_secs(2));
+    let (_, now) = client
+        .get(Some("classify.threshold"), Duration::from_secs(5))
+        .unwrap();
+    assert_eq!(
+        now.trim() == "0.55",
+        told_applied,
+        "threshold {now} while its caller was told {quick:?}"
+    );
+    let _ = daemon.kill();
+    let _ = daemon.wait();
+    stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    listener.join().unwrap();
+}
