@@ -115,6 +115,21 @@ impl Control {
             let p = self.pending.remove(i);
             decide(shared, p, outcome);
         }
+        // A change whose check never ended (the changes thread failed): refused once its
+        // deadline is well past, so no caller waits for nothing. Its outcome, if it comes, is
+        // dropped unapplied.
+        let grace = now.checked_sub(Duration::from_secs(1)).unwrap_or(now);
+        while let Some(i) = self.pending.iter().position(|p| p.deadline < grace) {
+            let p = self.pending.remove(i);
+            let why = withdrawn(shared, &p)
+                .unwrap_or_else(|| "not applied: its check never ended".into());
+            tracing::warn!(
+                "parameters not changed ({}): {why}",
+                p.text.replace('\n', ", ")
+            );
+            let version = shared.config_version.load(Ordering::SeqCst);
+            answer(p.request, false, version, &why);
+        }
         Ok(())
     }
 

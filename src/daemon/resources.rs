@@ -232,3 +232,39 @@ pub fn remove_new_segments_in_creation(before: &std::collections::HashSet<String
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+    use std::path::Path;
+
+    #[test]
+    fn a_segment_left_half_made_is_found_and_removed_and_no_other() {
+        let name = format!("iox2_xtiond_unit_{}_half.data", std::process::id());
+        let done = format!("iox2_xtiond_unit_{}_done.data", std::process::id());
+        let path = Path::new(SHM_DIR).join(&name);
+        let before = segments_in_creation();
+        std::fs::write(&path, b"x").unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o200)).unwrap();
+        let complete = Path::new(SHM_DIR).join(&done);
+        std::fs::write(&complete, b"x").unwrap();
+        std::fs::set_permissions(&complete, std::fs::Permissions::from_mode(0o600)).unwrap();
+        assert!(segments_in_creation().contains(&name));
+        assert!(!segments_in_creation().contains(&done));
+        remove_new_segments_in_creation(&before);
+        assert!(!path.exists(), "the half-made segment is still there");
+        assert!(complete.exists(), "a complete segment was removed");
+        std::fs::remove_file(complete).unwrap();
+    }
+
+    #[test]
+    fn the_frames_segment_is_sized_as_iceoryx2_makes_it() {
+        // 224 284 822 bytes measured in /dev/shm for the defaults and the fake camera.
+        let mut cfg = Config::default();
+        cfg.camera.uri = "fixtures/table.xrec".into();
+        let n = SharedMemoryNeeds::of(&cfg);
+        assert_eq!(n.frames, 146);
+        assert!(n.frames_bytes <= 224_284_822 && 224_284_822 - n.frames_bytes < 64 << 10);
+    }
+}

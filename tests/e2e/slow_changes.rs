@@ -1,9 +1,10 @@
 //! Slow changes cost the daemon's schedule nothing, and a change its caller was told failed
 //! never takes effect. Four concurrent `set classify.model=` of a 36 MB model file that loads
-//! for about a second before it is refused, then a `set classify.threshold=0.55` whose caller
-//! gives up after 2 s: the watchdog pings (WatchdogSec 2 s) and the STATUS lines keep coming
-//! on time throughout, every slow set is answered before its caller's timeout, and the
-//! threshold the caller was told nothing about stays as it was.
+//! for seconds before it is refused, then behind them `xtiond set classify.threshold=0.55`
+//! (which waits 15 s) and a change whose caller gives up after 2 s: the watchdog pings
+//! (WatchdogSec 2 s) and the STATUS lines keep coming on time throughout, every set is
+//! answered before its caller's timeout, and each change is in force exactly when its caller
+//! was told it was applied.
 
 use crate::common;
 use crate::daemon_process::{write_config, FIXTURES};
@@ -99,24 +100,50 @@ fn slow_changes_keep_the_watchdog_on_time_and_a_change_given_up_on_never_applies
     }
     let flood_start = Instant::now();
     let value = format!("classify.model=\"{}\"", slow.display());
+    let (sending, sent) = std::sync::mpsc::channel();
     let setters: Vec<_> = (0..4)
         .map(|_| {
-            let (ipc, value) = (ipc.clone(), value.clone());
+            let (ipc, value, sending) = (ipc.clone(), value.clone(), sending.clone());
             std::thread::spawn(move || {
                 let c = Client::connect(&ipc).unwrap();
                 let t = Instant::now();
+                sending.send(()).unwrap();
                 let r = c.set(&[value], Duration::from_secs(20));
                 (t.elapsed(), r.map_err(|e| e.to_string()))
             })
         })
         .collect();
-    // Behind them, a change whose caller waits 2 s only.
-    std::thread::sleep(Duration::from_millis(300));
-    let quick = client.set(&["classify.threshold=0.55".into()], Duration::from_secs(2));
+    // Behind them (all four sent): `xtiond set` (it waits 15 s), and a caller that gives up
+    // after 2 s.
+    for _ in 0..4 {
+        sent.recv().unwrap();
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    let cli = {
+        let cfg = cfg.clone();
+        std::thread::spawn(move || {
+            let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+                .args([
+                    "set",
+                    "--config",
+                    cfg.to_str().unwrap(),
+                    "classify.threshold=0.55",
+                ])
+                .output()
+                .unwrap();
+            (
+                out.status.success(),
+                String::from_utf8_lossy(&out.stderr).into_owned(),
+            )
+        })
+    };
+    std::thread::sleep(Duration::from_millis(100));
+    let quick = client.set(&["track.expire_frames=16".into()], Duration::from_secs(2));
     let answers: Vec<_> = setters.into_iter().map(|t| t.join().unwrap()).collect();
+    let (cli_ok, cli_err) = cli.join().unwrap();
     let flood_end = Instant::now();
     eprintln!(
-        "flood of {:?}: {answers:?}; threshold set: {quick:?}",
+        "flood of {:?}: {answers:?}; xtiond set: {cli_ok} {cli_err}; the 2 s caller: {quick:?}",
         flood_end - flood_start
     );
     for (took, r) in &answers {
@@ -152,16 +179,28 @@ fn slow_changes_keep_the_watchdog_on_time_and_a_change_given_up_on_never_applies
         status_gap < Duration::from_millis(2500),
         "no STATUS for {status_gap:?}"
     );
-    // The threshold: in force if and only if its caller was told so, now and later.
-    let told_applied = matches!(&quick, Ok((true, _)));
+    // Each change in force if and only if its caller was told so, now and later.
     std::thread::sleep(Duration::from_secs(2));
-    let (_, now) = client
-        .get(Some("classify.threshold"), Duration::from_secs(5))
-        .unwrap();
+    let get = |k| {
+        client
+            .get(Some(k), Duration::from_secs(5))
+            .unwrap()
+            .1
+            .trim()
+            .to_string()
+    };
     assert_eq!(
-        now.trim() == "0.55",
-        told_applied,
-        "threshold {now} while its caller was told {quick:?}"
+        get("classify.threshold") == "0.55",
+        cli_ok,
+        "threshold {} while `xtiond set` said: {cli_err}",
+        get("classify.threshold")
+    );
+    assert!(!cli_err.contains("timed out"), "{cli_err}");
+    assert_eq!(
+        get("track.expire_frames") == "16",
+        matches!(&quick, Ok((true, _))),
+        "track.expire_frames {} while its caller was told {quick:?}",
+        get("track.expire_frames")
     );
     let _ = daemon.kill();
     let _ = daemon.wait();
