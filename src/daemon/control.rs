@@ -66,6 +66,8 @@ pub struct Control {
     next_id: u64,
     jobs: Option<Sender<Job>>,
     outcomes: Receiver<(u64, Outcome)>,
+    /// Outcomes that came while [`Control::idle`] waited, decided at the next poll.
+    early: Vec<(u64, Outcome)>,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -84,6 +86,7 @@ impl Control {
             next_id: 0,
             jobs: Some(jobs),
             outcomes,
+            early: Vec::new(),
             thread: Some(thread),
         })
     }
@@ -108,7 +111,9 @@ impl Control {
                 p.called_off.store(true, Ordering::SeqCst);
             }
         }
-        while let Ok((id, outcome)) = self.outcomes.try_recv() {
+        let early = std::mem::take(&mut self.early);
+        let more = std::iter::from_fn(|| self.outcomes.try_recv().ok()).collect::<Vec<_>>();
+        for (id, outcome) in early.into_iter().chain(more) {
             let Some(i) = self.pending.iter().position(|p| p.id == id) else {
                 continue;
             };
@@ -131,6 +136,18 @@ impl Control {
             answer(p.request, false, version, &why);
         }
         Ok(())
+    }
+
+    /// Wait up to `d` (the supervisor's pause between rounds), returning at once when a
+    /// change's check ends, so that it is applied and answered without waiting for the round.
+    pub fn idle(&mut self, d: Duration) {
+        if self.pending.is_empty() {
+            std::thread::sleep(d);
+            return;
+        }
+        if let Ok(o) = self.outcomes.recv_timeout(d) {
+            self.early.push(o);
+        }
     }
 
     fn queue(&mut self, request: Incoming) {

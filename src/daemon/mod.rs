@@ -225,6 +225,36 @@ impl Daemon {
         Ok(d)
     }
 
+    /// A client of this daemon's services, for commands that run a daemon and read it in the
+    /// same process (`demo`, the benchmarks), retrying until `timeout` while the services come
+    /// up. A daemon that has already ended (a recording with no intact frame) gives its own
+    /// error, not the client's "no daemon is publishing it".
+    pub fn client(
+        &self,
+        timeout: std::time::Duration,
+    ) -> Result<xtiond_client::client::Client, DaemonError> {
+        let ipc = self.shared.config().ipc;
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            match xtiond_client::client::Client::connect(&ipc) {
+                Ok(c) => return Ok(c),
+                Err(e) => {
+                    let ended = self.drained() || self.shared.worker_done.load(Ordering::SeqCst);
+                    if ended || std::time::Instant::now() >= deadline {
+                        return Err(match self.shared.input_error() {
+                            Some(why) => DaemonError::Input(why),
+                            None => e.into(),
+                        });
+                    }
+                    if !matches!(e, xtiond_client::transport::IpcError::NotRunning { .. }) {
+                        return Err(e.into());
+                    }
+                }
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
+
     /// Where the operator page listens, if it is on (`ui.listen`).
     pub fn ui_addr(&self) -> Option<std::net::SocketAddr> {
         self.ui.as_ref().map(|u| u.addr())

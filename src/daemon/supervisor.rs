@@ -71,7 +71,7 @@ pub fn run(
         if done {
             break;
         }
-        std::thread::sleep(Duration::from_millis(10));
+        control.idle(Duration::from_millis(10));
     }
     control.close(&shared);
     if shared.opts.systemd {

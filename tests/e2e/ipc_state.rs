@@ -151,7 +151,7 @@ fn cli(cfg: &Path, args: &[&str]) -> (bool, String) {
 fn as_many_clients_as_allowed_leave_the_tools_working_and_one_more_names_the_key() {
     let (ipc, dir) = common::isolated_ipc("full-house");
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let _daemon = DaemonProcess::spawn(&cfg);
+    let daemon = DaemonProcess::spawn(&cfg);
     let first = streaming(&ipc);
     // `ipc.max_subscribers` (16) clients, each with its detections, labels and status.
     let mut clients = vec![first];
@@ -175,4 +175,7 @@ fn as_many_clients_as_allowed_leave_the_tools_working_and_one_more_names_the_key
     for c in &clients {
         assert!(c.wait(Duration::from_secs(5)).unwrap().is_some());
     }
+    drop(clients);
+    daemon.signal(libc::SIGTERM);
+    assert!(daemon.wait(Duration::from_secs(10)).success());
 }

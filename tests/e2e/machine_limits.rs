@@ -91,6 +91,20 @@ fn a_small_dev_shm_is_refused_at_start_with_the_sizes_and_the_keys() {
     );
 }
 
+/// SIGTERM, and wait: the daemon removes its shared memory as it exits (SIGKILL would leave
+/// its segments in /dev/shm once the test's iceoryx2 root is gone).
+fn terminate(child: &mut std::process::Child) {
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let t0 = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if t0.elapsed() > Duration::from_secs(10) {
+            let _ = child.kill();
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// Run `cmd` with `limit` (bytes or count) on `resource` to its end within `secs`: exit
 /// code and stderr.
 fn run_limited(
@@ -182,8 +196,7 @@ fn too_few_file_descriptors_is_said_as_such_once() {
     let held = std::fs::read_dir(format!("/proc/{}/fd", probe.id()))
         .unwrap()
         .count() as u64;
-    let _ = probe.kill();
-    let _ = probe.wait();
+    terminate(&mut probe);
     let limit = held + 3;
     let mut cmd = Command::new(XTIOND);
     cmd.args(["run", "--config", cfg.to_str().unwrap()])
@@ -291,8 +304,7 @@ fn a_pipeline_that_processes_nothing_says_so_and_stops_the_watchdog() {
             }
         }
     }
-    let _ = daemon.kill();
-    let _ = daemon.wait();
+    terminate(&mut daemon);
     let at = stuck_at.expect("status never said the pipeline is stuck");
     let ping = last_ping.expect("no watchdog ping at all before");
     // No ping since it was judged stuck (allow the one in flight).

@@ -127,13 +127,14 @@ fn a_model_file_overwritten_in_place_is_what_runs_after_a_set_or_a_reload() {
     labels_become(&client, &classes_of("demo.model.json"), "after SIGHUP");
     let s = status_with_model(&cfg, &demo_sha);
     assert_eq!(s["last_error"], "", "{s}");
-    daemon.kill9();
+    daemon.signal(libc::SIGTERM);
+    assert!(daemon.wait(Duration::from_secs(10)).success());
 }
 
-/// Run `cmd` to its end (within `secs`): exit code, stderr, and its peak resident memory (kB).
-// The child is reaped by wait4 (for its rusage), not by `Child::wait`.
-#[allow(clippy::zombie_processes)]
-fn run_measured(cmd: &mut Command, secs: u64) -> (i32, String, i64) {
+/// Run `cmd` to its end (within `secs`): exit code, stderr, and its peak resident memory (kB),
+/// from its `VmHWM` (its own address space since `exec`: the rusage of a child also counts the
+/// spawning test process's memory it shared until then), read every few milliseconds.
+fn run_measured(cmd: &mut Command, secs: u64) -> (i32, String, u64) {
     let mut child = cmd
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -146,29 +147,27 @@ fn run_measured(cmd: &mut Command, secs: u64) -> (i32, String, i64) {
         let _ = err.read_to_string(&mut s);
         s
     });
-    let pid = child.id() as libc::pid_t;
+    let status_file = format!("/proc/{}/status", child.id());
     let deadline = Instant::now() + Duration::from_secs(secs);
-    let mut status = 0;
-    // SAFETY: an all-zero rusage is valid; wait4 fills it in for our own child.
-    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
-    loop {
-        // SAFETY: wait4 on our own child's pid, without blocking.
-        let r = unsafe { libc::wait4(pid, &mut status, libc::WNOHANG, &mut usage) };
-        if r == pid {
-            break;
+    let mut peak_kb = 0;
+    let status = loop {
+        if let Some(kb) = std::fs::read_to_string(&status_file).ok().and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        }) {
+            peak_kb = peak_kb.max(kb);
+        }
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
         }
         if Instant::now() > deadline {
             let _ = child.kill();
             panic!("{cmd:?} still running after {secs} s");
         }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let code = if libc::WIFEXITED(status) {
-        libc::WEXITSTATUS(status)
-    } else {
-        128 + libc::WTERMSIG(status)
+        std::thread::sleep(Duration::from_millis(5));
     };
-    (code, reader.join().unwrap(), usage.ru_maxrss)
+    (status.code().unwrap_or(-1), reader.join().unwrap(), peak_kb)
 }
 
 /// A file of `len` bytes: `head`, then `unit` repeated, then `tail`.

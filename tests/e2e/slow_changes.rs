@@ -202,7 +202,8 @@ fn slow_changes_keep_the_watchdog_on_time_and_a_change_given_up_on_never_applies
         "track.expire_frames {} while its caller was told {quick:?}",
         get("track.expire_frames")
     );
-    let _ = daemon.kill();
+    // SAFETY: kill(2) on our own child (SIGTERM: it removes its shared memory as it exits).
+    unsafe { libc::kill(daemon.id() as i32, libc::SIGTERM) };
     let _ = daemon.wait();
     stop.store(true, std::sync::atomic::Ordering::SeqCst);
     listener.join().unwrap();
