@@ -17,7 +17,7 @@ use anyhow::Context;
 use std::path::PathBuf;
 use std::time::Duration;
 use xtiond::camera::{Camera, CameraError};
-use xtiond::config::{Config, ConfigError, IpcConfig};
+use xtiond::config::{Config, IpcConfig};
 use xtiond_client::frame::RawFrame;
 
 /// Where the parameters come from.
@@ -45,36 +45,10 @@ impl ConfigArgs {
     }
 }
 
-/// `cfg` with each `KEY=VALUE` of `sets` applied in order (each validated).
-pub fn apply_sets(mut cfg: Config, sets: &[String]) -> anyhow::Result<Config> {
-    for kv in sets {
-        let (k, v) = kv
-            .split_once('=')
-            .with_context(|| format!("--set needs KEY=VALUE, got `{kv}`"))?;
-        let k = k.trim();
-        cfg = cfg.with_set(k, v.trim()).map_err(|e| match e {
-            ConfigError::UnknownKey(_) => anyhow::anyhow!("{e}{}", full_key_hint(k)),
-            e => e.into(),
-        })?;
-    }
-    Ok(cfg)
-}
-
-/// For a key without its section: the full keys it may have meant.
-fn full_key_hint(key: &str) -> String {
-    if key.contains('.') {
-        return String::new();
-    }
-    let full: Vec<String> = Config::keys()
-        .into_iter()
-        .filter(|k| k.rsplit('.').next() == Some(key))
-        .map(|k| format!("`{k}`"))
-        .collect();
-    if full.is_empty() {
-        " (--set takes the full key, section.key)".into()
-    } else {
-        format!(" (--set takes the full key: {})", full.join(" or "))
-    }
+/// `cfg` with each `KEY=VALUE` of `sets` applied in order (each validated;
+/// [`Config::with_sets`]).
+pub fn apply_sets(cfg: Config, sets: &[String]) -> anyhow::Result<Config> {
+    Ok(cfg.with_sets(sets)?)
 }
 
 /// Where a daemon's services are (the daemon's `[ipc]` section, overridden here).

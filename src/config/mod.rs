@@ -13,6 +13,7 @@ mod camera;
 mod classify;
 mod ipc;
 mod output;
+mod ros2;
 mod segment;
 mod track;
 mod ui;
@@ -20,6 +21,7 @@ mod ui;
 pub use camera::{fake_uri, is_file_uri, CameraConfig};
 pub use classify::ClassifyConfig;
 pub use output::{OutputConfig, OutputFrame};
+pub use ros2::{FrameIds, Ros2Config};
 pub use segment::{ClusterMethod, OrganizedConfig, PlaneMode, SegmentConfig, SegmentMethod};
 pub use track::TrackConfig;
 pub use ui::UiConfig;
@@ -38,6 +40,12 @@ pub enum ConfigError {
     Invalid { key: String, reason: String },
     #[error("unknown config key `{0}`")]
     UnknownKey(String),
+    /// A command line's `--set` with a key that is not a full dotted key, and the full keys it
+    /// may have meant.
+    #[error("unknown config key `{key}`{hint}")]
+    UnknownSetKey { key: String, hint: String },
+    #[error("--set needs KEY=VALUE, got `{0}`")]
+    NotAssignment(String),
 }
 
 /// A TOML error on one line: where, then what (toml's own text spans several lines with a
@@ -149,6 +157,8 @@ pub struct Config {
     pub ipc: IpcConfig,
     pub ui: UiConfig,
     pub output: OutputConfig,
+    /// The ROS 2 bridge's (`xtiond-ros2`); the daemon does not read it.
+    pub ros2: Ros2Config,
 }
 
 impl Config {
@@ -194,17 +204,14 @@ impl Config {
         self.camera.validate()?;
         self.ipc.validate()?;
         self.ui.validate()?;
-        self.output.validate()
+        self.output.validate()?;
+        self.ros2.validate()
     }
 
     /// Every dotted key (`camera.uri`, ..., `segment.organized.stride`, ...), optional ones
     /// (`classify.model`, `ipc.root`, `ui.listen`, ...) included, sorted.
     pub fn keys() -> Vec<String> {
-        let mut all = Config::default();
-        all.classify.model = Some(PathBuf::new());
-        all.classify.pose_model = Some(PathBuf::new());
-        all.ipc.root = Some(PathBuf::new());
-        all.ui.listen = Some(String::new());
+        let all = Config::with_optionals();
         fn leaves(prefix: &str, v: &toml::Value, out: &mut Vec<String>) {
             for (k, v) in v.as_table().into_iter().flatten() {
                 match v {
@@ -220,6 +227,17 @@ impl Config {
         out
     }
 
+    /// The defaults with every optional key set to a placeholder of its type.
+    fn with_optionals() -> Config {
+        let mut all = Config::default();
+        all.classify.model = Some(PathBuf::new());
+        all.classify.pose_model = Some(PathBuf::new());
+        all.ipc.root = Some(PathBuf::new());
+        all.ui.listen = Some(String::new());
+        all.ros2.domain_id = Some(0);
+        all
+    }
+
     /// A copy with the `key=value` lines of a control SET applied, all or nothing (blank lines
     /// ignored); keys that cannot change at run time are refused by name.
     pub fn with_assignments(&self, text: &str) -> Result<Config, String> {
@@ -230,6 +248,12 @@ impl Config {
                 .split_once('=')
                 .ok_or_else(|| format!("`{}` is not key=value", line.escape_debug()))?;
             let (k, v) = (k.trim(), v.trim());
+            if k.starts_with("ros2.") {
+                return Err(format!(
+                    "`{k}` is the ROS 2 bridge's: xtiond-ros2 reads it from its configuration \
+                     file at its start (change the file, restart xtiond-ros2)"
+                ));
+            }
             if Config::is_fixed_key(k) {
                 return Err(format!(
                     "`{k}` cannot be changed at run time (restart the daemon)"
@@ -331,6 +355,25 @@ impl Config {
         }
     }
 
+    /// A copy with each `KEY=VALUE` of a command line's `--set`s applied in order (each
+    /// validated); a key without its section is refused with the full keys it may mean.
+    pub fn with_sets(mut self, sets: &[String]) -> Result<Config, ConfigError> {
+        for kv in sets {
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| ConfigError::NotAssignment(kv.clone()))?;
+            let k = k.trim();
+            self = self.with_set(k, v.trim()).map_err(|e| match e {
+                ConfigError::UnknownKey(_) => ConfigError::UnknownSetKey {
+                    key: k.to_string(),
+                    hint: full_key_hint(k),
+                },
+                e => e,
+            })?;
+        }
+        Ok(self)
+    }
+
     /// A copy with `key` set to `value` (TOML syntax; a bare word is taken as a string), validated.
     /// `self` is untouched on error.
     pub fn with_set(&self, key: &str, value: &str) -> Result<Config, ConfigError> {
@@ -338,18 +381,24 @@ impl Config {
             toml::Value::try_from(self).map_err(|e| invalid("<config>", e.to_string()))?;
         let parts: Vec<&str> = key.split('.').collect();
         // An optional key that is unset (`classify.pose_model`) is not in the tree yet: put it
-        // there with a placeholder of its type (all optional keys are strings or paths).
+        // there with a placeholder of its type.
         let optional =
             !Config::keys_set(self).contains(key) && Config::keys().iter().any(|k| k == key);
+        let placeholder = || {
+            optional
+                .then(|| Config::with_optionals().get(Some(key)).ok())
+                .flatten()
+                .and_then(|text| toml::from_str::<toml::Table>(&format!("v = {text}")).ok())
+                .and_then(|mut t| t.remove("v"))
+                .unwrap_or(toml::Value::String(String::new()))
+        };
         let mut slot = &mut root;
         for (i, part) in parts.iter().enumerate() {
             let table = slot
                 .as_table_mut()
                 .ok_or_else(|| ConfigError::UnknownKey(key.to_string()))?;
             if optional && i + 1 == parts.len() {
-                table
-                    .entry(part.to_string())
-                    .or_insert_with(|| toml::Value::String(String::new()));
+                table.entry(part.to_string()).or_insert_with(placeholder);
             }
             slot = table
                 .get_mut(*part)
@@ -378,6 +427,23 @@ impl Config {
             .map_err(|e: toml::de::Error| invalid(key, e.to_string()))?;
         cfg.validate()?;
         Ok(cfg.normalized())
+    }
+}
+
+/// For a key without its section: the full keys it may have meant.
+fn full_key_hint(key: &str) -> String {
+    if key.contains('.') {
+        return String::new();
+    }
+    let full: Vec<String> = Config::keys()
+        .into_iter()
+        .filter(|k| k.rsplit('.').next() == Some(key))
+        .map(|k| format!("`{k}`"))
+        .collect();
+    if full.is_empty() {
+        " (--set takes the full key, section.key)".into()
+    } else {
+        format!(" (--set takes the full key: {})", full.join(" or "))
     }
 }
 
