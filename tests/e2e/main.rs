@@ -1,4 +1,4 @@
-//! End-to-end tests: OpenNI2's Dummy device through our bindings, the daemon's threads and services over real iceoryx2, the `xtiond` binary, the systemd units, the C header, the Python client and the operator page in a browser; in one test binary.
+//! End-to-end tests: OpenNI2's Dummy device through our bindings, the daemon's threads and services over real iceoryx2, the `xtiond` binary, the systemd units, the C header, the Python client, the ROS 2 bridge read by Cyclone DDS and the operator page in a browser; in one test binary.
 
 #[path = "../common/mod.rs"]
 mod common;
@@ -26,6 +26,8 @@ mod hostile_params;
 mod ipc_transport;
 mod layout_version;
 mod python_client;
+mod ros2_bridge;
+mod ros2_fields;
 mod smoke;
 mod snapshot;
 mod systemd_notify;
