@@ -1,4 +1,5 @@
-//! The systemd units (`systemd/xtiond.service`, `systemd/xtiond@.service`): they pass
+//! The systemd units (`systemd/xtiond.service`, `systemd/xtiond@.service`, and the ROS 2
+//! bridge's `xtiond-ros2.service`, `xtiond-ros2@.service`): they pass
 //! `systemd-analyze verify`, `systemd-analyze security` rates them at most 4.0, and the
 //! sandbox they declare lets the daemon work: traced with strace while it streams from
 //! OpenNI2's Dummy device and from the fixture recording (with a client), the daemon makes no
@@ -6,7 +7,9 @@
 //! mapping (`MemoryDenyWriteExecute=yes`), no namespace (`RestrictNamespaces=yes`) and no
 //! socket outside `RestrictAddressFamilies=AF_UNIX AF_NETLINK`. (This machine has no systemd
 //! running, so the unit itself cannot be started here; the tracing checks what it would
-//! forbid.) Tests skip, saying so, without systemd-analyze or strace.
+//! forbid.) The bridge is traced the same way against its own unit's filter (no
+//! `@resources`, `AF_INET` allowed for DDS). Tests skip, saying so, without systemd-analyze
+//! or strace.
 
 use crate::common;
 
@@ -25,16 +28,29 @@ fn have(tool: &str) -> bool {
 }
 
 /// The units, copied with ExecStart pointing at the binary under test instead of the
-/// package's /usr/bin/xtiond (verify checks that the executable exists); the template as an
-/// instance.
+/// package's /usr/bin/xtiond (verify checks that the executable exists; the bridge's binary
+/// is beside the daemon's); the templates as instances.
 fn units(dir: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();
-    for (file, as_name) in [
-        ("xtiond.service", "xtiond.service"),
-        ("xtiond@.service", "xtiond@1207240044.service"),
+    for (file, as_name, exec) in [
+        ("xtiond.service", "xtiond.service", "xtiond run"),
+        ("xtiond@.service", "xtiond@1207240044.service", "xtiond run"),
+        (
+            "xtiond-ros2.service",
+            "xtiond-ros2.service",
+            "xtiond-ros2 --config",
+        ),
+        (
+            "xtiond-ros2@.service",
+            "xtiond-ros2@1207240044.service",
+            "xtiond-ros2 --config",
+        ),
     ] {
         let text = std::fs::read_to_string(Path::new(UNITS).join(file)).unwrap();
-        assert!(text.contains("ExecStart=/usr/bin/xtiond run"), "{file}");
+        assert!(
+            text.contains(&format!("ExecStart=/usr/bin/{exec}")),
+            "{file}"
+        );
         let p = dir.join(as_name);
         std::fs::write(
             &p,
@@ -85,6 +101,10 @@ fn units_verify_and_rate_at_most_4() {
     // The template gives each camera its serial and its own prefix.
     let t = std::fs::read_to_string(Path::new(UNITS).join("xtiond@.service")).unwrap();
     assert!(t.contains("--config /etc/xtiond/%i.toml --serial %i --prefix xtiond-%i"));
+    // Its bridge reads the same file, finds it at that prefix, starts after it.
+    let b = std::fs::read_to_string(Path::new(UNITS).join("xtiond-ros2@.service")).unwrap();
+    assert!(b.contains("--config /etc/xtiond/%i.toml --prefix xtiond-%i --namespace xtiond_%i"));
+    assert!(b.contains("After=xtiond@%i.service"));
 }
 
 /// Expand a systemd syscall group (recursively) into syscall names.
@@ -190,6 +210,80 @@ fn the_sandbox_lets_the_daemon_work() {
     assert!(
         denied.is_empty(),
         "system calls the unit's filter would refuse: {denied:?}"
+    );
+    assert!(problems.is_empty(), "{problems:#?}");
+}
+
+/// System calls of the bridge that its unit's filter (`@system-service ~@privileged
+/// @resources`) would refuse, and sockets outside `AF_UNIX AF_INET AF_NETLINK`, traced while
+/// it publishes a daemon's detections (the daemon runs untraced beside it).
+#[test]
+fn the_sandbox_lets_the_bridge_work() {
+    if !have("systemd-analyze") || !have("strace") {
+        println!("SKIP: systemd-analyze or strace not found");
+        return;
+    }
+    let allowed: BTreeSet<String> = {
+        let sys = expand("@system-service", &mut BTreeSet::new());
+        let mut refused = expand("@privileged", &mut BTreeSet::new());
+        refused.extend(expand("@resources", &mut BTreeSet::new()));
+        sys.difference(&refused).cloned().collect()
+    };
+    let s = super::ros2_bridge::Setup::new("sbx", 2, "");
+    let _daemon = super::daemon_process::DaemonProcess::spawn(&s.config);
+    let t = s.dir.path().join("trace");
+    // `timeout` ends the bridge with SIGTERM, its way to stop; its own calls are left out.
+    let out = Command::new("strace")
+        .args(["-f", "-qq", "-o"])
+        .arg(&t)
+        .args(["timeout", "--signal=TERM", "6"])
+        .arg(super::ros2_bridge::bridge_bin())
+        .args(["--config", s.config.to_str().unwrap()])
+        .output_within(60)
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("connected to the daemon"), "{err}");
+    let text = std::fs::read_to_string(&t).unwrap();
+    let timeout_pid = text.split_whitespace().next().unwrap().to_string();
+    let mut used = BTreeSet::new();
+    let mut problems = Vec::new();
+    for line in text.lines() {
+        let Some((pid, rest)) = line.split_once(' ') else {
+            continue;
+        };
+        if pid == timeout_pid {
+            continue;
+        }
+        let rest = rest.trim_start();
+        let Some((name, args)) = rest.split_once('(') else {
+            continue;
+        };
+        if !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') || name.is_empty() {
+            continue;
+        }
+        used.insert(name.to_string());
+        let wx = args.contains("PROT_WRITE") && args.contains("PROT_EXEC");
+        if (name == "mmap" && wx) || (name == "mprotect" && args.contains("PROT_EXEC")) {
+            problems.push(format!("W+X memory: {line}"));
+        }
+        if (name == "unshare" || name.starts_with("clone")) && args.contains("CLONE_NEW") {
+            problems.push(format!("namespace: {line}"));
+        }
+        let family_ok = ["AF_UNIX", "AF_INET,", "AF_NETLINK"]
+            .iter()
+            .any(|f| args.starts_with(f));
+        if name == "socket" && !family_ok {
+            problems.push(format!("address family: {line}"));
+        }
+    }
+    let denied: Vec<&String> = used.difference(&allowed).collect();
+    let sends = ["sendto", "sendmsg", "sendmmsg"]
+        .iter()
+        .any(|c| used.contains(*c));
+    assert!(used.len() > 30 && sends, "{used:?}");
+    assert!(
+        denied.is_empty(),
+        "system calls the bridge's unit would refuse: {denied:?}"
     );
     assert!(problems.is_empty(), "{problems:#?}");
 }
