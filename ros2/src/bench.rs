@@ -167,7 +167,6 @@ fn measure(a: &Args, recording: &Path, daemon_bin: &Path, dir: &Path) -> anyhow:
     let script = dir.join("reader.py");
     std::fs::write(&script, READER)?;
     let load_before = loadavg();
-    let started = chrono_now();
     let _daemon = spawn(
         Command::new(daemon_bin).args(["run", "--config"]).arg(&cfg),
         &dir.join("daemon.log"),
@@ -247,7 +246,7 @@ fn measure(a: &Args, recording: &Path, daemon_bin: &Path, dir: &Path) -> anyhow:
     lat.sort_unstable();
     let missing = published.len() - lat.len();
     println!(
-        "xtiond-ros2 bench, {started}: {} s at 30 fps ({}), domain {}, loopback",
+        "xtiond-ros2 bench: {} s at 30 fps ({}), domain {}, loopback",
         a.seconds,
         recording.display(),
         a.domain
@@ -282,26 +281,4 @@ fn measure(a: &Args, recording: &Path, daemon_bin: &Path, dir: &Path) -> anyhow:
         dir.display()
     );
     Ok(())
-}
-
-/// The wall clock as `YYYY-MM-DD HH:MM UTC`.
-fn chrono_now() -> String {
-    let secs = xtiond_client::frame::wall_now_ns() / 1_000_000_000;
-    let days = (secs / 86_400) as i64;
-    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + if m <= 2 { 1 } else { 0 };
-    let rem = secs % 86_400;
-    format!(
-        "{y:04}-{m:02}-{d:02} {:02}:{:02} UTC",
-        rem / 3600,
-        (rem % 3600) / 60
-    )
 }

@@ -173,25 +173,8 @@ mod tests {
     use super::*;
 
     fn rotate(q: &Quaternion, v: [f64; 3]) -> [f64; 3] {
-        let (x, y, z, w) = (q.x, q.y, q.z, q.w);
-        let m = [
-            [
-                1.0 - 2.0 * (y * y + z * z),
-                2.0 * (x * y - z * w),
-                2.0 * (x * z + y * w),
-            ],
-            [
-                2.0 * (x * y + z * w),
-                1.0 - 2.0 * (x * x + z * z),
-                2.0 * (y * z - x * w),
-            ],
-            [
-                2.0 * (x * z - y * w),
-                2.0 * (y * z + x * w),
-                1.0 - 2.0 * (x * x + y * y),
-            ],
-        ];
-        std::array::from_fn(|i| m[i][0] * v[0] + m[i][1] * v[1] + m[i][2] * v[2])
+        let r = Rigid::from_quaternion([0.0; 3], [q.x, q.y, q.z, q.w]).unwrap();
+        r.rotate(v.map(|x| x as f32)).map(|x| x as f64)
     }
 
     fn close(a: [f64; 3], b: [f32; 3]) -> bool {

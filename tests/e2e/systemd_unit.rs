@@ -130,6 +130,40 @@ fn expand(group: &str, seen: &mut BTreeSet<String>) -> BTreeSet<String> {
     set
 }
 
+/// The system calls an strace log (`-f`: "PID name(args) = result") shows, leaving out
+/// process `skip`'s, and what the units forbid besides the filter: writable+executable
+/// memory, new namespaces, sockets of a family not in `families`.
+fn calls(text: &str, families: &[&str], skip: Option<&str>) -> (BTreeSet<String>, Vec<String>) {
+    let mut used = BTreeSet::new();
+    let mut problems = Vec::new();
+    for line in text.lines() {
+        let Some((pid, rest)) = line.split_once(' ') else {
+            continue;
+        };
+        if Some(pid) == skip {
+            continue;
+        }
+        let Some((name, args)) = rest.trim_start().split_once('(') else {
+            continue;
+        };
+        if !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') || name.is_empty() {
+            continue;
+        }
+        used.insert(name.to_string());
+        let wx = args.contains("PROT_WRITE") && args.contains("PROT_EXEC");
+        if (name == "mmap" && wx) || (name == "mprotect" && args.contains("PROT_EXEC")) {
+            problems.push(format!("W+X memory: {line}"));
+        }
+        if (name == "unshare" || name.starts_with("clone")) && args.contains("CLONE_NEW") {
+            problems.push(format!("namespace: {line}"));
+        }
+        if name == "socket" && !families.iter().any(|f| args.starts_with(f)) {
+            problems.push(format!("address family: {line}"));
+        }
+    }
+    (used, problems)
+}
+
 #[test]
 fn the_sandbox_lets_the_daemon_work() {
     if !have("systemd-analyze") || !have("strace") {
@@ -178,31 +212,7 @@ fn the_sandbox_lets_the_daemon_work() {
             .unwrap();
     }
     let text = std::fs::read_to_string(&trace).unwrap();
-    let mut used = BTreeSet::new();
-    let mut problems = Vec::new();
-    for line in text.lines() {
-        // "PID name(args) = result"
-        let Some(rest) = line.split_once(' ').map(|(_, r)| r.trim_start()) else {
-            continue;
-        };
-        let Some((name, args)) = rest.split_once('(') else {
-            continue;
-        };
-        if !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') || name.is_empty() {
-            continue;
-        }
-        used.insert(name.to_string());
-        let wx = args.contains("PROT_WRITE") && args.contains("PROT_EXEC");
-        if (name == "mmap" && wx) || (name == "mprotect" && args.contains("PROT_EXEC")) {
-            problems.push(format!("W+X memory: {line}"));
-        }
-        if (name == "unshare" || name.starts_with("clone")) && args.contains("CLONE_NEW") {
-            problems.push(format!("namespace: {line}"));
-        }
-        if name == "socket" && !(args.starts_with("AF_UNIX") || args.starts_with("AF_NETLINK")) {
-            problems.push(format!("address family: {line}"));
-        }
-    }
+    let (used, problems) = calls(&text, &["AF_UNIX", "AF_NETLINK"], None);
     // execve of the daemon itself happens before the unit's filter applies to it only in
     // strace's view (systemd execs it under the filter, which allows execve).
     let denied: Vec<&String> = used.difference(&allowed).collect();
@@ -245,37 +255,11 @@ fn the_sandbox_lets_the_bridge_work() {
     assert!(err.contains("connected to the daemon"), "{err}");
     let text = std::fs::read_to_string(&t).unwrap();
     let timeout_pid = text.split_whitespace().next().unwrap().to_string();
-    let mut used = BTreeSet::new();
-    let mut problems = Vec::new();
-    for line in text.lines() {
-        let Some((pid, rest)) = line.split_once(' ') else {
-            continue;
-        };
-        if pid == timeout_pid {
-            continue;
-        }
-        let rest = rest.trim_start();
-        let Some((name, args)) = rest.split_once('(') else {
-            continue;
-        };
-        if !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') || name.is_empty() {
-            continue;
-        }
-        used.insert(name.to_string());
-        let wx = args.contains("PROT_WRITE") && args.contains("PROT_EXEC");
-        if (name == "mmap" && wx) || (name == "mprotect" && args.contains("PROT_EXEC")) {
-            problems.push(format!("W+X memory: {line}"));
-        }
-        if (name == "unshare" || name.starts_with("clone")) && args.contains("CLONE_NEW") {
-            problems.push(format!("namespace: {line}"));
-        }
-        let family_ok = ["AF_UNIX", "AF_INET,", "AF_NETLINK"]
-            .iter()
-            .any(|f| args.starts_with(f));
-        if name == "socket" && !family_ok {
-            problems.push(format!("address family: {line}"));
-        }
-    }
+    let (used, problems) = calls(
+        &text,
+        &["AF_UNIX", "AF_INET,", "AF_NETLINK"],
+        Some(&timeout_pid),
+    );
     let denied: Vec<&String> = used.difference(&allowed).collect();
     let sends = ["sendto", "sendmsg", "sendmmsg"]
         .iter()
