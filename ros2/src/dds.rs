@@ -11,7 +11,10 @@
 //! | `/tf` | `tf2_msgs/msg/TFMessage` | reliable, volatile, keep last 100 (as tf2's broadcaster) |
 //!
 //! Reliable writers never wait for a slow reader: a sample that does not fit is dropped and
-//! counted ([`WhenFull::Fail`]); the daemon's next frame follows 33 ms later anyway.
+//! counted ([`WhenFull::Fail`]); the daemon's next frame follows 33 ms later anyway. Each
+//! writer keeps at most its history depth of samples (DDS `ResourceLimits`): RustDDS
+//! otherwise keeps up to 8192 samples of a writer no reader has acknowledged, which is every
+//! writer nobody reads (the bridge's memory grew by 100 kB/s with no reader).
 
 use crate::msgs::diagnostic_msgs::DiagnosticArray;
 use crate::msgs::tf2_msgs::TFMessage;
@@ -22,6 +25,7 @@ use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
     Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
 };
+use rustdds::{policy, QosPolicies, QosPolicyBuilder, TopicKind};
 use serde::Serialize;
 use xtiond::config::Ros2Config;
 
@@ -129,11 +133,23 @@ impl Dds {
             "/tf_static".to_string(),
             "/tf".to_string(),
         ];
-        let detections = writer(&mut node, &topics[0], qos(Durability::Volatile, 10))?;
-        let markers = writer(&mut node, &topics[1], qos(Durability::TransientLocal, 10))?;
-        let status = writer(&mut node, &topics[2], qos(Durability::Volatile, 10))?;
-        let tf_static = writer(&mut node, &topics[3], qos(Durability::TransientLocal, 1))?;
-        let tf = writer(&mut node, &topics[4], qos(Durability::Volatile, 100))?;
+        let detections = writer(&context, &mut node, &topics[0], Durability::Volatile, 10)?;
+        let markers = writer(
+            &context,
+            &mut node,
+            &topics[1],
+            Durability::TransientLocal,
+            10,
+        )?;
+        let status = writer(&context, &mut node, &topics[2], Durability::Volatile, 10)?;
+        let tf_static = writer(
+            &context,
+            &mut node,
+            &topics[3],
+            Durability::TransientLocal,
+            1,
+        )?;
+        let tf = writer(&context, &mut node, &topics[4], Durability::Volatile, 100)?;
         Ok(Dds {
             detections,
             markers,
@@ -148,20 +164,39 @@ impl Dds {
     }
 }
 
-/// A writer of `M` on the fully qualified topic `full`.
+/// A writer of `M` on the fully qualified topic `full`: reliable, `durability`, keep last
+/// `depth`, and no more than `depth` samples kept (the topic carries the limit, which the
+/// writer takes from it; ros2-client's QoS profile has no resource limits).
 fn writer<M: Serialize + RosType>(
+    context: &Context,
     node: &mut Node,
     full: &str,
-    qos: QosProfile,
+    durability: Durability,
+    depth: usize,
 ) -> Result<Publisher<M>, DdsError> {
     let err = |message: String| DdsError::Topic {
         topic: full.to_string(),
         message,
     };
-    let name = Name::parse(full).map_err(|e| err(e.to_string()))?;
-    let topic = node
-        .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos)
+    // Checked as ROS 2 names are; an absolute name `/a/b` is the DDS topic `rt/a/b`.
+    Name::parse(full).map_err(|e| err(e.to_string()))?;
+    let limits = QosPolicyBuilder::new()
+        .resource_limits(policy::ResourceLimits {
+            max_samples: depth as i32,
+            max_instances: 1,
+            max_samples_per_instance: depth as i32,
+        })
+        .build();
+    let dds_qos = QosPolicies::from(&qos(durability, depth)).modify_by(&limits);
+    let topic = context
+        .domain_participant()
+        .create_topic(
+            format!("rt{full}"),
+            MessageTypeName::new(M::PACKAGE, M::NAME).dds_msg_type(),
+            &dds_qos,
+            TopicKind::NoKey,
+        )
         .map_err(|e| err(e.to_string()))?;
-    node.create_publisher::<M>(&topic, Some(qos))
+    node.create_publisher::<M>(&topic, None)
         .map_err(|e| err(e.to_string()))
 }

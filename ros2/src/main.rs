@@ -7,12 +7,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use xtiond::config::Config;
 
 /// Log filter by default. RustDDS warns many times a second about readers it has no
-/// locators for when restricted to some networks (`ros2.networks`), and about every message
-/// longer than 1500 bytes (a frame's markers are), which says nothing; ros2-client warns at
-/// every start that ROS_DISTRO is unset (the bridge logs the distribution it speaks).
+/// locators for when restricted to some networks (`ros2.networks`), about every message
+/// longer than 1500 bytes (a frame's markers are), and about multicast groups it cannot
+/// join or leave on loopback (an error at every stop), which says nothing (the bridge checks
+/// `ros2.networks` itself); ros2-client warns at every start that ROS_DISTRO is unset (the
+/// bridge logs the distribution it speaks).
 const DEFAULT_LOG: &str = "info,rustdds=warn,rustdds::rtps::writer=error,\
-                           rustdds::network::udp_sender=error,ros2_client=warn,\
-                           ros2_client::distributions=error";
+                           rustdds::network::udp_sender=error,rustdds::network::udp_listener=off,\
+                           ros2_client=warn,ros2_client::distributions=error";
 
 #[derive(Parser)]
 #[command(
