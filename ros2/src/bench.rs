@@ -188,6 +188,7 @@ fn measure(a: &Args, recording: &Path, daemon_bin: &Path, dir: &Path) -> anyhow:
             &total.to_string(),
         ])
         .args(["--topic", "detections=rt/bench/detections"])
+        .args(["--topic", "status=rt/bench/status"])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
@@ -195,16 +196,26 @@ fn measure(a: &Args, recording: &Path, daemon_bin: &Path, dir: &Path) -> anyhow:
         .context("starting the Cyclone reader")?;
     let out = reader.stdout.take().context("reader stdout")?;
     let _reader = Proc(reader);
+    // Detections as (stamp, receive time); the bridge's own latency (p50, p99 µs of each
+    // second) from its status.
     let (tx, rx) = mpsc::channel::<(u64, u64)>();
+    let (own_tx, own_rx) = mpsc::channel::<(u64, u64, u64)>();
+    let bridge_entry = format!("{}: ros2 bridge", ipc.prefix);
     std::thread::spawn(move || {
         for line in std::io::BufReader::new(out).lines().map_while(Result::ok) {
             let Ok(v) = serde_json::from_str::<serde_json::Value>(&line) else {
                 continue;
             };
-            if let (Some(s), Some(r)) = (v["stamp_ns"].as_u64(), v["recv_ns"].as_u64()) {
+            let r = v["recv_ns"].as_u64().unwrap_or(0);
+            if let Some(s) = v["stamp_ns"].as_u64() {
                 if tx.send((s, r)).is_err() {
                     break;
                 }
+            }
+            let own = &v["values"][&bridge_entry];
+            let num = |k: &str| own[k].as_str().and_then(|t| t.parse::<u64>().ok());
+            if let (Some(p50), Some(p99)) = (num("latency_p50_us"), num("latency_p99_us")) {
+                let _ = own_tx.send((r, p50, p99));
             }
         }
     });
@@ -238,6 +249,13 @@ fn measure(a: &Args, recording: &Path, daemon_bin: &Path, dir: &Path) -> anyhow:
     std::thread::sleep(Duration::from_secs(1));
     received.extend(rx.try_iter());
     let load_after = loadavg();
+    let now = xtiond_client::frame::wall_now_ns();
+    let window = (now - (a.seconds + 1) * 1_000_000_000)..(now - 1_000_000_000);
+    let own: Vec<(u64, u64)> = own_rx
+        .try_iter()
+        .filter(|(r, ..)| window.contains(r))
+        .map(|(_, p50, p99)| (p50, p99))
+        .collect();
     let got: std::collections::HashMap<u64, u64> = received.into_iter().collect();
     let mut lat: Vec<u64> = published
         .iter()
@@ -260,6 +278,20 @@ fn measure(a: &Args, recording: &Path, daemon_bin: &Path, dir: &Path) -> anyhow:
         quantile(&lat, 0.99) as f64 / 1e6,
         lat.last().copied().unwrap_or(0) as f64 / 1e6
     );
+    if !own.is_empty() {
+        let mut p50: Vec<u64> = own.iter().map(|o| o.0).collect();
+        let mut p99: Vec<u64> = own.iter().map(|o| o.1).collect();
+        p50.sort_unstable();
+        p99.sort_unstable();
+        println!(
+            "of which the bridge (daemon publish -> its DDS write done), per second over {} s: \
+             p50 {:.3} ms (median), p99 {:.3} ms (median), {:.3} ms (worst second)",
+            own.len(),
+            quantile(&p50, 0.5) as f64 / 1e3,
+            quantile(&p99, 0.5) as f64 / 1e3,
+            p99.last().copied().unwrap_or(0) as f64 / 1e3
+        );
+    }
     if let (Some(first), Some(last)) = (samples.first(), samples.last()) {
         let cpu = (last.1 - first.1) / (last.0 - first.0).max(1e-9) * 100.0;
         let max_rss = samples.iter().map(|s| s.2).max().unwrap_or(0);

@@ -47,6 +47,8 @@ struct Bridge<'a> {
     dds: Dds,
     markers: Markers,
     counts: Counts,
+    /// Daemon publish → DDS write done of each message since the last status, µs.
+    latencies: Vec<u64>,
     /// The base → camera transform last published on `/tf_static`.
     tf_static: Option<Transform>,
     /// (pid, config_version) of the daemon whose parameters were last read.
@@ -78,6 +80,7 @@ pub fn run(cfg: &Config, stop: &dyn Fn() -> bool) -> Result<(), BridgeError> {
         dds,
         markers: Markers::new(),
         counts: Counts::default(),
+        latencies: Vec::with_capacity(64),
         tf_static: None,
         params_of: None,
         params_retry_at: Instant::now(),
@@ -113,7 +116,9 @@ pub fn run(cfg: &Config, stop: &dyn Fn() -> bool) -> Result<(), BridgeError> {
                     "the daemon is gone: deleting its markers"
                 );
                 b.counts.gone += 1;
-                b.silent_since = Some(Instant::now() - silent_for);
+                b.silent_since = Instant::now()
+                    .checked_sub(silent_for)
+                    .or(Some(Instant::now()));
                 if let Some(m) = b.markers.clear(&cfg.ros2.frame_id.camera) {
                     b.publish(|d| d.markers.publish(m).map_err(|e| e.to_string()));
                 }
@@ -175,6 +180,9 @@ impl Bridge<'_> {
         let array = crate::detections::detection_array(d, frames, &names);
         if self.publish(|x| x.detections.publish(array).map_err(|e| e.to_string())) {
             self.counts.published += 1;
+            let now = xtiond_client::frame::wall_now_ns();
+            self.latencies
+                .push(now.saturating_sub(d.publish_time_ns) / 1000);
         }
         let markers = self.markers.frame(d, frames, &names);
         self.publish(|x| x.markers.publish(markers).map_err(|e| e.to_string()));
@@ -212,6 +220,7 @@ impl Bridge<'_> {
             status: self.last_status.map(|(s, at)| (s, at.elapsed())),
             silent_for: self.silent_since.map(|t| t.elapsed()),
             counts: self.counts,
+            latency_us: percentiles(&mut self.latencies),
             domain: self.dds.domain,
             detections_topic: &self.dds.topics[0],
         };
@@ -277,4 +286,16 @@ fn same_transform(a: &Transform, b: &Transform) -> bool {
     ]
     .iter()
     .all(|d| d.abs() <= 1e-6)
+}
+
+/// p50 and p99 of `v`, which is emptied; None when empty.
+fn percentiles(v: &mut Vec<u64>) -> Option<(u64, u64)> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_unstable();
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    let p = (at(0.5), at(0.99));
+    v.clear();
+    Some(p)
 }

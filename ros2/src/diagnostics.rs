@@ -23,6 +23,9 @@ pub struct View<'a> {
     /// Since the daemon's last message, when it is gone.
     pub silent_for: Option<Duration>,
     pub counts: Counts,
+    /// The bridge's own latency over the last second, daemon publish → DDS write done: p50
+    /// and p99, µs (None: no message).
+    pub latency_us: Option<(u64, u64)>,
     /// DDS domain and the topics, for the bridge's entry.
     pub domain: u16,
     pub detections_topic: &'a str,
@@ -154,6 +157,14 @@ pub fn bridge_entry(v: &View) -> DiagnosticStatus {
             kv("daemon_gone", c.gone),
             kv("daemon_restarts", c.restarts),
             kv("pid", std::process::id()),
+            kv(
+                "latency_p50_us",
+                v.latency_us.map_or("-".into(), |l| l.0.to_string()),
+            ),
+            kv(
+                "latency_p99_us",
+                v.latency_us.map_or("-".into(), |l| l.1.to_string()),
+            ),
         ],
     }
 }
@@ -192,6 +203,7 @@ mod tests {
             status: s.map(|s| (s, Duration::from_millis(120))),
             silent_for: Some(Duration::from_millis(1500)),
             counts: Counts::default(),
+            latency_us: Some((180, 900)),
             domain: 0,
             detections_topic: "/xtiond/detections",
         }
@@ -214,6 +226,10 @@ mod tests {
             .iter()
             .any(|k| k.key == "device_state" && k.value == "streaming"));
         assert_eq!(a.status[1].level, OK);
+        assert!(a.status[1]
+            .values
+            .iter()
+            .any(|k| k.key == "latency_p99_us" && k.value == "900"));
         let a = array(&view(
             Some(DaemonState::Up),
             Some(status(DeviceState::Disconnected)),

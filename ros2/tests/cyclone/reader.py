@@ -242,7 +242,8 @@ def main():
                     help="KIND=DDS_TOPIC, KIND one of " + ", ".join(KINDS))
     ap.add_argument("--seconds", type=float, default=120.0, help="stop after this long")
     ap.add_argument("--summary", action="store_true",
-                    help="print only stamp and receive time of each sample (the benchmark)")
+                    help="print only stamp and receive time of each sample, and the status "
+                         "entries' values (the benchmark)")
     a = ap.parse_args()
     dp = DomainParticipant(a.domain)
     readers = []
@@ -269,7 +270,10 @@ def main():
         recv_ns = time.time_ns()
         for kind, r in readers:
             for s in r.take(N=1000):
-                if a.summary:
+                if a.summary and kind == "status":
+                    line = {"topic": kind, "recv_ns": recv_ns,
+                            "values": {e.name: {kv.key: kv.value for kv in e.values} for e in s.status}}
+                elif a.summary:
                     h = s.header.stamp
                     line = {"topic": kind, "recv_ns": recv_ns, "stamp_ns": h.sec * 10**9 + h.nanosec}
                 else:
