@@ -33,7 +33,20 @@ pub struct CvResult {
     pub oof: Vec<Vec<f32>>,
 }
 
-/// The CV result of out-of-fold probabilities `oof` (raw) under `cfg`'s selection.
+/// Which out-of-fold scores judge a configuration and fit its calibration: those of the site's
+/// clouds when the dataset has a site (that is where the daemon runs), else all. `n_scores` is
+/// a multiple of the sample count (one block per CV repeat).
+pub fn judged(ds: &Dataset, n_scores: usize) -> Vec<bool> {
+    let n = ds.samples.len().max(1);
+    if !ds.has_site() {
+        return vec![true; n_scores];
+    }
+    let site = ds.site_mask();
+    (0..n_scores).map(|k| site[k % n]).collect()
+}
+
+/// The CV result of out-of-fold probabilities `oof` (raw) under `cfg`'s selection, judged on
+/// the scores [`judged`] picks.
 fn cv_result(
     ds: &Dataset,
     y: &[usize],
@@ -42,8 +55,16 @@ fn cv_result(
     params: BTreeMap<String, f64>,
     oof: Vec<Vec<f32>>,
 ) -> CvResult {
+    let keep = judged(ds, oof.len());
+    let picked = || {
+        y.iter()
+            .zip(&oof)
+            .zip(&keep)
+            .filter(|(_, &k)| k)
+            .map(|((&t, p), _)| (t, p.clone()))
+    };
     if cfg.selection == Selection::Robot {
-        let scores: Vec<(usize, Vec<f32>)> = y.iter().copied().zip(oof.iter().cloned()).collect();
+        let scores: Vec<(usize, Vec<f32>)> = picked().collect();
         let cal = calibrate::fit(&scores, cfg.target_fpr);
         let res: Vec<(usize, Prediction)> = scores
             .iter()
@@ -63,11 +84,7 @@ fn cv_result(
             oof,
         };
     }
-    let res: Vec<(usize, Prediction)> = y
-        .iter()
-        .zip(&oof)
-        .map(|(&t, p)| (t, pred(p.clone())))
-        .collect();
+    let res: Vec<(usize, Prediction)> = picked().map(|(t, p)| (t, pred(p))).collect();
     let metrics = Metrics::compute(&ds.classes, &res, cfg.threshold);
     CvResult {
         label,
@@ -83,10 +100,12 @@ fn cv_result(
 /// one (so that CV can be read at 0.5 as well as at the calibrated threshold).
 pub fn cv_metrics_at(ds: &Dataset, r: &CvResult, threshold: f32) -> Metrics {
     let n = ds.samples.len().max(1);
+    let keep = judged(ds, r.oof.len());
     let res: Vec<(usize, Prediction)> = r
         .oof
         .iter()
         .enumerate()
+        .filter(|(i, _)| keep[*i])
         .map(|(i, p)| {
             let p = match &r.calibration {
                 Some(c) => c.apply(p),

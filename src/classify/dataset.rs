@@ -17,6 +17,8 @@ pub enum DatasetError {
     Empty(PathBuf),
     #[error("cannot parse {path}: {msg}")]
     Pcd { path: PathBuf, msg: String },
+    #[error("training sources: {0}")]
+    Sources(String),
 }
 
 /// One labelled cloud.
@@ -31,6 +33,31 @@ pub struct Sample {
     /// clouds are in the camera frame, everything else in a robot frame with +z up; camera-frame
     /// clouds then share the table normal fitted by [`shared_camera_up`]).
     pub up: [f32; 3],
+    /// Index into [`Dataset::sources`]: the folder the cloud was read from.
+    pub source: usize,
+}
+
+/// What a source folder of a training set is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SourceRole {
+    /// Trained on (a part library recorded anywhere, or clouds captured in the cell).
+    Data,
+    /// Recorded in the cell where the daemon runs: trained on like the others, and the
+    /// decision threshold and the unknown-object calibration are fitted on its placements.
+    Site,
+}
+
+/// One folder a dataset was read from.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Source {
+    /// The folder as given.
+    pub path: String,
+    pub role: SourceRole,
+    /// SHA-256 over its files (class, file name, bytes), as [`Dataset::hash`] of it alone.
+    pub hash: String,
+    /// Its clouds per class.
+    pub per_class: std::collections::BTreeMap<String, usize>,
 }
 
 /// A labelled dataset.
@@ -40,8 +67,11 @@ pub struct Dataset {
     /// Class names (the sub-folder names), sorted.
     pub classes: Vec<String>,
     pub samples: Vec<Sample>,
-    /// SHA-256 over every (class, file name, file bytes), in sorted order.
+    /// SHA-256 over every (class, file name, file bytes), in sorted order; for a dataset of
+    /// several sources, over each source's role and hash in order.
     pub hash: String,
+    /// The folders the clouds were read from (one for [`Dataset::load`]).
+    pub sources: Vec<Source>,
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
@@ -121,6 +151,7 @@ impl Dataset {
                     points: cloud.points,
                     colors: cloud.colors,
                     up,
+                    source: 0,
                 });
             }
             if any {
@@ -131,12 +162,120 @@ impl Dataset {
             return Err(DatasetError::Empty(dir.to_path_buf()));
         }
         shared_camera_up(&mut samples);
+        let hash = format!("{:x}", h.finalize());
+        let mut per_class = std::collections::BTreeMap::new();
+        for s in &samples {
+            *per_class.entry(names[s.label].clone()).or_insert(0) += 1;
+        }
         Ok(Dataset {
             root: dir.to_path_buf(),
             classes: names,
             samples,
-            hash: format!("{:x}", h.finalize()),
+            sources: vec![Source {
+                path: dir.display().to_string(),
+                role: SourceRole::Data,
+                hash: hash.clone(),
+                per_class,
+            }],
+            hash,
         })
+    }
+
+    /// Loads several source folders (each as [`Dataset::load`]) into one dataset: the classes
+    /// are the union of their class names (sorted), every sample remembers its source, and
+    /// camera-frame clouds share a table normal only within their own source (one fixed camera
+    /// per recording). At most one source may be the site.
+    pub fn load_sources(sources: &[(PathBuf, SourceRole)]) -> Result<Dataset, DatasetError> {
+        // The same clouds in two sources would sit on both sides of every held-out split.
+        let mut seen: Vec<(PathBuf, &Path)> = Vec::new();
+        for (p, _) in sources {
+            let real = std::fs::canonicalize(p).map_err(io(p))?;
+            if let Some((_, first)) = seen.iter().find(|(r, _)| *r == real) {
+                return Err(DatasetError::Sources(format!(
+                    "{} and {} are the same folder; give each source once",
+                    first.display(),
+                    p.display()
+                )));
+            }
+            seen.push((real, p));
+        }
+        let parts = sources
+            .iter()
+            .map(|(p, role)| {
+                let mut d = Dataset::load(p)?;
+                d.sources[0].role = *role;
+                Ok(d)
+            })
+            .collect::<Result<Vec<_>, DatasetError>>()?;
+        Dataset::merge(parts)
+    }
+
+    /// Several single-source datasets as one (see [`Dataset::load_sources`]); one dataset is
+    /// returned as it is.
+    pub fn merge(mut parts: Vec<Dataset>) -> Result<Dataset, DatasetError> {
+        if parts.len() == 1 {
+            return Ok(parts.pop().expect("one part"));
+        }
+        let Some(first) = parts.first() else {
+            return Err(DatasetError::Empty(PathBuf::new()));
+        };
+        let root = first.root.clone();
+        let sites = parts
+            .iter()
+            .flat_map(|d| &d.sources)
+            .filter(|s| s.role == SourceRole::Site)
+            .count();
+        if sites > 1 {
+            return Err(DatasetError::Sources(format!(
+                "{sites} site sources; a model is calibrated for one site"
+            )));
+        }
+        let mut classes: Vec<String> = parts.iter().flat_map(|d| d.classes.clone()).collect();
+        classes.sort();
+        classes.dedup();
+        let mut h = Sha256::new();
+        let mut samples = Vec::new();
+        let mut sources = Vec::new();
+        for d in parts {
+            let base = sources.len();
+            for src in d.sources {
+                h.update(format!("{:?}", src.role).as_bytes());
+                h.update([0]);
+                h.update(src.hash.as_bytes());
+                h.update([0]);
+                sources.push(src);
+            }
+            for mut s in d.samples {
+                let name = &d.classes[s.label];
+                s.label = classes.binary_search(name).expect("class in the union");
+                s.source += base;
+                samples.push(s);
+            }
+        }
+        Ok(Dataset {
+            root,
+            classes,
+            samples,
+            hash: format!("{:x}", h.finalize()),
+            sources,
+        })
+    }
+
+    /// True when the dataset has a site source.
+    pub fn has_site(&self) -> bool {
+        self.sources.iter().any(|s| s.role == SourceRole::Site)
+    }
+
+    /// Per sample: is it from the site source.
+    pub fn site_mask(&self) -> Vec<bool> {
+        self.samples
+            .iter()
+            .map(|s| {
+                self.sources
+                    .get(s.source)
+                    .is_some_and(|src| src.role == SourceRole::Site)
+            })
+            .collect()
     }
 
     /// Samples per class.

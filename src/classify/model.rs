@@ -68,6 +68,11 @@ pub struct TrainingInfo {
     /// Cross-validation summary of the selected configuration (training data only).
     pub cv: Option<BTreeMap<String, f64>>,
     pub xtiond_version: String,
+    /// The folders it was trained on, with their role (a site: the cell the daemon runs in,
+    /// whose placements fitted the threshold and the unknown-object calibration) and hashes.
+    /// Empty in files written before sources were recorded.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sources: Vec<super::dataset::Source>,
 }
 
 /// The classifier kinds.

@@ -1,12 +1,20 @@
 //! The "unknown object" hypothesis: how unlike the training clouds of each class a cloud is,
 //! in what a depth camera measures directly.
 //!
-//! **Description.** Eleven values of the cloud that do not depend on its pose or on the
+//! **Description.** Twenty values of the cloud that do not depend on its pose or on the
 //! brightness of the light: the log of its extents along the principal axes (3) and of its
 //! robust 5–95 % extents (3), the log of its point count (occupied 2.5 mm voxels, i.e. visible
-//! area), and its damped chromaticity (median r and g chromaticity, chroma, damped saturation;
-//! [`crate::features::chromaticity::damped`]). Size is what separates a cereal box from a
-//! profile; logs make a tolerance relative (a 1 cm error matters on a nut, not on a container).
+//! area), its damped chromaticity (median r and g chromaticity, chroma, damped saturation;
+//! [`crate::features::chromaticity::damped`]), and how its surface fills and spreads over its
+//! footprint: family J's density and mean height off the principal plane, family M's three
+//! principal spreads, their three ratios and the spread of the distance to the centroid. Size
+//! is what separates a cereal box from a profile; logs make a tolerance relative (a 1 cm error
+//! matters on a nut, not on a container). The first eleven alone were the description of
+//! models trained before 2026-12-22 (such files load and score on those eleven): a box of a
+//! profile's length but three times its width scored like a profile seen from an odd angle,
+//! because one decisive value is diluted by ten that agree; the spreads and the fill make it
+//! two or three decisive values (measured on the shared unknown scenes: at a rate of 0.05 the
+//! unknown objects that pass went from 16.7 % to 5.8 %, known objects lost stayed at 4.7 %).
 //!
 //! **Score.** For a class `c`, the distance to the nearest training cloud of `c` (clean clouds,
 //! no augmented copies), each value divided by that class's own spread of it (its standard
@@ -19,25 +27,41 @@
 //! (its placement held out of both the nearest-neighbour search and the spreads): what a known
 //! object at a new placement scores. Those scores, sorted, are stored; the p-value of a score `s` is the
 //! fraction of them at least as large ((1 + #{≥ s}) / (n + 1), continued by an exponential tail
-//! beyond the largest). The unknown hypothesis of one pass is then
+//! beyond the largest). When the model is taught in place (a site source), only the site's
+//! clouds are held out for the calibration: that is where the daemon will meet its objects.
+//!
+//! **Combination** ([`Combination::Gate`], models trained since 2026-12-22). With `π_c` the
+//! p-value of `s_c(x)`, `p(c | x)` the classifier's calibrated probabilities and
+//! `ρ = rate · (1 − t) / t` (`t` the model's decision threshold), one pass's hypotheses are
 //!
 //! ```text
-//! P(c | x) ∝ p(c | x) · π_c(x)      P(unknown | x) ∝ ρ
+//! S = Σ_c p(c | x) · π_c(x)      P(unknown | x) = ρ / (S + ρ)      P(c | x) = p(c | x) · (1 − P(unknown | x))
 //! ```
 //!
-//! with `π_c` the p-value of `s_c(x)`, `p(c | x)` the classifier's calibrated probabilities and
-//! `ρ = rate · (1 − t) / t` (`t` the model's decision threshold): a known object whose p-value
-//! is below `rate` can no longer reach `t`, so known objects at new placements lose their label
-//! to the novelty rule at about `rate` (0.02 by default), by construction and measured on the
-//! held-out placements.
+//! The classifier decides which class, the novelty rule only whether any: a cloud whose
+//! likely classes all fit it badly goes to "unknown", and a known object whose p-value is below
+//! `rate` can no longer reach `t`, so known objects at new placements lose their label to the
+//! novelty rule at about `rate`, by construction and measured on the held-out placements.
+//! Models written before 2026-12-22 weigh each class by its own p-value instead
+//! ([`Combination::PerClass`]: `P(c | x) ∝ p(c | x) · π_c(x)`, `P(unknown | x) ∝ ρ`), which
+//! can hand a true class's probability to a wrong class whose description happens to fit
+//! better: on atwork dev that rule made a third of the default model's confident errors.
 
-use crate::features::{chromaticity, extents, radial, Family, FeatureSet, Prepared};
+use crate::features::{chromaticity, extents, grid, radial, spread, Family, FeatureSet, Prepared};
 use serde::{Deserialize, Serialize};
 
 /// Number of values of the description.
-pub const DIMS: usize = 11;
-/// Default rate of known objects (at new placements) that the rule may call unknown.
-pub const DEFAULT_RATE: f64 = 0.1;
+pub const DIMS: usize = 20;
+/// Values of the first description (models trained before 2026-12-22): its first [`DIMS_V1`]
+/// names, the rest of the description appended after them.
+pub const DIMS_V1: usize = 11;
+/// Default rate of known objects (at new placements) that the rule may call unknown: the
+/// smallest of 0.03, 0.05 and 0.1 with which neither the model taught elsewhere nor the one
+/// taught in place named more than 1 % of the shared unknown scenes' objects (2026-12-22).
+pub const DEFAULT_RATE: f64 = 0.05;
+
+/// A cloud's description: [`DIMS`] values, named by [`NAMES`].
+pub type Description = [f32; DIMS];
 
 /// Names of the description's values.
 pub const NAMES: [&str; DIMS] = [
@@ -52,19 +76,30 @@ pub const NAMES: [&str; DIMS] = [
     "median_g_chromaticity",
     "median_chroma",
     "median_damped_saturation",
+    // Since 2026-12-22: how the visible surface fills its footprint and spreads (family J's
+    // density and mean height, family M).
+    "density",
+    "mean_abs_height",
+    "spread0",
+    "spread1",
+    "spread2",
+    "spread1_over_spread0",
+    "spread2_over_spread0",
+    "spread2_over_spread1",
+    "std_centroid_distance",
 ];
 
 /// The description of a cloud (see the module docs).
-pub fn describe(p: &Prepared) -> [f32; DIMS] {
+pub fn describe(p: &Prepared) -> Description {
     describe_with(p, None)
 }
 
-/// [`describe`], taking the extents, robust extents and damped chromaticity from the cloud's
-/// feature vector `f` of `set` when it has those families (the default model's do: the
-/// description then costs almost nothing beyond the classifier's features).
-pub fn describe_with(p: &Prepared, features: Option<(&FeatureSet, &[f32])>) -> [f32; DIMS] {
+/// [`describe`], taking the extents, robust extents, damped chromaticity, grid density and
+/// spreads from the cloud's feature vector `f` of `set` when it has those families (the
+/// description then costs little beyond the classifier's features).
+pub fn describe_with(p: &Prepared, features: Option<(&FeatureSet, &[f32])>) -> Description {
     let ln = |v: f32| v.max(1e-3).ln();
-    let (mut e, mut r, mut c) = (None, None, None);
+    let (mut e, mut r, mut c, mut g, mut m) = (None, None, None, None, None);
     if let Some((set, f)) = features {
         let mut at = 0;
         for fam in set.families() {
@@ -74,6 +109,8 @@ pub fn describe_with(p: &Prepared, features: Option<(&FeatureSet, &[f32])>) -> [
                 Family::Extents => e = Some([v[0], v[1], v[2]]),
                 Family::Radial => r = Some([v[n - 3], v[n - 2], v[n - 1]]),
                 Family::DampedChromaticity => c = Some([v[0], v[1], v[2], v[3]]),
+                Family::Grid => g = Some([v[n - 2], v[n - 1]]),
+                Family::SpreadRatios => m = v.try_into().ok(),
                 _ => {}
             }
             at += n;
@@ -85,6 +122,11 @@ pub fn describe_with(p: &Prepared, features: Option<(&FeatureSet, &[f32])>) -> [
         let d = chromaticity::damped::values(p.colors);
         [d[0], d[1], d[2], d[3]]
     });
+    let g = g.unwrap_or_else(|| {
+        let v = grid::values(p);
+        [v[grid::LEN - 2], v[grid::LEN - 1]]
+    });
+    let m: [f32; spread::ratios::LEN] = m.unwrap_or_else(|| spread::ratios::values(p));
     [
         ln(e[0]),
         ln(e[1]),
@@ -97,13 +139,23 @@ pub fn describe_with(p: &Prepared, features: Option<(&FeatureSet, &[f32])>) -> [
         c[1],
         c[2],
         c[3],
+        g[0],
+        g[1],
+        m[0],
+        m[1],
+        m[2],
+        m[3],
+        m[4],
+        m[5],
+        m[6],
     ]
 }
 
 /// The fitted unknown-object hypothesis, stored in the model file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Novelty {
-    /// Names of the description's values (checked on load).
+    /// Names of the description's values (checked on load): the first [`DIMS_V1`] or all
+    /// [`DIMS`] of [`NAMES`].
     pub description: Vec<String>,
     pub n_classes: usize,
     /// Reference clouds' descriptions, row-major (`reference_class.len()` × [`DIMS`]).
@@ -123,6 +175,25 @@ pub struct Novelty {
     pub rho: f64,
     /// How the calibration scores were held out ("placement").
     pub folds: String,
+    /// How the p-values enter one pass's hypotheses ([`Combination`]); files written before
+    /// the field existed weigh each class by its own p-value.
+    #[serde(default)]
+    pub combination: Combination,
+}
+
+/// How a pass's class probabilities and the classes' p-values make its hypotheses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Combination {
+    /// `P(c) ∝ p(c) · π_c`, `P(unknown) ∝ ρ`: each class weighed by its own p-value. A true
+    /// class at an unusual placement (low π) hands its probability to a wrong class whose
+    /// description happens to fit: confident errors the classifier itself did not make.
+    #[default]
+    PerClass,
+    /// `P(unknown) = ρ / (S + ρ)` with `S = Σ_c p(c) · π_c`, the p-value expected under the
+    /// classifier's own probabilities, and `P(c) = p(c) · (1 − P(unknown))`: the classifier
+    /// decides which class, the novelty rule only whether any.
+    Gate,
 }
 
 /// A cloud's novelty: its score against its most probable class and the per-pass hypotheses.
@@ -173,33 +244,38 @@ fn floor_of(s: &[[f64; DIMS]]) -> [f64; DIMS] {
     f
 }
 
-/// `sqrt(mean_d ((a_d − b_d) / s_d)²)`.
+/// `sqrt(mean_d ((a_d − b_d) / s_d)²)` over the first `dims` values.
 #[inline]
-fn distance(a: &[f32], b: &[f32], inv_scale: &[f32]) -> f32 {
+fn distance(a: &[f32], b: &[f32], inv_scale: &[f32], dims: usize) -> f32 {
     let mut acc = 0.0f32;
-    for d in 0..DIMS {
+    for d in 0..dims {
         let t = (a[d] - b[d]) * inv_scale[d];
         acc += t * t;
     }
-    (acc / DIMS as f32).sqrt()
+    (acc / dims as f32).sqrt()
 }
 
 impl Novelty {
     /// Fits the hypothesis on training clouds' descriptions `rows` (clean, one per cloud),
     /// their classes and placement groups; `threshold` is the model's decision threshold.
-    /// Also returns each row's held-out score against its own class (None for a class with a
-    /// single placement). Fails when no class has two placements (nothing to calibrate on) or
-    /// on bad input.
+    /// The calibration holds out the placements of the rows `calibrate_on` marks (all when
+    /// None: a site's clouds, when the model is taught in place). Also returns each row's
+    /// held-out score against its own class (None for a class with a single placement). Fails
+    /// when no marked class has two placements (nothing to calibrate on) or on bad input.
     pub fn fit(
         rows: &[[f32; DIMS]],
         labels: &[usize],
         groups: &[usize],
+        calibrate_on: Option<&[bool]>,
         n_classes: usize,
         rate: f64,
         threshold: f32,
     ) -> Result<(Novelty, Vec<Option<f32>>), String> {
         if rows.len() != labels.len() || rows.len() != groups.len() {
             return Err("rows, labels and groups differ in length".into());
+        }
+        if calibrate_on.is_some_and(|m| m.len() != rows.len()) {
+            return Err("calibration mask and rows differ in length".into());
         }
         if !(rate > 0.0 && rate < 0.5) {
             return Err(format!("novelty rate {rate} outside (0, 0.5)"));
@@ -237,15 +313,20 @@ impl Novelty {
                 for i in (0..rows.len()).filter(|&i| labels[i] == c && groups[i] == g) {
                     let best = rr
                         .iter()
-                        .map(|r| distance(&rows[i], r, &inv))
+                        .map(|r| distance(&rows[i], r, &inv, DIMS))
                         .fold(f32::INFINITY, f32::min);
-                    calibration.push(best);
+                    if calibrate_on.is_none_or(|m| m[i]) {
+                        calibration.push(best);
+                    }
                     held_out[i] = Some(best);
                 }
             }
         }
         if calibration.is_empty() {
-            return Err("no class has two placements to hold one out".into());
+            return Err(
+                "no class has two placements to hold one out among the clouds it is calibrated on"
+                    .into(),
+            );
         }
         calibration.sort_by(f32::total_cmp);
         let n = calibration.len();
@@ -271,6 +352,7 @@ impl Novelty {
             tail,
             rho: rate * (1.0 - t) / t,
             folds: "placement".into(),
+            combination: Combination::Gate,
         };
         novelty.validate()?;
         Ok((novelty, held_out))
@@ -283,43 +365,77 @@ impl Novelty {
     pub fn held_out_hypotheses(
         &self,
         probabilities: &[f32],
-        z: &[f32; DIMS],
+        z: &Description,
         label: usize,
         held_out: Option<f32>,
     ) -> Vec<f32> {
         let s = self.scores(z);
-        let mut h: Vec<f64> = probabilities
+        let pv: Vec<f64> = s
             .iter()
-            .zip(&s)
             .enumerate()
-            .map(|(c, (&p, &sc))| {
-                let pv = if c == label {
+            .map(|(c, &sc)| {
+                if c == label {
                     held_out.map_or(0.5, |v| self.p_value(v))
                 } else {
                     self.p_value(sc)
-                };
-                p.max(0.0) as f64 * pv
+                }
             })
             .collect();
-        h.push(self.rho);
-        let sum: f64 = h.iter().sum();
-        h.iter().map(|v| (v / sum) as f32).collect()
+        self.combine(probabilities, &pv)
+    }
+
+    /// One pass's hypotheses (K classes, then unknown; sum 1) from the classifier's
+    /// probabilities and the classes' p-values, by [`Novelty::combination`].
+    fn combine(&self, probabilities: &[f32], p_values: &[f64]) -> Vec<f32> {
+        let weighed: Vec<f64> = probabilities
+            .iter()
+            .zip(p_values)
+            .map(|(&p, &pv)| p.max(0.0) as f64 * pv)
+            .collect();
+        match self.combination {
+            Combination::PerClass => {
+                let mut h = weighed;
+                h.push(self.rho);
+                let sum: f64 = h.iter().sum();
+                h.iter().map(|v| (v / sum) as f32).collect()
+            }
+            Combination::Gate => {
+                let s: f64 = weighed.iter().sum();
+                let total: f64 = probabilities.iter().map(|&p| p.max(0.0) as f64).sum();
+                let unknown = self.rho / (s + self.rho);
+                let mut h: Vec<f32> = probabilities
+                    .iter()
+                    .map(|&p| {
+                        (p.max(0.0) as f64 / total.max(f64::MIN_POSITIVE) * (1.0 - unknown)) as f32
+                    })
+                    .collect();
+                h.push(unknown as f32);
+                h
+            }
+        }
     }
 
     /// Structural and numeric checks of a loaded hypothesis (each failure names what is wrong).
+    /// Values of the description this hypothesis was fitted on ([`DIMS_V1`] or [`DIMS`]).
+    pub fn dims(&self) -> usize {
+        self.description.len()
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         let bad = |m: String| Err(format!("novelty calibration: {m}"));
-        if self.description.len() != DIMS || self.description.iter().zip(NAMES).any(|(a, b)| a != b)
+        let dims = self.dims();
+        if !(dims == DIMS || dims == DIMS_V1)
+            || self.description.iter().zip(NAMES).any(|(a, b)| a != b)
         {
             return bad(format!(
-                "describes {:?}, this xtiond computes {:?}",
+                "describes {:?}, this xtiond computes {:?} (or its first {DIMS_V1})",
                 self.description, NAMES
             ));
         }
         let n = self.reference_class.len();
-        if n == 0 || self.reference.len() != n * DIMS {
+        if n == 0 || self.reference.len() != n * dims {
             return bad(format!(
-                "{} reference values for {n} clouds of {DIMS}",
+                "{} reference values for {n} clouds of {dims}",
                 self.reference.len()
             ));
         }
@@ -330,7 +446,7 @@ impl Novelty {
         {
             return bad("a reference cloud's class is out of range".into());
         }
-        if self.scale.len() != self.n_classes * DIMS {
+        if self.scale.len() != self.n_classes * dims {
             return bad(format!(
                 "{} scales for {} classes",
                 self.scale.len(),
@@ -368,12 +484,13 @@ impl Novelty {
     }
 
     /// Scores of a description against every class (see the module docs).
-    pub fn scores(&self, z: &[f32; DIMS]) -> Vec<f32> {
+    pub fn scores(&self, z: &Description) -> Vec<f32> {
+        let dims = self.dims();
         let mut best = vec![f32::INFINITY; self.n_classes];
         let inv: Vec<f32> = self.scale.iter().map(|v| 1.0 / v).collect();
-        for (r, &c) in self.reference.chunks_exact(DIMS).zip(&self.reference_class) {
+        for (r, &c) in self.reference.chunks_exact(dims).zip(&self.reference_class) {
             let c = c as usize;
-            let d = distance(z, r, &inv[c * DIMS..(c + 1) * DIMS]);
+            let d = distance(z, r, &inv[c * dims..(c + 1) * dims], dims);
             if d < best[c] {
                 best[c] = d;
             }
@@ -397,20 +514,16 @@ impl Novelty {
 
     /// The hypotheses of one pass from the classifier's probabilities (K, sum 1) and the
     /// cloud's description; None when the description is not finite.
-    pub fn assess(&self, probabilities: &[f32], z: &[f32; DIMS]) -> Option<Assessment> {
-        if z.iter().any(|v| !v.is_finite()) || probabilities.len() != self.n_classes {
+    pub fn assess(&self, probabilities: &[f32], z: &Description) -> Option<Assessment> {
+        if z[..self.dims().min(DIMS)].iter().any(|v| !v.is_finite())
+            || probabilities.len() != self.n_classes
+        {
             return None;
         }
         let s = self.scores(z);
-        let mut h: Vec<f64> = probabilities
-            .iter()
-            .zip(&s)
-            .map(|(&p, &sc)| p.max(0.0) as f64 * self.p_value(sc))
-            .collect();
-        h.push(self.rho);
-        let sum: f64 = h.iter().sum();
+        let pv: Vec<f64> = s.iter().map(|&sc| self.p_value(sc)).collect();
         let top = super::knn::argmax(probabilities);
-        let hypotheses: Vec<f32> = h.iter().map(|v| (v / sum) as f32).collect();
+        let hypotheses = self.combine(probabilities, &pv);
         Some(Assessment {
             score: s[top],
             p_value: self.p_value(s[top]),
@@ -423,6 +536,79 @@ impl Novelty {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Two classes, two placements each, their descriptions apart in every value.
+    fn two_classes() -> Novelty {
+        let mut rows = Vec::new();
+        let (mut labels, mut groups) = (Vec::new(), Vec::new());
+        for c in 0..2usize {
+            for g in 0..2usize {
+                for k in 0..5 {
+                    let v = c as f32 * 3.0 + 0.01 * (g * 5 + k) as f32;
+                    rows.push([v; DIMS]);
+                    labels.push(c);
+                    groups.push(c * 2 + g);
+                }
+            }
+        }
+        Novelty::fit(&rows, &labels, &groups, None, 2, 0.05, 0.8).unwrap().0
+    }
+
+    #[test]
+    fn the_gate_keeps_the_classifiers_choice_and_only_moves_probability_to_unknown() {
+        let nv = two_classes();
+        assert_eq!(nv.combination, Combination::Gate);
+        assert_eq!(nv.dims(), DIMS);
+        // The classifier leans to class 0, the description is class 1's.
+        let z = [3.02f32; DIMS];
+        let h = nv.assess(&[0.7, 0.3], &z).unwrap().hypotheses;
+        assert_eq!(h.len(), 3);
+        assert!((h.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        assert!(h[0] > h[1], "the gate handed class 0's evidence to class 1: {h:?}");
+        assert!((h[0] / h[1] - 0.7 / 0.3).abs() < 1e-3, "{h:?}");
+        // Weighing each class by its own p-value flips the choice to the class that fits.
+        let per_class = Novelty {
+            combination: Combination::PerClass,
+            ..nv.clone()
+        };
+        let q = per_class.assess(&[0.7, 0.3], &z).unwrap().hypotheses;
+        assert!(q[1] > q[0], "{q:?}");
+        // A description unlike both classes goes to unknown under the gate.
+        let far = nv.assess(&[0.7, 0.3], &[-20.0; DIMS]).unwrap().hypotheses;
+        assert!(far[2] > 0.99, "{far:?}");
+        // A known-looking description keeps nearly all of the classifier's probability.
+        let near = nv.assess(&[0.99, 0.01], &[0.02; DIMS]).unwrap().hypotheses;
+        assert!(near[0] > 0.95 && near[2] < 0.05, "{near:?}");
+    }
+
+    #[test]
+    fn a_first_description_hypothesis_scores_on_its_eleven_values() {
+        let nv = two_classes();
+        // The same hypothesis stored on the first eleven values, as files before 2026-12-22.
+        let stride = |v: &[f32], n: usize| -> Vec<f32> {
+            v.chunks_exact(DIMS).flat_map(|r| r[..n].to_vec()).collect()
+        };
+        let v1 = Novelty {
+            description: NAMES[..DIMS_V1].iter().map(|s| s.to_string()).collect(),
+            reference: stride(&nv.reference, DIMS_V1),
+            scale: stride(&nv.scale, DIMS_V1),
+            ..nv.clone()
+        };
+        v1.validate().unwrap();
+        assert_eq!(v1.dims(), DIMS_V1);
+        // Only the first eleven values count: the rest may be anything.
+        let mut z = [0.02f32; DIMS];
+        z[DIMS_V1..].iter_mut().for_each(|v| *v = 1e6);
+        assert!(v1.scores(&z)[0] < 1.0, "{:?}", v1.scores(&z));
+        assert!(nv.scores(&z)[0] > 1e3);
+        // Other lengths, or other names, are refused.
+        let mut bad = v1.clone();
+        bad.description.pop();
+        assert!(bad.validate().unwrap_err().contains("describes"));
+        let mut renamed = nv.clone();
+        renamed.description[12] = "something_else".into();
+        assert!(renamed.validate().is_err());
+    }
 
     #[test]
     fn the_description_from_the_features_is_the_description() {
@@ -440,9 +626,11 @@ mod tests {
             .map(|i| [(i % 200) as u8, 90, (i % 50) as u8])
             .collect();
         let p = Prepared::new(&points, &colors);
-        let set = FeatureSet::parse("A,B,C,G,H").unwrap();
-        let f = set.compute_prepared(&p);
-        assert_eq!(describe_with(&p, Some((&set, &f))), describe(&p));
+        for families in ["A,B,C,G,H", "A,B,C,F,G,I,J,L,M", "A,G,H,J,M"] {
+            let set = FeatureSet::parse(families).unwrap();
+            let f = set.compute_prepared(&p);
+            assert_eq!(describe_with(&p, Some((&set, &f))), describe(&p), "{families}");
+        }
         // A set without those families computes them.
         let other = FeatureSet::parse("B,C").unwrap();
         let g = other.compute_prepared(&p);

@@ -42,12 +42,14 @@ pub const PLACEMENT_GAP: f32 = 0.015;
 /// Placement groups: within each class, in file order, a maximal run of clouds with consecutive
 /// file numbers whose centroids move at most [`PLACEMENT_GAP`] from one file to the next is one
 /// placement of the object (the atwork training split is 2-5 such runs of near-identical frames
-/// per class, except the profiles). Files without a number follow the centroid rule only.
-/// Returns a group id per sample (ids unique across classes), in sample order.
+/// per class, except the profiles). Files without a number follow the centroid rule only. No
+/// placement spans two sources (folders recorded apart are different placements whatever
+/// their file names). Returns a group id per sample (ids unique across classes and sources),
+/// in sample order.
 pub fn placement_groups(ds: &Dataset) -> Vec<usize> {
     let mut out = vec![0usize; ds.samples.len()];
     let mut next = 0usize;
-    let mut prev: Option<(usize, [f32; 3], Option<u64>)> = None;
+    let mut prev: Option<(usize, usize, [f32; 3], Option<u64>)> = None;
     for (i, s) in ds.samples.iter().enumerate() {
         let n = s.points.len().max(1) as f32;
         let mut c = [0.0f32; 3];
@@ -55,18 +57,21 @@ pub fn placement_groups(ds: &Dataset) -> Vec<usize> {
             c = vec3::add(c, [p[0] / n, p[1] / n, p[2] / n]);
         }
         let num = file_number(&s.path);
-        let same = prev.is_some_and(|(l, q, pn)| {
+        let same = prev.is_some_and(|(src, l, q, pn)| {
             let consecutive = match (pn, num) {
                 (Some(a), Some(b)) => b == a + 1,
                 _ => true,
             };
-            l == s.label && consecutive && vec3::dist2(c, q).sqrt() <= PLACEMENT_GAP
+            src == s.source
+                && l == s.label
+                && consecutive
+                && vec3::dist2(c, q).sqrt() <= PLACEMENT_GAP
         });
         if !same && prev.is_some() {
             next += 1;
         }
         out[i] = next;
-        prev = Some((s.label, c, num));
+        prev = Some((s.source, s.label, c, num));
     }
     out
 }

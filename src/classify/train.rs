@@ -173,6 +173,7 @@ pub fn train(
             per_class,
             cv: Some(cv),
             xtiond_version: env!("CARGO_PKG_VERSION").to_string(),
+            sources: ds.sources.clone(),
         },
         leaf,
         calibration,
@@ -190,10 +191,12 @@ pub fn fit_novelty(
 ) -> Result<(Novelty, Vec<Option<f32>>), String> {
     let rows = novelty_rows(ds);
     let labels: Vec<usize> = ds.samples.iter().map(|s| s.label).collect();
+    let site = ds.has_site().then(|| ds.site_mask());
     Novelty::fit(
         &rows,
         &labels,
         &placement_groups(ds),
+        site.as_deref(),
         ds.classes.len(),
         rate,
         threshold,
@@ -208,15 +211,17 @@ pub fn novelty_rows(ds: &Dataset) -> Vec<[f32; novelty::DIMS]> {
         .collect()
 }
 
-/// Out-of-fold `(true class, hypotheses)` per score and each one's placement group.
-pub type HeldOut = (Vec<(usize, Vec<f32>)>, Vec<usize>);
+/// Out-of-fold `(true class, hypotheses)` per score, each one's placement group and the
+/// sample it is of.
+pub type HeldOut = (Vec<(usize, Vec<f32>)>, Vec<usize>, Vec<usize>);
 
 /// What each training cloud would give a track at a new placement: its out-of-fold
 /// probabilities from the selected configuration's cross-validation (all repeats, calibrated
 /// like the model) with the unknown hypothesis from its held-out novelty score when the model
-/// has one. One `(true class, hypotheses)` per out-of-fold score, `repeat × sample` order, and
-/// each one's placement group (unique per repeat). None when `results` do not hold the model's
-/// selected configuration.
+/// has one. One `(true class, hypotheses)` per out-of-fold score, `repeat × sample` order (the
+/// site's clouds only when the dataset has a site), each one's placement group (unique per
+/// repeat) and sample index. None when `results` do not hold the model's selected
+/// configuration.
 pub fn held_out_hypotheses(ds: &Dataset, model: &Model, results: &[CvResult]) -> Option<HeldOut> {
     let selected = model.training.config.get("selected")?;
     let r = results.iter().find(|r| &r.label == selected)?;
@@ -236,7 +241,12 @@ pub fn held_out_hypotheses(ds: &Dataset, model: &Model, results: &[CvResult]) ->
     };
     let mut out = Vec::with_capacity(r.oof.len());
     let mut gs = Vec::with_capacity(r.oof.len());
+    let mut of = Vec::with_capacity(r.oof.len());
+    let keep = super::cv::judged(ds, r.oof.len());
     for (k, p) in r.oof.iter().enumerate() {
+        if !keep[k] {
+            continue;
+        }
         let i = k % n;
         let y = ds.samples[i].label;
         let p = match &model.calibration {
@@ -249,8 +259,9 @@ pub fn held_out_hypotheses(ds: &Dataset, model: &Model, results: &[CvResult]) ->
         };
         out.push((y, h));
         gs.push(groups[i] + (k / n) * span);
+        of.push(i);
     }
-    Some((out, gs))
+    Some((out, gs, of))
 }
 
 /// The calibration of the selected configuration: from its own out-of-fold scores when the

@@ -3,7 +3,7 @@
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
-use xtiond::classify::dataset::Dataset;
+use xtiond::classify::dataset::{Dataset, SourceRole};
 use xtiond::classify::train::{self, Kind, Selection, TrainConfig};
 use xtiond::features::{CphParams, FeatureSet};
 
@@ -35,9 +35,15 @@ pub enum FoldsArg {
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Training data: DIR/<Label>/*.pcd.
-    #[arg(long)]
-    pub data: PathBuf,
+    /// Training data: DIR/<Label>/*.pcd. Several `--data` are trained on together (a part
+    /// library recorded elsewhere, clouds captured in the cell with `xtiond capture`).
+    #[arg(long, required = true)]
+    pub data: Vec<PathBuf>,
+    /// Clouds recorded in the cell where the daemon runs (DIR/<Label>/*.pcd): trained on like
+    /// the `--data` folders, and the decision threshold and the unknown-object calibration are
+    /// fitted on its placements.
+    #[arg(long, value_name = "DIR")]
+    pub site: Option<PathBuf>,
     /// Classifier (default: trees; svm with --paper).
     #[arg(long, value_enum)]
     pub classifier: Option<ClassifierArg>,
@@ -87,7 +93,8 @@ pub struct Args {
     /// Simulated segmentation change (max fraction of points lost) in CV and augmentation.
     #[arg(long)]
     pub geometry_shift: Option<f32>,
-    /// Colour-perturbed copies of each training cloud added to training.
+    /// Colour-perturbed copies of each training cloud added to training (default: 2 for the
+    /// SVMs, none for the trees).
     #[arg(long)]
     pub augment: Option<usize>,
     /// CV folds: `placement` holds out whole placements (runs of near-identical consecutive
@@ -133,8 +140,10 @@ pub struct Args {
 
 /// Trees per forest by default.
 pub const DEFAULT_TREES: usize = 100;
-/// The project's default feature set for the trees.
-pub const DEFAULT_TREE_FEATURES: &str = "A,B,C,G,H";
+/// The project's default feature set for the trees (since 2026-12-22; chosen by the cross-session
+/// and in-place validation in docs/classification.md): extents, packed colour, count, spread
+/// histogram, damped chromaticity, HSV histogram, grid, mean chromaticity, spread ratios.
+pub const DEFAULT_TREE_FEATURES: &str = "A,B,C,F,G,I,J,L,M";
 /// Tree grid by default: features per split (0 = √d) and least rows per leaf.
 pub const DEFAULT_MAX_FEATURES: [usize; 2] = [0, 10];
 pub const DEFAULT_MIN_LEAF: [usize; 2] = [1, 3];
@@ -147,9 +156,13 @@ pub const DEFAULT_FEATURES: &str = "A,B,C";
 /// already hold out real, unseen placements (see docs/classification.md).
 pub const DEFAULT_COLOUR_SHIFT: f32 = 0.0;
 pub const DEFAULT_GEOMETRY_SHIFT: f32 = 0.0;
-/// Default augmentation: 2 perturbed copies of every training cloud, colour strength 0.3,
-/// geometry strength 0.2 (chosen by placement-grouped CV among 0.1-0.5 and 2 or 4 copies).
+/// Default augmentation of the SVMs: 2 perturbed copies of every training cloud, colour strength
+/// 0.3, geometry strength 0.2 (chosen by placement-grouped CV among 0.1-0.5 and 2 or 4 copies).
 pub const DEFAULT_AUGMENT: usize = 2;
+/// Default augmentation of the trees: none. Perturbed copies raised the forest's CV within the
+/// training session but blurred the evidence across sessions: on the other session's clouds
+/// the forest ranked its right answers above its wrong ones less well (docs/classification.md).
+pub const DEFAULT_TREE_AUGMENT: usize = 0;
 pub const DEFAULT_AUGMENT_COLOUR: f32 = 0.3;
 pub const DEFAULT_AUGMENT_GEOMETRY: f32 = 0.2;
 
@@ -246,7 +259,11 @@ pub fn config_from(a: &Args) -> anyhow::Result<TrainConfig> {
     }
     if !a.paper {
         cfg.colour_shift = DEFAULT_COLOUR_SHIFT;
-        cfg.augment = DEFAULT_AUGMENT;
+        cfg.augment = if kind == Kind::Trees {
+            DEFAULT_TREE_AUGMENT
+        } else {
+            DEFAULT_AUGMENT
+        };
         cfg.geometry_shift = DEFAULT_GEOMETRY_SHIFT;
     }
     set_within(
@@ -329,7 +346,24 @@ pub fn bar(total: u64, msg: &str) -> ProgressBar {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let cfg = config_from(&a)?;
-    let ds = Dataset::load(&a.data).with_context(|| format!("loading {}", a.data.display()))?;
+    let mut sources: Vec<(PathBuf, SourceRole)> = a
+        .data
+        .iter()
+        .map(|d| (d.clone(), SourceRole::Data))
+        .collect();
+    if let Some(s) = &a.site {
+        sources.push((s.clone(), SourceRole::Site));
+    }
+    let ds = Dataset::load_sources(&sources).context("loading the training data")?;
+    for s in &ds.sources {
+        eprintln!(
+            "source {} ({:?}): {} clouds of {} classes",
+            s.path,
+            s.role,
+            s.per_class.values().sum::<usize>(),
+            s.per_class.len()
+        );
+    }
     eprintln!(
         "training {:?} on {} clouds, {} classes ({}), {}-fold CV",
         cfg.kind,
@@ -381,8 +415,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
     }
     let b = train::best(&results).context("no CV result")?;
+    let judged = if ds.has_site() {
+        "judged on the site's held-out placements"
+    } else {
+        "judged on every held-out placement"
+    };
     eprintln!(
-        "selected {} by {}-fold CV on the training data: CV TPR {:.3} FPR {:.3} unclassified {:.3}, accuracy {:.3}, worst class {:.3}",
+        "selected {} by {}-fold CV over all sources ({judged}): CV TPR {:.3} FPR {:.3} unclassified {:.3}, accuracy {:.3}, worst class {:.3}",
         b.label,
         cfg.folds,
         b.metrics.tpr,
@@ -409,7 +448,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     );
     match &model.calibration {
         Some(c) => eprintln!(
-            "calibration (placement-grouped out-of-fold, n = {}): temperature {:.3} (NLL {:.3} -> {:.3}), threshold {:.2}: CV TPR {:.3} FPR {:.3} unclassified {:.3}{}",
+            "calibration ({} out-of-fold scores, n = {}): temperature {:.3} (NLL {:.3} -> {:.3}), threshold {:.2}: CV TPR {:.3} FPR {:.3} unclassified {:.3}{}",
+            if ds.has_site() { "the site's" } else { "placement-grouped" },
             c.n,
             c.temperature,
             c.nll_raw,
@@ -473,7 +513,7 @@ fn open_world(
         ),
         None => eprintln!("no unknown-object hypothesis stored"),
     }
-    let Some((preds, groups)) = train::held_out_hypotheses(ds, model, results) else {
+    let Some((preds, groups, of)) = train::held_out_hypotheses(ds, model, results) else {
         eprintln!("no out-of-fold scores of the selected configuration: no track estimate");
         return Ok(());
     };
@@ -481,7 +521,7 @@ fn open_world(
     let h = k + model.novelty.is_some() as usize;
     let threshold = model.calibration.as_ref().map_or(0.5, |c| c.threshold);
     let keys = xtiond::track::multipass::view_keys(ds);
-    let keys: Vec<_> = (0..preds.len()).map(|i| keys[i % keys.len()]).collect();
+    let keys: Vec<_> = of.iter().map(|&i| keys[i]).collect();
     for n in [1usize, 5, 40] {
         let fused = multipass::fuse_views(
             BayesParams::default(),

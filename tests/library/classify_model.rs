@@ -94,6 +94,7 @@ fn synthetic(per_class: usize, seed: u64) -> Dataset {
                 points,
                 colors,
                 up: [0.0, 0.0, 1.0],
+                source: 0,
             });
         }
     }
@@ -102,6 +103,7 @@ fn synthetic(per_class: usize, seed: u64) -> Dataset {
         classes: vec!["Cylinder".into(), "Plate".into(), "RedCube".into()],
         samples,
         hash: format!("synthetic-{seed}"),
+        sources: Vec::new(),
     }
 }
 

@@ -8,6 +8,7 @@ mod classify_cloud;
 mod classify_dev;
 mod classify_model;
 mod classify_novelty;
+mod classify_sources;
 mod fake_camera;
 mod fake_fixture;
 mod features_geometry;
