@@ -65,14 +65,14 @@ fn default_model_accuracy_floor_on_dev() {
     );
 }
 
-// Measured (docs/classification.md, session 3): at the calibrated threshold 0.81, TPR 0.870,
-// FPR 0.063, unclassified 0.067, worst class 0.30 (Distance_Tube, 14 of 20 unclassified).
-// These are regression floors, not the goals (which the default model does not reach on dev;
-// see the docs).
+// Measured (docs/classification.md, 2026-12-22): at the calibrated threshold 0.84, TPR 0.857,
+// FPR 0.000, unclassified 0.143, worst class 0.35 (Bearing, 13 of 20 unclassified). These are
+// regression floors, not the goals (which the default model does not reach on dev; see the
+// docs).
 const FLOOR_TPR: f64 = 0.84;
-const CEIL_FPR: f64 = 0.09;
-const CEIL_UNCL: f64 = 0.10;
-const FLOOR_CLASS: f64 = 0.2;
+const CEIL_FPR: f64 = 0.01;
+const CEIL_UNCL: f64 = 0.16;
+const FLOOR_CLASS: f64 = 0.3;
 
 #[test]
 fn svm_option_floor_on_dev() {
@@ -224,11 +224,10 @@ fn cph_model_gives_yaw_on_dev() {
         "cph on dev: TPR {:.3} acc {:.3}",
         m.tpr, m.accuracy_no_reject
     );
-    // Measured: accuracy 0.590 at 0.5 (geometry only: black and grey profiles look alike). With
-    // the old per-cloud "towards the camera" up, every profile class scored 0; with the fitted
-    // table normal the large grey profile's camera-frame training views match its robot-frame
-    // dev clouds (measured 0.95 with k = 7 in session 2, 0.75 with the robot rule's k in
-    // session 3).
+    // Measured: accuracy 0.590 at 0.5 (geometry only: black and grey profiles look alike).
+    // With a per-cloud "towards the camera" up every profile class would score 0; with the
+    // fitted table normal the large grey profile's camera-frame training views match its
+    // robot-frame dev clouds (0.95 with k = 7, 0.75 with the k the robot rule selects).
     assert!(
         m.accuracy_no_reject >= 0.52,
         "CPH k-NN accuracy {}",
