@@ -111,6 +111,24 @@ pub fn decide_open(p: &Prediction, threshold: f32) -> Decision {
     }
 }
 
+/// The `n` most probable hypotheses of one pass (`hypotheses()`: the classes, then "unknown"
+/// when the model has the unknown-object hypothesis), best first, named by `classes` (and
+/// "unknown"): what an unclassified object was torn between.
+pub fn top_classes(classes: &[String], hypotheses: &[f32], n: usize) -> Vec<(String, f32)> {
+    let mut v: Vec<(usize, f32)> = hypotheses.iter().copied().enumerate().collect();
+    v.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    v.into_iter()
+        .take(n)
+        .map(|(k, p)| {
+            let name = classes
+                .get(k)
+                .cloned()
+                .unwrap_or_else(|| "unknown".to_string());
+            (name, p)
+        })
+        .collect()
+}
+
 /// A loaded classifier model (either kind).
 #[derive(Debug, Clone)]
 pub struct Classifier {

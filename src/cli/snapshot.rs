@@ -18,7 +18,7 @@ use xtiond::draw::Scene;
 use xtiond::formats::recording::RecordingReader;
 use xtiond::pipeline::Segmenter;
 use xtiond::RawFrame;
-use xtiond_client::client::{detections_json, label_name_in, Client};
+use xtiond_client::client::{label_name_in, Client};
 use xtiond_client::transport::detections::Detections;
 use xtiond_client::transport::frames::FrameSubscriber;
 
@@ -62,16 +62,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     drawn.image.write_png(&a.output)?;
     let d = &scene.detections;
     if a.json {
-        let mut j = detections_json(d, |id| label_name_in(&scene.labels, id));
-        // Where each object's label was drawn, [x0, y0, x1, y1] pixels inclusive (null: none).
-        if let Some(objs) = j.get_mut("objects").and_then(|o| o.as_array_mut()) {
-            for (o, b) in objs.iter_mut().zip(&drawn.label_boxes) {
-                o["label_box"] = match b {
-                    Some(r) => serde_json::json!([r.x0, r.y0, r.x1, r.y1]),
-                    None => serde_json::Value::Null,
-                };
-            }
-        }
+        // As `watch --json`, with where each object's label was drawn ([x0, y0, x1, y1] pixels
+        // inclusive, null: none) and this frame's top classes (for an unclassified object:
+        // what it was torn between).
+        let j = scene.objects_json(&drawn);
         println!("{j}");
     } else {
         let list: Vec<String> = d
@@ -138,7 +132,9 @@ fn from_recording(a: &Args, path: &PathBuf, frame: u64) -> anyhow::Result<Scene>
         if k == frame {
             let mut d = Detections::default();
             stages.fill(&f, &seg, &tracks, &mut d);
-            return Ok(Scene::new(&f, &seg.clusters, &d, &stages.label_names()));
+            let mut scene = Scene::new(&f, &seg.clusters, &d, &stages.label_names());
+            scene.top_classes = stages.top_classes(&tracks);
+            return Ok(scene);
         }
     }
     unreachable!("the loop returns at k == frame")
@@ -165,6 +161,15 @@ fn from_daemon(a: &Args) -> anyhow::Result<Scene> {
         bail!("reading the daemon's configuration: {text}");
     }
     let cfg = Config::from_toml_str(&text).context("the daemon's configuration")?;
+    // The daemon's stages find the same clusters and give each this frame's top classes
+    // (what an unclassified object was torn between); without its model, the clusters only.
+    let mut stages = match Stages::new(&cfg) {
+        Ok(s) => Some(s),
+        Err(e) => {
+            eprintln!("warning: the daemon's model does not load here ({e}): no top classes");
+            None
+        }
+    };
     let mut seg = Segmenter::new(&cfg.segment)?;
     let deadline = Instant::now() + timeout;
     let mut held: std::collections::VecDeque<Box<RawFrame>> = Default::default();
@@ -177,11 +182,28 @@ fn from_daemon(a: &Args) -> anyhow::Result<Scene> {
         }
         while let Some(d) = client.wait(Duration::ZERO)? {
             if let Some(f) = held.iter().find(|f| f.header.sequence == d.sequence) {
-                let s = seg
-                    .segment_frame(f)
-                    .with_context(|| format!("segmenting frame {}", f.header.index))?;
                 let labels = client.labels();
-                return Ok(Scene::new(f, &s.clusters, &d, &labels));
+                let (clusters, top) = match stages.as_mut() {
+                    Some(st) => {
+                        let (s, _) = st
+                            .process(f)
+                            .with_context(|| format!("segmenting frame {}", f.header.index))?;
+                        (s.clusters, st.cluster_top_classes(3))
+                    }
+                    None => {
+                        let s = seg
+                            .segment_frame(f)
+                            .with_context(|| format!("segmenting frame {}", f.header.index))?;
+                        (s.clusters, Vec::new())
+                    }
+                };
+                let mut scene = Scene::new(f, &clusters, &d, &labels);
+                scene.top_classes = scene
+                    .match_clusters()
+                    .into_iter()
+                    .map(|m| m.and_then(|j| top.get(j).cloned()).unwrap_or_default())
+                    .collect();
+                return Ok(scene);
             }
         }
         if Instant::now() > deadline {

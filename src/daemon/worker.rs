@@ -244,6 +244,19 @@ fn open_world(tracker: &mut Tracker, c: &Classifier, path: Option<&std::path::Pa
 }
 
 impl Stages {
+    /// Per cluster of the last frame (segmentation order), its `n` most probable hypotheses
+    /// this frame (empty without a model or for a pass without evidence).
+    pub fn cluster_top_classes(&self, n: usize) -> Vec<Vec<(String, f32)>> {
+        let names = self.label_names();
+        self.probabilities
+            .iter()
+            .map(|p| match p {
+                Some(p) => crate::classify::top_classes(&names, p, n),
+                None => Vec::new(),
+            })
+            .collect()
+    }
+
     /// Per seen track (the detections' order), this frame's three most probable classes.
     pub fn top_classes(&self, tracks: &[TrackState]) -> Vec<Vec<(String, f32)>> {
         let names = self.label_names();
@@ -251,16 +264,9 @@ impl Stages {
             .iter()
             .filter_map(|t| t.observation)
             .take(MAX_OBJECTS)
-            .map(|i| {
-                let Some(Some(p)) = self.probabilities.get(i) else {
-                    return Vec::new();
-                };
-                let mut v: Vec<(usize, f32)> = p.iter().copied().enumerate().collect();
-                v.sort_by(|a, b| b.1.total_cmp(&a.1));
-                v.into_iter()
-                    .take(3)
-                    .map(|(k, p)| (names.get(k).cloned().unwrap_or_default(), p))
-                    .collect()
+            .map(|i| match self.probabilities.get(i) {
+                Some(Some(p)) => crate::classify::top_classes(&names, p, 3),
+                _ => Vec::new(),
             })
             .collect()
     }

@@ -340,7 +340,10 @@ impl Scene {
         for compact in [false, true] {
             texts = anchors
                 .iter()
-                .map(|(k, _, _)| LabelText::of(self, &objects[*k], compact))
+                .map(|(k, _, _)| {
+                    let top = self.top_classes.get(*k).map_or(&[][..], |t| &t[..]);
+                    LabelText::of(self, &objects[*k], top, compact)
+                })
                 .collect::<Vec<_>>();
             let sizes: Vec<(i32, i32)> = texts.iter().map(LabelText::size).collect();
             placed = super::labels::place(&boxes, &sizes, iw, ih, &[header_box]);
@@ -390,11 +393,19 @@ struct LabelText {
 }
 
 impl LabelText {
-    fn of(scene: &Scene, o: &Object, compact: bool) -> LabelText {
+    /// `top`: this frame's most probable classes of the object, best first (an unclassified
+    /// one's label names the two it was torn between).
+    fn of(scene: &Scene, o: &Object, top: &[(String, f32)], compact: bool) -> LabelText {
         let name = scene.label_name(o.label_id);
-        let line1 = match o.label_id {
-            LABEL_UNKNOWN => format!("#{} ? unknown", o.track_id),
-            LABEL_UNCLASSIFIED => format!("#{} unclassified {:.2}", o.track_id, o.probability),
+        let line1 = match (o.label_id, top) {
+            (LABEL_UNKNOWN, _) => format!("#{} ? unknown", o.track_id),
+            (LABEL_UNCLASSIFIED, [a, b, ..]) => format!(
+                "#{} unclassified: {} {:.2} / {} {:.2}",
+                o.track_id, a.0, a.1, b.0, b.1
+            ),
+            (LABEL_UNCLASSIFIED, _) => {
+                format!("#{} unclassified {:.2}", o.track_id, o.probability)
+            }
             _ => format!("#{} {} {:.2}", o.track_id, name, o.probability),
         };
         let line2 = if compact {

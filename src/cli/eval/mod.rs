@@ -13,7 +13,7 @@ use xtiond::classify::evaluate::predict_dataset;
 use xtiond::classify::metrics::Metrics;
 use xtiond::classify::placement::placement_groups;
 use xtiond::classify::train::{self, TrainConfig};
-use xtiond::classify::{Classifier, Decision, Prediction};
+use xtiond::classify::{decide_open, top_classes, Classifier, Decision, Prediction};
 use xtiond::config::Config;
 use xtiond::features::FeatureSet;
 use xtiond::track::bayes::ViewKey;
@@ -283,12 +283,23 @@ fn write_predictions(
 ) -> anyhow::Result<()> {
     let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(f);
+    let threshold = clf.threshold().unwrap_or(0.5);
     for (s, (t, p)) in ds.samples.iter().zip(res) {
+        let decision = match decide_open(p, threshold) {
+            Decision::Class(c) => clf.classes()[c].clone(),
+            Decision::Unknown => "unknown".to_string(),
+            Decision::Unclassified => "unclassified".to_string(),
+        };
         let mut v = serde_json::json!({
             "path": s.path.display().to_string(),
             "class": clf.classes()[*t],
             "probabilities": p.probabilities,
             "top": clf.classes().get(p.best),
+            "decision": decision,
+            "top_two": top_classes(clf.classes(), &p.hypotheses(), 2)
+                .into_iter()
+                .map(|(label, probability)| serde_json::json!({"label": label, "probability": probability}))
+                .collect::<Vec<_>>(),
         });
         if let Some(n) = &p.novelty {
             v["novelty"] = serde_json::json!({
