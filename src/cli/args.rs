@@ -65,15 +65,9 @@ fn full_key_hint(key: &str) -> String {
     if key.contains('.') {
         return String::new();
     }
-    let full: Vec<String> = Config::keys()
-        .into_iter()
-        .filter(|k| k.rsplit('.').next() == Some(key))
-        .map(|k| format!("`{k}`"))
-        .collect();
-    if full.is_empty() {
-        " (--set takes the full key, section.key)".into()
-    } else {
-        format!(" (--set takes the full key: {})", full.join(" or "))
+    match Config::full_keys(key) {
+        None => " (--set takes the full key, section.key)".into(),
+        Some(full) => format!(" (--set takes the full key: {})", full.join(" or ")),
     }
 }
 

@@ -12,6 +12,14 @@ impl Section for IpcConfig {
         k.ensure((1..=64).contains(&self.prefix.len()), "prefix", || {
             "must be 1..=64 characters"
         })?;
+        // iceoryx2 takes an empty root for `/` (and makes `/nodes`).
+        k.ensure(
+            self.root
+                .as_ref()
+                .is_none_or(|r| !r.as_os_str().to_string_lossy().trim().is_empty()),
+            "root",
+            || "is empty (leave it out for iceoryx2's default, /tmp/iceoryx2)",
+        )?;
         k.in_range("frame_buffer", self.frame_buffer, 1..=16)?;
         k.in_range("max_subscribers", self.max_subscribers, 1..=256)?;
         k.ensure(

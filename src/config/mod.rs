@@ -14,6 +14,7 @@ mod classify;
 mod ipc;
 mod output;
 mod segment;
+mod size;
 mod track;
 mod ui;
 
@@ -21,6 +22,7 @@ pub use camera::{fake_uri, is_file_uri, CameraConfig};
 pub use classify::ClassifyConfig;
 pub use output::{OutputConfig, OutputFrame};
 pub use segment::{ClusterMethod, OrganizedConfig, PlaneMode, SegmentConfig, SegmentMethod};
+pub use size::MAX_VALUE_BYTES;
 pub use track::TrackConfig;
 pub use ui::UiConfig;
 
@@ -38,6 +40,12 @@ pub enum ConfigError {
     Invalid { key: String, reason: String },
     #[error("unknown config key `{0}`")]
     UnknownKey(String),
+    /// A whole section named where one key is meant (`segment={}`).
+    #[error(
+        "`{0}` is a section, not a key: set its keys one at a time (`{0}.KEY=VALUE`; \
+         `xtiond get {0}` lists them)"
+    )]
+    Section(String),
 }
 
 /// A TOML error on one line: where, then what (toml's own text spans several lines with a
@@ -194,7 +202,8 @@ impl Config {
         self.camera.validate()?;
         self.ipc.validate()?;
         self.ui.validate()?;
-        self.output.validate()
+        self.output.validate()?;
+        size::check(self)
     }
 
     /// Every dotted key (`camera.uri`, ..., `segment.organized.stride`, ...), optional ones
@@ -221,10 +230,12 @@ impl Config {
     }
 
     /// A copy with the `key=value` lines of a control SET applied, all or nothing (blank lines
-    /// ignored); keys that cannot change at run time are refused by name.
+    /// ignored); keys that cannot change at run time are refused by name, a key without its
+    /// section with the full keys it may mean, and a key given twice (which of the two would
+    /// hold is anyone's guess) by name.
     pub fn with_assignments(&self, text: &str) -> Result<Config, String> {
         let mut next = self.clone();
-        let mut n = 0;
+        let mut seen: Vec<&str> = Vec::new();
         for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
             let (k, v) = line
                 .split_once('=')
@@ -235,13 +246,39 @@ impl Config {
                     "`{k}` cannot be changed at run time (restart the daemon)"
                 ));
             }
-            next = next.with_set(k, v).map_err(|e| e.to_string())?;
-            n += 1;
+            if seen.contains(&k) {
+                return Err(format!(
+                    "`{}` is given twice in one change: give each key once",
+                    k.escape_debug()
+                ));
+            }
+            seen.push(k);
+            next = next.with_set(k, v).map_err(|e| match e {
+                ConfigError::UnknownKey(_) => match Config::full_keys(k) {
+                    Some(full) => format!("{e} (the full key: {})", full.join(" or ")),
+                    None => e.to_string(),
+                },
+                e => e.to_string(),
+            })?;
         }
-        if n == 0 {
+        if seen.is_empty() {
             return Err("no key=value given".into());
         }
         Ok(next)
+    }
+
+    /// For a key given without its section (`plane_mode`): the full keys it may mean
+    /// (`` `segment.plane_mode` ``), quoted; None for a dotted key or a name no key ends in.
+    pub fn full_keys(key: &str) -> Option<Vec<String>> {
+        if key.contains('.') {
+            return None;
+        }
+        let full: Vec<String> = Config::keys()
+            .into_iter()
+            .filter(|k| k.rsplit('.').next() == Some(key))
+            .map(|k| format!("`{k}`"))
+            .collect();
+        (!full.is_empty()).then_some(full)
     }
 
     /// Keys that cannot change while the daemon runs (`set` and a reload refuse them):
@@ -355,6 +392,11 @@ impl Config {
                 .get_mut(*part)
                 .ok_or_else(|| ConfigError::UnknownKey(key.to_string()))?;
         }
+        // A section replaced whole would put every key of it that the value leaves out back
+        // to its default, silently.
+        if slot.is_table() {
+            return Err(ConfigError::Section(key.to_string()));
+        }
         let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
             Ok(mut t) => t
                 .remove("v")
@@ -463,6 +505,44 @@ fps = [
         assert_eq!(d.segment.plane_mode, PlaneMode::Single);
         assert_eq!(c.get(Some("segment.plane_iterations")).unwrap(), "50");
         assert_eq!(c.get(Some("segment.voxel_leaf")).unwrap(), "0.005");
+    }
+
+    /// A change names keys, one each: a whole section would reset what it leaves out, a key
+    /// given twice is ambiguous, and a key without its section gets the full keys it may mean.
+    #[test]
+    fn a_change_names_each_key_once_and_in_full() {
+        let c = Config::default()
+            .with_set("segment.plane_distance", "0.02")
+            .unwrap();
+        for (text, want) in [
+            (
+                "segment={}",
+                "`segment` is a section, not a key: set its keys one at a time",
+            ),
+            (
+                "segment.organized={ stride = 1 }",
+                "`segment.organized` is a section",
+            ),
+            (
+                "classify.threshold=0.6\nclassify.threshold=0.7",
+                "`classify.threshold` is given twice in one change",
+            ),
+            (
+                "plane_mode=single",
+                "unknown config key `plane_mode` (the full key: `segment.plane_mode`)",
+            ),
+            ("uri=x.xrec", "(the full key: `camera.uri`)"),
+            ("no_such_thing=1", "unknown config key `no_such_thing`"),
+        ] {
+            let e = c.with_assignments(text).unwrap_err();
+            assert!(e.contains(want), "{text}: {e}");
+        }
+        // Nothing was reset by the refused section.
+        assert_eq!(c.segment.plane_distance, 0.02);
+        let e = c.with_set("segment", "{}").unwrap_err();
+        assert!(matches!(e, ConfigError::Section(_)), "{e}");
+        // Arrays are values, not sections.
+        c.with_set("segment.crop_min", "[-1.0, -1.0, 0.2]").unwrap();
     }
 
     /// Each section refuses its own bad values with the message the whole file gets, naming

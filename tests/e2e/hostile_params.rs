@@ -342,3 +342,47 @@ fn a_flood_of_changes_costs_the_pipeline_no_frame() {
         "the flood cost the pipeline frames: quiet {quiet:?}, flood {flood:?}"
     );
 }
+
+/// Every reply carries all of its text: a value too long for one control reply (a 1 500-byte
+/// model path) is refused naming the key, and `xtiond get` still prints the whole
+/// configuration as TOML; a change names keys in full, once each, never a whole section.
+#[test]
+fn replies_are_whole_and_a_change_names_each_key_once_in_full() {
+    let (ipc, dir) = common::isolated_ipc("hp-reply");
+    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    let daemon = DaemonProcess::spawn(&cfg);
+    let client = streaming(&ipc);
+    let (_, before) = client.get(None, Duration::from_secs(5)).unwrap();
+    let long = format!("/{}", "m".repeat(1499));
+    for (assignments, says) in [
+        (
+            vec![format!("classify.model=\"{long}\"")],
+            "`classify.model`: 1500 bytes, over the 1024",
+        ),
+        (
+            vec!["segment={}".to_string()],
+            "`segment` is a section, not a key",
+        ),
+        (
+            vec![
+                "classify.threshold=0.6".into(),
+                "classify.threshold=0.7".into(),
+            ],
+            "`classify.threshold` is given twice",
+        ),
+        (
+            vec!["plane_mode=single".into()],
+            "(the full key: `segment.plane_mode`)",
+        ),
+    ] {
+        let (ok, reply) = client.set(&assignments, Duration::from_secs(15)).unwrap();
+        assert!(!ok && reply.contains(says), "{assignments:?}: {reply}");
+    }
+    let (ok, after) = client.get(None, Duration::from_secs(5)).unwrap();
+    assert!(ok);
+    assert_eq!(after, before, "a refused change changed something");
+    toml::from_str::<toml::Table>(&after).unwrap();
+    let (ok, out, _) = cli_get(&cfg, "classify.model");
+    assert!(ok && out.contains("demo.model.json"), "{out}");
+    daemon.kill9();
+}

@@ -85,7 +85,9 @@ impl ControlServer {
     ) -> Result<usize, IpcError> {
         let mut n = 0;
         while let Some(req) = self.0.receive().map_err(port)? {
-            let (ok, version, reply) = handle(req.payload().op, &get_str(&req.payload().text));
+            let op = req.payload().op;
+            let (ok, version, reply) = handle(op, &get_str(&req.payload().text));
+            let (ok, reply) = fit_reply(op, ok, reply);
             let resp = req.loan_uninit().map_err(port)?;
             let mut r = Response {
                 ok: ok as u32,
@@ -98,6 +100,37 @@ impl ControlServer {
         }
         Ok(n)
     }
+}
+
+/// A reply as it can travel: never cut silently. One over the response's text (the
+/// daemon's configuration limits keep every GET and SET answer within it) becomes, for a GET,
+/// a refusal saying so (a cut value or configuration would read as another one); otherwise
+/// (a long refusal, or a SET that was applied: its outcome stands) it is cut at a character
+/// boundary and says it was.
+pub fn fit_reply(op: u32, ok: bool, reply: String) -> (bool, String) {
+    let max = REPLY_LEN - 1;
+    if reply.len() <= max {
+        return (ok, reply);
+    }
+    tracing::warn!(
+        bytes = reply.len(),
+        "a control reply over {max} bytes (the response's text); cut"
+    );
+    if op == OP_GET && ok {
+        return (
+            false,
+            format!(
+                "the answer is {} bytes, over the {max} a control response carries: not sent",
+                reply.len()
+            ),
+        );
+    }
+    let note = format!(" [... cut: {} bytes in all]", reply.len());
+    let mut n = max - note.len();
+    while !reply.is_char_boundary(n) {
+        n -= 1;
+    }
+    (ok, format!("{}{note}", &reply[..n]))
 }
 
 /// A client's end.
@@ -155,6 +188,31 @@ impl ControlClient {
                 return Err(IpcError::Timeout(timeout));
             }
             std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn replies_too_long_are_never_cut_silently() {
+        let short = "segment.plane_mode = \"single\"\n".to_string();
+        assert_eq!(fit_reply(OP_SET, true, short.clone()), (true, short));
+        let long = "é".repeat(REPLY_LEN);
+        // A GET that would arrive cut is refused, saying why.
+        let (ok, text) = fit_reply(OP_GET, true, long.clone());
+        assert!(
+            !ok && text.contains(&format!("{} bytes", long.len())),
+            "{text}"
+        );
+        // A SET's outcome stands; its text says it was cut, and fits.
+        for (op, ok) in [(OP_SET, true), (OP_SET, false), (OP_GET, false)] {
+            let (ok2, text) = fit_reply(op, ok, long.clone());
+            assert_eq!(ok2, ok);
+            assert!(text.len() < REPLY_LEN, "{}", text.len());
+            assert!(text.ends_with(&format!("cut: {} bytes in all]", long.len())));
         }
     }
 }
