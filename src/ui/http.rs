@@ -1,8 +1,11 @@
 //! Just enough HTTP/1.1 for the operator page: one request per connection (`Connection:
 //! close`), bounded header and body sizes, timeouts on both directions, and a deadline for the
 //! whole request (a client sending a byte a second cannot hold a connection for long).
-//! Repeated `Content-Length` or `Host` headers are refused (400): which one a proxy in front
-//! would believe is anyone's guess.
+//! Strict where leniency lets a proxy in front and this server read one request two ways:
+//! HTTP/1.0 and 1.1 only (505), a header name is a token right before its colon, a
+//! `Content-Length` is digits only, `Transfer-Encoding` is refused (with a `Content-Length`
+//! too: 400; alone: 411), and a repeated `Content-Length`, `Host`, `Transfer-Encoding`,
+//! `Origin` or `X-Xtiond` header is refused (400).
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
@@ -110,17 +113,7 @@ pub fn parse_request(reader: impl Read) -> Result<Request, BadRequest> {
         Ok(())
     };
     next_line(&mut r, &mut line)?;
-    let mut parts = line.split_whitespace();
-    let (Some(method), Some(target), Some(version)) = (parts.next(), parts.next(), parts.next())
-    else {
-        return Err(BadRequest(
-            400,
-            format!("bad request line `{}`", line.trim()),
-        ));
-    };
-    if !version.starts_with("HTTP/1.") {
-        return Err(BadRequest(505, format!("unsupported version {version}")));
-    }
+    let (method, target) = request_line(line.trim_end_matches(['\r', '\n']))?;
     let (path, query) = target.split_once('?').unwrap_or((target, ""));
     let mut req = Request {
         method: method.to_string(),
@@ -134,34 +127,108 @@ pub fn parse_request(reader: impl Read) -> Result<Request, BadRequest> {
         if l.is_empty() {
             break;
         }
-        let Some((k, v)) = l.split_once(':') else {
-            return Err(BadRequest(400, format!("bad header line `{l}`")));
-        };
-        req.headers
-            .push((k.trim().to_ascii_lowercase(), v.trim().to_string()));
+        req.headers.push(header_line(l)?);
     }
-    for once in ["content-length", "host"] {
+    for once in [
+        "content-length",
+        "host",
+        "transfer-encoding",
+        "origin",
+        "x-xtiond",
+    ] {
         if req.headers.iter().filter(|(k, _)| k == once).count() > 1 {
             return Err(BadRequest(400, format!("more than one {once} header")));
         }
     }
-    if let Some(len) = req.header("content-length") {
-        let len: usize = len
-            .parse()
-            .map_err(|_| BadRequest(400, format!("bad Content-Length `{len}`")))?;
-        if len > MAX_BODY {
-            return Err(BadRequest(
-                413,
-                format!("body of {len} bytes is over {MAX_BODY}"),
-            ));
+    match (
+        req.header("content-length"),
+        req.header("transfer-encoding"),
+    ) {
+        // Which of the two a proxy in front believed is anyone's guess (request smuggling).
+        (Some(_), Some(_)) => Err(BadRequest(
+            400,
+            "both Transfer-Encoding and Content-Length: send a Content-Length only".into(),
+        )),
+        (None, Some(_)) => Err(BadRequest(411, "send a Content-Length".into())),
+        (Some(len), None) => {
+            // Digits only: no sign, no spaces, no hex (`+23`, `0x17`, `1e3`).
+            let n = (!len.is_empty() && len.len() <= 19 && len.bytes().all(|b| b.is_ascii_digit()))
+                .then(|| len.parse::<usize>().ok())
+                .flatten()
+                .ok_or_else(|| {
+                    BadRequest(400, format!("bad Content-Length `{}`", len.escape_debug()))
+                })?;
+            if n > MAX_BODY {
+                return Err(BadRequest(
+                    413,
+                    format!("body of {n} bytes is over {MAX_BODY}"),
+                ));
+            }
+            req.body = vec![0; n];
+            r.read_exact(&mut req.body)
+                .map_err(|e| read_error("reading the body", e))?;
+            Ok(req)
         }
-        req.body = vec![0; len];
-        r.read_exact(&mut req.body)
-            .map_err(|e| read_error("reading the body", e))?;
-    } else if req.header("transfer-encoding").is_some() {
-        return Err(BadRequest(411, "send a Content-Length".into()));
+        (None, None) => Ok(req),
     }
-    Ok(req)
+}
+
+/// A token (RFC 9110 5.6.2): a method or a header name.
+fn is_token(s: &str) -> bool {
+    !s.is_empty()
+        && s.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"!#$%&'*+-.^_`|~".contains(&b))
+}
+
+/// `METHOD SP TARGET SP HTTP/1.x`, single spaces, HTTP/1.0 or HTTP/1.1 only.
+fn request_line(l: &str) -> Result<(&str, &str), BadRequest> {
+    let bad = || BadRequest(400, format!("bad request line `{}`", l.escape_debug()));
+    let mut parts = l.split(' ');
+    let (Some(method), Some(target), Some(version), None) =
+        (parts.next(), parts.next(), parts.next(), parts.next())
+    else {
+        return Err(bad());
+    };
+    if !is_token(method) || target.is_empty() || target.bytes().any(|b| b <= b' ' || b == 0x7f) {
+        return Err(bad());
+    }
+    match version {
+        "HTTP/1.1" | "HTTP/1.0" => Ok((method, target)),
+        v if v.starts_with("HTTP/") => Err(BadRequest(
+            505,
+            format!(
+                "unsupported version {} (HTTP/1.1 or HTTP/1.0)",
+                v.escape_debug()
+            ),
+        )),
+        _ => Err(bad()),
+    }
+}
+
+/// `Name: value`: the name a token right before the colon (`X-Xtiond : 1` is refused, as
+/// RFC 9112 5.1 says), no folded lines, no control characters in the value; the name
+/// lower-cased, the value without the spaces around it.
+fn header_line(l: &str) -> Result<(String, String), BadRequest> {
+    let bad = |why: &str| {
+        BadRequest(
+            400,
+            format!("bad header line `{}`: {why}", l.escape_debug()),
+        )
+    };
+    if l.starts_with([' ', '\t']) {
+        return Err(bad("a folded line (obsolete line folding is not accepted)"));
+    }
+    let Some((k, v)) = l.split_once(':') else {
+        return Err(bad("no colon"));
+    };
+    if !is_token(k) {
+        return Err(bad("the name must be a token right before the colon"));
+    }
+    let v = v.trim_matches([' ', '\t']);
+    if v.bytes().any(|b| (b < b' ' && b != b'\t') || b == 0x7f) {
+        return Err(bad("a control character in the value"));
+    }
+    Ok((k.to_ascii_lowercase(), v.to_string()))
 }
 
 fn reason(status: u16) -> &'static str {
@@ -263,5 +330,69 @@ mod tests {
         );
         assert_eq!(query_param("a=1", "b"), None);
         assert_eq!(query_param("a=%zz%4", "a").as_deref(), Some("%zz%4"));
+    }
+
+    fn parse(head: &str) -> Result<Request, BadRequest> {
+        parse_request(head.as_bytes())
+    }
+
+    fn status(head: &str) -> u16 {
+        match parse(head) {
+            Ok(_) => 200,
+            Err(BadRequest(s, _)) => s,
+        }
+    }
+
+    #[test]
+    fn requests_another_parser_could_read_otherwise_are_refused() {
+        let ok = "POST /api/set HTTP/1.1\r\nHost: 127.0.0.1:8080\r\nX-Xtiond: 1\r\n\
+                  Content-Length: 3\r\n\r\na=1";
+        let r = parse(ok).unwrap();
+        assert_eq!(
+            (r.header("x-xtiond"), r.body.as_slice()),
+            (Some("1"), &b"a=1"[..])
+        );
+        assert_eq!(status("GET / HTTP/1.0\r\nHost: h\r\n\r\n"), 200);
+        let cases = [
+            // Whitespace between the name and the colon.
+            (
+                "POST /api/set HTTP/1.1\r\nX-Xtiond : 1\r\nContent-Length: 0\r\n\r\n",
+                400,
+            ),
+            ("GET / HTTP/1.1\r\nHost\t: h\r\n\r\n", 400),
+            // A sign, spaces inside, hex, empty.
+            ("POST / HTTP/1.1\r\nContent-Length: +3\r\n\r\na=1", 400),
+            ("POST / HTTP/1.1\r\nContent-Length: 3 3\r\n\r\na=1", 400),
+            ("POST / HTTP/1.1\r\nContent-Length: 0x3\r\n\r\na=1", 400),
+            ("POST / HTTP/1.1\r\nContent-Length:\r\n\r\n", 400),
+            ("POST / HTTP/1.1\r\nContent-Length: -1\r\n\r\n", 400),
+            // Both framings; chunked alone.
+            (
+                "POST / HTTP/1.1\r\nTransfer-Encoding: chunked\r\nContent-Length: 3\r\n\r\na=1",
+                400,
+            ),
+            (
+                "POST / HTTP/1.1\r\nTransfer-Encoding: chunked\r\n\r\n0\r\n\r\n",
+                411,
+            ),
+            // Versions other than 1.0 and 1.1.
+            ("GET / HTTP/1.9\r\n\r\n", 505),
+            ("GET / HTTP/2.0\r\n\r\n", 505),
+            ("GET / HTTP/1.1x\r\n\r\n", 505),
+            ("GET / FTP/1.1\r\n\r\n", 400),
+            // Request-line shape.
+            ("GET  / HTTP/1.1\r\n\r\n", 400),
+            ("GET / HTTP/1.1 extra\r\n\r\n", 400),
+            ("G\x01T / HTTP/1.1\r\n\r\n", 400),
+            // Folding, control characters, repeats.
+            ("GET / HTTP/1.1\r\nHost: h\r\n folded\r\n\r\n", 400),
+            ("GET / HTTP/1.1\r\nHost: h\x01\r\n\r\n", 400),
+            ("GET / HTTP/1.1\r\nX-Xtiond: 1\r\nx-xtiond: 1\r\n\r\n", 400),
+            ("GET / HTTP/1.1\r\nOrigin: a\r\nOrigin: b\r\n\r\n", 400),
+            ("POST / HTTP/1.1\r\nContent-Length: 99999999\r\n\r\n", 413),
+        ];
+        for (head, want) in cases {
+            assert_eq!(status(head), want, "{}", head.escape_debug());
+        }
     }
 }

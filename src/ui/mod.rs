@@ -301,12 +301,17 @@ fn accept_loop(listener: TcpListener, host: &Arc<dyn Host>, bridge: &Arc<Bridge>
         match listener.accept() {
             Ok((stream, peer)) => {
                 let _ = stream.set_nonblocking(false);
-                let ip = peer.ip();
+                let ip = client_of(peer.ip());
                 let from_it = lock(&per_client).get(&ip).copied().unwrap_or(0);
                 if active.load(Ordering::SeqCst) >= MAX_CONNECTIONS || from_it >= MAX_PER_CLIENT {
                     let _ = stream.set_write_timeout(Some(Duration::from_millis(200)));
                     let why = if from_it >= MAX_PER_CLIENT {
-                        format!("too many connections from {ip} (at most {MAX_PER_CLIENT})")
+                        let who = if ip.is_loopback() {
+                            "this machine (every loopback address counts as one)".to_string()
+                        } else {
+                            ip.to_string()
+                        };
+                        format!("too many connections from {who} (at most {MAX_PER_CLIENT})")
                     } else {
                         format!("too many connections (at most {MAX_CONNECTIONS})")
                     };
@@ -348,6 +353,25 @@ fn accept_loop(listener: TcpListener, host: &Arc<dyn Host>, bridge: &Arc<Bridge>
                 tracing::warn!("operator page: accept: {e}");
                 std::thread::sleep(Duration::from_millis(100));
             }
+        }
+    }
+}
+
+/// Whom an address counts as for [`MAX_PER_CLIENT`]: every loopback address (127.0.0.0/8,
+/// `::1`) is this machine, an IPv4 address mapped into IPv6 its IPv4 address, and an IPv6
+/// address its /64 (one host picks any address of its network at will).
+fn client_of(ip: std::net::IpAddr) -> std::net::IpAddr {
+    use std::net::{IpAddr, Ipv4Addr, Ipv6Addr};
+    let ip = match ip {
+        IpAddr::V6(v6) => v6.to_ipv4_mapped().map_or(ip, IpAddr::V4),
+        v4 => v4,
+    };
+    match ip {
+        _ if ip.is_loopback() => IpAddr::V4(Ipv4Addr::LOCALHOST),
+        IpAddr::V4(_) => ip,
+        IpAddr::V6(v6) => {
+            let s = v6.segments();
+            IpAddr::V6(Ipv6Addr::new(s[0], s[1], s[2], s[3], 0, 0, 0, 0))
         }
     }
 }
@@ -545,6 +569,18 @@ fn set(stream: &TcpStream, req: &Request, bridge: &Bridge) {
         Ok(t) => t,
         Err(e) => return error_json(stream, 400, &e),
     };
+    // One control request carries the change: a longer one could never be sent.
+    let max = xtiond_client::transport::control::TEXT_LEN - 1;
+    if text.len() > max {
+        return error_json(
+            stream,
+            413,
+            &format!(
+                "{} bytes of key=value lines, over the {max} one change may have",
+                text.len()
+            ),
+        );
+    }
     match bridge.call(OP_SET, &text) {
         Ok((true, version, applied)) => respond_json(
             stream,
@@ -590,6 +626,24 @@ mod tests {
             assert!(!host_allowed(bad, 8080, &names), "{bad}");
         }
         assert!(host_allowed("localhost", 80, &[]));
+    }
+
+    #[test]
+    fn every_loopback_address_is_one_client() {
+        let one = |a: &str| client_of(a.parse().unwrap());
+        for a in [
+            "127.0.0.1",
+            "127.0.0.2",
+            "127.1.2.3",
+            "::1",
+            "::ffff:127.0.0.5",
+        ] {
+            assert_eq!(one(a), one("127.0.0.1"), "{a}");
+        }
+        assert_eq!(one("::ffff:192.168.1.20"), one("192.168.1.20"));
+        assert_ne!(one("192.168.1.20"), one("192.168.1.21"));
+        assert_eq!(one("2001:db8:1:2::1"), one("2001:db8:1:2:ffff::9"));
+        assert_ne!(one("2001:db8:1:2::1"), one("2001:db8:1:3::1"));
     }
 
     #[test]

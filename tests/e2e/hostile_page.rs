@@ -285,3 +285,114 @@ fn twenty_pollers_share_one_encoding_per_picture_and_cost_the_pipeline_no_frame(
     daemon.stop();
     daemon.join().unwrap();
 }
+
+/// A connection to `to` from the loopback address `from` (127.0.0.N), as another process on
+/// this machine can make.
+fn connect_from(from: std::net::Ipv4Addr, to: SocketAddr) -> TcpStream {
+    use std::os::fd::FromRawFd;
+    let SocketAddr::V4(to) = to else {
+        panic!("IPv4 only")
+    };
+    let sa = |ip: std::net::Ipv4Addr, port: u16| libc::sockaddr_in {
+        sin_family: libc::AF_INET as libc::sa_family_t,
+        sin_port: port.to_be(),
+        sin_addr: libc::in_addr {
+            s_addr: u32::from(ip).to_be(),
+        },
+        sin_zero: [0; 8],
+    };
+    let len = std::mem::size_of::<libc::sockaddr_in>() as libc::socklen_t;
+    // SAFETY: a socket of our own, bound and connected with valid sockaddr_in values, then
+    // owned by the TcpStream.
+    unsafe {
+        let fd = libc::socket(libc::AF_INET, libc::SOCK_STREAM | libc::SOCK_CLOEXEC, 0);
+        assert!(fd >= 0);
+        let local = sa(from, 0);
+        let r = libc::bind(fd, &local as *const _ as *const libc::sockaddr, len);
+        assert_eq!(r, 0, "bind {from}: {}", std::io::Error::last_os_error());
+        let remote = sa(*to.ip(), to.port());
+        let r = libc::connect(fd, &remote as *const _ as *const libc::sockaddr, len);
+        assert_eq!(r, 0, "connect: {}", std::io::Error::last_os_error());
+        TcpStream::from_raw_fd(fd)
+    }
+}
+
+#[test]
+fn requests_two_parsers_could_read_differently_are_refused_and_loopback_is_one_client() {
+    let (daemon, addr, _dir) = start("pg-strict", &[]);
+    get_until(addr, "/api/status", |r| r.status == 200);
+    let post = |headers: &str, body: &str| {
+        raw(
+            addr,
+            &format!("POST /api/set HTTP/1.1\r\nHost: {addr}\r\n{headers}\r\n{body}"),
+        )
+    };
+    let set = "classify.threshold=0.9";
+    for (headers, status, says) in [
+        (
+            "X-Xtiond : 1\r\nContent-Length: 22\r\n",
+            "400",
+            "token right before the colon",
+        ),
+        (
+            "X-Xtiond: 1\r\nContent-Length: +22\r\n",
+            "400",
+            "bad Content-Length",
+        ),
+        (
+            "X-Xtiond: 1\r\nTransfer-Encoding: chunked\r\nContent-Length: 22\r\n",
+            "400",
+            "both Transfer-Encoding and Content-Length",
+        ),
+    ] {
+        let answer = post(headers, set);
+        assert!(
+            answer.starts_with(&format!("HTTP/1.1 {status}")) && answer.contains(says),
+            "{headers:?}: {answer}"
+        );
+    }
+    let answer = raw(
+        addr,
+        &format!("GET /api/status HTTP/1.9\r\nHost: {addr}\r\n\r\n"),
+    );
+    assert!(answer.starts_with("HTTP/1.1 505"), "{answer}");
+    // A change longer than one control request can carry: 413 naming the limit, at once.
+    for n in [3_000, 40_000] {
+        let body = format!("classify.threshold=0.9\n{}", "#".repeat(n));
+        let t = Instant::now();
+        let r = request(
+            addr,
+            "POST",
+            "/api/set",
+            &[("X-Xtiond", "1")],
+            body.as_bytes(),
+            Duration::from_secs(20),
+        )
+        .unwrap();
+        assert_eq!(r.status, 413, "{n}: {}", r.text());
+        assert!(r.text().contains("2047"), "{}", r.text());
+        assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+    }
+    assert_eq!(daemon.config().classify.threshold, 0.5);
+    // Eight connections from 127.0.0.2-.5 that send nothing take this machine's slots: a
+    // ninth, from yet another loopback address, is refused at once.
+    let idle: Vec<TcpStream> = (0..8)
+        .map(|i| connect_from(std::net::Ipv4Addr::new(127, 0, 0, 2 + i / 2), addr))
+        .collect();
+    std::thread::sleep(Duration::from_millis(300));
+    let mut ninth = connect_from(std::net::Ipv4Addr::new(127, 0, 0, 6), addr);
+    ninth
+        .set_read_timeout(Some(Duration::from_secs(3)))
+        .unwrap();
+    ninth
+        .write_all(format!("GET /api/status HTTP/1.1\r\nHost: {addr}\r\n\r\n").as_bytes())
+        .unwrap();
+    let mut answer = String::new();
+    let _ = ninth.read_to_string(&mut answer);
+    assert!(answer.starts_with("HTTP/1.1 503"), "{answer}");
+    assert!(answer.contains("this machine"), "{answer}");
+    drop(idle);
+    get_until(addr, "/api/status", |r| r.status == 200);
+    daemon.stop();
+    daemon.join().unwrap();
+}
