@@ -25,6 +25,7 @@ pub mod draw;
 pub mod features;
 pub mod formats;
 pub mod geometry;
+pub mod logging;
 pub mod pipeline;
 pub mod synth;
 pub mod track;

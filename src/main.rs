@@ -62,13 +62,7 @@ enum Command {
 fn main() {
     cli::pipe::install();
     let cli = Cli::parse();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_new(&cli.log).unwrap_or_else(|_| "info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+    xtiond::logging::init(&cli.log);
     let result = match cli.command {
         Command::Run(a) => cli::run::run(a),
         Command::Demo(a) => cli::demo::run(a),
@@ -93,7 +87,11 @@ fn main() {
             // The reader went away (`| head`): nothing more to say, and nothing went wrong.
             std::process::exit(0);
         }
-        eprintln!("xtiond: error: {}", error_line(&e));
+        // Escaped as the log is: the error may quote a value from outside (a path).
+        eprintln!(
+            "xtiond: error: {}",
+            xtiond::logging::escape_controls(&error_line(&e))
+        );
         std::process::exit(1);
     }
 }

@@ -51,3 +51,86 @@ fn a_truncated_pcd_names_the_file_once() {
         );
     }
 }
+
+/// A value from outside that holds a newline (a TOML `\n` in a model path given to `xtiond
+/// set`) or a raw control character cannot forge a log line: the daemon's log and the
+/// client's error line write them escaped, one event a line.
+#[test]
+fn a_newline_in_a_logged_value_cannot_forge_a_log_line() {
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+    let (ipc, dir) = common::isolated_ipc("log-forge");
+    let cfg = super::daemon_process::write_config(dir.path(), &ipc, "demo.model.json");
+    // A model file whose name holds a newline, a forged level and a control character.
+    let evil = "m\nERROR xtiond: forged line\u{1}.json";
+    std::fs::copy(common::fixture("demo.model.json"), dir.path().join(evil)).unwrap();
+    let log = dir.path().join("daemon.log");
+    let mut daemon = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["run", "--config"])
+        .arg(&cfg)
+        .env("XTIOND_LOG", "info")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    let client =
+        xtiond_client::client::Client::connect_timeout(&ipc, Duration::from_secs(20)).unwrap();
+    // TOML's escapes: the daemon's path gets a real newline and a real U+0001.
+    let toml_path = format!(
+        "{}/m\\nERROR xtiond: forged line\\u0001.json",
+        dir.path().display()
+    );
+    let (ok, reply) = client
+        .set(
+            &[format!("classify.model=\"{toml_path}\"")],
+            Duration::from_secs(15),
+        )
+        .unwrap();
+    assert!(ok, "{reply}");
+    // The pipeline names the model it took over in the log.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let text = loop {
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        if text.contains("forged line") || Instant::now() > deadline {
+            break text;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    // The client's error line for a refused path holds it escaped too.
+    let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["set", "--prefix", &ipc.prefix, "--ipc-root"])
+        .arg(ipc.root.as_ref().unwrap())
+        .arg("classify.model=\"/nonexistent\\nERROR xtiond: forged refusal\\u001b[2J\"")
+        .output_within(60)
+        .unwrap();
+    let _ = daemon.kill();
+    let _ = daemon.wait();
+    assert!(
+        text.contains("forged line"),
+        "the model was not logged:\n{text}"
+    );
+    for line in text.lines() {
+        assert!(!line.starts_with("ERROR xtiond: forged"), "forged: {line}");
+        assert!(!line.contains('\u{1}'), "raw control character: {line:?}");
+    }
+    assert!(
+        text.contains("m\\nERROR xtiond: forged line\\u{1}.json"),
+        "not escaped:\n{text}"
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.lines()
+            .all(|l| !l.starts_with("ERROR xtiond: forged") && !l.contains('\u{1b}')),
+        "{err:?}"
+    );
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("xtiond: error: refused"))
+        .unwrap_or_else(|| panic!("no error line: {err:?}"));
+    assert!(
+        line.contains("/nonexistent\\nERROR xtiond: forged refusal\\u{1b}[2J"),
+        "{line:?}"
+    );
+}
