@@ -9,7 +9,11 @@
 //!
 //! Pacing never waits longer than one second for a single frame (a gap in a recording is
 //! played shortened) and never bursts: a consumer that falls more than two frame periods behind
-//! gets the next frames immediately and the schedule restarts from there.
+//! gets the next frames immediately and the schedule restarts from there. A frame whose
+//! recorded timestamp is not after the previous frame's (a recording made with equal or
+//! decreasing timestamps) is delivered one nominal period (the header's fps) after it, and
+//! counted ([`Camera::retimed_frames`]): delivered timestamps always increase, and such a
+//! recording plays at its nominal rate, neither as fast as it can be decoded nor in bursts.
 //!
 //! A damaged frame in the recording (CRC mismatch, undecodable payload, cut off) is counted
 //! ([`Camera::corrupt_frames`]) and skipped: the stream goes on with the next intact frame. Only
@@ -139,6 +143,11 @@ pub struct FakeCamera {
     stall_until: Option<Instant>,
     unplugged: bool,
     last_corrupt_log: Option<Instant>,
+    /// The timestamp of the last frame delivered (after [`FakeCamera::retime`]).
+    last_ts: Option<u64>,
+    /// Frames whose recorded timestamp was not after the previous one's.
+    retimed: u64,
+    last_retime_log: Option<Instant>,
 }
 
 impl FakeCamera {
@@ -222,6 +231,9 @@ impl FakeCamera {
             stall_until: None,
             unplugged: false,
             last_corrupt_log: None,
+            last_ts: None,
+            retimed: 0,
+            last_retime_log: None,
         })
     }
 
@@ -304,9 +316,40 @@ impl FakeCamera {
                 continue;
             }
             dst.header.index = info.index + self.index_offset;
-            dst.header.device_timestamp_us = info.timestamp_us + self.ts_offset_us;
+            dst.header.device_timestamp_us = self.retime(info.timestamp_us + self.ts_offset_us);
             return Ok(());
         }
+    }
+
+    /// The timestamp a frame recorded at `ts` is delivered with: `ts`, or, when it is not
+    /// after the previous frame's (a recording with equal or decreasing timestamps), one
+    /// nominal period after that one, counted ([`Camera::retimed_frames`]). Delivered
+    /// timestamps always increase, and so a real-time replay is paced at the recording's
+    /// nominal rate where its timestamps cannot pace it.
+    fn retime(&mut self, ts: u64) -> u64 {
+        let out = match self.last_ts {
+            Some(prev) if ts <= prev => {
+                self.retimed += 1;
+                let now = Instant::now();
+                if self
+                    .last_retime_log
+                    .is_none_or(|t| now.duration_since(t) > Duration::from_secs(5))
+                {
+                    self.last_retime_log = Some(now);
+                    tracing::warn!(
+                        retimed = self.retimed,
+                        "recording timestamp {ts} us is not after the previous frame's ({prev} \
+                         us): delivered {} us after it, at the nominal {} fps",
+                        self.period_us,
+                        self.info.fps
+                    );
+                }
+                prev + self.period_us
+            }
+            _ => ts,
+        };
+        self.last_ts = Some(out);
+        out
     }
 
     /// An injected stall before the next frame: Err(Timeout) while it lasts past `timeout`.
@@ -347,6 +390,10 @@ impl Camera for FakeCamera {
 
     fn corrupt_frames(&self) -> u64 {
         self.corrupt
+    }
+
+    fn retimed_frames(&self) -> u64 {
+        self.retimed
     }
 
     fn grab(&mut self, dst: &mut RawFrame, timeout: Duration) -> Result<(), CameraError> {

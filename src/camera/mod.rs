@@ -104,6 +104,12 @@ pub trait Camera: Send {
     fn corrupt_frames(&self) -> u64 {
         0
     }
+    /// Frames delivered with another timestamp than the source gave them, because theirs was
+    /// not after the previous frame's (a recording with equal or decreasing timestamps is
+    /// paced at its nominal rate).
+    fn retimed_frames(&self) -> u64 {
+        0
+    }
 }
 
 /// Open a camera by URI: a path ending in `.xrec` (optionally followed by `?` and faults to

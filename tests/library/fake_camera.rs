@@ -109,6 +109,80 @@ fn realtime_paces_by_timestamps() {
     assert!(matches!(cam.grab(&mut f, T), Err(CameraError::EndOfStream)));
 }
 
+/// `timestamps_us.len()` frames at a nominal `fps` with the given recorded timestamps.
+fn make_timed(dir: &std::path::Path, fps: f32, timestamps_us: &[u64]) -> std::path::PathBuf {
+    let p = dir.join("timed.xrec");
+    let mut hd = RecordingHeader::vga("synthetic", Intrinsics::nominal(W, H));
+    (
+        hd.depth_width,
+        hd.depth_height,
+        hd.color_width,
+        hd.color_height,
+    ) = (W, H, W, H);
+    hd.fps = fps;
+    let mut wr = RecordingWriter::create(&p, &hd).unwrap();
+    for (k, ts) in timestamps_us.iter().enumerate() {
+        let depth = vec![1000 + k as u16; (W * H) as usize];
+        wr.write_parts(k as u64, *ts, flags::REGISTERED, &depth, None)
+            .unwrap();
+    }
+    wr.finish().unwrap();
+    p
+}
+
+/// A recording whose timestamps stand still or go back is played at its nominal rate (it
+/// was played as fast as it decoded, 912 fps, or in bursts), its delivered timestamps still
+/// increase, and every such frame is counted.
+#[test]
+fn equal_or_decreasing_timestamps_are_paced_at_the_nominal_rate_and_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    // 50 fps nominal: 20 ms. Frames 1-5 repeat frame 0's time, 6-9 go backwards.
+    let mut ts = vec![5_000_000u64; 6];
+    ts.extend([4_000_000, 3_000_000, 2_000_000, 1_000_000]);
+    let p = make_timed(dir.path(), 50.0, &ts);
+    let mut cam = camera::open(p.to_str().unwrap(), &cfg(true, false)).unwrap();
+    let mut f = RawFrame::boxed_zeroed();
+    let mut delivered = Vec::new();
+    let t0 = Instant::now();
+    for _ in 0..ts.len() {
+        cam.grab(&mut f, T).unwrap();
+        delivered.push(f.header.device_timestamp_us);
+    }
+    let el = t0.elapsed();
+    // 9 gaps of 20 ms: at least 180 ms less the two periods a late consumer may catch up.
+    assert!(
+        el >= Duration::from_millis(140),
+        "{el:?} for {} frames",
+        ts.len()
+    );
+    assert!(el < Duration::from_secs(3), "{el:?}");
+    let want: Vec<u64> = (0..ts.len() as u64)
+        .map(|k| 5_000_000 + k * 20_000)
+        .collect();
+    assert_eq!(delivered, want);
+    assert_eq!(cam.retimed_frames(), 9);
+    // Without real time the same: timestamps increase and are counted, nothing waits.
+    let mut cam = camera::open(p.to_str().unwrap(), &cfg(false, false)).unwrap();
+    let t0 = Instant::now();
+    for k in 0..ts.len() as u64 {
+        cam.grab(&mut f, T).unwrap();
+        assert_eq!(f.header.device_timestamp_us, 5_000_000 + k * 20_000);
+    }
+    assert!(
+        t0.elapsed() < Duration::from_millis(150),
+        "{:?}",
+        t0.elapsed()
+    );
+    assert_eq!(cam.retimed_frames(), 9);
+    // An increasing recording is delivered as recorded, nothing counted.
+    let p = make(dir.path(), 4, 50.0);
+    let mut cam = camera::open(p.to_str().unwrap(), &cfg(false, false)).unwrap();
+    for _ in 0..4 {
+        cam.grab(&mut f, T).unwrap();
+    }
+    assert_eq!(cam.retimed_frames(), 0);
+}
+
 #[test]
 fn looping_keeps_indices_and_timestamps_increasing() {
     let dir = tempfile::tempdir().unwrap();
