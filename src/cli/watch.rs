@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 use xtiond_client::client::Client;
-use xtiond_client::transport::detections::Detections;
+use xtiond_client::transport::detections::{Detections, MAX_OBJECTS};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -24,12 +24,26 @@ pub fn to_json(client: &Client, d: &Detections) -> serde_json::Value {
     xtiond_client::client::detections_json(d, |id| client.label_name(id))
 }
 
-/// Human-readable lines for one frame.
+/// Human-readable lines for one frame, label names from `client`.
 pub fn to_text(client: &Client, d: &Detections) -> String {
+    text_lines(d, |id| client.label_name(id))
+}
+
+/// Human-readable lines for one frame: a line for the frame (with the objects found beyond
+/// the message's 64 that it does not carry, if any), then one per object.
+pub fn text_lines(d: &Detections, label_name: impl Fn(i32) -> String) -> String {
     let mut s = format!(
-        "frame {:>6}  {:>2} objects  latency {:>5.2} ms  in the {} frame{}\n",
+        "frame {:>6}  {:>2} objects{}  latency {:>5.2} ms  in the {} frame{}\n",
         d.frame_index,
         d.num_objects,
+        if d.truncated > 0 {
+            format!(
+                " (+{} not carried: over {MAX_OBJECTS} in the frame)",
+                d.truncated
+            )
+        } else {
+            String::new()
+        },
         d.latency_us as f64 / 1000.0,
         xtiond_client::transport::detections::frame_name(d.frame),
         if d.no_plane != 0 {
@@ -44,7 +58,7 @@ pub fn to_text(client: &Client, d: &Detections) -> String {
             o.track_id,
             // A name is printed escaped: a label table cannot write control characters to
             // the terminal.
-            client.label_name(o.label_id).escape_debug().to_string(),
+            label_name(o.label_id).escape_debug().to_string(),
             o.probability,
             o.p_unknown,
             o.passes,
@@ -107,4 +121,29 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         super::run::stop_requested,
     )?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_text_says_when_objects_were_not_carried() {
+        let mut d = Detections {
+            frame_index: 12,
+            num_objects: 1,
+            ..Default::default()
+        };
+        let line = |d: &Detections| text_lines(d, |_| "nut".into());
+        assert!(!line(&d).contains("not carried"), "{}", line(&d));
+        d.num_objects = MAX_OBJECTS as u32;
+        d.truncated = 3;
+        let text = line(&d);
+        let first = text.lines().next().unwrap();
+        assert!(
+            first.contains("64 objects (+3 not carried: over 64 in the frame)"),
+            "{first}"
+        );
+        assert_eq!(text.lines().count(), 1 + MAX_OBJECTS);
+    }
 }
