@@ -231,7 +231,29 @@ pub fn save_view(path: &Path, cloud: &PointCloud, info: &ViewInfo) -> anyhow::Re
     out.extend_from_slice(&bytes[..nl]);
     out.extend_from_slice(comment.as_bytes());
     out.extend_from_slice(&bytes[nl..]);
-    std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))
+    write_whole(path, &out).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Write `bytes` as `path`, whole or not at all: into a hidden temporary file beside it,
+/// flushed to the disk, then renamed. A write that fails (a full disk, a file size limit)
+/// removes the temporary file and leaves no `path`, empty or cut, for training to read.
+fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.partial"));
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
 }
 
 /// The configuration capture runs with: `--config`, `--set`, then `--device`; a recording

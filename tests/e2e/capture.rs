@@ -201,3 +201,58 @@ fn capture_train_and_classify_the_demo_scene() {
     }
     assert_eq!(checked, 2 * 5);
 }
+
+/// A view that cannot be written whole (the disk full, here a file size limit that fails the
+/// write the same way) fails the capture naming the file, and leaves no file behind: neither
+/// an empty or cut `.pcd` that training would read as a view, nor a temporary one.
+#[test]
+fn a_view_that_cannot_be_written_leaves_no_file() {
+    use std::os::unix::process::CommandExt;
+    let tmp = tempfile::tempdir().unwrap();
+    let rec = tmp.path().join("rec");
+    let data = tmp.path().join("data");
+    ok(
+        &xtiond(&[
+            "gen-fixture",
+            "-o",
+            s(&rec),
+            "--poses",
+            "2",
+            "--single",
+            "red_box",
+        ]),
+        "gen-fixture --single",
+    );
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_xtiond"));
+    cmd.args(["capture", "--label", "red_box", "--out", s(&data)])
+        .args(["--views", "2", "--every", "1", "--device"])
+        .arg(rec.join("red_box.xrec"));
+    // SAFETY: between fork and exec only async-signal-safe calls (setrlimit, signal).
+    unsafe {
+        cmd.pre_exec(|| {
+            // Files of at most 2 KB (a view is several): a write past it fails with EFBIG
+            // instead of the process being killed by SIGXFSZ.
+            let limit = libc::rlimit {
+                rlim_cur: 2048,
+                rlim_max: 2048,
+            };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &limit) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            Ok(())
+        });
+    }
+    let o = cmd.output_within(120).unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("writing") && err.contains("0.pcd") && err.contains("too large"),
+        "{err}"
+    );
+    let left: Vec<_> = std::fs::read_dir(data.join("red_box"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
