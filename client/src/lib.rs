@@ -65,6 +65,7 @@
 
 pub mod client;
 pub mod config;
+pub mod file;
 pub mod frame;
 pub mod transport;
 

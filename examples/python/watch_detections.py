@@ -333,22 +333,29 @@ def main() -> int:
                     "position": list(o.position),
                     "yaw": o.yaw,
                     "extents": list(o.extents),
-                    "box": {"min": list(o.box_min), "max": list(o.box_max)},
+                    "box_min": list(o.box_min),
+                    "box_max": list(o.box_max),
                     "points": o.points,
                     "pixels": o.pixels,
                 }
             )
+        # The keys of `xtiond watch --json` (docs/ipc.md): the message's field names.
         rec = {
             "layout": d.layout,
-            "frame": d.frame_index,
-            "output_frame": FRAMES.get(d.frame, f"frame#{d.frame}"),
+            "frame": FRAMES.get(d.frame, f"frame#{d.frame}"),
+            "frame_index": d.frame_index,
+            "sequence": d.sequence,
+            "device_timestamp_us": d.device_timestamp_us,
+            "grab_time_ns": d.grab_time_ns,
+            "publish_time_ns": d.publish_time_ns,
+            "latency_us": d.latency_us,
+            "num_objects": d.num_objects,
+            "truncated": d.truncated,
+            "labels_version": d.labels_version,
+            "plane": list(d.plane),
             "output_from_camera": list(d.output_from_camera),
             "no_plane": d.no_plane != 0,
-            "plane": list(d.plane),
-            "sequence": d.sequence,
-            "latency_us": d.latency_us,
             "objects": objects,
-            "truncated": d.truncated,
         }
         emit(rec, f"frame {d.frame_index}: {len(objects)} objects " + ", ".join(f"{o['label']}#{o['track_id']}" for o in objects))
         got += 1

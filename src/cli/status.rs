@@ -12,8 +12,11 @@ pub struct Args {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let ipc = a.daemon.resolve()?;
-    let node =
-        xtiond_client::transport::node(&ipc, &format!("xtiond-status-{}", std::process::id()))?;
+    let node = xtiond_client::transport::client_node(
+        &ipc,
+        &format!("xtiond-status-{}", std::process::id()),
+        xtiond_client::transport::status::SERVICE,
+    )?;
     let s = xtiond_client::client::read_status(&node, &ipc, Duration::from_secs(3))?;
     if a.json {
         println!("{}", s.to_json());

@@ -216,7 +216,7 @@ impl Scene {
     }
 
     /// The objects as the page shows them when one is clicked: the detections' JSON (as
-    /// `watch --json`) with each object's drawn `box` and `label_box` in pixels
+    /// `watch --json`) with each object's drawn `pixel_box` and `label_box` in pixels
     /// ([x0, y0, x1, y1]) and its `top_classes`.
     pub fn objects_json(&self, drawn: &Drawn) -> serde_json::Value {
         let mut j =

@@ -191,3 +191,43 @@ fn a_subscriber_sees_whether_its_publisher_is_there() {
     let _publisher = DetectionsPublisher::create(&daemon, &cfg).unwrap();
     assert_eq!(sub.publisher(), PublisherLiveness::Alive);
 }
+
+/// A client connected to a daemon still starting (detections and labels up, status not yet)
+/// takes the status as soon as it is offered: `status()` used to wait for a retry half a
+/// second after connecting (0.45 s on a fresh daemon).
+#[test]
+fn a_client_takes_the_status_as_soon_as_the_daemon_offers_it() {
+    use xtiond_client::client::Client;
+    use xtiond_client::transport::status::{Status, StatusPublisher};
+    let (cfg, _dir) = common::isolated_ipc("status-late");
+    let n = node(&cfg, "daemon").unwrap();
+    let _detections = DetectionsPublisher::create(&n, &cfg).unwrap();
+    let _labels = LabelsPublisher::create(&n, &cfg).unwrap();
+    let client = Client::connect(&cfg).unwrap();
+    let connected = std::time::Instant::now();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let cfg2 = cfg.clone();
+    let stop2 = stop.clone();
+    let publisher = std::thread::spawn(move || {
+        let n = node(&cfg2, "supervisor").unwrap();
+        let p = StatusPublisher::create(&n, &cfg2).unwrap();
+        let s = Status {
+            pid: 4242,
+            ..Status::default()
+        };
+        while !stop2.load(std::sync::atomic::Ordering::SeqCst) {
+            p.publish(&s).unwrap();
+            for _ in 0..20 {
+                p.update_connections();
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+    });
+    // Under the half second the retry came after (400 ms from connecting, and the client
+    // opens the service within 10 ms of its creation).
+    let left = Duration::from_millis(400).saturating_sub(connected.elapsed());
+    let s = client.status(left);
+    stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    publisher.join().unwrap();
+    assert_eq!(s.unwrap().pid, 4242, "after {:?}", connected.elapsed());
+}

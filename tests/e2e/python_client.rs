@@ -66,6 +66,10 @@ fn python_client_reads_published_detections() {
     let fill = |i: u64, d: &mut Detections| {
         d.frame_index = 1000 + i;
         d.sequence = i;
+        d.device_timestamp_us = 5_000_000 + i * 33_333;
+        d.grab_time_ns = 1_797_000_000_000_000_000 + i;
+        d.latency_us = 4_321;
+        d.labels_version = 1;
         d.frame = FRAME_TABLE;
         d.output_from_camera = std::array::from_fn(|k| 0.25 * k as f32 - 1.5);
         d.no_plane = (i % 2) as u32;
@@ -116,7 +120,7 @@ fn python_client_reads_published_detections() {
     let mut prev = None;
     for v in &lines {
         let seq = v["sequence"].as_u64().unwrap();
-        assert_eq!(v["frame"].as_u64().unwrap(), 1000 + seq);
+        assert_eq!(v["frame_index"].as_u64().unwrap(), 1000 + seq);
         if let Some(p) = prev {
             assert!(seq > p, "sequence must increase");
         }
@@ -134,8 +138,17 @@ fn python_client_reads_published_detections() {
         );
         // Every field the Python client prints is the one `watch --json` prints, exactly.
         let names = ["M20".to_string(), "Axis".to_string()];
-        let rust = detections_json(&sent[&seq], |id| label_name_in(&names, id));
+        let mut rust = detections_json(&sent[&seq], |id| label_name_in(&names, id));
+        // The publisher stamps its own publish time as it sends.
+        assert!(v["publish_time_ns"].as_u64().unwrap() > 1_700_000_000_000_000_000);
+        rust["publish_time_ns"] = v["publish_time_ns"].clone();
         same_fields(v, &rust, "");
+        // And it prints every key `watch --json` does.
+        let keys = |j: &serde_json::Value| -> Vec<String> {
+            j.as_object().unwrap().keys().cloned().collect()
+        };
+        assert_eq!(keys(v), keys(&rust));
+        assert_eq!(keys(&v["objects"][0]), keys(&rust["objects"][0]));
     }
 }
 

@@ -95,7 +95,7 @@ fn snapshot_of_a_recording_frame_tints_and_names_every_object() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(json["frame"], 3);
+    assert_eq!(json["frame_index"], 3);
     assert_eq!(labels_of(&json), truth_names());
     for obj in json["objects"].as_array().unwrap() {
         assert_eq!(obj["passes"], 3, "{obj}");
@@ -148,7 +148,7 @@ fn snapshot_of_a_running_daemon_shows_its_latest_frame() {
     let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(labels_of(&json), truth_names());
     // The recording loops: frame index i is recorded frame i mod 5.
-    let i = json["frame"].as_u64().unwrap() as usize % 5;
+    let i = json["frame_index"].as_u64().unwrap() as usize % 5;
     check_picture(&out, &frame(i));
 }
 

@@ -69,18 +69,21 @@ fn page_serves_detections_status_config_pictures_and_sets_parameters() {
     let d = r.json();
     let keys: BTreeSet<&str> = d.as_object().unwrap().keys().map(String::as_str).collect();
     let watch_keys: BTreeSet<&str> = [
+        "layout",
         "frame",
+        "frame_index",
         "sequence",
         "device_timestamp_us",
+        "grab_time_ns",
         "publish_time_ns",
         "latency_us",
-        "objects",
+        "num_objects",
         "truncated",
-        "layout",
-        "output_frame",
+        "labels_version",
+        "plane",
         "output_from_camera",
         "no_plane",
-        "plane",
+        "objects",
     ]
     .into();
     assert_eq!(keys, watch_keys);

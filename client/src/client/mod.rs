@@ -33,7 +33,7 @@ use crate::transport::detections::{
     Detections, DetectionsSubscriber, LABEL_UNCLASSIFIED, LABEL_UNKNOWN,
 };
 use crate::transport::status::{Status, StatusSubscriber};
-use crate::transport::{node, IpcError};
+use crate::transport::{client_node, IpcError};
 use crate::IpcConfig;
 use iceoryx2::prelude::*;
 use labels::LabelCache;
@@ -130,7 +130,11 @@ impl Client {
 
     /// [`Client::connect`] with options.
     pub fn connect_with(cfg: &IpcConfig, opts: &ClientOptions) -> Result<Client, IpcError> {
-        let node = node(cfg, &format!("xtiond-client-{}", std::process::id()))?;
+        let node = client_node(
+            cfg,
+            &format!("xtiond-client-{}", std::process::id()),
+            crate::transport::detections::SERVICE,
+        )?;
         // Labels first: the table (history 1) is then on its way before any detections.
         let labels = LabelCache::open(&node, cfg)?;
         let detections = DetectionsSubscriber::open(&node, cfg)?;
@@ -172,7 +176,7 @@ impl Client {
         }
     }
 
-    /// The next detections message (a copy of it: 5 KB), waiting up to `timeout`; `None` when
+    /// The next detections message (a copy of it: 5.3 KB), waiting up to `timeout`; `None` when
     /// none came. The daemon's comings and goings are handled (see [`Client::next`]) but not
     /// reported: a controller that must know when the daemon is gone uses [`Client::next`]
     /// (or [`Client::daemon_state`]).
@@ -339,6 +343,11 @@ impl Client {
     pub fn status(&self, timeout: Duration) -> Result<Status, IpcError> {
         let deadline = Instant::now() + timeout;
         loop {
+            // Waiting for a status: open its service as soon as the daemon has made it (a
+            // client connected to a daemon that was still starting has none yet).
+            if self.status.borrow().is_none() {
+                self.status_retry_at.set(Instant::now());
+            }
             self.poll_status()?;
             if let Some((s, at)) = self.last_status.get() {
                 if at.elapsed() < STATUS_FRESH {
@@ -353,12 +362,18 @@ impl Client {
     }
 
     /// Read a parameter (or all of them, as TOML), waiting up to `timeout` for the answer
-    /// (and for the control service of a daemon that is still starting).
+    /// (and for the control service of a daemon that is still starting). A zero `timeout`
+    /// waits for nothing, and as no answer is there before it is asked for, it is
+    /// `IpcError::Timeout` at once, nothing sent (as for [`Client::set`]); [`Client::status`]
+    /// and [`Client::next`] with zero return what has already arrived.
     pub fn get(&self, key: Option<&str>, timeout: Duration) -> Result<(bool, String), IpcError> {
         self.control(OP_GET, key.unwrap_or(""), timeout)
     }
 
-    /// Set parameters (`key=value` each); all-or-nothing.
+    /// Set parameters (`key=value` each); all-or-nothing. Allow a SET 15 s: the daemon
+    /// answers once the change is checked (its model files loaded, a frame tried). A zero
+    /// `timeout` sends nothing (`IpcError::Timeout` at once). After a timeout the outcome is
+    /// not known: read the values back with [`Client::get`].
     pub fn set(
         &self,
         assignments: &[String],
@@ -368,6 +383,11 @@ impl Client {
     }
 
     fn control(&self, op: u32, text: &str, timeout: Duration) -> Result<(bool, String), IpcError> {
+        // No answer is ever there already: a zero timeout sends nothing (a SET sent and given
+        // up on at once could still be applied after the caller was told it timed out).
+        if timeout.is_zero() {
+            return Err(IpcError::Timeout(timeout));
+        }
         let deadline = Instant::now() + timeout;
         let c = loop {
             match ControlClient::open(&self.node, &self.cfg) {
@@ -410,7 +430,10 @@ pub fn label_name_in(names: &[String], id: i32) -> String {
 }
 
 /// One detections message as JSON, label names resolved by `label_name`: the object that
-/// `xtiond watch --json` prints per frame (and the operator page's `/api/detections`).
+/// `xtiond watch --json` prints per frame (and the operator page's `/api/detections`). Its
+/// keys are the message's field names (`docs/ipc.md`, "`watch --json`"): `frame` is the
+/// output frame by name ("camera", "table", "base"), `no_plane` a boolean, and each object
+/// has its `label` (the name) beside its `label_id`.
 pub fn detections_json(d: &Detections, label_name: impl Fn(i32) -> String) -> serde_json::Value {
     let objects: Vec<serde_json::Value> = d
         .objects()
@@ -418,15 +441,16 @@ pub fn detections_json(d: &Detections, label_name: impl Fn(i32) -> String) -> se
         .map(|o| {
             serde_json::json!({
                 "track_id": o.track_id,
-                "label": label_name(o.label_id),
                 "label_id": o.label_id,
+                "label": label_name(o.label_id),
                 "probability": o.probability,
                 "p_unknown": o.p_unknown,
                 "passes": o.passes,
                 "position": o.position,
                 "yaw": o.yaw,
                 "extents": o.extents,
-                "box": {"min": o.box_min, "max": o.box_max},
+                "box_min": o.box_min,
+                "box_max": o.box_max,
                 "points": o.points,
                 "pixels": o.pixels,
             })
@@ -434,17 +458,20 @@ pub fn detections_json(d: &Detections, label_name: impl Fn(i32) -> String) -> se
         .collect();
     serde_json::json!({
         "layout": d.layout,
-        "frame": d.frame_index,
-        "output_frame": crate::transport::detections::frame_name(d.frame),
-        "output_from_camera": d.output_from_camera,
-        "no_plane": d.no_plane != 0,
-        "plane": d.plane,
+        "frame": crate::transport::detections::frame_name(d.frame),
+        "frame_index": d.frame_index,
         "sequence": d.sequence,
         "device_timestamp_us": d.device_timestamp_us,
+        "grab_time_ns": d.grab_time_ns,
         "publish_time_ns": d.publish_time_ns,
         "latency_us": d.latency_us,
-        "objects": objects,
+        "num_objects": d.num_objects,
         "truncated": d.truncated,
+        "labels_version": d.labels_version,
+        "plane": d.plane,
+        "output_from_camera": d.output_from_camera,
+        "no_plane": d.no_plane != 0,
+        "objects": objects,
     })
 }
 

@@ -2,7 +2,8 @@
 //! shared-memory sample; any local process may subscribe without a copy.
 
 use super::{
-    event, node, open_error, port_error, publisher_error, receive_timeout, service_name, IpcError,
+    client_node, event, node, open_error, port_error, publisher_error, receive_timeout,
+    service_name, IpcError,
 };
 use crate::frame::RawFrame;
 use crate::IpcConfig;
@@ -207,7 +208,11 @@ impl FrameSubscriber {
     }
 
     fn open_impl(cfg: &IpcConfig, node_name: &str, create: bool) -> Result<Self, IpcError> {
-        let node = node(cfg, node_name)?;
+        let node = if create {
+            node(cfg, node_name)?
+        } else {
+            client_node(cfg, node_name, SERVICE)?
+        };
         let port = port_error(SERVICE);
         let subscriber = frames_service(&node, cfg, create)?
             .subscriber_builder()

@@ -69,14 +69,17 @@ pub enum IpcError {
     Timeout(std::time::Duration),
 }
 
-/// The iceoryx2 configuration for an [`IpcConfig`]: its root path, if set.
+/// The iceoryx2 configuration for an [`IpcConfig`]: its root path, if set (an empty one is
+/// refused: iceoryx2 would take it for `/`). Creates nothing.
 pub fn iox_config(cfg: &IpcConfig) -> Result<Config, IpcError> {
     let mut c = Config::default();
     if let Some(root) = &cfg.root {
-        std::fs::create_dir_all(root).map_err(|e| {
-            IpcError::Setup(format!("cannot create ipc.root {}: {e}", root.display()))
-        })?;
         let s = root.to_string_lossy();
+        if s.trim().is_empty() {
+            return Err(IpcError::Setup(
+                "ipc.root is empty (leave it out for iceoryx2's default, /tmp/iceoryx2)".into(),
+            ));
+        }
         let s = if s.ends_with('/') {
             s.to_string()
         } else {
@@ -89,14 +92,49 @@ pub fn iox_config(cfg: &IpcConfig) -> Result<Config, IpcError> {
     Ok(c)
 }
 
-/// Create a node for this thread.
+/// The iceoryx2 root directory of an [`IpcConfig`]: `ipc.root`, or iceoryx2's default.
+pub fn root_dir(cfg: &IpcConfig) -> Result<std::path::PathBuf, IpcError> {
+    let c = iox_config(cfg)?;
+    Ok(std::path::PathBuf::from(c.global.root_path().to_string()))
+}
+
+/// Create a node for this thread of the daemon (or of a tool beside it), creating the
+/// iceoryx2 root directory if need be.
 pub fn node(cfg: &IpcConfig, name: &str) -> Result<Node<ipc::Service>, IpcError> {
     let config = iox_config(cfg)?;
+    if let Some(root) = &cfg.root {
+        std::fs::create_dir_all(root).map_err(|e| {
+            IpcError::Setup(format!("cannot create ipc.root {}: {e}", root.display()))
+        })?;
+    }
+    build_node(&config, name)
+}
+
+/// Create a node for a client of the daemon's `service` (`detections`, `status`, ...): the
+/// iceoryx2 root must exist (a daemon makes it). A client creates no directory: where there
+/// is none, no daemon runs, and that is [`IpcError::NotRunning`].
+pub fn client_node(
+    cfg: &IpcConfig,
+    name: &str,
+    service: &str,
+) -> Result<Node<ipc::Service>, IpcError> {
+    let config = iox_config(cfg)?;
+    let root = root_dir(cfg)?;
+    if !root.is_dir() {
+        tracing::debug!(root = %root.display(), "no iceoryx2 root directory: no daemon");
+        return Err(IpcError::NotRunning {
+            service: format!("{}/{service}", cfg.prefix),
+        });
+    }
+    build_node(&config, name)
+}
+
+fn build_node(config: &Config, name: &str) -> Result<Node<ipc::Service>, IpcError> {
     let node_name =
         NodeName::new(name).map_err(|e| IpcError::Setup(format!("node name {name}: {e:?}")))?;
     NodeBuilder::new()
         .name(&node_name)
-        .config(&config)
+        .config(config)
         // The daemon installs its own SIGINT/SIGTERM handling.
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
