@@ -8,7 +8,7 @@
  *                      [--silence-ms MS] [--get KEY] [--set KEY=VALUE]
  *
  * (From a source checkout: `cargo build --release -p xtiond-client-c`, then add
- *  -I client/c/include -I examples/c -L target/release -Wl,-rpath,$PWD/target/release.)
+ *  -I client/c/include -L target/release -Wl,-rpath,$PWD/target/release.)
  *
  * One line per fact, for people and for tests/e2e/c_client.rs:
  *   status pid=P state=S device=D frames_in=N
@@ -56,7 +56,7 @@ int main(int argc, char **argv) {
     printf("status pid=%" PRIu32 " state=%" PRIu32 " device=%s frames_in=%" PRIu64 "\n",
            status.pid, status.device_state, (const char *)status.device, status.frames_in);
 
-    static xtiond_detections_t d; /* 4.9 KB: not on the stack */
+    static xtiond_detections_t d; /* 5.3 KB: not on the stack */
     char name[XTIOND_LABEL_NAME_MAX];
     long received = 0;
     while (received < count) {
@@ -107,7 +107,10 @@ int main(int argc, char **argv) {
         printf("get %s = %s\n", get, reply);
     }
     if (set) {
-        rc = xtiond_set(client, set, 5000, reply, sizeof reply);
+        /* A change is answered once it is checked (model files loaded, a frame tried): allow
+         * 15 s, as xtiond set does. XTIOND_OK or XTIOND_ERR_REFUSED is the outcome whatever
+         * the reply buffer; after XTIOND_ERR_TIMEOUT it is not known: read the value back. */
+        rc = xtiond_set(client, set, 15000, reply, sizeof reply);
         if (rc == XTIOND_OK) printf("set %s: ok\n", set);
         else if (rc == XTIOND_ERR_REFUSED) printf("set %s: refused: %s\n", set, reply);
         else return fail("set", rc);

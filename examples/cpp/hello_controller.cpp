@@ -168,7 +168,7 @@ int main(int argc, char** argv) try {
     if (get) std::printf("get %s = %s\n", get->c_str(), client.get(*get, 5000).c_str());
     if (set) {
         std::string reply;
-        if (client.set(*set, 5000, reply)) std::printf("set %s: ok\n", set->c_str());
+        if (client.set(*set, 15000, reply)) std::printf("set %s: ok\n", set->c_str());
         else std::printf("set %s: refused: %s\n", set->c_str(), reply.c_str());
     }
     return 0;

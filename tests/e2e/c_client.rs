@@ -267,8 +267,6 @@ fn build(cc: &str, std: &str, src: &Path, out: &Path, extra: &[&str]) -> PathBuf
         .args([std, "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1"])
         .arg("-I")
         .arg(path("client/c/include"))
-        .arg("-I")
-        .arg(path("examples/c"))
         .arg(src)
         .arg("-o")
         .arg(out)
@@ -573,7 +571,14 @@ const MISUSE: &str = r#"
 #include <pthread.h>
 #include <stdio.h>
 #include <string.h>
+#include <time.h>
 #include "xtiond_client.h"
+
+static double now_ms(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return t.tv_sec * 1e3 + t.tv_nsec / 1e6;
+}
 
 static xtiond_client_t *client;
 static xtiond_detections_t d;
@@ -591,7 +596,7 @@ static void *other(void *arg) {
 }
 
 int main(int argc, char **argv) {
-    if (argc != 4) return 2;
+    if (argc != 6) return 2;
     show("open", xtiond_open(argv[1], argv[2], 10000, &client));
     pthread_t t;
     pthread_create(&t, NULL, other, NULL);
@@ -612,8 +617,35 @@ int main(int argc, char **argv) {
     show("bad_config", xtiond_open_config(argv[3], 0, &other_client));
     printf("bad_config_out %s\n", other_client == NULL ? "NULL" : "set");
     show("not_running", xtiond_open("nobody-here", argv[2], 0, &other_client));
+    /* The daemon's file rules, at once: an endless device, a FIFO nobody writes. */
+    double t0 = now_ms();
+    show("config_zero", xtiond_open_config("/dev/zero", 0, &other_client));
+    show("config_fifo", xtiond_open_config(argv[4], 10000, &other_client));
+    printf("config_ms %.0f\n", now_ms() - t0);
+    /* No root: nothing created; an empty one: refused. */
+    show("missing_root", xtiond_open(argv[1], argv[5], 0, &other_client));
+    show("empty_root", xtiond_open(argv[1], "", 0, &other_client));
+    /* Timeout 0 means the same everywhere: only what is already there. */
+    xtiond_status_t st;
+    show("status", xtiond_status(client, 5000, &st));
+    show("status_0", xtiond_status(client, 0, &st));
+    show("get_0", xtiond_get(client, "classify.threshold", 0, reply, sizeof reply));
+    show("set_0", xtiond_set(client, "classify.threshold=0.7", 0, reply, sizeof reply));
+    /* A reply buffer too small for the reply: the outcome is still the code. */
+    show("set_small_applied", xtiond_set(client, "classify.threshold=0.61", 15000, small, sizeof small));
+    show("set_small_refused", xtiond_set(client, "classify.threshold=7", 15000, small, sizeof small));
+    show("get_after", xtiond_get(client, "classify.threshold", 5000, reply, sizeof reply));
+    printf("threshold %s\n", reply);
+    /* Handles it did not hand out, or closed: codes, no crash. */
+    show("made_up", xtiond_wait((xtiond_client_t *)0x1234, 10, &d));
+    xtiond_close((xtiond_client_t *)&d);
+    printf("close_made_up %s\n", xtiond_last_error());
     xtiond_close(client);
     show("closed", XTIOND_OK);
+    show("after_close", xtiond_get(client, NULL, 1000, reply, sizeof reply));
+    show("wait_after_close", xtiond_wait(client, 10, &d));
+    xtiond_close(client);
+    printf("closed_twice %s\n", xtiond_last_error());
     return 0;
 }
 "#;
@@ -635,12 +667,19 @@ fn misuse_gives_codes_and_messages_not_crashes() {
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "[ipc]\nprefx = \"x\"\n").unwrap();
+    let fifo = dir.path().join("config.fifo");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo in our own temporary directory.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let missing = dir.path().join("no-such-root");
     let daemon = DaemonProcess::spawn(&cfg);
     use common::OutputWithin;
     let out = Command::new(exe)
         .arg(&ipc.prefix)
         .arg(ipc.root.as_ref().unwrap())
         .arg(&bad)
+        .arg(&fifo)
+        .arg(&missing)
         .output_within(60)
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
@@ -690,6 +729,44 @@ fn misuse_gives_codes_and_messages_not_crashes() {
     expect("bad_config", "XTIOND_ERR_CONFIG", "prefx");
     assert_eq!(line("bad_config_out"), "bad_config_out NULL", "{text}");
     expect("not_running", "XTIOND_ERR_NOT_RUNNING", "nobody-here/");
+    expect("config_zero", "XTIOND_ERR_CONFIG", "character device");
+    expect("config_fifo", "XTIOND_ERR_CONFIG", "FIFO");
+    let config_ms: f64 = line("config_ms")[10..].parse().unwrap();
+    assert!(
+        config_ms < 2000.0,
+        "{config_ms} ms for /dev/zero and a FIFO"
+    );
+    expect("missing_root", "XTIOND_ERR_NOT_RUNNING", &ipc.prefix);
+    assert!(
+        !missing.exists(),
+        "the client created {}",
+        missing.display()
+    );
+    expect("empty_root", "XTIOND_ERR_ARGUMENT", "ipc_root is empty");
+    expect("status", "XTIOND_OK", "");
+    expect("status_0", "XTIOND_OK", "");
+    expect("get_0", "XTIOND_ERR_ARGUMENT", "timeout_ms is 0");
+    expect("set_0", "XTIOND_ERR_ARGUMENT", "nothing sent");
+    expect("set_small_applied", "XTIOND_OK", "applied; reply");
+    expect(
+        "set_small_refused",
+        "XTIOND_ERR_REFUSED",
+        "classify.threshold",
+    );
+    expect("get_after", "XTIOND_OK", "");
+    assert_eq!(line("threshold"), "threshold 0.61", "{text}");
+    expect(
+        "made_up",
+        "XTIOND_ERR_HANDLE",
+        "not a client of this library",
+    );
+    assert!(
+        line("close_made_up").contains("not a client of this library"),
+        "{text}"
+    );
     expect("closed", "XTIOND_OK", "");
+    expect("after_close", "XTIOND_ERR_HANDLE", "closed already");
+    expect("wait_after_close", "XTIOND_ERR_HANDLE", "closed already");
+    assert!(line("closed_twice").contains("closed already"), "{text}");
     daemon.kill9();
 }

@@ -1,4 +1,4 @@
-//! `examples/c/xtiond_ipc.h` against the Rust message types: the system C (and C++) compiler
+//! `client/c/include/xtiond_ipc.h` against the Rust message types: the system C (and C++) compiler
 //! builds it; every size, alignment and offset it asserts equals the Rust layout (and every
 //! Rust field has its assert); its type names are the ones the Rust types give iceoryx2; and
 //! values written field by field from C read back the same in Rust (catches a wrong type of
@@ -14,7 +14,7 @@ use xtiond_client::transport::detections::{Detections, Object};
 use xtiond_client::transport::labels::LabelTable;
 use xtiond_client::transport::status::Status;
 
-const HEADER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/c/xtiond_ipc.h");
+const HEADER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/client/c/include/xtiond_ipc.h");
 
 /// One checked number: (C type, field or "", what, value).
 type Fact = (String, String, &'static str, usize);

@@ -6,17 +6,27 @@
  * resolves label names from the daemon's label table, reads status, gets and sets
  * parameters, and follows the daemon across restarts by itself (see xtiond_wait).
  *
- * The messages are the structs of xtiond_ipc.h (byte for byte the daemon's own; see
- * docs/ipc.md for every field). That header also serves programs that use iceoryx2's own
- * bindings instead of this library.
+ * The messages are the structs of xtiond_ipc.h, installed beside this header (both in
+ * client/c/include in a source checkout; byte for byte the daemon's own; see docs/ipc.md
+ * for every field). That header also serves programs that use iceoryx2's own bindings
+ * instead of this library.
  *
  * Conventions:
  *   - every function returns an int result code: XTIOND_OK (0), a positive outcome
  *     (XTIOND_TIMEOUT, and xtiond_wait's events), or a negative XTIOND_ERR_*; after an error
  *     xtiond_last_error() says what went wrong (a message of the calling thread, valid until
- *     its next call into the library; "" after a success);
+ *     its next call into the library; "" after a success, except after an xtiond_set applied
+ *     whose reply was cut to fit its buffer, where it says so);
  *   - NULL pointers, strings that are not UTF-8 and out-of-range arguments are errors, never
  *     crashes; no panic of the Rust side crosses into C (XTIOND_ERR_PANIC, a bug to report);
+ *   - an xtiond_client_t * is a token, not an address: the library looks every handle up
+ *     before it uses it, so one it did not hand out (made up, uninitialised) or one closed
+ *     already (used after xtiond_close, closed twice) is XTIOND_ERR_HANDLE, never a crash or
+ *     a read of freed memory; tokens are not reused;
+ *   - timeout_ms is the longest a call waits. 0 waits for nothing: xtiond_open tries once,
+ *     xtiond_wait and xtiond_status return only what has already arrived, and xtiond_get and
+ *     xtiond_set, whose answer needs a round trip to the daemon, refuse 0
+ *     (XTIOND_ERR_ARGUMENT) and send nothing;
  *   - a client belongs to the thread that opened it (iceoryx2's ports are per thread): from
  *     another thread its functions fail with XTIOND_ERR_WRONG_THREAD; open one per thread;
  *   - the daemon's shared memory is owner-only: run the controller as the daemon's user
@@ -58,6 +68,7 @@ extern "C" {
 #define XTIOND_ERR_IPC (-10)             /* another iceoryx2 failure (the message names the service) */
 #define XTIOND_ERR_WRONG_THREAD (-11)    /* the client was opened on another thread */
 #define XTIOND_ERR_PANIC (-12)           /* an internal error of the library (a bug) */
+#define XTIOND_ERR_HANDLE (-13)          /* not a client this library opened, or closed already */
 
 /* xtiond_daemon_state */
 #define XTIOND_DAEMON_UP 0      /* messages arrive */
@@ -83,17 +94,22 @@ const char *xtiond_last_error(void);
 const char *xtiond_result_name(int code);
 
 /* Open a client of the daemon with ipc.prefix `prefix` (NULL: "xtiond") and ipc.root
- * `ipc_root` (NULL: iceoryx2's default, /tmp/iceoryx2), retrying up to `timeout_ms` while no
- * daemon runs (XTIOND_ERR_NOT_RUNNING after that). On success *out is the client, to be closed
- * with xtiond_close; on failure it is NULL. */
+ * `ipc_root` (NULL: iceoryx2's default, /tmp/iceoryx2; "" is XTIOND_ERR_ARGUMENT), retrying up
+ * to `timeout_ms` while no daemon runs (XTIOND_ERR_NOT_RUNNING after that; 0: one try). A
+ * client creates nothing: where ipc_root does not exist no daemon runs, and it stays absent.
+ * On success *out is the client, to be closed with xtiond_close; on failure it is NULL. */
 int xtiond_open(const char *prefix, const char *ipc_root, uint32_t timeout_ms,
                 xtiond_client_t **out);
 
 /* As xtiond_open, with the prefix and root of the [ipc] section of a daemon configuration file
- * (e.g. "/etc/xtiond/xtiond.toml"; defaults where the section or a key is absent). */
+ * (e.g. "/etc/xtiond/xtiond.toml"; defaults where the section or a key is absent). The file
+ * is read as the daemon reads it: a regular file of at most 1 MB, opened without waiting (a
+ * FIFO, a device such as /dev/zero or a directory is XTIOND_ERR_CONFIG at once). */
 int xtiond_open_config(const char *config_file, uint32_t timeout_ms, xtiond_client_t **out);
 
-/* Close a client (NULL: nothing). On another thread than its own the client is left open. */
+/* Close a client (NULL: nothing). On another thread than its own the client is left open. A
+ * handle that is not a live client of this library (closed already, made up) is left alone:
+ * xtiond_last_error() says so. After it, `client` is XTIOND_ERR_HANDLE to every function. */
 void xtiond_close(xtiond_client_t *client);
 
 /* No detections and no status for `silence_ms` (default 1000; not 0): the daemon is reported
@@ -131,18 +147,29 @@ int xtiond_label_count(xtiond_client_t *client, uint32_t *count);
 int xtiond_label_name(xtiond_client_t *client, int32_t label_id, char *buf, size_t buf_len);
 
 /* The daemon's current status into *out: the last one received if recent (it sends 5 a
- * second), else the next, waiting up to `timeout_ms` (XTIOND_ERR_TIMEOUT when none comes). */
+ * second), else the next, waiting up to `timeout_ms` (XTIOND_ERR_TIMEOUT when none comes; 0:
+ * the last one if recent, else XTIOND_ERR_TIMEOUT at once). */
 int xtiond_status(xtiond_client_t *client, uint32_t timeout_ms, xtiond_status_t *out);
 
 /* Read parameter `key` (e.g. "classify.threshold"; NULL: the whole configuration) as TOML
- * text into buf ("0.5"; XTIOND_REPLY_MAX bytes always suffice). An unknown key:
- * XTIOND_ERR_REFUSED, the reason in buf. */
+ * text into buf ("0.5"; XTIOND_REPLY_MAX bytes always suffice), waiting up to `timeout_ms`
+ * (a GET is answered at once: 1000 is plenty; 0 is XTIOND_ERR_ARGUMENT). An unknown key:
+ * XTIOND_ERR_REFUSED, the reason in buf (cut to fit) and in xtiond_last_error() (whole). A
+ * value that does not fit buf: XTIOND_ERR_BUFFER_TOO_SMALL (buf holds what fits). */
 int xtiond_get(xtiond_client_t *client, const char *key, uint32_t timeout_ms, char *buf,
                size_t buf_len);
 
 /* Set parameters: `assignments` holds one key=value per line ("classify.threshold=0.6"),
- * applied together from the next frame, or none of them (XTIOND_ERR_REFUSED, the reason in
- * reply). On success reply holds the values now in force, one "key = value" per line. */
+ * applied together from the next frame, or none of them. The daemon answers once the change
+ * is checked (its model files loaded, the pipeline tried on a frame): allow 15000 ms (0 is
+ * XTIOND_ERR_ARGUMENT, nothing sent). The code is the outcome whatever reply_len:
+ *   XTIOND_OK           applied; reply holds the values now in force, "key = value" lines;
+ *   XTIOND_ERR_REFUSED  nothing changed; the reason in reply and in xtiond_last_error();
+ *   XTIOND_ERR_TIMEOUT  no answer in time: the outcome is not known (read it back with
+ *                       xtiond_get);
+ * or another error (nothing was sent). A reply longer than reply_len is cut to fit
+ * (NUL-terminated; XTIOND_REPLY_MAX bytes always suffice) and xtiond_last_error() then says
+ * how many bytes it needed, after XTIOND_OK too. */
 int xtiond_set(xtiond_client_t *client, const char *assignments, uint32_t timeout_ms,
                char *reply, size_t reply_len);
 

@@ -24,6 +24,7 @@ pub const XTIOND_ERR_CONFIG: c_int = -9;
 pub const XTIOND_ERR_IPC: c_int = -10;
 pub const XTIOND_ERR_WRONG_THREAD: c_int = -11;
 pub const XTIOND_ERR_PANIC: c_int = -12;
+pub const XTIOND_ERR_HANDLE: c_int = -13;
 
 /// Every code with its name, for `xtiond_result_name`.
 pub const NAMES: &[(c_int, &str)] = &[
@@ -44,6 +45,7 @@ pub const NAMES: &[(c_int, &str)] = &[
     (XTIOND_ERR_IPC, "XTIOND_ERR_IPC\0"),
     (XTIOND_ERR_WRONG_THREAD, "XTIOND_ERR_WRONG_THREAD\0"),
     (XTIOND_ERR_PANIC, "XTIOND_ERR_PANIC\0"),
+    (XTIOND_ERR_HANDLE, "XTIOND_ERR_HANDLE\0"),
 ];
 
 /// A failed call: its code and what to tell the caller.
@@ -76,6 +78,18 @@ impl From<IpcError> for Failure {
 
 thread_local! {
     static LAST_ERROR: RefCell<CString> = RefCell::new(CString::default());
+    /// What a call that succeeded still has to say (a reply cut to fit), for its last error.
+    static NOTE: RefCell<Option<String>> = const { RefCell::new(None) };
+}
+
+/// Have the current call, if it succeeds, leave `message` as the thread's last error (an
+/// outcome with a caveat: `xtiond_set` applied, its reply cut to fit the buffer).
+pub fn note(message: String) {
+    let _ = NOTE.try_with(|n| *n.borrow_mut() = Some(message));
+}
+
+fn take_note() -> Option<String> {
+    NOTE.try_with(|n| n.borrow_mut().take()).ok().flatten()
 }
 
 fn set_last_error(message: &str) {
@@ -94,9 +108,10 @@ pub fn last_error() -> *const c_char {
 /// Run an exported function's body: its result becomes the code returned to C and the
 /// thread's last error; a panic becomes `XTIOND_ERR_PANIC`.
 pub fn guard(body: impl FnOnce() -> Result<c_int, Failure>) -> c_int {
+    let _ = take_note();
     match catch_unwind(AssertUnwindSafe(body)) {
         Ok(Ok(code)) => {
-            set_last_error("");
+            set_last_error(&take_note().unwrap_or_default());
             code
         }
         Ok(Err(f)) => {
@@ -149,6 +164,19 @@ mod tests {
         assert_eq!(code, XTIOND_ERR_ARGUMENT);
         assert_eq!(last(), "bad key with a NUL");
         assert_eq!(guard(|| Ok(XTIOND_TIMEOUT)), XTIOND_TIMEOUT);
+        assert_eq!(last(), "");
+        // A success with a caveat leaves it; the next call does not inherit it.
+        let code = guard(|| {
+            note("reply cut".into());
+            Ok(XTIOND_OK)
+        });
+        assert_eq!((code, last().as_str()), (XTIOND_OK, "reply cut"));
+        let code = guard(|| {
+            note("lost".into());
+            Err(Failure::new(XTIOND_ERR_ARGUMENT, "the error"))
+        });
+        assert_eq!((code, last().as_str()), (XTIOND_ERR_ARGUMENT, "the error"));
+        assert_eq!(guard(|| Ok(XTIOND_OK)), XTIOND_OK);
         assert_eq!(last(), "");
     }
 

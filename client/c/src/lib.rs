@@ -8,6 +8,7 @@
 //! thread): calls from another thread fail with `XTIOND_ERR_WRONG_THREAD`.
 
 mod error;
+mod handles;
 
 use client::client::{Client, ClientOptions, DaemonState, Event, GoneReason};
 use client::transport::control::TEXT_LEN;
@@ -15,15 +16,9 @@ use client::transport::detections::Detections;
 use client::transport::status::Status;
 use client::IpcConfig;
 use error::*;
+use handles::{Handle, Open};
 use std::ffi::{c_char, c_int, CStr};
-use std::thread::ThreadId;
 use std::time::Duration;
-
-/// `xtiond_client_t` in C (opaque).
-pub struct Handle {
-    client: Client,
-    thread: ThreadId,
-}
 
 const XTIOND_DAEMON_UP: c_int = 0;
 const XTIOND_DAEMON_SILENT: c_int = 1;
@@ -67,22 +62,10 @@ fn non_null<T>(p: *mut T, what: &str) -> Result<*mut T, Failure> {
     }
 }
 
-/// The client behind a handle, on its own thread only.
-///
-/// # Safety
-/// `h` is NULL or a handle from `xtiond_open*` not yet closed.
-unsafe fn client<'a>(h: *mut Handle) -> Result<&'a Client, Failure> {
-    let h = non_null(h, "client")?;
-    // SAFETY: the caller's contract: a live handle.
-    let h = unsafe { &*h };
-    if std::thread::current().id() != h.thread {
-        return Err(Failure::new(
-            XTIOND_ERR_WRONG_THREAD,
-            "this client belongs to the thread that opened it (iceoryx2's ports are per \
-             thread): open one client per thread",
-        ));
-    }
-    Ok(&h.client)
+/// The client behind a handle: one this library handed out, not closed, used on its own
+/// thread (`handles`).
+fn client<'a>(h: *mut Handle, what: &str) -> Result<&'a Client, Failure> {
+    handles::get(h, what).map(|o| &o.client)
 }
 
 /// Copy `text` into `buf` (`len` bytes, NUL-terminated). Too small: as much as fits, and an
@@ -133,12 +116,12 @@ unsafe fn cleared(out: *mut *mut Handle) -> Result<*mut *mut Handle, Failure> {
 /// `out` from [`cleared`].
 fn open_with(cfg: IpcConfig, timeout_ms: u32, out: *mut *mut Handle) -> Result<c_int, Failure> {
     let client = Client::connect_timeout_with(&cfg, &ClientOptions::default(), ms(timeout_ms))?;
-    let h = Box::new(Handle {
+    let h = handles::insert(Open {
         client,
         thread: std::thread::current().id(),
     });
     // SAFETY: as above.
-    unsafe { *out = Box::into_raw(h) };
+    unsafe { *out = h };
     Ok(XTIOND_OK)
 }
 
@@ -189,7 +172,15 @@ pub unsafe extern "C" fn xtiond_open(
             cfg.prefix = p.to_string();
         }
         // SAFETY: the caller's contract.
-        cfg.root = unsafe { opt_str(ipc_root, "ipc_root") }?.map(Into::into);
+        if let Some(r) = unsafe { opt_str(ipc_root, "ipc_root") }? {
+            if r.trim().is_empty() {
+                return Err(Failure::new(
+                    XTIOND_ERR_ARGUMENT,
+                    "ipc_root is empty (NULL: iceoryx2's default, /tmp/iceoryx2)",
+                ));
+            }
+            cfg.root = Some(r.into());
+        }
         open_with(cfg, timeout_ms, out)
     })
 }
@@ -200,7 +191,11 @@ fn ipc_section(path: &str) -> Result<IpcConfig, Failure> {
         let m = m.trim_end();
         Failure::new(XTIOND_ERR_CONFIG, format!("config file {path}: {m}"))
     };
-    let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+    // The daemon's own rules: a regular file of at most 1 MB, opened without waiting (a FIFO
+    // or /dev/zero is refused at once).
+    let text =
+        client::file::read_regular_text(std::path::Path::new(path), client::file::MAX_CONFIG_BYTES)
+            .map_err(|e| bad(e.to_string()))?;
     let table: toml::Table = toml::from_str(&text).map_err(|e| bad(e.to_string()))?;
     match table.get("ipc") {
         None => Ok(IpcConfig::default()),
@@ -230,27 +225,29 @@ pub unsafe extern "C" fn xtiond_open_config(
     })
 }
 
-/// Close a client (NULL: nothing). On another thread than the one that opened it the client
-/// is left open (its ports cannot be released there).
+/// Close a client (NULL: nothing). A handle that is not a live client of this library (closed
+/// already, made up) is left alone, and said so in the last error; on another thread than
+/// the one that opened it the client is left open (its ports cannot be released there).
 ///
 /// # Safety
-/// `client` NULL or a handle not yet closed; not used afterwards.
+/// None needed: `client` is looked up, never dereferenced.
 #[no_mangle]
 pub unsafe extern "C" fn xtiond_close(client: *mut Handle) {
     let _ = guard(|| {
         if client.is_null() {
             return Ok(XTIOND_OK);
         }
-        // SAFETY: the caller's contract: a live handle.
-        if std::thread::current().id() != unsafe { &*client }.thread {
-            return Err(Failure::new(
+        match handles::remove(client) {
+            Ok(open) => {
+                drop(open);
+                Ok(XTIOND_OK)
+            }
+            Err(f) if f.code == XTIOND_ERR_WRONG_THREAD => Err(Failure::new(
                 XTIOND_ERR_WRONG_THREAD,
                 "xtiond_close on another thread than the client's: left open",
-            ));
+            )),
+            Err(f) => Err(f),
         }
-        // SAFETY: made by Box::into_raw in open_with, closed once (the caller's contract).
-        drop(unsafe { Box::from_raw(client) });
-        Ok(XTIOND_OK)
     });
 }
 
@@ -261,8 +258,7 @@ pub unsafe extern "C" fn xtiond_close(client: *mut Handle) {
 #[no_mangle]
 pub unsafe extern "C" fn xtiond_set_silence(client: *mut Handle, silence_ms: u32) -> c_int {
     guard(|| {
-        // SAFETY: the caller's contract.
-        let c = unsafe { self::client(client) }?;
+        let c = self::client(client, "xtiond_set_silence")?;
         if silence_ms == 0 {
             return Err(Failure::new(XTIOND_ERR_ARGUMENT, "silence_ms is 0"));
         }
@@ -284,8 +280,7 @@ pub unsafe extern "C" fn xtiond_wait(
     out: *mut Detections,
 ) -> c_int {
     guard(|| {
-        // SAFETY: the caller's contract.
-        let c = unsafe { self::client(client) }?;
+        let c = self::client(client, "xtiond_wait")?;
         let out = non_null(out, "out")?;
         Ok(match c.next(ms(timeout_ms))? {
             Some(Event::Detections(d)) => {
@@ -308,8 +303,7 @@ pub unsafe extern "C" fn xtiond_wait(
 #[no_mangle]
 pub unsafe extern "C" fn xtiond_daemon_state(client: *mut Handle, state: *mut c_int) -> c_int {
     guard(|| {
-        // SAFETY: the caller's contract.
-        let c = unsafe { self::client(client) }?;
+        let c = self::client(client, "xtiond_daemon_state")?;
         let state = non_null(state, "state")?;
         let v = match c.daemon_state() {
             DaemonState::Up => XTIOND_DAEMON_UP,
@@ -330,8 +324,7 @@ pub unsafe extern "C" fn xtiond_daemon_state(client: *mut Handle, state: *mut c_
 #[no_mangle]
 pub unsafe extern "C" fn xtiond_daemon_pid(client: *mut Handle, pid: *mut u32) -> c_int {
     guard(|| {
-        // SAFETY: the caller's contract.
-        let c = unsafe { self::client(client) }?;
+        let c = self::client(client, "xtiond_daemon_pid")?;
         let pid = non_null(pid, "pid")?;
         // SAFETY: writable (the caller's contract).
         unsafe { pid.write(c.daemon_pid().unwrap_or(0)) };
@@ -346,8 +339,7 @@ pub unsafe extern "C" fn xtiond_daemon_pid(client: *mut Handle, pid: *mut u32) -
 #[no_mangle]
 pub unsafe extern "C" fn xtiond_label_count(client: *mut Handle, count: *mut u32) -> c_int {
     guard(|| {
-        // SAFETY: the caller's contract.
-        let c = unsafe { self::client(client) }?;
+        let c = self::client(client, "xtiond_label_count")?;
         let count = non_null(count, "count")?;
         // SAFETY: writable (the caller's contract).
         unsafe { count.write(c.labels().len() as u32) };
@@ -368,8 +360,7 @@ pub unsafe extern "C" fn xtiond_label_name(
     buf_len: usize,
 ) -> c_int {
     guard(|| {
-        // SAFETY: the caller's contract.
-        let c = unsafe { self::client(client) }?;
+        let c = self::client(client, "xtiond_label_name")?;
         // SAFETY: the caller's contract.
         unsafe { put(&c.label_name(label_id), buf, buf_len, "buf") }?;
         Ok(XTIOND_OK)
@@ -388,8 +379,7 @@ pub unsafe extern "C" fn xtiond_status(
     out: *mut Status,
 ) -> c_int {
     guard(|| {
-        // SAFETY: the caller's contract.
-        let c = unsafe { self::client(client) }?;
+        let c = self::client(client, "xtiond_status")?;
         let out = non_null(out, "out")?;
         let s = c.status(ms(timeout_ms))?;
         // SAFETY: writable (the caller's contract); Status is plain data.
@@ -409,22 +399,57 @@ fn request_text<'a>(s: &'a str, what: &str) -> Result<&'a str, Failure> {
     Ok(s)
 }
 
-/// Answer of the control service: the reply into `buf`, refused → XTIOND_ERR_REFUSED.
+/// A timeout for a call that needs the daemon's answer: 0 cannot be met (the answer takes a
+/// round trip), and a SET sent and then given up on at once could still be applied.
+fn answer_timeout(timeout_ms: u32, what: &str) -> Result<Duration, Failure> {
+    if timeout_ms == 0 {
+        return Err(Failure::new(
+            XTIOND_ERR_ARGUMENT,
+            format!(
+                "{what}: timeout_ms is 0, and the daemon's answer takes a round trip: nothing \
+                 sent (a GET is answered at once, allow a SET 15000 ms)"
+            ),
+        ));
+    }
+    Ok(ms(timeout_ms))
+}
+
+/// A GET's answer: the text into `buf`. Refused: XTIOND_ERR_REFUSED whatever the buffer (the
+/// whole reason in the last error); a value cut to fit is not the value:
+/// XTIOND_ERR_BUFFER_TOO_SMALL.
 ///
 /// # Safety
 /// As [`put`].
-unsafe fn answer(
+unsafe fn got((ok, text): (bool, String), buf: *mut c_char, len: usize) -> Result<c_int, Failure> {
+    // SAFETY: the caller's contract.
+    let fitted = unsafe { put(&text, buf, len, "buf") };
+    match (ok, fitted) {
+        (false, _) => Err(Failure::new(XTIOND_ERR_REFUSED, text)),
+        (true, Err(f)) => Err(f),
+        (true, Ok(())) => Ok(XTIOND_OK),
+    }
+}
+
+/// A SET's outcome, whatever the buffer: XTIOND_OK applied, XTIOND_ERR_REFUSED refused (the
+/// whole reason in the last error). The reply is cut to fit `buf` if need be; then the last
+/// error says so, also after XTIOND_OK.
+///
+/// # Safety
+/// As [`put`].
+unsafe fn outcome(
     (ok, text): (bool, String),
     buf: *mut c_char,
     len: usize,
 ) -> Result<c_int, Failure> {
     // SAFETY: the caller's contract.
-    unsafe { put(&text, buf, len, "reply buffer") }?;
-    if ok {
-        Ok(XTIOND_OK)
-    } else {
-        Err(Failure::new(XTIOND_ERR_REFUSED, text))
+    let fitted = unsafe { put(&text, buf, len, "reply") };
+    if !ok {
+        return Err(Failure::new(XTIOND_ERR_REFUSED, text));
     }
+    if let Err(f) = fitted {
+        note(format!("applied; {}", f.message));
+    }
+    Ok(XTIOND_OK)
 }
 
 /// Read a parameter (`key`, e.g. "classify.threshold"; NULL: the whole configuration), as
@@ -442,16 +467,15 @@ pub unsafe extern "C" fn xtiond_get(
     buf_len: usize,
 ) -> c_int {
     guard(|| {
-        // SAFETY: the caller's contract.
-        let c = unsafe { self::client(client) }?;
+        let c = self::client(client, "xtiond_get")?;
         // SAFETY: the caller's contract.
         let key = unsafe { opt_str(key, "key") }?
             .map(|k| request_text(k, "key"))
             .transpose()?;
         non_null(buf, "buf")?;
-        let reply = c.get(key, ms(timeout_ms))?;
+        let reply = c.get(key, answer_timeout(timeout_ms, "xtiond_get")?)?;
         // SAFETY: the caller's contract.
-        unsafe { answer(reply, buf, buf_len) }
+        unsafe { got(reply, buf, buf_len) }
     })
 }
 
@@ -471,8 +495,7 @@ pub unsafe extern "C" fn xtiond_set(
     reply_len: usize,
 ) -> c_int {
     guard(|| {
-        // SAFETY: the caller's contract.
-        let c = unsafe { self::client(client) }?;
+        let c = self::client(client, "xtiond_set")?;
         // SAFETY: the caller's contract.
         let text = request_text(
             unsafe { req_str(assignments, "assignments") }?,
@@ -482,10 +505,17 @@ pub unsafe extern "C" fn xtiond_set(
             return Err(Failure::new(XTIOND_ERR_ARGUMENT, "assignments is empty"));
         }
         non_null(reply, "reply")?;
+        if reply_len == 0 {
+            return Err(Failure::new(
+                XTIOND_ERR_BUFFER_TOO_SMALL,
+                "reply: a buffer of 0 bytes (not even the NUL fits): nothing sent",
+            ));
+        }
+        let timeout = answer_timeout(timeout_ms, "xtiond_set")?;
         let lines: Vec<String> = text.lines().map(str::to_string).collect();
-        let r = c.set(&lines, ms(timeout_ms))?;
+        let r = c.set(&lines, timeout)?;
         // SAFETY: the caller's contract.
-        unsafe { answer(r, reply, reply_len) }
+        unsafe { outcome(r, reply, reply_len) }
     })
 }
 
@@ -493,6 +523,11 @@ pub unsafe extern "C" fn xtiond_set(
 mod tests {
     use super::*;
     use std::ffi::CString;
+
+    extern "C" {
+        #[link_name = "mkfifo"]
+        fn libc_mkfifo(path: *const c_char, mode: u32) -> c_int;
+    }
 
     fn last() -> String {
         // SAFETY: a valid string of this thread.
@@ -544,6 +579,36 @@ mod tests {
             xtiond_close(null);
             assert_eq!(last(), "");
         }
+    }
+
+    #[test]
+    fn handles_the_library_did_not_hand_out_are_errors_not_crashes() {
+        let mut d = Detections::default();
+        let mut buf = [0 as c_char; 64];
+        let mut local = 0u64;
+        for h in [
+            0x10usize as *mut Handle,
+            &mut local as *mut u64 as *mut Handle,
+            usize::MAX as *mut Handle,
+        ] {
+            // SAFETY: the functions under test must not dereference a handle.
+            unsafe {
+                assert_eq!(xtiond_wait(h, 0, &mut d), XTIOND_ERR_HANDLE);
+                assert!(
+                    last().contains("not a client of this library"),
+                    "{}",
+                    last()
+                );
+                assert_eq!(
+                    xtiond_get(h, std::ptr::null(), 100, buf.as_mut_ptr(), 64),
+                    XTIOND_ERR_HANDLE
+                );
+                assert_eq!(xtiond_set_silence(h, 100), XTIOND_ERR_HANDLE);
+                xtiond_close(h);
+                assert!(last().contains("xtiond_close"), "{}", last());
+            }
+        }
+        assert_eq!(local, 0);
     }
 
     #[test]
@@ -603,6 +668,25 @@ mod tests {
         );
         let e = ipc_section(dir.join("absent.toml").to_str().unwrap()).unwrap_err();
         assert_eq!(e.code, XTIOND_ERR_CONFIG);
+        // The daemon's file rules: endless devices and FIFOs are refused at once.
+        let fifo = dir.join("cfg.fifo");
+        let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+        // SAFETY: mkfifo in our own directory.
+        assert_eq!(unsafe { libc_mkfifo(c.as_ptr(), 0o600) }, 0);
+        let t = std::time::Instant::now();
+        for (path, says) in [
+            ("/dev/zero", "character device"),
+            (fifo.to_str().unwrap(), "FIFO"),
+        ] {
+            let e = ipc_section(path).unwrap_err();
+            assert_eq!(e.code, XTIOND_ERR_CONFIG);
+            assert!(e.message.contains(says), "{}", e.message);
+        }
+        assert!(t.elapsed() < Duration::from_secs(2), "{:?}", t.elapsed());
+        let big = dir.join("big.toml");
+        std::fs::write(&big, vec![b'#'; 2 << 20]).unwrap();
+        let e = ipc_section(big.to_str().unwrap()).unwrap_err();
+        assert!(e.message.contains("over the limit"), "{}", e.message);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -633,6 +717,12 @@ mod tests {
         assert_eq!(code, XTIOND_ERR_NOT_RUNNING, "{}", last());
         assert!(h.is_null());
         assert!(last().contains("nobody-here/"), "{}", last());
+        // A client creates nothing: no root where there was none.
+        assert!(!root.exists(), "{} was created", root.display());
+        // SAFETY: valid strings, a writable out pointer.
+        let code = unsafe { xtiond_open(std::ptr::null(), c" ".as_ptr(), 0, &mut h) };
+        assert_eq!(code, XTIOND_ERR_ARGUMENT, "{}", last());
+        assert!(last().contains("ipc_root is empty"), "{}", last());
         // SAFETY: static strings.
         let name = |c| {
             unsafe { CStr::from_ptr(xtiond_result_name(c)) }
@@ -646,6 +736,5 @@ mod tests {
             .to_str()
             .unwrap();
         assert_eq!(v, env!("CARGO_PKG_VERSION"));
-        let _ = std::fs::remove_dir_all(root);
     }
 }
