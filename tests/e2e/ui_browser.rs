@@ -4,8 +4,12 @@
 //! daemon's parameter changed, sees a refused change shown as such, and saves a screenshot
 //! (`target/tmp/ui_browser.png`).
 //!
-//! Skips, saying why, where Chromium or chromedriver is missing (`.ci/run` installs the Debian
-//! packages `chromium` and `chromium-driver`). `CHROMIUM` / `CHROMEDRIVER` override the paths.
+//! It runs on its own, after the rest of the suite (`cargo test --test e2e ui_browser --
+//! --ignored`; `.ci/run` does so as a step of its own after `cargo test --workspace`): beside
+//! the whole suite on a 2-core machine Chromium exited during start-up in every try. Skips,
+//! saying why, where Chromium or chromedriver is missing (`.ci/run` installs the Debian
+//! packages `chromium` and `chromium-driver`); with `CI=true` a Chromium that is installed
+//! but will not start fails the test. `CHROMIUM` / `CHROMEDRIVER` override the paths.
 
 use crate::common;
 use common::fixture;
@@ -18,6 +22,11 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
+
+/// Under CI (`CI=true`, as CI systems and `.ci/run` set it).
+fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
+}
 
 fn find(var: &str, candidates: &[&str]) -> Option<PathBuf> {
     if let Ok(p) = std::env::var(var) {
@@ -271,6 +280,7 @@ fn base64_decode(s: &str) -> Vec<u8> {
 }
 
 #[test]
+#[ignore = "run on its own after the suite: cargo test --test e2e ui_browser -- --ignored (.ci/run does)"]
 fn operator_page_in_headless_chromium() {
     let Some(chromium) = find(
         "CHROMIUM",
@@ -300,13 +310,13 @@ fn operator_page_in_headless_chromium() {
     let daemon = Daemon::start(cfg, Options::default()).unwrap();
     let page = format!("http://{}/", daemon.ui_addr().unwrap());
 
-    // Chromium that will not start at all is this machine's problem, not the page's: said
-    // loudly, with chromedriver's log, and skipped (every check of the page itself fails the
-    // test as usual once a browser runs). Seen under the full suite on a loaded 2-core
-    // machine; its cause is not known yet.
+    // Chromium that will not start at all is this machine's problem, not the page's: on a
+    // developer's machine said loudly, with chromedriver's log, and skipped (every check of
+    // the page itself fails the test as usual once a browser runs). In CI (`CI=true`) it
+    // fails: an installed browser that cannot start means the page went untested there.
     let b = match Browser::start(&chromium, &chromedriver) {
         Ok(b) => b,
-        Err(e) if e.contains("Chrome instance exited") => {
+        Err(e) if e.contains("Chrome instance exited") && !in_ci() => {
             eprintln!("SKIP: Chromium exited during start-up in every try: {e}");
             return;
         }
