@@ -359,10 +359,20 @@ fn operator_page_in_headless_chromium() {
         "return document.getElementById('frame').naturalWidth",
         |v| v == 640,
     );
+    // Keeps coming: the encoder runs far below the pipeline's priority (nice +15), so on a
+    // machine busy with other work it gets little CPU; the rate is not what is checked here
+    // (tests/e2e/hostile_page.rs measures it), only that pictures follow one another.
     let first = daemon.ui_scenes();
-    std::thread::sleep(Duration::from_millis(1500));
-    let later = daemon.ui_scenes();
-    assert!(later >= first + 5, "{first} then {later} pictures in 1.5 s");
+    let t = Instant::now();
+    while daemon.ui_scenes() < first + 3 {
+        assert!(
+            t.elapsed() < Duration::from_secs(20),
+            "{first} then {} pictures in 20 s",
+            daemon.ui_scenes()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    eprintln!("3 more pictures in {:?}", t.elapsed());
     // Status figures.
     b.wait_for(
         "status",
