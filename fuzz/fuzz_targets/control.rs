@@ -11,6 +11,9 @@ fuzz_target!(|data: &[u8]| {
     let cfg = Config::default();
     if let Ok(next) = cfg.with_assignments(&text) {
         next.validate().expect("an accepted SET validates");
+        // And its whole configuration fits in one control reply.
+        let whole = next.get(None).expect("an accepted SET's configuration prints");
+        assert!(whole.len() < xtiond_client::transport::control::REPLY_LEN);
         assert!(
             cfg.changed_keys(&next).iter().all(|k| !Config::is_fixed_key(k)),
             "a SET changed a key fixed at start: {text:?}"

@@ -378,6 +378,14 @@ fn replies_are_whole_and_a_change_names_each_key_once_in_full() {
         let (ok, reply) = client.set(&assignments, Duration::from_secs(15)).unwrap();
         assert!(!ok && reply.contains(says), "{assignments:?}: {reply}");
     }
+    // A zero timeout sends nothing: no answer could be there already, and a SET given up on
+    // at once must not be applied after its caller was told it timed out.
+    let zero = client.set(&["classify.threshold=0.77".into()], Duration::ZERO);
+    assert!(
+        matches!(zero, Err(xtiond_client::IpcError::Timeout(_))),
+        "{zero:?}"
+    );
+    std::thread::sleep(Duration::from_millis(300));
     let (ok, after) = client.get(None, Duration::from_secs(5)).unwrap();
     assert!(ok);
     assert_eq!(after, before, "a refused change changed something");
