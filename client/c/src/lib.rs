@@ -4,8 +4,10 @@
 //!
 //! Every function returns a result code (`error.rs`) and sets the calling thread's last error
 //! message; none lets a panic cross into C; every pointer is checked for NULL and every string
-//! for UTF-8. A client is used on the thread that opened it (iceoryx2's ports belong to their
-//! thread): calls from another thread fail with `XTIOND_ERR_WRONG_THREAD`.
+//! for UTF-8; a client handle is a token looked up before use (`handles.rs`: a closed or
+//! made-up one is `XTIOND_ERR_HANDLE`). A client is used on the thread that opened it
+//! (iceoryx2's ports belong to their thread): calls from another thread fail with
+//! `XTIOND_ERR_WRONG_THREAD`.
 
 mod error;
 mod handles;
