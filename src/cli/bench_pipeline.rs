@@ -7,7 +7,6 @@ use std::path::PathBuf;
 use std::time::Duration;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
-use xtiond_client::client::Client;
 
 #[derive(clap::Args)]
 pub struct PipelineArgs {
@@ -79,7 +78,7 @@ pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
             systemd: false,
         },
     )?;
-    let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5))?;
+    let (daemon, client) = super::run::client_beside(daemon, &cfg.ipc)?;
     let page_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let page = daemon.ui_addr().map(|addr| {
         let stop = page_stop.clone();

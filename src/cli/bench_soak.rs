@@ -28,7 +28,6 @@ use std::time::{Duration, Instant};
 use xtiond::config::Config;
 use xtiond::daemon::thread_cpu_ns;
 use xtiond::daemon::{Daemon, Options};
-use xtiond_client::client::Client;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -196,7 +195,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     cfg.ipc.prefix = "xtiond-soak".into();
     let load_start = load_average();
     let daemon = Daemon::start(cfg.clone(), Options::default())?;
-    let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5))?;
+    let (daemon, client) = super::run::client_beside(daemon, &cfg.ipc)?;
     let started = Instant::now();
     let warmup = Duration::from_secs_f64(a.warmup_s.max(0.0));
     let span = Duration::from_secs_f64(a.minutes.max(0.0) * 60.0);

@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use std::time::Duration;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
-use xtiond_client::client::Client;
 
 const FIXTURE_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures");
 
@@ -82,7 +81,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             systemd: false,
         },
     )?;
-    let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5))?;
+    let (daemon, client) = super::run::client_beside(daemon, &cfg.ipc)?;
     let mut received = 0u64;
     let mut idle_since: Option<std::time::Instant> = None;
     use std::io::Write;

@@ -69,6 +69,23 @@ fn install_reload_handler() {
     }
 }
 
+/// A client of `daemon`, started in this process (`demo`, `bench pipeline`, `bench soak`). A
+/// daemon that ended before the client could connect (an unplayable recording, on a busy
+/// machine) is joined and its own error returned, which says why better than the client's.
+pub fn client_beside(
+    daemon: Daemon,
+    ipc: &xtiond::config::IpcConfig,
+) -> anyhow::Result<(Daemon, xtiond_client::client::Client)> {
+    match xtiond_client::client::Client::connect_timeout(ipc, std::time::Duration::from_secs(5)) {
+        Ok(c) => Ok((daemon, c)),
+        Err(e) => {
+            daemon.stop();
+            daemon.join()?;
+            Err(e.into())
+        }
+    }
+}
+
 pub fn stop_requested() -> bool {
     STOP.load(Ordering::SeqCst)
 }
