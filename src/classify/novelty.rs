@@ -551,7 +551,9 @@ mod tests {
                 }
             }
         }
-        Novelty::fit(&rows, &labels, &groups, None, 2, 0.05, 0.8).unwrap().0
+        Novelty::fit(&rows, &labels, &groups, None, 2, 0.05, 0.8)
+            .unwrap()
+            .0
     }
 
     #[test]
@@ -564,7 +566,10 @@ mod tests {
         let h = nv.assess(&[0.7, 0.3], &z).unwrap().hypotheses;
         assert_eq!(h.len(), 3);
         assert!((h.iter().sum::<f32>() - 1.0).abs() < 1e-5);
-        assert!(h[0] > h[1], "the gate handed class 0's evidence to class 1: {h:?}");
+        assert!(
+            h[0] > h[1],
+            "the gate handed class 0's evidence to class 1: {h:?}"
+        );
         assert!((h[0] / h[1] - 0.7 / 0.3).abs() < 1e-3, "{h:?}");
         // Weighing each class by its own p-value flips the choice to the class that fits.
         let per_class = Novelty {
@@ -629,7 +634,11 @@ mod tests {
         for families in ["A,B,C,G,H", "A,B,C,F,G,I,J,L,M", "A,G,H,J,M"] {
             let set = FeatureSet::parse(families).unwrap();
             let f = set.compute_prepared(&p);
-            assert_eq!(describe_with(&p, Some((&set, &f))), describe(&p), "{families}");
+            assert_eq!(
+                describe_with(&p, Some((&set, &f))),
+                describe(&p),
+                "{families}"
+            );
         }
         // A set without those families computes them.
         let other = FeatureSet::parse("B,C").unwrap();

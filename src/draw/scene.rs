@@ -552,6 +552,36 @@ mod tests {
     }
 
     #[test]
+    fn an_unclassified_objects_label_names_the_two_classes_it_was_torn_between() {
+        let mut s = two_object_scene(LABEL_UNCLASSIFIED);
+        let objects = s.detections.objects().to_vec();
+        let top = [
+            ("Bearing".to_string(), 0.62f32),
+            ("Distance_Tube".into(), 0.31),
+        ];
+        let t = LabelText::of(&s, &objects[0], &top, false);
+        assert!(
+            t.line1
+                .contains("unclassified: Bearing 0.62 / Distance_Tube 0.31"),
+            "{}",
+            t.line1
+        );
+        // Without this frame's classes the label is as it was; a classified object keeps its
+        // own name whatever the classes.
+        assert!(LabelText::of(&s, &objects[0], &[], false)
+            .line1
+            .ends_with("unclassified 0.90"));
+        assert!(LabelText::of(&s, &objects[1], &top, false)
+            .line1
+            .ends_with("b 0.90"));
+        // Drawn: the unclassified object's label box grows to hold the two names.
+        let before = s.draw().label_boxes[0].unwrap();
+        s.top_classes = vec![top.to_vec(), Vec::new()];
+        let after = s.draw().label_boxes[0].unwrap();
+        assert!(after.x1 - after.x0 > before.x1 - before.x0);
+    }
+
+    #[test]
     fn classified_pixels_are_tinted_unclassified_ones_hatched() {
         let s = two_object_scene(LABEL_UNCLASSIFIED);
         assert_eq!(s.match_clusters(), vec![Some(1), Some(0)]);

@@ -100,6 +100,7 @@ fn snapshot_of_a_recording_frame_tints_and_names_every_object() {
     for obj in json["objects"].as_array().unwrap() {
         assert_eq!(obj["passes"], 3, "{obj}");
     }
+    top_classes_are_this_frames(&json);
     check_picture(&out, &frame(3));
 
     // Past the end: says how many frames there are, writes nothing.
@@ -147,9 +148,30 @@ fn snapshot_of_a_running_daemon_shows_its_latest_frame() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(labels_of(&json), truth_names());
+    top_classes_are_this_frames(&json);
     // The recording loops: frame index i is recorded frame i mod 5.
     let i = json["frame_index"].as_u64().unwrap() as usize % 5;
     check_picture(&out, &frame(i));
+}
+
+/// Every object of a `snapshot --json` carries this frame's most probable classes, best first,
+/// probabilities in [0, 1], and a classified object's label is among them (what an
+/// unclassified one was torn between is read the same way).
+fn top_classes_are_this_frames(json: &serde_json::Value) {
+    for obj in json["objects"].as_array().unwrap() {
+        let top = obj["top_classes"].as_array().expect("top_classes");
+        assert!(top.len() >= 2, "{obj}");
+        let p: Vec<f64> = top
+            .iter()
+            .map(|t| t["probability"].as_f64().unwrap())
+            .collect();
+        assert!(p.windows(2).all(|w| w[0] >= w[1]), "{obj}");
+        assert!(p.iter().all(|v| (0.0..=1.0).contains(v)), "{obj}");
+        let label = obj["label"].as_str().unwrap();
+        if label != "unclassified" && label != "unknown" {
+            assert!(top.iter().any(|t| t["label"] == label), "{obj}");
+        }
+    }
 }
 
 #[test]

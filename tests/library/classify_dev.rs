@@ -216,6 +216,63 @@ fn eval_json_has_the_documented_fields() {
 }
 
 #[test]
+fn eval_predictions_say_what_an_unclassified_cloud_was_torn_between() {
+    let Some(atwork) = xtiond::formats::datasets::dataset("atwork") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("p.jsonl");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["eval", "--json", "--model"])
+        .arg(fixture("default.model.json"))
+        .arg("--data")
+        .arg(atwork.join("dev"))
+        .arg("--predictions")
+        .arg(&file)
+        .output_within(180)
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let threshold = v["threshold"].as_f64().unwrap();
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&file)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 300);
+    let mut unclassified = 0usize;
+    for l in &lines {
+        let top = l["top_two"].as_array().unwrap();
+        assert_eq!(top.len(), 2, "{l}");
+        let (a, b) = (
+            top[0]["probability"].as_f64().unwrap(),
+            top[1]["probability"].as_f64().unwrap(),
+        );
+        assert!(a >= b && a <= 1.0 && b >= 0.0, "{l}");
+        match l["decision"].as_str().unwrap() {
+            "unclassified" => {
+                unclassified += 1;
+                // Neither reached the threshold: these are the two it could not choose from.
+                assert!(a < threshold, "{l}");
+            }
+            "unknown" => assert_eq!(top[0]["label"], "unknown", "{l}"),
+            d => {
+                assert_eq!(top[0]["label"], d, "{l}");
+                assert!(a >= threshold, "{l}");
+            }
+        }
+    }
+    // The same decisions as the metrics' one pass (whose filter floor may move a cloud that
+    // sits right at the threshold).
+    let un = (v["unclassified"].as_f64().unwrap() * 300.0).round() as usize;
+    assert!(unclassified.abs_diff(un) <= 3, "{unclassified} vs {un}");
+}
+
+#[test]
 fn cph_model_gives_yaw_on_dev() {
     let Some((clf, m)) = dev_metrics("cph.model.json") else {
         return;

@@ -163,14 +163,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let data = a.data.as_ref().context("--data")?;
     let ds = Dataset::load(data).with_context(|| format!("loading {}", data.display()))?;
     let res = predict_dataset(&clf, &ds)?;
-    if let Some(p) = &a.predictions {
-        write_predictions(p, &clf, &ds, &res)?;
-    }
     let (threshold, rule) = match (a.threshold, clf.threshold()) {
         (Some(t), _) => (t, "--threshold"),
         (None, Some(t)) => (t, "the model's calibrated threshold"),
         (None, None) => (0.5, "default, the model has no calibration"),
     };
+    if let Some(p) = &a.predictions {
+        write_predictions(p, &clf, &ds, &res, threshold)?;
+    }
     let views = match a.views {
         ViewsArg::Placement => Views::Placement,
         ViewsArg::Random => Views::Random,
@@ -274,16 +274,18 @@ pub fn track_metrics(
     Ok((m, Reliability::of(&fused, 10)))
 }
 
-/// One JSON line per cloud.
+/// One JSON line per cloud: its decision at `threshold` from this one pass (the metrics' one
+/// pass goes through the tracker's filter, whose floor can move a cloud right at the threshold)
+/// and its two most probable hypotheses.
 fn write_predictions(
     path: &std::path::Path,
     clf: &Classifier,
     ds: &Dataset,
     res: &[(usize, Prediction)],
+    threshold: f32,
 ) -> anyhow::Result<()> {
     let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(f);
-    let threshold = clf.threshold().unwrap_or(0.5);
     for (s, (t, p)) in ds.samples.iter().zip(res) {
         let decision = match decide_open(p, threshold) {
             Decision::Class(c) => clf.classes()[c].clone(),
