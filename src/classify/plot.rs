@@ -66,6 +66,44 @@ fn font() -> Result<(), PlotError> {
 pub struct PlotFiles {
     pub confusion: PathBuf,
     pub risk_coverage: PathBuf,
+    pub per_class: PathBuf,
+}
+
+/// Per class (in `classes` order): at each threshold 0.50, 0.51, ..., 0.99, the fraction of
+/// its clouds decided right and decided as another class (`decide_open`: the unknown-object
+/// hypothesis counts as it does in the daemon). Where a class's coverage falls off is where
+/// the threshold, not the classifier, makes it unclassified.
+pub fn per_class_coverage(
+    classes: &[String],
+    results: &[(usize, Prediction)],
+) -> Vec<(String, Vec<(f32, f64, f64)>)> {
+    classes
+        .iter()
+        .enumerate()
+        .map(|(c, name)| {
+            let mine: Vec<&Prediction> = results
+                .iter()
+                .filter(|(y, _)| *y == c)
+                .map(|(_, p)| p)
+                .collect();
+            let n = mine.len().max(1) as f64;
+            let curve = (50..=99)
+                .map(|k| {
+                    let t = k as f32 / 100.0;
+                    let (mut ok, mut bad) = (0usize, 0usize);
+                    for p in &mine {
+                        match super::decide_open(p, t) {
+                            super::Decision::Class(d) if d == c => ok += 1,
+                            super::Decision::Class(_) => bad += 1,
+                            _ => {}
+                        }
+                    }
+                    (t, ok as f64 / n, bad as f64 / n)
+                })
+                .collect();
+            (name.clone(), curve)
+        })
+        .collect()
 }
 
 /// TPR, FPR and unclassified at each threshold 0.00, 0.01, ..., 1.00.
@@ -108,6 +146,7 @@ pub fn write_plots(
     let files = PlotFiles {
         confusion: dir.join("confusion.png"),
         risk_coverage: dir.join("risk_coverage.png"),
+        per_class: dir.join("risk_coverage_per_class.png"),
     };
     let err = |p: &Path| {
         let p = p.to_path_buf();
@@ -119,7 +158,62 @@ pub fn write_plots(
     confusion(&files.confusion, classes, metrics, title).map_err(err(&files.confusion))?;
     curve(&files.risk_coverage, results, metrics.threshold, title)
         .map_err(err(&files.risk_coverage))?;
+    per_class(&files.per_class, classes, results, metrics.threshold, title)
+        .map_err(err(&files.per_class))?;
     Ok(files)
+}
+
+/// Each class's coverage (decided right) against the threshold, one line per class, with the
+/// threshold used; a class's wrong decisions, where it has any, dashed in its colour.
+fn per_class(
+    path: &Path,
+    classes: &[String],
+    results: &[(usize, Prediction)],
+    threshold: f32,
+    title: &str,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let curves = per_class_coverage(classes, results);
+    let root = BitMapBackend::new(path, PER_CLASS.size).into_drawing_area();
+    let mut chart = panel(&root, &PER_CLASS, title, 0.5f32..1f32)?;
+    let k = curves.len().max(1);
+    for (i, (name, c)) in curves.iter().enumerate() {
+        // Hues spread around the wheel, alternately darker, so neighbours differ.
+        let h = i as f64 / k as f64;
+        let l = if i % 2 == 0 { 0.38 } else { 0.55 };
+        let (r, g, b) = hsl(h, 0.75, l);
+        let colour = RGBColor(r, g, b);
+        let pts: Vec<(f32, f64)> = c.iter().map(|v| (v.0, v.1)).collect();
+        trace(&mut chart, Stroke::Solid, pts, colour, name.as_str())?;
+        if c.iter().any(|v| v.2 > 0.0) {
+            let bad: Vec<(f32, f64)> = c.iter().map(|v| (v.0, v.2)).collect();
+            chart.draw_series(DashedLineSeries::new(bad, 4, 4, colour.stroke_width(1)))?;
+        }
+    }
+    let grey = RGBColor(40, 40, 40);
+    let used = format!("threshold used ({threshold:.2})");
+    let ends = vec![(threshold, 0.0), (threshold, 1.0)];
+    trace(&mut chart, Stroke::Dashed(2), ends, grey, used)?;
+    legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
+    root.present()?;
+    Ok(())
+}
+
+/// RGB of a hue (0..1), saturation and lightness.
+fn hsl(h: f64, s: f64, l: f64) -> (u8, u8, u8) {
+    let c = (1.0 - (2.0 * l - 1.0).abs()) * s;
+    let hp = h * 6.0;
+    let x = c * (1.0 - (hp % 2.0 - 1.0).abs());
+    let (r, g, b) = match hp as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = l - c / 2.0;
+    let to = |v: f64| ((v + m) * 255.0).round().clamp(0.0, 255.0) as u8;
+    (to(r), to(g), to(b))
 }
 
 fn confusion(
@@ -270,6 +364,13 @@ const RISK_COVERAGE: Panel = Panel {
     caption: "risk and coverage against the threshold",
     x_desc: "threshold on the top class probability",
     y_desc: "fraction of clusters",
+};
+
+const PER_CLASS: Panel = Panel {
+    size: (900, 650),
+    caption: "each class's coverage against the threshold (dashed: decided wrong)",
+    x_desc: "decision threshold",
+    y_desc: "fraction of the class's clusters decided right",
 };
 
 const RELIABILITY: Panel = Panel {
@@ -423,4 +524,30 @@ fn reliability(
     legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
     root.present()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn per_class_coverage_counts_each_class_at_each_threshold() {
+        let classes = vec!["a".to_string(), "b".to_string()];
+        let p = |v: Vec<f32>| Prediction::of(v);
+        let results = vec![
+            (0, p(vec![0.95, 0.05])), // a, sure
+            (0, p(vec![0.70, 0.30])), // a, doubtful
+            (1, p(vec![0.80, 0.20])), // b taken for a
+            (1, p(vec![0.10, 0.90])), // b, sure
+        ];
+        let c = per_class_coverage(&classes, &results);
+        assert_eq!(c.len(), 2);
+        let at = |k: usize, t: f32| *c[k].1.iter().find(|v| (v.0 - t).abs() < 1e-6).unwrap();
+        assert_eq!(at(0, 0.5), (0.5, 1.0, 0.0));
+        assert_eq!(at(0, 0.75), (0.75, 0.5, 0.0));
+        assert_eq!(at(0, 0.99), (0.99, 0.0, 0.0));
+        assert_eq!(at(1, 0.5), (0.5, 0.5, 0.5));
+        assert_eq!(at(1, 0.85), (0.85, 0.5, 0.0));
+        assert_eq!(c[0].1.len(), 50);
+    }
 }

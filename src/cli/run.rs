@@ -1,7 +1,7 @@
 //! `xtiond run`: the daemon, until SIGINT/SIGTERM (or the end of a non-looping recording).
 //!
 //! - SIGTERM / SIGINT: the daemon finishes the frame in hand, releases the camera, withdraws
-//!   its services and exits (measured well within 2 s: `tests/daemon_signals.rs`).
+//!   its services and exits (measured well within 2 s: `tests/e2e/daemon_signals.rs`).
 //! - SIGHUP: reload `--config` (with the command line's `--set` and overrides applied again). A file
 //!   that does not load or validate, that is empty or leaves out a key the running file sets,
 //!   that changes a key fixed at start (`camera.uri`, `ipc.*`, `ui.*`), whose model does not

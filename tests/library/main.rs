@@ -9,6 +9,7 @@ mod classify_dev;
 mod classify_model;
 mod classify_novelty;
 mod classify_sources;
+mod docs_paths;
 mod fake_camera;
 mod fake_fixture;
 mod features_geometry;

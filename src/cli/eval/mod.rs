@@ -128,9 +128,10 @@ fn plots(
     let rel = dir.join("reliability.png");
     xtiond::classify::plot::write_reliability(&rel, &series, &title)?;
     eprintln!(
-        "wrote {}, {} and {}",
+        "wrote {}, {}, {} and {}",
         files.confusion.display(),
         files.risk_coverage.display(),
+        files.per_class.display(),
         rel.display()
     );
     Ok(())
