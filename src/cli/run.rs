@@ -1,7 +1,7 @@
 //! `xtiond run`: the daemon, until SIGINT/SIGTERM (or the end of a non-looping recording).
 //!
 //! - SIGTERM / SIGINT: the daemon finishes the frame in hand, releases the camera, withdraws
-//!   its services and exits (measured well within 2 s: `tests/daemon_signals.rs`).
+//!   its services and exits (measured well within 2 s: `tests/e2e/daemon_signals.rs`).
 //! - SIGHUP: reload `--config` (with the command line's `--set` and overrides applied again). A file
 //!   that does not load or validate, that is empty or leaves out a key the running file sets,
 //!   that changes a key fixed at start (`camera.uri`, `ipc.*`, `ui.*`), whose model does not
@@ -66,6 +66,23 @@ fn install_reload_handler() {
     // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
     unsafe {
         libc::signal(libc::SIGHUP, on_hangup as *const () as libc::sighandler_t);
+    }
+}
+
+/// A client of `daemon`, started in this process (`demo`, `bench pipeline`, `bench soak`). A
+/// daemon that ended before the client could connect (an unplayable recording, on a busy
+/// machine) is joined and its own error returned, which says why better than the client's.
+pub fn client_beside(
+    daemon: Daemon,
+    ipc: &xtiond::config::IpcConfig,
+) -> anyhow::Result<(Daemon, xtiond_client::client::Client)> {
+    match xtiond_client::client::Client::connect_timeout(ipc, std::time::Duration::from_secs(5)) {
+        Ok(c) => Ok((daemon, c)),
+        Err(e) => {
+            daemon.stop();
+            daemon.join()?;
+            Err(e.into())
+        }
     }
 }
 

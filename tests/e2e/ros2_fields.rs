@@ -71,7 +71,7 @@ fn rotate(q: &Value, v: [f64; 3]) -> [f64; 3] {
 /// x at `yaw` from the frame's x axis projected onto the table.
 fn axes(f: &Value, o: &Value) -> ([f64; 3], [f64; 3]) {
     let yaw = f32_of(&o["yaw"]);
-    let (e1, e2, n) = if f["output_frame"] == "camera" {
+    let (e1, e2, n) = if f["frame"] == "camera" {
         let p = v3(&f["plane"]);
         let d = f32_of(&f["plane"][3]);
         let n = if norm(p) > 1e-9 {
@@ -110,7 +110,7 @@ fn axes(f: &Value, o: &Value) -> ([f64; 3], [f64; 3]) {
 }
 
 fn frame_id(f: &Value) -> &'static str {
-    match f["output_frame"].as_str().unwrap() {
+    match f["frame"].as_str().unwrap() {
         "camera" => CAMERA,
         "table" => "table",
         "base" => "base_link",
@@ -133,19 +133,8 @@ pub fn compare(
         .into_iter()
         .map(|(_, m)| (stamp_ns(&m["header"]), m))
         .collect();
-    // A frame's capture time is at most its publish time less its latency (the daemon takes
-    // the latency a moment before it stamps the publish time: µs, a few ms under load), and
-    // frames are captured 33 ms apart: its stamp is the latest at or before that, within
-    // 30 ms.
-    let matched: Vec<Option<&Value>> = frames
-        .iter()
-        .map(|f| {
-            let est = capture_ns(f);
-            dets.range(est - 30_000_000..=est + 1_000_000)
-                .next_back()
-                .map(|(_, m)| m)
-        })
-        .collect();
+    // A frame's header stamp is its capture time, which watch prints.
+    let matched: Vec<Option<&Value>> = frames.iter().map(|f| dets.get(&capture_ns(f))).collect();
     let Some(first) = matched.iter().position(Option::is_some) else {
         return vec![format!(
             "Cyclone read none of the {} frames watch printed",
@@ -157,10 +146,7 @@ pub fn compare(
             "the first {first} frames watch printed never reached Cyclone"
         ));
     }
-    let in_table = frames
-        .iter()
-        .filter(|f| f["output_frame"] == "table")
-        .count();
+    let in_table = frames.iter().filter(|f| f["frame"] == "table").count();
     if in_table < 30 || frames.len() - in_table < 30 {
         bad.push(format!(
             "{in_table} of {} frames in the table frame: want both frames",
@@ -179,25 +165,9 @@ pub fn compare(
     for (i, f) in frames.iter().enumerate().skip(first) {
         let seq = &f["sequence"];
         let Some(d) = matched[i] else {
-            let est = capture_ns(f);
-            let near: Vec<String> = [dets.range(..est).next_back(), dets.range(est..).next()]
-                .into_iter()
-                .flatten()
-                .map(|(s, _)| format!("{:+.3} ms", (*s as f64 - est as f64) / 1e6))
-                .collect();
-            bad.push(format!(
-                "sequence {seq}: missing on DDS (nearest DDS stamps {near:?} from its capture \
-                 time, latency {} µs)",
-                f["latency_us"]
-            ));
+            bad.push(format!("sequence {seq}: missing on DDS"));
             continue;
         };
-        if i > first && matched[i - 1].is_some_and(|p| std::ptr::eq(p, d)) {
-            bad.push(format!(
-                "sequence {seq}: missing on DDS (its frame's stamp is the previous frame's)"
-            ));
-            continue;
-        }
         detections(f, d, &mut bad);
         let stamp = stamp_ns(&d["header"]);
         match markers.get(&stamp) {
@@ -207,7 +177,7 @@ pub fn compare(
                 marker_array(f, prev, m, i == first, &mut bad)
             }
         }
-        if f["output_frame"] == "table" {
+        if f["frame"] == "table" {
             match tf.get(&stamp) {
                 None => bad.push(format!("sequence {seq}: table frame without /tf")),
                 Some(t) => table_tf(f, t, &mut bad),
@@ -220,9 +190,9 @@ pub fn compare(
     bad
 }
 
-/// A frame's capture time from what watch prints: its publish time less its latency.
+/// A frame's capture time (`grab_time_ns`), as watch prints it.
 fn capture_ns(f: &Value) -> u64 {
-    f["publish_time_ns"].as_u64().unwrap() - f["latency_us"].as_u64().unwrap() * 1000
+    f["grab_time_ns"].as_u64().unwrap()
 }
 
 fn ids(f: &Value) -> BTreeSet<i64> {
@@ -244,7 +214,7 @@ fn detections(f: &Value, d: &Value, bad: &mut Vec<String>) {
     let header = &d["header"];
     check(
         header["frame_id"] == frame_id(f),
-        format!("frame_id {} for {}", header["frame_id"], f["output_frame"]),
+        format!("frame_id {} for {}", header["frame_id"], f["frame"]),
     );
     let objects = f["objects"].as_array().unwrap();
     let got = d["detections"].as_array().unwrap();
@@ -320,7 +290,7 @@ fn detections(f: &Value, d: &Value, bad: &mut Vec<String>) {
                 format!("track {t}: covariance"),
             );
         }
-        let (lo, hi) = (v3(&o["box"]["min"]), v3(&o["box"]["max"]));
+        let (lo, hi) = (v3(&o["box_min"]), v3(&o["box_max"]));
         let c = &g["bbox"]["center"];
         let centre: [f64; 3] = std::array::from_fn(|k| (lo[k] + hi[k]) / 2.0);
         let size: [f64; 3] = std::array::from_fn(|k| hi[k] - lo[k]);
@@ -389,7 +359,7 @@ fn marker_array(f: &Value, prev: Option<&Value>, m: &Value, first: bool, bad: &m
     for (o, pair) in f["objects"].as_array().unwrap().iter().zip(ms.chunks(2)) {
         let (bx, label) = (pair[0], pair[1]);
         let t = &o["track_id"];
-        let (lo, hi) = (v3(&o["box"]["min"]), v3(&o["box"]["max"]));
+        let (lo, hi) = (v3(&o["box_min"]), v3(&o["box_max"]));
         let centre: [f64; 3] = std::array::from_fn(|k| (lo[k] + hi[k]) / 2.0);
         let size: [f64; 3] = std::array::from_fn(|k| (hi[k] - lo[k]).max(1e-3));
         let ok = near(xyz(&bx["pose"]["position"]), centre, 1e-12)

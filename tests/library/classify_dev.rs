@@ -65,14 +65,14 @@ fn default_model_accuracy_floor_on_dev() {
     );
 }
 
-// Measured (docs/classification.md, session 3): at the calibrated threshold 0.81, TPR 0.870,
-// FPR 0.063, unclassified 0.067, worst class 0.30 (Distance_Tube, 14 of 20 unclassified).
-// These are regression floors, not the goals (which the default model does not reach on dev;
-// see the docs).
+// Measured (docs/classification.md, 2026-12-22): at the calibrated threshold 0.84, TPR 0.857,
+// FPR 0.000, unclassified 0.143, worst class 0.35 (Bearing, 13 of 20 unclassified). These are
+// regression floors, not the goals (which the default model does not reach on dev; see the
+// docs).
 const FLOOR_TPR: f64 = 0.84;
-const CEIL_FPR: f64 = 0.09;
-const CEIL_UNCL: f64 = 0.10;
-const FLOOR_CLASS: f64 = 0.2;
+const CEIL_FPR: f64 = 0.01;
+const CEIL_UNCL: f64 = 0.16;
+const FLOOR_CLASS: f64 = 0.3;
 
 #[test]
 fn svm_option_floor_on_dev() {
@@ -216,6 +216,63 @@ fn eval_json_has_the_documented_fields() {
 }
 
 #[test]
+fn eval_predictions_say_what_an_unclassified_cloud_was_torn_between() {
+    let Some(atwork) = xtiond::formats::datasets::dataset("atwork") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("p.jsonl");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["eval", "--json", "--model"])
+        .arg(fixture("default.model.json"))
+        .arg("--data")
+        .arg(atwork.join("dev"))
+        .arg("--predictions")
+        .arg(&file)
+        .output_within(180)
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let threshold = v["threshold"].as_f64().unwrap();
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&file)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 300);
+    let mut unclassified = 0usize;
+    for l in &lines {
+        let top = l["top_two"].as_array().unwrap();
+        assert_eq!(top.len(), 2, "{l}");
+        let (a, b) = (
+            top[0]["probability"].as_f64().unwrap(),
+            top[1]["probability"].as_f64().unwrap(),
+        );
+        assert!(a >= b && a <= 1.0 && b >= 0.0, "{l}");
+        match l["decision"].as_str().unwrap() {
+            "unclassified" => {
+                unclassified += 1;
+                // Neither reached the threshold: these are the two it could not choose from.
+                assert!(a < threshold, "{l}");
+            }
+            "unknown" => assert_eq!(top[0]["label"], "unknown", "{l}"),
+            d => {
+                assert_eq!(top[0]["label"], d, "{l}");
+                assert!(a >= threshold, "{l}");
+            }
+        }
+    }
+    // The same decisions as the metrics' one pass (whose filter floor may move a cloud that
+    // sits right at the threshold).
+    let un = (v["unclassified"].as_f64().unwrap() * 300.0).round() as usize;
+    assert!(unclassified.abs_diff(un) <= 3, "{unclassified} vs {un}");
+}
+
+#[test]
 fn cph_model_gives_yaw_on_dev() {
     let Some((clf, m)) = dev_metrics("cph.model.json") else {
         return;
@@ -224,11 +281,10 @@ fn cph_model_gives_yaw_on_dev() {
         "cph on dev: TPR {:.3} acc {:.3}",
         m.tpr, m.accuracy_no_reject
     );
-    // Measured: accuracy 0.590 at 0.5 (geometry only: black and grey profiles look alike). With
-    // the old per-cloud "towards the camera" up, every profile class scored 0; with the fitted
-    // table normal the large grey profile's camera-frame training views match its robot-frame
-    // dev clouds (measured 0.95 with k = 7 in session 2, 0.75 with the robot rule's k in
-    // session 3).
+    // Measured: accuracy 0.590 at 0.5 (geometry only: black and grey profiles look alike).
+    // With a per-cloud "towards the camera" up every profile class would score 0; with the
+    // fitted table normal the large grey profile's camera-frame training views match its
+    // robot-frame dev clouds (0.95 with k = 7, 0.75 with the k the robot rule selects).
     assert!(
         m.accuracy_no_reject >= 0.52,
         "CPH k-NN accuracy {}",

@@ -13,7 +13,7 @@ use xtiond::classify::evaluate::predict_dataset;
 use xtiond::classify::metrics::Metrics;
 use xtiond::classify::placement::placement_groups;
 use xtiond::classify::train::{self, TrainConfig};
-use xtiond::classify::{Classifier, Decision, Prediction};
+use xtiond::classify::{decide_open, top_classes, Classifier, Decision, Prediction};
 use xtiond::config::Config;
 use xtiond::features::FeatureSet;
 use xtiond::track::bayes::ViewKey;
@@ -128,9 +128,10 @@ fn plots(
     let rel = dir.join("reliability.png");
     xtiond::classify::plot::write_reliability(&rel, &series, &title)?;
     eprintln!(
-        "wrote {}, {} and {}",
+        "wrote {}, {}, {} and {}",
         files.confusion.display(),
         files.risk_coverage.display(),
+        files.per_class.display(),
         rel.display()
     );
     Ok(())
@@ -163,14 +164,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let data = a.data.as_ref().context("--data")?;
     let ds = Dataset::load(data).with_context(|| format!("loading {}", data.display()))?;
     let res = predict_dataset(&clf, &ds)?;
-    if let Some(p) = &a.predictions {
-        write_predictions(p, &clf, &ds, &res)?;
-    }
     let (threshold, rule) = match (a.threshold, clf.threshold()) {
         (Some(t), _) => (t, "--threshold"),
         (None, Some(t)) => (t, "the model's calibrated threshold"),
         (None, None) => (0.5, "default, the model has no calibration"),
     };
+    if let Some(p) = &a.predictions {
+        write_predictions(p, &clf, &ds, &res, threshold)?;
+    }
     let views = match a.views {
         ViewsArg::Placement => Views::Placement,
         ViewsArg::Random => Views::Random,
@@ -274,21 +275,34 @@ pub fn track_metrics(
     Ok((m, Reliability::of(&fused, 10)))
 }
 
-/// One JSON line per cloud.
+/// One JSON line per cloud: its decision at `threshold` from this one pass (the metrics' one
+/// pass goes through the tracker's filter, whose floor can move a cloud right at the threshold)
+/// and its two most probable hypotheses.
 fn write_predictions(
     path: &std::path::Path,
     clf: &Classifier,
     ds: &Dataset,
     res: &[(usize, Prediction)],
+    threshold: f32,
 ) -> anyhow::Result<()> {
     let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(f);
     for (s, (t, p)) in ds.samples.iter().zip(res) {
+        let decision = match decide_open(p, threshold) {
+            Decision::Class(c) => clf.classes()[c].clone(),
+            Decision::Unknown => "unknown".to_string(),
+            Decision::Unclassified => "unclassified".to_string(),
+        };
         let mut v = serde_json::json!({
             "path": s.path.display().to_string(),
             "class": clf.classes()[*t],
             "probabilities": p.probabilities,
             "top": clf.classes().get(p.best),
+            "decision": decision,
+            "top_two": top_classes(clf.classes(), &p.hypotheses(), 2)
+                .into_iter()
+                .map(|(label, probability)| serde_json::json!({"label": label, "probability": probability}))
+                .collect::<Vec<_>>(),
         });
         if let Some(n) = &p.novelty {
             v["novelty"] = serde_json::json!({
