@@ -69,14 +69,14 @@ pub struct PlotFiles {
     pub per_class: PathBuf,
 }
 
+/// A class's name and, per threshold, the fraction of its clouds decided right and wrong.
+pub type ClassCurve = (String, Vec<(f32, f64, f64)>);
+
 /// Per class (in `classes` order): at each threshold 0.50, 0.51, ..., 0.99, the fraction of
 /// its clouds decided right and decided as another class (`decide_open`: the unknown-object
 /// hypothesis counts as it does in the daemon). Where a class's coverage falls off is where
 /// the threshold, not the classifier, makes it unclassified.
-pub fn per_class_coverage(
-    classes: &[String],
-    results: &[(usize, Prediction)],
-) -> Vec<(String, Vec<(f32, f64, f64)>)> {
+pub fn per_class_coverage(classes: &[String], results: &[(usize, Prediction)]) -> Vec<ClassCurve> {
     classes
         .iter()
         .enumerate()
