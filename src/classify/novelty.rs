@@ -101,19 +101,35 @@ pub fn describe_with(p: &Prepared, features: Option<(&FeatureSet, &[f32])>) -> D
     let ln = |v: f32| v.max(1e-3).ln();
     let (mut e, mut r, mut c, mut g, mut m) = (None, None, None, None, None);
     if let Some((set, f)) = features {
-        let mut at = 0;
+        let at = taken();
+        let pick = |v: &[f32], names: &[usize]| -> Option<Vec<f32>> {
+            names.iter().map(|&i| v.get(i).copied()).collect()
+        };
+        let mut start = 0;
         for fam in set.families() {
             let n = fam.len();
-            let Some(v) = f.get(at..at + n) else { break };
-            match fam {
-                Family::Extents => e = Some([v[0], v[1], v[2]]),
-                Family::Radial => r = Some([v[n - 3], v[n - 2], v[n - 1]]),
-                Family::DampedChromaticity => c = Some([v[0], v[1], v[2], v[3]]),
-                Family::Grid => g = Some([v[n - 2], v[n - 1]]),
-                Family::SpreadRatios => m = v.try_into().ok(),
-                _ => {}
+            let Some(v) = f.get(start..start + n) else {
+                break;
+            };
+            let got = match fam {
+                Family::Extents => pick(v, &at.extents),
+                Family::Radial => pick(v, &at.robust),
+                Family::DampedChromaticity => pick(v, &at.chroma),
+                Family::Grid => pick(v, &at.fill),
+                Family::SpreadRatios => pick(v, &at.spread),
+                _ => None,
+            };
+            if let Some(x) = got {
+                match fam {
+                    Family::Extents => e = x.try_into().ok(),
+                    Family::Radial => r = x.try_into().ok(),
+                    Family::DampedChromaticity => c = x.try_into().ok(),
+                    Family::Grid => g = x.try_into().ok(),
+                    Family::SpreadRatios => m = x.try_into().ok(),
+                    _ => {}
+                }
             }
-            at += n;
+            start += n;
         }
     }
     let e = e.unwrap_or_else(|| extents::values(p));
@@ -149,6 +165,53 @@ pub fn describe_with(p: &Prepared, features: Option<(&FeatureSet, &[f32])>) -> D
         m[5],
         m[6],
     ]
+}
+
+/// Where, in its family's values, each value the description takes from a feature vector sits:
+/// looked up once by the values' names ([`Family::names`]), so a family whose values are
+/// reordered cannot hand the description the wrong ones.
+struct Taken {
+    extents: Vec<usize>,
+    robust: Vec<usize>,
+    chroma: Vec<usize>,
+    fill: Vec<usize>,
+    spread: Vec<usize>,
+}
+
+fn taken() -> &'static Taken {
+    static AT: std::sync::OnceLock<Taken> = std::sync::OnceLock::new();
+    AT.get_or_init(|| {
+        let of = |f: Family, names: &[&str]| -> Vec<usize> {
+            names
+                .iter()
+                .map(|n| {
+                    f.value_index(n)
+                        .unwrap_or_else(|| panic!("family {} has no value {n}", f.name()))
+                })
+                .collect()
+        };
+        Taken {
+            extents: of(Family::Extents, &["length", "width", "height"]),
+            robust: of(
+                Family::Radial,
+                &["robust_length", "robust_width", "robust_height"],
+            ),
+            chroma: of(Family::DampedChromaticity, &NAMES[7..11]),
+            fill: of(Family::Grid, &["density", "mean_abs_z"]),
+            spread: of(
+                Family::SpreadRatios,
+                &[
+                    "spread0",
+                    "spread1",
+                    "spread2",
+                    "spread1_over_spread0",
+                    "spread2_over_spread0",
+                    "spread2_over_spread1",
+                    "std_centroid_dist",
+                ],
+            ),
+        }
+    })
 }
 
 /// The fitted unknown-object hypothesis, stored in the model file.

@@ -22,98 +22,100 @@ use std::fmt;
 
 /// A feature family (declared in the order of its letter, which is the order of the values in
 /// a feature vector).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Family {
     /// A: oriented bounding box extents (length, width, height): 3.
-    #[serde(alias = "A")]
     Extents,
     /// B: the paper's colour (median, mean packed rgb): 2.
-    #[serde(alias = "B")]
     PackedColour,
     /// C: number of points (occupied voxels): 1.
-    #[serde(alias = "C")]
     Count,
     /// D: centre-of-mass offset + circle fits on the whole cloud and 8 slices: 28.
-    #[serde(alias = "D")]
     Circles,
     /// E: session-robust colour: per-channel medians, saturation, value, hue vector: 7.
-    #[serde(alias = "E")]
     Hsv,
     /// F: PCA spreads and ratios, centroid-distance statistics and histogram: 15.
-    #[serde(alias = "F")]
     SpreadHistogram,
     /// G: damped chromaticity, chroma and log intensity: 5.
-    #[serde(alias = "G")]
     DampedChromaticity,
     /// H: whole-cloud circle + COM offset, axial × radial histogram, robust extents: 19.
-    #[serde(alias = "H")]
     Radial,
     /// I: colour statistics: mean RGB, spread of S and V, 8-bin V histogram: 13.
-    #[serde(alias = "I")]
     HsvHistogram,
     /// J: slice profile (8 × 2 extents), 6 × 4 occupancy grid, density, mean |z|: 42.
-    #[serde(alias = "J")]
     Grid,
     /// K: the paper's D as its reference computes it (mean circles on the footprint plane and
     /// on 8 slices around the principal axis, signed COM offset): 28.
-    #[serde(alias = "K")]
     ReferenceCircles,
     /// L: mean chromaticity r, g, b: 3.
-    #[serde(alias = "L")]
     MeanChromaticity,
     /// M: PCA spreads, their three ratios, spread of the distance to the centroid: 7.
-    #[serde(alias = "M")]
     SpreadRatios,
 }
 
+/// Every family in vector order with its letter and its name: the one place either is written.
+/// The order is the enum's (a feature vector's order) and the letters run A, B, … along it, so
+/// a family added later goes at the end with the next letter; one inserted in the middle would
+/// re-letter every model file written with letters, and the tests refuse it.
+const TABLE: [(Family, char, &str); 13] = [
+    (Family::Extents, 'A', "extents"),
+    (Family::PackedColour, 'B', "packed_colour"),
+    (Family::Count, 'C', "count"),
+    (Family::Circles, 'D', "circles"),
+    (Family::Hsv, 'E', "hsv"),
+    (Family::SpreadHistogram, 'F', "spread_histogram"),
+    (Family::DampedChromaticity, 'G', "damped_chromaticity"),
+    (Family::Radial, 'H', "radial"),
+    (Family::HsvHistogram, 'I', "hsv_histogram"),
+    (Family::Grid, 'J', "grid"),
+    (Family::ReferenceCircles, 'K', "reference_circles"),
+    (Family::MeanChromaticity, 'L', "mean_chromaticity"),
+    (Family::SpreadRatios, 'M', "spread_ratios"),
+];
+
 impl Family {
-    pub const ALL: [Family; 13] = [
-        Family::Extents,
-        Family::PackedColour,
-        Family::Count,
-        Family::Circles,
-        Family::Hsv,
-        Family::SpreadHistogram,
-        Family::DampedChromaticity,
-        Family::Radial,
-        Family::HsvHistogram,
-        Family::Grid,
-        Family::ReferenceCircles,
-        Family::MeanChromaticity,
-        Family::SpreadRatios,
-    ];
+    /// Every family, in vector order ([`TABLE`]'s).
+    pub const ALL: [Family; 13] = {
+        let mut all = [Family::Extents; 13];
+        let mut i = 0;
+        while i < TABLE.len() {
+            all[i] = TABLE[i].0;
+            i += 1;
+        }
+        all
+    };
+
+    fn row(self) -> &'static (Family, char, &'static str) {
+        TABLE
+            .iter()
+            .find(|r| r.0 == self)
+            .expect("every family is in TABLE")
+    }
 
     /// The family's name (command line, config, model files).
     pub fn name(self) -> &'static str {
-        match self {
-            Family::Extents => "extents",
-            Family::PackedColour => "packed_colour",
-            Family::Count => "count",
-            Family::Circles => "circles",
-            Family::Hsv => "hsv",
-            Family::SpreadHistogram => "spread_histogram",
-            Family::DampedChromaticity => "damped_chromaticity",
-            Family::Radial => "radial",
-            Family::HsvHistogram => "hsv_histogram",
-            Family::Grid => "grid",
-            Family::ReferenceCircles => "reference_circles",
-            Family::MeanChromaticity => "mean_chromaticity",
-            Family::SpreadRatios => "spread_ratios",
-        }
+        self.row().2
     }
 
     /// The family's first name, a letter A–M (still accepted everywhere).
     pub fn letter(self) -> char {
-        (b'A' + Family::ALL.iter().position(|&f| f == self).unwrap_or(0) as u8) as char
+        self.row().1
     }
 
     /// The family of a name or letter (case-insensitive, `-` for `_`).
     pub fn from_name(s: &str) -> Option<Family> {
         let s = s.trim().to_ascii_lowercase().replace('-', "_");
-        Family::ALL.into_iter().find(|f| {
-            f.name() == s || (s.len() == 1 && f.letter().to_ascii_lowercase().to_string() == s)
-        })
+        TABLE
+            .iter()
+            .find(|(_, letter, name)| {
+                *name == s || (s.len() == 1 && letter.to_ascii_lowercase().to_string() == s)
+            })
+            .map(|r| r.0)
+    }
+
+    /// Where the value `name` sits in the family's values ([`Family::names`]).
+    pub fn value_index(self, name: &str) -> Option<usize> {
+        self.names().iter().position(|n| n == name)
     }
 
     /// Every name with its letter, for messages: "extents (A), packed_colour (B), ...".
@@ -236,6 +238,29 @@ impl Family {
                 "std_centroid_dist",
             ]),
         }
+    }
+}
+
+/// Model files name a family by its name; files written before the names by its letter.
+impl Serialize for Family {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for Family {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Family, D::Error> {
+        let s = String::deserialize(d)?;
+        TABLE
+            .iter()
+            .find(|(_, letter, name)| *name == s || (s.len() == 1 && s.starts_with(*letter)))
+            .map(|r| r.0)
+            .ok_or_else(|| {
+                serde::de::Error::custom(format!(
+                    "unknown feature family {s:?} (known: {})",
+                    Family::catalogue()
+                ))
+            })
     }
 }
 
@@ -368,4 +393,44 @@ impl fmt::Display for FeatureSet {
 /// The paper's 34 features (extents, packed_colour, count, circles = A, B, C, D) of a cloud.
 pub fn features34(points: &[[f32; 3]], colors: &[[u8; 3]]) -> Vec<f32> {
     FeatureSet::paper_full().compute(points, colors)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_table_is_in_vector_order_and_lettered_a_to_m() {
+        for (i, (f, letter, name)) in TABLE.iter().enumerate() {
+            assert_eq!(Family::ALL[i], *f);
+            assert_eq!(*letter, (b'A' + i as u8) as char, "{name}");
+            if i > 0 {
+                assert!(TABLE[i - 1].0 < *f, "{name} is out of the enum's order");
+            }
+            assert_eq!(Family::from_name(name), Some(*f));
+            assert_eq!(Family::from_name(&letter.to_string()), Some(*f));
+            assert_eq!(f.names().len(), f.len(), "{name}");
+        }
+        // Letters model files were written with stay what they were.
+        assert_eq!(Family::Extents.letter(), 'A');
+        assert_eq!(Family::Radial.letter(), 'H');
+        assert_eq!(Family::SpreadRatios.letter(), 'M');
+    }
+
+    #[test]
+    fn model_files_name_families_and_still_read_letters() {
+        let set = FeatureSet::parse("A,C,H,M").unwrap();
+        let json = serde_json::to_string(&set).unwrap();
+        assert_eq!(json, r#"["extents","count","radial","spread_ratios"]"#);
+        let back: FeatureSet = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, set);
+        let old: FeatureSet = serde_json::from_str(r#"["A","C","H","M"]"#).unwrap();
+        assert_eq!(old, set);
+        let e = serde_json::from_str::<Family>(r#""Z""#)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown feature family \"Z\""), "{e}");
+        // Case and dashes are for the command line; files hold the exact spelling.
+        assert!(serde_json::from_str::<Family>(r#""Extents""#).is_err());
+    }
 }

@@ -67,7 +67,7 @@ const MODELS: [(&str, &str); 4] = [
     ),
     (
         "default.model.json",
-        "709fb518902ba4c2bf19fd27d8a545edeef4d51447c79b2b9f0abfa875b48f1d",
+        "7b59be79bc6c55740adedb73bd9128a0547c809b5112dc90589360164ef9dba1",
     ),
 ];
 
