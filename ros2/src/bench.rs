@@ -39,6 +39,10 @@ pub struct Args {
     /// DDS domain of the run.
     #[arg(long, default_value_t = 230)]
     pub domain: u16,
+    /// Also write every frame's times here (CSV: capture, daemon publish, reader receive; ns
+    /// since the epoch), to look at the tail.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
 }
 
 /// A child process killed when dropped.
@@ -261,6 +265,18 @@ fn measure(a: &Args, recording: &Path, daemon_bin: &Path, dir: &Path) -> anyhow:
         .iter()
         .filter_map(|(stamp, publish)| got.get(stamp).map(|r| r.saturating_sub(*publish)))
         .collect();
+    if let Some(path) = &a.csv {
+        let mut rows: Vec<(u64, u64, u64)> = published
+            .iter()
+            .filter_map(|(stamp, publish)| got.get(stamp).map(|r| (*stamp, *publish, *r)))
+            .collect();
+        rows.sort_unstable();
+        let mut text = String::from("capture_ns,publish_ns,receive_ns\n");
+        for (c, p, r) in rows {
+            text += &format!("{c},{p},{r}\n");
+        }
+        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    }
     lat.sort_unstable();
     let missing = published.len() - lat.len();
     println!(
