@@ -80,12 +80,12 @@ pub const NAMES: [&str; DIMS] = [
     // density and mean height, family M).
     "density",
     "mean_abs_height",
-    "spread0",
-    "spread1",
-    "spread2",
-    "spread1_over_spread0",
-    "spread2_over_spread0",
-    "spread2_over_spread1",
+    "spread_axis0",
+    "spread_axis1",
+    "spread_axis2",
+    "spread_ratio_1_0",
+    "spread_ratio_2_0",
+    "spread_ratio_2_1",
     "std_centroid_distance",
 ];
 
@@ -198,18 +198,8 @@ fn taken() -> &'static Taken {
             ),
             chroma: of(Family::DampedChromaticity, &NAMES[7..11]),
             fill: of(Family::Grid, &["density", "mean_abs_z"]),
-            spread: of(
-                Family::SpreadRatios,
-                &[
-                    "spread0",
-                    "spread1",
-                    "spread2",
-                    "spread1_over_spread0",
-                    "spread2_over_spread0",
-                    "spread2_over_spread1",
-                    "std_centroid_dist",
-                ],
-            ),
+            // All of family M, in its own order.
+            spread: (0..Family::SpreadRatios.len()).collect(),
         }
     })
 }

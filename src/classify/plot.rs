@@ -175,12 +175,9 @@ fn per_class(
     let curves = per_class_coverage(classes, results);
     let root = BitMapBackend::new(path, PER_CLASS.size).into_drawing_area();
     let mut chart = panel(&root, &PER_CLASS, title, 0.5f32..1f32)?;
-    let k = curves.len().max(1);
     for (i, (name, c)) in curves.iter().enumerate() {
-        // Hues spread around the wheel, alternately darker, so neighbours differ.
-        let h = i as f64 / k as f64;
-        let l = if i % 2 == 0 { 0.38 } else { 0.55 };
-        let (r, g, b) = hsl(h, 0.75, l);
+        // The classes' colours of the annotated images, darkened to read on white.
+        let [r, g, b] = crate::draw::palette(i as u32).map(|v| (v as f32 * 0.7) as u8);
         let colour = RGBColor(r, g, b);
         let pts: Vec<(f32, f64)> = c.iter().map(|v| (v.0, v.1)).collect();
         trace(&mut chart, Stroke::Solid, pts, colour, name.as_str())?;
@@ -196,24 +193,6 @@ fn per_class(
     legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
     root.present()?;
     Ok(())
-}
-
-/// RGB of a hue (0..1), saturation and lightness.
-fn hsl(h: f64, s: f64, l: f64) -> (u8, u8, u8) {
-    let c = (1.0 - (2.0 * l - 1.0).abs()) * s;
-    let hp = h * 6.0;
-    let x = c * (1.0 - (hp % 2.0 - 1.0).abs());
-    let (r, g, b) = match hp as u32 {
-        0 => (c, x, 0.0),
-        1 => (x, c, 0.0),
-        2 => (0.0, c, x),
-        3 => (0.0, x, c),
-        4 => (x, 0.0, c),
-        _ => (c, 0.0, x),
-    };
-    let m = l - c / 2.0;
-    let to = |v: f64| ((v + m) * 255.0).round().clamp(0.0, 255.0) as u8;
-    (to(r), to(g), to(b))
 }
 
 fn confusion(
