@@ -293,14 +293,12 @@ fn a_flood_of_changes_costs_the_pipeline_no_frame() {
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let _daemon = DaemonProcess::spawn(&cfg);
     let client = streaming(&ipc);
-    let period = Duration::from_secs(2);
-    // (processed, dropped) over `period`, while `during` runs.
-    let measure = |during: &mut dyn FnMut()| {
+    // (processed, dropped, config versions, how long) while `during` returns true.
+    let measure = |during: &mut dyn FnMut(Duration) -> bool| {
         let before = client.status(Duration::from_secs(5)).unwrap();
         let t0 = Instant::now();
-        while t0.elapsed() < period {
-            during();
-        }
+        while during(t0.elapsed()) {}
+        let took = t0.elapsed();
         std::thread::sleep(Duration::from_millis(300));
         let after = client.status(Duration::from_secs(5)).unwrap();
         assert_eq!(after.frames_failed, 0, "{}", after.last_error());
@@ -308,11 +306,17 @@ fn a_flood_of_changes_costs_the_pipeline_no_frame() {
             after.frames_processed - before.frames_processed,
             after.frames_dropped_pipeline - before.frames_dropped_pipeline,
             after.config_version - before.config_version,
+            took,
         )
     };
-    let quiet = measure(&mut || std::thread::sleep(Duration::from_millis(50)));
+    // The flood: at least 8 changes, each checked by a trial of the whole pipeline below its
+    // priority (on a busy machine that takes longer than on a quiet one, so the window is as
+    // long as the 8 take, up to 30 s); then a quiet window as long.
     let (mut answered, mut accepted) = (0u64, 0u64);
-    let flood = measure(&mut || {
+    let flood = measure(&mut |t| {
+        if answered >= 8 && t >= Duration::from_secs(2) || t >= Duration::from_secs(30) {
+            return false;
+        }
         let a = match answered % 4 {
             0 => "classify.threshold=0.65",
             1 => "segment.plane_distance=0.012",
@@ -327,18 +331,22 @@ fn a_flood_of_changes_costs_the_pipeline_no_frame() {
         }
         answered += 1;
         accepted += ok as u64;
+        true
     });
+    let span = flood.3;
+    let quiet = measure(&mut |t| {
+        std::thread::sleep(Duration::from_millis(50));
+        t < span
+    });
+    let rate = |m: &(u64, u64, u64, Duration)| m.0 as f64 / m.3.as_secs_f64();
     eprintln!(
-        "quiet: {} processed, {} dropped; flood of {answered} changes ({accepted} accepted): {} processed, {} dropped",
-        quiet.0, quiet.1, flood.0, flood.1
+        "flood of {answered} changes ({accepted} accepted) in {:.1} s: {} processed, {} dropped; quiet {:.1} s: {} processed, {} dropped",
+        flood.3.as_secs_f64(), flood.0, flood.1, quiet.3.as_secs_f64(), quiet.0, quiet.1
     );
-    assert!(
-        answered >= 8,
-        "only {answered} changes answered in {period:?}"
-    );
+    assert!(answered >= 8, "only {answered} changes answered in 30 s");
     assert_eq!(flood.2, accepted, "every accepted change counted once");
     assert!(
-        flood.1 <= quiet.1 + 2 && flood.0 as f64 >= 0.9 * quiet.0 as f64,
+        flood.1 <= quiet.1 + 2 && rate(&flood) >= 0.9 * rate(&quiet),
         "the flood cost the pipeline frames: quiet {quiet:?}, flood {flood:?}"
     );
 }
