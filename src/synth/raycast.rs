@@ -99,15 +99,22 @@ fn hit_object(obj: &Object, id: usize, o: V3, d: V3) -> Option<Hit> {
                 );
             }
         }
-        Shape::Cylinder { radius, .. } | Shape::Ring { outer: radius, .. } => {
+        Shape::Cylinder { radius, .. }
+        | Shape::Ring { outer: radius, .. }
+        | Shape::Cup { outer: radius, .. } => {
             let inner = match obj.shape {
-                Shape::Ring { inner, .. } => inner,
+                Shape::Ring { inner, .. } | Shape::Cup { inner, .. } => inner,
+                _ => 0.0,
+            };
+            // a cup's inside ends at its floor, one wall thickness above its bottom
+            let floor = match obj.shape {
+                Shape::Cup { outer, inner, .. } => outer - inner,
                 _ => 0.0,
             };
             let a = ld[0] * ld[0] + ld[1] * ld[1];
             let b = 2.0 * (lo[0] * ld[0] + lo[1] * ld[1]);
             let cc = lo[0] * lo[0] + lo[1] * lo[1];
-            let side = |r: f64, enter: bool| -> Option<(f64, V3)> {
+            let side = |r: f64, enter: bool, z0: f64| -> Option<(f64, V3)> {
                 if a < 1e-15 {
                     return None;
                 }
@@ -122,7 +129,7 @@ fn hit_object(obj: &Object, id: usize, o: V3, d: V3) -> Option<Hit> {
                     (-b + q) / (2.0 * a)
                 };
                 let p = add(lo, mul(ld, t));
-                if t > EPS && p[2] >= 0.0 && p[2] <= h {
+                if t > EPS && p[2] >= z0 && p[2] <= h {
                     let n = if enter {
                         [p[0] / r, p[1] / r, 0.0]
                     } else {
@@ -133,7 +140,7 @@ fn hit_object(obj: &Object, id: usize, o: V3, d: V3) -> Option<Hit> {
                     None
                 }
             };
-            if let Some((t, n)) = side(radius, true) {
+            if let Some((t, n)) = side(radius, true, 0.0) {
                 nearer(
                     &mut best,
                     Hit {
@@ -144,13 +151,28 @@ fn hit_object(obj: &Object, id: usize, o: V3, d: V3) -> Option<Hit> {
                 );
             }
             if inner > 0.0 {
-                if let Some((t, n)) = side(inner, false) {
+                if let Some((t, n)) = side(inner, false, floor) {
                     nearer(
                         &mut best,
                         Hit {
                             t,
                             surface: id,
                             normal: to_world(n),
+                        },
+                    );
+                }
+            }
+            // a cup's floor, seen through its opening
+            if floor > 0.0 && ld[2].abs() > 1e-15 {
+                let t = (floor - lo[2]) / ld[2];
+                let p = add(lo, mul(ld, t));
+                if p[0] * p[0] + p[1] * p[1] <= inner * inner {
+                    nearer(
+                        &mut best,
+                        Hit {
+                            t,
+                            surface: id,
+                            normal: to_world([0.0, 0.0, 1.0]),
                         },
                     );
                 }
@@ -165,7 +187,9 @@ fn hit_object(obj: &Object, id: usize, o: V3, d: V3) -> Option<Hit> {
                         Hit {
                             t,
                             surface: id,
-                            normal: [0.0, 0.0, 1.0],
+                            // the top's normal turns with a leaning object (exactly +Z
+                            // for an upright one)
+                            normal: to_world([0.0, 0.0, 1.0]),
                         },
                     );
                 }

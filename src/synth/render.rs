@@ -61,12 +61,16 @@ pub struct Rendered {
     pub truth: Truth,
 }
 
-/// Label of surface `s` (mOSD convention).
-fn label_of(s: usize) -> u16 {
+/// Label of surface `s` (mOSD convention): 0 floor, 1 table, 20, 30, ... the objects, a
+/// part taking its object's label.
+fn label_of(cfg: &SynthConfig, s: usize) -> u16 {
     match s {
         0 => 0,
         1 => 1,
-        k => (k * 10) as u16,
+        k => match cfg.objects.get(k - 2).and_then(|o| o.part_of) {
+            Some(whole) => ((whole + 2) * 10) as u16,
+            None => (k * 10) as u16,
+        },
     }
 }
 
@@ -94,6 +98,19 @@ fn validate(cfg: &SynthConfig) -> Result<(), SynthError> {
     let t = cfg.tilt[0] * cfg.tilt[0] + cfg.tilt[1] * cfg.tilt[1];
     if (t - 1.0).abs() > 1e-6 || cfg.tilt[1] <= 0.0 {
         return bad("tilt must be a unit (cos, sin) pointing down");
+    }
+    for (i, o) in cfg.objects.iter().enumerate() {
+        if let Some(w) = o.part_of {
+            if w >= i || cfg.objects[w].part_of.is_some() {
+                return Err(SynthError::Param(format!(
+                    "object `{}` is a part of object {w}, which must be an earlier whole object",
+                    o.name
+                )));
+            }
+        }
+    }
+    if cfg.objects.len() > 6000 {
+        return bad("at most 6000 objects (labels are 16-bit)");
     }
     Ok(())
 }
@@ -187,7 +204,7 @@ pub fn render(cfg: &SynthConfig) -> Result<Rendered, SynthError> {
             if surf[i] == usize::MAX || drop_geom[i] {
                 0
             } else {
-                label_of(surf[i])
+                label_of(cfg, surf[i])
             }
         })
         .collect();
@@ -260,6 +277,9 @@ pub fn render(cfg: &SynthConfig) -> Result<Rendered, SynthError> {
     // Truth.
     let mut objects = Vec::new();
     for (oi, obj) in cfg.objects.iter().enumerate() {
+        if obj.part_of.is_some() {
+            continue; // drawn with its object's label
+        }
         let e = obj.extents();
         let hgt = obj.height();
         let centroid = pose.to_cam(obj.point_to_table([0.0, 0.0, hgt / 2.0]));
@@ -279,7 +299,7 @@ pub fn render(cfg: &SynthConfig) -> Result<Rendered, SynthError> {
                 }
             }
         }
-        let lab = label_of(2 + oi);
+        let lab = label_of(cfg, 2 + oi);
         let mut px = 0usize;
         let mut pb = [u32::MAX, u32::MAX, 0, 0];
         let mut vsum = [0f64; 3];

@@ -16,6 +16,9 @@ pub enum Shape {
     Cylinder { radius: f64, height: f64 },
     /// A nut-like ring: outer and inner radius, height.
     Ring { outer: f64, inner: f64, height: f64 },
+    /// An open cup (a mug, a jar without its lid, a deep bowl): outer and inner radius,
+    /// height; its floor is as thick as its wall.
+    Cup { outer: f64, inner: f64, height: f64 },
 }
 
 /// An object standing on the table (table coordinates: X right, Y away from the camera, Z up,
@@ -35,6 +38,10 @@ pub struct Object {
     /// Lean as (cos, sin) of a rotation about the object's own x axis through its bottom
     /// centre ([1, 0]: upright); a leaning object rests on its neighbour.
     pub lean: [f64; 2],
+    /// A part of another object (its index in [`SynthConfig::objects`], which must come
+    /// first): a jar's lid, a mug's handle, the second colour of a two-tone box. A part is
+    /// drawn with that object's label and has no truth entry of its own.
+    pub part_of: Option<usize>,
 }
 
 impl Object {
@@ -48,6 +55,15 @@ impl Object {
             color,
             base: 0.0,
             lean: [1.0, 0.0],
+            part_of: None,
+        }
+    }
+
+    /// This object as a part of object `whole` (an index into the scene's objects).
+    pub fn part_of(self, whole: usize) -> Self {
+        Object {
+            part_of: Some(whole),
+            ..self
         }
     }
 
@@ -103,7 +119,9 @@ impl Object {
     pub(super) fn height(&self) -> f64 {
         match self.shape {
             Shape::Box { size } => size[2],
-            Shape::Cylinder { height, .. } | Shape::Ring { height, .. } => height,
+            Shape::Cylinder { height, .. }
+            | Shape::Ring { height, .. }
+            | Shape::Cup { height, .. } => height,
         }
     }
     /// Size along (local x, local y, z).
@@ -111,7 +129,9 @@ impl Object {
         match self.shape {
             Shape::Box { size } => size,
             Shape::Cylinder { radius, height } => [2.0 * radius, 2.0 * radius, height],
-            Shape::Ring { outer, height, .. } => [2.0 * outer, 2.0 * outer, height],
+            Shape::Ring { outer, height, .. } | Shape::Cup { outer, height, .. } => {
+                [2.0 * outer, 2.0 * outer, height]
+            }
         }
     }
 }
@@ -143,6 +163,7 @@ const BLUE: [u8; 3] = [40, 70, 190];
 const GREEN: [u8; 3] = [50, 160, 60];
 const YELLOW: [u8; 3] = [220, 190, 40];
 const STEEL: [u8; 3] = [150, 150, 140];
+const WHITE: [u8; 3] = [225, 225, 220];
 
 // cos/sin of the angles used, as literals (deterministic everywhere).
 const COS50: f64 = 0.642_787_609_686_539_3;
@@ -224,7 +245,20 @@ impl Default for SynthConfig {
 /// Named scenes besides the default tabletop (`xtiond gen-fixture --scene NAME`): the cases
 /// where objects touch, which Euclidean clustering merges and the organized segmentation must
 /// keep apart.
-pub const SCENES: [&str; 6] = ["table", "touching", "stacked", "book", "leaning", "clutter"];
+pub const SCENES: [&str; 12] = [
+    "table",
+    "touching",
+    "stacked",
+    "book",
+    "leaning",
+    "clutter",
+    "big_boxes",
+    "jars",
+    "mugs",
+    "side_by_side",
+    "two_tone",
+    "occluded",
+];
 
 // cos/sin of more angles, as literals.
 const COS15: f64 = 0.965_925_826_289_068_3;
@@ -298,6 +332,167 @@ impl SynthConfig {
                 Object::new("box", b([0.08, 0.12, 0.15]), [0.05, 0.6], upright, GREEN),
                 Object::new("can", CAN, [-0.07, 0.6], [0.0, 1.0], YELLOW).leaning([COS25, SIN25]),
             ],
+            // two large boxes close to the camera (their near top corners 0.5 m away), each
+            // turned to show two side faces and its top: faces that meet at convex creases
+            "big_boxes" => {
+                cfg.camera_height = 0.5;
+                vec![
+                    Object::new(
+                        "left_box",
+                        b([0.16, 0.12, 0.14]),
+                        [-0.12, 0.36],
+                        [COS35, SIN35],
+                        RED,
+                    ),
+                    Object::new(
+                        "right_box",
+                        b([0.14, 0.14, 0.16]),
+                        [0.13, 0.38],
+                        [COS50, -SIN50],
+                        BLUE,
+                    ),
+                ]
+            }
+            // two jars, each with a lid of another colour: one a little wider than its jar,
+            // one as wide
+            "jars" => {
+                let jar = Object::new("jar", CAN, [-0.08, 0.55], upright, GREEN);
+                let lid = Object::new(
+                    "jar_lid",
+                    Shape::Cylinder {
+                        radius: 0.036,
+                        height: 0.018,
+                    },
+                    [-0.08, 0.55],
+                    upright,
+                    RED,
+                )
+                .on(&jar)
+                .part_of(0);
+                let pot = Object::new(
+                    "pot",
+                    Shape::Cylinder {
+                        radius: 0.042,
+                        height: 0.09,
+                    },
+                    [0.09, 0.58],
+                    upright,
+                    YELLOW,
+                );
+                let cap = Object::new(
+                    "pot_lid",
+                    Shape::Cylinder {
+                        radius: 0.042,
+                        height: 0.025,
+                    },
+                    [0.09, 0.58],
+                    upright,
+                    STEEL,
+                )
+                .on(&pot)
+                .part_of(2);
+                vec![jar, lid, pot, cap]
+            }
+            // two open mugs, each with a square handle (two arms from its wall and a grip
+            // between them, 1 cm thick) to the left or to the right: a thin loop that meets
+            // its mug at two places, the background seen through it
+            "mugs" => {
+                let mut v = Vec::new();
+                for (k, (at, side, color)) in [([-0.1, 0.56], -1.0, BLUE), ([0.1, 0.6], 1.0, RED)]
+                    .into_iter()
+                    .enumerate()
+                {
+                    let whole = v.len();
+                    let mug = Object::new(
+                        &format!("mug{k}"),
+                        Shape::Cup {
+                            outer: 0.04,
+                            inner: 0.036,
+                            height: 0.095,
+                        },
+                        at,
+                        upright,
+                        color,
+                    );
+                    // from 2 mm inside the wall out to 6.8 cm from the axis
+                    let arm = |z: f64| Object {
+                        base: z,
+                        ..Object::new(
+                            &format!("mug{k}_arm"),
+                            b([0.03, 0.01, 0.01]),
+                            [at[0] + side * 0.053, at[1]],
+                            upright,
+                            WHITE,
+                        )
+                    };
+                    let grip = Object {
+                        base: 0.02,
+                        ..Object::new(
+                            &format!("mug{k}_grip"),
+                            b([0.01, 0.01, 0.07]),
+                            [at[0] + side * 0.063, at[1]],
+                            upright,
+                            WHITE,
+                        )
+                    };
+                    v.push(mug);
+                    for part in [arm(0.02), arm(0.08), grip] {
+                        v.push(part.part_of(whole));
+                    }
+                }
+                v
+            }
+            // two boxes of different colours side by side, touching, their fronts in one
+            // plane: no depth step between them, only the colour changes
+            "side_by_side" => vec![
+                Object::new(
+                    "tall_box",
+                    b([0.10, 0.08, 0.12]),
+                    [-0.05, 0.55],
+                    upright,
+                    RED,
+                ),
+                Object::new(
+                    "low_box",
+                    b([0.09, 0.08, 0.08]),
+                    [0.045, 0.55],
+                    upright,
+                    BLUE,
+                ),
+            ],
+            // one box painted in two colours (a lower and an upper half) beside a plain one:
+            // a colour edge inside one object
+            "two_tone" => {
+                let lower = Object::new(
+                    "two_tone",
+                    b([0.12, 0.08, 0.06]),
+                    [-0.06, 0.55],
+                    upright,
+                    BLUE,
+                );
+                let upper = Object::new(
+                    "two_tone_top",
+                    b([0.12, 0.08, 0.06]),
+                    [-0.06, 0.55],
+                    upright,
+                    YELLOW,
+                )
+                .on(&lower)
+                .part_of(0);
+                vec![
+                    lower,
+                    upper,
+                    Object::new("plain", CAN, [0.12, 0.6], upright, GREEN),
+                ]
+            }
+            // a book lying flat with a box standing across it (1.5 cm over its front and back
+            // edges): the book is seen in two pieces, left and right of the box
+            "occluded" => {
+                let book = Object::new("book", b([0.24, 0.16, 0.03]), [0.0, 0.55], upright, BLUE);
+                let stand =
+                    Object::new("box", b([0.06, 0.19, 0.14]), [0.01, 0.55], upright, RED).on(&book);
+                vec![book, stand]
+            }
             // seventeen small objects in rows, 3-4 cm apart: a busy frame for the view's labels
             "clutter" => (0..17)
                 .map(|k| {
