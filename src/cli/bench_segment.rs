@@ -80,7 +80,75 @@ struct FrameResult {
     clusters: usize,
     sizes: Vec<usize>,
     counts: xtiond::pipeline::StageCounts,
+    cues: xtiond::pipeline::CueCounts,
     quality: Option<(Quality, FrameDetail)>,
+    /// Where the pixels of each missed object went (object id, fate).
+    fates: Vec<(u32, Fate)>,
+}
+
+/// Where the valid pixels of one object went.
+#[derive(Debug, Default, Clone, Copy, serde::Serialize)]
+struct Fate {
+    /// In its best cluster, and in other clusters.
+    best: u32,
+    other_clusters: u32,
+    /// Outside the crop box.
+    cropped: u32,
+    /// On the support plane (within `plane_distance` of it) or below it.
+    support: u32,
+    /// Candidates (in the box, above the plane) that no cluster took: dropped as too small
+    /// (or too large), or never reached.
+    unclustered: u32,
+}
+
+impl Fate {
+    fn add(&mut self, o: &Fate) {
+        self.best += o.best;
+        self.other_clusters += o.other_clusters;
+        self.cropped += o.cropped;
+        self.support += o.support;
+        self.unclustered += o.unclustered;
+    }
+}
+
+/// The fate of every valid pixel of object `object` (label / 10) of a frame.
+fn fate(
+    t: &super::segment::Truth<'_>,
+    pred: &[u32],
+    plane: Option<[f32; 4]>,
+    cfg: &xtiond::config::SegmentConfig,
+    object: u32,
+    best: u32,
+) -> Fate {
+    let mut f = Fate::default();
+    for (i, (&p, &l)) in t.points.iter().zip(t.labels).enumerate() {
+        if l < 20 || l / 10 != object || !p.iter().all(|c| c.is_finite()) {
+            continue;
+        }
+        let c = pred.get(i).copied().unwrap_or(0);
+        let inside = (0..3).all(|a| p[a] >= cfg.crop_min[a] && p[a] <= cfg.crop_max[a]);
+        let above = plane
+            .is_none_or(|m| m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3] > cfg.plane_distance);
+        if c != 0 && c == best {
+            f.best += 1;
+        } else if c != 0 {
+            f.other_clusters += 1;
+        } else if !inside {
+            f.cropped += 1;
+        } else if !above {
+            f.support += 1;
+        } else {
+            f.unclustered += 1;
+        }
+    }
+    f
+}
+
+fn fate_text(f: &Fate) -> String {
+    format!(
+        "in its best cluster {}, in other clusters {}, outside the crop box {}, on the support plane {}, candidates in no cluster {}",
+        f.best, f.other_clusters, f.cropped, f.support, f.unclustered
+    )
 }
 
 /// How badly a frame failed: missed + single-part over + under objects, then 1 - overlap F.
@@ -217,11 +285,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut any_q = false;
     for f in &frames {
         let s = f.segment(&mut seg)?;
-        let q = f.cloud().and_then(|c| {
-            c.labels.as_ref().map(|gt| {
-                let pred = seg.point_labels();
-                quality::score_detailed(&c.points, gt, &pred)
-            })
+        let mut fates = Vec::new();
+        let q = f.truth().map(|t| {
+            let pred = seg.point_labels();
+            let (q, d) = quality::score_detailed(&t.points, t.labels, &pred);
+            for o in d.objects.iter().filter(|o| o.missed()) {
+                let fa = fate(&t, &pred, s.plane, &cfg.segment, o.object, o.best_cluster);
+                fates.push((o.object, fa));
+            }
+            (q, d)
         });
         if let Some((q, _)) = &q {
             total_q.add(q);
@@ -232,7 +304,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             clusters: s.clusters.len(),
             sizes: s.clusters.iter().map(|c| c.points.len()).collect(),
             counts: s.counts,
+            cues: s.cues,
             quality: q,
+            fates,
         });
     }
 
@@ -266,6 +340,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 serde_json::json!({
                     "input": r.name,
                     "counts": r.counts,
+                    "cues": r.cues,
                     "clusters": r.clusters,
                     "cluster_sizes": r.sizes,
                     "quality": r.quality.as_ref().map(|q| &q.0),
@@ -276,10 +351,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .into_iter()
             .map(|r| {
                 let (q, d) = r.quality.as_ref().unwrap();
+                let fates: Vec<_> = r
+                    .fates
+                    .iter()
+                    .map(|(o, f)| serde_json::json!({"object": o, "pixels": f}))
+                    .collect();
                 serde_json::json!({
                     "input": r.name,
                     "quality": super::segment::quality_json(q),
                     "failures": failures_json(d),
+                    "missed_pixels": fates,
                 })
             })
             .collect();
@@ -354,7 +435,35 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 for l in failures_text(d) {
                     println!("{l}");
                 }
+                for (o, f) in &r.fates {
+                    println!("  object {o}'s pixels: {}", fate_text(f));
+                }
             }
+            let mut all = Fate::default();
+            for r in &results {
+                for (_, f) in &r.fates {
+                    all.add(f);
+                }
+            }
+            println!(
+                "pixels of all missed objects (every frame): {}",
+                fate_text(&all)
+            );
+        }
+        let mut cues = xtiond::pipeline::CueCounts::default();
+        for r in &results {
+            let c = &r.cues;
+            cues.convex_folds += c.convex_folds;
+            cues.curved_creases += c.curved_creases;
+            cues.occluded_pieces += c.occluded_pieces;
+            cues.rims += c.rims;
+            cues.handles += c.handles;
+            cues.colour_splits += c.colour_splits;
+            cues.unjudged_boundaries += c.unjudged_boundaries;
+            cues.no_colour += c.no_colour;
+        }
+        if cues != xtiond::pipeline::CueCounts::default() {
+            println!("segment-level cues, all frames: {cues:?}");
         }
         if any_q {
             println!(

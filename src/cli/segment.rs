@@ -43,8 +43,10 @@ impl Params {
 pub enum FrameData {
     /// A PCD cloud (metres; labels when the file had them).
     Cloud(PointCloud),
-    /// A depth + colour frame pair from a recording.
-    Raw(Box<RawFrame>),
+    /// A depth + colour frame pair from a recording, with the frame's ground-truth labels
+    /// when the recording has a label sidecar (`REC.labels`, as `gen-fixture` and `import`
+    /// write it).
+    Raw(Box<RawFrame>, Option<Vec<u32>>),
 }
 
 /// One frame read from an input file.
@@ -54,18 +56,56 @@ pub struct InputFrame {
     pub data: FrameData,
 }
 
+/// What a frame is scored with: per input pixel (or point) a point whose coordinates are
+/// finite where it is valid, and its ground-truth label (mOSD convention).
+pub struct Truth<'a> {
+    pub points: std::borrow::Cow<'a, [[f32; 3]]>,
+    pub labels: &'a [u32],
+}
+
 impl InputFrame {
     pub fn segment(&self, seg: &mut Segmenter) -> Result<Segmentation, SegmentError> {
         match &self.data {
             FrameData::Cloud(c) => seg.segment_cloud(c),
-            FrameData::Raw(f) => seg.segment_frame(f),
+            FrameData::Raw(f, _) => seg.segment_frame(f),
         }
     }
 
-    pub fn cloud(&self) -> Option<&PointCloud> {
+    /// The ground truth to score the frame against, if it has labels.
+    pub fn truth(&self) -> Option<Truth<'_>> {
         match &self.data {
-            FrameData::Cloud(c) => Some(c),
-            FrameData::Raw(_) => None,
+            FrameData::Cloud(c) => c.labels.as_deref().map(|labels| Truth {
+                points: std::borrow::Cow::Borrowed(&c.points),
+                labels,
+            }),
+            FrameData::Raw(f, Some(labels)) => {
+                // the frame's points, back-projected as the segmentation does it
+                let h = &f.header;
+                let k = if h.intrinsics == xtiond::Intrinsics::default() {
+                    xtiond::Intrinsics::nominal(h.depth_width, h.depth_height)
+                } else {
+                    h.intrinsics
+                };
+                let mut rays = xtiond::geometry::Rays::default();
+                rays.update(h.depth_width, h.depth_height, &k).ok()?;
+                let w = h.depth_width as usize;
+                let points = f.depth()[..labels.len().min(f.depth().len())]
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &d)| {
+                        if d == 0 {
+                            [f32::NAN; 3]
+                        } else {
+                            rays.point_mm(i % w, i / w, d)
+                        }
+                    })
+                    .collect::<Vec<_>>();
+                Some(Truth {
+                    points: std::borrow::Cow::Owned(points),
+                    labels,
+                })
+            }
+            FrameData::Raw(_, None) => None,
         }
     }
 }
@@ -88,15 +128,30 @@ pub fn load_input(path: &Path) -> anyhow::Result<Vec<InputFrame>> {
         }
         Some("xrec") => {
             let mut rec = xtiond::formats::recording::RecordingReader::open(path)?;
+            // the label sidecar, if there is one: the frames' labels by frame index
+            let side = xtiond::formats::import::labels_path(path);
+            let labels = if side.is_file() {
+                let lf = xtiond::formats::import::read_labels(&side)?;
+                Some(lf)
+            } else {
+                None
+            };
             let mut out = Vec::new();
             loop {
                 let mut f = RawFrame::boxed_zeroed();
                 if rec.read_frame_into(&mut f)?.is_none() {
                     break;
                 }
+                let n = f.header.depth_width as usize * f.header.depth_height as usize;
+                let truth = labels.as_ref().and_then(|lf| {
+                    lf.frames
+                        .iter()
+                        .find(|(i, l)| *i == f.header.index && l.len() == n)
+                        .map(|(_, l)| l.iter().map(|&v| v as u32).collect())
+                });
                 out.push(InputFrame {
                     name: format!("{stem}#{}", out.len()),
-                    data: FrameData::Raw(f),
+                    data: FrameData::Raw(f, truth),
                 });
             }
             Ok(out)
@@ -199,14 +254,19 @@ pub fn frame_json(i: usize, name: &str, s: &Segmentation) -> serde_json::Value {
             })
         })
         .collect();
-    serde_json::json!({
+    let mut j = serde_json::json!({
         "frame": i,
         "input": name,
         "method": s.method,
         "clusters": clusters,
         "plane": s.plane,
         "timings_ms": s.timings,
-    })
+    });
+    if s.cues != xtiond::pipeline::CueCounts::default() {
+        // what the segment-level cues did (left out when they did nothing)
+        j["cues"] = serde_json::json!(s.cues);
+    }
+    j
 }
 
 /// Quality against the frame's mOSD labels as JSON (the baseline's rule plus `over1` and the
@@ -265,8 +325,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .with_context(|| format!("segmenting {}", f.name))?;
         if a.json {
             let mut j = frame_json(i, &f.name, &s);
-            if let Some((c, gt)) = f.cloud().and_then(|c| c.labels.as_ref().map(|g| (c, g))) {
-                let q = xtiond::pipeline::quality::score(&c.points, gt, &seg.point_labels());
+            if let Some(t) = f.truth() {
+                let q = xtiond::pipeline::quality::score(&t.points, t.labels, &seg.point_labels());
                 j["quality"] = quality_json(&q);
             }
             println!("{j}");
@@ -315,7 +375,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             let (w, h) = s.label_image.as_ref().map(|l| (l.0, l.1)).unwrap_or((0, 0));
             let view = match &f.data {
                 FrameData::Cloud(c) => std::borrow::Cow::Borrowed(c),
-                FrameData::Raw(r) => std::borrow::Cow::Owned(raw_to_cloud(r, w, h)),
+                FrameData::Raw(r, _) => std::borrow::Cow::Owned(raw_to_cloud(r, w, h)),
             };
             write_render_png(&out_path(out, &f.name), &view, ids)?;
         }

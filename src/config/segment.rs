@@ -107,6 +107,25 @@ pub struct OrganizedConfig {
     /// The support plane must face the camera: the angle between its normal and the view ray
     /// to its points is at most this, degrees.
     pub support_max_tilt_deg: f32,
+    /// Segment-level cue: regions that meet depth-continuously at a convex fold are one
+    /// object (a box's faces, a cup's rim between its outside and its inside).
+    pub cue_convex_folds: bool,
+    /// Segment-level cue: a concave boundary whose two sides are each concave at the rate of
+    /// one curved surface (the inside of a bowl or a cup) joins the regions it divides.
+    pub cue_curved_creases: bool,
+    /// Segment-level cue: flat regions in one plane, of alike colour, with only nearer
+    /// surfaces between them, are the pieces of one occluded surface.
+    pub cue_occluded_pieces: bool,
+    /// Segment-level cue: a region behind its neighbour along their boundary and inside its
+    /// neighbour's outline in the image is the inside of an open object (a cup, a bowl).
+    pub cue_rims: bool,
+    /// Segment-level cue: a thin region that meets only one region, at two or more separate
+    /// places, is a part of it (a handle).
+    pub cue_handles: bool,
+    /// Segment-level cue: a region that a strong colour boundary cuts into two parts, each
+    /// more convex in the image than the region, is two objects side by side. Needs colour;
+    /// without it the geometric rules stand.
+    pub cue_colour_split: bool,
 }
 
 impl Default for OrganizedConfig {
@@ -122,6 +141,12 @@ impl Default for OrganizedConfig {
             min_pixels: 150,
             max_pixels: 200_000,
             support_max_tilt_deg: 85.0,
+            cue_convex_folds: false,
+            cue_curved_creases: false,
+            cue_occluded_pieces: false,
+            cue_rims: false,
+            cue_handles: false,
+            cue_colour_split: false,
         }
     }
 }

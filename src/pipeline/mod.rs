@@ -26,6 +26,7 @@ use crate::geometry::pointcloud::PointCloud;
 use std::time::Instant;
 use xtiond_client::frame::{flags, Intrinsics, RawFrame, MAX_HEIGHT, MAX_WIDTH};
 
+pub use organized::CueCounts;
 pub use plane::Plane;
 
 /// Segmentation errors. Degenerate scenes (no points, no plane, everything cropped) are not
@@ -163,6 +164,8 @@ pub struct Segmentation {
     /// `(width, height, ids)`: cluster id per pixel (0 = none; ids above 65535 also 0), for
     /// organized inputs when [`Segmenter::set_label_image`] is on.
     pub label_image: Option<(u32, u32, Vec<u16>)>,
+    /// What the organized method's segment-level cues did (all zero when none is on).
+    pub cues: CueCounts,
 }
 
 /// The segmentation pipeline with its buffers.
@@ -533,6 +536,7 @@ impl Segmenter {
                 remaining: self.planes.remaining.len() as u32,
             },
             label_image,
+            cues: CueCounts::default(),
         })
     }
 }
@@ -588,5 +592,6 @@ fn organized_result(
             remaining: o.candidates,
         },
         label_image,
+        cues: o.cues,
     }
 }

@@ -17,6 +17,8 @@
 //!    and those whose normals are unknown are *band*, the rest *core*;
 //! 5. **regions** — ([`regions`]) core pixels joined in one union-find pass, band
 //!    pixels shared out to the nearest region, small pieces attached to their neighbour;
+//!    Then the segment-level cues that are switched on ([`cues`]: convex folds, curved
+//!    creases, occluded pieces, handles, colour boundaries) join or split whole regions;
 //! 6. **cluster** — ([`assemble`]) each region's pixels at full resolution (a pixel between working pixels
 //!    takes the label of the neighbouring working pixel nearest to it in depth, if it is
 //!    itself valid, in the crop box, above the plane and depth-continuous with it), size
@@ -24,6 +26,8 @@
 
 use crate::config::SegmentConfig;
 use crate::pipeline::Cluster;
+pub use cues::CueCounts;
+use cues::Cues;
 use edges::Edges;
 use normals::Normals;
 use pixels::Pixels;
@@ -34,6 +38,7 @@ use support::{Support, SupportFinder};
 use working::WorkImage;
 
 mod assemble;
+pub mod cues;
 mod edges;
 pub mod normals;
 mod pixels;
@@ -64,6 +69,8 @@ pub(crate) struct Output {
     pub working: u32,
     pub cropped: u32,
     pub candidates: u32,
+    /// What the segment-level cues did.
+    pub cues: CueCounts,
 }
 
 /// The organized segmenter's buffers (kept between frames).
@@ -74,6 +81,7 @@ pub(crate) struct Organized {
     support: SupportFinder,
     normals: Normals,
     regions: Regions,
+    cues: Cues,
     /// Cluster id of every full-resolution pixel of the last frame (0 = none).
     pub full: Vec<u32>,
     written: Vec<u32>,
@@ -199,6 +207,22 @@ impl Organized {
                     }
                 }
             }
+        }
+        // the segment-level cues (none on: the regions stay as they are)
+        if cues::any(o) {
+            let _s = tracing::debug_span!("cues").entered();
+            let focal = Pixels::focal(&src);
+            self.cues.run(
+                &self.img,
+                &self.edges,
+                &self.normals,
+                o,
+                &mut self.regions,
+                bbox,
+                focal,
+                Pixels::has_color(&src),
+            );
+            out.cues = self.cues.counts;
         }
         out.times.regions = ms(t);
 

@@ -27,6 +27,10 @@ pub(crate) trait Pixels: Copy {
     fn point(&self, u: usize, v: usize) -> Option<[f32; 3]>;
     /// The colour of pixel `i` (row-major); black without colour.
     fn color(&self, i: usize) -> [u8; 3];
+    /// True when the input has a colour image.
+    fn has_color(&self) -> bool;
+    /// The focal length in pixels (sizes in metres from sizes in pixels).
+    fn focal(&self) -> f32;
 }
 
 /// Depth in millimetres (0 = none), optional RGB888, and the frame's ray tables.
@@ -60,6 +64,18 @@ impl Pixels for DepthPixels<'_> {
             None => [0, 0, 0],
         }
     }
+
+    fn has_color(&self) -> bool {
+        self.color.is_some()
+    }
+
+    fn focal(&self) -> f32 {
+        // the ray tables step by 1/fx per column
+        match (self.rays.x.first(), self.rays.x.get(1)) {
+            (Some(a), Some(b)) if b > a => 1.0 / (b - a),
+            _ => 525.0 * self.width as f32 / 640.0,
+        }
+    }
 }
 
 /// An organized cloud (metres; invalid points have a non-finite coordinate or z = 0; z may be
@@ -86,5 +102,14 @@ impl Pixels for CloudPixels<'_> {
     #[inline(always)]
     fn color(&self, i: usize) -> [u8; 3] {
         self.colors.get(i).copied().unwrap_or([0, 0, 0])
+    }
+
+    fn has_color(&self) -> bool {
+        self.colors.len() == self.width * self.height && self.width * self.height > 0
+    }
+
+    fn focal(&self) -> f32 {
+        // an organized cloud carries no intrinsics: the Kinect-class nominal value
+        525.0 * self.width as f32 / 640.0
     }
 }

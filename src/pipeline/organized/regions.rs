@@ -201,6 +201,48 @@ impl Regions {
         }
     }
 
+    /// Join regions: region `r` becomes region `map[r]` (`map[0] = 0`), then the regions are
+    /// numbered again 1.. in order of first pixel, in the rectangle `rect` of an image `w`
+    /// wide (the one [`Regions::run`] labelled).
+    pub fn remap(&mut self, rect: Rect, w: usize, map: &[u32]) {
+        for i in rect_indices(rect, w) {
+            let l = self.label[i];
+            if l != 0 {
+                self.label[i] = map[l as usize];
+            }
+        }
+        self.renumber(rect, w, map.len());
+    }
+
+    /// Replace the labels of `rect` (an image `w` wide) by `labels` (a whole image's, values
+    /// 0..=count), numbered again 1.. in order of first pixel.
+    pub fn set_labels(&mut self, rect: Rect, w: usize, labels: &[u32], count: usize) {
+        for i in rect_indices(rect, w) {
+            self.label[i] = labels[i];
+        }
+        self.renumber(rect, w, count + 1);
+    }
+
+    /// Number the labels of `rect` (all below `bound`) 1.. in order of first pixel and count
+    /// the sizes.
+    fn renumber(&mut self, rect: Rect, w: usize, bound: usize) {
+        let mut to = vec![0u32; bound];
+        self.sizes.clear();
+        for i in rect_indices(rect, w) {
+            let l = self.label[i] as usize;
+            if l == 0 {
+                continue;
+            }
+            if to[l] == 0 {
+                self.sizes.push(0);
+                to[l] = self.sizes.len() as u32;
+            }
+            let k = to[l];
+            self.label[i] = k;
+            self.sizes[k as usize - 1] += 1;
+        }
+    }
+
     /// No regions (the labels of the last image are cleared).
     pub fn clear(&mut self) {
         for i in rect_indices(self.last, self.last_w) {

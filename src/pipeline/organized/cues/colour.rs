@@ -1,0 +1,208 @@
+//! **Colour boundaries**: two boxes side by side, touching, their fronts in one plane, give
+//! the depth image nothing to cut (no step, no crease); only the colour changes. Printed
+//! packaging changes colour too, inside one object, so a colour boundary alone is no cut. A
+//! region is split in two when
+//! - its colours fall in two groups (two-means in RGB) that differ by more than twice their
+//!   summed spreads (standard deviations): two paints, not a print's shades;
+//! - the largest connected piece of each group, grown through the rest of the region (each
+//!   pixel to the nearer piece), gives two parts of at least `min_pixels` each;
+//! - and each part is more convex in the image than the region: the region's concavity (its
+//!   convex hull's area not covered) exceeds the parts' concavities by at least
+//!   [`NOTCH_FRACTION`] of the smaller part. Side-by-side objects rarely line up: the union
+//!   shows a notch where their outlines meet; one object's face is convex whatever is printed
+//!   on it (and is never split).
+
+use super::hull::concavity;
+use super::Frame;
+
+/// The notch (in the region's hull, not in its parts' hulls) that makes a split, as a
+/// fraction of the smaller part.
+pub const NOTCH_FRACTION: f32 = 0.1;
+
+/// Two-means iterations.
+const ITERATIONS: usize = 6;
+
+fn dist2(a: [f32; 3], b: [u8; 3]) -> f32 {
+    (0..3).map(|k| (a[k] - b[k] as f32).powi(2)).sum()
+}
+
+/// Split the regions that a colour boundary divides (see the module); the new labels of the
+/// rectangle's pixels and the number of regions, or None when nothing was split.
+pub fn split(f: &Frame<'_>, nreg: usize) -> Option<(Vec<u32>, usize)> {
+    let gw = f.img.gw;
+    let rect = f.rect;
+    // the pixels of each region, ascending
+    let mut px: Vec<Vec<u32>> = vec![Vec::new(); nreg + 1];
+    for v in rect.r0..rect.r1 {
+        for u in rect.c0..rect.c1 {
+            let i = v * gw + u;
+            let l = f.label[i];
+            if l != 0 {
+                px[l as usize].push(i as u32);
+            }
+        }
+    }
+    let min = (f.o.min_pixels as usize)
+        .div_ceil(f.stride * f.stride)
+        .max(1);
+    let mut labels: Option<Vec<u32>> = None;
+    let mut next = nreg as u32;
+    for r in 1..=nreg {
+        if px[r].len() < 2 * min {
+            continue;
+        }
+        let Some(part) = two_parts(f, &px[r], min) else {
+            continue;
+        };
+        let lab = labels.get_or_insert_with(|| f.label.to_vec());
+        next += 1;
+        for (k, &i) in px[r].iter().enumerate() {
+            if part[k] {
+                lab[i as usize] = next;
+            }
+        }
+    }
+    labels.map(|l| (l, next as usize))
+}
+
+/// The split of one region's pixels `px` into two parts (true = the second), if its colours
+/// and shapes call for one.
+fn two_parts(f: &Frame<'_>, px: &[u32], min: usize) -> Option<Vec<bool>> {
+    let rgb = &f.img.rgb;
+    let gw = f.img.gw;
+    let n = px.len();
+    // two-means, started from the colour farthest from the mean and the one farthest from it
+    let mut mean = [0f32; 3];
+    for &i in px {
+        for k in 0..3 {
+            mean[k] += rgb[i as usize][k] as f32;
+        }
+    }
+    mean.iter_mut().for_each(|m| *m /= n as f32);
+    let far = |c: [f32; 3]| {
+        let i = *px
+            .iter()
+            .max_by(|&&a, &&b| dist2(c, rgb[a as usize]).total_cmp(&dist2(c, rgb[b as usize])))?;
+        Some(rgb[i as usize].map(|v| v as f32))
+    };
+    let c0 = far(mean)?;
+    let c1 = far(c0)?;
+    let mut centre = [c0, c1];
+    let mut class = vec![false; n];
+    for _ in 0..ITERATIONS {
+        let mut sum = [[0f32; 3]; 2];
+        let mut cnt = [0usize; 2];
+        for (k, &i) in px.iter().enumerate() {
+            let c = rgb[i as usize];
+            let second = dist2(centre[1], c) < dist2(centre[0], c);
+            class[k] = second;
+            cnt[second as usize] += 1;
+            for ch in 0..3 {
+                sum[second as usize][ch] += c[ch] as f32;
+            }
+        }
+        if cnt[0] == 0 || cnt[1] == 0 {
+            return None;
+        }
+        for g in 0..2 {
+            centre[g] = sum[g].map(|s| s / cnt[g] as f32);
+        }
+    }
+    // two paints: the groups' means apart by more than twice their summed spreads
+    let mut var = [0f32; 2];
+    let mut cnt = [0f32; 2];
+    for (k, &i) in px.iter().enumerate() {
+        let g = class[k] as usize;
+        var[g] += dist2(centre[g], rgb[i as usize]);
+        cnt[g] += 1.0;
+    }
+    let spread = (var[0] / cnt[0]).sqrt() + (var[1] / cnt[1]).sqrt();
+    let apart = (0..3)
+        .map(|k| (centre[0][k] - centre[1][k]).powi(2))
+        .sum::<f32>()
+        .sqrt();
+    if apart <= 2.0 * spread {
+        return None;
+    }
+    // connected pieces of one group (4-neighbours within the region)
+    let index = |i: u32| px.binary_search(&i).ok();
+    let mut piece = vec![u32::MAX; n];
+    let mut sizes: Vec<(usize, bool)> = Vec::new();
+    for s in 0..n {
+        if piece[s] != u32::MAX {
+            continue;
+        }
+        let id = sizes.len() as u32;
+        piece[s] = id;
+        let mut stack = vec![s];
+        let mut size = 0;
+        while let Some(k) = stack.pop() {
+            size += 1;
+            let i = px[k] as usize;
+            let (u, v) = (i % gw, i / gw);
+            let nbs = [
+                (u > 0).then(|| i - 1),
+                (u + 1 < gw).then(|| i + 1),
+                (v > 0).then(|| i - gw),
+                Some(i + gw),
+            ];
+            for j in nbs.into_iter().flatten() {
+                if let Some(q) = index(j as u32) {
+                    if piece[q] == u32::MAX && class[q] == class[s] {
+                        piece[q] = id;
+                        stack.push(q);
+                    }
+                }
+            }
+        }
+        sizes.push((size, class[s]));
+    }
+    // the largest piece of each group, grown through the region (breadth first)
+    let best = |g: bool| {
+        sizes
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.1 == g)
+            .max_by_key(|(_, s)| s.0)
+            .map(|(k, _)| k as u32)
+    };
+    let (p0, p1) = (best(false)?, best(true)?);
+    let mut part = vec![u8::MAX; n];
+    let mut queue = Vec::with_capacity(n);
+    for k in 0..n {
+        if piece[k] == p0 || piece[k] == p1 {
+            part[k] = (piece[k] == p1) as u8;
+            queue.push(k);
+        }
+    }
+    let mut head = 0;
+    while head < queue.len() {
+        let k = queue[head];
+        head += 1;
+        let i = px[k] as usize;
+        let (u, v) = (i % gw, i / gw);
+        let nbs = [
+            (u > 0).then(|| i - 1),
+            (u + 1 < gw).then(|| i + 1),
+            (v > 0).then(|| i - gw),
+            Some(i + gw),
+        ];
+        for j in nbs.into_iter().flatten() {
+            if let Some(q) = index(j as u32) {
+                if part[q] == u8::MAX {
+                    part[q] = part[k];
+                    queue.push(q);
+                }
+            }
+        }
+    }
+    let second: Vec<u32> = (0..n).filter(|&k| part[k] == 1).map(|k| px[k]).collect();
+    let first: Vec<u32> = (0..n).filter(|&k| part[k] != 1).map(|k| px[k]).collect();
+    if first.len() < min || second.len() < min {
+        return None;
+    }
+    // each part more convex than the whole
+    let notch = concavity(px, gw) - concavity(&first, gw) - concavity(&second, gw);
+    let smaller = first.len().min(second.len()) as f64;
+    (notch >= NOTCH_FRACTION as f64 * smaller).then(|| part.iter().map(|&p| p == 1).collect())
+}

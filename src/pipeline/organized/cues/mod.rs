@@ -1,0 +1,477 @@
+//! **Segment-level cues** of the organized method: after the pixel rules have formed the
+//! regions ([`super::regions`]), what whole regions and their boundaries say about which of
+//! them are one object. Each cue is switched by its own key (`segment.organized.cue_*`, all
+//! off: the regions are left exactly as the pixel rules made them):
+//!
+//! - [`folds`] — **convex folds** (`cue_convex_folds`): two regions that meet, depth-
+//!   continuously, at a convex fold are one object (two faces of a box, a cup's rim between its
+//!   outside and its inside). Separate objects touch at concave grooves, never at convex folds.
+//! - [`folds`] — **curved creases** (`cue_curved_creases`): a concave boundary whose two sides
+//!   are themselves concave, bending at the rate of one curved surface, is the inside of a bowl
+//!   or a cup that the crease test cut up, not two surfaces meeting.
+//! - [`occlusion`] — **occluded pieces** (`cue_occluded_pieces`): two flat regions in one plane,
+//!   of alike colour, with only nearer surfaces between them in the image, are the pieces of one
+//!   surface that an object in front cuts in two.
+//! - [`rims`] — **rims** (`cue_rims`): a region behind its neighbour along their boundary
+//!   and inside its neighbour's outline in the image is the inside of an open object (a cup,
+//!   a bowl) seen over its rim.
+//! - [`handles`] — **handles** (`cue_handles`): a thin region whose only neighbour is one
+//!   region, which it meets at two or more separate places, is a part of it (a mug's handle).
+//! - [`colour`] — **colour boundaries** (`cue_colour_split`): a region that a strong colour
+//!   boundary cuts in two parts, each more convex in the image than their union, is two objects
+//!   side by side (no depth step, no crease between them).
+//!
+//! A cue that cannot be computed on a frame (no colour image; no known normals on either
+//! side of a boundary) leaves the regions to the geometric rules and is counted in
+//! [`CueCounts`]; it never fails the frame.
+
+use super::edges::Edges;
+use super::normals::{Normals, Rect};
+use super::regions::{Regions, JOIN_DOWN, JOIN_RIGHT};
+use super::working::{jump, WorkImage, VALID};
+use crate::config::OrganizedConfig;
+
+mod colour;
+mod folds;
+mod handles;
+mod hull;
+mod occlusion;
+mod rims;
+
+/// What the cues did on one frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct CueCounts {
+    /// Region pairs joined across a convex fold.
+    pub convex_folds: u32,
+    /// Region pairs joined across a curved (not creased) concave boundary.
+    pub curved_creases: u32,
+    /// Region pairs joined as pieces of one occluded surface.
+    pub occluded_pieces: u32,
+    /// Insides joined to the outsides whose rims enclose them.
+    pub rims: u32,
+    /// Thin regions joined to the region they hang from.
+    pub handles: u32,
+    /// Regions split at a colour boundary.
+    pub colour_splits: u32,
+    /// Depth-continuous region boundaries the normal cues could not judge (no known normal
+    /// on one side): left to the geometric rules.
+    pub unjudged_boundaries: u32,
+    /// The colour cue was on but the frame has no colour: left to the geometric rules.
+    pub no_colour: u32,
+}
+
+/// True when any cue is switched on.
+pub fn any(o: &OrganizedConfig) -> bool {
+    o.cue_convex_folds
+        || o.cue_curved_creases
+        || o.cue_occluded_pieces
+        || o.cue_rims
+        || o.cue_handles
+        || o.cue_colour_split
+}
+
+/// One boundary edge between two regions: pixels `i` (of region `a`) and `j` (of `b`),
+/// `j = i + 1` (`down == false`) or `j = i + gw`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BoundaryEdge {
+    pub a: u32,
+    pub b: u32,
+    pub i: u32,
+    pub j: u32,
+    pub down: bool,
+    pub joinable: bool,
+}
+
+impl BoundaryEdge {
+    pub fn key(&self) -> (u32, u32) {
+        (self.a.min(self.b), self.a.max(self.b))
+    }
+}
+
+/// Sums over one region's working pixels.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Stats {
+    pub n: u32,
+    /// Sums of x, y, z and of their products (xx, xy, xz, yy, yz, zz).
+    pub s: [f64; 3],
+    pub ss: [f64; 6],
+    /// Sums of the colour channels and of their squares.
+    pub rgb: [f64; 3],
+    pub rgb2: [f64; 3],
+    /// Sums of the pixel coordinates.
+    pub su: f64,
+    pub sv: f64,
+    /// Boundary edges to pixels of no region (the support, holes, the crop box's outside),
+    /// and to the image border.
+    pub outer: u32,
+    /// All boundary edges (to other regions and to no region).
+    pub perimeter: u32,
+    /// The pixel box: columns `c0..c1`, rows `r0..r1` (empty for no pixels).
+    pub bbox: Rect,
+}
+
+impl Stats {
+    fn add_point(&mut self, p: [f32; 3], c: [u8; 3], u: usize, v: usize) {
+        let p = [p[0] as f64, p[1] as f64, p[2] as f64];
+        let b = &mut self.bbox;
+        if self.n == 0 {
+            *b = Rect {
+                c0: u,
+                c1: u + 1,
+                r0: v,
+                r1: v + 1,
+            };
+        } else {
+            b.c0 = b.c0.min(u);
+            b.c1 = b.c1.max(u + 1);
+            b.r0 = b.r0.min(v);
+            b.r1 = b.r1.max(v + 1);
+        }
+        self.n += 1;
+        for a in 0..3 {
+            self.s[a] += p[a];
+            self.rgb[a] += c[a] as f64;
+            self.rgb2[a] += (c[a] as f64) * (c[a] as f64);
+        }
+        self.ss[0] += p[0] * p[0];
+        self.ss[1] += p[0] * p[1];
+        self.ss[2] += p[0] * p[2];
+        self.ss[3] += p[1] * p[1];
+        self.ss[4] += p[1] * p[2];
+        self.ss[5] += p[2] * p[2];
+        self.su += u as f64;
+        self.sv += v as f64;
+    }
+
+    pub fn merged(&self, o: &Stats) -> Stats {
+        let mut m = *self;
+        m.n += o.n;
+        for a in 0..3 {
+            m.s[a] += o.s[a];
+            m.rgb[a] += o.rgb[a];
+            m.rgb2[a] += o.rgb2[a];
+        }
+        for a in 0..6 {
+            m.ss[a] += o.ss[a];
+        }
+        m.su += o.su;
+        m.sv += o.sv;
+        m.outer += o.outer;
+        m.perimeter += o.perimeter;
+        m.bbox = Rect {
+            c0: m.bbox.c0.min(o.bbox.c0),
+            c1: m.bbox.c1.max(o.bbox.c1),
+            r0: m.bbox.r0.min(o.bbox.r0),
+            r1: m.bbox.r1.max(o.bbox.r1),
+        };
+        m
+    }
+
+    pub fn centroid(&self) -> [f64; 3] {
+        let n = self.n.max(1) as f64;
+        [self.s[0] / n, self.s[1] / n, self.s[2] / n]
+    }
+
+    /// Mean colour and the summed variance of the three channels.
+    pub fn colour(&self) -> ([f64; 3], f64) {
+        let n = self.n.max(1) as f64;
+        let m = [self.rgb[0] / n, self.rgb[1] / n, self.rgb[2] / n];
+        let var: f64 = (0..3)
+            .map(|a| (self.rgb2[a] / n - m[a] * m[a]).max(0.0))
+            .sum();
+        (m, var)
+    }
+
+    /// The least-squares plane: unit normal (towards the camera) and the RMS distance of the
+    /// points from it; None for fewer than 3 points or a degenerate spread.
+    pub fn plane(&self) -> Option<([f64; 3], f64)> {
+        if self.n < 3 {
+            return None;
+        }
+        let n = self.n as f64;
+        let c = self.centroid();
+        let cov = |k: usize, a: usize, b: usize| self.ss[k] / n - c[a] * c[b];
+        let m = nalgebra::Matrix3::new(
+            cov(0, 0, 0),
+            cov(1, 0, 1),
+            cov(2, 0, 2),
+            cov(1, 0, 1),
+            cov(3, 1, 1),
+            cov(4, 1, 2),
+            cov(2, 0, 2),
+            cov(4, 1, 2),
+            cov(5, 2, 2),
+        );
+        let eig = nalgebra::SymmetricEigen::new(m);
+        let mut k = 0;
+        for i in 1..3 {
+            if eig.eigenvalues[i] < eig.eigenvalues[k] {
+                k = i;
+            }
+        }
+        let v = eig.eigenvectors.column(k);
+        let len = v.norm();
+        if !(len.is_finite() && len > 0.0) {
+            return None;
+        }
+        let mut nv = [v[0] / len, v[1] / len, v[2] / len];
+        // towards the camera (at the origin): n . c < 0
+        if nv[0] * c[0] + nv[1] * c[1] + nv[2] * c[2] > 0.0 {
+            nv = [-nv[0], -nv[1], -nv[2]];
+        }
+        Some((nv, eig.eigenvalues[k].max(0.0).sqrt()))
+    }
+
+    /// Mean depth.
+    pub fn z(&self) -> f32 {
+        (self.s[2] / self.n.max(1) as f64) as f32
+    }
+}
+
+/// What a cue reads of the frame.
+pub(crate) struct Frame<'a> {
+    pub img: &'a WorkImage,
+    pub edges: &'a Edges,
+    pub nm: &'a Normals,
+    pub o: &'a OrganizedConfig,
+    /// Region of every working pixel (0 = none).
+    pub label: &'a [u32],
+    /// The rectangle the regions were formed in.
+    pub rect: Rect,
+    pub stride: usize,
+    /// Focal length (pixels of the input image), for sizes in metres.
+    pub focal: f32,
+    pub has_colour: bool,
+}
+
+impl Frame<'_> {
+    /// The largest depth difference of neighbouring pixels on one surface at depth `z`.
+    pub fn jump(&self, z: f32) -> f32 {
+        jump(self.o, z)
+    }
+
+    /// The pixel `m` steps from `i` backwards (left or up) or forwards, if in the image.
+    #[inline]
+    pub fn step(&self, i: usize, down: bool, m: usize, forward: bool) -> Option<usize> {
+        let (gw, gh) = (self.img.gw, self.img.gh);
+        let (u, v) = (i % gw, i / gw);
+        match (down, forward) {
+            (false, false) => (u >= m).then(|| i - m),
+            (false, true) => (u + m < gw).then(|| i + m),
+            (true, false) => (v >= m).then(|| i - m * gw),
+            (true, true) => (v + m < gh).then(|| i + m * gw),
+        }
+    }
+
+    /// Metres per working pixel at depth `z`.
+    pub fn pixel_size(&self, z: f32) -> f32 {
+        self.stride as f32 * z / self.focal
+    }
+}
+
+/// Union-find over region ids.
+pub(crate) struct Merges {
+    parent: Vec<u32>,
+}
+
+impl Merges {
+    fn new(n: usize) -> Merges {
+        Merges {
+            parent: (0..=n as u32).collect(),
+        }
+    }
+
+    pub fn find(&mut self, mut a: u32) -> u32 {
+        while self.parent[a as usize] != a {
+            let g = self.parent[self.parent[a as usize] as usize];
+            self.parent[a as usize] = g;
+            a = g;
+        }
+        a
+    }
+
+    /// Join `a` and `b`; true if they were apart.
+    pub fn union(&mut self, a: u32, b: u32) -> bool {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra == rb {
+            return false;
+        }
+        let (lo, hi) = (ra.min(rb), ra.max(rb));
+        self.parent[hi as usize] = lo;
+        true
+    }
+}
+
+/// The cues' buffers (kept between frames) and the counts of the last frame.
+#[derive(Debug, Default)]
+pub(crate) struct Cues {
+    boundary: Vec<BoundaryEdge>,
+    stats: Vec<Stats>,
+    map: Vec<u32>,
+    pub counts: CueCounts,
+}
+
+impl Cues {
+    /// Apply the cues that are on to `regions` (formed in `rect`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn run(
+        &mut self,
+        img: &WorkImage,
+        edges: &Edges,
+        nm: &Normals,
+        o: &OrganizedConfig,
+        regions: &mut Regions,
+        rect: Rect,
+        focal: f32,
+        has_colour: bool,
+    ) {
+        self.counts = CueCounts::default();
+        let nreg = regions.sizes.len();
+        if !any(o) || nreg == 0 || rect.is_empty() {
+            return;
+        }
+        let stride = o.stride.max(1) as usize;
+        // an input without colour, or whose colours are all black, has none to go by
+        let has_colour = has_colour
+            && (rect.r0..rect.r1).any(|v| {
+                let row = v * img.gw;
+                (rect.c0..rect.c1).any(|u| img.candidate(row + u) && img.rgb[row + u] != [0; 3])
+            });
+        // colour first: it splits regions, the other cues join them
+        if o.cue_colour_split {
+            if has_colour {
+                let f = Frame {
+                    img,
+                    edges,
+                    nm,
+                    o,
+                    label: &regions.label,
+                    rect,
+                    stride,
+                    focal,
+                    has_colour,
+                };
+                let split = colour::split(&f, nreg);
+                if let Some((labels, n)) = split {
+                    self.counts.colour_splits = (n - nreg) as u32;
+                    regions.set_labels(rect, img.gw, &labels, n);
+                }
+            } else {
+                self.counts.no_colour = 1;
+            }
+        }
+        let nreg = regions.sizes.len();
+        if !(o.cue_convex_folds
+            || o.cue_curved_creases
+            || o.cue_occluded_pieces
+            || o.cue_rims
+            || o.cue_handles)
+            || nreg < 2
+        {
+            return;
+        }
+        let f = Frame {
+            img,
+            edges,
+            nm,
+            o,
+            label: &regions.label,
+            rect,
+            stride,
+            focal,
+            has_colour,
+        };
+        self.collect(&f, nreg);
+        let mut m = Merges::new(nreg);
+        if o.cue_convex_folds || o.cue_curved_creases {
+            let c = folds::join(&f, &self.boundary, &mut m);
+            self.counts.convex_folds = c.convex;
+            self.counts.curved_creases = c.curved;
+            self.counts.unjudged_boundaries = c.unjudged;
+        }
+        if o.cue_occluded_pieces {
+            self.counts.occluded_pieces = occlusion::join(&f, &self.stats, &self.boundary, &mut m);
+        }
+        if o.cue_rims {
+            self.counts.rims = rims::join(&f, &self.stats, &self.boundary, &mut m);
+        }
+        if o.cue_handles {
+            self.counts.handles = handles::join(&f, &self.stats, &self.boundary, &mut m);
+        }
+        self.map.clear();
+        self.map.push(0);
+        for r in 1..=nreg as u32 {
+            let root = m.find(r);
+            self.map.push(root);
+        }
+        if self.map.iter().enumerate().any(|(r, &t)| r as u32 != t) {
+            regions.remap(rect, img.gw, &self.map);
+        }
+    }
+
+    /// Per-region sums and the boundary edges between regions, over `f.rect`; boundary
+    /// edges come sorted by region pair.
+    fn collect(&mut self, f: &Frame<'_>, nreg: usize) {
+        let (gw, gh) = (f.img.gw, f.img.gh);
+        self.stats.clear();
+        self.stats.resize(nreg + 1, Stats::default());
+        self.boundary.clear();
+        let r = f.rect;
+        let lab = f.label;
+        for v in r.r0..r.r1 {
+            for u in r.c0..r.c1 {
+                let i = v * gw + u;
+                let a = lab[i];
+                let e = f.edges.edges[i];
+                // the edges to the right and below, and (for the rim) to the left and above
+                let right = (u + 1 < gw).then(|| i + 1);
+                let below = (v + 1 < gh).then(|| i + gw);
+                if a != 0 {
+                    let st = &mut self.stats[a as usize];
+                    st.add_point(f.img.point(i), f.img.rgb[i], u, v);
+                    for nb in [
+                        (u > 0).then(|| i - 1),
+                        (v > 0).then(|| i - gw),
+                        right,
+                        below,
+                    ] {
+                        match nb {
+                            Some(j) if lab[j] == a => {}
+                            Some(j) if lab[j] != 0 => st.perimeter += 1,
+                            _ => {
+                                st.perimeter += 1;
+                                st.outer += 1;
+                            }
+                        }
+                    }
+                }
+                for (j, down, bit) in [(right, false, JOIN_RIGHT), (below, true, JOIN_DOWN)] {
+                    let Some(j) = j else { continue };
+                    let b = lab[j];
+                    if a != 0 && b != 0 && a != b {
+                        self.boundary.push(BoundaryEdge {
+                            a,
+                            b,
+                            i: i as u32,
+                            j: j as u32,
+                            down,
+                            joinable: e & bit != 0,
+                        });
+                    }
+                }
+            }
+        }
+        self.boundary.sort_by_key(|e| (e.key(), e.i, e.down));
+    }
+}
+
+/// The boundary edges of each region pair (`edges` sorted by pair).
+pub(crate) fn pairs(edges: &[BoundaryEdge]) -> impl Iterator<Item = &[BoundaryEdge]> {
+    edges.chunk_by(|x, y| x.key() == y.key())
+}
+
+/// True when working pixel `i` has a measured point.
+#[inline]
+pub(crate) fn valid(img: &WorkImage, i: usize) -> bool {
+    img.flag[i] & VALID != 0
+}

@@ -1,0 +1,179 @@
+//! **Rims**: an open object (a cup, a bowl, a pot) is seen from above as its outside, whose
+//! upper outline is cut into by its near rim, and through that opening its inside: farther
+//! away, behind the rim, separated from the outside by a depth step along it (and by the
+//! thin, unmeasurable rim at the sides). The inside fills the notch of the outside's outline.
+//! A region I is the inside of its neighbour O when
+//! - along their common boundary I lies behind O: at least half of its edges are depth steps
+//!   with O nearer, and I is nearer at no more than a tenth as many (a stacked or leaning
+//!   object is in front of, or touches, what carries it);
+//! - and I fills O's notch, where O's outline in the image is concave (a crescent, a U):
+//!   most of I (at least [`INSIDE_FRACTION`]) lies within O's convex hull (a deep cup, whose
+//!   outside reaches up on both sides), or O and I together are convex where O alone is not
+//!   (they fill at least [`SOLID`] of their hull, and [`GAIN`] more of it than O does of its
+//!   own: a shallow bowl seen from above, its outside a thin crescent). Behind a convex
+//!   outline (a box, a can) nothing lies in the hull and no union is more convex than the
+//!   outline; what is seen behind an object's edge reaches out of it.
+
+use super::hull::{area, contains, hull, rows};
+use super::{pairs, BoundaryEdge, Frame, Merges, Stats};
+
+/// The part of a region that must lie within its neighbour's image hull for it to be that
+/// neighbour's inside.
+pub const INSIDE_FRACTION: f64 = 2.0 / 3.0;
+
+/// The part of their image hull an open object's outside and inside fill together (an
+/// ellipse seen through pixel noise and holes fills more; a handle on it leaves it above
+/// this).
+pub const SOLID: f64 = 0.8;
+
+/// How much more of its hull the union fills than the outside alone.
+pub const GAIN: f64 = 0.1;
+
+/// Join insides to the outsides whose rims enclose them; returns the joins made. The
+/// regions behind one outside are judged together first (the crease test may have cut an
+/// inside in pieces, none of which fills the notch alone), then one by one.
+pub fn join(f: &Frame<'_>, stats: &[Stats], boundary: &[BoundaryEdge], m: &mut Merges) -> u32 {
+    let gw = f.img.gw;
+    let z = &f.img.z;
+    // (outside, inside) pairs: the inside behind the outside along their boundary
+    let mut behind: Vec<(u32, u32)> = Vec::new();
+    for edges in pairs(boundary) {
+        let (a, b) = edges[0].key();
+        // depth steps with a nearer, with b nearer
+        let (mut a_front, mut b_front) = (0u32, 0u32);
+        for e in edges.iter().filter(|e| !e.joinable) {
+            let (zi, zj) = (z[e.i as usize], z[e.j as usize]);
+            let (za, zb) = if e.a == a { (zi, zj) } else { (zj, zi) };
+            if za < zb {
+                a_front += 1;
+            } else {
+                b_front += 1;
+            }
+        }
+        let total = edges.len() as u32;
+        for (o, i, front, back) in [(a, b, a_front, b_front), (b, a, b_front, a_front)] {
+            if 2 * front >= total && 10 * back <= front {
+                behind.push((o, i));
+            }
+        }
+    }
+    behind.sort_unstable();
+    let mut extents: Vec<Option<Vec<(i64, i64, i64)>>> = vec![None; stats.len()];
+    let mut rows_of = |r: u32| -> Vec<(i64, i64, i64)> {
+        extents[r as usize]
+            .get_or_insert_with(|| rows(&pixels(f, r, &stats[r as usize]), gw))
+            .clone()
+    };
+    let mut joins = 0;
+    for group in behind.chunk_by(|x, y| x.0 == y.0) {
+        let o = group[0].0;
+        let ro = rows_of(o);
+        let so = &stats[o as usize];
+        let ho = hull(&ro);
+        let solid_o = so.n as f64 / area(&ho).max(1.0);
+        // the insides, added one at a time while each makes the union more convex (the
+        // best first); a region seen behind the object that sticks out of it does not
+        let mut left: Vec<u32> = group.iter().map(|g| g.1).collect();
+        let mut chosen: Vec<u32> = Vec::new();
+        let mut union = ro.clone();
+        let mut n = so.n;
+        let mut solid = solid_o;
+        while !left.is_empty() {
+            let best = left
+                .iter()
+                .enumerate()
+                .map(|(k, &i)| {
+                    let r = union_rows(&union, &rows_of(i));
+                    let nn = n + stats[i as usize].n;
+                    (k, nn as f64 / area(&hull(&r)).max(1.0), r, nn)
+                })
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            let Some((k, s, r, nn)) = best else { break };
+            if s <= solid {
+                break;
+            }
+            chosen.push(left.swap_remove(k));
+            (union, n, solid) = (r, nn, s);
+        }
+        // does the set of regions `insides` fill O's notch?
+        let mut fills = |insides: &[u32]| {
+            let mut both = ro.clone();
+            let mut n = so.n;
+            let mut within = 0u32;
+            for &i in insides {
+                both = union_rows(&both, &rows_of(i));
+                n += stats[i as usize].n;
+                let b = stats[i as usize].bbox;
+                for v in b.r0..b.r1 {
+                    for u in b.c0..b.c1 {
+                        if f.label[v * gw + u] == i && contains(&ho, u as i64, v as i64) {
+                            within += 1;
+                        }
+                    }
+                }
+            }
+            let inner = n - so.n;
+            let solid = n as f64 / area(&hull(&both)).max(1.0);
+            let ok = (solid >= SOLID && solid >= solid_o + GAIN)
+                || within as f64 >= INSIDE_FRACTION * inner as f64;
+            tracing::trace!(
+                outside = o,
+                ?insides,
+                solid_o,
+                solid,
+                within,
+                inner,
+                ok,
+                "rim"
+            );
+            ok
+        };
+        if chosen.is_empty() || !fills(&chosen) {
+            continue;
+        }
+        for i in chosen {
+            if m.union(o, i) {
+                joins += 1;
+            }
+        }
+    }
+    joins
+}
+
+/// The pixels of region `r` (its box in `s`), ascending.
+fn pixels(f: &Frame<'_>, r: u32, s: &Stats) -> Vec<u32> {
+    let gw = f.img.gw;
+    let b = s.bbox;
+    let mut out = Vec::with_capacity(s.n as usize);
+    for v in b.r0..b.r1 {
+        for u in b.c0..b.c1 {
+            if f.label[v * gw + u] == r {
+                out.push((v * gw + u) as u32);
+            }
+        }
+    }
+    out
+}
+
+/// The per-row extents of two pixel sets together (both sorted by row).
+fn union_rows(a: &[(i64, i64, i64)], b: &[(i64, i64, i64)]) -> Vec<(i64, i64, i64)> {
+    let mut out: Vec<(i64, i64, i64)> = Vec::with_capacity(a.len() + b.len());
+    let (mut x, mut y) = (0, 0);
+    while x < a.len() || y < b.len() {
+        let r = if y == b.len() || (x < a.len() && a[x].0 <= b[y].0) {
+            x += 1;
+            a[x - 1]
+        } else {
+            y += 1;
+            b[y - 1]
+        };
+        match out.last_mut() {
+            Some(l) if l.0 == r.0 => {
+                l.1 = l.1.min(r.1);
+                l.2 = l.2.max(r.2);
+            }
+            _ => out.push(r),
+        }
+    }
+    out
+}
