@@ -143,10 +143,10 @@ impl Default for OrganizedConfig {
             support_max_tilt_deg: 85.0,
             cue_convex_folds: false,
             cue_curved_creases: false,
-            cue_occluded_pieces: false,
-            cue_rims: false,
+            cue_occluded_pieces: true,
+            cue_rims: true,
             cue_handles: false,
-            cue_colour_split: false,
+            cue_colour_split: true,
         }
     }
 }

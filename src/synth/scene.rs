@@ -263,6 +263,10 @@ pub const SCENES: [&str; 12] = [
 // cos/sin of more angles, as literals.
 const COS15: f64 = 0.965_925_826_289_068_3;
 const SIN15: f64 = 0.258_819_045_102_520_8;
+const COS10: f64 = 0.984_807_753_012_208;
+const SIN10: f64 = 0.173_648_177_666_930_3;
+const COS40: f64 = 0.766_044_443_118_978;
+const SIN40: f64 = 0.642_787_609_686_539_3;
 const COS25: f64 = 0.906_307_787_036_649_9;
 const SIN25: f64 = 0.422_618_261_740_699_4;
 
@@ -332,26 +336,25 @@ impl SynthConfig {
                 Object::new("box", b([0.08, 0.12, 0.15]), [0.05, 0.6], upright, GREEN),
                 Object::new("can", CAN, [-0.07, 0.6], [0.0, 1.0], YELLOW).leaning([COS25, SIN25]),
             ],
-            // two large boxes close to the camera (their near top corners 0.5 m away), each
-            // turned to show two side faces and its top: faces that meet at convex creases
+            // three large boxes close to the camera (their near top corners about 0.5 m
+            // away), turned by 10, 25 and 40 degrees: each shows two side faces and its top,
+            // faces that meet at convex creases, one of them seen at a grazing angle
             "big_boxes" => {
                 cfg.camera_height = 0.5;
-                vec![
-                    Object::new(
-                        "left_box",
-                        b([0.16, 0.12, 0.14]),
-                        [-0.12, 0.36],
-                        [COS35, SIN35],
-                        RED,
-                    ),
-                    Object::new(
-                        "right_box",
-                        b([0.14, 0.14, 0.16]),
-                        [0.13, 0.38],
-                        [COS50, -SIN50],
-                        BLUE,
-                    ),
-                ]
+                let turns = [(COS10, SIN10), (COS25, SIN25), (COS40, SIN40)];
+                let paints = [RED, BLUE, GREEN];
+                (0..3)
+                    .map(|k| {
+                        let (c, s) = turns[k];
+                        Object::new(
+                            &format!("box{k}"),
+                            b([0.12, 0.10, 0.14]),
+                            [-0.17 + 0.17 * k as f64, 0.36],
+                            [c, s],
+                            paints[k],
+                        )
+                    })
+                    .collect()
             }
             // two jars, each with a lid of another colour: one a little wider than its jar,
             // one as wide

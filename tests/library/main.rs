@@ -23,6 +23,7 @@ mod pcd_real;
 mod pcd_roundtrip;
 mod recording_codec;
 mod recording_roundtrip;
+mod segment_cues;
 mod segment_mosd;
 mod segment_organized;
 mod segment_proptest;

@@ -22,18 +22,19 @@ const EUCLIDEAN_MOSD: Floor = Floor {
     max_over: 3,
     max_under: 4,
 };
-/// The organized method (measured 31/32, over1 0, under 0).
+/// The organized method with its default segment-level cues (measured 32/32, over1 0, under
+/// 0; the pixel rules alone 31/32): every object.
 const ORGANIZED_MOSD: Floor = Floor {
-    recall: 0.93,
-    max_over: 1,
-    max_under: 1,
+    recall: 1.0,
+    max_over: 0,
+    max_under: 0,
 };
-/// The organized method on the 13 cluttered frames (measured 67/69, over1 2, under 2; the
-/// PCL baseline finds 30/69).
+/// The organized method on the 13 cluttered frames (measured 69/69, over1 1, under 2 with
+/// the default cues, 67/69, 2, 2 without; the PCL baseline finds 30/69).
 const ORGANIZED_MOSD_TEST: Floor = Floor {
-    recall: 0.94,
-    max_over: 3,
-    max_under: 3,
+    recall: 0.97,
+    max_over: 2,
+    max_under: 2,
 };
 
 /// Segment every frame of `set` and score it; None (and a SKIP line) without ../shared.
@@ -114,7 +115,7 @@ fn the_organized_method_keeps_its_floor_on_mosd() {
     assert!(q.objects >= 30, "{q:?}");
     check(&q, &ORGANIZED_MOSD, q.over_seg_one_part);
     let (p, r, f) = q.overlap();
-    assert!(p > 0.9 && r > 0.88 && f > 0.9, "overlap {p} {r} {f}");
+    assert!(p > 0.93 && r > 0.92 && f > 0.94, "overlap {p} {r} {f}");
 }
 
 #[test]
@@ -125,7 +126,7 @@ fn the_organized_method_keeps_its_floor_on_the_cluttered_frames() {
     assert!(q.objects >= 60, "{q:?}");
     check(&q, &ORGANIZED_MOSD_TEST, q.over_seg_one_part);
     let (p, r, f) = q.overlap();
-    assert!(p > 0.9 && r > 0.88 && f > 0.9, "overlap {p} {r} {f}");
+    assert!(p > 0.95 && r > 0.95 && f > 0.96, "overlap {p} {r} {f}");
     // the paper's pipeline on the same frames is far below (the baseline finds 30/69)
     let euclidean = SegmentConfig {
         method: SegmentMethod::Euclidean,

@@ -12,7 +12,7 @@ use xtiond::PointCloud;
 use xtiond_client::frame::{flags, Intrinsics, RawFrame};
 
 /// A frame pair from a rendered synthetic frame.
-fn frame_of(r: &synth::Rendered, f: usize) -> Box<RawFrame> {
+pub(crate) fn frame_of(r: &synth::Rendered, f: usize) -> Box<RawFrame> {
     let t = &r.truth;
     let mut fr = RawFrame::boxed_zeroed();
     fr.header.depth_width = t.width;
@@ -29,7 +29,7 @@ fn frame_of(r: &synth::Rendered, f: usize) -> Box<RawFrame> {
 
 /// Per object of the truth: (best IoU with a cluster, clusters holding >= 20 % of it), and
 /// the clusters that hold >= 20 % of two objects.
-fn match_objects(r: &synth::Rendered, s: &Segmentation) -> (Vec<(f64, usize)>, usize) {
+pub(crate) fn match_objects(r: &synth::Rendered, s: &Segmentation) -> (Vec<(f64, usize)>, usize) {
     let (_, _, ids) = s.label_image.as_ref().expect("label image");
     let objs: Vec<u16> = r.truth.objects.iter().map(|o| o.label).collect();
     let nc = s.clusters.len();
@@ -295,22 +295,33 @@ fn organized_config() -> impl Strategy<Value = SegmentConfig> {
         0u32..20000,
         0.003f32..0.03,
         (-0.4f32..0.0, -0.4f32..0.0, 0.2f32..0.8),
+        any::<u8>(),
     )
-        .prop_map(|(stride, radius, angle, frac, min, extra, dist, lo)| {
-            let mut c = SegmentConfig {
-                plane_distance: dist,
-                crop_min: [lo.0, lo.1, lo.2],
-                crop_max: [lo.0 + 0.6, lo.1 + 0.6, lo.2 + 1.0],
-                ..SegmentConfig::default()
-            };
-            c.organized.stride = stride;
-            c.organized.normal_radius = radius;
-            c.organized.crease_angle_deg = angle;
-            c.organized.crease_boundary_fraction = frac;
-            c.organized.min_pixels = min;
-            c.organized.max_pixels = min + extra;
-            c
-        })
+        .prop_map(
+            |(stride, radius, angle, frac, min, extra, dist, lo, cues)| {
+                let mut c = SegmentConfig {
+                    plane_distance: dist,
+                    crop_min: [lo.0, lo.1, lo.2],
+                    crop_max: [lo.0 + 0.6, lo.1 + 0.6, lo.2 + 1.0],
+                    ..SegmentConfig::default()
+                };
+                c.organized.stride = stride;
+                c.organized.normal_radius = radius;
+                c.organized.crease_angle_deg = angle;
+                c.organized.crease_boundary_fraction = frac;
+                c.organized.min_pixels = min;
+                c.organized.max_pixels = min + extra;
+                // any set of segment-level cues
+                let o = &mut c.organized;
+                o.cue_convex_folds = cues & 1 != 0;
+                o.cue_curved_creases = cues & 2 != 0;
+                o.cue_occluded_pieces = cues & 4 != 0;
+                o.cue_rims = cues & 8 != 0;
+                o.cue_handles = cues & 16 != 0;
+                o.cue_colour_split = cues & 32 != 0;
+                c
+            },
+        )
 }
 
 proptest! {

@@ -221,6 +221,8 @@ impl Organized {
                 bbox,
                 focal,
                 Pixels::has_color(&src),
+                out.support.map(|s| s.coeffs),
+                cfg.plane_distance,
             );
             out.cues = self.cues.counts;
         }

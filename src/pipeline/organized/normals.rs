@@ -52,6 +52,8 @@ pub struct Normals {
     /// Horizontal window sums of x, y, z and of valid pixels.
     rs: [Vec<f32>; 3],
     rc: Vec<u16>,
+    /// Per row of the last rectangle: the columns from its first to its last wanted pixel.
+    extent: Vec<(usize, usize)>,
     /// Where the last image's normals were computed (reset there next time), and its size.
     last: Rect,
     dims: (usize, usize),
@@ -126,9 +128,34 @@ impl Normals {
             return;
         }
         let src = [x, y, z];
-        // vertical sums over rows v-r..=v+r, for the columns c0-r..c1+r
-        let (u0, u1) = (c.c0 - r, c.c1 + r);
+        // per row of `c`, the columns from its first to its last pixel that gets a normal:
+        // the window sums are needed only around them
+        self.extent.clear();
         for v in c.r0..c.r1 {
+            let row = v * w;
+            let wanted = |u: &usize| need[row + u] != 0 && z[row + u] != 0.0;
+            let first = (c.c0..c.c1).find(wanted);
+            let last = (c.c0..c.c1).rev().find(wanted);
+            self.extent.push(match (first, last) {
+                (Some(a), Some(b)) => (a, b + 1),
+                _ => (0, 0),
+            });
+        }
+        let extent = |v: usize| -> (usize, usize) {
+            if (c.r0..c.r1).contains(&v) {
+                self.extent[v - c.r0]
+            } else {
+                (0, 0)
+            }
+        };
+        // vertical sums over rows v-r..=v+r, for the columns a-r..b+r around the row's
+        // wanted pixels a..b
+        for v in c.r0..c.r1 {
+            let (a, b) = extent(v);
+            if a >= b {
+                continue;
+            }
+            let (u0, u1) = (a - r, b + r);
             let row = v * w;
             for (k, s) in src.iter().enumerate() {
                 let out = &mut self.cs[k][row + u0..row + u1];
@@ -157,24 +184,32 @@ impl Normals {
                 }
             }
         }
-        // horizontal sums over columns u-r..=u+r, for the rows r0-r..r1+r
+        // horizontal sums over columns u-r..=u+r, for the rows r0-r..r1+r: row v serves the
+        // wanted pixels of rows v-r and v+r, in their columns
         for v in c.r0 - r..c.r1 + r {
+            let (above, below) = (extent(v.wrapping_sub(r)), extent(v + r));
+            let (c0, c1) = match (above.0 < above.1, below.0 < below.1) {
+                (true, true) => (above.0.min(below.0), above.1.max(below.1)),
+                (true, false) => above,
+                (false, true) => below,
+                (false, false) => continue,
+            };
             let row = v * w;
             for (k, s) in src.iter().enumerate() {
-                let out = &mut self.rs[k][row + c.c0..row + c.c1];
-                out.copy_from_slice(&s[row + c.c0 - r..row + c.c1 - r]);
+                let out = &mut self.rs[k][row + c0..row + c1];
+                out.copy_from_slice(&s[row + c0 - r..row + c1 - r]);
                 for du in 1..=2 * r {
-                    let o = row + c.c0 - r + du;
-                    for (a, b) in out.iter_mut().zip(&s[o..o + (c.c1 - c.c0)]) {
+                    let o = row + c0 - r + du;
+                    for (a, b) in out.iter_mut().zip(&s[o..o + (c1 - c0)]) {
                         *a += *b;
                     }
                 }
             }
-            let rc = &mut self.rc[row + c.c0..row + c.c1];
+            let rc = &mut self.rc[row + c0..row + c1];
             rc.fill(0);
             for du in 0..=2 * r {
-                let o = row + c.c0 - r + du;
-                for (a, &zz) in rc.iter_mut().zip(&z[o..o + (c.c1 - c.c0)]) {
+                let o = row + c0 - r + du;
+                for (a, &zz) in rc.iter_mut().zip(&z[o..o + (c1 - c0)]) {
                     *a += (zz != 0.0) as u16;
                 }
             }
@@ -182,7 +217,8 @@ impl Normals {
         let min_valid = r as u16 + 1;
         for v in c.r0..c.r1 {
             let row = v * w;
-            for u in c.c0..c.c1 {
+            let (a, b) = extent(v);
+            for u in a..b {
                 let i = row + u;
                 if need[i] == 0 || z[i] == 0.0 {
                     continue;

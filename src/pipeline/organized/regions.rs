@@ -59,52 +59,12 @@ pub struct Regions {
     last_w: usize,
 }
 
-/// Row-major indices of the pixels of `r` in an image `w` wide (a plain counter: the
-/// flat_map of ranges it replaced cost a third of the stage).
-fn rect_indices(r: Rect, w: usize) -> RectIndices {
-    if r.is_empty() {
-        return RectIndices {
-            i: 0,
-            row_end: 0,
-            end: 0,
-            width: 0,
-            skip: 0,
-        };
-    }
-    let width = r.c1 - r.c0;
-    RectIndices {
-        i: r.r0 * w + r.c0,
-        row_end: r.r0 * w + r.c1,
-        end: (r.r1 - 1) * w + r.c1,
-        width,
-        skip: w - width,
-    }
-}
-
-struct RectIndices {
-    i: usize,
-    row_end: usize,
-    end: usize,
-    width: usize,
-    skip: usize,
-}
-
-impl Iterator for RectIndices {
-    type Item = usize;
-
-    #[inline]
-    fn next(&mut self) -> Option<usize> {
-        if self.i == self.row_end {
-            if self.row_end == self.end {
-                return None;
-            }
-            self.i += self.skip;
-            self.row_end = self.i + self.width;
-        }
-        let i = self.i;
-        self.i += 1;
-        Some(i)
-    }
+/// The row-major index ranges of the rows of `r` in an image `w` wide. Walked as two
+/// nested loops (a range per row): the inner loop has no per-pixel row test (a flat
+/// iterator over the rectangle, and the flat_map of ranges before it, cost more).
+fn rect_rows(r: Rect, w: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
+    let (c0, c1) = (r.c0, r.c1.max(r.c0));
+    (r.r0..r.r1).map(move |v| v * w + c0..v * w + c1)
 }
 
 #[inline]
@@ -175,18 +135,20 @@ impl Regions {
     /// core pixels also seed the breadth-first growth.
     #[inline(always)]
     fn number(&mut self, pass: Pass, w: usize, rect: Rect, class: &[u8], count: &mut u32) {
-        for i in rect_indices(rect, w) {
-            if !pass.member(class, &self.label, i) {
-                continue;
-            }
-            let r = find(&mut self.parent, i as u32) as usize;
-            if self.root_label[r] == 0 {
-                *count += 1;
-                self.root_label[r] = *count;
-            }
-            self.label[i] = self.root_label[r];
-            if pass == Pass::Core {
-                self.queue.push(i as u32);
+        for row in rect_rows(rect, w) {
+            for i in row {
+                if !pass.member(class, &self.label, i) {
+                    continue;
+                }
+                let r = find(&mut self.parent, i as u32) as usize;
+                if self.root_label[r] == 0 {
+                    *count += 1;
+                    self.root_label[r] = *count;
+                }
+                self.label[i] = self.root_label[r];
+                if pass == Pass::Core {
+                    self.queue.push(i as u32);
+                }
             }
         }
     }
@@ -201,52 +163,51 @@ impl Regions {
         }
     }
 
-    /// Join regions: region `r` becomes region `map[r]` (`map[0] = 0`), then the regions are
-    /// numbered again 1.. in order of first pixel, in the rectangle `rect` of an image `w`
-    /// wide (the one [`Regions::run`] labelled).
+    /// Join regions: region `r` becomes region `map[r]` (`map[0] = 0`, every value below
+    /// `map.len()`), then the regions are numbered again 1.. in order of first pixel, in the
+    /// rectangle `rect` of an image `w` wide (the one [`Regions::run`] labelled).
     pub fn remap(&mut self, rect: Rect, w: usize, map: &[u32]) {
-        for i in rect_indices(rect, w) {
-            let l = self.label[i];
-            if l != 0 {
-                self.label[i] = map[l as usize];
-            }
-        }
-        self.renumber(rect, w, map.len());
+        self.renumber(rect, w, map.len(), |l| map[l as usize]);
     }
 
     /// Replace the labels of `rect` (an image `w` wide) by `labels` (a whole image's, values
     /// 0..=count), numbered again 1.. in order of first pixel.
     pub fn set_labels(&mut self, rect: Rect, w: usize, labels: &[u32], count: usize) {
-        for i in rect_indices(rect, w) {
-            self.label[i] = labels[i];
+        for row in rect_rows(rect, w) {
+            self.label[row.clone()].copy_from_slice(&labels[row]);
         }
-        self.renumber(rect, w, count + 1);
+        self.renumber(rect, w, count + 1, |l| l);
     }
 
-    /// Number the labels of `rect` (all below `bound`) 1.. in order of first pixel and count
-    /// the sizes.
-    fn renumber(&mut self, rect: Rect, w: usize, bound: usize) {
+    /// Number the labels of `rect`, taken through `map` (all below `bound`), 1.. in order of
+    /// first pixel, and count the sizes: one pass.
+    fn renumber(&mut self, rect: Rect, w: usize, bound: usize, map: impl Fn(u32) -> u32) {
         let mut to = vec![0u32; bound];
         self.sizes.clear();
-        for i in rect_indices(rect, w) {
-            let l = self.label[i] as usize;
-            if l == 0 {
-                continue;
+        for row in rect_rows(rect, w) {
+            for i in row {
+                let l = self.label[i];
+                if l == 0 {
+                    continue;
+                }
+                let l = map(l) as usize;
+                if to[l] == 0 {
+                    self.sizes.push(0);
+                    to[l] = self.sizes.len() as u32;
+                }
+                let k = to[l];
+                self.label[i] = k;
+                self.sizes[k as usize - 1] += 1;
             }
-            if to[l] == 0 {
-                self.sizes.push(0);
-                to[l] = self.sizes.len() as u32;
-            }
-            let k = to[l];
-            self.label[i] = k;
-            self.sizes[k as usize - 1] += 1;
         }
     }
 
     /// No regions (the labels of the last image are cleared).
     pub fn clear(&mut self) {
-        for i in rect_indices(self.last, self.last_w) {
-            self.label[i] = 0;
+        for row in rect_rows(self.last, self.last_w) {
+            for i in row {
+                self.label[i] = 0;
+            }
         }
         self.last = Rect::default();
         self.sizes.clear();
@@ -282,9 +243,11 @@ impl Regions {
             return;
         }
         // every pixel of the rectangle its own set, no labels
-        for i in rect_indices(rect, w) {
-            self.parent[i] = i as u32;
-            self.root_label[i] = 0;
+        for row in rect_rows(rect, w) {
+            for i in row {
+                self.parent[i] = i as u32;
+                self.root_label[i] = 0;
+            }
         }
         // 1. core pixels: union-find over joinable core neighbours
         self.join(Pass::Core, w, h, rect, class, edges);
@@ -325,8 +288,10 @@ impl Regions {
         // them separate (a depth or colour edge, or a crease pixel on either side)
         let nr = count as usize;
         let mut sizes = vec![0u32; nr + 1];
-        for i in rect_indices(rect, w) {
-            sizes[self.label[i] as usize] += 1;
+        for row in rect_rows(rect, w) {
+            for i in row {
+                sizes[self.label[i] as usize] += 1;
+            }
         }
         self.adj.clear();
         for v in rect.r0..rect.r1 {
@@ -382,20 +347,22 @@ impl Regions {
         // final numbering 1..: in order of first pixel
         let mut final_label = vec![0u32; nr + 1];
         let mut next = 0u32;
-        for i in rect_indices(rect, w) {
-            let l = self.label[i];
-            if l == 0 {
-                continue;
+        for row in rect_rows(rect, w) {
+            for i in row {
+                let l = self.label[i];
+                if l == 0 {
+                    continue;
+                }
+                let r = self.merged[l as usize] as usize;
+                if final_label[r] == 0 {
+                    next += 1;
+                    final_label[r] = next;
+                    self.sizes.push(0);
+                }
+                let k = final_label[r];
+                self.label[i] = k;
+                self.sizes[k as usize - 1] += 1;
             }
-            let r = self.merged[l as usize] as usize;
-            if final_label[r] == 0 {
-                next += 1;
-                final_label[r] = next;
-                self.sizes.push(0);
-            }
-            let k = final_label[r];
-            self.label[i] = k;
-            self.sizes[k as usize - 1] += 1;
         }
     }
 }
@@ -627,38 +594,37 @@ mod tests {
     }
 
     #[test]
-    fn rect_indices_walk_the_rectangle_row_by_row() {
+    fn rect_rows_walk_the_rectangle_row_by_row() {
+        let flat = |r: Rect, w: usize| rect_rows(r, w).flatten().collect::<Vec<_>>();
         let r = Rect {
             c0: 1,
             c1: 3,
             r0: 2,
             r1: 4,
         };
-        assert_eq!(rect_indices(r, 5).collect::<Vec<_>>(), vec![11, 12, 16, 17]);
+        assert_eq!(flat(r, 5), vec![11, 12, 16, 17]);
         let full = Rect {
             c0: 0,
             c1: 3,
             r0: 0,
             r1: 2,
         };
-        assert_eq!(
-            rect_indices(full, 3).collect::<Vec<_>>(),
-            vec![0, 1, 2, 3, 4, 5]
-        );
-        assert_eq!(rect_indices(Rect::default(), 7).count(), 0);
-        assert_eq!(
-            rect_indices(
-                Rect {
-                    c0: 2,
-                    c1: 2,
-                    r0: 0,
-                    r1: 3
-                },
-                7
-            )
-            .count(),
-            0
-        );
+        assert_eq!(flat(full, 3), vec![0, 1, 2, 3, 4, 5]);
+        assert_eq!(flat(Rect::default(), 7).len(), 0);
+        let empty_columns = Rect {
+            c0: 2,
+            c1: 2,
+            r0: 0,
+            r1: 3,
+        };
+        assert_eq!(flat(empty_columns, 7).len(), 0);
+        let inverted = Rect {
+            c0: 4,
+            c1: 2,
+            r0: 0,
+            r1: 3,
+        };
+        assert_eq!(flat(inverted, 7).len(), 0);
     }
 
     #[test]

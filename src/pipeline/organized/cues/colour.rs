@@ -10,7 +10,11 @@
 //!   convex hull's area not covered) exceeds the parts' concavities by at least
 //!   [`NOTCH_FRACTION`] of the smaller part. Side-by-side objects rarely line up: the union
 //!   shows a notch where their outlines meet; one object's face is convex whatever is printed
-//!   on it (and is never split).
+//!   on it (and is never split);
+//! - and each part stands on the support: its lowest point is within [`TOUCH`] plane
+//!   distances of it. Objects side by side each rest on the table; a part of one object in
+//!   another colour (a cap, a lid, a handle, a label) does not reach it. Without a support
+//!   plane the cue is not computed.
 
 use super::hull::concavity;
 use super::Frame;
@@ -19,6 +23,12 @@ use super::Frame;
 /// fraction of the smaller part.
 pub const NOTCH_FRACTION: f32 = 0.1;
 
+/// How near the support (in `plane_distance`s) a part's lowest point must be for it to stand
+/// on it: the lowest candidates of an object standing on the table lie just above one plane
+/// distance (the candidates' threshold), blurred by the depth noise; a mug's handle starts a
+/// couple of centimetres up.
+pub const TOUCH: f32 = 1.5;
+
 /// Two-means iterations.
 const ITERATIONS: usize = 6;
 
@@ -26,22 +36,11 @@ fn dist2(a: [f32; 3], b: [u8; 3]) -> f32 {
     (0..3).map(|k| (a[k] - b[k] as f32).powi(2)).sum()
 }
 
-/// Split the regions that a colour boundary divides (see the module); the new labels of the
-/// rectangle's pixels and the number of regions, or None when nothing was split.
-pub fn split(f: &Frame<'_>, nreg: usize) -> Option<(Vec<u32>, usize)> {
-    let gw = f.img.gw;
-    let rect = f.rect;
-    // the pixels of each region, ascending
-    let mut px: Vec<Vec<u32>> = vec![Vec::new(); nreg + 1];
-    for v in rect.r0..rect.r1 {
-        for u in rect.c0..rect.c1 {
-            let i = v * gw + u;
-            let l = f.label[i];
-            if l != 0 {
-                px[l as usize].push(i as u32);
-            }
-        }
-    }
+/// Split the regions (their pixels `px[r]`, ascending) that a colour boundary divides (see
+/// the module); the new labels of the rectangle's pixels and the number of regions, or None
+/// when nothing was split.
+pub fn split(f: &Frame<'_>, px: &[Vec<u32>]) -> Option<(Vec<u32>, usize)> {
+    let nreg = px.len() - 1;
     let min = (f.o.min_pixels as usize)
         .div_ceil(f.stride * f.stride)
         .max(1);
@@ -65,57 +64,62 @@ pub fn split(f: &Frame<'_>, nreg: usize) -> Option<(Vec<u32>, usize)> {
     labels.map(|l| (l, next as usize))
 }
 
+/// At most this many pixels of a region (evenly spaced) make its two colour groups.
+const SAMPLES: usize = 256;
+
 /// The split of one region's pixels `px` into two parts (true = the second), if its colours
 /// and shapes call for one.
 fn two_parts(f: &Frame<'_>, px: &[u32], min: usize) -> Option<Vec<bool>> {
     let rgb = &f.img.rgb;
     let gw = f.img.gw;
     let n = px.len();
-    // two-means, started from the colour farthest from the mean and the one farthest from it
+    // two-means on an even sample, started from the colour farthest from the mean and the
+    // one farthest from it
+    let sample: Vec<[u8; 3]> = px
+        .iter()
+        .step_by(n.div_ceil(SAMPLES).max(1))
+        .map(|&i| rgb[i as usize])
+        .collect();
     let mut mean = [0f32; 3];
-    for &i in px {
+    for c in &sample {
         for k in 0..3 {
-            mean[k] += rgb[i as usize][k] as f32;
+            mean[k] += c[k] as f32;
         }
     }
-    mean.iter_mut().for_each(|m| *m /= n as f32);
+    mean.iter_mut().for_each(|m| *m /= sample.len() as f32);
     let far = |c: [f32; 3]| {
-        let i = *px
+        let i = sample
             .iter()
-            .max_by(|&&a, &&b| dist2(c, rgb[a as usize]).total_cmp(&dist2(c, rgb[b as usize])))?;
-        Some(rgb[i as usize].map(|v| v as f32))
+            .max_by(|a, b| dist2(c, **a).total_cmp(&dist2(c, **b)))?;
+        Some(i.map(|v| v as f32))
     };
     let c0 = far(mean)?;
     let c1 = far(c0)?;
     let mut centre = [c0, c1];
-    let mut class = vec![false; n];
-    for _ in 0..ITERATIONS {
+    let mut var = [0f32; 2];
+    let mut cnt = [0f32; 2];
+    for it in 0..=ITERATIONS {
         let mut sum = [[0f32; 3]; 2];
-        let mut cnt = [0usize; 2];
-        for (k, &i) in px.iter().enumerate() {
-            let c = rgb[i as usize];
-            let second = dist2(centre[1], c) < dist2(centre[0], c);
-            class[k] = second;
-            cnt[second as usize] += 1;
+        var = [0.0; 2];
+        cnt = [0.0; 2];
+        for c in &sample {
+            let g = (dist2(centre[1], *c) < dist2(centre[0], *c)) as usize;
+            cnt[g] += 1.0;
+            var[g] += dist2(centre[g], *c);
             for ch in 0..3 {
-                sum[second as usize][ch] += c[ch] as f32;
+                sum[g][ch] += c[ch] as f32;
             }
         }
-        if cnt[0] == 0 || cnt[1] == 0 {
+        if cnt[0] == 0.0 || cnt[1] == 0.0 {
             return None;
         }
-        for g in 0..2 {
-            centre[g] = sum[g].map(|s| s / cnt[g] as f32);
+        if it < ITERATIONS {
+            for g in 0..2 {
+                centre[g] = sum[g].map(|s| s / cnt[g]);
+            }
         }
     }
     // two paints: the groups' means apart by more than twice their summed spreads
-    let mut var = [0f32; 2];
-    let mut cnt = [0f32; 2];
-    for (k, &i) in px.iter().enumerate() {
-        let g = class[k] as usize;
-        var[g] += dist2(centre[g], rgb[i as usize]);
-        cnt[g] += 1.0;
-    }
     let spread = (var[0] / cnt[0]).sqrt() + (var[1] / cnt[1]).sqrt();
     let apart = (0..3)
         .map(|k| (centre[0][k] - centre[1][k]).powi(2))
@@ -124,34 +128,57 @@ fn two_parts(f: &Frame<'_>, px: &[u32], min: usize) -> Option<Vec<bool>> {
     if apart <= 2.0 * spread {
         return None;
     }
+    let class: Vec<bool> = px
+        .iter()
+        .map(|&i| {
+            let c = rgb[i as usize];
+            dist2(centre[1], c) < dist2(centre[0], c)
+        })
+        .collect();
+    // the region's pixels on a grid over its box: pixel index -> position in px
+    let (mut u0, mut u1, mut v0, mut v1) = (usize::MAX, 0, usize::MAX, 0);
+    for &i in px {
+        let (u, v) = (i as usize % gw, i as usize / gw);
+        (u0, u1, v0, v1) = (u0.min(u), u1.max(u), v0.min(v), v1.max(v));
+    }
+    let bw = u1 - u0 + 1;
+    let mut grid = vec![u32::MAX; bw * (v1 - v0 + 1)];
+    for (k, &i) in px.iter().enumerate() {
+        grid[(i as usize / gw - v0) * bw + i as usize % gw - u0] = k as u32;
+    }
+    let neighbours = |k: usize| {
+        let i = px[k] as usize;
+        let (u, v) = (i % gw - u0, i / gw - v0);
+        let g = v * bw + u;
+        [
+            (u > 0).then(|| grid[g - 1]),
+            (u + 1 < bw).then(|| grid[g + 1]),
+            (v > 0).then(|| grid[g - bw]),
+            (v + v0 < v1).then(|| grid[g + bw]),
+        ]
+        .into_iter()
+        .flatten()
+        .filter(|&q| q != u32::MAX)
+        .map(|q| q as usize)
+    };
     // connected pieces of one group (4-neighbours within the region)
-    let index = |i: u32| px.binary_search(&i).ok();
     let mut piece = vec![u32::MAX; n];
     let mut sizes: Vec<(usize, bool)> = Vec::new();
+    let mut stack = Vec::new();
     for s in 0..n {
         if piece[s] != u32::MAX {
             continue;
         }
         let id = sizes.len() as u32;
         piece[s] = id;
-        let mut stack = vec![s];
+        stack.push(s);
         let mut size = 0;
         while let Some(k) = stack.pop() {
             size += 1;
-            let i = px[k] as usize;
-            let (u, v) = (i % gw, i / gw);
-            let nbs = [
-                (u > 0).then(|| i - 1),
-                (u + 1 < gw).then(|| i + 1),
-                (v > 0).then(|| i - gw),
-                Some(i + gw),
-            ];
-            for j in nbs.into_iter().flatten() {
-                if let Some(q) = index(j as u32) {
-                    if piece[q] == u32::MAX && class[q] == class[s] {
-                        piece[q] = id;
-                        stack.push(q);
-                    }
+            for q in neighbours(k) {
+                if piece[q] == u32::MAX && class[q] == class[s] {
+                    piece[q] = id;
+                    stack.push(q);
                 }
             }
         }
@@ -179,26 +206,28 @@ fn two_parts(f: &Frame<'_>, px: &[u32], min: usize) -> Option<Vec<bool>> {
     while head < queue.len() {
         let k = queue[head];
         head += 1;
-        let i = px[k] as usize;
-        let (u, v) = (i % gw, i / gw);
-        let nbs = [
-            (u > 0).then(|| i - 1),
-            (u + 1 < gw).then(|| i + 1),
-            (v > 0).then(|| i - gw),
-            Some(i + gw),
-        ];
-        for j in nbs.into_iter().flatten() {
-            if let Some(q) = index(j as u32) {
-                if part[q] == u8::MAX {
-                    part[q] = part[k];
-                    queue.push(q);
-                }
+        for q in neighbours(k) {
+            if part[q] == u8::MAX {
+                part[q] = part[k];
+                queue.push(q);
             }
         }
     }
     let second: Vec<u32> = (0..n).filter(|&k| part[k] == 1).map(|k| px[k]).collect();
     let first: Vec<u32> = (0..n).filter(|&k| part[k] != 1).map(|k| px[k]).collect();
     if first.len() < min || second.len() < min {
+        return None;
+    }
+    // both stand on the support
+    let m = f.support?;
+    let touch = TOUCH * f.plane_distance;
+    let stands = |part: &[u32]| {
+        part.iter().any(|&i| {
+            let p = f.img.point(i as usize);
+            m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3] <= touch
+        })
+    };
+    if !(stands(&first) && stands(&second)) {
         return None;
     }
     // each part more convex than the whole

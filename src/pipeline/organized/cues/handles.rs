@@ -19,12 +19,22 @@ pub const GAP: usize = 3;
 /// Join thin parts to the one region they hang from; returns the joins made.
 pub fn join(f: &Frame<'_>, stats: &[Stats], boundary: &[BoundaryEdge], m: &mut Merges) -> u32 {
     let n = stats.len();
+    // the regions as the other cues joined them: sizes of the joined regions
+    let root: Vec<u32> = (0..n as u32).map(|r| m.find(r)).collect();
+    let mut size = vec![0u32; n];
+    for r in 1..n {
+        size[root[r] as usize] += stats[r].n;
+    }
     // per region: its depth-continuous neighbour (u32::MAX: more than one) and its contact
     // pixels with it
     let mut only = vec![0u32; n];
     let mut contact: Vec<Vec<u32>> = vec![Vec::new(); n];
     for e in boundary.iter().filter(|e| e.joinable) {
-        for (r, o, px) in [(e.a, e.b, e.i), (e.b, e.a, e.j)] {
+        let (ra, rb) = (root[e.a as usize], root[e.b as usize]);
+        if ra == rb {
+            continue;
+        }
+        for (r, o, px) in [(e.a, rb, e.i), (e.b, ra, e.j)] {
             let slot = &mut only[r as usize];
             if *slot == 0 {
                 *slot = o;
@@ -38,7 +48,9 @@ pub fn join(f: &Frame<'_>, stats: &[Stats], boundary: &[BoundaryEdge], m: &mut M
     let mut joins = 0;
     for h in 1..n {
         let o = only[h];
-        if o == 0 || o == u32::MAX || stats[h].n >= stats[o as usize].n {
+        // a region the other cues left alone, smaller than what it hangs from
+        let alone = root[h] == h as u32 && size[h] == stats[h].n;
+        if o == 0 || o == u32::MAX || !alone || size[h] >= size[o as usize] {
             continue;
         }
         let s = &stats[h];

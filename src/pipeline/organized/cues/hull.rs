@@ -8,6 +8,16 @@ pub fn hull(rows: &[(i64, i64, i64)]) -> Vec<(i64, i64)> {
     for &(v, u0, u1) in rows {
         pts.extend([(u0, v), (u1 + 1, v), (u0, v + 1), (u1 + 1, v + 1)]);
     }
+    hull_of(pts)
+}
+
+/// The convex hull of two hulls together (the hull of the union of two pixel sets).
+pub fn joined(a: &[(i64, i64)], b: &[(i64, i64)]) -> Vec<(i64, i64)> {
+    hull_of(a.iter().chain(b).copied().collect())
+}
+
+/// The convex hull of points (Andrew's monotone chain).
+fn hull_of(mut pts: Vec<(i64, i64)>) -> Vec<(i64, i64)> {
     pts.sort_unstable();
     pts.dedup();
     if pts.len() < 3 {
@@ -48,6 +58,7 @@ pub fn area(poly: &[(i64, i64)]) -> f64 {
     a2.abs() as f64 / 2.0
 }
 
+#[cfg(test)]
 /// True if the centre of pixel (u, v) is inside the convex polygon `poly` (counter-clockwise
 /// as [`hull`] makes it, in image coordinates).
 pub fn contains(poly: &[(i64, i64)], u: i64, v: i64) -> bool {
@@ -68,6 +79,33 @@ pub fn contains(poly: &[(i64, i64)], u: i64, v: i64) -> bool {
         }
     }
     true
+}
+
+/// The columns `[first, last]` whose pixel centres lie in the convex polygon `poly` on row
+/// `v` (None where the row misses it).
+pub fn span(poly: &[(i64, i64)], v: i64) -> Option<(f64, f64)> {
+    if poly.len() < 3 {
+        return None;
+    }
+    let y = v as f64 + 0.5;
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for k in 0..poly.len() {
+        let (p, q) = (poly[k], poly[(k + 1) % poly.len()]);
+        let (py, qy) = (p.1 as f64, q.1 as f64);
+        if (py <= y && y <= qy) || (qy <= y && y <= py) {
+            let x = if py == qy {
+                lo = lo.min(p.0 as f64);
+                hi = hi.max(p.0 as f64);
+                q.0 as f64
+            } else {
+                p.0 as f64 + (y - py) / (qy - py) * (q.0 - p.0) as f64
+            };
+            lo = lo.min(x);
+            hi = hi.max(x);
+        }
+    }
+    // pixel u's centre is u + 0.5
+    (lo <= hi).then(|| (lo - 0.5, hi - 0.5))
 }
 
 /// The per-row extents of the pixels `px` (indices, ascending) of an image `gw` wide.
@@ -116,6 +154,19 @@ mod tests {
         assert!(concavity(&l, gw) > 4.0, "{}", concavity(&l, gw));
         let h = hull(&rows(&l, gw));
         assert!(contains(&h, 1, 2) && !contains(&h, 3, 5));
+        // the span of a row agrees with the point test
+        for v in -1..8 {
+            for u in -1..6 {
+                let inside = span(&h, v).is_some_and(|(a, b)| (u as f64) >= a && (u as f64) <= b);
+                assert_eq!(inside, contains(&h, u, v), "({u}, {v})");
+            }
+        }
+        // the hull of two hulls is the hull of both sets
+        let mut both = [rect.clone(), l.clone()].concat();
+        both.sort_unstable();
+        both.dedup();
+        let j = joined(&hull(&rows(&rect, gw)), &h);
+        assert!((area(&j) - area(&hull(&rows(&both, gw)))).abs() < 1e-9);
         assert_eq!(area(&hull(&[])), 0.0);
     }
 }

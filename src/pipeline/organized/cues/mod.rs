@@ -56,7 +56,8 @@ pub struct CueCounts {
     /// Depth-continuous region boundaries the normal cues could not judge (no known normal
     /// on one side): left to the geometric rules.
     pub unjudged_boundaries: u32,
-    /// The colour cue was on but the frame has no colour: left to the geometric rules.
+    /// The colour cue was on but the frame has no colour, or no support plane to stand
+    /// objects on: left to the geometric rules.
     pub no_colour: u32,
 }
 
@@ -101,11 +102,6 @@ pub(crate) struct Stats {
     /// Sums of the pixel coordinates.
     pub su: f64,
     pub sv: f64,
-    /// Boundary edges to pixels of no region (the support, holes, the crop box's outside),
-    /// and to the image border.
-    pub outer: u32,
-    /// All boundary edges (to other regions and to no region).
-    pub perimeter: u32,
     /// The pixel box: columns `c0..c1`, rows `r0..r1` (empty for no pixels).
     pub bbox: Rect,
 }
@@ -156,8 +152,6 @@ impl Stats {
         }
         m.su += o.su;
         m.sv += o.sv;
-        m.outer += o.outer;
-        m.perimeter += o.perimeter;
         m.bbox = Rect {
             c0: m.bbox.c0.min(o.bbox.c0),
             c1: m.bbox.c1.max(o.bbox.c1),
@@ -242,6 +236,10 @@ pub(crate) struct Frame<'a> {
     /// Focal length (pixels of the input image), for sizes in metres.
     pub focal: f32,
     pub has_colour: bool,
+    /// The support plane (`ax+by+cz+d = 0`, unit normal towards the camera), if any, and
+    /// the distance above it from which pixels are candidates.
+    pub support: Option<[f32; 4]>,
+    pub plane_distance: f32,
 }
 
 impl Frame<'_> {
@@ -307,6 +305,8 @@ impl Merges {
 pub(crate) struct Cues {
     boundary: Vec<BoundaryEdge>,
     stats: Vec<Stats>,
+    /// The pixels of each region, ascending.
+    pixels: Vec<Vec<u32>>,
     map: Vec<u32>,
     pub counts: CueCounts,
 }
@@ -324,6 +324,8 @@ impl Cues {
         rect: Rect,
         focal: f32,
         has_colour: bool,
+        support: Option<[f32; 4]>,
+        plane_distance: f32,
     ) {
         self.counts = CueCounts::default();
         let nreg = regions.sizes.len();
@@ -337,10 +339,9 @@ impl Cues {
                 let row = v * img.gw;
                 (rect.c0..rect.c1).any(|u| img.candidate(row + u) && img.rgb[row + u] != [0; 3])
             });
-        // colour first: it splits regions, the other cues join them
-        if o.cue_colour_split {
-            if has_colour {
-                let f = Frame {
+        macro_rules! frame {
+            () => {
+                Frame {
                     img,
                     edges,
                     nm,
@@ -350,9 +351,16 @@ impl Cues {
                     stride,
                     focal,
                     has_colour,
-                };
-                let split = colour::split(&f, nreg);
-                if let Some((labels, n)) = split {
+                    support,
+                    plane_distance,
+                }
+            };
+        }
+        self.collect(&frame!(), nreg);
+        // colour first: it splits regions, the other cues join them
+        if o.cue_colour_split {
+            if has_colour && support.is_some() {
+                if let Some((labels, n)) = colour::split(&frame!(), &self.pixels) {
                     self.counts.colour_splits = (n - nreg) as u32;
                     regions.set_labels(rect, img.gw, &labels, n);
                 }
@@ -370,18 +378,10 @@ impl Cues {
         {
             return;
         }
-        let f = Frame {
-            img,
-            edges,
-            nm,
-            o,
-            label: &regions.label,
-            rect,
-            stride,
-            focal,
-            has_colour,
-        };
-        self.collect(&f, nreg);
+        let f = frame!();
+        if self.counts.colour_splits > 0 {
+            self.collect(&f, nreg);
+        }
         let mut m = Merges::new(nreg);
         if o.cue_convex_folds || o.cue_curved_creases {
             let c = folds::join(&f, &self.boundary, &mut m);
@@ -393,7 +393,7 @@ impl Cues {
             self.counts.occluded_pieces = occlusion::join(&f, &self.stats, &self.boundary, &mut m);
         }
         if o.cue_rims {
-            self.counts.rims = rims::join(&f, &self.stats, &self.boundary, &mut m);
+            self.counts.rims = rims::join(&f, &self.stats, &self.pixels, &self.boundary, &mut m);
         }
         if o.cue_handles {
             self.counts.handles = handles::join(&f, &self.stats, &self.boundary, &mut m);
@@ -415,6 +415,8 @@ impl Cues {
         let (gw, gh) = (f.img.gw, f.img.gh);
         self.stats.clear();
         self.stats.resize(nreg + 1, Stats::default());
+        self.pixels.iter_mut().for_each(Vec::clear);
+        self.pixels.resize(nreg + 1, Vec::new());
         self.boundary.clear();
         let r = f.rect;
         let lab = f.label;
@@ -422,33 +424,22 @@ impl Cues {
             for u in r.c0..r.c1 {
                 let i = v * gw + u;
                 let a = lab[i];
-                let e = f.edges.edges[i];
-                // the edges to the right and below, and (for the rim) to the left and above
-                let right = (u + 1 < gw).then(|| i + 1);
-                let below = (v + 1 < gh).then(|| i + gw);
-                if a != 0 {
-                    let st = &mut self.stats[a as usize];
-                    st.add_point(f.img.point(i), f.img.rgb[i], u, v);
-                    for nb in [
-                        (u > 0).then(|| i - 1),
-                        (v > 0).then(|| i - gw),
-                        right,
-                        below,
-                    ] {
-                        match nb {
-                            Some(j) if lab[j] == a => {}
-                            Some(j) if lab[j] != 0 => st.perimeter += 1,
-                            _ => {
-                                st.perimeter += 1;
-                                st.outer += 1;
-                            }
-                        }
-                    }
+                if a == 0 {
+                    continue;
                 }
-                for (j, down, bit) in [(right, false, JOIN_RIGHT), (below, true, JOIN_DOWN)] {
-                    let Some(j) = j else { continue };
+                self.pixels[a as usize].push(i as u32);
+                self.stats[a as usize].add_point(f.img.point(i), f.img.rgb[i], u, v);
+                // the edges to the right and below
+                let e = f.edges.edges[i];
+                for (j, ok, down, bit) in [
+                    (i + 1, u + 1 < gw, false, JOIN_RIGHT),
+                    (i + gw, v + 1 < gh, true, JOIN_DOWN),
+                ] {
+                    if !ok {
+                        continue;
+                    }
                     let b = lab[j];
-                    if a != 0 && b != 0 && a != b {
+                    if b != 0 && b != a {
                         self.boundary.push(BoundaryEdge {
                             a,
                             b,
@@ -461,7 +452,9 @@ impl Cues {
                 }
             }
         }
-        self.boundary.sort_by_key(|e| (e.key(), e.i, e.down));
+        // by region pair (the order within a pair does not matter to any cue)
+        self.boundary
+            .sort_unstable_by_key(|e| ((e.a.min(e.b) as u64) << 32) | e.a.max(e.b) as u64);
     }
 }
 

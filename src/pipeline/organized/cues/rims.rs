@@ -14,7 +14,7 @@
 //!   outline (a box, a can) nothing lies in the hull and no union is more convex than the
 //!   outline; what is seen behind an object's edge reaches out of it.
 
-use super::hull::{area, contains, hull, rows};
+use super::hull::{area, hull, joined, rows, span};
 use super::{pairs, BoundaryEdge, Frame, Merges, Stats};
 
 /// The part of a region that must lie within its neighbour's image hull for it to be that
@@ -32,7 +32,13 @@ pub const GAIN: f64 = 0.1;
 /// Join insides to the outsides whose rims enclose them; returns the joins made. The
 /// regions behind one outside are judged together first (the crease test may have cut an
 /// inside in pieces, none of which fills the notch alone), then one by one.
-pub fn join(f: &Frame<'_>, stats: &[Stats], boundary: &[BoundaryEdge], m: &mut Merges) -> u32 {
+pub fn join(
+    f: &Frame<'_>,
+    stats: &[Stats],
+    px: &[Vec<u32>],
+    boundary: &[BoundaryEdge],
+    m: &mut Merges,
+) -> u32 {
     let gw = f.img.gw;
     let z = &f.img.z;
     // (outside, inside) pairs: the inside behind the outside along their boundary
@@ -58,77 +64,68 @@ pub fn join(f: &Frame<'_>, stats: &[Stats], boundary: &[BoundaryEdge], m: &mut M
         }
     }
     behind.sort_unstable();
-    let mut extents: Vec<Option<Vec<(i64, i64, i64)>>> = vec![None; stats.len()];
-    let mut rows_of = |r: u32| -> Vec<(i64, i64, i64)> {
-        extents[r as usize]
-            .get_or_insert_with(|| rows(&pixels(f, r, &stats[r as usize]), gw))
+    // each region's pixel count and image hull, when first needed
+    let mut hulls: Vec<Option<Vec<(i64, i64)>>> = vec![None; stats.len()];
+    let mut hull_of = |r: u32| -> Vec<(i64, i64)> {
+        hulls[r as usize]
+            .get_or_insert_with(|| hull(&rows(&px[r as usize], gw)))
             .clone()
     };
     let mut joins = 0;
     for group in behind.chunk_by(|x, y| x.0 == y.0) {
         let o = group[0].0;
-        let ro = rows_of(o);
         let so = &stats[o as usize];
-        let ho = hull(&ro);
+        let ho = hull_of(o);
         let solid_o = so.n as f64 / area(&ho).max(1.0);
         // the insides, added one at a time while each makes the union more convex (the
         // best first); a region seen behind the object that sticks out of it does not
-        let mut left: Vec<u32> = group.iter().map(|g| g.1).collect();
+        let mut left: Vec<(u32, Vec<(i64, i64)>)> =
+            group.iter().map(|g| (g.1, hull_of(g.1))).collect();
         let mut chosen: Vec<u32> = Vec::new();
-        let mut union = ro.clone();
+        let mut union = ho.clone();
         let mut n = so.n;
         let mut solid = solid_o;
         while !left.is_empty() {
             let best = left
                 .iter()
                 .enumerate()
-                .map(|(k, &i)| {
-                    let r = union_rows(&union, &rows_of(i));
-                    let nn = n + stats[i as usize].n;
-                    (k, nn as f64 / area(&hull(&r)).max(1.0), r, nn)
+                .map(|(k, (i, hi))| {
+                    let h = joined(&union, hi);
+                    let nn = n + stats[*i as usize].n;
+                    (k, nn as f64 / area(&h).max(1.0), h, nn)
                 })
                 .max_by(|a, b| a.1.total_cmp(&b.1));
-            let Some((k, s, r, nn)) = best else { break };
+            let Some((k, s, h, nn)) = best else { break };
             if s <= solid {
                 break;
             }
-            chosen.push(left.swap_remove(k));
-            (union, n, solid) = (r, nn, s);
+            chosen.push(left.swap_remove(k).0);
+            (union, n, solid) = (h, nn, s);
         }
-        // does the set of regions `insides` fill O's notch?
-        let mut fills = |insides: &[u32]| {
-            let mut both = ro.clone();
-            let mut n = so.n;
+        if chosen.is_empty() {
+            continue;
+        }
+        // the chosen insides fill O's notch: together with O convex where O is not, or
+        // mostly within O's hull
+        let inner = n - so.n;
+        let fills = (solid >= SOLID && solid >= solid_o + GAIN) || {
             let mut within = 0u32;
-            for &i in insides {
-                both = union_rows(&both, &rows_of(i));
-                n += stats[i as usize].n;
+            for &i in &chosen {
                 let b = stats[i as usize].bbox;
                 for v in b.r0..b.r1 {
+                    let Some((lo, hi)) = span(&ho, v as i64) else {
+                        continue;
+                    };
                     for u in b.c0..b.c1 {
-                        if f.label[v * gw + u] == i && contains(&ho, u as i64, v as i64) {
-                            within += 1;
-                        }
+                        let x = u as f64;
+                        within += (f.label[v * gw + u] == i && x >= lo && x <= hi) as u32;
                     }
                 }
             }
-            let inner = n - so.n;
-            let solid = n as f64 / area(&hull(&both)).max(1.0);
-            let ok = (solid >= SOLID && solid >= solid_o + GAIN)
-                || within as f64 >= INSIDE_FRACTION * inner as f64;
-            tracing::trace!(
-                outside = o,
-                ?insides,
-                solid_o,
-                solid,
-                within,
-                inner,
-                ok,
-                "rim"
-            );
-            ok
+            within as f64 >= INSIDE_FRACTION * inner as f64
         };
-        if chosen.is_empty() || !fills(&chosen) {
+        tracing::trace!(outside = o, insides = ?chosen, solid_o, solid, inner, fills, "rim");
+        if !fills {
             continue;
         }
         for i in chosen {
@@ -138,42 +135,4 @@ pub fn join(f: &Frame<'_>, stats: &[Stats], boundary: &[BoundaryEdge], m: &mut M
         }
     }
     joins
-}
-
-/// The pixels of region `r` (its box in `s`), ascending.
-fn pixels(f: &Frame<'_>, r: u32, s: &Stats) -> Vec<u32> {
-    let gw = f.img.gw;
-    let b = s.bbox;
-    let mut out = Vec::with_capacity(s.n as usize);
-    for v in b.r0..b.r1 {
-        for u in b.c0..b.c1 {
-            if f.label[v * gw + u] == r {
-                out.push((v * gw + u) as u32);
-            }
-        }
-    }
-    out
-}
-
-/// The per-row extents of two pixel sets together (both sorted by row).
-fn union_rows(a: &[(i64, i64, i64)], b: &[(i64, i64, i64)]) -> Vec<(i64, i64, i64)> {
-    let mut out: Vec<(i64, i64, i64)> = Vec::with_capacity(a.len() + b.len());
-    let (mut x, mut y) = (0, 0);
-    while x < a.len() || y < b.len() {
-        let r = if y == b.len() || (x < a.len() && a[x].0 <= b[y].0) {
-            x += 1;
-            a[x - 1]
-        } else {
-            y += 1;
-            b[y - 1]
-        };
-        match out.last_mut() {
-            Some(l) if l.0 == r.0 => {
-                l.1 = l.1.min(r.1);
-                l.2 = l.2.max(r.2);
-            }
-            _ => out.push(r),
-        }
-    }
-    out
 }
