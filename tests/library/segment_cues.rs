@@ -304,7 +304,7 @@ fn a_cue_that_cannot_be_computed_leaves_the_geometric_rules_and_is_counted() {
     let mut sparse = frame_of(&r, 0);
     let w = r.truth.width as usize;
     for (i, d) in sparse.depth_mut().iter_mut().enumerate() {
-        if (i % w) % 3 == 0 || (i / w) % 3 == 0 {
+        if (i % w).is_multiple_of(3) || (i / w).is_multiple_of(3) {
             *d = 0;
         }
     }

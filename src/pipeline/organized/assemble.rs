@@ -65,86 +65,75 @@ pub fn assemble<S: Pixels>(
     let m = support.map(|s| s.coeffs);
     let (lo, hi) = (cfg.crop_min, cfg.crop_max);
     let mut cells = vec![EMPTY; bb.c1 - bb.c0];
-    // the runs of cells of a row that are not empty
-    let mut runs: Vec<(usize, usize)> = Vec::new();
     for gv in bb.r0..bb.r1 {
         let gv1 = (gv + 1).min(gh - 1);
-        runs.clear();
         for gu in bb.c0..bb.c1 {
             let gu1 = (gu + 1).min(gw - 1);
             let l0 = label[gv * gw + gu];
             let same = [gv * gw + gu1, gv1 * gw + gu, gv1 * gw + gu1]
                 .iter()
                 .all(|&c| label[c] == l0);
-            let cell = if same { l0 } else { MIXED };
-            cells[gu - bb.c0] = cell;
-            if cell != EMPTY {
-                match runs.last_mut() {
-                    Some(r) if r.1 == gu => r.1 = gu + 1,
-                    _ => runs.push((gu, gu + 1)),
-                }
-            }
+            cells[gu - bb.c0] = if same { l0 } else { MIXED };
         }
         for v in gv * s..(gv * s + s).min(h) {
-            // a row of working pixels (the first pixel of each cell is one)
-            let on_row = v == gv * s;
-            for &(a, b) in &runs {
-                for gu in a..b {
-                    let cell = cells[gu - bb.c0];
-                    let us = gu * s..((gu + 1) * s).min(w);
-                    if cell != MIXED {
-                        // inside one region: its pixels join it if valid, on its surface and,
-                        // like every candidate, in the crop box and above the plane (the box's
-                        // or the plane's boundary may cross the cell)
-                        let z0 = img.z[gv * gw + gu];
-                        let t = jump(o, z0);
-                        let idx = &mut clusters[cell as usize - 1].indices;
-                        for u in us {
-                            if let Some(p) = src.point(u, v) {
-                                if (p[2] - z0).abs() < t
-                                    && inside(&p, &lo, &hi)
-                                    && m.is_none_or(|m| signed_distance(&m, p) > cfg.plane_distance)
-                                {
-                                    idx.push((v * w + u) as u32);
-                                }
+            for gu in bb.c0..bb.c1 {
+                let cell = cells[gu - bb.c0];
+                if cell == EMPTY {
+                    continue;
+                }
+                let us = gu * s..((gu + 1) * s).min(w);
+                if cell != MIXED {
+                    // inside one region: its pixels join it if valid, on its surface and,
+                    // like every candidate, in the crop box and above the plane (the box's
+                    // or the plane's boundary may cross the cell)
+                    let z0 = img.z[gv * gw + gu];
+                    let t = jump(o, z0);
+                    let idx = &mut clusters[cell as usize - 1].indices;
+                    for u in us {
+                        if let Some(p) = src.point(u, v) {
+                            if (p[2] - z0).abs() < t
+                                && inside(&p, &lo, &hi)
+                                && m.is_none_or(|m| signed_distance(&m, p) > cfg.plane_distance)
+                            {
+                                idx.push((v * w + u) as u32);
                             }
+                        }
+                    }
+                    continue;
+                }
+                let gu1 = (gu + 1).min(gw - 1);
+                let gv1 = (gv + 1).min(gh - 1);
+                let corners = [gv * gw + gu, gv * gw + gu1, gv1 * gw + gu, gv1 * gw + gu1];
+                for u in us {
+                    let Some(p) = src.point(u, v) else { continue };
+                    if u % s == 0 && v % s == 0 {
+                        // a working pixel itself
+                        let l = label[corners[0]];
+                        if l != 0 {
+                            clusters[l as usize - 1].indices.push((v * w + u) as u32);
                         }
                         continue;
                     }
-                    let gu1 = (gu + 1).min(gw - 1);
-                    let gv1 = (gv + 1).min(gh - 1);
-                    let corners = [gv * gw + gu, gv * gw + gu1, gv1 * gw + gu, gv1 * gw + gu1];
-                    for u in us {
-                        let Some(p) = src.point(u, v) else { continue };
-                        if on_row && u == gu * s {
-                            // a working pixel itself
-                            let l = label[corners[0]];
-                            if l != 0 {
-                                clusters[l as usize - 1].indices.push((v * w + u) as u32);
-                            }
+                    if !inside(&p, &lo, &hi) {
+                        continue;
+                    }
+                    if let Some(m) = m {
+                        if signed_distance(&m, p) <= cfg.plane_distance {
                             continue;
                         }
-                        if !inside(&p, &lo, &hi) {
-                            continue;
+                    }
+                    let mut best = (0u32, jump(o, p[2]));
+                    for &c in &corners {
+                        let l = label[c];
+                        let d = (img.z[c] - p[2]).abs();
+                        if l != 0 && d < best.1 {
+                            best = (l, d);
                         }
-                        if let Some(m) = m {
-                            if signed_distance(&m, p) <= cfg.plane_distance {
-                                continue;
-                            }
-                        }
-                        let mut best = (0u32, jump(o, p[2]));
-                        for &c in &corners {
-                            let l = label[c];
-                            let d = (img.z[c] - p[2]).abs();
-                            if l != 0 && d < best.1 {
-                                best = (l, d);
-                            }
-                        }
-                        if best.0 != 0 {
-                            clusters[best.0 as usize - 1]
-                                .indices
-                                .push((v * w + u) as u32);
-                        }
+                    }
+                    if best.0 != 0 {
+                        clusters[best.0 as usize - 1]
+                            .indices
+                            .push((v * w + u) as u32);
                     }
                 }
             }

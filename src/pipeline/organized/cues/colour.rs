@@ -11,8 +11,8 @@
 //!   [`NOTCH_FRACTION`] of the smaller part. Side-by-side objects rarely line up: the union
 //!   shows a notch where their outlines meet; one object's face is convex whatever is printed
 //!   on it (and is never split);
-//! - and each part stands on the support: its lowest point is within [`TOUCH`] plane
-//!   distances of it. Objects side by side each rest on the table; a part of one object in
+//! - and each part (and each colour group) stands on the support: its lowest point is within
+//!   [`TOUCH`] plane distances of it. Objects side by side each rest on the table; a part of one object in
 //!   another colour (a cap, a lid, a handle, a label) does not reach it. Without a support
 //!   plane the cue is not computed.
 
@@ -46,16 +46,16 @@ pub fn split(f: &Frame<'_>, px: &[Vec<u32>]) -> Option<(Vec<u32>, usize)> {
         .max(1);
     let mut labels: Option<Vec<u32>> = None;
     let mut next = nreg as u32;
-    for r in 1..=nreg {
-        if px[r].len() < 2 * min {
+    for region in &px[1..] {
+        if region.len() < 2 * min {
             continue;
         }
-        let Some(part) = two_parts(f, &px[r], min) else {
+        let Some(part) = two_parts(f, region, min) else {
             continue;
         };
         let lab = labels.get_or_insert_with(|| f.label.to_vec());
         next += 1;
-        for (k, &i) in px[r].iter().enumerate() {
+        for (k, &i) in region.iter().enumerate() {
             if part[k] {
                 lab[i as usize] = next;
             }
@@ -128,13 +128,25 @@ fn two_parts(f: &Frame<'_>, px: &[u32], min: usize) -> Option<Vec<bool>> {
     if apart <= 2.0 * spread {
         return None;
     }
+    // each group must reach the support (see below): checked first, it is cheap
+    let m = f.support?;
+    let touch = TOUCH * f.plane_distance;
+    let mut reaches = [false; 2];
     let class: Vec<bool> = px
         .iter()
         .map(|&i| {
             let c = rgb[i as usize];
-            dist2(centre[1], c) < dist2(centre[0], c)
+            let g = dist2(centre[1], c) < dist2(centre[0], c);
+            if !reaches[g as usize] {
+                let p = f.img.point(i as usize);
+                reaches[g as usize] = m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3] <= touch;
+            }
+            g
         })
         .collect();
+    if !(reaches[0] && reaches[1]) {
+        return None;
+    }
     // the region's pixels on a grid over its box: pixel index -> position in px
     let (mut u0, mut u1, mut v0, mut v1) = (usize::MAX, 0, usize::MAX, 0);
     for &i in px {
@@ -219,8 +231,6 @@ fn two_parts(f: &Frame<'_>, px: &[u32], min: usize) -> Option<Vec<bool>> {
         return None;
     }
     // both stand on the support
-    let m = f.support?;
-    let touch = TOUCH * f.plane_distance;
     let stands = |part: &[u32]| {
         part.iter().any(|&i| {
             let p = f.img.point(i as usize);

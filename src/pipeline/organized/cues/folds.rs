@@ -145,10 +145,12 @@ pub fn join(f: &Frame<'_>, boundary: &[BoundaryEdge], m: &mut Merges) -> Joined 
             if m.union(a, b) {
                 out.convex += 1;
             }
-        } else if f.o.cue_curved_creases && curved >= min_edges && 2 * curved > concave {
-            if m.union(a, b) {
-                out.curved += 1;
-            }
+        } else if f.o.cue_curved_creases
+            && curved >= min_edges
+            && 2 * curved > concave
+            && m.union(a, b)
+        {
+            out.curved += 1;
         }
     }
     out

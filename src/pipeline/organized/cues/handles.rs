@@ -65,7 +65,7 @@ pub fn join(f: &Frame<'_>, stats: &[Stats], boundary: &[BoundaryEdge], m: &mut M
             pixels = s.n,
             width_m = width,
             contacts = g,
-            at = ?((s.su / s.n as f64) as usize * f.stride, (s.sv / s.n as f64) as usize * f.stride),
+            at = ?((s.su / s.n as u64) as usize * f.stride, (s.sv / s.n as u64) as usize * f.stride),
             "thin part"
         );
         if width <= MAX_WIDTH && m.union(h as u32, o) {

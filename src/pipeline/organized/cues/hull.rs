@@ -105,7 +105,7 @@ pub fn span(poly: &[(i64, i64)], v: i64) -> Option<(f64, f64)> {
         }
     }
     // pixel u's centre is u + 0.5
-    (lo <= hi).then(|| (lo - 0.5, hi - 0.5))
+    (lo <= hi).then_some((lo - 0.5, hi - 0.5))
 }
 
 /// The per-row extents of the pixels `px` (indices, ascending) of an image `gw` wide.

@@ -97,11 +97,11 @@ pub(crate) struct Stats {
     pub s: [f64; 3],
     pub ss: [f64; 6],
     /// Sums of the colour channels and of their squares.
-    pub rgb: [f64; 3],
-    pub rgb2: [f64; 3],
+    pub rgb: [u64; 3],
+    pub rgb2: [u64; 3],
     /// Sums of the pixel coordinates.
-    pub su: f64,
-    pub sv: f64,
+    pub su: u64,
+    pub sv: u64,
     /// The pixel box: columns `c0..c1`, rows `r0..r1` (empty for no pixels).
     pub bbox: Rect,
 }
@@ -126,8 +126,8 @@ impl Stats {
         self.n += 1;
         for a in 0..3 {
             self.s[a] += p[a];
-            self.rgb[a] += c[a] as f64;
-            self.rgb2[a] += (c[a] as f64) * (c[a] as f64);
+            self.rgb[a] += c[a] as u64;
+            self.rgb2[a] += c[a] as u64 * c[a] as u64;
         }
         self.ss[0] += p[0] * p[0];
         self.ss[1] += p[0] * p[1];
@@ -135,8 +135,16 @@ impl Stats {
         self.ss[3] += p[1] * p[1];
         self.ss[4] += p[1] * p[2];
         self.ss[5] += p[2] * p[2];
-        self.su += u as f64;
-        self.sv += v as f64;
+        self.su += u as u64;
+        self.sv += v as u64;
+    }
+
+    /// Add `o`'s sums to these (either may be empty).
+    fn absorb(&mut self, o: &Stats) {
+        if o.n == 0 {
+            return;
+        }
+        *self = if self.n == 0 { *o } else { self.merged(o) };
     }
 
     pub fn merged(&self, o: &Stats) -> Stats {
@@ -169,9 +177,13 @@ impl Stats {
     /// Mean colour and the summed variance of the three channels.
     pub fn colour(&self) -> ([f64; 3], f64) {
         let n = self.n.max(1) as f64;
-        let m = [self.rgb[0] / n, self.rgb[1] / n, self.rgb[2] / n];
+        let m = [
+            self.rgb[0] as f64 / n,
+            self.rgb[1] as f64 / n,
+            self.rgb[2] as f64 / n,
+        ];
         let var: f64 = (0..3)
-            .map(|a| (self.rgb2[a] / n - m[a] * m[a]).max(0.0))
+            .map(|a| (self.rgb2[a] as f64 / n - m[a] * m[a]).max(0.0))
             .sum();
         (m, var)
     }
@@ -421,14 +433,21 @@ impl Cues {
         let r = f.rect;
         let lab = f.label;
         for v in r.r0..r.r1 {
+            // the sums of the current run of one region's pixels, added to its region's at
+            // the run's end
+            let (mut run, mut run_of) = (Stats::default(), 0u32);
             for u in r.c0..r.c1 {
                 let i = v * gw + u;
                 let a = lab[i];
+                if a != run_of {
+                    self.stats[run_of as usize].absorb(&run);
+                    (run, run_of) = (Stats::default(), a);
+                }
                 if a == 0 {
                     continue;
                 }
                 self.pixels[a as usize].push(i as u32);
-                self.stats[a as usize].add_point(f.img.point(i), f.img.rgb[i], u, v);
+                run.add_point(f.img.point(i), f.img.rgb[i], u, v);
                 // the edges to the right and below
                 let e = f.edges.edges[i];
                 for (j, ok, down, bit) in [
@@ -451,6 +470,7 @@ impl Cues {
                     }
                 }
             }
+            self.stats[run_of as usize].absorb(&run);
         }
         // by region pair (the order within a pair does not matter to any cue)
         self.boundary

@@ -40,8 +40,8 @@ fn between(
     c: [f64; 3],
 ) -> (u32, u32) {
     let gw = f.img.gw;
-    let (ua, va) = (sa.su / sa.n as f64, sa.sv / sa.n as f64);
-    let (ub, vb) = (sb.su / sb.n as f64, sb.sv / sb.n as f64);
+    let (ua, va) = (sa.su as f64 / sa.n as f64, sa.sv as f64 / sa.n as f64);
+    let (ub, vb) = (sb.su as f64 / sb.n as f64, sb.sv as f64 / sb.n as f64);
     let steps = (ub - ua).abs().max((vb - va).abs()).ceil().max(1.0) as usize;
     let (mut front, mut seen) = (0u32, 0u32);
     for s in 0..=steps {
@@ -92,6 +92,15 @@ pub fn join(f: &Frame<'_>, stats: &[Stats], boundary: &[BoundaryEdge], m: &mut M
                 continue;
             }
             let (sa, sb) = (&stats[a], &stats[b]);
+            // each one's centroid near the other's plane (four one-surface steps: a cheap
+            // reject before the union's fit)
+            let (ca, cb) = (sa.centroid(), sb.centroid());
+            let d = [cb[0] - ca[0], cb[1] - ca[1], cb[2] - ca[2]];
+            let off = |n: [f64; 3]| (n[0] * d[0] + n[1] * d[1] + n[2] * d[2]).abs();
+            let tol = 4.0 * f.jump(sa.z().max(sb.z())) as f64;
+            if off(na) > tol || off(nb) > tol {
+                continue;
+            }
             let u = sa.merged(sb);
             let Some(nu) = flat(f, &u) else { continue };
             if f.has_colour {
