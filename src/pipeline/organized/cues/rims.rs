@@ -59,7 +59,7 @@ pub fn join(
         let total = edges.len() as u32;
         // a region smaller than a normal window is a speck the sensor cannot tell from
         // noise, not an inside
-        let speck = ((2 * f.o.normal_radius + 1) as u32).pow(2);
+        let speck = (2 * f.o.normal_radius + 1).pow(2);
         for (o, i, front, back) in [(a, b, a_front, b_front), (b, a, b_front, a_front)] {
             if stats[i as usize].n < speck {
                 continue;
