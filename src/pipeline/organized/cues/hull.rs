@@ -1,0 +1,172 @@
+//! Convex hulls of pixel sets in the image (the colour and rim cues compare shapes by how
+//! much of their hull they fill).
+
+/// The convex hull (counter-clockwise, pixel corners) of a pixel set given as its per-row
+/// extents (v, first u, last u).
+pub fn hull(rows: &[(i64, i64, i64)]) -> Vec<(i64, i64)> {
+    let mut pts: Vec<(i64, i64)> = Vec::with_capacity(4 * rows.len());
+    for &(v, u0, u1) in rows {
+        pts.extend([(u0, v), (u1 + 1, v), (u0, v + 1), (u1 + 1, v + 1)]);
+    }
+    hull_of(pts)
+}
+
+/// The convex hull of two hulls together (the hull of the union of two pixel sets).
+pub fn joined(a: &[(i64, i64)], b: &[(i64, i64)]) -> Vec<(i64, i64)> {
+    hull_of(a.iter().chain(b).copied().collect())
+}
+
+/// The convex hull of points (Andrew's monotone chain).
+fn hull_of(mut pts: Vec<(i64, i64)>) -> Vec<(i64, i64)> {
+    pts.sort_unstable();
+    pts.dedup();
+    if pts.len() < 3 {
+        return pts;
+    }
+    let cross = |o: (i64, i64), a: (i64, i64), b: (i64, i64)| {
+        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+    };
+    let mut h: Vec<(i64, i64)> = Vec::with_capacity(pts.len() + 1);
+    for pass in 0..2 {
+        let start = h.len();
+        let push = |p: (i64, i64), h: &mut Vec<(i64, i64)>| {
+            while h.len() >= start + 2 && cross(h[h.len() - 2], h[h.len() - 1], p) <= 0 {
+                h.pop();
+            }
+            h.push(p);
+        };
+        if pass == 0 {
+            pts.iter().for_each(|&p| push(p, &mut h));
+        } else {
+            pts.iter().rev().for_each(|&p| push(p, &mut h));
+        }
+        h.pop();
+    }
+    h
+}
+
+/// Area of a polygon (shoelace).
+pub fn area(poly: &[(i64, i64)]) -> f64 {
+    if poly.len() < 3 {
+        return 0.0;
+    }
+    let mut a2 = 0i64;
+    for k in 0..poly.len() {
+        let (p, q) = (poly[k], poly[(k + 1) % poly.len()]);
+        a2 += p.0 * q.1 - q.0 * p.1;
+    }
+    a2.abs() as f64 / 2.0
+}
+
+#[cfg(test)]
+/// True if the centre of pixel (u, v) is inside the convex polygon `poly` (counter-clockwise
+/// as [`hull`] makes it, in image coordinates).
+pub fn contains(poly: &[(i64, i64)], u: i64, v: i64) -> bool {
+    if poly.len() < 3 {
+        return false;
+    }
+    // doubled coordinates: the pixel centre is (2u + 1, 2v + 1)
+    let (x, y) = (2 * u + 1, 2 * v + 1);
+    let mut sign = 0i64;
+    for k in 0..poly.len() {
+        let (p, q) = (poly[k], poly[(k + 1) % poly.len()]);
+        let c = (2 * q.0 - 2 * p.0) * (y - 2 * p.1) - (2 * q.1 - 2 * p.1) * (x - 2 * p.0);
+        if c != 0 {
+            if sign != 0 && c.signum() != sign {
+                return false;
+            }
+            sign = c.signum();
+        }
+    }
+    true
+}
+
+/// The columns `[first, last]` whose pixel centres lie in the convex polygon `poly` on row
+/// `v` (None where the row misses it).
+pub fn span(poly: &[(i64, i64)], v: i64) -> Option<(f64, f64)> {
+    if poly.len() < 3 {
+        return None;
+    }
+    let y = v as f64 + 0.5;
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for k in 0..poly.len() {
+        let (p, q) = (poly[k], poly[(k + 1) % poly.len()]);
+        let (py, qy) = (p.1 as f64, q.1 as f64);
+        if (py <= y && y <= qy) || (qy <= y && y <= py) {
+            let x = if py == qy {
+                lo = lo.min(p.0 as f64);
+                hi = hi.max(p.0 as f64);
+                q.0 as f64
+            } else {
+                p.0 as f64 + (y - py) / (qy - py) * (q.0 - p.0) as f64
+            };
+            lo = lo.min(x);
+            hi = hi.max(x);
+        }
+    }
+    // pixel u's centre is u + 0.5
+    (lo <= hi).then_some((lo - 0.5, hi - 0.5))
+}
+
+/// The per-row extents of the pixels `px` (indices, ascending) of an image `gw` wide.
+pub fn rows(px: &[u32], gw: usize) -> Vec<(i64, i64, i64)> {
+    let mut rows: Vec<(i64, i64, i64)> = Vec::new();
+    for &i in px {
+        let (u, v) = ((i as usize % gw) as i64, (i as usize / gw) as i64);
+        match rows.last_mut() {
+            Some(r) if r.0 == v => {
+                r.1 = r.1.min(u);
+                r.2 = r.2.max(u);
+            }
+            _ => rows.push((v, u, u)),
+        }
+    }
+    rows
+}
+
+/// Concavity (hull area minus pixel count) of the pixels `px` (indices, ascending) of an
+/// image `gw` wide.
+pub fn concavity(px: &[u32], gw: usize) -> f64 {
+    area(&hull(&rows(px, gw))) - px.len() as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hull_and_concavity_of_pixel_sets() {
+        let gw = 20;
+        // a 4 x 3 rectangle: convex, hull = area
+        let rect: Vec<u32> = (0..3)
+            .flat_map(|v| (0..4).map(move |u| (v * gw + u) as u32))
+            .collect();
+        assert!(concavity(&rect, gw).abs() < 1e-9);
+        let h = hull(&rows(&rect, gw));
+        assert!(contains(&h, 0, 0) && contains(&h, 3, 2) && !contains(&h, 4, 0));
+        // an L: rows 0-1 four wide, rows 2-5 one wide: hull covers the notch
+        let l: Vec<u32> = (0..6u32)
+            .flat_map(|v| {
+                let w = if v < 2 { 4 } else { 1 };
+                (0..w).map(move |u| v * gw as u32 + u)
+            })
+            .collect();
+        assert!(concavity(&l, gw) > 4.0, "{}", concavity(&l, gw));
+        let h = hull(&rows(&l, gw));
+        assert!(contains(&h, 1, 2) && !contains(&h, 3, 5));
+        // the span of a row agrees with the point test
+        for v in -1..8 {
+            for u in -1..6 {
+                let inside = span(&h, v).is_some_and(|(a, b)| (u as f64) >= a && (u as f64) <= b);
+                assert_eq!(inside, contains(&h, u, v), "({u}, {v})");
+            }
+        }
+        // the hull of two hulls is the hull of both sets
+        let mut both = [rect.clone(), l.clone()].concat();
+        both.sort_unstable();
+        both.dedup();
+        let j = joined(&hull(&rows(&rect, gw)), &h);
+        assert!((area(&j) - area(&hull(&rows(&both, gw)))).abs() < 1e-9);
+        assert_eq!(area(&hull(&[])), 0.0);
+    }
+}
