@@ -78,7 +78,7 @@ pub fn run(a: PipelineArgs) -> anyhow::Result<()> {
             systemd: false,
         },
     )?;
-    let client = daemon.client(Duration::from_secs(5))?;
+    let (daemon, client) = super::run::client_beside(daemon)?;
     let page_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let page = daemon.ui_addr().map(|addr| {
         let stop = page_stop.clone();

@@ -81,7 +81,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             systemd: false,
         },
     )?;
-    let client = daemon.client(Duration::from_secs(5))?;
+    let (daemon, client) = super::run::client_beside(daemon)?;
     let mut received = 0u64;
     let mut idle_since: Option<std::time::Instant> = None;
     use std::io::Write;

@@ -13,14 +13,18 @@ mod camera;
 mod classify;
 mod ipc;
 mod output;
+mod ros2;
 mod segment;
+mod size;
 mod track;
 mod ui;
 
 pub use camera::{fake_uri, is_file_uri, CameraConfig};
 pub use classify::ClassifyConfig;
 pub use output::{OutputConfig, OutputFrame};
+pub use ros2::{FrameIds, Ros2Config};
 pub use segment::{ClusterMethod, OrganizedConfig, PlaneMode, SegmentConfig, SegmentMethod};
+pub use size::MAX_VALUE_BYTES;
 pub use track::TrackConfig;
 pub use ui::UiConfig;
 
@@ -38,6 +42,18 @@ pub enum ConfigError {
     Invalid { key: String, reason: String },
     #[error("unknown config key `{0}`")]
     UnknownKey(String),
+    /// A command line's `--set` with a key that is not a full dotted key, and the full keys it
+    /// may have meant.
+    #[error("unknown config key `{key}`{hint}")]
+    UnknownSetKey { key: String, hint: String },
+    #[error("--set needs KEY=VALUE, got `{0}`")]
+    NotAssignment(String),
+    /// A whole section named where one key is meant (`segment={}`).
+    #[error(
+        "`{0}` is a section, not a key: set its keys one at a time (`{0}.KEY=VALUE`; \
+         `xtiond get {0}` lists them)"
+    )]
+    Section(String),
 }
 
 /// A TOML error on one line: where, then what (toml's own text spans several lines with a
@@ -149,6 +165,8 @@ pub struct Config {
     pub ipc: IpcConfig,
     pub ui: UiConfig,
     pub output: OutputConfig,
+    /// The ROS 2 bridge's (`xtiond-ros2`); the daemon does not read it.
+    pub ros2: Ros2Config,
 }
 
 impl Config {
@@ -194,17 +212,15 @@ impl Config {
         self.camera.validate()?;
         self.ipc.validate()?;
         self.ui.validate()?;
-        self.output.validate()
+        self.output.validate()?;
+        self.ros2.validate()?;
+        size::check(self)
     }
 
     /// Every dotted key (`camera.uri`, ..., `segment.organized.stride`, ...), optional ones
     /// (`classify.model`, `ipc.root`, `ui.listen`, ...) included, sorted.
     pub fn keys() -> Vec<String> {
-        let mut all = Config::default();
-        all.classify.model = Some(PathBuf::new());
-        all.classify.pose_model = Some(PathBuf::new());
-        all.ipc.root = Some(PathBuf::new());
-        all.ui.listen = Some(String::new());
+        let all = Config::with_optionals();
         fn leaves(prefix: &str, v: &toml::Value, out: &mut Vec<String>) {
             for (k, v) in v.as_table().into_iter().flatten() {
                 match v {
@@ -220,28 +236,73 @@ impl Config {
         out
     }
 
+    /// The defaults with every optional key set to a placeholder of its type.
+    fn with_optionals() -> Config {
+        let mut all = Config::default();
+        all.classify.model = Some(PathBuf::new());
+        all.classify.pose_model = Some(PathBuf::new());
+        all.ipc.root = Some(PathBuf::new());
+        all.ui.listen = Some(String::new());
+        all.ros2.domain_id = Some(0);
+        all
+    }
+
     /// A copy with the `key=value` lines of a control SET applied, all or nothing (blank lines
-    /// ignored); keys that cannot change at run time are refused by name.
+    /// ignored); keys that cannot change at run time are refused by name, a key without its
+    /// section with the full keys it may mean, and a key given twice (which of the two would
+    /// hold is anyone's guess) by name.
     pub fn with_assignments(&self, text: &str) -> Result<Config, String> {
         let mut next = self.clone();
-        let mut n = 0;
+        let mut seen: Vec<&str> = Vec::new();
         for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
             let (k, v) = line
                 .split_once('=')
                 .ok_or_else(|| format!("`{}` is not key=value", line.escape_debug()))?;
             let (k, v) = (k.trim(), v.trim());
+            if k.starts_with("ros2.") {
+                return Err(format!(
+                    "`{k}` is the ROS 2 bridge's: xtiond-ros2 reads it from its configuration \
+                     file at its start (change the file, restart xtiond-ros2)"
+                ));
+            }
             if Config::is_fixed_key(k) {
                 return Err(format!(
                     "`{k}` cannot be changed at run time (restart the daemon)"
                 ));
             }
-            next = next.with_set(k, v).map_err(|e| e.to_string())?;
-            n += 1;
+            if seen.contains(&k) {
+                return Err(format!(
+                    "`{}` is given twice in one change: give each key once",
+                    k.escape_debug()
+                ));
+            }
+            seen.push(k);
+            next = next.with_set(k, v).map_err(|e| match e {
+                ConfigError::UnknownKey(_) => match Config::full_keys(k) {
+                    Some(full) => format!("{e} (the full key: {})", full.join(" or ")),
+                    None => e.to_string(),
+                },
+                e => e.to_string(),
+            })?;
         }
-        if n == 0 {
+        if seen.is_empty() {
             return Err("no key=value given".into());
         }
         Ok(next)
+    }
+
+    /// For a key given without its section (`plane_mode`): the full keys it may mean
+    /// (`` `segment.plane_mode` ``), quoted; None for a dotted key or a name no key ends in.
+    pub fn full_keys(key: &str) -> Option<Vec<String>> {
+        if key.contains('.') {
+            return None;
+        }
+        let full: Vec<String> = Config::keys()
+            .into_iter()
+            .filter(|k| k.rsplit('.').next() == Some(key))
+            .map(|k| format!("`{k}`"))
+            .collect();
+        (!full.is_empty()).then_some(full)
     }
 
     /// Keys that cannot change while the daemon runs (`set` and a reload refuse them):
@@ -331,6 +392,25 @@ impl Config {
         }
     }
 
+    /// A copy with each `KEY=VALUE` of a command line's `--set`s applied in order (each
+    /// validated); a key without its section is refused with the full keys it may mean.
+    pub fn with_sets(mut self, sets: &[String]) -> Result<Config, ConfigError> {
+        for kv in sets {
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| ConfigError::NotAssignment(kv.clone()))?;
+            let k = k.trim();
+            self = self.with_set(k, v.trim()).map_err(|e| match e {
+                ConfigError::UnknownKey(_) => ConfigError::UnknownSetKey {
+                    key: k.to_string(),
+                    hint: full_key_hint(k),
+                },
+                e => e,
+            })?;
+        }
+        Ok(self)
+    }
+
     /// A copy with `key` set to `value` (TOML syntax; a bare word is taken as a string), validated.
     /// `self` is untouched on error.
     pub fn with_set(&self, key: &str, value: &str) -> Result<Config, ConfigError> {
@@ -338,22 +418,33 @@ impl Config {
             toml::Value::try_from(self).map_err(|e| invalid("<config>", e.to_string()))?;
         let parts: Vec<&str> = key.split('.').collect();
         // An optional key that is unset (`classify.pose_model`) is not in the tree yet: put it
-        // there with a placeholder of its type (all optional keys are strings or paths).
+        // there with a placeholder of its type.
         let optional =
             !Config::keys_set(self).contains(key) && Config::keys().iter().any(|k| k == key);
+        let placeholder = || {
+            optional
+                .then(|| Config::with_optionals().get(Some(key)).ok())
+                .flatten()
+                .and_then(|text| toml::from_str::<toml::Table>(&format!("v = {text}")).ok())
+                .and_then(|mut t| t.remove("v"))
+                .unwrap_or(toml::Value::String(String::new()))
+        };
         let mut slot = &mut root;
         for (i, part) in parts.iter().enumerate() {
             let table = slot
                 .as_table_mut()
                 .ok_or_else(|| ConfigError::UnknownKey(key.to_string()))?;
             if optional && i + 1 == parts.len() {
-                table
-                    .entry(part.to_string())
-                    .or_insert_with(|| toml::Value::String(String::new()));
+                table.entry(part.to_string()).or_insert_with(placeholder);
             }
             slot = table
                 .get_mut(*part)
                 .ok_or_else(|| ConfigError::UnknownKey(key.to_string()))?;
+        }
+        // A section replaced whole would put every key of it that the value leaves out back
+        // to its default, silently.
+        if slot.is_table() {
+            return Err(ConfigError::Section(key.to_string()));
         }
         let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
             Ok(mut t) => t
@@ -378,6 +469,17 @@ impl Config {
             .map_err(|e: toml::de::Error| invalid(key, e.to_string()))?;
         cfg.validate()?;
         Ok(cfg.normalized())
+    }
+}
+
+/// For a key without its section: the full keys it may have meant.
+fn full_key_hint(key: &str) -> String {
+    if key.contains('.') {
+        return String::new();
+    }
+    match Config::full_keys(key) {
+        None => " (--set takes the full key, section.key)".into(),
+        Some(full) => format!(" (--set takes the full key: {})", full.join(" or ")),
     }
 }
 
@@ -463,6 +565,44 @@ fps = [
         assert_eq!(d.segment.plane_mode, PlaneMode::Single);
         assert_eq!(c.get(Some("segment.plane_iterations")).unwrap(), "50");
         assert_eq!(c.get(Some("segment.voxel_leaf")).unwrap(), "0.005");
+    }
+
+    /// A change names keys, one each: a whole section would reset what it leaves out, a key
+    /// given twice is ambiguous, and a key without its section gets the full keys it may mean.
+    #[test]
+    fn a_change_names_each_key_once_and_in_full() {
+        let c = Config::default()
+            .with_set("segment.plane_distance", "0.02")
+            .unwrap();
+        for (text, want) in [
+            (
+                "segment={}",
+                "`segment` is a section, not a key: set its keys one at a time",
+            ),
+            (
+                "segment.organized={ stride = 1 }",
+                "`segment.organized` is a section",
+            ),
+            (
+                "classify.threshold=0.6\nclassify.threshold=0.7",
+                "`classify.threshold` is given twice in one change",
+            ),
+            (
+                "plane_mode=single",
+                "unknown config key `plane_mode` (the full key: `segment.plane_mode`)",
+            ),
+            ("uri=x.xrec", "(the full key: `camera.uri`)"),
+            ("no_such_thing=1", "unknown config key `no_such_thing`"),
+        ] {
+            let e = c.with_assignments(text).unwrap_err();
+            assert!(e.contains(want), "{text}: {e}");
+        }
+        // Nothing was reset by the refused section.
+        assert_eq!(c.segment.plane_distance, 0.02);
+        let e = c.with_set("segment", "{}").unwrap_err();
+        assert!(matches!(e, ConfigError::Section(_)), "{e}");
+        // Arrays are values, not sections.
+        c.with_set("segment.crop_min", "[-1.0, -1.0, 0.2]").unwrap();
     }
 
     /// Each section refuses its own bad values with the message the whole file gets, naming

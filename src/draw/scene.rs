@@ -216,7 +216,7 @@ impl Scene {
     }
 
     /// The objects as the page shows them when one is clicked: the detections' JSON (as
-    /// `watch --json`) with each object's drawn `box` and `label_box` in pixels
+    /// `watch --json`) with each object's drawn `pixel_box` and `label_box` in pixels
     /// ([x0, y0, x1, y1]) and its `top_classes`.
     pub fn objects_json(&self, drawn: &Drawn) -> serde_json::Value {
         let mut j =
@@ -340,7 +340,10 @@ impl Scene {
         for compact in [false, true] {
             texts = anchors
                 .iter()
-                .map(|(k, _, _)| LabelText::of(self, &objects[*k], compact))
+                .map(|(k, _, _)| {
+                    let top = self.top_classes.get(*k).map_or(&[][..], |t| &t[..]);
+                    LabelText::of(self, &objects[*k], top, compact)
+                })
                 .collect::<Vec<_>>();
             let sizes: Vec<(i32, i32)> = texts.iter().map(LabelText::size).collect();
             placed = super::labels::place(&boxes, &sizes, iw, ih, &[header_box]);
@@ -390,11 +393,19 @@ struct LabelText {
 }
 
 impl LabelText {
-    fn of(scene: &Scene, o: &Object, compact: bool) -> LabelText {
+    /// `top`: this frame's most probable classes of the object, best first (an unclassified
+    /// one's label names the two it was torn between).
+    fn of(scene: &Scene, o: &Object, top: &[(String, f32)], compact: bool) -> LabelText {
         let name = scene.label_name(o.label_id);
-        let line1 = match o.label_id {
-            LABEL_UNKNOWN => format!("#{} ? unknown", o.track_id),
-            LABEL_UNCLASSIFIED => format!("#{} unclassified {:.2}", o.track_id, o.probability),
+        let line1 = match (o.label_id, top) {
+            (LABEL_UNKNOWN, _) => format!("#{} ? unknown", o.track_id),
+            (LABEL_UNCLASSIFIED, [a, b, ..]) => format!(
+                "#{} unclassified: {} {:.2} / {} {:.2}",
+                o.track_id, a.0, a.1, b.0, b.1
+            ),
+            (LABEL_UNCLASSIFIED, _) => {
+                format!("#{} unclassified {:.2}", o.track_id, o.probability)
+            }
             _ => format!("#{} {} {:.2}", o.track_id, name, o.probability),
         };
         let line2 = if compact {
@@ -538,6 +549,36 @@ mod tests {
                     != b.rgb[i as usize * 3..i as usize * 3 + 3]
             })
             .count()
+    }
+
+    #[test]
+    fn an_unclassified_objects_label_names_the_two_classes_it_was_torn_between() {
+        let mut s = two_object_scene(LABEL_UNCLASSIFIED);
+        let objects = s.detections.objects().to_vec();
+        let top = [
+            ("Bearing".to_string(), 0.62f32),
+            ("Distance_Tube".into(), 0.31),
+        ];
+        let t = LabelText::of(&s, &objects[0], &top, false);
+        assert!(
+            t.line1
+                .contains("unclassified: Bearing 0.62 / Distance_Tube 0.31"),
+            "{}",
+            t.line1
+        );
+        // Without this frame's classes the label is as it was; a classified object keeps its
+        // own name whatever the classes.
+        assert!(LabelText::of(&s, &objects[0], &[], false)
+            .line1
+            .ends_with("unclassified 0.90"));
+        assert!(LabelText::of(&s, &objects[1], &top, false)
+            .line1
+            .ends_with("b 0.90"));
+        // Drawn: the unclassified object's label box grows to hold the two names.
+        let before = s.draw().label_boxes[0].unwrap();
+        s.top_classes = vec![top.to_vec(), Vec::new()];
+        let after = s.draw().label_boxes[0].unwrap();
+        assert!(after.x1 - after.x0 > before.x1 - before.x0);
     }
 
     #[test]
