@@ -264,7 +264,8 @@ fn every_size_the_docs_quote_is_the_real_one() {
             } else {
                 size_col = None;
             }
-            if line.contains("`xtiond::Detections`") {
+            // The layouts before the current ones, quoted with their own sizes.
+            if line.contains("`xtiond::Detections`") || line.contains("`xtiond::Status`") {
                 continue;
             }
             let named: Vec<usize> = types
