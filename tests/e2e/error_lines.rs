@@ -92,7 +92,9 @@ fn a_newline_in_a_logged_value_cannot_forge_a_log_line() {
     let deadline = Instant::now() + Duration::from_secs(20);
     let text = loop {
         let text = std::fs::read_to_string(&log).unwrap_or_default();
-        if text.contains("forged line") || Instant::now() > deadline {
+        // The change itself is logged first, in TOML's own escapes; the pipeline's line
+        // names the path it took over.
+        if text.contains("m\\nERROR xtiond: forged line\\u{1}.json") || Instant::now() > deadline {
             break text;
         }
         std::thread::sleep(Duration::from_millis(100));

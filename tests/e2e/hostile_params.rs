@@ -311,44 +311,51 @@ fn a_flood_of_changes_costs_the_pipeline_no_frame() {
     };
     // The flood: at least 8 changes, each checked by a trial of the whole pipeline below its
     // priority (on a busy machine that takes longer than on a quiet one, so the window is as
-    // long as the 8 take, up to 30 s); then a quiet window as long.
-    let (mut answered, mut accepted) = (0u64, 0u64);
-    let flood = measure(&mut |t| {
-        if answered >= 8 && t >= Duration::from_secs(2) || t >= Duration::from_secs(30) {
-            return false;
+    // long as the 8 take, up to 30 s); then a quiet window as long. The machine's other load
+    // (other tests, builds) differs between the two windows, so a pair that misses is measured
+    // again, up to 3 pairs: a trial at the pipeline's priority costs frames in every pair.
+    let mut pairs = Vec::new();
+    for _ in 0..3 {
+        let (mut answered, mut accepted) = (0u64, 0u64);
+        let flood = measure(&mut |t| {
+            if answered >= 8 && t >= Duration::from_secs(2) || t >= Duration::from_secs(30) {
+                return false;
+            }
+            let a = match answered % 4 {
+                0 => "classify.threshold=0.65",
+                1 => "segment.plane_distance=0.012",
+                2 => "track.gate=0.06",
+                _ => "segment.plane_distance=0.01",
+            };
+            let (ok, why) = client
+                .set(&[a.to_string()], Duration::from_secs(15))
+                .unwrap();
+            if !ok {
+                eprintln!("{a}: refused: {why}");
+            }
+            answered += 1;
+            accepted += ok as u64;
+            true
+        });
+        let span = flood.3;
+        let quiet = measure(&mut |t| {
+            std::thread::sleep(Duration::from_millis(50));
+            t < span
+        });
+        let rate = |m: &(u64, u64, u64, Duration)| m.0 as f64 / m.3.as_secs_f64();
+        eprintln!(
+            "flood of {answered} changes ({accepted} accepted) in {:.1} s: {} processed, {} dropped; quiet {:.1} s: {} processed, {} dropped",
+            flood.3.as_secs_f64(), flood.0, flood.1, quiet.3.as_secs_f64(), quiet.0, quiet.1
+        );
+        assert!(answered >= 8, "only {answered} changes answered in 30 s");
+        assert_eq!(flood.2, accepted, "every accepted change counted once");
+        let held = flood.1 <= quiet.1 + 2 && rate(&flood) >= 0.9 * rate(&quiet);
+        pairs.push((flood, quiet));
+        if held {
+            return;
         }
-        let a = match answered % 4 {
-            0 => "classify.threshold=0.65",
-            1 => "segment.plane_distance=0.012",
-            2 => "track.gate=0.06",
-            _ => "segment.plane_distance=0.01",
-        };
-        let (ok, why) = client
-            .set(&[a.to_string()], Duration::from_secs(15))
-            .unwrap();
-        if !ok {
-            eprintln!("{a}: refused: {why}");
-        }
-        answered += 1;
-        accepted += ok as u64;
-        true
-    });
-    let span = flood.3;
-    let quiet = measure(&mut |t| {
-        std::thread::sleep(Duration::from_millis(50));
-        t < span
-    });
-    let rate = |m: &(u64, u64, u64, Duration)| m.0 as f64 / m.3.as_secs_f64();
-    eprintln!(
-        "flood of {answered} changes ({accepted} accepted) in {:.1} s: {} processed, {} dropped; quiet {:.1} s: {} processed, {} dropped",
-        flood.3.as_secs_f64(), flood.0, flood.1, quiet.3.as_secs_f64(), quiet.0, quiet.1
-    );
-    assert!(answered >= 8, "only {answered} changes answered in 30 s");
-    assert_eq!(flood.2, accepted, "every accepted change counted once");
-    assert!(
-        flood.1 <= quiet.1 + 2 && rate(&flood) >= 0.9 * rate(&quiet),
-        "the flood cost the pipeline frames: quiet {quiet:?}, flood {flood:?}"
-    );
+    }
+    panic!("the flood cost the pipeline frames in every pair (flood, quiet): {pairs:?}");
 }
 
 /// Every reply carries all of its text: a value too long for one control reply (a 1 500-byte

@@ -17,27 +17,32 @@ fn sha256_hex(path: &Path) -> String {
     xtiond::classify::model::hex(&sha2::Sha256::digest(std::fs::read(path).unwrap()))
 }
 
-/// `xtiond status --json` of the daemon `cfg` configures.
-fn status_json(cfg: &Path) -> serde_json::Value {
+/// `xtiond status --json` of the daemon `cfg` configures, or its error.
+fn try_status_json(cfg: &Path) -> Result<serde_json::Value, String> {
     let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
         .args(["status", "--json", "--config", cfg.to_str().unwrap()])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    if !out.status.success() {
+        return Err(String::from_utf8_lossy(&out.stderr).into_owned());
+    }
+    Ok(serde_json::from_slice(&out.stdout).unwrap())
+}
+
+fn status_json(cfg: &Path) -> serde_json::Value {
+    try_status_json(cfg).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// `status --json` once its `model_sha256` is `sha` (status comes 5 times a second: the one
-/// read may predate the change), within 5 s.
+/// read may predate the change; a daemon that has just started may not have made its status
+/// service yet: its supervisor thread does so beside the pipeline's), within 5 s.
 fn status_with_model(cfg: &Path, sha: &str) -> serde_json::Value {
     let t0 = Instant::now();
     loop {
-        let s = status_json(cfg);
-        if s["model_sha256"] == sha || t0.elapsed() > Duration::from_secs(5) {
+        let s = try_status_json(cfg);
+        let done = matches!(&s, Ok(s) if s["model_sha256"] == sha);
+        if done || t0.elapsed() > Duration::from_secs(5) {
+            let s = s.unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(s["model_sha256"], sha, "{s}");
             return s;
         }
