@@ -53,6 +53,9 @@ pub enum DaemonError {
     Panicked(&'static str),
     #[error("cannot start {0} thread: {1}")]
     Spawn(&'static str, std::io::Error),
+    /// A thread's setup failed; its error was the start's (`Daemon::start` returned it).
+    #[error("the {thread} thread's setup failed (its error ended the start)")]
+    SetupFailed { thread: &'static str },
     #[error(transparent)]
     Ui(#[from] crate::ui::UiError),
     /// The input ended for good (a recording with no intact frame): the reason.
@@ -236,7 +239,7 @@ impl Daemon {
         let ipc = self.shared.config().ipc;
         let deadline = std::time::Instant::now() + timeout;
         loop {
-            match xtiond_client::client::Client::connect(&ipc) {
+            match xtiond_client::client::Client::builder(&ipc).connect() {
                 Ok(c) => return Ok(c),
                 Err(e) => {
                     let ended = self.drained() || self.shared.worker_done.load(Ordering::SeqCst);

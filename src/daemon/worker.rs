@@ -361,11 +361,8 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
             s
         }
         Err(e) => {
-            let msg = e.to_string();
             let _ = ready.send(Err(e));
-            return Err(DaemonError::Ipc(xtiond_client::transport::IpcError::Setup(
-                msg,
-            )));
+            return Err(DaemonError::SetupFailed { thread: "pipeline" });
         }
     };
     let mut version = shared.config_version.load(Ordering::SeqCst);

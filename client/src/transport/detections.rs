@@ -1,19 +1,14 @@
 //! The detections service: one message per processed frame, what robot controllers read.
 //! Layout documented field by field in `docs/ipc.md`.
 
-use super::{
-    event, port_error, publisher_error, pubsub, receive_timeout, subscriber_error,
-    subscriber_slots, IpcError, PubSubSpec,
-};
+pub use super::channel::PublisherLiveness;
+use super::channel::{Message, MessagePublisher, MessageSubscriber};
+use super::{event, port_error, receive_timeout, IpcError, PubSubSpec};
 use crate::IpcConfig;
-use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use std::time::Duration;
 
 pub const SERVICE: &str = "detections";
@@ -158,33 +153,32 @@ impl Detections {
     }
 }
 
-const SPEC: PubSubSpec = PubSubSpec {
-    what: SERVICE,
-    buffer: 64,
-    history: 1,
-    borrowed: None,
-    per_client: 1,
-};
+impl Message for Detections {
+    const SPEC: PubSubSpec = PubSubSpec {
+        what: SERVICE,
+        buffer: 64,
+        history: 1,
+        borrowed: None,
+        loaned: Some(2),
+        receive_buffer: Some(64),
+        per_client: 1,
+    };
+}
 
 fn port(e: impl std::fmt::Debug) -> IpcError {
     port_error(SERVICE)(&e)
 }
 
-/// The pipeline thread's end.
+/// The pipeline thread's end: the message, and an event that wakes waiting clients.
 pub struct DetectionsPublisher {
-    publisher: Publisher<ipc::Service, Detections, ()>,
+    publisher: MessagePublisher<Detections>,
     notifier: Notifier<ipc::Service>,
 }
 
 impl DetectionsPublisher {
     /// Ports on the caller's node (the pipeline thread's).
     pub fn create(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
-        let publisher = pubsub::<Detections>(node, cfg, &SPEC, true)?
-            .publisher_builder()
-            .set_degradation_handler(super::on_degradation(SERVICE))
-            .max_loaned_samples(2)
-            .create()
-            .map_err(publisher_error(cfg, SERVICE))?;
+        let publisher = MessagePublisher::create(node, cfg)?;
         let notifier = event(node, cfg, SERVICE, true)?
             .notifier_builder()
             .create()
@@ -197,11 +191,11 @@ impl DetectionsPublisher {
 
     /// Fill a loaned message in place and publish it; `publish_time_ns` is set here.
     pub fn publish(&self, fill: impl FnOnce(&mut Detections)) -> Result<(), IpcError> {
-        let sample = self.publisher.loan_uninit().map_err(port)?;
-        let mut sample = sample.write_payload(Detections::default());
-        fill(sample.payload_mut());
-        sample.payload_mut().publish_time_ns = crate::frame::wall_now_ns();
-        sample.send().map_err(port)?;
+        self.publisher
+            .publish_in_place(Detections::default(), |d| {
+                fill(d);
+                d.publish_time_ns = crate::frame::wall_now_ns();
+            })?;
         let _ = self.notifier.notify();
         Ok(())
     }
@@ -209,23 +203,13 @@ impl DetectionsPublisher {
 
 /// A detections subscriber with a blocking wait (event service).
 pub struct DetectionsSubscriber {
-    subscriber: Subscriber<ipc::Service, Detections, ()>,
+    subscriber: MessageSubscriber<Detections>,
     listener: Listener<ipc::Service>,
-    service: PubSubFactory<ipc::Service, Detections, ()>,
 }
 
 impl DetectionsSubscriber {
     pub fn open(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
-        let service = pubsub::<Detections>(node, cfg, &SPEC, false)?;
-        let subscriber = service
-            .subscriber_builder()
-            .buffer_size(64)
-            .create()
-            .map_err(subscriber_error(
-                cfg,
-                SERVICE,
-                subscriber_slots(cfg, SPEC.per_client),
-            ))?;
+        let subscriber = MessageSubscriber::open(node, cfg)?;
         let listener = event(node, cfg, SERVICE, false)?
             .listener_builder()
             .create()
@@ -233,12 +217,11 @@ impl DetectionsSubscriber {
         Ok(DetectionsSubscriber {
             subscriber,
             listener,
-            service,
         })
     }
 
     pub fn try_receive(&self) -> Result<Option<Sample<ipc::Service, Detections, ()>>, IpcError> {
-        self.subscriber.receive().map_err(port)
+        self.subscriber.try_receive()
     }
 
     /// The next message, waiting up to `timeout`.
@@ -258,42 +241,9 @@ impl DetectionsSubscriber {
         }
     }
 
-    /// Whether a live process publishes the detections. After a SIGKILL the dead daemon's
-    /// publisher stays registered (until a new daemon, or anyone, cleans up after it); iceoryx2
-    /// can tell that its node is dead.
+    /// Whether a live process publishes the detections (see
+    /// [`MessageSubscriber::publisher`]).
     pub fn publisher(&self) -> PublisherLiveness {
-        let mut nodes = Vec::new();
-        self.service.dynamic_config().list_publishers(|p| {
-            nodes.push(p.node_id);
-            CallbackProgression::Continue
-        });
-        if nodes.is_empty() {
-            return PublisherLiveness::None;
-        }
-        let mut dead = 0;
-        let listed = self.service.nodes(|state| {
-            if let NodeState::Dead(view) = &state {
-                if nodes.contains(view.id()) {
-                    dead += 1;
-                }
-            }
-            CallbackProgression::Continue
-        });
-        if listed.is_ok() && dead == nodes.len() {
-            PublisherLiveness::Dead
-        } else {
-            PublisherLiveness::Alive
-        }
+        self.subscriber.publisher()
     }
-}
-
-/// See [`DetectionsSubscriber::publisher`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PublisherLiveness {
-    /// A publisher whose process is alive (or whose state cannot be read).
-    Alive,
-    /// Publishers are registered, and every one of their processes is dead.
-    Dead,
-    /// No publisher is registered (the daemon withdrew its services).
-    None,
 }

@@ -57,7 +57,10 @@ fn frames_service(
 }
 
 fn payload_alignment(a: usize) -> Result<Alignment, IpcError> {
-    Alignment::new(a).ok_or_else(|| IpcError::Setup(format!("alignment {a} is not a power of 2")))
+    Alignment::new(a).ok_or_else(|| IpcError::Setup {
+        what: super::SetupItem::Alignment(a),
+        message: "not a power of 2".into(),
+    })
 }
 
 /// Samples a publisher may hold loaned at once on the copying path (one being filled, one

@@ -1,14 +1,8 @@
 //! The label table: the names behind `Object::label_id`, published once with history 1 so a
 //! client that connects later still gets it.
 
-use super::{
-    get_str, latest, port_error, publisher_error, pubsub, put_str, subscriber_error,
-    subscriber_slots, IpcError, PubSubSpec,
-};
-use crate::IpcConfig;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::port::update_connections::UpdateConnections;
+use super::channel::{Message, MessagePublisher, MessageSubscriber};
+use super::{get_str, put_str, PubSubSpec};
 use iceoryx2::prelude::*;
 
 pub const SERVICE: &str = "labels";
@@ -111,57 +105,20 @@ impl LabelTable {
     }
 }
 
-const SPEC: PubSubSpec = PubSubSpec {
-    what: SERVICE,
-    buffer: 2,
-    history: 1,
-    borrowed: None,
-    per_client: 2,
-};
-
-fn port(e: impl std::fmt::Debug) -> IpcError {
-    port_error(SERVICE)(&e)
+impl Message for LabelTable {
+    const SPEC: PubSubSpec = PubSubSpec {
+        what: SERVICE,
+        buffer: 2,
+        history: 1,
+        borrowed: None,
+        loaned: None,
+        receive_buffer: None,
+        per_client: 2,
+    };
 }
 
-pub struct LabelsPublisher(Publisher<ipc::Service, LabelTable, ()>);
-
-impl LabelsPublisher {
-    pub fn create(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
-        Ok(LabelsPublisher(
-            pubsub::<LabelTable>(node, cfg, &SPEC, true)?
-                .publisher_builder()
-                .set_degradation_handler(super::on_degradation(SERVICE))
-                .create()
-                .map_err(publisher_error(cfg, SERVICE))?,
-        ))
-    }
-    pub fn publish(&self, table: &LabelTable) -> Result<(), IpcError> {
-        self.0.send_copy(*table).map_err(port)?;
-        Ok(())
-    }
-    /// Serve the history to subscribers that connected after the last publish.
-    pub fn update_connections(&self) {
-        let _ = self.0.update_connections();
-    }
-}
-
-pub struct LabelsSubscriber(Subscriber<ipc::Service, LabelTable, ()>);
-
-impl LabelsSubscriber {
-    pub fn open(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
-        Ok(LabelsSubscriber(
-            pubsub::<LabelTable>(node, cfg, &SPEC, false)?
-                .subscriber_builder()
-                .create()
-                .map_err(subscriber_error(
-                    cfg,
-                    SERVICE,
-                    subscriber_slots(cfg, SPEC.per_client),
-                ))?,
-        ))
-    }
-    /// The newest table received, if any.
-    pub fn latest(&self) -> Result<Option<LabelTable>, IpcError> {
-        latest(&self.0, SERVICE)
-    }
-}
+/// The daemon's end: [`MessagePublisher::publish`] a table, and
+/// [`MessagePublisher::update_connections`] to serve it to subscribers that came later.
+pub type LabelsPublisher = MessagePublisher<LabelTable>;
+/// A client's end: [`MessageSubscriber::latest`] is the newest table received.
+pub type LabelsSubscriber = MessageSubscriber<LabelTable>;

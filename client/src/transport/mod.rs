@@ -17,6 +17,7 @@
 //! iceoryx2 ports are not `Send`: every thread creates its own [`Node`] (see [`node`]).
 //! Shared memory is owner-only: clients must run as the daemon's user (see README).
 
+pub mod channel;
 pub mod control;
 pub mod detections;
 pub mod frames;
@@ -32,8 +33,10 @@ use iceoryx2::prelude::*;
 /// Transport errors, with the service they concern.
 #[derive(Debug, thiserror::Error)]
 pub enum IpcError {
-    #[error("iceoryx2 setup: {0}")]
-    Setup(String),
+    /// Something this process needs from iceoryx2 could not be set up: `what` says which
+    /// (the root directory, a name, the node), `message` how.
+    #[error("iceoryx2 setup: {what}: {message}")]
+    Setup { what: SetupItem, message: String },
     #[error("service `{service}`: {message}")]
     Service { service: String, message: String },
     #[error(
@@ -153,6 +156,33 @@ pub(crate) fn or_fd_limit(what: &str, e: IpcError) -> IpcError {
     }
 }
 
+/// What [`IpcError::Setup`] could not set up.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum SetupItem {
+    /// `ipc.root`: empty, not a path iceoryx2 takes, or a directory that cannot be created.
+    Root(std::path::PathBuf),
+    /// A node name (made of the tool's name and the process id) that iceoryx2 refuses.
+    NodeName(String),
+    /// This process's iceoryx2 node, by name.
+    Node(String),
+    /// A service name (`ipc.prefix`/service) that iceoryx2 refuses: change `ipc.prefix`.
+    ServiceName(String),
+    /// A frame segment's payload alignment, in bytes (not a power of 2).
+    Alignment(usize),
+}
+
+impl std::fmt::Display for SetupItem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SetupItem::Root(p) => write!(f, "ipc.root {}", p.display()),
+            SetupItem::NodeName(n) => write!(f, "node name {n}"),
+            SetupItem::Node(n) => write!(f, "node {n}"),
+            SetupItem::ServiceName(n) => write!(f, "service name {n}"),
+            SetupItem::Alignment(a) => write!(f, "payload alignment {a}"),
+        }
+    }
+}
+
 /// The iceoryx2 configuration for an [`IpcConfig`]: its root path, if set (an empty one is
 /// refused: iceoryx2 would take it for `/`). Creates nothing.
 pub fn iox_config(cfg: &IpcConfig) -> Result<Config, IpcError> {
@@ -160,17 +190,20 @@ pub fn iox_config(cfg: &IpcConfig) -> Result<Config, IpcError> {
     if let Some(root) = &cfg.root {
         let s = root.to_string_lossy();
         if s.trim().is_empty() {
-            return Err(IpcError::Setup(
-                "ipc.root is empty (leave it out for iceoryx2's default, /tmp/iceoryx2)".into(),
-            ));
+            return Err(IpcError::Setup {
+                what: SetupItem::Root(root.clone()),
+                message: "empty (leave it out for iceoryx2's default, /tmp/iceoryx2)".into(),
+            });
         }
         let s = if s.ends_with('/') {
             s.to_string()
         } else {
             format!("{s}/")
         };
-        let p = Path::new(s.as_bytes())
-            .map_err(|e| IpcError::Setup(format!("ipc.root {s} is not a valid path: {e:?}")))?;
+        let p = Path::new(s.as_bytes()).map_err(|e| IpcError::Setup {
+            what: SetupItem::Root(root.clone()),
+            message: format!("not a path iceoryx2 takes: {e:?}"),
+        })?;
         c.global.set_root_path(&p);
     }
     Ok(c)
@@ -187,8 +220,9 @@ pub fn root_dir(cfg: &IpcConfig) -> Result<std::path::PathBuf, IpcError> {
 pub fn node(cfg: &IpcConfig, name: &str) -> Result<Node<ipc::Service>, IpcError> {
     let config = iox_config(cfg)?;
     if let Some(root) = &cfg.root {
-        std::fs::create_dir_all(root).map_err(|e| {
-            IpcError::Setup(format!("cannot create ipc.root {}: {e}", root.display()))
+        std::fs::create_dir_all(root).map_err(|e| IpcError::Setup {
+            what: SetupItem::Root(root.clone()),
+            message: format!("cannot create it: {e}"),
         })?;
     }
     build_node(&config, name)
@@ -214,8 +248,10 @@ pub fn client_node(
 }
 
 fn build_node(config: &Config, name: &str) -> Result<Node<ipc::Service>, IpcError> {
-    let node_name =
-        NodeName::new(name).map_err(|e| IpcError::Setup(format!("node name {name}: {e:?}")))?;
+    let node_name = NodeName::new(name).map_err(|e| IpcError::Setup {
+        what: SetupItem::NodeName(name.into()),
+        message: format!("{e:?}"),
+    })?;
     NodeBuilder::new()
         .name(&node_name)
         .config(config)
@@ -225,7 +261,10 @@ fn build_node(config: &Config, name: &str) -> Result<Node<ipc::Service>, IpcErro
         .map_err(|e| {
             or_fd_limit(
                 &format!("creating iceoryx2 node {name}"),
-                IpcError::Setup(format!("creating node {name}: {e:?}")),
+                IpcError::Setup {
+                    what: SetupItem::Node(name.into()),
+                    message: format!("cannot create it: {e:?}"),
+                },
             )
         })
 }
@@ -233,7 +272,10 @@ fn build_node(config: &Config, name: &str) -> Result<Node<ipc::Service>, IpcErro
 /// `<prefix>/<what>` as an iceoryx2 service name.
 pub fn service_name(cfg: &IpcConfig, what: &str) -> Result<ServiceName, IpcError> {
     let s = format!("{}/{}", cfg.prefix, what);
-    ServiceName::new(&s).map_err(|e| IpcError::Setup(format!("service name {s}: {e:?}")))
+    ServiceName::new(&s).map_err(|e| IpcError::Setup {
+        what: SetupItem::ServiceName(s.clone()),
+        message: format!("{e:?}"),
+    })
 }
 
 /// Map an open failure to the clearest error: absent service, permission problem, or other.
@@ -296,11 +338,15 @@ pub fn get_str(src: &[u8]) -> String {
 
 /// Settings of one publish-subscribe service (the daemon creates it, clients open it with the
 /// same settings).
-pub(crate) struct PubSubSpec {
+pub struct PubSubSpec {
     pub what: &'static str,
     pub buffer: usize,
     pub history: usize,
     pub borrowed: Option<usize>,
+    /// Samples the publisher may hold loaned at once (iceoryx2's default when `None`).
+    pub loaned: Option<usize>,
+    /// The subscriber port's own buffer (iceoryx2's default, the service's, when `None`).
+    pub receive_buffer: Option<usize>,
     /// Subscriber slots per client: 2 for the services a client may hold two subscribers of
     /// (the label table across a restart: a new subscriber while the old one is still open),
     /// or that tools open beside the clients (`xtiond status`).
@@ -556,4 +602,56 @@ pub(crate) fn latest<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         last = Some(*s.payload());
     }
     Ok(last)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Setup errors say what could not be set up, as a value a caller can match on.
+    #[test]
+    fn setup_errors_name_what_could_not_be_set_up() {
+        let mut cfg = IpcConfig {
+            root: Some("  ".into()),
+            ..IpcConfig::default()
+        };
+        match iox_config(&cfg) {
+            Err(IpcError::Setup {
+                what: SetupItem::Root(p),
+                message,
+            }) => {
+                assert_eq!(p, std::path::PathBuf::from("  "));
+                assert!(message.contains("empty"), "{message}");
+            }
+            other => panic!("{other:?}"),
+        }
+        cfg.root = None;
+        cfg.prefix = "bad prefix with spaces and a very long tail ".repeat(40);
+        match service_name(&cfg, "status") {
+            Err(
+                e @ IpcError::Setup {
+                    what: SetupItem::ServiceName(_),
+                    ..
+                },
+            ) => assert!(e.to_string().contains("service name"), "{e}"),
+            other => panic!("{other:?}"),
+        }
+        let dir = std::env::temp_dir().join(format!("xtiond-setup-{}", std::process::id()));
+        std::fs::write(&dir, b"a file, not a directory").unwrap();
+        cfg.root = Some(dir.join("below"));
+        cfg.prefix = "xtiond".into();
+        let r = node(&cfg, "xtiond-test");
+        let _ = std::fs::remove_file(&dir);
+        match r {
+            Err(IpcError::Setup {
+                what: SetupItem::Root(p),
+                message,
+            }) => {
+                assert_eq!(p, dir.join("below"));
+                assert!(message.contains("cannot create"), "{message}");
+            }
+            Err(e) => panic!("{e:?}"),
+            Ok(_) => panic!("a node under a file"),
+        }
+    }
 }

@@ -1,13 +1,7 @@
 //! The status service: the daemon's health, published 5 times a second, rates over the last second (history 1).
 
-use super::{
-    get_str, latest, port_error, publisher_error, pubsub, put_str, subscriber_error,
-    subscriber_slots, IpcError, PubSubSpec,
-};
-use crate::IpcConfig;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::port::update_connections::UpdateConnections;
+use super::channel::{Message, MessagePublisher, MessageSubscriber};
+use super::{get_str, put_str, PubSubSpec};
 use iceoryx2::prelude::*;
 
 pub const SERVICE: &str = "status";
@@ -195,55 +189,19 @@ fn sha_hex(b: &[u8; 32]) -> String {
     b.iter().map(|x| format!("{x:02x}")).collect()
 }
 
-const SPEC: PubSubSpec = PubSubSpec {
-    what: SERVICE,
-    buffer: 4,
-    history: 1,
-    borrowed: None,
-    per_client: 2,
-};
-
-fn port(e: impl std::fmt::Debug) -> IpcError {
-    port_error(SERVICE)(&e)
+impl Message for Status {
+    const SPEC: PubSubSpec = PubSubSpec {
+        what: SERVICE,
+        buffer: 4,
+        history: 1,
+        borrowed: None,
+        loaned: None,
+        receive_buffer: None,
+        per_client: 2,
+    };
 }
 
-pub struct StatusPublisher(Publisher<ipc::Service, Status, ()>);
-
-impl StatusPublisher {
-    pub fn create(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
-        Ok(StatusPublisher(
-            pubsub::<Status>(node, cfg, &SPEC, true)?
-                .publisher_builder()
-                .set_degradation_handler(super::on_degradation(SERVICE))
-                .create()
-                .map_err(publisher_error(cfg, SERVICE))?,
-        ))
-    }
-    pub fn publish(&self, s: &Status) -> Result<(), IpcError> {
-        self.0.send_copy(*s).map_err(port)?;
-        Ok(())
-    }
-    pub fn update_connections(&self) {
-        let _ = self.0.update_connections();
-    }
-}
-
-pub struct StatusSubscriber(Subscriber<ipc::Service, Status, ()>);
-
-impl StatusSubscriber {
-    pub fn open(node: &Node<ipc::Service>, cfg: &IpcConfig) -> Result<Self, IpcError> {
-        Ok(StatusSubscriber(
-            pubsub::<Status>(node, cfg, &SPEC, false)?
-                .subscriber_builder()
-                .create()
-                .map_err(subscriber_error(
-                    cfg,
-                    SERVICE,
-                    subscriber_slots(cfg, SPEC.per_client),
-                ))?,
-        ))
-    }
-    pub fn latest(&self) -> Result<Option<Status>, IpcError> {
-        latest(&self.0, SERVICE)
-    }
-}
+/// The daemon's supervisor's end (5 a second).
+pub type StatusPublisher = MessagePublisher<Status>;
+/// A client's end: [`MessageSubscriber::latest`] is the daemon's newest status.
+pub type StatusSubscriber = MessageSubscriber<Status>;
