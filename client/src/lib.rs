@@ -16,13 +16,15 @@
 //!
 //! ```no_run
 //! use std::time::Duration;
-//! use xtiond_client::client::{Client, ClientOptions, Event};
+//! use xtiond_client::client::{Client, Event};
 //! use xtiond_client::IpcConfig;
 //!
 //! // The daemon's [ipc] prefix and root (defaults: "xtiond", /tmp/iceoryx2).
 //! let cfg = IpcConfig::default();
-//! let opts = ClientOptions { silence: Duration::from_millis(500), ..Default::default() };
-//! let client = Client::connect_timeout_with(&cfg, &opts, Duration::from_secs(10))?;
+//! let client = Client::builder(&cfg)
+//!     .wait_for_daemon(Duration::from_secs(10)) // it may be starting with us
+//!     .silence(Duration::from_millis(500))
+//!     .connect()?;
 //! loop {
 //!     match client.next(Duration::from_millis(100))? {
 //!         Some(Event::Detections(d)) => {
@@ -45,7 +47,8 @@
 //!
 //! - [`client`]: [`Client`]: [`Client::next`] (detections and the daemon's state changes),
 //!   [`Client::wait`] (detections only), [`Client::label_name`], [`Client::status`],
-//!   [`Client::get`] / [`Client::set`] (parameters, all-or-nothing);
+//!   [`Client::get`] / [`Client::set`] (parameters, all-or-nothing; a refusal is
+//!   [`client::ControlError::Refused`], apart from failures to ask);
 //! - [`IpcConfig`]: where the daemon's services are, as in its `[ipc]` configuration section
 //!   (deserialise it from the daemon's TOML file, or set `prefix` and `root`);
 //! - [`transport`]: every service the daemon offers (frames, detections, labels, status,

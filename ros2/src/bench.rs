@@ -223,7 +223,9 @@ fn measure(a: &Args, recording: &Path, daemon_bin: &Path, dir: &Path) -> anyhow:
             }
         }
     });
-    let client = Client::connect_timeout(&ipc, Duration::from_secs(30))
+    let client = Client::builder(&ipc)
+        .wait_for_daemon(Duration::from_secs(30))
+        .connect()
         .context("the daemon did not come up (see its log)")?;
     let begin = Instant::now() + Duration::from_secs(a.warmup);
     let end = begin + Duration::from_secs(a.seconds);

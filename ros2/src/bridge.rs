@@ -19,7 +19,7 @@ use crate::msgs::geometry_msgs::Transform;
 use crate::transforms;
 use std::time::{Duration, Instant};
 use xtiond::config::{Config, ConfigError};
-use xtiond_client::client::{Client, ClientOptions, Event};
+use xtiond_client::client::{Client, Event};
 use xtiond_client::IpcError;
 
 /// How often the status goes out.
@@ -145,10 +145,9 @@ pub fn run(cfg: &Config, stop: &dyn Fn() -> bool) -> Result<(), BridgeError> {
 impl Bridge<'_> {
     /// Connect to the daemon, publishing the status (no daemon) meanwhile. None: stopped first.
     fn connect(&mut self, stop: &dyn Fn() -> bool) -> Result<Option<Client>, BridgeError> {
-        let opts = ClientOptions::default();
         let mut said = false;
         loop {
-            match Client::connect_with(&self.cfg.ipc, &opts) {
+            match Client::builder(&self.cfg.ipc).connect() {
                 Ok(c) => return Ok(Some(c)),
                 Err(IpcError::NotRunning { service }) => {
                     if !said {
@@ -253,10 +252,7 @@ impl Bridge<'_> {
         if self.params_of == of || Instant::now() < self.params_retry_at {
             return;
         }
-        let get = |key: &str| match client.get(Some(key), GET_TIMEOUT) {
-            Ok((true, text)) => Some(text),
-            _ => None,
-        };
+        let get = |key: &str| client.get(Some(key), GET_TIMEOUT).ok();
         let base =
             get("output.base_from_camera").and_then(|t| transforms::parse_base_from_camera(&t));
         let frame = get("output.frame");

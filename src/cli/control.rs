@@ -1,7 +1,7 @@
 //! `xtiond get` / `xtiond set`: parameters of a running daemon over its control service.
 
 use std::time::Duration;
-use xtiond_client::client::{get_parameter, set_parameters};
+use xtiond_client::client::{get_parameter, set_parameters, ControlError};
 
 #[derive(clap::Args)]
 pub struct GetArgs {
@@ -27,22 +27,17 @@ pub fn get(a: GetArgs) -> anyhow::Result<()> {
     // answers.
     let ipc = a.daemon.resolve()?;
     if a.keys.len() <= 1 {
-        let (ok, text) = get_parameter(
+        let text = get_parameter(
             &ipc,
             a.keys.first().map(String::as_str),
             Duration::from_secs(3),
-        )?;
-        if !ok {
-            anyhow::bail!("{text}");
-        }
+        )
+        .map_err(said)?;
         println!("{}", text.trim_end());
         return Ok(());
     }
     // Several keys: the whole configuration in one request (one version), then each key.
-    let (ok, text) = get_parameter(&ipc, None, Duration::from_secs(3))?;
-    if !ok {
-        anyhow::bail!("{text}");
-    }
+    let text = get_parameter(&ipc, None, Duration::from_secs(3)).map_err(said)?;
     for (k, v) in pick_keys(&text, &a.keys)? {
         println!("{k} = {v}");
     }
@@ -80,14 +75,24 @@ pub fn pick_keys(toml_text: &str, keys: &[String]) -> anyhow::Result<Vec<(String
 pub fn set(a: SetArgs) -> anyhow::Result<()> {
     // A change is checked before it is accepted (model files loaded, a frame tried): allow
     // for the daemon's deadlines.
-    let (ok, text) = set_parameters(
+    match set_parameters(
         &a.daemon.resolve()?,
         &a.assignments,
         Duration::from_secs(15),
-    )?;
-    if !ok {
-        anyhow::bail!("refused, nothing changed: {text}");
+    ) {
+        Ok(applied) => {
+            print!("{}", applied.reply);
+            Ok(())
+        }
+        Err(ControlError::Refused(r)) => anyhow::bail!("refused, nothing changed: {r}"),
+        Err(e) => Err(e.into()),
     }
-    print!("{text}");
-    Ok(())
+}
+
+/// A refusal as the daemon worded it; any other error as it is.
+fn said(e: ControlError) -> anyhow::Error {
+    match e {
+        ControlError::Refused(r) => anyhow::anyhow!("{r}"),
+        e => e.into(),
+    }
 }

@@ -153,13 +153,14 @@ fn copy_frame(src: &RawFrame) -> Box<RawFrame> {
 fn from_daemon(a: &Args) -> anyhow::Result<Scene> {
     let ipc = a.daemon.resolve()?;
     let timeout = Duration::from_secs_f64(a.timeout.max(0.1));
-    let client = Client::connect_timeout(&ipc, timeout.min(Duration::from_secs(5)))?;
+    let client = Client::builder(&ipc)
+        .wait_for_daemon(timeout.min(Duration::from_secs(5)))
+        .connect()?;
     let frames = FrameSubscriber::open(&ipc, &format!("xtiond-snapshot-{}", std::process::id()))?;
     // The daemon's parameters in force, to find the same clusters in the frame.
-    let (ok, text) = client.get(None, Duration::from_secs(3))?;
-    if !ok {
-        bail!("reading the daemon's configuration: {text}");
-    }
+    let text = client
+        .get(None, Duration::from_secs(3))
+        .context("reading the daemon's configuration")?;
     let cfg = Config::from_toml_str(&text).context("the daemon's configuration")?;
     // The daemon's stages find the same clusters and give each this frame's top classes
     // (what an unclassified object was torn between); without its model, the clusters only.

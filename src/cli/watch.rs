@@ -111,7 +111,9 @@ pub fn print_loop(
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let ipc = a.daemon.resolve()?;
-    let client = Client::connect_timeout(&ipc, Duration::from_secs_f64(a.timeout.min(5.0)))?;
+    let client = Client::builder(&ipc)
+        .wait_for_daemon(Duration::from_secs_f64(a.timeout.min(5.0)))
+        .connect()?;
     super::run::install_signal_handlers();
     print_loop(
         &client,

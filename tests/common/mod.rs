@@ -139,3 +139,31 @@ pub fn openni_lock() -> std::sync::MutexGuard<'static, ()> {
     static OPENNI: std::sync::Mutex<()> = std::sync::Mutex::new(());
     OPENNI.lock().unwrap_or_else(|e| e.into_inner())
 }
+
+/// A GET's or SET's outcome as (done, the daemon's text): the value or reply when it did it,
+/// its reason when it refused; `answered` panics, `try_answered` says, when the daemon gave no
+/// answer (no daemon, a timeout).
+pub trait Answered: Sized {
+    fn try_answered(self) -> Result<(bool, String), String>;
+    fn answered(self) -> (bool, String) {
+        self.try_answered()
+            .unwrap_or_else(|e| panic!("no answer: {e}"))
+    }
+}
+
+impl Answered for Result<String, xtiond_client::client::ControlError> {
+    fn try_answered(self) -> Result<(bool, String), String> {
+        use xtiond_client::client::ControlError;
+        match self {
+            Ok(text) => Ok((true, text)),
+            Err(ControlError::Refused(r)) => Ok((false, r.reason)),
+            Err(e) => Err(e.to_string()),
+        }
+    }
+}
+
+impl Answered for Result<xtiond_client::client::Applied, xtiond_client::client::ControlError> {
+    fn try_answered(self) -> Result<(bool, String), String> {
+        self.map(|a| a.reply).try_answered()
+    }
+}

@@ -8,6 +8,7 @@
 //! codes, not crashes.
 
 use crate::common;
+use crate::common::Answered;
 
 use super::daemon_process::{model_classes, write_config, DaemonProcess, LineReader};
 use std::collections::{BTreeMap, BTreeSet};
@@ -342,7 +343,10 @@ fn c_and_cxx_examples_print_what_the_rust_client_reads() {
     );
     std::fs::write(&cfg, text).unwrap();
     let daemon = DaemonProcess::spawn(&cfg);
-    let client = Client::connect_timeout(&ipc, Duration::from_secs(20)).unwrap();
+    let client = Client::builder(&ipc)
+        .wait_for_daemon(Duration::from_secs(20))
+        .connect()
+        .unwrap();
     let names = model_classes("demo.model.json");
     // Everything the Rust client reads, over both rounds: an example's first message can be
     // the service's history sample, published (and read here) before its round began.
@@ -351,7 +355,7 @@ fn c_and_cxx_examples_print_what_the_rust_client_reads() {
         let value = format!("0.{}", 55 + round);
         let before = client
             .get(Some("classify.threshold"), Duration::from_secs(5))
-            .unwrap();
+            .answered();
         let mut child = LineReader::spawn(
             Command::new(exe)
                 .args(["--prefix", &ipc.prefix, "--root"])
@@ -475,7 +479,7 @@ fn check_example_output(
     );
     let after = client
         .get(Some("classify.threshold"), Duration::from_secs(5))
-        .unwrap();
+        .answered();
     assert_eq!(
         after.1.trim_end(),
         value,

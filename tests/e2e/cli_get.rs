@@ -2,6 +2,7 @@
 //! (its own iceoryx2 root and prefix), through the real binary.
 
 use crate::common;
+use crate::common::Answered;
 
 use common::OutputWithin;
 use std::process::Command;
@@ -30,7 +31,10 @@ fn get_takes_several_keys_from_one_configuration_version() {
     };
     cfg.camera.uri = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/table.xrec").into();
     let daemon = Daemon::start(cfg.clone(), Options::default()).unwrap();
-    let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5)).unwrap();
+    let client = Client::builder(&cfg.ipc)
+        .wait_for_daemon(Duration::from_secs(5))
+        .connect()
+        .unwrap();
     let (ok, _) = client
         .set(
             &[
@@ -39,7 +43,7 @@ fn get_takes_several_keys_from_one_configuration_version() {
             ],
             Duration::from_secs(5),
         )
-        .unwrap();
+        .answered();
     assert!(ok);
 
     // One key: the bare value, as before.

@@ -14,7 +14,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
-use xtiond_client::client::{Client, ClientOptions, DaemonState, Event, GoneReason};
+use xtiond_client::client::{Client, DaemonState, Event, GoneReason};
 
 fn wall_ns() -> u64 {
     std::time::SystemTime::now()
@@ -28,7 +28,10 @@ fn a_client_receives_again_within_1_s_of_a_restarted_daemons_first_frame() {
     let (ipc, dir) = common::isolated_ipc("restart");
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let mut first = DaemonProcess::spawn(&cfg);
-    let client = Client::connect_timeout(&ipc, Duration::from_secs(20)).unwrap();
+    let client = Client::builder(&ipc)
+        .wait_for_daemon(Duration::from_secs(20))
+        .connect()
+        .unwrap();
     let t0 = Instant::now();
     let mut before = 0;
     while before < 10 {
@@ -98,7 +101,10 @@ fn labels_arrive_before_or_with_the_first_detections() {
     let daemon = Daemon::start(cfg, Options::default()).unwrap();
     // Clients connecting at all sorts of moments: right at start, then between frames.
     for i in 0..12 {
-        let client = Client::connect_timeout(&ipc, Duration::from_secs(5)).unwrap();
+        let client = Client::builder(&ipc)
+            .wait_for_daemon(Duration::from_secs(5))
+            .connect()
+            .unwrap();
         let t0 = Instant::now();
         let d = loop {
             if let Some(d) = client.wait(Duration::from_millis(200)).unwrap() {
@@ -199,11 +205,11 @@ fn a_killed_daemon_is_gone_at_once_and_a_new_one_followed_with_its_own_labels() 
     let first = DaemonProcess::spawn(&demo);
     // A silence long enough that only iceoryx2's view of the dead process can be the reason.
     let silence = Duration::from_secs(5);
-    let opts = ClientOptions {
-        silence,
-        ..ClientOptions::default()
-    };
-    let client = Client::connect_timeout_with(&ipc, &opts, Duration::from_secs(20)).unwrap();
+    let client = Client::builder(&ipc)
+        .silence(silence)
+        .wait_for_daemon(Duration::from_secs(20))
+        .connect()
+        .unwrap();
     until_classified(&client, "first daemon");
     assert_eq!(client.labels(), model_classes("demo.model.json"));
     assert_eq!(
@@ -281,11 +287,11 @@ fn a_stopped_daemon_is_gone_after_the_silence_and_back_when_it_continues() {
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let daemon = DaemonProcess::spawn(&cfg);
     let silence = Duration::from_millis(1500);
-    let opts = ClientOptions {
-        silence,
-        ..ClientOptions::default()
-    };
-    let client = Client::connect_timeout_with(&ipc, &opts, Duration::from_secs(20)).unwrap();
+    let client = Client::builder(&ipc)
+        .silence(silence)
+        .wait_for_daemon(Duration::from_secs(20))
+        .connect()
+        .unwrap();
     until_classified(&client, "daemon");
     // Drain what is queued, then stop the daemon (its process stays alive: only the silence
     // can tell).
@@ -336,11 +342,11 @@ fn a_terminated_daemon_is_gone_at_once() {
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let daemon = DaemonProcess::spawn(&cfg);
     let silence = Duration::from_secs(5);
-    let opts = ClientOptions {
-        silence,
-        ..ClientOptions::default()
-    };
-    let client = Client::connect_timeout_with(&ipc, &opts, Duration::from_secs(20)).unwrap();
+    let client = Client::builder(&ipc)
+        .silence(silence)
+        .wait_for_daemon(Duration::from_secs(20))
+        .connect()
+        .unwrap();
     until_classified(&client, "daemon");
     daemon.signal(libc::SIGTERM);
     assert!(daemon.wait(Duration::from_secs(10)).success());

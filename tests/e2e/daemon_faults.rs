@@ -46,7 +46,10 @@ impl Observer {
         {
             let (ipc, stop, indices) = (ipc.clone(), stop.clone(), indices.clone());
             threads.push(std::thread::spawn(move || {
-                let c = Client::connect_timeout(&ipc, Duration::from_secs(5)).unwrap();
+                let c = Client::builder(&ipc)
+                    .wait_for_daemon(Duration::from_secs(5))
+                    .connect()
+                    .unwrap();
                 while !stop.load(Ordering::SeqCst) {
                     if let Some(d) = c.wait(Duration::from_millis(50)).unwrap() {
                         indices.lock().unwrap().push(d.frame_index);
@@ -57,7 +60,10 @@ impl Observer {
         {
             let (ipc, stop, statuses) = (ipc.clone(), stop.clone(), statuses.clone());
             threads.push(std::thread::spawn(move || {
-                let c = Client::connect_timeout(&ipc, Duration::from_secs(5)).unwrap();
+                let c = Client::builder(&ipc)
+                    .wait_for_daemon(Duration::from_secs(5))
+                    .connect()
+                    .unwrap();
                 while !stop.load(Ordering::SeqCst) {
                     if let Ok(s) = c.status(Duration::from_millis(500)) {
                         statuses.lock().unwrap().push(s);

@@ -3,6 +3,7 @@
 
 use crate::common;
 use common::fixture;
+use xtiond_client::client::ControlError;
 
 use std::time::Duration;
 use xtiond::config::Config;
@@ -46,7 +47,10 @@ fn fixture_objects_arrive_at_a_subscriber_in_another_thread() {
     .unwrap();
     let ipc = cfg.ipc.clone();
     let reader = std::thread::spawn(move || {
-        let client = Client::connect_timeout(&ipc, Duration::from_secs(5)).unwrap();
+        let client = Client::builder(&ipc)
+            .wait_for_daemon(Duration::from_secs(5))
+            .connect()
+            .unwrap();
         let mut frames = Vec::new();
         while let Some(d) = client.wait(Duration::from_secs(5)).unwrap() {
             frames.push(d);
@@ -106,13 +110,15 @@ fn fixture_objects_arrive_at_a_subscriber_in_another_thread() {
 fn parameters_change_at_run_time_and_bad_values_are_refused() {
     let (cfg, _dir) = config("ctl");
     let daemon = Daemon::start(cfg.clone(), Options::default()).unwrap();
-    let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5)).unwrap();
-    let (ok, text) = client
+    let client = Client::builder(&cfg.ipc)
+        .wait_for_daemon(Duration::from_secs(5))
+        .connect()
+        .unwrap();
+    let text = client
         .get(Some("segment.voxel_leaf"), Duration::from_secs(5))
         .unwrap();
-    assert!(ok);
     assert_eq!(text.trim(), "0.005");
-    let (ok, text) = client
+    let applied = client
         .set(
             &[
                 "segment.voxel_leaf=0.004".into(),
@@ -121,9 +127,14 @@ fn parameters_change_at_run_time_and_bad_values_are_refused() {
             Duration::from_secs(5),
         )
         .unwrap();
-    assert!(ok, "{text}");
-    assert!(text.contains("segment.voxel_leaf = 0.004"), "{text}");
-    let (ok, text) = client
+    assert!(
+        applied.reply.contains("segment.voxel_leaf = 0.004"),
+        "{applied:?}"
+    );
+    assert!(applied.config_version >= 1, "{applied:?}");
+    // A refusal is an answer, typed apart from a failure to ask: it names the key, and the
+    // version in force is the applied change's.
+    let refused = client
         .set(
             &[
                 "segment.plane_iterations=40".into(),
@@ -131,16 +142,24 @@ fn parameters_change_at_run_time_and_bad_values_are_refused() {
             ],
             Duration::from_secs(5),
         )
-        .unwrap();
-    assert!(!ok);
+        .unwrap_err();
+    let r = refused.refusal().unwrap_or_else(|| panic!("{refused}"));
     assert!(
-        text.contains("segment.voxel_leaf"),
-        "reason names the key: {text}"
+        r.reason.contains("segment.voxel_leaf"),
+        "reason names the key: {r}"
     );
-    let (ok, text) = client
+    assert_eq!(r.config_version, applied.config_version, "{r:?}");
+    let e = client
         .set(&["segment.no_such_key=1".into()], Duration::from_secs(5))
-        .unwrap();
-    assert!(!ok && text.contains("no_such_key"), "{text}");
+        .unwrap_err();
+    assert!(
+        matches!(&e, ControlError::Refused(r) if r.reason.contains("no_such_key")),
+        "{e:?}"
+    );
+    let e = client
+        .get(Some("segment.no_such_key"), Duration::from_secs(5))
+        .unwrap_err();
+    assert!(matches!(&e, ControlError::Refused(_)), "{e:?}");
     let live = daemon.config();
     assert_eq!(live.segment.voxel_leaf, 0.004);
     assert_eq!(live.classify.threshold, 0.6);
@@ -237,7 +256,10 @@ fn demo_model_names_every_fixture_object() {
         },
     )
     .unwrap();
-    let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5)).unwrap();
+    let client = Client::builder(&cfg.ipc)
+        .wait_for_daemon(Duration::from_secs(5))
+        .connect()
+        .unwrap();
     let mut last = None;
     while let Some(d) = client.wait(Duration::from_secs(5)).unwrap() {
         last = Some(d);
@@ -303,7 +325,10 @@ fn a_second_daemon_on_the_same_prefix_is_refused_by_name() {
         "{err}"
     );
     // The first one is unharmed: it still serves detections.
-    let client = Client::connect_timeout(&cfg.ipc, Duration::from_secs(5)).unwrap();
+    let client = Client::builder(&cfg.ipc)
+        .wait_for_daemon(Duration::from_secs(5))
+        .connect()
+        .unwrap();
     assert!(client.wait(Duration::from_secs(10)).unwrap().is_some());
     drop(client);
     first.stop();

@@ -34,7 +34,10 @@ fn eight_clients_one_slow_one_killed() {
     for (i, count) in counts.iter().enumerate() {
         let (ipc, stop, count) = (ipc.clone(), stop.clone(), count.clone());
         readers.push(std::thread::spawn(move || {
-            let client = Client::connect_timeout(&ipc, Duration::from_secs(5)).unwrap();
+            let client = Client::builder(&ipc)
+                .wait_for_daemon(Duration::from_secs(5))
+                .connect()
+                .unwrap();
             while !stop.load(Ordering::SeqCst) {
                 if client.wait(Duration::from_millis(100)).unwrap().is_some() {
                     count.fetch_add(1, Ordering::SeqCst);
@@ -65,7 +68,7 @@ fn eight_clients_one_slow_one_killed() {
     }
     let elapsed = started.elapsed().as_secs_f64();
     // A client connecting after the kill still works (dead node cleaned up).
-    let late = Client::connect(&ipc).unwrap();
+    let late = Client::builder(&ipc).connect().unwrap();
     let _ = late.wait(Duration::from_millis(10)).unwrap();
     stop.store(true, Ordering::SeqCst);
     for r in readers {
@@ -153,7 +156,10 @@ fn more_crashed_clients_than_slots_leave_room_for_the_next() {
         unsafe { libc::kill(victim.id() as i32, libc::SIGKILL) };
         let _ = victim.wait();
     }
-    let late = Client::connect_timeout(&ipc, Duration::from_secs(5)).unwrap();
+    let late = Client::builder(&ipc)
+        .wait_for_daemon(Duration::from_secs(5))
+        .connect()
+        .unwrap();
     assert!(late.wait(Duration::from_secs(5)).unwrap().is_some());
     daemon.stop();
     let r = daemon.join().unwrap();

@@ -5,6 +5,7 @@
 //! the old configuration and says why.
 
 use crate::common;
+use crate::common::Answered;
 
 use std::io::Read;
 use std::path::Path;
@@ -73,7 +74,10 @@ fn wait_exit(mut child: Child, limit: Duration) -> (Duration, std::process::Exit
 }
 
 fn streaming_client(ipc: &IpcConfig) -> Client {
-    let c = Client::connect_timeout(ipc, Duration::from_secs(20)).unwrap();
+    let c = Client::builder(ipc)
+        .wait_for_daemon(Duration::from_secs(20))
+        .connect()
+        .unwrap();
     let t0 = Instant::now();
     while c.wait(Duration::from_millis(200)).unwrap().is_none() {
         assert!(t0.elapsed() < Duration::from_secs(20), "no detections");
@@ -105,7 +109,7 @@ fn sigterm_ends_within_2_s(camera: &str, tag: &str) {
     );
     // Its services are gone: a new client finds no daemon.
     drop(client);
-    match Client::connect(&ipc) {
+    match Client::builder(&ipc).connect() {
         Err(IpcError::NotRunning { .. }) => {}
         Err(e) => panic!("expected NotRunning, got {e}"),
         Ok(_) => panic!("services still there after exit"),
@@ -138,7 +142,7 @@ fn sighup_reloads_and_a_bad_file_keeps_the_old_config() {
     write_config(&cfg, &ipc, &camera, "[segment]\nvoxel_leaf = 0.005\n");
     let child = spawn(&cfg);
     let client = streaming_client(&ipc);
-    let get = |k: &str| client.get(Some(k), Duration::from_secs(5)).unwrap().1;
+    let get = |k: &str| client.get(Some(k), Duration::from_secs(5)).answered().1;
     let until = |k: &str, want: &str| {
         let t0 = Instant::now();
         while get(k) != want {

@@ -1,6 +1,7 @@
 //! The binary's error lines name the file once (`X: data truncated: ...`, not
 //! `reading X: X: data truncated: ...`).
 use crate::common;
+use crate::common::Answered;
 use common::OutputWithin;
 use xtiond::formats::pcd::DataKind;
 use xtiond::PointCloud;
@@ -74,8 +75,10 @@ fn a_newline_in_a_logged_value_cannot_forge_a_log_line() {
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
         .unwrap();
-    let client =
-        xtiond_client::client::Client::connect_timeout(&ipc, Duration::from_secs(20)).unwrap();
+    let client = xtiond_client::client::Client::builder(&ipc)
+        .wait_for_daemon(Duration::from_secs(20))
+        .connect()
+        .unwrap();
     // TOML's escapes: the daemon's path gets a real newline and a real U+0001.
     let toml_path = format!(
         "{}/m\\nERROR xtiond: forged line\\u0001.json",
@@ -86,7 +89,7 @@ fn a_newline_in_a_logged_value_cannot_forge_a_log_line() {
             &[format!("classify.model=\"{toml_path}\"")],
             Duration::from_secs(15),
         )
-        .unwrap();
+        .answered();
     assert!(ok, "{reply}");
     // The pipeline names the model it took over in the log.
     let deadline = Instant::now() + Duration::from_secs(20);

@@ -6,6 +6,7 @@
 //! promptly, even while a change is being checked.
 
 use crate::common;
+use crate::common::Answered;
 use crate::daemon_process::{write_config, DaemonProcess, FIXTURES};
 
 use std::path::{Path, PathBuf};
@@ -30,7 +31,10 @@ fn mkfifo(path: &Path) {
 }
 
 fn streaming(ipc: &IpcConfig) -> Client {
-    let c = Client::connect_timeout(ipc, Duration::from_secs(30)).unwrap();
+    let c = Client::builder(ipc)
+        .wait_for_daemon(Duration::from_secs(30))
+        .connect()
+        .unwrap();
     let t0 = Instant::now();
     while c.wait(Duration::from_millis(200)).unwrap().is_none() {
         assert!(t0.elapsed() < Duration::from_secs(30), "no detections");
@@ -83,7 +87,7 @@ fn a_model_path_that_is_not_a_model_is_refused_and_nothing_changes() {
     let client = streaming(&ipc);
     let model_before = client
         .get(Some("classify.model"), Duration::from_secs(5))
-        .unwrap();
+        .answered();
     let version_before = client
         .status(Duration::from_secs(5))
         .unwrap()
@@ -105,7 +109,7 @@ fn a_model_path_that_is_not_a_model_is_refused_and_nothing_changes() {
                 &[format!("classify.pose_model=\"{}\"", path.display())],
                 Duration::from_secs(15),
             )
-            .unwrap();
+            .answered();
         assert!(
             !ok && reason.contains(says),
             "pose_model {path:?}: {reason}"
@@ -116,7 +120,7 @@ fn a_model_path_that_is_not_a_model_is_refused_and_nothing_changes() {
     assert_eq!(
         client
             .get(Some("classify.model"), Duration::from_secs(5))
-            .unwrap(),
+            .answered(),
         model_before
     );
     let s = client.status(Duration::from_secs(5)).unwrap();
@@ -177,7 +181,7 @@ fn a_parameter_that_makes_every_frame_fail_is_refused_with_the_stage_error() {
     assert_eq!(
         client
             .get(Some("segment.method"), Duration::from_secs(5))
-            .unwrap()
+            .answered()
             .1,
         "\"organized\""
     );
@@ -329,7 +333,7 @@ fn a_flood_of_changes_costs_the_pipeline_no_frame() {
             };
             let (ok, why) = client
                 .set(&[a.to_string()], Duration::from_secs(15))
-                .unwrap();
+                .answered();
             if !ok {
                 eprintln!("{a}: refused: {why}");
             }
@@ -367,7 +371,7 @@ fn replies_are_whole_and_a_change_names_each_key_once_in_full() {
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let daemon = DaemonProcess::spawn(&cfg);
     let client = streaming(&ipc);
-    let (_, before) = client.get(None, Duration::from_secs(5)).unwrap();
+    let (_, before) = client.get(None, Duration::from_secs(5)).answered();
     let long = format!("/{}", "m".repeat(1499));
     for (assignments, says) in [
         (
@@ -390,18 +394,23 @@ fn replies_are_whole_and_a_change_names_each_key_once_in_full() {
             "(the full key: `segment.plane_mode`)",
         ),
     ] {
-        let (ok, reply) = client.set(&assignments, Duration::from_secs(15)).unwrap();
+        let (ok, reply) = client.set(&assignments, Duration::from_secs(15)).answered();
         assert!(!ok && reply.contains(says), "{assignments:?}: {reply}");
     }
     // A zero timeout sends nothing: no answer could be there already, and a SET given up on
     // at once must not be applied after its caller was told it timed out.
     let zero = client.set(&["classify.threshold=0.77".into()], Duration::ZERO);
     assert!(
-        matches!(zero, Err(xtiond_client::IpcError::Timeout(_))),
+        matches!(
+            zero,
+            Err(xtiond_client::client::ControlError::Ipc(
+                xtiond_client::IpcError::Timeout(_)
+            ))
+        ),
         "{zero:?}"
     );
     std::thread::sleep(Duration::from_millis(300));
-    let (ok, after) = client.get(None, Duration::from_secs(5)).unwrap();
+    let (ok, after) = client.get(None, Duration::from_secs(5)).answered();
     assert!(ok);
     assert_eq!(after, before, "a refused change changed something");
     toml::from_str::<toml::Table>(&after).unwrap();

@@ -16,7 +16,10 @@ use xtiond_client::client::Client;
 const XTIOND: &str = env!("CARGO_BIN_EXE_xtiond");
 
 fn streaming(ipc: &IpcConfig) -> Client {
-    let c = Client::connect_timeout(ipc, Duration::from_secs(30)).unwrap();
+    let c = Client::builder(ipc)
+        .wait_for_daemon(Duration::from_secs(30))
+        .connect()
+        .unwrap();
     let t0 = Instant::now();
     while c.wait(Duration::from_millis(200)).unwrap().is_none() {
         assert!(t0.elapsed() < Duration::from_secs(30), "no detections");
@@ -156,7 +159,7 @@ fn as_many_clients_as_allowed_leave_the_tools_working_and_one_more_names_the_key
     // `ipc.max_subscribers` (16) clients, each with its detections, labels and status.
     let mut clients = vec![first];
     while clients.len() < 16 {
-        clients.push(Client::connect(&ipc).unwrap());
+        clients.push(Client::builder(&ipc).connect().unwrap());
     }
     for c in &clients {
         let _ = c.status(Duration::from_secs(5)).unwrap();

@@ -203,7 +203,7 @@ fn a_client_takes_the_status_as_soon_as_the_daemon_offers_it() {
     let n = node(&cfg, "daemon").unwrap();
     let _detections = DetectionsPublisher::create(&n, &cfg).unwrap();
     let _labels = LabelsPublisher::create(&n, &cfg).unwrap();
-    let client = Client::connect(&cfg).unwrap();
+    let client = Client::builder(&cfg).connect().unwrap();
     let connected = std::time::Instant::now();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let cfg2 = cfg.clone();

@@ -92,7 +92,9 @@ fn this_client_meeting_another_layout_says_so() {
         "{text}"
     );
     // The whole client refuses the same way (not "no daemon", not a timeout).
-    let e = Client::connect_timeout(&cfg, std::time::Duration::from_secs(2))
+    let e = Client::builder(&cfg)
+        .wait_for_daemon(std::time::Duration::from_secs(2))
+        .connect()
         .err()
         .expect("connect must fail");
     assert!(matches!(e, IpcError::Incompatible { .. }), "{e:?}");

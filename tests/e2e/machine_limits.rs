@@ -186,7 +186,10 @@ fn too_few_file_descriptors_is_said_as_such_once() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let c = xtiond_client::client::Client::connect_timeout(&ipc, Duration::from_secs(30)).unwrap();
+    let c = xtiond_client::client::Client::builder(&ipc)
+        .wait_for_daemon(Duration::from_secs(30))
+        .connect()
+        .unwrap();
     let t0 = Instant::now();
     while c.wait(Duration::from_millis(100)).unwrap().is_none() {
         assert!(t0.elapsed() < Duration::from_secs(30));
@@ -225,7 +228,9 @@ fn too_few_file_descriptors_is_said_as_such_once() {
     });
     let clients: Vec<_> = (0..6)
         .filter_map(|_| {
-            let c = xtiond_client::client::Client::connect_timeout(&ipc, Duration::from_secs(30));
+            let c = xtiond_client::client::Client::builder(&ipc)
+                .wait_for_daemon(Duration::from_secs(30))
+                .connect();
             std::thread::sleep(Duration::from_millis(300));
             c.ok()
         })

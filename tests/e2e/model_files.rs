@@ -94,7 +94,10 @@ fn a_model_file_overwritten_in_place_is_what_runs_after_a_set_or_a_reload() {
     );
     std::fs::write(&cfg, text).unwrap();
     let daemon = DaemonProcess::spawn(&cfg);
-    let client = Client::connect_timeout(&ipc, Duration::from_secs(30)).unwrap();
+    let client = Client::builder(&ipc)
+        .wait_for_daemon(Duration::from_secs(30))
+        .connect()
+        .unwrap();
     labels_become(&client, &classes_of("demo.model.json"), "at start");
     let demo_sha = sha256_hex(&model);
     status_with_model(&cfg, &demo_sha);

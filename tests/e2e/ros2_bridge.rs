@@ -279,7 +279,10 @@ fn the_bridge_follows_a_daemon_restart() {
         Duration::from_secs(30),
         |l| l.contains("\"topic\": \"detections\""),
     );
-    let client = Client::connect_timeout(&s.ipc, Duration::from_secs(10)).unwrap();
+    let client = Client::builder(&s.ipc)
+        .wait_for_daemon(Duration::from_secs(10))
+        .connect()
+        .unwrap();
     daemon.signal(libc::SIGTERM);
     daemon.wait(Duration::from_secs(10));
     reader.expect(

@@ -7,6 +7,7 @@
 //! was told it was applied.
 
 use crate::common;
+use crate::common::Answered;
 use crate::daemon_process::{write_config, FIXTURES};
 
 use std::os::unix::net::UnixDatagram;
@@ -93,7 +94,10 @@ fn slow_changes_keep_the_watchdog_on_time_and_a_change_given_up_on_never_applies
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let client = Client::connect_timeout(&ipc, Duration::from_secs(30)).unwrap();
+    let client = Client::builder(&ipc)
+        .wait_for_daemon(Duration::from_secs(30))
+        .connect()
+        .unwrap();
     let t0 = Instant::now();
     while client.wait(Duration::from_millis(200)).unwrap().is_none() {
         assert!(t0.elapsed() < Duration::from_secs(30), "no detections");
@@ -105,11 +109,11 @@ fn slow_changes_keep_the_watchdog_on_time_and_a_change_given_up_on_never_applies
         .map(|_| {
             let (ipc, value, sending) = (ipc.clone(), value.clone(), sending.clone());
             std::thread::spawn(move || {
-                let c = Client::connect(&ipc).unwrap();
+                let c = Client::builder(&ipc).connect().unwrap();
                 let t = Instant::now();
                 sending.send(()).unwrap();
                 let r = c.set(&[value], Duration::from_secs(20));
-                (t.elapsed(), r.map_err(|e| e.to_string()))
+                (t.elapsed(), r.try_answered())
             })
         })
         .collect();
@@ -138,7 +142,9 @@ fn slow_changes_keep_the_watchdog_on_time_and_a_change_given_up_on_never_applies
         })
     };
     std::thread::sleep(Duration::from_millis(100));
-    let quick = client.set(&["track.expire_frames=16".into()], Duration::from_secs(2));
+    let quick = client
+        .set(&["track.expire_frames=16".into()], Duration::from_secs(2))
+        .try_answered();
     let answers: Vec<_> = setters.into_iter().map(|t| t.join().unwrap()).collect();
     let (cli_ok, cli_err) = cli.join().unwrap();
     let flood_end = Instant::now();
@@ -184,7 +190,7 @@ fn slow_changes_keep_the_watchdog_on_time_and_a_change_given_up_on_never_applies
     let get = |k| {
         client
             .get(Some(k), Duration::from_secs(5))
-            .unwrap()
+            .answered()
             .1
             .trim()
             .to_string()

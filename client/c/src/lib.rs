@@ -12,7 +12,7 @@
 mod error;
 mod handles;
 
-use client::client::{Client, ClientOptions, DaemonState, Event, GoneReason};
+use client::client::{Client, ControlError, DaemonState, Event, GoneReason};
 use client::transport::control::TEXT_LEN;
 use client::transport::detections::Detections;
 use client::transport::status::Status;
@@ -117,7 +117,9 @@ unsafe fn cleared(out: *mut *mut Handle) -> Result<*mut *mut Handle, Failure> {
 
 /// `out` from [`cleared`].
 fn open_with(cfg: IpcConfig, timeout_ms: u32, out: *mut *mut Handle) -> Result<c_int, Failure> {
-    let client = Client::connect_timeout_with(&cfg, &ClientOptions::default(), ms(timeout_ms))?;
+    let client = Client::builder(&cfg)
+        .wait_for_daemon(ms(timeout_ms))
+        .connect()?;
     let h = handles::insert(Open {
         client,
         thread: std::thread::current().id(),
@@ -416,6 +418,15 @@ fn answer_timeout(timeout_ms: u32, what: &str) -> Result<Duration, Failure> {
     Ok(ms(timeout_ms))
 }
 
+/// The daemon's answer as (done, its text); an error when it gave none.
+fn answered(r: Result<String, ControlError>) -> Result<(bool, String), Failure> {
+    match r {
+        Ok(text) => Ok((true, text)),
+        Err(ControlError::Refused(r)) => Ok((false, r.reason)),
+        Err(ControlError::Ipc(e)) => Err(e.into()),
+    }
+}
+
 /// A GET's answer: the text into `buf`. Refused: XTIOND_ERR_REFUSED whatever the buffer (the
 /// whole reason in the last error); a value cut to fit is not the value:
 /// XTIOND_ERR_BUFFER_TOO_SMALL.
@@ -475,7 +486,7 @@ pub unsafe extern "C" fn xtiond_get(
             .map(|k| request_text(k, "key"))
             .transpose()?;
         non_null(buf, "buf")?;
-        let reply = c.get(key, answer_timeout(timeout_ms, "xtiond_get")?)?;
+        let reply = answered(c.get(key, answer_timeout(timeout_ms, "xtiond_get")?))?;
         // SAFETY: the caller's contract.
         unsafe { got(reply, buf, buf_len) }
     })
@@ -515,7 +526,7 @@ pub unsafe extern "C" fn xtiond_set(
         }
         let timeout = answer_timeout(timeout_ms, "xtiond_set")?;
         let lines: Vec<String> = text.lines().map(str::to_string).collect();
-        let r = c.set(&lines, timeout)?;
+        let r = answered(c.set(&lines, timeout).map(|a| a.reply))?;
         // SAFETY: the caller's contract.
         unsafe { outcome(r, reply, reply_len) }
     })

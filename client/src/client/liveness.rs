@@ -1,5 +1,5 @@
 //! Is the daemon there? What a [`super::Client`] concludes from what it receives: messages
-//! keep a daemon "up"; a silence of [`super::ClientOptions::silence`], or its publishing
+//! keep a daemon "up"; a silence of [`super::ClientBuilder::silence`], or its publishing
 //! process found dead (or gone) by iceoryx2, makes it "gone"; the next message makes it "back";
 //! a status with another pid means another daemon process ("restarted").
 //!

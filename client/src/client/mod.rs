@@ -7,7 +7,7 @@
 //! use xtiond_client::client::{Client, Event};
 //!
 //! let cfg = xtiond_client::IpcConfig::default();
-//! let client = Client::connect_timeout(&cfg, Duration::from_secs(5)).unwrap();
+//! let client = Client::builder(&cfg).wait_for_daemon(Duration::from_secs(5)).connect().unwrap();
 //! loop {
 //!     match client.next(Duration::from_secs(1)).unwrap() {
 //!         Some(Event::Detections(d)) => {
@@ -25,10 +25,11 @@
 
 mod labels;
 mod liveness;
+mod params;
 
 pub use liveness::{DaemonState, GoneReason};
+pub use params::{get_parameter, set_parameters, Applied, ControlError, Refusal};
 
-use crate::transport::control::{ControlClient, OP_GET, OP_SET};
 use crate::transport::detections::{
     Detections, DetectionsSubscriber, LABEL_UNCLASSIFIED, LABEL_UNKNOWN,
 };
@@ -42,10 +43,10 @@ use std::cell::{Cell, RefCell};
 use std::time::{Duration, Instant};
 
 /// How long [`Client::wait`] waits for the label table that a message's ids refer to, once
-/// per table version (the default of [`ClientOptions::labels_wait`]).
+/// per table version (the default of [`ClientBuilder::labels_wait`]).
 pub const LABELS_WAIT: Duration = Duration::from_millis(500);
 
-/// The default of [`ClientOptions::silence`]: 5 status periods.
+/// The default of [`ClientBuilder::silence`]: 5 status periods.
 pub const SILENCE: Duration = Duration::from_millis(1000);
 
 /// A status is the daemon's current one for this long after it arrived (it publishes one
@@ -60,26 +61,89 @@ const STATUS_RETRY: Duration = Duration::from_millis(500);
 
 pub use crate::transport::detections::Object;
 
-/// How a [`Client`] behaves.
+/// How to connect a [`Client`]: [`Client::builder`], then options, then
+/// [`ClientBuilder::connect`].
+///
+/// ```no_run
+/// # use std::time::Duration;
+/// # use xtiond_client::{Client, IpcConfig};
+/// let client = Client::builder(&IpcConfig::default())
+///     .wait_for_daemon(Duration::from_secs(10)) // it may still be starting
+///     .silence(Duration::from_millis(500))
+///     .connect()?;
+/// # Ok::<(), xtiond_client::IpcError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
-pub struct ClientOptions {
+#[must_use = "a builder connects nothing until `connect`"]
+pub struct ClientBuilder {
+    cfg: IpcConfig,
+    silence: Duration,
+    labels_wait: Duration,
+    wait_for_daemon: Duration,
+}
+
+impl ClientBuilder {
     /// No detections and no status for this long: the daemon is reported gone
     /// ([`Event::Gone`] with [`GoneReason::Silent`]). The daemon publishes status 5 times a
     /// second, detections once per frame, so anything much above 200 ms works; the default is
     /// [`SILENCE`]. A daemon whose process died, or that stopped, is reported gone sooner
     /// (about 100–200 ms), from iceoryx2's own view of its node.
-    pub silence: Duration,
+    pub fn silence(mut self, silence: Duration) -> Self {
+        self.silence = silence;
+        self
+    }
+
     /// How long a message is held back for the label table its ids refer to (default
     /// [`LABELS_WAIT`]).
-    pub labels_wait: Duration,
-}
+    pub fn labels_wait(mut self, wait: Duration) -> Self {
+        self.labels_wait = wait;
+        self
+    }
 
-impl Default for ClientOptions {
-    fn default() -> Self {
-        ClientOptions {
-            silence: SILENCE,
-            labels_wait: LABELS_WAIT,
+    /// Retry until `timeout` while no daemon has its services up (for clients that start
+    /// together with the daemon). The default, zero, fails at once with
+    /// [`IpcError::NotRunning`].
+    pub fn wait_for_daemon(mut self, timeout: Duration) -> Self {
+        self.wait_for_daemon = timeout;
+        self
+    }
+
+    /// Connect to the daemon's services.
+    pub fn connect(&self) -> Result<Client, IpcError> {
+        let deadline = Instant::now() + self.wait_for_daemon;
+        loop {
+            match self.connect_once() {
+                Err(IpcError::NotRunning { .. }) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(50))
+                }
+                r => return r,
+            }
         }
+    }
+
+    fn connect_once(&self) -> Result<Client, IpcError> {
+        let cfg = &self.cfg;
+        let node = client_node(
+            cfg,
+            &format!("xtiond-client-{}", std::process::id()),
+            crate::transport::detections::SERVICE,
+        )?;
+        // Labels first: the table (history 1) is then on its way before any detections.
+        let labels = LabelCache::open(&node, cfg)?;
+        let detections = DetectionsSubscriber::open(&node, cfg)?;
+        let status = open_status(&node, cfg)?;
+        Ok(Client {
+            detections,
+            status: RefCell::new(status),
+            status_retry_at: Cell::new(Instant::now() + STATUS_RETRY),
+            labels: RefCell::new(labels),
+            liveness: RefCell::new(Liveness::new(self.silence, Instant::now())),
+            last_status: Cell::new(None),
+            pending: Cell::new(None),
+            labels_wait: Cell::new(self.labels_wait),
+            cfg: cfg.clone(),
+            node,
+        })
     }
 }
 
@@ -123,56 +187,13 @@ pub struct Client {
 }
 
 impl Client {
-    /// Connect to the daemon's services (fails with `IpcError::NotRunning` if none is up).
-    pub fn connect(cfg: &IpcConfig) -> Result<Client, IpcError> {
-        Client::connect_with(cfg, &ClientOptions::default())
-    }
-
-    /// [`Client::connect`] with options.
-    pub fn connect_with(cfg: &IpcConfig, opts: &ClientOptions) -> Result<Client, IpcError> {
-        let node = client_node(
-            cfg,
-            &format!("xtiond-client-{}", std::process::id()),
-            crate::transport::detections::SERVICE,
-        )?;
-        // Labels first: the table (history 1) is then on its way before any detections.
-        let labels = LabelCache::open(&node, cfg)?;
-        let detections = DetectionsSubscriber::open(&node, cfg)?;
-        let status = open_status(&node, cfg)?;
-        Ok(Client {
-            detections,
-            status: RefCell::new(status),
-            status_retry_at: Cell::new(Instant::now() + STATUS_RETRY),
-            labels: RefCell::new(labels),
-            liveness: RefCell::new(Liveness::new(opts.silence, Instant::now())),
-            last_status: Cell::new(None),
-            pending: Cell::new(None),
-            labels_wait: Cell::new(opts.labels_wait),
+    /// How to connect to the daemon whose services `cfg` names (see [`ClientBuilder`]).
+    pub fn builder(cfg: &IpcConfig) -> ClientBuilder {
+        ClientBuilder {
             cfg: cfg.clone(),
-            node,
-        })
-    }
-
-    /// Connect, retrying until `timeout` (for clients that start together with the daemon).
-    pub fn connect_timeout(cfg: &IpcConfig, timeout: Duration) -> Result<Client, IpcError> {
-        Client::connect_timeout_with(cfg, &ClientOptions::default(), timeout)
-    }
-
-    /// [`Client::connect_timeout`] with options.
-    pub fn connect_timeout_with(
-        cfg: &IpcConfig,
-        opts: &ClientOptions,
-        timeout: Duration,
-    ) -> Result<Client, IpcError> {
-        let deadline = Instant::now() + timeout;
-        loop {
-            match Client::connect_with(cfg, opts) {
-                Ok(c) => return Ok(c),
-                Err(IpcError::NotRunning { .. }) if Instant::now() < deadline => {
-                    std::thread::sleep(Duration::from_millis(50))
-                }
-                Err(e) => return Err(e),
-            }
+            silence: SILENCE,
+            labels_wait: LABELS_WAIT,
+            wait_for_daemon: Duration::ZERO,
         }
     }
 
@@ -183,7 +204,7 @@ impl Client {
     ///
     /// Labels before detections: a message is returned only once the label table its ids
     /// refer to (`labels_version`) has arrived from the daemon that sent it, waiting for it up
-    /// to [`ClientOptions::labels_wait`] (the daemon hands a new subscriber the table with its
+    /// to [`ClientBuilder::labels_wait`] (the daemon hands a new subscriber the table with its
     /// next message), so [`Client::label_name`] never has to answer `label#N` for it.
     pub fn wait(&self, timeout: Duration) -> Result<Option<Detections>, IpcError> {
         let deadline = Instant::now() + timeout;
@@ -200,7 +221,7 @@ impl Client {
     /// The next event, waiting up to `timeout`: detections, or a change of the daemon's
     /// state, each change reported once:
     ///
-    /// - [`Event::Gone`]: nothing from the daemon for [`ClientOptions::silence`], or sooner
+    /// - [`Event::Gone`]: nothing from the daemon for [`ClientBuilder::silence`], or sooner
     ///   when iceoryx2 shows that its process died (SIGKILL, a crash) or that it withdrew
     ///   its services (stopped);
     /// - [`Event::Back`]: messages again after that;
@@ -307,7 +328,7 @@ impl Client {
         self.liveness.borrow().pid()
     }
 
-    /// Change [`ClientOptions::silence`].
+    /// Change [`ClientBuilder::silence`].
     pub fn set_silence(&self, silence: Duration) {
         self.liveness.borrow_mut().set_silence(silence);
     }
@@ -360,90 +381,6 @@ impl Client {
             std::thread::sleep(Duration::from_millis(10));
         }
     }
-
-    /// Read a parameter (or all of them, as TOML), waiting up to `timeout` for the answer
-    /// (and for the control service of a daemon that is still starting). A zero `timeout`
-    /// waits for nothing, and as no answer is there before it is asked for, it is
-    /// `IpcError::Timeout` at once, nothing sent (as for [`Client::set`]); [`Client::status`]
-    /// and [`Client::next`] with zero return what has already arrived.
-    pub fn get(&self, key: Option<&str>, timeout: Duration) -> Result<(bool, String), IpcError> {
-        self.control(OP_GET, key.unwrap_or(""), timeout)
-    }
-
-    /// Set parameters (`key=value` each); all-or-nothing. Allow a SET 15 s: the daemon
-    /// answers once the change is checked (its model files loaded, a frame tried). A zero
-    /// `timeout` sends nothing (`IpcError::Timeout` at once). After a timeout the outcome is
-    /// not known: read the values back with [`Client::get`].
-    pub fn set(
-        &self,
-        assignments: &[String],
-        timeout: Duration,
-    ) -> Result<(bool, String), IpcError> {
-        self.control(OP_SET, &assignments.join("\n"), timeout)
-    }
-
-    fn control(&self, op: u32, text: &str, timeout: Duration) -> Result<(bool, String), IpcError> {
-        control_call(&self.node, &self.cfg, op, text, timeout, true)
-    }
-}
-
-/// Read a parameter (or all of them, as TOML) over the daemon's control service alone, as
-/// [`Client::get`] does, without subscribing to anything: what a tool that only reads or
-/// changes parameters needs (`xtiond get`), so it takes no subscriber slot of any service.
-/// No daemon: [`IpcError::NotRunning`] at once.
-pub fn get_parameter(
-    cfg: &IpcConfig,
-    key: Option<&str>,
-    timeout: Duration,
-) -> Result<(bool, String), IpcError> {
-    let node = client_node(
-        cfg,
-        &format!("xtiond-control-{}", std::process::id()),
-        "control",
-    )?;
-    control_call(&node, cfg, OP_GET, key.unwrap_or(""), timeout, false)
-}
-
-/// Set parameters over the control service alone, as [`Client::set`] does (see
-/// [`get_parameter`]).
-pub fn set_parameters(
-    cfg: &IpcConfig,
-    assignments: &[String],
-    timeout: Duration,
-) -> Result<(bool, String), IpcError> {
-    let node = client_node(
-        cfg,
-        &format!("xtiond-control-{}", std::process::id()),
-        "control",
-    )?;
-    control_call(&node, cfg, OP_SET, &assignments.join("\n"), timeout, false)
-}
-
-fn control_call(
-    node: &Node<ipc::Service>,
-    cfg: &IpcConfig,
-    op: u32,
-    text: &str,
-    timeout: Duration,
-    wait_for_daemon: bool,
-) -> Result<(bool, String), IpcError> {
-    // No answer is ever there already: a zero timeout sends nothing (a SET sent and given
-    // up on at once could still be applied after the caller was told it timed out).
-    if timeout.is_zero() {
-        return Err(IpcError::Timeout(timeout));
-    }
-    let deadline = Instant::now() + timeout;
-    let c = loop {
-        match ControlClient::open(node, cfg) {
-            Err(IpcError::NotRunning { .. }) if wait_for_daemon && Instant::now() < deadline => {
-                std::thread::sleep(Duration::from_millis(20))
-            }
-            r => break r?,
-        }
-    };
-    let left = deadline.saturating_duration_since(Instant::now());
-    let (ok, _, text) = c.call(op, text, left)?;
-    Ok((ok, text))
 }
 
 /// The status service, if the daemon has created it yet (it does so in another thread than

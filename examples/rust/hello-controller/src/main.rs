@@ -6,7 +6,7 @@
 //! ```
 
 use std::time::Duration;
-use xtiond_client::client::{Client, ClientOptions, Event};
+use xtiond_client::client::{Client, Event};
 use xtiond_client::IpcConfig;
 
 fn main() {
@@ -22,8 +22,10 @@ fn main() {
             _ => usage(&a),
         }
     }
-    let opts = ClientOptions::default();
-    let client = match Client::connect_timeout_with(&cfg, &opts, Duration::from_secs(10)) {
+    let client = match Client::builder(&cfg)
+        .wait_for_daemon(Duration::from_secs(10))
+        .connect()
+    {
         Ok(c) => c,
         Err(e) => {
             eprintln!("hello-controller: {e}");
