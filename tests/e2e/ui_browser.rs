@@ -501,6 +501,39 @@ fn operator_page_in_headless_chromium() {
         "{details}"
     );
 
+    // Ask for more certainty than the demo model has: every object is unclassified, and its
+    // row names the two classes it was torn between (from the picture's top classes).
+    let addr = daemon.ui_addr().unwrap();
+    let r = request(
+        addr,
+        "POST",
+        "/api/set",
+        &[("X-Xtiond", "1")],
+        b"classify.threshold=0.9999",
+        Duration::from_secs(20),
+    )
+    .unwrap();
+    assert_eq!(r.status, 200, "{}", r.text());
+    let doubts = b.wait_for(
+        "unclassified rows with their two classes",
+        "return [...document.querySelectorAll('#detections tbody tr')]\
+         .map(tr => tr.children[1].textContent)",
+        |v| {
+            let rows = v.as_array().unwrap();
+            !rows.is_empty()
+                && rows.iter().all(|s| {
+                    let s = s.as_str().unwrap();
+                    s.starts_with("unclassified (") && s.contains(" / ") && s.ends_with(')')
+                })
+        },
+    );
+    eprintln!("unclassified rows: {doubts}");
+    let names: Vec<&str> = truth.iter().map(String::as_str).collect();
+    for row in doubts.as_array().unwrap() {
+        let row = row.as_str().unwrap();
+        assert!(names.iter().any(|n| row.contains(n)), "{row}");
+    }
+
     // A screenshot for a person to look at.
     let shot = b.call("GET", "/screenshot", &serde_json::json!({}));
     let png = base64_decode(shot.as_str().unwrap());
