@@ -5,7 +5,7 @@
 //!
 //! Data flow, one module per concept:
 //! - sensor: [`camera`] (the `Camera` trait; [`camera::openni`] safe OpenNI2 layer over
-//!   `openni2-sys`, [`camera::device`] OpenNI2 camera, [`camera::fake`] file-backed fake device),
+//!   `openni2-sys`, [`camera::openni_camera`] OpenNI2 camera, [`camera::fake`] file-backed fake device),
 //!   [`formats`] (this project's recording format, PCD files, PCD frames → recording),
 //!   [`synth`] (synthetic fixture scenes);
 //! - frames and messages: the `xtiond-client` crate (the shared-memory frame pair, every

@@ -9,7 +9,7 @@ use crate::msgs::vision_msgs::{
 };
 use xtiond::config::FrameIds;
 use xtiond::features::cph::fallback_up;
-use xtiond::geometry::frame::{horizontal_basis, table_from_camera, Pose as Rigid};
+use xtiond::geometry::pose::{horizontal_basis, table_from_camera, Pose as Rigid};
 use xtiond_client::transport::detections::{
     Detections, Object, FRAME_BASE, FRAME_CAMERA, FRAME_TABLE, LABEL_UNKNOWN,
 };

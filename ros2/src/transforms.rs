@@ -7,7 +7,7 @@ use crate::msgs::geometry_msgs::{Quaternion, Transform, TransformStamped, Vector
 use crate::msgs::std_msgs::Header;
 use crate::msgs::tf2_msgs::TFMessage;
 use xtiond::config::FrameIds;
-use xtiond::geometry::frame::Pose;
+use xtiond::geometry::pose::Pose;
 use xtiond_client::transport::detections::{Detections, FRAME_TABLE};
 
 /// `output.base_from_camera`, `[tx, ty, tz, qx, qy, qz, qw]`, as the tf2 transform that
@@ -87,7 +87,7 @@ pub fn parse_base_from_camera(text: &str) -> Option<[f64; 7]> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use xtiond::geometry::frame::table_from_camera;
+    use xtiond::geometry::pose::table_from_camera;
 
     #[test]
     fn the_identity_is_no_calibration_unless_the_output_is_the_base_frame() {

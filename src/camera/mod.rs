@@ -7,9 +7,9 @@
 //! - [`fake`]: `Camera` for this project's own recording format (`recording`), the
 //!   file-backed fake device used by tests and the demo.
 
-pub mod device;
 pub mod fake;
 pub mod openni;
+pub mod openni_camera;
 pub mod zero_copy;
 
 use crate::config::fake_uri;
@@ -121,6 +121,6 @@ pub fn open(uri: &str, opts: &crate::config::CameraConfig) -> Result<Box<dyn Cam
     if fake_uri(uri).is_some() {
         Ok(Box::new(fake::FakeCamera::open_uri(uri, opts)?))
     } else {
-        Ok(Box::new(device::OpenNiCamera::open(uri, opts)?))
+        Ok(Box::new(openni_camera::OpenNiCamera::open(uri, opts)?))
     }
 }

@@ -30,8 +30,8 @@
 //! streams destroyed), then the pool. OpenNI2 may call `free` for pooled halves later (up
 //! to `oniShutdown`); the allocator outlives the pool for that and only forgets the address.
 
-use super::device::{copy_frame_color, copy_frame_depth, FramePair};
 use super::openni::FrameAllocator;
+use super::openni_camera::{copy_frame_color, copy_frame_depth, FramePair};
 use super::CameraError;
 use std::alloc::Layout;
 use std::collections::{BTreeMap, HashMap};
@@ -357,7 +357,7 @@ impl<S: FrameBuffer> PairPool<S> {
     }
 
     /// The depth and the colour stream's allocators (for
-    /// [`super::device::OpenNiCamera::open_with_allocators`]).
+    /// [`super::openni_camera::OpenNiCamera::open_with_allocators`]).
     pub fn allocators(&self) -> (Arc<dyn FrameAllocator>, Arc<dyn FrameAllocator>) {
         let a = |half| -> Arc<dyn FrameAllocator> {
             Arc::new(HalfAllocator {

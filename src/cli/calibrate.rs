@@ -10,7 +10,7 @@
 use anyhow::Context as _;
 use std::path::PathBuf;
 use xtiond::camera;
-use xtiond::geometry::frame::{mean_plane, table_from_camera, Pose};
+use xtiond::geometry::pose::{mean_plane, table_from_camera, Pose};
 use xtiond::pipeline::Segmenter;
 use xtiond_client::frame::RawFrame;
 

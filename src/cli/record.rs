@@ -6,7 +6,7 @@
 //! every frame without it); see `docs/openni.md`. Record the Dummy device to `.xrec` instead.
 use anyhow::Context as _;
 use std::path::PathBuf;
-use xtiond::camera::{self, device::OpenNiCamera};
+use xtiond::camera::{self, openni_camera::OpenNiCamera};
 use xtiond::config::CameraConfig;
 use xtiond::formats::recording::{CreationInfo, RecordingHeader, RecordingWriter};
 use xtiond_client::frame::RawFrame;

@@ -1,7 +1,7 @@
 //! `[output]`: the frame detections are published in, and the robot's base pose.
 
 use super::{ConfigError, Keys, Section};
-use crate::geometry::frame::{normalize_quaternion, Pose, QuaternionError};
+use crate::geometry::pose::{normalize_quaternion, Pose, QuaternionError};
 use serde::{Deserialize, Serialize};
 
 /// The frame of the published positions, boxes and yaws.
@@ -12,7 +12,7 @@ pub enum OutputFrame {
     #[default]
     Camera,
     /// The support plane's frame: z up from the table, origin below the camera, x along the
-    /// camera's x (see `geometry::frame::table_from_camera`). Needs a plane in each frame.
+    /// camera's x (see `geometry::pose::table_from_camera`). Needs a plane in each frame.
     Table,
     /// The robot's base frame: `p_base = R·p_camera + t` from `base_from_camera`.
     Base,

@@ -28,7 +28,7 @@
 
 use super::shared::{count_excess, Shared};
 use super::thread_cpu_ns;
-use crate::camera::device::OpenNiCamera;
+use crate::camera::openni_camera::OpenNiCamera;
 use crate::camera::zero_copy::{PairPool, PlaceError};
 use crate::camera::{self, Camera, CameraError};
 use crate::config::CameraConfig;

@@ -9,7 +9,7 @@
 //! and its numbers are in the camera frame: never an older frame's table.
 
 use crate::config::{Config, ConfigError, OutputFrame};
-use crate::geometry::frame::{table_from_camera, Pose};
+use crate::geometry::pose::{table_from_camera, Pose};
 use crate::geometry::vec3::V3;
 use xtiond_client::transport::detections::{FRAME_CAMERA, FRAME_TABLE};
 

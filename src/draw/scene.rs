@@ -2,7 +2,7 @@
 
 use super::image::{palette, Image, Rect, Rgb};
 use super::text::GLYPH_ADVANCE;
-use crate::geometry::frame::Pose;
+use crate::geometry::pose::Pose;
 use crate::pipeline::Cluster;
 use xtiond_client::frame::{Intrinsics, RawFrame};
 use xtiond_client::transport::detections::{

@@ -68,7 +68,7 @@ fn normalize(v: [f32; 3]) -> Option<[f32; 3]> {
 /// The horizontal basis (e1, e2) for a vertical `up` (unit): e1 = frame x projected, or frame y
 /// when x is nearly vertical; e2 = up × e1.
 pub fn horizontal_basis(up: &[f32; 3]) -> ([f32; 3], [f32; 3]) {
-    crate::geometry::frame::horizontal_basis(*up)
+    crate::geometry::pose::horizontal_basis(*up)
 }
 
 /// The vertical axis to use when the caller does not know it, for clouds like the atwork

@@ -5,7 +5,7 @@
 use std::process::Command;
 use xtiond::config::Config;
 use xtiond::formats::recording::RecordingReader;
-use xtiond::geometry::frame::Pose;
+use xtiond::geometry::pose::Pose;
 use xtiond::pipeline::Segmenter;
 use xtiond::RawFrame;
 

@@ -11,7 +11,7 @@ use xtiond::config::{Config, OutputFrame};
 use xtiond::daemon::models::Models;
 use xtiond::daemon::worker::Stages;
 use xtiond::formats::recording::RecordingReader;
-use xtiond::geometry::frame::Pose;
+use xtiond::geometry::pose::Pose;
 use xtiond::RawFrame;
 use xtiond_client::transport::detections::{Detections, FRAME_BASE, FRAME_CAMERA, FRAME_TABLE};
 
@@ -120,7 +120,7 @@ fn table_box_bottoms_rest_on_z_0_and_positions_are_above() {
     let (mut lo, mut hi) = (f32::INFINITY, 0.0f32);
     while r.read_frame_into(&mut f).unwrap().is_some() {
         let (seg, _) = stages.process(&f).unwrap();
-        let t = xtiond::geometry::frame::table_from_camera(seg.plane.unwrap()).unwrap();
+        let t = xtiond::geometry::pose::table_from_camera(seg.plane.unwrap()).unwrap();
         for c in &seg.clusters {
             let z = t.bounds(&c.points).unwrap().0[2];
             (lo, hi) = (lo.min(z), hi.max(z));

@@ -11,7 +11,7 @@ use common::OutputWithin;
 
 use std::time::Duration;
 use xtiond::camera::openni::{self, Context, DeviceEvent, PixelFormat, SensorType, VideoMode};
-use xtiond::camera::{device::OpenNiCamera, Camera, CameraError};
+use xtiond::camera::{openni_camera::OpenNiCamera, Camera, CameraError};
 use xtiond::config::CameraConfig;
 use xtiond_client::frame::{flags, RawFrame};
 

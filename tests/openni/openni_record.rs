@@ -6,7 +6,7 @@ use common::OutputWithin;
 use std::process::Command;
 
 use std::time::{Duration, Instant};
-use xtiond::camera::{device::OpenNiCamera, Camera, CameraError};
+use xtiond::camera::{openni_camera::OpenNiCamera, Camera, CameraError};
 use xtiond::config::CameraConfig;
 use xtiond::formats::recording::RecordingReader;
 use xtiond_client::frame::RawFrame;

@@ -1,4 +1,4 @@
-//! A frame read from a stream ([`Frame`]).
+//! A frame read from a stream ([`OniFrame`]).
 
 use super::mode::{PixelFormat, SensorType, VideoMode};
 use super::stream::{wait_for_any, Stream, StreamHandle};
@@ -7,20 +7,20 @@ use std::sync::Arc;
 use std::time::Duration;
 
 /// A frame read from a stream; released (`oniFrameRelease`) on drop.
-pub struct Frame {
+pub struct OniFrame {
     pub(super) f: *mut sys::OniFrame,
     pub(super) _stream: Arc<StreamHandle>,
 }
 
 // SAFETY: a frame is immutable after the driver delivered it; OpenNI2's frame reference
 // counting is thread safe, so it may be read and released from any thread.
-unsafe impl Send for Frame {}
+unsafe impl Send for OniFrame {}
 // SAFETY: the accessors only read the frame.
-unsafe impl Sync for Frame {}
+unsafe impl Sync for OniFrame {}
 
-impl std::fmt::Debug for Frame {
+impl std::fmt::Debug for OniFrame {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Frame")
+        f.debug_struct("OniFrame")
             .field("index", &self.index())
             .field("timestamp_us", &self.timestamp_us())
             .field("width", &self.width())
@@ -34,13 +34,13 @@ impl std::fmt::Debug for Frame {
 impl Stream {
     /// Wait up to `timeout` for a new frame and read it. A timeout is an error with
     /// `is_timeout()`.
-    pub fn read_frame(&mut self, timeout: Duration) -> Result<Frame, OniError> {
+    pub fn read_frame(&mut self, timeout: Duration) -> Result<OniFrame, OniError> {
         wait_for_any(&[&*self], timeout)?;
         self.read_ready_frame()
     }
 
     /// Read the frame [`wait_for_any`] said is ready (blocks if none is).
-    pub fn read_ready_frame(&mut self) -> Result<Frame, OniError> {
+    pub fn read_ready_frame(&mut self) -> Result<OniFrame, OniError> {
         if !self.is_started() {
             return Err(OniError::own(
                 "oniStreamReadFrame",
@@ -50,7 +50,7 @@ impl Stream {
         }
         let mut f: *mut sys::OniFrame = std::ptr::null_mut();
         // SAFETY: valid started stream; `f` is an out-pointer; on success OpenNI2 gives us a
-        // reference to the frame that Frame releases on drop.
+        // reference to the frame that OniFrame releases on drop.
         check("oniStreamReadFrame", unsafe {
             sys::oniStreamReadFrame(self.h(), &mut f)
         })?;
@@ -64,14 +64,14 @@ impl Stream {
         self.s
             .delivered
             .store(true, std::sync::atomic::Ordering::SeqCst);
-        Ok(Frame {
+        Ok(OniFrame {
             f,
             _stream: self.s.clone(),
         })
     }
 }
 
-impl Frame {
+impl OniFrame {
     fn raw(&self) -> &sys::OniFrame {
         // SAFETY: `f` is a frame we hold a reference to until drop.
         unsafe { &*self.f }
@@ -159,7 +159,7 @@ impl Frame {
     }
 }
 
-impl Drop for Frame {
+impl Drop for OniFrame {
     fn drop(&mut self) {
         // SAFETY: releases the reference oniStreamReadFrame gave us, exactly once; the stream
         // is still alive (we hold an Arc to it).

@@ -6,7 +6,7 @@
 //! driver threads; see [`Context`]):
 //!
 //! ```text
-//! Context  <- Device <- Stream <- Frame
+//! Context  <- Device <- Stream <- OniFrame
 //!          <- Recorder           (a stream attached to a recorder is detached by OpenNI2
 //!          <- DeviceWatch         when either is destroyed)
 //! ```
@@ -34,7 +34,7 @@ mod watch;
 pub use allocator::FrameAllocator;
 pub use context::Context;
 pub use device::{Device, DeviceInfo};
-pub use frame::Frame;
+pub use frame::OniFrame;
 pub use mode::{PixelFormat, SensorType, VideoMode};
 pub use property::{Cropping, ImageRegistration, Property};
 pub use recorder::Recorder;

@@ -8,7 +8,7 @@
 //! counts the device's depth frames that were never delivered.
 
 use super::openni::{
-    self, Context, Device, DeviceEvent, DeviceWatch, Frame, FrameAllocator, PixelFormat, Stream,
+    self, Context, Device, DeviceEvent, DeviceWatch, FrameAllocator, OniFrame, PixelFormat, Stream,
     VideoMode,
 };
 use super::{Camera, CameraError, CameraInfo};
@@ -58,8 +58,8 @@ pub struct OpenNiCamera {
     info: CameraInfo,
     // Field order is drop order: frames, then streams, then the device, then the watch.
     /// Recent unpaired frames per stream, oldest first (at most [`QUEUE`] each).
-    depth_queue: VecDeque<Frame>,
-    color_queue: VecDeque<Frame>,
+    depth_queue: VecDeque<OniFrame>,
+    color_queue: VecDeque<OniFrame>,
     depth: Stream,
     color: Option<Stream>,
     device: Device,
@@ -86,7 +86,7 @@ impl OpenNiCamera {
 
     /// [`OpenNiCamera::open`], with OpenNI2 taking the depth and/or colour frame buffers
     /// from the given allocators (set before the streams start). Whether the driver fills
-    /// them in place is driver-specific (see `docs/openni.md`); [`Frame::data_ptr`] of the
+    /// them in place is driver-specific (see `docs/openni.md`); [`OniFrame::data_ptr`] of the
     /// frames from [`OpenNiCamera::grab_pair`] tells.
     pub fn open_with_allocators(
         uri: &str,
@@ -394,7 +394,7 @@ impl OpenNiCamera {
     }
 
     /// Take the pair at (di, ci), dropping everything older in both queues.
-    fn take_pair(&mut self, di: usize, ci: Option<usize>) -> (Frame, Option<Frame>) {
+    fn take_pair(&mut self, di: usize, ci: Option<usize>) -> (OniFrame, Option<OniFrame>) {
         self.depth_queue.drain(..di);
         let d = self.depth_queue.pop_front().expect("queued depth frame");
         let c = ci.map(|ci| {
@@ -597,9 +597,9 @@ pub fn pick_by_serial(
 /// A synchronised depth + colour pair of OpenNI2 frames (released when dropped).
 #[derive(Debug)]
 pub struct FramePair {
-    pub depth: Frame,
+    pub depth: OniFrame,
     /// None when the device has no colour sensor.
-    pub color: Option<Frame>,
+    pub color: Option<OniFrame>,
 }
 
 fn check_size(w: u32, h: u32) -> Result<(), CameraError> {
@@ -633,7 +633,7 @@ fn intrinsics_from_fov(s: &Stream, w: u32, h: u32) -> Intrinsics {
     }
 }
 
-fn copy_rows_u16(f: &Frame, dst: &mut [u16]) -> Result<(), CameraError> {
+fn copy_rows_u16(f: &OniFrame, dst: &mut [u16]) -> Result<(), CameraError> {
     let (w, h) = (f.width() as usize, f.height() as usize);
     if f.stride() == w * 2 || f.stride() == 0 {
         if let Some(src) = f.data_u16().filter(|s| s.len() >= w * h) {
@@ -655,16 +655,16 @@ fn copy_rows_u16(f: &Frame, dst: &mut [u16]) -> Result<(), CameraError> {
 }
 
 /// Copy a 1 mm depth frame's pixels (honouring its stride) into `dst` (width × height).
-pub(crate) fn copy_frame_depth(f: &Frame, dst: &mut [u16]) -> Result<(), CameraError> {
+pub(crate) fn copy_frame_depth(f: &OniFrame, dst: &mut [u16]) -> Result<(), CameraError> {
     copy_rows_u16(f, dst)
 }
 
 /// Copy an RGB888 frame's pixels (honouring its stride) into `dst` (width × height × 3).
-pub(crate) fn copy_frame_color(f: &Frame, dst: &mut [u8]) {
+pub(crate) fn copy_frame_color(f: &OniFrame, dst: &mut [u8]) {
     copy_rows(f, 3, dst)
 }
 
-fn copy_rows(f: &Frame, bpp: usize, dst: &mut [u8]) {
+fn copy_rows(f: &OniFrame, bpp: usize, dst: &mut [u8]) {
     let (w, h) = (f.width() as usize, f.height() as usize);
     let row_len = w * bpp;
     if f.stride() == row_len || f.stride() == 0 {
