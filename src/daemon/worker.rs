@@ -37,6 +37,8 @@ pub struct Stages {
     pub output: super::output::Output,
     /// The last frame's class probabilities per observation (for the page's details).
     probabilities: Vec<Option<Vec<f32>>>,
+    /// The last frame's transform into the output frame (resolved once a frame by `process`).
+    frame_pose: Option<super::output::FramePose>,
 }
 
 impl Stages {
@@ -67,6 +69,7 @@ impl Stages {
             labels_version: 1,
             output: super::output::Output::new(cfg)?,
             probabilities: Vec::new(),
+            frame_pose: None,
         })
     }
 
@@ -126,6 +129,7 @@ impl Stages {
         &mut self,
         frame: &RawFrame,
     ) -> Result<(Segmentation, Vec<TrackState>), DaemonError> {
+        self.frame_pose = None;
         let seg = self.segmenter.segment_frame(frame)?;
         let up = seg.plane.map(|p| [p[0], p[1], p[2]]);
         let observations: Vec<Observation> = {
@@ -162,7 +166,26 @@ impl Stages {
         let tracks = self
             .tracker
             .update(&observations, self.effective_threshold());
+        self.frame_pose = {
+            let _s = tracing::debug_span!("output").entered();
+            Some(self.output.resolve(seg.plane))
+        };
         Ok((seg, tracks))
+    }
+
+    /// The last processed frame's transform into the output frame.
+    fn frame_pose(&self, seg: &Segmentation) -> super::output::FramePose {
+        // (`process` resolved it; a caller's own segmentation gets its own)
+        match self.frame_pose {
+            Some(p) => p,
+            None => self.output.resolve(seg.plane),
+        }
+    }
+
+    /// Whether the last processed frame has no support plane where the output frame needs
+    /// one.
+    pub fn no_plane(&self) -> bool {
+        self.frame_pose.is_some_and(|p| p.no_plane)
     }
 
     /// Fill a detections message from one frame's results.
@@ -182,10 +205,7 @@ impl Stages {
         d.latency_us =
             (xtiond_client::frame::mono_now_ns().saturating_sub(h.grab_mono_ns) / 1000) as u32;
         d.plane = seg.plane.unwrap_or([0.0; 4]);
-        let out = {
-            let _s = tracing::debug_span!("output").entered();
-            self.output.resolve(seg.plane)
-        };
+        let out = self.frame_pose(seg);
         d.frame = out.frame;
         d.output_from_camera = out.pose.to_rows();
         d.no_plane = out.no_plane as u32;
@@ -401,9 +421,10 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                 // Subscribers that connected meanwhile get the label table (history) now,
                 // before these detections reach them.
                 labels.update_connections();
-                detections.publish(|d| stages.fill(frame, &seg, &tracks, d))?;
-                let no_plane = stages.output.resolve(seg.plane).no_plane;
-                shared.no_plane.store(no_plane, Ordering::Relaxed);
+                let mut d = Detections::default();
+                stages.fill(frame, &seg, &tracks, &mut d);
+                detections.publish(|dst| *dst = d)?;
+                shared.no_plane.store(stages.no_plane(), Ordering::Relaxed);
                 let now = xtiond_client::frame::mono_now_ns();
                 let lat = (now.saturating_sub(frame.header.grab_mono_ns) / 1000) as u32;
                 shared.record_latency(now, lat);
@@ -412,9 +433,8 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                     .frames_processed
                     .fetch_add(1, Ordering::SeqCst);
                 shared.last_frame.offer(frame);
+                // the page gets what was published
                 shared.ui.offer(|| {
-                    let mut d = Detections::default();
-                    stages.fill(frame, &seg, &tracks, &mut d);
                     let mut s = Scene::new(frame, &seg.clusters, &d, &stages.label_names());
                     s.top_classes = stages.top_classes(&tracks);
                     s
