@@ -8,8 +8,8 @@
 //! alone, so the daemon rebuilds each cluster from its own input pixels
 //! ([`crate::pipeline::Cluster::indices`]):
 //!
-//! 1. back-project the pixels (`x = (u − cx)/fx · z`, as `pipeline::points`), or take the
-//!    cloud's points;
+//! 1. take the pixels' points from the frame's view (back-projected once a frame,
+//!    [`crate::pipeline::FrameView`]), or the cloud's points;
 //! 2. express them in the lattice basis: with a table normal `up`, (e₁, e₂, up) with e₁ the
 //!    input frame's x axis made perpendicular to `up` (so horizontal faces are lattice faces, as
 //!    in the robot-frame training clouds); without one, the input frame's own axes;
@@ -19,8 +19,8 @@
 //!
 //! Cost (the worker builds one per cluster per frame): each point's cell goes into a dense grid
 //! over the cells' bounding box (`u32` slot per cell, reset after use, with one occupancy bit
-//! per cell whose in-order reading gives the output order without a sort); the grid, the ray
-//! tables of the frame's intrinsics and the other buffers are kept per thread between calls.
+//! per cell whose in-order reading gives the output order without a sort); the grid and the
+//! other buffers are kept per thread between calls.
 //! Boxes beyond [`GRID_MAX`] cells fall back to sorting packed cell keys. Both paths give
 //! exactly the first (sort-only) implementation's cloud (tests below).
 //!
@@ -29,7 +29,8 @@
 
 use crate::geometry::pointcloud::PointCloud;
 use crate::geometry::vec3;
-use xtiond_client::frame::{flags, Intrinsics, RawFrame};
+use crate::pipeline::{FrameView, ViewTables};
+use xtiond_client::frame::RawFrame;
 
 /// Failures of the classification-cloud builder.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -128,10 +129,40 @@ pub fn voxelise(
 }
 
 /// The classification cloud of the pixels `indices` (row-major `v·width + u`, as in
-/// [`crate::pipeline::Cluster::indices`]) of a depth + colour frame, at voxel `leaf` (m) on a
-/// lattice aligned with the table normal `up` (camera frame; `None`: camera axes). Pixels
-/// without depth are skipped; colour is black when the frame has none. The frame's intrinsics
-/// are used as the segmentation uses them (all zero: the nominal VGA values).
+/// [`crate::pipeline::Cluster::indices`]) of a frame's checked view, at voxel `leaf` (m) on a
+/// lattice aligned with the table normal `up` (camera frame; `None`: camera axes). The pixels'
+/// points are the view's (nothing is back-projected here); pixels without depth are skipped;
+/// colour is black when the frame has none.
+pub fn from_view(
+    view: &FrameView<'_>,
+    indices: &[u32],
+    leaf: f32,
+    up: Option<[f32; 3]>,
+) -> Result<PointCloud, CloudError> {
+    check_leaf(leaf)?;
+    let b = basis(up)?;
+    with_scratch(|sc| {
+        let mut cells = Cells::new(sc, leaf, b);
+        for &i in indices {
+            let iu = i as usize;
+            let Some(&p) = view.points.get(iu) else {
+                // (The grid is only written by `finish`, so nothing needs resetting.)
+                return Err(CloudError::IndexOutOfRange {
+                    index: i,
+                    len: view.points.len(),
+                });
+            };
+            if p[2].is_nan() {
+                continue;
+            }
+            cells.push(p, view.color_at(iu));
+        }
+        Ok(cells.finish())
+    })
+}
+
+/// [`from_view`] of a frame (its view made here: the frame's intrinsics as the segmentation
+/// uses them, all zero: the nominal VGA values), for callers that hold no view.
 pub fn from_frame(
     frame: &RawFrame,
     indices: &[u32],
@@ -139,70 +170,11 @@ pub fn from_frame(
     up: Option<[f32; 3]>,
 ) -> Result<PointCloud, CloudError> {
     check_leaf(leaf)?;
-    let h = &frame.header;
-    let (w, ht) = (h.depth_width, h.depth_height);
-    if w == 0
-        || ht == 0
-        || w as usize > xtiond_client::frame::MAX_WIDTH
-        || ht as usize > xtiond_client::frame::MAX_HEIGHT
-    {
-        return Err(CloudError::BadFrame(format!(
-            "depth size {w}x{ht} outside 1x1..={}x{}",
-            xtiond_client::frame::MAX_WIDTH,
-            xtiond_client::frame::MAX_HEIGHT
-        )));
-    }
-    let k = if h.intrinsics == Intrinsics::default() {
-        Intrinsics::nominal(w, ht)
-    } else {
-        h.intrinsics
-    };
-    crate::geometry::rays::check(&k).map_err(|e| CloudError::BadFrame(e.to_string()))?;
-    let color = (h.flags & flags::HAS_COLOR != 0 && h.color_width == w && h.color_height == ht)
-        .then(|| frame.color())
-        .filter(|c| c.len() == w as usize * ht as usize * 3);
-    let depth = frame.depth();
-    let b = basis(up)?;
-    with_scratch(|sc| {
-        // (Checked above: the update cannot fail.)
-        if let Err(e) = sc.rays.update(w, ht, &k) {
-            return Err(CloudError::BadFrame(e.to_string()));
-        }
-        // The ray tables move out of the scratch while its cell buffers are borrowed.
-        let rays = std::mem::take(&mut sc.rays);
-        let mut cells = Cells::new(sc, leaf, b);
-        let wu = w as usize;
-        // Row of the current pixel, tracked instead of divided: cluster pixels come in row order.
-        let (mut row, mut row_start) = (0usize, 0usize);
-        let mut result = Ok(());
-        for &i in indices {
-            let iu = i as usize;
-            let Some(&d) = depth.get(iu) else {
-                result = Err(CloudError::IndexOutOfRange {
-                    index: i,
-                    len: depth.len(),
-                });
-                break;
-            };
-            if d == 0 {
-                continue;
-            }
-            if iu < row_start || iu >= row_start + wu {
-                row = iu / wu;
-                row_start = row * wu;
-            }
-            let u = iu - row_start;
-            let p = rays.point_mm(u, row, d);
-            let c = match color.and_then(|c| c.get(3 * iu..3 * iu + 3)) {
-                Some(c) => [c[0], c[1], c[2]],
-                None => [0, 0, 0],
-            };
-            cells.push(p, c);
-        }
-        let out = result.map(|()| cells.finish());
-        sc.rays = rays;
-        out
-    })
+    let mut tables = ViewTables::default();
+    let view = tables
+        .view(frame)
+        .map_err(|e| CloudError::BadFrame(e.to_string()))?;
+    from_view(&view, indices, leaf, up)
 }
 
 /// The classification cloud of the points `indices` of a cloud (organized or not: point
@@ -249,7 +221,6 @@ struct Scratch {
     bits: Vec<u64>,
     /// The large-box path: (packed key, colour) per point.
     keys: Vec<(u64, [u8; 3])>,
-    rays: crate::geometry::Rays,
 }
 
 thread_local! {
@@ -436,6 +407,7 @@ impl<'a> Cells<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use xtiond_client::frame::{flags, Intrinsics};
 
     fn frame(w: u32, h: u32) -> Box<RawFrame> {
         let mut f = RawFrame::boxed_zeroed();
@@ -670,9 +642,8 @@ mod tests {
         let c = from_frame(&f, &[1, 7, 11, 2], 1e-5, None).unwrap();
         assert_eq!(c.len(), 3, "pixel 2 has no depth");
         let mut pts = crate::pipeline::points::Points::default();
-        let k = f.header.intrinsics;
-        pts.from_depth(f.depth(), Some(f.color()), 4, 3, &k)
-            .unwrap();
+        let mut tables = ViewTables::default();
+        pts.from_view(&tables.view(&f).unwrap());
         for (i, want) in pts.xyz.iter().enumerate() {
             let got = c
                 .points

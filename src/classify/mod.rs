@@ -175,7 +175,7 @@ impl Classifier {
     }
 
     /// The voxel leaf (m) of the model's training clouds: classify a cluster's
-    /// [`cloud::from_frame`] cloud at this leaf. None for models of version 1.
+    /// [`cloud::from_view`] cloud at this leaf. None for models of version 1.
     pub fn leaf(&self) -> Option<f32> {
         self.model.leaf
     }
@@ -218,7 +218,7 @@ impl Classifier {
     /// point; missing colours count as black), `up` the support-plane normal in the cloud's
     /// frame when known (CPH models need a vertical axis; without one they use
     /// [`cph::fallback_up`]). An empty cluster gives uniform probabilities. The points should be
-    /// the cluster's classification cloud at [`Classifier::leaf`] ([`cloud::from_frame`]): what
+    /// the cluster's classification cloud at [`Classifier::leaf`] ([`cloud::from_view`]): what
     /// the model was trained on. Probabilities are calibrated when the model has a calibration.
     pub fn predict(
         &self,

@@ -79,29 +79,12 @@ impl InputFrame {
                 labels,
             }),
             FrameData::Raw(f, Some(labels)) => {
-                // the frame's points, back-projected as the segmentation does it
-                let h = &f.header;
-                let k = if h.intrinsics == xtiond::Intrinsics::default() {
-                    xtiond::Intrinsics::nominal(h.depth_width, h.depth_height)
-                } else {
-                    h.intrinsics
-                };
-                let mut rays = xtiond::geometry::Rays::default();
-                rays.update(h.depth_width, h.depth_height, &k).ok()?;
-                let w = h.depth_width as usize;
-                let points = f.depth()[..labels.len().min(f.depth().len())]
-                    .iter()
-                    .enumerate()
-                    .map(|(i, &d)| {
-                        if d == 0 {
-                            [f32::NAN; 3]
-                        } else {
-                            rays.point_mm(i % w, i / w, d)
-                        }
-                    })
-                    .collect::<Vec<_>>();
+                // the frame's points, as its view back-projects them for the segmentation
+                let mut tables = xtiond::pipeline::ViewTables::default();
+                let view = tables.view(f).ok()?;
+                let n = labels.len().min(view.len());
                 Some(Truth {
-                    points: std::borrow::Cow::Owned(points),
+                    points: std::borrow::Cow::Owned(view.points[..n].to_vec()),
                     labels,
                 })
             }

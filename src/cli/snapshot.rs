@@ -16,7 +16,7 @@ use xtiond::config::Config;
 use xtiond::daemon::worker::Stages;
 use xtiond::draw::Scene;
 use xtiond::formats::recording::RecordingReader;
-use xtiond::pipeline::Segmenter;
+use xtiond::pipeline::{Segmenter, ViewTables};
 use xtiond::RawFrame;
 use xtiond_client::client::{label_name_in, Client};
 use xtiond_client::transport::detections::Detections;
@@ -132,7 +132,8 @@ fn from_recording(a: &Args, path: &PathBuf, frame: u64) -> anyhow::Result<Scene>
         if k == frame {
             let mut d = Detections::default();
             stages.fill(&f, &seg, &tracks, &mut d);
-            let mut scene = Scene::new(&f, &seg.clusters, &d, &stages.label_names());
+            let view = stages.view(&f).context("the frame's view")?;
+            let mut scene = Scene::new(&view, &seg.clusters, &d, &stages.label_names());
             scene.top_classes = stages.top_classes(&tracks);
             return Ok(scene);
         }
@@ -171,6 +172,7 @@ fn from_daemon(a: &Args) -> anyhow::Result<Scene> {
         }
     };
     let mut seg = Segmenter::new(&cfg.segment)?;
+    let mut tables = ViewTables::default();
     let deadline = Instant::now() + timeout;
     let mut held: std::collections::VecDeque<Box<RawFrame>> = Default::default();
     loop {
@@ -183,21 +185,19 @@ fn from_daemon(a: &Args) -> anyhow::Result<Scene> {
         while let Some(d) = client.wait(Duration::ZERO)? {
             if let Some(f) = held.iter().find(|f| f.header.sequence == d.sequence) {
                 let labels = client.labels();
+                let what = || format!("segmenting frame {}", f.header.index);
+                let view = tables.view(f).with_context(what)?;
                 let (clusters, top) = match stages.as_mut() {
                     Some(st) => {
-                        let (s, _) = st
-                            .process(f)
-                            .with_context(|| format!("segmenting frame {}", f.header.index))?;
+                        let (s, _) = st.process(f).with_context(what)?;
                         (s.clusters, st.cluster_top_classes(3))
                     }
-                    None => {
-                        let s = seg
-                            .segment_frame(f)
-                            .with_context(|| format!("segmenting frame {}", f.header.index))?;
-                        (s.clusters, Vec::new())
-                    }
+                    None => (
+                        seg.segment_view(&view).with_context(what)?.clusters,
+                        Vec::new(),
+                    ),
                 };
-                let mut scene = Scene::new(f, &clusters, &d, &labels);
+                let mut scene = Scene::new(&view, &clusters, &d, &labels);
                 scene.top_classes = scene
                     .match_clusters()
                     .into_iter()

@@ -8,7 +8,7 @@ use super::DaemonError;
 use crate::classify::Classifier;
 use crate::config::Config;
 use crate::draw::Scene;
-use crate::pipeline::{Segmentation, Segmenter};
+use crate::pipeline::{FrameView, Segmentation, Segmenter, ViewTables};
 use crate::track::{Observation, TrackState, Tracker};
 use std::sync::atomic::Ordering;
 use std::sync::mpsc::Sender;
@@ -37,6 +37,8 @@ pub struct Stages {
     pub output: super::output::Output,
     /// The last frame's class probabilities per observation (for the page's details).
     probabilities: Vec<Option<Vec<f32>>>,
+    /// The frame's view (checked, back-projected), made once a frame by `process`.
+    tables: ViewTables,
     /// The last frame's transform into the output frame (resolved once a frame by `process`).
     frame_pose: Option<super::output::FramePose>,
 }
@@ -69,6 +71,7 @@ impl Stages {
             labels_version: 1,
             output: super::output::Output::new(cfg)?,
             probabilities: Vec::new(),
+            tables: ViewTables::default(),
             frame_pose: None,
         })
     }
@@ -124,28 +127,36 @@ impl Stages {
             .unwrap_or_default()
     }
 
-    /// Segment, classify and track one frame.
+    /// Segment, classify and track one frame: its view is made (checked, back-projected)
+    /// here, once, and every stage reads it.
     pub fn process(
         &mut self,
         frame: &RawFrame,
     ) -> Result<(Segmentation, Vec<TrackState>), DaemonError> {
         self.frame_pose = None;
-        let seg = self.segmenter.segment_frame(frame)?;
+        let view = {
+            let _s = tracing::debug_span!("view", frame = frame.header.index).entered();
+            self.tables.view(frame).map_err(|e| {
+                DaemonError::Segment(crate::pipeline::SegmentError::BadFrame(e.to_string()))
+            })?
+        };
+        let seg = self.segmenter.segment_view(&view)?;
         let up = seg.plane.map(|p| [p[0], p[1], p[2]]);
         let observations: Vec<Observation> = {
             let _s = tracing::debug_span!("classify", clusters = seg.clusters.len()).entered();
             seg.clusters
                 .iter()
                 .map(|c| {
+                    let mut clouds = ClusterClouds::default();
                     // Each model sees the cluster the way its training clouds were made.
                     let pred = self
                         .classifier
                         .as_ref()
-                        .map(|m| predict_cluster(m, frame, c, up));
+                        .map(|m| clouds.predict(m, &view, c, up));
                     let yaw = pred.as_ref().and_then(|p| p.yaw).or_else(|| {
                         self.pose
                             .as_ref()
-                            .and_then(|m| predict_cluster(m, frame, c, up).yaw)
+                            .and_then(|m| clouds.predict(m, &view, c, up).yaw)
                     });
                     Observation {
                         position: c.centroid,
@@ -171,6 +182,12 @@ impl Stages {
             Some(self.output.resolve(seg.plane))
         };
         Ok((seg, tracks))
+    }
+
+    /// The view of the frame last given to [`Stages::process`] (made there; `None` for
+    /// another frame).
+    pub fn view<'a>(&'a self, frame: &'a RawFrame) -> Option<FrameView<'a>> {
+        self.tables.last(frame)
     }
 
     /// The last processed frame's transform into the output frame.
@@ -292,22 +309,42 @@ impl Stages {
     }
 }
 
-/// Classifies a cluster on its classification cloud: rebuilt from the cluster's own pixels at
-/// the voxel leaf of the model's training clouds, on a lattice aligned with the table normal
-/// (`classify::cloud`); models without a recorded leaf get the segmentation's voxel points.
-fn predict_cluster(
-    m: &Classifier,
-    frame: &RawFrame,
-    c: &crate::pipeline::Cluster,
-    up: Option<[f32; 3]>,
-) -> crate::classify::Prediction {
-    if let Some(leaf) = m.leaf() {
-        match crate::classify::cloud::from_frame(frame, &c.indices, leaf, up) {
-            Ok(cloud) => return m.predict(&cloud.points, &cloud.colors, up),
-            Err(e) => tracing::warn!(cluster = c.id, "classification cloud: {e}"),
+/// A cluster's classification clouds (one per voxel leaf), built from the view's points of
+/// the cluster's pixels when a model first needs one and reused by the next model with the
+/// same leaf (the classifier's by the pose model).
+#[derive(Default)]
+struct ClusterClouds {
+    clouds: Vec<(u32, crate::PointCloud)>,
+}
+
+impl ClusterClouds {
+    /// Classifies a cluster on its classification cloud: rebuilt from the cluster's own pixels
+    /// at the voxel leaf of the model's training clouds, on a lattice aligned with the table
+    /// normal (`classify::cloud`); models without a recorded leaf get the segmentation's voxel
+    /// points.
+    fn predict(
+        &mut self,
+        m: &Classifier,
+        view: &FrameView<'_>,
+        c: &crate::pipeline::Cluster,
+        up: Option<[f32; 3]>,
+    ) -> crate::classify::Prediction {
+        if let Some(leaf) = m.leaf() {
+            let key = leaf.to_bits();
+            if let Some((_, cloud)) = self.clouds.iter().find(|(k, _)| *k == key) {
+                return m.predict(&cloud.points, &cloud.colors, up);
+            }
+            match crate::classify::cloud::from_view(view, &c.indices, leaf, up) {
+                Ok(cloud) => {
+                    let p = m.predict(&cloud.points, &cloud.colors, up);
+                    self.clouds.push((key, cloud));
+                    return p;
+                }
+                Err(e) => tracing::warn!(cluster = c.id, "classification cloud: {e}"),
+            }
         }
+        m.predict(&c.points, &c.colors, up)
     }
-    m.predict(&c.points, &c.colors, up)
 }
 
 /// Box extents along the cluster's principal axes (length ≥ width ≥ height by variance).
@@ -433,12 +470,14 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
                     .frames_processed
                     .fetch_add(1, Ordering::SeqCst);
                 shared.last_frame.offer(frame);
-                // the page gets what was published
-                shared.ui.offer(|| {
-                    let mut s = Scene::new(frame, &seg.clusters, &d, &stages.label_names());
-                    s.top_classes = stages.top_classes(&tracks);
-                    s
-                });
+                if let Some(view) = stages.view(frame) {
+                    // the page gets what was published
+                    shared.ui.offer(|| {
+                        let mut s = Scene::new(&view, &seg.clusters, &d, &stages.label_names());
+                        s.top_classes = stages.top_classes(&tracks);
+                        s
+                    });
+                }
             }
             Err(e) => {
                 tracing::warn!(frame = frame.header.index, "frame not processed: {e}");
@@ -448,4 +487,51 @@ fn run_inner(shared: &Shared, ready: &Sender<Result<(), DaemonError>>) -> Result
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::view::BACK_PROJECTED;
+
+    fn back_projected() -> u64 {
+        BACK_PROJECTED.with(|c| c.get())
+    }
+
+    /// A frame's pixels are back-projected once, by its view: segmentation, classification
+    /// (a model without yaw and the pose model beside it), filling and drawing read it.
+    #[test]
+    fn each_pixel_is_back_projected_once_a_frame() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures");
+        let mut cfg = Config::default();
+        cfg.classify.model = Some(dir.join("svm.model.json"));
+        cfg.classify.pose_model = Some(dir.join("cph.model.json"));
+        let mut stages = Stages::new(&cfg).unwrap();
+        assert!(stages.classifier.is_some() && stages.pose.is_some());
+        let mut rec =
+            crate::formats::recording::RecordingReader::open(dir.join("table.xrec")).unwrap();
+        let mut f = RawFrame::boxed_zeroed();
+        for k in 0..3 {
+            rec.read_frame_into(&mut f).unwrap().unwrap();
+            f.header.sequence = k;
+            let before = back_projected();
+            let (seg, tracks) = stages.process(&f).unwrap();
+            assert!(seg.clusters.len() >= 3, "{} clusters", seg.clusters.len());
+            let mut d = Detections::default();
+            stages.fill(&f, &seg, &tracks, &mut d);
+            assert!(d.num_objects >= 3);
+            assert!(
+                d.objects().iter().any(|o| o.yaw != 0.0),
+                "the pose model ran"
+            );
+            let view = stages.view(&f).unwrap();
+            let scene = Scene::new(&view, &seg.clusters, &d, &stages.label_names());
+            assert_eq!(scene.draw().object_boxes.len(), d.num_objects as usize);
+            let pixels = (f.header.depth_width * f.header.depth_height) as u64;
+            assert_eq!(back_projected() - before, pixels, "frame {k}");
+        }
+        // the view is of the frame processed last only
+        f.header.sequence += 1;
+        assert!(stages.view(&f).is_none());
+    }
 }

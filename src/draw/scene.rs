@@ -3,8 +3,8 @@
 use super::image::{palette, Image, Rect, Rgb};
 use super::text::GLYPH_ADVANCE;
 use crate::geometry::frame::Pose;
-use crate::pipeline::Cluster;
-use xtiond_client::frame::{Intrinsics, RawFrame};
+use crate::pipeline::{Cluster, FrameView};
+use xtiond_client::frame::Intrinsics;
 use xtiond_client::transport::detections::{
     frame_name, Detections, Object, LABEL_UNCLASSIFIED, LABEL_UNKNOWN,
 };
@@ -66,23 +66,19 @@ pub struct Drawn {
 }
 
 impl Scene {
-    /// A scene of `frame`, its clusters and the detections made from them.
+    /// A scene of a frame (its checked view), its clusters and the detections made from them.
     pub fn new(
-        frame: &RawFrame,
+        view: &FrameView<'_>,
         clusters: &[Cluster],
         detections: &Detections,
         labels: &[String],
     ) -> Scene {
-        let h = &frame.header;
+        let h = &view.frame.header;
         Scene {
-            image: Image::from_frame(frame),
-            depth_width: h.depth_width,
-            depth_height: h.depth_height,
-            intrinsics: if h.intrinsics == Intrinsics::default() {
-                Intrinsics::nominal(h.depth_width, h.depth_height)
-            } else {
-                h.intrinsics
-            },
+            image: Image::from_frame(view.frame),
+            depth_width: view.width,
+            depth_height: view.height,
+            intrinsics: view.intrinsics,
             frame_index: h.index,
             sequence: h.sequence,
             clusters: {
@@ -490,7 +486,7 @@ impl Style {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use xtiond_client::frame::flags;
+    use xtiond_client::frame::{flags, RawFrame};
 
     /// A 320×120 grey frame with two 10×10 objects: one classified (label 1), one not.
     const W: u32 = 320;
@@ -537,7 +533,9 @@ mod tests {
             o.box_max = c.max;
             o.position = c.centroid;
         }
-        let mut s = Scene::new(&f, &[], &d, &["a".into(), "b".into()]);
+        let mut tables = crate::pipeline::ViewTables::default();
+        let view = tables.view(&f).unwrap();
+        let mut s = Scene::new(&view, &[], &d, &["a".into(), "b".into()]);
         s.clusters = clusters;
         s
     }

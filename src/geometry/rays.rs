@@ -1,7 +1,6 @@
-//! The pinhole camera: back-projection of depth pixels into camera-frame points, and projection
-//! back into the image. Every stage that turns a depth image into points (the segmentation's
-//! point and working-image passes, the voxel grid, the classification cloud) goes through
-//! [`Rays`], so a pixel has the same 3-D position wherever it is computed.
+//! The pinhole camera: the back-projection tables of depth pixels into camera-frame points, and
+//! projection back into the image. A frame's pixels are back-projected through [`Rays`] once,
+//! by the frame's view ([`crate::pipeline::FrameView`]), which every stage then reads.
 
 use xtiond_client::frame::Intrinsics;
 
@@ -74,42 +73,11 @@ impl Rays {
         }
         Ok(())
     }
-
-    /// The point of pixel (`u`, `v`) at depth `z` metres.
-    #[inline(always)]
-    pub fn point(&self, u: usize, v: usize, z: f32) -> [f32; 3] {
-        [z * self.x[u], z * self.y[v], z]
-    }
-
-    /// The point of pixel (`u`, `v`) with a depth in millimetres (the frame's unit).
-    #[inline(always)]
-    pub fn point_mm(&self, u: usize, v: usize, depth_mm: u16) -> [f32; 3] {
-        self.point(u, v, depth_mm as f32 * 0.001)
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn back_projection_inverts_projection() {
-        let k = Intrinsics {
-            fx: 525.0,
-            fy: 520.0,
-            cx: 319.5,
-            cy: 239.5,
-        };
-        let mut r = Rays::default();
-        r.update(640, 480, &k).unwrap();
-        let p = r.point_mm(100, 400, 1234);
-        let uv = project(&k, p);
-        assert!(
-            (uv[0] - 100.0).abs() < 1e-3 && (uv[1] - 400.0).abs() < 1e-3,
-            "{uv:?}"
-        );
-        assert_eq!(p[2], 1234.0 * 0.001);
-    }
 
     #[test]
     fn unusable_intrinsics_are_refused() {

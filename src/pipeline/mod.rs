@@ -19,15 +19,17 @@ pub mod plane;
 pub mod points;
 pub mod quality;
 mod radix;
+pub mod view;
 pub mod voxel;
 
 use crate::config::{Config, SegmentConfig, SegmentMethod};
 use crate::geometry::pointcloud::PointCloud;
 use std::time::Instant;
-use xtiond_client::frame::{flags, Intrinsics, RawFrame, MAX_HEIGHT, MAX_WIDTH};
+use xtiond_client::frame::RawFrame;
 
 pub use organized::CueCounts;
 pub use plane::Plane;
+pub use view::{FrameView, ViewError, ViewTables};
 
 /// Segmentation errors. Degenerate scenes (no points, no plane, everything cropped) are not
 /// errors: they give an empty result.
@@ -188,18 +190,14 @@ pub struct Segmenter {
     org: organized::Organized,
     /// The last frame went through the organized method.
     last_organized: bool,
+    /// The view tables of [`Segmenter::segment_frame`].
+    tables: ViewTables,
 }
 
 /// What `run` voxelises.
 #[derive(Clone, Copy)]
 enum Input<'a> {
-    Depth {
-        depth: &'a [u16],
-        color: Option<&'a [u8]>,
-        width: u32,
-        height: u32,
-        k: Intrinsics,
-    },
+    View(&'a FrameView<'a>),
     Cloud(&'a PointCloud),
 }
 
@@ -237,6 +235,7 @@ impl Segmenter {
             n_valid: 0,
             org: Default::default(),
             last_organized: false,
+            tables: ViewTables::default(),
         })
     }
 
@@ -258,51 +257,40 @@ impl Segmenter {
     }
 
     /// Segment a depth (u16 mm, 0 = none) + RGB888 frame pair, intrinsics from its header
-    /// (all-zero intrinsics: the nominal Kinect-class VGA values).
+    /// (all-zero intrinsics: the nominal Kinect-class VGA values): its [`FrameView`], made
+    /// here, through [`Segmenter::segment_view`].
     pub fn segment_frame(&mut self, frame: &RawFrame) -> Result<Segmentation, SegmentError> {
-        let t0 = Instant::now();
-        let _span = tracing::debug_span!("segment", frame = frame.header.index).entered();
-        let h = &frame.header;
-        let (w, ht) = (h.depth_width, h.depth_height);
-        if w == 0 || ht == 0 || w as usize > MAX_WIDTH || ht as usize > MAX_HEIGHT {
-            return Err(SegmentError::BadFrame(format!(
-                "depth size {w}x{ht} outside 1x1..={MAX_WIDTH}x{MAX_HEIGHT}"
-            )));
-        }
-        let k = if h.intrinsics == Intrinsics::default() {
-            Intrinsics::nominal(w, ht)
-        } else {
-            h.intrinsics
+        let mut tables = std::mem::take(&mut self.tables);
+        let out = match tables.view(frame) {
+            Ok(view) => self.segment_view(&view),
+            Err(e) => Err(SegmentError::BadFrame(e.to_string())),
         };
-        let color = (h.flags & flags::HAS_COLOR != 0 && h.color_width == w && h.color_height == ht)
-            .then(|| frame.color())
-            .filter(|c| c.len() == w as usize * ht as usize * 3);
-        let depth = frame.depth();
+        self.tables = tables;
+        out
+    }
+
+    /// Segment one frame's checked view (its points already back-projected).
+    pub fn segment_view(&mut self, view: &FrameView<'_>) -> Result<Segmentation, SegmentError> {
+        let t0 = Instant::now();
+        let _span = tracing::debug_span!("segment", frame = view.frame.header.index).entered();
         {
             let _s = tracing::debug_span!("points").entered();
-            self.pts.prepare_depth(depth.len(), w, ht, &k)?;
+            self.pts.prepare_view(view);
         }
         if self.cfg.method == SegmentMethod::Organized {
             let src = organized::Source::Depth(organized::DepthPixels {
-                depth,
-                color,
-                width: w as usize,
-                height: ht as usize,
-                rays: self.pts.rays(),
+                points: view.points,
+                color: view.color,
+                width: view.width as usize,
+                height: view.height as usize,
+                rays: view.rays,
             });
             self.last_organized = true;
             let (org, cfg, n) = (&mut self.org, &self.cfg, self.pts.n_input);
             return Ok(organized_result(org, cfg, self.label_image, n, t0, src));
         }
         let t_points = ms(t0);
-        let input = Input::Depth {
-            depth,
-            color,
-            width: w,
-            height: ht,
-            k,
-        };
-        self.run(t0, t_points, input)
+        self.run(t0, t_points, Input::View(view))
     }
 
     /// Segment a point cloud (metres, camera frame), organized or not; invalid points (any
@@ -357,16 +345,9 @@ impl Segmenter {
     fn voxelise(&mut self, input: Input<'_>) -> Result<(), SegmentError> {
         let cfg = &self.cfg;
         let src = match input {
-            Input::Depth {
-                depth,
-                color,
-                width,
-                ..
-            } => voxel::Source::Depth {
-                depth,
-                color,
-                width: width as usize,
-                rays: self.pts.rays(),
+            Input::View(v) => voxel::Source::Image {
+                points: v.points,
+                color: v.color,
             },
             Input::Cloud(c) => voxel::Source::Cloud {
                 points: &c.points,
@@ -382,13 +363,7 @@ impl Segmenter {
             return Ok(());
         }
         match input {
-            Input::Depth {
-                depth,
-                color,
-                width,
-                height,
-                k,
-            } => self.pts.from_depth(depth, color, width, height, &k)?,
+            Input::View(v) => self.pts.from_view(v),
             Input::Cloud(c) => self.pts.from_cloud(c)?,
         }
         self.fused = false;

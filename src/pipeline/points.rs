@@ -4,10 +4,9 @@
 //! mOSD frames have x = y = 0 with only z NaN). Each point remembers the index of the pixel (or
 //! input point) it came from, so that later stages can map results back to the image.
 
+use super::view::FrameView;
 use super::SegmentError;
 use crate::geometry::pointcloud::PointCloud;
-use crate::geometry::Rays;
-use xtiond_client::frame::Intrinsics;
 
 /// The valid points of one frame. Buffers are reused across frames.
 #[derive(Debug, Default)]
@@ -22,8 +21,6 @@ pub struct Points {
     pub n_input: usize,
     /// Image size for organized inputs.
     pub organized: Option<(u32, u32)>,
-    /// Back-projection tables, cached per intrinsics.
-    rays: Rays,
 }
 
 impl Points {
@@ -35,67 +32,29 @@ impl Points {
         self.organized = None;
     }
 
-    /// Check a depth image's size and intrinsics and prepare the back-projection tables
-    /// ([`Points::rays`]) without producing any point: for the fused voxel pass.
-    pub fn prepare_depth(
-        &mut self,
-        depth_len: usize,
-        width: u32,
-        height: u32,
-        k: &Intrinsics,
-    ) -> Result<(), SegmentError> {
+    /// Take a frame's view (checked, its points back-projected) without producing any point:
+    /// for the organized method and the fused voxel pass, which read the view itself.
+    pub fn prepare_view(&mut self, view: &FrameView<'_>) {
         self.clear();
-        let (w, h) = (width as usize, height as usize);
-        if depth_len != w * h {
-            return Err(SegmentError::BadFrame(format!(
-                "depth image has {depth_len} pixels, header says {width}x{height}"
-            )));
-        }
-        self.rays
-            .update(width, height, k)
-            .map_err(|e| SegmentError::BadFrame(e.to_string()))?;
-        self.n_input = w * h;
-        self.organized = Some((width, height));
-        Ok(())
+        self.n_input = view.len();
+        self.organized = Some((view.width, view.height));
     }
 
-    /// The back-projection of the last prepared image.
-    pub fn rays(&self) -> &Rays {
-        &self.rays
-    }
-
-    /// Back-project a depth image in millimetres (0 = no measurement) with pinhole intrinsics.
-    /// `color` is RGB888 of the same size, or `None`.
-    pub fn from_depth(
-        &mut self,
-        depth: &[u16],
-        color: Option<&[u8]>,
-        width: u32,
-        height: u32,
-        k: &Intrinsics,
-    ) -> Result<(), SegmentError> {
-        self.prepare_depth(depth.len(), width, height, k)?;
-        let (w, h) = (width as usize, height as usize);
-        let color = color.filter(|c| c.len() == w * h * 3);
-        self.xyz.reserve(w * h);
-        self.src.reserve(w * h);
-        self.rgb.reserve(w * h);
-        for v in 0..h {
-            let row = &depth[v * w..(v + 1) * w];
-            for (u, &d) in row.iter().enumerate() {
-                if d == 0 {
-                    continue;
-                }
-                let i = v * w + u;
-                self.xyz.push(self.rays.point_mm(u, v, d));
-                self.src.push(i as u32);
-                self.rgb.push(match color {
-                    Some(c) => [c[3 * i], c[3 * i + 1], c[3 * i + 2]],
-                    None => [0, 0, 0],
-                });
+    /// The valid points of a frame's view (pixels with depth), in pixel order.
+    pub fn from_view(&mut self, view: &FrameView<'_>) {
+        self.prepare_view(view);
+        let n = view.len();
+        self.xyz.reserve(n);
+        self.src.reserve(n);
+        self.rgb.reserve(n);
+        for (i, p) in view.points.iter().enumerate() {
+            if p[2].is_nan() {
+                continue;
             }
+            self.xyz.push(*p);
+            self.src.push(i as u32);
+            self.rgb.push(view.color_at(i));
         }
-        Ok(())
     }
 
     /// Check a cloud (point count, one colour per point or none) without copying it: for the
@@ -155,17 +114,28 @@ mod tests {
     use super::*;
 
     #[test]
-    fn depth_back_projects_with_the_pinhole_model() {
-        let k = Intrinsics {
+    fn a_view_gives_its_pixels_with_depth() {
+        let mut f = xtiond_client::frame::RawFrame::boxed_zeroed();
+        f.header.depth_width = 4;
+        f.header.depth_height = 2;
+        f.header.color_width = 4;
+        f.header.color_height = 2;
+        f.header.flags = xtiond_client::frame::flags::HAS_COLOR;
+        f.header.intrinsics = xtiond_client::frame::Intrinsics {
             fx: 525.0,
             fy: 525.0,
             cx: 1.5,
             cy: 0.5,
         };
-        let depth = [1000u16, 0, 2000, 0, 0, 0, 0, 500];
-        let color: Vec<u8> = (0..24).collect();
+        f.depth_mut()
+            .copy_from_slice(&[1000u16, 0, 2000, 0, 0, 0, 0, 500]);
+        for (i, c) in f.color_mut().iter_mut().enumerate() {
+            *c = i as u8;
+        }
+        let mut tables = crate::pipeline::ViewTables::default();
+        let view = tables.view(&f).unwrap();
         let mut p = Points::default();
-        p.from_depth(&depth, Some(&color), 4, 2, &k).unwrap();
+        p.from_view(&view);
         assert_eq!(p.len(), 3);
         assert_eq!(p.src, vec![0, 2, 7]);
         let [x, y, z] = p.xyz[1];
@@ -174,17 +144,6 @@ mod tests {
         assert!((y - 2.0 * (0.0 - 0.5) / 525.0).abs() < 1e-6);
         assert_eq!(p.rgb[2], [21, 22, 23]);
         assert_eq!(p.organized, Some((4, 2)));
-    }
-
-    #[test]
-    fn bad_depth_frames_are_errors() {
-        let mut p = Points::default();
-        let k = Intrinsics::nominal(4, 2);
-        assert!(p.from_depth(&[0u16; 7], None, 4, 2, &k).is_err());
-        let bad = Intrinsics { fx: 0.0, ..k };
-        assert!(p.from_depth(&[0u16; 8], None, 4, 2, &bad).is_err());
-        let nan = Intrinsics { cx: f32::NAN, ..k };
-        assert!(p.from_depth(&[0u16; 8], None, 4, 2, &nan).is_err());
     }
 
     #[test]

@@ -1,5 +1,5 @@
-//! The organized input, full resolution: a depth frame (back-projected through
-//! [`Rays`]) or an organized cloud. One [`Pixels`] implementation per kind of input, so that
+//! The organized input, full resolution: a depth frame (its points as the frame's view
+//! back-projected them, [`crate::pipeline::FrameView`]) or an organized cloud. One [`Pixels`] implementation per kind of input, so that
 //! the per-pixel loops of the stages are compiled for each (no dispatch per pixel).
 
 use crate::geometry::{vec3, Rays};
@@ -33,10 +33,10 @@ pub(crate) trait Pixels: Copy {
     fn focal(&self) -> f32;
 }
 
-/// Depth in millimetres (0 = none), optional RGB888, and the frame's ray tables.
+/// A depth frame's points (`[NaN; 3]` without depth), optional RGB888, and its ray tables.
 #[derive(Clone, Copy)]
 pub(crate) struct DepthPixels<'a> {
-    pub depth: &'a [u16],
+    pub points: &'a [[f32; 3]],
     pub color: Option<&'a [u8]>,
     pub width: usize,
     pub height: usize,
@@ -50,11 +50,8 @@ impl Pixels for DepthPixels<'_> {
 
     #[inline(always)]
     fn point(&self, u: usize, v: usize) -> Option<[f32; 3]> {
-        let d = self.depth[v * self.width + u];
-        if d == 0 {
-            return None;
-        }
-        Some(self.rays.point_mm(u, v, d))
+        let p = self.points[v * self.width + u];
+        (!p[2].is_nan()).then_some(p)
     }
 
     #[inline(always)]

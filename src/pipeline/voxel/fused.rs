@@ -1,10 +1,9 @@
-//! The fused voxel pass: straight from the depth image (back-projected through the frame's
-//! [`Rays`]) or the cloud, in chunks of [`CH`] points whose cell keys are computed branch-free
-//! (vectorised; an AVX2 build of the same code when the CPU has it), then summed into a dense
-//! table of the crop box's cells.
+//! The fused voxel pass: straight from the depth image's points (as its
+//! [`crate::pipeline::FrameView`] back-projected them) or the cloud, in chunks of [`CH`] points
+//! whose cell keys are computed branch-free (vectorised; an AVX2 build of the same code when the
+//! CPU has it), then summed into a dense table of the crop box's cells.
 
 use super::{VoxelGrid, EMPTY32};
-use crate::geometry::Rays;
 use crate::pipeline::SegmentError;
 
 /// Points per chunk of the fused pass: coordinates and cell keys of one chunk stay in L1.
@@ -92,36 +91,10 @@ fn keys_cloud_generic(g: &Geom, pts: &[[f32; 3]], c: &mut Chunk) -> u32 {
     valid
 }
 
-#[inline(always)]
-fn keys_depth_generic(g: &Geom, d: &[u16], tx: &[f32], ty: f32, c: &mut Chunk) -> u32 {
-    let n = d.len().min(tx.len()).min(CH);
-    let mut valid = 0u32;
-    for j in 0..n {
-        let z = d[j] as f32 * 0.001;
-        let (x, y) = (z * tx[j], z * ty);
-        c.x[j] = x;
-        c.y[j] = y;
-        c.z[j] = z;
-        c.key[j] = if d[j] == 0 {
-            EMPTY32
-        } else {
-            key_of(g, x, y, z)
-        };
-        valid += (d[j] != 0) as u32;
-    }
-    valid
-}
-
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn keys_cloud_avx2(g: &Geom, pts: &[[f32; 3]], c: &mut Chunk) -> u32 {
     keys_cloud_generic(g, pts, c)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn keys_depth_avx2(g: &Geom, d: &[u16], tx: &[f32], ty: f32, c: &mut Chunk) -> u32 {
-    keys_depth_generic(g, d, tx, ty, c)
 }
 
 /// Keys of a chunk of cloud points (AVX2 when the CPU has it: same arithmetic, same result);
@@ -136,17 +109,6 @@ fn keys_cloud(avx2: bool, g: &Geom, pts: &[[f32; 3]], c: &mut Chunk) -> u32 {
     keys_cloud_generic(g, pts, c)
 }
 
-/// Back-projection and keys of a chunk of one depth row; returns how many are valid (d > 0).
-fn keys_depth(avx2: bool, g: &Geom, d: &[u16], tx: &[f32], ty: f32, c: &mut Chunk) -> u32 {
-    #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: the CPU supports AVX2 (checked at run time)
-        return unsafe { keys_depth_avx2(g, d, tx, ty, c) };
-    }
-    let _ = avx2;
-    keys_depth_generic(g, d, tx, ty, c)
-}
-
 /// Most cells of the crop box the fused pass tables densely, 4 bytes each (the defaults need
 /// 161 x 191 x 241 = 7.4 M cells, 30 MB, touched only where there are points).
 const FUSED_CELLS: u64 = 1 << 24;
@@ -159,13 +121,11 @@ pub enum Source<'a> {
         points: &'a [[f32; 3]],
         colors: &'a [[u8; 3]],
     },
-    /// Depth in mm (0 = none), rows `width` long, optional RGB888 of the same size, and the
-    /// image's back-projection.
-    Depth {
-        depth: &'a [u16],
+    /// A depth image's points as its [`crate::pipeline::FrameView`] back-projected them
+    /// (`[NaN; 3]` without depth), optional RGB888 of the same size.
+    Image {
+        points: &'a [[f32; 3]],
         color: Option<&'a [u8]>,
-        width: usize,
-        rays: &'a Rays,
     },
 }
 
@@ -173,7 +133,7 @@ impl Source<'_> {
     fn len(&self) -> usize {
         match self {
             Source::Cloud { points, .. } => points.len(),
-            Source::Depth { depth, .. } => depth.len(),
+            Source::Image { points, .. } => points.len(),
         }
     }
 }
@@ -326,24 +286,16 @@ impl VoxelGrid {
                     }
                 }
             }
-            Source::Depth {
-                depth,
-                color,
-                width,
-                rays,
-            } => {
-                for (v, row) in depth.chunks_exact(width).enumerate() {
-                    let ty = rays.y[v];
-                    for (k, (d, tx)) in row.chunks(CH).zip(rays.x[..width].chunks(CH)).enumerate() {
-                        valid += keys_depth(avx2, &g, d, tx, ty, ch);
-                        let base = v * width + k * CH;
-                        pix_key[base..base + d.len()].copy_from_slice(&ch.key[..d.len()]);
-                        match color {
-                            Some(c) => f.add_chunk(ch, d.len(), base, |i| {
-                                [c[3 * i], c[3 * i + 1], c[3 * i + 2]]
-                            }),
-                            None => f.add_chunk(ch, d.len(), base, |_| [0; 3]),
-                        }
+            Source::Image { points, color } => {
+                for (k, pts) in points.chunks(CH).enumerate() {
+                    valid += keys_cloud(avx2, &g, pts, ch);
+                    let base = k * CH;
+                    pix_key[base..base + pts.len()].copy_from_slice(&ch.key[..pts.len()]);
+                    match color {
+                        Some(c) => f.add_chunk(ch, pts.len(), base, |i| {
+                            [c[3 * i], c[3 * i + 1], c[3 * i + 2]]
+                        }),
+                        None => f.add_chunk(ch, pts.len(), base, |_| [0; 3]),
                     }
                 }
             }
@@ -397,10 +349,9 @@ mod tests {
 
     #[test]
     fn the_fused_pass_forms_the_same_voxels_from_clouds_and_depth() {
-        use xtiond_client::frame::Intrinsics;
+        use xtiond_client::frame::{flags, RawFrame};
         // a slanted surface seen by a 64x48 camera, holes, a far wall outside the crop box
         let (w, h) = (64u32, 48u32);
-        let k = Intrinsics::nominal(w, h);
         let mut depth = vec![0u16; (w * h) as usize];
         for v in 0..h {
             for u in 0..w {
@@ -415,19 +366,27 @@ mod tests {
         }
         let color: Vec<u8> = (0..w * h * 3).map(|i| (i * 37 % 251) as u8).collect();
         let (lo, hi) = ([-0.4, -0.6, 0.2], [0.4, 0.35, 1.4]);
+        let mut f = RawFrame::boxed_zeroed();
+        f.header.depth_width = w;
+        f.header.depth_height = h;
+        f.header.color_width = w;
+        f.header.color_height = h;
+        f.header.flags = flags::HAS_COLOR;
+        f.depth_mut().copy_from_slice(&depth);
+        f.color_mut().copy_from_slice(&color);
+        let mut tables = crate::pipeline::ViewTables::default();
+        let view = tables.view(&f).unwrap();
         let mut pts = crate::pipeline::points::Points::default();
-        pts.from_depth(&depth, Some(&color), w, h, &k).unwrap();
+        pts.from_view(&view);
         let mut a = VoxelGrid::default();
         a.run(&pts.xyz, &pts.rgb, 0.005, lo, hi).unwrap();
         assert!(a.point_voxel.contains(&NO_VOXEL));
         let mut b = VoxelGrid::default();
         for _ in 0..2 {
             // twice: the dense table is emptied after each frame
-            let src = Source::Depth {
-                depth: &depth,
-                color: Some(&color),
-                width: w as usize,
-                rays: pts.rays(),
+            let src = Source::Image {
+                points: view.points,
+                color: view.color,
             };
             let valid = b.run_fused(src, 0.005, lo, hi).unwrap().unwrap();
             assert_eq!(valid as usize, pts.len());
@@ -509,15 +468,6 @@ mod tests {
             assert_eq!(a.key[j], want, "point {j}: {p:?}");
         }
         assert!(a.key.iter().filter(|&&k| k != EMPTY32).count() > CH / 2);
-        // depth rows: the same in both paths too
-        let d: Vec<u16> = (0..CH as u16)
-            .map(|i| if i % 9 == 0 { 0 } else { 150 + i * 6 })
-            .collect();
-        let tx: Vec<f32> = (0..CH).map(|u| (u as f32 - 120.0) / 525.0).collect();
-        let va = keys_depth(false, &g, &d, &tx, -0.2, &mut a);
-        let vb = keys_depth(has_avx2(), &g, &d, &tx, -0.2, &mut b);
-        assert_eq!((va, a.key), (vb, b.key));
-        assert_eq!(va as usize, d.iter().filter(|&&x| x > 0).count());
     }
 
     #[test]

@@ -1,0 +1,241 @@
+//! One checked view of a depth + colour frame, built once per frame and handed to every stage
+//! that reads the frame (the segmenter, the classification cloud, the drawing): its size, its
+//! intrinsics (all-zero header intrinsics: the nominal Kinect-class VGA values), the ray tables,
+//! the depth, the colour (only when the header says it has one of the depth image's size) and
+//! every pixel's 3-D point.
+//!
+//! Every pixel is back-projected here, once a frame (`x = (u − cx)/fx · z` through
+//! [`Rays`]): the stages read [`FrameView::points`] by pixel index and never back-project
+//! themselves, so a pixel has the same position in every stage. A pixel without depth has the
+//! point `[NaN; 3]` (the convention of organized clouds).
+
+use crate::geometry::{BadIntrinsics, Rays};
+use xtiond_client::frame::{flags, FrameHeader, Intrinsics, RawFrame, MAX_HEIGHT, MAX_WIDTH};
+
+/// A frame that cannot be viewed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ViewError {
+    #[error("depth size {width}x{height} outside 1x1..={MAX_WIDTH}x{MAX_HEIGHT}")]
+    Size { width: u32, height: u32 },
+    #[error("depth image has {pixels} pixels, header says {width}x{height}")]
+    DepthLength {
+        pixels: usize,
+        width: u32,
+        height: u32,
+    },
+    #[error(transparent)]
+    Intrinsics(#[from] BadIntrinsics),
+}
+
+/// The tables behind a view, kept between frames: a steady stream of frames of one size
+/// allocates nothing.
+#[derive(Debug, Default)]
+pub struct ViewTables {
+    rays: Rays,
+    points: Vec<[f32; 3]>,
+    /// What the last view found: its frame's header, intrinsics and colour gate.
+    last: Option<(FrameHeader, Intrinsics, bool)>,
+}
+
+/// One frame, checked, with its derived tables. Cheap to copy (references only).
+#[derive(Clone, Copy)]
+pub struct FrameView<'a> {
+    /// The frame itself (header fields such as index and sequence; the drawing's image).
+    pub frame: &'a RawFrame,
+    pub width: u32,
+    pub height: u32,
+    /// The intrinsics used (the header's, or the nominal ones when they are all zero).
+    pub intrinsics: Intrinsics,
+    /// Depth in millimetres (0 = none), `width × height`.
+    pub depth: &'a [u16],
+    /// RGB888 of the depth image's size, registered to it; `None` when the frame has none.
+    pub color: Option<&'a [u8]>,
+    /// Back-projection tables of `intrinsics`.
+    pub rays: &'a Rays,
+    /// Every pixel's point (metres, camera frame), row-major; `[NaN; 3]` without depth.
+    pub points: &'a [[f32; 3]],
+}
+
+#[cfg(test)]
+thread_local! {
+    // Pixels back-projected by `ViewTables::view` on this thread (tests count them).
+    pub(crate) static BACK_PROJECTED: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+impl ViewTables {
+    /// The checked view of `frame`: its tables filled (the ray tables only when the size or the
+    /// intrinsics changed, the points every frame).
+    pub fn view<'a>(&'a mut self, frame: &'a RawFrame) -> Result<FrameView<'a>, ViewError> {
+        self.last = None;
+        let h = &frame.header;
+        let (w, ht) = (h.depth_width, h.depth_height);
+        if w == 0 || ht == 0 || w as usize > MAX_WIDTH || ht as usize > MAX_HEIGHT {
+            return Err(ViewError::Size {
+                width: w,
+                height: ht,
+            });
+        }
+        let k = if h.intrinsics == Intrinsics::default() {
+            Intrinsics::nominal(w, ht)
+        } else {
+            h.intrinsics
+        };
+        let depth = frame.depth();
+        let n = w as usize * ht as usize;
+        if depth.len() != n {
+            return Err(ViewError::DepthLength {
+                pixels: depth.len(),
+                width: w,
+                height: ht,
+            });
+        }
+        self.rays.update(w, ht, &k)?;
+        let color = (h.flags & flags::HAS_COLOR != 0 && h.color_width == w && h.color_height == ht)
+            .then(|| frame.color())
+            .filter(|c| c.len() == n * 3);
+        back_project(&self.rays, depth, w as usize, &mut self.points);
+        self.last = Some((*h, k, color.is_some()));
+        Ok(self.make(frame, k, color))
+    }
+
+    /// The view [`ViewTables::view`] last made, again, for later stages of the same frame
+    /// (nothing checked or computed again); `None` unless `frame` is that frame (same header).
+    pub fn last<'a>(&'a self, frame: &'a RawFrame) -> Option<FrameView<'a>> {
+        let (h, k, has_color) = self.last?;
+        (h == frame.header).then(|| self.make(frame, k, has_color.then(|| frame.color())))
+    }
+
+    fn make<'a>(
+        &'a self,
+        frame: &'a RawFrame,
+        k: Intrinsics,
+        color: Option<&'a [u8]>,
+    ) -> FrameView<'a> {
+        FrameView {
+            frame,
+            width: frame.header.depth_width,
+            height: frame.header.depth_height,
+            intrinsics: k,
+            depth: frame.depth(),
+            color,
+            rays: &self.rays,
+            points: &self.points,
+        }
+    }
+}
+
+/// Every pixel of `depth` (rows of `width`) through `rays` into `out` (resized to fit).
+fn back_project(rays: &Rays, depth: &[u16], width: usize, out: &mut Vec<[f32; 3]>) {
+    // fully overwritten below: resizing writes only when it grows
+    out.resize(depth.len(), [0.0; 3]);
+    for ((row, dst), &ty) in depth
+        .chunks_exact(width)
+        .zip(out.chunks_exact_mut(width))
+        .zip(&rays.y)
+    {
+        for ((p, &d), &tx) in dst.iter_mut().zip(row).zip(&rays.x[..width]) {
+            // as `Rays::point_mm`, with NaN for a pixel without depth
+            let z = if d == 0 { f32::NAN } else { d as f32 * 0.001 };
+            *p = [z * tx, z * ty, z];
+        }
+    }
+    #[cfg(test)]
+    BACK_PROJECTED.with(|c| c.set(c.get() + depth.len() as u64));
+}
+
+impl FrameView<'_> {
+    /// Pixels (`width × height`).
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The colour of pixel `i` (row-major); black without colour.
+    #[inline(always)]
+    pub fn color_at(&self, i: usize) -> [u8; 3] {
+        match self.color {
+            Some(c) => [c[3 * i], c[3 * i + 1], c[3 * i + 2]],
+            None => [0, 0, 0],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::rays::project;
+
+    fn frame(w: u32, h: u32) -> Box<RawFrame> {
+        let mut f = RawFrame::boxed_zeroed();
+        f.header.depth_width = w;
+        f.header.depth_height = h;
+        f
+    }
+
+    #[test]
+    fn points_invert_the_projection_and_holes_are_nan() {
+        let mut f = frame(640, 480);
+        f.header.intrinsics = Intrinsics {
+            fx: 525.0,
+            fy: 520.0,
+            cx: 319.5,
+            cy: 239.5,
+        };
+        f.depth_mut()[400 * 640 + 100] = 1234;
+        let mut t = ViewTables::default();
+        let v = t.view(&f).unwrap();
+        assert_eq!((v.width, v.height, v.len()), (640, 480, 640 * 480));
+        let p = v.points[400 * 640 + 100];
+        let uv = project(&v.intrinsics, p);
+        assert!(
+            (uv[0] - 100.0).abs() < 1e-3 && (uv[1] - 400.0).abs() < 1e-3,
+            "{uv:?}"
+        );
+        assert_eq!(p[2], 1234.0 * 0.001);
+        assert!(v.points[0].iter().all(|x| x.is_nan()));
+        assert!(v.color.is_none(), "no colour flag");
+    }
+
+    #[test]
+    fn zero_intrinsics_are_the_nominal_ones_and_colour_needs_the_depth_size() {
+        let mut f = frame(320, 240);
+        f.header.flags = flags::HAS_COLOR;
+        (f.header.color_width, f.header.color_height) = (640, 480);
+        let mut t = ViewTables::default();
+        let v = t.view(&f).unwrap();
+        assert_eq!(v.intrinsics, Intrinsics::nominal(320, 240));
+        assert!(v.color.is_none(), "colour of another size");
+        (f.header.color_width, f.header.color_height) = (320, 240);
+        f.color_mut()[3..6].copy_from_slice(&[7, 8, 9]);
+        let v = t.view(&f).unwrap();
+        assert_eq!(v.color_at(1), [7, 8, 9]);
+        assert_eq!(t.last(&f).map(|v| v.color_at(1)), Some([7, 8, 9]));
+    }
+
+    #[test]
+    fn bad_frames_are_errors_that_name_the_problem() {
+        let mut t = ViewTables::default();
+        let e = t.view(&frame(0, 480)).err().unwrap();
+        assert_eq!(
+            e,
+            ViewError::Size {
+                width: 0,
+                height: 480
+            }
+        );
+        assert!(e.to_string().contains("0x480"), "{e}");
+        assert!(t.view(&frame(641, 480)).is_err());
+        let mut f = frame(4, 2);
+        f.header.intrinsics = Intrinsics {
+            fx: 0.0,
+            ..Intrinsics::nominal(4, 2)
+        };
+        assert!(matches!(t.view(&f), Err(ViewError::Intrinsics(_))));
+        f.header.intrinsics.cx = f32::NAN;
+        assert!(t.view(&f).is_err());
+        assert!(t.last(&f).is_none(), "no view of a refused frame");
+    }
+}
