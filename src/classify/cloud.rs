@@ -145,17 +145,16 @@ pub fn from_view(
         let mut cells = Cells::new(sc, leaf, b);
         for &i in indices {
             let iu = i as usize;
-            let Some(&p) = view.points.get(iu) else {
+            if iu >= view.len() {
                 // (The grid is only written by `finish`, so nothing needs resetting.)
                 return Err(CloudError::IndexOutOfRange {
                     index: i,
-                    len: view.points.len(),
+                    len: view.len(),
                 });
-            };
-            if p[2].is_nan() {
-                continue;
             }
-            cells.push(p, view.color_at(iu));
+            if view.valid(iu) {
+                cells.push(view.point(iu), view.color_at(iu));
+            }
         }
         Ok(cells.finish())
     })

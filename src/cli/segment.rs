@@ -84,7 +84,7 @@ impl InputFrame {
                 let view = tables.view(f).ok()?;
                 let n = labels.len().min(view.len());
                 Some(Truth {
-                    points: std::borrow::Cow::Owned(view.points[..n].to_vec()),
+                    points: std::borrow::Cow::Owned((0..n).map(|i| view.point(i)).collect()),
                     labels,
                 })
             }

@@ -278,13 +278,7 @@ impl Segmenter {
             self.pts.prepare_view(view);
         }
         if self.cfg.method == SegmentMethod::Organized {
-            let src = organized::Source::Depth(organized::DepthPixels {
-                points: view.points,
-                color: view.color,
-                width: view.width as usize,
-                height: view.height as usize,
-                rays: view.rays,
-            });
+            let src = organized::Source::Depth(organized::DepthPixels { view: *view });
             self.last_organized = true;
             let (org, cfg, n) = (&mut self.org, &self.cfg, self.pts.n_input);
             return Ok(organized_result(org, cfg, self.label_image, n, t0, src));
@@ -346,7 +340,9 @@ impl Segmenter {
         let cfg = &self.cfg;
         let src = match input {
             Input::View(v) => voxel::Source::Image {
-                points: v.points,
+                x: v.x,
+                y: v.y,
+                z: v.z,
                 color: v.color,
             },
             Input::Cloud(c) => voxel::Source::Cloud {

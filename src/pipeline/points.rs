@@ -47,11 +47,11 @@ impl Points {
         self.xyz.reserve(n);
         self.src.reserve(n);
         self.rgb.reserve(n);
-        for (i, p) in view.points.iter().enumerate() {
-            if p[2].is_nan() {
+        for i in 0..n {
+            if !view.valid(i) {
                 continue;
             }
-            self.xyz.push(*p);
+            self.xyz.push(view.point(i));
             self.src.push(i as u32);
             self.rgb.push(view.color_at(i));
         }

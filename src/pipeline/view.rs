@@ -5,9 +5,11 @@
 //! every pixel's 3-D point.
 //!
 //! Every pixel is back-projected here, once a frame (`x = (u − cx)/fx · z` through
-//! [`Rays`]): the stages read [`FrameView::points`] by pixel index and never back-project
+//! [`Rays`]): the stages read [`FrameView::point`] by pixel index and never back-project
 //! themselves, so a pixel has the same position in every stage. A pixel without depth has the
-//! point `[NaN; 3]` (the convention of organized clouds).
+//! point `[NaN; 3]` (the convention of organized clouds). The points are kept as three
+//! coordinate columns, which the back-projection fills several pixels at a time (an AVX2
+//! build of the same code when the CPU has it: the same arithmetic, the same bits).
 
 use crate::geometry::{BadIntrinsics, Rays};
 use xtiond_client::frame::{flags, FrameHeader, Intrinsics, RawFrame, MAX_HEIGHT, MAX_WIDTH};
@@ -32,7 +34,9 @@ pub enum ViewError {
 #[derive(Debug, Default)]
 pub struct ViewTables {
     rays: Rays,
-    points: Vec<[f32; 3]>,
+    x: Vec<f32>,
+    y: Vec<f32>,
+    z: Vec<f32>,
     /// What the last view found: its frame's header, intrinsics and colour gate.
     last: Option<(FrameHeader, Intrinsics, bool)>,
 }
@@ -52,8 +56,11 @@ pub struct FrameView<'a> {
     pub color: Option<&'a [u8]>,
     /// Back-projection tables of `intrinsics`.
     pub rays: &'a Rays,
-    /// Every pixel's point (metres, camera frame), row-major; `[NaN; 3]` without depth.
-    pub points: &'a [[f32; 3]],
+    /// Every pixel's point (metres, camera frame) as coordinate columns, row-major; NaN
+    /// without depth ([`FrameView::point`] reads one pixel).
+    pub x: &'a [f32],
+    pub y: &'a [f32],
+    pub z: &'a [f32],
 }
 
 #[cfg(test)]
@@ -93,7 +100,16 @@ impl ViewTables {
         let color = (h.flags & flags::HAS_COLOR != 0 && h.color_width == w && h.color_height == ht)
             .then(|| frame.color())
             .filter(|c| c.len() == n * 3);
-        back_project(&self.rays, depth, w as usize, &mut self.points);
+        for c in [&mut self.x, &mut self.y, &mut self.z] {
+            // fully overwritten below: resizing writes only when it grows
+            c.resize(n, 0.0);
+        }
+        back_project(
+            &self.rays,
+            depth,
+            w as usize,
+            [&mut self.x, &mut self.y, &mut self.z],
+        );
         self.last = Some((*h, k, color.is_some()));
         Ok(self.make(frame, k, color))
     }
@@ -119,38 +135,83 @@ impl ViewTables {
             depth: frame.depth(),
             color,
             rays: &self.rays,
-            points: &self.points,
+            x: &self.x,
+            y: &self.y,
+            z: &self.z,
         }
     }
 }
 
-/// Every pixel of `depth` (rows of `width`) through `rays` into `out` (resized to fit).
-fn back_project(rays: &Rays, depth: &[u16], width: usize, out: &mut Vec<[f32; 3]>) {
-    // fully overwritten below: resizing writes only when it grows
-    out.resize(depth.len(), [0.0; 3]);
-    for ((row, dst), &ty) in depth
-        .chunks_exact(width)
-        .zip(out.chunks_exact_mut(width))
-        .zip(&rays.y)
-    {
-        for ((p, &d), &tx) in dst.iter_mut().zip(row).zip(&rays.x[..width]) {
-            // as `Rays::point_mm`, with NaN for a pixel without depth
-            let z = if d == 0 { f32::NAN } else { d as f32 * 0.001 };
-            *p = [z * tx, z * ty, z];
-        }
+/// Every pixel of `depth` (rows of `width`) through `rays` into the columns `out` (as long as
+/// `depth`).
+fn back_project(rays: &Rays, depth: &[u16], width: usize, out: [&mut [f32]; 3]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked at run time)
+        unsafe { back_project_avx2(rays, depth, width, out) };
+        #[cfg(test)]
+        BACK_PROJECTED.with(|c| c.set(c.get() + depth.len() as u64));
+        return;
     }
+    back_project_generic(rays, depth, width, out);
     #[cfg(test)]
     BACK_PROJECTED.with(|c| c.set(c.get() + depth.len() as u64));
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn back_project_avx2(rays: &Rays, depth: &[u16], width: usize, out: [&mut [f32]; 3]) {
+    back_project_generic(rays, depth, width, out)
+}
+
+#[inline(always)]
+fn back_project_generic(rays: &Rays, depth: &[u16], width: usize, out: [&mut [f32]; 3]) {
+    let [xs, ys, zs] = out;
+    let tx = &rays.x[..width];
+    for (v, &ty) in rays.y.iter().enumerate().take(depth.len() / width) {
+        let row = v * width..(v + 1) * width;
+        let (d, x, y, z) = (
+            &depth[row.clone()],
+            &mut xs[row.clone()],
+            &mut ys[row.clone()],
+            &mut zs[row],
+        );
+        // indexed over equal lengths: the loop vectorises
+        #[allow(clippy::needless_range_loop)]
+        for u in 0..width {
+            // as `Rays`' tables say: [z·x[u], z·y[v], z], with NaN for a pixel without depth
+            let zu = if d[u] == 0 {
+                f32::NAN
+            } else {
+                d[u] as f32 * 0.001
+            };
+            x[u] = zu * tx[u];
+            y[u] = zu * ty;
+            z[u] = zu;
+        }
+    }
 }
 
 impl FrameView<'_> {
     /// Pixels (`width × height`).
     pub fn len(&self) -> usize {
-        self.points.len()
+        self.z.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.points.is_empty()
+        self.z.is_empty()
+    }
+
+    /// The point of pixel `i` (row-major); `[NaN; 3]` without depth.
+    #[inline(always)]
+    pub fn point(&self, i: usize) -> [f32; 3] {
+        [self.x[i], self.y[i], self.z[i]]
+    }
+
+    /// True if pixel `i` has a depth (and so a point).
+    #[inline(always)]
+    pub fn valid(&self, i: usize) -> bool {
+        !self.z[i].is_nan()
     }
 
     /// The colour of pixel `i` (row-major); black without colour.
@@ -188,14 +249,15 @@ mod tests {
         let mut t = ViewTables::default();
         let v = t.view(&f).unwrap();
         assert_eq!((v.width, v.height, v.len()), (640, 480, 640 * 480));
-        let p = v.points[400 * 640 + 100];
+        let p = v.point(400 * 640 + 100);
         let uv = project(&v.intrinsics, p);
         assert!(
             (uv[0] - 100.0).abs() < 1e-3 && (uv[1] - 400.0).abs() < 1e-3,
             "{uv:?}"
         );
         assert_eq!(p[2], 1234.0 * 0.001);
-        assert!(v.points[0].iter().all(|x| x.is_nan()));
+        assert!(v.point(0).iter().all(|x| x.is_nan()) && !v.valid(0));
+        assert!(v.valid(400 * 640 + 100));
         assert!(v.color.is_none(), "no colour flag");
     }
 

@@ -2,7 +2,8 @@
 //! back-projected them, [`crate::pipeline::FrameView`]) or an organized cloud. One [`Pixels`] implementation per kind of input, so that
 //! the per-pixel loops of the stages are compiled for each (no dispatch per pixel).
 
-use crate::geometry::{vec3, Rays};
+use crate::geometry::vec3;
+use crate::pipeline::FrameView;
 
 /// The input of one frame.
 #[derive(Clone, Copy)]
@@ -33,44 +34,38 @@ pub(crate) trait Pixels: Copy {
     fn focal(&self) -> f32;
 }
 
-/// A depth frame's points (`[NaN; 3]` without depth), optional RGB888, and its ray tables.
+/// A depth frame's view: its points (NaN without depth), optional RGB888, its ray tables.
 #[derive(Clone, Copy)]
 pub(crate) struct DepthPixels<'a> {
-    pub points: &'a [[f32; 3]],
-    pub color: Option<&'a [u8]>,
-    pub width: usize,
-    pub height: usize,
-    pub rays: &'a Rays,
+    pub view: FrameView<'a>,
 }
 
 impl Pixels for DepthPixels<'_> {
     fn size(&self) -> (usize, usize) {
-        (self.width, self.height)
+        (self.view.width as usize, self.view.height as usize)
     }
 
     #[inline(always)]
     fn point(&self, u: usize, v: usize) -> Option<[f32; 3]> {
-        let p = self.points[v * self.width + u];
-        (!p[2].is_nan()).then_some(p)
+        let i = v * self.view.width as usize + u;
+        self.view.valid(i).then(|| self.view.point(i))
     }
 
     #[inline(always)]
     fn color(&self, i: usize) -> [u8; 3] {
-        match self.color {
-            Some(c) => [c[3 * i], c[3 * i + 1], c[3 * i + 2]],
-            None => [0, 0, 0],
-        }
+        self.view.color_at(i)
     }
 
     fn has_color(&self) -> bool {
-        self.color.is_some()
+        self.view.color.is_some()
     }
 
     fn focal(&self) -> f32 {
         // the ray tables step by 1/fx per column
-        match (self.rays.x.first(), self.rays.x.get(1)) {
+        let x = &self.view.rays.x;
+        match (x.first(), x.get(1)) {
             (Some(a), Some(b)) if b > a => 1.0 / (b - a),
-            _ => 525.0 * self.width as f32 / 640.0,
+            _ => 525.0 * self.view.width as f32 / 640.0,
         }
     }
 }

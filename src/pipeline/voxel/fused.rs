@@ -91,6 +91,40 @@ fn keys_cloud_generic(g: &Geom, pts: &[[f32; 3]], c: &mut Chunk) -> u32 {
     valid
 }
 
+#[inline(always)]
+fn keys_columns_generic(g: &Geom, p: [&[f32]; 3], c: &mut Chunk) -> u32 {
+    let n = p[0].len().min(p[1].len()).min(p[2].len()).min(CH);
+    let (xs, ys, zs) = (&p[0][..n], &p[1][..n], &p[2][..n]);
+    let mut valid = 0u32;
+    for j in 0..n {
+        let (x, y, z) = (xs[j], ys[j], zs[j]);
+        c.x[j] = x;
+        c.y[j] = y;
+        c.z[j] = z;
+        c.key[j] = key_of(g, x, y, z);
+        valid += (x.is_finite() & y.is_finite() & z.is_finite()) as u32;
+    }
+    valid
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn keys_columns_avx2(g: &Geom, p: [&[f32]; 3], c: &mut Chunk) -> u32 {
+    keys_columns_generic(g, p, c)
+}
+
+/// Keys of a chunk of points given as coordinate columns (AVX2 when the CPU has it); returns
+/// how many are valid (all coordinates finite).
+fn keys_columns(avx2: bool, g: &Geom, p: [&[f32]; 3], c: &mut Chunk) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the CPU supports AVX2 (checked at run time)
+        return unsafe { keys_columns_avx2(g, p, c) };
+    }
+    let _ = avx2;
+    keys_columns_generic(g, p, c)
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn keys_cloud_avx2(g: &Geom, pts: &[[f32; 3]], c: &mut Chunk) -> u32 {
@@ -122,9 +156,11 @@ pub enum Source<'a> {
         colors: &'a [[u8; 3]],
     },
     /// A depth image's points as its [`crate::pipeline::FrameView`] back-projected them
-    /// (`[NaN; 3]` without depth), optional RGB888 of the same size.
+    /// (coordinate columns, NaN without depth), optional RGB888 of the same size.
     Image {
-        points: &'a [[f32; 3]],
+        x: &'a [f32],
+        y: &'a [f32],
+        z: &'a [f32],
         color: Option<&'a [u8]>,
     },
 }
@@ -133,7 +169,7 @@ impl Source<'_> {
     fn len(&self) -> usize {
         match self {
             Source::Cloud { points, .. } => points.len(),
-            Source::Image { points, .. } => points.len(),
+            Source::Image { z, .. } => z.len(),
         }
     }
 }
@@ -286,16 +322,18 @@ impl VoxelGrid {
                     }
                 }
             }
-            Source::Image { points, color } => {
-                for (k, pts) in points.chunks(CH).enumerate() {
-                    valid += keys_cloud(avx2, &g, pts, ch);
+            Source::Image { x, y, z, color } => {
+                for (k, ((x, y), z)) in x.chunks(CH).zip(y.chunks(CH)).zip(z.chunks(CH)).enumerate()
+                {
+                    let n = z.len();
+                    valid += keys_columns(avx2, &g, [x, y, z], ch);
                     let base = k * CH;
-                    pix_key[base..base + pts.len()].copy_from_slice(&ch.key[..pts.len()]);
+                    pix_key[base..base + n].copy_from_slice(&ch.key[..n]);
                     match color {
-                        Some(c) => f.add_chunk(ch, pts.len(), base, |i| {
-                            [c[3 * i], c[3 * i + 1], c[3 * i + 2]]
-                        }),
-                        None => f.add_chunk(ch, pts.len(), base, |_| [0; 3]),
+                        Some(c) => {
+                            f.add_chunk(ch, n, base, |i| [c[3 * i], c[3 * i + 1], c[3 * i + 2]])
+                        }
+                        None => f.add_chunk(ch, n, base, |_| [0; 3]),
                     }
                 }
             }
@@ -385,7 +423,9 @@ mod tests {
         for _ in 0..2 {
             // twice: the dense table is emptied after each frame
             let src = Source::Image {
-                points: view.points,
+                x: view.x,
+                y: view.y,
+                z: view.z,
                 color: view.color,
             };
             let valid = b.run_fused(src, 0.005, lo, hi).unwrap().unwrap();
@@ -453,6 +493,13 @@ mod tests {
         let va = keys_cloud(false, &g, &pts, &mut a);
         let vb = keys_cloud(has_avx2(), &g, &pts, &mut b);
         assert_eq!(va, vb);
+        // the same points as coordinate columns, with and without AVX2
+        let cols: [Vec<f32>; 3] = [0, 1, 2].map(|k| pts.iter().map(|p| p[k]).collect());
+        for avx2 in [false, has_avx2()] {
+            let mut c = Chunk::default();
+            let vc = keys_columns(avx2, &g, [&cols[0], &cols[1], &cols[2]], &mut c);
+            assert_eq!((vc, c.key), (va, a.key));
+        }
         assert_eq!(va as usize, CH - 3); // 1e30 is finite, only outside
         assert_eq!(a.key, b.key);
         for (j, p) in pts.iter().enumerate() {
