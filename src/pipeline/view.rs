@@ -231,8 +231,7 @@ mod tests {
 
     fn frame(w: u32, h: u32) -> Box<RawFrame> {
         let mut f = RawFrame::boxed_zeroed();
-        f.header.depth_width = w;
-        f.header.depth_height = h;
+        (f.header.depth_width, f.header.depth_height) = (w, h);
         f
     }
 
