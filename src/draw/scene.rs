@@ -73,12 +73,12 @@ impl Scene {
         detections: &Detections,
         labels: &[String],
     ) -> Scene {
-        let h = &view.frame.header;
+        let h = &view.frame().header;
         Scene {
-            image: Image::from_frame(view.frame),
-            depth_width: view.width,
-            depth_height: view.height,
-            intrinsics: view.intrinsics,
+            image: Image::from_frame(view.frame()),
+            depth_width: view.width(),
+            depth_height: view.height(),
+            intrinsics: view.intrinsics(),
             frame_index: h.index,
             sequence: h.sequence,
             clusters: {

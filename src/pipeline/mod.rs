@@ -272,7 +272,7 @@ impl Segmenter {
     /// Segment one frame's checked view (its points already back-projected).
     pub fn segment_view(&mut self, view: &FrameView<'_>) -> Result<Segmentation, SegmentError> {
         let t0 = Instant::now();
-        let _span = tracing::debug_span!("segment", frame = view.frame.header.index).entered();
+        let _span = tracing::debug_span!("segment", frame = view.frame().header.index).entered();
         {
             let _s = tracing::debug_span!("points").entered();
             self.pts.prepare_view(view);
@@ -339,12 +339,15 @@ impl Segmenter {
     fn voxelise(&mut self, input: Input<'_>) -> Result<(), SegmentError> {
         let cfg = &self.cfg;
         let src = match input {
-            Input::View(v) => voxel::Source::Image {
-                x: v.x,
-                y: v.y,
-                z: v.z,
-                color: v.color,
-            },
+            Input::View(v) => {
+                let [x, y, z] = v.columns();
+                voxel::Source::Image {
+                    x,
+                    y,
+                    z,
+                    color: v.color(),
+                }
+            }
             Input::Cloud(c) => voxel::Source::Cloud {
                 points: &c.points,
                 colors: &c.colors,

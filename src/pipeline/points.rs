@@ -37,7 +37,7 @@ impl Points {
     pub fn prepare_view(&mut self, view: &FrameView<'_>) {
         self.clear();
         self.n_input = view.len();
-        self.organized = Some((view.width, view.height));
+        self.organized = Some((view.width(), view.height()));
     }
 
     /// The valid points of a frame's view (pixels with depth), in pixel order.

@@ -41,26 +41,20 @@ pub struct ViewTables {
     last: Option<(FrameHeader, Intrinsics, bool)>,
 }
 
-/// One frame, checked, with its derived tables. Cheap to copy (references only).
+/// One frame, checked, with its derived tables. Cheap to copy (references only); only
+/// [`ViewTables::view`] makes one, so every view has passed the checks.
 #[derive(Clone, Copy)]
 pub struct FrameView<'a> {
-    /// The frame itself (header fields such as index and sequence; the drawing's image).
-    pub frame: &'a RawFrame,
-    pub width: u32,
-    pub height: u32,
-    /// The intrinsics used (the header's, or the nominal ones when they are all zero).
-    pub intrinsics: Intrinsics,
-    /// Depth in millimetres (0 = none), `width × height`.
-    pub depth: &'a [u16],
-    /// RGB888 of the depth image's size, registered to it; `None` when the frame has none.
-    pub color: Option<&'a [u8]>,
-    /// Back-projection tables of `intrinsics`.
-    pub rays: &'a Rays,
-    /// Every pixel's point (metres, camera frame) as coordinate columns, row-major; NaN
-    /// without depth ([`FrameView::point`] reads one pixel).
-    pub x: &'a [f32],
-    pub y: &'a [f32],
-    pub z: &'a [f32],
+    frame: &'a RawFrame,
+    width: u32,
+    height: u32,
+    intrinsics: Intrinsics,
+    depth: &'a [u16],
+    color: Option<&'a [u8]>,
+    rays: &'a Rays,
+    x: &'a [f32],
+    y: &'a [f32],
+    z: &'a [f32],
 }
 
 #[cfg(test)]
@@ -192,7 +186,47 @@ fn back_project_generic(rays: &Rays, depth: &[u16], width: usize, out: [&mut [f3
     }
 }
 
-impl FrameView<'_> {
+impl<'a> FrameView<'a> {
+    /// The frame itself (header fields such as index and sequence; the drawing's image).
+    pub fn frame(&self) -> &'a RawFrame {
+        self.frame
+    }
+
+    /// Depth image size (pixels); 1x1 to 640x480.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    /// The intrinsics used (the header's, or the nominal ones when they are all zero).
+    pub fn intrinsics(&self) -> Intrinsics {
+        self.intrinsics
+    }
+
+    /// Depth in millimetres (0 = none), `width × height`.
+    pub fn depth(&self) -> &'a [u16] {
+        self.depth
+    }
+
+    /// RGB888 of the depth image's size, registered to it; `None` when the frame has none.
+    pub fn color(&self) -> Option<&'a [u8]> {
+        self.color
+    }
+
+    /// Back-projection tables of the intrinsics.
+    pub fn rays(&self) -> &'a Rays {
+        self.rays
+    }
+
+    /// Every pixel's point (metres, camera frame) as coordinate columns x, y, z, row-major;
+    /// NaN without depth ([`FrameView::point`] reads one pixel).
+    pub fn columns(&self) -> [&'a [f32]; 3] {
+        [self.x, self.y, self.z]
+    }
+
     /// Pixels (`width × height`).
     pub fn len(&self) -> usize {
         self.z.len()
@@ -247,9 +281,9 @@ mod tests {
         f.depth_mut()[400 * 640 + 100] = 1234;
         let mut t = ViewTables::default();
         let v = t.view(&f).unwrap();
-        assert_eq!((v.width, v.height, v.len()), (640, 480, 640 * 480));
+        assert_eq!((v.width(), v.height(), v.len()), (640, 480, 640 * 480));
         let p = v.point(400 * 640 + 100);
-        let uv = project(&v.intrinsics, p);
+        let uv = project(&v.intrinsics(), p);
         assert!(
             (uv[0] - 100.0).abs() < 1e-3 && (uv[1] - 400.0).abs() < 1e-3,
             "{uv:?}"
@@ -257,7 +291,7 @@ mod tests {
         assert_eq!(p[2], 1234.0 * 0.001);
         assert!(v.point(0).iter().all(|x| x.is_nan()) && !v.valid(0));
         assert!(v.valid(400 * 640 + 100));
-        assert!(v.color.is_none(), "no colour flag");
+        assert!(v.color().is_none(), "no colour flag");
     }
 
     #[test]
@@ -267,8 +301,8 @@ mod tests {
         (f.header.color_width, f.header.color_height) = (640, 480);
         let mut t = ViewTables::default();
         let v = t.view(&f).unwrap();
-        assert_eq!(v.intrinsics, Intrinsics::nominal(320, 240));
-        assert!(v.color.is_none(), "colour of another size");
+        assert_eq!(v.intrinsics(), Intrinsics::nominal(320, 240));
+        assert!(v.color().is_none(), "colour of another size");
         (f.header.color_width, f.header.color_height) = (320, 240);
         f.color_mut()[3..6].copy_from_slice(&[7, 8, 9]);
         let v = t.view(&f).unwrap();

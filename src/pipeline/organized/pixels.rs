@@ -42,12 +42,12 @@ pub(crate) struct DepthPixels<'a> {
 
 impl Pixels for DepthPixels<'_> {
     fn size(&self) -> (usize, usize) {
-        (self.view.width as usize, self.view.height as usize)
+        (self.view.width() as usize, self.view.height() as usize)
     }
 
     #[inline(always)]
     fn point(&self, u: usize, v: usize) -> Option<[f32; 3]> {
-        let i = v * self.view.width as usize + u;
+        let i = v * self.view.width() as usize + u;
         self.view.valid(i).then(|| self.view.point(i))
     }
 
@@ -57,15 +57,15 @@ impl Pixels for DepthPixels<'_> {
     }
 
     fn has_color(&self) -> bool {
-        self.view.color.is_some()
+        self.view.color().is_some()
     }
 
     fn focal(&self) -> f32 {
         // the ray tables step by 1/fx per column
-        let x = &self.view.rays.x;
+        let x = &self.view.rays().x;
         match (x.first(), x.get(1)) {
             (Some(a), Some(b)) if b > a => 1.0 / (b - a),
-            _ => 525.0 * self.view.width as f32 / 640.0,
+            _ => 525.0 * self.view.width() as f32 / 640.0,
         }
     }
 }

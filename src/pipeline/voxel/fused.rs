@@ -422,11 +422,12 @@ mod tests {
         let mut b = VoxelGrid::default();
         for _ in 0..2 {
             // twice: the dense table is emptied after each frame
+            let [x, y, z] = view.columns();
             let src = Source::Image {
-                x: view.x,
-                y: view.y,
-                z: view.z,
-                color: view.color,
+                x,
+                y,
+                z,
+                color: view.color(),
             };
             let valid = b.run_fused(src, 0.005, lo, hi).unwrap().unwrap();
             assert_eq!(valid as usize, pts.len());
