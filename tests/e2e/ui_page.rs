@@ -13,9 +13,22 @@ use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
 
 fn start(tag: &str) -> (Daemon, SocketAddr, tempfile::TempDir) {
+    let (daemon, addr, dir, _) = start_with_ipc(tag);
+    (daemon, addr, dir)
+}
+
+/// [`start`], also giving where the daemon publishes.
+fn start_with_ipc(
+    tag: &str,
+) -> (
+    Daemon,
+    SocketAddr,
+    tempfile::TempDir,
+    xtiond_client::IpcConfig,
+) {
     let (ipc, dir) = common::isolated_ipc(tag);
     let mut cfg = Config {
-        ipc,
+        ipc: ipc.clone(),
         ..Config::default()
     };
     cfg.camera.uri = fixture("table.xrec").display().to_string();
@@ -25,7 +38,7 @@ fn start(tag: &str) -> (Daemon, SocketAddr, tempfile::TempDir) {
     let daemon = Daemon::start(cfg, Options::default()).unwrap();
     let addr = daemon.ui_addr().expect("ui.listen set: the page is on");
     assert!(addr.ip().is_loopback());
-    (daemon, addr, dir)
+    (daemon, addr, dir, ipc)
 }
 
 /// GET until `ok` holds (the first detections and status take a moment).
@@ -256,4 +269,53 @@ fn stalled_and_vanished_clients_cost_the_pipeline_nothing() {
     daemon.stop();
     let report = daemon.join().unwrap();
     assert_eq!(report.frames_failed, 0);
+}
+
+/// The page's picture carries the detections as they were published for its frame (filled
+/// once a frame), not a second filling of them: the same message, latency included.
+#[test]
+fn the_pages_objects_are_the_detections_published_for_that_frame() {
+    let (daemon, addr, _dir, ipc) = start_with_ipc("ui-same");
+    let client =
+        xtiond_client::client::Client::connect_timeout(&ipc, Duration::from_secs(20)).unwrap();
+    let page = std::thread::spawn(move || {
+        let mut out = Vec::new();
+        for _ in 0..3 {
+            assert_eq!(get(addr, "/api/frame.png").unwrap().status, 200);
+            out.push(get(addr, "/api/objects").unwrap().json());
+        }
+        out
+    });
+    // every published message, by sequence, while the page asks for its pictures
+    let mut published = std::collections::HashMap::new();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !page.is_finished() && Instant::now() < deadline {
+        if let Some(d) = client.wait(Duration::from_millis(20)).unwrap() {
+            published.insert(d.sequence, (d.latency_us, d.num_objects));
+        }
+    }
+    let pictures = page.join().unwrap();
+    let mut matched = 0;
+    for o in &pictures {
+        let seq = o["sequence"].as_u64().unwrap();
+        let Some(&(latency, n)) = published.get(&seq) else {
+            continue; // published before the client connected or not read in time
+        };
+        assert_eq!(
+            o["latency_us"].as_u64(),
+            Some(latency as u64),
+            "frame {seq}"
+        );
+        assert_eq!(o["num_objects"].as_u64(), Some(n as u64), "frame {seq}");
+        matched += 1;
+    }
+    assert!(
+        matched > 0,
+        "no picture's frame among {} published",
+        published.len()
+    );
+    // (the client and the daemon go before their iceoryx2 root does)
+    drop(client);
+    daemon.stop();
+    daemon.join().unwrap();
 }
