@@ -42,7 +42,7 @@ pub enum CloudError {
     #[error("point index {index} outside the input's {len} points")]
     IndexOutOfRange { index: u32, len: usize },
     #[error("bad frame: {0}")]
-    BadFrame(String),
+    BadFrame(crate::pipeline::ViewError),
     #[error("cloud has {points} points but {colors} colours")]
     ColourCount { points: usize, colors: usize },
 }
@@ -170,9 +170,7 @@ pub fn from_frame(
 ) -> Result<PointCloud, CloudError> {
     check_leaf(leaf)?;
     let mut tables = ViewTables::default();
-    let view = tables
-        .view(frame)
-        .map_err(|e| CloudError::BadFrame(e.to_string()))?;
+    let view = tables.view(frame).map_err(CloudError::BadFrame)?;
     from_view(&view, indices, leaf, up)
 }
 
@@ -695,12 +693,17 @@ mod tests {
         g.header.intrinsics.fx = -1.0;
         assert!(matches!(
             from_frame(&g, &[0], 0.0025, None),
-            Err(CloudError::BadFrame(_))
+            Err(CloudError::BadFrame(
+                crate::pipeline::ViewError::Intrinsics(_)
+            ))
         ));
         g.header.depth_width = 0;
         assert!(matches!(
             from_frame(&g, &[0], 0.0025, None),
-            Err(CloudError::BadFrame(_))
+            Err(CloudError::BadFrame(crate::pipeline::ViewError::Size {
+                width: 0,
+                ..
+            }))
         ));
         assert!(matches!(
             voxelise(&[[0.0; 3]], &[[0; 3], [0; 3]], 0.0025, None),

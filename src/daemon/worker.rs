@@ -146,9 +146,9 @@ impl Stages {
         self.frame_pose = None;
         let view = {
             let _s = tracing::debug_span!("view", frame = frame.header.index).entered();
-            self.tables.view(frame).map_err(|e| {
-                DaemonError::Segment(crate::pipeline::SegmentError::BadFrame(e.to_string()))
-            })?
+            self.tables
+                .view(frame)
+                .map_err(|e| DaemonError::Segment(crate::pipeline::SegmentError::BadFrame(e)))?
         };
         let seg = self.segmenter.segment_view(&view)?;
         let up = seg.plane.map(|p| [p[0], p[1], p[2]]);

@@ -37,8 +37,15 @@ pub use view::{FrameView, ViewError, ViewTables};
 pub enum SegmentError {
     #[error("invalid segmentation config: {0}")]
     Config(String),
+    /// The frame's header or images do not fit together (see [`ViewError`]).
     #[error("bad input frame: {0}")]
-    BadFrame(String),
+    BadFrame(ViewError),
+    /// A cloud of more points than a `u32` index can name.
+    #[error("bad input frame: {points} points is too many")]
+    TooManyPoints { points: usize },
+    /// A cloud whose colours are neither one per point nor none.
+    #[error("bad input frame: cloud has {points} points but {colors} colours")]
+    ColourCount { points: usize, colors: usize },
     #[error("voxel grid too fine for the crop box: {0}")]
     GridTooFine(String),
 }
@@ -263,7 +270,7 @@ impl Segmenter {
         let mut tables = std::mem::take(&mut self.tables);
         let out = match tables.view(frame) {
             Ok(view) => self.segment_view(&view),
-            Err(e) => Err(SegmentError::BadFrame(e.to_string())),
+            Err(e) => Err(SegmentError::BadFrame(e)),
         };
         self.tables = tables;
         out

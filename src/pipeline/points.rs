@@ -63,13 +63,13 @@ impl Points {
         self.clear();
         let n = cloud.points.len();
         if n > u32::MAX as usize - 1 {
-            return Err(SegmentError::BadFrame(format!("{n} points is too many")));
+            return Err(SegmentError::TooManyPoints { points: n });
         }
         if !cloud.colors.is_empty() && cloud.colors.len() != n {
-            return Err(SegmentError::BadFrame(format!(
-                "cloud has {n} points but {} colours",
-                cloud.colors.len()
-            )));
+            return Err(SegmentError::ColourCount {
+                points: n,
+                colors: cloud.colors.len(),
+            });
         }
         self.n_input = n;
         if cloud.is_organized() {

@@ -2,7 +2,7 @@
 //! balls) and bad input. The organized method has its own file, `segment_organized.rs`.
 
 use xtiond::config::{ClusterMethod, PlaneMode, SegmentConfig, SegmentMethod};
-use xtiond::pipeline::{SegmentError, Segmenter};
+use xtiond::pipeline::{SegmentError, Segmenter, ViewError};
 use xtiond::PointCloud;
 use xtiond_client::frame::{flags, Intrinsics, RawFrame};
 
@@ -360,9 +360,13 @@ fn bad_frames_are_errors() {
     let mut f = RawFrame::boxed_zeroed();
     f.header.depth_width = 0;
     f.header.depth_height = 480;
+    // The error says what does not fit, as values a caller can branch on.
     assert!(matches!(
         seg.segment_frame(&f),
-        Err(SegmentError::BadFrame(_))
+        Err(SegmentError::BadFrame(ViewError::Size {
+            width: 0,
+            height: 480
+        }))
     ));
     f.header.depth_width = 641;
     assert!(seg.segment_frame(&f).is_err());
@@ -375,7 +379,7 @@ fn bad_frames_are_errors() {
     };
     assert!(matches!(
         seg.segment_frame(&f),
-        Err(SegmentError::BadFrame(_))
+        Err(SegmentError::BadFrame(ViewError::Intrinsics(_)))
     ));
     // colours that do not match the points
     let c = PointCloud {
@@ -385,7 +389,13 @@ fn bad_frames_are_errors() {
         height: 1,
         labels: None,
     };
-    assert!(seg.segment_cloud(&c).is_err());
+    assert!(matches!(
+        seg.segment_cloud(&c),
+        Err(SegmentError::ColourCount {
+            points: 4,
+            colors: 3
+        })
+    ));
 }
 
 #[test]
