@@ -9,7 +9,7 @@ use anyhow::Context as _;
 use std::path::PathBuf;
 use std::time::Instant;
 use xtiond::config::{Config, OutputFrame};
-use xtiond::daemon::output::Output;
+use xtiond::daemon::output::OutputTransform;
 use xtiond::formats::recording::RecordingReader;
 use xtiond::pipeline::Segmenter;
 use xtiond::RawFrame;
@@ -63,7 +63,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut report = serde_json::Map::new();
     for frame in [OutputFrame::Camera, OutputFrame::Table, OutputFrame::Base] {
         cfg.output.frame = frame;
-        let out = Output::new(&cfg)?;
+        let out = OutputTransform::new(&cfg)?;
         let mut times = Vec::with_capacity(a.reps * frames.len());
         for _ in 0..a.reps {
             for s in &frames {

@@ -15,7 +15,7 @@ use xtiond_client::transport::detections::{FRAME_CAMERA, FRAME_TABLE};
 
 /// `[output]` as the pipeline thread applies it.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Output {
+pub struct OutputTransform {
     pub frame: OutputFrame,
     /// base←camera (`output.base_from_camera`, normalised).
     pub base: Pose,
@@ -42,9 +42,9 @@ pub struct FramePose {
     pub resting: Option<f32>,
 }
 
-impl Output {
-    pub fn new(cfg: &Config) -> Result<Output, ConfigError> {
-        Ok(Output {
+impl OutputTransform {
+    pub fn new(cfg: &Config) -> Result<OutputTransform, ConfigError> {
+        Ok(OutputTransform {
             frame: cfg.output.frame,
             base: cfg.output.base_pose()?,
             plane_band: cfg.segment.plane_distance,
@@ -123,7 +123,7 @@ mod tests {
     fn no_plane_in_the_table_frame_falls_back_to_the_camera_frame_and_says_so() {
         let mut cfg = Config::default();
         cfg.output.frame = OutputFrame::Table;
-        let out = Output::new(&cfg).unwrap();
+        let out = OutputTransform::new(&cfg).unwrap();
         let none = out.resolve(None);
         assert!(none.no_plane);
         assert_eq!(none.frame, FRAME_CAMERA);

@@ -34,7 +34,7 @@ pub struct Stages {
     pose_path: Option<std::path::PathBuf>,
     pub labels_version: u32,
     /// The frame detections are published in (`[output]`).
-    pub output: super::output::Output,
+    pub output: super::output::OutputTransform,
     /// The last frame's class probabilities per observation (for the page's details).
     probabilities: Vec<Option<Vec<f32>>>,
     /// The frame's view (checked, back-projected), made once a frame by `process`.
@@ -69,7 +69,7 @@ impl Stages {
             pose: models.pose(),
             pose_path: cfg.classify.pose_model.clone(),
             labels_version: 1,
-            output: super::output::Output::new(cfg)?,
+            output: super::output::OutputTransform::new(cfg)?,
             probabilities: Vec::new(),
             tables: ViewTables::default(),
             frame_pose: None,
@@ -80,7 +80,7 @@ impl Stages {
     /// loaded (`models`). Returns true if the label table changed (another model).
     pub fn reconfigure(&mut self, cfg: &Config, models: &Models) -> Result<bool, DaemonError> {
         self.segmenter.set_config(&cfg.segment)?;
-        self.output = super::output::Output::new(cfg)?;
+        self.output = super::output::OutputTransform::new(cfg)?;
         self.tracker.set_config(&cfg.track);
         self.threshold = cfg.classify.threshold;
         // Another model is another loaded file, whatever its path (a file changed on disk

@@ -59,7 +59,7 @@ pub(crate) struct Times {
 
 /// What one frame gives.
 #[derive(Debug, Default)]
-pub(crate) struct Output {
+pub(crate) struct OrganizedResult {
     pub clusters: Vec<Cluster>,
     pub support: Option<Support>,
     pub times: Times,
@@ -93,19 +93,19 @@ fn ms(t: Instant) -> f64 {
 
 impl Organized {
     /// Segment one organized frame.
-    pub fn run(&mut self, src: Source<'_>, cfg: &SegmentConfig, seed: u64) -> Output {
+    pub fn run(&mut self, src: Source<'_>, cfg: &SegmentConfig, seed: u64) -> OrganizedResult {
         match src {
             Source::Depth(d) => self.run_on(d, cfg, seed),
             Source::Cloud(c) => self.run_on(c, cfg, seed),
         }
     }
 
-    fn run_on<S: Pixels>(&mut self, src: S, cfg: &SegmentConfig, seed: u64) -> Output {
+    fn run_on<S: Pixels>(&mut self, src: S, cfg: &SegmentConfig, seed: u64) -> OrganizedResult {
         let o = &cfg.organized;
         let s = o.stride.max(1) as usize;
         let r = o.normal_radius as usize;
         let (w, h) = src.size();
-        let mut out = Output::default();
+        let mut out = OrganizedResult::default();
         for &i in &self.written {
             self.full[i as usize] = 0;
         }
