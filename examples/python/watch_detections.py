@@ -28,6 +28,9 @@ LABEL_UNCLASSIFIED = -1
 LABEL_UNKNOWN = -2
 LAYOUT = 2
 FRAMES = {0: "camera", 1: "table", 2: "base"}
+# The fields of a Detections message that `watch --json` prints as they are, in its order.
+SCALAR_FIELDS = ("frame_index", "sequence", "device_timestamp_us", "grab_time_ns",
+                 "publish_time_ns", "latency_us", "num_objects", "truncated", "labels_version")
 
 
 class Object(ctypes.Structure):
@@ -344,23 +347,14 @@ def main() -> int:
                 }
             )
         # The keys of `xtiond watch --json` (docs/ipc.md): the message's field names.
-        rec = {
-            "layout": d.layout,
-            "frame": FRAMES.get(d.frame, f"frame#{d.frame}"),
-            "frame_index": d.frame_index,
-            "sequence": d.sequence,
-            "device_timestamp_us": d.device_timestamp_us,
-            "grab_time_ns": d.grab_time_ns,
-            "publish_time_ns": d.publish_time_ns,
-            "latency_us": d.latency_us,
-            "num_objects": d.num_objects,
-            "truncated": d.truncated,
-            "labels_version": d.labels_version,
+        rec = {"layout": d.layout, "frame": FRAMES.get(d.frame, f"frame#{d.frame}")}
+        rec.update((k, getattr(d, k)) for k in SCALAR_FIELDS)
+        rec.update({
             "plane": list(d.plane),
             "output_from_camera": list(d.output_from_camera),
             "no_plane": d.no_plane != 0,
             "objects": objects,
-        }
+        })
         emit(rec, f"frame {d.frame_index}: {len(objects)} objects " + ", ".join(f"{o['label']}#{o['track_id']}" for o in objects))
         got += 1
     return 0

@@ -167,3 +167,88 @@ impl Answered for Result<xtiond_client::client::Applied, xtiond_client::client::
         self.map(|a| a.reply).try_answered()
     }
 }
+
+/// `out` (of `what`) exited 0, or the test fails showing its exit, stderr and stdout.
+pub fn assert_ok(out: &std::process::Output, what: &str) {
+    assert!(
+        out.status.success(),
+        "{what} failed ({}):\n{}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr),
+        String::from_utf8_lossy(&out.stdout)
+    );
+}
+
+/// The stdout of `out` as text, once [`assert_ok`] holds.
+pub fn ok_text(out: &std::process::Output, what: &str) -> String {
+    assert_ok(out, what);
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The stdout of `out` as one JSON value, once [`assert_ok`] holds.
+pub fn ok_json(out: &std::process::Output, what: &str) -> serde_json::Value {
+    assert_ok(out, what);
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{what} printed no JSON ({e}): {}", ok_text(out, what)))
+}
+
+/// The `.pcd` files in `dir`, sorted by name.
+pub fn pcd_files(dir: &std::path::Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "pcd"))
+        .collect();
+    files.sort();
+    files
+}
+
+/// Where each frame record (`XFRM`) of a recording's bytes starts.
+pub fn frame_starts(bytes: &[u8]) -> Vec<usize> {
+    bytes
+        .windows(4)
+        .enumerate()
+        .filter(|(_, w)| w == b"XFRM")
+        .map(|(i, _)| i)
+        .collect()
+}
+
+/// The daemon's defaults playing the bundled recording over and over.
+pub fn fixture_config(ipc: IpcConfig) -> xtiond::config::Config {
+    let mut cfg = xtiond::config::Config {
+        ipc,
+        ..Default::default()
+    };
+    cfg.camera.uri = fixture("table.xrec").display().to_string();
+    cfg.camera.looping = true;
+    cfg
+}
+
+/// [`fixture_config`] classifying with the demo model.
+pub fn demo_config(ipc: IpcConfig) -> xtiond::config::Config {
+    let mut cfg = fixture_config(ipc);
+    cfg.classify.model = Some(fixture("demo.model.json"));
+    cfg
+}
+
+/// [`demo_config`] with the operator page on a free loopback port.
+pub fn page_config(ipc: IpcConfig) -> xtiond::config::Config {
+    let mut cfg = demo_config(ipc);
+    cfg.ui.listen = Some("127.0.0.1:0".into());
+    cfg
+}
+
+/// A client of the daemon at `ipc` once its first detections have come: it waits `secs` for
+/// the daemon's services, then as long again for detections.
+pub fn streaming(ipc: &IpcConfig, secs: u64) -> xtiond_client::client::Client {
+    use std::time::{Duration, Instant};
+    let c = xtiond_client::client::Client::builder(ipc)
+        .wait_for_daemon(Duration::from_secs(secs))
+        .connect()
+        .unwrap();
+    let t0 = Instant::now();
+    while c.wait(Duration::from_millis(200)).unwrap().is_none() {
+        assert!(t0.elapsed() < Duration::from_secs(secs), "no detections");
+    }
+    c
+}

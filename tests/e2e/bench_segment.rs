@@ -8,12 +8,7 @@ fn worst_frames_are_listed_worst_first_with_their_failures() {
     let Some(dir) = xtiond::formats::datasets::dataset("mosd") else {
         return; // dataset() printed the SKIP line
     };
-    let mut frames: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "pcd"))
-        .collect();
-    frames.sort();
+    let frames = common::pcd_files(&dir);
     assert!(frames.len() >= 6, "{frames:?}");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_xtiond"))
         .args([
@@ -24,12 +19,7 @@ fn worst_frames_are_listed_worst_first_with_their_failures() {
         .env("XTIOND_LOG", "warn")
         .output_within(300)
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = common::ok_json(&out, "xtiond bench");
     let worst = v["worst"].as_array().unwrap();
     assert_eq!(worst.len(), 3, "{worst:?}");
     // What counts against a frame: missed + one-part over + under objects.

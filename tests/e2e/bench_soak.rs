@@ -21,12 +21,7 @@ fn soak_prints_its_json_object() {
         .env("XTIOND_LOG", "warn")
         .output_within(120)
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = common::ok_text(&out, "xtiond bench soak");
     let v: serde_json::Value =
         serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{e}: {text}"));
     for k in [

@@ -10,6 +10,7 @@
 use crate::common;
 use crate::common::Answered;
 
+use super::c_header::{compile_with, compiler};
 use super::daemon_process::{model_classes, write_config, DaemonProcess, LineReader};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -211,12 +212,7 @@ fn the_library_exports_exactly_the_headers_functions() {
         .arg(&lib)
         .output()
         .expect("nm (binutils)");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = common::ok_text(&out, "nm");
     let symbols: Vec<(String, String)> = text
         .lines()
         .filter_map(|l| {
@@ -251,41 +247,17 @@ fn the_library_exports_exactly_the_headers_functions() {
 
 // ---- the examples against a daemon ----------------------------------------------------------
 
-fn compiler(var: &str, default: &str) -> Option<String> {
-    let cc = std::env::var(var).unwrap_or_else(|_| default.to_string());
-    Command::new(&cc)
-        .arg("--version")
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|_| cc)
-}
-
 /// Compile `src` against the header and the library; the executable.
 fn build(cc: &str, std: &str, src: &Path, out: &Path, extra: &[&str]) -> PathBuf {
     let lib = library_dir();
-    let o = Command::new(cc)
-        .args([std, "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1"])
-        .arg("-I")
-        .arg(path("client/c/include"))
-        .arg(src)
-        .arg("-o")
-        .arg(out)
-        .arg("-L")
-        .arg(&lib)
-        // DT_RPATH, not DT_RUNPATH: it comes before LD_LIBRARY_PATH, which cargo sets for
-        // tests to target/debug too, where an older build of the library may lie.
-        .arg(format!("-Wl,--disable-new-dtags,-rpath,{}", lib.display()))
-        .arg("-lxtiond_client")
-        .args(extra)
-        .output()
-        .unwrap_or_else(|e| panic!("running {cc}: {e}"));
-    assert!(
-        o.status.success(),
-        "{cc} {} failed:\n{}",
-        src.display(),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let mut link: Vec<std::ffi::OsString> = vec!["-L".into(), lib.clone().into()];
+    // DT_RPATH, not DT_RUNPATH: it comes before LD_LIBRARY_PATH, which cargo sets for
+    // tests to target/debug too, where an older build of the library may lie.
+    link.push(format!("-Wl,--disable-new-dtags,-rpath,{}", lib.display()).into());
+    link.push("-lxtiond_client".into());
+    link.extend(extra.iter().map(|e| e.into()));
+    let args = [std, "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1"];
+    compile_with(cc, &args, src, out, &link);
     out.to_path_buf()
 }
 
@@ -686,12 +658,7 @@ fn misuse_gives_codes_and_messages_not_crashes() {
         .arg(&missing)
         .output_within(60)
         .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{text}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let text = common::ok_text(&out, "the misuse program");
     let line = |what: &str| {
         text.lines()
             .find(|l| l.starts_with(&format!("{what} ")))

@@ -4,6 +4,7 @@
 //! values written field by field from C read back the same in Rust (catches a wrong type of
 //! the right size, such as a float declared as an integer).
 
+use crate::common;
 use std::collections::BTreeSet;
 use std::mem::{align_of, offset_of, size_of};
 use std::path::{Path, PathBuf};
@@ -183,7 +184,8 @@ fn header_asserts(text: &str) -> BTreeSet<Fact> {
     s
 }
 
-fn compiler(var: &str, default: &str) -> Option<String> {
+/// `$var` (else `default`) if it runs: the C or C++ compiler the tests build with.
+pub(crate) fn compiler(var: &str, default: &str) -> Option<String> {
     let cc = std::env::var(var).unwrap_or_else(|_| default.to_string());
     Command::new(&cc)
         .arg("--version")
@@ -193,7 +195,14 @@ fn compiler(var: &str, default: &str) -> Option<String> {
         .map(|_| cc)
 }
 
-fn compile(cc: &str, args: &[&str], src: &Path, out: &Path) {
+/// `cc ARGS -I <the header's folder> SRC -o OUT LINK`, which must succeed.
+pub(crate) fn compile_with(
+    cc: &str,
+    args: &[&str],
+    src: &Path,
+    out: &Path,
+    link: &[std::ffi::OsString],
+) {
     let o = Command::new(cc)
         .args(args)
         .arg("-I")
@@ -201,6 +210,7 @@ fn compile(cc: &str, args: &[&str], src: &Path, out: &Path) {
         .arg(src)
         .arg("-o")
         .arg(out)
+        .args(link)
         .output()
         .unwrap_or_else(|e| panic!("running {cc}: {e}"));
     assert!(
@@ -209,6 +219,10 @@ fn compile(cc: &str, args: &[&str], src: &Path, out: &Path) {
         src.display(),
         String::from_utf8_lossy(&o.stderr)
     );
+}
+
+fn compile(cc: &str, args: &[&str], src: &Path, out: &Path) {
+    compile_with(cc, args, src, out, &[]);
 }
 
 #[test]
@@ -410,7 +424,7 @@ fn values_written_in_c_read_back_in_rust() {
     let out = dir.path().join("out");
     std::fs::create_dir(&out).unwrap();
     let o = Command::new(&exe).arg(&out).output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_ok(&o, "the header check program");
 
     let d = read_as::<Detections>(out.join("detections"));
     assert_eq!(d.frame_index, 0x0102030405060708);

@@ -2,6 +2,7 @@
 //! mean of the planes the segmentation finds frame by frame, and its transforms put the
 //! table's origin on that plane below the camera.
 
+use crate::common;
 use std::process::Command;
 use xtiond::config::Config;
 use xtiond::formats::recording::RecordingReader;
@@ -30,12 +31,7 @@ fn calibrate_table_averages_the_planes_and_writes_the_transforms() {
         .arg(&out)
         .output()
         .unwrap();
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let stdout = common::ok_text(&o, "xtiond calibrate table");
     assert!(
         stdout.contains("support plane over 4 of 4 frames"),
         "{stdout}"

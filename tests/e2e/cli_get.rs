@@ -48,7 +48,7 @@ fn get_takes_several_keys_from_one_configuration_version() {
 
     // One key: the bare value, as before.
     let o = xtiond(&cfg, &["get", "segment.voxel_leaf"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_ok(&o, "xtiond get");
     assert_eq!(String::from_utf8_lossy(&o.stdout), "0.004\n");
 
     // Several: `key = value` lines in the order asked, values as `get KEY` prints them.
@@ -62,7 +62,7 @@ fn get_takes_several_keys_from_one_configuration_version() {
             "segment.plane_mode",
         ],
     );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_ok(&o, "xtiond get");
     assert_eq!(
         String::from_utf8_lossy(&o.stdout),
         "classify.threshold = 0.6\nsegment.voxel_leaf = 0.004\nsegment.crop_min = [-0.4, -0.6, 0.2]\nsegment.plane_mode = \"multi\"\n"

@@ -33,11 +33,7 @@ fn tree(edges: &str, invert: Option<&str>) -> Vec<(usize, String)> {
         cmd.args(["-i", name]);
     }
     let out = cmd.output().expect("running cargo tree");
-    assert!(
-        out.status.success(),
-        "cargo tree failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out, "cargo tree");
     String::from_utf8_lossy(&out.stdout)
         .lines()
         .filter_map(|l| {
@@ -121,12 +117,7 @@ fn hello_controller_prints_detections_with_label_names() {
         ])
         .output_within(60)
         .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{text}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let text = common::ok_text(&out, "hello-controller");
     assert!(
         text.starts_with(&format!("daemon pid {} on ", daemon.pid())),
         "{text}"

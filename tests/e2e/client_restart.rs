@@ -152,12 +152,7 @@ fn watch_never_prints_an_unresolved_label() {
             ])
             .output_within(60)
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let text = String::from_utf8_lossy(&out.stdout);
+        let text = common::ok_text(&out, "xtiond watch");
         assert!(text.contains("frame"), "run {run}: {text}");
         assert!(!text.contains("label#"), "run {run}: {text}");
     }

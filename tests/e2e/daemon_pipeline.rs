@@ -22,13 +22,8 @@ fn fixture_object_count() -> usize {
 
 fn config(tag: &str) -> (Config, tempfile::TempDir) {
     let (ipc, dir) = common::isolated_ipc(tag);
-    let mut cfg = Config {
-        ipc,
-        ..Config::default()
-    };
-    cfg.camera.uri = fixture("table.xrec").display().to_string();
+    let mut cfg = common::fixture_config(ipc);
     cfg.camera.realtime = false;
-    cfg.camera.looping = true;
     (cfg, dir)
 }
 

@@ -73,24 +73,12 @@ fn wait_exit(mut child: Child, limit: Duration) -> (Duration, std::process::Exit
     }
 }
 
-fn streaming_client(ipc: &IpcConfig) -> Client {
-    let c = Client::builder(ipc)
-        .wait_for_daemon(Duration::from_secs(20))
-        .connect()
-        .unwrap();
-    let t0 = Instant::now();
-    while c.wait(Duration::from_millis(200)).unwrap().is_none() {
-        assert!(t0.elapsed() < Duration::from_secs(20), "no detections");
-    }
-    c
-}
-
 fn sigterm_ends_within_2_s(camera: &str, tag: &str) {
     let (ipc, dir) = common::isolated_ipc(tag);
     let cfg = dir.path().join("xtiond.toml");
     write_config(&cfg, &ipc, camera, "");
     let child = spawn(&cfg);
-    let client = streaming_client(&ipc);
+    let client = common::streaming(&ipc, 20);
     signal(&child, libc::SIGTERM);
     let (took, status, err) = wait_exit(child, Duration::from_secs(10));
     assert!(status.success(), "exit {status}: {err}");
@@ -141,7 +129,7 @@ fn sighup_reloads_and_a_bad_file_keeps_the_old_config() {
     let camera = format!("uri = \"{camera_uri}\"");
     write_config(&cfg, &ipc, &camera, "[segment]\nvoxel_leaf = 0.005\n");
     let child = spawn(&cfg);
-    let client = streaming_client(&ipc);
+    let client = common::streaming(&ipc, 20);
     let get = |k: &str| client.get(Some(k), Duration::from_secs(5)).answered().1;
     let until = |k: &str, want: &str| {
         let t0 = Instant::now();

@@ -1,6 +1,7 @@
 //! `xtiond eval --scenes`: a recording through the daemon's own stages, every frame held still
 //! for K passes, counted as JSON (the committed fixture: no shared data needed).
 
+use crate::common;
 use crate::common::fixture;
 use std::process::Command;
 
@@ -29,12 +30,7 @@ fn eval_scenes_counts_every_track_of_the_fixture_after_each_pass() {
         "5",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = common::ok_json(&out, "xtiond eval");
     assert_eq!(v["frames"], 5, "{v}");
     let tracks = v["tracks"].as_u64().unwrap();
     assert!(tracks >= 20, "{v}");

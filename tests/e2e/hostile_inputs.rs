@@ -15,12 +15,7 @@ use std::time::{Duration, Instant};
 /// header is intact.
 fn all_frames_corrupt(dir: &Path) -> PathBuf {
     let mut b = std::fs::read(common::fixture("table.xrec")).unwrap();
-    let starts: Vec<usize> = b
-        .windows(4)
-        .enumerate()
-        .filter(|(_, w)| w == b"XFRM")
-        .map(|(i, _)| i)
-        .collect();
+    let starts = common::frame_starts(&b);
     assert!(starts.len() >= 3);
     for s in starts {
         b[s + 40] ^= 0xFF;

@@ -10,19 +10,11 @@ use common::http::{get, request, Response};
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::time::{Duration, Instant};
-use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
 
 fn start(tag: &str, hosts: &[&str]) -> (Daemon, SocketAddr, tempfile::TempDir) {
     let (ipc, dir) = common::isolated_ipc(tag);
-    let mut cfg = Config {
-        ipc,
-        ..Config::default()
-    };
-    cfg.camera.uri = fixture("table.xrec").display().to_string();
-    cfg.camera.looping = true;
-    cfg.classify.model = Some(fixture("demo.model.json"));
-    cfg.ui.listen = Some("127.0.0.1:0".into());
+    let mut cfg = common::page_config(ipc);
     cfg.ui.hosts = hosts.iter().map(|h| h.to_string()).collect();
     let daemon = Daemon::start(cfg, Options::default()).unwrap();
     let addr = daemon.ui_addr().unwrap();

@@ -12,8 +12,6 @@ use crate::daemon_process::{write_config, DaemonProcess, FIXTURES};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
-use xtiond::config::IpcConfig;
-use xtiond_client::client::Client;
 
 /// The daemon's resident memory, kB.
 fn rss_kb(pid: u32) -> u64 {
@@ -28,18 +26,6 @@ fn mkfifo(path: &Path) {
     let c = std::ffi::CString::new(path.to_str().unwrap()).unwrap();
     // SAFETY: mkfifo on a path in our own temporary directory.
     assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
-}
-
-fn streaming(ipc: &IpcConfig) -> Client {
-    let c = Client::builder(ipc)
-        .wait_for_daemon(Duration::from_secs(30))
-        .connect()
-        .unwrap();
-    let t0 = Instant::now();
-    while c.wait(Duration::from_millis(200)).unwrap().is_none() {
-        assert!(t0.elapsed() < Duration::from_secs(30), "no detections");
-    }
-    c
 }
 
 /// `xtiond set --config CFG ASSIGNMENTS...`: exit status and stderr.
@@ -84,7 +70,7 @@ fn a_model_path_that_is_not_a_model_is_refused_and_nothing_changes() {
     let (ipc, dir) = common::isolated_ipc("hostile-model");
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let daemon = DaemonProcess::spawn(&cfg);
-    let client = streaming(&ipc);
+    let client = common::streaming(&ipc, 30);
     let model_before = client
         .get(Some("classify.model"), Duration::from_secs(5))
         .answered();
@@ -151,7 +137,7 @@ fn a_parameter_that_makes_every_frame_fail_is_refused_with_the_stage_error() {
     let (ipc, dir) = common::isolated_ipc("hostile-dry");
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let _daemon = DaemonProcess::spawn(&cfg);
-    let client = streaming(&ipc);
+    let client = common::streaming(&ipc, 30);
     let before = client.status(Duration::from_secs(5)).unwrap();
     // In range for the range checks (finite, min below max), but the Euclidean method's voxel
     // grid over so large a crop box has more cells than it can number: every frame would fail.
@@ -204,7 +190,7 @@ fn sigterm_ends_the_daemon_promptly_while_a_change_is_checked() {
     let (ipc, dir) = common::isolated_ipc("hostile-term");
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let daemon = DaemonProcess::spawn(&cfg);
-    let client = streaming(&ipc);
+    let client = common::streaming(&ipc, 30);
     // A large file of valid JSON (inside the size limit) takes a while to parse.
     let slow = dir.path().join("slow.model.json");
     let mut text = String::from(
@@ -250,7 +236,7 @@ fn held_control_clients_leave_slots_and_a_full_service_names_its_limit() {
     let (ipc, dir) = common::isolated_ipc("hostile-slots");
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let daemon = DaemonProcess::spawn(&cfg);
-    let _client = streaming(&ipc);
+    let _client = common::streaming(&ipc, 30);
     let node = xtiond_client::transport::node(&ipc, "hostile-holder").unwrap();
     // Sixteen controllers that connect and hold on (what made `get` fail before).
     let held: Vec<ControlClient> = (0..16)
@@ -268,7 +254,7 @@ fn held_control_clients_leave_slots_and_a_full_service_names_its_limit() {
     let text = std::fs::read_to_string(&cfg).unwrap();
     std::fs::write(&cfg, format!("{text}max_control_clients = 4\n")).unwrap();
     let _daemon = DaemonProcess::spawn(&cfg);
-    let _client = streaming(&ipc);
+    let _client = common::streaming(&ipc, 30);
     let node = xtiond_client::transport::node(&ipc, "hostile-holder").unwrap();
     let held: Vec<ControlClient> = (0..4)
         .map(|_| ControlClient::open(&node, &ipc).unwrap())
@@ -296,7 +282,7 @@ fn a_flood_of_changes_costs_the_pipeline_no_frame() {
     let (ipc, dir) = common::isolated_ipc("hostile-flood");
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let _daemon = DaemonProcess::spawn(&cfg);
-    let client = streaming(&ipc);
+    let client = common::streaming(&ipc, 30);
     // (processed, dropped, config versions, how long) while `during` returns true.
     let measure = |during: &mut dyn FnMut(Duration) -> bool| {
         let before = client.status(Duration::from_secs(5)).unwrap();
@@ -370,7 +356,7 @@ fn replies_are_whole_and_a_change_names_each_key_once_in_full() {
     let (ipc, dir) = common::isolated_ipc("hp-reply");
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let daemon = DaemonProcess::spawn(&cfg);
-    let client = streaming(&ipc);
+    let client = common::streaming(&ipc, 30);
     let (_, before) = client.get(None, Duration::from_secs(5)).answered();
     let long = format!("/{}", "m".repeat(1499));
     for (assignments, says) in [

@@ -9,23 +9,10 @@ use crate::daemon_process::{write_config, DaemonProcess, LineReader};
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
-use xtiond::config::IpcConfig;
+use std::time::Duration;
 use xtiond_client::client::Client;
 
 const XTIOND: &str = env!("CARGO_BIN_EXE_xtiond");
-
-fn streaming(ipc: &IpcConfig) -> Client {
-    let c = Client::builder(ipc)
-        .wait_for_daemon(Duration::from_secs(30))
-        .connect()
-        .unwrap();
-    let t0 = Instant::now();
-    while c.wait(Duration::from_millis(200)).unwrap().is_none() {
-        assert!(t0.elapsed() < Duration::from_secs(30), "no detections");
-    }
-    c
-}
 
 /// The shared-memory files holding the dynamic state of the services under `root`: iceoryx2
 /// names each `iox2_<hash>_<id>.dynamic`, `<id>` the service's unique id (`unique_value`
@@ -73,7 +60,7 @@ fn garbage_left_by_a_crash_does_not_block_the_next_start() {
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let root = ipc.root.clone().unwrap();
     let daemon = DaemonProcess::spawn(&cfg);
-    drop(streaming(&ipc));
+    drop(common::streaming(&ipc, 30));
     // A client process that stays up across the crash, holding the services.
     let mut watcher = LineReader::spawn(Command::new(XTIOND).args([
         "watch",
@@ -155,7 +142,7 @@ fn as_many_clients_as_allowed_leave_the_tools_working_and_one_more_names_the_key
     let (ipc, dir) = common::isolated_ipc("full-house");
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let daemon = DaemonProcess::spawn(&cfg);
-    let first = streaming(&ipc);
+    let first = common::streaming(&ipc, 30);
     // `ipc.max_subscribers` (16) clients, each with its detections, labels and status.
     let mut clients = vec![first];
     while clients.len() < 16 {

@@ -266,11 +266,7 @@ fn a_class_name_the_label_table_cannot_carry_is_refused_before_training() {
         ])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out, "xtiond gen-fixture");
     let long = "nut_m8_din934_zinc_plated_from_the_second_supplier_12mm";
     for (from, to, says) in [
         ("nut", long, "limit of 47 bytes"),

@@ -225,11 +225,7 @@ fn cyclone_reads_every_field_watch_prints() {
         ])
         .output()
         .unwrap();
-    assert!(
-        set.status.success(),
-        "{}",
-        String::from_utf8_lossy(&set.stderr)
-    );
+    common::assert_ok(&set, "xtiond set");
     let (watched, status) = watch.finish(Duration::from_secs(30));
     assert!(status.success(), "watch: {status}");
     // The last frames' way through DDS, then the daemon stops.

@@ -94,14 +94,7 @@ fn slow_changes_keep_the_watchdog_on_time_and_a_change_given_up_on_never_applies
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let client = Client::builder(&ipc)
-        .wait_for_daemon(Duration::from_secs(30))
-        .connect()
-        .unwrap();
-    let t0 = Instant::now();
-    while client.wait(Duration::from_millis(200)).unwrap().is_none() {
-        assert!(t0.elapsed() < Duration::from_secs(30), "no detections");
-    }
+    let client = common::streaming(&ipc, 30);
     let flood_start = Instant::now();
     let value = format!("classify.model=\"{}\"", slow.display());
     let (sending, sent) = std::sync::mpsc::channel();

@@ -65,11 +65,7 @@ fn watch_json(ipc: &xtiond::config::IpcConfig, count: u32) -> Vec<serde_json::Va
             "20",
         ],
     );
-    assert!(
-        out.status.success(),
-        "watch failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out, "watch");
     String::from_utf8_lossy(&out.stdout)
         .lines()
         .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
@@ -100,11 +96,7 @@ fn smoke_fixture_run_watch_status_get_set() {
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
     let set = at_daemon(&ipc, &["set", "segment.cluster_tolerance=0.03"]);
-    assert!(
-        set.status.success(),
-        "{}",
-        String::from_utf8_lossy(&set.stderr)
-    );
+    common::assert_ok(&set, "xtiond set");
     let get = at_daemon(&ipc, &["get", "segment.cluster_tolerance"]);
     assert_eq!(String::from_utf8_lossy(&get.stdout).trim(), "0.03");
     let bad = at_daemon(&ipc, &["set", "segment.cluster_tolerance=0"]);
@@ -127,11 +119,7 @@ fn smoke_fixture_run_watch_status_get_set() {
                 &format!("classify.model={:?}", path.display().to_string()),
             ],
         );
-        assert!(
-            set.status.success(),
-            "{}",
-            String::from_utf8_lossy(&set.stderr)
-        );
+        common::assert_ok(&set, "xtiond set");
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
         loop {
             let s = status_json(&ipc);
@@ -155,11 +143,7 @@ fn at_daemon(ipc: &xtiond::config::IpcConfig, args: &[&str]) -> std::process::Ou
 
 fn status_json(ipc: &xtiond::config::IpcConfig) -> serde_json::Value {
     let st = at_daemon(ipc, &["status", "--json"]);
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    common::assert_ok(&st, "xtiond status");
     serde_json::from_slice(&st.stdout).unwrap()
 }
 
@@ -170,12 +154,7 @@ fn smoke_real_mosd_frames() {
     };
     let (ipc, dir) = common::isolated_ipc("smoke-mosd");
     let rec = dir.path().join("mosd.xrec");
-    let mut pcds: Vec<PathBuf> = std::fs::read_dir(&mosd)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "pcd"))
-        .collect();
-    pcds.sort();
+    let pcds = common::pcd_files(&mosd);
     let imp = xtiond()
         .arg("import")
         .args(&pcds)
@@ -183,11 +162,7 @@ fn smoke_real_mosd_frames() {
         .arg(&rec)
         .output_within(180)
         .unwrap();
-    assert!(
-        imp.status.success(),
-        "import failed: {}",
-        String::from_utf8_lossy(&imp.stderr)
-    );
+    common::assert_ok(&imp, "import");
     let _daemon = start_daemon(&rec, &ipc, dir.path());
     let frames = watch_json(&ipc, pcds.len() as u32);
     assert_eq!(frames.len(), pcds.len());

@@ -93,8 +93,7 @@ fn snapshot_of_a_recording_frame_tints_and_names_every_object() {
         .arg(&out)
         .output_within(120)
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let json = common::ok_json(&o, "xtiond snapshot");
     assert_eq!(json["frame_index"], 3);
     assert_eq!(labels_of(&json), truth_names());
     for obj in json["objects"].as_array().unwrap() {
@@ -124,13 +123,7 @@ fn snapshot_of_a_recording_frame_tints_and_names_every_object() {
 #[test]
 fn snapshot_of_a_running_daemon_shows_its_latest_frame() {
     let (ipc, _dir) = common::isolated_ipc("snap");
-    let mut cfg = Config {
-        ipc,
-        ..Config::default()
-    };
-    cfg.camera.uri = fixture("table.xrec").display().to_string();
-    cfg.camera.looping = true;
-    cfg.classify.model = Some(fixture("demo.model.json"));
+    let cfg = common::demo_config(ipc);
     let daemon = Daemon::start(cfg.clone(), Options::default()).unwrap();
     let out_dir = tempfile::tempdir().unwrap();
     let out = out_dir.path().join("live.png");
@@ -145,8 +138,7 @@ fn snapshot_of_a_running_daemon_shows_its_latest_frame() {
         .unwrap();
     daemon.stop();
     daemon.join().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let json = common::ok_json(&o, "xtiond snapshot");
     assert_eq!(labels_of(&json), truth_names());
     top_classes_are_this_frames(&json);
     // The recording loops: frame index i is recorded frame i mod 5.
@@ -205,11 +197,7 @@ fn seventeen_labels_neither_overlap_nor_leave_the_image() {
         .arg(dir.path())
         .output_within(60)
         .unwrap();
-    assert!(
-        gen.status.success(),
-        "{}",
-        String::from_utf8_lossy(&gen.stderr)
-    );
+    common::assert_ok(&gen, "xtiond gen-fixture");
     let png = dir.path().join("clutter.png");
     let o = Command::new(env!("CARGO_BIN_EXE_xtiond"))
         .args(["snapshot", "--json", "--frame", "0", "--recording"])
@@ -220,8 +208,7 @@ fn seventeen_labels_neither_overlap_nor_leave_the_image() {
         .arg(&png)
         .output_within(60)
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let j = common::ok_json(&o, "xtiond snapshot");
     let objects = j["objects"].as_array().unwrap();
     assert_eq!(objects.len(), 17, "{j}");
     let boxes: Vec<[i64; 4]> = objects

@@ -197,11 +197,7 @@ fn the_sandbox_lets_the_daemon_work() {
             .env("XTIOND_LOG", "warn")
             .output_within(120)
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        common::assert_ok(&out, "xtiond run");
         let mut all = std::fs::read_to_string(&t).unwrap();
         all.push('\n');
         std::fs::OpenOptions::new()

@@ -12,7 +12,6 @@
 //! but will not start fails the test. `CHROMIUM` / `CHROMEDRIVER` override the paths.
 
 use crate::common;
-use common::fixture;
 
 use common::http::{free_port, post_json, request, Response};
 use std::collections::BTreeSet;
@@ -20,7 +19,6 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
 
 /// Under CI (`CI=true`, as CI systems and `.ci/run` set it).
@@ -299,14 +297,7 @@ fn operator_page_in_headless_chromium() {
     };
 
     let (ipc, _dir) = common::isolated_ipc("browser");
-    let mut cfg = Config {
-        ipc,
-        ..Config::default()
-    };
-    cfg.camera.uri = fixture("table.xrec").display().to_string();
-    cfg.camera.looping = true;
-    cfg.classify.model = Some(fixture("demo.model.json"));
-    cfg.ui.listen = Some("127.0.0.1:0".into());
+    let cfg = common::page_config(ipc);
     let daemon = Daemon::start(cfg, Options::default()).unwrap();
     let page = format!("http://{}/", daemon.ui_addr().unwrap());
 
@@ -327,17 +318,7 @@ fn operator_page_in_headless_chromium() {
     assert!(title.as_str().unwrap().starts_with("xtiond"), "{title}");
 
     // The detections appear in the table, with the demo model's labels.
-    let truth: BTreeSet<String> = {
-        let v: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(fixture("table.truth.json")).unwrap())
-                .unwrap();
-        v["objects"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|o| o["name"].as_str().unwrap().to_string())
-            .collect()
-    };
+    let truth = common::truth_names();
     let labels = b.wait_for(
         "detections table",
         "return [...document.querySelectorAll('#detections tbody tr')]\

@@ -3,25 +3,17 @@
 //! pictures only while asked for, and stalled clients that cost the pipeline nothing.
 
 use crate::common;
-use common::{fixture, truth_names};
+use common::truth_names;
 
 use common::http::{get, request, Response};
 use std::collections::BTreeSet;
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
-use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
 
 fn start(tag: &str) -> (Daemon, SocketAddr, tempfile::TempDir) {
     let (ipc, dir) = common::isolated_ipc(tag);
-    let mut cfg = Config {
-        ipc,
-        ..Config::default()
-    };
-    cfg.camera.uri = fixture("table.xrec").display().to_string();
-    cfg.camera.looping = true;
-    cfg.classify.model = Some(fixture("demo.model.json"));
-    cfg.ui.listen = Some("127.0.0.1:0".into());
+    let cfg = common::page_config(ipc);
     let daemon = Daemon::start(cfg, Options::default()).unwrap();
     let addr = daemon.ui_addr().expect("ui.listen set: the page is on");
     assert!(addr.ip().is_loopback());

@@ -188,12 +188,7 @@ fn eval_json_has_the_documented_fields() {
         .arg(atwork.join("dev"))
         .output_within(180)
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = common::ok_json(&out, "xtiond eval");
     for k in ["tpr", "fpr", "unclassified", "accuracy_no_reject"] {
         assert!(v[k].as_f64().is_some(), "{k}");
     }
@@ -231,12 +226,7 @@ fn eval_predictions_say_what_an_unclassified_cloud_was_torn_between() {
         .arg(&file)
         .output_within(180)
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = common::ok_json(&out, "xtiond eval");
     let threshold = v["threshold"].as_f64().unwrap();
     let lines: Vec<serde_json::Value> = std::fs::read_to_string(&file)
         .unwrap()

@@ -3,6 +3,7 @@
 //! objects held still through the daemon's own stages, known objects still named, and model
 //! files with and without the hypothesis.
 
+use crate::common;
 use crate::common::fixture;
 use std::path::PathBuf;
 use xtiond::classify::dataset::Dataset;
@@ -169,12 +170,7 @@ fn unknown_objects_held_still_for_40_frames_are_not_named_and_known_ones_are() {
     ) else {
         return;
     };
-    let mut frames: Vec<PathBuf> = std::fs::read_dir(&mosd)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "pcd"))
-        .collect();
-    frames.sort();
+    let mut frames = common::pcd_files(&mosd);
     frames.push(pcl.join("milk_cartoon_all_small_clorox.pcd"));
     let (tracks, k) = held_still(&frames, 40);
     let known = |l: &Option<usize>| l.is_some_and(|l| l < k);

@@ -1,6 +1,7 @@
 //! The fake device plays a recording behind the `Camera` trait: as fast as the consumer takes
 //! frames or at the recorded rate, looping with monotonic indices/timestamps, or ending with
 //! `EndOfStream`.
+use crate::common;
 use std::time::{Duration, Instant};
 use xtiond::camera::{self, Camera, CameraError};
 use xtiond::config::CameraConfig;
@@ -215,12 +216,7 @@ fn a_corrupt_frame_is_counted_and_skipped_not_an_unplug() {
     let dir = tempfile::tempdir().unwrap();
     let p = make(dir.path(), 6, 30.0);
     let mut b = std::fs::read(&p).unwrap();
-    let starts: Vec<usize> = b
-        .windows(4)
-        .enumerate()
-        .filter(|(_, w)| w == b"XFRM")
-        .map(|(i, _)| i)
-        .collect();
+    let starts = common::frame_starts(&b);
     assert_eq!(starts.len(), 6);
     b[starts[3] + 40] ^= 0xFF; // inside the 4th frame's depth payload
     std::fs::write(&p, &b).unwrap();
@@ -248,12 +244,7 @@ fn damaged_framing_is_skipped_and_an_all_corrupt_recording_is_an_error() {
     let dir = tempfile::tempdir().unwrap();
     let p = make(dir.path(), 4, 30.0);
     let mut b = std::fs::read(&p).unwrap();
-    let starts: Vec<usize> = b
-        .windows(4)
-        .enumerate()
-        .filter(|(_, w)| w == b"XFRM")
-        .map(|(i, _)| i)
-        .collect();
+    let starts = common::frame_starts(&b);
     b[starts[1]] = b'Y';
     b[starts[1] + 30] ^= 0x55; // and its length field
     std::fs::write(&p, &b).unwrap();

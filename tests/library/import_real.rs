@@ -1,5 +1,6 @@
 //! The real organized frames import: all 12 mOSD frames (with their labels) and the PCL
 //! tutorial scene (stored y-up/z-negative, mirrored on import).
+use crate::common;
 use xtiond::formats::datasets::dataset;
 use xtiond::formats::import::{self, ImportOptions};
 use xtiond::formats::pcd;
@@ -14,12 +15,7 @@ fn near(a: f32, b: f32, tol: f32) -> bool {
 #[test]
 fn all_mosd_frames_import_with_fitted_intrinsics_and_labels() {
     let Some(dir) = dataset("mosd") else { return };
-    let mut inputs: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "pcd"))
-        .collect();
-    inputs.sort();
+    let inputs = common::pcd_files(&dir);
     assert_eq!(inputs.len(), 12);
     let out = tempfile::tempdir().unwrap();
     let rec = out.path().join("mosd.xrec");

@@ -1,5 +1,6 @@
 //! The real PCD files in ../shared parse: mOSD (binary_compressed, label x y z rgba), the PCL
 //! tutorial scene and a sample of the atwork object clouds (ascii x y z rgb).
+use crate::common;
 use xtiond::formats::datasets::dataset;
 use xtiond::formats::pcd;
 use xtiond::PointCloud;
@@ -11,12 +12,7 @@ fn nan_count(c: &PointCloud) -> usize {
 #[test]
 fn mosd_frames_parse_with_labels_and_nans() {
     let Some(dir) = dataset("mosd") else { return };
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "pcd"))
-        .collect();
-    files.sort();
+    let files = common::pcd_files(&dir);
     assert_eq!(files.len(), 12, "the README promises 12 mOSD frames");
     // Parse a few fully (debug build: keep it quick), check all of them open with a header.
     for (k, f) in files.iter().enumerate() {
@@ -103,12 +99,7 @@ fn atwork_sample_parses() {
         classes.sort();
         assert_eq!(classes.len(), 15, "{split}: 15 classes");
         for class in classes {
-            let mut files: Vec<_> = std::fs::read_dir(&class)
-                .unwrap()
-                .map(|e| e.unwrap().path())
-                .filter(|p| p.extension().is_some_and(|e| e == "pcd"))
-                .collect();
-            files.sort();
+            let files = common::pcd_files(&class);
             // Two files per class and split: a sample, but every class.
             for f in files.iter().step_by(files.len().max(2) / 2).take(2) {
                 let file = pcd::read_file(f).unwrap_or_else(|e| panic!("{e}"));

@@ -2,6 +2,7 @@
 //! rule of the PCL baseline (plus `over1` and the overlap P/R/F), for both segmentation
 //! methods, plus the pcl-scenes milk frame (stored y-up, z-negative).
 
+use crate::common;
 use xtiond::config::{SegmentConfig, SegmentMethod};
 use xtiond::formats::datasets::dataset;
 use xtiond::pipeline::quality::{score, Quality};
@@ -40,12 +41,7 @@ const ORGANIZED_MOSD_TEST: Floor = Floor {
 /// Segment every frame of `set` and score it; None (and a SKIP line) without ../shared.
 fn score_set(set: &str, cfg: &SegmentConfig) -> Option<Quality> {
     let dir = dataset(set)?;
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "pcd"))
-        .collect();
-    files.sort();
+    let files = common::pcd_files(&dir);
     assert!(!files.is_empty(), "no PCD frames in {}", dir.display());
     let mut seg = Segmenter::new(cfg).unwrap();
     seg.set_label_image(true);

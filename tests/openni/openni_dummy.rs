@@ -288,11 +288,7 @@ fn probe_binary_prints_the_expected_json() {
         .args(["probe", "--device", "Dummy", "--frames", "5", "--json"])
         .output_within(180)
         .expect("runs xtiond");
-    assert!(
-        out.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out, "xtiond probe");
     let stdout = String::from_utf8(out.stdout).unwrap();
     let lines: Vec<&str> = stdout.lines().collect();
     assert_eq!(lines.len(), 1, "exactly one JSON object: {stdout}");
@@ -331,12 +327,7 @@ fn probe_binary_prints_the_expected_json() {
         .args(["probe", "--list", "--json"])
         .output_within(180)
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = common::ok_json(&out, "xtiond probe");
     let list = v.as_array().expect("a JSON array");
     assert!(list
         .iter()

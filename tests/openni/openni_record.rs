@@ -38,11 +38,7 @@ fn record_dummy_to_oni_creates_a_file_whose_playback_fails_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let oni = dir.path().join("dummy.oni");
     let out = record_dummy(8, &oni);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out, "xtiond record");
     let len = std::fs::metadata(&oni).expect("file created").len();
     // 8+ pairs of 320x240 depth (150 KB) + colour (225 KB), stored losslessly-compressed;
     // the Dummy frames are mostly zeros, yet every frame record is there.
@@ -100,11 +96,7 @@ fn record_dummy_to_xrec_and_probe_it() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("dummy.xrec");
     let out = record_dummy(12, &rec);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out, "xtiond record");
 
     let mut r = RecordingReader::open(&rec).expect("valid recording");
     let h = r.header().clone();
@@ -138,12 +130,7 @@ fn record_dummy_to_xrec_and_probe_it() {
         "12",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = common::ok_json(&out, "xtiond probe");
     assert_eq!(v["frames"], 12);
     assert_eq!(v["depth"]["width"], 320);
     assert_eq!(v["monotonic"], true);
