@@ -252,3 +252,54 @@ pub fn streaming(ipc: &IpcConfig, secs: u64) -> xtiond_client::client::Client {
     }
     c
 }
+
+/// Every frame the pipeline took in was processed, dropped or counted as failed.
+pub fn assert_accounted(r: &xtiond::daemon::Report) {
+    assert_eq!(
+        r.frames_in,
+        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed,
+        "accounting: {r:?}"
+    );
+}
+
+/// Wait until the daemon has drained its camera, failing with `what` and its report once
+/// `secs` have passed since `since`.
+pub fn wait_drained(
+    daemon: &xtiond::daemon::Daemon,
+    since: std::time::Instant,
+    secs: u64,
+    what: &str,
+) {
+    while !daemon.drained() {
+        assert!(
+            since.elapsed() < std::time::Duration::from_secs(secs),
+            "{what}: {:?}",
+            daemon.report()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// The daemon on `cfg`, ending after `frames` frames from the camera.
+pub fn start_for(cfg: xtiond::config::Config, frames: u64) -> xtiond::daemon::Daemon {
+    let options = xtiond::daemon::Options {
+        max_frames: Some(frames),
+        systemd: false,
+    };
+    xtiond::daemon::Daemon::start(cfg, options).unwrap()
+}
+
+/// [`wait_drained`] (within `secs` from now), then the daemon's report, which must count
+/// `frames` frames in and every one of them accounted for.
+pub fn drained_report(
+    daemon: xtiond::daemon::Daemon,
+    secs: u64,
+    what: &str,
+    frames: u64,
+) -> xtiond::daemon::Report {
+    wait_drained(&daemon, std::time::Instant::now(), secs, what);
+    let r = daemon.join().unwrap();
+    assert_eq!(r.frames_in, frames);
+    assert_accounted(&r);
+    r
+}

@@ -695,10 +695,10 @@ fn misuse_gives_codes_and_messages_not_crashes() {
     expect("refused_set", "XTIOND_ERR_REFUSED", "classify.threshold");
     expect("empty_set", "XTIOND_ERR_ARGUMENT", "empty");
     expect("bad_utf8", "XTIOND_ERR_UTF8", "key is not UTF-8");
+    assert_eq!(line("bad_config_out"), "bad_config_out NULL", "{text}");
     expect("zero_silence", "XTIOND_ERR_ARGUMENT", "silence_ms");
     expect("null_out", "XTIOND_ERR_NULL", "out is NULL");
     expect("bad_config", "XTIOND_ERR_CONFIG", "prefx");
-    assert_eq!(line("bad_config_out"), "bad_config_out NULL", "{text}");
     expect("not_running", "XTIOND_ERR_NOT_RUNNING", "nobody-here/");
     expect("config_zero", "XTIOND_ERR_CONFIG", "character device");
     expect("config_fifo", "XTIOND_ERR_CONFIG", "FIFO");
@@ -708,13 +708,13 @@ fn misuse_gives_codes_and_messages_not_crashes() {
         "{config_ms} ms for /dev/zero and a FIFO"
     );
     expect("missing_root", "XTIOND_ERR_NOT_RUNNING", &ipc.prefix);
+    expect("empty_root", "XTIOND_ERR_ARGUMENT", "ipc_root is empty");
+    expect("status", "XTIOND_OK", "");
     assert!(
         !missing.exists(),
         "the client created {}",
         missing.display()
     );
-    expect("empty_root", "XTIOND_ERR_ARGUMENT", "ipc_root is empty");
-    expect("status", "XTIOND_OK", "");
     expect("status_0", "XTIOND_OK", "");
     expect("get_0", "XTIOND_ERR_ARGUMENT", "timeout_ms is 0");
     expect("set_0", "XTIOND_ERR_ARGUMENT", "nothing sent");

@@ -5,7 +5,7 @@
 
 use crate::common;
 
-use super::daemon_process::{model_classes, write_config, DaemonProcess};
+use super::daemon_process::{model_classes, spawn_demo};
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::process::Command;
@@ -102,9 +102,7 @@ fn hello_controller_prints_detections_with_label_names() {
         );
         return;
     };
-    let (ipc, dir) = common::isolated_ipc("hello");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
+    let (ipc, _dir, _cfg, daemon) = spawn_demo("hello");
     use common::OutputWithin;
     let out = Command::new(exe)
         .args([

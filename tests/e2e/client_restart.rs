@@ -9,10 +9,10 @@
 
 use crate::common;
 
-use super::daemon_process::{model_classes, write_config, DaemonProcess, FIXTURES};
+use super::daemon_process::{model_classes, spawn_demo, write_config, DaemonProcess};
 use std::process::Command;
 use std::time::{Duration, Instant};
-use xtiond::config::Config;
+
 use xtiond::daemon::{Daemon, Options};
 use xtiond_client::client::{Client, DaemonState, Event, GoneReason};
 
@@ -25,9 +25,7 @@ fn wall_ns() -> u64 {
 
 #[test]
 fn a_client_receives_again_within_1_s_of_a_restarted_daemons_first_frame() {
-    let (ipc, dir) = common::isolated_ipc("restart");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let mut first = DaemonProcess::spawn(&cfg);
+    let (ipc, _dir, cfg, mut first) = spawn_demo("restart");
     let client = Client::builder(&ipc)
         .wait_for_daemon(Duration::from_secs(20))
         .connect()
@@ -92,13 +90,7 @@ fn a_client_receives_again_within_1_s_of_a_restarted_daemons_first_frame() {
 #[test]
 fn labels_arrive_before_or_with_the_first_detections() {
     let (ipc, _dir) = common::isolated_ipc("labels-first");
-    let mut cfg = Config {
-        ipc: ipc.clone(),
-        ..Config::default()
-    };
-    cfg.camera.uri = format!("{FIXTURES}/table.xrec");
-    cfg.classify.model = Some(format!("{FIXTURES}/demo.model.json").into());
-    let daemon = Daemon::start(cfg, Options::default()).unwrap();
+    let daemon = Daemon::start(common::demo_config(ipc.clone()), Options::default()).unwrap();
     // Clients connecting at all sorts of moments: right at start, then between frames.
     for i in 0..12 {
         let client = Client::builder(&ipc)
@@ -131,13 +123,7 @@ fn labels_arrive_before_or_with_the_first_detections() {
 #[test]
 fn watch_never_prints_an_unresolved_label() {
     let (ipc, _dir) = common::isolated_ipc("watch-labels");
-    let mut cfg = Config {
-        ipc: ipc.clone(),
-        ..Config::default()
-    };
-    cfg.camera.uri = format!("{FIXTURES}/table.xrec");
-    cfg.classify.model = Some(format!("{FIXTURES}/demo.model.json").into());
-    let daemon = Daemon::start(cfg, Options::default()).unwrap();
+    let daemon = Daemon::start(common::demo_config(ipc.clone()), Options::default()).unwrap();
     use common::OutputWithin;
     for run in 0..4 {
         let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
@@ -191,6 +177,27 @@ fn until_classified(client: &Client, what: &str) {
     }
 }
 
+/// A client that calls the daemon gone after `silence`, once the daemon is classifying.
+fn classifying_client(ipc: &xtiond::config::IpcConfig, silence: Duration, what: &str) -> Client {
+    let client = Client::builder(ipc)
+        .silence(silence)
+        .wait_for_daemon(Duration::from_secs(20))
+        .connect()
+        .unwrap();
+    until_classified(&client, what);
+    client
+}
+
+/// The next event other than detections, within `timeout` of each event.
+fn next_non_detections(client: &Client, what: &str, timeout: Duration) -> Event {
+    loop {
+        match next_event(client, what, timeout) {
+            Event::Detections(_) => continue,
+            e => break e,
+        }
+    }
+}
+
 #[test]
 fn a_killed_daemon_is_gone_at_once_and_a_new_one_followed_with_its_own_labels() {
     let (ipc, dir) = common::isolated_ipc("gone-died");
@@ -200,12 +207,7 @@ fn a_killed_daemon_is_gone_at_once_and_a_new_one_followed_with_its_own_labels() 
     let first = DaemonProcess::spawn(&demo);
     // A silence long enough that only iceoryx2's view of the dead process can be the reason.
     let silence = Duration::from_secs(5);
-    let client = Client::builder(&ipc)
-        .silence(silence)
-        .wait_for_daemon(Duration::from_secs(20))
-        .connect()
-        .unwrap();
-    until_classified(&client, "first daemon");
+    let client = classifying_client(&ipc, silence, "first daemon");
     assert_eq!(client.labels(), model_classes("demo.model.json"));
     assert_eq!(
         client.status(Duration::from_secs(5)).unwrap().pid,
@@ -215,12 +217,7 @@ fn a_killed_daemon_is_gone_at_once_and_a_new_one_followed_with_its_own_labels() 
     let first_pid = first.pid();
     first.kill9();
     let killed = Instant::now();
-    let gone = loop {
-        match next_event(&client, "gone", silence + Duration::from_secs(2)) {
-            Event::Detections(_) => continue,
-            e => break e,
-        }
-    };
+    let gone = next_non_detections(&client, "gone", silence + Duration::from_secs(2));
     let after = killed.elapsed();
     eprintln!("gone {after:?} after the SIGKILL: {gone:?}");
     assert!(
@@ -278,27 +275,15 @@ fn a_killed_daemon_is_gone_at_once_and_a_new_one_followed_with_its_own_labels() 
 
 #[test]
 fn a_stopped_daemon_is_gone_after_the_silence_and_back_when_it_continues() {
-    let (ipc, dir) = common::isolated_ipc("gone-silent");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
+    let (ipc, _dir, _cfg, daemon) = spawn_demo("gone-silent");
     let silence = Duration::from_millis(1500);
-    let client = Client::builder(&ipc)
-        .silence(silence)
-        .wait_for_daemon(Duration::from_secs(20))
-        .connect()
-        .unwrap();
-    until_classified(&client, "daemon");
+    let client = classifying_client(&ipc, silence, "daemon");
     // Drain what is queued, then stop the daemon (its process stays alive: only the silence
     // can tell).
     while client.next(Duration::ZERO).unwrap().is_some() {}
     daemon.signal(libc::SIGSTOP);
     let stopped = Instant::now();
-    let gone = loop {
-        match next_event(&client, "gone", silence + Duration::from_secs(3)) {
-            Event::Detections(_) => continue,
-            e => break e,
-        }
-    };
+    let gone = next_non_detections(&client, "gone", silence + Duration::from_secs(3));
     let after = stopped.elapsed();
     eprintln!("gone {after:?} after the SIGSTOP: {gone:?}");
     let Event::Gone { reason, silent_for } = gone else {
@@ -333,25 +318,13 @@ fn a_stopped_daemon_is_gone_after_the_silence_and_back_when_it_continues() {
 
 #[test]
 fn a_terminated_daemon_is_gone_at_once() {
-    let (ipc, dir) = common::isolated_ipc("gone-stopped");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
+    let (ipc, _dir, _cfg, daemon) = spawn_demo("gone-stopped");
     let silence = Duration::from_secs(5);
-    let client = Client::builder(&ipc)
-        .silence(silence)
-        .wait_for_daemon(Duration::from_secs(20))
-        .connect()
-        .unwrap();
-    until_classified(&client, "daemon");
+    let client = classifying_client(&ipc, silence, "daemon");
     daemon.signal(libc::SIGTERM);
     assert!(daemon.wait(Duration::from_secs(10)).success());
     let exited = Instant::now();
-    let gone = loop {
-        match next_event(&client, "gone", silence + Duration::from_secs(2)) {
-            Event::Detections(_) => continue,
-            e => break e,
-        }
-    };
+    let gone = next_non_detections(&client, "gone", silence + Duration::from_secs(2));
     let after = exited.elapsed();
     eprintln!("gone {after:?} after the daemon exited: {gone:?}");
     assert!(

@@ -107,6 +107,37 @@ fn wait_for(daemon: &Daemon, secs: u64, what: &str, done: impl Fn(&Report) -> bo
     }
 }
 
+/// The daemon on `cfg` watched by a client until `done(report)` (within `secs`), then stopped:
+/// the client's frame indices and statuses, and the daemon's report.
+fn observe_until(
+    cfg: Config,
+    secs: u64,
+    what: &str,
+    done: impl Fn(&Report) -> bool,
+) -> (Vec<u64>, Vec<Status>, Report) {
+    let ipc = cfg.ipc.clone();
+    let daemon = Daemon::start(cfg, Options::default()).unwrap();
+    let obs = Observer::start(&ipc);
+    wait_for(&daemon, secs, what, done);
+    daemon.stop();
+    let (indices, statuses) = obs.finish();
+    (indices, statuses, daemon.join().unwrap())
+}
+
+/// The daemon on `cfg` for `frames` frames watched by a client until it has drained them
+/// (within 60 s), as [`observe_until`].
+fn observe_frames(cfg: Config, frames: u64) -> (Vec<u64>, Vec<Status>, Report) {
+    let ipc = cfg.ipc.clone();
+    let daemon = common::start_for(cfg, frames);
+    let obs = Observer::start(&ipc);
+    wait_for(&daemon, 60, &format!("{frames} frames"), |_| {
+        daemon.drained()
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    let (indices, statuses) = obs.finish();
+    (indices, statuses, daemon.join().unwrap())
+}
+
 /// Detections' frame indices only increase; every status satisfies the accounting: exactly
 /// for what the camera produced, and for the pipeline up to the frames in flight (in its
 /// queue, being processed, or overwritten in the queue and not yet noticed: a gap in the
@@ -150,19 +181,7 @@ fn hundred_unplug_replug_cycles_are_each_recovered() {
     let mut cfg = config(&ipc, fixture("disconnect_every=1"));
     cfg.camera.reconnect_interval_ms = 30;
     cfg.camera.reconnect_max_ms = 30;
-    let daemon = Daemon::start(
-        cfg,
-        Options {
-            max_frames: Some(101),
-            systemd: false,
-        },
-    )
-    .unwrap();
-    let obs = Observer::start(&ipc);
-    wait_for(&daemon, 60, "101 frames", |_| daemon.drained());
-    std::thread::sleep(Duration::from_millis(300));
-    let (indices, statuses) = obs.finish();
-    let r = daemon.join().unwrap();
+    let (indices, statuses, r) = observe_frames(cfg, 101);
     assert_eq!(r.frames_in, 101, "{r:?}");
     assert_eq!(r.reconnects, 100, "each unplug recovered: {r:?}");
     check(&indices, &statuses, &r);
@@ -180,15 +199,10 @@ fn a_stall_is_detected_and_recovered() {
     // Frame 10 comes 1.2 s late; after 0.5 s without a frame the camera counts as stalled.
     let mut cfg = config(&ipc, fixture("stall_every=10&stall_ms=1200"));
     cfg.camera.grab_timeout_ms = 500;
-    let daemon = Daemon::start(cfg, Options::default()).unwrap();
-    let obs = Observer::start(&ipc);
     // Frames 10 and 20 stall; wait until streaming goes on after the first.
-    wait_for(&daemon, 30, "2 stalls and 15 frames", |r| {
+    let (indices, statuses, r) = observe_until(cfg, 30, "2 stalls and 15 frames", |r| {
         r.stalls >= 2 && r.frames_in >= 15
     });
-    daemon.stop();
-    let (indices, statuses) = obs.finish();
-    let r = daemon.join().unwrap();
     // 1.2 s of stall = 2 timeouts of 0.5 s, and no reopen (that takes 3 in a row).
     assert!(r.stalls >= 2, "{r:?}");
     assert_eq!(r.reconnects, 0, "{r:?}");
@@ -214,14 +228,9 @@ fn a_wedged_camera_is_reopened() {
     let mut cfg = config(&ipc, fixture("stall_every=5&stall_ms=100000"));
     cfg.camera.grab_timeout_ms = 300;
     cfg.camera.reconnect_interval_ms = 10;
-    let daemon = Daemon::start(cfg, Options::default()).unwrap();
-    let obs = Observer::start(&ipc);
-    wait_for(&daemon, 30, "a reopen and 6 frames", |r| {
+    let (indices, statuses, r) = observe_until(cfg, 30, "a reopen and 6 frames", |r| {
         r.reconnects >= 1 && r.frames_in >= 6
     });
-    daemon.stop();
-    let (indices, statuses) = obs.finish();
-    let r = daemon.join().unwrap();
     assert!(r.stalls >= 3, "{r:?}");
     check(&indices, &statuses, &r);
 }
@@ -230,19 +239,7 @@ fn a_wedged_camera_is_reopened() {
 fn corrupt_and_dropped_frames_are_counted_and_every_frame_accounted_for() {
     let (ipc, _dir) = common::isolated_ipc("corrupt");
     let cfg = config(&ipc, fixture("corrupt_every=4&drop_every=5"));
-    let daemon = Daemon::start(
-        cfg,
-        Options {
-            max_frames: Some(45),
-            systemd: false,
-        },
-    )
-    .unwrap();
-    let obs = Observer::start(&ipc);
-    wait_for(&daemon, 60, "45 frames", |_| daemon.drained());
-    std::thread::sleep(Duration::from_millis(300));
-    let (indices, statuses) = obs.finish();
-    let r = daemon.join().unwrap();
+    let (indices, statuses, r) = observe_frames(cfg, 45);
     assert_eq!(r.frames_in, 45);
     // Produced frames 4, 8, ... are corrupt; 5, 10, 15, (20 is corrupt), ... dropped.
     let p = r.frames_produced();
@@ -267,14 +264,9 @@ fn a_device_that_stays_away_is_retried_with_growing_delays() {
     let mut cfg = config(&ipc, fixture("disconnect_every=3&unplugged_ms=1500"));
     cfg.camera.reconnect_interval_ms = 50;
     cfg.camera.reconnect_max_ms = 400;
-    let daemon = Daemon::start(cfg, Options::default()).unwrap();
-    let obs = Observer::start(&ipc);
-    wait_for(&daemon, 30, "the camera back", |r| {
+    let (indices, statuses, r) = observe_until(cfg, 30, "the camera back", |r| {
         r.reconnects >= 1 && r.frames_in >= 4
     });
-    daemon.stop();
-    let (indices, statuses) = obs.finish();
-    let r = daemon.join().unwrap();
     let delays: Vec<u32> = statuses
         .iter()
         .filter(|s| s.state() == DeviceState::Disconnected)

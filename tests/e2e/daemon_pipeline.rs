@@ -32,14 +32,7 @@ fn fixture_objects_arrive_at_a_subscriber_in_another_thread() {
     let (cfg, _dir) = config("e2e");
     let expected = fixture_object_count();
     assert!(expected >= 2, "the fixture should hold several objects");
-    let daemon = Daemon::start(
-        cfg.clone(),
-        Options {
-            max_frames: Some(40),
-            systemd: false,
-        },
-    )
-    .unwrap();
+    let daemon = common::start_for(cfg.clone(), 40);
     let ipc = cfg.ipc.clone();
     let reader = std::thread::spawn(move || {
         let client = Client::builder(&ipc)
@@ -93,11 +86,7 @@ fn fixture_objects_arrive_at_a_subscriber_in_another_thread() {
     }
     let r = daemon.join().unwrap();
     assert_eq!(r.frames_in, 40);
-    assert_eq!(
-        r.frames_in,
-        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed,
-        "{r:?}"
-    );
+    common::assert_accounted(&r);
     assert_eq!(r.frames_failed, 0);
 }
 
@@ -196,14 +185,7 @@ fn a_camera_that_appears_late_is_picked_up() {
     let late = dir.path().join("late.xrec");
     cfg.camera.uri = late.display().to_string();
     cfg.camera.reconnect_interval_ms = 50;
-    let daemon = Daemon::start(
-        cfg.clone(),
-        Options {
-            max_frames: Some(10),
-            systemd: false,
-        },
-    )
-    .unwrap();
+    let daemon = common::start_for(cfg.clone(), 10);
     std::thread::sleep(Duration::from_millis(300));
     assert_eq!(daemon.report().frames_in, 0);
     assert!(
@@ -212,21 +194,7 @@ fn a_camera_that_appears_late_is_picked_up() {
         daemon.report()
     );
     std::fs::copy(fixture("table.xrec"), &late).unwrap();
-    let deadline = std::time::Instant::now() + Duration::from_secs(20);
-    while !daemon.drained() {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "never streamed: {:?}",
-            daemon.report()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let r = daemon.join().unwrap();
-    assert_eq!(r.frames_in, 10);
-    assert_eq!(
-        r.frames_in,
-        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed
-    );
+    common::drained_report(daemon, 20, "never streamed", 10);
 }
 
 #[test]
@@ -243,14 +211,7 @@ fn demo_model_names_every_fixture_object() {
         .map(|o| o["name"].as_str().unwrap().to_string())
         .collect();
     expected.sort();
-    let daemon = Daemon::start(
-        cfg.clone(),
-        Options {
-            max_frames: Some(15),
-            systemd: false,
-        },
-    )
-    .unwrap();
+    let daemon = common::start_for(cfg.clone(), 15);
     let client = Client::builder(&cfg.ipc)
         .wait_for_daemon(Duration::from_secs(5))
         .connect()
@@ -330,14 +291,7 @@ fn a_second_daemon_on_the_same_prefix_is_refused_by_name() {
     let r = first.join().unwrap();
     assert_eq!(r.frames_failed, 0);
     // Once it has stopped, the prefix is free again.
-    let again = Daemon::start(
-        cfg,
-        Options {
-            max_frames: Some(5),
-            systemd: false,
-        },
-    )
-    .unwrap();
+    let again = common::start_for(cfg, 5);
     let r = again.join().unwrap();
     assert_eq!(r.frames_in, 5);
 }

@@ -27,6 +27,16 @@ pub fn write_config(dir: &Path, ipc: &IpcConfig, model: &str) -> PathBuf {
     path
 }
 
+/// A daemon process of its own (iceoryx2 root and prefix named after `tag`) playing the demo
+/// recording with the demo model: its IPC setup, the folder holding its configuration file,
+/// that file, and the process.
+pub fn spawn_demo(tag: &str) -> (IpcConfig, tempfile::TempDir, PathBuf, DaemonProcess) {
+    let (ipc, dir) = crate::common::isolated_ipc(tag);
+    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    let daemon = DaemonProcess::spawn(&cfg);
+    (ipc, dir, cfg, daemon)
+}
+
 /// `xtiond run --config FILE` as a child process, killed (SIGKILL) when dropped.
 pub struct DaemonProcess(Child);
 
@@ -205,12 +215,11 @@ pub fn model_classes(model: &str) -> Vec<String> {
 
 /// Play the daemon for a client process: publish detections at about 30 Hz (`fill(i, d)` for
 /// the i-th message, and the label table kept reachable for late subscribers) until `child`
-/// exits; its output. Fails the test if it runs longer than `limit`.
+/// exits; its output. Fails the test if it runs longer than 30 s.
 pub fn publish_until_exit(
     child: Child,
     det: &xtiond_client::transport::detections::DetectionsPublisher,
     labels: &xtiond_client::transport::labels::LabelsPublisher,
-    limit: Duration,
     mut fill: impl FnMut(u64, &mut xtiond_client::transport::detections::Detections),
 ) -> std::process::Output {
     use std::sync::atomic::{AtomicBool, Ordering};
@@ -221,6 +230,7 @@ pub fn publish_until_exit(
         d2.store(true, Ordering::SeqCst);
         o
     });
+    let limit = Duration::from_secs(30);
     let deadline = Instant::now() + limit;
     let mut i = 0u64;
     while !done.load(Ordering::SeqCst) {

@@ -19,14 +19,7 @@ fn eight_clients_one_slow_one_killed() {
     // A short queue absorbs scheduling hiccups of a loaded CI machine; drops are still counted.
     cfg.ipc.frame_buffer = 4;
     let frames = 90u64;
-    let daemon = Daemon::start(
-        cfg,
-        Options {
-            max_frames: Some(frames),
-            systemd: false,
-        },
-    )
-    .unwrap();
+    let daemon = common::start_for(cfg, frames);
     let started = Instant::now();
     let stop = Arc::new(AtomicBool::new(false));
     let mut readers = Vec::new();
@@ -58,14 +51,7 @@ fn eight_clients_one_slow_one_killed() {
     // SAFETY: kill(2) on our own child's pid.
     unsafe { libc::kill(victim.id() as i32, libc::SIGKILL) };
     let _ = victim.wait();
-    while !daemon.drained() {
-        assert!(
-            started.elapsed() < Duration::from_secs(30),
-            "daemon stalled: {:?}",
-            daemon.report()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    common::wait_drained(&daemon, started, 30, "daemon stalled");
     let elapsed = started.elapsed().as_secs_f64();
     // A client connecting after the kill still works (dead node cleaned up).
     let late = Client::builder(&ipc).connect().unwrap();
@@ -76,11 +62,7 @@ fn eight_clients_one_slow_one_killed() {
     }
     let r = daemon.join().unwrap();
     assert_eq!(r.frames_in, frames);
-    assert_eq!(
-        r.frames_in,
-        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed,
-        "accounting: {r:?}"
-    );
+    common::assert_accounted(&r);
     assert_eq!(r.frames_failed, 0);
     // Rates: at 30 fps input, 90 frames take ~3 s; the clients must not slow the grab thread
     // down (no back-pressure from any client), and the pipeline keeps publishing. (The

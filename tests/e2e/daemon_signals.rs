@@ -45,28 +45,21 @@ fn signal(child: &Child, sig: i32) {
 
 /// Wait for the child to exit; the time it took and its stderr.
 fn wait_exit(mut child: Child, limit: Duration) -> (Duration, std::process::ExitStatus, String) {
+    let stderr = |child: &mut Child| {
+        let mut err = String::new();
+        let mut pipe = child.stderr.take().unwrap();
+        pipe.read_to_string(&mut err).unwrap();
+        err
+    };
     let t0 = Instant::now();
     loop {
         if let Some(st) = child.try_wait().unwrap() {
-            let mut err = String::new();
-            child
-                .stderr
-                .take()
-                .unwrap()
-                .read_to_string(&mut err)
-                .unwrap();
-            return (t0.elapsed(), st, err);
+            return (t0.elapsed(), st, stderr(&mut child));
         }
         if t0.elapsed() > limit {
             let _ = child.kill();
             let _ = child.wait();
-            let mut err = String::new();
-            child
-                .stderr
-                .take()
-                .unwrap()
-                .read_to_string(&mut err)
-                .unwrap();
+            let err = stderr(&mut child);
             panic!("still running after {limit:?}; stderr:\n{err}");
         }
         std::thread::sleep(Duration::from_millis(5));
@@ -162,6 +155,23 @@ fn sighup_reloads_and_a_bad_file_keeps_the_old_config() {
         );
         std::thread::sleep(Duration::from_millis(20));
     };
+    // The first status naming `says` (within 10 s), which must still have version v1.
+    let refused = |says: &str| {
+        let t0 = Instant::now();
+        loop {
+            let s = client.status(Duration::from_secs(2)).unwrap();
+            if s.last_error().contains(says) {
+                assert_eq!(s.config_version, v1, "a refused reload changed the config");
+                break s;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(10),
+                "no refusal naming {says}: {}",
+                s.last_error()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
     // Bad files: refused, the old value stays, status says why.
     for (bad, says) in [
         (
@@ -191,25 +201,12 @@ fn sighup_reloads_and_a_bad_file_keeps_the_old_config() {
     ] {
         write_config(&cfg, &ipc, &camera, bad);
         signal(&child, libc::SIGHUP);
-        let t0 = Instant::now();
-        loop {
-            let s = client.status(Duration::from_secs(2)).unwrap();
-            if s.last_error().contains(says) {
-                assert!(
-                    s.last_error().contains("reload refused"),
-                    "{}",
-                    s.last_error()
-                );
-                assert_eq!(s.config_version, v1, "a refused reload changed the config");
-                break;
-            }
-            assert!(
-                t0.elapsed() < Duration::from_secs(10),
-                "no refusal naming {says}: {}",
-                s.last_error()
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        let s = refused(says);
+        assert!(
+            s.last_error().contains("reload refused"),
+            "{}",
+            s.last_error()
+        );
         assert_eq!(get("segment.voxel_leaf"), "0.006");
     }
     // An empty file, and a file with another camera: refused, by name.
@@ -226,20 +223,7 @@ fn sighup_reloads_and_a_bad_file_keeps_the_old_config() {
             Some(c) => write_config(&cfg, &ipc, c, "[segment]\nvoxel_leaf = 0.006\n"),
         }
         signal(&child, libc::SIGHUP);
-        let t0 = Instant::now();
-        loop {
-            let s = client.status(Duration::from_secs(2)).unwrap();
-            if s.last_error().contains(says) {
-                assert_eq!(s.config_version, v1, "a refused reload changed the config");
-                break;
-            }
-            assert!(
-                t0.elapsed() < Duration::from_secs(10),
-                "no refusal naming {says}: {}",
-                s.last_error()
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        refused(says);
         assert_eq!(get("segment.voxel_leaf"), "0.006");
         assert_eq!(get("camera.uri"), format!("{camera_uri:?}"));
     }

@@ -8,7 +8,7 @@ use crate::common;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use xtiond::daemon::{Daemon, Options};
+
 use xtiond_client::transport::frames::FrameSubscriber;
 
 #[test]
@@ -16,14 +16,7 @@ fn frame_hoarders_cannot_starve_the_daemon() {
     let (ipc, _dir) = common::isolated_ipc("hoard");
     let cfg = common::live_fixture_config(&ipc);
     let frames = 90u64;
-    let daemon = Daemon::start(
-        cfg.clone(),
-        Options {
-            max_frames: Some(frames),
-            systemd: false,
-        },
-    )
-    .unwrap();
+    let daemon = common::start_for(cfg.clone(), frames);
     let started = Instant::now();
     // Every subscriber slot but the pipeline's own and one spare.
     let hoarders = ipc.max_subscribers - 2;
@@ -83,14 +76,12 @@ fn frame_hoarders_cannot_starve_the_daemon() {
         "the late reader got {fresh} frames while the hoarders held theirs"
     );
     drop(late);
-    while !daemon.drained() {
-        assert!(
-            started.elapsed() < Duration::from_secs(40),
-            "daemon stalled with {hoarders} hoarders: {:?}",
-            daemon.report()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    common::wait_drained(
+        &daemon,
+        started,
+        40,
+        &format!("daemon stalled with {hoarders} hoarders"),
+    );
     let elapsed = started.elapsed().as_secs_f64();
     let held: usize = held_total.load(Ordering::SeqCst);
     stop.store(true, Ordering::SeqCst);
@@ -102,11 +93,7 @@ fn frame_hoarders_cannot_starve_the_daemon() {
     );
     assert!(held > hoarders * cfg.ipc.frame_buffer, "held {held}");
     assert_eq!(r.frames_in, frames, "{r:?}");
-    assert_eq!(
-        r.frames_in,
-        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed,
-        "accounting: {r:?}"
-    );
+    common::assert_accounted(&r);
     assert_eq!(r.frames_failed, 0, "{r:?}");
     let input = r.frames_in as f64 / elapsed;
     assert!(

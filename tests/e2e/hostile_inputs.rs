@@ -168,22 +168,16 @@ fn watch_prints_hostile_label_names_escaped() {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        let out = crate::daemon_process::publish_until_exit(
-            child,
-            &det,
-            &labels,
-            Duration::from_secs(30),
-            |i, d| {
-                d.sequence = i;
-                d.frame_index = i;
-                d.labels_version = 1;
-                d.num_objects = 1;
-                d.objects[0].track_id = 1;
-                d.objects[0].label_id = 0;
-                d.objects[0].probability = 0.9;
-                d.objects[0].passes = 3;
-            },
-        );
+        let out = crate::daemon_process::publish_until_exit(child, &det, &labels, |i, d| {
+            d.sequence = i;
+            d.frame_index = i;
+            d.labels_version = 1;
+            d.num_objects = 1;
+            d.objects[0].track_id = 1;
+            d.objects[0].label_id = 0;
+            d.objects[0].probability = 0.9;
+            d.objects[0].passes = 3;
+        });
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(
             out.status.success(),

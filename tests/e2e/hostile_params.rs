@@ -7,7 +7,7 @@
 
 use crate::common;
 use crate::common::Answered;
-use crate::daemon_process::{write_config, DaemonProcess, FIXTURES};
+use crate::daemon_process::{spawn_demo, write_config, DaemonProcess, FIXTURES};
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -67,9 +67,7 @@ fn hostile_model_paths(dir: &Path) -> Vec<(PathBuf, &'static str)> {
 
 #[test]
 fn a_model_path_that_is_not_a_model_is_refused_and_nothing_changes() {
-    let (ipc, dir) = common::isolated_ipc("hostile-model");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
+    let (ipc, dir, cfg, daemon) = spawn_demo("hostile-model");
     let client = common::streaming(&ipc, 30);
     let model_before = client
         .get(Some("classify.model"), Duration::from_secs(5))
@@ -134,9 +132,7 @@ fn a_model_path_that_is_not_a_model_is_refused_and_nothing_changes() {
 
 #[test]
 fn a_parameter_that_makes_every_frame_fail_is_refused_with_the_stage_error() {
-    let (ipc, dir) = common::isolated_ipc("hostile-dry");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let _daemon = DaemonProcess::spawn(&cfg);
+    let (ipc, _dir, cfg, _daemon) = spawn_demo("hostile-dry");
     let client = common::streaming(&ipc, 30);
     let before = client.status(Duration::from_secs(5)).unwrap();
     // In range for the range checks (finite, min below max), but the Euclidean method's voxel
@@ -187,9 +183,7 @@ fn a_parameter_that_makes_every_frame_fail_is_refused_with_the_stage_error() {
 
 #[test]
 fn sigterm_ends_the_daemon_promptly_while_a_change_is_checked() {
-    let (ipc, dir) = common::isolated_ipc("hostile-term");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
+    let (ipc, dir, cfg, daemon) = spawn_demo("hostile-term");
     let client = common::streaming(&ipc, 30);
     // A large file of valid JSON (inside the size limit) takes a while to parse.
     let slow = dir.path().join("slow.model.json");
@@ -233,9 +227,7 @@ fn cli_get(cfg: &Path, key: &str) -> (bool, String, String) {
 #[test]
 fn held_control_clients_leave_slots_and_a_full_service_names_its_limit() {
     use xtiond_client::transport::control::ControlClient;
-    let (ipc, dir) = common::isolated_ipc("hostile-slots");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
+    let (ipc, _dir, cfg, daemon) = spawn_demo("hostile-slots");
     let _client = common::streaming(&ipc, 30);
     let node = xtiond_client::transport::node(&ipc, "hostile-holder").unwrap();
     // Sixteen controllers that connect and hold on (what made `get` fail before).
@@ -279,9 +271,7 @@ fn held_control_clients_leave_slots_and_a_full_service_names_its_limit() {
 /// builds the other method's stages at each switch.)
 #[test]
 fn a_flood_of_changes_costs_the_pipeline_no_frame() {
-    let (ipc, dir) = common::isolated_ipc("hostile-flood");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let _daemon = DaemonProcess::spawn(&cfg);
+    let (ipc, _dir, _cfg, _daemon) = spawn_demo("hostile-flood");
     let client = common::streaming(&ipc, 30);
     // (processed, dropped, config versions, how long) while `during` returns true.
     let measure = |during: &mut dyn FnMut(Duration) -> bool| {
@@ -353,9 +343,7 @@ fn a_flood_of_changes_costs_the_pipeline_no_frame() {
 /// configuration as TOML; a change names keys in full, once each, never a whole section.
 #[test]
 fn replies_are_whole_and_a_change_names_each_key_once_in_full() {
-    let (ipc, dir) = common::isolated_ipc("hp-reply");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
+    let (ipc, _dir, cfg, daemon) = spawn_demo("hp-reply");
     let client = common::streaming(&ipc, 30);
     let (_, before) = client.get(None, Duration::from_secs(5)).answered();
     let long = format!("/{}", "m".repeat(1499));

@@ -5,7 +5,7 @@
 //! one more is refused naming that key.
 
 use crate::common;
-use crate::daemon_process::{write_config, DaemonProcess, LineReader};
+use crate::daemon_process::{spawn_demo, write_config, DaemonProcess, LineReader};
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -139,9 +139,7 @@ fn cli(cfg: &Path, args: &[&str]) -> (bool, String) {
 
 #[test]
 fn as_many_clients_as_allowed_leave_the_tools_working_and_one_more_names_the_key() {
-    let (ipc, dir) = common::isolated_ipc("full-house");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
+    let (ipc, _dir, cfg, daemon) = spawn_demo("full-house");
     let first = common::streaming(&ipc, 30);
     // `ipc.max_subscribers` (16) clients, each with its detections, labels and status.
     let mut clients = vec![first];

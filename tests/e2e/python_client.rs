@@ -92,18 +92,12 @@ fn python_client_reads_published_detections() {
         d.objects[1].label_id = -1;
         d.objects[1].p_unknown = 0.9;
     };
-    let output = crate::daemon_process::publish_until_exit(
-        child,
-        &det,
-        &labels,
-        Duration::from_secs(30),
-        |i, d| {
-            let mut copy = Detections::default();
-            fill(i, &mut copy);
-            sent.insert(i, copy);
-            fill(i, d);
-        },
-    );
+    let output = crate::daemon_process::publish_until_exit(child, &det, &labels, |i, d| {
+        let mut copy = Detections::default();
+        fill(i, &mut copy);
+        sent.insert(i, copy);
+        fill(i, d);
+    });
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(
         output.status.success(),

@@ -54,17 +54,8 @@ fn start_daemon(recording: &Path, ipc: &xtiond::config::IpcConfig, dir: &Path) -
 }
 
 fn watch_json(ipc: &xtiond::config::IpcConfig, count: u32) -> Vec<serde_json::Value> {
-    let out = at_daemon(
-        ipc,
-        &[
-            "watch",
-            "--json",
-            "--count",
-            &count.to_string(),
-            "--timeout",
-            "20",
-        ],
-    );
+    let n = count.to_string();
+    let out = at_daemon(ipc, &["watch", "--json", "--count", &n, "--timeout", "20"]);
     common::assert_ok(&out, "watch");
     String::from_utf8_lossy(&out.stdout)
         .lines()

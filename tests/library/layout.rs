@@ -7,45 +7,26 @@ use xtiond_client::transport::detections::{Detections, Object};
 use xtiond_client::transport::labels::LabelTable;
 use xtiond_client::transport::status::Status;
 
+/// The offsets of a struct's fields, in the order named.
+macro_rules! offsets {
+    ($t:ty: $($f:ident),* $(,)?) => {
+        [$(offset_of!($t, $f)),*]
+    };
+}
+
 #[test]
 fn detections_layout_matches_the_docs() {
     assert_eq!((size_of::<Object>(), align_of::<Object>()), (80, 4));
-    let o = [
-        offset_of!(Object, track_id),
-        offset_of!(Object, label_id),
-        offset_of!(Object, probability),
-        offset_of!(Object, p_unknown),
-        offset_of!(Object, passes),
-        offset_of!(Object, position),
-        offset_of!(Object, yaw),
-        offset_of!(Object, extents),
-        offset_of!(Object, box_min),
-        offset_of!(Object, box_max),
-        offset_of!(Object, points),
-        offset_of!(Object, pixels),
-    ];
+    let o = offsets!(Object: track_id, label_id, probability, p_unknown, passes, position, yaw,
+        extents, box_min, box_max, points, pixels);
     assert_eq!(o, [0, 4, 8, 12, 16, 20, 32, 36, 48, 60, 72, 76]);
     assert_eq!(
         (size_of::<Detections>(), align_of::<Detections>()),
         (5256, 8)
     );
-    let d = [
-        offset_of!(Detections, layout),
-        offset_of!(Detections, frame),
-        offset_of!(Detections, frame_index),
-        offset_of!(Detections, sequence),
-        offset_of!(Detections, device_timestamp_us),
-        offset_of!(Detections, grab_time_ns),
-        offset_of!(Detections, publish_time_ns),
-        offset_of!(Detections, latency_us),
-        offset_of!(Detections, num_objects),
-        offset_of!(Detections, truncated),
-        offset_of!(Detections, labels_version),
-        offset_of!(Detections, plane),
-        offset_of!(Detections, output_from_camera),
-        offset_of!(Detections, no_plane),
-        offset_of!(Detections, objects),
-    ];
+    let d = offsets!(Detections: layout, frame, frame_index, sequence, device_timestamp_us,
+        grab_time_ns, publish_time_ns, latency_us, num_objects, truncated, labels_version,
+        plane, output_from_camera, no_plane, objects);
     assert_eq!(
         d,
         [0, 4, 8, 16, 24, 32, 40, 48, 52, 56, 60, 64, 80, 128, 136]
@@ -57,19 +38,13 @@ fn status_labels_control_layouts_match_the_docs() {
     assert_eq!(size_of::<LabelTable>(), 3080);
     assert_eq!(offset_of!(LabelTable, names), 8);
     assert_eq!((size_of::<Status>(), align_of::<Status>()), (456, 8));
-    assert_eq!(offset_of!(Status, uptime_ms), 8);
-    assert_eq!(offset_of!(Status, fps_in), 72);
-    assert_eq!(offset_of!(Status, copies_per_frame), 88);
-    assert_eq!(offset_of!(Status, no_plane), 92);
-    assert_eq!(offset_of!(Status, config_version), 96);
-    assert_eq!(offset_of!(Status, device), 104);
-    assert_eq!(offset_of!(Status, last_error), 200);
-    assert_eq!(offset_of!(Status, frames_corrupt), 360);
-    assert_eq!(offset_of!(Status, frames_produced), 368);
-    assert_eq!(offset_of!(Status, reconnect_delay_ms), 376);
-    assert_eq!(offset_of!(Status, model_sha256), 384);
-    assert_eq!(offset_of!(Status, pose_model_sha256), 416);
-    assert_eq!(offset_of!(Status, pipeline_stuck), 448);
+    let s = offsets!(Status: uptime_ms, fps_in, copies_per_frame, no_plane, config_version,
+        device, last_error, frames_corrupt, frames_produced, reconnect_delay_ms, model_sha256,
+        pose_model_sha256, pipeline_stuck);
+    assert_eq!(
+        s,
+        [8, 72, 88, 92, 96, 104, 200, 360, 368, 376, 384, 416, 448]
+    );
     assert_eq!(size_of::<Request>(), 2052);
     assert_eq!(
         (

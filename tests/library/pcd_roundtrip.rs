@@ -1,6 +1,13 @@
 //! Hand-made PCD files in every DATA kind round-trip; corrupt and truncated files are errors.
 use proptest::prelude::*;
 use xtiond::formats::pcd::{self, DataKind, PcdError};
+
+/// Every data kind a PCD file may have.
+const KINDS: [DataKind; 3] = [
+    DataKind::Ascii,
+    DataKind::Binary,
+    DataKind::BinaryCompressed,
+];
 use xtiond::PointCloud;
 
 fn organized_cloud(w: u32, h: u32, seed: u32) -> PointCloud {
@@ -47,11 +54,7 @@ fn same(a: &PointCloud, b: &PointCloud) {
 #[test]
 fn every_data_kind_round_trips() {
     let c = organized_cloud(32, 24, 1);
-    for kind in [
-        DataKind::Ascii,
-        DataKind::Binary,
-        DataKind::BinaryCompressed,
-    ] {
+    for kind in KINDS {
         let bytes = pcd::to_bytes(&c, kind);
         let f = pcd::parse_named(&bytes, "t.pcd").unwrap();
         assert_eq!(f.header.data, kind);
@@ -184,11 +187,7 @@ fn huge_declared_sizes_do_not_allocate_or_panic() {
 #[test]
 fn every_truncation_is_an_error_not_a_panic() {
     let c = organized_cloud(8, 6, 3);
-    for kind in [
-        DataKind::Ascii,
-        DataKind::Binary,
-        DataKind::BinaryCompressed,
-    ] {
+    for kind in KINDS {
         let bytes = pcd::to_bytes(&c, kind);
         let mut errors = 0;
         for n in 0..bytes.len() {

@@ -139,12 +139,19 @@ fn read_all(path: &std::path::Path) -> Result<usize, RecordingError> {
     Ok(n)
 }
 
+/// A 160x120 recording with colour of `frames` frames, named `name` in a folder of its own:
+/// the folder, the file and its bytes.
+fn small_rec(name: &str, frames: u64) -> (tempfile::TempDir, std::path::PathBuf, Vec<u8>) {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join(name);
+    write_rec(&p, 160, 120, frames, true);
+    let bytes = std::fs::read(&p).unwrap();
+    (dir, p, bytes)
+}
+
 #[test]
 fn truncation_names_the_frame_and_offset() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("t.xrec");
-    write_rec(&p, 160, 120, 3, true);
-    let bytes = std::fs::read(&p).unwrap();
+    let (dir, p, bytes) = small_rec("t.xrec", 3);
     // Frame offsets from a clean scan.
     let infos = RecordingReader::open(&p).unwrap().scan().unwrap();
     let last = infos[2];
@@ -187,10 +194,7 @@ fn truncation_names_the_frame_and_offset() {
 
 #[test]
 fn flipped_bytes_give_crc_or_header_errors() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("f.xrec");
-    write_rec(&p, 160, 120, 3, true);
-    let bytes = std::fs::read(&p).unwrap();
+    let (dir, p, bytes) = small_rec("f.xrec", 3);
     let infos = RecordingReader::open(&p).unwrap().scan().unwrap();
     let bad = dir.path().join("bad.xrec");
     // A byte inside frame 1's payload.
@@ -220,10 +224,7 @@ fn flipped_bytes_give_crc_or_header_errors() {
 
 #[test]
 fn bad_magic_version_and_header() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("h.xrec");
-    write_rec(&p, 160, 120, 1, true);
-    let bytes = std::fs::read(&p).unwrap();
+    let (dir, _p, bytes) = small_rec("h.xrec", 1);
     let bad = dir.path().join("bad.xrec");
 
     std::fs::write(&bad, b"# .PCD v0.7 - not a recording").unwrap();

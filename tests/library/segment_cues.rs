@@ -56,30 +56,29 @@ const GOLDEN: [(&str, u64); 37] = [
     ("two_tone", 0xeeffba4164fcc079),
 ];
 
+/// The default configuration with every segment-level cue `on` or off.
+fn cues(on: bool) -> SegmentConfig {
+    let mut c = SegmentConfig::default();
+    c.organized = xtiond::config::OrganizedConfig {
+        cue_convex_folds: on,
+        cue_curved_creases: on,
+        cue_occluded_pieces: on,
+        cue_rims: on,
+        cue_handles: on,
+        cue_colour_split: on,
+        ..c.organized
+    };
+    c
+}
+
 /// The default configuration with every segment-level cue off.
 fn cues_off() -> SegmentConfig {
-    let mut c = SegmentConfig::default();
-    let o = &mut c.organized;
-    o.cue_convex_folds = false;
-    o.cue_curved_creases = false;
-    o.cue_occluded_pieces = false;
-    o.cue_rims = false;
-    o.cue_handles = false;
-    o.cue_colour_split = false;
-    c
+    cues(false)
 }
 
 /// Every cue on.
 fn cues_on() -> SegmentConfig {
-    let mut c = SegmentConfig::default();
-    let o = &mut c.organized;
-    o.cue_convex_folds = true;
-    o.cue_curved_creases = true;
-    o.cue_occluded_pieces = true;
-    o.cue_rims = true;
-    o.cue_handles = true;
-    o.cue_colour_split = true;
-    c
+    cues(true)
 }
 
 fn fnv(h: &mut u64, bytes: &[u8]) {

@@ -103,26 +103,36 @@ fn the_euclidean_method_keeps_its_floor_on_mosd() {
     check(&q, &EUCLIDEAN_MOSD, q.over_seg);
 }
 
+/// The default (organized) method on `set`: at least `objects` objects, `floor` held with
+/// one-part over-segmentations counted, and pixel overlap (precision, recall, F) above
+/// `overlap`. None when the set is missing.
+fn organized_floor(
+    set: &str,
+    objects: u32,
+    floor: &Floor,
+    overlap: (f64, f64, f64),
+) -> Option<Quality> {
+    let q = score_set(set, &SegmentConfig::default())?;
+    assert!(q.objects >= objects, "{q:?}");
+    check(&q, floor, q.over_seg_one_part);
+    let (p, r, f) = q.overlap();
+    assert!(
+        p > overlap.0 && r > overlap.1 && f > overlap.2,
+        "overlap {p} {r} {f}"
+    );
+    Some(q)
+}
+
 #[test]
 fn the_organized_method_keeps_its_floor_on_mosd() {
-    let Some(q) = score_set("mosd", &SegmentConfig::default()) else {
-        return;
-    };
-    assert!(q.objects >= 30, "{q:?}");
-    check(&q, &ORGANIZED_MOSD, q.over_seg_one_part);
-    let (p, r, f) = q.overlap();
-    assert!(p > 0.93 && r > 0.92 && f > 0.94, "overlap {p} {r} {f}");
+    organized_floor("mosd", 30, &ORGANIZED_MOSD, (0.93, 0.92, 0.94));
 }
 
 #[test]
 fn the_organized_method_keeps_its_floor_on_the_cluttered_frames() {
-    let Some(q) = score_set("mosd-test", &SegmentConfig::default()) else {
+    let Some(q) = organized_floor("mosd-test", 60, &ORGANIZED_MOSD_TEST, (0.95, 0.95, 0.96)) else {
         return;
     };
-    assert!(q.objects >= 60, "{q:?}");
-    check(&q, &ORGANIZED_MOSD_TEST, q.over_seg_one_part);
-    let (p, r, f) = q.overlap();
-    assert!(p > 0.95 && r > 0.95 && f > 0.96, "overlap {p} {r} {f}");
     // the paper's pipeline on the same frames is far below (the baseline finds 30/69)
     let euclidean = SegmentConfig {
         method: SegmentMethod::Euclidean,

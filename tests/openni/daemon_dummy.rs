@@ -6,7 +6,7 @@ use crate::common;
 
 use std::time::Duration;
 use xtiond::config::Config;
-use xtiond::daemon::{Daemon, Options};
+
 use xtiond_client::transport::frames::FrameSubscriber;
 
 #[test]
@@ -18,14 +18,7 @@ fn dummy_device_frames_flow_through_the_daemon() {
         ..Config::default()
     };
     cfg.camera.uri = "Dummy".into();
-    let daemon = Daemon::start(
-        cfg,
-        Options {
-            max_frames: Some(30),
-            systemd: false,
-        },
-    )
-    .unwrap();
+    let daemon = common::start_for(cfg, 30);
     let sub = FrameSubscriber::open(&ipc, "raw-reader").unwrap();
     let mut seen = Vec::new();
     while seen.len() < 5 {
@@ -52,20 +45,5 @@ fn dummy_device_frames_flow_through_the_daemon() {
         seen.windows(2).all(|w| w[1].4 > w[0].4),
         "device timestamps increase: {seen:?}"
     );
-    let deadline = std::time::Instant::now() + Duration::from_secs(20);
-    while !daemon.drained() {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "daemon did not finish: {:?}",
-            daemon.report()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let r = daemon.join().unwrap();
-    assert_eq!(r.frames_in, 30);
-    assert_eq!(
-        r.frames_in,
-        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed,
-        "{r:?}"
-    );
+    common::drained_report(daemon, 20, "daemon did not finish", 30);
 }

@@ -76,14 +76,7 @@ fn run_dummy(zero_copy: bool, want_copies: u32) {
     };
     cfg.camera.uri = "Dummy".into();
     cfg.camera.zero_copy = zero_copy;
-    let daemon = Daemon::start(
-        cfg,
-        Options {
-            max_frames: Some(FRAMES),
-            systemd: false,
-        },
-    )
-    .unwrap();
+    let daemon = common::start_for(cfg, FRAMES);
     let sub = FrameSubscriber::open(&ipc, "zero-copy-reader").unwrap();
     let node = xtiond_client::transport::node(&ipc, "zero-copy-status").unwrap();
     let status = StatusSubscriber::open(&node, &ipc).unwrap();
@@ -133,22 +126,7 @@ fn run_dummy(zero_copy: bool, want_copies: u32) {
     };
     assert_eq!(st.copies_per_frame, want_copies, "{:?}", st.to_json());
 
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while !daemon.drained() {
-        assert!(
-            Instant::now() < deadline,
-            "daemon did not finish: {:?}",
-            daemon.report()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let r = daemon.join().unwrap();
-    assert_eq!(r.frames_in, FRAMES);
-    assert_eq!(
-        r.frames_in,
-        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed,
-        "{r:?}"
-    );
+    let r = common::drained_report(daemon, 20, "daemon did not finish", FRAMES);
     assert!(r.frames_processed > 0, "{r:?}");
 }
 
