@@ -56,27 +56,29 @@ fn names_domains_and_frame_ids_ros2_would_refuse_are_refused_naming_the_key() {
         std::fs::write(&p, text).unwrap();
         p.to_str().unwrap().to_string()
     };
-    let ns = file("ns.toml", "[ros2]\nnamespace = \"2nd-camera\"\n");
-    refused(
-        &["--config", &ns],
-        &[],
-        "ros2.namespace",
-        "ROS 2 names hold only",
-    );
-    let topic = file("topic.toml", "[ros2]\nmarkers_topic = \"markers//boxes\"\n");
-    refused(
-        &["--config", &topic],
-        &[],
-        "ros2.markers_topic",
-        "empty part",
-    );
-    let frame = file("frame.toml", "[ros2.frame_id]\nbase = \"base link\"\n");
-    refused(
-        &["--config", &frame],
-        &[],
-        "ros2.frame_id.base",
-        "no spaces",
-    );
+    // A configuration file of one table each, and the key its refusal names.
+    for (name, text, key, why) in [
+        (
+            "ns.toml",
+            "[ros2]\nnamespace = \"2nd-camera\"\n",
+            "ros2.namespace",
+            "ROS 2 names hold only",
+        ),
+        (
+            "topic.toml",
+            "[ros2]\nmarkers_topic = \"markers//boxes\"\n",
+            "ros2.markers_topic",
+            "empty part",
+        ),
+        (
+            "frame.toml",
+            "[ros2.frame_id]\nbase = \"base link\"\n",
+            "ros2.frame_id.base",
+            "no spaces",
+        ),
+    ] {
+        refused(&["--config", &file(name, text)], &[], key, why);
+    }
     let unknown = file("unknown.toml", "[ros2]\ndomain = 3\n");
     refused(&["--config", &unknown], &[], "domain", "unknown field");
     refused(

@@ -127,3 +127,26 @@ pub fn free_port() -> u16 {
         .unwrap()
         .port()
 }
+
+/// GET until `ok` holds, for up to `secs` (the first detections and status take a moment).
+pub fn get_until(
+    addr: SocketAddr,
+    path: &str,
+    secs: u64,
+    ok: impl Fn(&Response) -> bool,
+) -> Response {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(secs);
+    loop {
+        let r = get(addr, path).unwrap();
+        if ok(&r) {
+            return r;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "{path}: still {} {}",
+            r.status,
+            r.text()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}

@@ -242,10 +242,7 @@ pub fn page_config(ipc: IpcConfig) -> xtiond::config::Config {
 /// the daemon's services, then as long again for detections.
 pub fn streaming(ipc: &IpcConfig, secs: u64) -> xtiond_client::client::Client {
     use std::time::{Duration, Instant};
-    let c = xtiond_client::client::Client::builder(ipc)
-        .wait_for_daemon(Duration::from_secs(secs))
-        .connect()
-        .unwrap();
+    let c = connected(ipc, secs);
     let t0 = Instant::now();
     while c.wait(Duration::from_millis(200)).unwrap().is_none() {
         assert!(t0.elapsed() < Duration::from_secs(secs), "no detections");
@@ -302,4 +299,32 @@ pub fn drained_report(
     assert_eq!(r.frames_in, frames);
     assert_accounted(&r);
     r
+}
+
+/// A client of the daemon at `ipc`, waiting up to `secs` for its services.
+pub fn connected(ipc: &IpcConfig, secs: u64) -> xtiond_client::client::Client {
+    xtiond_client::client::Client::builder(ipc)
+        .wait_for_daemon(std::time::Duration::from_secs(secs))
+        .connect()
+        .unwrap()
+}
+
+/// `out` (of `what`) failed: the `xtiond: error:` line it printed.
+pub fn error_line(out: &std::process::Output, what: &str) -> String {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{what} succeeded: {err}");
+    err.lines()
+        .find(|l| l.starts_with("xtiond: error:"))
+        .unwrap_or_else(|| panic!("{what}: no error line in: {err}"))
+        .to_string()
+}
+
+/// An empty `w` x `h` cloud that carries labels, to push points into.
+pub fn labelled_cloud(w: u32, h: u32) -> xtiond::PointCloud {
+    xtiond::PointCloud {
+        width: w,
+        height: h,
+        labels: Some(vec![]),
+        ..Default::default()
+    }
 }

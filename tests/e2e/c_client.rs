@@ -10,7 +10,7 @@
 use crate::common;
 use crate::common::Answered;
 
-use super::c_header::{compile_with, compiler};
+use super::c_header::{c_source, compile_with, compiler};
 use super::daemon_process::{model_classes, write_config, DaemonProcess, LineReader};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -315,10 +315,7 @@ fn c_and_cxx_examples_print_what_the_rust_client_reads() {
     );
     std::fs::write(&cfg, text).unwrap();
     let daemon = DaemonProcess::spawn(&cfg);
-    let client = Client::builder(&ipc)
-        .wait_for_daemon(Duration::from_secs(20))
-        .connect()
-        .unwrap();
+    let client = common::connected(&ipc, 20);
     let names = model_classes("demo.model.json");
     // Everything the Rust client reads, over both rounds: an example's first message can be
     // the service's history sample, published (and read here) before its round began.
@@ -629,9 +626,7 @@ int main(int argc, char **argv) {
 #[test]
 fn misuse_gives_codes_and_messages_not_crashes() {
     let tmp = tempfile::tempdir().unwrap();
-    let src = tmp.path().join("misuse.c");
-    std::fs::write(&src, MISUSE).unwrap();
-    let cc = compiler("CC", "cc").expect("no C compiler (`cc`, or $CC)");
+    let (src, cc) = c_source(tmp.path(), "misuse.c", MISUSE);
     let exe = build(
         &cc,
         "-std=c11",

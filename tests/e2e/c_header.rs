@@ -195,6 +195,15 @@ pub(crate) fn compiler(var: &str, default: &str) -> Option<String> {
         .map(|_| cc)
 }
 
+/// `text` written to `name` in `dir`, and the C compiler to build it with: its path and the
+/// compiler.
+pub(crate) fn c_source(dir: &Path, name: &str, text: &str) -> (PathBuf, String) {
+    let src = dir.join(name);
+    std::fs::write(&src, text).unwrap();
+    let cc = compiler("CC", "cc").expect("no C compiler (`cc`, or $CC)");
+    (src, cc)
+}
+
 /// `cc ARGS -I <the header's folder> SRC -o OUT LINK`, which must succeed.
 pub(crate) fn compile_with(
     cc: &str,
@@ -416,9 +425,7 @@ fn read_as<T: Copy>(path: PathBuf) -> Box<T> {
 #[test]
 fn values_written_in_c_read_back_in_rust() {
     let dir = tempfile::tempdir().unwrap();
-    let src = dir.path().join("writer.c");
-    std::fs::write(&src, WRITER).unwrap();
-    let cc = compiler("CC", "cc").expect("no C compiler (`cc`, or $CC)");
+    let (src, cc) = c_source(dir.path(), "writer.c", WRITER);
     let exe = dir.path().join("writer");
     compile(&cc, &["-std=c11", "-Wall", "-Werror", "-O1"], &src, &exe);
     let out = dir.path().join("out");

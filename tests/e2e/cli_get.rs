@@ -9,7 +9,6 @@ use std::process::Command;
 use std::time::Duration;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
-use xtiond_client::client::Client;
 
 fn xtiond(cfg: &Config, args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_xtiond"))
@@ -31,10 +30,7 @@ fn get_takes_several_keys_from_one_configuration_version() {
     };
     cfg.camera.uri = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/table.xrec").into();
     let daemon = Daemon::start(cfg.clone(), Options::default()).unwrap();
-    let client = Client::builder(&cfg.ipc)
-        .wait_for_daemon(Duration::from_secs(5))
-        .connect()
-        .unwrap();
+    let client = common::connected(&cfg.ipc, 5);
     let (ok, _) = client
         .set(
             &[

@@ -26,10 +26,7 @@ fn wall_ns() -> u64 {
 #[test]
 fn a_client_receives_again_within_1_s_of_a_restarted_daemons_first_frame() {
     let (ipc, _dir, cfg, mut first) = spawn_demo("restart");
-    let client = Client::builder(&ipc)
-        .wait_for_daemon(Duration::from_secs(20))
-        .connect()
-        .unwrap();
+    let client = common::connected(&ipc, 20);
     let t0 = Instant::now();
     let mut before = 0;
     while before < 10 {
@@ -93,10 +90,7 @@ fn labels_arrive_before_or_with_the_first_detections() {
     let daemon = Daemon::start(common::demo_config(ipc.clone()), Options::default()).unwrap();
     // Clients connecting at all sorts of moments: right at start, then between frames.
     for i in 0..12 {
-        let client = Client::builder(&ipc)
-            .wait_for_daemon(Duration::from_secs(5))
-            .connect()
-            .unwrap();
+        let client = common::connected(&ipc, 5);
         let t0 = Instant::now();
         let d = loop {
             if let Some(d) = client.wait(Duration::from_millis(200)).unwrap() {
@@ -177,6 +171,24 @@ fn until_classified(client: &Client, what: &str) {
     }
 }
 
+/// From now, the next event other than detections (within `within`) and how long it took;
+/// printed, saying it came after `what`.
+fn gone_after(client: &Client, within: Duration, what: &str) -> (Event, Duration) {
+    let t0 = Instant::now();
+    let gone = next_non_detections(client, "gone", within);
+    let after = t0.elapsed();
+    eprintln!("gone {after:?} after {what}: {gone:?}");
+    (gone, after)
+}
+
+/// Why the daemon is gone, if `e` says it is.
+fn gone_reason(e: &Event) -> Option<GoneReason> {
+    match e {
+        Event::Gone { reason, .. } => Some(*reason),
+        _ => None,
+    }
+}
+
 /// A client that calls the daemon gone after `silence`, once the daemon is classifying.
 fn classifying_client(ipc: &xtiond::config::IpcConfig, silence: Duration, what: &str) -> Client {
     let client = Client::builder(ipc)
@@ -216,20 +228,8 @@ fn a_killed_daemon_is_gone_at_once_and_a_new_one_followed_with_its_own_labels() 
     assert_eq!(client.daemon_pid(), Some(first.pid()));
     let first_pid = first.pid();
     first.kill9();
-    let killed = Instant::now();
-    let gone = next_non_detections(&client, "gone", silence + Duration::from_secs(2));
-    let after = killed.elapsed();
-    eprintln!("gone {after:?} after the SIGKILL: {gone:?}");
-    assert!(
-        matches!(
-            gone,
-            Event::Gone {
-                reason: GoneReason::Died,
-                ..
-            }
-        ),
-        "{gone:?}"
-    );
+    let (gone, after) = gone_after(&client, silence + Duration::from_secs(2), "the SIGKILL");
+    assert_eq!(gone_reason(&gone), Some(GoneReason::Died), "{gone:?}");
     assert!(after < silence, "{after:?}");
     assert_eq!(client.daemon_state(), DaemonState::Gone(GoneReason::Died));
     // Nothing more while no daemon runs.
@@ -282,10 +282,7 @@ fn a_stopped_daemon_is_gone_after_the_silence_and_back_when_it_continues() {
     // can tell).
     while client.next(Duration::ZERO).unwrap().is_some() {}
     daemon.signal(libc::SIGSTOP);
-    let stopped = Instant::now();
-    let gone = next_non_detections(&client, "gone", silence + Duration::from_secs(3));
-    let after = stopped.elapsed();
-    eprintln!("gone {after:?} after the SIGSTOP: {gone:?}");
+    let (gone, after) = gone_after(&client, silence + Duration::from_secs(3), "the SIGSTOP");
     let Event::Gone { reason, silent_for } = gone else {
         panic!("{gone:?}")
     };
@@ -318,24 +315,16 @@ fn a_stopped_daemon_is_gone_after_the_silence_and_back_when_it_continues() {
 
 #[test]
 fn a_terminated_daemon_is_gone_at_once() {
-    let (ipc, _dir, _cfg, daemon) = spawn_demo("gone-stopped");
     let silence = Duration::from_secs(5);
+    let (ipc, _dir, _cfg, daemon) = spawn_demo("gone-stopped");
     let client = classifying_client(&ipc, silence, "daemon");
     daemon.signal(libc::SIGTERM);
     assert!(daemon.wait(Duration::from_secs(10)).success());
-    let exited = Instant::now();
-    let gone = next_non_detections(&client, "gone", silence + Duration::from_secs(2));
-    let after = exited.elapsed();
-    eprintln!("gone {after:?} after the daemon exited: {gone:?}");
-    assert!(
-        matches!(
-            gone,
-            Event::Gone {
-                reason: GoneReason::Stopped,
-                ..
-            }
-        ),
-        "{gone:?}"
+    let (gone, after) = gone_after(
+        &client,
+        silence + Duration::from_secs(2),
+        "the daemon exited",
     );
+    assert_eq!(gone_reason(&gone), Some(GoneReason::Stopped), "{gone:?}");
     assert!(after < Duration::from_secs(2), "{after:?}");
 }

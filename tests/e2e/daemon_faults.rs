@@ -12,7 +12,6 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use xtiond::config::{Config, IpcConfig};
 use xtiond::daemon::{Daemon, Options, Report};
-use xtiond_client::client::Client;
 use xtiond_client::transport::status::{DeviceState, Status};
 
 fn fixture(faults: &str) -> String {
@@ -46,10 +45,7 @@ impl Observer {
         {
             let (ipc, stop, indices) = (ipc.clone(), stop.clone(), indices.clone());
             threads.push(std::thread::spawn(move || {
-                let c = Client::builder(&ipc)
-                    .wait_for_daemon(Duration::from_secs(5))
-                    .connect()
-                    .unwrap();
+                let c = common::connected(&ipc, 5);
                 while !stop.load(Ordering::SeqCst) {
                     if let Some(d) = c.wait(Duration::from_millis(50)).unwrap() {
                         indices.lock().unwrap().push(d.frame_index);
@@ -60,10 +56,7 @@ impl Observer {
         {
             let (ipc, stop, statuses) = (ipc.clone(), stop.clone(), statuses.clone());
             threads.push(std::thread::spawn(move || {
-                let c = Client::builder(&ipc)
-                    .wait_for_daemon(Duration::from_secs(5))
-                    .connect()
-                    .unwrap();
+                let c = common::connected(&ipc, 5);
                 while !stop.load(Ordering::SeqCst) {
                     if let Ok(s) = c.status(Duration::from_millis(500)) {
                         statuses.lock().unwrap().push(s);
@@ -262,8 +255,10 @@ fn a_device_that_stays_away_is_retried_with_growing_delays() {
     let (ipc, _dir) = common::isolated_ipc("away");
     // After 3 frames the device is unplugged and stays away 1.5 s.
     let mut cfg = config(&ipc, fixture("disconnect_every=3&unplugged_ms=1500"));
-    cfg.camera.reconnect_interval_ms = 50;
-    cfg.camera.reconnect_max_ms = 400;
+    (
+        cfg.camera.reconnect_interval_ms,
+        cfg.camera.reconnect_max_ms,
+    ) = (50, 400);
     let (indices, statuses, r) = observe_until(cfg, 30, "the camera back", |r| {
         r.reconnects >= 1 && r.frames_in >= 4
     });

@@ -8,7 +8,6 @@ use xtiond_client::client::ControlError;
 use std::time::Duration;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
-use xtiond_client::client::Client;
 
 fn fixture_object_count() -> usize {
     let text =
@@ -35,10 +34,7 @@ fn fixture_objects_arrive_at_a_subscriber_in_another_thread() {
     let daemon = common::start_for(cfg.clone(), 40);
     let ipc = cfg.ipc.clone();
     let reader = std::thread::spawn(move || {
-        let client = Client::builder(&ipc)
-            .wait_for_daemon(Duration::from_secs(5))
-            .connect()
-            .unwrap();
+        let client = common::connected(&ipc, 5);
         let mut frames = Vec::new();
         while let Some(d) = client.wait(Duration::from_secs(5)).unwrap() {
             frames.push(d);
@@ -94,23 +90,17 @@ fn fixture_objects_arrive_at_a_subscriber_in_another_thread() {
 fn parameters_change_at_run_time_and_bad_values_are_refused() {
     let (cfg, _dir) = config("ctl");
     let daemon = Daemon::start(cfg.clone(), Options::default()).unwrap();
-    let client = Client::builder(&cfg.ipc)
-        .wait_for_daemon(Duration::from_secs(5))
-        .connect()
-        .unwrap();
+    let client = common::connected(&cfg.ipc, 5);
     let text = client
         .get(Some("segment.voxel_leaf"), Duration::from_secs(5))
         .unwrap();
     assert_eq!(text.trim(), "0.005");
-    let applied = client
-        .set(
-            &[
-                "segment.voxel_leaf=0.004".into(),
-                "classify.threshold=0.6".into(),
-            ],
-            Duration::from_secs(5),
-        )
-        .unwrap();
+    // SET these assignments, within 5 s.
+    let set = |assignments: &[&str]| {
+        let owned: Vec<String> = assignments.iter().map(|a| a.to_string()).collect();
+        client.set(&owned, Duration::from_secs(5))
+    };
+    let applied = set(&["segment.voxel_leaf=0.004", "classify.threshold=0.6"]).unwrap();
     assert!(
         applied.reply.contains("segment.voxel_leaf = 0.004"),
         "{applied:?}"
@@ -118,15 +108,7 @@ fn parameters_change_at_run_time_and_bad_values_are_refused() {
     assert!(applied.config_version >= 1, "{applied:?}");
     // A refusal is an answer, typed apart from a failure to ask: it names the key, and the
     // version in force is the applied change's.
-    let refused = client
-        .set(
-            &[
-                "segment.plane_iterations=40".into(),
-                "segment.voxel_leaf=-1".into(),
-            ],
-            Duration::from_secs(5),
-        )
-        .unwrap_err();
+    let refused = set(&["segment.plane_iterations=40", "segment.voxel_leaf=-1"]).unwrap_err();
     let r = refused.refusal().unwrap_or_else(|| panic!("{refused}"));
     assert!(
         r.reason.contains("segment.voxel_leaf"),
@@ -212,10 +194,7 @@ fn demo_model_names_every_fixture_object() {
         .collect();
     expected.sort();
     let daemon = common::start_for(cfg.clone(), 15);
-    let client = Client::builder(&cfg.ipc)
-        .wait_for_daemon(Duration::from_secs(5))
-        .connect()
-        .unwrap();
+    let client = common::connected(&cfg.ipc, 5);
     let mut last = None;
     while let Some(d) = client.wait(Duration::from_secs(5)).unwrap() {
         last = Some(d);
@@ -281,10 +260,7 @@ fn a_second_daemon_on_the_same_prefix_is_refused_by_name() {
         "{err}"
     );
     // The first one is unharmed: it still serves detections.
-    let client = Client::builder(&cfg.ipc)
-        .wait_for_daemon(Duration::from_secs(5))
-        .connect()
-        .unwrap();
+    let client = common::connected(&cfg.ipc, 5);
     assert!(client.wait(Duration::from_secs(10)).unwrap().is_some());
     drop(client);
     first.stop();

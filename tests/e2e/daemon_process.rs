@@ -37,8 +37,36 @@ pub fn spawn_demo(tag: &str) -> (IpcConfig, tempfile::TempDir, PathBuf, DaemonPr
     (ipc, dir, cfg, daemon)
 }
 
+/// `xtiond VERB --config CFG ARGS...`: exit status, stdout and stderr.
+pub fn cli(cfg: &Path, verb: &str, args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args([verb, "--config", cfg.to_str().unwrap()])
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 /// `xtiond run --config FILE` as a child process, killed (SIGKILL) when dropped.
 pub struct DaemonProcess(Child);
+
+/// `xtiond run --config FILE` as systemd starts a Type=notify service: its notifications go
+/// to the datagram socket at `socket`, with the watchdog at `watchdog_usec`.
+pub fn spawn_notifying(config: &Path, socket: &Path, watchdog_usec: &str) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["run", "--config", config.to_str().unwrap()])
+        .env("NOTIFY_SOCKET", socket)
+        .env("WATCHDOG_USEC", watchdog_usec)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
 
 impl DaemonProcess {
     pub fn spawn(config: &Path) -> Self {

@@ -27,10 +27,7 @@ fn eight_clients_one_slow_one_killed() {
     for (i, count) in counts.iter().enumerate() {
         let (ipc, stop, count) = (ipc.clone(), stop.clone(), count.clone());
         readers.push(std::thread::spawn(move || {
-            let client = Client::builder(&ipc)
-                .wait_for_daemon(Duration::from_secs(5))
-                .connect()
-                .unwrap();
+            let client = common::connected(&ipc, 5);
             while !stop.load(Ordering::SeqCst) {
                 if client.wait(Duration::from_millis(100)).unwrap().is_some() {
                     count.fetch_add(1, Ordering::SeqCst);
@@ -138,10 +135,7 @@ fn more_crashed_clients_than_slots_leave_room_for_the_next() {
         unsafe { libc::kill(victim.id() as i32, libc::SIGKILL) };
         let _ = victim.wait();
     }
-    let late = Client::builder(&ipc)
-        .wait_for_daemon(Duration::from_secs(5))
-        .connect()
-        .unwrap();
+    let late = common::connected(&ipc, 5);
     assert!(late.wait(Duration::from_secs(5)).unwrap().is_some());
     daemon.stop();
     let r = daemon.join().unwrap();

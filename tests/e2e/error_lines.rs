@@ -39,12 +39,7 @@ fn a_truncated_pcd_names_the_file_once() {
             .args(["segment", p.to_str().unwrap()])
             .output_within(60)
             .unwrap();
-        assert!(!out.status.success());
-        let err = String::from_utf8_lossy(&out.stderr);
-        let line = err
-            .lines()
-            .find(|l| l.starts_with("xtiond: error:"))
-            .unwrap_or_else(|| panic!("no error line: {err}"));
+        let line = common::error_line(&out, "xtiond segment");
         assert_eq!(line.matches(&name).count(), 1, "{line}");
         assert!(
             line.contains("truncated") || line.contains("line"),
@@ -75,10 +70,7 @@ fn a_newline_in_a_logged_value_cannot_forge_a_log_line() {
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
         .unwrap();
-    let client = xtiond_client::client::Client::builder(&ipc)
-        .wait_for_daemon(Duration::from_secs(20))
-        .connect()
-        .unwrap();
+    let client = common::connected(&ipc, 20);
     // TOML's escapes: the daemon's path gets a real newline and a real U+0001.
     let toml_path = format!(
         "{}/m\\nERROR xtiond: forged line\\u0001.json",

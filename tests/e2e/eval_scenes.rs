@@ -18,18 +18,13 @@ fn eval_scenes_counts_every_track_of_the_fixture_after_each_pass() {
     let model = fixture("default.model.json");
     let rec = fixture("table.xrec");
     let truth = fixture("table.truth.json");
-    let out = xtiond(&[
-        "eval",
-        "--model",
+    let (model, rec, truth) = (
         model.to_str().unwrap(),
-        "--scenes",
         rec.to_str().unwrap(),
-        "--truth",
         truth.to_str().unwrap(),
-        "--repeat",
-        "5",
-        "--json",
-    ]);
+    );
+    let scenes = ["eval", "--model", model, "--scenes", rec];
+    let out = xtiond(&[&scenes[..], &["--truth", truth, "--repeat", "5", "--json"]].concat());
     let v = common::ok_json(&out, "xtiond eval");
     assert_eq!(v["frames"], 5, "{v}");
     let tracks = v["tracks"].as_u64().unwrap();
@@ -48,15 +43,7 @@ fn eval_scenes_counts_every_track_of_the_fixture_after_each_pass() {
     }
     assert!(v["unknown_after"]["5"].as_u64().unwrap() > 0, "{v}");
     // A repeat of 0 is refused, naming the option.
-    let bad = xtiond(&[
-        "eval",
-        "--model",
-        model.to_str().unwrap(),
-        "--scenes",
-        rec.to_str().unwrap(),
-        "--repeat",
-        "0",
-    ]);
+    let bad = xtiond(&[&scenes[..], &["--repeat", "0"]].concat());
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--repeat"));
 }

@@ -12,26 +12,20 @@ use std::net::{SocketAddr, TcpStream};
 use std::time::{Duration, Instant};
 use xtiond::daemon::{Daemon, Options};
 
+/// The demo daemon with its page (answering to `hosts` too), once the page serves its status.
 fn start(tag: &str, hosts: &[&str]) -> (Daemon, SocketAddr, tempfile::TempDir) {
     let (ipc, dir) = common::isolated_ipc(tag);
     let mut cfg = common::page_config(ipc);
     cfg.ui.hosts = hosts.iter().map(|h| h.to_string()).collect();
     let daemon = Daemon::start(cfg, Options::default()).unwrap();
     let addr = daemon.ui_addr().unwrap();
+    get_until(addr, "/api/status", |r| r.status == 200);
     (daemon, addr, dir)
 }
 
-/// GET until `ok` holds (the first detections and status take a moment).
+/// GET until `ok` holds, for up to 30 s.
 fn get_until(addr: SocketAddr, path: &str, ok: impl Fn(&Response) -> bool) -> Response {
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        let r = get(addr, path).unwrap();
-        if ok(&r) {
-            return r;
-        }
-        assert!(Instant::now() < deadline, "{path}: still {}", r.status);
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    common::http::get_until(addr, path, 30, ok)
 }
 
 /// Send `raw` as the whole request and read the whole answer.
@@ -47,7 +41,6 @@ fn raw(addr: SocketAddr, raw: &str) -> String {
 #[test]
 fn a_rebinding_name_can_neither_read_nor_set() {
     let (daemon, addr, _dir) = start("pg-rebind", &["robot-3.local"]);
-    get_until(addr, "/api/status", |r| r.status == 200);
     let port = addr.port();
     let evil = format!("evil.example:{port}");
     let origin = format!("http://{evil}");
@@ -99,7 +92,6 @@ fn a_rebinding_name_can_neither_read_nor_set() {
 #[test]
 fn repeated_headers_and_hostile_model_paths_are_refused() {
     let (daemon, addr, dir) = start("pg-headers", &[]);
-    get_until(addr, "/api/status", |r| r.status == 200);
     let answer = raw(
         addr,
         &format!(
@@ -156,7 +148,6 @@ fn repeated_headers_and_hostile_model_paths_are_refused() {
 #[test]
 fn clients_sending_a_byte_at_a_time_are_cut_off_at_the_deadline() {
     let (daemon, addr, _dir) = start("pg-loris", &[]);
-    get_until(addr, "/api/status", |r| r.status == 200);
     // Sixteen clients that trickle a request a byte every 300 ms (never idle long enough for
     // the idle timeout).
     let t0 = Instant::now();
@@ -215,7 +206,6 @@ fn clients_sending_a_byte_at_a_time_are_cut_off_at_the_deadline() {
 #[test]
 fn twenty_pollers_share_one_encoding_per_picture_and_cost_the_pipeline_no_frame() {
     let (daemon, addr, _dir) = start("pg-poll", &[]);
-    get_until(addr, "/api/status", |r| r.status == 200);
     assert_eq!(get(addr, "/api/frame.png").unwrap().status, 200);
     let polling = Duration::from_secs(10);
     // What this machine drops by itself (other work on it) over as long, with no poller.
@@ -312,7 +302,6 @@ fn connect_from(from: std::net::Ipv4Addr, to: SocketAddr) -> TcpStream {
 #[test]
 fn requests_two_parsers_could_read_differently_are_refused_and_loopback_is_one_client() {
     let (daemon, addr, _dir) = start("pg-strict", &[]);
-    get_until(addr, "/api/status", |r| r.status == 200);
     let post = |headers: &str, body: &str| {
         raw(
             addr,

@@ -10,7 +10,6 @@ use crate::common::Answered;
 use crate::daemon_process::{spawn_demo, write_config, DaemonProcess, FIXTURES};
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 /// The daemon's resident memory, kB.
@@ -30,16 +29,8 @@ fn mkfifo(path: &Path) {
 
 /// `xtiond set --config CFG ASSIGNMENTS...`: exit status and stderr.
 fn cli_set(cfg: &Path, assignments: &[&str]) -> (bool, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
-        .arg("set")
-        .args(["--config", cfg.to_str().unwrap()])
-        .args(assignments)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    let (ok, _, err) = crate::daemon_process::cli(cfg, "set", assignments);
+    (ok, err)
 }
 
 /// The paths a hostile caller might name as a model, and what the refusal must say.
@@ -213,31 +204,29 @@ fn sigterm_ends_the_daemon_promptly_while_a_change_is_checked() {
 
 /// `xtiond get --config CFG KEY`: exit status, stdout and stderr.
 fn cli_get(cfg: &Path, key: &str) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
-        .args(["get", "--config", cfg.to_str().unwrap(), key])
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    crate::daemon_process::cli(cfg, "get", &[key])
+}
+
+/// `f()` while `n` control clients connect to the daemon at `ipc` and hold on.
+fn while_held<T>(ipc: &xtiond::config::IpcConfig, n: usize, f: impl FnOnce() -> T) -> T {
+    use xtiond_client::transport::control::ControlClient;
+    let node = xtiond_client::transport::node(ipc, "hostile-holder").unwrap();
+    let held: Vec<ControlClient> = (0..n)
+        .map(|_| ControlClient::open(&node, ipc).unwrap())
+        .collect();
+    let answer = f();
+    drop(held);
+    answer
 }
 
 #[test]
 fn held_control_clients_leave_slots_and_a_full_service_names_its_limit() {
-    use xtiond_client::transport::control::ControlClient;
     let (ipc, _dir, cfg, daemon) = spawn_demo("hostile-slots");
     let _client = common::streaming(&ipc, 30);
-    let node = xtiond_client::transport::node(&ipc, "hostile-holder").unwrap();
     // Sixteen controllers that connect and hold on (what made `get` fail before).
-    let held: Vec<ControlClient> = (0..16)
-        .map(|_| ControlClient::open(&node, &ipc).unwrap())
-        .collect();
-    let (ok, out, err) = cli_get(&cfg, "segment.voxel_leaf");
+    let (ok, out, err) = while_held(&ipc, 16, || cli_get(&cfg, "segment.voxel_leaf"));
     assert!(ok, "{err}");
     assert_eq!(out.trim(), "0.005");
-    drop(held);
     drop(daemon);
 
     // A daemon with few slots: once they are taken, the refusal says so and names the key.
@@ -247,18 +236,13 @@ fn held_control_clients_leave_slots_and_a_full_service_names_its_limit() {
     std::fs::write(&cfg, format!("{text}max_control_clients = 4\n")).unwrap();
     let _daemon = DaemonProcess::spawn(&cfg);
     let _client = common::streaming(&ipc, 30);
-    let node = xtiond_client::transport::node(&ipc, "hostile-holder").unwrap();
-    let held: Vec<ControlClient> = (0..4)
-        .map(|_| ControlClient::open(&node, &ipc).unwrap())
-        .collect();
-    let (ok, _, err) = cli_get(&cfg, "segment.voxel_leaf");
+    let (ok, _, err) = while_held(&ipc, 4, || cli_get(&cfg, "segment.voxel_leaf"));
     assert!(!ok);
     assert!(
         err.contains("all 4 control client slots are taken")
             && err.contains("ipc.max_control_clients"),
         "{err}"
     );
-    drop(held);
     let (ok, out, err) = cli_get(&cfg, "segment.voxel_leaf");
     assert!(ok, "{err}");
     assert_eq!(out.trim(), "0.005");

@@ -131,12 +131,20 @@ fn run_limited(
     (code, String::from_utf8_lossy(&out.stderr).into_owned())
 }
 
+/// `xtiond run --config CFG --frames N`.
+fn run_frames(cfg: &std::path::Path, frames: u32) -> Command {
+    let mut cmd = Command::new(XTIOND);
+    cmd.args(["run", "--config", cfg.to_str().unwrap(), "--frames"])
+        .arg(frames.to_string());
+    cmd
+}
+
 #[test]
 fn a_capped_address_space_exits_non_zero_naming_the_limit_and_leaves_nothing() {
     let (ipc, dir) = common::isolated_ipc("ulimit-v");
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     let (code, err) = run_limited(
-        Command::new(XTIOND).args(["run", "--config", cfg.to_str().unwrap(), "--frames", "60"]),
+        &mut run_frames(&cfg, 60),
         libc::RLIMIT_AS,
         300_000 * 1024,
         30,
@@ -169,12 +177,7 @@ fn too_few_file_descriptors_is_said_as_such_once() {
     let (ipc, dir) = common::isolated_ipc("ulimit-n");
     let cfg = write_config(dir.path(), &ipc, "demo.model.json");
     // At start: the limit, named.
-    let (code, err) = run_limited(
-        Command::new(XTIOND).args(["run", "--config", cfg.to_str().unwrap(), "--frames", "30"]),
-        libc::RLIMIT_NOFILE,
-        30,
-        30,
-    );
+    let (code, err) = run_limited(&mut run_frames(&cfg, 30), libc::RLIMIT_NOFILE, 30, 30);
     assert_ne!(code, 0, "{err}");
     assert!(err.contains("too many open files (limit 30)"), "{err}");
     // Running: a few descriptors to spare, then clients that need more. How many the
@@ -186,10 +189,7 @@ fn too_few_file_descriptors_is_said_as_such_once() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let c = xtiond_client::client::Client::builder(&ipc)
-        .wait_for_daemon(Duration::from_secs(30))
-        .connect()
-        .unwrap();
+    let c = common::connected(&ipc, 30);
     let t0 = Instant::now();
     while c.wait(Duration::from_millis(100)).unwrap().is_none() {
         assert!(t0.elapsed() < Duration::from_secs(30));
@@ -267,15 +267,7 @@ fn a_pipeline_that_processes_nothing_says_so_and_stops_the_watchdog() {
     let sock = UnixDatagram::bind(&sock_path).unwrap();
     sock.set_read_timeout(Some(Duration::from_millis(100)))
         .unwrap();
-    let mut daemon = Command::new(XTIOND)
-        .args(["run", "--config", cfg.to_str().unwrap()])
-        .env("NOTIFY_SOCKET", &sock_path)
-        .env("WATCHDOG_USEC", "1000000")
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut daemon = crate::daemon_process::spawn_notifying(&cfg, &sock_path, "1000000");
     let t0 = Instant::now();
     let mut last_ping = None;
     let mut buf = [0u8; 4096];

@@ -50,15 +50,10 @@ fn status_with_model(cfg: &Path, sha: &str) -> serde_json::Value {
     }
 }
 
+/// `xtiond set --config CFG ASSIGNMENT`: exit status and stderr.
 fn cli_set(cfg: &Path, assignment: &str) -> (bool, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
-        .args(["set", "--config", cfg.to_str().unwrap(), assignment])
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    let (ok, _, err) = crate::daemon_process::cli(cfg, "set", &[assignment]);
+    (ok, err)
 }
 
 /// Wait until the client's label table is `classes`.
@@ -94,10 +89,7 @@ fn a_model_file_overwritten_in_place_is_what_runs_after_a_set_or_a_reload() {
     );
     std::fs::write(&cfg, text).unwrap();
     let daemon = DaemonProcess::spawn(&cfg);
-    let client = Client::builder(&ipc)
-        .wait_for_daemon(Duration::from_secs(30))
-        .connect()
-        .unwrap();
+    let client = common::connected(&ipc, 30);
     labels_become(&client, &classes_of("demo.model.json"), "at start");
     let demo_sha = sha256_hex(&model);
     status_with_model(&cfg, &demo_sha);

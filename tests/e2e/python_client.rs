@@ -15,22 +15,26 @@ use xtiond_client::transport::detections::{Detections, DetectionsPublisher, FRAM
 use xtiond_client::transport::labels::{LabelTable, LabelsPublisher};
 use xtiond_client::transport::node;
 
+/// Whether python3 has the `iceoryx2` module (saying SKIP when not).
 fn python_with_iceoryx2() -> bool {
-    Command::new("python3")
+    let found = Command::new("python3")
         .args(["-c", "import iceoryx2"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .status()
         .map(|s| s.success())
-        .unwrap_or(false)
+        .unwrap_or(false);
+    if !found {
+        eprintln!(
+            "SKIP: python3 with the `iceoryx2` module is missing (pip install iceoryx2==0.10.0)"
+        );
+    }
+    found
 }
 
 #[test]
 fn python_client_reads_published_detections() {
     if !python_with_iceoryx2() {
-        eprintln!(
-            "SKIP: python3 with the `iceoryx2` module is missing (pip install iceoryx2==0.10.0)"
-        );
         return;
     }
     let (cfg, dir) = common::isolated_ipc("py");
@@ -177,9 +181,6 @@ fn same_fields(py: &serde_json::Value, rust: &serde_json::Value, at: &str) {
 #[test]
 fn python_client_follows_a_killed_and_restarted_daemon() {
     if !python_with_iceoryx2() {
-        eprintln!(
-            "SKIP: python3 with the `iceoryx2` module is missing (pip install iceoryx2==0.10.0)"
-        );
         return;
     }
     let (ipc, dir) = common::isolated_ipc("py-restart");

@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use xtiond::config::IpcConfig;
-use xtiond_client::client::{Client, Event};
+use xtiond_client::client::Event;
 
 /// Why Cyclone cannot be used here, if it cannot.
 pub fn cyclone_missing() -> Option<String> {
@@ -275,10 +275,7 @@ fn the_bridge_follows_a_daemon_restart() {
         Duration::from_secs(30),
         |l| l.contains("\"topic\": \"detections\""),
     );
-    let client = Client::builder(&s.ipc)
-        .wait_for_daemon(Duration::from_secs(10))
-        .connect()
-        .unwrap();
+    let client = common::connected(&s.ipc, 10);
     daemon.signal(libc::SIGTERM);
     daemon.wait(Duration::from_secs(10));
     reader.expect(

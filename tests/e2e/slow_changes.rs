@@ -12,7 +12,7 @@ use crate::daemon_process::{write_config, FIXTURES};
 
 use std::os::unix::net::UnixDatagram;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use xtiond::classify::{Model, ModelKind};
@@ -85,15 +85,7 @@ fn slow_changes_keep_the_watchdog_on_time_and_a_change_given_up_on_never_applies
     let sock = UnixDatagram::bind(&sock_path).unwrap();
     let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let (notes, listener) = listen(sock, stop.clone());
-    let mut daemon = Command::new(env!("CARGO_BIN_EXE_xtiond"))
-        .args(["run", "--config", cfg.to_str().unwrap()])
-        .env("NOTIFY_SOCKET", &sock_path)
-        .env("WATCHDOG_USEC", "2000000")
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut daemon = crate::daemon_process::spawn_notifying(&cfg, &sock_path, "2000000");
     let client = common::streaming(&ipc, 30);
     let flood_start = Instant::now();
     let value = format!("classify.model=\"{}\"", slow.display());

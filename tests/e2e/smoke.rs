@@ -226,14 +226,9 @@ fn bad_input_gives_one_error_line_that_names_the_problem_once() {
             .args(&args)
             .output_within(120)
             .unwrap();
-        assert!(!out.status.success(), "{args:?} succeeded");
-        let err = String::from_utf8_lossy(&out.stderr);
-        let line = err
-            .lines()
-            .find(|l| l.starts_with("xtiond: error:"))
-            .unwrap_or_else(|| panic!("{args:?}: no error line in: {err}"));
+        let line = common::error_line(&out, &format!("{args:?}"));
         assert!(line.contains(&names), "{args:?}: {line}");
-        assert_eq!(line.matches(cause).count(), 1, "{args:?}: {err}");
+        assert_eq!(line.matches(cause).count(), 1, "{args:?}: {line}");
     }
 }
 

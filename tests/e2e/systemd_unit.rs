@@ -164,17 +164,31 @@ fn calls(text: &str, families: &[&str], skip: Option<&str>) -> (BTreeSet<String>
     (used, problems)
 }
 
+/// Whether systemd-analyze and strace are here to check a sandbox with (saying SKIP if not).
+fn sandbox_tools() -> bool {
+    let found = have("systemd-analyze") && have("strace");
+    if !found {
+        println!("SKIP: systemd-analyze or strace not found");
+    }
+    found
+}
+
+/// The calls of `@system-service` outside the sets `refused`.
+fn system_service_without(refused: &[&str]) -> BTreeSet<String> {
+    let sys = expand("@system-service", &mut BTreeSet::new());
+    let mut out = BTreeSet::new();
+    for set in refused {
+        out.extend(expand(set, &mut BTreeSet::new()));
+    }
+    sys.difference(&out).cloned().collect()
+}
+
 #[test]
 fn the_sandbox_lets_the_daemon_work() {
-    if !have("systemd-analyze") || !have("strace") {
-        println!("SKIP: systemd-analyze or strace not found");
+    if !sandbox_tools() {
         return;
     }
-    let allowed: BTreeSet<String> = {
-        let sys = expand("@system-service", &mut BTreeSet::new());
-        let privileged = expand("@privileged", &mut BTreeSet::new());
-        sys.difference(&privileged).cloned().collect()
-    };
+    let allowed = system_service_without(&["@privileged"]);
     assert!(allowed.contains("read") && !allowed.contains("setuid") && allowed.len() > 200);
     let (ipc, dir) = common::isolated_ipc("sandbox");
     let trace = dir.path().join("trace");
@@ -225,16 +239,10 @@ fn the_sandbox_lets_the_daemon_work() {
 /// it publishes a daemon's detections (the daemon runs untraced beside it).
 #[test]
 fn the_sandbox_lets_the_bridge_work() {
-    if !have("systemd-analyze") || !have("strace") {
-        println!("SKIP: systemd-analyze or strace not found");
+    if !sandbox_tools() {
         return;
     }
-    let allowed: BTreeSet<String> = {
-        let sys = expand("@system-service", &mut BTreeSet::new());
-        let mut refused = expand("@privileged", &mut BTreeSet::new());
-        refused.extend(expand("@resources", &mut BTreeSet::new()));
-        sys.difference(&refused).cloned().collect()
-    };
+    let allowed = system_service_without(&["@privileged", "@resources"]);
     let s = super::ros2_bridge::Setup::new("sbx", 2, "");
     let _daemon = super::daemon_process::DaemonProcess::spawn(&s.config);
     let t = s.dir.path().join("trace");

@@ -420,17 +420,23 @@ fn operator_page_in_headless_chromium() {
         v == false
     });
     // Switch the method with the selector: the daemon runs it, the page shows its parameters.
-    let euclidean = b.element("#method option[value='euclidean']");
-    b.call(
-        "POST",
-        &format!("/element/{euclidean}/click"),
-        &serde_json::json!({}),
-    );
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while daemon.config().segment.method != xtiond::config::SegmentMethod::Euclidean {
-        assert!(Instant::now() < deadline, "method not switched");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    // Click the option `option` and wait (10 s) until the daemon's configuration `done`.
+    let choose = |option: &str, what: &str, done: &dyn Fn(&xtiond::config::Config) -> bool| {
+        let el = b.element(option);
+        b.call(
+            "POST",
+            &format!("/element/{el}/click"),
+            &serde_json::json!({}),
+        );
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !done(&daemon.config()) {
+            assert!(Instant::now() < deadline, "{what} not switched");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    };
+    choose("#method option[value='euclidean']", "method", &|c| {
+        c.segment.method == xtiond::config::SegmentMethod::Euclidean
+    });
     b.wait_for("euclidean rows", &shown("segment.voxel_leaf"), |v| {
         v == true
     });
@@ -445,17 +451,11 @@ fn operator_page_in_headless_chromium() {
         |v| v == "euclidean",
     );
     // Switch the output frame: the daemon publishes in it, the page says so.
-    let table = b.element("#output-frame option[value='table']");
-    b.call(
-        "POST",
-        &format!("/element/{table}/click"),
-        &serde_json::json!({}),
+    choose(
+        "#output-frame option[value='table']",
+        "output frame",
+        &|c| c.output.frame == xtiond::config::OutputFrame::Table,
     );
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while daemon.config().output.frame != xtiond::config::OutputFrame::Table {
-        assert!(Instant::now() < deadline, "output frame not switched");
-        std::thread::sleep(Duration::from_millis(50));
-    }
     b.wait_for(
         "frame shown",
         "return [document.getElementById('output-frame').value,          document.getElementById('frame-name').textContent]",

@@ -20,22 +20,9 @@ fn start(tag: &str) -> (Daemon, SocketAddr, tempfile::TempDir) {
     (daemon, addr, dir)
 }
 
-/// GET until `ok` holds (the first detections and status take a moment).
+/// GET until `ok` holds, for up to 20 s.
 fn get_until(addr: SocketAddr, path: &str, ok: impl Fn(&Response) -> bool) -> Response {
-    let deadline = Instant::now() + Duration::from_secs(20);
-    loop {
-        let r = get(addr, path).unwrap();
-        if ok(&r) {
-            return r;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "{path}: still {} {}",
-            r.status,
-            r.text()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    common::http::get_until(addr, path, 20, ok)
 }
 
 fn post_set(addr: SocketAddr, body: &str, headers: &[(&str, &str)]) -> Response {

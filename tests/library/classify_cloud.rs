@@ -20,6 +20,15 @@ struct Scene {
     seg: xtiond::pipeline::Segmentation,
 }
 
+/// [`scene`], the table's normal (up) and the lattice basis it gives.
+fn scene_on_its_table() -> (Scene, [f32; 3], [[f32; 3]; 3]) {
+    let sc = scene();
+    let plane = sc.seg.plane.expect("table plane");
+    let up = [plane[0], plane[1], plane[2]];
+    let b = cloud::lattice_basis(Some(up)).unwrap();
+    (sc, up, b)
+}
+
 fn scene() -> Scene {
     let cfg = SynthConfig {
         frames: 1,
@@ -89,10 +98,7 @@ fn export(dir: &std::path::Path, clouds: &[(String, PointCloud)]) -> Dataset {
 
 #[test]
 fn runtime_classification_cloud_has_the_features_of_the_exported_training_cloud() {
-    let sc = scene();
-    let plane = sc.seg.plane.expect("table plane");
-    let up = [plane[0], plane[1], plane[2]];
-    let b = cloud::lattice_basis(Some(up)).unwrap();
+    let (sc, up, b) = scene_on_its_table();
     let all = FeatureSet::parse("A,B,C,D,E,F,G,H,I,J").unwrap();
     let names = all.names();
     let dir = tempfile::tempdir().unwrap();
@@ -147,10 +153,7 @@ fn runtime_classification_cloud_has_the_features_of_the_exported_training_cloud(
 fn any_robot_frame_gives_nearly_the_same_cloud() {
     // An exported training cloud's robot frame need not match the lattice basis: another yaw
     // and origin move the lattice against the object. The count stays within a few per cent.
-    let sc = scene();
-    let plane = sc.seg.plane.expect("table plane");
-    let up = [plane[0], plane[1], plane[2]];
-    let b = cloud::lattice_basis(Some(up)).unwrap();
+    let (sc, up, b) = scene_on_its_table();
     let (cy, sy) = (0.866f32, 0.5f32); // 30° yaw about z
     let yaw = [[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]];
     let mut by = [[0f32; 3]; 3];

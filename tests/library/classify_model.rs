@@ -125,6 +125,27 @@ fn tmp(name: &str) -> (tempfile::TempDir, PathBuf) {
     (d, p)
 }
 
+/// Each sample of `test` through the model trained (`direct`) and the one read back from its
+/// file (`loaded`), which must predict identically; `judge` checks the prediction and says
+/// whether it is right. How many were.
+fn agree_and_count(
+    direct: &Classifier,
+    loaded: &Classifier,
+    test: &Dataset,
+    mut judge: impl FnMut(&Sample, &xtiond::classify::Prediction) -> bool,
+) -> usize {
+    let mut right = 0;
+    for s in &test.samples {
+        let a = direct.predict(&s.points, &s.colors, Some(s.up));
+        let b = loaded.predict(&s.points, &s.colors, Some(s.up));
+        assert_eq!(a, b, "saved and loaded models must predict identically");
+        if judge(s, &a) {
+            right += 1;
+        }
+    }
+    right
+}
+
 #[test]
 fn svm_trains_separates_and_round_trips() {
     let ds = synthetic(8, 7);
@@ -136,18 +157,11 @@ fn svm_trains_separates_and_round_trips() {
     assert_eq!(loaded.model(), &model);
     assert_eq!(loaded.classes(), &ds.classes[..]);
     let direct = Classifier::from_model(model).unwrap();
-    let test = synthetic(4, 99);
-    let mut right = 0;
-    for s in &test.samples {
-        let a = direct.predict(&s.points, &s.colors, Some(s.up));
-        let b = loaded.predict(&s.points, &s.colors, Some(s.up));
-        assert_eq!(a, b, "saved and loaded models must predict identically");
+    let right = agree_and_count(&direct, &loaded, &synthetic(4, 99), |s, a| {
         let sum: f32 = a.probabilities.iter().sum();
         assert!((sum - 1.0).abs() < 1e-4);
-        if decide(&a, 0.5) == Some(s.label) {
-            right += 1;
-        }
-    }
+        decide(a, 0.5) == Some(s.label)
+    });
     assert!(right >= 11, "only {right}/12 synthetic objects classified");
     // Provenance is recorded.
     let m = loaded.model();
@@ -164,19 +178,12 @@ fn cph_knn_round_trips_and_gives_yaw() {
     model.save(&path).unwrap();
     let loaded = Classifier::load(&path).unwrap();
     let direct = Classifier::from_model(model).unwrap();
-    let test = synthetic(3, 1234);
-    let mut right = 0;
-    for s in &test.samples {
-        let a = direct.predict(&s.points, &s.colors, Some(s.up));
-        let b = loaded.predict(&s.points, &s.colors, Some(s.up));
-        assert_eq!(a, b);
+    let right = agree_and_count(&direct, &loaded, &synthetic(3, 1234), |s, a| {
         assert!(a
             .yaw
             .is_some_and(|y| y.is_finite() && y.abs() <= std::f32::consts::PI + 1e-4));
-        if a.best == s.label {
-            right += 1;
-        }
-    }
+        a.best == s.label
+    });
     assert!(right >= 8, "only {right}/9 right");
 }
 

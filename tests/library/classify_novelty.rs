@@ -245,13 +245,9 @@ fn unknown_objects_held_still_for_40_frames_are_not_named_and_known_ones_are() {
 
 #[test]
 fn model_files_without_novelty_still_load_and_say_so() {
-    for name in [
-        "svm.model.json",
-        "cph.model.json",
-        "paper.model.json",
-        "demo.model.json",
-    ] {
-        let c = Classifier::load(&fixture(name)).unwrap();
+    for kind in ["svm", "cph", "paper", "demo"] {
+        let name = format!("{kind}.model.json");
+        let c = Classifier::load(&fixture(&name)).unwrap();
         assert!(!c.has_novelty(), "{name}");
         assert_eq!(c.num_hypotheses(), c.classes().len(), "{name}");
         let lines = c.describe_open_world().join(" ");

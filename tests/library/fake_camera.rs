@@ -208,15 +208,22 @@ fn looping_keeps_indices_and_timestamps_increasing() {
     }
 }
 
+/// A 30 fps recording of `n` frames in a folder of its own: the folder, the file, its bytes
+/// and where each frame record starts in them.
+fn made_bytes(n: u64) -> (tempfile::TempDir, std::path::PathBuf, Vec<u8>, Vec<usize>) {
+    let dir = tempfile::tempdir().unwrap();
+    let p = make(dir.path(), n, 30.0);
+    let b = std::fs::read(&p).unwrap();
+    let starts = common::frame_starts(&b);
+    (dir, p, b, starts)
+}
+
 /// The case: a 6-frame recording whose 4th frame fails its CRC. The bad frame is
 /// counted and skipped, the stream goes on with the 5th, and indices only increase (it used
 /// to be taken for an unplug: frames 0, 1, 2, 0, 1, 2, ... with indices going backwards).
 #[test]
 fn a_corrupt_frame_is_counted_and_skipped_not_an_unplug() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = make(dir.path(), 6, 30.0);
-    let mut b = std::fs::read(&p).unwrap();
-    let starts = common::frame_starts(&b);
+    let (_dir, p, mut b, starts) = made_bytes(6);
     assert_eq!(starts.len(), 6);
     b[starts[3] + 40] ^= 0xFF; // inside the 4th frame's depth payload
     std::fs::write(&p, &b).unwrap();
@@ -241,10 +248,7 @@ fn a_corrupt_frame_is_counted_and_skipped_not_an_unplug() {
 /// next record. A recording without one intact frame is an error, not an endless loop.
 #[test]
 fn damaged_framing_is_skipped_and_an_all_corrupt_recording_is_an_error() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = make(dir.path(), 4, 30.0);
-    let mut b = std::fs::read(&p).unwrap();
-    let starts = common::frame_starts(&b);
+    let (dir, p, mut b, starts) = made_bytes(4);
     b[starts[1]] = b'Y';
     b[starts[1] + 30] ^= 0x55; // and its length field
     std::fs::write(&p, &b).unwrap();

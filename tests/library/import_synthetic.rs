@@ -1,5 +1,6 @@
 //! Import of hand-made organized clouds with known intrinsics, in every PCD DATA kind; the
 //! y-up/z-negative convention; clear errors for unorganized or empty input.
+use crate::common;
 use std::path::PathBuf;
 use xtiond::formats::import::{self, ImportError, ImportOptions};
 use xtiond::formats::pcd::{self, DataKind};
@@ -12,12 +13,7 @@ use xtiond_client::frame::RawFrame;
 fn scene(flip: bool) -> PointCloud {
     let (w, h) = (80u32, 60u32);
     let (fx, fy, cx, cy) = (100.0f32, 100.0f32, 39.5f32, 29.5f32);
-    let mut c = PointCloud {
-        width: w,
-        height: h,
-        labels: Some(vec![]),
-        ..Default::default()
-    };
+    let mut c = common::labelled_cloud(w, h);
     for v in 0..h {
         for u in 0..w {
             let z = 0.8 + 0.004 * v as f32;

@@ -1,4 +1,5 @@
 //! Hand-made PCD files in every DATA kind round-trip; corrupt and truncated files are errors.
+use crate::common;
 use proptest::prelude::*;
 use xtiond::formats::pcd::{self, DataKind, PcdError};
 
@@ -12,12 +13,7 @@ use xtiond::PointCloud;
 
 fn organized_cloud(w: u32, h: u32, seed: u32) -> PointCloud {
     let n = (w * h) as usize;
-    let mut c = PointCloud {
-        width: w,
-        height: h,
-        labels: Some(vec![]),
-        ..Default::default()
-    };
+    let mut c = common::labelled_cloud(w, h);
     for i in 0..n {
         let k = (i as u32).wrapping_mul(2654435761).wrapping_add(seed);
         if k.is_multiple_of(7) {

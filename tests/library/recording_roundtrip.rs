@@ -67,11 +67,23 @@ fn assert_same(a: &RawFrame, b: &RawFrame) {
     assert!(a.color() == b.color(), "colour differs");
 }
 
+/// [`write_rec`] of `n` frames of `size` into `name` in a folder of its own: the folder, the
+/// file and the frames written.
+fn written(
+    name: &str,
+    size: (u32, u32),
+    n: u64,
+    color: bool,
+) -> (tempfile::TempDir, std::path::PathBuf, Vec<Box<RawFrame>>) {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join(name);
+    let frames = write_rec(&p, size.0, size.1, n, color);
+    (dir, p, frames)
+}
+
 #[test]
 fn round_trip_vga_with_colour_and_rewind() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("a.xrec");
-    let frames = write_rec(&p, 640, 480, 4, true);
+    let (_dir, p, frames) = written("a.xrec", (640, 480), 4, true);
     let mut r = RecordingReader::open(&p).unwrap();
     assert_eq!(r.header(), &header(640, 480, true));
     let mut dst = RawFrame::boxed_zeroed();
@@ -96,9 +108,7 @@ fn round_trip_vga_with_colour_and_rewind() {
 
 #[test]
 fn round_trip_small_depth_only() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("d.xrec");
-    let frames = write_rec(&p, 320, 240, 3, false);
+    let (_dir, p, frames) = written("d.xrec", (320, 240), 3, false);
     let mut r = RecordingReader::open(&p).unwrap();
     assert!(!r.header().has_color());
     let infos = r.scan().unwrap();

@@ -165,10 +165,16 @@ fn labels_become_confident_over_passes() {
     assert_eq!(tr.update(&[bare], 0.6)[0].passes, 14);
 }
 
+/// A tracker of two classes with these yaw symmetries.
+fn two_class_tracker(symmetry: [u32; 2]) -> Tracker {
+    let mut tr = Tracker::new(&TrackConfig::default(), 2);
+    tr.set_yaw_symmetry(&symmetry);
+    tr
+}
+
 #[test]
 fn rotationally_symmetric_classes_report_no_yaw() {
-    let mut tr = Tracker::new(&TrackConfig::default(), 2);
-    tr.set_yaw_symmetry(&[1, 0]);
+    let mut tr = two_class_tracker([1, 0]);
     let mut o = obs([0.0, 0.0, 1.0]);
     o.probabilities = Some(vec![0.05, 0.95]);
     o.yaw = Some(1.2);
@@ -223,8 +229,7 @@ fn default_symmetry_table_for_the_atwork_names() {
 
 #[test]
 fn a_half_turn_symmetric_class_keeps_a_stable_yaw() {
-    let mut tr = Tracker::new(&TrackConfig::default(), 2);
-    tr.set_yaw_symmetry(&[2, 1]);
+    let mut tr = two_class_tracker([2, 1]);
     let mut o = obs([0.0, 0.0, 1.0]);
     o.probabilities = Some(vec![0.9, 0.1]);
     let mut last = 0.0;

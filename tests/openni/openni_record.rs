@@ -95,8 +95,7 @@ fn record_dummy_to_xrec_and_probe_it() {
     let _g = common::openni_lock();
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("dummy.xrec");
-    let out = record_dummy(12, &rec);
-    common::assert_ok(&out, "xtiond record");
+    common::assert_ok(&record_dummy(12, &rec), "xtiond record");
 
     let mut r = RecordingReader::open(&rec).expect("valid recording");
     let h = r.header().clone();
@@ -124,11 +123,11 @@ fn record_dummy_to_xrec_and_probe_it() {
     // The fake device plays it behind the same Camera trait: probe reads it.
     let out = xtiond(&[
         "probe",
+        "--json",
         "--device",
         rec.to_str().unwrap(),
         "--frames",
         "12",
-        "--json",
     ]);
     let v = common::ok_json(&out, "xtiond probe");
     assert_eq!(v["frames"], 12);
@@ -157,12 +156,7 @@ fn recording_into_a_missing_folder_says_which_folder_once() {
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("no/such/folder");
     let out = record_dummy(2, &missing.join("x.oni"));
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    let line = err
-        .lines()
-        .find(|l| l.starts_with("xtiond: error:"))
-        .unwrap_or_else(|| panic!("no error line in: {err}"));
+    let line = common::error_line(&out, "xtiond record");
     assert!(
         line.contains(&format!("folder '{}' does not exist", missing.display())),
         "{line}"
