@@ -122,10 +122,8 @@ fn a_newline_in_a_logged_value_cannot_forge_a_log_line() {
             .all(|l| !l.starts_with("ERROR xtiond: forged") && !l.contains('\u{1b}')),
         "{err:?}"
     );
-    let line = err
-        .lines()
-        .find(|l| l.starts_with("xtiond: error: refused"))
-        .unwrap_or_else(|| panic!("no error line: {err:?}"));
+    let line = common::error_line(&out, "xtiond set");
+    assert!(line.starts_with("xtiond: error: refused"), "{line:?}");
     assert!(
         line.contains("/nonexistent\\nERROR xtiond: forged refusal\\u{1b}[2J"),
         "{line:?}"

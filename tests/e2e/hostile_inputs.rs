@@ -173,10 +173,13 @@ fn watch_prints_hostile_label_names_escaped() {
             d.frame_index = i;
             d.labels_version = 1;
             d.num_objects = 1;
-            d.objects[0].track_id = 1;
-            d.objects[0].label_id = 0;
-            d.objects[0].probability = 0.9;
-            d.objects[0].passes = 3;
+            d.objects[0] = xtiond_client::transport::detections::Object {
+                track_id: 1,
+                label_id: 0,
+                probability: 0.9,
+                passes: 3,
+                ..Default::default()
+            };
         });
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(

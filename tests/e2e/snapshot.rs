@@ -80,20 +80,37 @@ fn labels_of(json: &serde_json::Value) -> BTreeSet<String> {
         .collect()
 }
 
+/// `xtiond snapshot --json --recording REC ARGS --model demo -o OUT` (within `secs`): what it
+/// printed.
+fn snapshot_json(
+    recording: &std::path::Path,
+    args: &[&str],
+    out: &std::path::Path,
+    secs: u64,
+) -> serde_json::Value {
+    let o = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["snapshot", "--json", "--recording"])
+        .arg(recording)
+        .args(args)
+        .arg("--model")
+        .arg(fixture("demo.model.json"))
+        .arg("-o")
+        .arg(out)
+        .output_within(secs)
+        .unwrap();
+    common::ok_json(&o, "xtiond snapshot")
+}
+
 #[test]
 fn snapshot_of_a_recording_frame_tints_and_names_every_object() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("snap.png");
-    let o = Command::new(env!("CARGO_BIN_EXE_xtiond"))
-        .args(["snapshot", "--recording"])
-        .arg(fixture("table.xrec"))
-        .args(["--frame", "3", "--passes", "3", "--json", "--model"])
-        .arg(fixture("demo.model.json"))
-        .arg("-o")
-        .arg(&out)
-        .output_within(120)
-        .unwrap();
-    let json = common::ok_json(&o, "xtiond snapshot");
+    let json = snapshot_json(
+        &fixture("table.xrec"),
+        &["--frame", "3", "--passes", "3"],
+        &out,
+        120,
+    );
     assert_eq!(json["frame_index"], 3);
     assert_eq!(labels_of(&json), truth_names());
     for obj in json["objects"].as_array().unwrap() {
@@ -199,16 +216,12 @@ fn seventeen_labels_neither_overlap_nor_leave_the_image() {
         .unwrap();
     common::assert_ok(&gen, "xtiond gen-fixture");
     let png = dir.path().join("clutter.png");
-    let o = Command::new(env!("CARGO_BIN_EXE_xtiond"))
-        .args(["snapshot", "--json", "--frame", "0", "--recording"])
-        .arg(dir.path().join("clutter.xrec"))
-        .arg("--model")
-        .arg(fixture("demo.model.json"))
-        .arg("-o")
-        .arg(&png)
-        .output_within(60)
-        .unwrap();
-    let j = common::ok_json(&o, "xtiond snapshot");
+    let j = snapshot_json(
+        &dir.path().join("clutter.xrec"),
+        &["--frame", "0"],
+        &png,
+        60,
+    );
     let objects = j["objects"].as_array().unwrap();
     assert_eq!(objects.len(), 17, "{j}");
     let boxes: Vec<[i64; 4]> = objects
