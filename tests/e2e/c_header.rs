@@ -2,7 +2,8 @@
 //! builds it; every size, alignment and offset it asserts equals the Rust layout (and every
 //! Rust field has its assert); its type names are the ones the Rust types give iceoryx2; and
 //! values written field by field from C read back the same in Rust (catches a wrong type of
-//! the right size, such as a float declared as an integer).
+//! the right size, such as a float declared as an integer). Its compiler helpers build the C
+//! library's tests too (`c_client.rs`).
 
 use crate::common;
 use std::collections::BTreeSet;

@@ -1,6 +1,7 @@
 //! Helpers for tests that run the daemon as its own process (to kill it with SIGKILL, stop it
-//! with SIGSTOP, or run clients in other languages against it), that read a child's
-//! output line by line as it comes, and that play the daemon's part for a client.
+//! with SIGSTOP, start it as systemd would, or run clients in other languages and the CLI
+//! against it), that read a child's output line by line as it comes, and that play the
+//! daemon's part for a client.
 
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
