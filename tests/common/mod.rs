@@ -167,3 +167,164 @@ impl Answered for Result<xtiond_client::client::Applied, xtiond_client::client::
         self.map(|a| a.reply).try_answered()
     }
 }
+
+/// `out` (of `what`) exited 0, or the test fails showing its exit, stderr and stdout.
+pub fn assert_ok(out: &std::process::Output, what: &str) {
+    assert!(
+        out.status.success(),
+        "{what} failed ({}):\n{}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr),
+        String::from_utf8_lossy(&out.stdout)
+    );
+}
+
+/// The stdout of `out` as text, once [`assert_ok`] holds.
+pub fn ok_text(out: &std::process::Output, what: &str) -> String {
+    assert_ok(out, what);
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The stdout of `out` as one JSON value, once [`assert_ok`] holds.
+pub fn ok_json(out: &std::process::Output, what: &str) -> serde_json::Value {
+    assert_ok(out, what);
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{what} printed no JSON ({e}): {}", ok_text(out, what)))
+}
+
+/// The `.pcd` files in `dir`, sorted by name.
+pub fn pcd_files(dir: &std::path::Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "pcd"))
+        .collect();
+    files.sort();
+    files
+}
+
+/// Where each frame record (`XFRM`) of a recording's bytes starts.
+pub fn frame_starts(bytes: &[u8]) -> Vec<usize> {
+    bytes
+        .windows(4)
+        .enumerate()
+        .filter(|(_, w)| w == b"XFRM")
+        .map(|(i, _)| i)
+        .collect()
+}
+
+/// The daemon's defaults playing the bundled recording over and over.
+pub fn fixture_config(ipc: IpcConfig) -> xtiond::config::Config {
+    let mut cfg = xtiond::config::Config {
+        ipc,
+        ..Default::default()
+    };
+    cfg.camera.uri = fixture("table.xrec").display().to_string();
+    cfg.camera.looping = true;
+    cfg
+}
+
+/// [`fixture_config`] classifying with the demo model.
+pub fn demo_config(ipc: IpcConfig) -> xtiond::config::Config {
+    let mut cfg = fixture_config(ipc);
+    cfg.classify.model = Some(fixture("demo.model.json"));
+    cfg
+}
+
+/// [`demo_config`] with the operator page on a free loopback port.
+pub fn page_config(ipc: IpcConfig) -> xtiond::config::Config {
+    let mut cfg = demo_config(ipc);
+    cfg.ui.listen = Some("127.0.0.1:0".into());
+    cfg
+}
+
+/// A client of the daemon at `ipc` once its first detections have come: it waits `secs` for
+/// the daemon's services, then as long again for detections.
+pub fn streaming(ipc: &IpcConfig, secs: u64) -> xtiond_client::client::Client {
+    use std::time::{Duration, Instant};
+    let c = connected(ipc, secs);
+    let t0 = Instant::now();
+    while c.wait(Duration::from_millis(200)).unwrap().is_none() {
+        assert!(t0.elapsed() < Duration::from_secs(secs), "no detections");
+    }
+    c
+}
+
+/// Every frame the pipeline took in was processed, dropped or counted as failed.
+pub fn assert_accounted(r: &xtiond::daemon::Report) {
+    assert_eq!(
+        r.frames_in,
+        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed,
+        "accounting: {r:?}"
+    );
+}
+
+/// Wait until the daemon has drained its camera, failing with `what` and its report once
+/// `secs` have passed since `since`.
+pub fn wait_drained(
+    daemon: &xtiond::daemon::Daemon,
+    since: std::time::Instant,
+    secs: u64,
+    what: &str,
+) {
+    while !daemon.drained() {
+        assert!(
+            since.elapsed() < std::time::Duration::from_secs(secs),
+            "{what}: {:?}",
+            daemon.report()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// The daemon on `cfg`, ending after `frames` frames from the camera.
+pub fn start_for(cfg: xtiond::config::Config, frames: u64) -> xtiond::daemon::Daemon {
+    let options = xtiond::daemon::Options {
+        max_frames: Some(frames),
+        systemd: false,
+    };
+    xtiond::daemon::Daemon::start(cfg, options).unwrap()
+}
+
+/// [`wait_drained`] (within `secs` from now), then the daemon's report, which must count
+/// `frames` frames in and every one of them accounted for.
+pub fn drained_report(
+    daemon: xtiond::daemon::Daemon,
+    secs: u64,
+    what: &str,
+    frames: u64,
+) -> xtiond::daemon::Report {
+    wait_drained(&daemon, std::time::Instant::now(), secs, what);
+    let r = daemon.join().unwrap();
+    assert_eq!(r.frames_in, frames);
+    assert_accounted(&r);
+    r
+}
+
+/// A client of the daemon at `ipc`, waiting up to `secs` for its services.
+pub fn connected(ipc: &IpcConfig, secs: u64) -> xtiond_client::client::Client {
+    xtiond_client::client::Client::builder(ipc)
+        .wait_for_daemon(std::time::Duration::from_secs(secs))
+        .connect()
+        .unwrap()
+}
+
+/// `out` (of `what`) failed: the `xtiond: error:` line it printed.
+pub fn error_line(out: &std::process::Output, what: &str) -> String {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{what} succeeded: {err}");
+    err.lines()
+        .find(|l| l.starts_with("xtiond: error:"))
+        .unwrap_or_else(|| panic!("{what}: no error line in: {err}"))
+        .to_string()
+}
+
+/// An empty `w` x `h` cloud that carries labels, to push points into.
+pub fn labelled_cloud(w: u32, h: u32) -> xtiond::PointCloud {
+    xtiond::PointCloud {
+        width: w,
+        height: h,
+        labels: Some(vec![]),
+        ..Default::default()
+    }
+}

@@ -10,6 +10,7 @@
 use crate::common;
 use crate::common::Answered;
 
+use super::c_header::{c_source, compile_with, compiler};
 use super::daemon_process::{model_classes, write_config, DaemonProcess, LineReader};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -211,12 +212,7 @@ fn the_library_exports_exactly_the_headers_functions() {
         .arg(&lib)
         .output()
         .expect("nm (binutils)");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = common::ok_text(&out, "nm");
     let symbols: Vec<(String, String)> = text
         .lines()
         .filter_map(|l| {
@@ -251,41 +247,17 @@ fn the_library_exports_exactly_the_headers_functions() {
 
 // ---- the examples against a daemon ----------------------------------------------------------
 
-fn compiler(var: &str, default: &str) -> Option<String> {
-    let cc = std::env::var(var).unwrap_or_else(|_| default.to_string());
-    Command::new(&cc)
-        .arg("--version")
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|_| cc)
-}
-
 /// Compile `src` against the header and the library; the executable.
 fn build(cc: &str, std: &str, src: &Path, out: &Path, extra: &[&str]) -> PathBuf {
     let lib = library_dir();
-    let o = Command::new(cc)
-        .args([std, "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1"])
-        .arg("-I")
-        .arg(path("client/c/include"))
-        .arg(src)
-        .arg("-o")
-        .arg(out)
-        .arg("-L")
-        .arg(&lib)
-        // DT_RPATH, not DT_RUNPATH: it comes before LD_LIBRARY_PATH, which cargo sets for
-        // tests to target/debug too, where an older build of the library may lie.
-        .arg(format!("-Wl,--disable-new-dtags,-rpath,{}", lib.display()))
-        .arg("-lxtiond_client")
-        .args(extra)
-        .output()
-        .unwrap_or_else(|e| panic!("running {cc}: {e}"));
-    assert!(
-        o.status.success(),
-        "{cc} {} failed:\n{}",
-        src.display(),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let mut link: Vec<std::ffi::OsString> = vec!["-L".into(), lib.clone().into()];
+    // DT_RPATH, not DT_RUNPATH: it comes before LD_LIBRARY_PATH, which cargo sets for
+    // tests to target/debug too, where an older build of the library may lie.
+    link.push(format!("-Wl,--disable-new-dtags,-rpath,{}", lib.display()).into());
+    link.push("-lxtiond_client".into());
+    link.extend(extra.iter().map(|e| e.into()));
+    let args = [std, "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1"];
+    compile_with(cc, &args, src, out, &link);
     out.to_path_buf()
 }
 
@@ -343,10 +315,7 @@ fn c_and_cxx_examples_print_what_the_rust_client_reads() {
     );
     std::fs::write(&cfg, text).unwrap();
     let daemon = DaemonProcess::spawn(&cfg);
-    let client = Client::builder(&ipc)
-        .wait_for_daemon(Duration::from_secs(20))
-        .connect()
-        .unwrap();
+    let client = common::connected(&ipc, 20);
     let names = model_classes("demo.model.json");
     // Everything the Rust client reads, over both rounds: an example's first message can be
     // the service's history sample, published (and read here) before its round began.
@@ -657,9 +626,7 @@ int main(int argc, char **argv) {
 #[test]
 fn misuse_gives_codes_and_messages_not_crashes() {
     let tmp = tempfile::tempdir().unwrap();
-    let src = tmp.path().join("misuse.c");
-    std::fs::write(&src, MISUSE).unwrap();
-    let cc = compiler("CC", "cc").expect("no C compiler (`cc`, or $CC)");
+    let (src, cc) = c_source(tmp.path(), "misuse.c", MISUSE);
     let exe = build(
         &cc,
         "-std=c11",
@@ -686,12 +653,7 @@ fn misuse_gives_codes_and_messages_not_crashes() {
         .arg(&missing)
         .output_within(60)
         .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{text}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let text = common::ok_text(&out, "the misuse program");
     let line = |what: &str| {
         text.lines()
             .find(|l| l.starts_with(&format!("{what} ")))
@@ -728,10 +690,10 @@ fn misuse_gives_codes_and_messages_not_crashes() {
     expect("refused_set", "XTIOND_ERR_REFUSED", "classify.threshold");
     expect("empty_set", "XTIOND_ERR_ARGUMENT", "empty");
     expect("bad_utf8", "XTIOND_ERR_UTF8", "key is not UTF-8");
+    assert_eq!(line("bad_config_out"), "bad_config_out NULL", "{text}");
     expect("zero_silence", "XTIOND_ERR_ARGUMENT", "silence_ms");
     expect("null_out", "XTIOND_ERR_NULL", "out is NULL");
     expect("bad_config", "XTIOND_ERR_CONFIG", "prefx");
-    assert_eq!(line("bad_config_out"), "bad_config_out NULL", "{text}");
     expect("not_running", "XTIOND_ERR_NOT_RUNNING", "nobody-here/");
     expect("config_zero", "XTIOND_ERR_CONFIG", "character device");
     expect("config_fifo", "XTIOND_ERR_CONFIG", "FIFO");
@@ -741,13 +703,13 @@ fn misuse_gives_codes_and_messages_not_crashes() {
         "{config_ms} ms for /dev/zero and a FIFO"
     );
     expect("missing_root", "XTIOND_ERR_NOT_RUNNING", &ipc.prefix);
+    expect("empty_root", "XTIOND_ERR_ARGUMENT", "ipc_root is empty");
+    expect("status", "XTIOND_OK", "");
     assert!(
         !missing.exists(),
         "the client created {}",
         missing.display()
     );
-    expect("empty_root", "XTIOND_ERR_ARGUMENT", "ipc_root is empty");
-    expect("status", "XTIOND_OK", "");
     expect("status_0", "XTIOND_OK", "");
     expect("get_0", "XTIOND_ERR_ARGUMENT", "timeout_ms is 0");
     expect("set_0", "XTIOND_ERR_ARGUMENT", "nothing sent");

@@ -2,8 +2,10 @@
 //! builds it; every size, alignment and offset it asserts equals the Rust layout (and every
 //! Rust field has its assert); its type names are the ones the Rust types give iceoryx2; and
 //! values written field by field from C read back the same in Rust (catches a wrong type of
-//! the right size, such as a float declared as an integer).
+//! the right size, such as a float declared as an integer). Its compiler helpers build the C
+//! library's tests too (`c_client.rs`).
 
+use crate::common;
 use std::collections::BTreeSet;
 use std::mem::{align_of, offset_of, size_of};
 use std::path::{Path, PathBuf};
@@ -183,7 +185,8 @@ fn header_asserts(text: &str) -> BTreeSet<Fact> {
     s
 }
 
-fn compiler(var: &str, default: &str) -> Option<String> {
+/// `$var` (else `default`) if it runs: the C or C++ compiler the tests build with.
+pub(crate) fn compiler(var: &str, default: &str) -> Option<String> {
     let cc = std::env::var(var).unwrap_or_else(|_| default.to_string());
     Command::new(&cc)
         .arg("--version")
@@ -193,7 +196,23 @@ fn compiler(var: &str, default: &str) -> Option<String> {
         .map(|_| cc)
 }
 
-fn compile(cc: &str, args: &[&str], src: &Path, out: &Path) {
+/// `text` written to `name` in `dir`, and the C compiler to build it with: its path and the
+/// compiler.
+pub(crate) fn c_source(dir: &Path, name: &str, text: &str) -> (PathBuf, String) {
+    let src = dir.join(name);
+    std::fs::write(&src, text).unwrap();
+    let cc = compiler("CC", "cc").expect("no C compiler (`cc`, or $CC)");
+    (src, cc)
+}
+
+/// `cc ARGS -I <the header's folder> SRC -o OUT LINK`, which must succeed.
+pub(crate) fn compile_with(
+    cc: &str,
+    args: &[&str],
+    src: &Path,
+    out: &Path,
+    link: &[std::ffi::OsString],
+) {
     let o = Command::new(cc)
         .args(args)
         .arg("-I")
@@ -201,6 +220,7 @@ fn compile(cc: &str, args: &[&str], src: &Path, out: &Path) {
         .arg(src)
         .arg("-o")
         .arg(out)
+        .args(link)
         .output()
         .unwrap_or_else(|e| panic!("running {cc}: {e}"));
     assert!(
@@ -209,6 +229,10 @@ fn compile(cc: &str, args: &[&str], src: &Path, out: &Path) {
         src.display(),
         String::from_utf8_lossy(&o.stderr)
     );
+}
+
+fn compile(cc: &str, args: &[&str], src: &Path, out: &Path) {
+    compile_with(cc, args, src, out, &[]);
 }
 
 #[test]
@@ -402,15 +426,13 @@ fn read_as<T: Copy>(path: PathBuf) -> Box<T> {
 #[test]
 fn values_written_in_c_read_back_in_rust() {
     let dir = tempfile::tempdir().unwrap();
-    let src = dir.path().join("writer.c");
-    std::fs::write(&src, WRITER).unwrap();
-    let cc = compiler("CC", "cc").expect("no C compiler (`cc`, or $CC)");
+    let (src, cc) = c_source(dir.path(), "writer.c", WRITER);
     let exe = dir.path().join("writer");
     compile(&cc, &["-std=c11", "-Wall", "-Werror", "-O1"], &src, &exe);
     let out = dir.path().join("out");
     std::fs::create_dir(&out).unwrap();
     let o = Command::new(&exe).arg(&out).output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_ok(&o, "the header check program");
 
     let d = read_as::<Detections>(out.join("detections"));
     assert_eq!(d.frame_index, 0x0102030405060708);

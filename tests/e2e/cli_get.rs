@@ -9,7 +9,6 @@ use std::process::Command;
 use std::time::Duration;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
-use xtiond_client::client::Client;
 
 fn xtiond(cfg: &Config, args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_xtiond"))
@@ -31,10 +30,7 @@ fn get_takes_several_keys_from_one_configuration_version() {
     };
     cfg.camera.uri = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/table.xrec").into();
     let daemon = Daemon::start(cfg.clone(), Options::default()).unwrap();
-    let client = Client::builder(&cfg.ipc)
-        .wait_for_daemon(Duration::from_secs(5))
-        .connect()
-        .unwrap();
+    let client = common::connected(&cfg.ipc, 5);
     let (ok, _) = client
         .set(
             &[
@@ -48,7 +44,7 @@ fn get_takes_several_keys_from_one_configuration_version() {
 
     // One key: the bare value, as before.
     let o = xtiond(&cfg, &["get", "segment.voxel_leaf"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_ok(&o, "xtiond get");
     assert_eq!(String::from_utf8_lossy(&o.stdout), "0.004\n");
 
     // Several: `key = value` lines in the order asked, values as `get KEY` prints them.
@@ -62,7 +58,7 @@ fn get_takes_several_keys_from_one_configuration_version() {
             "segment.plane_mode",
         ],
     );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_ok(&o, "xtiond get");
     assert_eq!(
         String::from_utf8_lossy(&o.stdout),
         "classify.threshold = 0.6\nsegment.voxel_leaf = 0.004\nsegment.crop_min = [-0.4, -0.6, 0.2]\nsegment.plane_mode = \"multi\"\n"

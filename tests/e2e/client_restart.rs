@@ -9,10 +9,10 @@
 
 use crate::common;
 
-use super::daemon_process::{model_classes, write_config, DaemonProcess, FIXTURES};
+use super::daemon_process::{model_classes, spawn_demo, write_config, DaemonProcess};
 use std::process::Command;
 use std::time::{Duration, Instant};
-use xtiond::config::Config;
+
 use xtiond::daemon::{Daemon, Options};
 use xtiond_client::client::{Client, DaemonState, Event, GoneReason};
 
@@ -25,13 +25,8 @@ fn wall_ns() -> u64 {
 
 #[test]
 fn a_client_receives_again_within_1_s_of_a_restarted_daemons_first_frame() {
-    let (ipc, dir) = common::isolated_ipc("restart");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let mut first = DaemonProcess::spawn(&cfg);
-    let client = Client::builder(&ipc)
-        .wait_for_daemon(Duration::from_secs(20))
-        .connect()
-        .unwrap();
+    let (ipc, _dir, cfg, mut first) = spawn_demo("restart");
+    let client = common::connected(&ipc, 20);
     let t0 = Instant::now();
     let mut before = 0;
     while before < 10 {
@@ -92,19 +87,10 @@ fn a_client_receives_again_within_1_s_of_a_restarted_daemons_first_frame() {
 #[test]
 fn labels_arrive_before_or_with_the_first_detections() {
     let (ipc, _dir) = common::isolated_ipc("labels-first");
-    let mut cfg = Config {
-        ipc: ipc.clone(),
-        ..Config::default()
-    };
-    cfg.camera.uri = format!("{FIXTURES}/table.xrec");
-    cfg.classify.model = Some(format!("{FIXTURES}/demo.model.json").into());
-    let daemon = Daemon::start(cfg, Options::default()).unwrap();
+    let daemon = Daemon::start(common::demo_config(ipc.clone()), Options::default()).unwrap();
     // Clients connecting at all sorts of moments: right at start, then between frames.
     for i in 0..12 {
-        let client = Client::builder(&ipc)
-            .wait_for_daemon(Duration::from_secs(5))
-            .connect()
-            .unwrap();
+        let client = common::connected(&ipc, 5);
         let t0 = Instant::now();
         let d = loop {
             if let Some(d) = client.wait(Duration::from_millis(200)).unwrap() {
@@ -131,13 +117,7 @@ fn labels_arrive_before_or_with_the_first_detections() {
 #[test]
 fn watch_never_prints_an_unresolved_label() {
     let (ipc, _dir) = common::isolated_ipc("watch-labels");
-    let mut cfg = Config {
-        ipc: ipc.clone(),
-        ..Config::default()
-    };
-    cfg.camera.uri = format!("{FIXTURES}/table.xrec");
-    cfg.classify.model = Some(format!("{FIXTURES}/demo.model.json").into());
-    let daemon = Daemon::start(cfg, Options::default()).unwrap();
+    let daemon = Daemon::start(common::demo_config(ipc.clone()), Options::default()).unwrap();
     use common::OutputWithin;
     for run in 0..4 {
         let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
@@ -152,12 +132,7 @@ fn watch_never_prints_an_unresolved_label() {
             ])
             .output_within(60)
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let text = String::from_utf8_lossy(&out.stdout);
+        let text = common::ok_text(&out, "xtiond watch");
         assert!(text.contains("frame"), "run {run}: {text}");
         assert!(!text.contains("label#"), "run {run}: {text}");
     }
@@ -196,6 +171,45 @@ fn until_classified(client: &Client, what: &str) {
     }
 }
 
+/// From now, the next event other than detections (within `within`) and how long it took;
+/// printed, saying it came after `what`.
+fn gone_after(client: &Client, within: Duration, what: &str) -> (Event, Duration) {
+    let t0 = Instant::now();
+    let gone = next_non_detections(client, "gone", within);
+    let after = t0.elapsed();
+    eprintln!("gone {after:?} after {what}: {gone:?}");
+    (gone, after)
+}
+
+/// Why the daemon is gone, if `e` says it is.
+fn gone_reason(e: &Event) -> Option<GoneReason> {
+    match e {
+        Event::Gone { reason, .. } => Some(*reason),
+        _ => None,
+    }
+}
+
+/// A client that calls the daemon gone after `silence`, once the daemon is classifying.
+fn classifying_client(ipc: &xtiond::config::IpcConfig, silence: Duration, what: &str) -> Client {
+    let client = Client::builder(ipc)
+        .silence(silence)
+        .wait_for_daemon(Duration::from_secs(20))
+        .connect()
+        .unwrap();
+    until_classified(&client, what);
+    client
+}
+
+/// The next event other than detections, within `timeout` of each event.
+fn next_non_detections(client: &Client, what: &str, timeout: Duration) -> Event {
+    loop {
+        match next_event(client, what, timeout) {
+            Event::Detections(_) => continue,
+            e => break e,
+        }
+    }
+}
+
 #[test]
 fn a_killed_daemon_is_gone_at_once_and_a_new_one_followed_with_its_own_labels() {
     let (ipc, dir) = common::isolated_ipc("gone-died");
@@ -205,12 +219,7 @@ fn a_killed_daemon_is_gone_at_once_and_a_new_one_followed_with_its_own_labels() 
     let first = DaemonProcess::spawn(&demo);
     // A silence long enough that only iceoryx2's view of the dead process can be the reason.
     let silence = Duration::from_secs(5);
-    let client = Client::builder(&ipc)
-        .silence(silence)
-        .wait_for_daemon(Duration::from_secs(20))
-        .connect()
-        .unwrap();
-    until_classified(&client, "first daemon");
+    let client = classifying_client(&ipc, silence, "first daemon");
     assert_eq!(client.labels(), model_classes("demo.model.json"));
     assert_eq!(
         client.status(Duration::from_secs(5)).unwrap().pid,
@@ -219,25 +228,8 @@ fn a_killed_daemon_is_gone_at_once_and_a_new_one_followed_with_its_own_labels() 
     assert_eq!(client.daemon_pid(), Some(first.pid()));
     let first_pid = first.pid();
     first.kill9();
-    let killed = Instant::now();
-    let gone = loop {
-        match next_event(&client, "gone", silence + Duration::from_secs(2)) {
-            Event::Detections(_) => continue,
-            e => break e,
-        }
-    };
-    let after = killed.elapsed();
-    eprintln!("gone {after:?} after the SIGKILL: {gone:?}");
-    assert!(
-        matches!(
-            gone,
-            Event::Gone {
-                reason: GoneReason::Died,
-                ..
-            }
-        ),
-        "{gone:?}"
-    );
+    let (gone, after) = gone_after(&client, silence + Duration::from_secs(2), "the SIGKILL");
+    assert_eq!(gone_reason(&gone), Some(GoneReason::Died), "{gone:?}");
     assert!(after < silence, "{after:?}");
     assert_eq!(client.daemon_state(), DaemonState::Gone(GoneReason::Died));
     // Nothing more while no daemon runs.
@@ -283,29 +275,14 @@ fn a_killed_daemon_is_gone_at_once_and_a_new_one_followed_with_its_own_labels() 
 
 #[test]
 fn a_stopped_daemon_is_gone_after_the_silence_and_back_when_it_continues() {
-    let (ipc, dir) = common::isolated_ipc("gone-silent");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
+    let (ipc, _dir, _cfg, daemon) = spawn_demo("gone-silent");
     let silence = Duration::from_millis(1500);
-    let client = Client::builder(&ipc)
-        .silence(silence)
-        .wait_for_daemon(Duration::from_secs(20))
-        .connect()
-        .unwrap();
-    until_classified(&client, "daemon");
+    let client = classifying_client(&ipc, silence, "daemon");
     // Drain what is queued, then stop the daemon (its process stays alive: only the silence
     // can tell).
     while client.next(Duration::ZERO).unwrap().is_some() {}
     daemon.signal(libc::SIGSTOP);
-    let stopped = Instant::now();
-    let gone = loop {
-        match next_event(&client, "gone", silence + Duration::from_secs(3)) {
-            Event::Detections(_) => continue,
-            e => break e,
-        }
-    };
-    let after = stopped.elapsed();
-    eprintln!("gone {after:?} after the SIGSTOP: {gone:?}");
+    let (gone, after) = gone_after(&client, silence + Duration::from_secs(3), "the SIGSTOP");
     let Event::Gone { reason, silent_for } = gone else {
         panic!("{gone:?}")
     };
@@ -338,36 +315,16 @@ fn a_stopped_daemon_is_gone_after_the_silence_and_back_when_it_continues() {
 
 #[test]
 fn a_terminated_daemon_is_gone_at_once() {
-    let (ipc, dir) = common::isolated_ipc("gone-stopped");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
     let silence = Duration::from_secs(5);
-    let client = Client::builder(&ipc)
-        .silence(silence)
-        .wait_for_daemon(Duration::from_secs(20))
-        .connect()
-        .unwrap();
-    until_classified(&client, "daemon");
+    let (ipc, _dir, _cfg, daemon) = spawn_demo("gone-stopped");
+    let client = classifying_client(&ipc, silence, "daemon");
     daemon.signal(libc::SIGTERM);
     assert!(daemon.wait(Duration::from_secs(10)).success());
-    let exited = Instant::now();
-    let gone = loop {
-        match next_event(&client, "gone", silence + Duration::from_secs(2)) {
-            Event::Detections(_) => continue,
-            e => break e,
-        }
-    };
-    let after = exited.elapsed();
-    eprintln!("gone {after:?} after the daemon exited: {gone:?}");
-    assert!(
-        matches!(
-            gone,
-            Event::Gone {
-                reason: GoneReason::Stopped,
-                ..
-            }
-        ),
-        "{gone:?}"
+    let (gone, after) = gone_after(
+        &client,
+        silence + Duration::from_secs(2),
+        "the daemon exited",
     );
+    assert_eq!(gone_reason(&gone), Some(GoneReason::Stopped), "{gone:?}");
     assert!(after < Duration::from_secs(2), "{after:?}");
 }

@@ -12,7 +12,6 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use xtiond::config::{Config, IpcConfig};
 use xtiond::daemon::{Daemon, Options, Report};
-use xtiond_client::client::Client;
 use xtiond_client::transport::status::{DeviceState, Status};
 
 fn fixture(faults: &str) -> String {
@@ -46,10 +45,7 @@ impl Observer {
         {
             let (ipc, stop, indices) = (ipc.clone(), stop.clone(), indices.clone());
             threads.push(std::thread::spawn(move || {
-                let c = Client::builder(&ipc)
-                    .wait_for_daemon(Duration::from_secs(5))
-                    .connect()
-                    .unwrap();
+                let c = common::connected(&ipc, 5);
                 while !stop.load(Ordering::SeqCst) {
                     if let Some(d) = c.wait(Duration::from_millis(50)).unwrap() {
                         indices.lock().unwrap().push(d.frame_index);
@@ -60,10 +56,7 @@ impl Observer {
         {
             let (ipc, stop, statuses) = (ipc.clone(), stop.clone(), statuses.clone());
             threads.push(std::thread::spawn(move || {
-                let c = Client::builder(&ipc)
-                    .wait_for_daemon(Duration::from_secs(5))
-                    .connect()
-                    .unwrap();
+                let c = common::connected(&ipc, 5);
                 while !stop.load(Ordering::SeqCst) {
                     if let Ok(s) = c.status(Duration::from_millis(500)) {
                         statuses.lock().unwrap().push(s);
@@ -105,6 +98,37 @@ fn wait_for(daemon: &Daemon, secs: u64, what: &str, done: impl Fn(&Report) -> bo
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// The daemon on `cfg` watched by a client until `done(report)` (within `secs`), then stopped:
+/// the client's frame indices and statuses, and the daemon's report.
+fn observe_until(
+    cfg: Config,
+    secs: u64,
+    what: &str,
+    done: impl Fn(&Report) -> bool,
+) -> (Vec<u64>, Vec<Status>, Report) {
+    let ipc = cfg.ipc.clone();
+    let daemon = Daemon::start(cfg, Options::default()).unwrap();
+    let obs = Observer::start(&ipc);
+    wait_for(&daemon, secs, what, done);
+    daemon.stop();
+    let (indices, statuses) = obs.finish();
+    (indices, statuses, daemon.join().unwrap())
+}
+
+/// The daemon on `cfg` for `frames` frames watched by a client until it has drained them
+/// (within 60 s), as [`observe_until`].
+fn observe_frames(cfg: Config, frames: u64) -> (Vec<u64>, Vec<Status>, Report) {
+    let ipc = cfg.ipc.clone();
+    let daemon = common::start_for(cfg, frames);
+    let obs = Observer::start(&ipc);
+    wait_for(&daemon, 60, &format!("{frames} frames"), |_| {
+        daemon.drained()
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    let (indices, statuses) = obs.finish();
+    (indices, statuses, daemon.join().unwrap())
 }
 
 /// Detections' frame indices only increase; every status satisfies the accounting: exactly
@@ -150,19 +174,7 @@ fn hundred_unplug_replug_cycles_are_each_recovered() {
     let mut cfg = config(&ipc, fixture("disconnect_every=1"));
     cfg.camera.reconnect_interval_ms = 30;
     cfg.camera.reconnect_max_ms = 30;
-    let daemon = Daemon::start(
-        cfg,
-        Options {
-            max_frames: Some(101),
-            systemd: false,
-        },
-    )
-    .unwrap();
-    let obs = Observer::start(&ipc);
-    wait_for(&daemon, 60, "101 frames", |_| daemon.drained());
-    std::thread::sleep(Duration::from_millis(300));
-    let (indices, statuses) = obs.finish();
-    let r = daemon.join().unwrap();
+    let (indices, statuses, r) = observe_frames(cfg, 101);
     assert_eq!(r.frames_in, 101, "{r:?}");
     assert_eq!(r.reconnects, 100, "each unplug recovered: {r:?}");
     check(&indices, &statuses, &r);
@@ -180,15 +192,10 @@ fn a_stall_is_detected_and_recovered() {
     // Frame 10 comes 1.2 s late; after 0.5 s without a frame the camera counts as stalled.
     let mut cfg = config(&ipc, fixture("stall_every=10&stall_ms=1200"));
     cfg.camera.grab_timeout_ms = 500;
-    let daemon = Daemon::start(cfg, Options::default()).unwrap();
-    let obs = Observer::start(&ipc);
     // Frames 10 and 20 stall; wait until streaming goes on after the first.
-    wait_for(&daemon, 30, "2 stalls and 15 frames", |r| {
+    let (indices, statuses, r) = observe_until(cfg, 30, "2 stalls and 15 frames", |r| {
         r.stalls >= 2 && r.frames_in >= 15
     });
-    daemon.stop();
-    let (indices, statuses) = obs.finish();
-    let r = daemon.join().unwrap();
     // 1.2 s of stall = 2 timeouts of 0.5 s, and no reopen (that takes 3 in a row).
     assert!(r.stalls >= 2, "{r:?}");
     assert_eq!(r.reconnects, 0, "{r:?}");
@@ -214,14 +221,9 @@ fn a_wedged_camera_is_reopened() {
     let mut cfg = config(&ipc, fixture("stall_every=5&stall_ms=100000"));
     cfg.camera.grab_timeout_ms = 300;
     cfg.camera.reconnect_interval_ms = 10;
-    let daemon = Daemon::start(cfg, Options::default()).unwrap();
-    let obs = Observer::start(&ipc);
-    wait_for(&daemon, 30, "a reopen and 6 frames", |r| {
+    let (indices, statuses, r) = observe_until(cfg, 30, "a reopen and 6 frames", |r| {
         r.reconnects >= 1 && r.frames_in >= 6
     });
-    daemon.stop();
-    let (indices, statuses) = obs.finish();
-    let r = daemon.join().unwrap();
     assert!(r.stalls >= 3, "{r:?}");
     check(&indices, &statuses, &r);
 }
@@ -230,19 +232,7 @@ fn a_wedged_camera_is_reopened() {
 fn corrupt_and_dropped_frames_are_counted_and_every_frame_accounted_for() {
     let (ipc, _dir) = common::isolated_ipc("corrupt");
     let cfg = config(&ipc, fixture("corrupt_every=4&drop_every=5"));
-    let daemon = Daemon::start(
-        cfg,
-        Options {
-            max_frames: Some(45),
-            systemd: false,
-        },
-    )
-    .unwrap();
-    let obs = Observer::start(&ipc);
-    wait_for(&daemon, 60, "45 frames", |_| daemon.drained());
-    std::thread::sleep(Duration::from_millis(300));
-    let (indices, statuses) = obs.finish();
-    let r = daemon.join().unwrap();
+    let (indices, statuses, r) = observe_frames(cfg, 45);
     assert_eq!(r.frames_in, 45);
     // Produced frames 4, 8, ... are corrupt; 5, 10, 15, (20 is corrupt), ... dropped.
     let p = r.frames_produced();
@@ -265,16 +255,13 @@ fn a_device_that_stays_away_is_retried_with_growing_delays() {
     let (ipc, _dir) = common::isolated_ipc("away");
     // After 3 frames the device is unplugged and stays away 1.5 s.
     let mut cfg = config(&ipc, fixture("disconnect_every=3&unplugged_ms=1500"));
-    cfg.camera.reconnect_interval_ms = 50;
-    cfg.camera.reconnect_max_ms = 400;
-    let daemon = Daemon::start(cfg, Options::default()).unwrap();
-    let obs = Observer::start(&ipc);
-    wait_for(&daemon, 30, "the camera back", |r| {
+    (
+        cfg.camera.reconnect_interval_ms,
+        cfg.camera.reconnect_max_ms,
+    ) = (50, 400);
+    let (indices, statuses, r) = observe_until(cfg, 30, "the camera back", |r| {
         r.reconnects >= 1 && r.frames_in >= 4
     });
-    daemon.stop();
-    let (indices, statuses) = obs.finish();
-    let r = daemon.join().unwrap();
     let delays: Vec<u32> = statuses
         .iter()
         .filter(|s| s.state() == DeviceState::Disconnected)

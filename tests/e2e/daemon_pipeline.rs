@@ -8,7 +8,6 @@ use xtiond_client::client::ControlError;
 use std::time::Duration;
 use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
-use xtiond_client::client::Client;
 
 fn fixture_object_count() -> usize {
     let text =
@@ -22,13 +21,8 @@ fn fixture_object_count() -> usize {
 
 fn config(tag: &str) -> (Config, tempfile::TempDir) {
     let (ipc, dir) = common::isolated_ipc(tag);
-    let mut cfg = Config {
-        ipc,
-        ..Config::default()
-    };
-    cfg.camera.uri = fixture("table.xrec").display().to_string();
+    let mut cfg = common::fixture_config(ipc);
     cfg.camera.realtime = false;
-    cfg.camera.looping = true;
     (cfg, dir)
 }
 
@@ -37,20 +31,10 @@ fn fixture_objects_arrive_at_a_subscriber_in_another_thread() {
     let (cfg, _dir) = config("e2e");
     let expected = fixture_object_count();
     assert!(expected >= 2, "the fixture should hold several objects");
-    let daemon = Daemon::start(
-        cfg.clone(),
-        Options {
-            max_frames: Some(40),
-            systemd: false,
-        },
-    )
-    .unwrap();
+    let daemon = common::start_for(cfg.clone(), 40);
     let ipc = cfg.ipc.clone();
     let reader = std::thread::spawn(move || {
-        let client = Client::builder(&ipc)
-            .wait_for_daemon(Duration::from_secs(5))
-            .connect()
-            .unwrap();
+        let client = common::connected(&ipc, 5);
         let mut frames = Vec::new();
         while let Some(d) = client.wait(Duration::from_secs(5)).unwrap() {
             frames.push(d);
@@ -98,11 +82,7 @@ fn fixture_objects_arrive_at_a_subscriber_in_another_thread() {
     }
     let r = daemon.join().unwrap();
     assert_eq!(r.frames_in, 40);
-    assert_eq!(
-        r.frames_in,
-        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed,
-        "{r:?}"
-    );
+    common::assert_accounted(&r);
     assert_eq!(r.frames_failed, 0);
 }
 
@@ -110,23 +90,17 @@ fn fixture_objects_arrive_at_a_subscriber_in_another_thread() {
 fn parameters_change_at_run_time_and_bad_values_are_refused() {
     let (cfg, _dir) = config("ctl");
     let daemon = Daemon::start(cfg.clone(), Options::default()).unwrap();
-    let client = Client::builder(&cfg.ipc)
-        .wait_for_daemon(Duration::from_secs(5))
-        .connect()
-        .unwrap();
+    let client = common::connected(&cfg.ipc, 5);
     let text = client
         .get(Some("segment.voxel_leaf"), Duration::from_secs(5))
         .unwrap();
     assert_eq!(text.trim(), "0.005");
-    let applied = client
-        .set(
-            &[
-                "segment.voxel_leaf=0.004".into(),
-                "classify.threshold=0.6".into(),
-            ],
-            Duration::from_secs(5),
-        )
-        .unwrap();
+    // SET these assignments, within 5 s.
+    let set = |assignments: &[&str]| {
+        let owned: Vec<String> = assignments.iter().map(|a| a.to_string()).collect();
+        client.set(&owned, Duration::from_secs(5))
+    };
+    let applied = set(&["segment.voxel_leaf=0.004", "classify.threshold=0.6"]).unwrap();
     assert!(
         applied.reply.contains("segment.voxel_leaf = 0.004"),
         "{applied:?}"
@@ -134,15 +108,7 @@ fn parameters_change_at_run_time_and_bad_values_are_refused() {
     assert!(applied.config_version >= 1, "{applied:?}");
     // A refusal is an answer, typed apart from a failure to ask: it names the key, and the
     // version in force is the applied change's.
-    let refused = client
-        .set(
-            &[
-                "segment.plane_iterations=40".into(),
-                "segment.voxel_leaf=-1".into(),
-            ],
-            Duration::from_secs(5),
-        )
-        .unwrap_err();
+    let refused = set(&["segment.plane_iterations=40", "segment.voxel_leaf=-1"]).unwrap_err();
     let r = refused.refusal().unwrap_or_else(|| panic!("{refused}"));
     assert!(
         r.reason.contains("segment.voxel_leaf"),
@@ -201,14 +167,7 @@ fn a_camera_that_appears_late_is_picked_up() {
     let late = dir.path().join("late.xrec");
     cfg.camera.uri = late.display().to_string();
     cfg.camera.reconnect_interval_ms = 50;
-    let daemon = Daemon::start(
-        cfg.clone(),
-        Options {
-            max_frames: Some(10),
-            systemd: false,
-        },
-    )
-    .unwrap();
+    let daemon = common::start_for(cfg.clone(), 10);
     std::thread::sleep(Duration::from_millis(300));
     assert_eq!(daemon.report().frames_in, 0);
     assert!(
@@ -217,21 +176,7 @@ fn a_camera_that_appears_late_is_picked_up() {
         daemon.report()
     );
     std::fs::copy(fixture("table.xrec"), &late).unwrap();
-    let deadline = std::time::Instant::now() + Duration::from_secs(20);
-    while !daemon.drained() {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "never streamed: {:?}",
-            daemon.report()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let r = daemon.join().unwrap();
-    assert_eq!(r.frames_in, 10);
-    assert_eq!(
-        r.frames_in,
-        r.frames_processed + r.frames_dropped_pipeline + r.frames_failed
-    );
+    common::drained_report(daemon, 20, "never streamed", 10);
 }
 
 #[test]
@@ -248,18 +193,8 @@ fn demo_model_names_every_fixture_object() {
         .map(|o| o["name"].as_str().unwrap().to_string())
         .collect();
     expected.sort();
-    let daemon = Daemon::start(
-        cfg.clone(),
-        Options {
-            max_frames: Some(15),
-            systemd: false,
-        },
-    )
-    .unwrap();
-    let client = Client::builder(&cfg.ipc)
-        .wait_for_daemon(Duration::from_secs(5))
-        .connect()
-        .unwrap();
+    let daemon = common::start_for(cfg.clone(), 15);
+    let client = common::connected(&cfg.ipc, 5);
     let mut last = None;
     while let Some(d) = client.wait(Duration::from_secs(5)).unwrap() {
         last = Some(d);
@@ -325,24 +260,14 @@ fn a_second_daemon_on_the_same_prefix_is_refused_by_name() {
         "{err}"
     );
     // The first one is unharmed: it still serves detections.
-    let client = Client::builder(&cfg.ipc)
-        .wait_for_daemon(Duration::from_secs(5))
-        .connect()
-        .unwrap();
+    let client = common::connected(&cfg.ipc, 5);
     assert!(client.wait(Duration::from_secs(10)).unwrap().is_some());
     drop(client);
     first.stop();
     let r = first.join().unwrap();
     assert_eq!(r.frames_failed, 0);
     // Once it has stopped, the prefix is free again.
-    let again = Daemon::start(
-        cfg,
-        Options {
-            max_frames: Some(5),
-            systemd: false,
-        },
-    )
-    .unwrap();
+    let again = common::start_for(cfg, 5);
     let r = again.join().unwrap();
     assert_eq!(r.frames_in, 5);
 }

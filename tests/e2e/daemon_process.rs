@@ -1,6 +1,7 @@
 //! Helpers for tests that run the daemon as its own process (to kill it with SIGKILL, stop it
-//! with SIGSTOP, or run clients in other languages against it), that read a child's
-//! output line by line as it comes, and that play the daemon's part for a client.
+//! with SIGSTOP, start it as systemd would, or run clients in other languages and the CLI
+//! against it), that read a child's output line by line as it comes, and that play the
+//! daemon's part for a client.
 
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
@@ -27,8 +28,46 @@ pub fn write_config(dir: &Path, ipc: &IpcConfig, model: &str) -> PathBuf {
     path
 }
 
+/// A daemon process of its own (iceoryx2 root and prefix named after `tag`) playing the demo
+/// recording with the demo model: its IPC setup, the folder holding its configuration file,
+/// that file, and the process.
+pub fn spawn_demo(tag: &str) -> (IpcConfig, tempfile::TempDir, PathBuf, DaemonProcess) {
+    let (ipc, dir) = crate::common::isolated_ipc(tag);
+    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
+    let daemon = DaemonProcess::spawn(&cfg);
+    (ipc, dir, cfg, daemon)
+}
+
+/// `xtiond VERB --config CFG ARGS...`: exit status, stdout and stderr.
+pub fn cli(cfg: &Path, verb: &str, args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args([verb, "--config", cfg.to_str().unwrap()])
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 /// `xtiond run --config FILE` as a child process, killed (SIGKILL) when dropped.
 pub struct DaemonProcess(Child);
+
+/// `xtiond run --config FILE` as systemd starts a Type=notify service: its notifications go
+/// to the datagram socket at `socket`, with the watchdog at `watchdog_usec`.
+pub fn spawn_notifying(config: &Path, socket: &Path, watchdog_usec: &str) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_xtiond"))
+        .args(["run", "--config", config.to_str().unwrap()])
+        .env("NOTIFY_SOCKET", socket)
+        .env("WATCHDOG_USEC", watchdog_usec)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
 
 impl DaemonProcess {
     pub fn spawn(config: &Path) -> Self {
@@ -205,12 +244,11 @@ pub fn model_classes(model: &str) -> Vec<String> {
 
 /// Play the daemon for a client process: publish detections at about 30 Hz (`fill(i, d)` for
 /// the i-th message, and the label table kept reachable for late subscribers) until `child`
-/// exits; its output. Fails the test if it runs longer than `limit`.
+/// exits; its output. Fails the test if it runs longer than 30 s.
 pub fn publish_until_exit(
     child: Child,
     det: &xtiond_client::transport::detections::DetectionsPublisher,
     labels: &xtiond_client::transport::labels::LabelsPublisher,
-    limit: Duration,
     mut fill: impl FnMut(u64, &mut xtiond_client::transport::detections::Detections),
 ) -> std::process::Output {
     use std::sync::atomic::{AtomicBool, Ordering};
@@ -221,6 +259,7 @@ pub fn publish_until_exit(
         d2.store(true, Ordering::SeqCst);
         o
     });
+    let limit = Duration::from_secs(30);
     let deadline = Instant::now() + limit;
     let mut i = 0u64;
     while !done.load(Ordering::SeqCst) {

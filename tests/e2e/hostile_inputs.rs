@@ -15,12 +15,7 @@ use std::time::{Duration, Instant};
 /// header is intact.
 fn all_frames_corrupt(dir: &Path) -> PathBuf {
     let mut b = std::fs::read(common::fixture("table.xrec")).unwrap();
-    let starts: Vec<usize> = b
-        .windows(4)
-        .enumerate()
-        .filter(|(_, w)| w == b"XFRM")
-        .map(|(i, _)| i)
-        .collect();
+    let starts = common::frame_starts(&b);
     assert!(starts.len() >= 3);
     for s in starts {
         b[s + 40] ^= 0xFF;
@@ -173,22 +168,19 @@ fn watch_prints_hostile_label_names_escaped() {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        let out = crate::daemon_process::publish_until_exit(
-            child,
-            &det,
-            &labels,
-            Duration::from_secs(30),
-            |i, d| {
-                d.sequence = i;
-                d.frame_index = i;
-                d.labels_version = 1;
-                d.num_objects = 1;
-                d.objects[0].track_id = 1;
-                d.objects[0].label_id = 0;
-                d.objects[0].probability = 0.9;
-                d.objects[0].passes = 3;
-            },
-        );
+        let out = crate::daemon_process::publish_until_exit(child, &det, &labels, |i, d| {
+            d.sequence = i;
+            d.frame_index = i;
+            d.labels_version = 1;
+            d.num_objects = 1;
+            d.objects[0] = xtiond_client::transport::detections::Object {
+                track_id: 1,
+                label_id: 0,
+                probability: 0.9,
+                passes: 3,
+                ..Default::default()
+            };
+        });
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(
             out.status.success(),

@@ -7,13 +7,10 @@
 
 use crate::common;
 use crate::common::Answered;
-use crate::daemon_process::{write_config, DaemonProcess, FIXTURES};
+use crate::daemon_process::{spawn_demo, write_config, DaemonProcess, FIXTURES};
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::{Duration, Instant};
-use xtiond::config::IpcConfig;
-use xtiond_client::client::Client;
 
 /// The daemon's resident memory, kB.
 fn rss_kb(pid: u32) -> u64 {
@@ -30,30 +27,10 @@ fn mkfifo(path: &Path) {
     assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
 }
 
-fn streaming(ipc: &IpcConfig) -> Client {
-    let c = Client::builder(ipc)
-        .wait_for_daemon(Duration::from_secs(30))
-        .connect()
-        .unwrap();
-    let t0 = Instant::now();
-    while c.wait(Duration::from_millis(200)).unwrap().is_none() {
-        assert!(t0.elapsed() < Duration::from_secs(30), "no detections");
-    }
-    c
-}
-
 /// `xtiond set --config CFG ASSIGNMENTS...`: exit status and stderr.
 fn cli_set(cfg: &Path, assignments: &[&str]) -> (bool, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
-        .arg("set")
-        .args(["--config", cfg.to_str().unwrap()])
-        .args(assignments)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    let (ok, _, err) = crate::daemon_process::cli(cfg, "set", assignments);
+    (ok, err)
 }
 
 /// The paths a hostile caller might name as a model, and what the refusal must say.
@@ -81,10 +58,8 @@ fn hostile_model_paths(dir: &Path) -> Vec<(PathBuf, &'static str)> {
 
 #[test]
 fn a_model_path_that_is_not_a_model_is_refused_and_nothing_changes() {
-    let (ipc, dir) = common::isolated_ipc("hostile-model");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
-    let client = streaming(&ipc);
+    let (ipc, dir, cfg, daemon) = spawn_demo("hostile-model");
+    let client = common::streaming(&ipc, 30);
     let model_before = client
         .get(Some("classify.model"), Duration::from_secs(5))
         .answered();
@@ -148,10 +123,8 @@ fn a_model_path_that_is_not_a_model_is_refused_and_nothing_changes() {
 
 #[test]
 fn a_parameter_that_makes_every_frame_fail_is_refused_with_the_stage_error() {
-    let (ipc, dir) = common::isolated_ipc("hostile-dry");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let _daemon = DaemonProcess::spawn(&cfg);
-    let client = streaming(&ipc);
+    let (ipc, _dir, cfg, _daemon) = spawn_demo("hostile-dry");
+    let client = common::streaming(&ipc, 30);
     let before = client.status(Duration::from_secs(5)).unwrap();
     // In range for the range checks (finite, min below max), but the Euclidean method's voxel
     // grid over so large a crop box has more cells than it can number: every frame would fail.
@@ -201,10 +174,8 @@ fn a_parameter_that_makes_every_frame_fail_is_refused_with_the_stage_error() {
 
 #[test]
 fn sigterm_ends_the_daemon_promptly_while_a_change_is_checked() {
-    let (ipc, dir) = common::isolated_ipc("hostile-term");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
-    let client = streaming(&ipc);
+    let (ipc, dir, cfg, daemon) = spawn_demo("hostile-term");
+    let client = common::streaming(&ipc, 30);
     // A large file of valid JSON (inside the size limit) takes a while to parse.
     let slow = dir.path().join("slow.model.json");
     let mut text = String::from(
@@ -233,33 +204,29 @@ fn sigterm_ends_the_daemon_promptly_while_a_change_is_checked() {
 
 /// `xtiond get --config CFG KEY`: exit status, stdout and stderr.
 fn cli_get(cfg: &Path, key: &str) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_xtiond"))
-        .args(["get", "--config", cfg.to_str().unwrap(), key])
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    crate::daemon_process::cli(cfg, "get", &[key])
+}
+
+/// `f()` while `n` control clients connect to the daemon at `ipc` and hold on.
+fn while_held<T>(ipc: &xtiond::config::IpcConfig, n: usize, f: impl FnOnce() -> T) -> T {
+    use xtiond_client::transport::control::ControlClient;
+    let node = xtiond_client::transport::node(ipc, "hostile-holder").unwrap();
+    let held: Vec<ControlClient> = (0..n)
+        .map(|_| ControlClient::open(&node, ipc).unwrap())
+        .collect();
+    let answer = f();
+    drop(held);
+    answer
 }
 
 #[test]
 fn held_control_clients_leave_slots_and_a_full_service_names_its_limit() {
-    use xtiond_client::transport::control::ControlClient;
-    let (ipc, dir) = common::isolated_ipc("hostile-slots");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
-    let _client = streaming(&ipc);
-    let node = xtiond_client::transport::node(&ipc, "hostile-holder").unwrap();
+    let (ipc, _dir, cfg, daemon) = spawn_demo("hostile-slots");
+    let _client = common::streaming(&ipc, 30);
     // Sixteen controllers that connect and hold on (what made `get` fail before).
-    let held: Vec<ControlClient> = (0..16)
-        .map(|_| ControlClient::open(&node, &ipc).unwrap())
-        .collect();
-    let (ok, out, err) = cli_get(&cfg, "segment.voxel_leaf");
+    let (ok, out, err) = while_held(&ipc, 16, || cli_get(&cfg, "segment.voxel_leaf"));
     assert!(ok, "{err}");
     assert_eq!(out.trim(), "0.005");
-    drop(held);
     drop(daemon);
 
     // A daemon with few slots: once they are taken, the refusal says so and names the key.
@@ -268,19 +235,14 @@ fn held_control_clients_leave_slots_and_a_full_service_names_its_limit() {
     let text = std::fs::read_to_string(&cfg).unwrap();
     std::fs::write(&cfg, format!("{text}max_control_clients = 4\n")).unwrap();
     let _daemon = DaemonProcess::spawn(&cfg);
-    let _client = streaming(&ipc);
-    let node = xtiond_client::transport::node(&ipc, "hostile-holder").unwrap();
-    let held: Vec<ControlClient> = (0..4)
-        .map(|_| ControlClient::open(&node, &ipc).unwrap())
-        .collect();
-    let (ok, _, err) = cli_get(&cfg, "segment.voxel_leaf");
+    let _client = common::streaming(&ipc, 30);
+    let (ok, _, err) = while_held(&ipc, 4, || cli_get(&cfg, "segment.voxel_leaf"));
     assert!(!ok);
     assert!(
         err.contains("all 4 control client slots are taken")
             && err.contains("ipc.max_control_clients"),
         "{err}"
     );
-    drop(held);
     let (ok, out, err) = cli_get(&cfg, "segment.voxel_leaf");
     assert!(ok, "{err}");
     assert_eq!(out.trim(), "0.005");
@@ -293,10 +255,8 @@ fn held_control_clients_leave_slots_and_a_full_service_names_its_limit() {
 /// builds the other method's stages at each switch.)
 #[test]
 fn a_flood_of_changes_costs_the_pipeline_no_frame() {
-    let (ipc, dir) = common::isolated_ipc("hostile-flood");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let _daemon = DaemonProcess::spawn(&cfg);
-    let client = streaming(&ipc);
+    let (ipc, _dir, _cfg, _daemon) = spawn_demo("hostile-flood");
+    let client = common::streaming(&ipc, 30);
     // (processed, dropped, config versions, how long) while `during` returns true.
     let measure = |during: &mut dyn FnMut(Duration) -> bool| {
         let before = client.status(Duration::from_secs(5)).unwrap();
@@ -367,10 +327,8 @@ fn a_flood_of_changes_costs_the_pipeline_no_frame() {
 /// configuration as TOML; a change names keys in full, once each, never a whole section.
 #[test]
 fn replies_are_whole_and_a_change_names_each_key_once_in_full() {
-    let (ipc, dir) = common::isolated_ipc("hp-reply");
-    let cfg = write_config(dir.path(), &ipc, "demo.model.json");
-    let daemon = DaemonProcess::spawn(&cfg);
-    let client = streaming(&ipc);
+    let (ipc, _dir, cfg, daemon) = spawn_demo("hp-reply");
+    let client = common::streaming(&ipc, 30);
     let (_, before) = client.get(None, Duration::from_secs(5)).answered();
     let long = format!("/{}", "m".repeat(1499));
     for (assignments, says) in [

@@ -54,22 +54,9 @@ fn start_daemon(recording: &Path, ipc: &xtiond::config::IpcConfig, dir: &Path) -
 }
 
 fn watch_json(ipc: &xtiond::config::IpcConfig, count: u32) -> Vec<serde_json::Value> {
-    let out = at_daemon(
-        ipc,
-        &[
-            "watch",
-            "--json",
-            "--count",
-            &count.to_string(),
-            "--timeout",
-            "20",
-        ],
-    );
-    assert!(
-        out.status.success(),
-        "watch failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let n = count.to_string();
+    let out = at_daemon(ipc, &["watch", "--json", "--count", &n, "--timeout", "20"]);
+    common::assert_ok(&out, "watch");
     String::from_utf8_lossy(&out.stdout)
         .lines()
         .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
@@ -100,11 +87,7 @@ fn smoke_fixture_run_watch_status_get_set() {
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
     let set = at_daemon(&ipc, &["set", "segment.cluster_tolerance=0.03"]);
-    assert!(
-        set.status.success(),
-        "{}",
-        String::from_utf8_lossy(&set.stderr)
-    );
+    common::assert_ok(&set, "xtiond set");
     let get = at_daemon(&ipc, &["get", "segment.cluster_tolerance"]);
     assert_eq!(String::from_utf8_lossy(&get.stdout).trim(), "0.03");
     let bad = at_daemon(&ipc, &["set", "segment.cluster_tolerance=0"]);
@@ -127,11 +110,7 @@ fn smoke_fixture_run_watch_status_get_set() {
                 &format!("classify.model={:?}", path.display().to_string()),
             ],
         );
-        assert!(
-            set.status.success(),
-            "{}",
-            String::from_utf8_lossy(&set.stderr)
-        );
+        common::assert_ok(&set, "xtiond set");
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
         loop {
             let s = status_json(&ipc);
@@ -155,11 +134,7 @@ fn at_daemon(ipc: &xtiond::config::IpcConfig, args: &[&str]) -> std::process::Ou
 
 fn status_json(ipc: &xtiond::config::IpcConfig) -> serde_json::Value {
     let st = at_daemon(ipc, &["status", "--json"]);
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    common::assert_ok(&st, "xtiond status");
     serde_json::from_slice(&st.stdout).unwrap()
 }
 
@@ -170,12 +145,7 @@ fn smoke_real_mosd_frames() {
     };
     let (ipc, dir) = common::isolated_ipc("smoke-mosd");
     let rec = dir.path().join("mosd.xrec");
-    let mut pcds: Vec<PathBuf> = std::fs::read_dir(&mosd)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "pcd"))
-        .collect();
-    pcds.sort();
+    let pcds = common::pcd_files(&mosd);
     let imp = xtiond()
         .arg("import")
         .args(&pcds)
@@ -183,11 +153,7 @@ fn smoke_real_mosd_frames() {
         .arg(&rec)
         .output_within(180)
         .unwrap();
-    assert!(
-        imp.status.success(),
-        "import failed: {}",
-        String::from_utf8_lossy(&imp.stderr)
-    );
+    common::assert_ok(&imp, "import");
     let _daemon = start_daemon(&rec, &ipc, dir.path());
     let frames = watch_json(&ipc, pcds.len() as u32);
     assert_eq!(frames.len(), pcds.len());
@@ -260,14 +226,9 @@ fn bad_input_gives_one_error_line_that_names_the_problem_once() {
             .args(&args)
             .output_within(120)
             .unwrap();
-        assert!(!out.status.success(), "{args:?} succeeded");
-        let err = String::from_utf8_lossy(&out.stderr);
-        let line = err
-            .lines()
-            .find(|l| l.starts_with("xtiond: error:"))
-            .unwrap_or_else(|| panic!("{args:?}: no error line in: {err}"));
+        let line = common::error_line(&out, &format!("{args:?}"));
         assert!(line.contains(&names), "{args:?}: {line}");
-        assert_eq!(line.matches(cause).count(), 1, "{args:?}: {err}");
+        assert_eq!(line.matches(cause).count(), 1, "{args:?}: {line}");
     }
 }
 

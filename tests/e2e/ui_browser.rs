@@ -12,7 +12,6 @@
 //! but will not start fails the test. `CHROMIUM` / `CHROMEDRIVER` override the paths.
 
 use crate::common;
-use common::fixture;
 
 use common::http::{free_port, post_json, request, Response};
 use std::collections::BTreeSet;
@@ -20,7 +19,6 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
 
 /// Under CI (`CI=true`, as CI systems and `.ci/run` set it).
@@ -299,14 +297,7 @@ fn operator_page_in_headless_chromium() {
     };
 
     let (ipc, _dir) = common::isolated_ipc("browser");
-    let mut cfg = Config {
-        ipc,
-        ..Config::default()
-    };
-    cfg.camera.uri = fixture("table.xrec").display().to_string();
-    cfg.camera.looping = true;
-    cfg.classify.model = Some(fixture("demo.model.json"));
-    cfg.ui.listen = Some("127.0.0.1:0".into());
+    let cfg = common::page_config(ipc);
     let daemon = Daemon::start(cfg, Options::default()).unwrap();
     let page = format!("http://{}/", daemon.ui_addr().unwrap());
 
@@ -327,17 +318,7 @@ fn operator_page_in_headless_chromium() {
     assert!(title.as_str().unwrap().starts_with("xtiond"), "{title}");
 
     // The detections appear in the table, with the demo model's labels.
-    let truth: BTreeSet<String> = {
-        let v: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(fixture("table.truth.json")).unwrap())
-                .unwrap();
-        v["objects"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|o| o["name"].as_str().unwrap().to_string())
-            .collect()
-    };
+    let truth = common::truth_names();
     let labels = b.wait_for(
         "detections table",
         "return [...document.querySelectorAll('#detections tbody tr')]\
@@ -439,17 +420,23 @@ fn operator_page_in_headless_chromium() {
         v == false
     });
     // Switch the method with the selector: the daemon runs it, the page shows its parameters.
-    let euclidean = b.element("#method option[value='euclidean']");
-    b.call(
-        "POST",
-        &format!("/element/{euclidean}/click"),
-        &serde_json::json!({}),
-    );
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while daemon.config().segment.method != xtiond::config::SegmentMethod::Euclidean {
-        assert!(Instant::now() < deadline, "method not switched");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    // Click the option `option` and wait (10 s) until the daemon's configuration `done`.
+    let choose = |option: &str, what: &str, done: &dyn Fn(&xtiond::config::Config) -> bool| {
+        let el = b.element(option);
+        b.call(
+            "POST",
+            &format!("/element/{el}/click"),
+            &serde_json::json!({}),
+        );
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !done(&daemon.config()) {
+            assert!(Instant::now() < deadline, "{what} not switched");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    };
+    choose("#method option[value='euclidean']", "method", &|c| {
+        c.segment.method == xtiond::config::SegmentMethod::Euclidean
+    });
     b.wait_for("euclidean rows", &shown("segment.voxel_leaf"), |v| {
         v == true
     });
@@ -464,17 +451,11 @@ fn operator_page_in_headless_chromium() {
         |v| v == "euclidean",
     );
     // Switch the output frame: the daemon publishes in it, the page says so.
-    let table = b.element("#output-frame option[value='table']");
-    b.call(
-        "POST",
-        &format!("/element/{table}/click"),
-        &serde_json::json!({}),
+    choose(
+        "#output-frame option[value='table']",
+        "output frame",
+        &|c| c.output.frame == xtiond::config::OutputFrame::Table,
     );
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while daemon.config().output.frame != xtiond::config::OutputFrame::Table {
-        assert!(Instant::now() < deadline, "output frame not switched");
-        std::thread::sleep(Duration::from_millis(50));
-    }
     b.wait_for(
         "frame shown",
         "return [document.getElementById('output-frame').value,          document.getElementById('frame-name').textContent]",

@@ -3,13 +3,12 @@
 //! pictures only while asked for, and stalled clients that cost the pipeline nothing.
 
 use crate::common;
-use common::{fixture, truth_names};
+use common::truth_names;
 
 use common::http::{get, request, Response};
 use std::collections::BTreeSet;
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
-use xtiond::config::Config;
 use xtiond::daemon::{Daemon, Options};
 
 fn start(tag: &str) -> (Daemon, SocketAddr, tempfile::TempDir) {
@@ -27,36 +26,16 @@ fn start_with_ipc(
     xtiond_client::IpcConfig,
 ) {
     let (ipc, dir) = common::isolated_ipc(tag);
-    let mut cfg = Config {
-        ipc: ipc.clone(),
-        ..Config::default()
-    };
-    cfg.camera.uri = fixture("table.xrec").display().to_string();
-    cfg.camera.looping = true;
-    cfg.classify.model = Some(fixture("demo.model.json"));
-    cfg.ui.listen = Some("127.0.0.1:0".into());
+    let cfg = common::page_config(ipc.clone());
     let daemon = Daemon::start(cfg, Options::default()).unwrap();
     let addr = daemon.ui_addr().expect("ui.listen set: the page is on");
     assert!(addr.ip().is_loopback());
     (daemon, addr, dir, ipc)
 }
 
-/// GET until `ok` holds (the first detections and status take a moment).
+/// GET until `ok` holds, for up to 20 s.
 fn get_until(addr: SocketAddr, path: &str, ok: impl Fn(&Response) -> bool) -> Response {
-    let deadline = Instant::now() + Duration::from_secs(20);
-    loop {
-        let r = get(addr, path).unwrap();
-        if ok(&r) {
-            return r;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "{path}: still {} {}",
-            r.status,
-            r.text()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    common::http::get_until(addr, path, 20, ok)
 }
 
 fn post_set(addr: SocketAddr, body: &str, headers: &[(&str, &str)]) -> Response {

@@ -67,11 +67,23 @@ fn assert_same(a: &RawFrame, b: &RawFrame) {
     assert!(a.color() == b.color(), "colour differs");
 }
 
+/// [`write_rec`] of `n` frames of `size` into `name` in a folder of its own: the folder, the
+/// file and the frames written.
+fn written(
+    name: &str,
+    size: (u32, u32),
+    n: u64,
+    color: bool,
+) -> (tempfile::TempDir, std::path::PathBuf, Vec<Box<RawFrame>>) {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join(name);
+    let frames = write_rec(&p, size.0, size.1, n, color);
+    (dir, p, frames)
+}
+
 #[test]
 fn round_trip_vga_with_colour_and_rewind() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("a.xrec");
-    let frames = write_rec(&p, 640, 480, 4, true);
+    let (_dir, p, frames) = written("a.xrec", (640, 480), 4, true);
     let mut r = RecordingReader::open(&p).unwrap();
     assert_eq!(r.header(), &header(640, 480, true));
     let mut dst = RawFrame::boxed_zeroed();
@@ -96,9 +108,7 @@ fn round_trip_vga_with_colour_and_rewind() {
 
 #[test]
 fn round_trip_small_depth_only() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("d.xrec");
-    let frames = write_rec(&p, 320, 240, 3, false);
+    let (_dir, p, frames) = written("d.xrec", (320, 240), 3, false);
     let mut r = RecordingReader::open(&p).unwrap();
     assert!(!r.header().has_color());
     let infos = r.scan().unwrap();
@@ -139,12 +149,19 @@ fn read_all(path: &std::path::Path) -> Result<usize, RecordingError> {
     Ok(n)
 }
 
+/// A 160x120 recording with colour of `frames` frames, named `name` in a folder of its own:
+/// the folder, the file and its bytes.
+fn small_rec(name: &str, frames: u64) -> (tempfile::TempDir, std::path::PathBuf, Vec<u8>) {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join(name);
+    write_rec(&p, 160, 120, frames, true);
+    let bytes = std::fs::read(&p).unwrap();
+    (dir, p, bytes)
+}
+
 #[test]
 fn truncation_names_the_frame_and_offset() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("t.xrec");
-    write_rec(&p, 160, 120, 3, true);
-    let bytes = std::fs::read(&p).unwrap();
+    let (dir, p, bytes) = small_rec("t.xrec", 3);
     // Frame offsets from a clean scan.
     let infos = RecordingReader::open(&p).unwrap().scan().unwrap();
     let last = infos[2];
@@ -187,10 +204,7 @@ fn truncation_names_the_frame_and_offset() {
 
 #[test]
 fn flipped_bytes_give_crc_or_header_errors() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("f.xrec");
-    write_rec(&p, 160, 120, 3, true);
-    let bytes = std::fs::read(&p).unwrap();
+    let (dir, p, bytes) = small_rec("f.xrec", 3);
     let infos = RecordingReader::open(&p).unwrap().scan().unwrap();
     let bad = dir.path().join("bad.xrec");
     // A byte inside frame 1's payload.
@@ -220,10 +234,7 @@ fn flipped_bytes_give_crc_or_header_errors() {
 
 #[test]
 fn bad_magic_version_and_header() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("h.xrec");
-    write_rec(&p, 160, 120, 1, true);
-    let bytes = std::fs::read(&p).unwrap();
+    let (dir, _p, bytes) = small_rec("h.xrec", 1);
     let bad = dir.path().join("bad.xrec");
 
     std::fs::write(&bad, b"# .PCD v0.7 - not a recording").unwrap();

@@ -38,11 +38,7 @@ fn record_dummy_to_oni_creates_a_file_whose_playback_fails_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let oni = dir.path().join("dummy.oni");
     let out = record_dummy(8, &oni);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out, "xtiond record");
     let len = std::fs::metadata(&oni).expect("file created").len();
     // 8+ pairs of 320x240 depth (150 KB) + colour (225 KB), stored losslessly-compressed;
     // the Dummy frames are mostly zeros, yet every frame record is there.
@@ -99,12 +95,7 @@ fn record_dummy_to_xrec_and_probe_it() {
     let _g = common::openni_lock();
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("dummy.xrec");
-    let out = record_dummy(12, &rec);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&record_dummy(12, &rec), "xtiond record");
 
     let mut r = RecordingReader::open(&rec).expect("valid recording");
     let h = r.header().clone();
@@ -132,18 +123,13 @@ fn record_dummy_to_xrec_and_probe_it() {
     // The fake device plays it behind the same Camera trait: probe reads it.
     let out = xtiond(&[
         "probe",
+        "--json",
         "--device",
         rec.to_str().unwrap(),
         "--frames",
         "12",
-        "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = common::ok_json(&out, "xtiond probe");
     assert_eq!(v["frames"], 12);
     assert_eq!(v["depth"]["width"], 320);
     assert_eq!(v["monotonic"], true);
@@ -170,12 +156,7 @@ fn recording_into_a_missing_folder_says_which_folder_once() {
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("no/such/folder");
     let out = record_dummy(2, &missing.join("x.oni"));
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    let line = err
-        .lines()
-        .find(|l| l.starts_with("xtiond: error:"))
-        .unwrap_or_else(|| panic!("no error line in: {err}"));
+    let line = common::error_line(&out, "xtiond record");
     assert!(
         line.contains(&format!("folder '{}' does not exist", missing.display())),
         "{line}"
