@@ -300,6 +300,18 @@ mod tests {
         assert_eq!(nested.full_topic("status"), "/cell2/xtiond/status");
     }
 
+    /// Each `(line, key, why)`: the line alone in `[section]` is refused, naming the key and
+    /// saying why.
+    fn refused_naming(section: &str, cases: &[(&str, &str, &str)]) {
+        for (line, key, why) in cases {
+            let e = refused(&format!("[{section}]\n{line}\n"));
+            assert!(
+                e.contains(&format!("`{key}`")) && e.contains(why),
+                "{line}: {e}"
+            );
+        }
+    }
+
     #[test]
     fn names_ros2_would_refuse_are_refused_naming_the_key() {
         let cases = [
@@ -349,13 +361,7 @@ mod tests {
                 "`eth0` is not an IPv4 address",
             ),
         ];
-        for (line, key, why) in cases {
-            let e = refused(&format!("[ros2]\n{line}\n"));
-            assert!(
-                e.contains(&format!("`{key}`")) && e.contains(why),
-                "{line}: {e}"
-            );
-        }
+        refused_naming("ros2", &cases);
         let long = "a".repeat(250);
         let e = refused(&format!("[ros2]\ndetections_topic = \"{long}\"\n"));
         assert!(
@@ -366,7 +372,7 @@ mod tests {
 
     #[test]
     fn frame_ids_with_spaces_or_a_leading_slash_are_refused() {
-        for (line, key, why) in [
+        let cases = [
             (
                 "camera = \"camera frame\"",
                 "ros2.frame_id.camera",
@@ -379,13 +385,8 @@ mod tests {
             ),
             ("table = \"\"", "ros2.frame_id.table", "must not be empty"),
             ("table = \"base_link\"", "ros2.frame_id", "must differ"),
-        ] {
-            let e = refused(&format!("[ros2.frame_id]\n{line}\n"));
-            assert!(
-                e.contains(&format!("`{key}`")) && e.contains(why),
-                "{line}: {e}"
-            );
-        }
+        ];
+        refused_naming("ros2.frame_id", &cases);
         let c = Config::from_toml_str("[ros2.frame_id]\ncamera = \"cam_1/depth.optical-frame\"\n")
             .unwrap();
         assert_eq!(c.ros2.frame_id.camera, "cam_1/depth.optical-frame");

@@ -105,8 +105,15 @@ pub fn fit_plane<I: Iterator<Item = [f32; 3]> + Clone>(pts: I) -> Option<[f32; 4
             }
         }
     }
-    let mat = nalgebra::Matrix3::from_fn(|i, j| m[i][j] / n);
-    let eig = nalgebra::SymmetricEigen::new(mat);
+    let (nv, _) = least_axis(nalgebra::Matrix3::from_fn(|i, j| m[i][j] / n))?;
+    let d = -(nv[0] * c[0] + nv[1] * c[1] + nv[2] * c[2]);
+    Some(orient([nv[0] as f32, nv[1] as f32, nv[2] as f32, d as f32]))
+}
+
+/// The unit eigenvector of a covariance's smallest eigenvalue (a fitted plane's normal, either
+/// way round) and that eigenvalue; `None` when it is not a finite non-zero vector.
+pub(crate) fn least_axis(cov: nalgebra::Matrix3<f64>) -> Option<([f64; 3], f64)> {
+    let eig = nalgebra::SymmetricEigen::new(cov);
     let mut k = 0;
     for i in 1..3 {
         if eig.eigenvalues[i] < eig.eigenvalues[k] {
@@ -118,9 +125,7 @@ pub fn fit_plane<I: Iterator<Item = [f32; 3]> + Clone>(pts: I) -> Option<[f32; 4
     if !(norm.is_finite() && norm > 0.0) {
         return None;
     }
-    let nv = [v[0] / norm, v[1] / norm, v[2] / norm];
-    let d = -(nv[0] * c[0] + nv[1] * c[1] + nv[2] * c[2]);
-    Some(orient([nv[0] as f32, nv[1] as f32, nv[2] as f32, d as f32]))
+    Some(([v[0] / norm, v[1] / norm, v[2] / norm], eig.eigenvalues[k]))
 }
 
 /// Flip the plane so that its normal points towards the camera at the origin (d ≥ 0).

@@ -596,35 +596,13 @@ mod tests {
     #[test]
     fn rect_rows_walk_the_rectangle_row_by_row() {
         let flat = |r: Rect, w: usize| rect_rows(r, w).flatten().collect::<Vec<_>>();
-        let r = Rect {
-            c0: 1,
-            c1: 3,
-            r0: 2,
-            r1: 4,
-        };
-        assert_eq!(flat(r, 5), vec![11, 12, 16, 17]);
-        let full = Rect {
-            c0: 0,
-            c1: 3,
-            r0: 0,
-            r1: 2,
-        };
-        assert_eq!(flat(full, 3), vec![0, 1, 2, 3, 4, 5]);
+        let rect = |c0, c1, r0, r1| Rect { c0, c1, r0, r1 };
+        assert_eq!(flat(rect(1, 3, 2, 4), 5), vec![11, 12, 16, 17]);
+        assert_eq!(flat(rect(0, 3, 0, 2), 3), vec![0, 1, 2, 3, 4, 5]);
         assert_eq!(flat(Rect::default(), 7).len(), 0);
-        let empty_columns = Rect {
-            c0: 2,
-            c1: 2,
-            r0: 0,
-            r1: 3,
-        };
-        assert_eq!(flat(empty_columns, 7).len(), 0);
-        let inverted = Rect {
-            c0: 4,
-            c1: 2,
-            r0: 0,
-            r1: 3,
-        };
-        assert_eq!(flat(inverted, 7).len(), 0);
+        // no columns; columns the wrong way round
+        assert_eq!(flat(rect(2, 2, 0, 3), 7).len(), 0);
+        assert_eq!(flat(rect(4, 2, 0, 3), 7).len(), 0);
     }
 
     #[test]

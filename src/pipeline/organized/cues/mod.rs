@@ -208,24 +208,12 @@ impl Stats {
             cov(4, 1, 2),
             cov(5, 2, 2),
         );
-        let eig = nalgebra::SymmetricEigen::new(m);
-        let mut k = 0;
-        for i in 1..3 {
-            if eig.eigenvalues[i] < eig.eigenvalues[k] {
-                k = i;
-            }
-        }
-        let v = eig.eigenvectors.column(k);
-        let len = v.norm();
-        if !(len.is_finite() && len > 0.0) {
-            return None;
-        }
-        let mut nv = [v[0] / len, v[1] / len, v[2] / len];
+        let (mut nv, least) = crate::pipeline::plane::least_axis(m)?;
         // towards the camera (at the origin): n . c < 0
         if nv[0] * c[0] + nv[1] * c[1] + nv[2] * c[2] > 0.0 {
             nv = [-nv[0], -nv[1], -nv[2]];
         }
-        Some((nv, eig.eigenvalues[k].max(0.0).sqrt()))
+        Some((nv, least.max(0.0).sqrt()))
     }
 
     /// Mean depth.
