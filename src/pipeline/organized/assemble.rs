@@ -12,10 +12,21 @@ use crate::pipeline::crop::inside;
 use crate::pipeline::plane::signed_distance;
 use crate::pipeline::Cluster;
 
-/// Per cell (the pixels between four working pixels) of a row of cells: none of its corners
-/// labelled, all with one label, or mixed.
+/// A cell (the pixels between four working pixels) with none of its corners labelled, and
+/// one whose corners have different labels.
 const EMPTY: u32 = 0;
 const MIXED: u32 = u32::MAX;
+
+/// A non-empty cell of a row of cells.
+struct Cell {
+    /// Its column of working pixels (its pixels are columns `gu·s..(gu+1)·s`).
+    gu: usize,
+    /// Its corners' one label, or MIXED.
+    label: u32,
+    /// With one label: its corner's depth and the depth jump from it a pixel may have.
+    z0: f32,
+    t: f32,
+}
 
 /// Clusters from the regions, with their full-resolution pixels (stride `s`); the kept
 /// clusters' ids are written into `full` (one per input pixel) and their pixels appended to
@@ -53,9 +64,14 @@ pub fn assemble<S: Pixels>(
             let p = img.point(i);
             c.points.push(p);
             c.colors.push(img.rgb[i]);
+            // (candidates are finite: no NaN-aware min and max needed)
             for (a, &pa) in p.iter().enumerate() {
-                c.min[a] = c.min[a].min(pa);
-                c.max[a] = c.max[a].max(pa);
+                if pa < c.min[a] {
+                    c.min[a] = pa;
+                }
+                if pa > c.max[a] {
+                    c.max[a] = pa;
+                }
             }
         }
     }
@@ -64,63 +80,75 @@ pub fn assemble<S: Pixels>(
     // plane and depth-continuous with it)
     let m = support.map(|s| s.coeffs);
     let (lo, hi) = (cfg.crop_min, cfg.crop_max);
-    let mut cells = vec![EMPTY; bb.c1 - bb.c0];
+    // like every candidate, in the crop box and above the plane
+    let kept = |p: &[f32; 3]| {
+        inside(p, &lo, &hi) && m.is_none_or(|m| signed_distance(&m, *p) > cfg.plane_distance)
+    };
+    // the row of cells' non-empty cells: where their pixels are, their label (or MIXED) and,
+    // inside one region, the depth and the jump a pixel is measured against
+    let mut cells: Vec<Cell> = Vec::with_capacity(bb.c1 - bb.c0);
     for gv in bb.r0..bb.r1 {
         let gv1 = (gv + 1).min(gh - 1);
+        let (top, bottom) = (
+            &label[gv * gw..(gv + 1) * gw],
+            &label[gv1 * gw..(gv1 + 1) * gw],
+        );
+        cells.clear();
         for gu in bb.c0..bb.c1 {
             let gu1 = (gu + 1).min(gw - 1);
-            let l0 = label[gv * gw + gu];
-            let same = [gv * gw + gu1, gv1 * gw + gu, gv1 * gw + gu1]
-                .iter()
-                .all(|&c| label[c] == l0);
-            cells[gu - bb.c0] = if same { l0 } else { MIXED };
+            let l0 = top[gu];
+            let same = top[gu1] == l0 && bottom[gu] == l0 && bottom[gu1] == l0;
+            if same && l0 == EMPTY {
+                continue;
+            }
+            let (z0, t) = if same {
+                let z0 = img.z[gv * gw + gu];
+                (z0, jump(o, z0))
+            } else {
+                (0.0, 0.0)
+            };
+            cells.push(Cell {
+                gu,
+                label: if same { l0 } else { MIXED },
+                z0,
+                t,
+            });
+        }
+        if cells.is_empty() {
+            continue;
         }
         for v in gv * s..(gv * s + s).min(h) {
-            for gu in bb.c0..bb.c1 {
-                let cell = cells[gu - bb.c0];
-                if cell == EMPTY {
-                    continue;
-                }
-                let us = gu * s..((gu + 1) * s).min(w);
-                if cell != MIXED {
-                    // inside one region: its pixels join it if valid, on its surface and,
-                    // like every candidate, in the crop box and above the plane (the box's
-                    // or the plane's boundary may cross the cell)
-                    let z0 = img.z[gv * gw + gu];
-                    let t = jump(o, z0);
-                    let idx = &mut clusters[cell as usize - 1].indices;
+            let row = v * w;
+            for cell in &cells {
+                let (gu, u0) = (cell.gu, cell.gu * s);
+                let us = u0..(u0 + s).min(w);
+                if cell.label != MIXED {
+                    // inside one region: its pixels join it if valid, on its surface and
+                    // kept (the box's or the plane's boundary may cross the cell)
+                    let idx = &mut clusters[cell.label as usize - 1].indices;
                     for u in us {
                         if let Some(p) = src.point(u, v) {
-                            if (p[2] - z0).abs() < t
-                                && inside(&p, &lo, &hi)
-                                && m.is_none_or(|m| signed_distance(&m, p) > cfg.plane_distance)
-                            {
-                                idx.push((v * w + u) as u32);
+                            if (p[2] - cell.z0).abs() < cell.t && kept(&p) {
+                                idx.push((row + u) as u32);
                             }
                         }
                     }
                     continue;
                 }
                 let gu1 = (gu + 1).min(gw - 1);
-                let gv1 = (gv + 1).min(gh - 1);
                 let corners = [gv * gw + gu, gv * gw + gu1, gv1 * gw + gu, gv1 * gw + gu1];
                 for u in us {
                     let Some(p) = src.point(u, v) else { continue };
-                    if u % s == 0 && v % s == 0 {
+                    if u == u0 && v == gv * s {
                         // a working pixel itself
                         let l = label[corners[0]];
                         if l != 0 {
-                            clusters[l as usize - 1].indices.push((v * w + u) as u32);
+                            clusters[l as usize - 1].indices.push((row + u) as u32);
                         }
                         continue;
                     }
-                    if !inside(&p, &lo, &hi) {
+                    if !kept(&p) {
                         continue;
-                    }
-                    if let Some(m) = m {
-                        if signed_distance(&m, p) <= cfg.plane_distance {
-                            continue;
-                        }
                     }
                     let mut best = (0u32, jump(o, p[2]));
                     for &c in &corners {
@@ -131,9 +159,7 @@ pub fn assemble<S: Pixels>(
                         }
                     }
                     if best.0 != 0 {
-                        clusters[best.0 as usize - 1]
-                            .indices
-                            .push((v * w + u) as u32);
+                        clusters[best.0 as usize - 1].indices.push((row + u) as u32);
                     }
                 }
             }

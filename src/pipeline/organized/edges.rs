@@ -60,68 +60,66 @@ impl Edges {
                 .sum();
             d <= c2
         };
+        // one surface: a small step, or a steep surface (seen at a grazing angle) whose slope
+        // on each side predicts the step, within the noise plus one working pixel of the
+        // sensor's lateral uncertainty. `i` and `j = i + step` are valid neighbours; `slope`:
+        // SLOPE_RUN pixels before `i` and after `j` lie inside the image; `zi`, `zj` their depths.
+        let continuous = |zi: f32, zj: f32, i: usize, j: usize, step: usize, slope: bool| {
+            let t = jump(o, zi.abs().max(zj.abs()));
+            let dz = zj - zi;
+            dz.abs() < t
+                || (slope && {
+                    let (a, b) = (i - SLOPE_RUN * step, j + SLOPE_RUN * step);
+                    flag[a] & flag[b] & VALID != 0 && {
+                        let ga = (zi - z[a]) / SLOPE_RUN as f32;
+                        let gb = (z[b] - zj) / SLOPE_RUN as f32;
+                        (dz - ga).abs() < t + ga.abs() && (dz - gb).abs() < t + gb.abs()
+                    }
+                })
+        };
+        let (edges, bads) = (&mut self.edges, &mut self.bad);
         for gv in work.r0..work.r1 {
+            let row = gv * gw;
+            // this row and the next (itself on the last row, where nothing joins down)
+            let down = gv + 1 < gh;
+            let next = if down { row + gw } else { row };
+            let (f0, z0) = (&flag[row..row + gw], &z[row..row + gw]);
+            let (f1, z1) = (&flag[next..next + gw], &z[next..next + gw]);
+            let (e_row, b_row) = (&mut edges[row..row + gw], &mut bads[row..row + gw]);
+            let slope_v = gv >= SLOPE_RUN && gv + 1 + SLOPE_RUN < gh;
             for gu in work.c0..work.c1 {
-                let i = gv * gw + gu;
-                self.edges[i] = 0;
-                self.bad[i] = 0;
-                if flag[i] & VALID == 0 {
-                    continue;
-                }
-                let zi = z[i];
                 let mut e = 0u8;
                 let mut bad = 0u8;
-                for (j, step, cont, join, ok, before, after) in [
-                    (
-                        i + 1,
-                        1,
-                        CONT_RIGHT,
-                        JOIN_RIGHT,
-                        gu + 1 < gw,
-                        gu >= SLOPE_RUN,
-                        gu + 1 + SLOPE_RUN < gw,
-                    ),
-                    (
-                        i + gw,
-                        gw,
-                        CONT_DOWN,
-                        JOIN_DOWN,
-                        gv + 1 < gh,
-                        gv >= SLOPE_RUN,
-                        gv + 1 + SLOPE_RUN < gh,
-                    ),
-                ] {
-                    if !ok || flag[j] & VALID == 0 {
-                        continue;
-                    }
-                    let zj = z[j];
-                    let t = jump(o, zi.abs().max(zj.abs()));
-                    let dz = zj - zi;
-                    // one surface: a small step, or a steep surface (seen at a grazing
-                    // angle) whose slope on each side predicts the step, within the noise
-                    // plus one working pixel of the sensor's lateral uncertainty
-                    let continuous = dz.abs() < t
-                        || (before && after && {
-                            let (a, b) = (i - SLOPE_RUN * step, j + SLOPE_RUN * step);
-                            flag[a] & flag[b] & VALID != 0 && {
-                                let ga = (zi - z[a]) / SLOPE_RUN as f32;
-                                let gb = (z[b] - zj) / SLOPE_RUN as f32;
-                                (dz - ga).abs() < t + ga.abs() && (dz - gb).abs() < t + gb.abs()
+                if f0[gu] & VALID != 0 {
+                    let i = row + gu;
+                    if gu + 1 < gw && f0[gu + 1] & VALID != 0 {
+                        let slope = gu >= SLOPE_RUN && gu + 1 + SLOPE_RUN < gw;
+                        if continuous(z0[gu], z0[gu + 1], i, i + 1, 1, slope) {
+                            e |= CONT_RIGHT;
+                            if f0[gu] & f0[gu + 1] & ABOVE != 0
+                                && (!colour || similar(img.rgb[i], img.rgb[i + 1]))
+                            {
+                                e |= JOIN_RIGHT;
                             }
-                        });
-                    if continuous {
-                        e |= cont;
-                        if flag[i] & flag[j] & ABOVE != 0
-                            && (!colour || similar(img.rgb[i], img.rgb[j]))
-                        {
-                            e |= join;
+                        } else {
+                            bad = 1;
                         }
-                    } else {
-                        bad = 1;
+                    }
+                    if down && f1[gu] & VALID != 0 {
+                        if continuous(z0[gu], z1[gu], i, i + gw, gw, slope_v) {
+                            e |= CONT_DOWN;
+                            if f0[gu] & f1[gu] & ABOVE != 0
+                                && (!colour || similar(img.rgb[i], img.rgb[i + gw]))
+                            {
+                                e |= JOIN_DOWN;
+                            }
+                        } else {
+                            bad = 1;
+                        }
                     }
                 }
-                self.edges[i] = e;
-                self.bad[i] = bad;
+                e_row[gu] = e;
+                b_row[gu] = bad;
             }
         }
     }
