@@ -215,26 +215,40 @@ impl Normals {
             }
         }
         let min_valid = r as u16 + 1;
+        let [csx, csy, csz] = &self.cs;
+        let [rsx, rsy, rsz] = &self.rs;
         for v in c.r0..c.r1 {
-            let row = v * w;
             let (a, b) = extent(v);
-            for u in a..b {
-                let i = row + u;
-                if need[i] == 0 || z[i] == 0.0 {
+            if a >= b {
+                continue;
+            }
+            // the row's wanted span a..b, and what each pixel reads, as slices of its length:
+            // the columns r to the left and right, the rows r above and below
+            let n = b - a;
+            let i0 = v * w + a;
+            let (left, right, above, below) = (i0 - r, i0 + r, i0 - r * w, i0 + r * w);
+            let (need, x, y, z) = (&need[i0..][..n], &x[i0..][..n], &y[i0..][..n], &z[i0..][..n]);
+            let cb = &self.cb[left..][..n + 2 * r];
+            let (ccl, ccr) = (&self.cc[left..][..n], &self.cc[right..][..n]);
+            let (rct, rcb) = (&self.rc[above..][..n], &self.rc[below..][..n]);
+            let csl = [&csx[left..][..n], &csy[left..][..n], &csz[left..][..n]];
+            let csr = [&csx[right..][..n], &csy[right..][..n], &csz[right..][..n]];
+            let rst = [&rsx[above..][..n], &rsy[above..][..n], &rsz[above..][..n]];
+            let rsb = [&rsx[below..][..n], &rsy[below..][..n], &rsz[below..][..n]];
+            let nx = &mut self.nx[i0..][..n];
+            let ny = &mut self.ny[i0..][..n];
+            let nz = &mut self.nz[i0..][..n];
+            for k in 0..n {
+                if need[k] == 0 || z[k] == 0.0 {
                     continue;
                 }
                 // the whole window must be one surface
-                let mut b = 0u16;
-                for du in 0..=2 * r {
-                    b += self.cb[i - r + du];
-                }
-                if b != 0 {
+                if cb[k..=k + 2 * r].iter().any(|&c| c != 0) {
                     continue;
                 }
                 // horizontal tangent: mean point of the column r to the right minus that of
                 // the column r to the left; vertical: of the row r below minus the row r above
-                let (ir, il, ib, it) = (i + r, i - r, i + r * w, i - r * w);
-                let (cr, cl, rb, rt) = (self.cc[ir], self.cc[il], self.rc[ib], self.rc[it]);
+                let (cr, cl, rb, rt) = (ccr[k], ccl[k], rcb[k], rct[k]);
                 if cr < min_valid || cl < min_valid || rb < min_valid || rt < min_valid {
                     continue;
                 }
@@ -242,23 +256,23 @@ impl Normals {
                 let (fb, ft) = (1.0 / rb as f32, 1.0 / rt as f32);
                 let mut t1 = [0f32; 3];
                 let mut t2 = [0f32; 3];
-                for k in 0..3 {
-                    t1[k] = self.cs[k][ir] * fr - self.cs[k][il] * fl;
-                    t2[k] = self.rs[k][ib] * fb - self.rs[k][it] * ft;
+                for d in 0..3 {
+                    t1[d] = csr[d][k] * fr - csl[d][k] * fl;
+                    t2[d] = rsb[d][k] * fb - rst[d][k] * ft;
                 }
                 // n = t2 x t1 points towards the camera for a surface facing it
                 let nn = cross(t2, t1);
                 let Some(unit) = normalize(nn) else {
                     continue;
                 };
-                let nn = if dot(nn, [x[i], y[i], z[i]]) > 0.0 {
+                let nn = if dot(nn, [x[k], y[k], z[k]]) > 0.0 {
                     scale(unit, -1.0)
                 } else {
                     unit
                 };
-                self.nx[i] = nn[0];
-                self.ny[i] = nn[1];
-                self.nz[i] = nn[2];
+                nx[k] = nn[0];
+                ny[k] = nn[1];
+                nz[k] = nn[2];
             }
         }
     }
