@@ -84,6 +84,9 @@ pub fn assemble<S: Pixels>(
     let kept = |p: &[f32; 3]| {
         inside(p, &lo, &hi) && m.is_none_or(|m| signed_distance(&m, *p) > cfg.plane_distance)
     };
+    // an invalid pixel's probe fails a finite box (see `Pixels::probe`): inside one region
+    // no validity test of its own is needed
+    let finite_box = lo.iter().chain(&hi).all(|b| b.is_finite());
     // the row of cells' non-empty cells: where their pixels are, their label (or MIXED) and,
     // inside one region, the depth and the jump a pixel is measured against
     let mut cells: Vec<Cell> = Vec::with_capacity(bb.c1 - bb.c0);
@@ -126,11 +129,15 @@ pub fn assemble<S: Pixels>(
                     // inside one region: its pixels join it if valid, on its surface and
                     // kept (the box's or the plane's boundary may cross the cell)
                     let idx = &mut clusters[cell.label as usize - 1].indices;
+                    let on = |p: &[f32; 3]| (p[2] - cell.z0).abs() < cell.t && kept(p);
                     for u in us {
-                        if let Some(p) = src.point(u, v) {
-                            if (p[2] - cell.z0).abs() < cell.t && kept(&p) {
-                                idx.push((row + u) as u32);
-                            }
+                        let joins = if finite_box {
+                            on(&src.probe(u, v))
+                        } else {
+                            src.point(u, v).is_some_and(|p| on(&p))
+                        };
+                        if joins {
+                            idx.push((row + u) as u32);
                         }
                     }
                     continue;

@@ -227,7 +227,12 @@ impl Normals {
             let n = b - a;
             let i0 = v * w + a;
             let (left, right, above, below) = (i0 - r, i0 + r, i0 - r * w, i0 + r * w);
-            let (need, x, y, z) = (&need[i0..][..n], &x[i0..][..n], &y[i0..][..n], &z[i0..][..n]);
+            let (need, x, y, z) = (
+                &need[i0..][..n],
+                &x[i0..][..n],
+                &y[i0..][..n],
+                &z[i0..][..n],
+            );
             let cb = &self.cb[left..][..n + 2 * r];
             let (ccl, ccr) = (&self.cc[left..][..n], &self.cc[right..][..n]);
             let (rct, rcb) = (&self.rc[above..][..n], &self.rc[below..][..n]);

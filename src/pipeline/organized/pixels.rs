@@ -26,6 +26,10 @@ pub(crate) trait Pixels: Copy {
     fn size(&self) -> (usize, usize);
     /// The point at pixel (u, v), if valid.
     fn point(&self, u: usize, v: usize) -> Option<[f32; 3]>;
+    /// The point at pixel (u, v) without a validity test: where the pixel is invalid, its
+    /// depth is NaN or one of its coordinates is not finite, so it fails every test against
+    /// finite bounds (a crop box) that a valid point may pass.
+    fn probe(&self, u: usize, v: usize) -> [f32; 3];
     /// The colour of pixel `i` (row-major); black without colour.
     fn color(&self, i: usize) -> [u8; 3];
     /// True when the input has a colour image.
@@ -49,6 +53,12 @@ impl Pixels for DepthPixels<'_> {
     fn point(&self, u: usize, v: usize) -> Option<[f32; 3]> {
         let i = v * self.view.width() as usize + u;
         self.view.valid(i).then(|| self.view.point(i))
+    }
+
+    #[inline(always)]
+    fn probe(&self, u: usize, v: usize) -> [f32; 3] {
+        // the view's points are NaN without depth
+        self.view.point(v * self.view.width() as usize + u)
     }
 
     #[inline(always)]
@@ -89,6 +99,17 @@ impl Pixels for CloudPixels<'_> {
     fn point(&self, u: usize, v: usize) -> Option<[f32; 3]> {
         let p = self.points[v * self.width + u];
         (vec3::is_finite(p) && p[2] != 0.0).then_some(p)
+    }
+
+    #[inline(always)]
+    fn probe(&self, u: usize, v: usize) -> [f32; 3] {
+        let p = self.points[v * self.width + u];
+        // z = 0 marks an invalid point too
+        if p[2] == 0.0 {
+            [p[0], p[1], f32::NAN]
+        } else {
+            p
+        }
     }
 
     #[inline(always)]
