@@ -29,30 +29,13 @@ use super::TrackError;
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-/// Multi-pass decisions with the daemon's default filter parameters
-/// ([`BayesParams::default`], i.e. `TrackConfig::default()`'s floors); see the module docs.
+/// Multi-pass decisions of random views through a filter with `params` (the daemon's:
+/// [`BayesParams::default`], i.e. `TrackConfig::default()`'s floors, or e.g.
+/// `BayesParams::from(&config.track)`); see the module docs.
 ///
 /// `predictions`: one entry per test cloud, (true class index, class probability vector).
 /// Returns one `(true class, decided class or None)` per test cloud, in input order.
 pub fn evaluate(
-    predictions: &[(usize, Vec<f32>)],
-    num_classes: usize,
-    passes: usize,
-    seed: u64,
-    threshold: f32,
-) -> Result<Vec<(usize, Option<usize>)>, TrackError> {
-    evaluate_with(
-        BayesParams::default(),
-        predictions,
-        num_classes,
-        passes,
-        seed,
-        threshold,
-    )
-}
-
-/// [`evaluate`] with explicit filter parameters (e.g. `BayesParams::from(&config.track)`).
-pub fn evaluate_with(
     params: BayesParams,
     predictions: &[(usize, Vec<f32>)],
     num_classes: usize,

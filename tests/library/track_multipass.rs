@@ -2,7 +2,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
-use xtiond::track::multipass::{evaluate, evaluate_with, fuse_with, Counts};
+use xtiond::track::multipass::{evaluate, fuse_with, Counts};
 use xtiond::track::{BayesFilter, BayesParams, TrackError};
 
 const K: usize = 15;
@@ -35,8 +35,8 @@ fn simulated(seed: u64, per_class: usize, acc: f64) -> Vec<(usize, Vec<f32>)> {
 #[test]
 fn deterministic_for_a_seed() {
     let preds = simulated(11, 20, 0.7);
-    let a = evaluate(&preds, K, 3, 42, 0.5).unwrap();
-    let b = evaluate(&preds, K, 3, 42, 0.5).unwrap();
+    let a = evaluate(BayesParams::default(), &preds, K, 3, 42, 0.5).unwrap();
+    let b = evaluate(BayesParams::default(), &preds, K, 3, 42, 0.5).unwrap();
     assert_eq!(a, b);
     assert_eq!(a.len(), preds.len());
     assert!(
@@ -44,10 +44,10 @@ fn deterministic_for_a_seed() {
         "true classes in input order"
     );
     // Another seed draws other partners: some decisions differ.
-    let c = evaluate(&preds, K, 3, 43, 0.5).unwrap();
+    let c = evaluate(BayesParams::default(), &preds, K, 3, 43, 0.5).unwrap();
     assert_ne!(a, c);
     // The draws do not depend on the threshold: a decision at 0.5 is the top class at 0.
-    let top = evaluate(&preds, K, 3, 42, 0.0).unwrap();
+    let top = evaluate(BayesParams::default(), &preds, K, 3, 42, 0.0).unwrap();
     for (d, t) in a.iter().zip(&top) {
         assert!(t.1.is_some());
         if d.1.is_some() {
@@ -65,7 +65,7 @@ fn deterministic_for_a_seed() {
 #[test]
 fn one_pass_is_the_filter_on_each_cloud_alone() {
     let preds = simulated(5, 10, 0.8);
-    let got = evaluate(&preds, K, 1, 0, 0.5).unwrap();
+    let got = evaluate(BayesParams::default(), &preds, K, 1, 0, 0.5).unwrap();
     for (i, (c, p)) in preds.iter().enumerate() {
         let mut f = BayesFilter::new(K, BayesParams::default());
         f.update(p).unwrap();
@@ -78,7 +78,9 @@ fn fused_accuracy_rises_with_passes() {
     let preds = simulated(1, 20, 0.8);
     let acc: Vec<f64> = [1, 2, 3, 5]
         .iter()
-        .map(|&n| Counts::of(&evaluate(&preds, K, n, 7, 0.5).unwrap()).accuracy())
+        .map(|&n| {
+            Counts::of(&evaluate(BayesParams::default(), &preds, K, n, 7, 0.5).unwrap()).accuracy()
+        })
         .collect();
     eprintln!("fused accuracy for 1, 2, 3, 5 passes: {acc:?}");
     // 80 % of the peaks are right, but peaks under 0.5 stay unclassified on their own.
@@ -86,7 +88,7 @@ fn fused_accuracy_rises_with_passes() {
     assert!(acc[0] < acc[2] && acc[2] < acc[3], "{acc:?}");
     assert!(acc[1] > acc[0] - 0.02, "{acc:?}");
     assert!(acc[3] >= 0.97, "5 passes of an 80 % classifier: {acc:?}");
-    let c5 = Counts::of(&evaluate(&preds, K, 5, 7, 0.5).unwrap());
+    let c5 = Counts::of(&evaluate(BayesParams::default(), &preds, K, 5, 7, 0.5).unwrap());
     assert!(c5.wrong as f64 / c5.total as f64 <= 0.01, "{c5:?}");
 }
 
@@ -99,9 +101,9 @@ fn partners_are_other_clouds_of_the_same_class() {
     let mut preds = vec![(0, wrong0)];
     preds.extend((0..4).map(|_| (0, right0.clone())));
     preds.extend((0..5).map(|_| (1, right1.clone())));
-    let one = evaluate(&preds, 3, 1, 9, 0.5).unwrap();
+    let one = evaluate(BayesParams::default(), &preds, 3, 1, 9, 0.5).unwrap();
     assert_eq!(one[0], (0, Some(1)), "alone, the bad cloud is wrong");
-    let five = evaluate(&preds, 3, 5, 9, 0.5).unwrap();
+    let five = evaluate(BayesParams::default(), &preds, 3, 5, 9, 0.5).unwrap();
     assert_eq!(
         five[0],
         (0, Some(0)),
@@ -114,25 +116,39 @@ fn partners_are_other_clouds_of_the_same_class() {
         (1, vec![0.2, 0.8]),
         (1, vec![0.4, 0.6]),
     ];
-    let d = evaluate(&lonely, 2, 5, 1, 0.5).unwrap();
+    let d = evaluate(BayesParams::default(), &lonely, 2, 5, 1, 0.5).unwrap();
     assert_eq!(d, vec![(0, Some(1)), (1, Some(1)), (1, Some(1))]);
 }
 
 #[test]
 fn bad_input_is_a_typed_error() {
     let preds = vec![(0, vec![0.5, 0.5]), (2, vec![0.5, 0.5])];
-    let e = evaluate(&preds, 2, 3, 0, 0.5).unwrap_err();
+    let e = evaluate(BayesParams::default(), &preds, 2, 3, 0, 0.5).unwrap_err();
     assert!(matches!(e, TrackError::Multipass(_)));
     assert!(e.to_string().contains("cloud 1"), "{e}");
-    assert!(evaluate(&preds[..1], 2, 0, 0, 0.5).is_err(), "0 passes");
-    assert!(evaluate(&[(0, vec![0.5, f32::NAN])], 2, 2, 0, 0.5).is_err());
     assert!(
-        evaluate(&[(0, vec![1.0])], 2, 2, 0, 0.5).is_err(),
+        evaluate(BayesParams::default(), &preds[..1], 2, 0, 0, 0.5).is_err(),
+        "0 passes"
+    );
+    assert!(evaluate(
+        BayesParams::default(),
+        &[(0, vec![0.5, f32::NAN])],
+        2,
+        2,
+        0,
+        0.5
+    )
+    .is_err());
+    assert!(
+        evaluate(BayesParams::default(), &[(0, vec![1.0])], 2, 2, 0, 0.5).is_err(),
         "wrong length"
     );
-    assert!(evaluate(&preds[..1], 2, 2, 0, 1.5).is_err(), "threshold");
+    assert!(
+        evaluate(BayesParams::default(), &preds[..1], 2, 2, 0, 1.5).is_err(),
+        "threshold"
+    );
     // Explicit parameters: a huge floor makes a single pass less decisive.
-    let strict = evaluate_with(
+    let strict = evaluate(
         BayesParams {
             likelihood_floor: 0.5,
             posterior_floor: 1e-4,
