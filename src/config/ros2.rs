@@ -285,35 +285,30 @@ mod tests {
         assert_eq!(c.full_topic(&c.markers_topic), "/xtiond/markers");
         assert_eq!(c.full_topic("/tf_static"), "/tf_static");
         assert_eq!(c.namespace_path(), "/xtiond");
-        let root = Ros2Config {
-            namespace: "/".into(),
-            ..Default::default()
-        };
-        root.validate().unwrap();
-        assert_eq!(root.full_topic("detections"), "/detections");
-        assert_eq!(root.namespace_path(), "/");
-        let nested = Ros2Config {
-            namespace: "/cell2/xtiond".into(),
-            ..Default::default()
-        };
-        nested.validate().unwrap();
-        assert_eq!(nested.full_topic("status"), "/cell2/xtiond/status");
-    }
-
-    /// Each `(line, key, why)`: the line alone in `[section]` is refused, naming the key and
-    /// saying why.
-    fn refused_naming(section: &str, cases: &[(&str, &str, &str)]) {
-        for (line, key, why) in cases {
-            let e = refused(&format!("[{section}]\n{line}\n"));
-            assert!(
-                e.contains(&format!("`{key}`")) && e.contains(why),
-                "{line}: {e}"
-            );
+        // (namespace, a relative topic, its full name, the namespace's path)
+        for (namespace, topic, full, path) in [
+            ("/", "detections", "/detections", "/"),
+            (
+                "/cell2/xtiond",
+                "status",
+                "/cell2/xtiond/status",
+                "/cell2/xtiond",
+            ),
+        ] {
+            let c = Ros2Config {
+                namespace: namespace.into(),
+                ..Default::default()
+            };
+            c.validate().unwrap();
+            assert_eq!(c.full_topic(topic), full);
+            assert_eq!(c.namespace_path(), path);
         }
     }
 
     #[test]
     fn names_ros2_would_refuse_are_refused_naming_the_key() {
+        // Each `(line, key, why)`: the line alone in `[ros2]` (a frame id as a dotted key) is
+        // refused, naming the key and saying why.
         let cases = [
             (
                 "namespace = \"1207240044\"",
@@ -360,33 +355,41 @@ mod tests {
                 "ros2.networks",
                 "`eth0` is not an IPv4 address",
             ),
+            (
+                "frame_id.camera = \"camera frame\"",
+                "ros2.frame_id.camera",
+                "no spaces",
+            ),
+            (
+                "frame_id.base = \"/base_link\"",
+                "ros2.frame_id.base",
+                "leading slash",
+            ),
+            (
+                "frame_id.table = \"\"",
+                "ros2.frame_id.table",
+                "must not be empty",
+            ),
+            (
+                "frame_id.table = \"base_link\"",
+                "ros2.frame_id",
+                "must differ",
+            ),
         ];
-        refused_naming("ros2", &cases);
+        for (line, key, why) in cases {
+            let e = refused(&format!("[ros2]\n{line}\n"));
+            assert!(
+                e.contains(&format!("`{key}`")) && e.contains(why),
+                "{line}: {e}"
+            );
+        }
         let long = "a".repeat(250);
         let e = refused(&format!("[ros2]\ndetections_topic = \"{long}\"\n"));
         assert!(
             e.contains("`ros2.detections_topic`") && e.contains("at most 247"),
             "{e}"
         );
-    }
-
-    #[test]
-    fn frame_ids_with_spaces_or_a_leading_slash_are_refused() {
-        let cases = [
-            (
-                "camera = \"camera frame\"",
-                "ros2.frame_id.camera",
-                "no spaces",
-            ),
-            (
-                "base = \"/base_link\"",
-                "ros2.frame_id.base",
-                "leading slash",
-            ),
-            ("table = \"\"", "ros2.frame_id.table", "must not be empty"),
-            ("table = \"base_link\"", "ros2.frame_id", "must differ"),
-        ];
-        refused_naming("ros2.frame_id", &cases);
+        // A frame id may hold slashes, dots and dashes.
         let c = Config::from_toml_str("[ros2.frame_id]\ncamera = \"cam_1/depth.optical-frame\"\n")
             .unwrap();
         assert_eq!(c.ros2.frame_id.camera, "cam_1/depth.optical-frame");
