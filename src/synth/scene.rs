@@ -282,34 +282,20 @@ impl SynthConfig {
         let mut cfg = SynthConfig::default();
         let b = |size: [f64; 3]| Shape::Box { size };
         let upright = [1.0, 0.0];
+        // A box on the table, not turned (yaw `upright`): most of the scenes' objects.
+        let upright_box = |name: &str, size: [f64; 3], at: [f64; 2], color: [u8; 3]| {
+            Object::new(name, b(size), at, upright, color)
+        };
         cfg.objects = match name {
             "table" => return Ok(cfg),
             // two boxes side by side, faces touching at x = 0
             "touching" => vec![
-                Object::new(
-                    "left_box",
-                    b([0.12, 0.08, 0.10]),
-                    [-0.06, 0.55],
-                    upright,
-                    RED,
-                ),
-                Object::new(
-                    "right_box",
-                    b([0.10, 0.10, 0.14]),
-                    [0.05, 0.55],
-                    upright,
-                    BLUE,
-                ),
+                upright_box("left_box", [0.12, 0.08, 0.10], [-0.06, 0.55], RED),
+                upright_box("right_box", [0.10, 0.10, 0.14], [0.05, 0.55], BLUE),
             ],
             // a box lying on a larger box
             "stacked" => {
-                let bottom = Object::new(
-                    "bottom_box",
-                    b([0.16, 0.12, 0.06]),
-                    [0.0, 0.55],
-                    upright,
-                    GREEN,
-                );
+                let bottom = upright_box("bottom_box", [0.16, 0.12, 0.06], [0.0, 0.55], GREEN);
                 let top = Object::new(
                     "top_box",
                     b([0.10, 0.08, 0.07]),
@@ -333,7 +319,7 @@ impl SynthConfig {
             ],
             // a can leaning 25 degrees on the side of a box (yaw 90 degrees: it leans towards +x)
             "leaning" => vec![
-                Object::new("box", b([0.08, 0.12, 0.15]), [0.05, 0.6], upright, GREEN),
+                upright_box("box", [0.08, 0.12, 0.15], [0.05, 0.6], GREEN),
                 Object::new("can", CAN, [-0.07, 0.6], [0.0, 1.0], YELLOW).leaning([COS25, SIN25]),
             ],
             // three large boxes close to the camera (their near top corners about 0.5 m
@@ -417,28 +403,22 @@ impl SynthConfig {
                         upright,
                         color,
                     );
-                    // from 2 mm inside the wall out to 6.8 cm from the axis
-                    let arm = |z: f64| Object {
-                        base: z,
-                        ..Object::new(
-                            &format!("mug{k}_arm"),
-                            b([0.03, 0.01, 0.01]),
-                            [at[0] + side * 0.053, at[1]],
-                            upright,
-                            WHITE,
-                        )
-                    };
-                    let grip = Object {
-                        base: 0.02,
-                        ..Object::new(
-                            &format!("mug{k}_grip"),
-                            b([0.01, 0.01, 0.07]),
-                            [at[0] + side * 0.063, at[1]],
-                            upright,
+                    // a white piece of the handle, `reach` from the mug's axis, `base` above
+                    // the table
+                    let piece = |part: &str, size: [f64; 3], reach: f64, base: f64| Object {
+                        base,
+                        ..upright_box(
+                            &format!("mug{k}_{part}"),
+                            size,
+                            [at[0] + side * reach, at[1]],
                             WHITE,
                         )
                     };
                     v.push(mug);
+                    // the arms from 2 mm inside the wall out to 6.8 cm from the axis, the grip
+                    // between their ends
+                    let arm = |base: f64| piece("arm", [0.03, 0.01, 0.01], 0.053, base);
+                    let grip = piece("grip", [0.01, 0.01, 0.07], 0.063, 0.02);
                     for part in [arm(0.02), arm(0.08), grip] {
                         v.push(part.part_of(whole));
                     }
@@ -448,40 +428,16 @@ impl SynthConfig {
             // two boxes of different colours side by side, touching, their fronts in one
             // plane: no depth step between them, only the colour changes
             "side_by_side" => vec![
-                Object::new(
-                    "tall_box",
-                    b([0.10, 0.08, 0.12]),
-                    [-0.05, 0.55],
-                    upright,
-                    RED,
-                ),
-                Object::new(
-                    "low_box",
-                    b([0.09, 0.08, 0.08]),
-                    [0.045, 0.55],
-                    upright,
-                    BLUE,
-                ),
+                upright_box("tall_box", [0.10, 0.08, 0.12], [-0.05, 0.55], RED),
+                upright_box("low_box", [0.09, 0.08, 0.08], [0.045, 0.55], BLUE),
             ],
             // one box painted in two colours (a lower and an upper half) beside a plain one:
             // a colour edge inside one object
             "two_tone" => {
-                let lower = Object::new(
-                    "two_tone",
-                    b([0.12, 0.08, 0.06]),
-                    [-0.06, 0.55],
-                    upright,
-                    BLUE,
-                );
-                let upper = Object::new(
-                    "two_tone_top",
-                    b([0.12, 0.08, 0.06]),
-                    [-0.06, 0.55],
-                    upright,
-                    YELLOW,
-                )
-                .on(&lower)
-                .part_of(0);
+                let lower = upright_box("two_tone", [0.12, 0.08, 0.06], [-0.06, 0.55], BLUE);
+                let upper = upright_box("two_tone_top", [0.12, 0.08, 0.06], [-0.06, 0.55], YELLOW)
+                    .on(&lower)
+                    .part_of(0);
                 vec![
                     lower,
                     upper,
@@ -491,9 +447,8 @@ impl SynthConfig {
             // a book lying flat with a box standing across it (1.5 cm over its front and back
             // edges): the book is seen in two pieces, left and right of the box
             "occluded" => {
-                let book = Object::new("book", b([0.24, 0.16, 0.03]), [0.0, 0.55], upright, BLUE);
-                let stand =
-                    Object::new("box", b([0.06, 0.19, 0.14]), [0.01, 0.55], upright, RED).on(&book);
+                let book = upright_box("book", [0.24, 0.16, 0.03], [0.0, 0.55], BLUE);
+                let stand = upright_box("box", [0.06, 0.19, 0.14], [0.01, 0.55], RED).on(&book);
                 vec![book, stand]
             }
             // seventeen small objects in rows, 3-4 cm apart: a busy frame for the view's labels
