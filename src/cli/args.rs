@@ -8,7 +8,7 @@
 //! - [`IpcArgs`]: `--prefix` and `--ipc-root`, where a daemon's services are (they override
 //!   `ipc.prefix` and `ipc.root`).
 //! - [`DeviceArgs`]: `--device URI`, the camera (overrides `camera.uri`), and [`FramesArgs`]:
-//!   how many frame pairs to take from it.
+//!   how many frame pairs to take from it; [`TakeArgs`], both.
 //!
 //! A subcommand's own flags (`--model`, `--device`, ...) apply after `--set`, so they win
 //! where both name the same key.
@@ -16,8 +16,8 @@
 use anyhow::Context;
 use std::path::PathBuf;
 use std::time::Duration;
-use xtiond::camera::{Camera, CameraError};
-use xtiond::config::{Config, IpcConfig};
+use xtiond::camera::{self, Camera, CameraError};
+use xtiond::config::{CameraConfig, Config, IpcConfig};
 use xtiond_client::frame::RawFrame;
 
 /// Where the parameters come from.
@@ -141,6 +141,33 @@ impl FramesArgs {
             }
         }
     }
+}
+
+/// A camera and how many frame pairs to take from it.
+#[derive(clap::Args, Clone, Debug)]
+pub struct TakeArgs {
+    #[command(flatten)]
+    pub device: DeviceArgs,
+    #[command(flatten)]
+    pub take: FramesArgs,
+}
+
+impl TakeArgs {
+    /// The built-in camera settings for `--device`, a recording played once: at its own rate
+    /// when `realtime`, else as fast as it is read.
+    pub fn camera_config(&self, realtime: bool) -> CameraConfig {
+        CameraConfig {
+            uri: self.device.uri().to_string(),
+            realtime,
+            looping: false,
+            ..CameraConfig::default()
+        }
+    }
+}
+
+/// The camera `cfg.uri` names, opened with `cfg` ([`camera::open`]); the error names it.
+pub fn open_camera(cfg: &CameraConfig) -> anyhow::Result<Box<dyn Camera>> {
+    camera::open(&cfg.uri, cfg).with_context(|| format!("cannot open camera '{}'", cfg.uri))
 }
 
 #[cfg(test)]

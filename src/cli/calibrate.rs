@@ -9,7 +9,6 @@
 
 use anyhow::Context as _;
 use std::path::PathBuf;
-use xtiond::camera;
 use xtiond::geometry::pose::{mean_plane, table_from_camera, Pose};
 use xtiond::pipeline::Segmenter;
 use xtiond_client::frame::RawFrame;
@@ -65,8 +64,7 @@ fn table(a: TableArgs) -> anyhow::Result<()> {
         looping: false,
         ..cfg.camera.clone()
     };
-    let mut cam =
-        camera::open(&uri, &cam_cfg).with_context(|| format!("cannot open camera '{uri}'"))?;
+    let mut cam = super::args::open_camera(&cam_cfg)?;
     let mut seg = Segmenter::new(&cfg.segment)?;
     let mut frame = RawFrame::boxed_zeroed();
     let (mut planes, mut without, mut taken) = (Vec::new(), 0u64, 0u64);

@@ -18,7 +18,7 @@ use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::Duration;
-use xtiond::camera::{self, CameraError};
+use xtiond::camera::CameraError;
 use xtiond::classify::cloud;
 use xtiond::config::{is_file_uri, Config};
 use xtiond::formats::pcd::DataKind;
@@ -300,8 +300,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     // Created with the first view: a capture that takes none leaves nothing behind.
     let dir = a.out.join(&a.label);
     let mut seg = Segmenter::new(&cfg.segment)?;
-    let mut cam = camera::open(&cfg.camera.uri, &cfg.camera)
-        .with_context(|| format!("cannot open camera '{}'", cfg.camera.uri))?;
+    let mut cam = super::args::open_camera(&cfg.camera)?;
     let device = cam.info().uri.clone();
     super::run::install_signal_handlers();
     eprintln!(

@@ -1,16 +1,12 @@
 //! `xtiond probe`: open a camera, read N frame pairs, report what came.
 use anyhow::Context as _;
 use std::time::Instant;
-use xtiond::camera;
-use xtiond::config::CameraConfig;
 use xtiond_client::frame::{flags, RawFrame};
 
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
-    pub device: super::args::DeviceArgs,
-    #[command(flatten)]
-    pub take: super::args::FramesArgs,
+    pub camera: super::args::TakeArgs,
     /// Print one JSON object instead of a human-readable summary.
     #[arg(long)]
     pub json: bool,
@@ -61,17 +57,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if a.list {
         return list(a.json);
     }
-    let frames = a.take.count()?;
-    let cfg = CameraConfig {
-        uri: a.device.uri().to_string(),
-        // Recordings: as fast as we read, once through.
-        realtime: false,
-        looping: false,
-        ..CameraConfig::default()
-    };
+    let (device, take) = (&a.camera.device, &a.camera.take);
+    let frames = take.count()?;
+    // Recordings: as fast as we read, once through.
+    let cfg = a.camera.camera_config(false);
     let started = Instant::now();
-    let mut cam = camera::open(a.device.uri(), &cfg)
-        .with_context(|| format!("cannot open camera '{}'", a.device.uri()))?;
+    let mut cam = super::args::open_camera(&cfg)?;
     let info = cam.info().clone();
     let mut frame = RawFrame::boxed_zeroed();
     let (mut n, mut first, mut last, mut monotonic) = (0u64, 0u64, 0u64, true);
@@ -86,7 +77,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         },
     );
     let mut registered = true;
-    while n < frames && a.take.grab(&mut *cam, &mut frame, n)? {
+    while n < frames && take.grab(&mut *cam, &mut frame, n)? {
         let h = &frame.header;
         if n == 0 {
             first = h.device_timestamp_us;
@@ -112,7 +103,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         registered &= h.flags & flags::REGISTERED != 0;
         n += 1;
     }
-    anyhow::ensure!(n > 0, "camera '{}' delivered no frames", a.device.uri());
+    anyhow::ensure!(n > 0, "camera '{}' delivered no frames", device.uri());
     let report = Report {
         frames: n,
         depth: dsize,

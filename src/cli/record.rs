@@ -6,7 +6,7 @@
 //! every frame without it); see `docs/openni.md`. Record the Dummy device to `.xrec` instead.
 use anyhow::Context as _;
 use std::path::PathBuf;
-use xtiond::camera::{self, openni_camera::OpenNiCamera};
+use xtiond::camera::openni_camera::OpenNiCamera;
 use xtiond::config::CameraConfig;
 use xtiond::formats::recording::{CreationInfo, RecordingHeader, RecordingWriter};
 use xtiond_client::frame::RawFrame;
@@ -15,28 +15,21 @@ use xtiond_client::frame::RawFrame;
 pub struct Args {
     /// The camera (for `.oni` output an OpenNI2 device or `.oni` file, not an `.xrec`).
     #[command(flatten)]
-    pub device: super::args::DeviceArgs,
-    #[command(flatten)]
-    pub take: super::args::FramesArgs,
+    pub camera: super::args::TakeArgs,
     /// Output file: `*.oni` (OpenNI2 recorder) or `*.xrec` (xtiond recording).
     #[arg(long, short = 'o')]
     pub output: PathBuf,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    a.take.count()?;
+    a.camera.take.count()?;
     let ext = a
         .output
         .extension()
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
-    let cfg = CameraConfig {
-        uri: a.device.uri().to_string(),
-        realtime: true,
-        looping: false,
-        ..CameraConfig::default()
-    };
+    let cfg = a.camera.camera_config(true);
     let n = match ext.as_str() {
         "oni" => record_oni(&a, &cfg)?,
         "xrec" => record_xrec(&a, &cfg)?,
@@ -48,7 +41,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let size = std::fs::metadata(&a.output).map(|m| m.len()).unwrap_or(0);
     eprintln!(
         "recorded {n} frame pairs from '{}' to {} ({size} bytes)",
-        a.device.uri(),
+        a.camera.device.uri(),
         a.output.display()
     );
     Ok(())
@@ -56,16 +49,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 
 fn record_oni(a: &Args, cfg: &CameraConfig) -> anyhow::Result<u64> {
     anyhow::ensure!(
-        xtiond::config::fake_uri(a.device.uri()).is_none(),
+        xtiond::config::fake_uri(a.camera.device.uri()).is_none(),
         "an .xrec recording cannot be recorded to .oni (OpenNI2 records OpenNI2 devices only)"
     );
-    let mut cam = OpenNiCamera::open(a.device.uri(), cfg)
-        .with_context(|| format!("cannot open camera '{}'", a.device.uri()))?;
+    let mut cam = OpenNiCamera::open(a.camera.device.uri(), cfg)
+        .with_context(|| format!("cannot open camera '{}'", a.camera.device.uri()))?;
     // The error names the file and why.
     let mut rec = cam.start_recording(&a.output)?;
     let mut frame = RawFrame::boxed_zeroed();
     let mut n = 0;
-    while n < a.take.frames && a.take.grab(&mut cam, &mut frame, n)? {
+    while n < a.camera.take.frames && a.camera.take.grab(&mut cam, &mut frame, n)? {
         n += 1;
     }
     rec.stop();
@@ -75,13 +68,12 @@ fn record_oni(a: &Args, cfg: &CameraConfig) -> anyhow::Result<u64> {
 }
 
 fn record_xrec(a: &Args, cfg: &CameraConfig) -> anyhow::Result<u64> {
-    let mut cam = camera::open(a.device.uri(), cfg)
-        .with_context(|| format!("cannot open camera '{}'", a.device.uri()))?;
+    let mut cam = super::args::open_camera(cfg)?;
     let info = cam.info().clone();
     let mut frame = RawFrame::boxed_zeroed();
     // The first pair tells the flags that hold for the recording.
-    if !a.take.grab(&mut *cam, &mut frame, 0)? {
-        anyhow::bail!("camera '{}' delivered no frames", a.device.uri());
+    if !a.camera.take.grab(&mut *cam, &mut frame, 0)? {
+        anyhow::bail!("camera '{}' delivered no frames", a.camera.device.uri());
     }
     let header = RecordingHeader {
         device: info.name.clone(),
@@ -98,10 +90,10 @@ fn record_xrec(a: &Args, cfg: &CameraConfig) -> anyhow::Result<u64> {
                 .duration_since(std::time::UNIX_EPOCH)
                 .map(|d| d.as_secs())
                 .unwrap_or(0),
-            source: if a.device.uri().is_empty() {
+            source: if a.camera.device.uri().is_empty() {
                 "first OpenNI2 device".into()
             } else {
-                a.device.uri().to_string()
+                a.camera.device.uri().to_string()
             },
         },
     };
@@ -109,7 +101,7 @@ fn record_xrec(a: &Args, cfg: &CameraConfig) -> anyhow::Result<u64> {
         .with_context(|| format!("cannot create {}", a.output.display()))?;
     w.write_frame(&frame)?;
     let mut n = 1;
-    while n < a.take.frames && a.take.grab(&mut *cam, &mut frame, n)? {
+    while n < a.camera.take.frames && a.camera.take.grab(&mut *cam, &mut frame, n)? {
         w.write_frame(&frame)
             .with_context(|| format!("writing frame {} to {}", n + 1, a.output.display()))?;
         n += 1;
