@@ -12,11 +12,11 @@
 //! gets the next frames immediately and the schedule restarts from there. A frame whose
 //! recorded timestamp is not after the previous frame's (a recording made with equal or
 //! decreasing timestamps) is delivered one nominal period (the header's fps) after it, and
-//! counted ([`Camera::retimed_frames`]): delivered timestamps always increase, and such a
+//! counted ([`FrameCounts::retimed`]): delivered timestamps always increase, and such a
 //! recording plays at its nominal rate, neither as fast as it can be decoded nor in bursts.
 //!
 //! A damaged frame in the recording (CRC mismatch, undecodable payload, cut off) is counted
-//! ([`Camera::corrupt_frames`]) and skipped: the stream goes on with the next intact frame. Only
+//! ([`FrameCounts::corrupt`]) and skipped: the stream goes on with the next intact frame. Only
 //! a recording without a single intact frame is an error.
 //!
 //! # Fault injection
@@ -28,15 +28,15 @@
 //!
 //! | key | fault |
 //! |---|---|
-//! | `drop_every=N` | every N-th frame is lost before delivery (counted in [`Camera::skipped_frames`], a gap in the indices), as when a driver keeps only the newest frame |
-//! | `corrupt_every=N` | every N-th frame record is damaged after reading: it fails its CRC check, is counted in [`Camera::corrupt_frames`] and skipped |
+//! | `drop_every=N` | every N-th frame is lost before delivery (counted in [`FrameCounts::skipped`], a gap in the indices), as when a driver keeps only the newest frame |
+//! | `corrupt_every=N` | every N-th frame record is damaged after reading: it fails its CRC check, is counted in [`FrameCounts::corrupt`] and skipped |
 //! | `stall_every=N`, `stall_ms=T` | before every N-th frame the device delivers nothing for T ms (default 3000): longer than the grab timeout, the grab fails with [`CameraError::Timeout`] until the stall is over |
 //! | `disconnect_every=N` | after every N frames delivered the device is unplugged: every later grab fails with [`CameraError::Disconnected`] (the daemon reopens it, which starts the recording again) |
 //! | `unplugged_ms=T` | after an injected unplug, opening the same URI fails for T ms (the device is away), so reopening backs off |
 //!
 //! Unknown keys and values that are not positive integers are refused when the URI is opened.
 
-use super::{Camera, CameraError, CameraInfo};
+use super::{Camera, CameraError, CameraInfo, FrameCounts};
 use crate::config::fake_uri;
 use crate::formats::recording::RecordingReader;
 use std::collections::HashMap;
@@ -137,16 +137,14 @@ pub struct FakeCamera {
     delivered: u64,
     /// Frames read from the recording (delivered, dropped or corrupt), for the faults.
     produced: u64,
-    dropped: u64,
-    corrupt: u64,
+    /// Frames dropped (`skipped`), corrupt and retimed.
+    counts: FrameCounts,
     /// An injected stall in progress: when it ends.
     stall_until: Option<Instant>,
     unplugged: bool,
     last_corrupt_log: Option<Instant>,
     /// The timestamp of the last frame delivered (after [`FakeCamera::retime`]).
     last_ts: Option<u64>,
-    /// Frames whose recorded timestamp was not after the previous one's.
-    retimed: u64,
     last_retime_log: Option<Instant>,
 }
 
@@ -226,13 +224,11 @@ impl FakeCamera {
             loops: 0,
             delivered: 0,
             produced: 0,
-            dropped: 0,
-            corrupt: 0,
+            counts: FrameCounts::default(),
             stall_until: None,
             unplugged: false,
             last_corrupt_log: None,
             last_ts: None,
-            retimed: 0,
             last_retime_log: None,
         })
     }
@@ -289,7 +285,7 @@ impl FakeCamera {
                 }
                 Err(e) if e.is_frame_error() => {
                     self.produced += 1;
-                    self.corrupt += 1;
+                    self.counts.corrupt += 1;
                     since_good += 1;
                     let now = Instant::now();
                     if self
@@ -297,9 +293,12 @@ impl FakeCamera {
                         .is_none_or(|t| now.duration_since(t) > Duration::from_secs(5))
                     {
                         self.last_corrupt_log = Some(now);
-                        tracing::warn!(corrupt = self.corrupt, "corrupt frame skipped: {e}");
+                        tracing::warn!(corrupt = self.counts.corrupt, "corrupt frame skipped: {e}");
                     } else {
-                        tracing::debug!(corrupt = self.corrupt, "corrupt frame skipped: {e}");
+                        tracing::debug!(
+                            corrupt = self.counts.corrupt,
+                            "corrupt frame skipped: {e}"
+                        );
                     }
                     continue;
                 }
@@ -312,7 +311,7 @@ impl FakeCamera {
             }
             self.last = Some((info.index, info.timestamp_us));
             if Faults::hits(self.faults.drop_every, self.produced) {
-                self.dropped += 1;
+                self.counts.skipped += 1;
                 continue;
             }
             dst.header.index = info.index + self.index_offset;
@@ -323,13 +322,13 @@ impl FakeCamera {
 
     /// The timestamp a frame recorded at `ts` is delivered with: `ts`, or, when it is not
     /// after the previous frame's (a recording with equal or decreasing timestamps), one
-    /// nominal period after that one, counted ([`Camera::retimed_frames`]). Delivered
+    /// nominal period after that one, counted ([`FrameCounts::retimed`]). Delivered
     /// timestamps always increase, and so a real-time replay is paced at the recording's
     /// nominal rate where its timestamps cannot pace it.
     fn retime(&mut self, ts: u64) -> u64 {
         let out = match self.last_ts {
             Some(prev) if ts <= prev => {
-                self.retimed += 1;
+                self.counts.retimed += 1;
                 let now = Instant::now();
                 if self
                     .last_retime_log
@@ -337,7 +336,7 @@ impl FakeCamera {
                 {
                     self.last_retime_log = Some(now);
                     tracing::warn!(
-                        retimed = self.retimed,
+                        retimed = self.counts.retimed,
                         "recording timestamp {ts} us is not after the previous frame's ({prev} \
                          us): delivered {} us after it, at the nominal {} fps",
                         self.period_us,
@@ -384,16 +383,8 @@ impl Camera for FakeCamera {
         &self.info
     }
 
-    fn skipped_frames(&self) -> u64 {
-        self.dropped
-    }
-
-    fn corrupt_frames(&self) -> u64 {
-        self.corrupt
-    }
-
-    fn retimed_frames(&self) -> u64 {
-        self.retimed
+    fn counts(&self) -> FrameCounts {
+        self.counts
     }
 
     fn grab(&mut self, dst: &mut RawFrame, timeout: Duration) -> Result<(), CameraError> {

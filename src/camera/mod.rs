@@ -86,6 +86,20 @@ impl From<crate::formats::recording::RecordingError> for CameraError {
     }
 }
 
+/// What a camera has counted, since it was opened, of the frames its source produced.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FrameCounts {
+    /// Source frames lost between grabs (e.g. OpenNI2 keeps only the newest frame).
+    pub skipped: u64,
+    /// Frames the source produced that were corrupt (bad CRC, undecodable, wrong format or
+    /// size) and were skipped: counted, never delivered, and not a reason to reopen.
+    pub corrupt: u64,
+    /// Frames delivered with another timestamp than the source gave them, because theirs was
+    /// not after the previous frame's (a recording with equal or decreasing timestamps is
+    /// paced at its nominal rate).
+    pub retimed: u64,
+}
+
 /// "Give me the next synchronised depth+colour frame pair."
 ///
 /// `grab` writes the pair straight into `dst` (in the daemon, a loaned shared-memory sample),
@@ -95,20 +109,9 @@ pub trait Camera: Send {
     fn info(&self) -> &CameraInfo;
     fn grab(&mut self, dst: &mut RawFrame, timeout: std::time::Duration)
         -> Result<(), CameraError>;
-    /// Source frames lost between grabs so far (e.g. OpenNI2 keeps only the newest frame).
-    fn skipped_frames(&self) -> u64 {
-        0
-    }
-    /// Frames the source produced that were corrupt (bad CRC, undecodable, wrong format or
-    /// size) and were skipped so far: counted, never delivered, and not a reason to reopen.
-    fn corrupt_frames(&self) -> u64 {
-        0
-    }
-    /// Frames delivered with another timestamp than the source gave them, because theirs was
-    /// not after the previous frame's (a recording with equal or decreasing timestamps is
-    /// paced at its nominal rate).
-    fn retimed_frames(&self) -> u64 {
-        0
+    /// What the camera has counted so far (none, for a camera that counts nothing).
+    fn counts(&self) -> FrameCounts {
+        FrameCounts::default()
     }
 }
 

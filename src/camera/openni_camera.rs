@@ -4,14 +4,15 @@
 //! `grab` waits for a depth and a colour frame whose device timestamps match (within half a
 //! frame period), copies both straight into the destination frame (in the daemon: a loaned
 //! shared-memory sample) and fills its header. OpenNI2 keeps only the newest unread frame per
-//! stream, so frames are lost when the consumer is slow: [`OpenNiCamera::skipped_frames`]
-//! counts the device's depth frames that were never delivered.
+//! stream, so frames are lost when the consumer is slow: [`FrameCounts::skipped`] counts the
+//! device's depth frames that never reached a `grab` (frames without a partner are dropped
+//! while pairing, too).
 
 use super::openni::{
     self, Context, Device, DeviceEvent, DeviceWatch, FrameAllocator, OniFrame, PixelFormat, Stream,
     VideoMode,
 };
-use super::{Camera, CameraError, CameraInfo};
+use super::{Camera, CameraError, CameraInfo, FrameCounts};
 use crate::config::CameraConfig;
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -72,8 +73,7 @@ pub struct OpenNiCamera {
     is_file: bool,
     looping: bool,
     last_depth_index: Option<i64>,
-    skipped: u64,
-    corrupt: u64,
+    counts: FrameCounts,
     disconnected: bool,
 }
 
@@ -274,17 +274,9 @@ impl OpenNiCamera {
             is_file,
             looping: opts.looping,
             last_depth_index: None,
-            skipped: 0,
-            corrupt: 0,
+            counts: FrameCounts::default(),
             disconnected: false,
         })
-    }
-
-    /// Device depth frames lost since the camera was opened: frames the device produced that
-    /// never reached a `grab` (OpenNI2 keeps only the newest unread frame per stream, and
-    /// frames without a partner are dropped while pairing).
-    pub fn skipped_frames(&self) -> u64 {
-        self.skipped
     }
 
     /// The OpenNI2 device (properties, info).
@@ -481,7 +473,7 @@ impl OpenNiCamera {
         let idx = d.index();
         if let Some(last) = self.last_depth_index {
             if idx > last + 1 {
-                self.skipped += (idx - last - 1) as u64;
+                self.counts.skipped += (idx - last - 1) as u64;
             }
         }
         self.last_depth_index = Some(idx);
@@ -521,8 +513,8 @@ impl OpenNiCamera {
                     // A frame in the wrong format or size is the driver's fault, not the
                     // device's absence: count it, skip it, wait for the next one.
                     Err(e) => {
-                        self.corrupt += 1;
-                        tracing::warn!(corrupt = self.corrupt, "corrupt frame skipped: {e}");
+                        self.counts.corrupt += 1;
+                        tracing::warn!(corrupt = self.counts.corrupt, "corrupt frame skipped: {e}");
                         continue;
                     }
                 }
@@ -685,12 +677,8 @@ impl Camera for OpenNiCamera {
         &self.info
     }
 
-    fn skipped_frames(&self) -> u64 {
-        self.skipped
-    }
-
-    fn corrupt_frames(&self) -> u64 {
-        self.corrupt
+    fn counts(&self) -> FrameCounts {
+        self.counts
     }
 
     fn grab(&mut self, dst: &mut RawFrame, timeout: Duration) -> Result<(), CameraError> {
@@ -700,8 +688,8 @@ impl Camera for OpenNiCamera {
             match self.copy_into(pair, dst) {
                 Ok(()) => return Ok(()),
                 Err(e) => {
-                    self.corrupt += 1;
-                    tracing::warn!(corrupt = self.corrupt, "corrupt frame skipped: {e}");
+                    self.counts.corrupt += 1;
+                    tracing::warn!(corrupt = self.counts.corrupt, "corrupt frame skipped: {e}");
                 }
             }
         }

@@ -8,8 +8,8 @@
 //!   `camera.serial` is looked up by serial at every attempt (it comes back with another URI).
 //! - A recording that gives no intact frame in a whole pass ([`CameraError::Unplayable`]) ends
 //!   the input, and the daemon's run ends with that error: reopening a file will not heal it.
-//! - Corrupt frames are the camera's to skip; the counts it reports (`corrupt_frames`,
-//!   `skipped_frames`) are added to the daemon's, so that at every moment
+//! - Corrupt frames are the camera's to skip; the counts it reports (`Camera::counts`: corrupt,
+//!   skipped) are added to the daemon's, so that at every moment
 //!   produced = published + corrupt + lost by the device.
 //! - Frame indices only ever increase, across loops of a recording and across reopens (a
 //!   reopened device counts from 0 again): the thread keeps an offset that it raises
@@ -30,7 +30,7 @@ use super::shared::{count_excess, Shared};
 use super::thread_cpu_ns;
 use crate::camera::openni_camera::OpenNiCamera;
 use crate::camera::zero_copy::{PairPool, PlaceError};
-use crate::camera::{self, Camera, CameraError};
+use crate::camera::{self, Camera, CameraError, FrameCounts};
 use crate::config::CameraConfig;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -270,19 +270,16 @@ fn grab_and_send(
 
 /// The counts a camera reports, added to the daemon's as they grow.
 #[derive(Default)]
-struct Seen {
-    skipped: u64,
-    corrupt: u64,
-}
+struct Seen(FrameCounts);
 
 impl Seen {
     fn account(&mut self, cam: &dyn Camera, shared: &Shared) {
-        let (skipped, corrupt) = (cam.skipped_frames(), cam.corrupt_frames());
+        let now = cam.counts();
         let c = &shared.counters;
-        count_excess(&c.frames_dropped_device, skipped, self.skipped);
-        count_excess(&c.frames_corrupt, corrupt, self.corrupt);
-        self.skipped = self.skipped.max(skipped);
-        self.corrupt = self.corrupt.max(corrupt);
+        count_excess(&c.frames_dropped_device, now.skipped, self.0.skipped);
+        count_excess(&c.frames_corrupt, now.corrupt, self.0.corrupt);
+        self.0.skipped = self.0.skipped.max(now.skipped);
+        self.0.corrupt = self.0.corrupt.max(now.corrupt);
     }
 }
 

@@ -161,7 +161,7 @@ fn equal_or_decreasing_timestamps_are_paced_at_the_nominal_rate_and_counted() {
         .map(|k| 5_000_000 + k * 20_000)
         .collect();
     assert_eq!(delivered, want);
-    assert_eq!(cam.retimed_frames(), 9);
+    assert_eq!(cam.counts().retimed, 9);
     // Without real time the same: timestamps increase and are counted, nothing waits.
     let mut cam = camera::open(p.to_str().unwrap(), &cfg(false, false)).unwrap();
     let t0 = Instant::now();
@@ -174,14 +174,14 @@ fn equal_or_decreasing_timestamps_are_paced_at_the_nominal_rate_and_counted() {
         "{:?}",
         t0.elapsed()
     );
-    assert_eq!(cam.retimed_frames(), 9);
+    assert_eq!(cam.counts().retimed, 9);
     // An increasing recording is delivered as recorded, nothing counted.
     let p = make(dir.path(), 4, 50.0);
     let mut cam = camera::open(p.to_str().unwrap(), &cfg(false, false)).unwrap();
     for _ in 0..4 {
         cam.grab(&mut f, T).unwrap();
     }
-    assert_eq!(cam.retimed_frames(), 0);
+    assert_eq!(cam.counts().retimed, 0);
 }
 
 #[test]
@@ -240,8 +240,8 @@ fn a_corrupt_frame_is_counted_and_skipped_not_an_unplug() {
     assert!(idx.windows(2).all(|w| w[1] > w[0]), "indices {idx:?}");
     // Recorded indices 7..=12, frame 10 missing; the second loop is shifted by 6.
     assert_eq!(idx, vec![7, 8, 9, 11, 12, 13, 14, 15, 17, 18]);
-    assert_eq!(cam.corrupt_frames(), 2);
-    assert_eq!(cam.skipped_frames(), 0);
+    assert_eq!(cam.counts().corrupt, 2);
+    assert_eq!(cam.counts().skipped, 0);
 }
 
 /// Damage to a record's framing (its magic) costs that frame only: the reader finds the
@@ -263,7 +263,7 @@ fn damaged_framing_is_skipped_and_an_all_corrupt_recording_is_an_error() {
         }
     }
     assert_eq!(got, vec![0, 2, 3]);
-    assert_eq!(cam.corrupt_frames(), 1);
+    assert_eq!(cam.counts().corrupt, 1);
     // Every frame damaged: an error that says so.
     for s in &starts {
         b[*s + 40] ^= 0xFF;
@@ -323,11 +323,11 @@ fn injected_corrupt_and_dropped_frames_are_counted() {
         idx.push(f.header.index);
     }
     // Produced frames 1..: 3, 6, 9, ... dropped (unless corrupt), 4, 8, 12, ... corrupt.
-    let produced = 12 + cam.corrupt_frames() + cam.skipped_frames();
+    let produced = 12 + cam.counts().corrupt + cam.counts().skipped;
     let corrupt = produced / 4;
     let dropped = (1..=produced).filter(|k| k % 3 == 0 && k % 4 != 0).count() as u64;
-    assert_eq!(cam.corrupt_frames(), corrupt, "produced {produced}");
-    assert_eq!(cam.skipped_frames(), dropped, "produced {produced}");
+    assert_eq!(cam.counts().corrupt, corrupt, "produced {produced}");
+    assert_eq!(cam.counts().skipped, dropped, "produced {produced}");
     assert!(corrupt >= 3 && dropped >= 3);
     assert!(idx.windows(2).all(|w| w[1] > w[0]), "indices {idx:?}");
     // A lost frame is a gap in the indices: 7, 8, (9 dropped), (10 corrupt), 11, ...

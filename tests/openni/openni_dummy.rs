@@ -149,11 +149,11 @@ fn camera_grabs_paired_320x240_depth_and_color() {
     let elapsed = t0.elapsed();
     let produced = last_index;
     assert!(
-        cam.skipped_frames() < produced,
+        cam.counts().skipped < produced,
         "skipped {} of {produced}",
-        cam.skipped_frames()
+        cam.counts().skipped
     );
-    eprintln!("15 pairs in {elapsed:?}, skipped {}", cam.skipped_frames());
+    eprintln!("15 pairs in {elapsed:?}, skipped {}", cam.counts().skipped);
 }
 
 #[test]
@@ -168,7 +168,7 @@ fn slow_consumer_skips_are_counted() {
     cam.grab(&mut frame, TIMEOUT).unwrap();
     let second = frame.header.index;
     assert!(second > first + 1, "{first} -> {second}");
-    assert_eq!(cam.skipped_frames(), second - first - 1);
+    assert_eq!(cam.counts().skipped, second - first - 1);
 }
 
 #[test]
@@ -383,7 +383,7 @@ fn pairs_are_the_same_device_frame_even_with_a_slow_consumer() {
         std::thread::sleep(Duration::from_millis(45));
     }
     assert!(checked >= 10, "{checked} pairs checked");
-    assert!(cam.skipped_frames() > 0);
+    assert!(cam.counts().skipped > 0);
 }
 
 /// Properties are read into buffers of their own C type. The Dummy driver checks the size of
