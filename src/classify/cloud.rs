@@ -109,8 +109,8 @@ fn check_points(leaf: f32, points: &[[f32; 3]], colors: &[[u8; 3]]) -> Result<()
 }
 
 /// Occupied-voxel points of `points` (with one colour each, or none: black) on a `leaf` lattice
-/// aligned with `up` (see the module docs). The core of [`from_frame`] and [`from_cloud`]; also
-/// what a training-cloud export applies. Non-finite points are skipped.
+/// aligned with `up` (see the module docs); what a training-cloud export applies. Non-finite
+/// points are skipped.
 pub fn voxelise(
     points: &[[f32; 3]],
     colors: &[[u8; 3]],
@@ -118,13 +118,11 @@ pub fn voxelise(
     up: Option<[f32; 3]>,
 ) -> Result<PointCloud, CloudError> {
     check_points(leaf, points, colors)?;
-    let b = basis(up)?;
-    with_scratch(|sc| {
-        let mut cells = Cells::new(sc, leaf, b);
+    lattice_cloud(leaf, up, |cells| {
         for (i, p) in points.iter().enumerate() {
             cells.push(*p, colors.get(i).copied().unwrap_or([0, 0, 0]));
         }
-        Ok(cells.finish())
+        Ok(())
     })
 }
 
@@ -140,13 +138,10 @@ pub fn from_view(
     up: Option<[f32; 3]>,
 ) -> Result<PointCloud, CloudError> {
     check_leaf(leaf)?;
-    let b = basis(up)?;
-    with_scratch(|sc| {
-        let mut cells = Cells::new(sc, leaf, b);
+    lattice_cloud(leaf, up, |cells| {
         for &i in indices {
             let iu = i as usize;
             if iu >= view.len() {
-                // (The grid is only written by `finish`, so nothing needs resetting.)
                 return Err(CloudError::IndexOutOfRange {
                     index: i,
                     len: view.len(),
@@ -156,7 +151,7 @@ pub fn from_view(
                 cells.push(view.point(iu), view.color_at(iu));
             }
         }
-        Ok(cells.finish())
+        Ok(())
     })
 }
 
@@ -184,12 +179,9 @@ pub fn from_cloud(
     up: Option<[f32; 3]>,
 ) -> Result<PointCloud, CloudError> {
     check_points(leaf, &cloud.points, &cloud.colors)?;
-    let b = basis(up)?;
-    with_scratch(|sc| {
-        let mut cells = Cells::new(sc, leaf, b);
+    lattice_cloud(leaf, up, |cells| {
         for &i in indices {
             let Some(p) = cloud.points.get(i as usize) else {
-                // (The grid is only written by `finish`, so nothing needs resetting.)
                 return Err(CloudError::IndexOutOfRange {
                     index: i,
                     len: cloud.points.len(),
@@ -198,6 +190,23 @@ pub fn from_cloud(
             let c = cloud.colors.get(i as usize).copied().unwrap_or([0, 0, 0]);
             cells.push(*p, c);
         }
+        Ok(())
+    })
+}
+
+/// The cloud of the points `fill` pushes, on a `leaf` lattice (checked by the caller) aligned
+/// with `up`, built in this thread's buffers: what [`voxelise`], [`from_view`] and
+/// [`from_cloud`] share. On an error of `fill` nothing needs resetting (the grid is only
+/// written by `finish`).
+fn lattice_cloud(
+    leaf: f32,
+    up: Option<[f32; 3]>,
+    fill: impl FnOnce(&mut Cells<'_>) -> Result<(), CloudError>,
+) -> Result<PointCloud, CloudError> {
+    let b = basis(up)?;
+    with_scratch(|sc| {
+        let mut cells = Cells::new(sc, leaf, b);
+        fill(&mut cells)?;
         Ok(cells.finish())
     })
 }
