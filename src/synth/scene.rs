@@ -165,13 +165,23 @@ const YELLOW: [u8; 3] = [220, 190, 40];
 const STEEL: [u8; 3] = [150, 150, 140];
 const WHITE: [u8; 3] = [225, 225, 220];
 
-// cos/sin of the angles used, as literals (deterministic everywhere).
-const COS50: f64 = 0.642_787_609_686_539_3;
-const SIN50: f64 = 0.766_044_443_118_978;
+// cos/sin of the angles the default tabletop and the named scenes use, as literals
+// (deterministic everywhere).
+const COS10: f64 = 0.984_807_753_012_208;
+const SIN10: f64 = 0.173_648_177_666_930_3;
+const COS15: f64 = 0.965_925_826_289_068_3;
+const SIN15: f64 = 0.258_819_045_102_520_8;
 const COS20: f64 = 0.939_692_620_785_908_4;
 const SIN20: f64 = 0.342_020_143_325_668_7;
+const COS25: f64 = 0.906_307_787_036_649_9;
+const SIN25: f64 = 0.422_618_261_740_699_4;
 const COS35: f64 = 0.819_152_044_288_992;
 const SIN35: f64 = 0.573_576_436_351_046;
+const COS50: f64 = 0.642_787_609_686_539_3;
+const SIN50: f64 = 0.766_044_443_118_978;
+// cos 40° = sin 50° and sin 40° = cos 50° (the two add up to a right angle).
+const COS40: f64 = SIN50;
+const SIN40: f64 = COS50;
 
 impl Default for SynthConfig {
     fn default() -> Self {
@@ -259,16 +269,6 @@ pub const SCENES: [&str; 12] = [
     "two_tone",
     "occluded",
 ];
-
-// cos/sin of more angles, as literals.
-const COS15: f64 = 0.965_925_826_289_068_3;
-const SIN15: f64 = 0.258_819_045_102_520_8;
-const COS10: f64 = 0.984_807_753_012_208;
-const SIN10: f64 = 0.173_648_177_666_930_3;
-const COS40: f64 = 0.766_044_443_118_978;
-const SIN40: f64 = 0.642_787_609_686_539_3;
-const COS25: f64 = 0.906_307_787_036_649_9;
-const SIN25: f64 = 0.422_618_261_740_699_4;
 
 /// The can of the `book` and `leaning` scenes.
 const CAN: Shape = Shape::Cylinder {
