@@ -231,3 +231,45 @@ fn a_client_takes_the_status_as_soon_as_the_daemon_offers_it() {
     publisher.join().unwrap();
     assert_eq!(s.unwrap().pid, 4242, "after {:?}", connected.elapsed());
 }
+
+/// `xtiond status` right after a daemon starts: its detections are up, its status service
+/// comes a moment later. `read_status` waits for it instead of saying no daemon runs; with no
+/// daemon at all it says so at once.
+#[test]
+fn reading_the_status_of_a_starting_daemon_waits_for_its_status_service() {
+    use xtiond_client::client::read_status;
+    use xtiond_client::transport::status::{Status, StatusPublisher};
+    let (cfg, _dir) = common::isolated_ipc("status-starting");
+    let n = node(&cfg, "reader").unwrap();
+    // nothing up: no daemon, at once
+    let t = std::time::Instant::now();
+    let e = read_status(&n, &cfg, Duration::from_secs(3)).unwrap_err();
+    assert!(matches!(e, IpcError::NotRunning { .. }), "{e}");
+    assert!(t.elapsed() < Duration::from_secs(1), "{:?}", t.elapsed());
+    // detections up, status 300 ms later
+    let d = node(&cfg, "daemon").unwrap();
+    let _detections = DetectionsPublisher::create(&d, &cfg).unwrap();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (cfg2, stop2) = (cfg.clone(), stop.clone());
+    let supervisor = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(300));
+        let n = node(&cfg2, "supervisor").unwrap();
+        let p = StatusPublisher::create(&n, &cfg2).unwrap();
+        let s = Status {
+            pid: 4343,
+            ..Status::default()
+        };
+        while !stop2.load(std::sync::atomic::Ordering::SeqCst) {
+            p.publish(&s).unwrap();
+            p.update_connections();
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    });
+    let t = std::time::Instant::now();
+    let s = read_status(&n, &cfg, Duration::from_secs(5));
+    let waited = t.elapsed();
+    stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    supervisor.join().unwrap();
+    assert_eq!(s.unwrap().pid, 4343);
+    assert!(waited >= Duration::from_millis(250), "{waited:?}");
+}

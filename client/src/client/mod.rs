@@ -455,21 +455,38 @@ pub fn detections_json(d: &Detections, label_name: impl Fn(i32) -> String) -> se
     })
 }
 
-/// The latest status of a daemon, without a full client.
+/// The latest status of a daemon, without a full client. A daemon makes its status service
+/// a moment after its detections: while the detections are up and the status is not, this
+/// waits for it (up to `timeout`); with neither up, no daemon runs, and that is
+/// [`IpcError::NotRunning`] at once.
 pub fn read_status(
     node: &Node<ipc::Service>,
     cfg: &IpcConfig,
     timeout: Duration,
 ) -> Result<Status, IpcError> {
-    let sub = StatusSubscriber::open(node, cfg)?;
-    let deadline = std::time::Instant::now() + timeout;
+    let deadline = Instant::now() + timeout;
+    let sub = loop {
+        match StatusSubscriber::open(node, cfg) {
+            Err(IpcError::NotRunning { .. })
+                if Instant::now() < deadline && daemon_starting(node, cfg) =>
+            {
+                std::thread::sleep(Duration::from_millis(10))
+            }
+            r => break r?,
+        }
+    };
     loop {
         if let Some(s) = sub.latest()? {
             return Ok(s);
         }
-        if std::time::Instant::now() >= deadline {
+        if Instant::now() >= deadline {
             return Err(IpcError::Timeout(timeout));
         }
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// True while a daemon's detections service is up (its status service comes a moment later).
+fn daemon_starting(node: &Node<ipc::Service>, cfg: &IpcConfig) -> bool {
+    crate::transport::channel::MessageSubscriber::<Detections>::open(node, cfg).is_ok()
 }
