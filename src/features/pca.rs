@@ -148,13 +148,5 @@ pub fn bounds(local: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
     if local.is_empty() {
         return ([0.0; 3], [0.0; 3]);
     }
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for p in local {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    (lo, hi)
+    crate::geometry::vec3::bounds(local)
 }

@@ -59,6 +59,19 @@ pub fn normalize(a: V3) -> Option<V3> {
     (n > 0.0 && n.is_finite()).then(|| scale(a, 1.0 / n))
 }
 
+/// Per-axis minimum and maximum of the points (`lo` infinite and above `hi` for none).
+pub fn bounds<'a>(points: impl IntoIterator<Item = &'a V3>) -> (V3, V3) {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
+}
+
 /// True if all three coordinates are finite.
 #[inline(always)]
 pub fn is_finite(a: V3) -> bool {

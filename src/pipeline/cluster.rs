@@ -123,14 +123,7 @@ impl Clustering {
         let n = pts.len();
         let s = tol / 3f32.sqrt() * (1.0 - 1e-5);
         let inv = 1.0 / s;
-        let mut lo = [f32::INFINITY; 3];
-        let mut hi = [f32::NEG_INFINITY; 3];
-        for p in pts {
-            for a in 0..3 {
-                lo[a] = lo[a].min(p[a]);
-                hi[a] = hi[a].max(p[a]);
-            }
-        }
+        let (lo, hi) = crate::geometry::vec3::bounds(pts);
         let mut dims = [0u64; 3];
         for a in 0..3 {
             let c = ((hi[a] - lo[a]) * inv).floor();
