@@ -132,11 +132,25 @@ impl Regions {
     }
 
     /// A new region (numbered from `count + 1`) for each set of the members of `pass`; the
-    /// core pixels also seed the breadth-first growth.
+    /// core pixels that touch a band pixel across a joinable edge also seed the breadth-first
+    /// growth (from the others it would reach nothing: every core pixel has its region).
     #[inline(always)]
-    fn number(&mut self, pass: Pass, w: usize, rect: Rect, class: &[u8], count: &mut u32) {
-        for row in rect_rows(rect, w) {
-            for i in row {
+    #[allow(clippy::too_many_arguments)]
+    fn number(
+        &mut self,
+        pass: Pass,
+        w: usize,
+        h: usize,
+        rect: Rect,
+        class: &[u8],
+        edges: &[u8],
+        count: &mut u32,
+    ) {
+        let band = |j: usize| class[j] != NONE && class[j] != CORE;
+        for v in rect.r0..rect.r1 {
+            let row = v * w;
+            for u in rect.c0..rect.c1 {
+                let i = row + u;
                 if !pass.member(class, &self.label, i) {
                     continue;
                 }
@@ -147,7 +161,14 @@ impl Regions {
                 }
                 self.label[i] = self.root_label[r];
                 if pass == Pass::Core {
-                    self.queue.push(i as u32);
+                    let e = edges[i];
+                    if (u + 1 < w && e & JOIN_RIGHT != 0 && band(i + 1))
+                        || (v + 1 < h && e & JOIN_DOWN != 0 && band(i + w))
+                        || (u > 0 && edges[i - 1] & JOIN_RIGHT != 0 && band(i - 1))
+                        || (v > 0 && edges[i - w] & JOIN_DOWN != 0 && band(i - w))
+                    {
+                        self.queue.push(i as u32);
+                    }
                 }
             }
         }
@@ -253,7 +274,7 @@ impl Regions {
         self.join(Pass::Core, w, h, rect, class, edges);
         let mut count = 0u32;
         self.queue.clear();
-        self.number(Pass::Core, w, rect, class, &mut count);
+        self.number(Pass::Core, w, h, rect, class, edges, &mut count);
         // 2. band pixels to the nearest region, breadth first from all regions at once
         let mut head = 0;
         while head < self.queue.len() {
@@ -283,7 +304,7 @@ impl Regions {
         }
         // 3. band pixels no region reached: their own regions
         self.join(Pass::Unreached, w, h, rect, class, edges);
-        self.number(Pass::Unreached, w, rect, class, &mut count);
+        self.number(Pass::Unreached, w, h, rect, class, edges, &mut count);
         // 4. the region adjacency graph: the boundary edges between regions, and how many of
         // them separate (a depth or colour edge, or a crease pixel on either side)
         let nr = count as usize;
