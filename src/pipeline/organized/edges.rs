@@ -149,17 +149,7 @@ impl Edges {
         let (gw, gh) = (img.gw, img.gh);
         let k = o.normal_radius as usize + 1;
         let cos_t = o.crease_angle_deg.to_radians().cos();
-        // Some(true): a concave crease between a and b; Some(false): none; None: unknown.
-        let crease = |a: usize, b: usize| -> Option<bool> {
-            if !(nm.known(a) && nm.known(b)) {
-                return None;
-            }
-            let (na, nb) = (nm.get(a), nm.get(b));
-            if dot(na, nb) >= cos_t {
-                return Some(false);
-            }
-            Some(dot(sub(na, nb), sub(img.point(b), img.point(a))) > 0.0)
-        };
+        let crease = |a: usize, b: usize| crease(img, nm, cos_t, a, b);
         let wk = self.work;
         for gv in wk.r0..wk.r1 {
             self.class[gv * gw + wk.c0..gv * gw + wk.c1].fill(NONE);
@@ -212,4 +202,19 @@ impl Edges {
             }
         }
     }
+}
+
+/// Some(true): a concave crease between pixels a and b (normals apart by more than the angle
+/// whose cosine is `cos_t`, bending towards each other); Some(false): none; None: a normal is
+/// unknown. (A function inlined into the walk: as a closure it was a call per test.)
+#[inline(always)]
+fn crease(img: &WorkImage, nm: &Normals, cos_t: f32, a: usize, b: usize) -> Option<bool> {
+    if !(nm.known(a) && nm.known(b)) {
+        return None;
+    }
+    let (na, nb) = (nm.get(a), nm.get(b));
+    if dot(na, nb) >= cos_t {
+        return Some(false);
+    }
+    Some(dot(sub(na, nb), sub(img.point(b), img.point(a))) > 0.0)
 }
