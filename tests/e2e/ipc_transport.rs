@@ -198,37 +198,18 @@ fn a_subscriber_sees_whether_its_publisher_is_there() {
 #[test]
 fn a_client_takes_the_status_as_soon_as_the_daemon_offers_it() {
     use xtiond_client::client::Client;
-    use xtiond_client::transport::status::{Status, StatusPublisher};
     let (cfg, _dir) = common::isolated_ipc("status-late");
     let n = node(&cfg, "daemon").unwrap();
     let _detections = DetectionsPublisher::create(&n, &cfg).unwrap();
     let _labels = LabelsPublisher::create(&n, &cfg).unwrap();
     let client = Client::builder(&cfg).connect().unwrap();
     let connected = std::time::Instant::now();
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let cfg2 = cfg.clone();
-    let stop2 = stop.clone();
-    let publisher = std::thread::spawn(move || {
-        let n = node(&cfg2, "supervisor").unwrap();
-        let p = StatusPublisher::create(&n, &cfg2).unwrap();
-        let s = Status {
-            pid: 4242,
-            ..Status::default()
-        };
-        while !stop2.load(std::sync::atomic::Ordering::SeqCst) {
-            p.publish(&s).unwrap();
-            for _ in 0..20 {
-                p.update_connections();
-                std::thread::sleep(Duration::from_millis(10));
-            }
-        }
-    });
+    let publisher = Supervisor::start(&cfg, 4242, Duration::ZERO);
     // Under the half second the retry came after (400 ms from connecting, and the client
     // opens the service within 10 ms of its creation).
     let left = Duration::from_millis(400).saturating_sub(connected.elapsed());
     let s = client.status(left);
-    stop.store(true, std::sync::atomic::Ordering::SeqCst);
-    publisher.join().unwrap();
+    publisher.stop();
     assert_eq!(s.unwrap().pid, 4242, "after {:?}", connected.elapsed());
 }
 
@@ -238,7 +219,6 @@ fn a_client_takes_the_status_as_soon_as_the_daemon_offers_it() {
 #[test]
 fn reading_the_status_of_a_starting_daemon_waits_for_its_status_service() {
     use xtiond_client::client::read_status;
-    use xtiond_client::transport::status::{Status, StatusPublisher};
     let (cfg, _dir) = common::isolated_ipc("status-starting");
     let n = node(&cfg, "reader").unwrap();
     // nothing up: no daemon, at once
@@ -249,27 +229,46 @@ fn reading_the_status_of_a_starting_daemon_waits_for_its_status_service() {
     // detections up, status 300 ms later
     let d = node(&cfg, "daemon").unwrap();
     let _detections = DetectionsPublisher::create(&d, &cfg).unwrap();
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let (cfg2, stop2) = (cfg.clone(), stop.clone());
-    let supervisor = std::thread::spawn(move || {
-        std::thread::sleep(Duration::from_millis(300));
-        let n = node(&cfg2, "supervisor").unwrap();
-        let p = StatusPublisher::create(&n, &cfg2).unwrap();
-        let s = Status {
-            pid: 4343,
-            ..Status::default()
-        };
-        while !stop2.load(std::sync::atomic::Ordering::SeqCst) {
-            p.publish(&s).unwrap();
-            p.update_connections();
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    });
+    let supervisor = Supervisor::start(&cfg, 4343, Duration::from_millis(300));
     let t = std::time::Instant::now();
     let s = read_status(&n, &cfg, Duration::from_secs(5));
     let waited = t.elapsed();
-    stop.store(true, std::sync::atomic::Ordering::SeqCst);
-    supervisor.join().unwrap();
+    supervisor.stop();
     assert_eq!(s.unwrap().pid, 4343);
     assert!(waited >= Duration::from_millis(250), "{waited:?}");
+}
+
+/// A daemon's supervisor thread as far as the status goes: after `delay`, a status service
+/// publishing `pid` every 10 ms until stopped.
+struct Supervisor {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: std::thread::JoinHandle<()>,
+}
+
+impl Supervisor {
+    fn start(cfg: &xtiond_client::IpcConfig, pid: u32, delay: Duration) -> Supervisor {
+        use xtiond_client::transport::status::{Status, StatusPublisher};
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (cfg, stopped) = (cfg.clone(), stop.clone());
+        let thread = std::thread::spawn(move || {
+            std::thread::sleep(delay);
+            let n = node(&cfg, "supervisor").unwrap();
+            let p = StatusPublisher::create(&n, &cfg).unwrap();
+            let s = Status {
+                pid,
+                ..Status::default()
+            };
+            while !stopped.load(std::sync::atomic::Ordering::SeqCst) {
+                p.publish(&s).unwrap();
+                p.update_connections();
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        });
+        Supervisor { stop, thread }
+    }
+
+    fn stop(self) {
+        self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        self.thread.join().unwrap();
+    }
 }

@@ -147,13 +147,12 @@ impl Regions {
         count: &mut u32,
     ) {
         let band = |j: usize| class[j] != NONE && class[j] != CORE;
-        for v in rect.r0..rect.r1 {
-            let row = v * w;
-            for u in rect.c0..rect.c1 {
-                let i = row + u;
+        for (v, row) in (rect.r0..).zip(rect_rows(rect, w)) {
+            for i in row {
                 if !pass.member(class, &self.label, i) {
                     continue;
                 }
+                let u = i - v * w;
                 let r = find(&mut self.parent, i as u32) as usize;
                 if self.root_label[r] == 0 {
                     *count += 1;
