@@ -107,22 +107,9 @@ pub(crate) struct Stats {
 }
 
 impl Stats {
-    fn add_point(&mut self, p: [f32; 3], c: [u8; 3], u: usize, v: usize) {
+    /// Add a point of the run this holds (its pixel position is added by [`Stats::end_run`]).
+    fn add_point(&mut self, p: [f32; 3], c: [u8; 3]) {
         let p = [p[0] as f64, p[1] as f64, p[2] as f64];
-        let b = &mut self.bbox;
-        if self.n == 0 {
-            *b = Rect {
-                c0: u,
-                c1: u + 1,
-                r0: v,
-                r1: v + 1,
-            };
-        } else {
-            b.c0 = b.c0.min(u);
-            b.c1 = b.c1.max(u + 1);
-            b.r0 = b.r0.min(v);
-            b.r1 = b.r1.max(v + 1);
-        }
         self.n += 1;
         for a in 0..3 {
             self.s[a] += p[a];
@@ -135,8 +122,24 @@ impl Stats {
         self.ss[3] += p[1] * p[1];
         self.ss[4] += p[1] * p[2];
         self.ss[5] += p[2] * p[2];
-        self.su += u as u64;
-        self.sv += v as u64;
+    }
+
+    /// The pixel box and coordinate sums of the run of `n` pixels this holds, from column
+    /// `u0` in row `v` (consecutive columns: whole numbers, so the same sums as pixel by
+    /// pixel).
+    fn end_run(&mut self, u0: usize, v: usize) {
+        let n = self.n as usize;
+        if n == 0 {
+            return;
+        }
+        self.bbox = Rect {
+            c0: u0,
+            c1: u0 + n,
+            r0: v,
+            r1: v + 1,
+        };
+        self.su = (n * u0 + n * (n - 1) / 2) as u64;
+        self.sv = (n * v) as u64;
     }
 
     /// Add `o`'s sums to these (either may be empty).
@@ -423,19 +426,20 @@ impl Cues {
         for v in r.r0..r.r1 {
             // the sums of the current run of one region's pixels, added to its region's at
             // the run's end
-            let (mut run, mut run_of) = (Stats::default(), 0u32);
+            let (mut run, mut run_of, mut run_u0) = (Stats::default(), 0u32, r.c0);
             for u in r.c0..r.c1 {
                 let i = v * gw + u;
                 let a = lab[i];
                 if a != run_of {
+                    run.end_run(run_u0, v);
                     self.stats[run_of as usize].absorb(&run);
-                    (run, run_of) = (Stats::default(), a);
+                    (run, run_of, run_u0) = (Stats::default(), a, u);
                 }
                 if a == 0 {
                     continue;
                 }
                 self.pixels[a as usize].push(i as u32);
-                run.add_point(f.img.point(i), f.img.rgb[i], u, v);
+                run.add_point(f.img.point(i), f.img.rgb[i]);
                 // the edges to the right and below
                 let e = f.edges.edges[i];
                 for (j, ok, down, bit) in [
@@ -458,6 +462,7 @@ impl Cues {
                     }
                 }
             }
+            run.end_run(run_u0, v);
             self.stats[run_of as usize].absorb(&run);
         }
         // by region pair (the order within a pair does not matter to any cue)
