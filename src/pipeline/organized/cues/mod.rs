@@ -440,16 +440,18 @@ impl Cues {
                 }
                 self.pixels[a as usize].push(i as u32);
                 run.add_point(f.img.point(i), f.img.rgb[i]);
-                // the edges to the right and below
+                // the edges to the right and below (the image's last column and row have
+                // none): mostly inside the region, so both labels are read first
+                let right = if u + 1 < gw { lab[i + 1] } else { a };
+                let below = if v + 1 < gh { lab[i + gw] } else { a };
+                if right == a && below == a {
+                    continue;
+                }
                 let e = f.edges.edges[i];
-                for (j, ok, down, bit) in [
-                    (i + 1, u + 1 < gw, false, JOIN_RIGHT),
-                    (i + gw, v + 1 < gh, true, JOIN_DOWN),
+                for (b, j, down, bit) in [
+                    (right, i + 1, false, JOIN_RIGHT),
+                    (below, i + gw, true, JOIN_DOWN),
                 ] {
-                    if !ok {
-                        continue;
-                    }
-                    let b = lab[j];
                     if b != 0 && b != a {
                         self.boundary.push(BoundaryEdge {
                             a,
