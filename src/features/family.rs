@@ -20,63 +20,59 @@ use super::{
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
-/// A feature family (declared in the order of its letter, which is the order of the values in
-/// a feature vector).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub enum Family {
-    /// A: oriented bounding box extents (length, width, height): 3.
-    Extents,
-    /// B: the paper's colour (median, mean packed rgb): 2.
-    PackedColour,
-    /// C: number of points (occupied voxels): 1.
-    Count,
-    /// D: centre-of-mass offset + circle fits on the whole cloud and 8 slices: 28.
-    Circles,
-    /// E: session-robust colour: per-channel medians, saturation, value, hue vector: 7.
-    Hsv,
-    /// F: PCA spreads and ratios, centroid-distance statistics and histogram: 15.
-    SpreadHistogram,
-    /// G: damped chromaticity, chroma and log intensity: 5.
-    DampedChromaticity,
-    /// H: whole-cloud circle + COM offset, axial × radial histogram, robust extents: 19.
-    Radial,
-    /// I: colour statistics: mean RGB, spread of S and V, 8-bin V histogram: 13.
-    HsvHistogram,
-    /// J: slice profile (8 × 2 extents), 6 × 4 occupancy grid, density, mean |z|: 42.
-    Grid,
-    /// K: the paper's D as its reference computes it (mean circles on the footprint plane and
-    /// on 8 slices around the principal axis, signed COM offset): 28.
-    ReferenceCircles,
-    /// L: mean chromaticity r, g, b: 3.
-    MeanChromaticity,
-    /// M: PCA spreads, their three ratios, spread of the distance to the centroid: 7.
-    SpreadRatios,
+/// Declares [`Family`] and [`TABLE`] from one list: each family's doc, name and number of
+/// values stand together, once, in vector order; its letter is its place in the list.
+macro_rules! families {
+    ($($(#[doc = $doc:literal])* $variant:ident = $name:literal, $len:expr;)*) => {
+        /// A feature family (declared in the order of its letter, which is the order of the
+        /// values in a feature vector).
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+        pub enum Family {
+            $($(#[doc = $doc])* $variant,)*
+        }
+
+        /// Every family in vector order with its name and its number of values.
+        const TABLE: &[(Family, &str, usize)] = &[$((Family::$variant, $name, $len),)*];
+    };
 }
 
-/// Every family in vector order with its letter and its name: the one place either is written.
-/// The order is the enum's (a feature vector's order) and the letters run A, B, … along it, so
-/// a family added later goes at the end with the next letter; one inserted in the middle would
-/// re-letter every model file written with letters, and the tests refuse it.
-const TABLE: [(Family, char, &str); 13] = [
-    (Family::Extents, 'A', "extents"),
-    (Family::PackedColour, 'B', "packed_colour"),
-    (Family::Count, 'C', "count"),
-    (Family::Circles, 'D', "circles"),
-    (Family::Hsv, 'E', "hsv"),
-    (Family::SpreadHistogram, 'F', "spread_histogram"),
-    (Family::DampedChromaticity, 'G', "damped_chromaticity"),
-    (Family::Radial, 'H', "radial"),
-    (Family::HsvHistogram, 'I', "hsv_histogram"),
-    (Family::Grid, 'J', "grid"),
-    (Family::ReferenceCircles, 'K', "reference_circles"),
-    (Family::MeanChromaticity, 'L', "mean_chromaticity"),
-    (Family::SpreadRatios, 'M', "spread_ratios"),
-];
+// The order is a feature vector's and the letters run A, B, … along it, so a family added
+// later goes at the end with the next letter; one inserted in the middle would re-letter every
+// model file written with letters, and the tests refuse it.
+families! {
+    /// A: oriented bounding box extents (length, width, height): 3.
+    Extents = "extents", 3;
+    /// B: the paper's colour (median, mean packed rgb): 2.
+    PackedColour = "packed_colour", 2;
+    /// C: number of points (occupied voxels): 1.
+    Count = "count", 1;
+    /// D: centre-of-mass offset + circle fits on the whole cloud and 8 slices: 28.
+    Circles = "circles", circles::paper::LEN;
+    /// E: session-robust colour: per-channel medians, saturation, value, hue vector: 7.
+    Hsv = "hsv", hsv::summary::LEN;
+    /// F: PCA spreads and ratios, centroid-distance statistics and histogram: 15.
+    SpreadHistogram = "spread_histogram", spread::histogram::LEN;
+    /// G: damped chromaticity, chroma and log intensity: 5.
+    DampedChromaticity = "damped_chromaticity", chromaticity::damped::LEN;
+    /// H: whole-cloud circle + COM offset, axial × radial histogram, robust extents: 19.
+    Radial = "radial", radial::LEN;
+    /// I: colour statistics: mean RGB, spread of S and V, 8-bin V histogram: 13.
+    HsvHistogram = "hsv_histogram", hsv::histogram::LEN;
+    /// J: slice profile (8 × 2 extents), 6 × 4 occupancy grid, density, mean |z|: 42.
+    Grid = "grid", grid::LEN;
+    /// K: the paper's D as its reference computes it (mean circles on the footprint plane and
+    /// on 8 slices around the principal axis, signed COM offset): 28.
+    ReferenceCircles = "reference_circles", circles::reference::LEN;
+    /// L: mean chromaticity r, g, b: 3.
+    MeanChromaticity = "mean_chromaticity", chromaticity::mean::LEN;
+    /// M: PCA spreads, their three ratios, spread of the distance to the centroid: 7.
+    SpreadRatios = "spread_ratios", spread::ratios::LEN;
+}
 
 impl Family {
-    /// Every family, in vector order ([`TABLE`]'s).
-    pub const ALL: [Family; 13] = {
-        let mut all = [Family::Extents; 13];
+    /// Every family, in vector order (A, B, … M).
+    pub const ALL: [Family; TABLE.len()] = {
+        let mut all = [Family::Extents; TABLE.len()];
         let mut i = 0;
         while i < TABLE.len() {
             all[i] = TABLE[i].0;
@@ -85,32 +81,26 @@ impl Family {
         all
     };
 
-    fn row(self) -> &'static (Family, char, &'static str) {
-        TABLE
-            .iter()
-            .find(|r| r.0 == self)
-            .expect("every family is in TABLE")
+    fn row(self) -> &'static (Family, &'static str, usize) {
+        &TABLE[self as usize]
     }
 
     /// The family's name (command line, config, model files).
     pub fn name(self) -> &'static str {
-        self.row().2
+        self.row().1
     }
 
     /// The family's first name, a letter A–M (still accepted everywhere).
     pub fn letter(self) -> char {
-        self.row().1
+        (b'A' + self as u8) as char
     }
 
     /// The family of a name or letter (case-insensitive, `-` for `_`).
     pub fn from_name(s: &str) -> Option<Family> {
         let s = s.trim().to_ascii_lowercase().replace('-', "_");
-        TABLE
-            .iter()
-            .find(|(_, letter, name)| {
-                *name == s || (s.len() == 1 && letter.to_ascii_lowercase().to_string() == s)
-            })
-            .map(|r| r.0)
+        Family::ALL.into_iter().find(|f| {
+            f.name() == s || (s.len() == 1 && f.letter().to_ascii_lowercase().to_string() == s)
+        })
     }
 
     /// Where the value `name` sits in the family's values ([`Family::names`]).
@@ -130,21 +120,7 @@ impl Family {
     /// Number of values the family contributes.
     #[allow(clippy::len_without_is_empty)]
     pub fn len(self) -> usize {
-        match self {
-            Family::Extents => 3,
-            Family::PackedColour => 2,
-            Family::Count => 1,
-            Family::Circles => circles::paper::LEN,
-            Family::Hsv => hsv::summary::LEN,
-            Family::SpreadHistogram => spread::histogram::LEN,
-            Family::DampedChromaticity => chromaticity::damped::LEN,
-            Family::Radial => radial::LEN,
-            Family::HsvHistogram => hsv::histogram::LEN,
-            Family::Grid => grid::LEN,
-            Family::ReferenceCircles => circles::reference::LEN,
-            Family::MeanChromaticity => chromaticity::mean::LEN,
-            Family::SpreadRatios => spread::ratios::LEN,
-        }
+        self.row().2
     }
 
     /// Names of the family's values.
@@ -251,10 +227,9 @@ impl Serialize for Family {
 impl<'de> Deserialize<'de> for Family {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Family, D::Error> {
         let s = String::deserialize(d)?;
-        TABLE
-            .iter()
-            .find(|(_, letter, name)| *name == s || (s.len() == 1 && s.starts_with(*letter)))
-            .map(|r| r.0)
+        Family::ALL
+            .into_iter()
+            .find(|f| f.name() == s || (s.len() == 1 && s.starts_with(f.letter())))
             .ok_or_else(|| {
                 serde::de::Error::custom(format!(
                     "unknown feature family {s:?} (known: {})",
@@ -401,20 +376,24 @@ mod tests {
 
     #[test]
     fn the_table_is_in_vector_order_and_lettered_a_to_m() {
-        for (i, (f, letter, name)) in TABLE.iter().enumerate() {
+        assert_eq!(Family::ALL.len(), 13);
+        for (i, (f, name, len)) in TABLE.iter().enumerate() {
             assert_eq!(Family::ALL[i], *f);
-            assert_eq!(*letter, (b'A' + i as u8) as char, "{name}");
-            if i > 0 {
-                assert!(TABLE[i - 1].0 < *f, "{name} is out of the enum's order");
-            }
+            assert_eq!(*f as usize, i, "{name} is out of the enum's order");
+            assert_eq!(f.letter(), (b'A' + i as u8) as char, "{name}");
             assert_eq!(Family::from_name(name), Some(*f));
-            assert_eq!(Family::from_name(&letter.to_string()), Some(*f));
-            assert_eq!(f.names().len(), f.len(), "{name}");
+            assert_eq!(Family::from_name(&f.letter().to_string()), Some(*f));
+            assert_eq!(f.names().len(), *len, "{name}");
+            assert_eq!(f.len(), *len, "{name}");
         }
-        // Letters model files were written with stay what they were.
-        assert_eq!(Family::Extents.letter(), 'A');
-        assert_eq!(Family::Radial.letter(), 'H');
-        assert_eq!(Family::SpreadRatios.letter(), 'M');
+        // Letters model files were written with stay what they were: a family inserted in the
+        // middle of the list would re-letter the ones after it.
+        assert_eq!(
+            Family::catalogue(),
+            "extents (A), packed_colour (B), count (C), circles (D), hsv (E), \
+             spread_histogram (F), damped_chromaticity (G), radial (H), hsv_histogram (I), \
+             grid (J), reference_circles (K), mean_chromaticity (L), spread_ratios (M)"
+        );
     }
 
     #[test]
