@@ -35,8 +35,12 @@
 //! | `unplugged_ms=T` | after an injected unplug, opening the same URI fails for T ms (the device is away), so reopening backs off |
 //!
 //! Unknown keys and values that are not positive integers are refused when the URI is opened.
+//!
+//! [`FrameCounts::skipped`]: super::FrameCounts::skipped
+//! [`FrameCounts::corrupt`]: super::FrameCounts::corrupt
+//! [`FrameCounts::retimed`]: super::FrameCounts::retimed
 
-use super::{Camera, CameraError, CameraInfo, FrameCounts};
+use super::{Camera, CameraError, CameraInfo, CameraState};
 use crate::config::fake_uri;
 use crate::formats::recording::RecordingReader;
 use std::collections::HashMap;
@@ -116,7 +120,8 @@ fn unplug(uri: &str, until: Instant) {
 }
 
 pub struct FakeCamera {
-    info: CameraInfo,
+    /// What the recording is, and the frames dropped (`skipped`), corrupt and retimed.
+    state: CameraState,
     reader: RecordingReader,
     realtime: bool,
     looping: bool,
@@ -137,8 +142,6 @@ pub struct FakeCamera {
     delivered: u64,
     /// Frames read from the recording (delivered, dropped or corrupt), for the faults.
     produced: u64,
-    /// Frames dropped (`skipped`), corrupt and retimed.
-    counts: FrameCounts,
     /// An injected stall in progress: when it ends.
     stall_until: Option<Instant>,
     unplugged: bool,
@@ -209,7 +212,7 @@ impl FakeCamera {
             tracing::info!(?faults, "fake device: injecting faults");
         }
         Ok(FakeCamera {
-            info,
+            state: CameraState::new(info),
             reader,
             realtime: opts.realtime,
             looping: opts.looping,
@@ -224,7 +227,6 @@ impl FakeCamera {
             loops: 0,
             delivered: 0,
             produced: 0,
-            counts: FrameCounts::default(),
             stall_until: None,
             unplugged: false,
             last_corrupt_log: None,
@@ -268,7 +270,7 @@ impl FakeCamera {
                     }
                     if hopeless {
                         return Err(CameraError::Unplayable {
-                            uri: self.info.uri.clone(),
+                            uri: self.state.info.uri.clone(),
                             reason: format!(
                                 "no intact frame in the recording ({since_good} read, all corrupt)"
                             ),
@@ -285,7 +287,7 @@ impl FakeCamera {
                 }
                 Err(e) if e.is_frame_error() => {
                     self.produced += 1;
-                    self.counts.corrupt += 1;
+                    self.state.counts.corrupt += 1;
                     since_good += 1;
                     let now = Instant::now();
                     if self
@@ -293,10 +295,10 @@ impl FakeCamera {
                         .is_none_or(|t| now.duration_since(t) > Duration::from_secs(5))
                     {
                         self.last_corrupt_log = Some(now);
-                        tracing::warn!(corrupt = self.counts.corrupt, "corrupt frame skipped: {e}");
+                        tracing::warn!(corrupt = self.state.counts.corrupt, "corrupt frame skipped: {e}");
                     } else {
                         tracing::debug!(
-                            corrupt = self.counts.corrupt,
+                            corrupt = self.state.counts.corrupt,
                             "corrupt frame skipped: {e}"
                         );
                     }
@@ -311,7 +313,7 @@ impl FakeCamera {
             }
             self.last = Some((info.index, info.timestamp_us));
             if Faults::hits(self.faults.drop_every, self.produced) {
-                self.counts.skipped += 1;
+                self.state.counts.skipped += 1;
                 continue;
             }
             dst.header.index = info.index + self.index_offset;
@@ -325,10 +327,12 @@ impl FakeCamera {
     /// nominal period after that one, counted ([`FrameCounts::retimed`]). Delivered
     /// timestamps always increase, and so a real-time replay is paced at the recording's
     /// nominal rate where its timestamps cannot pace it.
+    ///
+    /// [`FrameCounts::retimed`]: super::FrameCounts::retimed
     fn retime(&mut self, ts: u64) -> u64 {
         let out = match self.last_ts {
             Some(prev) if ts <= prev => {
-                self.counts.retimed += 1;
+                self.state.counts.retimed += 1;
                 let now = Instant::now();
                 if self
                     .last_retime_log
@@ -336,11 +340,11 @@ impl FakeCamera {
                 {
                     self.last_retime_log = Some(now);
                     tracing::warn!(
-                        retimed = self.counts.retimed,
+                        retimed = self.state.counts.retimed,
                         "recording timestamp {ts} us is not after the previous frame's ({prev} \
                          us): delivered {} us after it, at the nominal {} fps",
                         self.period_us,
-                        self.info.fps
+                        self.state.info.fps
                     );
                 }
                 prev + self.period_us
@@ -379,12 +383,8 @@ impl FakeCamera {
 }
 
 impl Camera for FakeCamera {
-    fn info(&self) -> &CameraInfo {
-        &self.info
-    }
-
-    fn counts(&self) -> FrameCounts {
-        self.counts
+    fn state(&self) -> &CameraState {
+        &self.state
     }
 
     fn grab(&mut self, dst: &mut RawFrame, timeout: Duration) -> Result<(), CameraError> {
@@ -392,21 +392,21 @@ impl Camera for FakeCamera {
         if self.unplugged {
             return Err(CameraError::Disconnected(format!(
                 "fake device '{}' unplugged (injected)",
-                self.info.uri
+                self.state.info.uri
             )));
         }
         if Faults::hits(self.faults.disconnect_every, self.delivered) {
             self.unplugged = true;
             if self.faults.unplugged_ms > 0 {
                 unplug(
-                    &self.info.uri,
+                    &self.state.info.uri,
                     Instant::now() + Duration::from_millis(self.faults.unplugged_ms),
                 );
             }
             tracing::info!(after = self.delivered, "fake device: injected unplug");
             return Err(CameraError::Disconnected(format!(
                 "fake device '{}' unplugged (injected after {} frames)",
-                self.info.uri, self.delivered
+                self.state.info.uri, self.delivered
             )));
         }
         self.stall(timeout)?;

@@ -2,7 +2,7 @@
 //!
 //! - [`openni`]: the safe layer over `openni2-sys` (context, devices, streams, frames,
 //!   recorder), whose types own OpenNI2 handles and release them on drop.
-//! - [`device`]: `Camera` for an OpenNI2 device (a real Xtion, the `Dummy` test driver, or an
+//! - [`openni_camera`]: `Camera` for an OpenNI2 device (a real Xtion, the `Dummy` test driver, or an
 //!   `.oni` file played by OpenNI2).
 //! - [`fake`]: `Camera` for this project's own recording format (`recording`), the
 //!   file-backed fake device used by tests and the demo.
@@ -106,12 +106,35 @@ pub struct FrameCounts {
 /// filling `dst.header` (index, device timestamp, sizes, intrinsics, flags, copies) and the
 /// valid part of the pixel arrays. It blocks until a pair is available or `timeout` passes.
 pub trait Camera: Send {
-    fn info(&self) -> &CameraInfo;
+    /// What the camera is and what it has counted so far.
+    fn state(&self) -> &CameraState;
     fn grab(&mut self, dst: &mut RawFrame, timeout: std::time::Duration)
         -> Result<(), CameraError>;
-    /// What the camera has counted so far (none, for a camera that counts nothing).
+    /// What the camera is: its URI, name, modes and intrinsics.
+    fn info(&self) -> &CameraInfo {
+        &self.state().info
+    }
+    /// What the camera has counted so far.
     fn counts(&self) -> FrameCounts {
-        FrameCounts::default()
+        self.state().counts
+    }
+}
+
+/// What every camera keeps about itself: what it is, and what it has counted since it was
+/// opened.
+#[derive(Debug, Clone)]
+pub struct CameraState {
+    pub info: CameraInfo,
+    pub counts: FrameCounts,
+}
+
+impl CameraState {
+    /// A camera just opened: nothing counted yet.
+    pub fn new(info: CameraInfo) -> CameraState {
+        CameraState {
+            info,
+            counts: FrameCounts::default(),
+        }
     }
 }
 

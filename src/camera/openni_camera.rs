@@ -7,12 +7,14 @@
 //! stream, so frames are lost when the consumer is slow: [`FrameCounts::skipped`] counts the
 //! device's depth frames that never reached a `grab` (frames without a partner are dropped
 //! while pairing, too).
+//!
+//! [`FrameCounts::skipped`]: super::FrameCounts::skipped
 
 use super::openni::{
     self, Context, Device, DeviceEvent, DeviceWatch, FrameAllocator, OniFrame, PixelFormat, Stream,
     VideoMode,
 };
-use super::{Camera, CameraError, CameraInfo, FrameCounts};
+use super::{Camera, CameraError, CameraInfo, CameraState};
 use crate::config::CameraConfig;
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -56,7 +58,8 @@ impl Drop for Registration {
 
 /// An OpenNI2 device behind the [`Camera`] trait.
 pub struct OpenNiCamera {
-    info: CameraInfo,
+    /// What the camera is (opened mode) and what it has counted.
+    state: CameraState,
     // Field order is drop order: frames, then streams, then the device, then the watch.
     /// Recent unpaired frames per stream, oldest first (at most [`QUEUE`] each).
     depth_queue: VecDeque<OniFrame>,
@@ -73,7 +76,6 @@ pub struct OpenNiCamera {
     is_file: bool,
     looping: bool,
     last_depth_index: Option<i64>,
-    counts: FrameCounts,
     disconnected: bool,
 }
 
@@ -260,7 +262,7 @@ impl OpenNiCamera {
         tracing::info!(depth = %dmode, color = %cmode, registered = info.registered,
             fx = intrinsics.fx, fy = intrinsics.fy, "camera open");
         Ok(OpenNiCamera {
-            info,
+            state: CameraState::new(info),
             depth_queue: VecDeque::new(),
             color_queue: VecDeque::new(),
             depth,
@@ -274,7 +276,6 @@ impl OpenNiCamera {
             is_file,
             looping: opts.looping,
             last_depth_index: None,
-            counts: FrameCounts::default(),
             disconnected: false,
         })
     }
@@ -408,7 +409,7 @@ impl OpenNiCamera {
             grab_mono_ns: xtiond_client::frame::mono_now_ns(),
             depth_width: d.width(),
             depth_height: d.height(),
-            intrinsics: self.info.intrinsics,
+            intrinsics: self.state.info.intrinsics,
             ..FrameHeader::default()
         };
         match &pair.color {
@@ -473,7 +474,7 @@ impl OpenNiCamera {
         let idx = d.index();
         if let Some(last) = self.last_depth_index {
             if idx > last + 1 {
-                self.counts.skipped += (idx - last - 1) as u64;
+                self.state.counts.skipped += (idx - last - 1) as u64;
             }
         }
         self.last_depth_index = Some(idx);
@@ -482,7 +483,7 @@ impl OpenNiCamera {
 
     fn bad_frame(&self, reason: String) -> CameraError {
         CameraError::Open {
-            uri: self.info.uri.clone(),
+            uri: self.state.info.uri.clone(),
             reason,
         }
     }
@@ -513,8 +514,8 @@ impl OpenNiCamera {
                     // A frame in the wrong format or size is the driver's fault, not the
                     // device's absence: count it, skip it, wait for the next one.
                     Err(e) => {
-                        self.counts.corrupt += 1;
-                        tracing::warn!(corrupt = self.counts.corrupt, "corrupt frame skipped: {e}");
+                        self.state.counts.corrupt += 1;
+                        tracing::warn!(corrupt = self.state.counts.corrupt, "corrupt frame skipped: {e}");
                         continue;
                     }
                 }
@@ -673,12 +674,8 @@ fn copy_rows(f: &OniFrame, bpp: usize, dst: &mut [u8]) {
 }
 
 impl Camera for OpenNiCamera {
-    fn info(&self) -> &CameraInfo {
-        &self.info
-    }
-
-    fn counts(&self) -> FrameCounts {
-        self.counts
+    fn state(&self) -> &CameraState {
+        &self.state
     }
 
     fn grab(&mut self, dst: &mut RawFrame, timeout: Duration) -> Result<(), CameraError> {
@@ -688,8 +685,8 @@ impl Camera for OpenNiCamera {
             match self.copy_into(pair, dst) {
                 Ok(()) => return Ok(()),
                 Err(e) => {
-                    self.counts.corrupt += 1;
-                    tracing::warn!(corrupt = self.counts.corrupt, "corrupt frame skipped: {e}");
+                    self.state.counts.corrupt += 1;
+                    tracing::warn!(corrupt = self.state.counts.corrupt, "corrupt frame skipped: {e}");
                 }
             }
         }
