@@ -29,8 +29,7 @@
 
 use crate::geometry::pointcloud::PointCloud;
 use crate::geometry::vec3;
-use crate::pipeline::{FrameView, ViewTables};
-use xtiond_client::frame::RawFrame;
+use crate::pipeline::FrameView;
 
 /// Failures of the classification-cloud builder.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -41,8 +40,6 @@ pub enum CloudError {
     BadUp([f32; 3]),
     #[error("point index {index} outside the input's {len} points")]
     IndexOutOfRange { index: u32, len: usize },
-    #[error("bad frame: {0}")]
-    BadFrame(crate::pipeline::ViewError),
     #[error("cloud has {points} points but {colors} colours")]
     ColourCount { points: usize, colors: usize },
 }
@@ -153,20 +150,6 @@ pub fn from_view(
         }
         Ok(())
     })
-}
-
-/// [`from_view`] of a frame (its view made here: the frame's intrinsics as the segmentation
-/// uses them, all zero: the nominal VGA values), for callers that hold no view.
-pub fn from_frame(
-    frame: &RawFrame,
-    indices: &[u32],
-    leaf: f32,
-    up: Option<[f32; 3]>,
-) -> Result<PointCloud, CloudError> {
-    check_leaf(leaf)?;
-    let mut tables = ViewTables::default();
-    let view = tables.view(frame).map_err(CloudError::BadFrame)?;
-    from_view(&view, indices, leaf, up)
 }
 
 /// The classification cloud of the points `indices` of a cloud (organized or not: point
@@ -413,7 +396,8 @@ impl<'a> Cells<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use xtiond_client::frame::{flags, Intrinsics};
+    use crate::pipeline::ViewTables;
+    use xtiond_client::frame::{flags, Intrinsics, RawFrame};
 
     fn frame(w: u32, h: u32) -> Box<RawFrame> {
         let mut f = RawFrame::boxed_zeroed();
@@ -584,6 +568,8 @@ mod tests {
         let reversed: Vec<u32> = block.iter().rev().copied().collect();
         let scattered: Vec<u32> = (0..600).map(|_| rng.gen_range(0..64 * 48)).collect();
         let k = f.header.intrinsics;
+        let mut tables = ViewTables::default();
+        let view = tables.view(&f).unwrap();
         for idx in [&block, &reversed, &scattered] {
             let (mut pts, mut cols) = (Vec::new(), Vec::new());
             for &i in idx.iter() {
@@ -598,7 +584,7 @@ mod tests {
                 cols.push([c[0], c[1], c[2]]);
             }
             for up in [Some([0.0f32, -0.93, -0.37]), None] {
-                let got = from_frame(&f, idx, 0.0025, up).unwrap();
+                let got = from_view(&view, idx, 0.0025, up).unwrap();
                 assert!(got.len() > 50);
                 assert_eq!(got, reference(&pts, &cols, 0.0025, up));
             }
@@ -645,11 +631,12 @@ mod tests {
             *c = i as u8;
         }
         // Leaf 10 µm: every pixel its own cell, centres within 5 µm of the pixel's point.
-        let c = from_frame(&f, &[1, 7, 11, 2], 1e-5, None).unwrap();
+        let mut tables = ViewTables::default();
+        let view = tables.view(&f).unwrap();
+        let c = from_view(&view, &[1, 7, 11, 2], 1e-5, None).unwrap();
         assert_eq!(c.len(), 3, "pixel 2 has no depth");
         let mut pts = crate::pipeline::points::Points::default();
-        let mut tables = ViewTables::default();
-        pts.from_view(&tables.view(&f).unwrap());
+        pts.from_view(&view);
         for (i, want) in pts.xyz.iter().enumerate() {
             let got = c
                 .points
@@ -686,33 +673,19 @@ mod tests {
     #[test]
     fn bad_arguments_are_errors_not_panics() {
         let f = frame(4, 3);
+        let mut tables = ViewTables::default();
+        let view = tables.view(&f).unwrap();
         assert_eq!(
-            from_frame(&f, &[12], 0.0025, None),
+            from_view(&view, &[12], 0.0025, None),
             Err(CloudError::IndexOutOfRange { index: 12, len: 12 })
         );
         assert_eq!(
-            from_frame(&f, &[0], 0.0, None),
+            from_view(&view, &[0], 0.0, None),
             Err(CloudError::BadLeaf(0.0))
         );
         assert!(matches!(
-            from_frame(&f, &[0], 0.0025, Some([0.0; 3])),
+            from_view(&view, &[0], 0.0025, Some([0.0; 3])),
             Err(CloudError::BadUp(_))
-        ));
-        let mut g = frame(4, 3);
-        g.header.intrinsics.fx = -1.0;
-        assert!(matches!(
-            from_frame(&g, &[0], 0.0025, None),
-            Err(CloudError::BadFrame(
-                crate::pipeline::ViewError::Intrinsics(_)
-            ))
-        ));
-        g.header.depth_width = 0;
-        assert!(matches!(
-            from_frame(&g, &[0], 0.0025, None),
-            Err(CloudError::BadFrame(crate::pipeline::ViewError::Size {
-                width: 0,
-                ..
-            }))
         ));
         assert!(matches!(
             voxelise(&[[0.0; 3]], &[[0; 3], [0; 3]], 0.0025, None),
@@ -728,6 +701,6 @@ mod tests {
         .unwrap();
         assert!(c.is_empty());
         // Empty input: empty cloud.
-        assert!(from_frame(&f, &[], 0.0025, None).unwrap().is_empty());
+        assert!(from_view(&view, &[], 0.0025, None).unwrap().is_empty());
     }
 }

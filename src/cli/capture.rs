@@ -23,7 +23,7 @@ use xtiond::classify::cloud;
 use xtiond::config::{is_file_uri, Config};
 use xtiond::formats::pcd::DataKind;
 use xtiond::geometry::pointcloud::PointCloud;
-use xtiond::pipeline::Segmenter;
+use xtiond::pipeline::{FrameView, Segmenter, ViewTables};
 use xtiond::RawFrame;
 
 /// The classification cloud's lattice (the atwork training clouds' 2.5 mm; see
@@ -97,13 +97,13 @@ fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-/// The view of `frame` if it shows exactly one object on a table.
+/// The view of the frame `fv` shows if it shows exactly one object on a table.
 pub fn view_of(
     seg: &mut Segmenter,
-    frame: &RawFrame,
+    fv: &FrameView<'_>,
     leaf: f32,
 ) -> anyhow::Result<Result<View, Skip>> {
-    let s = seg.segment_frame(frame)?;
+    let s = seg.segment_view(fv)?;
     if s.clusters.len() != 1 {
         return Ok(Err(Skip::Count(s.clusters.len())));
     }
@@ -116,7 +116,7 @@ pub fn view_of(
         return Ok(Err(Skip::NoPlane));
     }
     let (up, d) = ([n[0] / len, n[1] / len, n[2] / len], p[3] / len);
-    let c = cloud::from_frame(frame, &s.clusters[0].indices, leaf, Some(up))?;
+    let c = cloud::from_view(fv, &s.clusters[0].indices, leaf, Some(up))?;
     // Table frame: origin the camera's foot on the table, z = up, x = camera x along the table.
     let o = [-d * up[0], -d * up[1], -d * up[2]];
     let xr = [1.0 - up[0] * up[0], -up[0] * up[1], -up[0] * up[2]];
@@ -316,6 +316,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     );
     let timeout = Duration::from_millis(cfg.camera.grab_timeout_ms);
     let mut frame = RawFrame::boxed_zeroed();
+    let mut tables = ViewTables::default();
     let (mut taken, mut grabbed) = (0u32, 0u64);
     let mut number = next_number(&dir);
     while taken < a.views && !super::run::stop_requested() {
@@ -331,7 +332,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         if !due {
             continue;
         }
-        let view = match view_of(&mut seg, &frame, a.leaf)
+        let fv = tables
+            .view(&frame)
+            .with_context(|| format!("frame {}", frame.header.index))?;
+        let view = match view_of(&mut seg, &fv, a.leaf)
             .with_context(|| format!("frame {}", frame.header.index))?
         {
             Ok(v) => v,

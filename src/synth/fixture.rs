@@ -161,7 +161,7 @@ pub const TRAINING_LEAF: f32 = 0.0025;
 /// Render `scenes` variants of `cfg` with the objects moved and turned at random (kept apart
 /// from each other on the visible table), segment each frame with the default pipeline and
 /// write every cluster that is at least 90 % one object as `dir/<object name>/<n>.pcd` (its
-/// classification cloud, `classify::cloud::from_frame` at [`TRAINING_LEAF`]): a
+/// classification cloud, `classify::cloud::from_view` at [`TRAINING_LEAF`]): a
 /// labelled training set in the layout `xtiond train` reads (the demo model is trained on it).
 /// Returns the number of clouds written per object.
 pub fn write_training_set(
@@ -175,6 +175,7 @@ pub fn write_training_set(
         .map_err(|e| SynthError::Param(format!("segmenter: {e}")))?;
     seg.set_label_image(true);
     let mut frame = xtiond_client::frame::RawFrame::boxed_zeroed();
+    let mut tables = crate::pipeline::ViewTables::default();
     let mut counts: Vec<(String, u32)> = cfg.objects.iter().map(|o| (o.name.clone(), 0)).collect();
     for o in &cfg.objects {
         let d = dir.join(&o.name);
@@ -212,7 +213,11 @@ pub fn write_training_set(
         h.flags = xtiond_client::frame::flags::REGISTERED | xtiond_client::frame::flags::HAS_COLOR;
         frame.depth_mut().copy_from_slice(&r.depth[0]);
         frame.color_mut().copy_from_slice(&r.color[0]);
-        let Ok(out) = seg.segment_frame(&frame) else {
+        // One view of the frame, for the segmentation and the clouds alike.
+        let Ok(view) = tables.view(&frame) else {
+            continue;
+        };
+        let Ok(out) = seg.segment_view(&view) else {
             continue;
         };
         let Some((_, _, ids)) = &out.label_image else {
@@ -243,8 +248,7 @@ pub fn write_training_set(
             // Exactly the cloud the daemon classifies (its classification cloud at the
             // atwork training clouds' 2.5 mm leaf, lattice aligned with the table).
             let up = out.plane.map(|p| [p[0], p[1], p[2]]);
-            let Ok(cloud) =
-                crate::classify::cloud::from_frame(&frame, &c.indices, TRAINING_LEAF, up)
+            let Ok(cloud) = crate::classify::cloud::from_view(&view, &c.indices, TRAINING_LEAF, up)
             else {
                 continue;
             };

@@ -13,7 +13,7 @@ use std::process::{Command, Output};
 use xtiond::classify::{cloud, Classifier};
 use xtiond::config::Config;
 use xtiond::formats::recording::RecordingReader;
-use xtiond::pipeline::Segmenter;
+use xtiond::pipeline::{Segmenter, ViewTables};
 use xtiond::RawFrame;
 
 const OBJECTS: [(&str, f32); 2] = [("red_box", 0.12), ("blue_can", 0.11)];
@@ -164,8 +164,10 @@ fn capture_train_and_classify_the_demo_scene() {
     let mut frame = RawFrame::boxed_zeroed();
     let mut seg = Segmenter::new(&Config::default().segment).unwrap();
     let mut checked = 0;
+    let mut tables = ViewTables::default();
     while reader.read_frame_into(&mut frame).unwrap().is_some() {
-        let sg = seg.segment_frame(&frame).unwrap();
+        let view = tables.view(&frame).unwrap();
+        let sg = seg.segment_view(&view).unwrap();
         let up = sg.plane.map(|p| [p[0], p[1], p[2]]);
         for (name, _) in OBJECTS {
             let t = truth["objects"]
@@ -187,7 +189,7 @@ fn capture_train_and_classify_the_demo_scene() {
                     (0..3).map(|k| (c.centroid[k] - tc[k]).powi(2)).sum::<f32>() < 0.03f32.powi(2)
                 })
                 .unwrap_or_else(|| panic!("no cluster at {name}"));
-            let cl = cloud::from_frame(&frame, &c.indices, 0.0025, up).unwrap();
+            let cl = cloud::from_view(&view, &c.indices, 0.0025, up).unwrap();
             let p = classifier.predict(&cl.points, &cl.colors, up);
             let got = &classifier.classes()[p.best];
             assert_eq!(

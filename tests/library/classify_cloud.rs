@@ -1,5 +1,5 @@
 //! The daemon sees what training saw: a synthetic object's classification cloud at run time
-//! (`classify::cloud::from_frame` on the cluster's own pixels, as the worker builds it) has the
+//! (`classify::cloud::from_view` on the cluster's own pixels, as the worker builds it) has the
 //! same features as the same object exported as a training cloud (its pixels in a robot frame,
 //! z up, voxelised on that frame's 2.5 mm lattice, written as an ASCII PCD like the atwork
 //! files and read back through `Dataset::load`). The segmentation's own 5 mm voxel points, which
@@ -9,7 +9,7 @@ use xtiond::classify::cloud;
 use xtiond::classify::dataset::{lattice_leaf, Dataset};
 use xtiond::features::FeatureSet;
 use xtiond::geometry::pointcloud::PointCloud;
-use xtiond::pipeline::Segmenter;
+use xtiond::pipeline::{Segmenter, ViewTables};
 use xtiond::synth::{self, SynthConfig};
 use xtiond_client::frame::{flags, RawFrame};
 
@@ -104,9 +104,11 @@ fn runtime_classification_cloud_has_the_features_of_the_exported_training_cloud(
     let dir = tempfile::tempdir().unwrap();
     let mut exported = Vec::new();
     let mut runtime = Vec::new();
+    let mut tables = ViewTables::default();
+    let view = tables.view(&sc.frame).unwrap();
     for (k, c) in sc.seg.clusters.iter().enumerate() {
         // Run time: what the worker classifies.
-        let rt = cloud::from_frame(&sc.frame, &c.indices, LEAF, Some(up)).unwrap();
+        let rt = cloud::from_view(&view, &c.indices, LEAF, Some(up)).unwrap();
         // Training export: the same pixels in the robot frame, voxelised on its own axes.
         let (p, col) = pixels(&sc.frame, &c.indices);
         let robot = rotate(&b, &p, [0.0; 3]);
@@ -162,15 +164,17 @@ fn any_robot_frame_gives_nearly_the_same_cloud() {
             by[r][c] = (0..3).map(|k| yaw[r][k] * b[k][c]).sum();
         }
     }
+    let mut tables = ViewTables::default();
+    let view = tables.view(&sc.frame).unwrap();
     for c in &sc.seg.clusters {
-        let rt = cloud::from_frame(&sc.frame, &c.indices, LEAF, Some(up)).unwrap();
+        let rt = cloud::from_view(&view, &c.indices, LEAF, Some(up)).unwrap();
         let (p, col) = pixels(&sc.frame, &c.indices);
         let robot = rotate(&by, &p, [0.31, -0.0007, 0.0011]);
         let tr = cloud::voxelise(&robot, &col, LEAF, None).unwrap();
         let ratio = rt.len() as f32 / tr.len() as f32;
         assert!((0.9..1.1).contains(&ratio), "count ratio {ratio}");
         // A camera-axis lattice (no `up`) counts a tilted top face on several layers.
-        let cam = cloud::from_frame(&sc.frame, &c.indices, LEAF, None).unwrap();
+        let cam = cloud::from_view(&view, &c.indices, LEAF, None).unwrap();
         eprintln!(
             "cluster {}: up-aligned {} / robot frame at 30° {} / camera axes {}",
             c.id,

@@ -110,11 +110,13 @@ fn classification_clouds_of_the_fixture_are_unchanged() {
     let mut f = RawFrame::boxed_zeroed();
     let mut h = Sha256::new();
     let mut clouds = 0;
+    let mut tables = xtiond::pipeline::ViewTables::default();
     while r.read_frame_into(&mut f).unwrap().is_some() {
-        let s = seg.segment_frame(&f).unwrap();
+        let view = tables.view(&f).unwrap();
+        let s = seg.segment_view(&view).unwrap();
         let up = s.plane.map(|p| [p[0], p[1], p[2]]);
         for c in &s.clusters {
-            let cloud = xtiond::classify::cloud::from_frame(&f, &c.indices, 0.0025, up).unwrap();
+            let cloud = xtiond::classify::cloud::from_view(&view, &c.indices, 0.0025, up).unwrap();
             for (p, col) in cloud.points.iter().zip(&cloud.colors) {
                 for v in p {
                     h.update(v.to_bits().to_le_bytes());
