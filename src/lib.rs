@@ -17,6 +17,10 @@
 //! - results: `xtiond_client::client` (library for robot controllers), [`daemon`] (grab +
 //!   pipeline threads, control, status), [`ui`] (the operator page), [`draw`] (annotated images).
 
+// Module docs name their private parts (a stage's files, a constant) for whoever reads the code
+// (`cargo doc --document-private-items`).
+#![allow(rustdoc::private_intra_doc_links)]
+
 pub mod camera;
 pub mod classify;
 pub mod config;

@@ -56,7 +56,7 @@
 //!   definitions that a client reads with, so the two cannot drift apart;
 //! - [`frame`]: the shared-memory frame pair (`RawFrame`) the daemon publishes once per grab,
 //!   for clients that want the depth and colour images themselves;
-//! - [`file`]: reading a file a user names (the daemon's configuration) as the daemon does:
+//! - [`file`](mod@file): reading a file a user names (the daemon's configuration) as the daemon does:
 //!   only a regular file, only up to a limit, never blocking on a FIFO.
 //!
 //! Two rules of iceoryx2 that a controller meets: a [`Client`] is not `Send` (its ports

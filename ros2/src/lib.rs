@@ -14,7 +14,7 @@
 //! network stack), and a bridge that fails cannot touch the pipeline. It reads the daemon's
 //! configuration file (its `[ipc]`, `[output]` and `[ros2]` sections) with the daemon's own
 //! configuration code. The messages are written from their `.msg` definitions ([`msgs`]);
-//! [`dds`] sets up the participant, node and writers, [`bridge`] runs the loop, [`bench`]
+//! [`dds`] sets up the participant, node and writers, [`bridge`] runs the loop, [`bench`](mod@bench)
 //! measures it.
 
 pub mod bench;

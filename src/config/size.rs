@@ -1,6 +1,6 @@
 //! How big a configuration may be: a control reply (`xtiond get`, the page's `/api/config`)
 //! carries the whole configuration in one fixed-size response of
-//! [`REPLY_LEN`](xtiond_client::transport::control::REPLY_LEN) bytes, so every value, and the
+//! [`REPLY_LEN`] bytes, so every value, and the
 //! whole, must fit in it. A text value (a path, a URI) is at most [`MAX_VALUE_BYTES`]; the
 //! configuration as TOML, and as the `key = value` lines a SET answers with, at most a reply's
 //! text. A configuration over either is refused naming its longest value, never cut.

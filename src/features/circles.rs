@@ -1,6 +1,6 @@
 //! Circle fits of a cloud in its principal frame (how round it is across and along its
 //! principal axis): the paper's family D in two readings, D `circles` ([`paper`], this crate's
-//! first reading of the paper's text) and K `reference_circles` ([`reference`], as the paper's
+//! first reading of the paper's text) and K `reference_circles` ([`reference`](mod@reference), as the paper's
 //! reference code computes it).
 
 /// Family D `circles` (the paper's family D as this crate first read the paper's text): the

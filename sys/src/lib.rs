@@ -7,6 +7,8 @@
     dead_code
 )]
 #![allow(clippy::all)]
+// The header's Doxygen comments, copied by bindgen, mark parameters `[in]` / `[out]`.
+#![allow(rustdoc::broken_intra_doc_links)]
 
 include!(concat!(env!("OUT_DIR"), "/bindings.rs"));
 

@@ -474,7 +474,7 @@ pub(crate) fn on_degradation(
     }
 }
 
-/// Connections iceoryx2 could not make so far in this process ([`on_degradation`]).
+/// Connections iceoryx2 could not make so far in this process (`on_degradation`).
 pub fn connection_failures() -> u64 {
     CONNECTION_FAILURES.load(std::sync::atomic::Ordering::Relaxed)
 }

@@ -3,7 +3,7 @@
 use std::ffi::{c_int, c_void};
 use std::sync::{Arc, Mutex};
 
-/// A frame-buffer allocator for [`Stream::set_frame_buffers_allocator`]: OpenNI2 asks it for
+/// A frame-buffer allocator for [`Stream::set_frame_buffers_allocator`](super::stream::Stream::set_frame_buffers_allocator): OpenNI2 asks it for
 /// the buffer of each new frame and gives the buffer back when the frame is released.
 ///
 /// Both methods run on OpenNI2/driver threads.

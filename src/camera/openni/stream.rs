@@ -228,7 +228,7 @@ impl Stream {
     /// Let OpenNI2 take frame buffers from `allocator` instead of its own heap
     /// (`oniStreamSetFrameBuffersAllocator`). Only while the stream is stopped. Whether the
     /// driver then writes into those buffers depends on the driver: see `docs/openni.md`
-    /// and [`OniFrame::data_ptr`] to check.
+    /// and [`OniFrame::data_ptr`](super::frame::OniFrame::data_ptr) to check.
     pub fn set_frame_buffers_allocator(
         &mut self,
         allocator: Arc<dyn FrameAllocator>,

@@ -8,7 +8,7 @@
 //! deflated.
 //!
 //! [`RecordingReader`] reads frame by frame from a stream (one frame's compressed bytes in
-//! memory at a time), decodes straight into the caller's [`RawFrame`] and can [`rewind`] for
+//! memory at a time), decodes straight into the caller's [`RawFrame`](xtiond_client::frame::RawFrame) and can [`rewind`] for
 //! looping. Every problem is a [`RecordingError`] naming the file, the frame (its position in
 //! the file, counted from 0) and the byte offset of the frame record.
 //!
@@ -123,7 +123,7 @@ impl RecordingHeader {
     fn color_bytes(&self) -> usize {
         self.color_width as usize * self.color_height as usize * 3
     }
-    /// Check the sizes fit a [`RawFrame`] and make sense.
+    /// Check the sizes fit a [`RawFrame`](xtiond_client::frame::RawFrame) and make sense.
     fn validate(&self, file: &str) -> Result<(), RecordingError> {
         let fits = |w: u32, h: u32| {
             w as usize <= xtiond_client::frame::MAX_WIDTH
