@@ -295,7 +295,10 @@ impl FakeCamera {
                         .is_none_or(|t| now.duration_since(t) > Duration::from_secs(5))
                     {
                         self.last_corrupt_log = Some(now);
-                        tracing::warn!(corrupt = self.state.counts.corrupt, "corrupt frame skipped: {e}");
+                        tracing::warn!(
+                            corrupt = self.state.counts.corrupt,
+                            "corrupt frame skipped: {e}"
+                        );
                     } else {
                         tracing::debug!(
                             corrupt = self.state.counts.corrupt,

@@ -515,7 +515,10 @@ impl OpenNiCamera {
                     // device's absence: count it, skip it, wait for the next one.
                     Err(e) => {
                         self.state.counts.corrupt += 1;
-                        tracing::warn!(corrupt = self.state.counts.corrupt, "corrupt frame skipped: {e}");
+                        tracing::warn!(
+                            corrupt = self.state.counts.corrupt,
+                            "corrupt frame skipped: {e}"
+                        );
                         continue;
                     }
                 }
@@ -686,7 +689,10 @@ impl Camera for OpenNiCamera {
                 Ok(()) => return Ok(()),
                 Err(e) => {
                     self.state.counts.corrupt += 1;
-                    tracing::warn!(corrupt = self.state.counts.corrupt, "corrupt frame skipped: {e}");
+                    tracing::warn!(
+                        corrupt = self.state.counts.corrupt,
+                        "corrupt frame skipped: {e}"
+                    );
                 }
             }
         }
