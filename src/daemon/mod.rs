@@ -66,7 +66,7 @@ pub enum DaemonError {
     Refused(String),
     /// The machine cannot give the daemon what its configuration needs (the sizes, the keys).
     #[error("{0}")]
-    Resources(String),
+    Resources(resources::Shortage),
 }
 
 impl From<crate::pipeline::SegmentError> for DaemonError {

@@ -132,6 +132,65 @@ fn address_space_used() -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
+/// What the machine lacks for the daemon's configuration: which resource, how much there is
+/// and how much is needed (bytes), with the breakdown and the keys that shrink the need.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Shortage {
+    /// `dir` (/dev/shm) has `free` bytes; the segments need `needed`.
+    SharedMemory {
+        dir: &'static str,
+        free: u64,
+        needed: u64,
+        detail: String,
+        shrink: String,
+    },
+    /// The address-space limit is `limit`, `used` of it in use; the daemon needs `needed` more
+    /// (its segments mapped twice, and its headroom).
+    AddressSpace {
+        limit: u64,
+        used: u64,
+        needed: u64,
+        detail: String,
+        shrink: String,
+    },
+}
+
+impl std::fmt::Display for Shortage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Shortage::SharedMemory {
+                dir,
+                free,
+                needed,
+                detail,
+                shrink,
+            } => write!(
+                f,
+                "{dir} has {} free, the daemon's shared memory needs {}: {detail}. Give {dir} \
+                 more room (docker run --shm-size=512m; a tmpfs mount's size=), or {shrink}",
+                mb(*free),
+                mb(*needed)
+            ),
+            Shortage::AddressSpace {
+                limit,
+                used,
+                needed,
+                detail,
+                shrink,
+            } => write!(
+                f,
+                "the address-space limit (ulimit -v, LimitAS=) is {}, {} of it in use; the \
+                 daemon needs {} more: its shared memory mapped twice ({detail}) and {} \
+                 besides. Raise the limit, or {shrink}",
+                mb(*limit),
+                mb(*used),
+                mb(*needed),
+                mb(ADDRESS_SPACE_HEADROOM)
+            ),
+        }
+    }
+}
+
 /// Room the daemon keeps in its address space besides the segments (a model file loading,
 /// the pipeline's buffers, the threads' stacks).
 const ADDRESS_SPACE_HEADROOM: u64 = 128 << 20;
@@ -143,16 +202,17 @@ pub fn check(cfg: &Config) -> Result<(), DaemonError> {
     let n = SharedMemoryNeeds::of(cfg);
     if let Some(free) = free_bytes(SHM_DIR) {
         if free < n.total() {
-            return Err(DaemonError::Resources(format!(
-                "{SHM_DIR} has {} free, the daemon's shared memory needs {}: {}, {} for the \
-                 other services. Give {SHM_DIR} more room (docker run --shm-size=512m; a tmpfs \
-                 mount's size=), or {}",
-                mb(free),
-                mb(n.total()),
-                frames_breakdown(cfg, &n),
-                mb(n.other_bytes),
-                shrink_keys(cfg)
-            )));
+            return Err(DaemonError::Resources(Shortage::SharedMemory {
+                dir: SHM_DIR,
+                free,
+                needed: n.total(),
+                detail: format!(
+                    "{}, {} for the other services",
+                    frames_breakdown(cfg, &n),
+                    mb(n.other_bytes)
+                ),
+                shrink: shrink_keys(cfg),
+            }));
         }
     }
     if let Some(limit) = address_space_limit() {
@@ -161,17 +221,13 @@ pub fn check(cfg: &Config) -> Result<(), DaemonError> {
         // pipeline's (or supervisor's) own port.
         let needed = 2 * n.total() + ADDRESS_SPACE_HEADROOM;
         if used + needed > limit {
-            return Err(DaemonError::Resources(format!(
-                "the address-space limit (ulimit -v, LimitAS=) is {}, {} of it in use; the \
-                 daemon maps its shared memory twice ({} × 2: {}), and needs {} besides. Raise \
-                 the limit, or {}",
-                mb(limit),
-                mb(used),
-                mb(n.total()),
-                frames_breakdown(cfg, &n),
-                mb(ADDRESS_SPACE_HEADROOM),
-                shrink_keys(cfg)
-            )));
+            return Err(DaemonError::Resources(Shortage::AddressSpace {
+                limit,
+                used,
+                needed,
+                detail: format!("{} × 2: {}", mb(n.total()), frames_breakdown(cfg, &n)),
+                shrink: shrink_keys(cfg),
+            }));
         }
     }
     let (open, limit) = xtiond_client::transport::open_files();
@@ -256,6 +312,37 @@ mod tests {
         assert!(!path.exists(), "the half-made segment is still there");
         assert!(complete.exists(), "a complete segment was removed");
         std::fs::remove_file(complete).unwrap();
+    }
+
+    #[test]
+    fn a_shared_memory_shortage_says_how_much_is_free_and_needed_and_what_shrinks_it() {
+        // More subscribers than any /dev/shm holds (the config's own range check is not
+        // what is tested here).
+        let mut cfg = Config::default();
+        cfg.camera.uri = "fixtures/table.xrec".into();
+        cfg.ipc.max_subscribers = 1_000_000;
+        let Some(free) = free_bytes(SHM_DIR) else {
+            eprintln!("skipped: no {SHM_DIR} to measure");
+            return;
+        };
+        match check(&cfg) {
+            Err(DaemonError::Resources(Shortage::SharedMemory {
+                dir,
+                free: f,
+                needed,
+                ref shrink,
+                ..
+            })) => {
+                assert_eq!(dir, SHM_DIR);
+                assert!(needed > f, "needed {needed}, free {f}");
+                assert!(
+                    f.abs_diff(free) < 1 << 30,
+                    "free {f} against {free} measured"
+                );
+                assert!(shrink.contains("ipc.max_subscribers"), "{shrink}");
+            }
+            other => panic!("expected a shared-memory shortage, got {other:?}"),
+        }
     }
 
     #[test]

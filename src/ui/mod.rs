@@ -77,8 +77,13 @@ pub enum UiError {
         addr: SocketAddr,
         source: std::io::Error,
     },
+    #[error("operator page: cannot read the listening socket's address: {0}")]
+    ListenerAddress(std::io::Error),
+    /// The page's IPC thread could not open the daemon's services.
     #[error("operator page: {0}")]
-    Ipc(String),
+    Ipc(#[source] xtiond_client::transport::IpcError),
+    #[error("operator page: its IPC thread ended before it was ready")]
+    IpcThreadEnded,
     #[error("cannot start the operator page's {0} thread: {1}")]
     Spawn(&'static str, std::io::Error),
 }
@@ -160,9 +165,7 @@ impl Server {
         host: Arc<dyn Host>,
         names: Vec<String>,
     ) -> Result<Server, UiError> {
-        let addr = listener
-            .local_addr()
-            .map_err(|e| UiError::Ipc(format!("listener address: {e}")))?;
+        let addr = listener.local_addr().map_err(UiError::ListenerAddress)?;
         listener
             .set_nonblocking(true)
             .map_err(|source| UiError::Bind { addr, source })?;
@@ -192,7 +195,7 @@ impl Server {
             }
             Err(_) => {
                 let _ = ipc.join();
-                return Err(UiError::Ipc("the IPC thread ended at start".into()));
+                return Err(UiError::IpcThreadEnded);
             }
         }
         let accept = {
@@ -236,7 +239,7 @@ fn ipc_thread(
     host: &dyn Host,
     bridge: &Bridge,
     calls: mpsc::Receiver<Call>,
-    ready: mpsc::Sender<Result<(), String>>,
+    ready: mpsc::Sender<Result<(), xtiond_client::transport::IpcError>>,
 ) {
     let setup = (|| {
         let node =
@@ -253,7 +256,7 @@ fn ipc_thread(
             s
         }
         Err(e) => {
-            let _ = ready.send(Err(e.to_string()));
+            let _ = ready.send(Err(e));
             return;
         }
     };
