@@ -110,12 +110,9 @@ impl Image {
                 enc.set_compression(png::Compression::Fast);
                 enc.set_filter(png::FilterType::Sub);
             }
-            let mut w = enc
-                .write_header()
-                .map_err(|e| DrawError::Png(e.to_string()))?;
-            w.write_image_data(&self.rgb)
-                .map_err(|e| DrawError::Png(e.to_string()))?;
-            w.finish().map_err(|e| DrawError::Png(e.to_string()))?;
+            let mut w = enc.write_header()?;
+            w.write_image_data(&self.rgb)?;
+            w.finish()?;
         }
         Ok(out)
     }

@@ -31,5 +31,5 @@ pub enum DrawError {
         source: std::io::Error,
     },
     #[error("encoding PNG: {0}")]
-    Png(String),
+    Png(#[from] png::EncodingError),
 }
