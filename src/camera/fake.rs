@@ -289,12 +289,7 @@ impl FakeCamera {
                     self.produced += 1;
                     self.state.counts.corrupt += 1;
                     since_good += 1;
-                    let now = Instant::now();
-                    if self
-                        .last_corrupt_log
-                        .is_none_or(|t| now.duration_since(t) > Duration::from_secs(5))
-                    {
-                        self.last_corrupt_log = Some(now);
+                    if warning_due(&mut self.last_corrupt_log) {
                         tracing::warn!(
                             corrupt = self.state.counts.corrupt,
                             "corrupt frame skipped: {e}"
@@ -336,12 +331,7 @@ impl FakeCamera {
         let out = match self.last_ts {
             Some(prev) if ts <= prev => {
                 self.state.counts.retimed += 1;
-                let now = Instant::now();
-                if self
-                    .last_retime_log
-                    .is_none_or(|t| now.duration_since(t) > Duration::from_secs(5))
-                {
-                    self.last_retime_log = Some(now);
+                if warning_due(&mut self.last_retime_log) {
                     tracing::warn!(
                         retimed = self.state.counts.retimed,
                         "recording timestamp {ts} us is not after the previous frame's ({prev} \
@@ -383,6 +373,21 @@ impl FakeCamera {
         // The stalled frame counts as produced now, so the same frame does not stall again.
         Ok(())
     }
+}
+
+/// A repeated warning (a corrupt or retimed frame) is logged at most every this often; the
+/// ones between go to debug.
+const WARNING_EVERY: Duration = Duration::from_secs(5);
+
+/// True when a repeated warning last logged at `last` (None: never) is due again; then
+/// `last` becomes now.
+fn warning_due(last: &mut Option<Instant>) -> bool {
+    let now = Instant::now();
+    let due = last.is_none_or(|t| now.duration_since(t) > WARNING_EVERY);
+    if due {
+        *last = Some(now);
+    }
+    due
 }
 
 impl Camera for FakeCamera {
