@@ -470,6 +470,16 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_repeated_warning_is_due_first_and_then_once_a_period() {
+        let mut last = None;
+        assert!(warning_due(&mut last), "never logged: due");
+        assert!(!warning_due(&mut last), "just logged: not due");
+        last = Some(Instant::now() - WARNING_EVERY - Duration::from_millis(10));
+        assert!(warning_due(&mut last), "a period ago: due again");
+        assert!(!warning_due(&mut last));
+    }
+
+    #[test]
     fn faults_parse_and_refuse_by_name() {
         let f = Faults::parse("disconnect_every=5&stall_every=7&stall_ms=900").unwrap();
         assert_eq!(f.disconnect_every, 5);
