@@ -121,12 +121,13 @@ fn fate(
     best: u32,
 ) -> Fate {
     let mut f = Fate::default();
+    let (lo, hi) = cfg.crop_box();
     for (i, (&p, &l)) in t.points.iter().zip(t.labels).enumerate() {
         if l < 20 || l / 10 != object || !p.iter().all(|c| c.is_finite()) {
             continue;
         }
         let c = pred.get(i).copied().unwrap_or(0);
-        let inside = (0..3).all(|a| p[a] >= cfg.crop_min[a] && p[a] <= cfg.crop_max[a]);
+        let inside = (0..3).all(|a| p[a] >= lo[a] && p[a] <= hi[a]);
         let above = plane
             .is_none_or(|m| m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3] > cfg.plane_distance);
         if c != 0 && c == best {

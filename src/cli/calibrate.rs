@@ -87,7 +87,7 @@ fn table(a: TableArgs) -> anyhow::Result<()> {
     let Some(m) = mean_plane(&planes) else {
         anyhow::bail!(
             "no support plane in any of the {taken} frames from '{uri}' (is the table in view, \
-             within segment.crop_min/crop_max?)"
+             within the crop box, segment.organized.crop_min/crop_max?)"
         );
     };
     let table = table_from_camera(m.plane).context("the mean plane has no normal")?;

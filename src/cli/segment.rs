@@ -13,7 +13,7 @@ use xtiond::{PointCloud, RawFrame};
 pub struct Params {
     #[command(flatten)]
     pub cfg: super::args::ConfigArgs,
-    /// Crop box override `x0,x1,y0,y1,z0,z1` in metres (e.g. `-0.4,0.4,-0.35,0.6,-1.4,-0.2` for
+    /// Crop box override (both methods') `x0,x1,y0,y1,z0,z1` in metres (e.g. `-0.4,0.4,-0.35,0.6,-1.4,-0.2` for
     /// a cloud stored y-up, z-negative).
     #[arg(long, value_name = "X0,X1,Y0,Y1,Z0,Z1", allow_hyphen_values = true)]
     pub crop: Option<String>,
@@ -31,8 +31,8 @@ impl Params {
             if v.len() != 6 {
                 bail!("--crop needs 6 numbers x0,x1,y0,y1,z0,z1, got {}", v.len());
             }
-            cfg.segment.crop_min = [v[0], v[2], v[4]];
-            cfg.segment.crop_max = [v[1], v[3], v[5]];
+            cfg.segment
+                .set_crop_box([v[0], v[2], v[4]], [v[1], v[3], v[5]]);
             cfg.validate()?;
         }
         Ok(cfg)

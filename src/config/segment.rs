@@ -40,6 +40,31 @@ pub enum SegmentMethod {
 /// voxel, tolerance or plane distance below this separates nothing the sensor measures.
 pub const MIN_LENGTH: f32 = 0.0005;
 
+/// The organized method's default crop box: every pixel of the Xtion's field of view (its
+/// 58° x 45° at fx = fy = 525 on 640 x 480: |x| <= 0.61 z, |y| <= 0.46 z) from 0.2 m out to
+/// the paper's 1.4 m, rounded out. The euclidean method keeps the paper's narrower box (its
+/// dense voxel table grows with the box's volume; the organized method's cost does not).
+pub const FIELD_OF_VIEW_MIN: [f32; 3] = [-0.9, -0.7, 0.2];
+/// See [`FIELD_OF_VIEW_MIN`].
+pub const FIELD_OF_VIEW_MAX: [f32; 3] = [0.9, 0.7, 1.4];
+
+/// Check a crop box (`lo` below `hi` on every axis, all finite), naming key `name`.
+fn check_box(k: &Keys, name: &'static str, lo: [f32; 3], hi: [f32; 3]) -> Result<(), ConfigError> {
+    for i in 0..3 {
+        k.ensure(
+            lo[i].is_finite() && hi[i].is_finite() && lo[i] < hi[i],
+            name,
+            || {
+                format!(
+                    "crop_min[{i}] = {} must be finite and below crop_max[{i}] = {}",
+                    lo[i], hi[i]
+                )
+            },
+        )?;
+    }
+    Ok(())
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SegmentConfig {
@@ -47,9 +72,10 @@ pub struct SegmentConfig {
     pub method: SegmentMethod,
     /// Voxel-grid leaf size, metres.
     pub voxel_leaf: f32,
-    /// Crop box minimum corner (x, y, z) in the camera frame, metres.
+    /// The euclidean method's crop box, minimum corner (x, y, z) in the camera frame, metres
+    /// (the paper's; the organized method has its own, `organized.crop_min`).
     pub crop_min: [f32; 3],
-    /// Crop box maximum corner, metres.
+    /// The euclidean method's crop box, maximum corner, metres.
     pub crop_max: [f32; 3],
     pub plane_mode: PlaneMode,
     /// RANSAC iterations per plane.
@@ -68,8 +94,8 @@ pub struct SegmentConfig {
     pub cluster_max_points: u32,
     /// Algorithm for the Euclidean clusters.
     pub cluster_method: ClusterMethod,
-    /// Parameters of the organized method (crop box, `plane_distance` and `plane_iterations`
-    /// above are shared with it).
+    /// Parameters of the organized method (`plane_distance` and `plane_iterations` above are
+    /// shared with it).
     pub organized: OrganizedConfig,
 }
 
@@ -78,6 +104,12 @@ pub struct SegmentConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OrganizedConfig {
+    /// Crop box minimum corner (x, y, z) in the camera frame, metres. The default is the
+    /// sensor's whole field of view (58° x 45°) out to the paper's 1.4 m: an object at the
+    /// image's side is kept whole. A cell with walls or other furniture in view narrows it.
+    pub crop_min: [f32; 3],
+    /// Crop box maximum corner, metres.
+    pub crop_max: [f32; 3],
     /// Work on every `stride`-th pixel of every `stride`-th row (1 = full resolution); the
     /// objects' pixels are then assigned at full resolution. 1..=4.
     pub stride: u32,
@@ -131,6 +163,8 @@ pub struct OrganizedConfig {
 impl Default for OrganizedConfig {
     fn default() -> Self {
         OrganizedConfig {
+            crop_min: FIELD_OF_VIEW_MIN,
+            crop_max: FIELD_OF_VIEW_MAX,
             stride: 2,
             depth_jump_base: 0.003,
             depth_jump_quad: 0.01,
@@ -171,6 +205,22 @@ impl Default for SegmentConfig {
     }
 }
 
+impl SegmentConfig {
+    /// The crop box of the method that runs, `(min, max)`.
+    pub fn crop_box(&self) -> ([f32; 3], [f32; 3]) {
+        match self.method {
+            SegmentMethod::Organized => (self.organized.crop_min, self.organized.crop_max),
+            SegmentMethod::Euclidean => (self.crop_min, self.crop_max),
+        }
+    }
+
+    /// Set both methods' crop boxes (a cloud stored in another frame, a cell's own box).
+    pub fn set_crop_box(&mut self, lo: [f32; 3], hi: [f32; 3]) {
+        (self.crop_min, self.crop_max) = (lo, hi);
+        (self.organized.crop_min, self.organized.crop_max) = (lo, hi);
+    }
+}
+
 impl Section for SegmentConfig {
     const NAME: &'static str = "segment";
 
@@ -181,19 +231,7 @@ impl Section for SegmentConfig {
         k.ensure(self.voxel_leaf <= 0.5, "voxel_leaf", || {
             format!("{} m is absurdly large (max 0.5)", self.voxel_leaf)
         })?;
-        let (lo, hi) = (self.crop_min, self.crop_max);
-        for i in 0..3 {
-            k.ensure(
-                lo[i].is_finite() && hi[i].is_finite() && lo[i] < hi[i],
-                "crop_min",
-                || {
-                    format!(
-                        "crop_min[{i}] = {} must be finite and below crop_max[{i}] = {}",
-                        lo[i], hi[i]
-                    )
-                },
-            )?;
-        }
+        check_box(&k, "crop_min", self.crop_min, self.crop_max)?;
         k.in_range("plane_iterations", self.plane_iterations, 1..=100_000)?;
         k.positive("plane_distance", self.plane_distance)?;
         k.resolvable("plane_distance", self.plane_distance)?;
@@ -225,6 +263,7 @@ impl Section for OrganizedConfig {
 
     fn validate(&self) -> Result<(), ConfigError> {
         let k = Keys::of(self);
+        check_box(&k, "crop_min", self.crop_min, self.crop_max)?;
         k.in_range("stride", self.stride, 1..=4)?;
         k.within("depth_jump_base", self.depth_jump_base, 1.0)?;
         k.within("depth_jump_quad", self.depth_jump_quad, 1.0)?;

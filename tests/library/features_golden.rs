@@ -104,8 +104,11 @@ const CLOUDS_SHA256: &str = "66a7c49c27d7a7e2fc9590db26031b21b87e4a4dd32ccfaf43f
 fn classification_clouds_of_the_fixture_are_unchanged() {
     use xtiond::formats::recording::RecordingReader;
     use xtiond_client::frame::RawFrame;
-    let cfg = xtiond::config::Config::default();
-    let mut seg = xtiond::pipeline::Segmenter::new(&cfg.segment).unwrap();
+    let mut cfg = xtiond::config::Config::default().segment;
+    // the crop box the hash was recorded with (the organized method then shared the paper's;
+    // its own, wider box fits the support plane on more of the table)
+    (cfg.organized.crop_min, cfg.organized.crop_max) = (cfg.crop_min, cfg.crop_max);
+    let mut seg = xtiond::pipeline::Segmenter::new(&cfg).unwrap();
     let mut r = RecordingReader::open(fixture("table.xrec")).unwrap();
     let mut f = RawFrame::boxed_zeroed();
     let mut h = Sha256::new();

@@ -132,7 +132,9 @@ fn segment(r: &synth::Rendered, cfg: &SegmentConfig) -> Segmentation {
 
 #[test]
 fn with_every_cue_off_the_segmentation_is_bit_for_bit_the_pixel_rules_alone() {
-    let off = cues_off();
+    // in df43887's crop box: the organized method then shared the paper's
+    let mut off = cues_off();
+    (off.organized.crop_min, off.organized.crop_max) = (off.crop_min, off.crop_max);
     for name in synth::SCENES {
         let s = segment(&scene(name), &off);
         assert_eq!(s.cues, Default::default());

@@ -165,11 +165,8 @@ fn milk_scene(method: SegmentMethod) {
         "the paper's crop keeps nothing of a z-negative cloud"
     );
     assert!(r.clusters.is_empty());
-    let mirrored = SegmentConfig {
-        crop_min: [-0.4, -0.35, -1.4],
-        crop_max: [0.4, 0.6, -0.2],
-        ..base
-    };
+    let mut mirrored = base;
+    mirrored.set_crop_box([-0.4, -0.35, -1.4], [0.4, 0.6, -0.2]);
     seg.set_config(&mirrored).unwrap();
     let r = seg.segment_cloud(&cloud).unwrap();
     assert!(r.counts.cropped > 10_000, "{:?}", r.counts);

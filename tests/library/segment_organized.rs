@@ -163,6 +163,42 @@ fn the_default_table_fixture_gives_its_five_objects() {
 }
 
 #[test]
+fn an_object_at_the_side_of_the_view_is_kept_whole_by_the_field_of_view_crop() {
+    // a box at the table's left, near the image's left edge: wholly beyond the paper's
+    // x >= -0.4 m, inside the sensor's field of view (|x| <= 0.61 z)
+    let cfg = SynthConfig {
+        frames: 1,
+        table_x: [-1.0, 1.0],
+        objects: vec![synth::Object::new(
+            "side_box",
+            synth::Shape::Box {
+                size: [0.08, 0.08, 0.10],
+            },
+            [-0.50, 0.75],
+            [1.0, 0.0],
+            [200, 40, 35],
+        )],
+        ..SynthConfig::default()
+    };
+    let r = synth::render(&cfg).unwrap();
+    let o = &r.truth.objects[0];
+    assert!(o.visible_centroid[0] < -0.45, "{:?}", o.visible_centroid);
+    let mut seg = Segmenter::new(&SegmentConfig::default()).unwrap();
+    seg.set_label_image(true);
+    let s = seg.segment_frame(&frame_of(&r, 0)).unwrap();
+    let (objs, under) = match_objects(&r, &s);
+    assert_eq!((s.clusters.len(), under), (1, 0), "{objs:?}");
+    assert!(objs[0].0 >= 0.8 && objs[0].1 == 1, "{objs:?}");
+    // the paper's box (the euclidean method's) would have lost it
+    let mut paper = SegmentConfig::default();
+    paper.organized.crop_min = paper.crop_min;
+    paper.organized.crop_max = paper.crop_max;
+    seg.set_config(&paper).unwrap();
+    let s = seg.segment_frame(&frame_of(&r, 0)).unwrap();
+    assert!(s.clusters.is_empty(), "{:?}", match_objects(&r, &s));
+}
+
+#[test]
 fn stride_one_and_two_agree_on_the_touching_scene() {
     let cfg = SynthConfig {
         frames: 1,
@@ -301,10 +337,10 @@ fn organized_config() -> impl Strategy<Value = SegmentConfig> {
             |(stride, radius, angle, frac, min, extra, dist, lo, cues)| {
                 let mut c = SegmentConfig {
                     plane_distance: dist,
-                    crop_min: [lo.0, lo.1, lo.2],
-                    crop_max: [lo.0 + 0.6, lo.1 + 0.6, lo.2 + 1.0],
                     ..SegmentConfig::default()
                 };
+                c.organized.crop_min = [lo.0, lo.1, lo.2];
+                c.organized.crop_max = [lo.0 + 0.6, lo.1 + 0.6, lo.2 + 1.0];
                 c.organized.stride = stride;
                 c.organized.normal_radius = radius;
                 c.organized.crease_angle_deg = angle;
@@ -359,7 +395,8 @@ proptest! {
                 let z = d as f32 * 0.001;
                 let p = [(u as f32 - k.cx) / k.fx * z, (v as f32 - k.cy) / k.fy * z, z];
                 for (a, &pa) in p.iter().enumerate() {
-                    prop_assert!(pa >= cfg.crop_min[a] - 1e-6 && pa <= cfg.crop_max[a] + 1e-6);
+                    let (lo, hi) = cfg.crop_box();
+                    prop_assert!(pa >= lo[a] - 1e-6 && pa <= hi[a] + 1e-6);
                 }
                 if let Some(m) = s.plane {
                     let sd = m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3];

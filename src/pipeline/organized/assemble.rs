@@ -79,7 +79,7 @@ pub fn assemble<S: Pixels>(
     // neighbouring working pixel nearest in depth (it must be valid, cropped, above the
     // plane and depth-continuous with it)
     let m = support.map(|s| s.coeffs);
-    let (lo, hi) = (cfg.crop_min, cfg.crop_max);
+    let (lo, hi) = (cfg.organized.crop_min, cfg.organized.crop_max);
     // like every candidate, in the crop box and above the plane
     let kept = |p: &[f32; 3]| {
         inside(p, &lo, &hi) && m.is_none_or(|m| signed_distance(&m, *p) > cfg.plane_distance)

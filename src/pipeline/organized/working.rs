@@ -87,7 +87,7 @@ impl WorkImage {
         for v in (0..h).step_by(step) {
             for u in (0..w).step_by(step) {
                 if let Some(p) = src.point(u, v) {
-                    if inside(&p, &cfg.crop_min, &cfg.crop_max) {
+                    if inside(&p, &cfg.organized.crop_min, &cfg.organized.crop_max) {
                         finder.push(p);
                     }
                 }
@@ -119,7 +119,7 @@ impl WorkImage {
             reset(&mut self.rgb, n, [0, 0, 0]);
             reset(&mut self.flag, n, 0);
         }
-        let (lo, hi) = (cfg.crop_min, cfg.crop_max);
+        let (lo, hi) = (cfg.organized.crop_min, cfg.organized.crop_max);
         let dist = cfg.plane_distance;
         let (mut valid, mut cropped, mut cand) = (0u32, 0u32, 0u32);
         let mut bb = Rect {
