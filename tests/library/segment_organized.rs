@@ -521,6 +521,9 @@ fn absurd_organized_parameters_are_refused_by_name() {
         ("segment.organized.colour_edge", "500"),
         ("segment.organized.min_pixels", "0"),
         ("segment.organized.support_max_tilt_deg", "91"),
+        ("segment.organized.crop_min", "[0.0, 0.0, 2.0]"),
+        ("segment.organized.crop_min", "[-1.0, -1.0, nan]"),
+        ("segment.organized.crop_max", "[0.5, 0.5]"),
         ("segment.method", "\"voronoi\""),
     ] {
         let e = Config::default()
