@@ -466,7 +466,8 @@ impl Config {
         *slot = parsed;
         let cfg: Config = root
             .try_into()
-            .map_err(|e: toml::de::Error| invalid(key, e.to_string()))?;
+            // the message alone: its text also names the key, on lines of its own
+            .map_err(|e: toml::de::Error| invalid(key, e.message().trim()))?;
         cfg.validate()?;
         Ok(cfg.normalized())
     }
@@ -603,6 +604,15 @@ fps = [
         assert!(matches!(e, ConfigError::Section(_)), "{e}");
         // Arrays are values, not sections.
         c.with_set("segment.crop_min", "[-1.0, -1.0, 0.2]").unwrap();
+        // A value of the right type but the wrong shape: one line, the key named once.
+        let e = c
+            .with_set("segment.organized.crop_max", "[0.5, 0.5]")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "invalid value for `segment.organized.crop_max`: invalid length 2, expected an array of length 3"
+        );
     }
 
     /// Each section refuses its own bad values with the message the whole file gets, naming
@@ -617,6 +627,10 @@ fps = [
             (
                 "[segment]\ncrop_min = [0.0, 0.0, 2.0]",
                 "invalid value for `segment.crop_min`: crop_min[2] = 2 must be finite and below crop_max[2] = 1.4",
+            ),
+            (
+                "[segment.organized]\ncrop_max = [0.9, 0.7, 0.1]",
+                "invalid value for `segment.organized.crop_min`: crop_min[2] = 0.2 must be finite and below crop_max[2] = 0.1",
             ),
             (
                 "[segment.organized]\nstride = 9",
