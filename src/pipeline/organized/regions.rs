@@ -50,6 +50,9 @@ pub struct Regions {
     pub sizes: Vec<u32>,
     parent: Vec<u32>,
     queue: Vec<u32>,
+    /// The band pixels (neither core nor outside) of the rectangle in raster order, with
+    /// their columns: the unreached ones are found among them, not in the whole rectangle.
+    band: Vec<(u32, u32)>,
     root_label: Vec<u32>,
     /// Boundary edges: (smaller region, larger region, 0 = smooth, 1 = crease, 2 = not joinable).
     adj: Vec<(u32, u32, u8)>,
@@ -131,6 +134,43 @@ impl Regions {
         }
     }
 
+    /// [`Regions::join`] for [`Pass::Unreached`], over the band pixels only (the same
+    /// unions in the same order: the others are never members).
+    fn join_unreached(&mut self, w: usize, class: &[u8], edges: &[u8]) {
+        let n = self.label.len();
+        for &(i, u) in &self.band {
+            let (i, u) = (i as usize, u as usize);
+            if !Pass::Unreached.member(class, &self.label, i) {
+                continue;
+            }
+            let e = edges[i];
+            if u + 1 < w && e & JOIN_RIGHT != 0 && Pass::Unreached.member(class, &self.label, i + 1)
+            {
+                union(&mut self.parent, i as u32, i as u32 + 1);
+            }
+            if i + w < n && e & JOIN_DOWN != 0 && Pass::Unreached.member(class, &self.label, i + w)
+            {
+                union(&mut self.parent, i as u32, (i + w) as u32);
+            }
+        }
+    }
+
+    /// [`Regions::number`] for [`Pass::Unreached`], over the band pixels only.
+    fn number_unreached(&mut self, class: &[u8], count: &mut u32) {
+        for k in 0..self.band.len() {
+            let i = self.band[k].0 as usize;
+            if !Pass::Unreached.member(class, &self.label, i) {
+                continue;
+            }
+            let r = find(&mut self.parent, i as u32) as usize;
+            if self.root_label[r] == 0 {
+                *count += 1;
+                self.root_label[r] = *count;
+            }
+            self.label[i] = self.root_label[r];
+        }
+    }
+
     /// A new region (numbered from `count + 1`) for each set of the members of `pass`; the
     /// core pixels that touch a band pixel across a joinable edge also seed the breadth-first
     /// growth (from the others it would reach nothing: every core pixel has its region).
@@ -150,6 +190,9 @@ impl Regions {
         for (v, row) in (rect.r0..).zip(rect_rows(rect, w)) {
             for i in row {
                 if !pass.member(class, &self.label, i) {
+                    if pass == Pass::Core && band(i) {
+                        self.band.push((i as u32, (i - v * w) as u32));
+                    }
                     continue;
                 }
                 let u = i - v * w;
@@ -273,6 +316,7 @@ impl Regions {
         self.join(Pass::Core, w, h, rect, class, edges);
         let mut count = 0u32;
         self.queue.clear();
+        self.band.clear();
         self.number(Pass::Core, w, h, rect, class, edges, &mut count);
         // 2. band pixels to the nearest region, breadth first from all regions at once
         let mut head = 0;
@@ -302,23 +346,20 @@ impl Regions {
             }
         }
         // 3. band pixels no region reached: their own regions
-        self.join(Pass::Unreached, w, h, rect, class, edges);
-        self.number(Pass::Unreached, w, h, rect, class, edges, &mut count);
+        self.join_unreached(w, class, edges);
+        self.number_unreached(class, &mut count);
         // 4. the region adjacency graph: the boundary edges between regions, and how many of
         // them separate (a depth or colour edge, or a crease pixel on either side)
         let nr = count as usize;
+        // (the regions' sizes in the same pass)
         let mut sizes = vec![0u32; nr + 1];
-        for row in rect_rows(rect, w) {
-            for i in row {
-                sizes[self.label[i] as usize] += 1;
-            }
-        }
         self.adj.clear();
         for v in rect.r0..rect.r1 {
             let row = v * w;
             for u in rect.c0..rect.c1 {
                 let i = row + u;
                 let a = self.label[i];
+                sizes[a as usize] += 1;
                 if a == 0 {
                     continue;
                 }
