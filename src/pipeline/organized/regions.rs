@@ -93,92 +93,42 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
     }
 }
 
-/// The pixels a union-find pass joins.
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Pass {
-    /// Core pixels.
-    Core,
-    /// Candidates (core or band) without a region yet.
-    Unreached,
-}
-
-impl Pass {
-    #[inline(always)]
-    fn member(self, class: &[u8], label: &[u32], i: usize) -> bool {
-        match self {
-            Pass::Core => class[i] == CORE,
-            Pass::Unreached => class[i] != NONE && label[i] == 0,
-        }
-    }
+/// A band pixel (neither core nor outside) that no region has reached.
+#[inline(always)]
+fn unreached(class: &[u8], label: &[u32], i: usize) -> bool {
+    class[i] != NONE && label[i] == 0
 }
 
 impl Regions {
-    /// Union-find over the joinable neighbours that are both members of `pass`.
+    /// Union-find over the joinable neighbours that are both core pixels.
     #[inline(always)]
-    fn join(&mut self, pass: Pass, w: usize, h: usize, rect: Rect, class: &[u8], edges: &[u8]) {
+    fn join_core(&mut self, w: usize, h: usize, rect: Rect, class: &[u8], edges: &[u8]) {
         for v in rect.r0..rect.r1 {
             let row = v * w;
             for u in rect.c0..rect.c1 {
                 let i = row + u;
-                if !pass.member(class, &self.label, i) {
+                if class[i] != CORE {
                     continue;
                 }
                 let e = edges[i];
-                if u + 1 < w && e & JOIN_RIGHT != 0 && pass.member(class, &self.label, i + 1) {
+                if u + 1 < w && e & JOIN_RIGHT != 0 && class[i + 1] == CORE {
                     union(&mut self.parent, i as u32, i as u32 + 1);
                 }
-                if v + 1 < h && e & JOIN_DOWN != 0 && pass.member(class, &self.label, i + w) {
+                if v + 1 < h && e & JOIN_DOWN != 0 && class[i + w] == CORE {
                     union(&mut self.parent, i as u32, (i + w) as u32);
                 }
             }
         }
     }
 
-    /// [`Regions::join`] for [`Pass::Unreached`], over the band pixels only (the same
-    /// unions in the same order: the others are never members).
-    fn join_unreached(&mut self, w: usize, class: &[u8], edges: &[u8]) {
-        let n = self.label.len();
-        for &(i, u) in &self.band {
-            let (i, u) = (i as usize, u as usize);
-            if !Pass::Unreached.member(class, &self.label, i) {
-                continue;
-            }
-            let e = edges[i];
-            if u + 1 < w && e & JOIN_RIGHT != 0 && Pass::Unreached.member(class, &self.label, i + 1)
-            {
-                union(&mut self.parent, i as u32, i as u32 + 1);
-            }
-            if i + w < n && e & JOIN_DOWN != 0 && Pass::Unreached.member(class, &self.label, i + w)
-            {
-                union(&mut self.parent, i as u32, (i + w) as u32);
-            }
-        }
-    }
-
-    /// [`Regions::number`] for [`Pass::Unreached`], over the band pixels only.
-    fn number_unreached(&mut self, class: &[u8], count: &mut u32) {
-        for k in 0..self.band.len() {
-            let i = self.band[k].0 as usize;
-            if !Pass::Unreached.member(class, &self.label, i) {
-                continue;
-            }
-            let r = find(&mut self.parent, i as u32) as usize;
-            if self.root_label[r] == 0 {
-                *count += 1;
-                self.root_label[r] = *count;
-            }
-            self.label[i] = self.root_label[r];
-        }
-    }
-
-    /// A new region (numbered from `count + 1`) for each set of the members of `pass`; the
-    /// core pixels that touch a band pixel across a joinable edge also seed the breadth-first
-    /// growth (from the others it would reach nothing: every core pixel has its region).
+    /// A new region (numbered from `count + 1`) for each set of core pixels; the core pixels
+    /// that touch a band pixel across a joinable edge also seed the breadth-first growth
+    /// (from the others it would reach nothing: every core pixel has its region). The band
+    /// pixels are listed on the way, in raster order, with their columns.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn number(
+    fn number_core(
         &mut self,
-        pass: Pass,
         w: usize,
         h: usize,
         rect: Rect,
@@ -189,30 +139,63 @@ impl Regions {
         let band = |j: usize| class[j] != NONE && class[j] != CORE;
         for (v, row) in (rect.r0..).zip(rect_rows(rect, w)) {
             for i in row {
-                if !pass.member(class, &self.label, i) {
-                    if pass == Pass::Core && band(i) {
-                        self.band.push((i as u32, (i - v * w) as u32));
+                let u = i - v * w;
+                if class[i] != CORE {
+                    if band(i) {
+                        self.band.push((i as u32, u as u32));
                     }
                     continue;
                 }
-                let u = i - v * w;
                 let r = find(&mut self.parent, i as u32) as usize;
                 if self.root_label[r] == 0 {
                     *count += 1;
                     self.root_label[r] = *count;
                 }
                 self.label[i] = self.root_label[r];
-                if pass == Pass::Core {
-                    let e = edges[i];
-                    if (u + 1 < w && e & JOIN_RIGHT != 0 && band(i + 1))
-                        || (v + 1 < h && e & JOIN_DOWN != 0 && band(i + w))
-                        || (u > 0 && edges[i - 1] & JOIN_RIGHT != 0 && band(i - 1))
-                        || (v > 0 && edges[i - w] & JOIN_DOWN != 0 && band(i - w))
-                    {
-                        self.queue.push(i as u32);
-                    }
+                let e = edges[i];
+                if (u + 1 < w && e & JOIN_RIGHT != 0 && band(i + 1))
+                    || (v + 1 < h && e & JOIN_DOWN != 0 && band(i + w))
+                    || (u > 0 && edges[i - 1] & JOIN_RIGHT != 0 && band(i - 1))
+                    || (v > 0 && edges[i - w] & JOIN_DOWN != 0 && band(i - w))
+                {
+                    self.queue.push(i as u32);
                 }
             }
+        }
+    }
+
+    /// Union-find over the joinable neighbours that are both unreached band pixels, looked
+    /// for among the listed band pixels (every unreached pixel is one), in raster order.
+    fn join_unreached(&mut self, w: usize, class: &[u8], edges: &[u8]) {
+        let n = self.label.len();
+        for &(i, u) in &self.band {
+            let (i, u) = (i as usize, u as usize);
+            if !unreached(class, &self.label, i) {
+                continue;
+            }
+            let e = edges[i];
+            if u + 1 < w && e & JOIN_RIGHT != 0 && unreached(class, &self.label, i + 1) {
+                union(&mut self.parent, i as u32, i as u32 + 1);
+            }
+            if i + w < n && e & JOIN_DOWN != 0 && unreached(class, &self.label, i + w) {
+                union(&mut self.parent, i as u32, (i + w) as u32);
+            }
+        }
+    }
+
+    /// A new region (numbered on from `count`) for each set of unreached band pixels.
+    fn number_unreached(&mut self, class: &[u8], count: &mut u32) {
+        for k in 0..self.band.len() {
+            let i = self.band[k].0 as usize;
+            if !unreached(class, &self.label, i) {
+                continue;
+            }
+            let r = find(&mut self.parent, i as u32) as usize;
+            if self.root_label[r] == 0 {
+                *count += 1;
+                self.root_label[r] = *count;
+            }
+            self.label[i] = self.root_label[r];
         }
     }
 
@@ -313,11 +296,11 @@ impl Regions {
             }
         }
         // 1. core pixels: union-find over joinable core neighbours
-        self.join(Pass::Core, w, h, rect, class, edges);
+        self.join_core(w, h, rect, class, edges);
         let mut count = 0u32;
         self.queue.clear();
         self.band.clear();
-        self.number(Pass::Core, w, h, rect, class, edges, &mut count);
+        self.number_core(w, h, rect, class, edges, &mut count);
         // 2. band pixels to the nearest region, breadth first from all regions at once
         let mut head = 0;
         while head < self.queue.len() {
