@@ -130,6 +130,12 @@ pub fn assemble<S: Pixels>(
                     // kept (the box's or the plane's boundary may cross the cell)
                     let idx = &mut clusters[cell.label as usize - 1].indices;
                     let on = |p: &[f32; 3]| (p[2] - cell.z0).abs() < cell.t && kept(p);
+                    let mut us = us;
+                    if v == gv * s {
+                        // the cell's working pixel is a candidate of the region: no test
+                        idx.push((row + u0) as u32);
+                        us.start += 1;
+                    }
                     for u in us {
                         let joins = if finite_box {
                             on(&src.probe(u, v))
