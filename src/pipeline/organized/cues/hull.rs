@@ -4,11 +4,42 @@
 /// The convex hull (counter-clockwise, pixel corners) of a pixel set given as its per-row
 /// extents (v, first u, last u).
 pub fn hull(rows: &[(i64, i64, i64)]) -> Vec<(i64, i64)> {
-    let mut pts: Vec<(i64, i64)> = Vec::with_capacity(4 * rows.len());
+    // Each row's pixels span the corners u0..=u1+1 on the lines v and v + 1. On one line only
+    // the leftmost and rightmost corners can be vertices (the others lie between them), and
+    // with the rows in ascending order the lines come in ascending order too: the corners,
+    // taken as (v, u), arrive sorted, and the monotone chain needs no sort.
+    let mut lines: Vec<(i64, i64, i64)> = Vec::with_capacity(2 * rows.len());
     for &(v, u0, u1) in rows {
-        pts.extend([(u0, v), (u1 + 1, v), (u0, v + 1), (u1 + 1, v + 1)]);
+        for y in [v, v + 1] {
+            match lines.last_mut() {
+                Some(l) if l.0 == y => {
+                    l.1 = l.1.min(u0);
+                    l.2 = l.2.max(u1 + 1);
+                }
+                _ => lines.push((y, u0, u1 + 1)),
+            }
+        }
     }
-    hull_of(pts)
+    if rows.windows(2).any(|w| w[1].0 <= w[0].0) {
+        // not in ascending order (never from `rows`): sort the corners instead
+        let mut pts: Vec<(i64, i64)> = Vec::with_capacity(4 * rows.len());
+        for &(v, u0, u1) in rows {
+            pts.extend([(u0, v), (u1 + 1, v), (u0, v + 1), (u1 + 1, v + 1)]);
+        }
+        return hull_of(pts);
+    }
+    let mut swapped: Vec<(i64, i64)> = Vec::with_capacity(2 * lines.len());
+    for &(y, a, b) in &lines {
+        swapped.push((y, a));
+        if b != a {
+            swapped.push((y, b));
+        }
+    }
+    // the hull of the mirrored points, mirrored back: the same vertices, turning the other
+    // way, so reversed to stay counter-clockwise
+    let mut h = monotone_chain(&swapped);
+    h.reverse();
+    h.iter().map(|&(y, x)| (x, y)).collect()
 }
 
 /// The convex hull of two hulls together (the hull of the union of two pixel sets).
@@ -20,8 +51,13 @@ pub fn joined(a: &[(i64, i64)], b: &[(i64, i64)]) -> Vec<(i64, i64)> {
 fn hull_of(mut pts: Vec<(i64, i64)>) -> Vec<(i64, i64)> {
     pts.sort_unstable();
     pts.dedup();
+    monotone_chain(&pts)
+}
+
+/// The convex hull of points sorted and without repeats (Andrew's monotone chain).
+fn monotone_chain(pts: &[(i64, i64)]) -> Vec<(i64, i64)> {
     if pts.len() < 3 {
-        return pts;
+        return pts.to_vec();
     }
     let cross = |o: (i64, i64), a: (i64, i64), b: (i64, i64)| {
         (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
@@ -111,15 +147,17 @@ pub fn span(poly: &[(i64, i64)], v: i64) -> Option<(f64, f64)> {
 /// The per-row extents of the pixels `px` (indices, ascending) of an image `gw` wide.
 pub fn rows(px: &[u32], gw: usize) -> Vec<(i64, i64, i64)> {
     let mut rows: Vec<(i64, i64, i64)> = Vec::new();
-    for &i in px {
-        let (u, v) = ((i as usize % gw) as i64, (i as usize / gw) as i64);
-        match rows.last_mut() {
-            Some(r) if r.0 == v => {
-                r.1 = r.1.min(u);
-                r.2 = r.2.max(u);
-            }
-            _ => rows.push((v, u, u)),
-        }
+    // ascending indices: a row's pixels come together, its first is its leftmost and its
+    // last its rightmost, so the row's end is found by bisection
+    let gw = gw.max(1);
+    let mut k = 0;
+    while k < px.len() {
+        let v = px[k] as usize / gw;
+        let (start, end) = (v * gw, (v + 1) * gw);
+        let first = px[k] as usize;
+        k += px[k..].partition_point(|&i| (i as usize) < end);
+        let last = px[k - 1] as usize;
+        rows.push((v as i64, (first - start) as i64, (last - start) as i64));
     }
     rows
 }
@@ -168,5 +206,48 @@ mod tests {
         let j = joined(&hull(&rows(&rect, gw)), &h);
         assert!((area(&j) - area(&hull(&rows(&both, gw)))).abs() < 1e-9);
         assert_eq!(area(&hull(&[])), 0.0);
+    }
+
+    /// The hull of a pixel set from its rows (no sort) has the vertices, area and turning of
+    /// the hull of all its pixels' corners sorted.
+    #[test]
+    fn the_hull_from_rows_is_the_hull_of_every_pixel_corner() {
+        let gw = 40usize;
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for trial in 0..300 {
+            let density = 1 + trial % 7;
+            let px: Vec<u32> = (0..gw * 30)
+                .filter(|_| next() % 8 < density as u64)
+                .map(|i| i as u32)
+                .take(1 + trial * 3)
+                .collect();
+            let mut corners = Vec::new();
+            for &i in &px {
+                let (u, v) = ((i as usize % gw) as i64, (i as usize / gw) as i64);
+                corners.extend([(u, v), (u + 1, v), (u, v + 1), (u + 1, v + 1)]);
+            }
+            let want = hull_of(corners);
+            let got = hull(&rows(&px, gw));
+            let (mut a, mut b) = (want.clone(), got.clone());
+            a.sort_unstable();
+            b.sort_unstable();
+            assert_eq!(a, b, "trial {trial}");
+            assert_eq!(area(&got), area(&want));
+            // counter-clockwise: every turn is to the same side as the sorted hull's
+            let turn = |h: &[(i64, i64)]| {
+                let n = h.len();
+                (0..n).all(|k| {
+                    let (o, p, q) = (h[k], h[(k + 1) % n], h[(k + 2) % n]);
+                    (p.0 - o.0) * (q.1 - o.1) - (p.1 - o.1) * (q.0 - o.0) > 0
+                })
+            };
+            assert!(turn(&want) && turn(&got), "trial {trial}: {got:?}");
+        }
     }
 }
