@@ -49,7 +49,8 @@ pub struct Regions {
     /// Pixels of region k at index k - 1.
     pub sizes: Vec<u32>,
     parent: Vec<u32>,
-    queue: Vec<u32>,
+    /// The breadth-first growth's pixels with their columns (no division a pixel).
+    queue: Vec<(u32, u32)>,
     /// The band pixels (neither core nor outside) of the rectangle in raster order, with
     /// their columns: the unreached ones are found among them, not in the whole rectangle.
     band: Vec<(u32, u32)>,
@@ -158,7 +159,7 @@ impl Regions {
                     || (u > 0 && edges[i - 1] & JOIN_RIGHT != 0 && band(i - 1))
                     || (v > 0 && edges[i - w] & JOIN_DOWN != 0 && band(i - w))
                 {
-                    self.queue.push(i as u32);
+                    self.queue.push((i as u32, u as u32));
                 }
             }
         }
@@ -304,28 +305,28 @@ impl Regions {
         // 2. band pixels to the nearest region, breadth first from all regions at once
         let mut head = 0;
         while head < self.queue.len() {
-            let i = self.queue[head] as usize;
+            let (i, u) = self.queue[head];
+            let (i, u) = (i as usize, u as usize);
             head += 1;
             let l = self.label[i];
-            let (u, v) = (i % w, i / w);
             let e = edges[i];
-            let visit = |j: usize, label: &mut Vec<u32>, queue: &mut Vec<u32>| {
+            let visit = |j: usize, uj: usize, label: &mut Vec<u32>, queue: &mut Vec<(u32, u32)>| {
                 if class[j] != NONE && label[j] == 0 {
                     label[j] = l;
-                    queue.push(j as u32);
+                    queue.push((j as u32, uj as u32));
                 }
             };
             if u + 1 < w && e & JOIN_RIGHT != 0 {
-                visit(i + 1, &mut self.label, &mut self.queue);
+                visit(i + 1, u + 1, &mut self.label, &mut self.queue);
             }
-            if v + 1 < h && e & JOIN_DOWN != 0 {
-                visit(i + w, &mut self.label, &mut self.queue);
+            if i + w < n && e & JOIN_DOWN != 0 {
+                visit(i + w, u, &mut self.label, &mut self.queue);
             }
             if u > 0 && edges[i - 1] & JOIN_RIGHT != 0 {
-                visit(i - 1, &mut self.label, &mut self.queue);
+                visit(i - 1, u - 1, &mut self.label, &mut self.queue);
             }
-            if v > 0 && edges[i - w] & JOIN_DOWN != 0 {
-                visit(i - w, &mut self.label, &mut self.queue);
+            if i >= w && edges[i - w] & JOIN_DOWN != 0 {
+                visit(i - w, u, &mut self.label, &mut self.queue);
             }
         }
         // 3. band pixels no region reached: their own regions
