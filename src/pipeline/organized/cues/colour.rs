@@ -98,12 +98,19 @@ fn two_parts(f: &Frame<'_>, px: &[u32], min: usize) -> Option<Vec<bool>> {
     let mut centre = [c0, c1];
     let mut var = [0f32; 2];
     let mut cnt = [0f32; 2];
+    // the groups of the last pass: when a pass gives the same groups as the one before, its
+    // sums are the same, so are the centres it makes, and every later pass repeats it (the
+    // result of all the passes, reached sooner)
+    let mut groups = vec![2u8; sample.len()];
     for it in 0..=ITERATIONS {
         let mut sum = [[0f32; 3]; 2];
         var = [0.0; 2];
         cnt = [0.0; 2];
-        for c in &sample {
+        let mut changed = false;
+        for (c, last) in sample.iter().zip(groups.iter_mut()) {
             let g = (dist2(centre[1], *c) < dist2(centre[0], *c)) as usize;
+            changed |= *last != g as u8;
+            *last = g as u8;
             cnt[g] += 1.0;
             var[g] += dist2(centre[g], *c);
             for ch in 0..3 {
@@ -112,6 +119,9 @@ fn two_parts(f: &Frame<'_>, px: &[u32], min: usize) -> Option<Vec<bool>> {
         }
         if cnt[0] == 0.0 || cnt[1] == 0.0 {
             return None;
+        }
+        if !changed {
+            break;
         }
         if it < ITERATIONS {
             for g in 0..2 {
