@@ -125,23 +125,40 @@ impl Edges {
     }
 
     /// Mark (in `need`) the normals the crease test reads: `k` pixels left, right, above and
-    /// below each candidate; `want` is the rectangle they lie in (cleared first).
+    /// below each candidate (both of a pair, where both lie in the image); `want` is the
+    /// rectangle they lie in (every pixel of it set or cleared). Row by row, the candidates
+    /// of the rows `k` above and below and of this row shifted by `k` either way, or-ed
+    /// together (no per-candidate stores).
     pub fn mark_needed(&mut self, img: &WorkImage, want: Rect, k: usize) {
         let (gw, gh) = (img.gw, img.gh);
+        let flag = &img.flag;
+        let cand = |row: usize, a: usize, b: usize| &flag[row * gw + a..row * gw + b];
         for v in want.r0..want.r1 {
-            self.need[v * gw + want.c0..v * gw + want.c1].fill(0);
+            let (c0, c1) = (want.c0, want.c1);
+            let out = &mut self.need[v * gw + c0..v * gw + c1];
+            out.fill(0);
+            // a candidate k rows below (its pair k rows further must be in the image) or
+            // above (k rows beyond it too)
+            if v + 2 * k < gh {
+                for (o, &f) in out.iter_mut().zip(cand(v + k, c0, c1)) {
+                    *o |= f & ABOVE;
+                }
+            }
+            if v >= 2 * k {
+                for (o, &f) in out.iter_mut().zip(cand(v - k, c0, c1)) {
+                    *o |= f & ABOVE;
+                }
+            }
+            // a candidate k columns to the right (u + 2k inside the row) or left (u >= 2k)
+            let hi = c1.min(gw.saturating_sub(2 * k)).max(c0);
+            for (o, &f) in out[..hi - c0].iter_mut().zip(cand(v, c0 + k, hi + k)) {
+                *o |= f & ABOVE;
+            }
+            let lo = c0.max(2 * k).min(c1);
+            for (o, &f) in out[lo - c0..].iter_mut().zip(cand(v, lo - k, c1 - k)) {
+                *o |= f & ABOVE;
+            }
         }
-        let need = &mut self.need;
-        img.for_each_candidate(|i, gu, gv| {
-            if gu >= k && gu + k < gw {
-                need[i - k] = 1;
-                need[i + k] = 1;
-            }
-            if gv >= k && gv + k < gh {
-                need[i - k * gw] = 1;
-                need[i + k * gw] = 1;
-            }
-        });
     }
 
     /// Core, crease or unknown for every candidate.
@@ -155,7 +172,7 @@ impl Edges {
             self.class[gv * gw + wk.c0..gv * gw + wk.c1].fill(NONE);
         }
         let (edges, class, side) = (&self.edges, &mut self.class, &mut self.side);
-        // the walk written out: through for_each_candidate's closure it cost 10 % more
+        // the walk written out: through a per-candidate closure it cost 10 % more
         let bb = img.bbox;
         for gv in bb.r0..bb.r1 {
             for gu in bb.c0..bb.c1 {

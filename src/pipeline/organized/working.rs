@@ -65,20 +65,6 @@ impl WorkImage {
         self.flag[i] & ABOVE != 0
     }
 
-    /// `f(i, gu, gv)` for every candidate `i` = (gu, gv), in raster order.
-    #[inline(always)]
-    pub fn for_each_candidate(&self, mut f: impl FnMut(usize, usize, usize)) {
-        let bb = self.bbox;
-        for gv in bb.r0..bb.r1 {
-            for gu in bb.c0..bb.c1 {
-                let i = gv * self.gw + gu;
-                if self.candidate(i) {
-                    f(i, gu, gv);
-                }
-            }
-        }
-    }
-
     /// Fill `finder` with the cropped valid pixels on a sparse grid.
     pub fn sample_support<S: Pixels>(src: S, cfg: &SegmentConfig, finder: &mut SupportFinder) {
         let (w, h) = src.size();
