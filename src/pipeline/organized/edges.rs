@@ -31,6 +31,8 @@ pub struct Edges {
     pub side: Vec<u32>,
     /// The rectangle the edges were marked in (the candidates' box plus the normals' reach).
     pub work: Rect,
+    /// One row's steps too large for the plain test (bit 1 right, bit 2 down).
+    pending: Vec<u8>,
 }
 
 impl Edges {
@@ -45,7 +47,142 @@ impl Edges {
 
     /// Depth continuity and joinability of every pixel of `work` with its right and lower
     /// neighbours, and the normals' bad mask.
+    ///
+    /// Row by row: first the plain test (both valid, the step below the one-surface jump) for
+    /// every pixel at once, in passes without branches; then, only where both were valid and
+    /// the step too large, the slope-predicted continuity of a surface seen at a grazing
+    /// angle; then, with `colour_edge` on, the joins across a colour edge taken back.
     pub fn mark(&mut self, img: &WorkImage, work: Rect, o: &OrganizedConfig) {
+        self.work = work;
+        let (gw, gh) = (img.gw, img.gh);
+        let (flag, z) = (&img.flag, &img.z);
+        if work.is_empty() {
+            return;
+        }
+        let colour = o.colour_edge > 0.0;
+        let c2 = o.colour_edge * o.colour_edge;
+        let similar = |a: [u8; 3], b: [u8; 3]| {
+            let d: f32 = (0..3)
+                .map(|k| {
+                    let e = a[k] as f32 - b[k] as f32;
+                    e * e
+                })
+                .sum();
+            d <= c2
+        };
+        // the slope rule for valid neighbours `i`, `j = i + step` (depths `zi`, `zj`) whose
+        // step exceeds `t`: SLOPE_RUN pixels before `i` and after `j` (inside the image)
+        // predict it within the noise plus one working pixel of lateral uncertainty
+        let sloped = |zi: f32, zj: f32, i: usize, j: usize, step: usize, t: f32| {
+            let (a, b) = (i - SLOPE_RUN * step, j + SLOPE_RUN * step);
+            flag[a] & flag[b] & VALID != 0 && {
+                let dz = zj - zi;
+                let ga = (zi - z[a]) / SLOPE_RUN as f32;
+                let gb = (z[b] - zj) / SLOPE_RUN as f32;
+                (dz - ga).abs() < t + ga.abs() && (dz - gb).abs() < t + gb.abs()
+            }
+        };
+        let (c0, c1) = (work.c0, work.c1);
+        let n = c1 - c0;
+        // pixels of the row with a right neighbour (the image's last column has none)
+        let nr = if c1 == gw { n - 1 } else { n };
+        reset(&mut self.pending, n, 0);
+        let (edges, bads, pending) = (&mut self.edges, &mut self.bad, &mut self.pending);
+        for gv in work.r0..work.r1 {
+            let row = gv * gw;
+            let down = gv + 1 < gh;
+            let e_row = &mut edges[row + c0..row + c1];
+            let b_row = &mut bads[row + c0..row + c1];
+            let (f0, z0) = (&flag[row + c0..row + c1], &z[row + c0..row + c1]);
+            // right: continuity and joins of pixel k with k + 1; too large a step between
+            // two valid pixels is pending (bit 1)
+            e_row.fill(0);
+            pending.fill(0);
+            {
+                let (f1, z1) = (&flag[row + c0 + 1..][..nr], &z[row + c0 + 1..][..nr]);
+                for k in 0..nr {
+                    let (fi, fj, zi, zj) = (f0[k], f1[k], z0[k], z1[k]);
+                    let both = fi & fj & VALID != 0;
+                    let t = jump(o, zi.abs().max(zj.abs()));
+                    let near = (zj - zi).abs() < t;
+                    let cont = both & near;
+                    let join = cont & (fi & fj & ABOVE != 0);
+                    e_row[k] = (cont as u8 * CONT_RIGHT) | (join as u8 * JOIN_RIGHT);
+                    pending[k] = (both & !near) as u8;
+                }
+            }
+            // down: pixel k with the one below (none on the image's last row); pending bit 2
+            if down {
+                let next = row + gw;
+                let (f1, z1) = (&flag[next + c0..next + c1], &z[next + c0..next + c1]);
+                for k in 0..n {
+                    let (fi, fj, zi, zj) = (f0[k], f1[k], z0[k], z1[k]);
+                    let both = fi & fj & VALID != 0;
+                    let t = jump(o, zi.abs().max(zj.abs()));
+                    let near = (zj - zi).abs() < t;
+                    let cont = both & near;
+                    let join = cont & (fi & fj & ABOVE != 0);
+                    e_row[k] |= (cont as u8 * CONT_DOWN) | (join as u8 * JOIN_DOWN);
+                    pending[k] |= ((both & !near) as u8) << 1;
+                }
+            }
+            // the pending steps: continuous after all on a steep surface, or a discontinuity
+            let slope_v = gv >= SLOPE_RUN && gv + 1 + SLOPE_RUN < gh;
+            for k in 0..n {
+                let p = pending[k];
+                if p == 0 {
+                    b_row[k] = 0;
+                    continue;
+                }
+                let (gu, i) = (c0 + k, row + c0 + k);
+                let zi = z[i];
+                let mut bad = 0u8;
+                if p & 1 != 0 {
+                    let zj = z[i + 1];
+                    let t = jump(o, zi.abs().max(zj.abs()));
+                    let slope = gu >= SLOPE_RUN && gu + 1 + SLOPE_RUN < gw;
+                    if slope && sloped(zi, zj, i, i + 1, 1, t) {
+                        e_row[k] |= CONT_RIGHT;
+                        if flag[i] & flag[i + 1] & ABOVE != 0 {
+                            e_row[k] |= JOIN_RIGHT;
+                        }
+                    } else {
+                        bad = 1;
+                    }
+                }
+                if p & 2 != 0 {
+                    let zj = z[i + gw];
+                    let t = jump(o, zi.abs().max(zj.abs()));
+                    if slope_v && sloped(zi, zj, i, i + gw, gw, t) {
+                        e_row[k] |= CONT_DOWN;
+                        if flag[i] & flag[i + gw] & ABOVE != 0 {
+                            e_row[k] |= JOIN_DOWN;
+                        }
+                    } else {
+                        bad = 1;
+                    }
+                }
+                b_row[k] = bad;
+            }
+            // joins across a colour edge taken back
+            if colour {
+                for (k, e) in e_row.iter_mut().enumerate() {
+                    let i = row + c0 + k;
+                    if *e & JOIN_RIGHT != 0 && !similar(img.rgb[i], img.rgb[i + 1]) {
+                        *e &= !JOIN_RIGHT;
+                    }
+                    if *e & JOIN_DOWN != 0 && !similar(img.rgb[i], img.rgb[i + gw]) {
+                        *e &= !JOIN_DOWN;
+                    }
+                }
+            }
+        }
+    }
+
+    /// [`Edges::mark`] pixel by pixel, as it was first written: the reference its row-wise
+    /// form is tested against.
+    #[cfg(test)]
+    fn mark_reference(&mut self, img: &WorkImage, work: Rect, o: &OrganizedConfig) {
         self.work = work;
         let (gw, gh) = (img.gw, img.gh);
         let (flag, z) = (&img.flag, &img.z);
@@ -234,4 +371,122 @@ fn crease(img: &WorkImage, nm: &Normals, cos_t: f32, a: usize, b: usize) -> Opti
         return Some(false);
     }
     Some(dot(sub(na, nb), sub(img.point(b), img.point(a))) > 0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::organized::working::CROP;
+
+    /// A working image `gw` × `gh` of depth steps, grazing slopes, holes and colours, from a
+    /// seeded generator.
+    fn image(gw: usize, gh: usize, seed: u64) -> WorkImage {
+        let mut state = seed | 1;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut img = WorkImage {
+            gw,
+            gh,
+            ..Default::default()
+        };
+        let n = gw * gh;
+        img.z = vec![0.0; n];
+        img.flag = vec![0; n];
+        img.rgb = vec![[0; 3]; n];
+        img.x = vec![0.0; n];
+        img.y = vec![0.0; n];
+        let mut z = 0.8f32;
+        // runs of 4 to 11 pixels of one slope (flat, steep, very steep), a step between some
+        let (mut left, mut slope) = (0u64, 0.0f32);
+        for i in 0..n {
+            if left == 0 {
+                left = 4 + next() % 8;
+                slope = [0.0, 0.001, 0.012, 0.02, -0.015][(next() % 5) as usize];
+                if next() % 3 == 0 {
+                    z += 0.05 - (next() % 2) as f32 * 0.09;
+                }
+            }
+            left -= 1;
+            z += slope + (next() % 3) as f32 * 0.0005;
+            z = z.clamp(0.4, 1.4);
+            let hole = next() % 25 == 0;
+            img.z[i] = if hole { 0.0 } else { z };
+            img.flag[i] = if hole {
+                0
+            } else if next() % 4 == 0 {
+                VALID | CROP
+            } else {
+                VALID | CROP | ABOVE
+            };
+            let c = (next() % 256) as u8;
+            img.rgb[i] = [c, c / 2, 255 - c];
+        }
+        img
+    }
+
+    #[test]
+    fn row_wise_marking_is_the_pixel_by_pixel_rule_bit_for_bit() {
+        for (seed, colour) in [(1u64, 0.0f32), (7, 0.0), (99, 60.0), (12345, 0.0)] {
+            let (gw, gh) = (37, 23);
+            let img = image(gw, gh, seed);
+            let o = OrganizedConfig {
+                colour_edge: colour,
+                ..Default::default()
+            };
+            for work in [
+                Rect {
+                    c0: 0,
+                    c1: gw,
+                    r0: 0,
+                    r1: gh,
+                },
+                Rect {
+                    c0: 3,
+                    c1: 30,
+                    r0: 2,
+                    r1: 20,
+                },
+                Rect {
+                    c0: 10,
+                    c1: gw,
+                    r0: 5,
+                    r1: gh,
+                },
+                Rect {
+                    c0: 4,
+                    c1: 5,
+                    r0: 0,
+                    r1: 1,
+                },
+            ] {
+                let (mut a, mut b) = (Edges::default(), Edges::default());
+                a.resize(gw * gh);
+                b.resize(gw * gh);
+                a.mark(&img, work, &o);
+                b.mark_reference(&img, work, &o);
+                assert_eq!(a.edges, b.edges, "seed {seed}, {work:?}");
+                assert_eq!(a.bad, b.bad, "seed {seed}, {work:?}");
+                let cont = a.edges.iter().filter(|&&e| e & CONT_RIGHT != 0).count();
+                let steps = a.bad.iter().filter(|&&x| x != 0).count();
+                let sloped = (0..gw * gh)
+                    .filter(|&i| {
+                        a.edges[i] & CONT_RIGHT != 0
+                            && (img.z[i + 1] - img.z[i]).abs()
+                                >= jump(&o, img.z[i].abs().max(img.z[i + 1].abs()))
+                    })
+                    .count();
+                if work.c1 - work.c0 > 20 {
+                    // the image holds every case the rule tells apart
+                    assert!(
+                        cont > 0 && steps > 0 && sloped > 0,
+                        "{cont} {steps} {sloped}"
+                    );
+                }
+            }
+        }
+    }
 }
