@@ -104,7 +104,19 @@ impl Regions {
     /// Union-find over the joinable neighbours that are both core pixels.
     #[inline(always)]
     fn join_core(&mut self, w: usize, h: usize, rect: Rect, class: &[u8], edges: &[u8]) {
+        // a row's sets are made before the row above joins down into it
+        let init = |parent: &mut [u32], root_label: &mut [u32], v: usize| {
+            let row = v * w + rect.c0..v * w + rect.c1;
+            for (i, p) in row.clone().zip(&mut parent[row.clone()]) {
+                *p = i as u32;
+            }
+            root_label[row].fill(0);
+        };
+        init(&mut self.parent, &mut self.root_label, rect.r0);
         for v in rect.r0..rect.r1 {
+            if v + 1 < rect.r1 {
+                init(&mut self.parent, &mut self.root_label, v + 1);
+            }
             let row = v * w;
             for u in rect.c0..rect.c1 {
                 let i = row + u;
@@ -289,14 +301,8 @@ impl Regions {
         if n == 0 || rect.is_empty() {
             return;
         }
-        // every pixel of the rectangle its own set, no labels
-        for row in rect_rows(rect, w) {
-            for i in row {
-                self.parent[i] = i as u32;
-                self.root_label[i] = 0;
-            }
-        }
-        // 1. core pixels: union-find over joinable core neighbours
+        // 1. core pixels: union-find over joinable core neighbours (every pixel of the
+        // rectangle its own set, without a label, as the walk reaches its row)
         self.join_core(w, h, rect, class, edges);
         let mut count = 0u32;
         self.queue.clear();
