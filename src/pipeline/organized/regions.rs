@@ -101,35 +101,41 @@ fn unreached(class: &[u8], label: &[u32], i: usize) -> bool {
 }
 
 impl Regions {
-    /// Union-find over the joinable neighbours that are both core pixels.
+    /// Union-find over the joinable neighbours that are both core pixels, every pixel of the
+    /// rectangle made its own set (without a label) as the walk reaches it. The walk looks
+    /// back: a core pixel joined to its left neighbour joins that neighbour's set, whose root
+    /// the walk has just found (no search), and then the set of the pixel above.
     #[inline(always)]
-    fn join_core(&mut self, w: usize, h: usize, rect: Rect, class: &[u8], edges: &[u8]) {
-        // a row's sets are made before the row above joins down into it
-        let init = |parent: &mut [u32], root_label: &mut [u32], v: usize| {
-            let row = v * w + rect.c0..v * w + rect.c1;
-            for (i, p) in row.clone().zip(&mut parent[row.clone()]) {
-                *p = i as u32;
-            }
-            root_label[row].fill(0);
-        };
-        init(&mut self.parent, &mut self.root_label, rect.r0);
+    fn join_core(&mut self, w: usize, rect: Rect, class: &[u8], edges: &[u8]) {
+        let parent = &mut self.parent;
         for v in rect.r0..rect.r1 {
-            if v + 1 < rect.r1 {
-                init(&mut self.parent, &mut self.root_label, v + 1);
-            }
             let row = v * w;
+            self.root_label[row + rect.c0..row + rect.c1].fill(0);
+            // the root of the left neighbour's set, when it is a core pixel
+            let mut left = u32::MAX;
             for u in rect.c0..rect.c1 {
                 let i = row + u;
                 if class[i] != CORE {
+                    parent[i] = i as u32;
+                    left = u32::MAX;
                     continue;
                 }
-                let e = edges[i];
-                if u + 1 < w && e & JOIN_RIGHT != 0 && class[i + 1] == CORE {
-                    union(&mut self.parent, i as u32, i as u32 + 1);
+                // (a pixel outside the rectangle is never core)
+                let mut r = if left != u32::MAX && edges[i - 1] & JOIN_RIGHT != 0 {
+                    left
+                } else {
+                    i as u32
+                };
+                parent[i] = r;
+                if v > rect.r0 && edges[i - w] & JOIN_DOWN != 0 && class[i - w] == CORE {
+                    let up = find(parent, (i - w) as u32);
+                    if up != r {
+                        let (lo, hi) = if up < r { (up, r) } else { (r, up) };
+                        parent[hi as usize] = lo;
+                        r = lo;
+                    }
                 }
-                if v + 1 < h && e & JOIN_DOWN != 0 && class[i + w] == CORE {
-                    union(&mut self.parent, i as u32, (i + w) as u32);
-                }
+                left = r;
             }
         }
     }
@@ -303,7 +309,7 @@ impl Regions {
         }
         // 1. core pixels: union-find over joinable core neighbours (every pixel of the
         // rectangle its own set, without a label, as the walk reaches its row)
-        self.join_core(w, h, rect, class, edges);
+        self.join_core(w, rect, class, edges);
         let mut count = 0u32;
         self.queue.clear();
         self.band.clear();
@@ -550,6 +556,96 @@ impl Graph {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The core pixels' sets are the connected components of the core pixels through
+    /// joinable edges, on generated images (whatever order the walk joins them in).
+    #[test]
+    fn core_sets_are_the_joinable_components() {
+        let (w, h) = (40usize, 30usize);
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for trial in 0..50 {
+            let rect = Rect {
+                c0: 2 + trial % 5,
+                c1: w - 1 - trial % 3,
+                r0: 1 + trial % 4,
+                r1: h - trial % 2,
+            };
+            let mut class = vec![NONE; w * h];
+            let mut edges = vec![0u8; w * h];
+            for v in rect.r0..rect.r1 {
+                for u in rect.c0..rect.c1 {
+                    let i = v * w + u;
+                    class[i] = if next() % 5 == 0 { UNKNOWN } else { CORE };
+                    edges[i] = (next() % 4) as u8 * JOIN_RIGHT;
+                }
+            }
+            let mut r = Regions::default();
+            reset(&mut r.parent, w * h, 0);
+            reset(&mut r.root_label, w * h, 1);
+            r.join_core(w, rect, &class, &edges);
+            // components by flood fill
+            let mut comp = vec![usize::MAX; w * h];
+            let core = |i: usize| class[i] == CORE;
+            for s in 0..w * h {
+                if !core(s) || comp[s] != usize::MAX {
+                    continue;
+                }
+                comp[s] = s;
+                let mut stack = vec![s];
+                while let Some(i) = stack.pop() {
+                    let mut nb = Vec::new();
+                    if i % w + 1 < w && edges[i] & JOIN_RIGHT != 0 {
+                        nb.push(i + 1);
+                    }
+                    if i + w < w * h && edges[i] & JOIN_DOWN != 0 {
+                        nb.push(i + w);
+                    }
+                    if i % w > 0 && edges[i - 1] & JOIN_RIGHT != 0 {
+                        nb.push(i - 1);
+                    }
+                    if i >= w && edges[i - w] & JOIN_DOWN != 0 {
+                        nb.push(i - w);
+                    }
+                    for j in nb {
+                        if core(j) && comp[j] == usize::MAX {
+                            comp[j] = s;
+                            stack.push(j);
+                        }
+                    }
+                }
+            }
+            let cores: Vec<usize> = (0..w * h).filter(|&i| core(i)).collect();
+            let roots: Vec<u32> = cores
+                .iter()
+                .map(|&i| find(&mut r.parent, i as u32))
+                .collect();
+            for (a, &i) in cores.iter().enumerate().step_by(7) {
+                for (b, &j) in cores.iter().enumerate() {
+                    assert_eq!(
+                        roots[a] == roots[b],
+                        comp[i] == comp[j],
+                        "trial {trial}: {i} {j}"
+                    );
+                }
+            }
+            // every pixel of the rectangle has its set and no label yet
+            for v in rect.r0..rect.r1 {
+                for u in rect.c0..rect.c1 {
+                    let i = v * w + u;
+                    assert_eq!(r.root_label[i], 0);
+                    if !core(i) {
+                        assert_eq!(r.parent[i], i as u32);
+                    }
+                }
+            }
+        }
+    }
 
     fn whole(w: usize, h: usize) -> Rect {
         Rect {
