@@ -287,13 +287,18 @@ impl Edges {
                 }
             }
             // a candidate k columns to the right (u + 2k inside the row) or left (u >= 2k)
-            let hi = c1.min(gw.saturating_sub(2 * k)).max(c0);
-            for (o, &f) in out[..hi - c0].iter_mut().zip(cand(v, c0 + k, hi + k)) {
-                *o |= f & ABOVE;
+            // (an image narrower than 2k + 1 has no such pairs)
+            let hi = c1.min(gw.saturating_sub(2 * k));
+            if hi > c0 {
+                for (o, &f) in out[..hi - c0].iter_mut().zip(cand(v, c0 + k, hi + k)) {
+                    *o |= f & ABOVE;
+                }
             }
-            let lo = c0.max(2 * k).min(c1);
-            for (o, &f) in out[lo - c0..].iter_mut().zip(cand(v, lo - k, c1 - k)) {
-                *o |= f & ABOVE;
+            let lo = c0.max(2 * k);
+            if lo < c1 {
+                for (o, &f) in out[lo - c0..].iter_mut().zip(cand(v, lo - k, c1 - k)) {
+                    *o |= f & ABOVE;
+                }
             }
         }
     }
@@ -426,6 +431,76 @@ mod tests {
             img.rgb[i] = [c, c / 2, 255 - c];
         }
         img
+    }
+
+    /// The normals the crease test reads, candidate by candidate (the reference).
+    fn needed_reference(img: &WorkImage, want: Rect, k: usize) -> Vec<bool> {
+        let (gw, gh) = (img.gw, img.gh);
+        let mut need = vec![false; gw * gh];
+        for v in want.r0..want.r1 {
+            for u in want.c0..want.c1 {
+                let i = v * gw + u;
+                if !img.candidate(i) {
+                    continue;
+                }
+                if u >= k && u + k < gw {
+                    need[i - k] = true;
+                    need[i + k] = true;
+                }
+                if v >= k && v + k < gh {
+                    need[i - k * gw] = true;
+                    need[i + k * gw] = true;
+                }
+            }
+        }
+        need
+    }
+
+    #[test]
+    fn the_normals_mask_is_the_candidates_pairs_on_every_image_size() {
+        for (gw, gh, seed) in [(1, 1, 3u64), (2, 3, 5), (7, 5, 9), (4, 9, 11), (37, 23, 13)] {
+            let mut img = image(gw, gh, seed);
+            // candidates only inside a box, as the working image makes them
+            let bb = Rect {
+                c0: gw / 4,
+                c1: gw - gw / 5,
+                r0: gh / 3,
+                r1: gh - gh / 4,
+            };
+            for v in 0..gh {
+                for u in 0..gw {
+                    if !(bb.c0..bb.c1).contains(&u) || !(bb.r0..bb.r1).contains(&v) {
+                        img.flag[v * gw + u] &= !ABOVE;
+                    }
+                }
+            }
+            img.bbox = bb;
+            for k in 1..=3 {
+                let want = bb.grow(k, gw, gh);
+                let mut e = Edges::default();
+                e.resize(gw * gh);
+                e.need.fill(7);
+                e.mark_needed(&img, want, k);
+                let reference = needed_reference(&img, bb, k);
+                for v in want.r0..want.r1 {
+                    for u in want.c0..want.c1 {
+                        let i = v * gw + u;
+                        assert_eq!(e.need[i] != 0, reference[i], "{gw}x{gh} k {k} ({u}, {v})");
+                    }
+                }
+                // nothing needed outside the rectangle
+                assert!((0..gw * gh).all(|i| !reference[i] || {
+                    let (u, v) = (i % gw, i / gw);
+                    (want.c0..want.c1).contains(&u) && (want.r0..want.r1).contains(&v)
+                }));
+                if gw * gh > 100 {
+                    assert!(
+                        reference.iter().any(|&x| x),
+                        "the image has candidates with pairs"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
