@@ -101,14 +101,9 @@ impl Edges {
             {
                 let (f1, z1) = (&flag[row + c0 + 1..][..nr], &z[row + c0 + 1..][..nr]);
                 for k in 0..nr {
-                    let (fi, fj, zi, zj) = (f0[k], f1[k], z0[k], z1[k]);
-                    let both = fi & fj & VALID != 0;
-                    let t = jump(o, zi.abs().max(zj.abs()));
-                    let near = (zj - zi).abs() < t;
-                    let cont = both & near;
-                    let join = cont & (fi & fj & ABOVE != 0);
+                    let (cont, join, step) = plain(o, f0[k], f1[k], z0[k], z1[k]);
                     e_row[k] = (cont as u8 * CONT_RIGHT) | (join as u8 * JOIN_RIGHT);
-                    pending[k] = (both & !near) as u8;
+                    pending[k] = step as u8;
                 }
             }
             // down: pixel k with the one below (none on the image's last row); pending bit 2
@@ -116,14 +111,9 @@ impl Edges {
                 let next = row + gw;
                 let (f1, z1) = (&flag[next + c0..next + c1], &z[next + c0..next + c1]);
                 for k in 0..n {
-                    let (fi, fj, zi, zj) = (f0[k], f1[k], z0[k], z1[k]);
-                    let both = fi & fj & VALID != 0;
-                    let t = jump(o, zi.abs().max(zj.abs()));
-                    let near = (zj - zi).abs() < t;
-                    let cont = both & near;
-                    let join = cont & (fi & fj & ABOVE != 0);
+                    let (cont, join, step) = plain(o, f0[k], f1[k], z0[k], z1[k]);
                     e_row[k] |= (cont as u8 * CONT_DOWN) | (join as u8 * JOIN_DOWN);
-                    pending[k] |= ((both & !near) as u8) << 1;
+                    pending[k] |= (step as u8) << 1;
                 }
             }
             // the pending steps: continuous after all on a steep surface, or a discontinuity
@@ -135,28 +125,22 @@ impl Edges {
                     continue;
                 }
                 let (gu, i) = (c0 + k, row + c0 + k);
-                let zi = z[i];
+                let slope_h = gu >= SLOPE_RUN && gu + 1 + SLOPE_RUN < gw;
                 let mut bad = 0u8;
-                if p & 1 != 0 {
-                    let zj = z[i + 1];
-                    let t = jump(o, zi.abs().max(zj.abs()));
-                    let slope = gu >= SLOPE_RUN && gu + 1 + SLOPE_RUN < gw;
-                    if slope && sloped(zi, zj, i, i + 1, 1, t) {
-                        e_row[k] |= CONT_RIGHT;
-                        if flag[i] & flag[i + 1] & ABOVE != 0 {
-                            e_row[k] |= JOIN_RIGHT;
-                        }
-                    } else {
-                        bad = 1;
+                for (bit, step, slope, cont, join) in [
+                    (1, 1, slope_h, CONT_RIGHT, JOIN_RIGHT),
+                    (2, gw, slope_v, CONT_DOWN, JOIN_DOWN),
+                ] {
+                    if p & bit == 0 {
+                        continue;
                     }
-                }
-                if p & 2 != 0 {
-                    let zj = z[i + gw];
+                    let j = i + step;
+                    let (zi, zj) = (z[i], z[j]);
                     let t = jump(o, zi.abs().max(zj.abs()));
-                    if slope_v && sloped(zi, zj, i, i + gw, gw, t) {
-                        e_row[k] |= CONT_DOWN;
-                        if flag[i] & flag[i + gw] & ABOVE != 0 {
-                            e_row[k] |= JOIN_DOWN;
+                    if slope && sloped(zi, zj, i, j, step, t) {
+                        e_row[k] |= cont;
+                        if flag[i] & flag[j] & ABOVE != 0 {
+                            e_row[k] |= join;
                         }
                     } else {
                         bad = 1;
@@ -361,6 +345,17 @@ impl Edges {
             }
         }
     }
+}
+
+/// The plain one-surface test of two neighbours (flags `fi`, `fj`, depths `zi`, `zj`):
+/// continuous (both valid, the step below the jump), joinable (continuous and both
+/// candidates), and a step too large between two valid pixels (for the slope rule to judge).
+#[inline(always)]
+fn plain(o: &OrganizedConfig, fi: u8, fj: u8, zi: f32, zj: f32) -> (bool, bool, bool) {
+    let both = fi & fj & VALID != 0;
+    let near = (zj - zi).abs() < jump(o, zi.abs().max(zj.abs()));
+    let cont = both & near;
+    (cont, cont & (fi & fj & ABOVE != 0), both & !near)
 }
 
 /// Some(true): a concave crease between pixels a and b (normals apart by more than the angle

@@ -2,8 +2,12 @@
 //! much of their hull they fill).
 
 /// The convex hull (counter-clockwise, pixel corners) of a pixel set given as its per-row
-/// extents (v, first u, last u).
+/// extents (v, first u, last u), rows in ascending order ([`rows`]).
 pub fn hull(rows: &[(i64, i64, i64)]) -> Vec<(i64, i64)> {
+    debug_assert!(
+        rows.windows(2).all(|w| w[0].0 < w[1].0),
+        "rows in ascending order, as `rows` gives them"
+    );
     // Each row's pixels span the corners u0..=u1+1 on the lines v and v + 1. On one line only
     // the leftmost and rightmost corners can be vertices (the others lie between them), and
     // with the rows in ascending order the lines come in ascending order too: the corners,
@@ -19,14 +23,6 @@ pub fn hull(rows: &[(i64, i64, i64)]) -> Vec<(i64, i64)> {
                 _ => lines.push((y, u0, u1 + 1)),
             }
         }
-    }
-    if rows.windows(2).any(|w| w[1].0 <= w[0].0) {
-        // not in ascending order (never from `rows`): sort the corners instead
-        let mut pts: Vec<(i64, i64)> = Vec::with_capacity(4 * rows.len());
-        for &(v, u0, u1) in rows {
-            pts.extend([(u0, v), (u1 + 1, v), (u0, v + 1), (u1 + 1, v + 1)]);
-        }
-        return hull_of(pts);
     }
     let mut swapped: Vec<(i64, i64)> = Vec::with_capacity(2 * lines.len());
     for &(y, a, b) in &lines {
