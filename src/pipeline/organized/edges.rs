@@ -377,17 +377,14 @@ fn crease(img: &WorkImage, nm: &Normals, cos_t: f32, a: usize, b: usize) -> Opti
 mod tests {
     use super::*;
     use crate::pipeline::organized::working::CROP;
+    use rand::{RngCore, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
 
     /// A working image `gw` × `gh` of depth steps, grazing slopes, holes and colours, from a
     /// seeded generator.
     fn image(gw: usize, gh: usize, seed: u64) -> WorkImage {
-        let mut state = seed | 1;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let mut next = move || rng.next_u64();
         let mut img = WorkImage {
             gw,
             gh,

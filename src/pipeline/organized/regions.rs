@@ -556,19 +556,16 @@ impl Graph {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{RngCore, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
 
     /// The core pixels' sets are the connected components of the core pixels through
     /// joinable edges, on generated images (whatever order the walk joins them in).
     #[test]
     fn core_sets_are_the_joinable_components() {
         let (w, h) = (40usize, 30usize);
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(0x9e37_79b9_7f4a_7c15u64);
+        let mut next = move || rng.next_u64();
         for trial in 0..50 {
             let rect = Rect {
                 c0: 2 + trial % 5,

@@ -167,6 +167,8 @@ pub fn concavity(px: &[u32], gw: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{RngCore, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
 
     #[test]
     fn hull_and_concavity_of_pixel_sets() {
@@ -209,13 +211,8 @@ mod tests {
     #[test]
     fn the_hull_from_rows_is_the_hull_of_every_pixel_corner() {
         let gw = 40usize;
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(0x2545_f491_4f6c_dd1du64);
+        let mut next = move || rng.next_u64();
         for trial in 0..300 {
             let density = 1 + trial % 7;
             let px: Vec<u32> = (0..gw * 30)
