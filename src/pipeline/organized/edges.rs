@@ -61,15 +61,7 @@ impl Edges {
         }
         let colour = o.colour_edge > 0.0;
         let c2 = o.colour_edge * o.colour_edge;
-        let similar = |a: [u8; 3], b: [u8; 3]| {
-            let d: f32 = (0..3)
-                .map(|k| {
-                    let e = a[k] as f32 - b[k] as f32;
-                    e * e
-                })
-                .sum();
-            d <= c2
-        };
+        let similar = |a: [u8; 3], b: [u8; 3]| similar_colour(a, b, c2);
         // the slope rule for valid neighbours `i`, `j = i + step` (depths `zi`, `zj`) whose
         // step exceeds `t`: SLOPE_RUN pixels before `i` and after `j` (inside the image)
         // predict it within the noise plus one working pixel of lateral uncertainty
@@ -172,15 +164,7 @@ impl Edges {
         let (flag, z) = (&img.flag, &img.z);
         let colour = o.colour_edge > 0.0;
         let c2 = o.colour_edge * o.colour_edge;
-        let similar = |a: [u8; 3], b: [u8; 3]| {
-            let d: f32 = (0..3)
-                .map(|k| {
-                    let e = a[k] as f32 - b[k] as f32;
-                    e * e
-                })
-                .sum();
-            d <= c2
-        };
+        let similar = |a: [u8; 3], b: [u8; 3]| similar_colour(a, b, c2);
         // one surface: a small step, or a steep surface (seen at a grazing angle) whose slope
         // on each side predicts the step, within the noise plus one working pixel of the
         // sensor's lateral uncertainty. `i` and `j = i + step` are valid neighbours; `slope`:
@@ -345,6 +329,18 @@ impl Edges {
             }
         }
     }
+}
+
+/// True when two colours lie within the colour edge's distance (`c2`: its square).
+#[inline]
+fn similar_colour(a: [u8; 3], b: [u8; 3], c2: f32) -> bool {
+    let d: f32 = (0..3)
+        .map(|k| {
+            let e = a[k] as f32 - b[k] as f32;
+            e * e
+        })
+        .sum();
+    d <= c2
 }
 
 /// The plain one-surface test of two neighbours (flags `fi`, `fj`, depths `zi`, `zj`):
