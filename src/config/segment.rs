@@ -121,6 +121,11 @@ pub struct OrganizedConfig {
     pub depth_jump_quad: f32,
     /// Surface normals average the tangents over a (2r+1)^2 window of working pixels.
     pub normal_radius: u32,
+    /// Where a pixel's window holds a depth discontinuity, take the normal of the nearest
+    /// window (shifted by up to `normal_radius`) that holds the pixel and one surface; a
+    /// candidate judged with such a normal is core only where it joins the core of a region
+    /// through such candidates. Off: unknown there (band).
+    pub shifted_normals: bool,
     /// A pixel lies on a concave crease when the normals on its two sides (each from a window
     /// that does not reach it) bend towards each other by more than this angle, degrees.
     pub crease_angle_deg: f32,
@@ -158,6 +163,9 @@ pub struct OrganizedConfig {
     /// more convex in the image than the region, is two objects side by side. Needs colour;
     /// without it the geometric rules stand.
     pub cue_colour_split: bool,
+    /// Segment-level cue: regions seen within one region's outline in the image (bounded by
+    /// it, not by the table) and not in front of it are part of it (a cup's floor).
+    pub cue_enclosed: bool,
 }
 
 impl Default for OrganizedConfig {
@@ -169,6 +177,7 @@ impl Default for OrganizedConfig {
             depth_jump_base: 0.003,
             depth_jump_quad: 0.01,
             normal_radius: 2,
+            shifted_normals: true,
             crease_angle_deg: 25.0,
             crease_boundary_fraction: 0.5,
             colour_edge: 0.0,
@@ -181,6 +190,7 @@ impl Default for OrganizedConfig {
             cue_rims: true,
             cue_handles: false,
             cue_colour_split: true,
+            cue_enclosed: true,
         }
     }
 }

@@ -255,7 +255,7 @@ impl Default for SynthConfig {
 /// Named scenes besides the default tabletop (`xtiond gen-fixture --scene NAME`): the cases
 /// where objects touch, which Euclidean clustering merges and the organized segmentation must
 /// keep apart.
-pub const SCENES: [&str; 12] = [
+pub const SCENES: [&str; 13] = [
     "table",
     "touching",
     "stacked",
@@ -268,6 +268,7 @@ pub const SCENES: [&str; 12] = [
     "side_by_side",
     "two_tone",
     "occluded",
+    "foot",
 ];
 
 /// The can of the `book` and `leaning` scenes.
@@ -451,6 +452,15 @@ impl SynthConfig {
                 let stand = upright_box("box", [0.06, 0.19, 0.14], [0.01, 0.55], RED).on(&book);
                 vec![book, stand]
             }
+            // a tall box standing at the far edge of a flat box lying on the table, touching
+            // it, and a carton in front of both that hides most of the flat box: the depth
+            // steps at the carton's outline put the concave corner between the two boxes
+            // within the normal windows near it
+            "foot" => vec![
+                upright_box("flat_box", [0.18, 0.12, 0.03], [0.0, 0.50], YELLOW),
+                upright_box("tall_box", [0.12, 0.06, 0.20], [0.0, 0.59], RED),
+                upright_box("carton", [0.07, 0.07, 0.16], [0.02, 0.42], GREEN),
+            ],
             // seventeen small objects in rows, 3-4 cm apart: a busy frame for the view's labels
             "clutter" => (0..17)
                 .map(|k| {

@@ -15,8 +15,9 @@ use xtiond::pipeline::{Segmentation, Segmenter};
 use xtiond::synth::{self, SynthConfig};
 
 /// Label images and clusters before the cues (`xtiond segment --json --label-image`, commit
-/// df43887): the scenes as `gen-fixture --frames 1` renders them, and the shared frames.
-const GOLDEN: [(&str, u64); 37] = [
+/// df43887): the scenes as `gen-fixture --frames 1` renders them, and the shared frames;
+/// `foot`, added later, recorded with every cue and the shifted normals off.
+const GOLDEN: [(&str, u64); 38] = [
     ("big_boxes", 0x76cd449734301954),
     ("book", 0x194e796d96b94082),
     ("clutter", 0x7cfcde09eb21ab8e),
@@ -37,6 +38,7 @@ const GOLDEN: [(&str, u64); 37] = [
     ("mugs", 0x11a2830712832c20),
     ("occluded", 0xcdda879a7d1f0c44),
     ("side_by_side", 0xf3f6e4ce8634e459),
+    ("foot", 0x3687db532b949e37),
     ("stacked", 0x942dbca0581c0ce1),
     ("table", 0x5cd9baea7e8a481f),
     ("test12", 0x292adaa60f5b2986),
@@ -56,22 +58,25 @@ const GOLDEN: [(&str, u64); 37] = [
     ("two_tone", 0xeeffba4164fcc079),
 ];
 
-/// The default configuration with every segment-level cue `on` or off.
+/// The default configuration with every segment-level cue `on` or off (and the shifted
+/// normals with them: off, the pixel rules are those the golden hashes were recorded with).
 fn cues(on: bool) -> SegmentConfig {
     let mut c = SegmentConfig::default();
     c.organized = xtiond::config::OrganizedConfig {
+        shifted_normals: on,
         cue_convex_folds: on,
         cue_curved_creases: on,
         cue_occluded_pieces: on,
         cue_rims: on,
         cue_handles: on,
         cue_colour_split: on,
+        cue_enclosed: on,
         ..c.organized
     };
     c
 }
 
-/// The default configuration with every segment-level cue off.
+/// The default configuration with every segment-level cue off, and the shifted normals.
 fn cues_off() -> SegmentConfig {
     cues(false)
 }
@@ -256,6 +261,98 @@ fn big_boxes_near_the_camera_and_jars_with_lids_stay_one_cluster_each_with_and_w
     }
 }
 
+/// One frame's objects (best IoU, covering clusters), under-segmented clusters and
+/// segmentation.
+type Judged = (Vec<(f64, usize)>, usize, Segmentation);
+
+/// Each of `frames` rendered frames of scene `name`, judged.
+fn judge_frames(name: &str, frames: usize, cfg: &SegmentConfig) -> Vec<Judged> {
+    let r = synth::render(&SynthConfig {
+        frames,
+        ..SynthConfig::scene(name).unwrap()
+    })
+    .unwrap();
+    let mut seg = Segmenter::new(cfg).unwrap();
+    seg.set_label_image(true);
+    (0..frames)
+        .map(|f| {
+            let s = seg.segment_frame(&frame_of(&r, f)).unwrap();
+            let (objs, under) = match_objects(&r, &s);
+            (objs, under, s)
+        })
+        .collect()
+}
+
+#[test]
+fn a_tall_box_behind_a_carton_stays_apart_from_the_flat_box_at_its_foot_with_shifted_normals() {
+    // the carton's outline puts a depth step in every normal window near the concave corner
+    // between the two boxes: without shifted normals the corner is band, and the tall box's
+    // region grows over the flat box's visible piece (in most frames)
+    let mut before = SegmentConfig::default();
+    before.organized.shifted_normals = false;
+    before.organized.cue_enclosed = false;
+    let merged = judge_frames("foot", 4, &before)
+        .iter()
+        .filter(|(_, under, _)| *under > 0)
+        .count();
+    assert!(
+        merged >= 2,
+        "without shifted normals {merged} of 4 frames merge"
+    );
+    for (f, (objs, under, _)) in judge_frames("foot", 4, &SegmentConfig::default())
+        .into_iter()
+        .enumerate()
+    {
+        assert!(
+            each_one_cluster(&objs, under, 0.85),
+            "frame {f}: {objs:?} under {under}"
+        );
+    }
+}
+
+#[test]
+fn a_mugs_floor_seen_within_its_outline_joins_it_with_the_enclosed_cue() {
+    // with shifted normals, the pixels behind a mug's rim get normals: its inside's floor and
+    // lower wall become regions of their own, cut off by the concave crease where they meet,
+    // which the rim cue (pieces behind the rim) does not take
+    let mut cfg = SegmentConfig::default();
+    cfg.organized.cue_enclosed = false;
+    let without: usize = judge_frames("mugs", 2, &cfg)
+        .iter()
+        .map(|(objs, _, s)| s.clusters.len() - objs.len())
+        .sum();
+    assert!(without > 0, "no extra cluster without the cue");
+    for (f, (objs, under, s)) in judge_frames("mugs", 2, &SegmentConfig::default())
+        .into_iter()
+        .enumerate()
+    {
+        assert!(
+            each_one_cluster(&objs, under, 0.9) && s.clusters.len() == objs.len(),
+            "frame {f}: {objs:?} under {under}, {} clusters",
+            s.clusters.len()
+        );
+        assert!(s.cues.enclosed >= 1, "{:?}", s.cues);
+    }
+}
+
+#[test]
+fn an_object_standing_on_a_box_or_lying_on_a_book_is_not_enclosed_by_it() {
+    // the top box of `stacked` lies within the bottom box's outline but in front of it, and
+    // the box standing across the book reaches past the book's outline: each stays itself
+    for name in ["stacked", "occluded", "leaning"] {
+        for (f, (objs, under, s)) in judge_frames(name, 2, &SegmentConfig::default())
+            .into_iter()
+            .enumerate()
+        {
+            assert!(
+                each_one_cluster(&objs, under, 0.8),
+                "{name} frame {f}: {objs:?} under {under}"
+            );
+            assert_eq!(s.cues.enclosed, 0, "{name}: {:?}", s.cues);
+        }
+    }
+}
+
 #[test]
 fn every_cue_on_keeps_every_scene_one_cluster_per_object() {
     for name in [
@@ -265,6 +362,7 @@ fn every_cue_on_keeps_every_scene_one_cluster_per_object() {
         "two_tone",
         "clutter",
         "table",
+        "foot",
     ] {
         let (objs, under, _) = judge(name, &cues_on());
         assert!(
@@ -333,6 +431,8 @@ fn the_cue_keys_are_read_and_set_by_name_and_only_take_booleans() {
         ("segment.organized.cue_rims", true),
         ("segment.organized.cue_handles", false),
         ("segment.organized.cue_colour_split", true),
+        ("segment.organized.cue_enclosed", true),
+        ("segment.organized.shifted_normals", true),
     ] {
         assert_eq!(c.get(Some(key)).unwrap(), on.to_string(), "{key}");
         let flipped = c.with_set(key, &(!on).to_string()).unwrap();

@@ -355,6 +355,8 @@ fn organized_config() -> impl Strategy<Value = SegmentConfig> {
                 o.cue_rims = cues & 8 != 0;
                 o.cue_handles = cues & 16 != 0;
                 o.cue_colour_split = cues & 32 != 0;
+                o.cue_enclosed = cues & 64 != 0;
+                o.shifted_normals = cues & 128 != 0;
                 c
             },
         )

@@ -33,7 +33,15 @@ pub struct Edges {
     pub work: Rect,
     /// One row's steps too large for the plain test (bit 1 right, bit 2 down).
     pending: Vec<u8>,
+    /// Candidates judged no crease with a shifted normal, and the breadth-first queue that
+    /// makes them core.
+    weak: Vec<u32>,
+    queue: Vec<u32>,
 }
+
+/// A candidate judged no crease with a shifted normal: core if it joins core (during
+/// [`Edges::classify`] only).
+const WEAK: u8 = 0x80;
 
 impl Edges {
     /// Buffers for an image of `n` working pixels.
@@ -272,16 +280,26 @@ impl Edges {
     }
 
     /// Core, crease or unknown for every candidate.
+    ///
+    /// With shifted normals, a pair of which one is shifted is judged only when the whole
+    /// line between them is depth-continuous (the shifted window may not reach the
+    /// candidate), and a candidate it finds no crease at is core only when joinable
+    /// neighbours of the same kind join it to a core pixel: a shifted window sees its own
+    /// side of a depth step, which lets the core of a surface reach the step (and the
+    /// concave corner beside it be tested), but it must not seed a region of its own out of
+    /// what was band (the floor of a cup behind its rim).
     pub fn classify(&mut self, img: &WorkImage, nm: &Normals, o: &OrganizedConfig) {
         let (gw, gh) = (img.gw, img.gh);
         let k = o.normal_radius as usize + 1;
         let cos_t = o.crease_angle_deg.to_radians().cos();
-        let crease = |a: usize, b: usize| crease(img, nm, cos_t, a, b);
+        let edges = &self.edges;
+        let crease = |a: usize, step: usize, bit: u8| judge(img, nm, edges, cos_t, k, a, step, bit);
         let wk = self.work;
         for gv in wk.r0..wk.r1 {
             self.class[gv * gw + wk.c0..gv * gw + wk.c1].fill(NONE);
         }
-        let (edges, class, side) = (&self.edges, &mut self.class, &mut self.side);
+        let (class, side) = (&mut self.class, &mut self.side);
+        self.weak.clear();
         // the walk written out: through a per-candidate closure it cost 10 % more
         let bb = img.bbox;
         for gv in bb.r0..bb.r1 {
@@ -296,7 +314,7 @@ impl Edges {
                     && e & CONT_RIGHT != 0
                     && edges[i - 1] & CONT_RIGHT != 0
                 {
-                    crease(i - k, i + k)
+                    crease(i - k, 1, CONT_RIGHT)
                 } else {
                     None
                 };
@@ -305,15 +323,15 @@ impl Edges {
                     && e & CONT_DOWN != 0
                     && edges[i - gw] & CONT_DOWN != 0
                 {
-                    crease(i - k * gw, i + k * gw)
+                    crease(i - k * gw, gw, CONT_DOWN)
                 } else {
                     None
                 };
                 class[i] = match (horiz, vert) {
-                    (Some(true), _) | (_, Some(true)) => {
+                    (Some((true, _)), _) | (_, Some((true, _))) => {
                         // which of the two surfaces the pixel lies on: the one whose tangent
                         // plane (at the sample r + 1 pixels away) it is nearer to
-                        let (a, b) = if horiz == Some(true) {
+                        let (a, b) = if matches!(horiz, Some((true, _))) {
                             (i - k, i + k)
                         } else {
                             (i - k * gw, i + k * gw)
@@ -323,9 +341,56 @@ impl Edges {
                         side[i] = if dist(a) <= dist(b) { a } else { b } as u32;
                         CREASE
                     }
-                    (Some(false), Some(false)) => CORE,
+                    (Some((false, sh)), Some((false, sv))) => {
+                        if sh || sv {
+                            self.weak.push(i as u32);
+                            WEAK
+                        } else {
+                            CORE
+                        }
+                    }
                     _ => UNKNOWN,
                 };
+            }
+        }
+        if self.weak.is_empty() {
+            return;
+        }
+        // the weak candidates joined to core through weak ones become core, breadth first
+        // from those beside core; the rest unknown
+        let joined = |i: usize, e: &[u8]| -> [Option<usize>; 4] {
+            let (u, v) = (i % gw, i / gw);
+            [
+                (u + 1 < gw && e[i] & JOIN_RIGHT != 0).then(|| i + 1),
+                (v + 1 < gh && e[i] & JOIN_DOWN != 0).then(|| i + gw),
+                (u > 0 && e[i - 1] & JOIN_RIGHT != 0).then(|| i - 1),
+                (v > 0 && e[i - gw] & JOIN_DOWN != 0).then(|| i - gw),
+            ]
+        };
+        self.queue.clear();
+        for &i in &self.weak {
+            let i = i as usize;
+            if joined(i, edges).iter().flatten().any(|&j| class[j] == CORE) {
+                self.queue.push(i as u32);
+            }
+        }
+        for &i in &self.queue {
+            class[i as usize] = CORE;
+        }
+        let mut head = 0;
+        while head < self.queue.len() {
+            let i = self.queue[head] as usize;
+            head += 1;
+            for j in joined(i, edges).into_iter().flatten() {
+                if class[j] == WEAK {
+                    class[j] = CORE;
+                    self.queue.push(j as u32);
+                }
+            }
+        }
+        for &i in &self.weak {
+            if class[i as usize] == WEAK {
+                class[i as usize] = UNKNOWN;
             }
         }
     }
@@ -367,6 +432,29 @@ fn crease(img: &WorkImage, nm: &Normals, cos_t: f32, a: usize, b: usize) -> Opti
         return Some(false);
     }
     Some(dot(sub(na, nb), sub(img.point(b), img.point(a))) > 0.0)
+}
+
+/// The crease test of the pair `a`, `b = a + 2k·step`, and whether a shifted normal judged
+/// it (then only when the line between them is depth-continuous: edge bit `bit` along it).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn judge(
+    img: &WorkImage,
+    nm: &Normals,
+    edges: &[u8],
+    cos_t: f32,
+    k: usize,
+    a: usize,
+    step: usize,
+    bit: u8,
+) -> Option<(bool, bool)> {
+    let b = a + 2 * k * step;
+    let c = crease(img, nm, cos_t, a, b)?;
+    let shifted = nm.shifted(a) || nm.shifted(b);
+    if shifted && (0..2 * k).any(|d| edges[a + d * step] & bit == 0) {
+        return None;
+    }
+    Some((c, shifted))
 }
 
 #[cfg(test)]

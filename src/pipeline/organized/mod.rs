@@ -168,6 +168,7 @@ impl Organized {
                 r,
                 want,
                 &self.edges.need,
+                o.shifted_normals,
             );
         }
         out.times.normals = ms(t);

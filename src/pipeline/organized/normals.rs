@@ -9,8 +9,11 @@
 //!
 //! A normal is only computed where the whole window is one surface: no depth discontinuity
 //! inside it (the caller marks them in `bad`), and at least half of the pixels of each
-//! column and row the tangents use are valid. Elsewhere it is "unknown" (NaN). Normals point
-//! towards the camera.
+//! column and row the tangents use are valid. Elsewhere it is "unknown" (NaN), or, with
+//! shifted normals on, the normal of the nearest pixel within r whose window is one surface
+//! (a window shifted off the pixel that still holds it: a pixel beside a depth discontinuity
+//! gets the normal of its own side, from a window of the same size, hence as little noise).
+//! Normals point towards the camera.
 
 use crate::geometry::vec3::{cross, dot, normalize, scale};
 
@@ -54,6 +57,13 @@ pub struct Normals {
     rc: Vec<u16>,
     /// Per row of the last rectangle: the columns from its first to its last wanted pixel.
     extent: Vec<(usize, usize)>,
+    /// Window shifts (du, dv), nearest first, for the last radius.
+    shifts: Vec<(isize, isize)>,
+    /// 1 where the normal came from a shifted window.
+    shifted: Vec<u8>,
+    /// The shifts as index offsets, and the wanted pixels left unknown.
+    flat: Vec<isize>,
+    fill: Vec<u32>,
     /// Where the last image's normals were computed (reset there next time), and its size.
     last: Rect,
     dims: (usize, usize),
@@ -71,6 +81,12 @@ impl Normals {
         [self.nx[i], self.ny[i], self.nz[i]]
     }
 
+    /// True where the normal at `i` came from a window shifted off the pixel.
+    #[inline]
+    pub fn shifted(&self, i: usize) -> bool {
+        self.shifted[i] != 0
+    }
+
     /// Normals of the pixels in `want` with `need[i] != 0` of the `w` × `h` image of points
     /// `x, y, z` (z = 0 where invalid); `bad[i] != 0` where pixel `i` is not
     /// depth-continuous with its right or lower neighbour (read within `want` grown by `r`).
@@ -79,6 +95,10 @@ impl Normals {
     /// Holes (invalid pixels) do not spoil a window: each tangent is the difference of the
     /// mean points of two window columns (rows), which lies in the surface whichever of their
     /// pixels are missing, as long as at least half of each are valid.
+    ///
+    /// `shift`: a wanted pixel whose own window is not one surface takes the normal of the
+    /// nearest wanted pixel within `r` whose window is (a window shifted off the pixel that
+    /// still holds it).
     #[allow(clippy::too_many_arguments)]
     pub fn compute(
         &mut self,
@@ -91,6 +111,7 @@ impl Normals {
         r: usize,
         want: Rect,
         need: &[u8],
+        shift: bool,
     ) {
         let n = w * h;
         if self.dims != (w, h) {
@@ -107,6 +128,8 @@ impl Normals {
                 v.clear();
                 v.resize(n, 0);
             }
+            self.shifted.clear();
+            self.shifted.resize(n, 0);
             self.last = Rect::default();
         }
         // forget the last image's normals
@@ -115,6 +138,7 @@ impl Normals {
             for a in [&mut self.nx, &mut self.ny, &mut self.nz] {
                 a[v * w + l.c0..v * w + l.c1].fill(f32::NAN);
             }
+            self.shifted[v * w + l.c0..v * w + l.c1].fill(0);
         }
         // pixels whose whole window is inside the image
         let c = Rect {
@@ -218,7 +242,7 @@ impl Normals {
         let [csx, csy, csz] = &self.cs;
         let [rsx, rsy, rsz] = &self.rs;
         for v in c.r0..c.r1 {
-            let (a, b) = extent(v);
+            let (a, b) = self.extent[v - c.r0];
             if a >= b {
                 continue;
             }
@@ -265,22 +289,94 @@ impl Normals {
                     t1[d] = csr[d][k] * fr - csl[d][k] * fl;
                     t2[d] = rsb[d][k] * fb - rst[d][k] * ft;
                 }
-                // n = t2 x t1 points towards the camera for a surface facing it
-                let nn = cross(t2, t1);
-                let Some(unit) = normalize(nn) else {
+                let Some(nn) = oriented(t1, t2, [x[k], y[k], z[k]]) else {
                     continue;
-                };
-                let nn = if dot(nn, [x[k], y[k], z[k]]) > 0.0 {
-                    scale(unit, -1.0)
-                } else {
-                    unit
                 };
                 nx[k] = nn[0];
                 ny[k] = nn[1];
                 nz[k] = nn[2];
             }
         }
+        if shift {
+            self.shift_windows(w, z, r, c, need);
+        }
     }
+
+    /// For each wanted pixel of `c` left unknown: the normal of the nearest wanted pixel
+    /// within `r` (a window shifted by up to `r`, so one that holds the pixel) whose own
+    /// window is one surface.
+    fn shift_windows(&mut self, w: usize, z: &[f32], r: usize, c: Rect, need: &[u8]) {
+        let ri = r as isize;
+        if self.shifts.len() != ((2 * r + 1) * (2 * r + 1) - 1) {
+            self.shifts.clear();
+            for dv in -ri..=ri {
+                for du in -ri..=ri {
+                    if (du, dv) != (0, 0) {
+                        self.shifts.push((du, dv));
+                    }
+                }
+            }
+            // nearest first; ties in a fixed order
+            self.shifts
+                .sort_by_key(|&(du, dv)| (du * du + dv * dv, dv, du));
+        }
+        let wi = w as isize;
+        self.flat.clear();
+        self.flat
+            .extend(self.shifts.iter().map(|&(du, dv)| dv * wi + du));
+        // the pixels to fill, first (their neighbours' normals are read as they were)
+        self.fill.clear();
+        for v in c.r0..c.r1 {
+            let (a, b) = self.extent[v - c.r0];
+            for i in v * w + a..v * w + b {
+                if need[i] != 0 && z[i] != 0.0 && self.nz[i].is_nan() {
+                    self.fill.push(i as u32);
+                }
+            }
+        }
+        for &i in &self.fill {
+            let i = i as usize;
+            let (u, v) = (i % w, i / w);
+            let inner = v >= c.r0 + r && v + r < c.r1 && u >= c.c0 + r && u + r < c.c1;
+            let known = |q: usize| !self.nz[q].is_nan() && self.shifted[q] == 0;
+            let found = if inner {
+                self.flat
+                    .iter()
+                    .map(|&d| (i as isize + d) as usize)
+                    .find(|&q| known(q))
+            } else {
+                self.shifts.iter().find_map(|&(du, dv)| {
+                    let (qu, qv) = (u as isize + du, v as isize + dv);
+                    let inside = qu >= c.c0 as isize
+                        && qu < c.c1 as isize
+                        && qv >= c.r0 as isize
+                        && qv < c.r1 as isize;
+                    let q = (qv * wi + qu) as usize;
+                    (inside && known(q)).then_some(q)
+                })
+            };
+            if let Some(q) = found {
+                self.nx[i] = self.nx[q];
+                self.ny[i] = self.ny[q];
+                self.nz[i] = self.nz[q];
+                self.shifted[i] = 1;
+            }
+        }
+    }
+}
+
+/// The unit normal of the tangents `t1` (horizontal) and `t2` (vertical), towards the
+/// camera as seen from point `p`; None when they are parallel.
+#[inline(always)]
+fn oriented(t1: [f32; 3], t2: [f32; 3], p: [f32; 3]) -> Option<[f32; 3]> {
+    // n = t2 x t1 points towards the camera for a surface facing it
+    let nn = cross(t2, t1);
+    let unit = normalize(nn)?;
+    Some(if dot(nn, p) > 0.0 {
+        scale(unit, -1.0)
+    } else {
+        unit
+    })
 }
 
 #[cfg(test)]
@@ -316,7 +412,7 @@ mod tests {
         }
         let bad = vec![0u8; w * h];
         let mut n = Normals::default();
-        n.compute(w, h, &x, &y, &z, &bad, 2, full(w, h), &ALL);
+        n.compute(w, h, &x, &y, &z, &bad, 2, full(w, h), &ALL, false);
         let e = {
             let l = (0.25f32 + 1.0).sqrt();
             [0.5 / l, 0.0, -1.0 / l]
@@ -334,6 +430,76 @@ mod tests {
         assert!(!n.known(0) && !n.known(w + 1) && n.known(2 * w + 2));
     }
 
+    /// Two planes meeting at a depth step down column 20: a tilted one on the left
+    /// (z = 1 + 0.5 x), one facing the camera 10 cm behind on the right.
+    #[test]
+    fn beside_a_step_shifted_windows_give_each_side_its_own_normal() {
+        let (w, h) = (40usize, 30usize);
+        let (mut x, mut y, mut z) = (vec![0f32; w * h], vec![0f32; w * h], vec![0f32; w * h]);
+        for v in 0..h {
+            for u in 0..w {
+                let (rx, ry) = ((u as f32 - 20.0) / 100.0, (v as f32 - 15.0) / 100.0);
+                let zz = if u < 20 { 1.0 / (1.0 - 0.5 * rx) } else { 1.2 };
+                let i = v * w + u;
+                (x[i], y[i], z[i]) = (rx * zz, ry * zz, zz);
+            }
+        }
+        let mut bad = vec![0u8; w * h];
+        for v in 0..h {
+            bad[v * w + 19] = 1;
+        }
+        let tilted = {
+            let l = (0.25f32 + 1.0).sqrt();
+            [0.5 / l, 0.0, -1.0 / l]
+        };
+        let facing = [0.0, 0.0, -1.0];
+        let dot = |a: [f32; 3], b: [f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let (mut plain, mut shifted) = (Normals::default(), Normals::default());
+        plain.compute(w, h, &x, &y, &z, &bad, 2, full(w, h), &ALL, false);
+        shifted.compute(w, h, &x, &y, &z, &bad, 2, full(w, h), &ALL, true);
+        for v in 2..h - 2 {
+            for u in 2..w - 2 {
+                let i = v * w + u;
+                // the step is marked at column 19: windows reaching it are not one surface
+                let near = (17..=21).contains(&u);
+                assert_eq!(plain.known(i), !near, "({u}, {v})");
+                assert!(!plain.shifted(i));
+                if !near {
+                    // away from the step: the same normal, not shifted
+                    assert_eq!(shifted.get(i), plain.get(i), "({u}, {v})");
+                    assert!(!shifted.shifted(i));
+                    continue;
+                }
+                // beside it: within r of a window on the pixel's own side (columns up to 16
+                // on the left, from 22 on the right), except column 19, whose mark every
+                // window holding it reads
+                let side = if u < 20 { tilted } else { facing };
+                if u == 19 {
+                    assert!(!shifted.known(i), "({u}, {v})");
+                } else {
+                    assert!(shifted.shifted(i), "({u}, {v})");
+                    assert!(dot(shifted.get(i), side) > 0.9999, "({u}, {v})");
+                }
+            }
+        }
+        // the image's border rows stay unknown: no window holds them
+        assert!(!shifted.known(w + 5) && !shifted.shifted(w + 5));
+        // a second image without the step: the shifted normals are forgotten
+        shifted.compute(
+            w,
+            h,
+            &x,
+            &y,
+            &vec![1.0; w * h],
+            &vec![0; w * h],
+            2,
+            full(w, h),
+            &ALL,
+            true,
+        );
+        assert!((0..w * h).all(|i| !shifted.shifted(i)));
+    }
+
     #[test]
     fn a_discontinuity_makes_every_window_that_holds_it_unknown_but_a_hole_does_not() {
         let (w, h) = (20usize, 20usize);
@@ -343,7 +509,7 @@ mod tests {
         let mut bad = vec![0u8; w * h];
         bad[10 * w + 10] = 1;
         let mut n = Normals::default();
-        n.compute(w, h, &x, &y, &z, &bad, 1, full(w, h), &ALL);
+        n.compute(w, h, &x, &y, &z, &bad, 1, full(w, h), &ALL, false);
         for v in 1..h - 1 {
             for u in 1..w - 1 {
                 let near = (v as i32 - 10).abs() <= 1 && (u as i32 - 10).abs() <= 1;
@@ -356,7 +522,18 @@ mod tests {
         // hole itself none
         let mut z2 = z.clone();
         z2[10 * w + 10] = 0.0;
-        n.compute(w, h, &x, &y, &z2, &vec![0u8; w * h], 1, full(w, h), &ALL);
+        n.compute(
+            w,
+            h,
+            &x,
+            &y,
+            &z2,
+            &vec![0u8; w * h],
+            1,
+            full(w, h),
+            &ALL,
+            false,
+        );
         assert!(!n.known(10 * w + 10));
         assert!(
             (n.get(10 * w + 11)[2] + 1.0).abs() < 1e-6,
@@ -371,7 +548,7 @@ mod tests {
             r0: 4,
             r1: 5,
         };
-        n.compute(w, h, &x, &y, &z, &bad, 1, want, &ALL);
+        n.compute(w, h, &x, &y, &z, &bad, 1, want, &ALL, false);
         for i in 0..w * h {
             let (u, v) = (i % w, i / w);
             assert_eq!(n.known(i), (3..6).contains(&u) && v == 4, "({u}, {v})");
@@ -387,6 +564,7 @@ mod tests {
             1,
             full(2, 2),
             &ALL,
+            false,
         );
         assert!(!n.known(0));
         n.compute(
@@ -404,6 +582,7 @@ mod tests {
                 r1: h,
             },
             &ALL,
+            false,
         );
         assert!((0..w * h).all(|i| !n.known(i)));
     }

@@ -17,6 +17,9 @@
 //!   a bowl) seen over its rim.
 //! - [`handles`] — **handles** (`cue_handles`): a thin region whose only neighbour is one
 //!   region, which it meets at two or more separate places, is a part of it (a mug's handle).
+//! - [`enclosed`] — **enclosed pieces** (`cue_enclosed`): regions seen within one region's
+//!   outline, bounded by it and not in front of it, are part of it (a cup's floor cut from
+//!   its inside wall by a crease).
 //! - [`colour`] — **colour boundaries** (`cue_colour_split`): a region that a strong colour
 //!   boundary cuts in two parts, each more convex in the image than their union, is two objects
 //!   side by side (no depth step, no crease between them).
@@ -32,6 +35,7 @@ use super::working::{jump, WorkImage, VALID};
 use crate::config::OrganizedConfig;
 
 mod colour;
+mod enclosed;
 mod folds;
 mod handles;
 mod hull;
@@ -51,6 +55,8 @@ pub struct CueCounts {
     pub rims: u32,
     /// Thin regions joined to the region they hang from.
     pub handles: u32,
+    /// Regions joined to the region whose outline encloses them.
+    pub enclosed: u32,
     /// Regions split at a colour boundary.
     pub colour_splits: u32,
     /// Depth-continuous region boundaries the normal cues could not judge (no known normal
@@ -69,6 +75,7 @@ pub fn any(o: &OrganizedConfig) -> bool {
         || o.cue_rims
         || o.cue_handles
         || o.cue_colour_split
+        || o.cue_enclosed
 }
 
 /// One boundary edge between two regions: pixels `i` (of region `a`) and `j` (of `b`),
@@ -376,7 +383,8 @@ impl Cues {
             || o.cue_curved_creases
             || o.cue_occluded_pieces
             || o.cue_rims
-            || o.cue_handles)
+            || o.cue_handles
+            || o.cue_enclosed)
             || nreg < 2
         {
             return;
@@ -400,6 +408,10 @@ impl Cues {
         }
         if o.cue_handles {
             self.counts.handles = handles::join(&f, &self.stats, &self.boundary, &mut m);
+        }
+        if o.cue_enclosed {
+            self.counts.enclosed =
+                enclosed::join(&f, &self.stats, &self.pixels, &self.boundary, &mut m);
         }
         self.map.clear();
         self.map.push(0);
