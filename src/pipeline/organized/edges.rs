@@ -357,20 +357,24 @@ impl Edges {
             return;
         }
         // the weak candidates joined to core through weak ones become core, breadth first
-        // from those beside core; the rest unknown
+        // from those beside core; the rest unknown. (No bounds tests: the joins never cross
+        // the image's last column or row, and a pixel of the first row has none above.)
         let joined = |i: usize, e: &[u8]| -> [Option<usize>; 4] {
-            let (u, v) = (i % gw, i / gw);
             [
-                (u + 1 < gw && e[i] & JOIN_RIGHT != 0).then(|| i + 1),
-                (v + 1 < gh && e[i] & JOIN_DOWN != 0).then(|| i + gw),
-                (u > 0 && e[i - 1] & JOIN_RIGHT != 0).then(|| i - 1),
-                (v > 0 && e[i - gw] & JOIN_DOWN != 0).then(|| i - gw),
+                (e[i] & JOIN_RIGHT != 0).then_some(i + 1),
+                (e[i] & JOIN_DOWN != 0).then_some(i + gw),
+                (i >= 1 && e[i - 1] & JOIN_RIGHT != 0).then(|| i - 1),
+                (i >= gw && e[i - gw] & JOIN_DOWN != 0).then(|| i - gw),
             ]
         };
         self.queue.clear();
         for &i in &self.weak {
             let i = i as usize;
-            if joined(i, edges).iter().flatten().any(|&j| class[j] == CORE) {
+            if joined(i, edges)
+                .into_iter()
+                .flatten()
+                .any(|j| class[j] == CORE)
+            {
                 self.queue.push(i as u32);
             }
         }

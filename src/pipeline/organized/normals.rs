@@ -61,9 +61,11 @@ pub struct Normals {
     shifts: Vec<(isize, isize)>,
     /// 1 where the normal came from a shifted window.
     shifted: Vec<u8>,
-    /// The shifts as index offsets, and the wanted pixels left unknown.
+    /// The shifts as index offsets, the wanted pixels left unknown, and the pixel each takes
+    /// its normal from (itself: none).
     flat: Vec<isize>,
     fill: Vec<u32>,
+    source: Vec<u32>,
     /// Where the last image's normals were computed (reset there next time), and its size.
     last: Rect,
     dims: (usize, usize),
@@ -239,6 +241,7 @@ impl Normals {
             }
         }
         let min_valid = r as u16 + 1;
+        self.fill.clear();
         let [csx, csy, csz] = &self.cs;
         let [rsx, rsy, rsz] = &self.rs;
         for v in c.r0..c.r1 {
@@ -271,41 +274,48 @@ impl Normals {
                 if need[k] == 0 || z[k] == 0.0 {
                     continue;
                 }
-                // the whole window must be one surface
-                if cb[k..=k + 2 * r].iter().any(|&c| c != 0) {
-                    continue;
-                }
-                // horizontal tangent: mean point of the column r to the right minus that of
-                // the column r to the left; vertical: of the row r below minus the row r above
-                let (cr, cl, rb, rt) = (ccr[k], ccl[k], rcb[k], rct[k]);
-                if cr < min_valid || cl < min_valid || rb < min_valid || rt < min_valid {
-                    continue;
-                }
-                let (fr, fl) = (1.0 / cr as f32, 1.0 / cl as f32);
-                let (fb, ft) = (1.0 / rb as f32, 1.0 / rt as f32);
-                let mut t1 = [0f32; 3];
-                let mut t2 = [0f32; 3];
-                for d in 0..3 {
-                    t1[d] = csr[d][k] * fr - csl[d][k] * fl;
-                    t2[d] = rsb[d][k] * fb - rst[d][k] * ft;
-                }
-                let Some(nn) = oriented(t1, t2, [x[k], y[k], z[k]]) else {
-                    continue;
+                let normal = 'n: {
+                    // the whole window must be one surface
+                    if cb[k..=k + 2 * r].iter().any(|&c| c != 0) {
+                        break 'n None;
+                    }
+                    // horizontal tangent: mean point of the column r to the right minus that
+                    // of the column r to the left; vertical: of the row r below minus the row
+                    // r above
+                    let (cr, cl, rb, rt) = (ccr[k], ccl[k], rcb[k], rct[k]);
+                    if cr < min_valid || cl < min_valid || rb < min_valid || rt < min_valid {
+                        break 'n None;
+                    }
+                    let (fr, fl) = (1.0 / cr as f32, 1.0 / cl as f32);
+                    let (fb, ft) = (1.0 / rb as f32, 1.0 / rt as f32);
+                    let mut t1 = [0f32; 3];
+                    let mut t2 = [0f32; 3];
+                    for d in 0..3 {
+                        t1[d] = csr[d][k] * fr - csl[d][k] * fl;
+                        t2[d] = rsb[d][k] * fb - rst[d][k] * ft;
+                    }
+                    oriented(t1, t2, [x[k], y[k], z[k]])
                 };
-                nx[k] = nn[0];
-                ny[k] = nn[1];
-                nz[k] = nn[2];
+                match normal {
+                    Some(nn) => {
+                        nx[k] = nn[0];
+                        ny[k] = nn[1];
+                        nz[k] = nn[2];
+                    }
+                    None if shift => self.fill.push((i0 + k) as u32),
+                    None => {}
+                }
             }
         }
         if shift {
-            self.shift_windows(w, z, r, c, need);
+            self.shift_windows(w, r, c);
         }
     }
 
-    /// For each wanted pixel of `c` left unknown: the normal of the nearest wanted pixel
-    /// within `r` (a window shifted by up to `r`, so one that holds the pixel) whose own
-    /// window is one surface.
-    fn shift_windows(&mut self, w: usize, z: &[f32], r: usize, c: Rect, need: &[u8]) {
+    /// For each wanted pixel of `c` left unknown (listed in `fill`): the normal of the
+    /// nearest wanted pixel within `r` (a window shifted by up to `r`, so one that holds the
+    /// pixel) whose own window is one surface.
+    fn shift_windows(&mut self, w: usize, r: usize, c: Rect) {
         let ri = r as isize;
         if self.shifts.len() != ((2 * r + 1) * (2 * r + 1) - 1) {
             self.shifts.clear();
@@ -324,22 +334,18 @@ impl Normals {
         self.flat.clear();
         self.flat
             .extend(self.shifts.iter().map(|&(du, dv)| dv * wi + du));
-        // the pixels to fill, first (their neighbours' normals are read as they were)
-        self.fill.clear();
-        for v in c.r0..c.r1 {
-            let (a, b) = self.extent[v - c.r0];
-            for i in v * w + a..v * w + b {
-                if need[i] != 0 && z[i] != 0.0 && self.nz[i].is_nan() {
-                    self.fill.push(i as u32);
-                }
-            }
-        }
-        for &i in &self.fill {
-            let i = i as usize;
+        // each pixel's source first, then the copies: a source is a normal of its own window
+        let (rows, cols) = (
+            c.r0 + r..c.r1.saturating_sub(r),
+            c.c0 + r..c.c1.saturating_sub(r),
+        );
+        let nz = &self.nz;
+        let known = |q: usize| !nz[q].is_nan();
+        self.source.clear();
+        for &f in &self.fill {
+            let i = f as usize;
             let (u, v) = (i % w, i / w);
-            let inner = v >= c.r0 + r && v + r < c.r1 && u >= c.c0 + r && u + r < c.c1;
-            let known = |q: usize| !self.nz[q].is_nan() && self.shifted[q] == 0;
-            let found = if inner {
+            let found = if rows.contains(&v) && cols.contains(&u) {
                 self.flat
                     .iter()
                     .map(|&d| (i as isize + d) as usize)
@@ -355,7 +361,12 @@ impl Normals {
                     (inside && known(q)).then_some(q)
                 })
             };
-            if let Some(q) = found {
+            // (itself: none)
+            self.source.push(found.unwrap_or(i) as u32);
+        }
+        for (&i, &q) in self.fill.iter().zip(&self.source) {
+            let (i, q) = (i as usize, q as usize);
+            if q != i {
                 self.nx[i] = self.nx[q];
                 self.ny[i] = self.ny[q];
                 self.nz[i] = self.nz[q];
