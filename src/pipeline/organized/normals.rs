@@ -405,22 +405,27 @@ mod tests {
         }
     }
 
-    /// A plane z = 1 + 0.5 x seen by a pinhole camera: every normal is the plane's.
-    #[test]
-    fn a_tilted_plane_has_its_normal_everywhere_and_unknown_at_borders() {
-        let (w, h) = (40usize, 30usize);
+    /// The points of a `w` × `h` pinhole image (rays (u − 20, v − 15) / 100) at the depth
+    /// `depth(u, ray x)` gives each pixel.
+    fn image(w: usize, h: usize, depth: impl Fn(usize, f32) -> f32) -> [Vec<f32>; 3] {
         let (mut x, mut y, mut z) = (vec![0f32; w * h], vec![0f32; w * h], vec![0f32; w * h]);
         for v in 0..h {
             for u in 0..w {
                 let (rx, ry) = ((u as f32 - 20.0) / 100.0, (v as f32 - 15.0) / 100.0);
-                // z = 1 + 0.5 x, x = rx z  =>  z = 1 / (1 - 0.5 rx)
-                let zz = 1.0 / (1.0 - 0.5 * rx);
+                let zz = depth(u, rx);
                 let i = v * w + u;
-                x[i] = rx * zz;
-                y[i] = ry * zz;
-                z[i] = zz;
+                (x[i], y[i], z[i]) = (rx * zz, ry * zz, zz);
             }
         }
+        [x, y, z]
+    }
+
+    /// A plane z = 1 + 0.5 x seen by a pinhole camera: every normal is the plane's.
+    #[test]
+    fn a_tilted_plane_has_its_normal_everywhere_and_unknown_at_borders() {
+        let (w, h) = (40usize, 30usize);
+        // z = 1 + 0.5 x, x = rx z  =>  z = 1 / (1 - 0.5 rx)
+        let [x, y, z] = image(w, h, |_, rx| 1.0 / (1.0 - 0.5 * rx));
         let bad = vec![0u8; w * h];
         let mut n = Normals::default();
         n.compute(w, h, &x, &y, &z, &bad, 2, full(w, h), &ALL, false);
@@ -446,15 +451,17 @@ mod tests {
     #[test]
     fn beside_a_step_shifted_windows_give_each_side_its_own_normal() {
         let (w, h) = (40usize, 30usize);
-        let (mut x, mut y, mut z) = (vec![0f32; w * h], vec![0f32; w * h], vec![0f32; w * h]);
-        for v in 0..h {
-            for u in 0..w {
-                let (rx, ry) = ((u as f32 - 20.0) / 100.0, (v as f32 - 15.0) / 100.0);
-                let zz = if u < 20 { 1.0 / (1.0 - 0.5 * rx) } else { 1.2 };
-                let i = v * w + u;
-                (x[i], y[i], z[i]) = (rx * zz, ry * zz, zz);
-            }
-        }
+        let [x, y, z] = image(
+            w,
+            h,
+            |u, rx| {
+                if u < 20 {
+                    1.0 / (1.0 - 0.5 * rx)
+                } else {
+                    1.2
+                }
+            },
+        );
         let mut bad = vec![0u8; w * h];
         for v in 0..h {
             bad[v * w + 19] = 1;
