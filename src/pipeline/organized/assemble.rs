@@ -8,7 +8,6 @@ use super::regions::Regions;
 use super::support::Support;
 use super::working::{jump, WorkImage};
 use crate::config::SegmentConfig;
-use crate::pipeline::crop::inside;
 use crate::pipeline::plane::signed_distance;
 use crate::pipeline::Cluster;
 
@@ -78,11 +77,20 @@ pub fn assemble<S: Pixels>(
     // full-resolution pixels: a pixel between working pixels takes the label of the
     // neighbouring working pixel nearest in depth (it must be valid, cropped, above the
     // plane and depth-continuous with it)
-    let m = support.map(|s| s.coeffs);
+    // without a support, a plane nothing is above (as for the candidates)
+    let m = support.map_or([0.0, 0.0, 0.0, f32::INFINITY], |s| s.coeffs);
     let (lo, hi) = (cfg.organized.crop_min, cfg.organized.crop_max);
-    // like every candidate, in the crop box and above the plane
+    let dist = cfg.plane_distance;
+    // like every candidate, in the crop box and above the plane (no branches: the tests
+    // cost less than the mispredictions at an object's edge)
     let kept = |p: &[f32; 3]| {
-        inside(p, &lo, &hi) && m.is_none_or(|m| signed_distance(&m, *p) > cfg.plane_distance)
+        (p[0] >= lo[0])
+            & (p[0] <= hi[0])
+            & (p[1] >= lo[1])
+            & (p[1] <= hi[1])
+            & (p[2] >= lo[2])
+            & (p[2] <= hi[2])
+            & (signed_distance(&m, *p) > dist)
     };
     // an invalid pixel's probe fails a finite box (see `Pixels::probe`): inside one region
     // no validity test of its own is needed
@@ -129,7 +137,7 @@ pub fn assemble<S: Pixels>(
                     // inside one region: its pixels join it if valid, on its surface and
                     // kept (the box's or the plane's boundary may cross the cell)
                     let idx = &mut clusters[cell.label as usize - 1].indices;
-                    let on = |p: &[f32; 3]| (p[2] - cell.z0).abs() < cell.t && kept(p);
+                    let on = |p: &[f32; 3]| ((p[2] - cell.z0).abs() < cell.t) & kept(p);
                     let mut us = us;
                     if v == gv * s {
                         // the cell's working pixel is a candidate of the region: no test

@@ -119,40 +119,36 @@ impl WorkImage {
         for gv in 0..gh {
             let v = gv * s;
             let row = gv * gw..(gv + 1) * gw;
-            // (a) gather the row's points (strided reads of the input); an invalid pixel
-            // gets z = NaN, which fails every comparison below
-            {
-                let (xs, ys, zs) = (
-                    &mut self.x[row.clone()],
-                    &mut self.y[row.clone()],
-                    &mut self.z[row.clone()],
-                );
-                for gu in 0..gw {
-                    let p = src.point(gu * s, v).unwrap_or([0.0, 0.0, f32::NAN]);
-                    xs[gu] = p[0];
-                    ys[gu] = p[1];
-                    zs[gu] = p[2];
-                }
-            }
-            // (b) validity, crop box and support test on contiguous arrays: no branches, so
-            // the compiler runs it several pixels at a time
-            let (xs, ys) = (&self.x[row.clone()], &self.y[row.clone()]);
+            // (a) gather the row's points (strided reads of the input)
+            let xs = &mut self.x[row.clone()];
+            let ys = &mut self.y[row.clone()];
             let zs = &mut self.z[row.clone()];
             let flags = &mut self.flag[row.clone()];
+            src.gather_row(v, s, xs, ys, zs);
+            // (b) validity, crop box and support test on contiguous arrays: no branches, so
+            // the compiler runs it several pixels at a time
             let (mut nv, mut nc, mut na) = (0u32, 0u32, 0u32);
-            for gu in 0..gw {
-                let (x, y, z) = (xs[gu], ys[gu], zs[gu]);
-                let ok = !z.is_nan();
-                let crop = (x >= lo[0])
-                    & (x <= hi[0])
-                    & (y >= lo[1])
-                    & (y <= hi[1])
-                    & (z >= lo[2])
-                    & (z <= hi[2]);
-                let above = crop & (signed_distance(&m, [x, y, z]) > dist);
-                flags[gu] = (ok as u8 * VALID) | (crop as u8 * CROP) | (above as u8 * ABOVE);
+            for (((x, y), z), f) in xs
+                .iter_mut()
+                .zip(ys.iter_mut())
+                .zip(zs.iter_mut())
+                .zip(flags.iter_mut())
+            {
+                let (px, py, pz) = (*x, *y, *z);
+                let ok = S::valid_point(px, py, pz);
+                let crop = ok
+                    & (px >= lo[0])
+                    & (px <= hi[0])
+                    & (py >= lo[1])
+                    & (py <= hi[1])
+                    & (pz >= lo[2])
+                    & (pz <= hi[2]);
+                let above = crop & (signed_distance(&m, [px, py, pz]) > dist);
+                *f = (ok as u8 * VALID) | (crop as u8 * CROP) | (above as u8 * ABOVE);
                 // later stages read an invalid pixel's coordinates as zeros
-                zs[gu] = if ok { z } else { 0.0 };
+                *x = if ok { px } else { 0.0 };
+                *y = if ok { py } else { 0.0 };
+                *z = if ok { pz } else { 0.0 };
                 nv += ok as u32;
                 nc += crop as u32;
                 na += above as u32;
