@@ -6,8 +6,9 @@
 //!
 //! 1. **points** — ([`working`]) the working image: every `stride`-th pixel of every
 //!    `stride`-th row, back-projected ([`pixels`]), with validity and the crop box;
-//! 2. **plane** — the support surface only ([`support`]); candidates are the valid
-//!    pixels in the crop box more than `plane_distance` above it;
+//! 2. **plane** — the support surface only ([`support`]), from a sparse sample of the
+//!    working image; candidates (counted in **points**) are the valid pixels in the crop
+//!    box more than `plane_distance` above it;
 //! 3. **normals** — ([`normals`]) from (2r+1)² windows that hold one surface;
 //! 4. **edges** — ([`edges`]) neighbours join when their depths differ by less than
 //!    `depth_jump_base + depth_jump_quad·z²` (and, optionally, their colours by less than
@@ -112,12 +113,23 @@ impl Organized {
         self.written.clear();
         self.full.resize(w * h, 0);
 
-        // 1. the support plane from a sparse sample, then the working image with its
-        // candidates in one pass
+        // 1. the working image (points, validity, crop box), the support plane from a sparse
+        // sample of it, then the candidates above the plane
+        let t = Instant::now();
+        let mut counts = working::Counts::default();
+        {
+            let _s = tracing::debug_span!("points").entered();
+            if self.img.build(src, s, cfg, &mut counts) {
+                self.edges.resize(self.img.gw * self.img.gh);
+            }
+        }
+        let mut points_ms = ms(t);
         let t = Instant::now();
         {
             let _s = tracing::debug_span!("plane").entered();
-            WorkImage::sample_support(src, cfg, &mut self.support);
+            if !self.img.sample_support_here(s, &mut self.support) {
+                WorkImage::sample_support(src, cfg, &mut self.support);
+            }
             out.support = self.support.find(
                 cfg.plane_distance,
                 cfg.plane_iterations,
@@ -129,16 +141,14 @@ impl Organized {
         let t = Instant::now();
         {
             let _s = tracing::debug_span!("points").entered();
-            let mut counts = working::Counts::default();
-            if self.img.build(src, s, cfg, out.support, &mut counts) {
-                self.edges.resize(self.img.gw * self.img.gh);
-            }
+            self.img.candidates(src, s, cfg, out.support, &mut counts);
             out.working = (self.img.gw * self.img.gh) as u32;
             out.valid = counts.valid;
             out.cropped = counts.cropped;
             out.candidates = counts.candidates;
         }
-        out.times.points = ms(t);
+        points_ms += ms(t);
+        out.times.points = points_ms;
         if out.candidates == 0 {
             self.regions.clear();
             return out;

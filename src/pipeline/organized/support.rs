@@ -59,6 +59,14 @@ impl SupportFinder {
         self.samples.len()
     }
 
+    /// The pushed samples, in order.
+    #[cfg(test)]
+    pub fn sampled(&self) -> Vec<[f32; 3]> {
+        (0..self.samples.len())
+            .map(|i| self.samples.get(i))
+            .collect()
+    }
+
     pub fn is_empty(&self) -> bool {
         self.samples.is_empty()
     }

@@ -65,7 +65,8 @@ impl WorkImage {
         self.flag[i] & ABOVE != 0
     }
 
-    /// Fill `finder` with the cropped valid pixels on a sparse grid.
+    /// Fill `finder` with the cropped valid pixels on a sparse grid (every
+    /// `SAMPLE_STEP_PX`-th pixel of every `SAMPLE_STEP_PX`-th row), from the input.
     pub fn sample_support<S: Pixels>(src: S, cfg: &SegmentConfig, finder: &mut SupportFinder) {
         let (w, h) = src.size();
         let step = SAMPLE_STEP_PX as usize;
@@ -81,15 +82,35 @@ impl WorkImage {
         }
     }
 
-    /// Fill the working image at stride `s`: points, validity, crop box, candidates (above
-    /// the support, or every cropped pixel without one) and their colours and bounding box.
-    /// Returns true when the image size changed (other per-pixel buffers must follow).
+    /// The same sample from this working image of stride `s`, when `s` divides the sample
+    /// step (the sampled pixels are working pixels, already read and crop-tested, and in the
+    /// cache; the input's are one cache line each); false otherwise (nothing sampled).
+    pub fn sample_support_here(&self, s: usize, finder: &mut SupportFinder) -> bool {
+        let step = SAMPLE_STEP_PX as usize;
+        if s == 0 || !step.is_multiple_of(s) {
+            return false;
+        }
+        let g = step / s;
+        finder.clear();
+        for gv in (0..self.gh).step_by(g) {
+            for gu in (0..self.gw).step_by(g) {
+                let i = gv * self.gw + gu;
+                if self.flag[i] & CROP != 0 {
+                    finder.push(self.point(i));
+                }
+            }
+        }
+        true
+    }
+
+    /// Fill the working image at stride `s`: points, validity and crop box (candidates come
+    /// from [`WorkImage::candidates`], once the support is known). Returns true when the
+    /// image size changed (other per-pixel buffers must follow).
     pub fn build<S: Pixels>(
         &mut self,
         src: S,
         s: usize,
         cfg: &SegmentConfig,
-        support: Option<Support>,
         out: &mut Counts,
     ) -> bool {
         let (w, h) = src.size();
@@ -106,28 +127,18 @@ impl WorkImage {
             reset(&mut self.flag, n, 0);
         }
         let (lo, hi) = (cfg.organized.crop_min, cfg.organized.crop_max);
-        let dist = cfg.plane_distance;
-        let (mut valid, mut cropped, mut cand) = (0u32, 0u32, 0u32);
-        let mut bb = Rect {
-            c0: usize::MAX,
-            c1: 0,
-            r0: usize::MAX,
-            r1: 0,
-        };
-        // without a support every cropped pixel is a candidate: a plane nothing is above
-        let m = support.map_or([0.0, 0.0, 0.0, f32::INFINITY], |s| s.coeffs);
+        let (mut valid, mut cropped) = (0u32, 0u32);
         for gv in 0..gh {
-            let v = gv * s;
             let row = gv * gw..(gv + 1) * gw;
             // (a) gather the row's points (strided reads of the input)
             let xs = &mut self.x[row.clone()];
             let ys = &mut self.y[row.clone()];
             let zs = &mut self.z[row.clone()];
             let flags = &mut self.flag[row.clone()];
-            src.gather_row(v, s, xs, ys, zs);
-            // (b) validity, crop box and support test on contiguous arrays: no branches, so
-            // the compiler runs it several pixels at a time
-            let (mut nv, mut nc, mut na) = (0u32, 0u32, 0u32);
+            src.gather_row(gv * s, s, xs, ys, zs);
+            // (b) validity and crop box on contiguous arrays: no branches, so the compiler
+            // runs it several pixels at a time
+            let (mut nv, mut nc) = (0u32, 0u32);
             for (((x, y), z), f) in xs
                 .iter_mut()
                 .zip(ys.iter_mut())
@@ -143,23 +154,68 @@ impl WorkImage {
                     & (py <= hi[1])
                     & (pz >= lo[2])
                     & (pz <= hi[2]);
-                let above = crop & (signed_distance(&m, [px, py, pz]) > dist);
-                *f = (ok as u8 * VALID) | (crop as u8 * CROP) | (above as u8 * ABOVE);
+                *f = (ok as u8 * VALID) | (crop as u8 * CROP);
                 // later stages read an invalid pixel's coordinates as zeros
                 *x = if ok { px } else { 0.0 };
                 *y = if ok { py } else { 0.0 };
                 *z = if ok { pz } else { 0.0 };
                 nv += ok as u32;
                 nc += crop as u32;
-                na += above as u32;
             }
             valid += nv;
             cropped += nc;
+        }
+        *out = Counts {
+            valid,
+            cropped,
+            candidates: 0,
+        };
+        self.bbox = Rect::default();
+        resized
+    }
+
+    /// The candidates of the image [`WorkImage::build`] filled (cropped pixels more than
+    /// `plane_distance` above the support, or every cropped pixel without one), their colours
+    /// and bounding box; their number into `out`.
+    pub fn candidates<S: Pixels>(
+        &mut self,
+        src: S,
+        s: usize,
+        cfg: &SegmentConfig,
+        support: Option<Support>,
+        out: &mut Counts,
+    ) {
+        let (w, gw, gh) = (src.size().0, self.gw, self.gh);
+        let dist = cfg.plane_distance;
+        // without a support every cropped pixel is a candidate: a plane nothing is above
+        let m = support.map_or([0.0, 0.0, 0.0, f32::INFINITY], |s| s.coeffs);
+        let mut cand = 0u32;
+        let mut bb = Rect {
+            c0: usize::MAX,
+            c1: 0,
+            r0: usize::MAX,
+            r1: 0,
+        };
+        for gv in 0..gh {
+            let row = gv * gw..(gv + 1) * gw;
+            let (xs, ys, zs) = (
+                &self.x[row.clone()],
+                &self.y[row.clone()],
+                &self.z[row.clone()],
+            );
+            let flags = &mut self.flag[row.clone()];
+            let mut na = 0u32;
+            for (((&x, &y), &z), f) in xs.iter().zip(ys).zip(zs).zip(flags.iter_mut()) {
+                let above = (*f & CROP != 0) & (signed_distance(&m, [x, y, z]) > dist);
+                *f = (*f & !ABOVE) | (above as u8 * ABOVE);
+                na += above as u32;
+            }
             cand += na;
             if na == 0 {
                 continue;
             }
-            // (c) the candidates' colours and the row's extent
+            // the candidates' colours and the row's extent
+            let v = gv * s;
             let (mut c0, mut c1) = (usize::MAX, 0usize);
             for (gu, &f) in flags.iter().enumerate() {
                 if f & ABOVE != 0 {
@@ -174,11 +230,54 @@ impl WorkImage {
             bb.r1 = gv + 1;
         }
         self.bbox = if cand > 0 { bb } else { Rect::default() };
-        *out = Counts {
-            valid,
-            cropped,
-            candidates: cand,
+        out.candidates = cand;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::organized::pixels::CloudPixels;
+
+    #[test]
+    fn the_support_sample_from_the_working_image_is_the_inputs() {
+        // a 45 × 37 cloud (sizes no stride divides) with holes, some points outside the crop
+        // box, z = 0 and non-finite coordinates
+        let (w, h) = (45, 37);
+        let points: Vec<[f32; 3]> = (0..w * h)
+            .map(|i| match i % 7 {
+                0 => [0.0, 0.0, 0.0],
+                1 => [f32::NAN, 0.0, 1.0],
+                2 => [0.1, 0.2, 9.0],
+                _ => [
+                    (i % w) as f32 * 0.01,
+                    (i / w) as f32 * 0.01,
+                    0.8 + (i % 5) as f32 * 0.01,
+                ],
+            })
+            .collect();
+        let src = CloudPixels {
+            points: &points,
+            colors: &[],
+            width: w,
+            height: h,
         };
-        resized
+        let mut cfg = SegmentConfig::default();
+        cfg.organized.crop_max[2] = 2.0;
+        let mut want = SupportFinder::default();
+        WorkImage::sample_support(src, &cfg, &mut want);
+        assert!(want.len() > 5, "{}", want.len());
+        for s in 1..=8 {
+            let mut img = WorkImage::default();
+            img.build(src, s, &cfg, &mut Counts::default());
+            let mut got = SupportFinder::default();
+            let here = img.sample_support_here(s, &mut got);
+            assert_eq!(here, SAMPLE_STEP_PX as usize % s == 0, "stride {s}");
+            if here {
+                assert_eq!(got.sampled(), want.sampled(), "stride {s}");
+            } else {
+                assert!(got.is_empty(), "stride {s}");
+            }
+        }
     }
 }
