@@ -272,7 +272,11 @@ mod tests {
             img.build(src, s, &cfg, &mut Counts::default());
             let mut got = SupportFinder::default();
             let here = img.sample_support_here(s, &mut got);
-            assert_eq!(here, SAMPLE_STEP_PX as usize % s == 0, "stride {s}");
+            assert_eq!(
+                here,
+                (SAMPLE_STEP_PX as usize).is_multiple_of(s),
+                "stride {s}"
+            );
             if here {
                 assert_eq!(got.sampled(), want.sampled(), "stride {s}");
             } else {
