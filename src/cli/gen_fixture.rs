@@ -14,7 +14,7 @@ pub struct Args {
     /// Scene: `table` (the demo's five objects), a case of touching objects (`touching`,
     /// `stacked`, `book`, `leaning`), `clutter` (seventeen small objects, a busy view), or one
     /// failure kind of the segmentation's cues (`big_boxes`, `jars`, `mugs`, `side_by_side`,
-    /// `two_tone`, `occluded`, `foot`; docs/segmentation.md).
+    /// `two_tone`, `occluded`, `foot`, `behind`; docs/segmentation.md).
     #[arg(long, default_value = "table")]
     scene: String,
     /// Random seed (the committed fixture uses the default).

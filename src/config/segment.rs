@@ -153,6 +153,10 @@ pub struct OrganizedConfig {
     /// Segment-level cue: flat regions in one plane, of alike colour, with only nearer
     /// surfaces between them, are the pieces of one occluded surface.
     pub cue_occluded_pieces: bool,
+    /// Segment-level cue: two regions each seen at the same two faces (two flat parts,
+    /// apart by more than the crease angle), each face in one plane with its counterpart,
+    /// with only nearer surfaces between them, are the pieces of one occluded box.
+    pub cue_occluded_faces: bool,
     /// Segment-level cue: a region behind its neighbour along their boundary and inside its
     /// neighbour's outline in the image is the inside of an open object (a cup, a bowl).
     pub cue_rims: bool,
@@ -187,6 +191,7 @@ impl Default for OrganizedConfig {
             cue_convex_folds: false,
             cue_curved_creases: false,
             cue_occluded_pieces: true,
+            cue_occluded_faces: true,
             cue_rims: true,
             cue_handles: false,
             cue_colour_split: true,

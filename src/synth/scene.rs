@@ -255,7 +255,7 @@ impl Default for SynthConfig {
 /// Named scenes besides the default tabletop (`xtiond gen-fixture --scene NAME`): the cases
 /// where objects touch, which Euclidean clustering merges and the organized segmentation must
 /// keep apart.
-pub const SCENES: [&str; 13] = [
+pub const SCENES: [&str; 14] = [
     "table",
     "touching",
     "stacked",
@@ -269,6 +269,7 @@ pub const SCENES: [&str; 13] = [
     "two_tone",
     "occluded",
     "foot",
+    "behind",
 ];
 
 /// The can of the `book` and `leaning` scenes.
@@ -460,6 +461,13 @@ impl SynthConfig {
                 upright_box("flat_box", [0.18, 0.12, 0.03], [0.0, 0.50], YELLOW),
                 upright_box("tall_box", [0.12, 0.06, 0.20], [0.0, 0.59], RED),
                 upright_box("carton", [0.07, 0.07, 0.16], [0.02, 0.42], GREEN),
+            ],
+            // a flat box lying on the table, seen at its front face and its top, and a carton
+            // standing just in front of it that hides its middle: two pieces, each of two
+            // faces, that share no boundary
+            "behind" => vec![
+                upright_box("flat_box", [0.24, 0.14, 0.07], [0.0, 0.60], YELLOW),
+                upright_box("carton", [0.06, 0.05, 0.20], [0.01, 0.49], GREEN),
             ],
             // seventeen small objects in rows, 3-4 cm apart: a busy frame for the view's labels
             "clutter" => (0..17)

@@ -12,12 +12,12 @@ use super::segment_organized::{frame_of, match_objects};
 use xtiond::config::{Config, SegmentConfig};
 use xtiond::formats::datasets::dataset;
 use xtiond::pipeline::{Segmentation, Segmenter};
-use xtiond::synth::{self, SynthConfig};
+use xtiond::synth::{self, Object, Shape, SynthConfig};
 
 /// Label images and clusters before the cues (`xtiond segment --json --label-image`, commit
 /// df43887): the scenes as `gen-fixture --frames 1` renders them, and the shared frames;
-/// `foot`, added later, recorded with every cue and the shifted normals off.
-const GOLDEN: [(&str, u64); 38] = [
+/// `foot` and `behind`, added later, recorded with every cue and the shifted normals off.
+const GOLDEN: [(&str, u64); 39] = [
     ("big_boxes", 0x76cd449734301954),
     ("book", 0x194e796d96b94082),
     ("clutter", 0x7cfcde09eb21ab8e),
@@ -39,6 +39,7 @@ const GOLDEN: [(&str, u64); 38] = [
     ("occluded", 0xcdda879a7d1f0c44),
     ("side_by_side", 0xf3f6e4ce8634e459),
     ("foot", 0x3687db532b949e37),
+    ("behind", 0xfa2bb1c8320d4ffb),
     ("stacked", 0x942dbca0581c0ce1),
     ("table", 0x5cd9baea7e8a481f),
     ("test12", 0x292adaa60f5b2986),
@@ -67,6 +68,7 @@ fn cues(on: bool) -> SegmentConfig {
         cue_convex_folds: on,
         cue_curved_creases: on,
         cue_occluded_pieces: on,
+        cue_occluded_faces: on,
         cue_rims: on,
         cue_handles: on,
         cue_colour_split: on,
@@ -310,6 +312,76 @@ fn a_tall_box_behind_a_carton_stays_apart_from_the_flat_box_at_its_foot_with_shi
     }
 }
 
+/// Each frame of scene `cfg`, rendered, judged.
+fn judge_scene(cfg: &SynthConfig, seg_cfg: &SegmentConfig) -> Vec<Judged> {
+    let r = synth::render(cfg).unwrap();
+    let mut seg = Segmenter::new(seg_cfg).unwrap();
+    seg.set_label_image(true);
+    (0..cfg.frames)
+        .map(|f| {
+            let s = seg.segment_frame(&frame_of(&r, f)).unwrap();
+            let (objs, under) = match_objects(&r, &s);
+            (objs, under, s)
+        })
+        .collect()
+}
+
+#[test]
+fn a_box_seen_at_two_faces_behind_a_carton_is_one_cluster_with_the_occluded_faces_cue() {
+    // the carton hides the flat box's middle: two pieces, each of its front face and its top
+    // (not flat: the occluded-pieces rule alone does not take them)
+    let mut before = SegmentConfig::default();
+    before.organized.cue_occluded_faces = false;
+    for (f, (objs, _, _)) in judge_frames("behind", 3, &before).into_iter().enumerate() {
+        assert_eq!(
+            objs[0].1, 2,
+            "frame {f}: without the cue two pieces: {objs:?}"
+        );
+    }
+    for (f, (objs, under, s)) in judge_frames("behind", 3, &SegmentConfig::default())
+        .into_iter()
+        .enumerate()
+    {
+        assert!(
+            each_one_cluster(&objs, under, 0.85),
+            "frame {f}: {objs:?} under {under}"
+        );
+        assert!(s.cues.occluded_pieces >= 1, "{:?}", s.cues);
+    }
+    // two boxes of two paints where the one box was, the carton in front of the gap between
+    // them: each face of one in a plane with the other's, but they stay two
+    let mut two = SynthConfig::scene("behind").unwrap();
+    two.frames = 2;
+    let carton = two.objects.pop().unwrap();
+    let (size, at) = ([0.11, 0.14, 0.07], two.objects[0].at);
+    two.objects = vec![
+        Object::new(
+            "left_box",
+            Shape::Box { size },
+            [at[0] - 0.065, at[1]],
+            [1.0, 0.0],
+            [220, 190, 40],
+        ),
+        Object::new(
+            "right_box",
+            Shape::Box { size },
+            [at[0] + 0.065, at[1]],
+            [1.0, 0.0],
+            [40, 70, 190],
+        ),
+        carton,
+    ];
+    for (f, (objs, under, _)) in judge_scene(&two, &SegmentConfig::default())
+        .into_iter()
+        .enumerate()
+    {
+        assert!(
+            each_one_cluster(&objs, under, 0.8),
+            "two boxes, frame {f}: {objs:?} under {under}"
+        );
+    }
+}
+
 #[test]
 fn a_mugs_floor_seen_within_its_outline_joins_it_with_the_enclosed_cue() {
     // with shifted normals, the pixels behind a mug's rim get normals: its inside's floor and
@@ -363,6 +435,7 @@ fn every_cue_on_keeps_every_scene_one_cluster_per_object() {
         "clutter",
         "table",
         "foot",
+        "behind",
     ] {
         let (objs, under, _) = judge(name, &cues_on());
         assert!(
@@ -428,6 +501,7 @@ fn the_cue_keys_are_read_and_set_by_name_and_only_take_booleans() {
         ("segment.organized.cue_convex_folds", false),
         ("segment.organized.cue_curved_creases", false),
         ("segment.organized.cue_occluded_pieces", true),
+        ("segment.organized.cue_occluded_faces", true),
         ("segment.organized.cue_rims", true),
         ("segment.organized.cue_handles", false),
         ("segment.organized.cue_colour_split", true),

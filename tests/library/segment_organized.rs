@@ -331,7 +331,7 @@ fn organized_config() -> impl Strategy<Value = SegmentConfig> {
         0u32..20000,
         0.003f32..0.03,
         (-0.4f32..0.0, -0.4f32..0.0, 0.2f32..0.8),
-        any::<u8>(),
+        0u16..512,
     )
         .prop_map(
             |(stride, radius, angle, frac, min, extra, dist, lo, cues)| {
@@ -357,6 +357,7 @@ fn organized_config() -> impl Strategy<Value = SegmentConfig> {
                 o.cue_colour_split = cues & 32 != 0;
                 o.cue_enclosed = cues & 64 != 0;
                 o.shifted_normals = cues & 128 != 0;
+                o.cue_occluded_faces = cues & 256 != 0;
                 c
             },
         )

@@ -11,7 +11,9 @@
 //!   or a cup that the crease test cut up, not two surfaces meeting.
 //! - [`occlusion`] — **occluded pieces** (`cue_occluded_pieces`): two flat regions in one plane,
 //!   of alike colour, with only nearer surfaces between them in the image, are the pieces of one
-//!   surface that an object in front cuts in two.
+//!   surface that an object in front cuts in two; and (`cue_occluded_faces`) two regions
+//!   each seen at the same two faces of a box, face by face in one plane, are one box whose
+//!   middle an object in front hides.
 //! - [`rims`] — **rims** (`cue_rims`): a region behind its neighbour along their boundary
 //!   and inside its neighbour's outline in the image is the inside of an open object (a cup,
 //!   a bowl) seen over its rim.
@@ -72,6 +74,7 @@ pub fn any(o: &OrganizedConfig) -> bool {
     o.cue_convex_folds
         || o.cue_curved_creases
         || o.cue_occluded_pieces
+        || o.cue_occluded_faces
         || o.cue_rims
         || o.cue_handles
         || o.cue_colour_split
@@ -129,6 +132,29 @@ impl Stats {
         self.ss[3] += p[1] * p[1];
         self.ss[4] += p[1] * p[2];
         self.ss[5] += p[2] * p[2];
+    }
+
+    /// Add one pixel (its point, colour and position) to these sums.
+    pub(crate) fn add_pixel(&mut self, p: [f32; 3], c: [u8; 3], u: usize, v: usize) {
+        let first = self.n == 0;
+        self.add_point(p, c);
+        self.su += u as u64;
+        self.sv += v as u64;
+        self.bbox = if first {
+            Rect {
+                c0: u,
+                c1: u + 1,
+                r0: v,
+                r1: v + 1,
+            }
+        } else {
+            Rect {
+                c0: self.bbox.c0.min(u),
+                c1: self.bbox.c1.max(u + 1),
+                r0: self.bbox.r0.min(v),
+                r1: self.bbox.r1.max(v + 1),
+            }
+        };
     }
 
     /// The pixel box and coordinate sums of the run of `n` pixels this holds, from column
@@ -382,6 +408,7 @@ impl Cues {
         if !(o.cue_convex_folds
             || o.cue_curved_creases
             || o.cue_occluded_pieces
+            || o.cue_occluded_faces
             || o.cue_rims
             || o.cue_handles
             || o.cue_enclosed)
@@ -400,8 +427,9 @@ impl Cues {
             self.counts.curved_creases = c.curved;
             self.counts.unjudged_boundaries = c.unjudged;
         }
-        if o.cue_occluded_pieces {
-            self.counts.occluded_pieces = occlusion::join(&f, &self.stats, &self.boundary, &mut m);
+        if o.cue_occluded_pieces || o.cue_occluded_faces {
+            self.counts.occluded_pieces =
+                occlusion::join(&f, &self.stats, &self.pixels, &self.boundary, &mut m);
         }
         if o.cue_rims {
             self.counts.rims = rims::join(&f, &self.stats, &self.pixels, &self.boundary, &mut m);
