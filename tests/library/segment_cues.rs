@@ -269,14 +269,21 @@ type Judged = (Vec<(f64, usize)>, usize, Segmentation);
 
 /// Each of `frames` rendered frames of scene `name`, judged.
 fn judge_frames(name: &str, frames: usize, cfg: &SegmentConfig) -> Vec<Judged> {
-    let r = synth::render(&SynthConfig {
-        frames,
-        ..SynthConfig::scene(name).unwrap()
-    })
-    .unwrap();
+    judge_scene(
+        &SynthConfig {
+            frames,
+            ..SynthConfig::scene(name).unwrap()
+        },
+        cfg,
+    )
+}
+
+/// Each rendered frame of scene `scene`, judged.
+fn judge_scene(scene: &SynthConfig, cfg: &SegmentConfig) -> Vec<Judged> {
+    let r = synth::render(scene).unwrap();
     let mut seg = Segmenter::new(cfg).unwrap();
     seg.set_label_image(true);
-    (0..frames)
+    (0..scene.frames)
         .map(|f| {
             let s = seg.segment_frame(&frame_of(&r, f)).unwrap();
             let (objs, under) = match_objects(&r, &s);
@@ -310,20 +317,6 @@ fn a_tall_box_behind_a_carton_stays_apart_from_the_flat_box_at_its_foot_with_shi
             "frame {f}: {objs:?} under {under}"
         );
     }
-}
-
-/// Each frame of scene `cfg`, rendered, judged.
-fn judge_scene(cfg: &SynthConfig, seg_cfg: &SegmentConfig) -> Vec<Judged> {
-    let r = synth::render(cfg).unwrap();
-    let mut seg = Segmenter::new(seg_cfg).unwrap();
-    seg.set_label_image(true);
-    (0..cfg.frames)
-        .map(|f| {
-            let s = seg.segment_frame(&frame_of(&r, f)).unwrap();
-            let (objs, under) = match_objects(&r, &s);
-            (objs, under, s)
-        })
-        .collect()
 }
 
 #[test]
