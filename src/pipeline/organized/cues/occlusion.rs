@@ -9,6 +9,13 @@
 //!   nothing on the plane or behind it, where the surface would have been seen had it ended;
 //! - with a colour image, their mean colours differ by no more than their spreads (summed
 //!   standard deviations, at least [`COLOUR_NOISE`]): one printed cover, not two books.
+//!
+//! **Occluded faces** (`cue_occluded_faces`): a box lying behind a carton shows its front and
+//! its top on either side of it, and neither piece is flat. A region that is not flat but
+//! whose pixels split by their normals into two flat faces, apart by more than the crease
+//! angle, is judged face by face: two such regions join when each face lies in one plane with
+//! one of the other's (both pairs), with the same colour and "only nearer between" tests on
+//! the first pair. A flat region is never joined to a two-faced one.
 
 use super::{pairs, valid, BoundaryEdge, Frame, Merges, Stats};
 
